@@ -5,7 +5,7 @@
 writes OUT_DIR/imu.csv (IMU mounted x-right, y-forward, z-up: the run file carries
 ``axes = ["y", "x", "-z"]``), gps.csv, baro.csv, truth.csv, the KF-GINS files in OUT_DIR/kfgins,
 and the run files OUT_DIR/demo_run.toml and OUT_DIR/demo_run_kfgins.toml (copies of the ones next
-to this script); with --run it runs both through irsfusion.runfile.run_and_write into
+to this script); with --run it runs both through irsfusion.recorded.run_and_write into
 OUT_DIR/out_csv and OUT_DIR/out_kfgins and prints the figures.
 """
 
@@ -14,7 +14,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from irsfusion.runfile import run_and_write, write_sim_logs
+from irsfusion.recorded import run_and_write, write_sim_logs
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 

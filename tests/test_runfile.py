@@ -1,4 +1,4 @@
-"""Recorded logs through free-inertial and aided (runfile.py): KF-GINS round trip against the
+"""Recorded logs through free-inertial and aided (irsfusion.recorded): KF-GINS round trip against the
 direct simulation, the demo log with a remapped IMU and coarse alignment, GPS-outage windows and
 their statistics, bad input writing nothing, chunked streaming equal to the single-chunk run."""
 
@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from irsfusion import attitude, earth, navigator, runfile, strapdown
+from irsfusion import attitude, earth, navigator, recorded, strapdown
 from irsfusion.columns import GPS_COLUMNS, GPS_SD_COLUMNS, IMU_INC_COLUMNS
 from irsfusion.config import ConfigError, repo_root
 from irsfusion.logs import LogError
@@ -56,7 +56,7 @@ def demo(tmp_path_factory):
     sc = load_scenario(repo_root() / "scenarios" / "log_demo.toml")
     sim = simulate(sc)
     folder = tmp_path_factory.mktemp("demo")
-    runfile.write_sim_logs(sim, folder, axes=AXES)
+    recorded.write_sim_logs(sim, folder, axes=AXES)
     return sim, folder
 
 
@@ -64,7 +64,7 @@ def demo(tmp_path_factory):
 def demo_run(demo):
     """GIVEN the CSV logs with the remapped IMU WHEN run with alignment = auto."""
     sim, folder = demo
-    return runfile.run_logs(write_run(folder)), sim
+    return recorded.run_logs(write_run(folder)), sim
 
 
 # ---- KF-GINS round trip --------------------------------------------------------------------
@@ -95,7 +95,7 @@ lever_arm_m = [2.0, 0.0, -1.5]
 [filter]
 cov_interval_s = 1.0
 """)
-    res = runfile.run_logs(folder / "kf.toml")
+    res = recorded.run_logs(folder / "kf.toml")
     assert res.summary["alignment"] is None and res.summary["initial"]["sources"]["attitude"] == "run file"
     direct = navigator.run_free_inertial(sim)
     assert res.free_nav.shape == direct.nav.shape
@@ -150,7 +150,7 @@ def test_demo_log_aided_accuracy_of_the_gps_sigma(demo_run):
 
 def test_demo_log_without_axes_mapping_is_upside_down(demo):
     sim, folder = demo
-    res = runfile.run_logs(write_run(folder, "noaxes.toml", axes=None), aided=False)
+    res = recorded.run_logs(write_run(folder, "noaxes.toml", axes=None), aided=False)
     assert abs(res.summary["alignment"]["roll_deg"]) > 170.0  # sensor z up read as body z: roll 180 deg
 
 
@@ -159,7 +159,7 @@ def test_kfgins_demo_with_alignment(demo):
     (folder / "kfa.toml").write_text('[logs]\nformat = "kfgins"\nimu = "kfgins/imu.txt"\ngnss = "kfgins/gnss.txt"\n'
                                      'truth = "kfgins/truth.nav"\n[imu]\nspec = "navigation"\n[gps]\n'
                                      'lever_arm_m = [2.0, 0.0, -1.5]\n[filter]\ncov_interval_s = 1.0\n')
-    s = runfile.run_logs(folder / "kfa.toml").summary
+    s = recorded.run_logs(folder / "kfa.toml").summary
     assert s["alignment"]["heading_source"] == "gyrocompass"
     assert s["aided"]["horizontal_error_m"]["rms"] < 1.5 * 2.9
     assert s["input"]["gps"]["velocity"] is False and s["input"]["baro"] is None
@@ -177,7 +177,7 @@ def test_report_of_a_run_without_baro(demo, tmp_path):
                                      'truth = "kfgins/truth.nav"\n[imu]\nspec = "navigation"\n[gps]\n'
                                      'lever_arm_m = [2.0, 0.0, -1.5]\n[filter]\ncov_interval_s = 1.0\n')
     out = tmp_path / "out"
-    runfile.run_and_write(folder / "kfn.toml", out)
+    recorded.run_and_write(folder / "kfn.toml", out)
     pdf, *_ = build_report(out, tmp_path / "kf.pdf")
     texts = [" ".join(p.extract_text().split()) for p in pypdf.PdfReader(pdf).pages]
     assert "GPS aiding keeps the horizontal error" in texts[0] and "no baro." in texts[0]
@@ -192,15 +192,15 @@ def test_tactical_gyrocompass_refused_heading_from_gps_course_or_given(demo, tmp
     heading comes from the GPS course of the takeoff roll, or from heading_deg when given."""
     sim, _ = demo
     sim_t = simulate(sim.scenario, imu_spec=load_imu_spec("tactical"), truth=sim.truth)
-    runfile.write_sim_logs(sim_t, tmp_path, axes=AXES, kfgins=False)
+    recorded.write_sim_logs(sim_t, tmp_path, axes=AXES, kfgins=False)
     yaw_true = math.degrees(sim.truth.rpy[0, 2])
-    s = runfile.run_logs(write_run(tmp_path, spec="tactical"), aided=False).summary
+    s = recorded.run_logs(write_run(tmp_path, spec="tactical"), aided=False).summary
     al = s["alignment"]
     assert al["heading_source"] == "gps_course" and "refused" in al["gyrocompass_refused"]
     assert 0.1 < al["sigma_yaw_deg"] < 2.0
     assert abs(al["error_vs_truth_deg"][2]) < 3.0 * al["sigma_yaw_deg"]
     assert "GPS course" in s["initial"]["sources"]["heading"]
-    s = runfile.run_logs(write_run(tmp_path, "h.toml", spec="tactical",
+    s = recorded.run_logs(write_run(tmp_path, "h.toml", spec="tactical",
                                    initial=f"heading_deg = {yaw_true + 0.5}\nheading_sd_deg = 1.0"), aided=False).summary
     assert s["alignment"]["heading_source"] == "given"
     assert s["alignment"]["yaw_deg"] == pytest.approx(yaw_true + 0.5)
@@ -210,23 +210,23 @@ def test_tactical_gyrocompass_refused_heading_from_gps_course_or_given(demo, tmp
 
 
 def test_parse_gps_outages_explicit_and_periodic():
-    items = runfile.parse_gps_outages("300:60, 60@180+400,10.5@100")
+    items = recorded.parse_gps_outages("300:60, 60@180+400,10.5@100")
     assert items == (("once", 300.0, 60.0), ("every", 60.0, 180.0, 400.0), ("every", 10.5, 100.0, 100.0))
-    assert runfile.outage_windows(items[:2], 1000.0, 1600.0) == [(1300.0, 60.0), (1400.0, 60.0)]
-    assert runfile.outage_windows(runfile.parse_gps_outages("60@180"), 0.0, 600.0) == [(180.0, 60.0), (360.0, 60.0),
+    assert recorded.outage_windows(items[:2], 1000.0, 1600.0) == [(1300.0, 60.0), (1400.0, 60.0)]
+    assert recorded.outage_windows(recorded.parse_gps_outages("60@180"), 0.0, 600.0) == [(180.0, 60.0), (360.0, 60.0),
                                                                                         (540.0, 60.0)]
-    assert runfile.parse_gps_outages([(10, 5)]) == (("once", 10.0, 5.0),)
+    assert recorded.parse_gps_outages([(10, 5)]) == (("once", 10.0, 5.0),)
     for bad, msg in [("60@30", "DURATION < PERIOD"), ("abc", "START:DURATION"), ("10:0", "duration"), ("1:2,", "empty")]:
         with pytest.raises(ValueError, match=msg):
-            runfile.parse_gps_outages(bad)
+            recorded.parse_gps_outages(bad)
     with pytest.raises(ValueError, match="overlap"):
-        runfile.outage_windows(runfile.parse_gps_outages("300:60,320:10"), 0.0, 600.0)
+        recorded.outage_windows(recorded.parse_gps_outages("300:60,320:10"), 0.0, 600.0)
 
 
 @pytest.mark.parametrize("truth", [True, False])
 def test_outages_remove_fixes_and_report_drift(demo, truth):
     sim, folder = demo
-    res = runfile.run_logs(write_run(folder, f"o{truth}.toml", truth=truth), gps_outages="60@180+240")
+    res = recorded.run_logs(write_run(folder, f"o{truth}.toml", truth=truth), gps_outages="60@180+240")
     s = res.summary
     assert s["outages"] == [[240.0, 60.0], [420.0, 60.0]]
     t_gps = res.innovations.t_s[res.innovations.sensor == "gps_pos"].to_numpy()
@@ -336,16 +336,16 @@ def test_bad_input_raises_and_writes_nothing(small_logs, tmp_path, case):
     corrupt(tmp_path / fname)
     out = tmp_path / "out"
     with pytest.raises(exc, match=msg):
-        runfile.run_and_write(rf, out)
+        recorded.run_and_write(rf, out)
     assert not out.exists()
     out.mkdir()
     with pytest.raises(exc, match=msg):
-        runfile.run_and_write(rf, out)
+        recorded.run_and_write(rf, out)
     assert list(out.iterdir()) == []
 
 
 def test_good_small_run_writes_every_table(small_logs, tmp_path):
-    runfile.run_and_write(write_run(small_logs, "ok.toml"), tmp_path / "out")
+    recorded.run_and_write(write_run(small_logs, "ok.toml"), tmp_path / "out")
     names = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert names == ["aided.csv", "filter_health.csv", "free.csv", "innovations.csv", "summary.json", "truth.csv"]
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -365,7 +365,7 @@ def test_gps_sd_source(small_logs, tmp_path):
     for mode in ("auto", "log", "spec"):
         p = tmp_path / f"{mode}.toml"
         p.write_text(base.replace("[gps]", f'[gps]\nsd = "{mode}"'))
-        res[mode] = runfile.run_logs(p)
+        res[mode] = recorded.run_logs(p)
         gi = res[mode].summary["input"]["gps"]
         assert gi["sd_columns"] is True and gi["sd_source"] == ("spec" if mode == "spec" else "log")
     np.testing.assert_array_equal(res["auto"].aided_nav, res["log"].aided_nav)
@@ -373,7 +373,7 @@ def test_gps_sd_source(small_logs, tmp_path):
     g = pd.read_csv(tmp_path / "gps.csv")
     g[list(GPS_SD_COLUMNS)] *= 2.0
     g.to_csv(tmp_path / "gps.csv", index=False)
-    wide = {m: runfile.run_logs(tmp_path / f"{m}.toml") for m in ("log", "spec")}
+    wide = {m: recorded.run_logs(tmp_path / f"{m}.toml") for m in ("log", "spec")}
     np.testing.assert_array_equal(wide["spec"].aided_nav, res["spec"].aided_nav)
     inn = {m: r.innovations[r.innovations.sensor == "gps_pos"] for m, r in (("log", wide["log"]), ("spec", res["spec"]))}
     assert (inn["log"].sd_y0.to_numpy() > inn["spec"].sd_y0.to_numpy()).all()  # wider R, wider innovation sigma
@@ -398,8 +398,8 @@ def test_run_free_chunk_in_pieces_equals_run_free(demo):
 def test_streamed_free_inertial_equals_single_chunk(demo):
     sim, folder = demo
     rf = write_run(folder, "stream.toml", initial='alignment = "auto"\nalignment_search_s = 200.0')
-    whole = runfile.run_logs(rf, aided=False, output_rate_hz=0.0)
-    stream = runfile.run_logs(rf, aided=False, output_rate_hz=0.0, chunksize=3001)
+    whole = recorded.run_logs(rf, aided=False, output_rate_hz=0.0)
+    stream = recorded.run_logs(rf, aided=False, output_rate_hz=0.0, chunksize=3001)
     pd.testing.assert_frame_equal(whole.frames["free"], stream.frames["free"], check_exact=True)
     assert len(whole.frames["free"]) == 60001
     a, b = whole.summary, stream.summary
@@ -407,7 +407,7 @@ def test_streamed_free_inertial_equals_single_chunk(demo):
         s["input"]["imu"].pop("streamed_chunksize")
     assert json.dumps(a) == json.dumps(b)
     with pytest.raises(ConfigError, match="aided run"):
-        runfile.run_logs(rf, aided=False, gps_outages="10:10")
+        recorded.run_logs(rf, aided=False, gps_outages="10:10")
 
 
 @pytest.mark.parametrize("chunk", [3001, 997])
@@ -420,8 +420,8 @@ def test_streamed_aided_equals_single_chunk(demo, chunk):
     sim, folder = demo
     rf = write_run(folder, "stream_aided.toml", initial='alignment = "auto"\nalignment_search_s = 200.0')
     kw = dict(gps_outages="330:30,20@100+190", output_rate_hz=10.0)  # 590+20 s: past the end
-    whole = runfile.run_logs(rf, **kw)
-    stream = runfile.run_logs(rf, chunksize=chunk, **kw)
+    whole = recorded.run_logs(rf, **kw)
+    stream = recorded.run_logs(rf, chunksize=chunk, **kw)
     assert set(whole.frames) == set(stream.frames) == {"free", "aided", "innovations", "filter_health", "truth"}
     for name in whole.frames:
         pd.testing.assert_frame_equal(whole.frames[name], stream.frames[name], check_exact=True, obj=name)
@@ -477,7 +477,7 @@ def test_streaming_memory_is_bounded_by_the_chunk(tmp_path):
     peaks, res = [], []
     for chunk in (None, 5000):
         tracemalloc.start()
-        res.append(runfile.run_logs(rf, aided=False, output_rate_hz=0.01, chunksize=chunk))
+        res.append(recorded.run_logs(rf, aided=False, output_rate_hz=0.01, chunksize=chunk))
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
     pd.testing.assert_frame_equal(res[0].frames["free"], res[1].frames["free"], check_exact=True)
@@ -500,9 +500,9 @@ def test_time_offsets_put_logs_on_one_time_base(small_logs, tmp_path):
     rf.write_text(rf.read_text().replace('spec = "gps_sps"', 'spec = "gps_sps"\ntime_offset_s = -1000.0')
                   .replace('spec = "baro_adc"', 'spec = "baro_adc"\ntime_offset_s = -1000.0'))
     with pytest.raises(LogError, match="no time overlap"):
-        runfile.run_logs(write_run(tmp_path, "plain.toml"))
-    a = runfile.run_logs(rf).summary["aided"]
-    b = runfile.run_logs(write_run(small_logs, "ref.toml")).summary["aided"]
+        recorded.run_logs(write_run(tmp_path, "plain.toml"))
+    a = recorded.run_logs(rf).summary["aided"]
+    b = recorded.run_logs(write_run(small_logs, "ref.toml")).summary["aided"]
     assert a["gps_accepted"] == b["gps_accepted"] and a["baro_accepted"] == b["baro_accepted"]
     assert a["horizontal_error_m"]["rms"] == pytest.approx(b["horizontal_error_m"]["rms"], rel=1e-6)
 
@@ -540,7 +540,7 @@ def test_in_flight_start_position_and_velocity_from_gps(demo):
     sim, folder = demo
     r, p, y = np.degrees(sim.truth.rpy[30000])
     ini = f'alignment = "none"\nt_s = 300.0\nroll_deg = {r}\npitch_deg = {p}\nyaw_deg = {y}'
-    s = runfile.run_logs(write_run(folder, "inflight.toml", initial=ini)).summary
+    s = recorded.run_logs(write_run(folder, "inflight.toml", initial=ini)).summary
     src = s["initial"]["sources"]
     assert s["initial"]["t_s"] == 300.0 and "GPS fix at t = 300 s" in src["position"] and "lever arm" in src["position"]
     assert src["velocity"].startswith("GPS velocity") and s["initial"]["filter_init_sd"]["init_vel_sd_mps"] == 0.1
@@ -548,7 +548,7 @@ def test_in_flight_start_position_and_velocity_from_gps(demo):
     (folder / "inflight_kf.toml").write_text('[logs]\nformat = "kfgins"\nimu = "kfgins/imu.txt"\ngnss = "kfgins/gnss.txt"\n'
                                              'truth = "kfgins/truth.nav"\n[imu]\nspec = "navigation"\n[gps]\n'
                                              f'lever_arm_m = [2.0, 0.0, -1.5]\n[initial]\n{ini}\n')
-    s = runfile.run_logs(folder / "inflight_kf.toml").summary
+    s = recorded.run_logs(folder / "inflight_kf.toml").summary
     assert s["initial"]["sources"]["velocity"].startswith("difference of the GPS fixes at t = 300 and 301 s")
     assert s["initial"]["filter_init_sd"]["init_vel_sd_mps"] == pytest.approx(math.sqrt(2.0) * 4.5)
     assert s["aided"]["horizontal_error_m"]["final"] < 2.0 * 2.9

@@ -200,9 +200,35 @@ def cmd_montecarlo(args):
 
 
 def cmd_run(args):
-    from .runfile import cli_run
+    """``irsfusion run RUNFILE --out DIR [--error-model psi|phi] [--gps-outages ...]
+    [--output-rate-hz HZ] [--chunk-rows N] [--free-only]``."""
+    from .recorded import run_and_write
 
-    return cli_run(args)
+    res = run_and_write(args.runfile, args.out, error_model=args.error_model, gps_outages=args.gps_outages,
+                        chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz)
+    s = res.summary
+    al = s["alignment"]
+    if al is not None:
+        print(f"alignment over {al['window_s'][0]:.6g}..{al['window_s'][1]:.6g} s: roll {al['roll_deg']:.4f}, pitch "
+              f"{al['pitch_deg']:.4f}, yaw {al['yaw_deg']:.3f} deg (1 sigma {al['sigma_roll_deg']:.2g} / "
+              f"{al['sigma_pitch_deg']:.2g} / {al['sigma_yaw_deg']:.2g} deg), heading from {al['heading_source']}"
+              + (f" ({al['gyrocompass_refused']})" if al["gyrocompass_refused"] else ""))
+    runs = {k: s[k] for k in ("free", "aided") if s.get(k) is not None}
+    if all("horizontal_error_m" in v for v in runs.values()):
+        print_summary(runs)
+    for k, v in runs.items():
+        if "vs_gps" in v:
+            g = v["vs_gps"]
+            print(f"{k} vs GPS ({g['n_fixes']} fixes): horizontal RMS {g['horizontal_m']['rms']:.4g} m, max "
+                  f"{g['horizontal_m']['max']:.4g} m; vertical RMS {g['vertical_m']['rms']:.4g} m")
+    o = s.get("outage_summary")
+    if o:
+        kh = "hor_err_end_m" if o["basis"] == "truth" else "innov_hor_m"
+        kv = "ver_err_end_m" if o["basis"] == "truth" else "innov_ver_m"
+        if kh in o:
+            print(f"{o['n']} GPS outages ({o['basis']}): horizontal at the end mean {o[kh]['mean']:.4g} / RMS "
+                  f"{o[kh]['rms']:.4g} / max {o[kh]['max']:.4g} m; vertical max {o[kv]['max']:.4g} m")
+    print(f"wrote {args.out}/")
 
 
 def build_parser():

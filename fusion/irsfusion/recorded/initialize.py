@@ -1,0 +1,335 @@
+"""Initialization of a recorded-log run: the head of the IMU log, the still window, coarse
+alignment with the heading from gyrocompassing, the run file or the GPS course, the initial
+position and velocity from the fixes, and the filter's initial sigmas that follow the data
+(rules in the :mod:`irsfusion.recorded` docstring)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+import pandas as pd
+
+from .. import alignment, attitude, earth, logs
+from ..config import ConfigError, where
+from ..logs import LogError
+from ..scenario import FilterConfig
+from ..strapdown import run_free_chunk
+from ..units import DPH
+from .runfile import RunFile
+from .truth import MATCH_TOL_S, Truth, wrap_pi
+
+__all__ = ["Head", "Init", "read_head", "head_need", "initialize", "ALIGN_END_MARGIN_S", "COURSE_MIN_SPEED_MPS"]
+
+ALIGN_END_MARGIN_S = alignment.WINDOW_S  # trimmed from a detected still period that ends in motion
+COURSE_MIN_SPEED_MPS = 10.0  # GPS course as heading: 0.1 m/s velocity noise -> 0.6 deg
+
+
+@dataclasses.dataclass(frozen=True)
+class Head:
+    """The first rows of the IMU log (up to the end of the initialization span) on the nav grid:
+    T (n+1,) with T[0] the log start; rows k covers (T[k], T[k+1]]."""
+
+    T: np.ndarray
+    dtheta: np.ndarray
+    dv: np.ndarray
+    dt: np.ndarray
+
+
+def read_head(chunks, need):
+    """Buffer chunks until the IMU time reaches ``need(T0)`` (an absolute time; T0 the log
+    start) or the log ends; returns the head (the rows up to that time), an iterator over all
+    chunks (the buffered ones first) and the buffered ImuLog."""
+    buf = []
+    t0 = t_end = None
+    for c in chunks:
+        buf.append(c)
+        if len(c):
+            if t0 is None:
+                t0 = float(c.t[0] - c.dt[0])
+                t_end = need(t0)
+            if c.t[-1] > t_end + MATCH_TOL_S:  # one row past t_end in the buffer, as in the whole log
+                break
+    if t0 is None:
+        raise LogError("IMU log: no valid samples")
+    head = logs.concat_imu(buf) if len(buf) > 1 else buf[0]
+    n = int(np.searchsorted(head.t, t_end + MATCH_TOL_S, side="right")) + 1  # one row past: covers t_end
+    n = max(n, min(len(head), 2))
+    T = np.concatenate([[t0], head.t[:n]])
+    return Head(T, np.asarray(head.dtheta[:n]), np.asarray(head.dv[:n]), np.asarray(head.dt[:n])), \
+        itertools.chain(buf, chunks), head
+
+
+@dataclasses.dataclass(frozen=True)
+class Init:
+    j0: int  # nav index of the start on the global grid (0 = the log start)
+    nav0: np.ndarray
+    cfg: FilterConfig  # with the initial sigmas that follow the data
+    info: dict
+    align: dict | None
+
+
+def _fix_lla(gps, k):
+    r = gps.iloc[k]
+    return math.radians(float(r["lat_deg"])), math.radians(float(r["lon_deg"])), float(r["alt_m"])
+
+
+def _imu_from_antenna(lat, lon, alt, quat_nb, lever):
+    from ..sensors.gps import ned_to_lla_offset
+
+    d = -(attitude.quat_to_mat(tuple(quat_nb)) @ np.asarray(lever, float))
+    dlat, dlon, dalt = ned_to_lla_offset(lat, alt, d)
+    return float(lat + dlat), float(lon + dlon), float(alt + dalt)
+
+
+def _course(gps, t_after, t_before, gps_spec):
+    """(t, course rad, sigma rad, how) of the first fix after t_after faster than
+    COURSE_MIN_SPEED_MPS, or None."""
+    t = gps["t_s"].to_numpy()
+    if "vn_mps" in gps.columns:
+        vn, ve = gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy()
+        sp = np.hypot(vn, ve)
+        k = np.flatnonzero((t > t_after) & (t <= t_before) & (sp >= COURSE_MIN_SPEED_MPS))
+        if not len(k):
+            return None
+        k = int(k[0])
+        c = alignment.heading_from_gps_course(vn[k], ve[k], COURSE_MIN_SPEED_MPS)
+        return float(t[k]), c, max(gps_spec.sigma_vel_mps, 1e-3) / float(sp[k]), "gps velocity"
+    lat, lon, alt = (np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy()), gps["alt_m"].to_numpy())
+    dn, de, _ = earth.local_ned_offset(lat[1:], lon[1:], alt[1:], lat[:-1], lon[:-1], alt[:-1])
+    dist = np.hypot(dn, de)
+    sp = dist / np.maximum(np.diff(t), 1e-9)
+    tm = 0.5 * (t[1:] + t[:-1])
+    k = np.flatnonzero((t[:-1] > t_after) & (tm <= t_before) & (sp >= COURSE_MIN_SPEED_MPS))
+    if not len(k):
+        return None
+    k = int(k[0])
+    c = alignment.heading_from_gps_course(dn[k] / (t[k + 1] - t[k]), de[k] / (t[k + 1] - t[k]), COURSE_MIN_SPEED_MPS)
+    return float(tm[k]), c, math.sqrt(2.0) * max(gps_spec.sigma_h_m, 1e-3) / float(dist[k]), "gps position difference"
+
+
+@dataclasses.dataclass
+class _Start:
+    """The initial state while it is assembled: nav index, position (rad, m; the antenna fix
+    while ``kfix`` is set), velocity, attitude, and where each came from."""
+
+    j0: int = 0
+    lla: tuple | None = None
+    kfix: int | None = None
+    vel: tuple | None = None
+    q: tuple | None = None
+    src: dict = dataclasses.field(default_factory=dict)
+    sig: dict = dataclasses.field(default_factory=dict)  # FilterConfig initial sigmas that follow the data
+    align: dict | None = None
+
+
+def _j_of(T, t):
+    return int(np.searchsorted(T, t - MATCH_TOL_S))
+
+
+def _still_window(rf, head, mode):
+    """(w0, w1) of the alignment: detected ("auto") or given."""
+    T = head.T
+    if mode == "auto":
+        rows = T[1:] <= T[0] + rf.initial.alignment_search_s + MATCH_TOL_S
+        w0, w1 = alignment.detect_stationary(T[1:][rows], head.dtheta[rows], head.dv[rows], head.dt[rows])
+        if w1 < T[-1] - MATCH_TOL_S and w1 - ALIGN_END_MARGIN_S - w0 >= alignment.MIN_DURATION_S:
+            w1 -= ALIGN_END_MARGIN_S  # the period ends in motion: drop its onset
+        return float(w0), float(w1)
+    w0, w1 = mode
+    if w0 < T[0] - MATCH_TOL_S or w1 > T[-1] + MATCH_TOL_S:
+        raise alignment.AlignmentError(f"window {w0!r}..{w1!r} s is outside the IMU log {T[0]!r}..{T[-1]!r} s")
+    return w0, w1
+
+
+def _course_heading(rf, head, gps, st, w1, lvl, kw):
+    """Levelled result ``lvl`` with the yaw from the GPS course of the first fast fix after the
+    window, carried back to the start sample through the gyros (module docstring)."""
+    T = head.T
+    c = _course(gps, w1, T[-1], rf.gps_spec)
+    if c is None:
+        return None
+    tc, course, s_course, how = c
+    jc = min(_j_of(T, tc), len(T) - 1)
+    lat, lon, alt = st.lla
+    sl = slice(st.j0, jc)
+    yaw = 0.0
+    for _ in range(2):  # the second pass compensates the earth rate with the right heading
+        nav_s = np.array([lat, lon, alt, *st.vel, *attitude.euler_to_quat(lvl.roll, lvl.pitch, yaw)])
+        prev = np.concatenate([head.dtheta[st.j0], head.dv[st.j0]])
+        nv = run_free_chunk(nav_s, prev, *(np.ascontiguousarray(a[sl]) for a in (head.dtheta, head.dv, head.dt)))
+        yaw = float(wrap_pi(yaw + course - attitude.quat_to_euler(tuple(nv[-1, 6:10]))[2]))
+    s_drift = kw["gyro_bias_sigma_radps"] * float(T[jc] - T[st.j0])
+    st.src["heading"] = f"GPS course ({how}) at t = {tc:.6g} s, carried back through the gyros"
+    return dataclasses.replace(lvl, yaw=yaw, sigma_yaw=math.hypot(s_course, s_drift), heading_source="gps_course")
+
+
+def _align_attitude(rf, head, gps, st, w0, w1):
+    """Levelling and heading: gyrocompass, else heading_deg, else GPS course. Returns the
+    AlignmentResult and why gyrocompassing was not used (None when it was)."""
+    ini, si = rf.initial, rf.imu_spec.si()
+    lat, _, alt = st.lla
+    kw = dict(gyro_bias_sigma_radps=math.hypot(max(si.gyro_bias_sigma_radps), si.gyro_bias_gm_sigma_radps),
+              accel_bias_sigma_mps2=math.hypot(max(si.accel_bias_sigma_mps2), si.accel_bias_gm_sigma_mps2),
+              height_m=alt, dt=head.dt)
+    args = (head.T[1:], head.dtheta, head.dv, lat, (w0, w1))
+    refused = "gyrocompassing not wanted (gyrocompass = false)"
+    if ini.gyrocompass:
+        res = alignment.align(*args, max_heading_sigma_rad=math.inf, **kw)
+        if res.sigma_yaw <= math.radians(ini.max_heading_sd_deg):
+            return res, None
+        refused = (f"gyrocompassing refused: heading sigma {math.degrees(res.sigma_yaw):.3g} deg > max_heading_sd_deg = "
+                   f"{ini.max_heading_sd_deg:g} (gyro bias {kw['gyro_bias_sigma_radps'] / DPH:.3g} deg/h at latitude "
+                   f"{math.degrees(lat):.1f} deg)")
+    if ini.heading_deg is not None:
+        return alignment.align(*args, heading=math.radians(ini.heading_deg),
+                               heading_sigma_rad=math.radians(ini.heading_sd_deg), **kw), refused
+    res = _course_heading(rf, head, gps, st, w1, alignment.align(*args, heading=0.0, **kw), kw)
+    if res is None:
+        raise alignment.AlignmentError(
+            f"{refused}; no heading_deg in the run file and no GPS fix faster than {COURSE_MIN_SPEED_MPS:g} m/s within "
+            f"the first {ini.alignment_search_s:g} s for the GPS course: give {where(rf.path, 'initial')}.heading_deg")
+    return res, refused
+
+
+def _init_aligned(rf, head, gps, mode, st):
+    ini = rf.initial
+    gt = gps["t_s"].to_numpy()
+    w0, w1 = _still_window(rf, head, mode)
+    t_nav = w0 if ini.t_s is None else ini.t_s
+    if not w0 - MATCH_TOL_S <= t_nav <= w1:
+        raise alignment.AlignmentError(f"t_s = {t_nav!r} s lies outside the still window {w0!r}..{w1!r} s")
+    st.j0 = _j_of(head.T, t_nav)
+    if ini.group(0) is None:
+        k = np.flatnonzero((gt >= w0 - MATCH_TOL_S) & (gt <= w1 + MATCH_TOL_S))
+        if not len(k):
+            raise LogError(f"{rf.gps_path}: no GPS fix during the still window {w0:.6g}..{w1:.6g} s to take the initial "
+                           f"position from; give {where(rf.path, 'initial')}.lat_deg/lon_deg/alt_m")
+        st.kfix = int(k[0])
+        st.lla = _fix_lla(gps, st.kfix)
+        st.src["position"] = f"GPS fix at t = {float(gt[st.kfix]):.6g} s (in the still window)"
+    if ini.group(1) is None:
+        st.vel = (0.0, 0.0, 0.0)
+        st.src["velocity"] = "zero (at rest in the still window)"
+        st.sig["init_vel_sd_mps"] = 0.01  # at rest: 1 cm/s covers vibration and rocking
+    res, refused = _align_attitude(rf, head, gps, st, w0, w1)
+    st.q = res.quat_nb
+    st.src["attitude"] = f"coarse alignment, heading from {res.heading_source}"
+    st.sig["init_att_sd_deg"] = tuple(math.degrees(x) for x in (res.sigma_roll, res.sigma_pitch, res.sigma_yaw))
+    st.align = {"roll_deg": math.degrees(res.roll), "pitch_deg": math.degrees(res.pitch), "yaw_deg": math.degrees(res.yaw),
+                "sigma_roll_deg": math.degrees(res.sigma_roll), "sigma_pitch_deg": math.degrees(res.sigma_pitch),
+                "sigma_yaw_deg": math.degrees(res.sigma_yaw), "window_s": [w0, w1], "duration_s": res.duration_s,
+                "n_samples": res.n_samples, "mode": "auto" if mode == "auto" else "given window",
+                "heading_source": res.heading_source, "gyrocompass_refused": refused,
+                "mean_f_b_mps2": list(res.mean_f_b), "mean_w_b_dph": [x / DPH for x in res.mean_w_b]}
+
+
+def _gps_velocity(rf, gps, st, t_nav):
+    """Velocity from the fix's velocity columns, else from the difference of two fixes."""
+    gt = gps["t_s"].to_numpy()
+    k = st.kfix
+    if k is None:
+        kk = np.flatnonzero(gt >= t_nav - MATCH_TOL_S)
+        k = int(kk[0]) if len(kk) else None
+    if k is not None and "vn_mps" in gps.columns:
+        r = gps.iloc[k]
+        st.vel = (float(r["vn_mps"]), float(r["ve_mps"]), float(r["vd_mps"]))
+        st.sig["init_vel_sd_mps"] = rf.gps_spec.sigma_vel_mps
+        st.src["velocity"] = f"GPS velocity of the fix at t = {float(gt[k]):.6g} s"
+    elif k is not None and k + 1 < len(gt):
+        dtf = float(gt[k + 1] - gt[k])
+        d = earth.local_ned_offset(*_fix_lla(gps, k + 1), *_fix_lla(gps, k))
+        st.vel = tuple(float(x) / dtf for x in d)
+        st.sig["init_vel_sd_mps"] = math.sqrt(2.0) * max(rf.gps_spec.sigma_h_m, rf.gps_spec.sigma_v_m) / dtf
+        st.src["velocity"] = f"difference of the GPS fixes at t = {float(gt[k]):.6g} and {float(gt[k + 1]):.6g} s"
+    else:
+        raise LogError(f"{rf.gps_path}: cannot take the initial velocity from GPS (no velocity columns, fewer than two "
+                       f"fixes after t = {t_nav!r} s); give {where(rf.path, 'initial')}.vn_mps/ve_mps/vd_mps")
+
+
+def _init_attitude_given(rf, head, gps, st):
+    ini = rf.initial
+    gt = gps["t_s"].to_numpy()
+    st.q = attitude.euler_to_quat(*(math.radians(a) for a in ini.group(2)))
+    st.src["attitude"] = "run file"
+    t_nav = ini.t_s if ini.t_s is not None else float(head.T[0])
+    if ini.group(0) is None:
+        k = np.flatnonzero(gt >= t_nav - MATCH_TOL_S)
+        if not len(k):
+            raise LogError(f"{rf.gps_path}: no GPS fix at or after t = {t_nav!r} s for the initial position")
+        st.kfix = int(k[0])
+        st.lla = _fix_lla(gps, st.kfix)
+        t_nav = float(gt[st.kfix])
+        st.src["position"] = f"GPS fix at t = {t_nav:.6g} s"
+    st.j0 = _j_of(head.T, t_nav)
+    if ini.group(1) is None:
+        _gps_velocity(rf, gps, st, t_nav)
+
+
+def initialize(rf: RunFile, head: Head, gps: pd.DataFrame, truth: Truth | None) -> Init:
+    """The initial state and the filter's initial sigmas by the rules of the module docstring."""
+    from ..sensors.gps import ned_to_lla_offset
+
+    ini, T = rf.initial, head.T
+    mode = rf.alignment if rf.alignment is not None else ("none" if ini.group(2) is not None else "auto")
+    st = _Start()
+    if ini.group(0) is not None:
+        st.lla = (math.radians(ini.lat_deg), math.radians(ini.lon_deg), float(ini.alt_m))
+        st.src["position"] = "run file"
+    if ini.group(1) is not None:
+        st.vel, st.src["velocity"] = ini.group(1), "run file"
+    try:
+        (_init_aligned(rf, head, gps, mode, st) if mode != "none" else _init_attitude_given(rf, head, gps, st))
+    except alignment.AlignmentError as exc:
+        raise ConfigError(f"{where(rf.path, 'initial', 'alignment')}: {exc}") from None
+    if st.j0 >= len(T) - 1:
+        raise LogError(f"{rf.imu_path}: the navigation start is at or after the end of the IMU log ({T[-1]!r} s)")
+    t_start = float(T[st.j0])
+    lat, lon, alt = st.lla
+    if st.kfix is not None:  # antenna fix -> IMU (lever arm), then along v onto the IMU sample
+        lever = np.asarray(rf.gps.lever_arm_m, float)
+        lat, lon, alt = _imu_from_antenna(lat, lon, alt, st.q, lever)
+        t_fix = float(gps["t_s"].iloc[st.kfix])
+        dlat, dlon, dalt = ned_to_lla_offset(lat, alt, np.asarray(st.vel) * (t_start - t_fix))
+        lat, lon, alt = lat + float(dlat), lon + float(dlon), alt + float(dalt)
+        st.src["position"] += f", moved to the IMU by the lever arm {[float(x) for x in lever]} m"
+        s_ne, s_d = rf.gps_spec.position_sigma_m(include_gm=True)
+        if "sd_north_m" in gps.columns:
+            r = gps.iloc[st.kfix]
+            s_ne, s_d = max(float(r["sd_north_m"]), float(r["sd_east_m"])), float(r["sd_down_m"])
+        st.sig["init_pos_sd_m"] = max(s_ne, s_d)
+    nav0 = np.array([lat, lon, alt, *st.vel, *st.q], float)
+    cfg = dataclasses.replace(rf.filter, **{k: v for k, v in st.sig.items() if k not in rf.filter_keys})
+    rpy = np.degrees(attitude.quat_to_euler(tuple(nav0[6:])))
+    info = {"t_s": t_start, "nav_index": int(st.j0), "lat_deg": math.degrees(lat), "lon_deg": math.degrees(lon),
+            "alt_m": alt, "vn_mps": nav0[3], "ve_mps": nav0[4], "vd_mps": nav0[5],
+            "roll_deg": rpy[0], "pitch_deg": rpy[1], "yaw_deg": rpy[2], "sources": st.src,
+            "filter_init_sd": {"init_pos_sd_m": cfg.init_pos_sd_m, "init_vel_sd_mps": cfg.init_vel_sd_mps,
+                               "init_att_sd_deg": list(cfg.init_att_sd_deg)}}
+    if st.align is not None and truth is not None and truth.covers([t_start])[0]:
+        _, de = attitude.attitude_error(nav0[None, 6:10], truth.at([t_start])[:, 6:10])
+        st.align["error_vs_truth_deg"] = [float(x) for x in np.degrees(de[0])]
+    return Init(int(st.j0), nav0, cfg, info, st.align)
+
+
+def head_need(rf, gps):
+    """need(T0): the absolute IMU time the initialization reads up to (search span, given
+    window, start time, first fix when the position comes from it)."""
+    ini = rf.initial
+    gt = gps["t_s"].to_numpy()
+    aligning = rf.alignment != "none" and not (rf.alignment is None and ini.group(2) is not None)
+
+    def need(t0):
+        t = [t0 + ini.alignment_search_s if aligning else t0]
+        if isinstance(rf.alignment, tuple):
+            t.append(rf.alignment[1])
+        if ini.t_s is not None:
+            t.append(ini.t_s)
+        if not aligning and ini.group(0) is None:
+            k = np.flatnonzero(gt >= max(t0, ini.t_s if ini.t_s is not None else t0) - MATCH_TOL_S)
+            t.append(gt[k[0]] if len(k) else t0)
+        return max(t)
+
+    return need

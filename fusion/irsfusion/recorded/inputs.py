@@ -1,0 +1,101 @@
+"""Loading the logs a run file names (CSV schema or KF-GINS text), their time offsets, and the
+GPS fix-noise source (``[gps] sd``)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+
+from .. import logs
+from ..columns import GPS_SD_COLUMNS
+from ..config import ConfigError, where
+from ..logs import LogError
+from .runfile import RunFile
+
+__all__ = ["Inputs", "load_inputs"]
+
+
+def _shift_imu(log, off):
+    if off == 0.0:
+        return log
+    return dataclasses.replace(log, t=log.t + off, gaps=tuple((a + off, b + off) for a, b in log.gaps))
+
+
+def _shift_frame(df, off):
+    if df is None:
+        return None
+    out = df.copy()
+    if off != 0.0:
+        out["t_s"] = out["t_s"] + off
+    out.attrs = dict(df.attrs)
+    return out
+
+
+def _frame_info(df, path, off):
+    if df is None:
+        return None
+    return {"file": str(path), "rows": int(len(df)), "dropped_nonfinite": int(df.attrs.get("n_dropped_nonfinite", 0)),
+            "duplicates": int(df.attrs.get("n_duplicates", 0)), "time_offset_s": off,
+            "t_first_s": float(df["t_s"].iloc[0]), "t_last_s": float(df["t_s"].iloc[-1])}
+
+
+@dataclasses.dataclass
+class Inputs:
+    chunks: object  # iterator of ImuLog
+    gps: pd.DataFrame
+    baro: pd.DataFrame | None
+    truth: pd.DataFrame | None
+    info: dict
+    whole: logs.ImuLog | None  # the whole IMU log when not streaming
+
+
+def load_inputs(rf: RunFile, chunksize) -> Inputs:
+    lg, axes = rf.logs, logs.AxesMapping(tuple(rf.imu.axes))
+    gps = baro = truth = None
+    imu_df = None
+    if lg.format == "kfgins":
+        if chunksize is not None:
+            raise ConfigError(f"{where(rf.path, 'logs', 'format')}: streaming (chunksize) reads CSV IMU logs only; "
+                              "convert the KF-GINS IMU file with logs.import_kfgins and write it as CSV")
+        d = logs.import_kfgins(rf.imu_path, rf.gps_path, rf.truth_path, check_units=lg.check_units)
+        imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
+    else:
+        gps = logs.load_gps(rf.gps_path, check_units=lg.check_units)
+        truth = logs.load_truth(rf.truth_path, check_units=lg.check_units) if rf.truth_path else None
+    if rf.baro_path is not None:
+        baro = logs.load_baro(rf.baro_path, check_units=lg.check_units)
+    if len(gps) == 0:
+        raise LogError(f"{rf.gps_path}: no valid GPS fixes")
+    whole = None
+    if imu_df is not None:
+        whole = logs.imu_log_from_frame(imu_df, str(rf.imu_path), rf.imu.max_gap_s, axes, lg.check_units,
+                                        lines=np.arange(len(imu_df)) + 1)
+    elif chunksize is None:
+        whole = logs.load_imu(rf.imu_path, rf.imu.max_gap_s, axes, lg.check_units)
+    else:
+        chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units)
+    off = rf.imu.time_offset_s
+    if whole is not None:
+        whole = _shift_imu(whole, off)
+        chunks = iter([whole])
+    else:
+        chunks = (_shift_imu(c, off) for c in chunks)
+    info = {"gps": _frame_info(gps, rf.gps_path, rf.gps.time_offset_s),
+            "baro": _frame_info(baro, rf.baro_path, rf.baro.time_offset_s) if baro is not None else None,
+            "truth": _frame_info(truth, rf.truth_path, 0.0) if truth is not None else None}
+    gps = _shift_frame(gps, rf.gps.time_offset_s)
+    baro = _shift_frame(baro, rf.baro.time_offset_s) if baro is not None else None
+    if baro is not None:
+        logs.check_altitude_units(gps, baro)
+    has_sd = set(GPS_SD_COLUMNS) <= set(gps.columns)
+    if rf.gps.sd == "log" and not has_sd:
+        raise LogError(f"{rf.gps_path}: [gps] sd = \"log\" in {rf.path} needs the columns "
+                       f"{', '.join(GPS_SD_COLUMNS)} (the fixes' own sigmas); the log has none")
+    sd_source = "log" if has_sd and rf.gps.sd != "spec" else "spec"
+    if sd_source == "spec" and has_sd:
+        gps = gps.drop(columns=list(GPS_SD_COLUMNS))
+    if info["gps"] is not None:
+        info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source)
+    return Inputs(chunks, gps, baro, truth, info, whole)

@@ -1,0 +1,156 @@
+"""The run behind ``irsfusion run``: :func:`run_logs` (load, check, initialize, free-inertial
+and aided, evaluate) and :func:`run_and_write` (write only after the whole run succeeded)."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__, logs, metrics, outputs
+from ..columns import TRUTH_COLUMNS
+from ..config import ConfigError
+from ..logs import LogError
+from ..pipeline import spec_dict
+from .initialize import head_need, initialize, read_head
+from .inputs import load_inputs
+from .outages import parse_gps_outages
+from .runfile import RunFile, load_runfile
+from .stream import Accumulator, AidedStream, free_pass
+from .truth import Truth
+
+__all__ = ["RunResult", "run_logs", "write_run", "run_and_write"]
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """Outcome of :func:`run_logs`. ``free_nav``/``aided_nav`` (full rate, on ``t``) are kept only
+    for a whole-file run; ``frames`` and ``summary`` are what :func:`write_run` writes."""
+
+    runfile: RunFile
+    nav0: np.ndarray
+    t: np.ndarray | None
+    free_nav: np.ndarray | None
+    aided_nav: np.ndarray | None
+    aided_sd: np.ndarray | None
+    aided_est: np.ndarray | None
+    innovations: pd.DataFrame | None
+    setup: object | None
+    gps_used: pd.DataFrame | None
+    baro_used: pd.DataFrame | None
+    frames: dict
+    summary: dict
+
+
+def _request(rf, error_model, gps_outages, chunksize, aided):
+    if error_model is not None:
+        if error_model not in ("psi", "phi"):
+            raise ConfigError(f"--error-model must be psi or phi, got {error_model!r}")
+        rf = dataclasses.replace(rf, filter=dataclasses.replace(rf.filter, error_model=error_model))
+    try:
+        items = parse_gps_outages(gps_outages)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if items and not aided:
+        raise ConfigError("--gps-outages apply to the aided run, which is switched off")
+    return rf, items
+
+
+def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
+             created=None) -> RunResult:
+    """Load and check the logs of a run file, initialize, run free-inertial and aided, evaluate.
+
+    ``error_model`` ("psi"/"phi") overrides ``[filter] error_model``; ``gps_outages`` a string
+    (:func:`parse_gps_outages`) or (start, duration) pairs after the navigation start;
+    ``chunksize`` streams a CSV IMU log (free-inertial and aided, in bounded memory);
+    ``output_rate_hz`` the rate of the rows of the solution tables (0: every IMU sample).
+    Raises ConfigError / LogError on bad input; writes nothing (see :func:`run_and_write`)."""
+    rf = runfile_path if isinstance(runfile_path, RunFile) else load_runfile(runfile_path)
+    rf, items = _request(rf, error_model, gps_outages, chunksize, aided)
+    inp = load_inputs(rf, chunksize)
+    gps = inp.gps
+    truth = Truth(inp.truth) if inp.truth is not None and len(inp.truth) else None
+    if inp.whole is not None:
+        logs.check_overlap(inp.whole, gps)
+    head, chunks, head_log = read_head(inp.chunks, head_need(rf, gps))
+    t0 = float(head.T[0])
+    if inp.whole is None and gps["t_s"].iloc[-1] < t0:
+        logs.check_overlap(head_log, gps)
+    init = initialize(rf, head, gps, truth)
+    nominal = float(head_log.nominal_dt)
+    step_rows = outputs.decimation_step(1.0 / nominal, output_rate_hz)
+    facc = Accumulator(init.j0, step_rows, truth, gps, rf.gps.lever_arm_m)
+    T_nav = np.concatenate([[t0], inp.whole.t])[init.j0:] if inp.whole is not None else None
+    ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None) if aided else None
+    if ast is not None and T_nav is not None:
+        ast.check(float(T_nav[0]), float(T_nav[-1]))  # whole file: bad input fails before the run
+    free_full, t_last, cnt = free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast)
+    overlap = logs.check_overlap(np.array([t0, t_last]), gps)
+    facc.finish()
+    if truth is not None and facc.err is None:
+        raise LogError(f"{rf.truth_path}: no truth sample within the run {init.info['t_s']!r}..{t_last!r} s")
+    gaps = cnt.pop("gaps")
+    imu_info = {"file": str(rf.imu_path), "format": rf.logs.format, **cnt, "kind": head_log.kind, "rate_hz": 1.0 / nominal,
+                "gaps": len(gaps), "gap_time_s": float(sum(b - a for a, b in gaps)),
+                "first_gaps": [list(g) for g in gaps[:10]], "t_first_s": t0, "t_last_s": t_last,
+                "axes": list(rf.imu.axes), "time_offset_s": rf.imu.time_offset_s, "streamed_chunksize": chunksize}
+    summary = {"kind": "run", "name": rf.name, "description": rf.description, "runfile": str(rf.path),
+               "version": __version__, "created": created or datetime.date.today().isoformat(),
+               "error_model": init.cfg.error_model, "output_rate_hz": 1.0 / nominal / step_rows,
+               "input": {"imu": imu_info, **inp.info, "overlap_s": list(overlap)},
+               "initial": init.info, "alignment": init.align, "free": facc.summary(), "aided": None,
+               "outages": [], "outage_stats": [], "outage_summary": None,
+               # the keys irsfusion report reads (a log has no seed)
+               "scenario": rf.name, "seed": None,
+               "specs": {"imu": spec_dict(rf.imu_spec), "filter_imu": spec_dict(rf.imu_spec),
+                         "gps": spec_dict(rf.gps_spec), "baro": spec_dict(rf.baro_spec)}}
+    if truth is not None:
+        summary["components"] = {"free": metrics.component_table(facc.err)}
+    frames = {"free": facc.frame()}
+    if inp.truth is not None and len(inp.truth):
+        frames["truth"] = inp.truth[list(TRUTH_COLUMNS)]  # the reference as given, for the report
+    arrays = dict(aided_nav=None, aided_sd=None, aided_est=None, innovations=None, setup=None, gps_used=None,
+                  baro_used=None)
+    if aided:
+        fr, summ, arrays = ast.finish(t_last)
+        frames.update(fr)
+        n_gps, n_baro = summ.pop("rows_used")
+        summary["input"]["gps"]["rows_used"] = n_gps
+        if n_baro is not None:
+            summary["input"]["baro"]["rows_used"] = n_baro
+        if "components" in summ:
+            summary["components"]["aided"] = summ.pop("components")
+        summary.update(summ)
+    return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=_jsonable(summary), **arrays)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def write_run(result: RunResult, out_dir) -> list[Path]:
+    """Write free.csv, aided.csv, innovations.csv, filter_health.csv (truth) and summary.json."""
+    return outputs.write_outputs(out_dir, result.frames, result.summary)
+
+
+def run_and_write(runfile_path, out_dir, **kw) -> RunResult:
+    """:func:`run_logs` then :func:`write_run`: nothing is written unless the run succeeded."""
+    res = run_logs(runfile_path, **kw)
+    write_run(res, out_dir)
+    return res

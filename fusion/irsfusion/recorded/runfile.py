@@ -1,0 +1,212 @@
+"""The run file (TOML): its sections as frozen dataclasses and :func:`load_runfile`, which
+validates every key (a ConfigError naming the file and key). The keys are listed in the
+package docstring (:mod:`irsfusion.recorded`) and in ``examples/demo_run.toml``."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+from .. import alignment, logs
+from ..config import ConfigError, from_mapping, load_toml, where
+from ..scenario import FilterConfig
+
+__all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
+           "FORMATS", "GPS_SD_CHOICES"]
+
+FORMATS = ("csv", "kfgins")
+_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "initial", "filter")
+
+
+@dataclasses.dataclass(frozen=True)
+class LogsSection:
+    imu: str
+    gps: str | None = None
+    gnss: str | None = None
+    baro: str | None = None
+    truth: str | None = None
+    format: str = "csv"
+    check_units: bool = True
+
+    def validate(self):
+        if self.format not in FORMATS:
+            raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {self.format!r}")
+        want, other = ("gps", "gnss") if self.format == "csv" else ("gnss", "gps")
+        if getattr(self, other) is not None:
+            raise ValueError(f"{other}: not a key of format {self.format!r}; name the GPS file {want} = ...")
+        if getattr(self, want) is None:
+            raise ValueError(f"{want}: required key is missing (the GPS log)")
+
+
+@dataclasses.dataclass(frozen=True)
+class ImuSection:
+    spec: str
+    axes: tuple[str, str, str] = ("x", "y", "z")
+    time_offset_s: float = 0.0
+    max_gap_s: float | None = None
+
+    def validate(self):
+        logs.AxesMapping(tuple(self.axes))
+        if self.max_gap_s is not None and not self.max_gap_s > 0:
+            raise ValueError(f"max_gap_s must be > 0, got {self.max_gap_s}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GpsSection:
+    spec: str = "gps_sps"
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_offset_s: float = 0.0
+    sd: str = "auto"  # position noise per fix: "auto" | "log" | "spec" (GPS_SD_CHOICES)
+
+    def validate(self):
+        if self.sd not in GPS_SD_CHOICES:
+            raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
+
+
+# [gps] sd: where the filter takes a fix's position noise from. "log": the fix's own
+# sd_north_m/sd_east_m/sd_down_m columns (KF-GINS sigma columns), required; "spec": the [gps]
+# spec's sigmas, the columns ignored; "auto": the columns when the log carries them, else the spec.
+GPS_SD_CHOICES = ("auto", "log", "spec")
+
+
+@dataclasses.dataclass(frozen=True)
+class BaroSection:
+    spec: str = "baro_adc"
+    time_offset_s: float = 0.0
+
+
+_GROUPS = (("lat_deg", "lon_deg", "alt_m"), ("vn_mps", "ve_mps", "vd_mps"), ("roll_deg", "pitch_deg", "yaw_deg"))
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialSection:
+    t_s: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    alt_m: float | None = None
+    vn_mps: float | None = None
+    ve_mps: float | None = None
+    vd_mps: float | None = None
+    roll_deg: float | None = None
+    pitch_deg: float | None = None
+    yaw_deg: float | None = None
+    heading_deg: float | None = None
+    heading_sd_deg: float = 2.0
+    gyrocompass: bool = True
+    max_heading_sd_deg: float = math.degrees(alignment.MAX_HEADING_SIGMA_RAD)
+    alignment_search_s: float = 600.0
+
+    def validate(self):
+        for g in _GROUPS:
+            have = [k for k in g if getattr(self, k) is not None]
+            if have and len(have) != 3:
+                raise ValueError(f"{', '.join(g)} go together; got only {', '.join(have)}")
+        if self.lat_deg is not None and not -90.0 <= self.lat_deg <= 90.0:
+            raise ValueError(f"lat_deg must be within [-90, 90], got {self.lat_deg}")
+        for k in ("heading_sd_deg", "max_heading_sd_deg", "alignment_search_s"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+
+    def group(self, i):
+        g = _GROUPS[i]
+        return None if getattr(self, g[0]) is None else tuple(float(getattr(self, k)) for k in g)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunFile:
+    """A validated run file; paths resolved against the file's folder."""
+
+    path: Path
+    name: str
+    description: str
+    logs: LogsSection
+    imu_path: Path
+    gps_path: Path
+    baro_path: Path | None
+    truth_path: Path | None
+    imu: ImuSection
+    gps: GpsSection
+    baro: BaroSection | None
+    initial: InitialSection
+    alignment: object  # "auto" | "none" | (t0, t1) | None (not given)
+    filter: FilterConfig
+    filter_keys: frozenset  # the [filter] keys the file gives (the others may follow the data)
+    imu_spec: object
+    gps_spec: object
+    baro_spec: object | None
+
+
+def _alignment_value(v, path):
+    loc = where(path, "initial", "alignment")
+    if isinstance(v, str):
+        if v not in ("auto", "none"):
+            raise ConfigError(f'{loc}: expected "auto", "none" or [t0_s, t1_s], got {v!r}')
+        return v
+    if isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        t0, t1 = float(v[0]), float(v[1])
+        if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
+            raise ConfigError(f"{loc}: the window [t0_s, t1_s] needs finite t1 > t0, got {v!r}")
+        return (t0, t1)
+    raise ConfigError(f'{loc}: expected "auto", "none" or [t0_s, t1_s], got {v!r}')
+
+
+def load_runfile(path) -> RunFile:
+    """Read and validate a run file; every problem is a ConfigError naming the file and key."""
+    from ..sensors.baro import load_baro_spec
+    from ..sensors.gps import load_gps_spec
+    from ..sensors.imu import load_imu_spec
+
+    path = Path(path)
+    data = load_toml(path)
+    unknown = sorted(set(data) - set(_TOP_KEYS))
+    if unknown:
+        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(_TOP_KEYS)})")
+    for key in ("logs", "imu"):
+        if key not in data:
+            raise ConfigError(f"{where(path, key)}: required table is missing")
+    for key in ("name", "description"):
+        if not isinstance(data.get(key, ""), str):
+            raise ConfigError(f"{where(path, None, key)}: expected a string")
+    lg = from_mapping(LogsSection, data["logs"], path, "logs")
+    base = path.parent
+
+    def file_of(key, value):
+        if value is None:
+            return None
+        p = Path(value)
+        p = p if p.is_absolute() else base / p
+        if not p.is_file():
+            raise ConfigError(f"{where(path, 'logs', key)}: file not found: {p}")
+        return p
+
+    gps_key = "gps" if lg.format == "csv" else "gnss"
+    imu_p, gps_p = file_of("imu", lg.imu), file_of(gps_key, getattr(lg, gps_key))
+    baro_p, truth_p = file_of("baro", lg.baro), file_of("truth", lg.truth)
+    imu = from_mapping(ImuSection, data["imu"], path, "imu")
+    gps = from_mapping(GpsSection, data.get("gps", {}), path, "gps")
+    if "baro" in data and baro_p is None:
+        raise ConfigError(f"{where(path, 'baro')}: a [baro] table without [logs] baro (the baro log)")
+    baro = from_mapping(BaroSection, data.get("baro", {}), path, "baro") if baro_p is not None else None
+    init_data = dict(data.get("initial", {})) if isinstance(data.get("initial", {}), dict) else data["initial"]
+    align_v = _alignment_value(init_data.pop("alignment"), path) if isinstance(init_data, dict) and "alignment" in init_data else None
+    initial = from_mapping(InitialSection, init_data, path, "initial")
+    if initial.group(2) is not None and align_v not in (None, "none"):
+        raise ConfigError(f'{where(path, "initial", "alignment")}: roll_deg/pitch_deg/yaw_deg are given: set alignment = '
+                          '"none" or remove the attitude')
+    if initial.group(2) is None and align_v == "none":
+        raise ConfigError(f'{where(path, "initial", "alignment")}: "none" needs roll_deg, pitch_deg and yaw_deg '
+                          '(the attitude must come from somewhere)')
+    fdata = data.get("filter", {})
+    if isinstance(fdata, dict):
+        for k in ("imu_spec", "gps_spec", "baro_spec"):
+            if k in fdata:
+                raise ConfigError(f"{where(path, 'filter', k)}: in a run file the filter believes the [{k[:-5]}] spec; "
+                                  "give it there")
+    filt = from_mapping(FilterConfig, fdata, path, "filter")
+    imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
+    gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
+    baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
+    return RunFile(path, data.get("name", path.stem), data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
+                   imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
+                   imu_spec, gps_spec, baro_spec)

@@ -1,0 +1,353 @@
+"""Streaming a recorded log chunk by chunk: the free-inertial pass with the coning/sculling
+increments carried across chunks (:func:`free_pass`), the aided filter fed chunk by chunk
+(:class:`AidedStream`), and what each keeps (:class:`Accumulator`: decimated output rows, the
+solution at the truth times and at the GPS fixes)."""
+
+from __future__ import annotations
+
+import collections
+import math
+
+import numpy as np
+import pandas as pd
+
+from .. import metrics, outputs
+from ..columns import BARO_COLUMNS, GPS_SD_COLUMNS, SD_COLUMNS
+from ..config import ConfigError
+from ..logs import LogError
+from ..strapdown import NAV_SIZE, run_free_chunk
+from ..units import DPH, UG
+from .outages import outage_report, outage_windows, remove_fixes
+from .truth import MATCH_TOL_S, TruthRows, antenna_vs_fix, interp_nav, truth_errors
+
+__all__ = ["Accumulator", "AidedStream", "free_pass"]
+
+
+class Accumulator:
+    """Collects one solution over consecutive pieces (chunks): the decimated output rows, the
+    solution at the truth times and at the GPS epochs. Pieces are (T (m+1,), nav (m+1, 10)) whose
+    first row repeats the previous piece's last row (it is skipped, except for the first piece)."""
+
+    def __init__(self, j0, step_rows, truth, gps, lever):
+        self.j0, self.step, self.truth, self.lever = j0, step_rows, truth, lever
+        self.gps_t = gps["t_s"].to_numpy() if gps is not None else np.zeros(0)
+        self.gps_lla = (np.column_stack([np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy()),
+                                         gps["alt_m"].to_numpy()]) if gps is not None else np.zeros((0, 3)))
+        self.rows_t, self.rows_nav, self.rows_j = [], [], []
+        self.tr_idx, self.tr_nav = [], []
+        self.g_t, self.g_d = [], []
+        self.rows_x, self.tr_x = [], []  # extra per-sample arrays: at the output rows, at the truth times
+        self.first = True
+        self.t_end = None
+        self.nav_end = None
+
+    def add(self, jbase, T, nav, extra=()):
+        """extra: arrays (m+1, ...) on the piece's samples (the aided sd, est) kept at the output
+        rows and, at the sample at or just after each truth time, in ``tr_x``."""
+        lo = 0 if self.first else 1
+        t_lo = T[0] - (MATCH_TOL_S if self.first else -MATCH_TOL_S)
+        self.first = False
+        j = jbase + np.arange(lo, len(T))
+        sel = np.flatnonzero((j - self.j0) % self.step == 0) + lo
+        self.rows_t.append(T[sel])
+        self.rows_nav.append(nav[sel])
+        self.rows_j.append(jbase + sel)
+        self.rows_x.append([x[sel] for x in extra])
+        t_hi = T[-1] + MATCH_TOL_S
+        if self.truth is not None:
+            k = np.flatnonzero((self.truth.t > t_lo) & (self.truth.t <= t_hi))
+            if len(k):
+                self.tr_idx.append(k)
+                self.tr_nav.append(interp_nav(T, nav, self.truth.t[k]))
+                i = np.minimum(np.searchsorted(T, self.truth.t[k] - MATCH_TOL_S), len(T) - 1)
+                self.tr_x.append([x[i] for x in extra])
+        k = np.flatnonzero((self.gps_t > t_lo) & (self.gps_t <= t_hi))
+        if len(k):
+            i = np.minimum(np.searchsorted(T, self.gps_t[k] - MATCH_TOL_S), len(T) - 1)
+            self.g_t.append(self.gps_t[k])
+            self.g_d.append(antenna_vs_fix(nav[i], self.gps_lla[k], self.lever))
+        self.t_end, self.nav_end = float(T[-1]), nav[-1].copy()
+
+    def finish(self):
+        cat = (lambda x, shape: np.concatenate(x) if x else np.zeros(shape))
+        self.rows_t, self.rows_nav = cat(self.rows_t, (0,)), cat(self.rows_nav, (0, NAV_SIZE))
+        self.rows_j = cat(self.rows_j, (0,)).astype(np.int64)
+        self.tr_idx, self.tr_nav = cat(self.tr_idx, (0,)).astype(np.int64), cat(self.tr_nav, (0, NAV_SIZE))
+        self.g_t, self.g_d = cat(self.g_t, (0,)), cat(self.g_d, (0, 3))
+        self.rows_x = [np.concatenate(x) for x in zip(*self.rows_x)]
+        self.tr_x = [np.concatenate(x) for x in zip(*self.tr_x)]
+        if self.truth is not None and len(self.tr_idx):
+            self.t_eval = self.truth.t[self.tr_idx]
+            self.err = truth_errors(self.tr_nav, self.truth.states[self.tr_idx])
+        else:
+            self.t_eval, self.err = None, None
+        return self
+
+    def row_errors(self):
+        """Errors at the output rows that have a truth sample at their time (NaN elsewhere)."""
+        n = len(self.rows_t)
+        err = {k: np.full((n, 3), np.nan) for k in ("pos", "vel", "euler", "phi")}
+        if self.truth is None or n == 0:
+            return err
+        i = np.minimum(np.searchsorted(self.truth.t, self.rows_t - MATCH_TOL_S), len(self.truth.t) - 1)
+        hit = np.flatnonzero(np.abs(self.truth.t[i] - self.rows_t) <= MATCH_TOL_S)
+        if len(hit):
+            e = truth_errors(self.rows_nav[hit], self.truth.states[i[hit]])
+            for k in err:
+                err[k][hit] = e[k]
+        return err
+
+    def frame(self):
+        base = outputs.nav_frame(self.rows_t, self.rows_nav)
+        if self.truth is None:
+            return base
+        return pd.concat([base, outputs.error_frame(self.row_errors())], axis=1)
+
+    def summary(self):
+        s = {"duration_s": float(self.t_end - self.rows_t[0]) if len(self.rows_t) else 0.0,
+             "final": outputs.nav_frame(np.array([self.t_end]), self.nav_end[None]).iloc[0].to_dict()}
+        if self.err is not None:
+            s.update(metrics.summarize(self.t_eval, self.err))
+            s["n_truth_samples"] = int(len(self.t_eval))
+        if len(self.g_t):
+            hor = np.hypot(self.g_d[:, 0], self.g_d[:, 1])
+            s["vs_gps"] = {"n_fixes": int(len(self.g_t)), "horizontal_m": metrics._stats(hor),
+                           "vertical_m": metrics._stats(self.g_d[:, 2])}
+        return s
+
+
+def aided_frame(acc, sd, est, lay):
+    """aided.csv: the solution (+ errors), the filter sigmas and the sensor-error estimates in
+    datasheet units (pipeline.aided_frame without the simulated-truth columns); sd, est at the
+    output rows (acc.rows_t)."""
+    from ..pipeline import euler_sd
+
+    nav = acc.rows_nav
+    cols = {}
+    sdd = np.column_stack([sd[:, lay.POS], sd[:, lay.VEL], np.degrees(euler_sd(nav[:, 6:10], sd[:, lay.ATT]))])
+    cols.update({name: sdd[:, i] for i, name in enumerate(SD_COLUMNS)})
+    groups = [("gyro_bias", "dph", lay.BG, DPH), ("accel_bias", "ug", lay.BA, UG)]
+    if lay.scale_factors:
+        groups += [("gyro_scale", "ppm", lay.SG, 1e-6), ("accel_scale", "ppm", lay.SA, 1e-6)]
+    for name, unit, sl, k in groups:
+        for i, ax in enumerate("xyz"):
+            cols[f"{name}_{ax}_{unit}"] = est[:, sl.start + i] / k
+            cols[f"sd_{name}_{ax}_{unit}"] = sd[:, sl.start + i] / k
+    cols["baro_bias_m"] = est[:, lay.BARO.start]
+    cols["sd_baro_bias_m"] = sd[:, lay.BARO.start]
+    # a recorded log carries no truth of its sensor errors: the columns are there, empty (NaN)
+    nan = np.full(len(est), np.nan)
+    for name, unit in (("gyro_bias", "dph"), ("accel_bias", "ug")):
+        for ax in "xyz":
+            cols[f"{name}_true_{ax}_{unit}"] = nan
+    cols["baro_bias_true_m"] = nan
+    if lay.GPS is not None:
+        for i, ax in enumerate(("north", "east", "down")):
+            cols[f"gps_err_{ax}_m"] = est[:, lay.GPS.start + i]
+            cols[f"sd_gps_err_{ax}_m"] = sd[:, lay.GPS.start + i]
+    return pd.concat([acc.frame(), pd.DataFrame(cols)], axis=1)
+
+
+def _count(innov, sensor, ok):
+    return int(((innov.sensor == sensor) & (innov.accepted == int(ok))).sum())
+
+
+def aided_summary(acc, innov, health, sd_eval, lay, setup):
+    from scipy.stats import chi2
+
+    s = acc.summary()
+    m = len(health) if health is not None else 0
+    if acc.err is not None and m:
+        h = health
+        s.update({"nees_mean": float(h.nees.mean()), "nees_dof": 9,
+                  "nees_bounds95": [float(chi2.ppf(0.025, 9 * m) / m), float(chi2.ppf(0.975, 9 * m) / m)],
+                  "nees_pos_mean": float(h.nees_pos.mean()), "nees_vel_mean": float(h.nees_vel.mean()),
+                  "nees_att_mean": float(h.nees_att.mean())})
+    if acc.err is not None:
+        s["frac_within_3sigma"] = float((np.abs(acc.err["pos"]) <= 3.0 * sd_eval).mean())
+    for sensor in ("gps_pos", "gps_vel", "baro"):
+        key = {"gps_pos": "gps", "gps_vel": "gps_vel", "baro": "baro"}[sensor]
+        s[f"{key}_accepted"], s[f"{key}_rejected"] = _count(innov, sensor, True), _count(innov, sensor, False)
+        sel = innov.sensor == sensor
+        if sel.any():
+            s[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())
+    s.update(error_model=setup.model_name, n_states=lay.n)
+    return s
+
+def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
+    """Free-inertial (and, with ``aided``, the aided filter: :class:`AidedStream`) over the
+    chunks from nav index j0, the coning/sculling increments carried across chunks; returns
+    (full-rate nav or None, t of the last sample, IMU counters). Chunks are read ahead until a
+    non-empty one follows (the aided run must know its last chunk) and, for GPS outages, until
+    the IMU time passes the end of any outage that may contain this chunk's fixes (whether a
+    periodic outage is in the run depends on the run's end)."""
+    state, prev, r0, t_prev, full = nav0.copy(), None, 0, t0, None
+    cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": []}
+    src, buf, done = iter(chunks), collections.deque(), False
+
+    def pull():
+        nonlocal done
+        c = next(src, None)
+        if c is None:
+            done = True
+        else:
+            buf.append(c)
+        return c is not None
+
+    def ahead():  # t of the last buffered sample, whether a non-empty chunk is buffered
+        ne = [c for c in buf if len(c)]
+        return (float(ne[-1].t[-1]) if ne else None), bool(ne)
+
+    while buf or pull():
+        c = buf.popleft()
+        cnt["rows"] += len(c)
+        cnt["dropped_nonfinite"] += c.n_dropped_nonfinite
+        cnt["duplicates"] += c.n_duplicates
+        cnt["gaps"].extend(c.gaps)
+        if len(c) == 0:
+            continue
+        r1 = r0 + len(c)
+        if r1 > j0:
+            lo = max(j0 - r0, 0)
+            th, dv, dt = (np.ascontiguousarray(a[lo:]) for a in (c.dtheta, c.dv, c.dt))
+            T = np.concatenate([[c.t[lo - 1] if lo > 0 else t_prev], c.t[lo:]])
+            if prev is None:
+                prev = np.concatenate([th[0], dv[0]])
+            nav = run_free_chunk(state, prev, th, dv, dt)
+            state = nav[-1].copy()
+            acc.add(r0 + lo, T, nav)
+            full = nav if keep_full else None
+            if aided is not None:
+                need = float(T[-1]) + aided.lookahead_s
+                while not done and (ahead()[0] is None or ahead()[0] < need):
+                    pull()
+                t_ahead, more = ahead()
+                aided.add(r0 + lo, T, th, dv, dt, t_ahead if more else float(T[-1]), final=not more)
+        t_prev, r0 = float(c.t[-1]), r1
+    if prev is None:
+        raise LogError("IMU log: no samples after the navigation start")
+    return full, t_prev, cnt
+
+
+def _check_fix_sd(rf, gps, setup):
+    """A fix's sd is its whole error; with GPS Gauss-Markov states its white part must stay
+    positive (:func:`navigator.fix_white_variance`), else the log and the spec contradict."""
+    from ..navigator import fix_white_variance
+
+    var, bad = fix_white_variance(gps, setup)
+    if bad is None:
+        return
+    j, i = bad
+    c = GPS_SD_COLUMNS[i]
+    n_bad = int((~np.all(var > 0, axis=1)).sum())
+    raise LogError(
+        f"{rf.gps_path}: fix at t_s = {float(gps['t_s'].iloc[j]) - rf.gps.time_offset_s!r}, column {c!r}: "
+        f"{float(gps[c].iloc[j])!r} m is not above the Gauss-Markov sigma "
+        f"{math.sqrt(setup.gps_state_var_ned[i])!r} m of the GPS spec {rf.gps.spec!r} that the filter carries as a "
+        f"state ({n_bad} of {len(var)} fixes): the sd columns are the fix's whole error, so set [gps] sd = "
+        f'"spec" or [filter] gps_error_states = false in {rf.path}')
+
+
+class AidedStream:
+    """The aided run fed chunk by chunk (:func:`navigator.run_aided_chunk`): keeps the output
+    rows (decimated), the solution and sigmas at the truth times, NEES at the GPS epochs that
+    have truth, and the innovations; the full-rate arrays only with ``keep_full`` (one chunk)."""
+
+    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full):
+        from ..navigator import filter_setup
+
+        self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
+        self.setup = filter_setup(init.cfg, rf.imu_spec, rf.gps_spec, rf.baro_spec)
+        self.gps = inp.gps
+        _check_fix_sd(rf, inp.gps, self.setup)
+        self.baro_all = inp.baro
+        self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
+        self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m)
+        # a periodic outage is in the run when it ends by the run's end: read that far ahead
+        self.lookahead_s = max([it[1] for it in items if it[0] == "every"], default=0.0)
+        self.state, self.t0 = None, None
+        self.innov, self.health = [], []
+        self.full = None
+
+    def _windows(self, t1):
+        try:
+            return outage_windows(self.items, self.t0, t1)
+        except ValueError as exc:
+            raise ConfigError(f"--gps-outages: {exc}") from None
+
+    def check(self, t0, t1):
+        """The outage and baro checks of :meth:`finish` for a run over [t0, t1] known upfront."""
+        self.t0 = t0
+        self._windows(t1)
+        if self.baro is not None:
+            b = self.baro[(self.baro.t_s > t0 + MATCH_TOL_S) & (self.baro.t_s <= t1 + MATCH_TOL_S)]
+            _check_baro_inside(self.rf, b, self.baro_all, t0, t1)
+
+    def add(self, jbase, T, th, dv, dt, t_known, final):
+        """One chunk (T: its nav times, T[0] the previous chunk's last); t_known: the IMU time
+        read so far (the run's end when final or when the log is exhausted)."""
+        from ..navigator import aided_start, measurements_in, nees_series, run_aided_chunk
+
+        if self.state is None:
+            self.t0 = float(T[0])
+            self.state = aided_start(T, th, dv, dt, self.init.nav0, self.setup)
+        after = (lambda df: df[df.t_s > self.t0 + MATCH_TOL_S])  # the start state needs no correction
+        g, _ = remove_fixes(after(measurements_in(self.gps, T)), self._windows(t_known))
+        b = after(measurements_in(self.baro, T)) if self.baro is not None else None
+        nav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
+            T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
+            self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final)
+        self.acc.add(jbase, T, nav, (sd, est))
+        if len(innov):
+            self.innov.append(innov)
+        if self.truth is not None and len(nidx):
+            cov = self.truth.covers(T[nidx])
+            kk = nidx[cov]
+            h = nees_series(nav[kk], TruthRows(self.truth.at(T[kk])), np.arange(len(kk)), np9[cov], self.setup.model,
+                            self.setup.layout)
+            self.health.append(np.column_stack([T[kk], h]))
+        if self.keep_full:
+            self.full = (nav, sd, est)
+
+    def finish(self, t_end):
+        """Frames, summary parts and arrays of the run over [t0, t_end]."""
+        rf, setup, cfg = self.rf, self.setup, self.init.cfg
+        lay = setup.layout
+        acc = self.acc.finish()
+        inside = (lambda df: df[(df.t_s > self.t0 + MATCH_TOL_S) & (df.t_s <= t_end + MATCH_TOL_S)].reset_index(drop=True))
+        wins = self._windows(t_end)
+        g, removed = remove_fixes(inside(self.gps), wins)
+        b = inside(self.baro) if self.baro is not None else None
+        _check_baro_inside(rf, b, self.baro_all, self.t0, t_end)
+        if self.innov:
+            innov = pd.concat(self.innov, ignore_index=True)
+        else:
+            innov = pd.DataFrame(columns=["t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1",
+                                          "sd_y2"])
+        frames, health, sd_eval = {}, None, None
+        if self.truth is not None:
+            h = np.concatenate(self.health) if self.health else np.zeros((0, 5))
+            health = frames["filter_health"] = pd.DataFrame(h, columns=["t_s", "nees", "nees_pos", "nees_vel", "nees_att"])
+            sd_eval = acc.tr_x[0][:, lay.POS] if acc.tr_x else np.zeros((0, 3))
+        frames["aided"] = aided_frame(acc, *acc.rows_x, lay)
+        frames["innovations"] = innov
+        summ = {"aided": aided_summary(acc, innov, health, sd_eval, lay, setup),
+                "filter": {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
+                           "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
+                           "gps_velocity": cfg.gps_velocity},
+                "rows_used": (len(g), None if b is None else len(b))}
+        if self.truth is not None:
+            summ["components"] = metrics.component_table(acc.err)
+        if wins:
+            summ["outages"] = [[float(s - self.t0), float(d)] for s, d in wins]
+            summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
+        nav, sd, est = self.full if self.full is not None else (None, None, None)
+        arrays = dict(aided_nav=nav, aided_sd=sd, aided_est=est, innovations=innov, setup=setup, gps_used=g, baro_used=b)
+        return frames, summ, arrays
+
+
+def _check_baro_inside(rf, b, baro_all, t0, t1):
+    if b is not None and len(b) == 0:
+        raise LogError(f"{rf.baro_path}: no baro sample within the run {t0!r}..{t1!r} s (baro covers "
+                       f"{baro_all.t_s.iloc[0]!r}..{baro_all.t_s.iloc[-1]!r} s: a different time base? see [baro] "
+                       "time_offset_s)")

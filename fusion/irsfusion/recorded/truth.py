@@ -1,0 +1,80 @@
+"""The reference trajectory of a recorded log as navigation states, interpolation of a
+solution to the truth times, and the comparison of a solution with the GPS fixes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import attitude, earth, metrics
+
+__all__ = ["MATCH_TOL_S", "Truth", "TruthRows", "interp_nav", "truth_errors", "antenna_vs_fix", "wrap_pi"]
+
+MATCH_TOL_S = 1e-6  # a truth (or GPS) time this close to an IMU time is taken as simultaneous
+
+
+def wrap_pi(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def interp_nav(T, nav, tq):
+    """States (n, 10) at increasing times T -> at times tq inside [T[0], T[-1]]: the sample itself
+    within MATCH_TOL_S, else linear in position/velocity (longitude wrapped) and normalized
+    linear in the quaternion (hemisphere-aligned; error O(angle^3) over one interval)."""
+    tq = np.asarray(tq, float)
+    i = np.minimum(np.searchsorted(T, tq - MATCH_TOL_S), len(T) - 1)
+    out = nav[i].copy()
+    ne = np.abs(T[i] - tq) > MATCH_TOL_S
+    if ne.any():
+        i1 = np.maximum(i[ne], 1)
+        i0 = i1 - 1
+        w = ((tq[ne] - T[i0]) / (T[i1] - T[i0]))[:, None]
+        a, b = nav[i0], nav[i1]
+        o = a[:, :6] + w * (b[:, :6] - a[:, :6])
+        o[:, 1] = a[:, 1] + w[:, 0] * wrap_pi(b[:, 1] - a[:, 1])
+        qa, qb = a[:, 6:], b[:, 6:]
+        qb = qb * np.where(np.einsum("ki,ki->k", qa, qb) < 0, -1.0, 1.0)[:, None]
+        qq = qa + w * (qb - qa)
+        out[ne] = np.column_stack([o, qq / np.linalg.norm(qq, axis=1, keepdims=True)])
+    return out
+
+
+class Truth:
+    """The reference log as navigation states (rad, SI) for the evaluation."""
+
+    def __init__(self, df):
+        self.t = df["t_s"].to_numpy()
+        rpy = np.radians(df[["roll_deg", "pitch_deg", "yaw_deg"]].to_numpy())
+        self.states = np.column_stack([np.radians(df["lat_deg"].to_numpy()), np.radians(df["lon_deg"].to_numpy()),
+                                       df["alt_m"].to_numpy(), df[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(),
+                                       attitude.euler_to_quat_batch(np.ascontiguousarray(rpy))])
+
+    def at(self, tq):
+        """Truth interpolated to times tq (within its span)."""
+        return interp_nav(self.t, self.states, tq)
+
+    def covers(self, tq):
+        tq = np.asarray(tq, float)
+        return (tq >= self.t[0] - MATCH_TOL_S) & (tq <= self.t[-1] + MATCH_TOL_S)
+
+
+def truth_errors(nav, ref):
+    return metrics.nav_errors(nav, ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3:6], ref[:, 6:10])
+
+
+def antenna_vs_fix(nav, gps_lla, lever):
+    """Antenna position of the solution minus the GPS fix, NED m (radii at the fix)."""
+    from ..sensors.gps import ned_to_lla_offset
+
+    lever_n = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10])) @ np.asarray(lever, float)
+    dlat, dlon, dalt = ned_to_lla_offset(nav[:, 0], nav[:, 2], lever_n)
+    dn, de, dd = earth.local_ned_offset(nav[:, 0] + dlat, nav[:, 1] + dlon, nav[:, 2] + dalt,
+                                        gps_lla[:, 0], gps_lla[:, 1], gps_lla[:, 2])
+    return np.stack([dn, de, dd], -1)
+
+
+class TruthRows:
+    """Truth rows in the attribute form navigator.nees_series reads (lat[k], ..., quat_nb[k])."""
+
+    def __init__(self, ref):
+        self.lat, self.lon, self.alt = ref[:, 0], ref[:, 1], ref[:, 2]
+        self.vel_n, self.quat_nb = ref[:, 3:6], ref[:, 6:10]
