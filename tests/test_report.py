@@ -481,7 +481,7 @@ def test_optional_measurements_and_no_outage(tmp_path):
 def test_wrap_never_cuts_an_option_or_a_path(root):
     """The Monte Carlo cover prints a replay command; wrapping must break at spaces only, so the
     command reads back whole whatever the clone's path length (CI clones elsewhere than here)."""
-    from irsfusion.report.pages import wrap_lines
+    from irsfusion.report.layout import wrap_lines
     cmd = f"run i is `irsfusion compare {root}/scenarios/short.toml --seed 1000+i --error-model psi`"
     for width in range(20, 100, 7):
         lines = wrap_lines(cmd, width)

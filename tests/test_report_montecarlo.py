@@ -25,7 +25,7 @@ from irsfusion.montecarlo import campaign_from_runs, run_task, write_campaign
 from irsfusion.report import (MC_FILES, MC_PAGES, ReportError, build_montecarlo_figures, build_report,
                               is_montecarlo_dir, load_montecarlo, montecarlo_pages_for, montecarlo_rows,
                               montecarlo_verdict)
-from irsfusion.report.montecarlo_pages import CSV_COLUMNS
+from irsfusion.report.montecarlo_data import CSV_COLUMNS
 from irsfusion.report.tables import fmt
 from irsfusion.scenario import load_scenario
 

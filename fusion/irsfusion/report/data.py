@@ -89,7 +89,7 @@ class RunData:
         return float(t[-1] - t[0]) if t.size else 0.0
 
 
-def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     if not path.is_file():
         raise FileNotFoundError(f"report: required file {path} is missing")
     with path.open() as fh:
@@ -104,7 +104,7 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     return df[list(columns)]
 
 
-def _require(d, keys, where: str, path: Path):
+def require(d, keys, where: str, path: Path):
     if not isinstance(d, dict):
         raise ReportError(f"report: {path}: '{where}' must be an object")
     missing = [k for k in keys if k not in d]
@@ -114,18 +114,18 @@ def _require(d, keys, where: str, path: Path):
 
 def check_summary(summary: dict, path: Path) -> None:
     """Raise ReportError naming the first missing key of the summary.json contract."""
-    _require(summary, SUMMARY_TOP, "", path)
+    require(summary, SUMMARY_TOP, "", path)
     for run in ("free", "aided"):
-        _require(summary[run], S_KEYS + S_SCALARS + (AIDED_EXTRA if run == "aided" else ()), run, path)
+        require(summary[run], S_KEYS + S_SCALARS + (AIDED_EXTRA if run == "aided" else ()), run, path)
         for k in S_KEYS:
-            _require(summary[run][k], STATS, f"{run}.{k}", path)
-        _require(summary["components"], ("free", "aided"), "components", path)
-        _require(summary["components"][run], C_KEYS, f"components.{run}", path)
+            require(summary[run][k], STATS, f"{run}.{k}", path)
+        require(summary["components"], ("free", "aided"), "components", path)
+        require(summary["components"][run], C_KEYS, f"components.{run}", path)
         for k in C_KEYS:
-            _require(summary["components"][run][k], STATS, f"components.{run}.{k}", path)
+            require(summary["components"][run][k], STATS, f"components.{run}.{k}", path)
     for i, o in enumerate(summary["outage_stats"]):
-        _require(o, OUTAGE_KEYS, f"outage_stats[{i}]", path)
-    _require(summary["specs"], ("imu", "filter_imu", "gps", "baro"), "specs", path)
+        require(o, OUTAGE_KEYS, f"outage_stats[{i}]", path)
+    require(summary["specs"], ("imu", "filter_imu", "gps", "baro"), "specs", path)
 
 
 def read_summary(run_dir, what: str = "run directory") -> tuple[Path, Path, dict]:
@@ -146,8 +146,8 @@ def load_run(run_dir, max_points: int = 5000) -> RunData:
     """Read a run directory (see :data:`REQUIRED_FILES`); raise before drawing if anything lacks."""
     run_dir, spath, summary = read_summary(run_dir)
     check_summary(summary, spath)
-    frames = {name: _read_csv(run_dir / name, cols) for name, cols in REQUIRED_FILES.items() if cols}
-    optional = {name: (_read_csv(run_dir / name, cols) if (run_dir / name).is_file() else None)
+    frames = {name: read_csv(run_dir / name, cols) for name, cols in REQUIRED_FILES.items() if cols}
+    optional = {name: (read_csv(run_dir / name, cols) if (run_dir / name).is_file() else None)
                 for name, cols in OPTIONAL_FILES.items()}
     return RunData(
         run_dir=run_dir, summary=summary,
