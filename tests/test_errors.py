@@ -108,15 +108,32 @@ def block_norms(lay, x):
 
 
 @pytest.mark.parametrize("scale", [False, True])
-def test_layout(scale):
-    lay = errors.make_layout(scale)
-    assert lay.n == (22 if scale else 16) and lay.n_noise == (19 if scale else 13)
-    idx = np.concatenate([np.arange(lay.n)[getattr(lay, k)] for k in ("POS", "VEL", "ATT", "BG", "BA", "BARO", "SG", "SA") if getattr(lay, k) is not None])
-    np.testing.assert_array_equal(idx, np.arange(lay.n))
-    assert len(lay.names()) == lay.n and lay.names()[lay.BARO.start] == "BARO"
-    ints = lay.ints
-    assert ints[8] == lay.n and ints[16] == lay.n_noise
-    assert (ints[6] >= 0) == scale
+@pytest.mark.parametrize("gps", [False, True])
+def test_layout(scale, gps):
+    """The named contract: every block of the composition owns a disjoint slice, the slices tile
+    the state (and the driving noises the noise input), the kernels' named indices are the slice
+    starts (-1 for an absent block), and names() labels each state by its block."""
+    from irsfusion import state
+
+    lay = errors.make_layout(scale, gps)
+    sizes = {b.name: b.size for b in lay.blocks}
+    assert lay.n == sum(sizes.values()) == 16 + 6 * scale + 3 * gps
+    idx = np.concatenate([np.arange(lay.n)[getattr(lay, b.name)] for b in lay.blocks])
+    np.testing.assert_array_equal(np.sort(idx), np.arange(lay.n))
+    noise = [getattr(lay, w) for w, _ in state.NAV_NOISE] + [getattr(lay, b.noise) for b in lay.blocks if b.noise]
+    np.testing.assert_array_equal(np.sort(np.concatenate([np.arange(lay.n_noise)[s] for s in noise])),
+                                  np.arange(lay.n_noise))
+    li = lay.ints
+    for name in state.LayoutIndex._fields:
+        s = getattr(lay, name)
+        assert getattr(li, name) == (s if isinstance(s, int) else (s.start if s is not None else -1))
+    assert (li.SG >= 0) == scale and (li.GPS >= 0) == gps and li.BARO >= 0
+    names = lay.names()
+    assert len(names) == lay.n and names[lay.BARO.start] == "BARO" and names[lay.ATT.start + 2] == "ATT_D"
+    # the navigation error leads every composition (the measurement rows and NEES rely on it)
+    assert lay.nav == slice(0, state.N_NAV_ERR)
+    with pytest.raises(ValueError, match="POS, VEL, ATT"):
+        state.layout_from_blocks((state.BG, state.BA) + state.NAV_ERROR)
 
 
 def _reference_error(nav_c, nav_t, model):

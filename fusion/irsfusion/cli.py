@@ -7,6 +7,8 @@ import argparse
 import sys
 import time
 
+from .catalog import ERROR_MODEL_NAMES
+
 
 class _Progress:
     def __init__(self, quiet=False):
@@ -229,7 +231,7 @@ def build_parser():
     sp.set_defaults(func=cmd_free)
     sp = sub.add_parser("compare", help="free-inertial and GPS/baro-aided runs on the same simulated data")
     common(sp)
-    sp.add_argument("--error-model", choices=("psi", "phi"), default=None, help="error-state model (default: the scenario's)")
+    sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None, help="error-state model (default: the scenario's)")
     sp.set_defaults(func=cmd_compare)
     sp = sub.add_parser("report", help="PDF error report: from a scenario (runs compare first) or from a compare output directory")
     sp.add_argument("source", nargs="?", default=None,
@@ -237,14 +239,14 @@ def build_parser():
     sp.add_argument("-o", "--output", default=None, help="PDF file to write (default: report.pdf in the run directory)")
     sp.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     sp.add_argument("--imu", default=None, help="IMU preset name or spec file overriding the scenario's")
-    sp.add_argument("--error-model", choices=("psi", "phi"), default=None)
+    sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None)
     sp.add_argument("--output-rate-hz", type=float, default=10.0, help="rate of the solution CSV rows (default 10)")
     sp.add_argument("--quiet", action="store_true")
     sp.set_defaults(func=cmd_report)
     sp = sub.add_parser("montecarlo", help="Monte Carlo campaign (free and aided) with covariance analysis")
     common(sp)
     sp.add_argument("--runs", type=int, default=100, help="number of runs; run i uses seed S+i (default 100)")
-    sp.add_argument("--error-model", choices=("psi", "phi"), default=None)
+    sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None)
     sp.add_argument("--executor", choices=("local", "dask"), default="local",
                     help="local processes on this machine (all cores) or a dask.distributed cluster")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -255,7 +257,7 @@ def build_parser():
     sp = sub.add_parser("run", help="free-inertial and aided solutions of recorded logs described by a run file")
     sp.add_argument("runfile", help="run file (TOML): logs, sensor specs, initialization, filter")
     sp.add_argument("--out", required=True, help="output directory (written only when the whole run succeeds)")
-    sp.add_argument("--error-model", choices=("psi", "phi"), default=None, help="error-state model (default: the run file's)")
+    sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None, help="error-state model (default: the run file's)")
     sp.add_argument("--gps-outages", default=None, metavar="SPEC",
                     help="GPS outages, seconds after the navigation start: START:DURATION or DURATION@PERIOD[+FIRST], "
                          "comma-separated (e.g. 300:60,60@180+400)")

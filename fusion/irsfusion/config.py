@@ -66,6 +66,9 @@ def _check_value(value, hint, loc):
         if len(value) != len(args):
             raise ConfigError(f"{loc}: expected {len(args)} values, got {len(value)}")
         return tuple(_check_value(v, a, f"{loc}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if dataclasses.is_dataclass(hint):  # a sub-table, e.g. [filter.zupt]
+        file, _, table = loc.partition(": ")
+        return from_mapping(hint, value, file, table)
     if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         if value is None:

@@ -23,7 +23,8 @@ Two runs share the transition matrices
             simulation delivers (outages removed), H and R as in
             :func:`irsfusion.navigator.run_aided` (GPS position / velocity rows written for phi
             errors and mapped by T for psi; lever-arm terms; GPS Gauss-Markov error states;
-            the baro row -dr_D - b), Joseph update P <- (I - K H) P (I - K H)^T + K R K^T.
+            the baro row -dr_D - b): the filter's measurement models and update path
+            (Joseph form P <- (I - K H) P (I - K H)^T + K R K^T).
     The measurement order inside one IMU sample is the filter's: propagation on a grid row,
     then baro, then GPS position, then GPS velocity.
 
@@ -144,24 +145,23 @@ def _transitions(truth, rows, model, setup):
     return Phi, Qd
 
 
-def _joseph(P, H, R):
-    """Covariance-only Kalman update in Joseph form."""
-    S = H @ P @ H.T + R
-    K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (S, P symmetric)
-    A = np.eye(P.shape[0]) - K @ H
-    P = A @ P @ A.T + K @ R @ K.T
-    return 0.5 * (P + P.T)
-
-
 def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.DataFrame:
     """Predicted 1-sigma of the 9 navigation error components, free-inertial and aided, on the
     truth trajectory of scenario ``sc`` (see the module docstring). ``error_model`` 'psi' /
     'phi' overrides the scenario's. Returns the DataFrame ``t_s, free_sd_north_m, ...,
-    free_sd_att_d_rad, aided_sd_north_m, ..., aided_sd_att_d_rad``."""
-    from . import earth, errors, filtercore
-    from .attitude import quat_to_mat
+    free_sd_att_d_rad, aided_sd_north_m, ..., aided_sd_att_d_rad``.
+
+    The measurements are the filter's own models (:mod:`irsfusion.measurements`: the GPS
+    position and velocity models with the truth as both the navigation state and the fix, the
+    baro model's sparse row) through the filter's update path
+    (:func:`irsfusion.measurements.base.apply_epoch`, every fix accepted)."""
+    from . import errors, filtercore
+    from .measurements.base import Epoch, apply_epoch, epoch_groups
+    from .measurements.baro import Baro
+    from .measurements.gps import GpsPosition, GpsVelocity
     from .navigator import filter_setup
     from .sensors import gps as gps_mod
+    from .state import N_NAV_ERR
 
     cfg = filter_config(sc, error_model)
     imu, gps, baro, f_imu, f_gps, f_baro = filter_specs(sc, cfg)
@@ -175,47 +175,58 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     grid = _grid_rows(nsamp, cov_steps)
     Phi, Qd = _transitions(tr, grid, setup.model, setup)
 
-    # measurement epochs, as the simulation delivers them (GPS outages removed)
+    # measurement epochs, as the simulation delivers them (GPS outages removed); the models see
+    # the truth as the fix, so z is the lever-arm term only and unused: only H and R matter
+    lever = np.asarray(sc.gps.lever_arm_m, float)
+    models = []
     if gps is not None:
         g_t = tr.t[gps_mod.epoch_indices(tr.t, gps.rate_hz)]
         keep = np.ones(len(g_t), bool)
         for start, dur in sc.gps.outages:
             keep &= ~((g_t >= start) & (g_t < start + dur))
         g_rows = _epoch_rows(tr.t, g_t[keep])
-        has_vel = bool(cfg.gps_velocity and gps.velocity)
+        models.append(GpsPosition(lay, lever, setup.gps_sigma_ne, setup.gps_sigma_d, setup.noise.gps_tau, g_rows,
+                                  tr.lat[g_rows], tr.lon[g_rows], tr.alt[g_rows]))
+        if cfg.gps_velocity and gps.velocity:
+            models.append(GpsVelocity(lay, lever, setup.gps_vel_sigma, g_rows, tr.vel_n[g_rows]))
     else:
-        g_rows, has_vel = np.zeros(0, np.int64), False
+        g_rows = np.zeros(0, np.int64)
     b_rows = _epoch_rows(tr.t, tr.t[gps_mod.epoch_indices(tr.t, baro.rate_hz)]) if baro is not None else np.zeros(0, np.int64)
+    baro_m = Baro(lay, setup.baro_sigma, b_rows, np.zeros(len(b_rows)))
+    groups = dict(epoch_groups(models))
 
     out = output_rows(nsamp + 1, tr.dt, decimate_s)
     events = np.unique(np.concatenate([grid, b_rows, g_rows, out]))
     is_grid = np.isin(events, grid)
     n_baro = np.zeros(nsamp + 1, np.int64)
     np.add.at(n_baro, b_rows, 1)
-    is_gps = np.zeros(nsamp + 1, bool)
-    is_gps[g_rows] = True
     is_out = np.zeros(nsamp + 1, bool)
     is_out[out] = True
     grid_pos = {int(r): j for j, r in enumerate(grid)}
 
     p_aid = setup.p0.copy()
     p_free = setup.p0.copy()
-    nav_part = slice(0, lay.BG.start)
-    p_free[nav_part, :] = 0.0
-    p_free[:, nav_part] = 0.0
-    sd_free = np.empty((len(out), 9))
-    sd_aid = np.empty((len(out), 9))
-    lever = np.asarray(sc.gps.lever_arm_m, float)
-    hidx = np.array([lay.POS.start + 2, lay.BARO.start])
-    hval = np.array([-1.0, -1.0])
+    p_free[lay.nav, :] = 0.0
+    p_free[:, lay.nav] = 0.0
+    sd_free = np.empty((len(out), N_NAV_ERR))
+    sd_aid = np.empty((len(out), N_NAV_ERR))
+    hidx, hval = baro_m.row()
     xb = np.zeros(n)
     avec = np.zeros(n)
     T = np.empty((n, n))
-    gsl = lay.GPS
+    needs_T = setup.error_model.needs_T
+    ep = Epoch(0.0, np.zeros(10), np.zeros(n), np.zeros(6), tr.dt)
+
+    def to_model(H):
+        if needs_T:
+            errors.fill_T(T, ep.nav[0], ep.nav[2], ep.nav[3], ep.nav[4], ep.nav[5], li, 1.0)
+            return H @ T
+        return H
+
     k_out = 0
     if out[0] == 0:
-        sd_free[0] = np.sqrt(np.diag(p_free)[:9])
-        sd_aid[0] = np.sqrt(np.diag(p_aid)[:9])
+        sd_free[0] = np.sqrt(np.diag(p_free)[:N_NAV_ERR])
+        sd_aid[0] = np.sqrt(np.diag(p_aid)[:N_NAV_ERR])
         k_out = 1
     for r, on_grid in zip(events, is_grid):
         r = int(r)
@@ -227,27 +238,15 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
             p_free = Phi[j] @ p_free @ Phi[j].T + Qd[j]
         for _ in range(n_baro[r]):
             xb[:] = 0.0
-            filtercore.scalar_update(xb, p_aid, hidx, hval, 0.0, setup.baro_sigma**2, math.inf, avec)
-        if is_gps[r]:
-            lat, lon, alt = tr.lat[r], tr.lon[r], tr.alt[r]
-            q = tr.quat_nb[r]
-            if setup.model == errors.PSI:
-                errors.fill_T(T, lat, alt, tr.vel_n[r, 0], tr.vel_n[r, 1], tr.vel_n[r, 2], li, 1.0)
-            _, H, R = gps_mod.gps_position_measurement(lat, lon, alt, q, lat, lon, alt, lever, setup.gps_sigma_ne,
-                                                       setup.gps_sigma_d, n)
-            if gsl is not None:
-                H[:, gsl] = -np.eye(3)
-            p_aid = _joseph(p_aid, H @ T if setup.model == errors.PSI else H, R)
-            if has_vel:
-                c_bn = quat_to_mat(tuple(float(x) for x in q)).T
-                w_eb = tr.dtheta[r - 1] / tr.dt - c_bn @ np.array(earth.omega_ie_n(lat))
-                v = tr.vel_n[r]
-                _, H, R = gps_mod.gps_velocity_measurement(v[0], v[1], v[2], q, v[0], v[1], v[2], lever, w_eb,
-                                                           setup.gps_vel_sigma, n)
-                p_aid = _joseph(p_aid, H @ T if setup.model == errors.PSI else H, R)
+            filtercore.scalar_update(xb, p_aid, hidx, hval, 0.0, baro_m.r, math.inf, avec)
+        if r in groups:
+            ep.t, ep.t_decay = float(tr.t[r]), float(tr.t[r])
+            ep.nav[:] = np.concatenate([[tr.lat[r], tr.lon[r], tr.alt[r]], tr.vel_n[r], tr.quat_nb[r]])
+            ep.prev[:3] = tr.dtheta[r - 1]
+            apply_epoch(groups[r], ep, np.zeros(n), p_aid, to_model, lambda dim: math.inf)
         if is_out[r]:
-            sd_free[k_out] = np.sqrt(np.maximum(np.diag(p_free)[:9], 0.0))
-            sd_aid[k_out] = np.sqrt(np.maximum(np.diag(p_aid)[:9], 0.0))
+            sd_free[k_out] = np.sqrt(np.maximum(np.diag(p_free)[:N_NAV_ERR], 0.0))
+            sd_aid[k_out] = np.sqrt(np.maximum(np.diag(p_aid)[:N_NAV_ERR], 0.0))
             k_out += 1
     cols = {"t_s": tr.t[out]}
     for i, c in enumerate(NAV_COMPONENTS):

@@ -1,6 +1,7 @@
 """psi- and phi-angle error-state models of the NED mechanization, and their discretization.
 
-Error convention: dx = computed - true. State layout (named once, :class:`StateLayout`):
+Error convention: dx = computed - true. State blocks (named once in :mod:`irsfusion.state`; the
+layout is derived from the blocks a filter is composed of):
   POS  (3) dr^n, m:   dr_N = (lat_c - lat)(M+h),  dr_E = (lon_c - lon)(N+h) cos lat,
                       dr_D = -(h_c - h)            (radii and h at the true position)
   VEL  (3) velocity error, m/s (definition per model, below)
@@ -62,13 +63,14 @@ Titterton & Weston Sec. 12.3):
 Discretization: Van Loan (1978) with the block exponential by scaling and squaring of Taylor
 series, exploiting its block-triangular structure (see :func:`discretize`).
 
-Compiled functions take the layout as the plain-int tuple :attr:`StateLayout.ints`, fill
-preallocated C-contiguous float64 arrays and write all small-matrix maths out by hand.
+Compiled functions take the layout as the named tuple :attr:`StateLayout.ints`
+(:class:`irsfusion.state.LayoutIndex`: ``lay.BG``, -1 for an absent block) and the model as its
+registry code (:data:`irsfusion.catalog.ERROR_MODELS`), fill preallocated C-contiguous float64
+arrays and write all small-matrix maths out by hand.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -77,176 +79,26 @@ from numba import njit
 from . import earth
 from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, rotvec_to_quat
 
-PSI, PHI = 0, 1  # model codes for the compiled functions
-MODELS = {"psi": PSI, "phi": PHI}
+from .catalog import ERROR_MODELS as _REGISTRY
+from .catalog import ErrorModel, error_model
+from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex, NoiseParams,  # noqa: F401
+                    StateLayout, Taus, make_layout, noise_intensity)
 
-# State blocks and noise-input blocks, in order: the one place the indices are defined.
-_STATE_BLOCKS = (("POS", 3), ("VEL", 3), ("ATT", 3), ("BG", 3), ("BA", 3), ("BARO", 1), ("SG", 3), ("SA", 3))
-_NOISE_BLOCKS = (("W_GYRO", 3), ("W_ACCEL", 3), ("W_BG", 3), ("W_BA", 3), ("W_BARO", 1), ("W_SG", 3), ("W_SA", 3))
-_SCALE_BLOCKS = ("SG", "SA", "W_SG", "W_SA")
-# optional GPS-error block: appended after everything else so that the first 17 ints keep their
-# positions (the GPS starts are ints[17] and ints[18])
-_GPS_BLOCKS = (("GPS", 3), ("W_GPS", 3))
-
-
-@dataclasses.dataclass(frozen=True)
-class StateLayout:
-    """Error-state and noise-input layout as slices; SG/SA (and W_SG/W_SA) are None without
-    scale-factor states. ``n`` states, ``n_noise`` white-noise inputs."""
-
-    POS: slice
-    VEL: slice
-    ATT: slice
-    BG: slice
-    BA: slice
-    BARO: slice
-    SG: slice | None
-    SA: slice | None
-    n: int
-    W_GYRO: slice
-    W_ACCEL: slice
-    W_BG: slice
-    W_BA: slice
-    W_BARO: slice
-    W_SG: slice | None
-    W_SA: slice | None
-    n_noise: int
-    GPS: slice | None = None
-    W_GPS: slice | None = None
-
-    @property
-    def scale_factors(self) -> bool:
-        return self.SG is not None
-
-    @property
-    def ints(self) -> tuple[int, ...]:
-        """Start indices for the compiled functions:
-        (pos, vel, att, bg, ba, baro, sg, sa, n, w_gyro, w_accel, w_bg, w_ba, w_baro, w_sg, w_sa,
-        n_noise, gps, w_gps), with -1 for absent blocks."""
-        s = [getattr(self, k).start if getattr(self, k) is not None else -1 for k, _ in _STATE_BLOCKS]
-        w = [getattr(self, k).start if getattr(self, k) is not None else -1 for k, _ in _NOISE_BLOCKS]
-        gp = [getattr(self, k).start if getattr(self, k) is not None else -1 for k, _ in _GPS_BLOCKS]
-        return tuple(s) + (self.n,) + tuple(w) + (self.n_noise,) + tuple(gp)
-
-    def names(self) -> tuple[str, ...]:
-        """State names in order, e.g. 'POS_N', 'ATT_D', 'BG_x', 'BARO'."""
-        axes = {"POS": "NED", "VEL": "NED", "ATT": "NED"}
-        out = []
-        for key, size in _STATE_BLOCKS:
-            if getattr(self, key) is None:
-                continue
-            if size == 1:
-                out.append(key)
-            else:
-                out += [f"{key}_{a}" for a in axes.get(key, "xyz")]
-        if self.GPS is not None:
-            out += [f"GPS_{a}" for a in "NED"]
-        return tuple(out)
-
-
-def make_layout(scale_factors: bool, gps_states: bool = False) -> StateLayout:
-    """The 16-state layout, 22 states with gyro and accelerometer scale factors, plus 3 GPS
-    position-error states when ``gps_states``."""
-    fields = {}
-    for blocks, count_key, gkey in ((_STATE_BLOCKS, "n", "GPS"), (_NOISE_BLOCKS, "n_noise", "W_GPS")):
-        i = 0
-        for key, size in blocks:
-            if key in _SCALE_BLOCKS and not scale_factors:
-                fields[key] = None
-                continue
-            fields[key] = slice(i, i + size)
-            i += size
-        fields[gkey] = slice(i, i + 3) if gps_states else None
-        i += 3 if gps_states else 0
-        fields[count_key] = i
-    return StateLayout(**fields)
-
-
-@dataclasses.dataclass(frozen=True)
-class NoiseParams:
-    """Continuous-time noise of the error model, SI units (datasheet units are converted at the
-    edges, :mod:`irsfusion.units`).
-
-    gyro_arw   rad/sqrt(s)   white rate noise density (angle random walk)
-    accel_vrw  m/s/sqrt(s)   white specific-force noise density (velocity random walk)
-    For each sensor-error state x in (gyro_bias rad/s, accel_bias m/s^2, baro_bias m,
-    gyro_scale 1, accel_scale 1):
-    x_sigma    steady-state sigma of a first-order Gauss-Markov process (with x_tau finite);
-               with x_tau = inf it only serves as the initial uncertainty (random constant)
-    x_tau      correlation time, s; inf: random walk / random constant (F diagonal 0)
-    x_rw       random-walk driving density, unit/sqrt(s)
-    The white driving-noise intensity is q = 2 sigma^2 / tau + rw^2  (first-order Gauss-Markov,
-    Brown & Hwang 4th ed. Ch. 2) -- rw^2 alone when tau = inf.
-    """
-
-    gyro_arw: float
-    accel_vrw: float
-    gyro_bias_sigma: float = 0.0
-    gyro_bias_tau: float = math.inf
-    gyro_bias_rw: float = 0.0
-    accel_bias_sigma: float = 0.0
-    accel_bias_tau: float = math.inf
-    accel_bias_rw: float = 0.0
-    baro_bias_sigma: float = 0.0
-    baro_bias_tau: float = math.inf
-    baro_bias_rw: float = 0.0
-    gyro_scale_sigma: float = 0.0
-    gyro_scale_tau: float = math.inf
-    gyro_scale_rw: float = 0.0
-    accel_scale_sigma: float = 0.0
-    accel_scale_tau: float = math.inf
-    accel_scale_rw: float = 0.0
-    gps_sigma: float = 0.0
-    gps_tau: float = math.inf
-    gps_rw: float = 0.0
-
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.name.endswith("_tau"):
-                if not v > 0:
-                    raise ValueError(f"{f.name} must be > 0 (inf for a random walk), got {v}")
-            elif not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{f.name} must be finite and >= 0, got {v}")
-
-    @property
-    def taus(self) -> tuple[float, float, float, float, float, float]:
-        """(gyro bias, accel bias, baro bias, gyro scale, accel scale, GPS error) correlation
-        times, s."""
-        return (self.gyro_bias_tau, self.accel_bias_tau, self.baro_bias_tau, self.gyro_scale_tau, self.accel_scale_tau,
-                self.gps_tau)
-
-    def driving_intensity(self, name: str) -> float:
-        """q of one sensor-error state ('gyro_bias', ..., 'accel_scale'), unit^2/s."""
-        sigma, tau, rw = (getattr(self, f"{name}_{k}") for k in ("sigma", "tau", "rw"))
-        return (2.0 * sigma * sigma / tau if math.isfinite(tau) else 0.0) + rw * rw
-
-
-def noise_intensity(noise: NoiseParams, layout: StateLayout) -> np.ndarray:
-    """Diagonal of the continuous white-noise intensity Qc (n_noise,), ordered as the W_* blocks."""
-    qc = np.zeros(layout.n_noise)
-    qc[layout.W_GYRO] = noise.gyro_arw**2
-    qc[layout.W_ACCEL] = noise.accel_vrw**2
-    qc[layout.W_BG] = noise.driving_intensity("gyro_bias")
-    qc[layout.W_BA] = noise.driving_intensity("accel_bias")
-    qc[layout.W_BARO] = noise.driving_intensity("baro_bias")
-    if layout.scale_factors:
-        qc[layout.W_SG] = noise.driving_intensity("gyro_scale")
-        qc[layout.W_SA] = noise.driving_intensity("accel_scale")
-    if layout.GPS is not None:
-        qc[layout.W_GPS] = noise.driving_intensity("gps")
-    return qc
+# the registry (catalog.ERROR_MODELS, the one place a model is named) and its codes for the
+# compiled functions, which branch on ``model == PSI``
+ERROR_MODELS = _REGISTRY
+PSI, PHI = _REGISTRY["psi"].code, _REGISTRY["phi"].code
+MODELS = {name: m.code for name, m in _REGISTRY.items()}
 
 
 def model_code(model) -> int:
     """'psi' / 'phi' (or the codes PSI / PHI) -> code."""
-    if isinstance(model, str):
-        if model not in MODELS:
-            raise ValueError(f"model must be 'psi' or 'phi', got {model!r}")
-        return MODELS[model]
-    if model not in (PSI, PHI):
-        raise ValueError(f"model code must be {PSI} (psi) or {PHI} (phi), got {model!r}")
-    return int(model)
+    try:
+        return error_model(model).code
+    except ValueError:
+        if isinstance(model, str):
+            raise ValueError(f"model must be one of {', '.join(_REGISTRY)}, got {model!r}") from None
+        raise ValueError(f"model code must be one of {sorted(MODELS.values())}, got {model!r}") from None
 
 
 # ---- compiled kernels ------------------------------------------------------------------------
@@ -280,9 +132,9 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     """Fill the continuous system matrix F (n, n) of the psi (model = 0) or phi (model = 1)
     error model at the nominal state: lat (rad), h (m), NED velocity, specific force f_n in NED
     axes (3-seq), mat_nb (3, 3), body rate w_ib_b (3-seq, for the scale-factor columns),
-    lay = StateLayout.ints, tau = NoiseParams.taus (5-seq, s, inf allowed). See the module
-    docstring for the equations and their sources."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay[0], lay[1], lay[2], lay[3], lay[4], lay[5], lay[6], lay[7], lay[8]
+    lay = StateLayout.ints (state.LayoutIndex), tau = NoiseParams.taus (state.Taus, s, inf
+    allowed). See the module docstring for the equations and their sources."""
+    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
@@ -327,22 +179,23 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
             F[vel + i, sa + 1] = c[i, 1] * fby
             F[vel + i, sa + 2] = c[i, 2] * fbz
     # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
-    kg, ka, kb = _inv_tau(tau[0]), _inv_tau(tau[1]), _inv_tau(tau[2])
+    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
     for i in range(3):
         F[bg + i, bg + i] = -kg
         F[ba + i, ba + i] = -ka
-    F[baro, baro] = -kb
+    if baro >= 0:
+        F[baro, baro] = -kb
     if sg >= 0:
-        ks, kf = _inv_tau(tau[3]), _inv_tau(tau[4])
+        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
         for i in range(3):
             F[sg + i, sg + i] = -ks
             F[sa + i, sa + i] = -kf
-    if len(lay) > 17 and lay[17] >= 0:
-        kp = _inv_tau(tau[5])
+    if lay.GPS >= 0:
+        kp = _inv_tau(tau.GPS)
         for i in range(3):
-            F[lay[17] + i, lay[17] + i] = -kp  # GPS error, first-order Gauss-Markov
+            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
 
-    if model == 0:
+    if model == PSI:
         # -- psi model (Benson 1975; Titterton & Weston Sec. 12.3) ---------------------------
         _put_skew(F, pos, pos, -1.0, wen_n, wen_e, wen_d)  # d(dr)/dt = -w_en x dr + dv
         F[vel, pos] = -g / rm  # dg' horizontal: g^n' of the true gravity tilted by dtheta
@@ -402,8 +255,9 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
 def fill_G(G, mat_nb, lay):
     """Fill the noise-input matrix G (n, n_noise): -C on gyro noise, C on accel noise, identity
     on the sensor-error driving noises (the sensor-error columns of F, Groves Eq. 14.63)."""
-    att, vel, bg, ba, baro, sg, sa, n = lay[2], lay[1], lay[3], lay[4], lay[5], lay[6], lay[7], lay[8]
-    wg, wa, wbg, wba, wbaro, wsg, wsa, nw = lay[9], lay[10], lay[11], lay[12], lay[13], lay[14], lay[15], lay[16]
+    att, vel, bg, ba, baro, sg, sa, n = lay.ATT, lay.VEL, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    wg, wa, wbg, wba, wbaro, wsg, wsa, nw = (lay.W_GYRO, lay.W_ACCEL, lay.W_BG, lay.W_BA, lay.W_BARO, lay.W_SG, lay.W_SA,
+                                             lay.n_noise)
     for i in range(n):
         for j in range(nw):
             G[i, j] = 0.0
@@ -416,17 +270,18 @@ def fill_G(G, mat_nb, lay):
         if sg >= 0:
             G[sg + i, wsg + i] = 1.0
             G[sa + i, wsa + i] = 1.0
-        if len(lay) > 17 and lay[17] >= 0:
-            G[lay[17] + i, lay[18] + i] = 1.0
-    G[baro, wbaro] = 1.0
+        if lay.GPS >= 0:
+            G[lay.GPS + i, lay.W_GPS + i] = 1.0
+    if baro >= 0:
+        G[baro, wbaro] = 1.0
 
 
 @njit(cache=True)
 def fill_GQGt(Q, mat_nb, qc, lay):
     """Fill G Qc G^T (n, n) directly for diagonal Qc = diag(qc): C diag(q) C^T on the attitude
     and velocity blocks, qc on the sensor-error diagonals."""
-    att, vel, bg, ba, baro, sg, sa, n = lay[2], lay[1], lay[3], lay[4], lay[5], lay[6], lay[7], lay[8]
-    wg, wa, wbg, wba, wbaro, wsg, wsa = lay[9], lay[10], lay[11], lay[12], lay[13], lay[14], lay[15]
+    att, vel, bg, ba, baro, sg, sa, n = lay.ATT, lay.VEL, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    wg, wa, wbg, wba, wbaro, wsg, wsa = lay.W_GYRO, lay.W_ACCEL, lay.W_BG, lay.W_BA, lay.W_BARO, lay.W_SG, lay.W_SA
     c = mat_nb
     for i in range(n):
         for j in range(n):
@@ -440,9 +295,10 @@ def fill_GQGt(Q, mat_nb, qc, lay):
         if sg >= 0:
             Q[sg + i, sg + i] = qc[wsg + i]
             Q[sa + i, sa + i] = qc[wsa + i]
-        if len(lay) > 17 and lay[17] >= 0:
-            Q[lay[17] + i, lay[17] + i] = qc[lay[18] + i]
-    Q[baro, baro] = qc[wbaro]
+        if lay.GPS >= 0:
+            Q[lay.GPS + i, lay.GPS + i] = qc[lay.W_GPS + i]
+    if baro >= 0:
+        Q[baro, baro] = qc[wbaro]
 
 
 @njit(cache=True)
@@ -450,7 +306,7 @@ def fill_T(T, lat, h, vn, ve, vd, lay, sign):
     """Fill the psi -> phi mapping (sign = +1) or its inverse phi -> psi (sign = -1):
     att_phi = psi + Theta dr,  dv_phi = dv_psi + [v x] Theta dr,  everything else unchanged.
     T = I + E with E mapping POS into ATT/VEL only, so E^2 = 0 and T^-1 = I - E exactly."""
-    pos, vel, att, n = lay[0], lay[1], lay[2], lay[8]
+    pos, vel, att, n = lay.POS, lay.VEL, lay.ATT, lay.n
     for i in range(n):
         for j in range(n):
             T[i, j] = 0.0
@@ -705,21 +561,21 @@ def nav_error(nav_c, nav_t, model, lay, dx):
     """Write the POS, VEL, ATT parts of dx = error of nav_c with respect to nav_t (NAV layout
     [lat, lon, h, vN, vE, vD, q0..q3]) in the definitions of the model (0 psi, 1 phi); the
     attitude angle is the exact rotation vector (first-order equal to the small-angle form)."""
-    pos, vel, att = lay[0], lay[1], lay[2]
-    lat, lon, h = nav_t[0], nav_t[1], nav_t[2]
+    pos, vel, att = lay.POS, lay.VEL, lay.ATT
+    lat, lon, h = nav_t[LAT], nav_t[LON], nav_t[ALT]
     m, nr = earth.radii(lat)
-    dx[pos] = (nav_c[0] - lat) * (m + h)
-    dx[pos + 1] = (nav_c[1] - lon) * (nr + h) * math.cos(lat)
-    dx[pos + 2] = -(nav_c[2] - h)
-    qc = (nav_c[6], nav_c[7], nav_c[8], nav_c[9])
-    qt = (nav_t[6], nav_t[7], nav_t[8], nav_t[9])
-    if model == 0:
-        qnn = _quat_nn(nav_c[0], nav_c[1], lat, lon)
-        vx, vy, vz = quat_rotate(qnn, nav_t[3], nav_t[4], nav_t[5])
+    dx[pos] = (nav_c[LAT] - lat) * (m + h)
+    dx[pos + 1] = (nav_c[LON] - lon) * (nr + h) * math.cos(lat)
+    dx[pos + 2] = -(nav_c[ALT] - h)
+    qc = (nav_c[Q0], nav_c[Q0 + 1], nav_c[Q0 + 2], nav_c[Q0 + 3])
+    qt = (nav_t[Q0], nav_t[Q0 + 1], nav_t[Q0 + 2], nav_t[Q0 + 3])
+    if model == PSI:
+        qnn = _quat_nn(nav_c[LAT], nav_c[LON], lat, lon)
+        vx, vy, vz = quat_rotate(qnn, nav_t[VN], nav_t[VE], nav_t[VD])
         qt = quat_mult(qnn, qt)  # true attitude relative to the computed frame
     else:
-        vx, vy, vz = nav_t[3], nav_t[4], nav_t[5]
-    dx[vel], dx[vel + 1], dx[vel + 2] = nav_c[3] - vx, nav_c[4] - vy, nav_c[5] - vz
+        vx, vy, vz = nav_t[VN], nav_t[VE], nav_t[VD]
+    dx[vel], dx[vel + 1], dx[vel + 2] = nav_c[VN] - vx, nav_c[VE] - vy, nav_c[VD] - vz
     rx, ry, rz = _quat_to_rotvec(quat_mult(qc, _conj(qt)))  # C_c C_t^T = exp(-[att x])
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
@@ -728,22 +584,22 @@ def nav_error(nav_c, nav_t, model, lay, dx):
 def inject_error(nav_t, dx, model, lay):
     """The computed state whose error with respect to nav_t is the POS/VEL/ATT part of dx
     (inverse of :func:`nav_error`); used to build perturbed runs."""
-    pos, vel, att = lay[0], lay[1], lay[2]
-    out = np.empty(10)
-    lat, lon, h = nav_t[0], nav_t[1], nav_t[2]
+    pos, vel, att = lay.POS, lay.VEL, lay.ATT
+    out = np.empty(N_NAV)
+    lat, lon, h = nav_t[LAT], nav_t[LON], nav_t[ALT]
     m, nr = earth.radii(lat)
-    out[0] = lat + dx[pos] / (m + h)
-    out[1] = lon + dx[pos + 1] / ((nr + h) * math.cos(lat))
-    out[2] = h - dx[pos + 2]
-    qt = (nav_t[6], nav_t[7], nav_t[8], nav_t[9])
-    vx, vy, vz = nav_t[3], nav_t[4], nav_t[5]
-    if model == 0:
-        qnn = _quat_nn(out[0], out[1], lat, lon)
+    out[LAT] = lat + dx[pos] / (m + h)
+    out[LON] = lon + dx[pos + 1] / ((nr + h) * math.cos(lat))
+    out[ALT] = h - dx[pos + 2]
+    qt = (nav_t[Q0], nav_t[Q0 + 1], nav_t[Q0 + 2], nav_t[Q0 + 3])
+    vx, vy, vz = nav_t[VN], nav_t[VE], nav_t[VD]
+    if model == PSI:
+        qnn = _quat_nn(out[LAT], out[LON], lat, lon)
         vx, vy, vz = quat_rotate(qnn, vx, vy, vz)
         qt = quat_mult(qnn, qt)
-    out[3], out[4], out[5] = vx + dx[vel], vy + dx[vel + 1], vz + dx[vel + 2]
+    out[VN], out[VE], out[VD] = vx + dx[vel], vy + dx[vel + 1], vz + dx[vel + 2]
     q = quat_normalize(quat_mult(rotvec_to_quat(-dx[att], -dx[att + 1], -dx[att + 2]), qt))
-    out[6], out[7], out[8], out[9] = q[0], q[1], q[2], q[3]
+    out[Q0], out[Q0 + 1], out[Q0 + 2], out[Q0 + 3] = q[0], q[1], q[2], q[3]
     return out
 
 
@@ -752,25 +608,26 @@ def remove_error(nav_c, dx, model, lay):
     """The closed-loop correction: the state nav_t whose error makes nav_c, given the estimated
     POS/VEL/ATT error dx (exact inverse of :func:`inject_error`; the latitude, whose radius is
     taken at the true position, by fixed-point iteration)."""
-    pos, vel, att = lay[0], lay[1], lay[2]
-    out = np.empty(10)
-    h = nav_c[2] + dx[pos + 2]
-    lat = nav_c[0]
+    pos, vel, att = lay.POS, lay.VEL, lay.ATT
+    out = np.empty(N_NAV)
+    h = nav_c[ALT] + dx[pos + 2]
+    lat = nav_c[LAT]
     for _ in range(3):  # contraction ~ dr M'/M^2 < 1e-6 per pass
         m, _nr = earth.radii(lat)
-        lat = nav_c[0] - dx[pos] / (m + h)
+        lat = nav_c[LAT] - dx[pos] / (m + h)
     m, nr = earth.radii(lat)
-    lon = nav_c[1] - dx[pos + 1] / ((nr + h) * math.cos(lat))
-    out[0], out[1], out[2] = lat, lon, h
-    q = quat_mult(rotvec_to_quat(dx[att], dx[att + 1], dx[att + 2]), (nav_c[6], nav_c[7], nav_c[8], nav_c[9]))
-    vx, vy, vz = nav_c[3] - dx[vel], nav_c[4] - dx[vel + 1], nav_c[5] - dx[vel + 2]
-    if model == 0:
-        qtn = _conj(_quat_nn(nav_c[0], nav_c[1], lat, lon))  # C_nn'
+    lon = nav_c[LON] - dx[pos + 1] / ((nr + h) * math.cos(lat))
+    out[LAT], out[LON], out[ALT] = lat, lon, h
+    q = quat_mult(rotvec_to_quat(dx[att], dx[att + 1], dx[att + 2]),
+                  (nav_c[Q0], nav_c[Q0 + 1], nav_c[Q0 + 2], nav_c[Q0 + 3]))
+    vx, vy, vz = nav_c[VN] - dx[vel], nav_c[VE] - dx[vel + 1], nav_c[VD] - dx[vel + 2]
+    if model == PSI:
+        qtn = _conj(_quat_nn(nav_c[LAT], nav_c[LON], lat, lon))  # C_nn'
         vx, vy, vz = quat_rotate(qtn, vx, vy, vz)
         q = quat_mult(qtn, q)
     q = quat_normalize(q)
-    out[3], out[4], out[5] = vx, vy, vz
-    out[6], out[7], out[8], out[9] = q[0], q[1], q[2], q[3]
+    out[VN], out[VE], out[VD] = vx, vy, vz
+    out[Q0], out[Q0 + 1], out[Q0 + 2], out[Q0 + 3] = q[0], q[1], q[2], q[3]
     return out
 
 
@@ -782,12 +639,12 @@ def error_matrices(model, nav, f_b, w_ib_b, layout: StateLayout, noise: NoisePar
     the navigation state nav (10,) with body specific force f_b and rate w_ib_b (3,)."""
     code = model_code(model)
     nav = np.asarray(nav, float)
-    c = quat_to_mat((nav[6], nav[7], nav[8], nav[9]))
+    c = quat_to_mat(tuple(nav[NAV_QUAT]))
     f_b = np.ascontiguousarray(f_b, dtype=float)
     w = np.ascontiguousarray(w_ib_b, dtype=float)
     f_n = c @ f_b
     F = np.zeros((layout.n, layout.n))
-    fill_F(F, code, nav[0], nav[2], nav[3], nav[4], nav[5], f_n, c, w, layout.ints, tuple(map(float, noise.taus)))
+    fill_F(F, code, nav[LAT], nav[ALT], nav[VN], nav[VE], nav[VD], f_n, c, w, layout.ints, noise.taus)
     G = np.zeros((layout.n, layout.n_noise))
     fill_G(G, c, layout.ints)
     return F, G, np.diag(noise_intensity(noise, layout))
@@ -796,12 +653,12 @@ def error_matrices(model, nav, f_b, w_ib_b, layout: StateLayout, noise: NoisePar
 def mapping_psi_to_phi(nav, layout: StateLayout) -> np.ndarray:
     """T (n, n) with dx_phi = T dx_psi at the state nav (first order; module docstring)."""
     T = np.empty((layout.n, layout.n))
-    fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], layout.ints, 1.0)
+    fill_T(T, nav[LAT], nav[ALT], nav[VN], nav[VE], nav[VD], layout.ints, 1.0)
     return T
 
 
 def mapping_phi_to_psi(nav, layout: StateLayout) -> np.ndarray:
     """The exact inverse of :func:`mapping_psi_to_phi`."""
     T = np.empty((layout.n, layout.n))
-    fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], layout.ints, -1.0)
+    fill_T(T, nav[LAT], nav[ALT], nav[VN], nav[VE], nav[VD], layout.ints, -1.0)
     return T

@@ -16,6 +16,7 @@ from numba import njit
 
 from . import errors
 from .attitude import quat_rotate, quat_to_mat
+from .state import ALT, LAT, LON, Q0, VD, VE, VN
 from .strapdown import step
 
 
@@ -40,7 +41,7 @@ def _sandwich(P, Phi, Qd, tmp, n):
 def correct_increments(th, dv, dt, est, lay):
     """Subtract the estimated sensor errors from raw increments: (x_meas - b dt) / (1 + s)
     (inverse of the measurement model x_meas = (1 + s) x + b dt; Groves Eq. 4.17/4.18)."""
-    bg, ba, sg, sa = lay[3], lay[4], lay[6], lay[7]
+    bg, ba, sg, sa = lay.BG, lay.BA, lay.SG, lay.SA
     gx, gy, gz = th[0] - est[bg] * dt, th[1] - est[bg + 1] * dt, th[2] - est[bg + 2] * dt
     ax, ay, az = dv[0] - est[ba] * dt, dv[1] - est[ba + 1] * dt, dv[2] - est[ba + 2] * dt
     if sg >= 0:
@@ -87,7 +88,7 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
 @njit(cache=True)
 def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, cov_steps, row0, final,
               work, acc, nav_out, sd_out, est_out,
-              baro_idx, baro_alt, baro_back, jb, baro_r, baro_thr, baro_rec):
+              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec):
     """Run IMU intervals k0 .. k1-1 (interval k ends at sample k+1) from nav (10,) at sample k0.
 
     nav, P, est (accumulated sensor-error estimates, indexed like the error state) and prev
@@ -101,15 +102,18 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     so sample ``row`` is on the grid when (row0 + row) % cov_steps == 0; the last sample of the
     run is propagated to as well (final: this chunk ends the run; a chunk boundary is not a
     grid point, so consecutive chunks equal one call on the whole run).
-    Baro fixes with sample index in (k0, k1] are applied here (scalar update + feedback);
-    jb is the index of the next unprocessed baro fix; returns the new jb. baro_rec (m, 4)
-    receives (nis, accepted, y, sqrt(s)) per fix."""
-    n = lay[8]
+    Baro fixes with sample index in (k0, k1] are applied here (scalar update + feedback) with
+    the sparse row (baro_hidx, baro_hval) and variance baro_r of the baro measurement model
+    (:class:`irsfusion.measurements.baro.Baro`, whose innovation convention the z below is:
+    INS height moved to the fix time minus the bias-corrected baro height); jb is the index of
+    the next unprocessed baro fix; returns the new jb. baro_rec (m, 4) receives
+    (nis, accepted, y, sqrt(s)) per fix."""
+    n = lay.n
     F, GQ, Phi, Qd, tmp = work[0], work[1], work[2], work[3], work[4]
     avec = work[5, 0]
     xb = work[5, 1]
-    lat, lon, h, vn, ve, vd = nav[0], nav[1], nav[2], nav[3], nav[4], nav[5]
-    q = (nav[6], nav[7], nav[8], nav[9])
+    lat, lon, h, vn, ve, vd = nav[LAT], nav[LON], nav[ALT], nav[VN], nav[VE], nav[VD]
+    q = (nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3])
     pth = (prev[0], prev[1], prev[2])
     pdv = (prev[3], prev[4], prev[5])
     sth = acc[0:3]
@@ -119,8 +123,6 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     sd = np.empty(n)
     for i in range(n):
         sd[i] = math.sqrt(P[i, i])
-    hidx = np.array([lay[0] + 2, lay[5]])
-    hval = np.array([-1.0, -1.0])  # z = h_ins - (h_baro - b_hat) = -dr_D - db
     nb = baro_idx.shape[0]
     acc_t = acc[6]
     for k in range(k0, k1):
@@ -152,27 +154,27 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
         while jb < nb and baro_idx[jb] == row:
             for i in range(n):
                 xb[i] = 0.0
-            z = (h + vd * baro_back[jb]) - (baro_alt[jb] - est[lay[5]])
-            ok, nis, y, s = scalar_update(xb, P, hidx, hval, z, baro_r, baro_thr, avec)
+            z = (h + vd * baro_back[jb]) - (baro_alt[jb] - est[lay.BARO])
+            ok, nis, y, s = scalar_update(xb, P, baro_hidx, baro_hval, z, baro_r, baro_thr, avec)
             baro_rec[jb, 0], baro_rec[jb, 1], baro_rec[jb, 2], baro_rec[jb, 3] = nis, 1.0 if ok else 0.0, y, math.sqrt(s)
             if ok:
                 cur = np.array([lat, lon, h, vn, ve, vd, q[0], q[1], q[2], q[3]])
                 new = errors.remove_error(cur, xb, model, lay)  # closed-loop feedback
-                lat, lon, h, vn, ve, vd = new[0], new[1], new[2], new[3], new[4], new[5]
-                q = (new[6], new[7], new[8], new[9])
-                for i in range(lay[3], n):
+                lat, lon, h, vn, ve, vd = new[LAT], new[LON], new[ALT], new[VN], new[VE], new[VD]
+                q = (new[Q0], new[Q0 + 1], new[Q0 + 2], new[Q0 + 3])
+                for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
                     est[i] += xb[i]
                 for i in range(n):
                     sd[i] = math.sqrt(P[i, i])
             jb += 1
-        nav_out[row, 0], nav_out[row, 1], nav_out[row, 2] = lat, lon, h
-        nav_out[row, 3], nav_out[row, 4], nav_out[row, 5] = vn, ve, vd
-        nav_out[row, 6], nav_out[row, 7], nav_out[row, 8], nav_out[row, 9] = q[0], q[1], q[2], q[3]
+        nav_out[row, LAT], nav_out[row, LON], nav_out[row, ALT] = lat, lon, h
+        nav_out[row, VN], nav_out[row, VE], nav_out[row, VD] = vn, ve, vd
+        nav_out[row, Q0], nav_out[row, Q0 + 1], nav_out[row, Q0 + 2], nav_out[row, Q0 + 3] = q[0], q[1], q[2], q[3]
         for i in range(n):
             sd_out[row, i] = sd[i]
             est_out[row, i] = est[i]
-    nav[0], nav[1], nav[2], nav[3], nav[4], nav[5] = lat, lon, h, vn, ve, vd
-    nav[6], nav[7], nav[8], nav[9] = q[0], q[1], q[2], q[3]
+    nav[LAT], nav[LON], nav[ALT], nav[VN], nav[VE], nav[VD] = lat, lon, h, vn, ve, vd
+    nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3] = q[0], q[1], q[2], q[3]
     prev[0], prev[1], prev[2] = pth[0], pth[1], pth[2]
     prev[3], prev[4], prev[5] = pdv[0], pdv[1], pdv[2]
     acc[6] = acc_t

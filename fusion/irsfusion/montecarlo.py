@@ -83,10 +83,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .catalog import MEASUREMENTS
 from .covariance import NAV_COMPONENTS, covariance_analysis, filter_config, filter_specs, output_rows, scenario_truth
 
-NIS_SENSORS = ("gps_pos", "gps_vel", "baro")
-NIS_DIMS = (3, 3, 1)
+NIS_SENSORS = tuple(MEASUREMENTS)  # the measurement registry (catalog.MEASUREMENTS)
+NIS_DIMS = tuple(m.dim for m in MEASUREMENTS.values())
 NEES_PARTS = ("nees", "nees_pos", "nees_vel", "nees_att")
 NEES_DOF = (9, 3, 3, 3)
 EXECUTORS = ("local", "dask")
@@ -425,6 +426,8 @@ def campaign_tables(c: Campaign) -> dict[str, pd.DataFrame]:
         ep[f"a{name}"] = e["anees"][:, j]
     nis = {"t_s": c.t}
     for s, (name, dim) in enumerate(zip(NIS_SENSORS, NIS_DIMS)):
+        if MEASUREMENTS[name].optional and not e["nis_count"][:, s].any():
+            continue  # a measurement the campaign's filter does not use
         lo, hi = chi2_band(e["nis_count"][:, s], dim)
         nis[f"nis_{name}_mean"] = e["nis"][:, s]
         nis[f"nis_{name}_count"] = e["nis_count"][:, s].astype(int)

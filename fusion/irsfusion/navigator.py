@@ -8,7 +8,6 @@ import math
 import numpy as np
 
 from . import metrics, strapdown
-from .columns import GPS_SD_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,12 +34,12 @@ def run_free_inertial(sim) -> FreeResult:
 class FilterSetup:
     """Everything the aided loop needs from the specs, in SI, built once."""
 
-    model: int  # errors.PSI / errors.PHI
+    model: int  # the error model's code for the compiled kernels (catalog.ERROR_MODELS)
     model_name: str
-    layout: object  # errors.StateLayout
-    noise: object  # errors.NoiseParams
+    layout: object  # state.StateLayout
+    noise: object  # state.NoiseParams
     qc: np.ndarray
-    tau: tuple
+    tau: tuple  # state.Taus
     p0: np.ndarray  # (n, n)
     gps_sigma_ne: float
     gps_sigma_d: float
@@ -51,23 +50,38 @@ class FilterSetup:
     # variance (m^2, N E D) of the GPS Gauss-Markov error the filter carries as states (zeros
     # without them): the part of a log's per-fix sd that is not white measurement noise
     gps_state_var_ned: tuple = (0.0, 0.0, 0.0)
+    zupt: object = None  # measurements.ZuptConfig (None: off)
+
+    @property
+    def error_model(self):
+        """The registered error model (catalog.ErrorModel)."""
+        from .catalog import ERROR_MODELS
+
+        return ERROR_MODELS[self.model_name]
 
 
 def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     """The filter's process noise, initial covariance and measurement noise from the specs it
     believes in (which may differ from the simulating specs: filter mismatch).
 
-    Bias states are modelled as random walks started from the turn-on uncertainty; the in-run
-    Gauss-Markov drift of the spec enters as the random-walk intensity q = 2 sigma^2 / tau +
-    rw^2 (Brown & Hwang Sec. 2.9; a conservative bound on a first-order Markov process over the
-    flight). GPS Gauss-Markov error: states when ``cfg.gps_error_states`` (and the spec has
-    one), otherwise its variance is added to R."""
-    from . import errors
+    The state layout is composed of the blocks its parts contribute (:mod:`irsfusion.state`):
+    the navigation error, the IMU biases (and scale factors), the baro bias of the baro model and
+    the GPS Gauss-Markov error of the GPS position model. Bias states are modelled as random
+    walks started from the turn-on uncertainty; the in-run Gauss-Markov drift of the spec enters
+    as the random-walk intensity q = 2 sigma^2 / tau + rw^2 (Brown & Hwang Sec. 2.9; a
+    conservative bound on a first-order Markov process over the flight). GPS Gauss-Markov error:
+    states when ``cfg.gps_error_states`` (and the spec has one), otherwise its variance is added
+    to R."""
+    from . import catalog, state
+    from .measurements.baro import Baro
+    from .measurements.gps import gm_states
     from .units import DEG
 
-    gps_gm = gps_spec is not None and max(gps_spec.gm_sigma_h_m, gps_spec.gm_sigma_v_m) > 0 and gps_spec.gm_tau_s > 0
-    gps_states = bool(cfg.gps_error_states and gps_gm)
-    lay = errors.make_layout(cfg.scale_factor_states, gps_states)
+    em = catalog.error_model(cfg.error_model)
+    gps_states = gm_states(gps_spec, cfg)
+    lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + Baro.blocks +
+                                   (state.IMU_SCALE if cfg.scale_factor_states else ()) +
+                                   ((state.GPS,) if gps_states else ()))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -77,7 +91,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     bfix = baro_spec.bias_m if baro_spec is not None else 0.0
     bgm = baro_spec.gm_sigma_m if baro_spec is not None else 0.0
     btau = baro_spec.gm_tau_s if baro_spec is not None and baro_spec.gm_tau_s > 0 else 600.0
-    noise = errors.NoiseParams(
+    noise = state.NoiseParams(
         gyro_arw=si.gyro_arw_rad_rt_s, accel_vrw=si.accel_vrw_mps_rt_s,
         gyro_bias_rw=rw(si.gyro_bias_gm_sigma_radps, max(si.gyro_bias_gm_tau_s, 1e-9), si.gyro_bias_rw_radps_rt_s),
         accel_bias_rw=rw(si.accel_bias_gm_sigma_mps2, max(si.accel_bias_gm_tau_s, 1e-9), si.accel_bias_rw_mps2_rt_s),
@@ -86,7 +100,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
         accel_scale_rw=rw(si.accel_scale_instab_sigma, max(si.accel_scale_instab_tau_s, 1e-9), 0.0),
         gps_tau=gps_spec.gm_tau_s if gps_states else math.inf,
     )
-    qc = errors.noise_intensity(noise, lay)
+    qc = state.noise_intensity(noise, lay)
     p0 = np.zeros((lay.n, lay.n))
     d = np.zeros(lay.n)
     d[lay.POS] = cfg.init_pos_sd_m
@@ -106,13 +120,15 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)
+    zupt = getattr(cfg, "zupt", None)
     return FilterSetup(
-        errors.model_code(cfg.error_model), cfg.error_model, lay, noise,
-        qc, tuple(float(x) for x in noise.taus), p0,
+        em.code, em.name, lay, noise,
+        qc, noise.taus, p0,
         s_ne, s_d, gps_spec.sigma_vel_mps if gps_spec is not None else 0.1,
         math.sqrt(baro_spec.variance_m2(include_gm=False)) if baro_spec is not None else 1.0,
         cfg.gate_probability, cfg.cov_interval_s,
         tuple(float(x) for x in d[lay.GPS] ** 2) if gps_states else (0.0, 0.0, 0.0),
+        zupt if zupt is not None and zupt.enabled else None,
     )
 
 
@@ -130,11 +146,11 @@ class AidedResult:
 
 
 def _epoch_indices(t_grid, t_meas):
-    """IMU sample at or just after each measurement time, and the time offset (s) back to it."""
-    idx = np.searchsorted(t_grid, np.asarray(t_meas) - 1e-9)
-    ok = idx < len(t_grid)
-    idx = idx[ok]
-    return idx, t_grid[idx] - np.asarray(t_meas)[ok], ok
+    """IMU sample at or just after each measurement time, and the time offset (s) back to it
+    (:func:`irsfusion.measurements.base.epoch_rows`)."""
+    from .measurements.base import epoch_rows
+
+    return epoch_rows(t_grid, t_meas)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,7 +162,8 @@ class AidedState:
     accumulated sensor-error estimates; prev (6,) the last corrected increments (coning and
     sculling); acc (7,) increments and time accumulated since the last covariance grid point;
     t_decay the time the GPS Gauss-Markov estimates were last decayed to; row0 the run's sample
-    index of the next chunk's first row (its t[0]); cov_steps the covariance grid step."""
+    index of the next chunk's first row (its t[0]); cov_steps the covariance grid step; zupt the
+    ZUPT detector's carry (measurements.zupt.ZuptCarry; None when ZUPT is off)."""
 
     nav: np.ndarray
     P: np.ndarray
@@ -156,34 +173,30 @@ class AidedState:
     t_decay: float
     row0: int
     cov_steps: int
+    zupt: object = None
 
 
 def aided_start(t, dtheta, dv, dt, nav0, setup: FilterSetup) -> AidedState:
     """The state at the start of a run: nav0, P0, no sensor-error estimate; the first interval's
     own increments stand in for its predecessor (coning/sculling terms zero); the covariance grid
-    step from the median IMU interval of (the first chunk of) the run."""
+    step (and the ZUPT detector's window) from the median IMU interval of (the first chunk of)
+    the run."""
+    from .measurements.zupt import zupt_start
+
     n = setup.layout.n
     prev = np.concatenate([dtheta[0], dv[0]]).astype(float) if len(dtheta) else np.zeros(6)
     cov_steps = max(1, int(round(setup.cov_interval_s / float(np.median(dt))))) if len(dt) else 1
+    zupt = zupt_start(setup.zupt, dt) if setup.zupt is not None else None
     return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(7), float(t[0]), 0,
-                      cov_steps)
+                      cov_steps, zupt)
 
 
 def fix_white_variance(gps, setup: FilterSetup):
-    """(var, bad) for a GPS table: var (m, 3) the white measurement variance of each fix and axis
-    from its own sd columns (sd_north_m, sd_east_m, sd_down_m; None when the table has none), and
-    bad the (row, axis) of the first fix whose sd is not above the Gauss-Markov sigma the filter
-    carries as states (else None). The sd is the fix's whole error, so the coloured part carried
-    as states comes off: R = sd^2 - sigma_gm^2 (Brown & Hwang Sec. 4.6, white + coloured
-    measurement noise)."""
-    if not set(GPS_SD_COLUMNS) <= set(gps.columns):
-        return None, None
-    var = gps[list(GPS_SD_COLUMNS)].to_numpy() ** 2 - np.asarray(setup.gps_state_var_ned)
-    rows = np.flatnonzero(~np.all(var > 0, axis=1))
-    if not len(rows):
-        return var, None
-    j = int(rows[0])
-    return var, (j, int(np.flatnonzero(~(var[j] > 0))[0]))
+    """(var, bad) of a GPS table's own sd columns against the Gauss-Markov variance the filter
+    carries as states (:func:`irsfusion.measurements.gps.fix_white_variance`)."""
+    from .measurements.gps import fix_white_variance as fwv
+
+    return fwv(gps, setup.gps_state_var_ned)
 
 
 def measurements_in(df, t):
@@ -199,9 +212,10 @@ def measurements_in(df, t):
 def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, lever_arm_b=(0.0, 0.0, 0.0),
               use_gps_velocity=True):
     """Closed-loop error-state EKF: the IRS mechanization at the IMU rate, covariance on a fixed
-    grid every cov_interval_s, baro updates inside the compiled loop, GPS position (and velocity)
-    updates through the filterpy adapter; chi-square gating; feedback of position, velocity,
-    attitude and sensor errors, then reset (Groves Sec. 14.1.4).
+    grid every cov_interval_s, baro updates inside the compiled loop, the other measurement
+    models (GPS position and velocity, ZUPT/ZARU when configured; :mod:`irsfusion.measurements`)
+    through one update path; chi-square gating; feedback of position, velocity, attitude and
+    sensor errors, then reset (Groves Sec. 14.1.4).
 
     t (n+1,) sample times; dtheta, dv (n, 3) raw increments; dt (n,); nav0 (10,) initial
     estimate. gps: DataFrame t_s, lat_deg, lon_deg, alt_m (+ vn/ve/vd_mps) (+ sd_north_m,
@@ -214,6 +228,33 @@ def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, 
     return run_aided_chunk(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b, use_gps_velocity, final=True)[:5]
 
 
+INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2")
+
+
+def _pad3(v):
+    v = np.asarray(v, float)
+    return tuple(v) + (math.nan,) * (3 - len(v))
+
+
+def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
+                       lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True):
+    """The measurement models of one chunk, in the filter's order at one IMU sample: the compiled
+    baro model, then [GPS position, GPS velocity, ZUPT, ZARU] (those present), and the ZUPT
+    detector's carry after the chunk."""
+    from .measurements.baro import Baro
+    from .measurements.gps import gps_for_chunk
+    from .measurements.zupt import zupt_for_chunk
+
+    baro_m = Baro.for_chunk(setup.layout, setup.baro_sigma, t, baro)
+    pos, vel = gps_for_chunk(setup, t, gps, lever_arm_b, use_gps_velocity)
+    models = [pos] + ([vel] if vel is not None else [])
+    carry = state.zupt
+    if carry is not None:
+        zupt, zaru, carry = zupt_for_chunk(setup, carry, state.row0, dtheta, dv, dt)
+        models += [zupt] + ([zaru] if zaru is not None else [])
+    return baro_m, models, carry
+
+
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
                     lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
@@ -224,9 +265,9 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     indices local to the chunk) and the state after the chunk's last sample."""
     import pandas as pd
 
-    from . import earth, errors, filtercore, kalman
-    from .attitude import quat_to_mat
-    from .sensors import gps as gps_mod
+    from . import errors, filtercore, kalman
+    from .measurements.base import Epoch, apply_epoch, epoch_groups
+    from .state import ALT, LAT, N_NAV, N_NAV_ERR, VD, VE, VN
 
     lay = setup.layout
     li = lay.ints
@@ -241,127 +282,78 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     prev = np.array(state.prev, float)
     acc = np.array(state.acc, float)
     row0, cov_steps = int(state.row0), int(state.cov_steps)
-    nav_out = np.empty((nsamp + 1, 10))
+    nav_out = np.empty((nsamp + 1, N_NAV))
     sd_out = np.empty((nsamp + 1, n))
     est_out = np.empty((nsamp + 1, n))
     nav_out[0] = nav
     sd_out[0] = np.sqrt(np.diag(P))
     est_out[0] = est
     work = np.zeros((6, n, n))
-    lever = np.asarray(lever_arm_b, float)
-    tau = setup.tau
 
-    if baro is not None and len(baro):
-        b_idx, b_back, ok = _epoch_indices(t, baro["t_s"].to_numpy())
-        b_alt = np.ascontiguousarray(baro["alt_m"].to_numpy()[ok], float)
-        keep = b_idx > 0
-        b_idx, b_back, b_alt = b_idx[keep], b_back[keep], b_alt[keep]
-    else:
-        b_idx, b_back, b_alt = np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
-    b_t = t[b_idx]
-    b_rec = np.zeros((len(b_idx), 4))
-    b_r = setup.baro_sigma**2
+    baro_m, models, zcarry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
+                                                use_gps_velocity)
+    b_rec = np.zeros((len(baro_m.rows), 4))
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
-    jb = 0
+    b_hidx, b_hval = baro_m.row()
+    thresholds = {}
 
-    g_idx = np.zeros(0, np.int64)
-    if gps is not None and len(gps):
-        g_idx, g_back, ok = _epoch_indices(t, gps["t_s"].to_numpy())
-        g = gps[ok]
-        later = g_idx > 0  # a fix at or before the first sample precedes the run
-        g_idx, g_back, g = g_idx[later], g_back[later], g[later]
-        glat = np.radians(g["lat_deg"].to_numpy())
-        glon = np.radians(g["lon_deg"].to_numpy())
-        galt = g["alt_m"].to_numpy()
-        has_vel = use_gps_velocity and "vn_mps" in g.columns
-        gvel = g[["vn_mps", "ve_mps", "vd_mps"]].to_numpy() if has_vel else None
-        gvar, bad = fix_white_variance(g, setup)
-        if bad is not None:
-            j, i = bad
-            raise ValueError(f"GPS fix at t_s = {float(g['t_s'].iloc[j])!r}: its {GPS_SD_COLUMNS[i]} "
-                             f"{float(g[GPS_SD_COLUMNS[i]].iloc[j])!r} m is not above the Gauss-Markov sigma "
-                             f"{math.sqrt(setup.gps_state_var_ned[i])!r} m the filter carries as a state")
-    thr3 = kalman.gate_threshold(3, setup.gate_probability)
-    sensor_part = slice(lay.BG.start, n)
-    innov = []
-    nees_idx, nees_p = [], []
+    def gate(dim):
+        if dim not in thresholds:
+            thresholds[dim] = kalman.gate_threshold(dim, setup.gate_probability)
+        return thresholds[dim]
 
     def run_to(k, kk, jb):
-        return filtercore.propagate(nav, P, est, prev, k, kk, dtheta, dv, dt, setup.model, li, tau, setup.qc,
+        return filtercore.propagate(nav, P, est, prev, k, kk, dtheta, dv, dt, setup.model, li, setup.tau, setup.qc,
                                     cov_steps, row0, final, work, acc, nav_out, sd_out, est_out,
-                                    b_idx, b_alt, b_back, jb, b_r, b_thr, b_rec)
+                                    baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec)
 
-    gsl = lay.GPS
-    t_decay = state.t_decay
     T = np.empty((n, n))
+    needs_T = setup.error_model.needs_T
 
     def to_model(H):
         """Measurement rows are written for phi-convention errors; psi: H_psi = H_phi T."""
-        if setup.model == errors.PSI:
-            errors.fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], li, 1.0)
+        if needs_T:
+            errors.fill_T(T, nav[LAT], nav[ALT], nav[VN], nav[VE], nav[VD], li, 1.0)
             return H @ T
         return H
 
-    k = 0
-    for jg, kk in enumerate(g_idx):
-        kk = int(kk)
+    innov = []
+    nees_idx, nees_p = [], []
+    ep = Epoch(float(t[0]), nav, est, prev, 1.0, state.t_decay)
+    k, jb = 0, 0
+    for kk, group in epoch_groups(models):
         if kk > k:
             jb = run_to(k, kk, jb)
             k = kk
-        x = np.zeros(n)
-        z, H, R = gps_mod.gps_position_measurement(nav[0], nav[1], nav[2], nav[6:10], glat[jg], glon[jg], galt[jg],
-                                                   lever, setup.gps_sigma_ne, setup.gps_sigma_d, n)
-        if gvar is not None:
-            R = np.diag(gvar[jg])
-        if g_back[jg] != 0.0:  # the fix is older than the IMU sample: move the INS back along v
-            z = z - nav[3:6] * g_back[jg]
-        if gsl is not None:
-            # the estimate of a Gauss-Markov error decays like its mean: e_hat(t) = e_hat exp(-dt/tau)
-            est[gsl] *= math.exp(-(t[kk] - t_decay) / setup.noise.gps_tau)
-            t_decay = t[kk]
-            z = z + est[gsl]  # INS - (GPS - e_hat)
-            H[:, gsl] = -np.eye(3)
-        H = to_model(H)
-        inn = kalman.innovation(x, P, z, R, H, thr3)
-        innov.append((t[kk], "gps_pos", 3, inn.nis, inn.accepted, *inn.y, *np.sqrt(np.diag(inn.S))))
-        if inn.accepted:
-            x, P[:] = kalman.correct(x, P, z, R, H)
-        if has_vel and inn.accepted:  # a fix whose position fails the gate is discarded whole
-            # body rate over the earth for the lever-arm velocity w_eb x l: the last corrected
-            # gyro increment minus the earth rate (transport rate neglected, < 3e-5 rad/s)
-            c_bn = quat_to_mat(tuple(nav[6:10])).T
-            w_eb = prev[:3] / dt[kk - 1] - c_bn @ np.array(earth.omega_ie_n(nav[0]))
-            z, H, R = gps_mod.gps_velocity_measurement(nav[3], nav[4], nav[5], nav[6:10], *gvel[jg], lever, w_eb,
-                                                       setup.gps_vel_sigma, n)
-            H = to_model(H)
-            inn = kalman.innovation(x, P, z, R, H, thr3)
-            innov.append((t[kk], "gps_vel", 3, inn.nis, inn.accepted, *inn.y, *np.sqrt(np.diag(inn.S))))
-            if inn.accepted:
-                x, P[:] = kalman.correct(x, P, z, R, H)
+        ep.t, ep.dt_prev = t[kk], dt[kk - 1]
+        x, done = apply_epoch(group, ep, np.zeros(n), P, to_model, gate)
+        for m, inn in done:
+            innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(np.sqrt(np.diag(inn.S)))))
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = errors.remove_error(nav, x, setup.model, li)
-            est[sensor_part] += x[sensor_part]
+            est[lay.sensor] += x[lay.sensor]
         nav_out[kk] = nav
         sd_out[kk] = np.sqrt(np.diag(P))
         est_out[kk] = est
-        nees_idx.append(kk)
-        nees_p.append(P[:9, :9].copy())
+        if any(m.nees_epoch for m, _ in group):
+            nees_idx.append(kk)
+            nees_p.append(P[:N_NAV_ERR, :N_NAV_ERR].copy())
     if k < nsamp:
         jb = run_to(k, nsamp, jb)
-    cols = ["t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2"]
+    cols = list(INNOVATION_COLUMNS)
     frames = [pd.DataFrame(innov, columns=cols)]
-    if len(b_idx):
-        nanc = np.full(len(b_idx), np.nan)
-        frames.append(pd.DataFrame({"t_s": b_t, "sensor": "baro", "dim": 1, "nis": b_rec[:, 0],
+    if len(baro_m.rows):
+        nanc = np.full(len(baro_m.rows), np.nan)
+        frames.append(pd.DataFrame({"t_s": t[baro_m.rows], "sensor": baro_m.name, "dim": baro_m.dim, "nis": b_rec[:, 0],
                                     "accepted": b_rec[:, 1].astype(bool), "y0": b_rec[:, 2], "y1": nanc, "y2": nanc,
                                     "sd_y0": b_rec[:, 3], "sd_y1": nanc, "sd_y2": nanc}))
     innov_df = pd.concat([f for f in frames if len(f)], ignore_index=True) if any(len(f) for f in frames) else frames[0]
     innov_df = innov_df.sort_values(["t_s", "sensor"], kind="stable").reset_index(drop=True)
     innov_df["accepted"] = innov_df["accepted"].astype(int)
-    new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(t_decay), row0 + nsamp,
-                           cov_steps)
-    return (nav_out, sd_out, est_out, innov_df, (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, 9, 9)),
-            new_state)
+    new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(ep.t_decay), row0 + nsamp,
+                           cov_steps, zcarry)
+    return (nav_out, sd_out, est_out, innov_df,
+            (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, N_NAV_ERR, N_NAV_ERR)), new_state)
 
 
 def nees_series(nav, truth, nees_idx, nees_p, model, layout):

@@ -1260,8 +1260,10 @@ def _check_baro_inside(rf, b, baro_all, t0, t1):
 
 def _request(rf, error_model, gps_outages, chunksize, aided):
     if error_model is not None:
-        if error_model not in ("psi", "phi"):
-            raise ConfigError(f"--error-model must be psi or phi, got {error_model!r}")
+        from .catalog import ERROR_MODEL_NAMES
+
+        if error_model not in ERROR_MODEL_NAMES:
+            raise ConfigError(f"--error-model must be {' or '.join(ERROR_MODEL_NAMES)}, got {error_model!r}")
         rf = dataclasses.replace(rf, filter=dataclasses.replace(rf.filter, error_model=error_model))
     try:
         items = parse_gps_outages(gps_outages)

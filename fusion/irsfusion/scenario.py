@@ -10,10 +10,10 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, repo_root, resolve_named_file, where
+from .measurements.zupt import ZuptConfig
 from .trajectory import InitialState, Segment
-
-ERROR_MODELS = ("psi", "phi")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +61,7 @@ class FilterConfig:
     init_vel_sd_mps: float = 0.1
     init_att_sd_deg: tuple[float, float, float] = (0.05, 0.05, 0.2)
     gps_velocity: bool = True  # use GPS velocity fixes when the receiver provides them
+    zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:

@@ -34,6 +34,7 @@ from matplotlib import ticker
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyBboxPatch
 
+from ..catalog import MEASUREMENTS
 from ..outputs import atomic_write
 from .build import pdf_metadata, write_pdf
 from .data import ReportError, _read_csv, _require, read_summary
@@ -60,7 +61,7 @@ SHORT = {"north_m": "N", "east_m": "E", "down_m": "D", "vn_mps": "vN", "ve_mps":
          "att_n_rad": "att N", "att_e_rad": "att E", "att_d_rad": "att D"}
 NEES_PARTS = (("nees", "all 9 navigation error states"), ("nees_pos", "position (3 states)"),
               ("nees_vel", "velocity (3 states)"), ("nees_att", "attitude (3 states)"))
-NIS_SENSORS = {"gps_pos": "GPS position", "gps_vel": "GPS velocity", "baro": "baro altitude"}
+NIS_SENSORS = {m.name: m.phrase for m in MEASUREMENTS.values()}  # the measurement registry
 # (mc_runs.csv / runs_distribution key, label, unit): the run distributions of the summary table
 RUN_ROWS = (
     ("aided_hor_rms_m", "Aided horizontal error, RMS over the run", "m"),

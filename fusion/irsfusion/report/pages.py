@@ -16,6 +16,7 @@ from matplotlib.patches import FancyBboxPatch
 from scipy.stats import chi2
 
 from .. import earth
+from ..catalog import ERROR_MODELS, MEASUREMENTS
 from . import tables
 from .data import (ACCEL_BIAS, ACCEL_BIAS_SD, ACCEL_BIAS_TRUE, AXES, BARO_BIAS, GYRO_BIAS, GYRO_BIAS_SD,
                    GYRO_BIAS_TRUE, RunData, decimate_index)
@@ -38,15 +39,10 @@ COMPONENT_OF = {
     "err_vn_mps": "vn_mps", "err_ve_mps": "ve_mps", "err_vd_mps": "vd_mps",
     "err_roll_deg": "roll_deg", "err_pitch_deg": "pitch_deg", "err_yaw_deg": "yaw_deg",
 }
-SENSORS = {  # innovations.csv sensor -> (title, unit, component names)
-    "gps_pos": ("GPS position", "m", ("north", "east", "down")),
-    "gps_vel": ("GPS velocity", "m/s", ("north", "east", "down")),
-    "baro": ("Baro altitude", "m", ("altitude",)),
-}
-ERROR_MODEL_TEXT = {
-    "psi": "psi-angle error model (attitude error against the computed navigation frame)",
-    "phi": "phi-angle error model (attitude error against the true navigation frame)",
-}
+# innovations.csv sensor -> (title, unit, component names), and the error models' texts: from the
+# registries (catalog.py holds names and texts only, no pipeline code)
+SENSORS = {m.name: (m.title, m.unit, m.components) for m in MEASUREMENTS.values()}
+ERROR_MODEL_TEXT = {name: m.text for name, m in ERROR_MODELS.items()}
 
 
 def _t(run: RunData, df):

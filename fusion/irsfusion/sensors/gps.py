@@ -13,7 +13,7 @@ Simulation
     scenario events of :class:`GpsEvents` (outages, steps, single-epoch outliers).
 
 Measurement models (error state "computed - true", the package convention)
-    Error-state layout from :mod:`irsfusion.errors` (the navigation blocks lead every layout):
+    Error-state layout from :mod:`irsfusion.state` (the navigation blocks lead every layout):
     ``POS`` dr NED (m), ``VEL`` dv NED (m/s), ``ATT`` phi (rad, NED) with
     mat_nb_computed = (I - [phi x]) mat_nb_true.
     Each model returns ``(z, H, R)`` with z = INS-predicted antenna quantity - GPS quantity, so
@@ -35,12 +35,12 @@ from numba import njit
 from scipy.signal import lfilter
 
 from .. import attitude, earth
-from ..errors import make_layout
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
+from ..state import make_layout
 
 # ---- error-state layout contract (index slices into the error state dx) -------------------
 _NAV = make_layout(False)
-POS, VEL, ATT = _NAV.POS, _NAV.VEL, _NAV.ATT  # the same in every layout (errors.make_layout)
+POS, VEL, ATT = _NAV.POS, _NAV.VEL, _NAV.ATT  # the same in every layout (state.layout_from_blocks)
 POS_0, VEL_0, ATT_0 = POS.start, VEL.start, ATT.start  # (compiled kernels take ints)
 
 # ---- output columns (names carry units) -----------------------------------------------------

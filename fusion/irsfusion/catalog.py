@@ -1,0 +1,72 @@
+"""Names and texts of the estimator's parts, one registry each, no numerics: the CLI, the scenario
+and run-file loaders, the Monte Carlo statistics and the report take their choices, labels and
+dimensions from here (importable without numpy or the compiled kernels, so ``irsfusion --help``
+and the report stay light and the report still imports no pipeline code).
+
+ERROR_MODELS   name -> :class:`ErrorModel` (psi, phi); the physics is in :mod:`irsfusion.errors`.
+MEASUREMENTS   innovations.csv ``sensor`` -> :class:`MeasurementInfo`, in the filter's order at
+               one IMU sample; the models are in :mod:`irsfusion.measurements`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class ErrorModel:
+    """One error-state model: ``code`` for the compiled kernels, ``label`` for tables, ``text``
+    for the report, ``needs_T``: measurement rows are written for phi-convention errors, so a
+    model whose attitude/velocity errors differ maps them by H_model = H_phi T
+    (:func:`irsfusion.errors.fill_T`)."""
+
+    name: str
+    code: int
+    label: str
+    text: str
+    needs_T: bool
+
+
+ERROR_MODELS = {
+    "psi": ErrorModel("psi", 0, "psi angle",
+                      "psi-angle error model (attitude error against the computed navigation frame)", True),
+    "phi": ErrorModel("phi", 1, "phi angle",
+                      "phi-angle error model (attitude error against the true navigation frame)", False),
+}
+ERROR_MODEL_NAMES = tuple(ERROR_MODELS)
+
+
+def error_model(name) -> ErrorModel:
+    """The registered model of a name (or of a code); ValueError naming the choices otherwise."""
+    for m in ERROR_MODELS.values():
+        if name == m.name or (not isinstance(name, (str, bool)) and name == m.code):
+            return m
+    raise ValueError(f"error model must be one of {', '.join(ERROR_MODEL_NAMES)}, got {name!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class MeasurementInfo:
+    """What a summary, a NIS statistic and a report page need to know about a measurement:
+    ``name`` (innovations.csv sensor), ``title`` (page titles), ``phrase`` (inside sentences),
+    ``dim``, ``unit`` and the names of its ``components``; ``summary_key`` the prefix of its
+    accepted/rejected counts in summary.json; ``optional``: only in filters configured for it
+    (tables list it only when it was used)."""
+
+    name: str
+    title: str
+    phrase: str
+    dim: int
+    unit: str
+    components: tuple[str, ...]
+    summary_key: str
+    optional: bool = False
+
+
+MEASUREMENTS = {m.name: m for m in (
+    MeasurementInfo("gps_pos", "GPS position", "GPS position", 3, "m", ("north", "east", "down"), "gps"),
+    MeasurementInfo("gps_vel", "GPS velocity", "GPS velocity", 3, "m/s", ("north", "east", "down"), "gps_vel"),
+    MeasurementInfo("baro", "Baro altitude", "baro altitude", 1, "m", ("altitude",), "baro"),
+    MeasurementInfo("zupt", "Zero velocity (ZUPT)", "zero velocity", 3, "m/s", ("north", "east", "down"), "zupt",
+                    True),
+    MeasurementInfo("zaru", "Zero angular rate (ZARU)", "zero angular rate", 3, "rad/s", ("x", "y", "z"), "zaru", True),
+)}

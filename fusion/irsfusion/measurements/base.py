@@ -1,0 +1,94 @@
+"""The measurement interface, the epoch rule and the one update of an epoch (see the package
+docstring)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import ClassVar
+
+import numpy as np
+
+
+def epoch_rows(t_grid, t_meas):
+    """IMU sample at or just after each measurement time, the time offset (s) back to it, and
+    the mask of the measurements inside the grid (the one epoch rule of the filter)."""
+    idx = np.searchsorted(t_grid, np.asarray(t_meas) - 1e-9)
+    ok = idx < len(t_grid)
+    idx = idx[ok]
+    return idx, t_grid[idx] - np.asarray(t_meas)[ok], ok
+
+
+@dataclasses.dataclass
+class Epoch:
+    """The filter's view at one epoch, for :meth:`Measurement.measure`: ``t`` the sample time,
+    ``nav`` (10,) the navigation state, ``est`` (n,) the accumulated sensor-error estimates (a
+    model may decay a Gauss-Markov estimate in place and move ``t_decay``), ``prev`` (6,) the
+    last corrected increments (gyro, accelerometer) over ``dt_prev`` s."""
+
+    t: float
+    nav: np.ndarray
+    est: np.ndarray
+    prev: np.ndarray
+    dt_prev: float
+    t_decay: float = 0.0
+
+
+class Measurement:
+    """One measurement model (package docstring). Class attributes: ``name`` (the catalog key
+    and innovations.csv sensor), ``dim``, ``compiled`` (applied inside the compiled loop through
+    :meth:`row`), ``after`` (applied at an epoch only when that measurement of the same epoch
+    was accepted: a GPS fix whose position fails the gate is discarded whole), ``nees_epoch``
+    (the filter records its covariance for the NEES at these epochs). Instances carry
+    ``rows`` (chunk-local IMU sample index of each epoch, increasing, > 0) and ``blocks``."""
+
+    name: ClassVar[str] = ""
+    dim: ClassVar[int] = 0
+    compiled: ClassVar[bool] = False
+    after: ClassVar[str | None] = None
+    nees_epoch: ClassVar[bool] = False
+    blocks: tuple = ()
+    rows: np.ndarray = np.zeros(0, np.int64)
+
+    def measure(self, j: int, ep: Epoch):
+        """(z (dim,), H (dim, n), R (dim, dim)) at epoch j, or None: no update."""
+        raise NotImplementedError
+
+
+def epoch_groups(models):
+    """The epochs of the non-compiled models merged in time: a list of (row, [(model, j), ...]),
+    rows increasing; within a row the models keep their order, and a model's second epoch on
+    the same row opens a new group (each group is one update, fed back before the next)."""
+    ev = [(int(r), i, j) for i, m in enumerate(models) for j, r in enumerate(m.rows)]
+    ev.sort()
+    groups = []
+    for r, i, j in ev:
+        if not groups or groups[-1][0] != r or any(mm is models[i] for mm, _ in groups[-1][1]):
+            groups.append((r, []))
+        groups[-1][1].append((models[i], j))
+    return groups
+
+
+def apply_epoch(group, ep: Epoch, x, P, to_model, gate):
+    """The measurement update of one epoch: for each (model, j) in order, z, H, R from the model,
+    H mapped to the filter's error model (``to_model``), innovation and chi-square gate
+    (``gate(dim)`` the threshold), Kalman update through :mod:`irsfusion.kalman` (Joseph form)
+    when accepted. x (n,) the error-state estimate of this epoch, P (n, n) updated in place.
+    Returns (x, [(model, Innovation), ...])."""
+    from .. import kalman
+
+    accepted = {}
+    out = []
+    for m, j in group:
+        if m.after is not None and not accepted.get(m.after, False):
+            continue
+        zhr = m.measure(j, ep)
+        if zhr is None:
+            continue
+        z, H, R = zhr
+        H = to_model(H)
+        inn = kalman.innovation(x, P, z, R, H, gate(m.dim))
+        if inn.accepted:
+            x, P[:] = kalman.correct(x, P, z, R, H)
+        accepted[m.name] = inn.accepted
+        out.append((m, inn))
+    return x, out

@@ -1,0 +1,290 @@
+"""The error state, named once: state blocks, the layout derived from them, the indices the
+compiled kernels read by name, the navigation-vector indices, and the continuous noise of the
+sensor-error states.
+
+State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for the models)
+    block  size  contributed by                      driving noise
+    POS    3     navigation error (errors)           -
+    VEL    3     navigation error (errors)           W_ACCEL (accelerometer white noise)
+    ATT    3     navigation error (errors)           W_GYRO (gyro white noise)
+    BG, BA 3+3   IMU biases (sensors/imu)            W_BG, W_BA
+    BARO   1     baro measurement (measurements/baro) W_BARO
+    SG, SA 3+3   IMU scale factors, optional          W_SG, W_SA
+    GPS    3     GPS position Gauss-Markov error, optional (measurements/gps) W_GPS
+A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
+a block's position is wherever the composition puts it. Compiled kernels receive
+:attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
+-1 for a block the composition does not contain), so no kernel knows a position.
+
+Navigation vector (10,): [lat rad, lon rad, h m, vN, vE, vD m/s, q0..q3 (quat_nb, scalar first)];
+:data:`LAT`, :data:`LON`, :data:`ALT`, :data:`VN` .. :data:`VD`, :data:`Q0` (ints for the kernels)
+and the slices :data:`NAV_VEL`, :data:`NAV_QUAT`. :data:`N_NAV_ERR` = 9 navigation error
+components (POS, VEL, ATT), the NEES dimension.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+# ---- navigation vector ----------------------------------------------------------------------
+LAT, LON, ALT = 0, 1, 2
+VN, VE, VD = 3, 4, 5
+Q0 = 6
+N_NAV = 10
+NAV_VEL = slice(VN, VD + 1)
+NAV_QUAT = slice(Q0, Q0 + 4)
+N_NAV_ERR = 9  # POS (3), VEL (3), ATT (3)
+
+
+# ---- blocks ---------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class StateBlock:
+    """One block of the error state: ``name`` (a :class:`LayoutIndex` field), ``size``,
+    ``noise`` the name of its white driving-noise block (None: not driven), ``axes`` the
+    component labels (one character each; "" for a scalar)."""
+
+    name: str
+    size: int
+    noise: str | None
+    axes: str
+
+
+# navigation error (errors.py): POS and the white IMU noises that drive VEL and ATT
+POS = StateBlock("POS", 3, None, "NED")
+VEL = StateBlock("VEL", 3, None, "NED")
+ATT = StateBlock("ATT", 3, None, "NED")
+NAV_ERROR = (POS, VEL, ATT)
+NAV_NOISE = (("W_GYRO", 3), ("W_ACCEL", 3))  # gyro (ATT) and accelerometer (VEL) white noise
+# IMU sensor errors (sensors/imu.py: b_g, b_a, s_g, s_a of the increments' error model)
+BG = StateBlock("BG", 3, "W_BG", "xyz")
+BA = StateBlock("BA", 3, "W_BA", "xyz")
+SG = StateBlock("SG", 3, "W_SG", "xyz")
+SA = StateBlock("SA", 3, "W_SA", "xyz")
+IMU_BIAS = (BG, BA)
+IMU_SCALE = (SG, SA)
+# aiding-sensor errors (contributed by their measurement models)
+BARO = StateBlock("BARO", 1, "W_BARO", "")
+GPS = StateBlock("GPS", 3, "W_GPS", "NED")
+
+
+class LayoutIndex(NamedTuple):
+    """Start index of every block in the error state (POS .. GPS, then n) and in the noise input
+    (W_GYRO .. W_GPS, then n_noise); -1 for a block the layout does not contain. A numba-
+    compatible named tuple: the compiled kernels read ``lay.BG``, never a position."""
+
+    POS: int
+    VEL: int
+    ATT: int
+    BG: int
+    BA: int
+    BARO: int
+    SG: int
+    SA: int
+    GPS: int
+    n: int
+    W_GYRO: int
+    W_ACCEL: int
+    W_BG: int
+    W_BA: int
+    W_BARO: int
+    W_SG: int
+    W_SA: int
+    W_GPS: int
+    n_noise: int
+
+
+_STATE_NAMES = LayoutIndex._fields[: LayoutIndex._fields.index("n")]
+_NOISE_NAMES = LayoutIndex._fields[LayoutIndex._fields.index("n") + 1 : -1]
+
+
+@dataclasses.dataclass(frozen=True)
+class StateLayout:
+    """Error-state and noise-input layout of one filter composition, as slices (None for a block
+    it does not contain); ``n`` states, ``n_noise`` white-noise inputs, ``blocks`` the
+    composition in order."""
+
+    POS: slice
+    VEL: slice
+    ATT: slice
+    BG: slice
+    BA: slice
+    BARO: slice | None
+    SG: slice | None
+    SA: slice | None
+    n: int
+    W_GYRO: slice
+    W_ACCEL: slice
+    W_BG: slice
+    W_BA: slice
+    W_BARO: slice | None
+    W_SG: slice | None
+    W_SA: slice | None
+    n_noise: int
+    GPS: slice | None = None
+    W_GPS: slice | None = None
+    blocks: tuple = ()
+
+    @property
+    def scale_factors(self) -> bool:
+        return self.SG is not None
+
+    @property
+    def nav(self) -> slice:
+        """The navigation error part (POS, VEL, ATT)."""
+        return slice(self.POS.start, self.ATT.stop)
+
+    @property
+    def sensor(self) -> slice:
+        """The sensor-error part: every state after the navigation error (fed back into the
+        accumulated estimates)."""
+        return slice(self.ATT.stop, self.n)
+
+    @property
+    def ints(self) -> LayoutIndex:
+        """The :class:`LayoutIndex` of this layout, for the compiled kernels."""
+        def start(name):
+            s = getattr(self, name)
+            return s.start if s is not None else -1
+
+        return LayoutIndex(*(start(k) for k in _STATE_NAMES), self.n, *(start(k) for k in _NOISE_NAMES), self.n_noise)
+
+    def has(self, block: StateBlock) -> bool:
+        return getattr(self, block.name) is not None
+
+    def names(self) -> tuple[str, ...]:
+        """State names in order, e.g. 'POS_N', 'ATT_D', 'BG_x', 'BARO'."""
+        out = []
+        for b in self.blocks:
+            out += [b.name] if b.size == 1 else [f"{b.name}_{a}" for a in b.axes]
+        return tuple(out)
+
+
+def layout_from_blocks(blocks) -> StateLayout:
+    """The layout of a composition: the blocks in the order given (the navigation error first:
+    every kernel needs POS, VEL, ATT and the IMU biases), the noise inputs NAV_NOISE then the
+    driving noise of each driven block in the same order."""
+    blocks = tuple(blocks)
+    names = [b.name for b in blocks]
+    if len(set(names)) != len(names):
+        raise ValueError(f"a state block appears twice in {names}")
+    unknown = [b.name for b in blocks if b.name not in _STATE_NAMES] + \
+        [b.noise for b in blocks if b.noise is not None and b.noise not in _NOISE_NAMES]
+    if unknown:
+        raise ValueError(f"blocks {unknown} are not LayoutIndex fields (add them in state.py)")
+    if blocks[:3] != NAV_ERROR or any(b not in blocks for b in IMU_BIAS):
+        raise ValueError(f"a layout starts with POS, VEL, ATT and holds BG, BA, got {names}")
+    fields = {k: None for k in _STATE_NAMES + _NOISE_NAMES}
+    i = 0
+    for b in blocks:
+        fields[b.name] = slice(i, i + b.size)
+        i += b.size
+    n = i
+    i = 0
+    for name, size in NAV_NOISE + tuple((b.noise, b.size) for b in blocks if b.noise is not None):
+        fields[name] = slice(i, i + size)
+        i += size
+    return StateLayout(**fields, n=n, n_noise=i, blocks=blocks)
+
+
+def make_layout(scale_factors: bool, gps_states: bool = False) -> StateLayout:
+    """The standard composition (:func:`irsfusion.navigator.filter_setup` builds the same from
+    its models): navigation error, IMU biases, baro bias, the optional IMU scale factors and the
+    optional GPS Gauss-Markov error -- 16 states, 22 with scale factors, 3 more with GPS states."""
+    return layout_from_blocks(NAV_ERROR + IMU_BIAS + (BARO,) + (IMU_SCALE if scale_factors else ()) +
+                              ((GPS,) if gps_states else ()))
+
+
+# ---- continuous noise of the sensor-error states ----------------------------------------------
+
+
+class Taus(NamedTuple):
+    """Correlation times (s, inf: random walk / random constant) of the sensor-error blocks, for
+    the compiled F (read by name: ``tau.BG``)."""
+
+    BG: float
+    BA: float
+    BARO: float
+    SG: float
+    SA: float
+    GPS: float
+
+
+@dataclasses.dataclass(frozen=True)
+class NoiseParams:
+    """Continuous-time noise of the error model, SI units (datasheet units are converted at the
+    edges, :mod:`irsfusion.units`).
+
+    gyro_arw   rad/sqrt(s)   white rate noise density (angle random walk)
+    accel_vrw  m/s/sqrt(s)   white specific-force noise density (velocity random walk)
+    For each sensor-error state x in (gyro_bias rad/s, accel_bias m/s^2, baro_bias m,
+    gyro_scale 1, accel_scale 1, gps m):
+    x_sigma    steady-state sigma of a first-order Gauss-Markov process (with x_tau finite);
+               with x_tau = inf it only serves as the initial uncertainty (random constant)
+    x_tau      correlation time, s; inf: random walk / random constant (F diagonal 0)
+    x_rw       random-walk driving density, unit/sqrt(s)
+    The white driving-noise intensity is q = 2 sigma^2 / tau + rw^2  (first-order Gauss-Markov,
+    Brown & Hwang 4th ed. Ch. 2) -- rw^2 alone when tau = inf.
+    """
+
+    gyro_arw: float
+    accel_vrw: float
+    gyro_bias_sigma: float = 0.0
+    gyro_bias_tau: float = math.inf
+    gyro_bias_rw: float = 0.0
+    accel_bias_sigma: float = 0.0
+    accel_bias_tau: float = math.inf
+    accel_bias_rw: float = 0.0
+    baro_bias_sigma: float = 0.0
+    baro_bias_tau: float = math.inf
+    baro_bias_rw: float = 0.0
+    gyro_scale_sigma: float = 0.0
+    gyro_scale_tau: float = math.inf
+    gyro_scale_rw: float = 0.0
+    accel_scale_sigma: float = 0.0
+    accel_scale_tau: float = math.inf
+    accel_scale_rw: float = 0.0
+    gps_sigma: float = 0.0
+    gps_tau: float = math.inf
+    gps_rw: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name.endswith("_tau"):
+                if not v > 0:
+                    raise ValueError(f"{f.name} must be > 0 (inf for a random walk), got {v}")
+            elif not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{f.name} must be finite and >= 0, got {v}")
+
+    @property
+    def taus(self) -> Taus:
+        """Correlation times of the sensor-error blocks, s (:class:`Taus`)."""
+        return Taus(float(self.gyro_bias_tau), float(self.accel_bias_tau), float(self.baro_bias_tau),
+                    float(self.gyro_scale_tau), float(self.accel_scale_tau), float(self.gps_tau))
+
+    def driving_intensity(self, name: str) -> float:
+        """q of one sensor-error state ('gyro_bias', ..., 'accel_scale', 'gps'), unit^2/s."""
+        sigma, tau, rw = (getattr(self, f"{name}_{k}") for k in ("sigma", "tau", "rw"))
+        return (2.0 * sigma * sigma / tau if math.isfinite(tau) else 0.0) + rw * rw
+
+
+# noise block -> NoiseParams name of its driving intensity
+_DRIVING = {"W_BG": "gyro_bias", "W_BA": "accel_bias", "W_BARO": "baro_bias", "W_SG": "gyro_scale",
+            "W_SA": "accel_scale", "W_GPS": "gps"}
+
+
+def noise_intensity(noise: NoiseParams, layout: StateLayout):
+    """Diagonal of the continuous white-noise intensity Qc (n_noise,), ordered as the W_* blocks."""
+    import numpy as np
+
+    qc = np.zeros(layout.n_noise)
+    qc[layout.W_GYRO] = noise.gyro_arw**2
+    qc[layout.W_ACCEL] = noise.accel_vrw**2
+    for w, name in _DRIVING.items():
+        if getattr(layout, w) is not None:
+            qc[getattr(layout, w)] = noise.driving_intensity(name)
+    return qc
