@@ -6,13 +6,16 @@ Detector (Groves 2013 Sec. 15.3, "zero-velocity updates"; Skog, Handel, Nilsson 
 magnitude (MAG) and angular-rate-energy (ARE) detectors): over the window of the W IMU intervals
 (``window_s``) ending at an epoch, with f_i = dv_i / dt_i and w_i = dtheta_i / dt_i the raw
 specific force and rate,
-    MAG:  (1/W) sum (|f_i| - g)^2  <  accel_threshold_mps2^2     (g: local gravity, earth.gravity)
-    ARE:  (1/W) sum |w_i|^2        <  gyro_threshold_dps^2
+    ARE:     (1/W) sum |w_i|^2        <  gyro_threshold_dps^2
+    MAG:     (1/W) sum (|f_i| - g)^2  <  accel_threshold_mps2^2   (g: local gravity, earth.gravity)
+    spread:  max |f_i - f_bar|        <  accel_threshold_mps2     (a changing specific force)
+    level:   |(C_nb f_bar)_horizontal| < accel_threshold_mps2     (a steady horizontal acceleration
+                                                                   changes |f| only by a^2 / 2g)
 and, since a vehicle in uniform straight motion gives the IMU exactly the specific force and
 rate of rest (earth rate, transport rate and Coriolis below 3e-2 m/s^2 and 1e-4 rad/s even for an
-aircraft in cruise), the navigation solution's speed below ``max_speed_mps``. The window test
-follows the detector's statistics, so the thresholds scale with the IMU's noise per sample
-(tactical grade at 100 Hz: 5e-3 m/s^2 and 3.6e-4 rad/s per axis).
+aircraft in cruise), the navigation solution's speed below ``max_speed_mps``. The thresholds are
+on the raw samples, so they scale with the IMU's noise per sample (tactical grade at 100 Hz:
+5e-3 m/s^2 and 3.6e-4 rad/s per axis).
 
 ZUPT (every ``interval_s`` while stationary): the true velocity is zero, so
     z = v_ins - 0 = dv,   H[:, VEL] = I,   R = velocity_sd_mps^2 I          (Groves Eq. 15.24)
@@ -50,7 +53,7 @@ class ZuptConfig:
 
     enabled: bool = False
     window_s: float = 1.0  # detector window
-    accel_threshold_mps2: float = 0.05  # RMS over the window of |f| - g
+    accel_threshold_mps2: float = 0.05  # RMS of |f| - g, spread of f, horizontal f^n over the window
     gyro_threshold_dps: float = 0.2  # RMS over the window of |w_ib^b|
     max_speed_mps: float = 0.5  # speed of the navigation solution above which no ZUPT applies
     interval_s: float = 0.1  # ZUPT update interval while stationary
@@ -70,48 +73,68 @@ class ZuptConfig:
 
 @njit(cache=True)
 def _window_stats(th, dv, dt, tail, rows, w):
-    """Means over the w intervals ending at each chunk row (interval q ends at row q + 1; q < 0
-    are the previous chunk's last intervals, tail (w-1, 6) of [f, w_ib] per interval):
-    [|f|, |f|^2, |w|^2, w_x, w_y, w_z] (rows, 6), summed in interval order."""
+    """Statistics over the w intervals ending at each chunk row (interval q ends at row q + 1;
+    q < 0 are the previous chunk's last intervals, tail (w-1, 6) of [f, w_ib] per interval):
+    [mean |f|, mean |f|^2, mean |w|^2, mean w (3), mean f (3), max |f_i - mean f|] (rows, 10),
+    summed in interval order."""
     nt = tail.shape[0]
-    out = np.empty((rows.shape[0], 6))
+    out = np.empty((rows.shape[0], 10))
+    buf = np.empty((w, 6))
     for j in range(rows.shape[0]):
-        s0 = s1 = s2 = sx = sy = sz = 0.0
-        for q in range(rows[j] - w, rows[j]):
+        for i in range(w):
+            q = rows[j] - w + i
             if q >= 0:
-                fx, fy, fz = dv[q, 0] / dt[q], dv[q, 1] / dt[q], dv[q, 2] / dt[q]
-                gx, gy, gz = th[q, 0] / dt[q], th[q, 1] / dt[q], th[q, 2] / dt[q]
+                for c in range(3):
+                    buf[i, c] = dv[q, c] / dt[q]
+                    buf[i, 3 + c] = th[q, c] / dt[q]
             else:
-                fx, fy, fz, gx, gy, gz = tail[nt + q, 0], tail[nt + q, 1], tail[nt + q, 2], tail[nt + q, 3], \
-                    tail[nt + q, 4], tail[nt + q, 5]
-            f2 = fx * fx + fy * fy + fz * fz
+                for c in range(6):
+                    buf[i, c] = tail[nt + q, c]
+        s0 = s1 = s2 = 0.0
+        m = np.zeros(6)
+        for i in range(w):
+            f2 = buf[i, 0] * buf[i, 0] + buf[i, 1] * buf[i, 1] + buf[i, 2] * buf[i, 2]
             s0 += math.sqrt(f2)
             s1 += f2
-            s2 += gx * gx + gy * gy + gz * gz
-            sx += gx
-            sy += gy
-            sz += gz
+            s2 += buf[i, 3] * buf[i, 3] + buf[i, 4] * buf[i, 4] + buf[i, 5] * buf[i, 5]
+            for c in range(6):
+                m[c] += buf[i, c]
+        for c in range(6):
+            m[c] /= w
+        spread = 0.0
+        for i in range(w):
+            dx, dy, dz = buf[i, 0] - m[0], buf[i, 1] - m[1], buf[i, 2] - m[2]
+            spread = max(spread, math.sqrt(dx * dx + dy * dy + dz * dz))
         out[j, 0], out[j, 1], out[j, 2] = s0 / w, s1 / w, s2 / w
-        out[j, 3], out[j, 4], out[j, 5] = sx / w, sy / w, sz / w
+        out[j, 3], out[j, 4], out[j, 5] = m[3], m[4], m[5]
+        out[j, 6], out[j, 7], out[j, 8] = m[0], m[1], m[2]
+        out[j, 9] = spread
     return out
 
 
 def _stationary_imu(stats, cfg: ZuptConfig):
-    """ARE test on the window statistics (the MAG test needs the local gravity: at the epoch)."""
-    return stats[:, 2] < (cfg.gyro_threshold_dps * DEG) ** 2
+    """The tests that need no navigation state: rate energy (ARE) and the spread of the specific
+    force about its window mean (a changing specific force: the onset of an acceleration)."""
+    return (stats[:, 2] < (cfg.gyro_threshold_dps * DEG) ** 2) & (stats[:, 9] < cfg.accel_threshold_mps2)
 
 
-def _mag_ok(st, nav, cfg: ZuptConfig) -> bool:
-    """MAG test at the epoch with the local gravity, and the speed gate."""
+def _stationary_at(st, nav, cfg: ZuptConfig) -> bool:
+    """The tests at the epoch: the speed gate, MAG with the local gravity, and the horizontal
+    part of the window-mean specific force in the navigation frame (a constant horizontal
+    acceleration a changes |f| only by a^2 / 2g)."""
     if float(np.linalg.norm(nav[NAV_VEL])) > cfg.max_speed_mps:
         return False
     g = float(earth.gravity(nav[LAT], nav[ALT]))
-    return st[1] - 2.0 * g * st[0] + g * g < cfg.accel_threshold_mps2**2
+    if not st[1] - 2.0 * g * st[0] + g * g < cfg.accel_threshold_mps2**2:
+        return False
+    f_n = quat_to_mat(tuple(nav[NAV_QUAT])) @ st[6:9]
+    return math.hypot(f_n[0], f_n[1]) < cfg.accel_threshold_mps2
 
 
 class ZeroVelocity(Measurement):
     name = "zupt"
     dim = 3
+    nees_epoch = True  # the NEES is also recorded at ZUPT epochs (holds without GPS)
 
     def __init__(self, layout, cfg: ZuptConfig, rows=None, stats=None):
         self.layout, self.cfg = layout, cfg
@@ -119,7 +142,7 @@ class ZeroVelocity(Measurement):
         self.stats = stats
 
     def measure(self, j: int, ep: Epoch):
-        if not _mag_ok(self.stats[j], ep.nav, self.cfg):
+        if not _stationary_at(self.stats[j], ep.nav, self.cfg):
             return None
         H = np.zeros((3, self.layout.n))
         H[:, self.layout.VEL] = np.eye(3)
@@ -138,9 +161,9 @@ class ZeroAngularRate(Measurement):
 
     def measure(self, j: int, ep: Epoch):
         st, nav, lay = self.stats[j], ep.nav, self.layout
-        if not _mag_ok(st, nav, self.cfg):
+        if not _stationary_at(st, nav, self.cfg):
             return None
-        w_bar = st[3:6]
+        w_bar = np.array(st[3:6])
         w_c = w_bar - ep.est[lay.BG]
         if lay.SG is not None:
             w_c = w_c / (1.0 + ep.est[lay.SG])
@@ -200,4 +223,5 @@ def zupt_for_chunk(setup, carry: ZuptCarry, row0: int, dtheta, dv, dt):
     zaru = ZeroAngularRate(setup.layout, cfg, setup.noise.gyro_arw, *sel(a_rows)) if cfg.angular_rate else None
     raw = np.column_stack([dv / dt[:, None], dtheta / dt[:, None]])
     tail = np.concatenate([carry.tail, raw])[-(carry.w - 1):] if carry.w > 1 else np.zeros((0, 6))
+    tail = np.ascontiguousarray(tail, float)
     return zupt, zaru, ZuptCarry(carry.w, carry.steps, np.ascontiguousarray(tail))
