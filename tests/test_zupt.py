@@ -4,6 +4,7 @@ GIVEN a stationary hold, a hold-then-taxi run or the default flight, WHEN the ai
 with ``[filter.zupt] enabled = true``, THEN the figures below hold."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -18,6 +19,12 @@ from irsfusion.simulate import simulate
 from irsfusion.trajectory import Segment
 
 ZUPT_ON = ZuptConfig(enabled=True)
+
+
+def zaru_r(setup):
+    """The ZARU variance per axis, rad^2/s^2, written out from its definition."""
+    z = setup.cfg.zupt
+    return setup.noise.gyro_arw**2 / z.window_s + (z.angular_rate_sd_dph * math.pi / 180.0 / 3600.0) ** 2
 
 
 def _hold(minutes, zupt, **zkw):
@@ -68,8 +75,11 @@ def test_stationary_hold_velocity_covariance_collapses(hold10):
 
 def test_zero_angular_rate_update_estimates_gyro_bias():
     """With ZARU the gyro bias is observed directly (z = corrected rate - C_bn w_ie^n): after 10
-    minutes its error is within 3 sigma on every axis and the sigma of the vertical gyro bias (not
-    observable through ZUPT alone: heading is not) is below a third of its 1-deg/h start."""
+    minutes its error is within 3 sigma on every axis, and the sigma of the vertical gyro bias (not
+    observable through ZUPT alone: heading is not) is near the averaging limit sqrt(R / N) of
+    N = 600 one-second windows, R = ARW^2 / 1 s + (1 deg/h)^2 (7.5 deg/h for the tactical
+    0.125 deg/sqrt(h), hence 0.31 deg/h), the bias random walk adding a little: within 1.5 times
+    that and below half of its 1.04-deg/h start."""
     sc = _hold(10, ZUPT_ON, angular_rate=True)
     sim = simulate(sc)
     ar = aided_from_sim(sim, sc.filter)
@@ -78,7 +88,9 @@ def test_zero_angular_rate_update_estimates_gyro_bias():
     assert len(zaru) == 600 and zaru.accepted.all()  # once per 1-s window (1 s .. 600 s)
     e = (ar.est[-1, lay.BG] - sim.imu.gyro_bias_radps[-1]) / ar.sd[-1, lay.BG]
     assert np.all(np.abs(e) < 3.0)
-    assert ar.sd[-1, lay.BG][2] < ar.sd[0, lay.BG][2] / 3.0
+    limit = math.sqrt(zaru_r(ar.setup) / len(zaru))
+    assert limit <= ar.sd[-1, lay.BG][2] < 1.5 * limit
+    assert ar.sd[-1, lay.BG][2] < ar.sd[0, lay.BG][2] / 2.0
 
 
 def test_hold_then_taxi_nees_in_band():
@@ -158,3 +170,27 @@ def test_zupt_config_errors_name_the_key(tmp_path):
     p.write_text(text.replace("window_s = -1.0", "windows_s = 1.0"))
     with pytest.raises(ConfigError, match=r"bad\.toml: filter\.zupt\.windows_s: unknown key"):
         load_scenario(p)
+
+
+def test_recorded_log_with_zupt(tmp_path):
+    """A recorded log (the demo flight's logs, 180-s alignment hold, written by
+    runfile.write_sim_logs) run with ``[filter.zupt] enabled = true`` in its run file: ZUPTs
+    are applied in the hold and only there (its last one before the 180-s take-off), all
+    accepted, and streaming the CSV in chunks gives the same solution."""
+    import shutil
+    from pathlib import Path
+
+    from irsfusion.runfile import run_logs, write_sim_logs
+
+    sc = load_scenario("log_demo")
+    sc = sc.replace(segments=sc.segments[:3])  # hold, take-off roll, rotate: 230 s
+    write_sim_logs(simulate(sc), tmp_path, axes=("y", "x", "-z"), kfgins=False)
+    src = Path(__file__).resolve().parents[1] / "examples" / "demo_run.toml"
+    text = src.read_text() + "\n[filter.zupt]\nenabled = true\n"
+    (tmp_path / "run.toml").write_text(text)
+    res = [run_logs(tmp_path / "run.toml", chunksize=cs) for cs in (None, 7000)]
+    inn = res[0].frames["innovations"]
+    z = inn[inn.sensor == "zupt"]
+    assert len(z) > 1000 and z.accepted.all() and z.t_s.max() <= 180.5
+    assert np.array_equal(res[0].frames["aided"].to_numpy(), res[1].frames["aided"].to_numpy(), equal_nan=True)
+    shutil.rmtree(tmp_path, ignore_errors=True)

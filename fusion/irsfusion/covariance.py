@@ -161,7 +161,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     from .measurements.gps import GpsPosition, GpsVelocity
     from .navigator import filter_setup
     from .sensors import gps as gps_mod
-    from .state import N_NAV_ERR
+    from .state import ALT, LAT, N_NAV, N_NAV_ERR, VD, VE, VN
 
     cfg = filter_config(sc, error_model)
     imu, gps, baro, f_imu, f_gps, f_baro = filter_specs(sc, cfg)
@@ -215,11 +215,11 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     avec = np.zeros(n)
     T = np.empty((n, n))
     needs_T = setup.error_model.needs_T
-    ep = Epoch(0.0, np.zeros(10), np.zeros(n), np.zeros(6), tr.dt)
+    ep = Epoch(0.0, np.zeros(N_NAV), np.zeros(n), np.zeros(6), tr.dt)
 
     def to_model(H):
         if needs_T:
-            errors.fill_T(T, ep.nav[0], ep.nav[2], ep.nav[3], ep.nav[4], ep.nav[5], li, 1.0)
+            errors.fill_T(T, ep.nav[LAT], ep.nav[ALT], ep.nav[VN], ep.nav[VE], ep.nav[VD], li, 1.0)
             return H @ T
         return H
 

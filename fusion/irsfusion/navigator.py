@@ -50,7 +50,7 @@ class FilterSetup:
     # variance (m^2, N E D) of the GPS Gauss-Markov error the filter carries as states (zeros
     # without them): the part of a log's per-fix sd that is not white measurement noise
     gps_state_var_ned: tuple = (0.0, 0.0, 0.0)
-    zupt: object = None  # measurements.ZuptConfig (None: off)
+    cfg: object = None  # the scenario.FilterConfig it was built from (measurement models read their keys)
 
     @property
     def error_model(self):
@@ -120,7 +120,6 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)
-    zupt = getattr(cfg, "zupt", None)
     return FilterSetup(
         em.code, em.name, lay, noise,
         qc, noise.taus, p0,
@@ -128,7 +127,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
         math.sqrt(baro_spec.variance_m2(include_gm=False)) if baro_spec is not None else 1.0,
         cfg.gate_probability, cfg.cov_interval_s,
         tuple(float(x) for x in d[lay.GPS] ** 2) if gps_states else (0.0, 0.0, 0.0),
-        zupt if zupt is not None and zupt.enabled else None,
+        cfg,
     )
 
 
@@ -162,8 +161,9 @@ class AidedState:
     accumulated sensor-error estimates; prev (6,) the last corrected increments (coning and
     sculling); acc (7,) increments and time accumulated since the last covariance grid point;
     t_decay the time the GPS Gauss-Markov estimates were last decayed to; row0 the run's sample
-    index of the next chunk's first row (its t[0]); cov_steps the covariance grid step; zupt the
-    ZUPT detector's carry (measurements.zupt.ZuptCarry; None when ZUPT is off)."""
+    index of the next chunk's first row (its t[0]); cov_steps the covariance grid step; carry
+    what the IMU-derived measurements (:data:`irsfusion.measurements.IMU_DERIVED`) carry from
+    one chunk to the next, by name (e.g. the ZUPT detector's window)."""
 
     nav: np.ndarray
     P: np.ndarray
@@ -173,22 +173,22 @@ class AidedState:
     t_decay: float
     row0: int
     cov_steps: int
-    zupt: object = None
+    carry: tuple = ()  # ((name, value), ...)
 
 
 def aided_start(t, dtheta, dv, dt, nav0, setup: FilterSetup) -> AidedState:
     """The state at the start of a run: nav0, P0, no sensor-error estimate; the first interval's
     own increments stand in for its predecessor (coning/sculling terms zero); the covariance grid
-    step (and the ZUPT detector's window) from the median IMU interval of (the first chunk of)
-    the run."""
-    from .measurements.zupt import zupt_start
+    step (and the IMU-derived measurements' start carry) from the median IMU interval of (the
+    first chunk of) the run."""
+    from .measurements import IMU_DERIVED
 
     n = setup.layout.n
     prev = np.concatenate([dtheta[0], dv[0]]).astype(float) if len(dtheta) else np.zeros(6)
     cov_steps = max(1, int(round(setup.cov_interval_s / float(np.median(dt))))) if len(dt) else 1
-    zupt = zupt_start(setup.zupt, dt) if setup.zupt is not None else None
+    carry = tuple((name, m.start(setup, dt)) for name, m in IMU_DERIVED.items())
     return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(7), float(t[0]), 0,
-                      cov_steps, zupt)
+                      cov_steps, carry)
 
 
 def fix_white_variance(gps, setup: FilterSetup):
@@ -239,20 +239,21 @@ def _pad3(v):
 def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
                        lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True):
     """The measurement models of one chunk, in the filter's order at one IMU sample: the compiled
-    baro model, then [GPS position, GPS velocity, ZUPT, ZARU] (those present), and the ZUPT
-    detector's carry after the chunk."""
+    baro model, then GPS position and velocity (those present), then the models derived from the
+    IMU stream itself (:data:`irsfusion.measurements.IMU_DERIVED`: ZUPT/ZARU when configured);
+    and the carry of the latter after the chunk."""
+    from .measurements import IMU_DERIVED
     from .measurements.baro import Baro
     from .measurements.gps import gps_for_chunk
-    from .measurements.zupt import zupt_for_chunk
 
     baro_m = Baro.for_chunk(setup.layout, setup.baro_sigma, t, baro)
     pos, vel = gps_for_chunk(setup, t, gps, lever_arm_b, use_gps_velocity)
     models = [pos] + ([vel] if vel is not None else [])
-    carry = state.zupt
-    if carry is not None:
-        zupt, zaru, carry = zupt_for_chunk(setup, carry, state.row0, dtheta, dv, dt)
-        models += [zupt] + ([zaru] if zaru is not None else [])
-    return baro_m, models, carry
+    carry = dict(state.carry)
+    for name, m in IMU_DERIVED.items():
+        ms, carry[name] = m.for_chunk(setup, carry.get(name), state.row0, dtheta, dv, dt)
+        models += ms
+    return baro_m, models, tuple(carry.items())
 
 
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
@@ -290,7 +291,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     est_out[0] = est
     work = np.zeros((6, n, n))
 
-    baro_m, models, zcarry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
+    baro_m, models, carry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
                                                 use_gps_velocity)
     b_rec = np.zeros((len(baro_m.rows), 4))
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
@@ -351,7 +352,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     innov_df = innov_df.sort_values(["t_s", "sensor"], kind="stable").reset_index(drop=True)
     innov_df["accepted"] = innov_df["accepted"].astype(int)
     new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(ep.t_decay), row0 + nsamp,
-                           cov_steps, zcarry)
+                           cov_steps, carry)
     return (nav_out, sd_out, est_out, innov_df,
             (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, N_NAV_ERR, N_NAV_ERR)), new_state)
 

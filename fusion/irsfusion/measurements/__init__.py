@@ -13,17 +13,22 @@ H written for phi-convention navigation errors (the filter maps it by T for psi,
 layout (:mod:`irsfusion.state`). A high-rate scalar model may in addition expose its sparse row
 (``row() -> (idx, val)``) and be applied inside the compiled loop (``compiled = True``: baro).
 
-Registry: :data:`MODELS` (innovations.csv sensor -> class), in the order the filter applies
-them at one IMU sample; names, titles and dimensions for summaries and report pages are in
-:data:`irsfusion.catalog.MEASUREMENTS`.
+Registries: :data:`MODELS` (innovations.csv sensor -> class), in the order the filter applies
+them at one IMU sample; :data:`IMU_DERIVED` the measurements derived from the IMU stream itself
+(no data table), each a module or object with ``start(setup, dt) -> carry`` and
+``for_chunk(setup, carry, row0, dtheta, dv, dt) -> ([models], carry)`` that the filter loop
+calls for every chunk (reading its own keys from ``setup.cfg``); names, titles and dimensions
+for summaries and report pages are in :data:`irsfusion.catalog.MEASUREMENTS`.
 """
 
+from . import zupt
 from .base import Epoch, Measurement, apply_epoch
 from .baro import Baro
 from .gps import GpsPosition, GpsVelocity
 from .zupt import ZeroAngularRate, ZeroVelocity, ZuptConfig
 
 MODELS = {m.name: m for m in (Baro, GpsPosition, GpsVelocity, ZeroVelocity, ZeroAngularRate)}
+IMU_DERIVED = {"zupt": zupt}
 
 __all__ = ["Epoch", "Measurement", "apply_epoch", "Baro", "GpsPosition", "GpsVelocity", "ZeroVelocity",
-           "ZeroAngularRate", "ZuptConfig", "MODELS"]
+           "ZeroAngularRate", "ZuptConfig", "MODELS", "IMU_DERIVED"]

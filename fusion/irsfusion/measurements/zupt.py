@@ -188,9 +188,14 @@ class ZuptCarry:
     tail: np.ndarray
 
 
-def zupt_start(cfg: ZuptConfig, dt) -> ZuptCarry | None:
+def _config(setup) -> ZuptConfig:
+    return getattr(setup.cfg, "zupt", None) or ZuptConfig()
+
+
+def start(setup, dt) -> ZuptCarry | None:
     """The detector's carry at the start of a run (None when ZUPT is off), its window and
     steps from the median IMU interval."""
+    cfg = _config(setup)
     if not cfg.enabled:
         return None
     d = float(np.median(dt)) if len(dt) else 1.0
@@ -198,11 +203,14 @@ def zupt_start(cfg: ZuptConfig, dt) -> ZuptCarry | None:
     return ZuptCarry(w, max(1, int(round(cfg.interval_s / d))), np.zeros((0, 6)))
 
 
-def zupt_for_chunk(setup, carry: ZuptCarry, row0: int, dtheta, dv, dt):
-    """The ZUPT (and ZARU) models of one chunk (run sample index row0 at the chunk's row 0) and
-    the carry after it. Epochs: ZUPT rows on the run's grid every ``steps`` samples, ZARU rows
-    every w samples, both once the window is full and where the rate test passes."""
-    cfg = setup.zupt
+def for_chunk(setup, carry: ZuptCarry | None, row0: int, dtheta, dv, dt):
+    """([ZUPT (and ZARU) models], carry after the chunk) of one chunk (run sample index row0 at
+    the chunk's row 0); no model when ZUPT is off. Epochs: ZUPT rows on the run's grid every
+    ``steps`` samples, ZARU rows every w samples, both once the window is full and where the
+    IMU-only tests pass."""
+    if carry is None:
+        return [], None
+    cfg = _config(setup)
     m = dtheta.shape[0]
     rows = np.arange(1, m + 1)
     glob = row0 + rows
@@ -219,9 +227,10 @@ def zupt_for_chunk(setup, carry: ZuptCarry, row0: int, dtheta, dv, dt):
         keep = still[i] if len(i) else np.zeros(0, bool)
         return np.asarray(rr, np.int64)[keep], stats[i[keep]]
 
-    zupt = ZeroVelocity(setup.layout, cfg, *sel(z_rows))
-    zaru = ZeroAngularRate(setup.layout, cfg, setup.noise.gyro_arw, *sel(a_rows)) if cfg.angular_rate else None
+    models = [ZeroVelocity(setup.layout, cfg, *sel(z_rows))]
+    if cfg.angular_rate:
+        models.append(ZeroAngularRate(setup.layout, cfg, setup.noise.gyro_arw, *sel(a_rows)))
     raw = np.column_stack([dv / dt[:, None], dtheta / dt[:, None]])
     tail = np.concatenate([carry.tail, raw])[-(carry.w - 1):] if carry.w > 1 else np.zeros((0, 6))
     tail = np.ascontiguousarray(tail, float)
-    return zupt, zaru, ZuptCarry(carry.w, carry.steps, np.ascontiguousarray(tail))
+    return models, ZuptCarry(carry.w, carry.steps, tail)
