@@ -9,17 +9,15 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy.stats import chi2
 
+from ..catalog import MEASUREMENTS
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps
 from .style import (AIDED, BARO, GPS, OUTAGE, REJECT, draw_table, legend_above, page, plain_log, plot_band, plot_line,
                     shade_outages, styled, symmetric_limit, time_scale)
 
-SENSORS = {  # innovations.csv sensor -> (title, unit, component names)
-    "gps_pos": ("GPS position", "m", ("north", "east", "down")),
-    "gps_vel": ("GPS velocity", "m/s", ("north", "east", "down")),
-    "baro": ("Baro altitude", "m", ("altitude",)),
-}
+# innovations.csv sensor -> (title, unit, component names), from the measurement registry
+SENSORS = {m.name: (m.title, m.unit, m.components) for m in MEASUREMENTS.values()}
 
 
 def _band(dof: int) -> tuple[float, float]:

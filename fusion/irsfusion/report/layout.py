@@ -11,13 +11,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ..catalog import ERROR_MODELS
 from . import tables
 from .style import A4_PORTRAIT, time_scale
 
-ERROR_MODEL_TEXT = {
-    "psi": "psi-angle error model (attitude error against the computed navigation frame)",
-    "phi": "phi-angle error model (attitude error against the true navigation frame)",
-}
+ERROR_MODEL_TEXT = {name: m.text for name, m in ERROR_MODELS.items()}  # the registry
 
 
 @dataclass(frozen=True)
