@@ -55,7 +55,8 @@ def main(argv=None):
     reps = 3 if args.quick else 5
 
     from irsfusion import kalman, strapdown, trajectory
-    from irsfusion.navigator import aided_from_sim, filter_setup, run_aided
+    from irsfusion.navigator import filter_setup, run_aided
+    from irsfusion.pipeline import aided_from_sim
     from irsfusion.scenario import load_scenario
     from irsfusion.simulate import simulate
 

@@ -7,14 +7,15 @@ algorithmic error against the truth generator), then the scenario's IMU preset."
 
 import numpy as np
 
-from irsfusion.navigator import run_free_inertial
+from irsfusion.pipeline import run_free_inertial
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 from irsfusion.sensors.imu import load_imu_spec
+from irsfusion.timebase import epoch_index
 
 
 def at(res, t_s):
-    k = min(int(np.searchsorted(res.t, t_s - 1e-9)), len(res.t) - 1)
+    k = min(int(epoch_index(res.t, t_s)), len(res.t) - 1)
     e = res.err["pos"]
     hor = np.hypot(e[: k + 1, 0], e[: k + 1, 1])
     return res.t[k], hor.max(), np.abs(e[: k + 1, 2]).max()

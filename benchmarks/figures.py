@@ -9,15 +9,15 @@ import numpy as np
 from scipy.stats import chi2
 
 from irsfusion import earth, trajectory
-from irsfusion.navigator import aided_from_sim
-from irsfusion.pipeline import run_compare
+from irsfusion.pipeline import aided_from_sim, run_compare
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
+from irsfusion.timebase import epoch_index
 
 
 def gps_fix_rms(sim):
     g = sim.gps
-    idx = np.searchsorted(sim.truth.t, g.t_s.to_numpy() - 1e-9)
+    idx = epoch_index(sim.truth.t, g.t_s.to_numpy())
     dn, de, dd = earth.local_ned_offset(np.radians(g.lat_deg.to_numpy()), np.radians(g.lon_deg.to_numpy()),
                                         g.alt_m.to_numpy(), sim.truth.lat[idx], sim.truth.lon[idx], sim.truth.alt[idx])
     return float(np.sqrt(np.mean(dn**2 + de**2))), float(np.sqrt(np.mean(dd**2)))

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from irsfusion import trajectory
@@ -17,4 +16,4 @@ def algiers_truth(algiers):
 
 
 def nav0_of(truth, k=0):
-    return np.concatenate([[truth.lat[k], truth.lon[k], truth.alt[k]], truth.vel_n[k], truth.quat_nb[k]])
+    return truth.nav_state(k)

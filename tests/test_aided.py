@@ -12,8 +12,8 @@ from scipy.stats import chi2
 
 from irsfusion import earth, metrics, trajectory
 from irsfusion.columns import GPS_COLUMNS
-from irsfusion.navigator import aided_from_sim, filter_setup, run_aided, run_free_inertial
-from irsfusion.pipeline import run_compare
+from irsfusion.navigator import filter_setup, run_aided
+from irsfusion.pipeline import aided_from_sim, run_compare, run_free_inertial
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 

@@ -32,7 +32,7 @@ SCRIPT = textwrap.dedent(
     sl = slice(k0, k1)
     g = sim.gps[(sim.gps.t_s > t[0]) & (sim.gps.t_s <= t[-1])]
     b = sim.baro[(sim.baro.t_s > t[0]) & (sim.baro.t_s <= t[-1])]
-    nav0 = np.concatenate([[truth.lat[k0], truth.lon[k0], truth.alt[k0]], truth.vel_n[k0], truth.quat_nb[k0]])
+    nav0 = truth.nav_state(k0)
     nav, sd, est, innov, _ = run_aided(t, sim.imu.dtheta[sl], sim.imu.dv[sl], sim.dt[sl], nav0, setup, g, b,
                                        sc.gps.lever_arm_m, True)
     np.savez(sys.argv[1], lat=truth.lat, dv=truth.dv, dtheta=truth.dtheta, free=free, nav=nav, sd=sd, est=est,

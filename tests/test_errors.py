@@ -47,7 +47,7 @@ def window():
         trajectory.Segment("turn", 20.0, bank_deg=30, transition_s=5),
     )
     tr = trajectory.generate(init, segs, DT)
-    nav0 = np.concatenate([[tr.lat[K0], tr.lon[K0], tr.alt[K0]], tr.vel_n[K0], tr.quat_nb[K0]])
+    nav0 = tr.nav_state(K0)
     dth = np.ascontiguousarray(tr.dtheta[K0 : K0 + K])
     dv = np.ascontiguousarray(tr.dv[K0 : K0 + K])
     nom = strapdown.run_free(nav0, dth, dv, np.full(K, DT))

@@ -20,7 +20,8 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.text import Text
 
-from irsfusion.covariance import covariance_analysis, filter_config
+from irsfusion.covariance import covariance_analysis
+from irsfusion.pipeline import filter_config
 from irsfusion.montecarlo import campaign_from_runs, run_task, write_campaign
 from irsfusion.report import (MC_FILES, MC_PAGES, ReportError, build_montecarlo_figures, build_report,
                               is_montecarlo_dir, load_montecarlo, montecarlo_pages_for, montecarlo_rows,

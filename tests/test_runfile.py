@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from irsfusion import attitude, earth, navigator, recorded, strapdown
+from irsfusion import attitude, earth, navigator, pipeline, recorded, strapdown
 from irsfusion.columns import GPS_COLUMNS, GPS_SD_COLUMNS, IMU_INC_COLUMNS
 from irsfusion.config import ConfigError, repo_root
 from irsfusion.logs import LogError
@@ -97,7 +97,7 @@ cov_interval_s = 1.0
 """)
     res = recorded.run_logs(folder / "kf.toml")
     assert res.summary["alignment"] is None and res.summary["initial"]["sources"]["attitude"] == "run file"
-    direct = navigator.run_free_inertial(sim)
+    direct = pipeline.run_free_inertial(sim)
     assert res.free_nav.shape == direct.nav.shape
     np.testing.assert_allclose(res.free_nav[:, :2], direct.nav[:, :2], rtol=0, atol=1e-13)  # rad: < 1 micrometre
     np.testing.assert_allclose(res.free_nav[:, 2:6], direct.nav[:, 2:6], rtol=0, atol=1e-6)

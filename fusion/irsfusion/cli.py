@@ -25,7 +25,8 @@ def _scenario(args):
 
 
 def _sim(args, sc, progress):
-    from .simulate import resolve_imu_spec, simulate
+    from .simulate import simulate
+    from .specs import resolve_imu_spec
 
     spec = resolve_imu_spec(sc, args.imu)  # validated before any work
     progress(f"simulating {sc.name}: {sc.duration_s:.0f} s at {sc.imu.rate_hz:g} Hz, IMU {spec.name}")
@@ -71,43 +72,53 @@ def cmd_simulate(args):
 
         frames["baro"] = sim.baro[list(BARO_COLUMNS)]  # the error truth stays out of the sensor file
     p("writing CSV files")
-    paths = outputs.write_outputs(args.out, frames)
+    from .pipeline import simulate_summary
+    from .summaries import json_ready
+
+    paths = outputs.write_outputs(args.out, frames, json_ready(simulate_summary(sim, frames)))
     print("wrote " + ", ".join(str(x) for x in paths))
 
 
 def cmd_free(args):
     from . import outputs
-    from .navigator import run_free_inertial
+    from .pipeline import free_summary, run_free_inertial
+    from .summaries import json_ready
 
     p = _Progress(args.quiet)
     sc = _scenario(args)
     sim = _sim(args, sc, p)
     p("free-inertial mechanization")
     res = run_free_inertial(sim)
-    summary = {"scenario": sc.name, "seed": sim.seed, "imu_spec": sim.imu_spec.name, "free": res.summary}
     p("writing outputs")
     step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
-    summary["output_rate_hz"] = sc.imu.rate_hz / step
-    outputs.write_outputs(args.out, {"free": outputs.solution_frame(res.t, res.nav, res.err, slice(None, None, step))}, summary)
+    summary = free_summary(sim, res, sc.imu.rate_hz / step)
+    outputs.write_outputs(args.out, {"free": outputs.solution_frame(res.t, res.nav, res.err, slice(None, None, step))},
+                          json_ready(summary))
     print_summary({"free": res.summary})
     print(f"wrote {args.out}/free.csv, {args.out}/summary.json")
 
 
-def cmd_compare(args):
-    from . import outputs
-    from .pipeline import compare_frames, run_compare
-    from .simulate import resolve_imu_spec
+def _run_compare_and_write(args, sc, out_dir, progress):
+    """``compare`` of scenario ``sc`` with the command's --seed, --imu, --error-model and
+    --output-rate-hz, written into ``out_dir``; prints the summary table."""
+    from .pipeline import run_compare, write_compare
+    from .specs import resolve_imu_spec
 
+    spec = resolve_imu_spec(sc, args.imu)  # validated before any work
+    progress(f"simulating {sc.name} and running free-inertial and aided ({args.error_model or sc.filter.error_model})"
+             f" into {out_dir}")
+    res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model,
+                      output_rate_hz=args.output_rate_hz)
+    progress("writing outputs")
+    write_compare(res, out_dir)
+    print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
+    return res
+
+
+def cmd_compare(args):
     p = _Progress(args.quiet)
     sc = _scenario(args)
-    spec = resolve_imu_spec(sc, args.imu)
-    p(f"simulating {sc.name} and running free-inertial and aided ({args.error_model or sc.filter.error_model})")
-    res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model)
-    p("writing outputs")
-    step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
-    res.summary["output_rate_hz"] = sc.imu.rate_hz / step
-    outputs.write_outputs(args.out, compare_frames(res, step), res.summary)
-    print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
+    res = _run_compare_and_write(args, sc, args.out, p)
     a = res.summary["aided"]
     print(f"aided: mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-{a['nees_bounds95'][1]:.2f}), "
           f"{100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS {a['gps_accepted']} accepted / "
@@ -118,7 +129,6 @@ def cmd_compare(args):
 def cmd_report(args):
     from pathlib import Path
 
-    from . import outputs
     from .config import repo_root
 
     p = _Progress(args.quiet)
@@ -131,24 +141,18 @@ def cmd_report(args):
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
     else:
-        from .pipeline import compare_frames, run_compare
         from .scenario import load_scenario
-        from .simulate import resolve_imu_spec
+        from .specs import resolve_imu_spec
 
         sc = load_scenario(args.source)
-        spec = resolve_imu_spec(sc, args.imu)
+        resolve_imu_spec(sc, args.imu)  # validated before any work
         if args.output:
             pdf = Path(args.output)
             run_dir = pdf.with_name(pdf.stem + "_run")
         else:
             run_dir = repo_root() / "reports" / ("default" if args.source is None else sc.name)
             pdf = run_dir / "report.pdf"
-        p(f"running {sc.name} (free-inertial and aided) into {run_dir}")
-        res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model)
-        step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
-        res.summary["output_rate_hz"] = sc.imu.rate_hz / step
-        outputs.write_outputs(run_dir, compare_frames(res, step), res.summary)
-        print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
+        _run_compare_and_write(args, sc, run_dir, p)
     from .report import build_report
 
     p(f"building {pdf}")
@@ -166,7 +170,7 @@ def cmd_montecarlo(args):
     import dataclasses
 
     from .montecarlo import campaign_summary, run_campaign, write_campaign
-    from .simulate import resolve_imu_spec
+    from .specs import resolve_imu_spec
 
     p = _Progress(args.quiet)
     sc = _scenario(args)

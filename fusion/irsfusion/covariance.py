@@ -15,7 +15,7 @@ What is propagated
 
 Two runs share the transition matrices
     free    no measurement; P0 with zero navigation-state part (POS, VEL, ATT) because the
-            free-inertial runs of :func:`irsfusion.navigator.run_free_inertial` start at the
+            free-inertial runs of :func:`irsfusion.pipeline.run_free_inertial` start at the
             true state, and the filter's sensor-error part (turn-on bias and scale-factor
             uncertainty from the spec). Its sigma is what the free-inertial Monte Carlo RMS
             should match.
@@ -35,65 +35,15 @@ error angle rad -- psi or phi, in the definitions of the chosen model), on the g
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 
 import numpy as np
 import pandas as pd
 
+from .pipeline import filter_config, filter_specs, output_rows, scenario_truth
+from .timebase import epoch_index
+
 NAV_COMPONENTS = ("north_m", "east_m", "down_m", "vn_mps", "ve_mps", "vd_mps", "att_n_rad", "att_e_rad", "att_d_rad")
-
-
-def filter_specs(sc, cfg):
-    """(simulating IMU, GPS, baro specs, filter-belief IMU, GPS, baro specs) of a scenario, as
-    :func:`irsfusion.pipeline.run_compare` resolves them (the filter's default to the
-    simulating ones)."""
-    from .sensors.baro import load_baro_spec
-    from .sensors.gps import load_gps_spec
-    from .sensors.imu import load_imu_spec
-    from .simulate import resolve_imu_spec
-
-    imu = resolve_imu_spec(sc)
-    gps = load_gps_spec(sc.gps.spec, sc.path, "gps.spec") if sc.gps.enabled else None
-    baro = load_baro_spec(sc.baro.spec, sc.path, "baro.spec") if sc.baro.enabled else None
-    f_imu = load_imu_spec(cfg.imu_spec, sc.path, "filter.imu_spec") if cfg.imu_spec else None
-    f_gps = load_gps_spec(cfg.gps_spec, sc.path, "filter.gps_spec") if cfg.gps_spec else None
-    f_baro = load_baro_spec(cfg.baro_spec, sc.path, "filter.baro_spec") if cfg.baro_spec else None
-    return imu, gps, baro, f_imu, f_gps, f_baro
-
-
-def filter_config(sc, error_model=None):
-    """The scenario's filter configuration with ``error_model`` overriding its model."""
-    cfg = sc.filter if error_model is None else dataclasses.replace(sc.filter, error_model=error_model)
-    cfg.validate()
-    return cfg
-
-
-@functools.lru_cache(maxsize=2)
-def truth_of(initial, segments, dt):
-    """The truth trajectory of a flight (it depends on the flight only, never on the seed):
-    generated once per process and kept for the next call (two flights at most)."""
-    from . import trajectory
-
-    return trajectory.generate(initial, segments, dt)
-
-
-def scenario_truth(sc):
-    return truth_of(sc.initial, sc.segments, sc.dt)
-
-
-def output_rows(n_samples: int, dt: float, decimate_s: float) -> np.ndarray:
-    """Sample indices of the decimated output grid: every ``decimate_s`` (a whole number of IMU
-    samples, at least one) from sample 0, the last sample included when the duration is not a
-    whole number of steps."""
-    if not decimate_s > 0:
-        raise ValueError(f"decimate_s must be > 0, got {decimate_s}")
-    step = max(1, int(round(decimate_s / dt)))
-    rows = np.arange(0, n_samples, step)
-    if rows[-1] != n_samples - 1:
-        rows = np.append(rows, n_samples - 1)
-    return rows
 
 
 def _grid_rows(nsamp: int, cov_steps: int) -> np.ndarray:
@@ -106,8 +56,8 @@ def _grid_rows(nsamp: int, cov_steps: int) -> np.ndarray:
 
 
 def _epoch_rows(t, t_meas):
-    """Sample at or just after each measurement time (navigator._epoch_indices)."""
-    idx = np.searchsorted(t, np.asarray(t_meas, float) - 1e-9)
+    """Sample at or just after each measurement time (:func:`irsfusion.timebase.epoch_index`)."""
+    idx = epoch_index(t, t_meas)
     return idx[(idx < len(t)) & (idx > 0)]
 
 

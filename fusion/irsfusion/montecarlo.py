@@ -7,7 +7,7 @@ Runs and seeds
     free-inertial and aided runs, same initial-error draw), so any run can be replayed and
     inspected alone. :func:`run_task` is a pure function of (scenario, seed, error model,
     decimation); the truth trajectory, which does not depend on the seed, is generated once per
-    worker process (:func:`irsfusion.covariance.truth_of`).
+    worker process (:func:`irsfusion.pipeline.truth_of`).
 
 Engines (:func:`run_campaign`, one interface)
     ``"local"``  :class:`concurrent.futures.ProcessPoolExecutor`, ``os.cpu_count()`` worker
@@ -43,7 +43,7 @@ sample 0 included)
       each grid interval (t_{j-1}, t_j], every fix counted (gated ones too);
     * the summary figures of both runs and the per-outage figures: the drift -- horizontal and
       vertical error and filter sigma at the last sample before the first fix after the outage
-      -- with :func:`irsfusion.navigator.outage_stats` (the same errors, and the re-convergence
+      -- with :func:`irsfusion.evaluation.outage_stats` (the same errors, and the re-convergence
       time).
 
 Statistics (:func:`campaign_tables`, :func:`campaign_summary`)
@@ -83,7 +83,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .covariance import NAV_COMPONENTS, covariance_analysis, filter_config, filter_specs, output_rows, scenario_truth
+from .covariance import NAV_COMPONENTS, covariance_analysis
+from .evaluation import model_errors, outage_stats
+from .pipeline import filter_config, output_rows, run_compare, scenario_truth
+from .summaries import header, json_ready
+from .timebase import epoch_index
 
 NIS_SENSORS = ("gps_pos", "gps_vel", "baro")
 NIS_DIMS = (3, 3, 1)
@@ -107,7 +111,7 @@ class RunStats:
     nis_count: np.ndarray  # (m, 3) number of fixes in it
     free_summary: dict
     aided_summary: dict
-    outages: tuple  # of dicts: navigator.outage_stats + the drift before the first fix (reduce_run)
+    outages: tuple  # of dicts: evaluation.outage_stats + the drift before the first fix (reduce_run)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -143,37 +147,23 @@ def _as_scenario(scenario):
     return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
 
 
-def _model_errors(nav, truth, rows, model, li):
-    """(len(rows), 9) errors of nav with respect to truth at rows, in the model's definitions."""
-    from . import errors
-
-    out = np.empty((len(rows), 9))
-    dx = np.zeros(9)
-    for j, k in enumerate(rows):
-        nav_t = np.concatenate([[truth.lat[k], truth.lon[k], truth.alt[k]], truth.vel_n[k], truth.quat_nb[k]])
-        errors.nav_error(np.ascontiguousarray(nav[k]), nav_t, model, li, dx)
-        out[j] = dx
-    return out
-
-
 def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
     """Reduce one simulation with its free-inertial and aided results to a :class:`RunStats`."""
-    from .navigator import outage_stats
-
     tr = sim.truth
     t = tr.t
     lay = aided.setup.layout
     li = lay.ints
     rows = output_rows(len(t), tr.dt, decimate_s)
     m = len(rows)
-    err_a = _model_errors(aided.nav, tr, rows, aided.setup.model, li)
-    err_f = _model_errors(free.nav, tr, rows, aided.setup.model, li)
+    ref = tr.nav_state(rows)
+    err_a = model_errors(aided.nav[rows], ref, aided.setup.model, li)
+    err_f = model_errors(free.nav[rows], ref, aided.setup.model, li)
     sd = np.column_stack([aided.sd[rows][:, lay.POS], aided.sd[rows][:, lay.VEL], aided.sd[rows][:, lay.ATT]])
 
     nees = np.full((m, 4), np.nan)
     h = aided.health
     if len(h):
-        k = np.searchsorted(t, h.t_s.to_numpy() - 1e-9)
+        k = epoch_index(t, h.t_s.to_numpy())
         pos = np.minimum(np.searchsorted(rows, k), m - 1)
         on = rows[pos] == k
         nees[pos[on]] = h[list(NEES_PARTS)].to_numpy()[on]
@@ -185,7 +175,7 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
         sel = (inn.sensor == name).to_numpy()
         if not sel.any():
             continue
-        k = np.searchsorted(t, inn.t_s.to_numpy()[sel] - 1e-9)
+        k = epoch_index(t, inn.t_s.to_numpy()[sel])
         j = np.minimum(np.searchsorted(rows, k), m - 1)  # interval (rows[j-1], rows[j]]
         np.add.at(nis_sum[:, s], j, inn.nis.to_numpy()[sel])
         np.add.at(nis_cnt[:, s], j, 1.0)
@@ -197,7 +187,7 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
         for o in outage_stats(aided.t, p, sc.gps.outages):
             # the drift with its filter sigma, at the last sample before the first fix after the
             # outage (the sample at which outage_stats takes its *_err_end_m)
-            kd = int(np.searchsorted(t, o["start_s"] + o["duration_s"] - 1e-9)) - 1
+            kd = int(epoch_index(t, o["start_s"] + o["duration_s"])) - 1
             outs.append(dict(o, hor_drift_m=float(math.hypot(p[kd, 0], p[kd, 1])), ver_drift_m=float(abs(p[kd, 2])),
                              sd_hor_drift_m=float(math.hypot(s_[kd, 0], s_[kd, 1])), sd_ver_drift_m=float(s_[kd, 2]),
                              t_drift_s=float(t[kd])))
@@ -211,17 +201,11 @@ def run_task(scenario, seed: int, error_model: str | None = None, decimate_s: fl
     A pure function of its arguments (``scenario`` a :class:`~irsfusion.scenario.Scenario` --
     frozen and picklable, so overrides travel with it -- or a scenario file path / bundled
     name). Identical to the run of ``irsfusion compare <scenario> --seed <seed>
-    --error-model <error_model>``."""
-    from .navigator import aided_from_sim, run_free_inertial
-    from .simulate import simulate
-
+    --error-model <error_model>``: the same :func:`irsfusion.pipeline.run_compare`, with the
+    truth trajectory generated once per process (:func:`irsfusion.pipeline.scenario_truth`)."""
     sc = _as_scenario(scenario)
-    cfg = filter_config(sc, error_model)
-    imu, _gps, _baro, f_imu, f_gps, f_baro = filter_specs(sc, cfg)
-    sim = simulate(sc, seed=seed, imu_spec=imu, truth=scenario_truth(sc))
-    free = run_free_inertial(sim)
-    aided = aided_from_sim(sim, cfg, f_imu, f_gps, f_baro)
-    return reduce_run(sim, free, aided, decimate_s)
+    res = run_compare(sc, seed=seed, error_model=error_model, truth=scenario_truth(sc))
+    return reduce_run(res.sim, res.free, res.aided, decimate_s)
 
 
 def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float, runs, covariance=None,
@@ -505,7 +489,7 @@ def campaign_summary(c: Campaign) -> dict:
         entry["runs_not_reconverged"] = int(np.sum(~np.isfinite(rec)))
         outages.append(entry)
     out = {
-        "kind": "montecarlo",
+        **header("montecarlo"),
         "scenario": sc.name,
         "scenario_path": str(sc.path) if sc.path is not None else None,
         "version": __version__,
@@ -558,18 +542,6 @@ def covariance_comparison(c: Campaign, e=None) -> dict:
             "free_mc_rms_over_cov_sd": free, "band95": list(band)}
 
 
-def _json_ready(x):
-    if isinstance(x, dict):
-        return {k: _json_ready(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
 def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
     """Write ``mc_epochs.csv``, ``mc_runs.csv``, ``mc_outages.csv``, ``mc_nis.csv``,
     ``covariance.csv`` (when the covariance analysis was run) and ``summary.json`` into
@@ -579,4 +551,4 @@ def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
 
     summary = campaign_summary(campaign)
     summary["engine"] = dict(campaign.meta)
-    return outputs.write_outputs(out_dir, campaign_tables(campaign), _json_ready(summary))
+    return outputs.write_outputs(out_dir, campaign_tables(campaign), json_ready(summary))

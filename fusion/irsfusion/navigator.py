@@ -1,4 +1,7 @@
-"""Free-inertial and aided runs: short drivers that delegate to the compiled kernels."""
+"""The aided filter: its setup from the specs (:func:`filter_setup`), its state between chunks
+and the closed-loop loop (:func:`run_aided`, :func:`run_aided_chunk`). Running it on a
+scenario and evaluating it against truth is :mod:`irsfusion.pipeline` and
+:mod:`irsfusion.evaluation`."""
 
 from __future__ import annotations
 
@@ -7,25 +10,8 @@ import math
 
 import numpy as np
 
-from . import metrics, strapdown
 from .columns import GPS_SD_COLUMNS
-
-
-@dataclasses.dataclass(frozen=True)
-class FreeResult:
-    t: np.ndarray
-    nav: np.ndarray  # (n+1, 10)
-    err: dict
-    summary: dict
-
-
-def run_free_inertial(sim) -> FreeResult:
-    """Pure IRS mechanization of the simulated (error-laden) IMU from the true initial state;
-    no aiding at all, vertical channel included."""
-    tr = sim.truth
-    nav = strapdown.run_free(sim.nav0(), np.ascontiguousarray(sim.imu.dtheta), np.ascontiguousarray(sim.imu.dv), sim.dt)
-    err = metrics.nav_errors(nav, tr.lat, tr.lon, tr.alt, tr.vel_n, tr.quat_nb)
-    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err))
+from .timebase import EPOCH_TOL_S, epoch_index
 
 
 # ---- aided run -----------------------------------------------------------------------------
@@ -116,22 +102,9 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     )
 
 
-@dataclasses.dataclass(frozen=True)
-class AidedResult:
-    t: np.ndarray
-    nav: np.ndarray  # (n+1, 10)
-    sd: np.ndarray  # (n+1, n_states) filter 1-sigma (in the model's own error definitions)
-    est: np.ndarray  # (n+1, n_states) accumulated sensor-error estimates (sensor slices only)
-    err: dict
-    summary: dict
-    innovations: object  # DataFrame
-    health: object  # DataFrame: NEES at GPS epochs
-    setup: FilterSetup
-
-
 def _epoch_indices(t_grid, t_meas):
     """IMU sample at or just after each measurement time, and the time offset (s) back to it."""
-    idx = np.searchsorted(t_grid, np.asarray(t_meas) - 1e-9)
+    idx = epoch_index(t_grid, t_meas)
     ok = idx < len(t_grid)
     idx = idx[ok]
     return idx, t_grid[idx] - np.asarray(t_meas)[ok], ok
@@ -192,7 +165,7 @@ def measurements_in(df, t):
     in (t[0], t[-1]]. Consecutive chunks take every row of a run exactly once."""
     if df is None:
         return None
-    tm = df["t_s"].to_numpy() - 1e-9
+    tm = df["t_s"].to_numpy() - EPOCH_TOL_S
     return df[(tm > t[0]) & (tm <= t[-1])]
 
 
@@ -362,92 +335,3 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                            cov_steps)
     return (nav_out, sd_out, est_out, innov_df, (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, 9, 9)),
             new_state)
-
-
-def nees_series(nav, truth, nees_idx, nees_p, model, layout):
-    """NEES of the 9 navigation error states (and its position / velocity / attitude parts) at
-    the GPS epochs, true errors expressed in the filter's own (psi or phi) definitions."""
-    from . import errors
-
-    li = layout.ints
-    out = np.empty((len(nees_idx), 4))
-    dx = np.zeros(layout.n)
-    for j, k in enumerate(nees_idx):
-        nav_t = np.concatenate([[truth.lat[k], truth.lon[k], truth.alt[k]], truth.vel_n[k], truth.quat_nb[k]])
-        errors.nav_error(nav[k], nav_t, model, li, dx)
-        e = dx[:9]
-        p = nees_p[j]
-        out[j, 0] = e @ np.linalg.solve(p, e)
-        for b, sl in enumerate((layout.POS, layout.VEL, layout.ATT)):
-            out[j, 1 + b] = e[sl] @ np.linalg.solve(p[sl, sl], e[sl])
-    return out
-
-
-def outage_stats(t, err_pos, outages, window_s=60.0):
-    """Per GPS outage: horizontal and vertical error at its end (the last sample before the first
-    returning fix is applied: the coasting drift), and the time after GPS returns until the
-    horizontal error is back below twice its RMS over the window before the outage."""
-    hor = np.hypot(err_pos[:, 0], err_pos[:, 1])
-    out = []
-    for start, dur in outages:
-        end = start + dur
-        if end > t[-1]:
-            continue
-        ke = int(np.searchsorted(t, end - 1e-9))
-        kd = max(ke - 1, 0)  # the fix at t[ke] (if any) has corrected the state stored there
-        pre = (t >= start - window_s) & (t < start)
-        ref = 2.0 * float(np.sqrt(np.mean(hor[pre] ** 2))) if pre.any() else float(hor[:ke].min())
-        after = np.nonzero(hor[ke:] <= ref)[0]
-        rec = float(t[ke + after[0]] - t[ke]) if after.size else float("nan")
-        out.append({"start_s": float(start), "duration_s": float(dur), "hor_err_end_m": float(hor[kd]),
-                    "ver_err_end_m": float(abs(err_pos[kd, 2])), "reconverge_s": rec})
-    return out
-
-
-def aided_from_sim(sim, cfg, imu_spec_f=None, gps_spec_f=None, baro_spec_f=None, init_rng=None) -> AidedResult:
-    """The aided run on simulated data, evaluated against truth. The filter starts from the true
-    state plus an initial error drawn from its own P0 (position, velocity, attitude)."""
-    from scipy.stats import chi2
-
-    from . import errors
-
-    tr = sim.truth
-    setup = filter_setup(cfg, imu_spec_f or sim.imu_spec, gps_spec_f or sim.gps_spec, baro_spec_f or sim.baro_spec)
-    lay = setup.layout
-    rng = init_rng if init_rng is not None else np.random.default_rng(np.random.SeedSequence(sim.seed).spawn(4)[3])
-    dx0 = np.zeros(lay.n)
-    dx0[:9] = rng.standard_normal(9) * np.sqrt(np.diag(setup.p0)[:9])
-    nav0 = errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints)
-    lever = sim.scenario.gps.lever_arm_m
-    nav, sd, est, innov, (nidx, np_) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps, sim.baro,
-                                                 lever, cfg.gps_velocity)
-    err = metrics.nav_errors(nav, tr.lat, tr.lon, tr.alt, tr.vel_n, tr.quat_nb)
-    summ = metrics.summarize(tr.t, err)
-    health = nees_series(nav, tr, nidx, np_, setup.model, lay)
-    import pandas as pd
-
-    health_df = pd.DataFrame(np.column_stack([tr.t[nidx], health]), columns=["t_s", "nees", "nees_pos", "nees_vel", "nees_att"])
-    within = np.abs(err["pos"]) <= 3.0 * sd[:, lay.POS]
-    m = len(nidx)
-    summ.update({
-        "nees_mean": float(health[:, 0].mean()) if m else float("nan"),
-        "nees_dof": 9,
-        "nees_bounds95": [float(chi2.ppf(0.025, 9 * m) / m), float(chi2.ppf(0.975, 9 * m) / m)] if m else [],
-        "nees_pos_mean": float(health[:, 1].mean()) if m else float("nan"),
-        "nees_vel_mean": float(health[:, 2].mean()) if m else float("nan"),
-        "nees_att_mean": float(health[:, 3].mean()) if m else float("nan"),
-        "frac_within_3sigma": float(within.mean()),
-        "gps_accepted": int(((innov.sensor == "gps_pos") & (innov.accepted == 1)).sum()),
-        "gps_rejected": int(((innov.sensor == "gps_pos") & (innov.accepted == 0)).sum()),
-        "gps_vel_accepted": int(((innov.sensor == "gps_vel") & (innov.accepted == 1)).sum()),
-        "gps_vel_rejected": int(((innov.sensor == "gps_vel") & (innov.accepted == 0)).sum()),
-        "baro_accepted": int(((innov.sensor == "baro") & (innov.accepted == 1)).sum()),
-        "baro_rejected": int(((innov.sensor == "baro") & (innov.accepted == 0)).sum()),
-        "error_model": setup.model_name,
-        "n_states": lay.n,
-    })
-    for sensor in ("gps_pos", "gps_vel", "baro"):
-        sel = innov.sensor == sensor
-        if sel.any():
-            summ[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_df, setup)

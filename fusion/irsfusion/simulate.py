@@ -1,7 +1,9 @@
 """Scenario -> truth, IMU (ideal and with errors), GPS and baro: the simulation pipeline.
 
-Randomness: one ``numpy.random.SeedSequence(seed)`` spawns independent generators for the IMU,
-GPS and baro, so that changing one sensor's spec does not change another's noise.
+Randomness (:func:`rng_streams`): one ``numpy.random.SeedSequence(seed)`` gives each named
+stream its own child (``STREAMS``: imu, gps, baro, and init -- the aided filter's initial-error
+draw), so that changing one sensor's spec does not change another's noise, and a new sensor
+gets a new child index instead of silently sharing one.
 """
 
 from __future__ import annotations
@@ -15,6 +17,20 @@ from .scenario import Scenario
 from .sensors import baro as baro_mod
 from .sensors import gps as gps_mod
 from .sensors import imu as imu_mod
+from .specs import Specs
+
+__all__ = ["STREAMS", "SimData", "rng_streams", "simulate"]
+
+# SeedSequence child index of each named random stream. Never renumber: the indices are the
+# reproducibility contract (run i of a campaign = ``compare --seed S+i``); append a new name
+# with the next index. Child i of SeedSequence(seed) does not depend on how many are spawned.
+STREAMS = {"imu": 0, "gps": 1, "baro": 2, "init": 3}
+
+
+def rng_streams(seed: int) -> dict[str, np.random.Generator]:
+    """One independent generator per name of :data:`STREAMS`: child ``STREAMS[name]`` of
+    ``SeedSequence(seed)`` (equal to ``SeedSequence(seed).spawn(n)[i]`` for any n > i)."""
+    return {name: np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,))) for name, i in STREAMS.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -22,12 +38,22 @@ class SimData:
     scenario: Scenario
     seed: int
     truth: trajectory.Truth
-    imu_spec: imu_mod.ImuSpec
+    specs: Specs  # simulating and filter-belief specs, resolved once
     imu: object  # imu_mod.ImuOutput: dtheta, dv with errors and the applied error truth
-    gps_spec: object | None
     gps: object | None  # DataFrame
-    baro_spec: object | None
     baro: object | None  # DataFrame
+
+    @property
+    def imu_spec(self):
+        return self.specs.imu
+
+    @property
+    def gps_spec(self):
+        return self.specs.gps
+
+    @property
+    def baro_spec(self):
+        return self.specs.baro
 
     @property
     def dt(self) -> np.ndarray:
@@ -35,31 +61,26 @@ class SimData:
 
     def nav0(self) -> np.ndarray:
         """True initial navigation state [lat, lon, alt, vN, vE, vD, quat_nb]."""
-        tr = self.truth
-        return np.concatenate([[tr.lat[0], tr.lon[0], tr.alt[0]], tr.vel_n[0], tr.quat_nb[0]])
+        return self.truth.nav_state(0)
 
 
-def resolve_imu_spec(sc: Scenario, override: str | None = None):
-    if override is not None:
-        return imu_mod.load_imu_spec(override, None, "--imu")
-    return imu_mod.load_imu_spec(sc.imu.spec, sc.path, "imu.spec")
-
-
-def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None) -> SimData:
-    """Run the whole simulation for scenario ``sc`` (``seed`` overrides the scenario's)."""
+def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, specs: Specs | None = None) -> SimData:
+    """Run the whole simulation for scenario ``sc`` (``seed`` overrides the scenario's).
+    ``specs`` (:meth:`Specs.from_scenario`) when the caller resolved them, else resolved here,
+    ``imu_spec`` overriding the simulating IMU spec; ``truth`` a trajectory already generated."""
     seed = sc.seed if seed is None else int(seed)
-    spec = imu_spec if imu_spec is not None else resolve_imu_spec(sc)
-    gspec = gps_mod.load_gps_spec(sc.gps.spec, sc.path, "gps.spec") if sc.gps.enabled else None
-    bspec = baro_mod.load_baro_spec(sc.baro.spec, sc.path, "baro.spec") if sc.baro.enabled else None
+    if specs is None:
+        specs = Specs.from_scenario(sc, imu=imu_spec)
     if truth is None:
         truth = trajectory.generate(sc.initial, sc.segments, sc.dt)
-    r_imu, r_gps, r_baro = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
-    imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, spec, r_imu)
+    rng = rng_streams(seed)
+    imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
     gps = baro = None
-    if gspec is not None:
+    if specs.gps is not None:
         events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
         gps = gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, truth.vel_n[:, 0], truth.vel_n[:, 1],
-                                   truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), gspec, events, r_gps)
-    if bspec is not None:
-        baro = baro_mod.simulate_baro(truth.t, truth.alt, bspec, r_baro)
-    return SimData(sc, seed, truth, spec, imu, gspec, gps, bspec, baro)
+                                   truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), specs.gps, events,
+                                   rng["gps"])
+    if specs.baro is not None:
+        baro = baro_mod.simulate_baro(truth.t, truth.alt, specs.baro, rng["baro"])
+    return SimData(sc, seed, truth, specs, imu, gps, baro)

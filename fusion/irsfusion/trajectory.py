@@ -307,6 +307,13 @@ class Truth:
     dv: np.ndarray  # (n, 3) m/s, ideal
     dt: float
 
+    def nav_state(self, k=slice(None)) -> np.ndarray:
+        """Navigation state(s) [lat, lon, alt, vN, vE, vD, quat_nb] at sample(s) k: (10,) for an
+        integer k, (m, 10) for a slice or an index array (the state layout of :mod:`strapdown`)."""
+        if np.ndim(k) == 0 and not isinstance(k, slice):
+            return np.concatenate([[self.lat[k], self.lon[k], self.alt[k]], self.vel_n[k], self.quat_nb[k]])
+        return np.column_stack([self.lat[k], self.lon[k], self.alt[k], self.vel_n[k], self.quat_nb[k]])
+
 
 def generate(initial: InitialState, segments: tuple[Segment, ...], dt: float) -> Truth:
     """Integrate the segment model and return truth and exact ideal IMU increments at rate 1/dt."""

@@ -83,7 +83,7 @@ seconds after the navigation start: ``START:DURATION`` (one outage) or
 ``DURATION@PERIOD[+FIRST]`` (a DURATION-long outage every PERIOD seconds, the first one at FIRST,
 default PERIOD, up to the end of the run), e.g. ``300:60,60@180+400``. Fixes with t in
 [start, start + duration) are removed before the aided run. Per outage the summary reports,
-against truth, the error at the end (:func:`navigator.outage_stats`) and the drift (error change)
+against truth, the error at the end (:func:`irsfusion.evaluation.outage_stats`) and the drift (error change)
 over it; with or without truth, the innovation of the first fix after it (INS antenna minus GPS,
 which includes the GPS error); their mean, RMS and max (basis: truth when given).
 

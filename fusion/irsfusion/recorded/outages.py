@@ -9,6 +9,9 @@ import re
 
 import numpy as np
 
+from ..evaluation import outage_stats
+from ..timebase import in_outages
+
 __all__ = ["parse_gps_outages", "outage_windows", "remove_fixes", "outage_report"]
 
 
@@ -80,7 +83,7 @@ def remove_fixes(gps, wins):
     keep = np.ones(len(t), bool)
     counts = []
     for s, d in wins:
-        m = (t >= s) & (t < s + d)
+        m = in_outages(t, [(s, d)])
         counts.append(int(m.sum()))
         keep &= ~m
     return gps[keep].reset_index(drop=True), counts
@@ -89,8 +92,6 @@ def remove_fixes(gps, wins):
 def outage_report(wins, removed, innov, acc, t0):
     """Per outage: truth-based error at the end and drift (when truth), and the innovation of
     the first GPS fix after it; with mean / RMS / max."""
-    from ..navigator import outage_stats
-
     g = innov[innov.sensor == "gps_pos"]
     tg = g.t_s.to_numpy()
     by_truth = {}

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import math
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,8 @@ from .. import __version__, logs, metrics, outputs
 from ..columns import TRUTH_COLUMNS
 from ..config import ConfigError
 from ..logs import LogError
-from ..pipeline import spec_dict
+from ..specs import Specs
+from ..summaries import header, json_ready
 from .initialize import head_need, initialize, read_head
 from .inputs import load_inputs
 from .outages import parse_gps_outages
@@ -98,7 +98,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
                 "gaps": len(gaps), "gap_time_s": float(sum(b - a for a, b in gaps)),
                 "first_gaps": [list(g) for g in gaps[:10]], "t_first_s": t0, "t_last_s": t_last,
                 "axes": list(rf.imu.axes), "time_offset_s": rf.imu.time_offset_s, "streamed_chunksize": chunksize}
-    summary = {"kind": "run", "name": rf.name, "description": rf.description, "runfile": str(rf.path),
+    summary = {**header("run"), "name": rf.name, "description": rf.description, "runfile": str(rf.path),
                "version": __version__, "created": created or datetime.date.today().isoformat(),
                "error_model": init.cfg.error_model, "output_rate_hz": 1.0 / nominal / step_rows,
                "input": {"imu": imu_info, **inp.info, "overlap_s": list(overlap)},
@@ -106,8 +106,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
                "outages": [], "outage_stats": [], "outage_summary": None,
                # the keys irsfusion report reads (a log has no seed)
                "scenario": rf.name, "seed": None,
-               "specs": {"imu": spec_dict(rf.imu_spec), "filter_imu": spec_dict(rf.imu_spec),
-                         "gps": spec_dict(rf.gps_spec), "baro": spec_dict(rf.baro_spec)}}
+               "specs": Specs.same(rf.imu_spec, rf.gps_spec, rf.baro_spec).summary()}
     if truth is not None:
         summary["components"] = {"free": metrics.component_table(facc.err)}
     frames = {"free": facc.frame()}
@@ -125,23 +124,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
         if "components" in summ:
             summary["components"]["aided"] = summ.pop("components")
         summary.update(summ)
-    return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=_jsonable(summary), **arrays)
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
+    return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
 
 
 def write_run(result: RunResult, out_dir) -> list[Path]:

@@ -12,13 +12,15 @@ import numpy as np
 import pandas as pd
 
 from .. import metrics, outputs
-from ..columns import BARO_COLUMNS, GPS_SD_COLUMNS, SD_COLUMNS
+from ..columns import BARO_COLUMNS, GPS_SD_COLUMNS
 from ..config import ConfigError
+from ..evaluation import aided_summary, health_frame, nees_series
+from ..frames import aided_frame
 from ..logs import LogError
 from ..strapdown import NAV_SIZE, run_free_chunk
-from ..units import DPH, UG
+from ..summaries import filter_block
 from .outages import outage_report, outage_windows, remove_fixes
-from .truth import MATCH_TOL_S, TruthRows, antenna_vs_fix, interp_nav, truth_errors
+from .truth import MATCH_TOL_S, antenna_vs_fix, interp_nav, truth_errors
 
 __all__ = ["Accumulator", "AidedStream", "free_pass"]
 
@@ -115,64 +117,6 @@ class Accumulator:
                            "vertical_m": metrics._stats(self.g_d[:, 2])}
         return s
 
-
-def aided_frame(acc, sd, est, lay):
-    """aided.csv: the solution (+ errors), the filter sigmas and the sensor-error estimates in
-    datasheet units (pipeline.aided_frame without the simulated-truth columns); sd, est at the
-    output rows (acc.rows_t)."""
-    from ..pipeline import euler_sd
-
-    nav = acc.rows_nav
-    cols = {}
-    sdd = np.column_stack([sd[:, lay.POS], sd[:, lay.VEL], np.degrees(euler_sd(nav[:, 6:10], sd[:, lay.ATT]))])
-    cols.update({name: sdd[:, i] for i, name in enumerate(SD_COLUMNS)})
-    groups = [("gyro_bias", "dph", lay.BG, DPH), ("accel_bias", "ug", lay.BA, UG)]
-    if lay.scale_factors:
-        groups += [("gyro_scale", "ppm", lay.SG, 1e-6), ("accel_scale", "ppm", lay.SA, 1e-6)]
-    for name, unit, sl, k in groups:
-        for i, ax in enumerate("xyz"):
-            cols[f"{name}_{ax}_{unit}"] = est[:, sl.start + i] / k
-            cols[f"sd_{name}_{ax}_{unit}"] = sd[:, sl.start + i] / k
-    cols["baro_bias_m"] = est[:, lay.BARO.start]
-    cols["sd_baro_bias_m"] = sd[:, lay.BARO.start]
-    # a recorded log carries no truth of its sensor errors: the columns are there, empty (NaN)
-    nan = np.full(len(est), np.nan)
-    for name, unit in (("gyro_bias", "dph"), ("accel_bias", "ug")):
-        for ax in "xyz":
-            cols[f"{name}_true_{ax}_{unit}"] = nan
-    cols["baro_bias_true_m"] = nan
-    if lay.GPS is not None:
-        for i, ax in enumerate(("north", "east", "down")):
-            cols[f"gps_err_{ax}_m"] = est[:, lay.GPS.start + i]
-            cols[f"sd_gps_err_{ax}_m"] = sd[:, lay.GPS.start + i]
-    return pd.concat([acc.frame(), pd.DataFrame(cols)], axis=1)
-
-
-def _count(innov, sensor, ok):
-    return int(((innov.sensor == sensor) & (innov.accepted == int(ok))).sum())
-
-
-def aided_summary(acc, innov, health, sd_eval, lay, setup):
-    from scipy.stats import chi2
-
-    s = acc.summary()
-    m = len(health) if health is not None else 0
-    if acc.err is not None and m:
-        h = health
-        s.update({"nees_mean": float(h.nees.mean()), "nees_dof": 9,
-                  "nees_bounds95": [float(chi2.ppf(0.025, 9 * m) / m), float(chi2.ppf(0.975, 9 * m) / m)],
-                  "nees_pos_mean": float(h.nees_pos.mean()), "nees_vel_mean": float(h.nees_vel.mean()),
-                  "nees_att_mean": float(h.nees_att.mean())})
-    if acc.err is not None:
-        s["frac_within_3sigma"] = float((np.abs(acc.err["pos"]) <= 3.0 * sd_eval).mean())
-    for sensor in ("gps_pos", "gps_vel", "baro"):
-        key = {"gps_pos": "gps", "gps_vel": "gps_vel", "baro": "baro"}[sensor]
-        s[f"{key}_accepted"], s[f"{key}_rejected"] = _count(innov, sensor, True), _count(innov, sensor, False)
-        sel = innov.sensor == sensor
-        if sel.any():
-            s[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())
-    s.update(error_model=setup.model_name, n_states=lay.n)
-    return s
 
 def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
     """Free-inertial (and, with ``aided``, the aided filter: :class:`AidedStream`) over the
@@ -286,7 +230,7 @@ class AidedStream:
     def add(self, jbase, T, th, dv, dt, t_known, final):
         """One chunk (T: its nav times, T[0] the previous chunk's last); t_known: the IMU time
         read so far (the run's end when final or when the log is exhausted)."""
-        from ..navigator import aided_start, measurements_in, nees_series, run_aided_chunk
+        from ..navigator import aided_start, measurements_in, run_aided_chunk
 
         if self.state is None:
             self.t0 = float(T[0])
@@ -303,8 +247,7 @@ class AidedStream:
         if self.truth is not None and len(nidx):
             cov = self.truth.covers(T[nidx])
             kk = nidx[cov]
-            h = nees_series(nav[kk], TruthRows(self.truth.at(T[kk])), np.arange(len(kk)), np9[cov], self.setup.model,
-                            self.setup.layout)
+            h = nees_series(nav[kk], self.truth.at(T[kk]), np9[cov], self.setup.model, self.setup.layout)
             self.health.append(np.column_stack([T[kk], h]))
         if self.keep_full:
             self.full = (nav, sd, est)
@@ -324,17 +267,18 @@ class AidedStream:
         else:
             innov = pd.DataFrame(columns=["t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1",
                                           "sd_y2"])
-        frames, health, sd_eval = {}, None, None
+        frames, nees, err_pos, sd_eval = {}, None, None, None
         if self.truth is not None:
             h = np.concatenate(self.health) if self.health else np.zeros((0, 5))
-            health = frames["filter_health"] = pd.DataFrame(h, columns=["t_s", "nees", "nees_pos", "nees_vel", "nees_att"])
+            frames["filter_health"] = health_frame(h[:, 0], h[:, 1:])
+            nees, err_pos = h[:, 1:], acc.err["pos"]
             sd_eval = acc.tr_x[0][:, lay.POS] if acc.tr_x else np.zeros((0, 3))
-        frames["aided"] = aided_frame(acc, *acc.rows_x, lay)
+        sd, est = acc.rows_x
+        frames["aided"] = aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None else None, sd,
+                                      est, lay)
         frames["innovations"] = innov
-        summ = {"aided": aided_summary(acc, innov, health, sd_eval, lay, setup),
-                "filter": {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
-                           "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
-                           "gps_velocity": cfg.gps_velocity},
+        summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval),
+                "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)

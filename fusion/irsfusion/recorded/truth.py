@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import attitude, earth, metrics
+from .. import attitude, earth
+from ..evaluation import errors_vs_states
 
-__all__ = ["MATCH_TOL_S", "Truth", "TruthRows", "interp_nav", "truth_errors", "antenna_vs_fix", "wrap_pi"]
+__all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "truth_errors", "antenna_vs_fix", "wrap_pi"]
 
 MATCH_TOL_S = 1e-6  # a truth (or GPS) time this close to an IMU time is taken as simultaneous
 
@@ -58,7 +59,8 @@ class Truth:
 
 
 def truth_errors(nav, ref):
-    return metrics.nav_errors(nav, ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3:6], ref[:, 6:10])
+    """Errors of the states nav against the reference states ref on the same rows."""
+    return errors_vs_states(nav, ref)
 
 
 def antenna_vs_fix(nav, gps_lla, lever):
@@ -70,11 +72,3 @@ def antenna_vs_fix(nav, gps_lla, lever):
     dn, de, dd = earth.local_ned_offset(nav[:, 0] + dlat, nav[:, 1] + dlon, nav[:, 2] + dalt,
                                         gps_lla[:, 0], gps_lla[:, 1], gps_lla[:, 2])
     return np.stack([dn, de, dd], -1)
-
-
-class TruthRows:
-    """Truth rows in the attribute form navigator.nees_series reads (lat[k], ..., quat_nb[k])."""
-
-    def __init__(self, ref):
-        self.lat, self.lon, self.alt = ref[:, 0], ref[:, 1], ref[:, 2]
-        self.vel_n, self.quat_nb = ref[:, 3:6], ref[:, 6:10]

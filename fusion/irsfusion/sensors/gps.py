@@ -36,6 +36,7 @@ from scipy.signal import lfilter
 
 from .. import attitude, earth
 from ..errors import make_layout
+from ..timebase import in_outages
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 
 # ---- error-state layout contract (index slices into the error state dx) -------------------
@@ -354,9 +355,7 @@ def simulate_gps(
         v_ant += rng.standard_normal((n_ep, 3)) * spec.sigma_vel_mps
         cols.update(vn_mps=v_ant[:, 0], ve_mps=v_ant[:, 1], vd_mps=v_ant[:, 2])
 
-    keep = np.ones(n_ep, bool)
-    for start, dur in events.outages:
-        keep &= ~((t_ep >= start) & (t_ep < start + dur))
+    keep = ~in_outages(t_ep, events.outages)
     return pd.DataFrame({k: c[keep] for k, c in cols.items()})
 
 

@@ -1,0 +1,144 @@
+"""The filter evaluated against truth: navigation errors, errors in the filter's own (psi or
+phi) definitions, NEES with its chi-square band, GPS-outage figures, and the one builder of the
+``"aided"`` block of summary.json used by ``compare``, ``run`` and every Monte Carlo run.
+
+Nothing here runs the filter (:mod:`irsfusion.navigator`); everything takes its outputs (the
+solution, its sigmas, the GPS-epoch covariances, the innovations table) and a reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import metrics
+from .timebase import epoch_index
+
+__all__ = [
+    "N_NAV_ERR", "NEES_COLUMNS", "SUMMARY_SENSORS", "errors_vs_truth", "errors_vs_states", "model_errors",
+    "nees_series", "health_frame", "nees_bounds", "nees_stats", "outage_stats", "innovation_stats", "aided_summary",
+]
+
+N_NAV_ERR = 9  # navigation error states: position (3), velocity (3), attitude (3)
+NEES_COLUMNS = ("t_s", "nees", "nees_pos", "nees_vel", "nees_att")  # filter_health.csv
+# innovations.csv sensor -> summary.json key prefix of its accepted / rejected counts
+SUMMARY_SENSORS = {"gps_pos": "gps", "gps_vel": "gps_vel", "baro": "baro"}
+
+
+def errors_vs_truth(nav, truth) -> dict:
+    """Errors computed - true (:func:`metrics.nav_errors`) of a solution on the samples of a
+    :class:`~irsfusion.trajectory.Truth`."""
+    return metrics.nav_errors(nav, truth.lat, truth.lon, truth.alt, truth.vel_n, truth.quat_nb)
+
+
+def errors_vs_states(nav, ref) -> dict:
+    """Errors computed - true of a solution against reference states ``ref`` (m, 10) (lat, lon,
+    alt, vN, vE, vD, quat_nb) on the same rows."""
+    return metrics.nav_errors(nav, ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3:6], ref[:, 6:10])
+
+
+def model_errors(nav, ref, model, lay_ints) -> np.ndarray:
+    """(m, 9) errors of the states ``nav`` (m, 10) with respect to ``ref`` (m, 10), in the error
+    definitions of the filter's model (:func:`irsfusion.errors.nav_error`: psi -- computer-frame
+    position/velocity and the psi angle -- or phi), so that an error and the filter's sigma mean
+    the same quantity."""
+    from . import errors
+
+    out = np.empty((len(nav), N_NAV_ERR))
+    dx = np.zeros(N_NAV_ERR)
+    for j in range(len(nav)):
+        errors.nav_error(np.ascontiguousarray(nav[j]), ref[j], model, lay_ints, dx)
+        out[j] = dx
+    return out
+
+
+def nees_series(nav, ref, p9, model, layout) -> np.ndarray:
+    """(m, 4) NEES e^T P^-1 e of the 9 navigation error states and of its position / velocity /
+    attitude parts (Bar-Shalom, Li & Kirubarajan 2001, Sec. 5.4.2) at m epochs: ``nav``, ``ref``
+    (m, 10) the solution and the truth there, ``p9`` (m, 9, 9) the filter's posterior
+    covariance of the navigation states; errors in the filter's own definitions
+    (:func:`model_errors`)."""
+    e = model_errors(nav, ref, model, layout.ints)
+    out = np.empty((len(e), 4))
+    for j in range(len(e)):
+        p = p9[j]
+        out[j, 0] = e[j] @ np.linalg.solve(p, e[j])
+        for b, sl in enumerate((layout.POS, layout.VEL, layout.ATT)):
+            out[j, 1 + b] = e[j, sl] @ np.linalg.solve(p[sl, sl], e[j, sl])
+    return out
+
+
+def health_frame(t, nees) -> pd.DataFrame:
+    """filter_health.csv: the NEES series at its epoch times."""
+    return pd.DataFrame(np.column_stack([t, nees]) if len(t) else np.zeros((0, 5)), columns=list(NEES_COLUMNS))
+
+
+def nees_bounds(dof: int, m: int) -> list[float]:
+    """95 % two-sided band of the mean of m chi-square(dof) values: chi2.ppf(0.025 / 0.975,
+    m dof) / m (Bar-Shalom et al. 2001, Sec. 5.4.2); [] when m = 0."""
+    from scipy.stats import chi2
+
+    if m == 0:
+        return []
+    return [float(chi2.ppf(0.025, dof * m) / m), float(chi2.ppf(0.975, dof * m) / m)]
+
+
+def nees_stats(nees) -> dict:
+    """Mean NEES (9 states and the position / velocity / attitude parts) with the band of the
+    9-state mean; None when there is no epoch."""
+    m = len(nees)
+    mean = (lambda j: float(nees[:, j].mean()) if m else None)
+    return {"nees_mean": mean(0), "nees_dof": N_NAV_ERR, "nees_bounds95": nees_bounds(N_NAV_ERR, m),
+            "nees_pos_mean": mean(1), "nees_vel_mean": mean(2), "nees_att_mean": mean(3)}
+
+
+def outage_stats(t, err_pos, outages, window_s=60.0):
+    """Per GPS outage: horizontal and vertical error at its end (the last sample before the first
+    returning fix is applied: the coasting drift), and the time after GPS returns until the
+    horizontal error is back below twice its RMS over the window before the outage."""
+    hor = np.hypot(err_pos[:, 0], err_pos[:, 1])
+    out = []
+    for start, dur in outages:
+        end = start + dur
+        if end > t[-1]:
+            continue
+        ke = int(epoch_index(t, end))
+        kd = max(ke - 1, 0)  # the fix at t[ke] (if any) has corrected the state stored there
+        pre = (t >= start - window_s) & (t < start)
+        ref = 2.0 * float(np.sqrt(np.mean(hor[pre] ** 2))) if pre.any() else float(hor[:ke].min())
+        after = np.nonzero(hor[ke:] <= ref)[0]
+        rec = float(t[ke + after[0]] - t[ke]) if after.size else float("nan")
+        out.append({"start_s": float(start), "duration_s": float(dur), "hor_err_end_m": float(hor[kd]),
+                    "ver_err_end_m": float(abs(err_pos[kd, 2])), "reconverge_s": rec})
+    return out
+
+
+def innovation_stats(innov) -> dict:
+    """Accepted / rejected counts per sensor (``gps_accepted``, ..., :data:`SUMMARY_SENSORS`) and
+    the mean NIS of each sensor present (``nis_<sensor>_mean``, gated values included)."""
+    s = {}
+    for sensor, key in SUMMARY_SENSORS.items():
+        sel = innov.sensor == sensor
+        s[f"{key}_accepted"] = int((sel & (innov.accepted == 1)).sum())
+        s[f"{key}_rejected"] = int((sel & (innov.accepted == 0)).sum())
+    for sensor in SUMMARY_SENSORS:
+        sel = innov.sensor == sensor
+        if sel.any():
+            s[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())
+    return s
+
+
+def aided_summary(base: dict, innov, setup, nees=None, err_pos=None, sd_pos=None) -> dict:
+    """The ``"aided"`` block of summary.json, the same keys for compare, run and each Monte
+    Carlo run: ``base`` (:func:`metrics.summarize` of the errors against truth, plus what the
+    caller adds), NEES statistics when ``nees`` (m, 4) is given (a truth), the fraction of
+    position errors inside 3 sigma (``err_pos``, ``sd_pos`` (k, 3) on the same rows), the
+    innovation counts and mean NIS, the error model and the number of states."""
+    s = dict(base)
+    if nees is not None:
+        s.update(nees_stats(nees))
+    if err_pos is not None:
+        s["frac_within_3sigma"] = float((np.abs(err_pos) <= 3.0 * sd_pos).mean())
+    s.update(innovation_stats(innov))
+    s.update(error_model=setup.model_name, n_states=setup.layout.n)
+    return s

@@ -1,0 +1,85 @@
+"""The aided solution as a table: ``aided.csv``, one schema for ``compare``, ``run`` and the
+report, built by :func:`aided_frame` only.
+
+Columns, in order (``AIDED_COLUMNS``): the solution (``t_s``, ``lat_deg`` ... ``yaw_deg``), its
+errors against truth (``err_*``; empty without truth at that row), the filter 1-sigma
+(``sd_north_m`` ... ``sd_yaw_deg``), then per sensor-error group and axis the estimate, its
+simulated truth and its sigma in datasheet units -- ``gyro_bias_<ax>_dph``,
+``gyro_bias_true_<ax>_dph``, ``sd_gyro_bias_<ax>_dph``, likewise ``accel_bias_*_ug``,
+``gyro_scale_*_ppm``, ``accel_scale_*_ppm`` --, ``baro_bias_m``, ``baro_bias_true_m``,
+``sd_baro_bias_m``, and the GPS Gauss-Markov error estimate ``gps_err_<north|east|down>_m`` with
+``sd_gps_err_*_m``. A column that does not apply is there, empty (NaN): the ``*_true_*``
+columns of a recorded log (no truth of its sensor errors), the scale-factor columns without
+scale-factor states, the ``gps_err_*`` columns without GPS error states.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import attitude, outputs
+from .columns import ERROR_COLUMNS, SD_COLUMNS, TRUTH_COLUMNS
+from .units import DPH, UG
+
+__all__ = ["AIDED_COLUMNS", "SENSOR_GROUPS", "aided_frame", "euler_sd"]
+
+# sensor-error group -> (unit suffix, factor SI -> datasheet unit, StateLayout attribute)
+SENSOR_GROUPS = {"gyro_bias": ("dph", DPH, "BG"), "accel_bias": ("ug", UG, "BA"),
+                 "gyro_scale": ("ppm", 1e-6, "SG"), "accel_scale": ("ppm", 1e-6, "SA")}
+GPS_AXES = ("north", "east", "down")
+AIDED_COLUMNS = (TRUTH_COLUMNS + ERROR_COLUMNS + SD_COLUMNS
+                 + tuple(c for g, (u, _, _) in SENSOR_GROUPS.items() for ax in "xyz"
+                         for c in (f"{g}_{ax}_{u}", f"{g}_true_{ax}_{u}", f"sd_{g}_{ax}_{u}"))
+                 + ("baro_bias_m", "baro_bias_true_m", "sd_baro_bias_m")
+                 + tuple(c for ax in GPS_AXES for c in (f"gps_err_{ax}_m", f"sd_gps_err_{ax}_m")))
+
+
+def euler_sd(quat_nb, sd_att):
+    """1-sigma of roll, pitch, yaw (rad) from the sigma of the attitude-error vector (rad, n
+    axes): with mat_c = (I - [phi x]) mat_t the Euler errors are d_euler = -M^-1 phi,
+    M = [Rz Ry e_x, Rz e_y, e_z] (Titterton & Weston Eq. 3.52 inverted); the vector's
+    components are treated as uncorrelated (the diagonal of P)."""
+    rpy = attitude.quat_to_euler_batch(np.ascontiguousarray(quat_nb))
+    p, y = rpy[:, 1], rpy[:, 2]
+    cp, sp, cy, sy = np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    m = np.zeros((len(p), 3, 3))
+    m[:, :, 0] = np.stack([cp * cy, cp * sy, -sp], -1)
+    m[:, :, 1] = np.stack([-sy, cy, np.zeros_like(y)], -1)
+    m[:, 2, 2] = 1.0
+    minv = np.linalg.inv(m)
+    var = np.einsum("kij,kj->ki", minv**2, sd_att**2)
+    return np.sqrt(var)
+
+
+def aided_frame(t, nav, err, sd, est, layout, sensor_truth=None) -> pd.DataFrame:
+    """aided.csv (module docstring) for rows already selected: ``t`` (k,), ``nav`` (k, 10),
+    ``err`` the errors against truth on those rows (:func:`metrics.nav_errors` keys; None: no
+    truth), ``sd``, ``est`` (k, n) the filter sigmas and sensor-error estimates, ``layout`` the
+    filter's StateLayout, ``sensor_truth`` the simulated sensor errors on those rows in SI
+    ({group: (k, 3)}, ``"baro_bias"``: (k,)), None for a recorded log."""
+    k = len(t)
+    nan = np.full(k, np.nan)
+    truth = sensor_truth or {}
+    cols = outputs.nav_columns(t, nav)
+    if err is not None:
+        cols.update(outputs.error_columns(err))
+    else:
+        cols.update({c: nan for c in ERROR_COLUMNS})
+    lay = layout
+    sdd = np.column_stack([sd[:, lay.POS], sd[:, lay.VEL], np.degrees(euler_sd(nav[:, 6:10], sd[:, lay.ATT]))])
+    cols.update({name: sdd[:, i] for i, name in enumerate(SD_COLUMNS)})
+    for name, (suffix, unit, attr) in SENSOR_GROUPS.items():
+        sl = getattr(lay, attr) if (lay.scale_factors or attr in ("BG", "BA")) else None
+        true = truth.get(name)
+        for i, ax in enumerate("xyz"):
+            cols[f"{name}_{ax}_{suffix}"] = est[:, sl.start + i] / unit if sl is not None else nan
+            cols[f"{name}_true_{ax}_{suffix}"] = true[:, i] / unit if true is not None else nan
+            cols[f"sd_{name}_{ax}_{suffix}"] = sd[:, sl.start + i] / unit if sl is not None else nan
+    cols["baro_bias_m"] = est[:, lay.BARO.start]
+    cols["baro_bias_true_m"] = truth["baro_bias"] if truth.get("baro_bias") is not None else nan
+    cols["sd_baro_bias_m"] = sd[:, lay.BARO.start]
+    for i, ax in enumerate(GPS_AXES):
+        cols[f"gps_err_{ax}_m"] = est[:, lay.GPS.start + i] if lay.GPS is not None else nan
+        cols[f"sd_gps_err_{ax}_m"] = sd[:, lay.GPS.start + i] if lay.GPS is not None else nan
+    return pd.DataFrame(cols, columns=list(AIDED_COLUMNS))
