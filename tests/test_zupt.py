@@ -13,7 +13,7 @@ from scipy.stats import chi2
 from irsfusion import navigator, trajectory
 from irsfusion.config import ConfigError
 from irsfusion.measurements import ZuptConfig
-from irsfusion.navigator import aided_from_sim, run_free_inertial
+from irsfusion.pipeline import aided_from_sim, run_free_inertial
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 from irsfusion.trajectory import Segment
@@ -174,13 +174,13 @@ def test_zupt_config_errors_name_the_key(tmp_path):
 
 def test_recorded_log_with_zupt(tmp_path):
     """A recorded log (the demo flight's logs, 180-s alignment hold, written by
-    runfile.write_sim_logs) run with ``[filter.zupt] enabled = true`` in its run file: ZUPTs
+    recorded.write_sim_logs) run with ``[filter.zupt] enabled = true`` in its run file: ZUPTs
     are applied in the hold and only there (its last one before the 180-s take-off), all
     accepted, and streaming the CSV in chunks gives the same solution."""
     import shutil
     from pathlib import Path
 
-    from irsfusion.runfile import run_logs, write_sim_logs
+    from irsfusion.recorded import run_logs, write_sim_logs
 
     sc = load_scenario("log_demo")
     sc = sc.replace(segments=sc.segments[:3])  # hold, take-off roll, rotate: 230 s

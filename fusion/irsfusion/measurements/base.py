@@ -8,11 +8,13 @@ from typing import ClassVar
 
 import numpy as np
 
+from ..timebase import epoch_index
+
 
 def epoch_rows(t_grid, t_meas):
     """IMU sample at or just after each measurement time, the time offset (s) back to it, and
     the mask of the measurements inside the grid (the one epoch rule of the filter)."""
-    idx = np.searchsorted(t_grid, np.asarray(t_meas) - 1e-9)
+    idx = epoch_index(t_grid, t_meas)  # the one epoch rule (timebase)
     ok = idx < len(t_grid)
     idx = idx[ok]
     return idx, t_grid[idx] - np.asarray(t_meas)[ok], ok
