@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from . import metrics, strapdown  # noqa: F401 (kept for callers of the filter layer)
+from .timebase import EPOCH_TOL_S
 
 
 # ---- aided run -----------------------------------------------------------------------------
