@@ -47,7 +47,7 @@ class Measurement:
     after: ClassVar[str | None] = None
     nees_epoch: ClassVar[bool] = False
     blocks: tuple = ()
-    rows: np.ndarray = np.zeros(0, np.int64)
+    rows: np.ndarray  # set by every instance
 
     def measure(self, j: int, ep: Epoch):
         """(z (dim,), H (dim, n), R (dim, dim)) at epoch j, or None: no update."""
