@@ -230,7 +230,8 @@ def for_chunk(setup, carry: ZuptCarry | None, row0: int, dtheta, dv, dt):
     models = [ZeroVelocity(setup.layout, cfg, *sel(z_rows))]
     if cfg.angular_rate:
         models.append(ZeroAngularRate(setup.layout, cfg, setup.noise.gyro_arw, *sel(a_rows)))
-    raw = np.column_stack([dv / dt[:, None], dtheta / dt[:, None]])
+    keep = min(carry.w - 1, m)  # the raw [f, w_ib] of the chunk's last w - 1 intervals
+    raw = np.column_stack([dv[m - keep:] / dt[m - keep:, None], dtheta[m - keep:] / dt[m - keep:, None]])
     tail = np.concatenate([carry.tail, raw])[-(carry.w - 1):] if carry.w > 1 else np.zeros((0, 6))
     tail = np.ascontiguousarray(tail, float)
     return models, ZuptCarry(carry.w, carry.steps, tail)
