@@ -116,10 +116,22 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:  # the run folder's transaction (issue 16), committed on leaving
+        paths = _cmd_report(args, stack)
+    print("wrote " + ", ".join(str(x) for x in paths))
+
+
+def _cmd_report(args, stack):
     from pathlib import Path
 
-    from . import outputs
+    from . import outdir, outputs
     from .config import repo_root
+
+    def folder(run_dir, keep):
+        return stack.enter_context(outdir.Transaction(run_dir, option="-o/--output" if args.output else "report folder",
+                                                      overwrite=args.overwrite, keep=keep, command="report"))
 
     p = _Progress(args.quiet)
     src = Path(args.source) if args.source else None
@@ -130,6 +142,8 @@ def cmd_report(args):
             raise ConfigError(f"{src}: not a run directory (no summary.json); give a scenario file or the output directory of 'irsfusion compare'")
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
+        if outdir.inside(pdf, run_dir):  # the PDF goes into the run folder: a transaction adding to it
+            folder(run_dir, keep=True)
     else:
         from .pipeline import compare_frames, run_compare
         from .scenario import load_scenario
@@ -147,19 +161,20 @@ def cmd_report(args):
         res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model)
         step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
         res.summary["output_rate_hz"] = sc.imu.rate_hz / step
+        folder(run_dir, keep=False)
         outputs.write_outputs(run_dir, compare_frames(res, step), res.summary)
         print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
     from .report import build_report
 
     p(f"building {pdf}")
-    pdf.parent.mkdir(parents=True, exist_ok=True)
+    outdir.staged(pdf).parent.mkdir(parents=True, exist_ok=True)
     try:
-        paths = build_report(run_dir, pdf)
+        paths = build_report(outdir.staged(run_dir), outdir.staged(pdf))
     except FileNotFoundError as exc:  # a run directory lacking a file the report needs
         from .report.data import ReportError
 
         raise ReportError(str(exc)) from None
-    print("wrote " + ", ".join(str(x) for x in paths))
+    return [outdir.unstaged(x) for x in paths]
 
 
 def cmd_montecarlo(args):
@@ -266,7 +281,9 @@ def build_parser():
     sp.add_argument("--free-only", action="store_true", help="the free-inertial solution only, no aided run")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_run)
-    return ap
+    from .guard import install
+
+    return install(ap)  # option validators, --debug, --overwrite (issue 16)
 
 
 def main(argv=None):
@@ -287,12 +304,9 @@ def main(argv=None):
     from .report.data import ReportError
 
     known = known + (LogError, ReportError)
-    try:
-        args.func(args)
-    except known as exc:
-        print(f"irsfusion: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    from .guard import run
+
+    return run(args.func, args, known)  # pre-flight, --out transaction, exit 2 / 1 (issue 16)
 
 
 if __name__ == "__main__":

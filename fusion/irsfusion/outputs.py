@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import attitude
+from . import attitude, outdir
 from .columns import ERROR_COLUMNS, FLOAT_FORMAT, IMU_INC_COLUMNS, TRUTH_COLUMNS
 
 
@@ -68,11 +68,13 @@ def decimation_step(imu_rate_hz: float, output_rate_hz: float) -> int:
 
 def atomic_write(path: Path, write) -> None:
     """Write through ``write(tmp)`` to a temporary name beside ``path``, then rename: a failure
-    leaves no partial file."""
+    leaves no partial file. Inside an open output transaction the file goes to its temporary folder."""
+    path = outdir.staged(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
         write(tmp)
         os.replace(tmp, path)
+        outdir.checkpoint(f"wrote:{path.name}")
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -99,7 +101,7 @@ def _write_lazy(tmp: Path, table: LazyTable):
 def write_outputs(out_dir: str | Path, frames: dict, summary: dict | None = None) -> list[Path]:
     """Write ``name.csv`` for each frame (a DataFrame or a :class:`LazyTable`) and
     ``summary.json``; returns the paths written."""
-    out = Path(out_dir)
+    out = outdir.staged(out_dir)  # inside an output transaction: its temporary folder
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, df in frames.items():
@@ -113,4 +115,4 @@ def write_outputs(out_dir: str | Path, frames: dict, summary: dict | None = None
         p = out / "summary.json"
         atomic_write(p, lambda tmp: tmp.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n"))
         paths.append(p)
-    return paths
+    return [outdir.unstaged(p) for p in paths]
