@@ -124,14 +124,15 @@ def cmd_report(args):
 
 
 def _cmd_report(args, stack):
+    import os
     from pathlib import Path
 
     from . import outdir, outputs
     from .config import repo_root
 
-    def folder(run_dir, keep):
+    def folder(run_dir, keep, expect=()):
         return stack.enter_context(outdir.Transaction(run_dir, option="-o/--output" if args.output else "report folder",
-                                                      overwrite=args.overwrite, keep=keep, command="report"))
+                                                      overwrite=args.overwrite, keep=keep, command="report", expect=expect))
 
     p = _Progress(args.quiet)
     src = Path(args.source) if args.source else None
@@ -143,7 +144,9 @@ def _cmd_report(args, stack):
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
         if outdir.inside(pdf, run_dir):  # the PDF goes into the run folder: a transaction adding to it
-            folder(run_dir, keep=True)
+            rel = os.path.relpath(os.path.abspath(pdf), os.path.abspath(run_dir))
+            folder(run_dir, keep=True, expect=[rel] + [os.path.join(os.path.dirname(rel), f"{pdf.stem}_{t}.csv")
+                                                      for t in ("summary", "outages")])
     else:
         from .pipeline import compare_frames, run_compare
         from .scenario import load_scenario

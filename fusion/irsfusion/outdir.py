@@ -69,7 +69,7 @@ def checkpoint(point: str) -> None:
     flag = os.environ.get(PAUSE_FILE_ENV)
     if flag:
         Path(flag).write_text(point)
-    time.sleep(600)
+    time.sleep(float(os.environ.get("IRSFUSION_PAUSE_S", "600")))  # 0: only signal the point
 
 
 def staged(path) -> Path:
@@ -230,10 +230,12 @@ def _link_tree(src: Path, dst: Path, names) -> None:
 class Transaction:
     """``with Transaction(folder, option="--out") as txn:`` -- writers given paths inside
     ``folder`` (through :func:`staged`) write into ``txn.stage``; the set is committed on a clean
-    exit and discarded on an exception. See the module docstring for the guarantees."""
+    exit and discarded on an exception. See the module docstring for the guarantees.
+    ``keep``: the run adds files to the folder's (a report into a run folder); ``expect`` then names
+    the files it will write, so that a clash with a file of the user's is refused before any work."""
 
     def __init__(self, folder, *, option: str = "--out", overwrite: bool = False, keep: bool = False,
-                 command: str = ""):
+                 command: str = "", expect=()):
         if str(folder).strip() == "":
             raise OutDirError(f"{option}: must name a folder, got an empty string")
         self.given = str(folder)
@@ -241,6 +243,7 @@ class Transaction:
         self.overwrite = overwrite
         self.keep = keep
         self.command = command
+        self.expect = tuple(str(x) for x in expect)  # with keep: names the run will write, checked upfront
         self.folder = Path(os.path.realpath(os.path.abspath(folder)))
         self.parent = self.folder.parent
         self.name = self.folder.name
@@ -319,7 +322,9 @@ class Transaction:
         try:
             self._recover()
             # with keep (files added to a folder) only the files the run replaces matter: checked at commit
-            clash = [] if self.keep else foreign_files(self.folder)
+            clash = foreign_files(self.folder)
+            if self.keep:
+                clash = [f for f in clash if f in self.expect]
             if clash and not self.overwrite:
                 raise self._err(self._foreign_message(clash))
             self.stage = Path(tempfile.mkdtemp(prefix=f".{self.name}.irsfusion-new-", dir=self.parent))
@@ -361,14 +366,17 @@ class Transaction:
                 except OutDirError:
                     raise
                 except OSError as e:
-                    raise self._err(f"writing failed ({e.strerror or e}); the previous outputs are unchanged") from e
+                    raise self._err(f"writing failed ({e.strerror or e}); {self._untouched()}") from e
             elif issubclass(exc_type, OSError) and not isinstance(exc, ConfigError) and self.stage is not None \
                     and (exc.errno in _WRITE_ERRNOS or (getattr(exc, "filename", None) and self._in_stage(exc.filename))):
                 what = f"writing {Path(exc.filename).name}" if getattr(exc, "filename", None) else "writing"
-                raise self._err(f"{what} failed ({exc.strerror or exc}); the previous outputs are unchanged") from exc
+                raise self._err(f"{what} failed ({exc.strerror or exc}); {self._untouched()}") from exc
         finally:
             self._discard()
         return False
+
+    def _untouched(self) -> str:
+        return "the folder keeps its previous outputs" if self.folder.exists() else "nothing was written"
 
     def _in_stage(self, name) -> bool:
         try:

@@ -75,6 +75,10 @@ def atomic_write(path: Path, write) -> None:
         write(tmp)
         os.replace(tmp, path)
         outdir.checkpoint(f"wrote:{path.name}")
+    except OSError as exc:  # a failed write (disk full, file too large) names the output file
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
     finally:
         if tmp.exists():
             tmp.unlink()
