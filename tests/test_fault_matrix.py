@@ -204,6 +204,8 @@ CASES = {
     "report into a run folder holding the user's report.pdf": Case(("report", "{out}"), 2,
                                                                    r"report folder .*: holds files irsfusion did not write "
                                                                    r"\(report\.pdf\)", "unchanged", setup="user_pdf"),
+    "run file missing, --out below new folders": Case(("run", "{in}/nosuch.toml", "--out", "{out}/a/b"), 2,
+                                                      r"nosuch\.toml", "absent"),
     # -- runs that succeed
     "new folder": Case(("free", SIMPLE, "--out", "{out}"), 0, r"wrote .*free\.csv", "new"),
     "empty existing folder": Case(("free", SIMPLE, "--out", "{out}"), 0, r"wrote", "new", setup="empty"),
@@ -337,7 +339,7 @@ def test_fault_matrix(name, inputs, tmp_path, capsys, monkeypatch):
         assert outdir.foreign_files(out) == ["mine.txt"] and (out / "mine.txt").read_text() == "the user's notes\n"
         assert (out / "free.csv").is_file() and "free.csv" in outdir.read_manifest(out)
     if out.parent.exists():
-        assert leftovers(out) == []
+        assert leftovers(out) == [] and not (out.parent / f".{out.name}.irsfusion-lock").exists()
 
 
 def test_case_count_in_readme():

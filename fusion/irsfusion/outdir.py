@@ -16,10 +16,10 @@ renames (``<name>`` -> ``.<name>.irsfusion-old-XXXX``, then the new folder -> ``
 between them leaves no ``<name>``, and the next run into it restores the previous set first.
 
 Concurrency: one run at a time per folder. The lock is ``fcntl.flock`` on the sibling file
-``.<name>.irsfusion-lock`` (kept; it holds the pid of the last holder), taken without waiting: a
-second run into a folder being written is refused at once (exit 2). The kernel releases the lock
-when its holder dies, so a killed run leaves no stale lock; leftover temporary folders of killed
-runs are removed by the next run that takes the lock.
+``.<name>.irsfusion-lock`` (holding the holder's pid; removed on release), taken without waiting:
+a second run into a folder being written is refused at once (exit 2). The kernel releases the
+lock when its holder dies, so a killed run leaves no stale lock (only the file, which the next run
+reuses); leftover temporary folders of killed runs are removed by the next run that takes the lock.
 
 Files irsfusion did not write (absent from the manifest, or changed since: other size or mtime)
 are the user's: a folder holding any is refused unless ``overwrite``; with ``overwrite`` the
@@ -252,6 +252,7 @@ class Transaction:
         self._token = None
         self._carried: set[str] = set()
         self._stage_path: Path | None = None
+        self._made: list[Path] = []
 
     # -- errors
     def _err(self, what: str) -> OutDirError:
@@ -263,37 +264,60 @@ class Transaction:
         return self.parent / f".{self.name}.irsfusion-lock"
 
     def _lock(self) -> None:
+        """flock the sibling lock file without waiting. The file is removed on release, so after
+        taking the lock we check that the path still names the file we locked (else a releasing
+        holder removed it between our open and our flock: try again)."""
         import fcntl
 
-        try:
-            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise self._err(f"cannot write in {self.parent} ({exc.strerror})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            holder = ""
+        for _ in range(20):
             try:
-                holder = os.pread(fd, 200, 0).decode(errors="replace").strip()
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise self._err(f"cannot write in {self.parent} ({exc.strerror})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                holder = ""
+                try:
+                    holder = os.pread(fd, 200, 0).decode(errors="replace").strip()
+                except OSError:
+                    pass
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise self._err(f"another irsfusion run is writing this folder ({holder or 'pid unknown'}, lock "
+                                    f"{self.lock_path}); wait for it to finish") from None
+                raise self._err(f"cannot lock {self.lock_path} ({exc.strerror})") from None
+            try:
+                same = os.stat(self.lock_path).st_ino == os.fstat(fd).st_ino
             except OSError:
-                pass
-            os.close(fd)
-            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise self._err(f"another irsfusion run is writing this folder ({holder or 'pid unknown'}, lock "
-                                f"{self.lock_path}); wait for it to finish") from None
-            raise self._err(f"cannot lock {self.lock_path} ({exc.strerror})") from None
-        try:
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
-        except OSError as exc:
-            os.close(fd)
-            raise self._err(f"cannot write in {self.parent} ({exc.strerror})") from None
-        self._lock_fd = fd
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            try:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}\n".encode(), 0)
+            except OSError as exc:
+                os.close(fd)
+                raise self._err(f"cannot write in {self.parent} ({exc.strerror})") from None
+            self._lock_fd = fd
+            return
+        raise self._err(f"cannot take the lock {self.lock_path} (it keeps being replaced)")
 
     def _unlock(self) -> None:
         if self._lock_fd is not None:
-            os.close(self._lock_fd)  # closing releases the flock; the file stays (see module docstring)
+            try:
+                os.unlink(self.lock_path)  # still ours: we hold the flock (see _lock)
+            except OSError:
+                pass
+            os.close(self._lock_fd)  # closing releases the flock
             self._lock_fd = None
+        for d in reversed(self._made):  # parent folders this run created and left empty
+            try:
+                os.rmdir(d)
+            except OSError:
+                break
+        self._made = []
 
     def _recover(self) -> None:
         """Under the lock: remove the temporary folders of dead runs; after a kill between the two
@@ -311,15 +335,17 @@ class Transaction:
         if self.folder.exists() and not self.folder.is_dir():
             raise self._err("is an existing file, not a folder")
         try:
+            missing = [p for p in [self.parent, *self.parent.parents] if not p.exists()]
             self.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise self._err(f"cannot create {exc.filename or self.parent} ({exc.strerror})") from None
+        self._made = list(reversed(missing))  # outermost first
         if not os.access(self.parent, os.W_OK | os.X_OK):
             raise self._err(f"cannot write in {self.parent} (read-only or no permission)")
         if self.folder.is_dir() and not os.access(self.folder, os.W_OK | os.X_OK):
             raise self._err("the folder is read-only")
-        self._lock()
         try:
+            self._lock()
             self._recover()
             # with keep (files added to a folder) only the files the run replaces matter: checked at commit
             clash = foreign_files(self.folder)
