@@ -345,7 +345,7 @@ def test_fault_matrix(name, inputs, tmp_path, capsys, monkeypatch):
 def test_case_count_in_readme():
     """The README's fault-table section states this file's case count."""
     text = (repo_root() / "README.md").read_text()
-    n = len(CASES) + len(KILL_POINTS) + len(RANDOM_KILL_FRACTIONS) + 4  # + the four separate tests below
+    n = len(CASES) + len(KILL_POINTS) + len(RANDOM_KILL_FRACTIONS) + 5  # + the five separate tests below
     assert f"{n} cases" in text, n
 
 
@@ -552,3 +552,23 @@ def test_report_adds_to_a_run_folder_as_one_set(inputs, tmp_path, capsys):
     assert is_complete(out) and leftovers(out) == []
     assert set(outdir.read_manifest(out)) == run_files | {"report.pdf", "report_summary.csv", "report_outages.csv"}
     assert f"wrote {out}/report.pdf" in text
+
+
+def test_report_of_a_scenario_is_one_set(inputs, tmp_path, capsys, monkeypatch):
+    """report SCENARIO: by default its run folder reports/NAME/ with the PDF inside is one set;
+    with -o FILE.pdf the run folder FILE_run/ is one set and the PDF and its tables sit beside it."""
+    import irsfusion.config
+
+    for d in ("models", "scenarios"):  # the bundled files stay reachable from the patched root
+        (tmp_path / d).symlink_to(repo_root() / d)
+    monkeypatch.setattr(irsfusion.config, "repo_root", lambda: tmp_path)
+    rc, text = run_cli(["report", inputs / "tiny.toml", "--quiet"], capsys)
+    assert rc == 0 and TRACEBACK not in text, text
+    run_dir = tmp_path / "reports" / "tiny"
+    assert is_complete(run_dir) and leftovers(run_dir) == []
+    assert {"report.pdf", "report_summary.csv", "summary.json", "aided.csv"} <= set(outdir.read_manifest(run_dir))
+    pdf = tmp_path / "x" / "r.pdf"
+    rc, text = run_cli(["report", inputs / "tiny.toml", "-o", pdf, "--quiet"], capsys)
+    assert rc == 0, text
+    assert is_complete(pdf.with_name("r_run")) and pdf.is_file() and (pdf.parent / "r_summary.csv").is_file()
+    assert "report.pdf" not in outdir.read_manifest(pdf.with_name("r_run"))

@@ -6,7 +6,10 @@ The model is linear in the number of IMU samples n = duration x IMU rate: peak r
 (24 000 samples) and ``algiers`` (360 000 samples) scenarios, measured with
 ``/usr/bin/time -f %M,%e irsfusion CMD SCENARIO --out DIR --quiet`` on the development machine
 (2 cores); they are rounded up, so the estimate errs high. A Monte Carlo campaign holds one run
-per worker at a time plus its statistics grid (``MC_BYTES_PER_EPOCH`` per run and grid epoch)."""
+per worker process at a time (each worker also ``BASE_GIB``) plus its statistics grid
+(``MC_BYTES_PER_EPOCH`` per run and grid epoch, not measured: an upper guess of the per-epoch
+rows of mc_epochs.csv). Recorded-log runs (``irsfusion run``) are not estimated: their size is
+the logs', and ``--chunk-rows`` bounds it."""
 
 from __future__ import annotations
 
@@ -31,7 +34,8 @@ def estimate(sc, cmd: str, runs: int = 1, workers: int | None = None, decimate_s
     if cmd == "montecarlo":
         w = max(1, min(runs, workers or os.cpu_count() or 1))
         grid = runs * (sc.duration_s / max(decimate_s, 1e-9)) * MC_BYTES_PER_EPOCH / 2**30
-        return {"samples": n, "memory_gib": BASE_GIB + w * per_run_gib + grid,
+        # each worker is a process of its own (interpreter, numpy, numba kernels: BASE_GIB) holding one run
+        return {"samples": n, "memory_gib": BASE_GIB + w * (BASE_GIB + per_run_gib) + grid,
                 "hours": runs * n * SECONDS_PER_SAMPLE[cmd] / w / 3600.0}
     return {"samples": n, "memory_gib": BASE_GIB + per_run_gib, "hours": n * SECONDS_PER_SAMPLE[cmd] / 3600.0}
 
