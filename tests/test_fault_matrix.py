@@ -187,6 +187,9 @@ CASES = {
                                       r"--out /sys/irsfusion-fault-matrix: cannot write in /sys", "absent", setup="sys"),
     "out folder read-only (chmod)": Case(("free", SIMPLE, "--out", "{out}"), 2, r"--out .*: the folder is read-only",
                                          "unchanged", setup="chmod"),
+    "out is the current folder": Case(("free", SIMPLE, "--out", "."), 2,
+                                      r"--out \.: is the current folder or contains it; name a folder of its own", "absent"),
+    "out is the root folder": Case(("free", SIMPLE, "--out", "/"), 2, r"--out /: is the root folder", "absent"),
     "report -o empty": Case(("report", SIMPLE, "-o", ""), 2, r"argument -o/--output: must name a PDF file", "absent"),
     "report -o a folder": Case(("report", SIMPLE, "-o", "{in}"), 2, r"argument -o/--output: .* is an existing folder", "absent"),
     # -- folders holding files irsfusion did not write

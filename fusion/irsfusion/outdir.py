@@ -334,6 +334,10 @@ class Transaction:
     def __enter__(self) -> "Transaction":
         if self.folder.exists() and not self.folder.is_dir():
             raise self._err("is an existing file, not a folder")
+        if self.folder == self.parent:
+            raise self._err("is the root folder; name a folder below it")
+        if inside(os.getcwd(), self.folder):  # the swap would leave the shell in a removed folder
+            raise self._err("is the current folder or contains it; name a folder of its own")
         try:
             missing = [p for p in [self.parent, *self.parent.parents] if not p.exists()]
             self.parent.mkdir(parents=True, exist_ok=True)
@@ -394,7 +398,7 @@ class Transaction:
                 except OSError as e:
                     raise self._err(f"writing failed ({e.strerror or e}); {self._untouched()}") from e
             elif issubclass(exc_type, OSError) and not isinstance(exc, ConfigError) and self.stage is not None \
-                    and (exc.errno in _WRITE_ERRNOS or (getattr(exc, "filename", None) and self._in_stage(exc.filename))):
+                    and self._is_write_error(exc):
                 what = f"writing {Path(exc.filename).name}" if getattr(exc, "filename", None) else "writing"
                 raise self._err(f"{what} failed ({exc.strerror or exc}); {self._untouched()}") from exc
         finally:
@@ -403,6 +407,13 @@ class Transaction:
 
     def _untouched(self) -> str:
         return "the folder keeps its previous outputs" if self.folder.exists() else "nothing was written"
+
+    def _is_write_error(self, exc: OSError) -> bool:
+        """A failure writing the outputs: an error on a file of the temporary folder, or one without
+        a file name whose kind is a write's (disk full, file too large, ...). An error on an input
+        file is left to the CLI guard (it names that file)."""
+        name = getattr(exc, "filename", None)
+        return self._in_stage(name) if name else exc.errno in _WRITE_ERRNOS
 
     def _in_stage(self, name) -> bool:
         try:
