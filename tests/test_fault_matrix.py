@@ -230,17 +230,11 @@ CASES = {
     "internal error --debug": Case(("free", SIMPLE, "--out", "{out}", "--debug"), 1,
                                    r"Traceback \(most recent call last\)(.|\n)*RuntimeError: injected fault", "previous",
                                    setup="previous+bug", traceback=True),
+    "out of memory midway": Case(("free", SIMPLE, "--out", "{out}"), 2, r"^irsfusion: error: out of memory; .*IRSFUSION_MAX_MEMORY_GIB",
+                                 "previous", setup="previous+oom"),
     "interrupted (Ctrl-C)": Case(("free", SIMPLE, "--out", "{out}"), 130, r"interrupted; the output folder keeps its previous",
                                  "previous", setup="previous+interrupt"),
 }
-
-
-@pytest.fixture
-def no_traceback(capsys):
-    """The guard: fails a case whose CLI output holds a Python traceback."""
-    yield
-    out, err = capsys.readouterr()
-    assert TRACEBACK not in out + err
 
 
 def _setup(case: Case, out: Path, monkeypatch) -> dict | None:
@@ -294,10 +288,11 @@ def _setup(case: Case, out: Path, monkeypatch) -> dict | None:
         holder = outdir.Transaction(out, command="other")
         holder.__enter__()
         monkeypatch.setattr(sys.modules[__name__], "_holder", holder, raising=False)
-    if s.endswith("bug") or s.endswith("interrupt"):
+    if s.endswith(("bug", "interrupt", "oom")):
         from irsfusion import navigator
 
-        exc = RuntimeError("injected fault") if s.endswith("bug") else KeyboardInterrupt()
+        exc = {"bug": RuntimeError("injected fault"), "interrupt": KeyboardInterrupt(),
+               "oom": MemoryError()}[s.rsplit("+", 1)[-1]]
 
         def boom(*a, **k):
             raise exc

@@ -225,6 +225,12 @@ def run(func, args, known: tuple) -> int:
             traceback.print_exc()
         print(f"irsfusion: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        if debug:
+            traceback.print_exc()
+        print(f"irsfusion: error: out of memory; the run needs more than this machine gives it (the upfront estimate "
+              f"is limited by {MEMORY_ENV}; shorten the scenario or lower --output-rate-hz / --workers)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("irsfusion: interrupted; the output folder keeps its previous contents", file=sys.stderr)
         return 130

@@ -267,8 +267,10 @@ class Transaction:
         """flock the sibling lock file without waiting. The file is removed on release, so after
         taking the lock we check that the path still names the file we locked (else a releasing
         holder removed it between our open and our flock: try again)."""
-        import fcntl
-
+        try:
+            import fcntl
+        except ImportError:  # no flock (Windows): no lock; the rename makes the last complete run win
+            return
         for _ in range(20):
             try:
                 fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
