@@ -146,7 +146,7 @@ def _cmd_report(args, stack):
         if outdir.inside(pdf, run_dir):  # the PDF goes into the run folder: a transaction adding to it
             rel = os.path.relpath(os.path.abspath(pdf), os.path.abspath(run_dir))
             folder(run_dir, keep=True, expect=[rel] + [os.path.join(os.path.dirname(rel), f"{pdf.stem}_{t}.csv")
-                                                      for t in ("summary", "outages")])
+                                                      for t in ("summary", "outages", "montecarlo")])
     else:
         from .pipeline import compare_frames, run_compare
         from .scenario import load_scenario
