@@ -100,9 +100,11 @@ def cmd_free(args):
     print(f"wrote {args.out}/free.csv, {args.out}/summary.json")
 
 
-def _run_compare_and_write(args, sc, out_dir, progress):
+def _run_compare_and_write(args, sc, out_dir, progress, before_write=None):
     """``compare`` of scenario ``sc`` with the command's --seed, --imu, --error-model and
-    --output-rate-hz, written into ``out_dir``; prints the summary table."""
+    --output-rate-hz, written into ``out_dir``; prints the summary table. ``before_write`` (if
+    given) runs after the computation and before any file is written (the report opens the run
+    folder's transaction there)."""
     from .pipeline import run_compare, write_compare
     from .specs import resolve_imu_spec
 
@@ -112,6 +114,8 @@ def _run_compare_and_write(args, sc, out_dir, progress):
     res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model,
                       output_rate_hz=args.output_rate_hz)
     progress("writing outputs")
+    if before_write is not None:
+        before_write()
     write_compare(res, out_dir)
     print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
     return res
@@ -129,9 +133,23 @@ def cmd_compare(args):
 
 
 def cmd_report(args):
+    from contextlib import ExitStack
+
+    with ExitStack() as stack:  # the run folder's transaction (issue 16), committed on leaving
+        paths = _cmd_report(args, stack)
+    print("wrote " + ", ".join(str(x) for x in paths))
+
+
+def _cmd_report(args, stack):
+    import os
     from pathlib import Path
 
+    from . import outdir
     from .config import repo_root
+
+    def folder(run_dir, keep, expect=()):
+        return stack.enter_context(outdir.Transaction(run_dir, option="-o/--output" if args.output else "report folder",
+                                                      overwrite=args.overwrite, keep=keep, command="report", expect=expect))
 
     p = _Progress(args.quiet)
     src = Path(args.source) if args.source else None
@@ -142,6 +160,10 @@ def cmd_report(args):
             raise ConfigError(f"{src}: not a run directory (no summary.json); give a scenario file or the output directory of 'irsfusion compare'")
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
+        if outdir.inside(pdf, run_dir):  # the PDF goes into the run folder: a transaction adding to it
+            rel = os.path.relpath(os.path.abspath(pdf), os.path.abspath(run_dir))
+            folder(run_dir, keep=True, expect=[rel] + [os.path.join(os.path.dirname(rel), f"{pdf.stem}_{t}.csv")
+                                                      for t in ("summary", "outages", "montecarlo")])
     else:
         from .scenario import load_scenario
         from .specs import resolve_imu_spec
@@ -154,18 +176,18 @@ def cmd_report(args):
         else:
             run_dir = repo_root() / "reports" / ("default" if args.source is None else sc.name)
             pdf = run_dir / "report.pdf"
-        _run_compare_and_write(args, sc, run_dir, p)
+        _run_compare_and_write(args, sc, run_dir, p, before_write=lambda: folder(run_dir, keep=False))
     from .report import build_report
 
     p(f"building {pdf}")
-    pdf.parent.mkdir(parents=True, exist_ok=True)
+    outdir.staged(pdf).parent.mkdir(parents=True, exist_ok=True)
     try:
-        paths = build_report(run_dir, pdf)
+        paths = build_report(outdir.staged(run_dir), outdir.staged(pdf))
     except FileNotFoundError as exc:  # a run directory lacking a file the report needs
         from .report.data import ReportError
 
         raise ReportError(str(exc)) from None
-    print("wrote " + ", ".join(str(x) for x in paths))
+    return [outdir.unstaged(x) for x in paths]
 
 
 def cmd_montecarlo(args):
@@ -298,7 +320,9 @@ def build_parser():
     sp.add_argument("--free-only", action="store_true", help="the free-inertial solution only, no aided run")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_run)
-    return ap
+    from .guard import install
+
+    return install(ap)  # option validators, --debug, --overwrite (issue 16)
 
 
 def main(argv=None):
@@ -319,12 +343,9 @@ def main(argv=None):
     from .report.data import ReportError
 
     known = known + (LogError, ReportError)
-    try:
-        args.func(args)
-    except known as exc:
-        print(f"irsfusion: error: {exc}", file=sys.stderr)
-        return 2
-    return 0
+    from .guard import run
+
+    return run(args.func, args, known)  # pre-flight, --out transaction, exit 2 / 1 (issue 16)
 
 
 if __name__ == "__main__":
