@@ -1,0 +1,246 @@
+"""psi-angle error-state model of the wander-azimuth mechanization (wander.py), for the filter.
+
+Definitions (computed minus true; c = the computed wander frame, Benson's "computer frame";
+no *true* wander frame is needed, because the wander angle is not a property of the position):
+  POS  dr = C_e^c (r_c - r_t)                   m, ECEF position difference resolved in c
+                                                (dr_z = -(h_c - h_t) to first order)
+  VEL  dv = v_c^c - C_e^c v_t^e                 m/s, earth-relative velocities resolved in c
+  ATT  psi: C_b^c(computed) = (I - [psi x]) C_e^c C_b^e(true)     rad
+  sensor states (BG, BA, BARO, SG, SA, GPS): as errors.py, same layout (errors.StateLayout).
+Continuous model (Benson 1975, the psi / computer-frame approach; Titterton & Weston 2nd ed.
+Sec. 12.3; Savage *Strapdown Analytics* Ch. 12), with f = C_b^w f^b, w_iw = w_ie^w + w_ew^w:
+  d(dr)/dt  = dv - w_ew x dr
+  d(dv)/dt  = f x psi - (2 w_ie + w_ew) x dv + C df^b + dg'
+  d(psi)/dt = -w_iw x psi - C dw^b
+The derivation of errors.py carries over word for word: the computed frame c rotates at exactly
+the rate the computer applies (w_ie(C_e^c) + w_ew(C_e^c, h_c, v_c)), so the frame-rate terms of the
+computed and the true equations, both resolved in c, cancel; what remains of the position is the
+true gravity seen from c,
+  dg' = g(r_c) - C_e^c g^e(r_t) = [-g K_w dr_h,  -(dg/dh) dr_z + (dg/dlat) dlat],
+  K_w the curvature matrix in wander axes (wander.curvature), and dlat = n_h . dr_h / (M+h) with
+  the north direction n_h = (C[0,2], C[1,2]) / cos(lat); the product (dg/dlat) n_h / cos(lat)
+  = 2 sin(lat) (dg/d sin^2 lat) (C[0,2], C[1,2]) is finite at the poles (TR8350.2 Eq. 4-1, 4-3
+  differentiated in sin^2 lat).
+Only the wander frame's own quantities enter (w_ew has no vertical component; no tan(lat)), so the
+model is regular over the poles. The noise-input matrix G is frame-agnostic (errors.fill_G with
+C = C_b^w). The phi form (attitude against a true wander frame) is not provided: it needs a
+true-frame azimuth convention for the wander angle that the filter does not use.
+Checked against perturbation of the nonlinear wander mechanization in tests/test_wander_errors.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import earth, errors
+from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .errors import _put_skew, _quat_to_rotvec, fill_G, fill_GQGt  # noqa: F401  (frame-agnostic)
+from .wander import curvature, earth_rate, rotate_left, transport_rate
+
+
+@njit(cache=True)
+def dgravity_ds2(s2, h):
+    """d(normal gravity)/d(sin^2 lat) at height h, m/s^2 (TR8350.2 Eq. 4-1 and 4-3 differentiated;
+    earth.gravity is the function)."""
+    w = 1.0 - earth.E2 * s2
+    sw = math.sqrt(w)
+    g0 = earth.GAMMA_E * (1.0 + earth.K_SOMIGLIANA * s2) / sw
+    dg0 = earth.GAMMA_E * (earth.K_SOMIGLIANA / sw + (1.0 + earth.K_SOMIGLIANA * s2) * 0.5 * earth.E2 / (w * sw))
+    hf = 1.0 - 2.0 / earth.A * (1.0 + earth.FLAT + earth.M_RATIO - 2.0 * earth.FLAT * s2) * h + 3.0 * h * h / (earth.A * earth.A)
+    dhf = 4.0 * earth.FLAT * h / earth.A
+    return dg0 * hf + g0 * dhf
+
+
+@njit(cache=True)
+def fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w):
+    """The navigation rows of the psi model in wander axes (module docstring): F[POS|VEL|ATT,
+    POS|VEL|ATT] += the frame's terms; c the 9-tuple C_e^w, f_w the specific force in w."""
+    wie_x, wie_y, wie_z = earth_rate(c)
+    wew_x, wew_y, _wz = transport_rate(c, h, vx, vy)
+    kxx, kxy, kyy = curvature(c, h)
+    s2 = c[8] * c[8]
+    lat = math.atan2(-c[8], math.sqrt(c[6] * c[6] + c[7] * c[7]))
+    g = earth.gravity(lat, h)
+    m, _n = earth.radii(lat)
+    for i in range(3):
+        F[pos + i, vel + i] += 1.0
+    _put_skew(F, pos, pos, -1.0, wew_x, wew_y, 0.0)  # -w_ew x dr
+    _put_skew(F, vel, att, 1.0, f_w[0], f_w[1], f_w[2])  # f x psi
+    _put_skew(F, vel, vel, -1.0, 2.0 * wie_x + wew_x, 2.0 * wie_y + wew_y, 2.0 * wie_z)  # Coriolis + transport
+    _put_skew(F, att, att, -1.0, wie_x + wew_x, wie_y + wew_y, wie_z)  # -w_iw x psi
+    # dg': horizontal tilt of the true gravity, -g K_w dr_h
+    F[vel, pos] += -g * kxx
+    F[vel, pos + 1] += -g * kxy
+    F[vel + 1, pos] += -g * kxy
+    F[vel + 1, pos + 1] += -g * kyy
+    # vertical: -(dg/dh) dr_z + 2 sin(lat) (dg/ds2) (C02 dr_x + C12 dr_y) / (M+h)
+    F[vel + 2, pos + 2] += -earth.dgravity_dh(lat, h)
+    gl = 2.0 * (-c[8]) * dgravity_ds2(s2, h) / (m + h)
+    F[vel + 2, pos] += gl * c[2]
+    F[vel + 2, pos + 1] += gl * c[5]
+
+
+@njit(cache=True)
+def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
+    """Fill the continuous system matrix F (n, n) of the wander-frame psi model at the nominal
+    state: c the 9-sequence C_e^w, h (m), v^w, specific force f_w in w (3-seq), mat_wb (3, 3),
+    body rate w_ib_b (3-seq, for the scale-factor columns), lay = errors.StateLayout.ints,
+    tau = errors.NoiseParams.taus. The sensor-error blocks are those of errors.fill_F with C = C_b^w
+    (Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
+    pos, vel, att, bg, ba, baro, sg, sa, n = lay[0], lay[1], lay[2], lay[3], lay[4], lay[5], lay[6], lay[7], lay[8]
+    for i in range(n):
+        for j in range(n):
+            F[i, j] = 0.0
+    fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w)
+    cb = mat_wb
+    for i in range(3):
+        for j in range(3):
+            F[att + i, bg + j] = -cb[i, j]
+            F[vel + i, ba + j] = cb[i, j]
+    if sg >= 0:
+        fbx = cb[0, 0] * f_w[0] + cb[1, 0] * f_w[1] + cb[2, 0] * f_w[2]
+        fby = cb[0, 1] * f_w[0] + cb[1, 1] * f_w[1] + cb[2, 1] * f_w[2]
+        fbz = cb[0, 2] * f_w[0] + cb[1, 2] * f_w[1] + cb[2, 2] * f_w[2]
+        for i in range(3):
+            F[att + i, sg] = -cb[i, 0] * w_ib_b[0]
+            F[att + i, sg + 1] = -cb[i, 1] * w_ib_b[1]
+            F[att + i, sg + 2] = -cb[i, 2] * w_ib_b[2]
+            F[vel + i, sa] = cb[i, 0] * fbx
+            F[vel + i, sa + 1] = cb[i, 1] * fby
+            F[vel + i, sa + 2] = cb[i, 2] * fbz
+    kg, ka, kb = errors._inv_tau(tau[0]), errors._inv_tau(tau[1]), errors._inv_tau(tau[2])
+    for i in range(3):
+        F[bg + i, bg + i] = -kg
+        F[ba + i, ba + i] = -ka
+    F[baro, baro] = -kb
+    if sg >= 0:
+        ks, kf = errors._inv_tau(tau[3]), errors._inv_tau(tau[4])
+        for i in range(3):
+            F[sg + i, sg + i] = -ks
+            F[sa + i, sa + i] = -kf
+    if len(lay) > 17 and lay[17] >= 0:
+        kp = errors._inv_tau(tau[5])
+        for i in range(3):
+            F[lay[17] + i, lay[17] + i] = -kp
+
+
+# ---- error definitions applied to WNAV states --------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _c9(w):
+    return (w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[8])
+
+
+@njit(cache=True)
+def _ecef(w):
+    """ECEF position of a WNAV row (wander.ecef_position, scalar)."""
+    ux, uy, uz = -w[6], -w[7], -w[8]
+    n = earth.A / math.sqrt(1.0 - earth.E2 * uz * uz)
+    return (n + w[9]) * ux, (n + w[9]) * uy, (n + w[9]) * uz - n * earth.E2 * uz
+
+
+@njit(cache=True)
+def _rel(a, b):
+    """C_a C_b^T (3, 3) for 9-tuples: projects frame-b components into frame a."""
+    m = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            m[i, j] = a[3 * i] * b[3 * j] + a[3 * i + 1] * b[3 * j + 1] + a[3 * i + 2] * b[3 * j + 2]
+    return m
+
+
+@njit(cache=True)
+def nav_error(w_c, w_t, lay, dx):
+    """Write the POS, VEL, ATT parts of dx = psi-model error of WNAV w_c against w_t (module
+    docstring definitions; the attitude angle as the exact rotation vector)."""
+    pos, vel, att = lay[0], lay[1], lay[2]
+    cc, ct = _c9(w_c), _c9(w_t)
+    xc, yc, zc = _ecef(w_c)
+    xt, yt, zt = _ecef(w_t)
+    d0, d1, d2 = xc - xt, yc - yt, zc - zt
+    for i in range(3):
+        dx[pos + i] = cc[3 * i] * d0 + cc[3 * i + 1] * d1 + cc[3 * i + 2] * d2
+    m = _rel(cc, ct)  # C_c C_t^T
+    for i in range(3):
+        dx[vel + i] = w_c[10 + i] - (m[i, 0] * w_t[10] + m[i, 1] * w_t[11] + m[i, 2] * w_t[12])
+    qt = quat_mult(mat_to_quat(m), (w_t[13], w_t[14], w_t[15], w_t[16]))  # true attitude in c
+    qc = (w_c[13], w_c[14], w_c[15], w_c[16])
+    rx, ry, rz = _quat_to_rotvec(quat_mult(qc, (qt[0], -qt[1], -qt[2], -qt[3])))
+    dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
+
+
+@njit(cache=True)
+def _frame_shift(c, h, drx, dry):
+    """Rotation vector (J K_w dr_h, 0) of the level frame moved by the level displacement dr_h."""
+    kxx, kxy, kyy = curvature(c, h)
+    return kxy * drx + kyy * dry, -(kxx * drx + kxy * dry)
+
+
+@njit(cache=True)
+def _assemble(c_new, c_old, h_new, vx, vy, vz, q_old_frame):
+    """WNAV row with the velocity and attitude re-resolved from frame c_old into c_new."""
+    out = np.empty(17)
+    m = _rel(c_new, c_old)
+    for i in range(9):
+        out[i] = c_new[i]
+    out[9] = h_new
+    out[10] = m[0, 0] * vx + m[0, 1] * vy + m[0, 2] * vz
+    out[11] = m[1, 0] * vx + m[1, 1] * vy + m[1, 2] * vz
+    out[12] = m[2, 0] * vx + m[2, 1] * vy + m[2, 2] * vz
+    q = quat_normalize(quat_mult(mat_to_quat(m), q_old_frame))
+    out[13], out[14], out[15], out[16] = q[0], q[1], q[2], q[3]
+    return out
+
+
+@njit(cache=True)
+def inject_error(w_t, dx, lay):
+    """A computed WNAV state carrying the POS/VEL/ATT error dx with respect to w_t, to first order
+    (for perturbed runs; tests take the exact error back with nav_error). The computed frame is the
+    true one moved by dr_h with no rotation about the vertical."""
+    pos, vel, att = lay[0], lay[1], lay[2]
+    ct = _c9(w_t)
+    sx, sy = _frame_shift(ct, w_t[9], dx[pos], dx[pos + 1])
+    cc = rotate_left(ct, sx, sy, 0.0)
+    base = _assemble(cc, ct, w_t[9] - dx[pos + 2], w_t[10], w_t[11], w_t[12], (w_t[13], w_t[14], w_t[15], w_t[16]))
+    base[10] += dx[vel]
+    base[11] += dx[vel + 1]
+    base[12] += dx[vel + 2]
+    q = quat_normalize(quat_mult(rotvec_to_quat(-dx[att], -dx[att + 1], -dx[att + 2]), (base[13], base[14], base[15], base[16])))
+    base[13], base[14], base[15], base[16] = q[0], q[1], q[2], q[3]
+    return base
+
+
+@njit(cache=True)
+def remove_error(w_c, dx, lay):
+    """The closed-loop correction: the exact inverse of :func:`inject_error` (the curvature at the
+    corrected position by fixed-point iteration)."""
+    pos, vel, att = lay[0], lay[1], lay[2]
+    cc = _c9(w_c)
+    h = w_c[9] + dx[pos + 2]
+    ct = cc
+    for _ in range(3):  # contraction ~ |dr| |dK/dr| / K < 1e-6 per pass
+        sx, sy = _frame_shift(ct, h, dx[pos], dx[pos + 1])
+        ct = rotate_left(cc, -sx, -sy, 0.0)
+    q = quat_mult(rotvec_to_quat(dx[att], dx[att + 1], dx[att + 2]), (w_c[13], w_c[14], w_c[15], w_c[16]))
+    return _assemble(ct, cc, h, w_c[10] - dx[vel], w_c[11] - dx[vel + 1], w_c[12] - dx[vel + 2], q)
+
+
+# ---- Python conveniences -----------------------------------------------------------------------
+
+
+def error_matrices(wnav, f_b, w_ib_b, layout: errors.StateLayout, noise: errors.NoiseParams):
+    """F (n, n), G (n, n_noise) and Qc (n_noise, n_noise, diagonal) of the wander psi model at the
+    WNAV state wnav (17,) with body specific force f_b and rate w_ib_b (3,)."""
+    w = np.asarray(wnav, float)
+    cb = quat_to_mat((w[13], w[14], w[15], w[16]))
+    f_w = cb @ np.asarray(f_b, float)
+    F = np.zeros((layout.n, layout.n))
+    fill_F(F, tuple(w[:9]), w[9], w[10], w[11], w[12], f_w, cb, np.ascontiguousarray(w_ib_b, dtype=float),
+           layout.ints, tuple(map(float, noise.taus)))
+    G = np.zeros((layout.n, layout.n_noise))
+    fill_G(G, cb, layout.ints)
+    return F, G, np.diag(errors.noise_intensity(noise, layout))
