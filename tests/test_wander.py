@@ -190,3 +190,45 @@ def test_ned_refuses_the_transpolar_truth(polar):
     _, truth, _ = polar
     with pytest.raises(ValueError, match=r'latitude 89\.0\d+ deg at t = .*frame = "wander"'):
         wander.check_ned_latitude(truth.lat, truth.t, source="transpolar_short")
+
+
+def test_tactical_free_inertial_over_the_pole_matches_covariance(polar):
+    """GIVEN the tactical IMU (16 seeded draws) navigating free from 5 min before the crossing to
+    10 min after it, THEN the RMS horizontal and vertical errors match the covariance analysis of
+    the wander psi model (filter layout and noise, P0 on the sensor states only). Measured with
+    50 runs over -10..+30 min: ratio 0.92-1.08 (benchmarks/polar.py); here 0.85-0.88. The bounds allow the
+    ~13 % sampling sd of a 16-run RMS and the unmodelled misalignment of the spec."""
+    from irsfusion import wander_errors
+    from irsfusion.navigator import filter_setup
+    from irsfusion.scenario import FilterConfig
+    from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
+
+    _, truth, _ = polar
+    spec = load_imu_spec("tactical")
+    setup = filter_setup(FilterConfig(scale_factor_states=True), spec)
+    p0 = setup.p0.copy()
+    p0[:9, :] = 0.0
+    p0[:, :9] = 0.0
+    kp = int(np.argmax(truth.lat))
+    k0, k1 = kp - int(round(300 / truth.dt)), kp + int(round(600 / truth.dt))
+    dth, dvv = np.ascontiguousarray(truth.dtheta[k0:k1]), np.ascontiguousarray(truth.dv[k0:k1])
+    dt = np.full(k1 - k0, truth.dt)
+    w0 = greatcircle.wander_state0(truth, k0, 0.0)
+    every = int(round(10.0 / truth.dt))
+    rows, P = wander_errors.free_covariance(wander.run_free(w0, dth, dvv, dt), dth, dvv, dt, p0, setup.qc,
+                                            setup.layout, setup.tau, every)
+    hor2, up2 = np.zeros(len(rows)), np.zeros(len(rows))
+    for s in np.random.SeedSequence(1212).spawn(16):
+        imu = corrupt_imu(dth, dvv, truth.dt, spec, np.random.default_rng(s))
+        run = wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows]
+        d = wander.ecef_position(run) - truth.pos_e[k0 + rows]
+        up = (d * -run[:, 6:9]).sum(1)
+        hor2 += (d * d).sum(1) - up * up
+        up2 += up * up
+    j_pole, j_end = (kp - k0) // every, len(rows) - 1
+    for j in (j_pole, j_end):
+        ratio_h = math.sqrt(hor2[j] / 16 / (P[j, 0, 0] + P[j, 1, 1]))
+        ratio_v = math.sqrt(up2[j] / 16 / P[j, 2, 2])
+        assert 0.7 < ratio_h < 1.4, (j, ratio_h)
+        assert 0.7 < ratio_v < 1.4, (j, ratio_v)
+    assert np.sqrt(P[j_end, 0, 0] + P[j_end, 1, 1]) > 1e3  # errors grown well above any floor

@@ -244,3 +244,34 @@ def error_matrices(wnav, f_b, w_ib_b, layout: errors.StateLayout, noise: errors.
     G = np.zeros((layout.n, layout.n_noise))
     fill_G(G, cb, layout.ints)
     return F, G, np.diag(errors.noise_intensity(noise, layout))
+
+
+def free_covariance(wnav, dtheta, dv, dt, p0, qc, layout: errors.StateLayout, tau, every: int):
+    """Covariance analysis of a free-inertial wander run: P propagated along the nominal WNAV
+    rows (n+1, 17) with the increments (n, 3) of each sample interval, one Van Loan step
+    (errors.discretize) per ``every`` intervals with F and G Qc G^T at the step's start state and
+    its mean specific force and rate. Returns (rows (m,), P (m, n_states, n_states)), rows the
+    sample indices, P[0] = p0."""
+    n = dtheta.shape[0]
+    rows = np.arange(0, n + 1, every)
+    li = layout.ints
+    F = np.zeros((layout.n, layout.n))
+    GQ = np.zeros((layout.n, layout.n))
+    out = np.empty((len(rows), layout.n, layout.n))
+    P = np.array(p0, float)
+    out[0] = P
+    taus = tuple(map(float, tau))
+    qc = np.ascontiguousarray(qc, dtype=float)
+    for j in range(1, len(rows)):
+        a, b = rows[j - 1], rows[j]
+        T = float(np.sum(dt[a:b]))
+        w = wnav[a]
+        cb = quat_to_mat((w[13], w[14], w[15], w[16]))
+        f_w = cb @ (dv[a:b].sum(0) / T)
+        fill_F(F, tuple(w[:9]), w[9], w[10], w[11], w[12], f_w, cb, np.ascontiguousarray(dtheta[a:b].sum(0) / T),
+               li, taus)
+        fill_GQGt(GQ, cb, qc, li)
+        phi, qd = errors.discretize(F, GQ, T)
+        P = phi @ P @ phi.T + qd
+        out[j] = P
+    return rows, out

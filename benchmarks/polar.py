@@ -1,0 +1,149 @@
+"""Wander-azimuth (polar) navigation figures: equivalence with NED away from the poles, perfect-
+sensor closure across the North Pole, speed, the NED refusal, and the free-inertial error of the
+tactical IMU over the pole against the covariance analysis in the same frame.
+
+    PYTHONPATH=fusion python benchmarks/polar.py [--runs N] [--skip-long]
+"""
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from irsfusion import attitude, earth, greatcircle as gc, strapdown, trajectory, wander, wander_errors
+from irsfusion.navigator import filter_setup
+from irsfusion.scenario import FilterConfig, load_scenario
+from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
+
+
+def _hor_up(run, truth):
+    d = wander.ecef_position(run) - truth.pos_e
+    u = -run[:, 6:9]
+    up = (d * u).sum(1)
+    return np.sqrt(np.maximum((d * d).sum(1) - up * up, 0.0)), up
+
+
+def _best_of(fn, k=3):
+    times = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def equivalence():
+    sc = load_scenario(None)
+    tr = trajectory.generate(sc.initial, sc.segments, sc.dt)
+    nav0 = np.concatenate([[tr.lat[0], tr.lon[0], tr.alt[0]], tr.vel_n[0], tr.quat_nb[0]])
+    dt = np.full(len(tr.dv), tr.dt)
+    ned = strapdown.run_free(nav0, tr.dtheta, tr.dv, dt)
+    x, y, z = earth.lla_to_ecef(ned[:, 0], ned[:, 1], ned[:, 2])
+    for alpha in (0.0, 0.7):
+        w = wander.run_free(wander.from_ned(nav0, alpha), tr.dtheta, tr.dv, dt)
+        nav, _, _ = wander.to_ned(w)
+        dpos = np.linalg.norm(wander.ecef_position(w) - np.c_[x, y, z], axis=1)
+        phi, _ = attitude.attitude_error(nav[:, 6:10], ned[:, 6:10])
+        print(f"algiers (1 h, ideal IMU), wander alpha0 = {alpha:.1f} rad vs NED: position max {dpos.max():.2e} m, "
+              f"attitude max {np.abs(phi).max():.2e} rad, velocity max {np.abs(nav[:, 3:6] - ned[:, 3:6]).max():.2e} m/s")
+    w0 = wander.from_ned(nav0, 0.0)
+    t_ned = _best_of(lambda: strapdown.run_free(nav0, tr.dtheta, tr.dv, dt))
+    t_w = _best_of(lambda: wander.run_free(w0, tr.dtheta, tr.dv, dt))
+    n = len(dt)
+    print(f"speed (free-inertial hour, best of 3): NED {1e6 * t_ned / n:.2f} us/sample, wander {1e6 * t_w / n:.2f} us/sample")
+
+
+def closure(name):
+    """Ideal IMU from the true state 30 minutes before the crossing (earlier starts only let the
+    unaided vertical channel's exp(t / 570 s) growth amplify round-off), up to an hour after it."""
+    sc = gc.load_route_scenario(name)
+    t0 = time.perf_counter()
+    truth = gc.generate_scenario(sc)
+    t_gen = time.perf_counter() - t0
+    kp = int(np.argmax(truth.lat))
+    k0 = max(0, kp - int(round(1800 / truth.dt)))
+    k1 = min(len(truth.t) - 1, kp + int(round(3600 / truth.dt)))
+    dt = np.full(k1 - k0, truth.dt)
+    run = wander.run_free(gc.wander_state0(truth, k0, 0.0), np.ascontiguousarray(truth.dtheta[k0:k1]),
+                          np.ascontiguousarray(truth.dv[k0:k1]), dt)
+    hor, up = _hor_up(run, _Rows(truth, np.arange(k0, k1 + 1)))
+    d_pole = (math.pi / 2 - truth.lat[kp]) * earth.radii(math.pi / 2)[0]
+    print(f"{name} ({sc.duration_s / 3600:.2f} h at {sc.imu.rate_hz:g} Hz; truth generated in {t_gen:.1f} s): pole passed "
+          f"{d_pole / 1e3:.2f} km off at t = {truth.t[kp]:.0f} s; ideal IMU, wander frame, from t = {truth.t[k0]:.0f} s "
+          f"to {truth.t[k1]:.0f} s: horizontal max {hor.max():.2e} m, after the crossing {hor[kp - k0:].max():.2e} m; "
+          f"vertical max {np.abs(up).max():.2e} m")
+    try:
+        wander.check_ned_latitude(truth.lat, truth.t, source=str(sc.path))
+    except ValueError as exc:
+        print(f"  NED refused: {exc}")
+    return sc, truth
+
+
+def tactical_over_the_pole(sc, truth, runs, before_s=600.0, after_s=1800.0):
+    """Free-inertial tactical IMU from the true state `before_s` before the crossing to `after_s`
+    after it: RMS error over `runs` seeds against the covariance analysis (psi model in the wander
+    frame, the filter's layout and noise; P0 zero on the navigation states, the spec's turn-on
+    sigmas on the sensor states). Longer windows leave the linear regime: the unaided vertical
+    channel grows as exp(t / 570 s) to hundreds of km."""
+    spec = load_imu_spec("tactical")
+    setup = filter_setup(FilterConfig(scale_factor_states=True), spec)
+    lay = setup.layout
+    p0 = setup.p0.copy()
+    p0[:9, :] = 0.0
+    p0[:, :9] = 0.0
+    kp = int(np.argmax(truth.lat))
+    k0 = max(0, kp - int(round(before_s / truth.dt)))
+    k1 = min(len(truth.t) - 1, kp + int(round(after_s / truth.dt)))
+    dth = np.ascontiguousarray(truth.dtheta[k0:k1])
+    dvv = np.ascontiguousarray(truth.dv[k0:k1])
+    w0 = gc.wander_state0(truth, k0, 0.0)
+    dt = np.full(k1 - k0, truth.dt)
+    nominal = wander.run_free(w0, dth, dvv, dt)
+    every = int(round(10.0 / truth.dt))
+    rows, P = wander_errors.free_covariance(nominal, dth, dvv, dt, p0, setup.qc, lay, setup.tau, every)
+    sd_h = np.sqrt(P[:, 0, 0] + P[:, 1, 1])
+    sd_v = np.sqrt(P[:, 2, 2])
+    ref = _Rows(truth, k0 + rows)
+    hor2 = np.zeros(len(rows))
+    up2 = np.zeros(len(rows))
+    t0 = time.perf_counter()
+    for s in np.random.SeedSequence(20261218).spawn(runs):
+        imu = corrupt_imu(dth, dvv, truth.dt, spec, np.random.default_rng(s))
+        hor, up = _hor_up(wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows], ref)
+        hor2 += hor**2
+        up2 += up**2
+    rms, rms_v = np.sqrt(hor2 / runs), np.sqrt(up2 / runs)
+    print(f"{sc.name}, tactical IMU, free inertial from {before_s / 60:.0f} min before the crossing, {runs} runs "
+          f"({time.perf_counter() - t0:.0f} s): RMS over runs vs covariance 1-sigma (horizontal sqrt(Pxx + Pyy), "
+          f"vertical sqrt(Pzz); wander psi model; sampling sd of a {runs}-run RMS about {100 / math.sqrt(4 * runs):.0f} % "
+          f"horizontal)")
+    t_rows = truth.t[k0 + rows]
+    for t_s in np.arange(-before_s + 300.0, after_s + 1.0, 300.0) + truth.t[kp]:
+        j = int(np.argmin(np.abs(t_rows - t_s)))
+        print(f"  {(t_rows[j] - truth.t[kp]) / 60:+5.1f} min from the pole: horizontal RMS {rms[j]:7.0f} m, covariance "
+              f"{sd_h[j]:7.0f} m, ratio {rms[j] / sd_h[j]:.2f}; vertical RMS {rms_v[j]:6.0f} m, covariance {sd_v[j]:6.0f} m, "
+              f"ratio {rms_v[j] / sd_v[j]:.2f}")
+
+
+class _Rows:
+    """The ECEF truth at selected rows (for _hor_up)."""
+
+    def __init__(self, truth, rows):
+        self.pos_e = truth.pos_e[rows]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=20, help="Monte Carlo runs of the tactical comparison (default 20)")
+    ap.add_argument("--skip-long", action="store_true", help="skip the 5-hour transpolar closure")
+    args = ap.parse_args()
+    equivalence()
+    sc, truth = closure("transpolar_short")
+    if not args.skip_long:
+        closure("transpolar")
+    tactical_over_the_pole(sc, truth, args.runs)
+
+
+if __name__ == "__main__":
+    main()
