@@ -179,16 +179,18 @@ def test_ned_latitude_check():
     with pytest.raises(ValueError) as exc:
         wander.check_ned_latitude(lat, t_s=[0.0, 10.0, 20.0, 30.0], source="scenarios/transpolar.toml")
     msg = str(exc.value)
-    assert "89.2000 deg" in msg and "t = 20.00 s" in msg and '[nav] frame = "wander"' in msg
+    assert "latitude 89.9000 deg" in msg and "sample 2 at t = 20.00 s" in msg and '[nav] frame = "wander"' in msg
     assert msg.startswith("scenarios/transpolar.toml:")
     wander.check_ned_latitude(np.radians([-89.0, 0.0, 89.0]))
+    with pytest.raises(ValueError, match=r"latitude -89\.5000 deg"):
+        wander.check_ned_latitude(np.radians([-89.0, -89.5, -89.1]))
     with pytest.raises(ValueError, match="latitude nan"):
         wander.check_ned_latitude([0.1, float("nan")])
 
 
 def test_ned_refuses_the_transpolar_truth(polar):
     _, truth, _ = polar
-    with pytest.raises(ValueError, match=r'latitude 89\.0\d+ deg at t = .*frame = "wander"'):
+    with pytest.raises(ValueError, match=r'latitude 89\.98\d\d deg, .* at t = 1345\.\d\d s .*frame = "wander"'):
         wander.check_ned_latitude(truth.lat, truth.t, source="transpolar_short")
 
 

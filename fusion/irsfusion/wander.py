@@ -330,16 +330,18 @@ def solution_table(t, wnav):
 
 def check_ned_latitude(lat_rad, t_s=None, source="trajectory", limit_deg=NED_LAT_LIMIT_DEG):
     """Refuse an NED mechanization on a path beyond +-limit_deg of latitude: raise ValueError
-    naming the first such latitude (and its time) and the option that switches frames. The NED
-    transport rate v_E tan(lat)/(N+h) and the true heading are singular at the poles
-    (thesis Sec. II.1.5); the wander-azimuth frame is not."""
+    naming the most polar latitude of the path, the time it first passes the limit and the option
+    that switches frames (a NaN latitude is named as such). The NED transport rate
+    v_E tan(lat)/(N+h) and the true heading are singular at the poles (thesis Sec. II.1.5); the
+    wander-azimuth frame is not."""
     lat = np.degrees(np.asarray(lat_rad, float)).ravel()
     bad = np.flatnonzero(~(np.abs(lat) <= limit_deg))
     if bad.size == 0:
         return
     k = int(bad[0])
+    worst = lat[k] if np.isnan(lat[k]) else lat[bad[np.argmax(np.abs(lat[bad]))]]
     when = "" if t_s is None else f" at t = {float(np.asarray(t_s, float).ravel()[k]):.2f} s"
     raise ValueError(
-        f"{source}: latitude {lat[k]:.4f} deg{when} is beyond the NED mechanization's limit of "
-        f"+-{limit_deg:g} deg (its transport rate v_E tan(lat)/(N+h) and the true heading are singular "
-        f'at the pole); set [nav] frame = "wander" to navigate this path in the wander-azimuth frame')
+        f"{source}: the path reaches latitude {worst:.4f} deg, beyond the NED mechanization's limit of "
+        f"+-{limit_deg:g} deg from sample {k}{when} (its transport rate v_E tan(lat)/(N+h) and the true heading "
+        f'are singular at the pole); set [nav] frame = "wander" to navigate this path in the wander-azimuth frame')
