@@ -192,3 +192,32 @@ def test_error_matrices_shapes(window):
     assert F.shape == (16, 16) and G.shape == (16, 13) and Qc.shape == (13, 13)
     np.testing.assert_array_equal(F[lay.ATT, lay.BG], -quat_to_mat(tuple(w0[13:])))
     assert not F[lay.ATT, lay.POS].any() and not F[lay.ATT, lay.VEL].any()  # psi: no position coupling
+
+
+def test_measurement_models_linearize_the_exact_measurements(window):
+    """GPS position / velocity (lever arm 3 m) and baro rows against the exact measurement of a
+    perturbed state: z(dx) - H dx is second order (quartered when dx is halved)."""
+    w0 = window[0]
+    lay = errors.make_layout(True)
+    lever = np.array([12.0, -2.0, -3.0])
+    omega_eb = np.array([0.02, -0.05, 0.1])
+    c_eb_t = w0[:9].reshape(3, 3).T @ quat_to_mat(tuple(w0[13:]))
+    r_ant = wander.ecef_position(w0)[0] + c_eb_t @ lever
+    v_ant = w0[:9].reshape(3, 3).T @ w0[10:13] + c_eb_t @ np.cross(omega_eb, lever)
+    base = np.zeros(lay.n)
+    base[:9] = [30.0, -20.0, 8.0, 0.2, -0.1, 0.05, 2e-3, -1e-3, 3e-3]
+    base[lay.BARO] = 4.0
+    res = []
+    for s in (1.0, 0.5):
+        wc = we.inject_error(w0, s * base, lay.ints)
+        dx = s * base.copy()
+        we.nav_error(wc, w0, lay.ints, dx)
+        zp, Hp, Rp = we.gps_position_measurement(wc, r_ant, lever, 2.0, 4.0, lay)
+        zv, Hv, _ = we.gps_velocity_measurement(wc, v_ant, lever, omega_eb, 0.1, lay)
+        zb, Hb, _ = we.baro_measurement(wc, w0[9] + dx[lay.BARO.start], 0.5, lay)
+        res.append((np.linalg.norm(zp - Hp @ dx), np.linalg.norm(zp), np.linalg.norm(zv - Hv @ dx), np.linalg.norm(zv),
+                    abs(zb[0] - Hb[0] @ dx)))
+    (p1, pn, v1, vn, b1), (p2, _, v2, _, b2) = res
+    assert p1 < 1e-4 * pn and 3.0 < p1 / p2 < 5.5, (p1, pn, p2)  # measured 2e-6
+    assert v1 < 1e-3 * vn and 3.0 < v1 / v2 < 5.5, (v1, vn, v2)  # measured 4e-5 (lever term: 2 % of z)
+    assert b1 < 1e-3 and np.diag(Rp).tolist() == [4.0, 4.0, 16.0]

@@ -275,3 +275,58 @@ def free_covariance(wnav, dtheta, dv, dt, p0, qc, layout: errors.StateLayout, ta
         P = phi @ P @ phi.T + qd
         out[j] = P
     return rows, out
+
+
+# ---- measurement models in the wander frame (psi form, computed - true) -------------------------
+
+
+def _skew_into(h, col, v):
+    h[0, col + 1], h[0, col + 2] = -v[2], v[1]
+    h[1, col], h[1, col + 2] = v[2], -v[0]
+    h[2, col], h[2, col + 1] = -v[1], v[0]
+
+
+def gps_position_measurement(wnav, r_gps_e, lever_arm_b, sigma_h_m, sigma_v_m, layout: errors.StateLayout):
+    """Loosely coupled GPS position measurement (z (3,), H (3, n), R (3, 3)) in the computed wander
+    frame c, with the fix given in ECEF (earth.lla_to_ecef of its lat/lon/alt is regular at the
+    poles):
+        z = C_e^c (r_ins + C_b^e l - r_gps) = dr + [(C_b^c l) x] psi  (+ noise)
+    (Groves Sec. 14.3.1 lever-arm model; with the psi definitions of this module the position
+    error is exactly C_e^c (r_c - r_t) and C_e^c C_b^e(true) = (I + [psi x]) C_b^c, so no psi -> phi
+    mapping is needed). R = diag(sigma_h^2, sigma_h^2, sigma_v^2): isotropic in the level plane,
+    hence the same in wander as in NED axes. A GPS-error state adds H[:, GPS] = -I as in NED."""
+    w = np.asarray(wnav, float)
+    c_we = w[:9].reshape(3, 3)
+    cb = quat_to_mat((w[13], w[14], w[15], w[16]))
+    lever_c = cb @ np.asarray(lever_arm_b, float)
+    r_ins = _ecef(w)
+    z = c_we @ (np.asarray(r_ins) - np.asarray(r_gps_e, float)) + lever_c
+    H = np.zeros((3, layout.n))
+    H[:, layout.POS] = np.eye(3)
+    _skew_into(H, layout.ATT.start, lever_c)
+    return z, H, np.diag([sigma_h_m**2, sigma_h_m**2, sigma_v_m**2])
+
+
+def gps_velocity_measurement(wnav, v_gps_e, lever_arm_b, omega_eb_b, sigma_mps, layout: errors.StateLayout):
+    """GPS velocity measurement (z (3,), H (3, n), R (3, 3)) in the computed wander frame, the fix's
+    earth-relative velocity given in ECEF (a receiver's native output; its NED form is undefined at
+    the pole):  z = v^c + C_b^c (w_eb x l) - C_e^c v_gps = dv + [(C_b^c (w_eb x l)) x] psi
+    (Groves Sec. 14.3.1; dv = v_c - C_e^c v_t is this module's velocity error)."""
+    w = np.asarray(wnav, float)
+    c_we = w[:9].reshape(3, 3)
+    cb = quat_to_mat((w[13], w[14], w[15], w[16]))
+    lv = cb @ np.cross(np.asarray(omega_eb_b, float), np.asarray(lever_arm_b, float))
+    z = w[10:13] + lv - c_we @ np.asarray(v_gps_e, float)
+    H = np.zeros((3, layout.n))
+    H[:, layout.VEL] = np.eye(3)
+    _skew_into(H, layout.ATT.start, lv)
+    s = np.broadcast_to(np.asarray(sigma_mps, float), (3,))
+    return z, H, np.diag(s**2)
+
+
+def baro_measurement(wnav, baro_alt, sigma_m, layout: errors.StateLayout):
+    """Baro height (z (1,), H (1, n), R (1, 1)): z = h_ins - h_baro = -dr_z - b, the NED model of
+    sensors.baro.baro_measurement unchanged (dr_z = -(h_c - h_t) to first order in both frames)."""
+    from .sensors.baro import baro_measurement as ned_baro
+
+    return ned_baro(float(np.asarray(wnav, float)[9]), baro_alt, sigma_m, layout.n, layout.BARO.start)
