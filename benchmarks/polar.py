@@ -2,12 +2,18 @@
 sensor closure across the North Pole, speed, the NED refusal, and the free-inertial error of the
 tactical IMU over the pole against the covariance analysis in the same frame.
 
-    PYTHONPATH=fusion python benchmarks/polar.py [--runs N] [--skip-long]
+    PYTHONPATH=fusion python benchmarks/polar.py [--runs N] [--aided-runs M] [--skip-long]
+
+The aided Monte Carlo uses the reference closed-loop EKF of tests/test_wander_aided.py (built
+from the wander pieces; the composable estimator is to reproduce it once the frame is wired in).
 """
 
 import argparse
+import dataclasses
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -126,6 +132,49 @@ def tactical_over_the_pole(sc, truth, runs, before_s=600.0, after_s=1800.0):
               f"ratio {rms_v[j] / sd_v[j]:.2f}")
 
 
+def aided_monte_carlo(runs):
+    """ANEES of the 9 navigation states over `runs` aided runs of transpolar_short (GPS 1 Hz,
+    baro; tactical IMU) from 5 min to 20 min past the crossing, against the chi-square band."""
+    from scipy.stats import chi2
+
+    from irsfusion.sensors import baro as baro_mod
+    from irsfusion.sensors import gps as gps_mod
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_wander_aided import run_aided_wander
+
+    sc = gc.load_route_scenario("transpolar_short")
+    sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, scale_factor_states=True))
+    truth = gc.generate_scenario(sc)
+    spec, gspec, bspec = load_imu_spec(sc.imu.spec), gps_mod.load_gps_spec(sc.gps.spec), baro_mod.load_baro_spec(sc.baro.spec)
+    setup = filter_setup(sc.filter, spec, gspec, bspec)
+    t_pole = float(truth.t[np.argmax(truth.lat)])
+    nees, hor2, parts = [], [], []
+    t0 = time.perf_counter()
+    for seed in np.random.SeedSequence(sc.seed).spawn(runs):
+        r_imu, r_gps, r_baro, r_init = (np.random.default_rng(s) for s in seed.spawn(4))
+        imu = corrupt_imu(truth.dtheta, truth.dv, truth.dt, spec, r_imu)
+        gps = gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, *truth.vel_n.T, truth.quat_nb, np.zeros(3),
+                                   gspec, None, r_gps)
+        baro = baro_mod.simulate_baro(truth.t, truth.alt, bspec, r_baro)
+        t, ne, err, sd = run_aided_wander(truth, imu, gps, baro, setup, r_init, t_pole + 1200.0)
+        nees.append(ne)
+        hor2.append(err[:, 0] ** 2 + err[:, 1] ** 2)
+        parts.append((err / sd) ** 2)
+    late = t > 300.0
+    nees = np.array(nees)[:, late]
+    anees = nees.mean(0)
+    lo, hi = chi2.ppf([0.025, 0.975], 9 * runs) / runs
+    around = np.abs(t[late] - t_pole) < 300.0
+    z2 = np.array(parts)[:, late].mean((0, 1))
+    print(f"transpolar_short aided (GPS 1 Hz position + velocity, baro 10 Hz, tactical IMU, reference EKF in the wander "
+          f"frame), {runs} runs ({time.perf_counter() - t0:.0f} s), t = 300 s to 20 min past the crossing: ANEES "
+          f"{anees.mean():.2f} (per-epoch 95 % band {lo:.2f}-{hi:.2f}), {100 * ((anees > lo) & (anees < hi)).mean():.0f} % of "
+          f"epochs inside; within 5 min of the crossing ANEES {anees[around].mean():.2f}; horizontal RMS "
+          f"{math.sqrt(np.array(hor2)[:, late].mean()):.2f} m; mean (e/sd)^2 per axis (pos, vel, att x y z) "
+          f"{' '.join(f'{v:.2f}' for v in z2)}")
+
+
 class _Rows:
     """The ECEF truth at selected rows (for _hor_up)."""
 
@@ -136,6 +185,7 @@ class _Rows:
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=20, help="Monte Carlo runs of the tactical comparison (default 20)")
+    ap.add_argument("--aided-runs", type=int, default=10, help="aided Monte Carlo runs (default 10; 0 skips)")
     ap.add_argument("--skip-long", action="store_true", help="skip the 5-hour transpolar closure")
     args = ap.parse_args()
     equivalence()
@@ -143,6 +193,8 @@ def main():
     if not args.skip_long:
         closure("transpolar")
     tactical_over_the_pole(sc, truth, args.runs)
+    if args.aided_runs > 0:
+        aided_monte_carlo(args.aided_runs)
 
 
 if __name__ == "__main__":

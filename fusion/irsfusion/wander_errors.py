@@ -37,8 +37,38 @@ from numba import njit
 
 from . import earth, errors
 from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
-from .errors import _put_skew, _quat_to_rotvec, fill_G, fill_GQGt  # noqa: F401  (frame-agnostic)
+from .errors import fill_G, fill_GQGt  # noqa: F401  (frame-agnostic given C = C_b^w)
 from .wander import curvature, earth_rate, rotate_left, transport_rate
+
+# errors.py's three private scalar helpers, restated here (6 lines) so that this module depends
+# on errors.py's public API only (StateLayout, NoiseParams, fill_G, fill_GQGt, discretize)
+
+
+@njit(cache=True, inline="always")
+def _put_skew(F, r, c, s, x, y, z):
+    """F[r:r+3, c:c+3] = s [ (x, y, z) x ]."""
+    F[r, c + 1] = -s * z
+    F[r, c + 2] = s * y
+    F[r + 1, c] = s * z
+    F[r + 1, c + 2] = -s * x
+    F[r + 2, c] = -s * y
+    F[r + 2, c + 1] = s * x
+
+
+@njit(cache=True, inline="always")
+def _inv_tau(tau):
+    return 0.0 if math.isinf(tau) else 1.0 / tau
+
+
+@njit(cache=True)
+def _quat_to_rotvec(q):
+    """Rotation vector of a unit quaternion (shortest rotation)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
+    return k * x, k * y, k * z
 
 
 @njit(cache=True)
@@ -111,18 +141,18 @@ def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
             F[vel + i, sa] = cb[i, 0] * fbx
             F[vel + i, sa + 1] = cb[i, 1] * fby
             F[vel + i, sa + 2] = cb[i, 2] * fbz
-    kg, ka, kb = errors._inv_tau(tau[0]), errors._inv_tau(tau[1]), errors._inv_tau(tau[2])
+    kg, ka, kb = _inv_tau(tau[0]), _inv_tau(tau[1]), _inv_tau(tau[2])
     for i in range(3):
         F[bg + i, bg + i] = -kg
         F[ba + i, ba + i] = -ka
     F[baro, baro] = -kb
     if sg >= 0:
-        ks, kf = errors._inv_tau(tau[3]), errors._inv_tau(tau[4])
+        ks, kf = _inv_tau(tau[3]), _inv_tau(tau[4])
         for i in range(3):
             F[sg + i, sg + i] = -ks
             F[sa + i, sa + i] = -kf
     if len(lay) > 17 and lay[17] >= 0:
-        kp = errors._inv_tau(tau[5])
+        kp = _inv_tau(tau[5])
         for i in range(3):
             F[lay[17] + i, lay[17] + i] = -kp
 
