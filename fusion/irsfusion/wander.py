@@ -34,7 +34,8 @@ State  WNAV = [C_e^w (9, row-major), h, v^w (3), quat_wb (4)]  (17 floats)
 
 Mechanization (same increments, coning, sculling and attitude update as strapdown.step)
   earth rate        w_ie^w = C_e^w [0, 0, Omega]^T = Omega * column 3 of C_e^w   (no trig)
-  transport rate    w_ew^w = [J K_w v_h, 0],  J = [[0, 1], [-1, 0]]     (Savage Ch. 5, rho = F_C (u_Up x v))
+  transport rate    w_ew^w = [J K_w v_h, 0],  J = [[0, 1], [-1, 0]]  (Savage Ch. 5: rho = F_C (u_Up x v) with
+                    F_C = J K_w J^T, since J v_h = u_Up x v)
                     K_w = R(alpha) diag(1/(M+h), 1/(N+h)) R(alpha)^T, the curvature matrix in wander
                     axes, written without latitude functions (Savage Ch. 5 curvature matrix F_C; T&W Sec. 3.8):
                       K_w = I/(N+h) + k c c^T,  c = (C[0,2], C[1,2]) = cos(lat) (cos a, sin a),
