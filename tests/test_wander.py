@@ -53,7 +53,8 @@ def test_rates_and_curvature_match_ned_formulas_rotated(lat_deg):
         np.testing.assert_allclose(wander.transport_rate(c, h, w[10], w[11]), rz @ wen, rtol=0, atol=1e-18)
         kxx, kxy, kyy = wander.curvature(c, h)
         k_ref = rz[:2, :2] @ np.diag([1 / (m + h), 1 / (n + h)]) @ rz[:2, :2].T
-        np.testing.assert_allclose([[kxx, kxy], [kxy, kyy]], k_ref, rtol=1e-12, atol=1e-12 / earth.A)  # the reference's off-diagonal cancels
+        # atol: the reference's off-diagonal is a difference of nearly equal products
+        np.testing.assert_allclose([[kxx, kxy], [kxy, kyy]], k_ref, rtol=1e-12, atol=1e-12 / earth.A)
         assert wander.latitude(c) == pytest.approx(lat, abs=1e-15)
 
 
@@ -121,7 +122,8 @@ def test_chunked_run_equals_one_call(algiers_truth):
     whole = wander.run_free(w0, tr.dtheta[:n], tr.dv[:n], dt)
     prev = np.r_[tr.dtheta[0], tr.dv[0]]
     a = wander.run_free_chunk(w0, prev, np.ascontiguousarray(tr.dtheta[:1234]), np.ascontiguousarray(tr.dv[:1234]), dt[:1234])
-    b = wander.run_free_chunk(a[-1].copy(), prev, np.ascontiguousarray(tr.dtheta[1234:n]), np.ascontiguousarray(tr.dv[1234:n]), dt[1234:])
+    b = wander.run_free_chunk(a[-1].copy(), prev, np.ascontiguousarray(tr.dtheta[1234:n]),
+                              np.ascontiguousarray(tr.dv[1234:n]), dt[1234:])
     np.testing.assert_array_equal(np.vstack([a, b[1:]]), whole)
 
 
@@ -156,7 +158,8 @@ def test_headings_through_the_crossing(polar):
     assert tuple(df.columns[: len(TRUTH_COLUMNS)]) == TRUTH_COLUMNS
     kp = int(np.argmax(truth.lat)) // 10
     win = slice(kp - 600, kp + 600)  # +-60 s
-    steps = {c: np.abs(wander.wrap_deg(np.diff(df[c].to_numpy()[win]))) for c in ("yaw_deg", "wander_heading_deg", "grid_heading_deg")}
+    steps = {c: np.abs(wander.wrap_deg(np.diff(df[c].to_numpy()[win])))
+             for c in ("yaw_deg", "wander_heading_deg", "grid_heading_deg")}
     yaw = np.unwrap(np.radians(df["yaw_deg"].to_numpy()[win]))
     # a straight pass at distance d from the pole turns the true heading by 2 atan(x / d) over
     # +-x of track: -> 180 deg as d -> 0

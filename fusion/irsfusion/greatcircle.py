@@ -67,7 +67,8 @@ class RouteStart:
         if not -500.0 <= self.alt_m <= 25000.0:
             raise ValueError(f"alt_m must be within -500..25000, got {self.alt_m}")
         if not 1.0 <= self.speed_mps <= 1000.0:
-            raise ValueError(f"speed_mps must be within 1..1000 (airborne: the attitude follows the velocity), got {self.speed_mps}")
+            raise ValueError(f"speed_mps must be within 1..1000 (airborne: the attitude follows the velocity), "
+                             f"got {self.speed_mps}")
         if not abs(self.pitch_deg) < 30.0:
             raise ValueError(f"pitch_deg must be within +-30, got {self.pitch_deg}")
 
@@ -130,7 +131,8 @@ def build_route(start: RouteStart, segments: tuple[RouteSegment, ...]) -> RouteP
         raise ValueError(f"speed falls below 1 m/s ({speed(tb)[k]:.2f} m/s) at t={tb[k]:.1f} s: check accel_mps2 of the segments")
     if height(tb).min() < -500.0:
         k = int(np.argmin(height(tb)))
-        raise ValueError(f"height falls below -500 m ({height(tb)[k]:.0f} m) at t={tb[k]:.1f} s: check climb_rate_mps of the segments")
+        raise ValueError(f"height falls below -500 m ({height(tb)[k]:.0f} m) at t={tb[k]:.1f} s: "
+                         "check climb_rate_mps of the segments")
     lat, lon, crs = start.lat_deg * DEG, start.lon_deg * DEG, start.course_deg * DEG
     c_ne = earth.mat_ne(lat, lon)
     u0 = -c_ne[2]  # up = -down row of C_e^n (thesis Eq. II.3)
