@@ -23,13 +23,6 @@ from irsfusion.scenario import FilterConfig, load_scenario
 from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
 
 
-def _hor_up(run, truth):
-    d = wander.ecef_position(run) - truth.pos_e
-    u = -run[:, 6:9]
-    up = (d * u).sum(1)
-    return np.sqrt(np.maximum((d * d).sum(1) - up * up, 0.0)), up
-
-
 def _best_of(fn, k=3):
     times = []
     for _ in range(k):
@@ -73,7 +66,7 @@ def closure(name):
     dt = np.full(k1 - k0, truth.dt)
     run = wander.run_free(gc.wander_state0(truth, k0, 0.0), np.ascontiguousarray(truth.dtheta[k0:k1]),
                           np.ascontiguousarray(truth.dv[k0:k1]), dt)
-    hor, up = _hor_up(run, _Rows(truth, np.arange(k0, k1 + 1)))
+    hor, up = wander.position_error_hv(run, truth.pos_e[k0:k1 + 1])
     d_pole = (math.pi / 2 - truth.lat[kp]) * earth.radii(math.pi / 2)[0]
     print(f"{name} ({sc.duration_s / 3600:.2f} h at {sc.imu.rate_hz:g} Hz; truth generated in {t_gen:.1f} s): pole passed "
           f"{d_pole / 1e3:.2f} km off at t = {truth.t[kp]:.0f} s; ideal IMU, wander frame, from t = {truth.t[k0]:.0f} s "
@@ -110,13 +103,13 @@ def tactical_over_the_pole(sc, truth, runs, before_s=600.0, after_s=1800.0):
     rows, P = wander_errors.free_covariance(nominal, dth, dvv, dt, p0, setup.qc, lay, setup.tau, every)
     sd_h = np.sqrt(P[:, 0, 0] + P[:, 1, 1])
     sd_v = np.sqrt(P[:, 2, 2])
-    ref = _Rows(truth, k0 + rows)
+    ref = truth.pos_e[k0 + rows]
     hor2 = np.zeros(len(rows))
     up2 = np.zeros(len(rows))
     t0 = time.perf_counter()
     for s in np.random.SeedSequence(20261218).spawn(runs):
         imu = corrupt_imu(dth, dvv, truth.dt, spec, np.random.default_rng(s))
-        hor, up = _hor_up(wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows], ref)
+        hor, up = wander.position_error_hv(wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows], ref)
         hor2 += hor**2
         up2 += up**2
     rms, rms_v = np.sqrt(hor2 / runs), np.sqrt(up2 / runs)
@@ -173,13 +166,6 @@ def aided_monte_carlo(runs):
           f"epochs inside; within 5 min of the crossing ANEES {anees[around].mean():.2f}; horizontal RMS "
           f"{math.sqrt(np.array(hor2)[:, late].mean()):.2f} m; mean (e/sd)^2 per axis (pos, vel, att x y z) "
           f"{' '.join(f'{v:.2f}' for v in z2)}")
-
-
-class _Rows:
-    """The ECEF truth at selected rows (for _hor_up)."""
-
-    def __init__(self, truth, rows):
-        self.pos_e = truth.pos_e[rows]
 
 
 def main():

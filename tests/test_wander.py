@@ -26,13 +26,6 @@ def polar():
     return sc, truth, run
 
 
-def _horizontal_vertical(run, truth):
-    d = wander.ecef_position(run) - truth.pos_e
-    u = -run[:, 6:9]
-    up = (d * u).sum(1)
-    return np.sqrt(np.maximum((d * d).sum(1) - up * up, 0.0)), up
-
-
 # ---- frame geometry ----------------------------------------------------------------------------
 
 
@@ -137,7 +130,7 @@ def test_perfect_sensor_closure_across_the_pole(polar):
     _, truth, run = polar
     kp = int(np.argmax(truth.lat))
     assert math.degrees(truth.lat[kp]) > 89.98  # really over the pole
-    hor, up = _horizontal_vertical(run, truth)
+    hor, up = wander.position_error_hv(run, truth.pos_e)
     k1 = kp + int(round(3600.0 / truth.dt))
     assert k1 <= len(truth.t) - 1
     assert hor[: k1 + 1].max() < 1.0
@@ -225,10 +218,8 @@ def test_tactical_free_inertial_over_the_pole_matches_covariance(polar):
     hor2, up2 = np.zeros(len(rows)), np.zeros(len(rows))
     for s in np.random.SeedSequence(1212).spawn(16):
         imu = corrupt_imu(dth, dvv, truth.dt, spec, np.random.default_rng(s))
-        run = wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows]
-        d = wander.ecef_position(run) - truth.pos_e[k0 + rows]
-        up = (d * -run[:, 6:9]).sum(1)
-        hor2 += (d * d).sum(1) - up * up
+        hor, up = wander.position_error_hv(wander.run_free(w0, imu.dtheta, imu.dv, dt)[rows], truth.pos_e[k0 + rows])
+        hor2 += hor * hor
         up2 += up * up
     j_pole, j_end = (kp - k0) // every, len(rows) - 1
     for j in (j_pole, j_end):
@@ -237,3 +228,14 @@ def test_tactical_free_inertial_over_the_pole_matches_covariance(polar):
         assert 0.7 < ratio_h < 1.4, (j, ratio_h)
         assert 0.7 < ratio_v < 1.4, (j, ratio_v)
     assert np.sqrt(P[j_end, 0, 0] + P[j_end, 1, 1]) > 1e3  # errors grown well above any floor
+
+
+def test_position_error_split_is_frame_free():
+    """Near the pole: a true position 4 m along x_w and 3 m above the computed one gives 4 m
+    horizontal and -3 m up (computed - true), whatever the wander angle."""
+    for alpha in (0.0, 2.2):
+        w = wander.from_ned(np.r_[math.radians(89.9999), 1.0, 10000.0, 0, 0, 0, 1.0, 0, 0, 0], alpha)
+        c = w[:9].reshape(3, 3)
+        r_true = wander.ecef_position(w)[0] + 4.0 * c[0] - 3.0 * c[2]  # rows: x_w, y_w, z_w (down)
+        hor, up = wander.position_error_hv(w, r_true)
+        assert hor[0] == pytest.approx(4.0, abs=1e-8) and up[0] == pytest.approx(-3.0, abs=1e-8)

@@ -297,6 +297,16 @@ def ecef_position(wnav):
     return r
 
 
+def position_error_hv(wnav, pos_e_true):
+    """Frame-free position error of WNAV rows against true ECEF positions (m, 3): (horizontal
+    (m,), up (m,)) metres, split along the computed ellipsoid normal; valid at the poles, where
+    latitude/longitude differences (earth.local_ned_offset) are not."""
+    d = ecef_position(wnav) - np.atleast_2d(np.asarray(pos_e_true, float))
+    u = -np.atleast_2d(np.asarray(wnav, float))[:, 6:9]
+    up = (d * u).sum(1)
+    return np.sqrt(np.maximum((d * d).sum(1) - up * up, 0.0)), up
+
+
 def wrap_deg(x):
     """Angle(s) in degrees wrapped to (-180, 180]."""
     return -((-np.asarray(x, float) + 180.0) % 360.0 - 180.0)
