@@ -108,7 +108,8 @@ def earth_rate(c):
 
 @njit(cache=True)
 def rotate_left(c, x, y, z):
-    """exp(-[xi x]) C for xi = (x, y, z) (Rodrigues' formula; Savage Ch. 3), as a 9-tuple."""
+    """exp(-[xi x]) C for xi = (x, y, z) (Rodrigues' formula, Titterton & Weston Sec. 11.2.1),
+    as a 9-tuple."""
     t2 = x * x + y * y + z * z
     if t2 < 1e-6:
         a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0  # sin(t)/t, error < t^6/5040
@@ -131,9 +132,9 @@ def rotate_left(c, x, y, z):
 
 @njit(cache=True)
 def orthonormalize(c):
-    """One symmetric orthonormalization pass C <- C - (C C^T - I) C / 2 (Savage Ch. 7,
-    direction-cosine normalization; Titterton & Weston Sec. 11.2.2): removes the round-off
-    drift of repeated rotations (otherwise ~1e-16 per step, 3e-11 after an hour at 100 Hz)."""
+    """One orthonormalization pass C <- (3 I - C C^T) C / 2 (Titterton & Weston Sec. 11.2.3;
+    Savage Sec. 7.1.1.3; the row form of attitude_methods' pass): removes the round-off drift of
+    repeated rotations (otherwise ~1e-16 per step, 3e-11 after an hour at 100 Hz)."""
     e00 = 0.5 * (c[0] * c[0] + c[1] * c[1] + c[2] * c[2] - 1.0)
     e11 = 0.5 * (c[3] * c[3] + c[4] * c[4] + c[5] * c[5] - 1.0)
     e22 = 0.5 * (c[6] * c[6] + c[7] * c[7] + c[8] * c[8] - 1.0)
