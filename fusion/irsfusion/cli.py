@@ -19,9 +19,13 @@ class _Progress:
 
 
 def _scenario(args):
+    from .checks import refuse_outputs_over_inputs, scenario_inputs
     from .scenario import load_scenario
 
-    return load_scenario(args.scenario)
+    sc = load_scenario(args.scenario)
+    if getattr(args, "out", None) is not None:  # before any computation (issue 18)
+        refuse_outputs_over_inputs(scenario_inputs(sc, getattr(args, "imu", None)), args.out)
+    return sc
 
 
 def _sim(args, sc, progress):
@@ -109,9 +113,13 @@ def cmd_compare(args):
     outputs.write_outputs(args.out, compare_frames(res, step), res.summary)
     print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
     a = res.summary["aided"]
-    print(f"aided: mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-{a['nees_bounds95'][1]:.2f}), "
-          f"{100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS {a['gps_accepted']} accepted / "
-          f"{a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
+    if len(a["nees_bounds95"]) == 2:
+        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-"
+                f"{a['nees_bounds95'][1]:.2f})")
+    else:  # the NEES is evaluated at the GPS epochs: none, no statistic (not a failure)
+        nees = "no GPS epoch in the run: NEES not evaluated"
+    print(f"aided: {nees}, {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS "
+          f"{a['gps_accepted']} accepted / {a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
     print(f"wrote {args.out}/")
 
 
@@ -143,6 +151,9 @@ def cmd_report(args):
         else:
             run_dir = repo_root() / "reports" / ("default" if args.source is None else sc.name)
             pdf = run_dir / "report.pdf"
+        from .checks import refuse_outputs_over_inputs, scenario_inputs
+
+        refuse_outputs_over_inputs(scenario_inputs(sc, args.imu), run_dir, [("-o", pdf)], option="run folder")
         p(f"running {sc.name} (free-inertial and aided) into {run_dir}")
         res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model)
         step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
@@ -179,6 +190,10 @@ def cmd_montecarlo(args):
         from .config import ConfigError
 
         raise ConfigError(f"--runs: must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 1:  # 0 never silently means "all cores"
+        from .config import ConfigError
+
+        raise ConfigError(f"--workers: must be >= 1 (omit the option for all cores), got {args.workers}")
     p(f"{args.runs} runs of {sc.name} on {args.executor}" + (f" ({args.scheduler})" if args.scheduler else ""))
     executor = "dask" if args.scheduler else args.executor
     camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
@@ -192,16 +207,23 @@ def cmd_montecarlo(args):
             print(f"A{name.upper():<9s} {a['mean']:6.2f}  (dof {a['dof']}, 95 % band {a['bounds95'][0]:.2f}-{a['bounds95'][1]:.2f}, "
                   f"{100 * a['frac_epochs_in_band']:.0f} % of epochs inside)")
     band = s["rms_over_sd"]["band95"]
-    print(f"RMS error / filter sigma, time-averaged (band {band[0]:.2f}-{band[1]:.2f}):")
+    if s["runs"] >= 2:
+        print(f"RMS error / filter sigma, time-averaged (band {band[0]:.2f}-{band[1]:.2f}):")
+    else:  # 1 +- 1.96/sqrt(2N) is a large-N band: for N = 1 its lower end is negative, i.e. meaningless
+        print("RMS error / filter sigma, time-averaged (95 % band undefined for fewer than 2 runs):")
     for name, r in s["rms_over_sd"]["per_component"].items():
         if r["mean"] is not None:
-            print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+            inband = f"  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)" if s["runs"] >= 2 else ""
+            print(f"  {name:<10s} {r['mean']:.3f}{inband}")
     print(f"wrote {args.out}/")
 
 
 def cmd_run(args):
-    from .runfile import cli_run
+    from .checks import refuse_outputs_over_inputs, runfile_inputs
+    from .runfile import cli_run, load_runfile
 
+    # an output path equal to an input (log, truth, run file, spec) is refused before anything is computed
+    refuse_outputs_over_inputs(runfile_inputs(load_runfile(args.runfile)), args.out)
     return cli_run(args)
 
 

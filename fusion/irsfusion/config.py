@@ -30,11 +30,32 @@ def load_toml(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
+    raw = path.read_bytes()
+    what = _not_text(raw)
+    if what:
+        raise ConfigError(f"{path}: {what}; a TOML file must be UTF-8 text")
     try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
+        return tomllib.loads(raw.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _not_text(raw: bytes) -> str:
+    """Why ``raw`` is not UTF-8 text ('' when it is): a UTF-16/32 byte-order mark, NUL bytes
+    (binary, or UTF-16 without a mark), or the first invalid byte with its line and column."""
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return "encoded as UTF-16 (byte-order mark at the start)"
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        line = raw.count(b"\n", 0, nul) + 1
+        return f"line {line}: a NUL byte (binary data or UTF-16 text)"
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        col = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        return f"line {line}, column {col}: byte 0x{raw[exc.start]:02x} is not UTF-8 (binary data or another encoding)"
+    return ""
 
 
 def _check_value(value, hint, loc):

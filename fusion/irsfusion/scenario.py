@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
+
 from .config import ConfigError, from_mapping, load_toml, repo_root, resolve_named_file, where
 from .trajectory import InitialState, Segment
 
@@ -69,6 +71,11 @@ class FilterConfig:
             raise ValueError(f"cov_interval_s must be in (0, 1], got {self.cov_interval_s}")
         if not 0.5 < self.gate_probability < 1.0:
             raise ValueError(f"gate_probability must be in (0.5, 1), got {self.gate_probability}")
+        # initial sigmas: zero means "known exactly" (P0 = 0 is a valid covariance), negative is refused
+        for name in ("init_pos_sd_m", "init_vel_sd_mps", "init_att_sd_deg"):
+            v = getattr(self, name)
+            if min(v if isinstance(v, tuple) else (v,)) < 0:
+                raise ValueError(f"{name} must be >= 0 (a standard deviation), got {list(v) if isinstance(v, tuple) else v}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,4 +153,42 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         build_profiles(initial, segments)
     except ValueError as exc:
         raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
+    _check_sensors(sc)
     return sc
+
+
+def _check_sensors(sc: Scenario) -> None:
+    """Where the input enters: sensor rates against the IMU rate and the duration, GPS outages
+    against the flight, and the flight against the simulator's domain (domain.py, which needs the
+    baro spec for the ISA ceiling). Errors name the scenario file and the key."""
+    from .domain import check_flight
+    from .sensors.baro import load_baro_spec
+    from .sensors.gps import load_gps_spec
+
+    path, total = sc.path, sc.duration_s
+    specs = {}
+    for key, cfg, load in (("gps", sc.gps, load_gps_spec), ("baro", sc.baro, load_baro_spec)):
+        if not cfg.enabled:
+            continue
+        spec = specs[key] = load(cfg.spec, path, f"{key}.spec")
+        if spec.rate_hz > sc.imu.rate_hz * (1 + 1e-9):
+            raise ConfigError(f"{where(path, key, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz is above the IMU rate "
+                              f"imu.rate_hz = {sc.imu.rate_hz:g} Hz (a {key} sample is taken on the IMU grid)")
+        if spec.rate_hz * total < 1.0 - 1e-9:
+            raise ConfigError(f"{where(path, key, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz gives no sample in the "
+                              f"{total:g} s flight (the first comes 1/rate_hz = {1 / spec.rate_hz:g} s after the start)")
+    if "gps" in specs:
+        rate = specs["gps"].rate_hz
+        epochs = np.arange(1, int(np.floor(total * rate + 1e-9)) + 1) / rate
+        keep = np.ones(epochs.size, bool)
+        for i, (start, dur) in enumerate(sc.gps.outages):
+            if start >= total:
+                raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: starts at {start:g} s, at or after the end of the "
+                                  f"{total:g} s flight")
+            if start <= epochs[0] and start + dur >= total:
+                raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: {start:g}..{start + dur:g} s covers the whole "
+                                  f"{total:g} s flight (no GPS fix left; set [gps] enabled = false for a free-inertial run)")
+            keep &= ~((epochs >= start) & (epochs < start + dur))  # gps.GpsEvents: start <= t < start + duration
+        if not keep.any():
+            raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
+    check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))

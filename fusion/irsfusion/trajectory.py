@@ -81,11 +81,14 @@ class InitialState:
 
     def validate(self):
         if not -89.0 <= self.lat_deg <= 89.0:
-            raise ValueError(f"lat_deg must be within +-89 (NED mechanization), got {self.lat_deg}")
+            raise ValueError(f"lat_deg must be within +-89 (NED mechanization; a polar flight needs the wander-azimuth "
+                             f'frame: [nav] frame = "wander"), got {self.lat_deg}')
         if not -180.0 <= self.lon_deg <= 360.0:
             raise ValueError(f"lon_deg out of range: {self.lon_deg}")
         if self.speed_mps < 0:
             raise ValueError(f"speed_mps must be >= 0, got {self.speed_mps}")
+        if not -1000.0 <= self.alt_m <= 30000.0:  # the envelope of domain.py (gravity series, aircraft)
+            raise ValueError(f"alt_m must be within -1000..30000 m, got {self.alt_m}")
 
 
 def _smooth_profile(t0, segments, start_value, targets):

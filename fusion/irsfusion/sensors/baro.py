@@ -124,6 +124,13 @@ class BaroSpec:
         if not -100.0 < self.temp_offset_k < 100.0:
             raise ValueError(f"temp_offset_k must be within +-100 K, got {self.temp_offset_k!r}")
 
+    def filter_usable(self):
+        """Raise ValueError for a zero white sigma (refused in spec files, not read as "perfect":
+        the baro update divides by its variance; see GpsSpec.filter_usable)."""
+        if not self.sigma_m > 0:
+            raise ValueError(f"sigma_m must be > 0 (a zero white noise makes the filter's baro variance zero; give a "
+                             f"small value such as 0.01), got {self.sigma_m!r}")
+
     def variance_m2(self, include_gm: bool = True) -> float:
         """Measurement variance for :func:`baro_measurement`: white, plus the GM drift variance
         if the filter does not estimate it."""

@@ -99,6 +99,16 @@ class GpsSpec:
         if not isinstance(self.velocity, bool):
             raise ValueError(f"velocity must be true/false, got {self.velocity!r}")
 
+    def filter_usable(self):
+        """Raise ValueError for a zero white sigma. A spec *file* is refused with it (every file can
+        be the filter's belief), not read as "perfect": the filter's R would be singular
+        (LinAlgError) once P has converged; a very good receiver is a small sigma (gps_rtk: 0.01 m).
+        A GpsSpec built in code with zero sigmas still simulates a noise-free receiver."""
+        for name in ("sigma_h_m", "sigma_v_m") + (("sigma_vel_mps",) if self.velocity else ()):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0 (a zero white noise makes the filter's measurement covariance "
+                                 f"singular; give a small value such as 0.01), got {getattr(self, name)!r}")
+
     def position_sigma_m(self, include_gm: bool = True) -> tuple[float, float]:
         """(sigma_ne_m, sigma_d_m) for :func:`gps_position_measurement`. With ``include_gm`` the
         GM variance is added to the white variance (a filter that does not estimate the GM
@@ -161,7 +171,12 @@ def _load_spec(cls, table, name_or_path, source, key):
         if k in data and not isinstance(data[k], str):
             raise ConfigError(f"{where(path, None, k)}: expected a string, got {data[k]!r}")
     merged = dict(body, name=data.get("name", Path(path).stem), source=data.get("source", ""))
-    return from_mapping(cls, merged, path, table)
+    spec = from_mapping(cls, merged, path, table)
+    try:
+        spec.filter_usable()
+    except ValueError as exc:
+        raise ConfigError(f"{where(path, table)}: {exc}") from None
+    return spec
 
 
 def load_gps_spec(name_or_path: str, source=None, key=None) -> GpsSpec:
