@@ -194,7 +194,7 @@ def align(t, dtheta, dv, lat: float, window=None, *, gyro_bias_sigma_radps: floa
     n = int(sel.sum())
     if n < 2:
         raise AlignmentError(f"alignment window {t0!r}..{t1!r} s holds {n} sample(s); the IMU log covers "
-                             f"{t[0] - dt[0]!r}..{t[-1]!r} s")
+                             f"{float(t[0] - dt[0])!r}..{float(t[-1])!r} s")
     T = float(dt[sel].sum())
     mean_f = dv[sel].sum(0) / T  # exact mean of f over the window from the increments
     mean_w = dtheta[sel].sum(0) / T

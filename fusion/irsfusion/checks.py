@@ -13,6 +13,7 @@ filesystems is attempted).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from .config import ConfigError, resolve_named_file
@@ -68,3 +69,12 @@ def scenario_inputs(sc, imu_override=None) -> dict:
     if imu_override is not None:
         out["--imu"] = resolve_named_file(imu_override, "models", None, "--imu")
     return out
+
+
+_NP_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_)\d*\(([^()]*)\)")
+
+
+def plain_message(msg: str) -> str:
+    """A message as the user should read it: numpy scalar reprs (``np.float64(1.5)``, numpy >= 2)
+    become their plain value (``1.5``). The CLI prints every error through this."""
+    return _NP_SCALAR.sub(r"\1", msg)

@@ -305,14 +305,28 @@ def main(argv=None):
     from .config import ConfigError
 
     known = (ConfigError,)
-    from .logs import LogError
+    from .logs import LogError, LogWarning
     from .report.data import ReportError
 
     known = known + (LogError, ReportError)
+    import warnings
+
+    def _note(message, category, *rest, **kw):  # dropped/repaired rows: one console line per kind and file
+        if issubclass(category, LogWarning):
+            print(f"irsfusion: note: {message}", file=sys.stderr, flush=True)
+        else:
+            show(message, category, *rest, **kw)
+
     try:
-        args.func(args)
+        with warnings.catch_warnings():
+            show = warnings.showwarning
+            warnings.simplefilter("always", LogWarning)
+            warnings.showwarning = _note
+            args.func(args)
     except known as exc:
-        print(f"irsfusion: error: {exc}", file=sys.stderr)
+        from .checks import plain_message
+
+        print(f"irsfusion: error: {plain_message(str(exc))}", file=sys.stderr)
         return 2
     return 0
 

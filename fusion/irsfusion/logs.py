@@ -89,6 +89,7 @@ GAP = 1  # ImuLog.flags bit: the interval ending at this row is longer than GAP_
 AFTER_DROP = 2  # ImuLog.flags bit: one or more non-finite rows were dropped just before this one
 
 GAP_FACTOR = 2.0  # an interval > 2 x nominal means at least one sample is missing
+MAX_NOMINAL_DT_S = 1.0  # an IMU slower than 1 Hz is not a navigation IMU: its t_s are likely milliseconds
 NOMINAL_WINDOW = 1000  # intervals used for the median nominal interval (5 s at 200 Hz)
 
 # Gyro in deg/s labelled rad/s: aircraft body rates stay below ~4 rad/s even in a fighter's
@@ -322,8 +323,12 @@ class _TimeFilter:
     """Streaming time checks: finite, non-decreasing times; duplicates and non-finite rows
     dropped and counted. State carries across blocks so chunk boundaries are invisible."""
 
-    def __init__(self, path):
+    def __init__(self, path, columns=None, on_nonfinite="drop", why=""):
         self.path = path
+        self.columns = columns  # names of vals' columns (for messages), or None
+        self.on_nonfinite = on_nonfinite  # "drop" (count and report) or "error" (refuse the file)
+        self.why = why  # why "error" applies (the message's reason)
+        self.first_nonfinite = None  # line of the first dropped non-finite row
         self.last_t = None  # time and line of the previous row (any)
         self.last_line = None
         self.last_valid_t = None  # time of the previous row with finite values
@@ -350,6 +355,14 @@ class _TimeFilter:
             )
         self.last_t, self.last_line = t[-1], lines[-1]
         valid = np.isfinite(vals[:, 1:]).all(1)
+        if not valid.all():
+            k = int(np.flatnonzero(~valid)[0])
+            if self.on_nonfinite == "error":
+                j = int(np.flatnonzero(~np.isfinite(vals[k, 1:]))[0]) + 1
+                col = self.columns[j] if self.columns is not None else None
+                raise LogError(f"{_loc(self.path, lines[k], col)}: non-finite value {float(vals[k, j])!r}{self.why}")
+            if self.first_nonfinite is None:
+                self.first_nonfinite = int(lines[k])
         self.n_nonfinite += int((~valid).sum())
         vi = np.flatnonzero(valid)
         tv = t[vi]
@@ -374,6 +387,9 @@ class _TimeFilter:
         return vals[keep], lines[keep], after
 
     def warn_duplicates(self):
+        if self.n_nonfinite:  # reported like the duplicates: one line with the count and the first line
+            warnings.warn(f"{self.path}: dropped {self.n_nonfinite} row(s) with a non-finite value (first on line "
+                          f"{self.first_nonfinite})", LogWarning, stacklevel=3)
         if self.n_dup:
             line, t = self.first_dup
             warnings.warn(
@@ -405,6 +421,8 @@ class ImuLog:
     n_dropped_nonfinite: int = 0
     n_duplicates: int = 0
     gaps: tuple = ()
+    first_nonfinite_line: int | None = None  # file line of the first dropped row of each kind
+    first_duplicate_line: int | None = None
 
     def __post_init__(self):
         for name in ("t", "dt", "dtheta", "dv", "flags"):
@@ -482,27 +500,49 @@ def _nominal_dt(t):
     return float(np.median(np.diff(t[: NOMINAL_WINDOW + 1])))
 
 
-def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> Iterator[ImuLog]:
-    """The streaming IMU core: time filter -> nominal interval -> dt, flags, increments."""
+ON_NONFINITE = ("error", "drop")
+_INC_NONFINITE_WHY = ("; a dropped increment loses the motion of its interval, so an increment log with a non-finite "
+                      'sample is refused (the run file\'s [imu] on_nonfinite = "drop" drops it and reports it)')
+
+
+def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_nonfinite="drop") -> Iterator[ImuLog]:
+    """The streaming IMU core: time filter -> nominal interval -> dt, flags, increments.
+    ``on_nonfinite`` ("drop" | "error") applies to increment logs; a rate log's non-finite row is
+    always dropped and repaired (the next rate spans the interval)."""
     path = source
-    tf = _TimeFilter(path)
+    if on_nonfinite not in ON_NONFINITE:
+        raise ValueError(f"on_nonfinite must be one of {ON_NONFINITE}, got {on_nonfinite!r}")
+    policy = on_nonfinite if kind == "increments" else "drop"
+    tf = _TimeFilter(path, cols, policy, _INC_NONFINITE_WHY)
     stats = _ImuStats()
     mat = _axes_matrix(axes) if axes is not None else None
     state = {"prev_t": None, "prev_line": None, "nominal": None, "counts": (0, 0)}
 
     def emit(vals, lines, after):
         n_nf, n_dup = tf.n_nonfinite - state["counts"][0], tf.n_dup - state["counts"][1]
+        if (n_nf and not state["counts"][0]) or (n_dup and not state["counts"][1]):
+            state["first"] = (tf.first_nonfinite if n_nf and not state["counts"][0] else None,
+                              tf.first_dup[0] if n_dup and not state["counts"][1] else None)
         state["counts"] = (tf.n_nonfinite, tf.n_dup)
         nominal = state["nominal"]
         t = vals[:, 0].copy()
         if len(t) == 0:
             z = np.zeros((0, 3))
-            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup)
+            first = state.pop("first", None)
+            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup, (),
+                          *(first if first is not None else (None, None)))
         prev = np.concatenate([[state["prev_t"] if state["prev_t"] is not None else np.nan], t[:-1]])
         prev_lines = np.concatenate([[state["prev_line"] if state["prev_line"] is not None else -1], lines[:-1]])
         dt = t - prev
         if state["prev_t"] is None:
             dt[0] = nominal  # the first row's interval is unknown: nominal (documented)
+            if nominal > MAX_NOMINAL_DT_S or (max_gap_s is not None and nominal > max_gap_s):
+                lim = f"max_gap_s = {max_gap_s:g} s" if max_gap_s is not None and nominal <= MAX_NOMINAL_DT_S else \
+                    f"{MAX_NOMINAL_DT_S:g} s (an IMU samples at 1 Hz or faster)"
+                raise LogError(
+                    f"{_loc(path, lines[0], 't_s')}: the nominal IMU interval (median of the first intervals, lines "
+                    f"{lines[0]}..{lines[min(len(lines), NOMINAL_WINDOW + 1) - 1]}) is {_num(nominal)} s, above {lim}: "
+                    "are the time stamps in milliseconds? t_s must be seconds (divide by 1000)")
         if max_gap_s is not None:
             big = dt > max_gap_s
             if big.any():
@@ -528,7 +568,9 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
         gaps = tuple((float(prev[k]) if k or state["prev_t"] is not None else float(t[k] - dt[k]), float(t[k]))
                      for k in np.flatnonzero(gap))
         state["prev_t"], state["prev_line"] = t[-1], lines[-1]
-        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps)
+        first = state.pop("first", None)
+        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps,
+                      *(first if first is not None else (None, None)))
 
     buf = []
     n_buf = 0
@@ -561,7 +603,7 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
 
 
 def iter_imu_chunks(path, chunksize: int = 100_000, max_gap_s: float | None = None, axes=None,
-                    check_units: bool = True) -> Iterator[ImuLog]:
+                    check_units: bool = True, on_nonfinite: str = "drop") -> Iterator[ImuLog]:
     """Stream an IMU CSV in bounded memory: yields ImuLog chunks whose concatenation
     (:func:`concat_imu`) equals :func:`load_imu` exactly. The first chunk holds at least
     NOMINAL_WINDOW + 1 rows (needed for the nominal interval); a chunk may be empty when it only
@@ -573,7 +615,8 @@ def iter_imu_chunks(path, chunksize: int = 100_000, max_gap_s: float | None = No
     kind, cols = _imu_kind(path, names)
     if chunksize < 1:
         raise ValueError(f"chunksize must be >= 1, got {chunksize}")
-    return _imu_process(_blocks(path, names, cols, chunksize), path, kind, cols, max_gap_s, axes, check_units)
+    return _imu_process(_blocks(path, names, cols, chunksize), path, kind, cols, max_gap_s, axes, check_units,
+                        on_nonfinite)
 
 
 def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
@@ -594,16 +637,21 @@ def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
         sum(c.n_dropped_nonfinite for c in chunks),
         sum(c.n_duplicates for c in chunks),
         tuple(g for c in chunks for g in c.gaps),
+        next((c.first_nonfinite_line for c in chunks if c.first_nonfinite_line is not None), None),
+        next((c.first_duplicate_line for c in chunks if c.first_duplicate_line is not None), None),
     )
 
 
-def load_imu(path, max_gap_s: float | None = None, axes=None, check_units: bool = True) -> ImuLog:
-    """Load an IMU CSV (increment or rate form, recognised from the header) as increments."""
-    return concat_imu(iter_imu_chunks(path, _DEFAULT_CHUNK, max_gap_s, axes, check_units))
+def load_imu(path, max_gap_s: float | None = None, axes=None, check_units: bool = True,
+             on_nonfinite: str = "drop") -> ImuLog:
+    """Load an IMU CSV (increment or rate form, recognised from the header) as increments.
+    ``on_nonfinite="error"`` refuses an increment log with a non-finite sample (LogError naming
+    the line and column) instead of dropping it."""
+    return concat_imu(iter_imu_chunks(path, _DEFAULT_CHUNK, max_gap_s, axes, check_units, on_nonfinite))
 
 
 def imu_log_from_frame(df: pd.DataFrame, source: str = "<DataFrame>", max_gap_s: float | None = None, axes=None,
-                       check_units: bool = True, lines=None) -> ImuLog:
+                       check_units: bool = True, lines=None, on_nonfinite: str = "drop") -> ImuLog:
     """The same processing as :func:`load_imu` for a DataFrame in the CSV schema (increment or
     rate columns). Messages call row i "line i + 2", as if it had been read from a CSV file with
     a header, unless ``lines`` gives the line numbers."""
@@ -612,7 +660,8 @@ def imu_log_from_frame(df: pd.DataFrame, source: str = "<DataFrame>", max_gap_s:
     lines = np.arange(len(vals), dtype=np.int64) + 2 if lines is None else np.asarray(lines, np.int64)
     if len(vals) == 0:
         raise LogError(f"{source}: no data rows")
-    return concat_imu(_imu_process(iter([(vals, lines)]), source, kind, cols, max_gap_s, axes, check_units))
+    return concat_imu(_imu_process(iter([(vals, lines)]), source, kind, cols, max_gap_s, axes, check_units,
+                                   on_nonfinite))
 
 
 # ---- GPS, baro, truth ---------------------------------------------------------------------
@@ -629,7 +678,8 @@ def _table(path: Path, required, groups, check_units, checker):
     tf.warn_duplicates()
     df = pd.DataFrame(vals, columns=cols)
     checker(path, df, lines, check_units)
-    df.attrs.update(source=str(path), n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup)
+    df.attrs.update(source=str(path), n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup,
+                    first_nonfinite_line=tf.first_nonfinite, first_duplicate_line=tf.first_dup[0] if tf.first_dup else None)
     return df
 
 

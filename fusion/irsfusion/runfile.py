@@ -158,9 +158,12 @@ class ImuSection:
     axes: tuple[str, str, str] = ("x", "y", "z")
     time_offset_s: float = 0.0
     max_gap_s: float | None = None
+    on_nonfinite: str = "error"  # increment logs: "error" refuses a non-finite sample, "drop" drops and reports it
 
     def validate(self):
         logs.AxesMapping(tuple(self.axes))
+        if self.on_nonfinite not in logs.ON_NONFINITE:
+            raise ValueError(f"on_nonfinite must be one of {', '.join(map(repr, logs.ON_NONFINITE))}, got {self.on_nonfinite!r}")
         if self.max_gap_s is not None and not self.max_gap_s > 0:
             raise ValueError(f"max_gap_s must be > 0, got {self.max_gap_s}")
 
@@ -584,6 +587,7 @@ def _frame_info(df, path, off):
         return None
     return {"file": str(path), "rows": int(len(df)), "dropped_nonfinite": int(df.attrs.get("n_dropped_nonfinite", 0)),
             "duplicates": int(df.attrs.get("n_duplicates", 0)), "time_offset_s": off,
+            "first_nonfinite_line": df.attrs.get("first_nonfinite_line"), "first_duplicate_line": df.attrs.get("first_duplicate_line"),
             "t_first_s": float(df["t_s"].iloc[0]), "t_last_s": float(df["t_s"].iloc[-1])}
 
 
@@ -617,11 +621,12 @@ def _load_inputs(rf: RunFile, chunksize) -> _Inputs:
     whole = None
     if imu_df is not None:
         whole = logs.imu_log_from_frame(imu_df, str(rf.imu_path), rf.imu.max_gap_s, axes, lg.check_units,
-                                        lines=np.arange(len(imu_df)) + 1)
+                                        lines=np.arange(len(imu_df)) + 1, on_nonfinite=rf.imu.on_nonfinite)
     elif chunksize is None:
-        whole = logs.load_imu(rf.imu_path, rf.imu.max_gap_s, axes, lg.check_units)
+        whole = logs.load_imu(rf.imu_path, rf.imu.max_gap_s, axes, lg.check_units, on_nonfinite=rf.imu.on_nonfinite)
     else:
-        chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units)
+        chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units,
+                                      on_nonfinite=rf.imu.on_nonfinite)
     off = rf.imu.time_offset_s
     if whole is not None:
         whole = _shift_imu(whole, off)
@@ -1087,7 +1092,8 @@ def _free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
     the IMU time passes the end of any outage that may contain this chunk's fixes (whether a
     periodic outage is in the run depends on the run's end)."""
     state, prev, r0, t_prev, full = nav0.copy(), None, 0, t0, None
-    cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": []}
+    cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": [], "first_nonfinite_line": None,
+           "first_duplicate_line": None}
     src, buf, done = iter(chunks), collections.deque(), False
 
     def pull():
@@ -1109,6 +1115,8 @@ def _free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
         cnt["dropped_nonfinite"] += c.n_dropped_nonfinite
         cnt["duplicates"] += c.n_duplicates
         cnt["gaps"].extend(c.gaps)
+        for k in ("first_nonfinite_line", "first_duplicate_line"):
+            cnt[k] = cnt[k] if cnt[k] is not None else getattr(c, k)
         if len(c) == 0:
             continue
         r1 = r0 + len(c)
@@ -1289,6 +1297,10 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     if inp.whole is not None:
         logs.check_overlap(inp.whole, gps)
     head, chunks, head_log = _read_head(inp.chunks, _head_need(rf, gps))
+    if rf.logs.check_units:  # unit checks on every log, not only inside the alignment (logcheck.py)
+        from .logcheck import check_logs
+
+        check_logs(inp.whole if inp.whole is not None else head_log, gps, inp.baro, rf.imu_spec, rf.path)
     t0 = float(head.T[0])
     if inp.whole is None and gps["t_s"].iloc[-1] < t0:
         logs.check_overlap(head_log, gps)

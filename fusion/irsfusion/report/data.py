@@ -89,19 +89,101 @@ class RunData:
         return float(t[-1] - t[0]) if t.size else 0.0
 
 
+def _text_problem(path: Path) -> str:
+    """Why a CSV is garbled or cut ('' when it looks whole): not UTF-8 text, NUL bytes, or a last
+    line without its line end (the writer always ends the file with one: a cut file)."""
+    raw = path.read_bytes()
+    nl = b"\n"
+    if b"\x00" in raw:
+        return f"line {raw.count(nl, 0, raw.find(bytes(1))) + 1}: a NUL byte (binary data, not CSV text)"
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        return f"line {raw.count(nl, 0, exc.start) + 1}: byte 0x{raw[exc.start]:02x} is not UTF-8 text (garbled file)"
+    if raw and not raw.endswith(nl):
+        return (f"line {raw.count(nl) + 1}: the last line has no line end: the file is truncated (cut while being "
+                "written or copied)")
+    return ""
+
+
+def _bad_cell(path: Path, columns) -> str:
+    """The first line and column of a cell that is not a number (only on the error path)."""
+    import csv
+
+    with path.open(newline="") as fh:
+        rd = csv.reader(fh)
+        header = [h.strip() for h in next(rd)]
+        idx = {c: header.index(c) for c in columns if c != "sensor"}
+        for row in rd:
+            if len(row) != len(header):
+                return f"line {rd.line_num}: {len(row)} fields, the header has {len(header)}"
+            for c, i in idx.items():
+                cell = row[i].strip()
+                try:
+                    float(cell) if cell else None
+                except ValueError:
+                    return f"line {rd.line_num}, column {c!r}: not a number: {cell[:40]!r}"
+    return "unreadable"
+
+
 def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
     if not path.is_file():
         raise FileNotFoundError(f"report: required file {path} is missing")
+    bad = _text_problem(path)
+    if bad:
+        raise ReportError(f"report: {path}: {bad}")
     with path.open() as fh:
-        header = fh.readline().strip().split(",")
+        header = [h.strip() for h in fh.readline().strip().split(",")]
     missing = [c for c in columns if c not in header]
     if missing:
         raise ReportError(f"report: {path} lacks column(s) {', '.join(missing)}")
     dtypes = {c: (str if c == "sensor" else float) for c in columns}
-    df = pd.read_csv(path, usecols=list(columns), dtype=dtypes)
+    try:
+        df = pd.read_csv(path, usecols=list(columns), dtype=dtypes)
+    except (ValueError, pd.errors.ParserError):
+        raise ReportError(f"report: {path}: {_bad_cell(path, columns)}") from None
     if df.empty:
         raise ReportError(f"report: {path} has no data rows")
     return df[list(columns)]
+
+
+def check_spans(frames: dict, summary: dict, run_dir: Path) -> None:
+    """Truncation that leaves whole lines: a simulated run's truth, free and aided tables must
+    reach the end of the run (summary ``free.duration_s``, to within one output interval), hold
+    the rows their time span and step imply, and gps.csv must reach the last GPS epoch outside
+    the outages. Recorded-log runs (``kind = "run"``) carry the user's own truth and are checked
+    for missing rows only."""
+    dur = summary["free"].get("duration_s")
+    rate = summary.get("output_rate_hz")
+    if not isinstance(dur, (int, float)) or not math.isfinite(dur):
+        return
+    simulated = summary.get("kind") != "run"
+    step = 1.0 / rate if isinstance(rate, (int, float)) and rate > 0 else None
+    for name in ("truth.csv", "free.csv", "aided.csv"):
+        df = frames.get(name)
+        if df is None or len(df) < 2:
+            continue
+        t = df["t_s"].to_numpy()
+        dt = float(np.median(np.diff(t)))
+        span = float(t[-1] - t[0])
+        expect = int(round(span / dt)) + 1 if dt > 0 else len(t)
+        if len(t) < expect - max(2, expect // 1000):
+            raise ReportError(f"report: {run_dir / name}: {len(t)} data rows where its time span {t[0]:.6g}..{t[-1]:.6g} s "
+                              f"at a {dt:.6g} s step implies {expect}: rows are missing (a damaged file)")
+        if simulated and step is not None and span < dur - step - 1e-6:
+            raise ReportError(f"report: {run_dir / name}: ends at t = {t[-1]:.6g} s (line {len(t) + 1}) but the run lasts "
+                              f"{dur:.6g} s (summary.json free.duration_s): the file is truncated")
+    gps = frames.get("gps.csv")
+    g = summary.get("specs", {}).get("gps") if isinstance(summary.get("specs"), dict) else None
+    if simulated and gps is not None and len(gps) and isinstance(g, dict) and isinstance(g.get("rate_hz"), (int, float)):
+        r = float(g["rate_hz"])
+        epochs = np.arange(1, int(np.floor(dur * r + 1e-9)) + 1) / r
+        for o in summary.get("outages", []):
+            epochs = epochs[~((epochs >= float(o[0])) & (epochs < float(o[0]) + float(o[1])))]
+        t_last = float(gps["t_s"].iloc[-1])
+        if len(epochs) and t_last < epochs[-1] - 0.5 / r:
+            raise ReportError(f"report: {run_dir / 'gps.csv'}: the last fix is at t = {t_last:.6g} s (line {len(gps) + 1}) "
+                              f"but the receiver ({r:g} Hz) delivers fixes until {epochs[-1]:.6g} s: the file is truncated")
 
 
 def _require(d, keys, where: str, path: Path):
@@ -149,6 +231,7 @@ def load_run(run_dir, max_points: int = 5000) -> RunData:
     frames = {name: _read_csv(run_dir / name, cols) for name, cols in REQUIRED_FILES.items() if cols}
     optional = {name: (_read_csv(run_dir / name, cols) if (run_dir / name).is_file() else None)
                 for name, cols in OPTIONAL_FILES.items()}
+    check_spans({**frames, **optional}, summary, run_dir)
     return RunData(
         run_dir=run_dir, summary=summary,
         truth=frames["truth.csv"], free=frames["free.csv"], aided=frames["aided.csv"],
