@@ -247,7 +247,34 @@ def _baro_other_time_base(folder):
     d.to_csv(folder / "baro.csv", index=False)
 
 
+def _gps_utf16(folder):
+    (folder / "gps.csv").write_bytes((folder / "gps.csv").read_text().encode("utf-16"))
+
+
+def _imu_binary(folder):
+    (folder / "imu.csv").write_bytes(bytes(range(256)) * 100)
+
+
+def _gps_latin1_byte(folder):
+    b = (folder / "gps.csv").read_bytes()
+    k = b.index(b"\n", 50000) + 1  # start of a line in the middle of the file
+    (folder / "gps.csv").write_bytes(b[:k] + b"\xe9" + b[k:])
+
+
+def _truth_last_line_cut(folder):
+    b = (folder / "truth.csv").read_bytes()
+    (folder / "truth.csv").write_bytes(b[: b.rfind(b",", 0, len(b) - 200)])
+
+
 LOG_CASES = [
+    ("gps_log_utf16", _gps_utf16, None, ["gps.csv", "UTF-16", "UTF-8"]),
+    ("imu_log_binary", _imu_binary, None, ["imu.csv: line 1", "NUL byte"]),
+    ("gps_log_non_utf8_byte_mid_file", _gps_latin1_byte, None, ["gps.csv: line ", "byte 0xe9", "not UTF-8"]),
+    ("truth_last_line_cut", _truth_last_line_cut, None, ["truth.csv: line 60001", "of the 10 fields", "truncated"]),
+    ("lever_arm_in_mm", None, lambda t: t.replace("lever_arm_m = [2.0, 0.0, -1.5]", "lever_arm_m = [2000.0, 0.0, -1500.0]"),
+     ["run.toml: gps", "lever_arm_m", "2500 m long", "above 100 m"]),
+    ("alignment_search_too_short", None, lambda t: t.replace("alignment_search_s = 600.0", "alignment_search_s = 0.001"),
+     ["run.toml: initial.alignment", "0 sample(s) in the search span"]),
     ("gyro_deg_per_s_with_attitude_given", _to_deg_rates, _attitude_given,
      ["imu.csv", "gyro_x_radps", "still period", "57.2 x the earth rate", "deg/s labelled rad/s"]),
     ("gyro_deg_per_s_aligned", _to_deg_rates, None, ["imu.csv", "deg/s labelled rad/s"]),
@@ -397,3 +424,13 @@ def test_report_on_damaged_run_folder(case, compare_dir, tmp_path, capsys):
     for p in pieces:
         assert p in err, (p, err)
     assert not (tmp_path / "r.pdf").exists() and snapshot(folder) == before
+
+
+def test_montecarlo_one_run_prints_no_negative_band(tmp_path, capsys):
+    """1 +- 1.96/sqrt(2N) is negative at its lower end for N = 1: the band is said to be undefined."""
+    sc = tmp_path / "tiny.toml"
+    sc.write_text(TINY)
+    rc, out, err = run_cli(["montecarlo", sc, "--runs", "1", "--workers", "1", "--out", tmp_path / "mc", "--quiet"], capsys)
+    assert rc == 0, err
+    assert "95 % band undefined for fewer than 2 runs" in out
+    assert not re.search(r"band -\d", out) and "epochs in band" not in out

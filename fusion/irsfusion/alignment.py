@@ -111,6 +111,9 @@ def detect_stationary(t, dtheta, dv, dt=None, window_s: float = WINDOW_S, min_du
     straight line is indistinguishable from one at rest by an IMU alone.
     """
     t, dt = _intervals(t, dt)
+    if len(t) < 2:
+        raise AlignmentError(f"detect_stationary: {len(t)} sample(s) in the search span, fewer than one {window_s:g} s "
+                             "window (alignment_search_s too short?)")
     w = np.asarray(dtheta, float) / dt[:, None]
     f = np.asarray(dv, float) / dt[:, None]
     n_w = max(2, int(round(window_s / float(np.median(dt)))))

@@ -71,6 +71,17 @@ def scenario_inputs(sc, imu_override=None) -> dict:
     return out
 
 
+LEVER_ARM_MAX_M = 100.0  # the largest aircraft (An-225: 84 m long, 88 m span) keeps its antenna within 100 m
+
+
+def check_lever_arm(lever_arm_m) -> None:
+    """ValueError for a lever arm longer than LEVER_ARM_MAX_M (a unit slip: mm or cm for m)."""
+    n = sum(x * x for x in lever_arm_m) ** 0.5
+    if not n <= LEVER_ARM_MAX_M:
+        raise ValueError(f"lever_arm_m {list(lever_arm_m)} is {n:.6g} m long, above {LEVER_ARM_MAX_M:g} m (no airframe is "
+                         "that large: millimetres or centimetres given as metres?)")
+
+
 _NP_SCALAR = re.compile(r"np\.(?:float|int|uint|bool_)\d*\(([^()]*)\)")
 
 

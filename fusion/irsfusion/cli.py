@@ -45,14 +45,19 @@ def _fmt_table(rows, header):
     return "\n".join(out)
 
 
+def _g(x) -> str:
+    """A figure for the console; a non-finite one (None in summary.json) as 'n/a'."""
+    return "n/a" if x is None else f"{x:.4g}"
+
+
 def print_summary(summaries: dict):
     names = list(summaries)
     rows = []
     for key, label in [("horizontal_error_m", "horizontal error m"), ("vertical_error_m", "vertical error m"),
                        ("velocity_error_mps", "velocity error m/s"), ("attitude_error_deg", "attitude error deg")]:
         for stat in ("rms", "max", "final"):
-            rows.append([f"{label} {stat}"] + [f"{summaries[n][key][stat]:.4g}" for n in names])
-    rows.append(["drift NM/h"] + [f"{summaries[n]['drift_nmi_per_h']:.4g}" for n in names])
+            rows.append([f"{label} {stat}"] + [_g(summaries[n][key][stat]) for n in names])
+    rows.append(["drift NM/h"] + [_g(summaries[n]["drift_nmi_per_h"]) for n in names])
     print(_fmt_table(rows, ["quantity"] + names))
 
 

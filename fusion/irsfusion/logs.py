@@ -192,9 +192,57 @@ def _check_columns(path, found, required, groups=()) -> None:
             )
 
 
+def _count_lines(path: Path, upto: int | None = None) -> int:
+    """Newlines in the file (before byte ``upto``), read in bounded blocks (error path only)."""
+    n, pos = 0, 0
+    with path.open("rb") as f:
+        while True:
+            b = f.read(1 << 22)
+            if not b:
+                return n
+            if upto is not None and pos + len(b) >= upto:
+                return n + b.count(b"\n", 0, upto - pos)
+            n += b.count(b"\n")
+            pos += len(b)
+
+
+def _text_check(path: Path, nfields: int | None = None) -> None:
+    """Refuse a log that is not UTF-8 text (UTF-16 mark, NUL bytes, undecodable bytes at its start
+    or end) or whose last line was cut (no line end and fewer than ``nfields`` fields): one
+    LogError naming the line, instead of a UnicodeDecodeError or a silently dropped short row.
+    Only the first and last 64 KiB are read here; a bad byte in between is caught by the reader."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(1 << 16)
+        f.seek(max(0, size - (1 << 16)))
+        tail = f.read()
+    if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise LogError(f"{path}: encoded as UTF-16 (byte-order mark at the start); a log must be UTF-8 (or ASCII) text")
+    for block, base in ((head, 0), (tail, max(0, size - len(tail)))):
+        nul = block.find(b"\x00")
+        if nul >= 0:
+            raise LogError(f"{path}: line {_count_lines(path, base + nul) + 1}: a NUL byte (binary data or UTF-16 text, "
+                           "not a CSV/text log)")
+        start = 0 if base == 0 else block.find(b"\n") + 1  # skip a partial first line (cut multibyte char)
+        end = len(block) if base != 0 or size <= len(block) else block.rfind(b"\n") + 1
+        try:
+            block[start:end].decode("utf-8")
+        except UnicodeDecodeError as exc:
+            at = base + start + exc.start
+            raise LogError(f"{path}: line {_count_lines(path, at) + 1}: byte 0x{block[start + exc.start]:02x} is not UTF-8 "
+                           "text (binary data or another encoding)") from None
+    if tail and not tail.endswith(b"\n") and nfields is not None:
+        last = tail[tail.rfind(b"\n") + 1:].decode("utf-8", "replace")
+        k = len(next(csv.reader([last]))) if last.strip() else 0
+        if 0 < k < nfields:
+            raise LogError(f"{path}: line {_count_lines(path) + 1}: {k} of the {nfields} fields and no line end: the last "
+                           "line was cut (the file is truncated)")
+
+
 def _read_header(path: Path) -> list[str]:
     if not path.is_file():
         raise LogError(f"{path}: file not found")
+    _text_check(path)
     with path.open("r", encoding="utf-8-sig", newline="") as f:
         first = f.readline()
     if first == "":
@@ -210,6 +258,7 @@ def _read_header(path: Path) -> list[str]:
     try:
         [float(c) for c in names]
     except ValueError:
+        _text_check(path, len(names))
         return names
     raise LogError(f"{path}: line 1 looks like data, not a header; the file must start with the column names")
 
@@ -312,6 +361,16 @@ def _blocks(path: Path, names: list[str], wanted: Sequence[str], chunksize: int 
         raise _field_count_error(path, len(names), whitespace, line0 - 1) from None
     except pd.errors.EmptyDataError:
         raise LogError(f"{path}: empty file") from None
+    except UnicodeDecodeError:  # a bad byte between the checked head and tail of the file
+        with path.open("rb") as f:
+            raw = f.read()
+        try:
+            raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise LogError(f"{path}: line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 "
+                           "text (binary data or another encoding)") from None
+        raise
     if n_rows == 0:
         raise LogError(f"{path}: header only, no data rows" if not whitespace else f"{path}: no data rows")
 
@@ -850,6 +909,7 @@ _KF_TRUTH = ("gps_week",) + TRUTH_COLUMNS
 def _kf_field_count(path: Path) -> int:
     if not path.is_file():
         raise LogError(f"{path}: file not found")
+    _text_check(path)
     with path.open("r", encoding="utf-8-sig") as f:
         for k, ln in enumerate(f, 1):
             if ln.strip():

@@ -110,6 +110,7 @@ import pandas as pd
 
 from . import __version__, alignment, attitude, earth, logs, metrics, outputs
 from .columns import BARO_COLUMNS, GPS_COLUMNS, GPS_SD_COLUMNS, GPS_VEL_COLUMNS, SD_COLUMNS, TRUTH_COLUMNS
+from .checks import check_lever_arm
 from .config import ConfigError, from_mapping, load_toml, where
 from .logs import LogError
 from .pipeline import spec_dict
@@ -178,6 +179,7 @@ class GpsSection:
     def validate(self):
         if self.sd not in GPS_SD_CHOICES:
             raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
+        check_lever_arm(self.lever_arm_m)
 
 
 # [gps] sd: where the filter takes a fix's position noise from. "log": the fix's own

@@ -38,6 +38,9 @@ class GpsConfig:
     enabled: bool = True
 
     def validate(self):
+        from .checks import check_lever_arm
+
+        check_lever_arm(self.lever_arm_m)
         for i, (s, d) in enumerate(self.outages):
             if s < 0 or d <= 0:
                 raise ValueError(f"outages[{i}]: start_s must be >= 0 and duration_s > 0, got {[s, d]}")
