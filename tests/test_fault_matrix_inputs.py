@@ -409,6 +409,9 @@ REPORT_CASES = [
     ("free_rows_missing", "free.csv", _drop_middle_rows, ["free.csv: ", "rows are missing"]),
     ("garbled_cell", "aided.csv", _garble_cell, ["aided.csv: line 51, column", "not a number", "3#.7x"]),
     ("binary_bytes", "truth.csv", _binary, ["truth.csv: line", "NUL byte"]),
+    ("summary_json_binary", "summary.json", lambda p: p.write_bytes(b"{\xff\xfe" + bytes(range(1, 200))),
+     ["summary.json", "not UTF-8 text"]),
+    ("summary_json_cut", "summary.json", _cut_half_bytes, ["summary.json is not valid JSON"]),
 ]
 
 

@@ -99,7 +99,7 @@ def _bias_sd_radps(spec, T):
     return math.sqrt(b * b + fixed * fixed + arw * arw)
 
 
-def _check_still(imu, gps, spec, runfile):
+def _check_still(imu, gps, spec):
     win = _still_period(imu, gps)
     if win is None:
         return
@@ -229,11 +229,11 @@ def _check_gps_feet(gps, baro):
             f"by 0.3048){also}; or set [logs] check_units = false")
 
 
-def check_logs(imu, gps, baro, imu_spec, runfile=None) -> None:
+def check_logs(imu, gps, baro, imu_spec) -> None:
     """Run the checks of the module docstring on an ImuLog (body axes, common time base), the
     GPS and baro frames and the run file's IMU spec; LogError naming the file and columns."""
     if len(imu) < 10 or len(gps) < 2:
         return
     _check_gps_feet(gps, baro)
-    _check_still(imu, gps, imu_spec, runfile)
+    _check_still(imu, gps, imu_spec)
     _check_course(imu, gps)

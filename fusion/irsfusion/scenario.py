@@ -168,7 +168,10 @@ def _check_sensors(sc: Scenario) -> None:
     from .sensors.baro import load_baro_spec
     from .sensors.gps import load_gps_spec
 
+    from .sensors.imu import load_imu_spec
+
     path, total = sc.path, sc.duration_s
+    load_imu_spec(sc.imu.spec, path, "imu.spec")  # a bad IMU spec is reported against the scenario now
     specs = {}
     for key, cfg, load in (("gps", sc.gps, load_gps_spec), ("baro", sc.baro, load_baro_spec)):
         if not cfg.enabled:

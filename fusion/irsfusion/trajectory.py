@@ -85,6 +85,8 @@ class InitialState:
                              f'frame: [nav] frame = "wander"), got {self.lat_deg}')
         if not -180.0 <= self.lon_deg <= 360.0:
             raise ValueError(f"lon_deg out of range: {self.lon_deg}")
+        if not -360.0 <= self.yaw_deg <= 360.0:
+            raise ValueError(f"yaw_deg must be within -360..360, got {self.yaw_deg}")
         if self.speed_mps < 0:
             raise ValueError(f"speed_mps must be >= 0, got {self.speed_mps}")
         if not -1000.0 <= self.alt_m <= 30000.0:  # the envelope of domain.py (gravity series, aircraft)

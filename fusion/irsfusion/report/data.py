@@ -181,7 +181,7 @@ def check_spans(frames: dict, summary: dict, run_dir: Path) -> None:
         for o in summary.get("outages", []):
             epochs = epochs[~((epochs >= float(o[0])) & (epochs < float(o[0]) + float(o[1])))]
         t_last = float(gps["t_s"].iloc[-1])
-        if len(epochs) and t_last < epochs[-1] - 0.5 / r:
+        if len(epochs) and t_last < epochs[-1] - 1.5 / r:  # more than the last epoch missing (fix times may jitter)
             raise ReportError(f"report: {run_dir / 'gps.csv'}: the last fix is at t = {t_last:.6g} s (line {len(gps) + 1}) "
                               f"but the receiver ({r:g} Hz) delivers fixes until {epochs[-1]:.6g} s: the file is truncated")
 
@@ -219,9 +219,12 @@ def read_summary(run_dir, what: str = "run directory") -> tuple[Path, Path, dict
     if not spath.is_file():
         raise FileNotFoundError(f"report: required file {spath} is missing")
     try:
-        return run_dir, spath, json.loads(spath.read_text())
+        return run_dir, spath, json.loads(spath.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise ReportError(f"report: {spath} is not valid JSON: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ReportError(f"report: {spath}: byte 0x{exc.object[exc.start]:02x} at offset {exc.start} is not UTF-8 text "
+                          "(a garbled file)") from None
 
 
 def load_run(run_dir, max_points: int = 5000) -> RunData:
