@@ -437,3 +437,22 @@ def test_montecarlo_one_run_prints_no_negative_band(tmp_path, capsys):
     assert rc == 0, err
     assert "95 % band undefined for fewer than 2 runs" in out
     assert not re.search(r"band -\d", out) and "epochs in band" not in out
+
+
+def test_missing_imu_samples_reported_once(demo_logs, tmp_path, capsys):
+    """Rows absent from the file (a gap the next increment spans) are one console note with the
+    count and the first line, and are listed in summary.json."""
+    import json
+
+    def drop_rows(folder):
+        lines = (folder / "imu.csv").read_text().splitlines(True)
+        (folder / "imu.csv").write_text("".join(lines[:25000] + lines[25003:35000] + lines[35002:]))
+
+    folder = _logs_case(demo_logs, tmp_path, drop_rows)
+    rc, out, err = run_cli(["run", folder / "run.toml", "--out", tmp_path / "out", "--free-only", "--quiet"], capsys)
+    assert rc == 0, err
+    notes = [ln for ln in err.splitlines() if ln.startswith("irsfusion: note: ")]
+    assert len(notes) == 1 and "2 IMU interval(s) longer than 2 x the nominal" in notes[0]
+    assert "first ending on line 25001" in notes[0]
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())["input"]["imu"]
+    assert s["gaps"] == 2 and s["rows"] == 60000 - 5

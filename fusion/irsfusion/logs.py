@@ -575,7 +575,7 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
     tf = _TimeFilter(path, cols, policy, _INC_NONFINITE_WHY)
     stats = _ImuStats()
     mat = _axes_matrix(axes) if axes is not None else None
-    state = {"prev_t": None, "prev_line": None, "nominal": None, "counts": (0, 0)}
+    state = {"prev_t": None, "prev_line": None, "nominal": None, "counts": (0, 0), "n_gaps": 0, "gap_line": None}
 
     def emit(vals, lines, after):
         n_nf, n_dup = tf.n_nonfinite - state["counts"][0], tf.n_dup - state["counts"][1]
@@ -611,6 +611,11 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
                     f"{prev_lines[k]}) to t = {float(t[k])!r} s exceeds max_gap_s = {max_gap_s:g} s"
                 )
         gap = (dt > GAP_FACTOR * nominal) | after
+        missing = (dt > GAP_FACTOR * nominal) & ~after  # samples absent from the file (not dropped here)
+        if missing.any():
+            state["n_gaps"] += int(missing.sum())
+            if state["gap_line"] is None:
+                state["gap_line"] = int(lines[np.flatnonzero(missing)[0]])
         flags = np.where(gap, GAP, 0).astype(np.int32) | np.where(after, AFTER_DROP, 0).astype(np.int32)
         if kind == "rates":
             w_abs = np.linalg.norm(vals[:, 1:4], axis=1)
@@ -658,6 +663,10 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
         yield emit(*kept)
     if check_units:
         stats.check(path, cols)
+    if state["n_gaps"]:  # repaired: the next row spans the gap (rate x true interval, or the increment as given)
+        warnings.warn(f"{path}: {state['n_gaps']} IMU interval(s) longer than {GAP_FACTOR:g} x the nominal "
+                      f"{_num(state['nominal'])} s (samples missing from the file; first ending on line {state['gap_line']})",
+                      LogWarning, stacklevel=2)
     tf.warn_duplicates()
 
 
