@@ -456,3 +456,12 @@ def test_missing_imu_samples_reported_once(demo_logs, tmp_path, capsys):
     assert "first ending on line 25001" in notes[0]
     s = json.loads((tmp_path / "out" / "summary.json").read_text())["input"]["imu"]
     assert s["gaps"] == 2 and s["rows"] == 60000 - 5
+
+
+def test_report_pdf_over_a_run_file_is_refused(compare_dir, tmp_path, capsys):
+    folder = tmp_path / "run"
+    shutil.copytree(compare_dir, folder)
+    before = snapshot(folder)
+    rc, _, err = run_cli(["report", folder, "-o", folder / "truth.csv", "--quiet"], capsys)
+    assert rc == 2 and f"-o {folder / 'truth.csv'}: is the run's input truth.csv" in err, err
+    assert snapshot(folder) == before

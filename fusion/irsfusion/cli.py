@@ -143,6 +143,10 @@ def cmd_report(args):
             raise ConfigError(f"{src}: not a run directory (no summary.json); give a scenario file or the output directory of 'irsfusion compare'")
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
+        from .checks import refuse_outputs_over_inputs
+        from .report.data import OPTIONAL_FILES, REQUIRED_FILES
+
+        refuse_outputs_over_inputs({n: run_dir / n for n in (*REQUIRED_FILES, *OPTIONAL_FILES)}, None, [("-o", pdf)])
     else:
         from .pipeline import compare_frames, run_compare
         from .scenario import load_scenario
