@@ -111,6 +111,9 @@ def detect_stationary(t, dtheta, dv, dt=None, window_s: float = WINDOW_S, min_du
     straight line is indistinguishable from one at rest by an IMU alone.
     """
     t, dt = _intervals(t, dt)
+    if len(t) < 2:
+        raise AlignmentError(f"detect_stationary: {len(t)} sample(s) in the search span, fewer than one {window_s:g} s "
+                             "window (alignment_search_s too short?)")
     w = np.asarray(dtheta, float) / dt[:, None]
     f = np.asarray(dv, float) / dt[:, None]
     n_w = max(2, int(round(window_s / float(np.median(dt)))))
@@ -194,7 +197,7 @@ def align(t, dtheta, dv, lat: float, window=None, *, gyro_bias_sigma_radps: floa
     n = int(sel.sum())
     if n < 2:
         raise AlignmentError(f"alignment window {t0!r}..{t1!r} s holds {n} sample(s); the IMU log covers "
-                             f"{t[0] - dt[0]!r}..{t[-1]!r} s")
+                             f"{float(t[0] - dt[0])!r}..{float(t[-1])!r} s")
     T = float(dt[sel].sum())
     mean_f = dv[sel].sum(0) / T  # exact mean of f over the window from the increments
     mean_w = dtheta[sel].sum(0) / T

@@ -21,9 +21,13 @@ class _Progress:
 
 
 def _scenario(args):
+    from .checks import refuse_outputs_over_inputs, scenario_inputs
     from .scenario import load_scenario
 
-    return load_scenario(args.scenario)
+    sc = load_scenario(args.scenario)
+    if getattr(args, "out", None) is not None:  # before any computation (issue 18)
+        refuse_outputs_over_inputs(scenario_inputs(sc, getattr(args, "imu", None)), args.out)
+    return sc
 
 
 def _sim(args, sc, progress):
@@ -44,14 +48,19 @@ def _fmt_table(rows, header):
     return "\n".join(out)
 
 
+def _g(x) -> str:
+    """A figure for the console; a non-finite one (None in summary.json) as 'n/a'."""
+    return "n/a" if x is None else f"{x:.4g}"
+
+
 def print_summary(summaries: dict):
     names = list(summaries)
     rows = []
     for key, label in [("horizontal_error_m", "horizontal error m"), ("vertical_error_m", "vertical error m"),
                        ("velocity_error_mps", "velocity error m/s"), ("attitude_error_deg", "attitude error deg")]:
         for stat in ("rms", "max", "final"):
-            rows.append([f"{label} {stat}"] + [f"{summaries[n][key][stat]:.4g}" for n in names])
-    rows.append(["drift NM/h"] + [f"{summaries[n]['drift_nmi_per_h']:.4g}" for n in names])
+            rows.append([f"{label} {stat}"] + [_g(summaries[n][key][stat]) for n in names])
+    rows.append(["drift NM/h"] + [_g(summaries[n]["drift_nmi_per_h"]) for n in names])
     print(_fmt_table(rows, ["quantity"] + names))
 
 
@@ -126,9 +135,13 @@ def cmd_compare(args):
     sc = _scenario(args)
     res = _run_compare_and_write(args, sc, args.out, p)
     a = res.summary["aided"]
-    print(f"aided: mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-{a['nees_bounds95'][1]:.2f}), "
-          f"{100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS {a['gps_accepted']} accepted / "
-          f"{a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
+    if len(a["nees_bounds95"]) == 2:
+        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-"
+                f"{a['nees_bounds95'][1]:.2f})")
+    else:  # the NEES is evaluated at the GPS epochs: none, no statistic (not a failure)
+        nees = "no GPS epoch in the run: NEES not evaluated"
+    print(f"aided: {nees}, {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS "
+          f"{a['gps_accepted']} accepted / {a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
     print(f"wrote {args.out}/")
 
 
@@ -160,6 +173,10 @@ def _cmd_report(args, stack):
             raise ConfigError(f"{src}: not a run directory (no summary.json); give a scenario file or the output directory of 'irsfusion compare'")
         run_dir = src
         pdf = Path(args.output) if args.output else run_dir / "report.pdf"
+        from .checks import refuse_outputs_over_inputs
+        from .report.data import OPTIONAL_FILES, REQUIRED_FILES
+
+        refuse_outputs_over_inputs({n: run_dir / n for n in (*REQUIRED_FILES, *OPTIONAL_FILES)}, None, [("-o", pdf)])
         if outdir.inside(pdf, run_dir):  # the PDF goes into the run folder: a transaction adding to it
             rel = os.path.relpath(os.path.abspath(pdf), os.path.abspath(run_dir))
             folder(run_dir, keep=True, expect=[rel] + [os.path.join(os.path.dirname(rel), f"{pdf.stem}_{t}.csv")
@@ -176,6 +193,9 @@ def _cmd_report(args, stack):
         else:
             run_dir = repo_root() / "reports" / ("default" if args.source is None else sc.name)
             pdf = run_dir / "report.pdf"
+        from .checks import refuse_outputs_over_inputs, scenario_inputs
+
+        refuse_outputs_over_inputs(scenario_inputs(sc, args.imu), run_dir, [("-o", pdf)], option="run folder")
         _run_compare_and_write(args, sc, run_dir, p, before_write=lambda: folder(run_dir, keep=False))
     from .report import build_report
 
@@ -207,6 +227,10 @@ def cmd_montecarlo(args):
         from .config import ConfigError
 
         raise ConfigError(f"--runs: must be >= 1, got {args.runs}")
+    if args.workers is not None and args.workers < 1:  # 0 never silently means "all cores"
+        from .config import ConfigError
+
+        raise ConfigError(f"--workers: must be >= 1 (omit the option for all cores), got {args.workers}")
     p(f"{args.runs} runs of {sc.name} on {args.executor}" + (f" ({args.scheduler})" if args.scheduler else ""))
     executor = "dask" if args.scheduler else args.executor
     camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
@@ -220,17 +244,25 @@ def cmd_montecarlo(args):
             print(f"A{name.upper():<9s} {a['mean']:6.2f}  (dof {a['dof']}, 95 % band {a['bounds95'][0]:.2f}-{a['bounds95'][1]:.2f}, "
                   f"{100 * a['frac_epochs_in_band']:.0f} % of epochs inside)")
     band = s["rms_over_sd"]["band95"]
-    print(f"RMS error / filter sigma, time-averaged (band {band[0]:.2f}-{band[1]:.2f}):")
+    if s["runs"] >= 2:
+        print(f"RMS error / filter sigma, time-averaged (band {band[0]:.2f}-{band[1]:.2f}):")
+    else:  # 1 +- 1.96/sqrt(2N) is a large-N band: for N = 1 its lower end is negative, i.e. meaningless
+        print("RMS error / filter sigma, time-averaged (95 % band undefined for fewer than 2 runs):")
     for name, r in s["rms_over_sd"]["per_component"].items():
         if r["mean"] is not None:
-            print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+            inband = f"  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)" if s["runs"] >= 2 else ""
+            print(f"  {name:<10s} {r['mean']:.3f}{inband}")
     print(f"wrote {args.out}/")
 
 
 def cmd_run(args):
     """``irsfusion run RUNFILE --out DIR [--error-model psi|phi] [--gps-outages ...]
     [--output-rate-hz HZ] [--chunk-rows N] [--free-only]``."""
-    from .recorded import run_and_write
+    from .checks import refuse_outputs_over_inputs, runfile_inputs
+    from .recorded import load_runfile, run_and_write
+
+    # an output path equal to an input (log, truth, run file, spec) is refused before anything is computed
+    refuse_outputs_over_inputs(runfile_inputs(load_runfile(args.runfile)), args.out)
 
     res = run_and_write(args.runfile, args.out, error_model=args.error_model, gps_outages=args.gps_outages,
                         chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz)
@@ -339,13 +371,25 @@ def main(argv=None):
     from .config import ConfigError
 
     known = (ConfigError,)
-    from .logs import LogError
+    from .logs import LogError, LogWarning
     from .report.data import ReportError
 
     known = known + (LogError, ReportError)
+    import warnings
+
     from .guard import run
 
-    return run(args.func, args, known)  # pre-flight, --out transaction, exit 2 / 1 (issue 16)
+    def _note(message, category, *rest, **kw):  # dropped/repaired rows: one console line per kind and file
+        if issubclass(category, LogWarning):
+            print(f"irsfusion: note: {message}", file=sys.stderr, flush=True)
+        else:
+            show(message, category, *rest, **kw)
+
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+        warnings.simplefilter("always", LogWarning)
+        warnings.showwarning = _note
+        return run(args.func, args, known)  # pre-flight, --out transaction, exit 2 / 1 (issue 16)
 
 
 if __name__ == "__main__":

@@ -223,7 +223,9 @@ def run(func, args, known: tuple) -> int:
     except known as exc:
         if debug:
             traceback.print_exc()
-        print(f"irsfusion: error: {exc}", file=sys.stderr)
+        from .checks import plain_message
+
+        print(f"irsfusion: error: {plain_message(str(exc))}", file=sys.stderr)  # no np.float64(...) reprs
         return 2
     except MemoryError:
         if debug:

@@ -89,6 +89,7 @@ GAP = 1  # ImuLog.flags bit: the interval ending at this row is longer than GAP_
 AFTER_DROP = 2  # ImuLog.flags bit: one or more non-finite rows were dropped just before this one
 
 GAP_FACTOR = 2.0  # an interval > 2 x nominal means at least one sample is missing
+MAX_NOMINAL_DT_S = 1.0  # an IMU slower than 1 Hz is not a navigation IMU: its t_s are likely milliseconds
 NOMINAL_WINDOW = 1000  # intervals used for the median nominal interval (5 s at 200 Hz)
 
 # Gyro in deg/s labelled rad/s: aircraft body rates stay below ~4 rad/s even in a fighter's
@@ -191,9 +192,57 @@ def _check_columns(path, found, required, groups=()) -> None:
             )
 
 
+def _count_lines(path: Path, upto: int | None = None) -> int:
+    """Newlines in the file (before byte ``upto``), read in bounded blocks (error path only)."""
+    n, pos = 0, 0
+    with path.open("rb") as f:
+        while True:
+            b = f.read(1 << 22)
+            if not b:
+                return n
+            if upto is not None and pos + len(b) >= upto:
+                return n + b.count(b"\n", 0, upto - pos)
+            n += b.count(b"\n")
+            pos += len(b)
+
+
+def _text_check(path: Path, nfields: int | None = None) -> None:
+    """Refuse a log that is not UTF-8 text (UTF-16 mark, NUL bytes, undecodable bytes at its start
+    or end) or whose last line was cut (no line end and fewer than ``nfields`` fields): one
+    LogError naming the line, instead of a UnicodeDecodeError or a silently dropped short row.
+    Only the first and last 64 KiB are read here; a bad byte in between is caught by the reader."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(1 << 16)
+        f.seek(max(0, size - (1 << 16)))
+        tail = f.read()
+    if head[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise LogError(f"{path}: encoded as UTF-16 (byte-order mark at the start); a log must be UTF-8 (or ASCII) text")
+    for block, base in ((head, 0), (tail, max(0, size - len(tail)))):
+        nul = block.find(b"\x00")
+        if nul >= 0:
+            raise LogError(f"{path}: line {_count_lines(path, base + nul) + 1}: a NUL byte (binary data or UTF-16 text, "
+                           "not a CSV/text log)")
+        start = 0 if base == 0 else block.find(b"\n") + 1  # skip a partial first line (cut multibyte char)
+        end = len(block) if base != 0 or size <= len(block) else block.rfind(b"\n") + 1
+        try:
+            block[start:end].decode("utf-8")
+        except UnicodeDecodeError as exc:
+            at = base + start + exc.start
+            raise LogError(f"{path}: line {_count_lines(path, at) + 1}: byte 0x{block[start + exc.start]:02x} is not UTF-8 "
+                           "text (binary data or another encoding)") from None
+    if tail and not tail.endswith(b"\n") and nfields is not None:
+        last = tail[tail.rfind(b"\n") + 1:].decode("utf-8", "replace")
+        k = len(next(csv.reader([last]))) if last.strip() else 0
+        if 0 < k < nfields:
+            raise LogError(f"{path}: line {_count_lines(path) + 1}: {k} of the {nfields} fields and no line end: the last "
+                           "line was cut (the file is truncated)")
+
+
 def _read_header(path: Path) -> list[str]:
     if not path.is_file():
         raise LogError(f"{path}: file not found")
+    _text_check(path)
     with path.open("r", encoding="utf-8-sig", newline="") as f:
         first = f.readline()
     if first == "":
@@ -209,6 +258,7 @@ def _read_header(path: Path) -> list[str]:
     try:
         [float(c) for c in names]
     except ValueError:
+        _text_check(path, len(names))
         return names
     raise LogError(f"{path}: line 1 looks like data, not a header; the file must start with the column names")
 
@@ -311,6 +361,16 @@ def _blocks(path: Path, names: list[str], wanted: Sequence[str], chunksize: int 
         raise _field_count_error(path, len(names), whitespace, line0 - 1) from None
     except pd.errors.EmptyDataError:
         raise LogError(f"{path}: empty file") from None
+    except UnicodeDecodeError:  # a bad byte between the checked head and tail of the file
+        with path.open("rb") as f:
+            raw = f.read()
+        try:
+            raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise LogError(f"{path}: line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 "
+                           "text (binary data or another encoding)") from None
+        raise
     if n_rows == 0:
         raise LogError(f"{path}: header only, no data rows" if not whitespace else f"{path}: no data rows")
 
@@ -322,8 +382,12 @@ class _TimeFilter:
     """Streaming time checks: finite, non-decreasing times; duplicates and non-finite rows
     dropped and counted. State carries across blocks so chunk boundaries are invisible."""
 
-    def __init__(self, path):
+    def __init__(self, path, columns=None, on_nonfinite="drop", why=""):
         self.path = path
+        self.columns = columns  # names of vals' columns (for messages), or None
+        self.on_nonfinite = on_nonfinite  # "drop" (count and report) or "error" (refuse the file)
+        self.why = why  # why "error" applies (the message's reason)
+        self.first_nonfinite = None  # line of the first dropped non-finite row
         self.last_t = None  # time and line of the previous row (any)
         self.last_line = None
         self.last_valid_t = None  # time of the previous row with finite values
@@ -350,6 +414,14 @@ class _TimeFilter:
             )
         self.last_t, self.last_line = t[-1], lines[-1]
         valid = np.isfinite(vals[:, 1:]).all(1)
+        if not valid.all():
+            k = int(np.flatnonzero(~valid)[0])
+            if self.on_nonfinite == "error":
+                j = int(np.flatnonzero(~np.isfinite(vals[k, 1:]))[0]) + 1
+                col = self.columns[j] if self.columns is not None else None
+                raise LogError(f"{_loc(self.path, lines[k], col)}: non-finite value {float(vals[k, j])!r}{self.why}")
+            if self.first_nonfinite is None:
+                self.first_nonfinite = int(lines[k])
         self.n_nonfinite += int((~valid).sum())
         vi = np.flatnonzero(valid)
         tv = t[vi]
@@ -374,6 +446,9 @@ class _TimeFilter:
         return vals[keep], lines[keep], after
 
     def warn_duplicates(self):
+        if self.n_nonfinite:  # reported like the duplicates: one line with the count and the first line
+            warnings.warn(f"{self.path}: dropped {self.n_nonfinite} row(s) with a non-finite value (first on line "
+                          f"{self.first_nonfinite})", LogWarning, stacklevel=3)
         if self.n_dup:
             line, t = self.first_dup
             warnings.warn(
@@ -405,6 +480,8 @@ class ImuLog:
     n_dropped_nonfinite: int = 0
     n_duplicates: int = 0
     gaps: tuple = ()
+    first_nonfinite_line: int | None = None  # file line of the first dropped row of each kind
+    first_duplicate_line: int | None = None
 
     def __post_init__(self):
         for name in ("t", "dt", "dtheta", "dv", "flags"):
@@ -482,27 +559,49 @@ def _nominal_dt(t):
     return float(np.median(np.diff(t[: NOMINAL_WINDOW + 1])))
 
 
-def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> Iterator[ImuLog]:
-    """The streaming IMU core: time filter -> nominal interval -> dt, flags, increments."""
+ON_NONFINITE = ("error", "drop")
+_INC_NONFINITE_WHY = ("; a dropped increment loses the motion of its interval, so an increment log with a non-finite "
+                      'sample is refused (the run file\'s [imu] on_nonfinite = "drop" drops it and reports it)')
+
+
+def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_nonfinite="drop") -> Iterator[ImuLog]:
+    """The streaming IMU core: time filter -> nominal interval -> dt, flags, increments.
+    ``on_nonfinite`` ("drop" | "error") applies to increment logs; a rate log's non-finite row is
+    always dropped and repaired (the next rate spans the interval)."""
     path = source
-    tf = _TimeFilter(path)
+    if on_nonfinite not in ON_NONFINITE:
+        raise ValueError(f"on_nonfinite must be one of {ON_NONFINITE}, got {on_nonfinite!r}")
+    policy = on_nonfinite if kind == "increments" else "drop"
+    tf = _TimeFilter(path, cols, policy, _INC_NONFINITE_WHY)
     stats = _ImuStats()
     mat = _axes_matrix(axes) if axes is not None else None
-    state = {"prev_t": None, "prev_line": None, "nominal": None, "counts": (0, 0)}
+    state = {"prev_t": None, "prev_line": None, "nominal": None, "counts": (0, 0), "n_gaps": 0, "gap_line": None}
 
     def emit(vals, lines, after):
         n_nf, n_dup = tf.n_nonfinite - state["counts"][0], tf.n_dup - state["counts"][1]
+        if (n_nf and not state["counts"][0]) or (n_dup and not state["counts"][1]):
+            state["first"] = (tf.first_nonfinite if n_nf and not state["counts"][0] else None,
+                              tf.first_dup[0] if n_dup and not state["counts"][1] else None)
         state["counts"] = (tf.n_nonfinite, tf.n_dup)
         nominal = state["nominal"]
         t = vals[:, 0].copy()
         if len(t) == 0:
             z = np.zeros((0, 3))
-            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup)
+            first = state.pop("first", None)
+            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup, (),
+                          *(first if first is not None else (None, None)))
         prev = np.concatenate([[state["prev_t"] if state["prev_t"] is not None else np.nan], t[:-1]])
         prev_lines = np.concatenate([[state["prev_line"] if state["prev_line"] is not None else -1], lines[:-1]])
         dt = t - prev
         if state["prev_t"] is None:
             dt[0] = nominal  # the first row's interval is unknown: nominal (documented)
+            if nominal > MAX_NOMINAL_DT_S or (max_gap_s is not None and nominal > max_gap_s):
+                lim = f"max_gap_s = {max_gap_s:g} s" if max_gap_s is not None and nominal <= MAX_NOMINAL_DT_S else \
+                    f"{MAX_NOMINAL_DT_S:g} s (an IMU samples at 1 Hz or faster)"
+                raise LogError(
+                    f"{_loc(path, lines[0], 't_s')}: the nominal IMU interval (median of the first intervals, lines "
+                    f"{lines[0]}..{lines[min(len(lines), NOMINAL_WINDOW + 1) - 1]}) is {_num(nominal)} s, above {lim}: "
+                    "are the time stamps in milliseconds? t_s must be seconds (divide by 1000)")
         if max_gap_s is not None:
             big = dt > max_gap_s
             if big.any():
@@ -512,6 +611,11 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
                     f"{prev_lines[k]}) to t = {float(t[k])!r} s exceeds max_gap_s = {max_gap_s:g} s"
                 )
         gap = (dt > GAP_FACTOR * nominal) | after
+        missing = (dt > GAP_FACTOR * nominal) & ~after  # samples absent from the file (not dropped here)
+        if missing.any():
+            state["n_gaps"] += int(missing.sum())
+            if state["gap_line"] is None:
+                state["gap_line"] = int(lines[np.flatnonzero(missing)[0]])
         flags = np.where(gap, GAP, 0).astype(np.int32) | np.where(after, AFTER_DROP, 0).astype(np.int32)
         if kind == "rates":
             w_abs = np.linalg.norm(vals[:, 1:4], axis=1)
@@ -528,7 +632,9 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
         gaps = tuple((float(prev[k]) if k or state["prev_t"] is not None else float(t[k] - dt[k]), float(t[k]))
                      for k in np.flatnonzero(gap))
         state["prev_t"], state["prev_line"] = t[-1], lines[-1]
-        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps)
+        first = state.pop("first", None)
+        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps,
+                      *(first if first is not None else (None, None)))
 
     buf = []
     n_buf = 0
@@ -557,11 +663,15 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
         yield emit(*kept)
     if check_units:
         stats.check(path, cols)
+    if state["n_gaps"]:  # repaired: the next row spans the gap (rate x true interval, or the increment as given)
+        warnings.warn(f"{path}: {state['n_gaps']} IMU interval(s) longer than {GAP_FACTOR:g} x the nominal "
+                      f"{_num(state['nominal'])} s (samples missing from the file; first ending on line {state['gap_line']})",
+                      LogWarning, stacklevel=2)
     tf.warn_duplicates()
 
 
 def iter_imu_chunks(path, chunksize: int = 100_000, max_gap_s: float | None = None, axes=None,
-                    check_units: bool = True) -> Iterator[ImuLog]:
+                    check_units: bool = True, on_nonfinite: str = "drop") -> Iterator[ImuLog]:
     """Stream an IMU CSV in bounded memory: yields ImuLog chunks whose concatenation
     (:func:`concat_imu`) equals :func:`load_imu` exactly. The first chunk holds at least
     NOMINAL_WINDOW + 1 rows (needed for the nominal interval); a chunk may be empty when it only
@@ -573,7 +683,8 @@ def iter_imu_chunks(path, chunksize: int = 100_000, max_gap_s: float | None = No
     kind, cols = _imu_kind(path, names)
     if chunksize < 1:
         raise ValueError(f"chunksize must be >= 1, got {chunksize}")
-    return _imu_process(_blocks(path, names, cols, chunksize), path, kind, cols, max_gap_s, axes, check_units)
+    return _imu_process(_blocks(path, names, cols, chunksize), path, kind, cols, max_gap_s, axes, check_units,
+                        on_nonfinite)
 
 
 def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
@@ -594,16 +705,21 @@ def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
         sum(c.n_dropped_nonfinite for c in chunks),
         sum(c.n_duplicates for c in chunks),
         tuple(g for c in chunks for g in c.gaps),
+        next((c.first_nonfinite_line for c in chunks if c.first_nonfinite_line is not None), None),
+        next((c.first_duplicate_line for c in chunks if c.first_duplicate_line is not None), None),
     )
 
 
-def load_imu(path, max_gap_s: float | None = None, axes=None, check_units: bool = True) -> ImuLog:
-    """Load an IMU CSV (increment or rate form, recognised from the header) as increments."""
-    return concat_imu(iter_imu_chunks(path, _DEFAULT_CHUNK, max_gap_s, axes, check_units))
+def load_imu(path, max_gap_s: float | None = None, axes=None, check_units: bool = True,
+             on_nonfinite: str = "drop") -> ImuLog:
+    """Load an IMU CSV (increment or rate form, recognised from the header) as increments.
+    ``on_nonfinite="error"`` refuses an increment log with a non-finite sample (LogError naming
+    the line and column) instead of dropping it."""
+    return concat_imu(iter_imu_chunks(path, _DEFAULT_CHUNK, max_gap_s, axes, check_units, on_nonfinite))
 
 
 def imu_log_from_frame(df: pd.DataFrame, source: str = "<DataFrame>", max_gap_s: float | None = None, axes=None,
-                       check_units: bool = True, lines=None) -> ImuLog:
+                       check_units: bool = True, lines=None, on_nonfinite: str = "drop") -> ImuLog:
     """The same processing as :func:`load_imu` for a DataFrame in the CSV schema (increment or
     rate columns). Messages call row i "line i + 2", as if it had been read from a CSV file with
     a header, unless ``lines`` gives the line numbers."""
@@ -612,7 +728,8 @@ def imu_log_from_frame(df: pd.DataFrame, source: str = "<DataFrame>", max_gap_s:
     lines = np.arange(len(vals), dtype=np.int64) + 2 if lines is None else np.asarray(lines, np.int64)
     if len(vals) == 0:
         raise LogError(f"{source}: no data rows")
-    return concat_imu(_imu_process(iter([(vals, lines)]), source, kind, cols, max_gap_s, axes, check_units))
+    return concat_imu(_imu_process(iter([(vals, lines)]), source, kind, cols, max_gap_s, axes, check_units,
+                                   on_nonfinite))
 
 
 # ---- GPS, baro, truth ---------------------------------------------------------------------
@@ -629,7 +746,8 @@ def _table(path: Path, required, groups, check_units, checker):
     tf.warn_duplicates()
     df = pd.DataFrame(vals, columns=cols)
     checker(path, df, lines, check_units)
-    df.attrs.update(source=str(path), n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup)
+    df.attrs.update(source=str(path), n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup,
+                    first_nonfinite_line=tf.first_nonfinite, first_duplicate_line=tf.first_dup[0] if tf.first_dup else None)
     return df
 
 
@@ -800,6 +918,7 @@ _KF_TRUTH = ("gps_week",) + TRUTH_COLUMNS
 def _kf_field_count(path: Path) -> int:
     if not path.is_file():
         raise LogError(f"{path}: file not found")
+    _text_check(path)
     with path.open("r", encoding="utf-8-sig") as f:
         for k, ln in enumerate(f, 1):
             if ln.strip():

@@ -38,6 +38,7 @@ def _frame_info(df, path, off):
         return None
     return {"file": str(path), "rows": int(len(df)), "dropped_nonfinite": int(df.attrs.get("n_dropped_nonfinite", 0)),
             "duplicates": int(df.attrs.get("n_duplicates", 0)), "time_offset_s": off,
+            "first_nonfinite_line": df.attrs.get("first_nonfinite_line"), "first_duplicate_line": df.attrs.get("first_duplicate_line"),
             "t_first_s": float(df["t_s"].iloc[0]), "t_last_s": float(df["t_s"].iloc[-1])}
 
 
@@ -71,11 +72,12 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     whole = None
     if imu_df is not None:
         whole = logs.imu_log_from_frame(imu_df, str(rf.imu_path), rf.imu.max_gap_s, axes, lg.check_units,
-                                        lines=np.arange(len(imu_df)) + 1)
+                                        lines=np.arange(len(imu_df)) + 1, on_nonfinite=rf.imu.on_nonfinite)
     elif chunksize is None:
-        whole = logs.load_imu(rf.imu_path, rf.imu.max_gap_s, axes, lg.check_units)
+        whole = logs.load_imu(rf.imu_path, rf.imu.max_gap_s, axes, lg.check_units, on_nonfinite=rf.imu.on_nonfinite)
     else:
-        chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units)
+        chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units,
+                                      on_nonfinite=rf.imu.on_nonfinite)
     off = rf.imu.time_offset_s
     if whole is not None:
         whole = _shift_imu(whole, off)

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 from .. import alignment, logs
+from ..checks import check_lever_arm
 from ..config import ConfigError, from_mapping, load_toml, where
 from ..scenario import FilterConfig
 
@@ -45,9 +46,12 @@ class ImuSection:
     axes: tuple[str, str, str] = ("x", "y", "z")
     time_offset_s: float = 0.0
     max_gap_s: float | None = None
+    on_nonfinite: str = "error"  # increment logs: "error" refuses a non-finite sample, "drop" drops and reports it
 
     def validate(self):
         logs.AxesMapping(tuple(self.axes))
+        if self.on_nonfinite not in logs.ON_NONFINITE:
+            raise ValueError(f"on_nonfinite must be one of {', '.join(map(repr, logs.ON_NONFINITE))}, got {self.on_nonfinite!r}")
         if self.max_gap_s is not None and not self.max_gap_s > 0:
             raise ValueError(f"max_gap_s must be > 0, got {self.max_gap_s}")
 
@@ -62,6 +66,7 @@ class GpsSection:
     def validate(self):
         if self.sd not in GPS_SD_CHOICES:
             raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
+        check_lever_arm(self.lever_arm_m)
 
 
 # [gps] sd: where the filter takes a fix's position noise from. "log": the fix's own

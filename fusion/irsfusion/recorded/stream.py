@@ -126,7 +126,8 @@ def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
     the IMU time passes the end of any outage that may contain this chunk's fixes (whether a
     periodic outage is in the run depends on the run's end)."""
     state, prev, r0, t_prev, full = nav0.copy(), None, 0, t0, None
-    cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": []}
+    cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": [], "first_nonfinite_line": None,
+           "first_duplicate_line": None}
     src, buf, done = iter(chunks), collections.deque(), False
 
     def pull():
@@ -148,6 +149,8 @@ def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
         cnt["dropped_nonfinite"] += c.n_dropped_nonfinite
         cnt["duplicates"] += c.n_duplicates
         cnt["gaps"].extend(c.gaps)
+        for k in ("first_nonfinite_line", "first_duplicate_line"):
+            cnt[k] = cnt[k] if cnt[k] is not None else getattr(c, k)
         if len(c) == 0:
             continue
         r1 = r0 + len(c)
