@@ -23,7 +23,7 @@ AXES = ("y", "x", "-z")  # body FRD x = sensor y, body y = sensor x, body z = -s
 
 
 def make(out_dir, seed=None):
-    sc = load_scenario(HERE.parent / "scenarios" / "log_demo.toml")
+    sc = load_scenario("log_demo")  # bundled (scenarios/log_demo.toml)
     sim = simulate(sc, seed=seed)
     paths = write_sim_logs(sim, out_dir, axes=AXES)
     for name in ("demo_run.toml", "demo_run_kfgins.toml"):

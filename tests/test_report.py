@@ -27,6 +27,7 @@ import irsfusion
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.text import Text
 from irsfusion.columns import ERROR_COLUMNS, FLOAT_FORMAT, SD_COLUMNS, TRUTH_COLUMNS
+from irsfusion.outputs import innovation_frame
 from irsfusion.report import (PAGES, REQUIRED_FILES, ReportError, build_figures, build_report, decimate_index,
                               fmt, load_run, outage_rows, summary_rows, verdict)
 
@@ -205,6 +206,7 @@ def make_fake_run(out_dir, *, duration_s: float = 600.0, rate_hz: float = 10.0, 
     sorder = innovations["sensor"].map({"gps_pos": 0, "gps_vel": 1, "baro": 2})
     innovations = (innovations.assign(_o=sorder).sort_values(["t_s", "_o"], kind="stable")
                    .drop(columns="_o").reset_index(drop=True))
+    innovations = innovation_frame(innovations)  # the named innovations.csv columns
 
     # ---- filter health at GPS epochs
     nz = (aided_err / sd)[kg] ** 2

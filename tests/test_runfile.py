@@ -12,7 +12,7 @@ import pytest
 
 from irsfusion import attitude, earth, navigator, runfile, strapdown
 from irsfusion.columns import GPS_COLUMNS, GPS_SD_COLUMNS, IMU_INC_COLUMNS
-from irsfusion.config import ConfigError, repo_root
+from irsfusion.config import ConfigError
 from irsfusion.logs import LogError
 from irsfusion.scenario import load_scenario
 from irsfusion.sensors.imu import load_imu_spec
@@ -53,7 +53,7 @@ def write_run(folder, name="run.toml", truth=True, spec="navigation", axes=AXES,
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     """The demo flight (180 s alignment hold, navigation-grade IMU) written as recorded logs."""
-    sc = load_scenario(repo_root() / "scenarios" / "log_demo.toml")
+    sc = load_scenario("log_demo")
     sim = simulate(sc)
     folder = tmp_path_factory.mktemp("demo")
     runfile.write_sim_logs(sim, folder, axes=AXES)

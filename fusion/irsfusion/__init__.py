@@ -28,6 +28,27 @@ Error-state attitude
     psi: small angle between the computed body attitude and the *computed* navigation frame
          (the frame at the computed position); ``phi = psi + dtheta`` with dtheta the angle
          between the true and computed navigation frames due to position error.
+
+Python API (the jobs of the command line; importing irsfusion stays cheap, the numerical
+modules load when a function is first called)
+----------
+load_scenario  a scenario from a file, a bundled name or a dict
+presets        the bundled scenario and sensor-spec names
+simulate_scenario  truth, IMU, GPS and baro tables
+free_inertial  the free-inertial solution and its errors
+aided          the GPS/baro-aided error-state filter
+compare        simulate once, free-inertial and aided side by side
+monte_carlo    a seeded Monte Carlo campaign with covariance analysis
+run_logs       recorded logs (files or pandas DataFrames) through alignment, free and aided
+report_pdf     the PDF report of an output directory or of a result
+Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
 __version__ = "0.1.0"
+
+# (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
+from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402
+                  report_pdf, run_logs, simulate_scenario)
+
+__all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
+           "run_logs", "simulate_scenario", "__version__"]

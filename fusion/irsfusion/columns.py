@@ -18,3 +18,14 @@ SD_COLUMNS = (
     "sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg",
 )
 FLOAT_FORMAT = None  # pandas writes the shortest repr that round-trips: full double precision
+# innovations.csv: one row per measurement update (t_s, sensor, dim, nis, accepted), then the
+# innovation (measurement minus prediction, as the filter forms it: z = INS - sensor) and its
+# 1-sigma sqrt(diag S) in named columns per sensor; the other sensors' columns are empty (NaN).
+INNOVATION_COMPONENTS = {
+    "gps_pos": ("north_m", "east_m", "down_m"),
+    "gps_vel": ("vn_mps", "ve_mps", "vd_mps"),
+    "baro": ("alt_m",),
+}
+INNOVATION_VALUE_COLUMNS = tuple(f"innov_{c}" for comps in INNOVATION_COMPONENTS.values() for c in comps)
+INNOVATION_SD_COLUMNS = tuple(f"sd_innov_{c}" for comps in INNOVATION_COMPONENTS.values() for c in comps)
+INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted") + INNOVATION_VALUE_COLUMNS + INNOVATION_SD_COLUMNS

@@ -108,25 +108,26 @@ def from_mapping(cls, data: dict, file=None, table: str | None = None, /, **extr
     return obj
 
 
-def repo_root() -> Path:
-    """The source checkout (holds models/ and scenarios/)."""
-    return Path(__file__).resolve().parents[2]
+def resolve_named_file(name_or_path: str, folder: str, source=None, key=None):
+    """A bundled name (``tactical``) looked up in the package's ``models`` or ``scenarios``
+    (:mod:`irsfusion.resources`), or a file path (absolute, or relative to the file that names
+    it, else to the current directory)."""
+    from . import resources
 
-
-def resolve_named_file(name_or_path: str, folder: str, source=None, key=None) -> Path:
-    """A preset name (``tactical``) looked up in ``models/`` or ``scenarios/``, or a file path
-    (absolute, or relative to the file that names it)."""
     cand = Path(name_or_path)
     tries = []
     if cand.suffix == ".toml":
         if not cand.is_absolute() and source is not None:
             tries.append(Path(source).parent / cand)
         tries.append(cand)
-    tries.append(repo_root() / folder / f"{name_or_path}.toml")
     for t in tries:
         if t.is_file():
             return t
-    known = sorted(p.stem for p in (repo_root() / folder).glob("*.toml"))
+    bundled = resources.bundled_file(folder, str(name_or_path)) if cand.suffix != ".toml" else None
+    if bundled is not None:
+        return bundled
+    known = resources.bundled_names(folder)
     raise ConfigError(
-        f"{where(source, None, key)}: no file or preset {name_or_path!r} (presets in {folder}/: {', '.join(known)})"
+        f"{where(source, None, key)}: no file or preset {name_or_path!r} (presets in {folder}: {', '.join(known)}; "
+        f"'irsfusion presets' lists them)"
     )

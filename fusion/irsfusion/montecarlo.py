@@ -570,7 +570,7 @@ def _json_ready(x):
     return x
 
 
-def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
+def write_campaign(out_dir, campaign: Campaign, fmt: str = "csv") -> list[Path]:
     """Write ``mc_epochs.csv``, ``mc_runs.csv``, ``mc_outages.csv``, ``mc_nis.csv``,
     ``covariance.csv`` (when the covariance analysis was run) and ``summary.json`` into
     ``out_dir`` (atomically, :func:`irsfusion.outputs.write_outputs`). summary.json is
@@ -579,4 +579,4 @@ def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
 
     summary = campaign_summary(campaign)
     summary["engine"] = dict(campaign.meta)
-    return outputs.write_outputs(out_dir, campaign_tables(campaign), _json_ready(summary))
+    return outputs.write_outputs(out_dir, campaign_tables(campaign), _json_ready(summary), fmt=fmt)

@@ -1,4 +1,4 @@
-"""Writers for the CSV and JSON outputs. Everything is assembled in memory and written only
+"""Writers for the CSV / Parquet and JSON outputs (tables through :mod:`irsfusion.tablefile`). Everything is assembled in memory and written only
 after the run succeeded; files go to a temporary name first and are renamed, so a failing run
 leaves no partial output."""
 
@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from . import attitude
-from .columns import ERROR_COLUMNS, FLOAT_FORMAT, IMU_INC_COLUMNS, TRUTH_COLUMNS
+from .columns import ERROR_COLUMNS, IMU_INC_COLUMNS, TRUTH_COLUMNS
 
 
 def nav_columns(t: np.ndarray, nav: np.ndarray, rows=slice(None)) -> dict[str, np.ndarray]:
@@ -89,28 +89,69 @@ class LazyTable:
     block: int = 50_000
 
 
-def _write_lazy(tmp: Path, table: LazyTable):
-    with open(tmp, "w", newline="") as f:
+def _write_lazy(tmp: Path, table: LazyTable, fmt: str = "csv", progress=None):
+    from .tablefile import TableWriter
+
+    with TableWriter(tmp, fmt) as w:
         for i in range(0, max(len(table.rows), 1), table.block):
             df = table.build(table.rows[i:i + table.block])
-            df.to_csv(f, index=False, header=(i == 0), float_format=FLOAT_FORMAT)
+            w.write(df)
+            if progress is not None:
+                progress(len(df))
 
 
-def write_outputs(out_dir: str | Path, frames: dict, summary: dict | None = None) -> list[Path]:
-    """Write ``name.csv`` for each frame (a DataFrame or a :class:`LazyTable`) and
-    ``summary.json``; returns the paths written."""
+def write_outputs(out_dir: str | Path, frames: dict, summary: dict | None = None, fmt: str = "csv",
+                  progress=None) -> list[Path]:
+    """Write ``name.csv`` (or ``name.parquet`` with ``fmt="parquet"``: same columns and
+    values) for each frame (a DataFrame or a :class:`LazyTable`) and ``summary.json``; returns
+    the paths written. ``progress(rows)`` is called after each block of rows written."""
+    from .tablefile import SUFFIX, check_format, write_frame
+
+    check_format(fmt)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, df in frames.items():
-        p = out / f"{name}.csv"
+        p = out / f"{name}{SUFFIX[fmt]}"
         if isinstance(df, LazyTable):
-            atomic_write(p, lambda tmp, df=df: _write_lazy(tmp, df))
+            atomic_write(p, lambda tmp, df=df: _write_lazy(tmp, df, fmt, progress))
         else:
-            atomic_write(p, lambda tmp, df=df: df.to_csv(tmp, index=False, float_format=FLOAT_FORMAT))
+            atomic_write(p, lambda tmp, df=df: write_frame(tmp, df, fmt))
+            if progress is not None:
+                progress(len(df))
         paths.append(p)
     if summary is not None:
         p = out / "summary.json"
         atomic_write(p, lambda tmp: tmp.write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n"))
         paths.append(p)
     return paths
+
+
+def table_rows(frames: dict) -> int:
+    """Total number of rows the frames will write (for a progress bar)."""
+    return sum(len(f.rows) if isinstance(f, LazyTable) else len(f) for f in frames.values())
+
+
+def innovation_frame(raw: pd.DataFrame) -> pd.DataFrame:
+    """The filter's innovation records (``t_s, sensor, dim, nis, accepted, y0..y2,
+    sd_y0..sd_y2``, the components in the sensor's own order) -> the innovations.csv table:
+    named, unit-carrying columns per sensor (:data:`irsfusion.columns.INNOVATION_COMPONENTS`),
+    NaN in the columns of the other sensors."""
+    from .columns import INNOVATION_COLUMNS, INNOVATION_COMPONENTS
+
+    n = len(raw)
+    out = {c: raw[c].to_numpy() if c in raw else np.empty(0) for c in INNOVATION_COLUMNS[:5]}
+    sensor = raw["sensor"].to_numpy() if n else np.empty(0, dtype=object)
+    for name, comps in INNOVATION_COMPONENTS.items():
+        sel = sensor == name
+        for j, c in enumerate(comps):
+            for src, dst in ((f"y{j}", f"innov_{c}"), (f"sd_y{j}", f"sd_innov_{c}")):
+                col = np.full(n, np.nan)
+                if n:
+                    col[sel] = raw[src].to_numpy(dtype=float)[sel]
+                out[dst] = col
+    unknown = sorted(set(sensor) - set(INNOVATION_COMPONENTS))
+    if unknown:
+        raise ValueError(f"innovations: no column names for sensor(s) {', '.join(map(str, unknown))} "
+                         "(add them to irsfusion.columns.INNOVATION_COMPONENTS)")
+    return pd.DataFrame({c: out[c] for c in INNOVATION_COLUMNS})

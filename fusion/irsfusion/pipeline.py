@@ -81,8 +81,9 @@ def aided_frame(res, sim, rows=slice(None)) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
-def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None) -> CompareResult:
-    """Simulate once, then run free-inertial and aided on that same sensor realization."""
+def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, progress=None) -> CompareResult:
+    """Simulate once, then run free-inertial and aided on that same sensor realization.
+    ``progress(message)``, when given, is called at the start of each phase."""
     from .simulate import simulate
     from .sensors.imu import load_imu_spec
     from .sensors.gps import load_gps_spec
@@ -90,11 +91,15 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None) ->
 
     cfg = sc.filter if error_model is None else dataclasses.replace(sc.filter, error_model=error_model)
     cfg.validate()
+    say = progress or (lambda msg: None)
+    say(f"simulating {sc.name}: {sc.duration_s:.0f} s at {sc.imu.rate_hz:g} Hz")
     sim = simulate(sc, seed=seed, imu_spec=imu_spec)
     f_imu = load_imu_spec(cfg.imu_spec, sc.path, "filter.imu_spec") if cfg.imu_spec else None
     f_gps = load_gps_spec(cfg.gps_spec, sc.path, "filter.gps_spec") if cfg.gps_spec else None
     f_baro = load_baro_spec(cfg.baro_spec, sc.path, "filter.baro_spec") if cfg.baro_spec else None
+    say("free-inertial mechanization")
     free = run_free_inertial(sim)
+    say(f"aided ({cfg.error_model}-angle error-state filter)")
     aided = aided_from_sim(sim, cfg, f_imu, f_gps, f_baro)
     outs = [list(o) for o in sc.gps.outages] if sc.gps.enabled else []
     summary = {
@@ -133,7 +138,7 @@ def compare_frames(res: CompareResult, step: int = 1) -> dict:
         "truth": outputs.LazyTable(rows, lambda r: outputs.truth_frame(sim.truth, r)),
         "free": outputs.LazyTable(rows, lambda r: outputs.solution_frame(res.free.t, res.free.nav, res.free.err, r)),
         "aided": outputs.LazyTable(rows, lambda r: aided_frame(res.aided, sim, r)),
-        "innovations": res.aided.innovations,
+        "innovations": outputs.innovation_frame(res.aided.innovations),
         "filter_health": res.aided.health,
     }
     if sim.gps is not None:

@@ -1079,7 +1079,7 @@ def _head_need(rf, gps):
     return need
 
 
-def _free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
+def _free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None):
     """Free-inertial (and, with ``aided``, the aided filter: :class:`_AidedStream`) over the
     chunks from nav index j0, the coning/sculling increments carried across chunks; returns
     (full-rate nav or None, t of the last sample, IMU counters). Chunks are read ahead until a
@@ -1129,6 +1129,8 @@ def _free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
                 t_ahead, more = ahead()
                 aided.add(r0 + lo, T, th, dv, dt, t_ahead if more else float(T[-1]), final=not more)
         t_prev, r0 = float(c.t[-1]), r1
+        if progress is not None:
+            progress(t_prev)
     if prev is None:
         raise LogError("IMU log: no samples after the navigation start")
     return full, t_prev, cnt
@@ -1235,7 +1237,7 @@ class _AidedStream:
             health = frames["filter_health"] = pd.DataFrame(h, columns=["t_s", "nees", "nees_pos", "nees_vel", "nees_att"])
             sd_eval = acc.tr_x[0][:, lay.POS] if acc.tr_x else np.zeros((0, 3))
         frames["aided"] = _aided_frame(acc, *acc.rows_x, lay)
-        frames["innovations"] = innov
+        frames["innovations"] = outputs.innovation_frame(innov)
         summ = {"aided": _aided_summary(acc, innov, health, sd_eval, lay, setup),
                 "filter": {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
                            "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
@@ -1273,14 +1275,19 @@ def _request(rf, error_model, gps_outages, chunksize, aided):
 
 
 def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
-             created=None) -> RunResult:
+             created=None, progress=None) -> RunResult:
     """Load and check the logs of a run file, initialize, run free-inertial and aided, evaluate.
 
     ``error_model`` ("psi"/"phi") overrides ``[filter] error_model``; ``gps_outages`` a string
     (:func:`parse_gps_outages`) or (start, duration) pairs after the navigation start;
     ``chunksize`` streams a CSV IMU log (free-inertial and aided, in bounded memory);
     ``output_rate_hz`` the rate of the rows of the solution tables (0: every IMU sample).
+    ``progress``, when given, is called as ``progress(message)`` at each phase and as
+    ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk (log time reached, and the time
+    span the GPS log covers, for a bar).
     Raises ConfigError / LogError on bad input; writes nothing (see :func:`run_and_write`)."""
+    say = (lambda *a: progress(*a)) if progress is not None else (lambda *a: None)
+    say("loading and checking the logs")
     rf = runfile_path if isinstance(runfile_path, RunFile) else load_runfile(runfile_path)
     rf, items = _request(rf, error_model, gps_outages, chunksize, aided)
     inp = _load_inputs(rf, chunksize)
@@ -1292,6 +1299,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     t0 = float(head.T[0])
     if inp.whole is None and gps["t_s"].iloc[-1] < t0:
         logs.check_overlap(head_log, gps)
+    say("initialization and alignment")
     init = _initialize(rf, head, gps, truth)
     nominal = float(head_log.nominal_dt)
     step_rows = outputs.decimation_step(1.0 / nominal, output_rate_hz)
@@ -1300,7 +1308,10 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     ast = _AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None) if aided else None
     if ast is not None and T_nav is not None:
         ast.check(float(T_nav[0]), float(T_nav[-1]))  # whole file: bad input fails before the run
-    free_full, t_last, cnt = _free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast)
+    say("free-inertial" + (" and aided" if aided else ""))
+    span = (t0, float(gps["t_s"].iloc[-1]))
+    free_full, t_last, cnt = _free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast,
+                                        None if progress is None else (lambda t: progress(t, span)))
     overlap = logs.check_overlap(np.array([t0, t_last]), gps)
     facc.finish()
     if truth is not None and facc.err is None:
@@ -1328,6 +1339,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     arrays = dict(aided_nav=None, aided_sd=None, aided_est=None, innovations=None, setup=None, gps_used=None,
                   baro_used=None)
     if aided:
+        say("aided: evaluation")
         fr, summ, arrays = ast.finish(t_last)
         frames.update(fr)
         n_gps, n_baro = summ.pop("rows_used")
@@ -1364,15 +1376,16 @@ def _jsonable(x):
     return x
 
 
-def write_run(result: RunResult, out_dir) -> list[Path]:
-    """Write free.csv, aided.csv, innovations.csv, filter_health.csv (truth) and summary.json."""
-    return outputs.write_outputs(out_dir, result.frames, result.summary)
+def write_run(result: RunResult, out_dir, fmt: str = "csv", progress=None) -> list[Path]:
+    """Write free.csv, aided.csv, innovations.csv, filter_health.csv (truth) and summary.json
+    (``.parquet`` tables with ``fmt="parquet"``)."""
+    return outputs.write_outputs(out_dir, result.frames, result.summary, fmt=fmt, progress=progress)
 
 
-def run_and_write(runfile_path, out_dir, **kw) -> RunResult:
+def run_and_write(runfile_path, out_dir, fmt: str = "csv", **kw) -> RunResult:
     """:func:`run_logs` then :func:`write_run`: nothing is written unless the run succeeded."""
     res = run_logs(runfile_path, **kw)
-    write_run(res, out_dir)
+    write_run(res, out_dir, fmt)
     return res
 
 
@@ -1411,10 +1424,32 @@ def write_sim_logs(sim, out_dir, axes=("x", "y", "z"), kfgins: bool = True, week
 def cli_run(args):
     """Handler of ``irsfusion run RUNFILE --out DIR [--error-model psi|phi] [--gps-outages ...]
     [--output-rate-hz HZ] [--chunk-rows N] [--free-only]``."""
-    from .cli import print_summary
+    from .cli import _write, print_summary
+    from .progress import Progress
 
-    res = run_and_write(args.runfile, args.out, error_model=args.error_model, gps_outages=args.gps_outages,
-                        chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz)
+    p = Progress(getattr(args, "quiet", False))
+    p.compile_notice()
+    bars = []
+
+    def hook(*a):  # phases as lines; chunks on a bar (log seconds reached of the span the GPS log covers)
+        if len(a) == 1:
+            while bars:  # a phase after the chunks: the bar is done
+                bars.pop().__exit__(None, None, None)
+            p(a[0])
+            return
+        t, (t0, t1) = a
+        if not bars:
+            bars.append(p.bar(round(t1 - t0, 1), "IMU log", unit="s of log"))
+        bars[0](round(min(max(t - t0, 0.0), t1 - t0), 1))
+
+    try:
+        res = run_logs(args.runfile, error_model=args.error_model, gps_outages=args.gps_outages,
+                       chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz,
+                       progress=hook)
+    finally:
+        while bars:
+            bars.pop().__exit__(None, None, None)
+    _write(p, args.out, res.frames, res.summary, getattr(args, "format", "csv"))
     s = res.summary
     al = s["alignment"]
     if al is not None:

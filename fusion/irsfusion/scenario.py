@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .config import ConfigError, from_mapping, load_toml, repo_root, resolve_named_file, where
+from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from .trajectory import InitialState, Segment
 
 ERROR_MODELS = ("psi", "phi")
@@ -99,8 +99,11 @@ class Scenario:
 _TOP_KEYS = {"name", "description", "seed", "initial", "imu", "gps", "baro", "filter", "segment"}
 
 
-def default_scenario_path() -> Path:
-    return repo_root() / "scenarios" / "algiers.toml"
+def default_scenario_path():
+    """The bundled default scenario (``algiers``)."""
+    from .resources import bundled_file
+
+    return bundled_file("scenarios", "algiers")
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
@@ -108,7 +111,15 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     path = Path(path) if path is not None else default_scenario_path()
     if not path.is_file() and path.suffix != ".toml":
         path = resolve_named_file(str(path), "scenarios")
-    data = load_toml(path)
+    return scenario_from_mapping(load_toml(path), path)
+
+
+def scenario_from_mapping(data: dict, path=None) -> Scenario:
+    """Validate a scenario given as a mapping (the TOML file's content as a dict); ``path``
+    names its source in error messages (``<mapping>`` when None) and is the folder that
+    relative spec paths are taken from (the current directory when None)."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where(path, None)}: a scenario must be a table (dict), got {type(data).__name__}")
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")

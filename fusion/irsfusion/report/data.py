@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..columns import BARO_COLUMNS, ERROR_COLUMNS, GPS_COLUMNS, SD_COLUMNS
+from ..columns import BARO_COLUMNS, ERROR_COLUMNS, GPS_COLUMNS, INNOVATION_COLUMNS, SD_COLUMNS
 
 POS_COLUMNS = ("t_s", "lat_deg", "lon_deg", "alt_m")
 AXES = ("x", "y", "z")
@@ -27,7 +27,6 @@ ACCEL_BIAS_TRUE = tuple(f"accel_bias_true_{a}_ug" for a in AXES)
 ACCEL_BIAS_SD = tuple(f"sd_accel_bias_{a}_ug" for a in AXES)
 BARO_BIAS = ("baro_bias_m", "baro_bias_true_m", "sd_baro_bias_m")
 BIAS_COLUMNS = GYRO_BIAS + GYRO_BIAS_TRUE + GYRO_BIAS_SD + ACCEL_BIAS + ACCEL_BIAS_TRUE + ACCEL_BIAS_SD + BARO_BIAS
-INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2")
 HEALTH_COLUMNS = ("t_s", "nees", "nees_pos", "nees_vel", "nees_att")
 
 # file name -> columns the report reads; None marks summary.json
@@ -90,15 +89,19 @@ class RunData:
 
 
 def _read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
+    """The ``columns`` of table ``name.csv``, or of ``name.parquet`` when the run wrote Parquet
+    (``--format parquet``: the same columns)."""
+    from ..tablefile import columns_of, locate, read_table
+
+    path = locate(path)
     if not path.is_file():
         raise FileNotFoundError(f"report: required file {path} is missing")
-    with path.open() as fh:
-        header = fh.readline().strip().split(",")
+    header = columns_of(path)
     missing = [c for c in columns if c not in header]
     if missing:
         raise ReportError(f"report: {path} lacks column(s) {', '.join(missing)}")
     dtypes = {c: (str if c == "sensor" else float) for c in columns}
-    df = pd.read_csv(path, usecols=list(columns), dtype=dtypes)
+    df = read_table(path, columns, dtypes)
     if df.empty:
         raise ReportError(f"report: {path} has no data rows")
     return df[list(columns)]
@@ -144,10 +147,12 @@ def read_summary(run_dir, what: str = "run directory") -> tuple[Path, Path, dict
 
 def load_run(run_dir, max_points: int = 5000) -> RunData:
     """Read a run directory (see :data:`REQUIRED_FILES`); raise before drawing if anything lacks."""
+    from ..tablefile import locate
+
     run_dir, spath, summary = read_summary(run_dir)
     check_summary(summary, spath)
     frames = {name: _read_csv(run_dir / name, cols) for name, cols in REQUIRED_FILES.items() if cols}
-    optional = {name: (_read_csv(run_dir / name, cols) if (run_dir / name).is_file() else None)
+    optional = {name: (_read_csv(run_dir / name, cols) if locate(run_dir / name).is_file() else None)
                 for name, cols in OPTIONAL_FILES.items()}
     return RunData(
         run_dir=run_dir, summary=summary,

@@ -216,11 +216,13 @@ def _nis_columns(summary: dict) -> tuple[str, ...]:
 def load_montecarlo(run_dir, max_points: int = 5000) -> MonteCarloData:
     """Read a Monte Carlo directory (see :data:`MC_FILES`); raise ``FileNotFoundError`` or
     :class:`ReportError` naming the file (and column or key) before anything is drawn."""
+    from ..tablefile import exists
+
     run_dir, spath, summary = read_summary(run_dir, "Monte Carlo directory")
     check_montecarlo_summary(summary, spath)
     has_cov = "covariance" in summary
     for name in MC_FILES:  # every missing file first, before parsing any
-        if (name != "covariance.csv" or has_cov) and not (run_dir / name).is_file():
+        if (name != "covariance.csv" or has_cov) and not exists(run_dir / name):  # .csv or .parquet
             raise FileNotFoundError(f"report: required file {run_dir / name} is missing (Monte Carlo directory)")
     epochs = _read_csv(run_dir / "mc_epochs.csv", EPOCH_COLUMNS)
     runs = _read_csv(run_dir / "mc_runs.csv", RUN_COLUMNS)

@@ -16,6 +16,7 @@ from matplotlib.patches import FancyBboxPatch
 from scipy.stats import chi2
 
 from .. import earth
+from ..columns import INNOVATION_COMPONENTS
 from . import tables
 from .data import (ACCEL_BIAS, ACCEL_BIAS_SD, ACCEL_BIAS_TRUE, AXES, BARO_BIAS, GYRO_BIAS, GYRO_BIAS_SD,
                    GYRO_BIAS_TRUE, RunData, decimate_index)
@@ -549,7 +550,8 @@ def health_innovations(run: RunData) -> Figure:
         d = inn[inn["sensor"] == s]
         title, unit, _ = SENSORS.get(s, (s, "", ()))
         t = d["t_s"].to_numpy() / scale
-        y, sd3 = d[f"y{j}"].to_numpy(), 3 * d[f"sd_y{j}"].to_numpy()
+        col = INNOVATION_COMPONENTS[s][j]
+        y, sd3 = d[f"innov_{col}"].to_numpy(), 3 * d[f"sd_innov_{col}"].to_numpy()
         acc = d["accepted"].to_numpy() > 0.5
         tg, yg, sg = _with_gaps(t, np.where(acc, y, np.nan), sd3)
         plot_band(ax, tg, np.zeros_like(sg), sg, run.max_points, color=AIDED, alpha=0.2, label="±3 sd (S)")

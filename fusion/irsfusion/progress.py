@@ -1,0 +1,150 @@
+"""Progress reporting of the command line (stderr): phases, bars with rate and ETA, and the
+one-time notice that the compiled kernels are being built.
+
+Only the command layer creates a :class:`Progress`; the computing functions take an optional
+plain callback (``progress(done, total)`` or ``progress(message)``) and know nothing of it.
+
+On a terminal the bars are tqdm bars. When stderr is not a terminal (a redirected run, a
+cluster job, a CI log) the same tqdm meter is written as plain lines, at most one every
+``interval_s`` seconds (default :data:`PLAIN_INTERVAL_S`, 10 s) plus the last one, so a log file gets a readable trace with
+rate and ETA instead of carriage returns. ``quiet`` silences everything.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+# Modules whose kernels are compiled with numba(cache=True); a cold cache for the mechanization
+# kernel means the first call compiles them all (about a minute).
+_KERNEL_PROBE = "strapdown"
+COMPILE_NOTICE = "compiling numba kernels, about a minute, once (cached for later runs)"
+PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
+
+
+def _cache_dirs() -> list[Path]:
+    """Where numba keeps the on-disk cache of this package's kernels: ``__pycache__`` beside
+    the sources, or NUMBA_CACHE_DIR / the user cache when the package folder is read-only."""
+    here = Path(__file__).resolve().parent
+    dirs = [here / "__pycache__"]
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        dirs.append(Path(env))
+    dirs.append(Path.home() / ".cache" / "numba")
+    return dirs
+
+
+def kernels_cached() -> bool:
+    """Whether a compiled mechanization kernel is on disk and newer than its source (numba
+    recompiles when the source changed)."""
+    src = Path(__file__).resolve().parent / f"{_KERNEL_PROBE}.py"
+    try:
+        stamp = src.stat().st_mtime
+    except OSError:
+        return True
+    for d in _cache_dirs():
+        if not d.is_dir():
+            continue
+        hits = d.glob(f"{_KERNEL_PROBE}.*.nbi") if d.name == "__pycache__" else d.rglob(f"{_KERNEL_PROBE}.*.nbi")
+        for p in hits:
+            try:
+                if p.stat().st_mtime >= stamp:
+                    return True
+            except OSError:
+                continue
+    return False
+
+
+class _Lines:
+    """A file-like target for tqdm that turns each carriage-return refresh into one line."""
+
+    def __init__(self, stream):
+        self.stream = stream
+
+    def write(self, text):
+        text = text.replace("\r", "").strip()
+        if text:
+            self.stream.write(text + "\n")
+
+    def flush(self):
+        self.stream.flush()
+
+
+class _Silent:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def update(self, n=1):
+        pass
+
+    def set_postfix_str(self, s):
+        pass
+
+    def __call__(self, done, total=None):
+        pass
+
+
+class _Bar:
+    """A tqdm bar; call it as ``bar(done, total)`` (an absolute count) or ``bar.update(n)``."""
+
+    def __init__(self, tqdm_bar):
+        self.bar = tqdm_bar
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.bar.close()
+        return False
+
+    def update(self, n=1):
+        self.bar.update(n)
+
+    def set_postfix_str(self, s):
+        self.bar.set_postfix_str(s, refresh=False)
+
+    def __call__(self, done, total=None):
+        if total is not None and total != self.bar.total:
+            self.bar.total = total
+        self.bar.update(done - self.bar.n)
+
+
+class Progress:
+    """Phases and bars on ``stream`` (stderr). ``phase(msg)`` prints ``[  12.3 s] msg``."""
+
+    def __init__(self, quiet: bool = False, stream=None, interval_s: float | None = None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.quiet = quiet
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval_s = PLAIN_INTERVAL_S if interval_s is None else interval_s
+        self.t0 = time.perf_counter()
+
+    def phase(self, msg: str) -> None:
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:7.1f} s] {msg}", file=self.stream, flush=True)
+
+    __call__ = phase
+
+    def compile_notice(self) -> None:
+        """Say so when the first call will compile the kernels (cold numba cache)."""
+        if not self.quiet and not kernels_cached():
+            self.phase(COMPILE_NOTICE)
+
+    def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
+        """A bar with rate and ETA (a context manager); silent with ``quiet``."""
+        if self.quiet:
+            return _Silent()
+        from tqdm import tqdm
+
+        if self.tty:
+            b = tqdm(total=total, desc=desc, unit=unit, unit_scale=unit_scale, file=self.stream, leave=True,
+                     dynamic_ncols=True)
+        else:
+            b = tqdm(total=total, desc=desc, unit=unit, unit_scale=unit_scale, file=_Lines(self.stream), ncols=100,
+                     mininterval=self.interval_s, maxinterval=self.interval_s, miniters=1, ascii=True, leave=True)
+        return _Bar(b)

@@ -1,0 +1,52 @@
+"""Every script in examples/ runs (as navlie's CI does), from an empty folder, with small
+settings, so the examples cannot rot; and the README's Python snippet runs and prints what the
+README says it prints."""
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
+# arguments per script (small settings); a script not listed runs with none
+ARGS = {"make_demo_log.py": ["demo", "--run"], "free_vs_aided.py": ["--out", "fig.png"]}
+OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summary.json"], "free_vs_aided.py": ["fig.png"]}
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "fusion")] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def test_there_are_examples():
+    assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py"}
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_example_runs(script, tmp_path):
+    r = subprocess.run([sys.executable, str(script), *ARGS.get(script.name, [])], cwd=tmp_path, env=_env(),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    for rel in OUTPUTS.get(script.name, []):
+        assert (tmp_path / rel).is_file() and (tmp_path / rel).stat().st_size > 0, rel
+
+
+def _readme_snippet():
+    text = (ROOT / "README.md").read_text()
+    sec = text[text.index("## Python API"):]
+    code = re.search(r"```python\n(.*?)```", sec, re.S).group(1)
+    out = re.search(r"prints:\n\n```text\n(.*?)```", sec, re.S).group(1)
+    return code, out
+
+
+def test_readme_python_snippet_prints_what_the_readme_says(tmp_path):
+    code, expected = _readme_snippet()
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == expected
