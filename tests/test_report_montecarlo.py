@@ -205,8 +205,8 @@ def test_missing_file_is_named(mc_dir, tmp_path, name):
 
 def test_missing_column_and_key_are_named(mc_dir, tmp_path):
     d = _copy(mc_dir, tmp_path)
-    pd.read_csv(d / "mc_epochs.csv").drop(columns=["ratio_att_d_rad"]).to_csv(d / "mc_epochs.csv", index=False)
-    with pytest.raises(ReportError, match=r"mc_epochs\.csv.*ratio_att_d_rad"):
+    pd.read_csv(d / "mc_epochs.csv").drop(columns=["ratio_att_down_deg"]).to_csv(d / "mc_epochs.csv", index=False)
+    with pytest.raises(ReportError, match=r"mc_epochs\.csv.*ratio_att_down_deg"):
         build_report(d, tmp_path / "r.pdf")
     shutil.copy(mc_dir / "mc_epochs.csv", d / "mc_epochs.csv")
     s = json.loads((d / "summary.json").read_text())
@@ -224,7 +224,7 @@ def test_verdict_words(summary):
     s = json.loads(json.dumps(summary))
     lo, hi = s["anees"]["nees"]["bounds95"]
     s["anees"]["nees"]["mean"] = 2 * hi
-    s["rms_over_sd"]["per_component"]["att_d_rad"]["mean"] = 1.5 * s["rms_over_sd"]["band95"][1]
+    s["rms_over_sd"]["per_component"]["att_down_deg"]["mean"] = 1.5 * s["rms_over_sd"]["band95"][1]
     text = montecarlo_verdict(s)
     assert "the filter is optimistic" in text and "Outside the band: attitude D (yaw) σ optimistic by" in text
     s["anees"]["nees"]["mean"] = 0.5 * lo

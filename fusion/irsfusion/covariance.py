@@ -29,7 +29,7 @@ Two runs share the transition matrices
 
 Output: :func:`covariance_analysis` -> DataFrame ``t_s, free_sd_<c>..., aided_sd_<c>...`` for
 the 9 navigation components ``NAV_COMPONENTS`` (NED position m, NED velocity m/s, attitude
-error angle rad -- psi or phi, in the definitions of the chosen model), on the grid every
+error angle in degrees -- psi or phi, in the definitions of the chosen model), on the grid every
 ``decimate_s`` seconds from t = 0.
 """
 
@@ -42,7 +42,9 @@ import math
 import numpy as np
 import pandas as pd
 
-NAV_COMPONENTS = ("north_m", "east_m", "down_m", "vn_mps", "ve_mps", "vd_mps", "att_n_rad", "att_e_rad", "att_d_rad")
+# attitude: the error angle vector (psi or phi) in NED components, in degrees at this output edge
+NAV_COMPONENTS = ("north_m", "east_m", "down_m", "vn_mps", "ve_mps", "vd_mps", "att_north_deg", "att_east_deg", "att_down_deg")
+ATT_SLICE = slice(6, 9)  # the attitude components of NAV_COMPONENTS (radians inside, degrees in the tables)
 
 
 def filter_specs(sc, cfg):
@@ -157,7 +159,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     """Predicted 1-sigma of the 9 navigation error components, free-inertial and aided, on the
     truth trajectory of scenario ``sc`` (see the module docstring). ``error_model`` 'psi' /
     'phi' overrides the scenario's. Returns the DataFrame ``t_s, free_sd_north_m, ...,
-    free_sd_att_d_rad, aided_sd_north_m, ..., aided_sd_att_d_rad``."""
+    free_sd_att_down_deg, aided_sd_north_m, ..., aided_sd_att_down_deg``."""
     from . import earth, errors, filtercore
     from .attitude import quat_to_mat
     from .navigator import filter_setup
@@ -249,6 +251,8 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
             sd_free[k_out] = np.sqrt(np.maximum(np.diag(p_free)[:9], 0.0))
             sd_aid[k_out] = np.sqrt(np.maximum(np.diag(p_aid)[:9], 0.0))
             k_out += 1
+    sd_free[:, ATT_SLICE] = np.degrees(sd_free[:, ATT_SLICE])  # radians inside, degrees in the table
+    sd_aid[:, ATT_SLICE] = np.degrees(sd_aid[:, ATT_SLICE])
     cols = {"t_s": tr.t[out]}
     for i, c in enumerate(NAV_COMPONENTS):
         cols[f"free_sd_{c}"] = sd_free[:, i]

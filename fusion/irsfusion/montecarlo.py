@@ -31,7 +31,7 @@ What a run is reduced to (:class:`RunStats`), on the decimated grid (every ``dec
 sample 0 included)
     * aided error and filter 1-sigma of the 9 navigation components
       (:data:`irsfusion.covariance.NAV_COMPONENTS`): NED position m, NED velocity m/s, attitude
-      error angle rad. The errors are expressed in the filter's own definitions
+      error angle deg (NED components). The errors are expressed in the filter's own definitions
       (:func:`irsfusion.errors.nav_error`, the function behind the filter's NEES): for the phi
       model they are ``aided.err['pos']``, ``aided.err['vel']`` and ``aided.err['phi']`` (to
       first order), for the psi model the psi attitude angle and the computer-frame velocity
@@ -83,7 +83,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .covariance import NAV_COMPONENTS, covariance_analysis, filter_config, filter_specs, output_rows, scenario_truth
+from .covariance import ATT_SLICE, NAV_COMPONENTS, covariance_analysis, filter_config, filter_specs, output_rows, scenario_truth
 
 NIS_SENSORS = ("gps_pos", "gps_vel", "baro")
 NIS_DIMS = (3, 3, 1)
@@ -201,6 +201,8 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
             outs.append(dict(o, hor_drift_m=float(math.hypot(p[kd, 0], p[kd, 1])), ver_drift_m=float(abs(p[kd, 2])),
                              sd_hor_drift_m=float(math.hypot(s_[kd, 0], s_[kd, 1])), sd_ver_drift_m=float(s_[kd, 2]),
                              t_drift_s=float(t[kd])))
+    for a in (err_a, sd, err_f):  # the attitude components in degrees, as in every output table
+        a[:, ATT_SLICE] = np.degrees(a[:, ATT_SLICE])
     return RunStats(int(sim.seed), t[rows], err_a, sd, err_f, nees, nis_sum, nis_cnt, free.summary, aided.summary,
                     tuple(outs))
 

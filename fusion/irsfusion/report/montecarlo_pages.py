@@ -50,14 +50,14 @@ GROUPS = {
                  ("down_m", "down position", "m", 1.0)),
     "velocity": (("vn_mps", "north velocity", "m/s", 1.0), ("ve_mps", "east velocity", "m/s", 1.0),
                  ("vd_mps", "down velocity", "m/s", 1.0)),
-    "attitude": (("att_n_rad", "attitude N", "deg", RAD2DEG), ("att_e_rad", "attitude E", "deg", RAD2DEG),
-                 ("att_d_rad", "attitude D (yaw)", "deg", RAD2DEG)),
+    "attitude": (("att_north_deg", "attitude N", "deg", 1.0), ("att_east_deg", "attitude E", "deg", 1.0),
+                 ("att_down_deg", "attitude D (yaw)", "deg", 1.0)),
 }
 COMPONENTS = tuple(c for g in GROUPS.values() for c in g)
 COMPONENT_NAMES = tuple(c[0] for c in COMPONENTS)
 LABEL = {c[0]: c[1] for c in COMPONENTS}
 SHORT = {"north_m": "N", "east_m": "E", "down_m": "D", "vn_mps": "vN", "ve_mps": "vE", "vd_mps": "vD",
-         "att_n_rad": "att N", "att_e_rad": "att E", "att_d_rad": "att D"}
+         "att_north_deg": "att N", "att_east_deg": "att E", "att_down_deg": "att D"}
 NEES_PARTS = (("nees", "all 9 navigation error states"), ("nees_pos", "position (3 states)"),
               ("nees_vel", "velocity (3 states)"), ("nees_att", "attitude (3 states)"))
 NIS_SENSORS = {"gps_pos": "GPS position", "gps_vel": "GPS velocity", "baro": "baro altitude"}
