@@ -7,7 +7,7 @@ The frames are those of ``irsfusion compare`` (default scenario: the one-hour 10
 the IMU rate (``--output-rate-hz 0``): truth, free, aided, innovations, filter health, GPS and
 baro. Each writer writes them into its own temporary folder; the figure is the median wall time
 of ``--repeat`` writes (the tables are built from the run's arrays block by block inside the
-timed write, in both cases, as ``irsfusion compare`` does). Then every file written by the new
+timed write, in both cases, as ``irsfusion compare`` does; that building alone is timed too). Then every file written by the new
 CSV writer is read back and compared with the frame, bit for bit (float round trip), and the
 Parquet files are read back and compared with the CSV files.
 """
@@ -70,6 +70,13 @@ def main():
                for f in frames.values())
     print(f"frames: {', '.join(frames)}; {rows} rows, {cols} columns in all")
 
+    def build_only(_d):  # the floor both writers share: the tables built from the arrays, no file
+        for f in frames.values():
+            if isinstance(f, outputs.LazyTable):
+                for i in range(0, max(len(f.rows), 1), f.block):
+                    f.build(f.rows[i:i + f.block])
+
+    t_build, all_build = timed(build_only, args.repeat)
     t_old, all_old = timed(lambda d: old_write(d, frames), args.repeat)
     t_csv, all_csv = timed(lambda d: outputs.write_outputs(d, frames, fmt="csv"), args.repeat)
     t_pq, all_pq = timed(lambda d: outputs.write_outputs(d, frames, fmt="parquet"), args.repeat)
@@ -86,6 +93,8 @@ def main():
             pd.testing.assert_frame_equal(pd.read_csv(d / "csv" / f"{name}.csv"), pd.read_parquet(d / "parquet" / f"{name}.parquet"),
                                           check_exact=True, check_dtype=False)
             del df
+    print(f"building the tables only        : {t_build:7.2f} s  ({', '.join(f'{t:.2f}' for t in all_build)}) "
+          "(included in each writer's time)")
     print(f"old writer (pandas to_csv)      : {t_old:7.2f} s  ({', '.join(f'{t:.2f}' for t in all_old)}), {size['old']:.0f} MB")
     print(f"new CSV writer (pyarrow.csv)    : {t_csv:7.2f} s  ({', '.join(f'{t:.2f}' for t in all_csv)}), {size['csv']:.0f} MB"
           f"  -> {t_old / t_csv:.1f}x faster")

@@ -108,7 +108,7 @@ def test_progress_plain_lines_are_rate_limited_with_rate_and_eta():
 
 def test_progress_quiet_prints_nothing(monkeypatch):
     buf = io.StringIO()
-    monkeypatch.setattr(progress, "kernels_cached", lambda: False)
+    monkeypatch.setattr(progress, "kernels_cached", lambda modules=(): False)
     p = progress.Progress(quiet=True, stream=buf)
     p.compile_notice()
     p.phase("x")
@@ -120,10 +120,10 @@ def test_progress_quiet_prints_nothing(monkeypatch):
 def test_compile_notice_only_on_a_cold_cache(monkeypatch):
     buf = io.StringIO()
     p = progress.Progress(stream=buf)
-    monkeypatch.setattr(progress, "kernels_cached", lambda: True)
+    monkeypatch.setattr(progress, "kernels_cached", lambda modules=(): True)
     p.compile_notice()
     assert buf.getvalue() == ""
-    monkeypatch.setattr(progress, "kernels_cached", lambda: False)
+    monkeypatch.setattr(progress, "kernels_cached", lambda modules=(): False)
     p.compile_notice()
     assert "compiling numba kernels, about a minute, once" in buf.getvalue()
 
@@ -183,6 +183,9 @@ def test_api_compare_tables_are_the_csv_tables(tmp_path):
                                       df[back.select_dtypes("number").columns].to_numpy(float))
     cli_summary = json.loads((tmp_path / "summary.json").read_text())
     assert cli_summary["aided"] == json.loads(json.dumps(res.summary["aided"]))
+    paths = irsfusion.report_pdf(res, tmp_path / "api" / "r.pdf")  # a Result: written to r_run/ first
+    assert (tmp_path / "api" / "r.pdf") in paths and (tmp_path / "api" / "r_run" / "aided.csv").is_file()
+    assert (tmp_path / "api" / "r.pdf").read_bytes().startswith(b"%PDF")
 
 
 def test_api_free_and_aided_share_one_realization():

@@ -201,8 +201,11 @@ def run_logs(runfile, imu=None, gps=None, baro=None, truth=None, error_model: st
     specs, initialization and filter. ``imu``, ``gps``, ``baro``, ``truth``, when given,
     replace the run file's logs: each a file path or a pandas DataFrame in the CSV schema of the
     README (IMU increments or rates, GPS ``t_s, lat_deg, lon_deg, alt_m`` ..., baro
-    ``t_s, alt_m``, truth in the truth schema), checked exactly as files are. Tables ``free``,
-    ``aided``, ``innovations``, ``filter_health``, ``truth`` (when there is one)."""
+    ``t_s, alt_m``, truth in the truth schema), checked exactly as files are (an error names
+    the temporary file ``imu.csv`` etc. it was written to, and the line and column). Tables
+    ``free``, ``aided``, ``innovations``, ``filter_health``, ``truth`` (when there is one).
+    ``progress``, when given, is called as ``progress(message)`` at each phase and as
+    ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk of ``chunk_rows`` rows."""
     import tempfile
 
     from .runfile import load_runfile, run_logs as _run_logs

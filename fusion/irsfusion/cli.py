@@ -25,11 +25,12 @@ def _scenario(args):
     return load_scenario(args.scenario)
 
 
-def _sim(args, sc, progress):
+def _sim(args, sc, progress, kernels=None):
+    from .progress import PROBE_SIMULATE
     from .simulate import resolve_imu_spec, simulate
 
     spec = resolve_imu_spec(sc, args.imu)  # validated before any work
-    progress.compile_notice()
+    progress.compile_notice(kernels or PROBE_SIMULATE)
     progress(f"simulating {sc.name}: {sc.duration_s:.0f} s at {sc.imu.rate_hz:g} Hz, IMU {spec.name}")
     return simulate(sc, seed=args.seed, imu_spec=spec)
 
@@ -80,11 +81,12 @@ def cmd_simulate(args):
 def cmd_free(args):
     from . import outputs
     from .navigator import run_free_inertial
+    from .progress import PROBE_FREE
 
     p = _Progress(args.quiet)
     p("loading the scenario")
     sc = _scenario(args)
-    sim = _sim(args, sc, p)
+    sim = _sim(args, sc, p, PROBE_FREE)
     p("free-inertial mechanization")
     res = run_free_inertial(sim)
     summary = {"scenario": sc.name, "seed": sim.seed, "imu_spec": sim.imu_spec.name, "free": res.summary}

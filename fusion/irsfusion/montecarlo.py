@@ -456,6 +456,16 @@ def _ratio_stats(ratio, band) -> dict:
             "frac_epochs_in_band": float(np.mean((r >= band[0]) & (r <= band[1])))}
 
 
+def _scenario_arg(sc) -> str:
+    """How the command line names the scenario: its bundled name when it is the bundled file."""
+    from .resources import bundled_file
+
+    bundled = bundled_file("scenarios", sc.name)
+    if sc.path is not None and bundled is not None and Path(sc.path).resolve() == Path(bundled).resolve():
+        return sc.name
+    return str(sc.path or sc.name)
+
+
 def campaign_summary(c: Campaign) -> dict:
     """The campaign's statistics as a JSON-ready dict (no engine details: identical for the
     same scenario, seed, runs and model whatever the engine)."""
@@ -514,7 +524,7 @@ def campaign_summary(c: Campaign) -> dict:
         "runs": n,
         "seed": c.seed,
         "seeds": [int(c.seeds[0]), int(c.seeds[-1])],
-        "replay": f"run i is `irsfusion compare {sc.path or sc.name} --seed {c.seed}+i --error-model {c.error_model}`",
+        "replay": f"run i is `irsfusion compare {_scenario_arg(sc)} --seed {c.seed}+i --error-model {c.error_model}`",
         "error_model": c.error_model,
         "decimate_s": c.decimate_s,
         "epochs": int(len(c.t)),

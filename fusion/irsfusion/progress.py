@@ -17,9 +17,12 @@ import sys
 import time
 from pathlib import Path
 
-# Modules whose kernels are compiled with numba(cache=True); a cold cache for the mechanization
-# kernel means the first call compiles them all (about a minute).
-_KERNEL_PROBE = "strapdown"
+# Modules whose kernels are compiled with numba(cache=True) on their first call: the truth
+# generator (simulation), the mechanization (free-inertial) and the filter loop (aided). A command
+# probes the modules it will run; one without a cache index newer than its source compiles.
+PROBE_SIMULATE = ("trajectory",)
+PROBE_FREE = ("trajectory", "strapdown")
+PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
 COMPILE_NOTICE = "compiling numba kernels, about a minute, once (cached for later runs)"
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
 
@@ -36,10 +39,8 @@ def _cache_dirs() -> list[Path]:
     return dirs
 
 
-def kernels_cached() -> bool:
-    """Whether a compiled mechanization kernel is on disk and newer than its source (numba
-    recompiles when the source changed)."""
-    src = Path(__file__).resolve().parent / f"{_KERNEL_PROBE}.py"
+def _module_cached(module: str) -> bool:
+    src = Path(__file__).resolve().parent / f"{module}.py"
     try:
         stamp = src.stat().st_mtime
     except OSError:
@@ -47,7 +48,7 @@ def kernels_cached() -> bool:
     for d in _cache_dirs():
         if not d.is_dir():
             continue
-        hits = d.glob(f"{_KERNEL_PROBE}.*.nbi") if d.name == "__pycache__" else d.rglob(f"{_KERNEL_PROBE}.*.nbi")
+        hits = d.glob(f"{module}.*.nbi") if d.name == "__pycache__" else d.rglob(f"{module}.*.nbi")
         for p in hits:
             try:
                 if p.stat().st_mtime >= stamp:
@@ -55,6 +56,12 @@ def kernels_cached() -> bool:
             except OSError:
                 continue
     return False
+
+
+def kernels_cached(modules=PROBE_AIDED) -> bool:
+    """Whether compiled kernels of every module in ``modules`` are on disk, newer than their
+    source (numba recompiles when the source changed)."""
+    return all(_module_cached(m) for m in modules)
 
 
 class _Lines:
@@ -130,9 +137,9 @@ class Progress:
 
     __call__ = phase
 
-    def compile_notice(self) -> None:
-        """Say so when the first call will compile the kernels (cold numba cache)."""
-        if not self.quiet and not kernels_cached():
+    def compile_notice(self, modules=PROBE_AIDED) -> None:
+        """Say so when the command's first call will compile kernels (cold numba cache)."""
+        if not self.quiet and not kernels_cached(modules):
             self.phase(COMPILE_NOTICE)
 
     def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
