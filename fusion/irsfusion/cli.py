@@ -204,7 +204,7 @@ def cmd_montecarlo(args):
     print(f"RMS error / filter sigma, time-averaged (band {band[0]:.2f}-{band[1]:.2f}):")
     for name, r in s["rms_over_sd"]["per_component"].items():
         if r["mean"] is not None:
-            print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+            print(f"  {name:<13s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
     print(f"wrote {args.out}/")
 
 
@@ -371,6 +371,11 @@ def main(argv=None):
     except known as exc:
         print(f"irsfusion: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (irsfusion presets | head): not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0
 
 
