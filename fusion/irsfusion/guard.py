@@ -233,6 +233,11 @@ def run(func, args, known: tuple) -> int:
         print(f"irsfusion: error: out of memory; the run needs more than this machine gives it (the upfront estimate "
               f"is limited by {MEMORY_ENV}; shorten the scenario or lower --output-rate-hz / --workers)", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # stdout closed early (irsfusion presets | head): not an error
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("irsfusion: interrupted; the output folder keeps its previous contents", file=sys.stderr)
         return 130

@@ -31,7 +31,7 @@ What a run is reduced to (:class:`RunStats`), on the decimated grid (every ``dec
 sample 0 included)
     * aided error and filter 1-sigma of the 9 navigation components
       (:data:`irsfusion.covariance.NAV_COMPONENTS`): NED position m, NED velocity m/s, attitude
-      error angle rad. The errors are expressed in the filter's own definitions
+      error angle deg (NED components). The errors are expressed in the filter's own definitions
       (:func:`irsfusion.errors.nav_error`, the function behind the filter's NEES): for the phi
       model they are ``aided.err['pos']``, ``aided.err['vel']`` and ``aided.err['phi']`` (to
       first order), for the psi model the psi attitude angle and the computer-frame velocity
@@ -84,7 +84,7 @@ import numpy as np
 import pandas as pd
 
 from .catalog import MEASUREMENTS
-from .covariance import NAV_COMPONENTS, covariance_analysis
+from .covariance import ATT_SLICE, NAV_COMPONENTS, covariance_analysis
 from .evaluation import model_errors, outage_stats
 from .pipeline import filter_config, output_rows, run_compare, scenario_truth
 from .summaries import header, json_ready
@@ -192,6 +192,8 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
             outs.append(dict(o, hor_drift_m=float(math.hypot(p[kd, 0], p[kd, 1])), ver_drift_m=float(abs(p[kd, 2])),
                              sd_hor_drift_m=float(math.hypot(s_[kd, 0], s_[kd, 1])), sd_ver_drift_m=float(s_[kd, 2]),
                              t_drift_s=float(t[kd])))
+    for a in (err_a, sd, err_f):  # the attitude components in degrees, as in every output table
+        a[:, ATT_SLICE] = np.degrees(a[:, ATT_SLICE])
     return RunStats(int(sim.seed), t[rows], err_a, sd, err_f, nees, nis_sum, nis_cnt, free.summary, aided.summary,
                     tuple(outs))
 
@@ -441,6 +443,16 @@ def _ratio_stats(ratio, band) -> dict:
             "frac_epochs_in_band": float(np.mean((r >= band[0]) & (r <= band[1])))}
 
 
+def _scenario_arg(sc) -> str:
+    """How the command line names the scenario: its bundled name when it is the bundled file."""
+    from .resources import bundled_file
+
+    bundled = bundled_file("scenarios", sc.name)
+    if sc.path is not None and bundled is not None and Path(sc.path).resolve() == Path(bundled).resolve():
+        return sc.name
+    return str(sc.path or sc.name)
+
+
 def campaign_summary(c: Campaign) -> dict:
     """The campaign's statistics as a JSON-ready dict (no engine details: identical for the
     same scenario, seed, runs and model whatever the engine)."""
@@ -499,7 +511,7 @@ def campaign_summary(c: Campaign) -> dict:
         "runs": n,
         "seed": c.seed,
         "seeds": [int(c.seeds[0]), int(c.seeds[-1])],
-        "replay": f"run i is `irsfusion compare {sc.path or sc.name} --seed {c.seed}+i --error-model {c.error_model}`",
+        "replay": f"run i is `irsfusion compare {_scenario_arg(sc)} --seed {c.seed}+i --error-model {c.error_model}`",
         "error_model": c.error_model,
         "decimate_s": c.decimate_s,
         "epochs": int(len(c.t)),
@@ -545,7 +557,7 @@ def covariance_comparison(c: Campaign, e=None) -> dict:
             "free_mc_rms_over_cov_sd": free, "band95": list(band)}
 
 
-def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
+def write_campaign(out_dir, campaign: Campaign, fmt: str = "csv") -> list[Path]:
     """Write ``mc_epochs.csv``, ``mc_runs.csv``, ``mc_outages.csv``, ``mc_nis.csv``,
     ``covariance.csv`` (when the covariance analysis was run) and ``summary.json`` into
     ``out_dir`` (atomically, :func:`irsfusion.outputs.write_outputs`). summary.json is
@@ -554,4 +566,4 @@ def write_campaign(out_dir, campaign: Campaign) -> list[Path]:
 
     summary = campaign_summary(campaign)
     summary["engine"] = dict(campaign.meta)
-    return outputs.write_outputs(out_dir, campaign_tables(campaign), json_ready(summary))
+    return outputs.write_outputs(out_dir, campaign_tables(campaign), json_ready(summary), fmt=fmt)

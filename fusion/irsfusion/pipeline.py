@@ -30,7 +30,7 @@ from .summaries import filter_block, header
 __all__ = [
     "FreeResult", "AidedResult", "CompareResult", "Specs", "spec_dict", "filter_config", "filter_specs", "truth_of",
     "scenario_truth", "output_rows", "run_free_inertial", "simulate_summary", "free_summary", "aided_from_sim", "run_compare",
-    "compare_frames", "write_compare",
+    "compare_frames", "write_compare", "aided_table", "compare_aided_frame",
 ]
 
 
@@ -162,17 +162,22 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
-                output_rate_hz: float = 0.0) -> CompareResult:
+                output_rate_hz: float = 0.0, progress=None) -> CompareResult:
     """Simulate once, then run free-inertial and aided on that same sensor realization.
 
     ``imu_spec`` overrides the simulating IMU (an ImuSpec or a preset name / file, as
     ``--imu``), ``error_model`` the filter's; ``truth`` a trajectory of ``sc`` already generated
     (:func:`scenario_truth`); ``output_rate_hz`` the rate of the rows :func:`compare_frames`
-    writes (0: every IMU sample), recorded in the summary."""
+    writes (0: every IMU sample), recorded in the summary. ``progress(message)``, when given, is
+    called at the start of each phase."""
+    say = progress or (lambda msg: None)
     cfg = filter_config(sc, error_model)
     specs = Specs.from_scenario(sc, imu=imu_spec)
+    say(f"simulating {sc.name}: {sc.duration_s:.0f} s at {sc.imu.rate_hz:g} Hz")
     sim = simulate(sc, seed=seed, truth=truth, specs=specs)
+    say("free-inertial mechanization")
     free = run_free_inertial(sim)
+    say(f"aided ({cfg.error_model}-angle error-state filter)")
     aided = aided_from_sim(sim, cfg)
     step = outputs.decimation_step(sc.imu.rate_hz, output_rate_hz)
     outs = [list(o) for o in sc.gps.outages] if sc.gps.enabled else []
@@ -213,12 +218,16 @@ def _sensor_truth(sim, rows) -> dict:
     return out
 
 
+def aided_table(aided: AidedResult, sim, rows=slice(None)):
+    """aided.csv rows of an aided run on simulated data (:func:`irsfusion.frames.aided_frame`)."""
+    err = {k: v[rows] for k, v in aided.err.items()}
+    return aided_frame(aided.t[rows], aided.nav[rows], err, aided.sd[rows], aided.est[rows], aided.setup.layout,
+                       _sensor_truth(sim, rows))
+
+
 def compare_aided_frame(res: CompareResult, rows=slice(None)):
-    """aided.csv rows of a compare run (:func:`irsfusion.frames.aided_frame`)."""
-    a = res.aided
-    err = {k: v[rows] for k, v in a.err.items()}
-    return aided_frame(a.t[rows], a.nav[rows], err, a.sd[rows], a.est[rows], a.setup.layout,
-                       _sensor_truth(res.sim, rows))
+    """aided.csv rows of a compare run (:func:`aided_table`)."""
+    return aided_table(res.aided, res.sim, rows)
 
 
 def compare_frames(res: CompareResult, step: int | None = None) -> dict:
@@ -234,7 +243,7 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
         "truth": outputs.LazyTable(rows, lambda r: outputs.truth_frame(sim.truth, r)),
         "free": outputs.LazyTable(rows, lambda r: outputs.solution_frame(res.free.t, res.free.nav, res.free.err, r)),
         "aided": outputs.LazyTable(rows, lambda r: compare_aided_frame(res, r)),
-        "innovations": res.aided.innovations,
+        "innovations": outputs.innovation_frame(res.aided.innovations),
         "filter_health": res.aided.health,
     }
     if sim.gps is not None:
@@ -244,8 +253,9 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     return frames
 
 
-def write_compare(res: CompareResult, out_dir) -> list:
-    """Write the tables (:func:`compare_frames`) and summary.json of a compare run."""
+def write_compare(res: CompareResult, out_dir, fmt: str = "csv", progress=None) -> list:
+    """Write the tables (:func:`compare_frames`) and summary.json of a compare run (``.parquet``
+    tables with ``fmt="parquet"``)."""
     from .summaries import json_ready
 
-    return outputs.write_outputs(out_dir, compare_frames(res), json_ready(res.summary))
+    return outputs.write_outputs(out_dir, compare_frames(res), json_ready(res.summary), fmt=fmt, progress=progress)

@@ -63,14 +63,19 @@ def _request(rf, error_model, gps_outages, chunksize, aided):
 
 
 def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
-             created=None) -> RunResult:
+             created=None, progress=None) -> RunResult:
     """Load and check the logs of a run file, initialize, run free-inertial and aided, evaluate.
 
     ``error_model`` ("psi"/"phi") overrides ``[filter] error_model``; ``gps_outages`` a string
     (:func:`parse_gps_outages`) or (start, duration) pairs after the navigation start;
     ``chunksize`` streams a CSV IMU log (free-inertial and aided, in bounded memory);
     ``output_rate_hz`` the rate of the rows of the solution tables (0: every IMU sample).
+    ``progress``, when given, is called as ``progress(message)`` at each phase and as
+    ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk (log time reached, and the time
+    span the GPS log covers, for a bar).
     Raises ConfigError / LogError on bad input; writes nothing (see :func:`run_and_write`)."""
+    say = (lambda *a: progress(*a)) if progress is not None else (lambda *a: None)
+    say("loading and checking the logs")
     rf = runfile_path if isinstance(runfile_path, RunFile) else load_runfile(runfile_path)
     rf, items = _request(rf, error_model, gps_outages, chunksize, aided)
     inp = load_inputs(rf, chunksize)
@@ -86,6 +91,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     t0 = float(head.T[0])
     if inp.whole is None and gps["t_s"].iloc[-1] < t0:
         logs.check_overlap(head_log, gps)
+    say("initialization and alignment")
     init = initialize(rf, head, gps, truth)
     nominal = float(head_log.nominal_dt)
     step_rows = outputs.decimation_step(1.0 / nominal, output_rate_hz)
@@ -94,7 +100,10 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None) if aided else None
     if ast is not None and T_nav is not None:
         ast.check(float(T_nav[0]), float(T_nav[-1]))  # whole file: bad input fails before the run
-    free_full, t_last, cnt = free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast)
+    say("free-inertial" + (" and aided" if aided else ""))
+    span = (t0, float(gps["t_s"].iloc[-1]))
+    free_full, t_last, cnt = free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast,
+                                       None if progress is None else (lambda t: progress(t, span)))
     overlap = logs.check_overlap(np.array([t0, t_last]), gps)
     facc.finish()
     if truth is not None and facc.err is None:
@@ -121,6 +130,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     arrays = dict(aided_nav=None, aided_sd=None, aided_est=None, innovations=None, setup=None, gps_used=None,
                   baro_used=None)
     if aided:
+        say("aided: evaluation")
         fr, summ, arrays = ast.finish(t_last)
         frames.update(fr)
         n_gps, n_baro = summ.pop("rows_used")
@@ -133,13 +143,14 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
 
 
-def write_run(result: RunResult, out_dir) -> list[Path]:
-    """Write free.csv, aided.csv, innovations.csv, filter_health.csv (truth) and summary.json."""
-    return outputs.write_outputs(out_dir, result.frames, result.summary)
+def write_run(result: RunResult, out_dir, fmt: str = "csv", progress=None) -> list[Path]:
+    """Write free.csv, aided.csv, innovations.csv, filter_health.csv (truth) and summary.json
+    (``.parquet`` tables with ``fmt="parquet"``)."""
+    return outputs.write_outputs(out_dir, result.frames, result.summary, fmt=fmt, progress=progress)
 
 
-def run_and_write(runfile_path, out_dir, **kw) -> RunResult:
+def run_and_write(runfile_path, out_dir, fmt: str = "csv", **kw) -> RunResult:
     """:func:`run_logs` then :func:`write_run`: nothing is written unless the run succeeded."""
     res = run_logs(runfile_path, **kw)
-    write_run(res, out_dir)
+    write_run(res, out_dir, fmt)
     return res

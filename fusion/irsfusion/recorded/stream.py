@@ -118,7 +118,7 @@ class Accumulator:
         return s
 
 
-def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
+def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None):
     """Free-inertial (and, with ``aided``, the aided filter: :class:`AidedStream`) over the
     chunks from nav index j0, the coning/sculling increments carried across chunks; returns
     (full-rate nav or None, t of the last sample, IMU counters). Chunks are read ahead until a
@@ -171,6 +171,8 @@ def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None):
                 t_ahead, more = ahead()
                 aided.add(r0 + lo, T, th, dv, dt, t_ahead if more else float(T[-1]), final=not more)
         t_prev, r0 = float(c.t[-1]), r1
+        if progress is not None:
+            progress(t_prev)
     if prev is None:
         raise LogError("IMU log: no samples after the navigation start")
     return full, t_prev, cnt
@@ -279,7 +281,7 @@ class AidedStream:
         sd, est = acc.rows_x
         frames["aided"] = aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None else None, sd,
                                       est, lay)
-        frames["innovations"] = innov
+        frames["innovations"] = outputs.innovation_frame(innov)
         summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval),
                 "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}

@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 from scipy.stats import chi2
 
 from ..catalog import MEASUREMENTS
+from ..columns import INNOVATION_COMPONENTS
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps
@@ -151,7 +152,8 @@ def health_innovations(run: RunData) -> Figure:
         d = inn[inn["sensor"] == s]
         title, unit, _ = SENSORS.get(s, (s, "", ()))
         t = d["t_s"].to_numpy() / scale
-        y, sd3 = d[f"y{j}"].to_numpy(), 3 * d[f"sd_y{j}"].to_numpy()
+        col = INNOVATION_COMPONENTS[s][j]
+        y, sd3 = d[f"innov_{col}"].to_numpy(), 3 * d[f"sd_innov_{col}"].to_numpy()
         acc = d["accepted"].to_numpy() > 0.5
         tg, yg, sg = with_gaps(t, np.where(acc, y, np.nan), sd3)
         plot_band(ax, tg, np.zeros_like(sg), sg, run.max_points, color=AIDED, alpha=0.2, label="±3 sd (S)")
