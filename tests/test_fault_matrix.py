@@ -55,7 +55,7 @@ def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("inputs")
     (d / "tiny.toml").write_text(tiny_scenario_text())
     # a 1e7-s flight: the upfront estimate refuses it (was a MemoryError after 26 s)
-    (d / "huge.toml").write_text(tiny_scenario_text(duration_roll=1e7))
+    (d / "huge.toml").write_text(tiny_scenario_text(duration_hold=1e7))
     (d / "a_file.txt").write_text("not a folder\n")
     return d
 
@@ -289,14 +289,14 @@ def _setup(case: Case, out: Path, monkeypatch) -> dict | None:
         holder.__enter__()
         monkeypatch.setattr(sys.modules[__name__], "_holder", holder, raising=False)
     if s.endswith(("bug", "interrupt", "oom")):
-        from irsfusion import navigator
+        from irsfusion import pipeline
 
         exc = {"bug": RuntimeError("injected fault"), "interrupt": KeyboardInterrupt(),
                "oom": MemoryError()}[s.rsplit("+", 1)[-1]]
 
         def boom(*a, **k):
             raise exc
-        monkeypatch.setattr(navigator, "run_free_inertial", boom)
+        monkeypatch.setattr(pipeline, "run_free_inertial", boom)
     for k, v in case.env:
         monkeypatch.setenv(k, v)
     return snapshot(out)

@@ -45,7 +45,10 @@ def snapshot(folder: Path) -> dict:
 
 
 def run_cli(argv, capsys):
-    rc = cli.main([str(a) for a in argv])
+    try:
+        rc = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # an argparse refusal of an option value (exit 2, the option named)
+        rc = exc.code
     cap = capsys.readouterr()
     return rc, cap.out, cap.err
 
@@ -352,7 +355,7 @@ def test_scenario_out_over_its_spec_or_scenario_folder_is_refused(tmp_path, caps
         rc, _, err = run_cli([cmd, sc, "--out", tmp_path, "--quiet"], capsys)
         assert rc == 2 and f"--out {tmp_path}" in err and "scenario" in err, err
     rc, _, err = run_cli(["free", sc, "--out", tmp_path / "imu.toml", "--quiet"], capsys)
-    assert rc == 2 and "imu.spec" in err
+    assert rc == 2 and ("imu.spec" in err or "is an existing file, not a folder" in err), err  # argparse refuses it first
     assert snapshot(tmp_path) == before
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from . import metrics
+from .catalog import MEASUREMENTS
 from .timebase import epoch_index
 
 __all__ = [
@@ -21,8 +22,10 @@ __all__ = [
 
 N_NAV_ERR = 9  # navigation error states: position (3), velocity (3), attitude (3)
 NEES_COLUMNS = ("t_s", "nees", "nees_pos", "nees_vel", "nees_att")  # filter_health.csv
-# innovations.csv sensor -> summary.json key prefix of its accepted / rejected counts
-SUMMARY_SENSORS = {"gps_pos": "gps", "gps_vel": "gps_vel", "baro": "baro"}
+# innovations.csv sensor -> summary.json key prefix of its accepted / rejected counts, from the
+# measurement registry (catalog.MEASUREMENTS); optional models (ZUPT, ZARU) only when present
+SUMMARY_SENSORS = {m.name: m.summary_key for m in MEASUREMENTS.values()}
+_OPTIONAL = frozenset(m.name for m in MEASUREMENTS.values() if m.optional)
 
 
 def errors_vs_truth(nav, truth) -> dict:
@@ -119,6 +122,8 @@ def innovation_stats(innov) -> dict:
     s = {}
     for sensor, key in SUMMARY_SENSORS.items():
         sel = innov.sensor == sensor
+        if sensor in _OPTIONAL and not sel.any():
+            continue
         s[f"{key}_accepted"] = int((sel & (innov.accepted == 1)).sum())
         s[f"{key}_rejected"] = int((sel & (innov.accepted == 0)).sum())
     for sensor in SUMMARY_SENSORS:

@@ -178,6 +178,13 @@ def preflight(args) -> None:
     if getattr(args, "scheduler", None):
         check_scheduler(args.scheduler)
     cmd = getattr(args, "cmd", None)
+    if cmd == "run" and getattr(args, "out", None) is not None:
+        # an output path equal to an input (log, truth, run file, spec) is refused before the
+        # folder is even looked at, whatever --overwrite says (issue 18)
+        from .checks import refuse_outputs_over_inputs, runfile_inputs
+        from .recorded import load_runfile
+
+        refuse_outputs_over_inputs(runfile_inputs(load_runfile(args.runfile)), args.out)
     if cmd not in ("simulate", "free", "compare", "montecarlo", "report"):
         return
     source = args.source if cmd == "report" else args.scenario
@@ -187,6 +194,10 @@ def preflight(args) -> None:
     from .scenario import load_scenario
 
     sc = load_scenario(source)
+    if getattr(args, "out", None) is not None:  # outputs never over the scenario's inputs (issue 18)
+        from .checks import refuse_outputs_over_inputs, scenario_inputs
+
+        refuse_outputs_over_inputs(scenario_inputs(sc, getattr(args, "imu", None)), args.out)
     check_resources(sc, cmd, runs=getattr(args, "runs", 1), workers=getattr(args, "workers", None),
                     decimate_s=getattr(args, "decimate_s", 1.0), source=source,
                     max_gib=_limit(MEMORY_ENV, 0.75 * physical_memory_gib(), "the memory limit in GiB"),
