@@ -44,7 +44,7 @@ report_pdf     the PDF report of an output directory or of a result
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
-__version__ = "0.1.0"
+from ._version import __version__  # noqa: E402
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402

@@ -17,6 +17,9 @@ import os
 
 from .config import ConfigError
 
+MEMORY_ENV = "IRSFUSION_MAX_MEMORY_GIB"  # memory limit of a scenario command, GiB (default 75 % of RAM)
+HOURS_ENV = "IRSFUSION_MAX_HOURS"  # time limit of a scenario command, hours of compute (default 24)
+
 BASE_GIB = 0.5
 #: peak RSS slope, bytes per IMU sample (measured 2026-12-16: simulate 690, free 690, compare 870;
 #: short 483-591 MB, algiers 725-884 MB peak RSS; rounded up)
@@ -43,7 +46,6 @@ def estimate(sc, cmd: str, runs: int = 1, workers: int | None = None, decimate_s
 def check_resources(sc, cmd: str, *, runs: int = 1, workers: int | None = None, decimate_s: float = 1.0,
                     max_gib: float, max_hours: float, source=None) -> dict:
     """Refuse (ConfigError, exit 2) a command whose estimate exceeds ``max_gib`` or ``max_hours``."""
-    from .guard import HOURS_ENV, MEMORY_ENV
 
     e = estimate(sc, cmd, runs=runs or 1, workers=workers, decimate_s=decimate_s or 1.0)
     label = f"{source} (scenario {sc.name!r})" if source else f"scenario {sc.name!r}"

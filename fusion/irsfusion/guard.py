@@ -12,11 +12,8 @@ import sys
 import traceback
 
 from .config import ConfigError
+from .estimate import HOURS_ENV, MEMORY_ENV  # noqa: F401 (the limits' environment variables, re-exported)
 
-#: Memory limit of a scenario command, GiB (default: 75 % of the physical memory).
-MEMORY_ENV = "IRSFUSION_MAX_MEMORY_GIB"
-#: Time limit of a scenario command, hours of compute (default 24).
-HOURS_ENV = "IRSFUSION_MAX_HOURS"
 #: Seconds to wait for a TCP connection to a --scheduler before refusing it.
 CONNECT_TIMEOUT_S = 3.0
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss")

@@ -456,7 +456,7 @@ def _scenario_arg(sc) -> str:
 def campaign_summary(c: Campaign) -> dict:
     """The campaign's statistics as a JSON-ready dict (no engine details: identical for the
     same scenario, seed, runs and model whatever the engine)."""
-    from . import __version__
+    from ._version import __version__
 
     e = _epoch_arrays(c)
     n = c.runs

@@ -450,7 +450,7 @@ class Transaction:
                 if n in old_own and n not in files and (stage / n).exists() and _identity(stage / n) == {
                         "size": old_own[n].get("size"), "mtime_ns": old_own[n].get("mtime_ns")}:
                     files[n] = old_own[n]
-        from . import __version__
+        from ._version import __version__
 
         manifest = {"schema_version": MANIFEST_SCHEMA, "writer": f"irsfusion {__version__}", "command": self.command,
                     "files": dict(sorted(files.items()))}

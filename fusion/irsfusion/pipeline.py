@@ -19,7 +19,8 @@ import functools
 
 import numpy as np
 
-from . import __version__, metrics, outputs, strapdown
+from . import metrics, outputs, strapdown
+from ._version import __version__
 from .evaluation import N_NAV_ERR, aided_summary, errors_vs_truth, health_frame, nees_series, outage_stats
 from .frames import aided_frame
 from .navigator import filter_setup, run_aided

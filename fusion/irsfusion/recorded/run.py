@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__, logs, metrics, outputs
+from .. import logs, metrics, outputs
+from .._version import __version__
 from ..columns import TRUTH_COLUMNS
 from ..config import ConfigError
 from ..logs import LogError

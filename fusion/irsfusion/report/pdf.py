@@ -9,7 +9,7 @@ from pathlib import Path
 import matplotlib
 from matplotlib.backends.backend_pdf import FigureCanvasPdf, PdfPages
 
-from .. import __version__
+from .._version import __version__
 from ..outputs import atomic_write
 from .style import style
 
