@@ -21,6 +21,7 @@ from irsfusion import attitude, earth, greatcircle as gc, strapdown, trajectory,
 from irsfusion.navigator import filter_setup
 from irsfusion.scenario import FilterConfig, load_scenario
 from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
+from irsfusion.scenario import load_route_scenario
 
 
 def _best_of(fn, k=3):
@@ -56,7 +57,7 @@ def equivalence():
 def closure(name):
     """Ideal IMU from the true state 30 minutes before the crossing (earlier starts only let the
     unaided vertical channel's exp(t / 570 s) growth amplify round-off), up to an hour after it."""
-    sc = gc.load_route_scenario(name)
+    sc = load_route_scenario(name)
     t0 = time.perf_counter()
     truth = gc.generate_scenario(sc)
     t_gen = time.perf_counter() - t0
@@ -136,7 +137,7 @@ def aided_monte_carlo(runs):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_wander_aided import run_aided_wander
 
-    sc = gc.load_route_scenario("transpolar_short")
+    sc = load_route_scenario("transpolar_short")
     sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, scale_factor_states=True))
     truth = gc.generate_scenario(sc)
     spec, gspec, bspec = load_imu_spec(sc.imu.spec), gps_mod.load_gps_spec(sc.gps.spec), baro_mod.load_baro_spec(sc.baro.spec)

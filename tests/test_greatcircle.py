@@ -10,6 +10,7 @@ import pytest
 from irsfusion import attitude, earth, greatcircle as gc
 from irsfusion.columns import TRUTH_COLUMNS
 from irsfusion.config import ConfigError
+from irsfusion.scenario import load_route_scenario
 
 # over the pole (0.3 km from it) with a climb, an acceleration and a descent in 20-s transitions
 START = gc.RouteStart(89.7, 40.0, 9000.0, 0.05, 200.0, 2.0)
@@ -124,10 +125,10 @@ def test_route_validation_and_scenario_errors(tmp_path):
     p.write_text('name = "x"\n[route]\nlat_deg = 95.0\nlon_deg = 0.0\nalt_m = 0.0\ncourse_deg = 0.0\nspeed_mps = 100.0\n'
                  '[[segment]]\nkind = "cruise"\nduration_s = 10.0\n')
     with pytest.raises(ConfigError, match=r"bad\.toml: route: lat_deg must be strictly within"):
-        gc.load_route_scenario(p)
+        load_route_scenario(p)
     p.write_text('name = "x"\n[nav]\nframe = "polar"\n[route]\nlat_deg = 80.0\nlon_deg = 0.0\nalt_m = 0.0\n'
                  'course_deg = 0.0\nspeed_mps = 100.0\n[[segment]]\nkind = "cruise"\nduration_s = 10.0\n')
     with pytest.raises(ConfigError, match=r"nav: frame must be one of 'ned', 'wander', got 'polar'"):
-        gc.load_route_scenario(p)
-    sc = gc.load_route_scenario("transpolar")
+        load_route_scenario(p)
+    sc = load_route_scenario("transpolar")
     assert sc.nav.frame == "wander" and sc.duration_s == 18000.0 and sc.imu.rate_hz == 100.0

@@ -8,6 +8,7 @@ import pytest
 
 from irsfusion import attitude, earth, greatcircle, strapdown, wander
 from irsfusion.columns import TRUTH_COLUMNS
+from irsfusion.scenario import load_route_scenario
 
 from conftest import nav0_of
 
@@ -19,7 +20,7 @@ def _c9(w):
 @pytest.fixture(scope="module")
 def polar():
     """The short transpolar scenario (91 min, pole at t = 1809 s) and its wander run."""
-    sc = greatcircle.load_route_scenario("transpolar_short")
+    sc = load_route_scenario("transpolar_short")
     truth = greatcircle.generate_scenario(sc)
     w0 = greatcircle.wander_state0(truth, 0, alpha=0.3)
     run = wander.run_free(w0, truth.dtheta, truth.dv, np.full(len(truth.dv), truth.dt))

@@ -17,6 +17,7 @@ from irsfusion.navigator import filter_setup
 from irsfusion.sensors import baro as baro_mod
 from irsfusion.sensors import gps as gps_mod
 from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
+from irsfusion.scenario import load_route_scenario
 
 
 def _true_wnav(truth, k):
@@ -112,7 +113,7 @@ def run_aided_wander(truth, imu, gps, baro, setup, rng_init, t_end=None):
 
 @pytest.fixture(scope="module")
 def aided():
-    sc = gc.load_route_scenario("transpolar_short")
+    sc = load_route_scenario("transpolar_short")
     sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, scale_factor_states=True))
     truth = gc.generate_scenario(sc)
     spec = load_imu_spec(sc.imu.spec)

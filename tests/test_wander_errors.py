@@ -9,6 +9,7 @@ import pytest
 
 from irsfusion import earth, errors, greatcircle as gc, trajectory, wander, wander_errors as we
 from irsfusion.attitude import quat_to_mat
+from irsfusion.state import Taus
 
 DT = 0.01
 K0, K = 1500, 2000  # 20-s windows
@@ -139,7 +140,7 @@ def test_equals_ned_psi_model_without_the_vertical_transport_rate():
     c = quat_to_mat((0.9, 0.1, -0.2, 0.3716))
     c = np.linalg.qr(c)[0]
     f_n, w_b = np.array([0.4, -0.3, -9.6]), np.array([0.01, -0.02, 0.03])
-    taus = (300.0, math.inf, 100.0, math.inf, 1000.0, 60.0)
+    taus = Taus(300.0, math.inf, 100.0, math.inf, 1000.0, 60.0)  # read by name in the kernels
     f_ned = np.zeros((lay.n, lay.n))
     errors.fill_F(f_ned, errors.PSI, lat, h, vn, ve, vd, f_n, c, w_b, lay.ints, taus)
     w = wander.from_ned(np.r_[lat, lon, h, vn, ve, vd, 1.0, 0.0, 0.0, 0.0], 0.0)

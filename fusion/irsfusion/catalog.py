@@ -4,6 +4,10 @@ dimensions from here (importable without numpy or the compiled kernels, so ``irs
 and the report stay light and the report still imports no pipeline code).
 
 ERROR_MODELS   name -> :class:`ErrorModel` (psi, phi); the physics is in :mod:`irsfusion.errors`.
+NAV_FRAMES     name -> :class:`NavFrame` (ned, wander): the frame the mechanization, the error
+               model and the measurement models are written in (``[nav] frame``); the physics
+               is in :mod:`irsfusion.strapdown` / :mod:`irsfusion.wander` and the filter's parts
+               per frame in :mod:`irsfusion.navframe`.
 MEASUREMENTS   innovations.csv ``sensor`` -> :class:`MeasurementInfo`, in the filter's order at
                one IMU sample; the models are in :mod:`irsfusion.measurements`.
 """
@@ -42,6 +46,36 @@ def error_model(name) -> ErrorModel:
         if name == m.name or (not isinstance(name, (str, bool)) and name == m.code):
             return m
     raise ValueError(f"error model must be one of {', '.join(ERROR_MODEL_NAMES)}, got {name!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class NavFrame:
+    """One navigation (mechanization) frame: ``label`` for tables, ``text`` for the report,
+    ``error_models`` the error models written for it, ``nav_size`` the floats of its state row."""
+
+    name: str
+    label: str
+    text: str
+    error_models: tuple[str, ...]
+    nav_size: int
+
+
+NAV_FRAMES = {
+    "ned": NavFrame("ned", "NED", "north-east-down local-level frame (latitude, longitude, height; |lat| <= 89 deg)",
+                    ("psi", "phi"), 10),
+    # thesis Sec. II.1.5, Eq. II.5: alpha_dot = -lon_dot sin(lat) (irsfusion.wander)
+    "wander": NavFrame("wander", "wander azimuth",
+                       "wander-azimuth frame (C_e^w and height; no vertical transport rate, valid over the poles)",
+                       ("psi",), 17),
+}
+NAV_FRAME_NAMES = tuple(NAV_FRAMES)
+
+
+def nav_frame(name) -> NavFrame:
+    """The registered frame of a name; ValueError naming the choices otherwise."""
+    if name not in NAV_FRAMES:
+        raise ValueError(f"frame must be one of {', '.join(repr(f) for f in NAV_FRAME_NAMES)}, got {name!r}")
+    return NAV_FRAMES[name]
 
 
 @dataclasses.dataclass(frozen=True)

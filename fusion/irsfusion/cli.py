@@ -7,7 +7,7 @@ import argparse
 import sys
 import time
 
-from .catalog import ERROR_MODEL_NAMES
+from .catalog import ERROR_MODEL_NAMES, NAV_FRAME_NAMES
 
 
 class _Progress:
@@ -23,7 +23,16 @@ class _Progress:
 def _scenario(args):
     from .scenario import load_scenario
 
-    return load_scenario(args.scenario)
+    return _with_frame(args, load_scenario(args.scenario))
+
+
+def _with_frame(args, sc):
+    """The scenario with ``--frame`` overriding its ``[nav] frame``."""
+    if getattr(args, "frame", None) is None:
+        return sc
+    from .greatcircle import NavConfig
+
+    return sc.replace(nav=NavConfig(args.frame))
 
 
 def _sim(args, sc, progress):
@@ -57,13 +66,14 @@ def print_summary(summaries: dict):
 
 def cmd_simulate(args):
     from . import outputs
+    from .pipeline import truth_frame
 
     p = _Progress(args.quiet)
     sc = _scenario(args)
     sim = _sim(args, sc, p)
     tr = sim.truth
     frames = {
-        "truth": outputs.truth_frame(tr),
+        "truth": truth_frame(tr),
         "imu": outputs.imu_frame(tr.t[1:], sim.imu.dtheta, sim.imu.dv),
         "imu_ideal": outputs.imu_frame(tr.t[1:], tr.dtheta, tr.dv),
     }
@@ -83,19 +93,19 @@ def cmd_simulate(args):
 
 def cmd_free(args):
     from . import outputs
-    from .pipeline import free_summary, run_free_inertial
+    from .pipeline import free_frame, free_summary, refuse_ned_route, run_free_inertial
     from .summaries import json_ready
 
     p = _Progress(args.quiet)
     sc = _scenario(args)
+    refuse_ned_route(sc)
     sim = _sim(args, sc, p)
     p("free-inertial mechanization")
     res = run_free_inertial(sim)
     p("writing outputs")
     step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
     summary = free_summary(sim, res, sc.imu.rate_hz / step)
-    outputs.write_outputs(args.out, {"free": outputs.solution_frame(res.t, res.nav, res.err, slice(None, None, step))},
-                          json_ready(summary))
+    outputs.write_outputs(args.out, {"free": free_frame(res, slice(None, None, step))}, json_ready(summary))
     print_summary({"free": res.summary})
     print(f"wrote {args.out}/free.csv, {args.out}/summary.json")
 
@@ -168,7 +178,7 @@ def _cmd_report(args, stack):
         from .scenario import load_scenario
         from .specs import resolve_imu_spec
 
-        sc = load_scenario(args.source)
+        sc = _with_frame(args, load_scenario(args.source))
         resolve_imu_spec(sc, args.imu)  # validated before any work
         if args.output:
             pdf = Path(args.output)
@@ -207,6 +217,10 @@ def cmd_montecarlo(args):
         from .config import ConfigError
 
         raise ConfigError(f"--runs: must be >= 1, got {args.runs}")
+    from .pipeline import filter_config, refuse_ned_route
+
+    filter_config(sc, args.error_model)  # the error model against the frame, before any work
+    refuse_ned_route(sc)  # NED over a pole: refused before any run
     p(f"{args.runs} runs of {sc.name} on {args.executor}" + (f" ({args.scheduler})" if args.scheduler else ""))
     executor = "dask" if args.scheduler else args.executor
     camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
@@ -271,6 +285,9 @@ def build_parser():
         sp.add_argument("--imu", default=None, help="IMU preset name or spec file overriding the scenario's")
         sp.add_argument("--quiet", action="store_true", help="no progress lines")
         if sp.prog.split()[-1] != "simulate":
+            sp.add_argument("--frame", choices=NAV_FRAME_NAMES, default=None,
+                            help="navigation frame overriding the scenario's [nav] frame (ned; wander: wander azimuth, "
+                                 "over the poles)")
             sp.add_argument("--output-rate-hz", type=float, default=10.0,
                             help="rate of the rows written to the solution CSVs (default 10; 0: every IMU sample); "
                                  "summary figures always use every IMU sample")
@@ -292,6 +309,7 @@ def build_parser():
     sp.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
     sp.add_argument("--imu", default=None, help="IMU preset name or spec file overriding the scenario's")
     sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None)
+    sp.add_argument("--frame", choices=NAV_FRAME_NAMES, default=None, help="navigation frame overriding the scenario's")
     sp.add_argument("--output-rate-hz", type=float, default=10.0, help="rate of the solution CSV rows (default 10)")
     sp.add_argument("--quiet", action="store_true")
     sp.set_defaults(func=cmd_report)

@@ -15,7 +15,7 @@ from . import metrics
 from .timebase import epoch_index
 
 __all__ = [
-    "N_NAV_ERR", "NEES_COLUMNS", "SUMMARY_SENSORS", "errors_vs_truth", "errors_vs_states", "model_errors",
+    "N_NAV_ERR", "NEES_COLUMNS", "SUMMARY_SENSORS", "errors_vs_truth", "errors_vs_truth_ecef", "errors_vs_states", "model_errors",
     "nees_series", "health_frame", "nees_bounds", "nees_stats", "outage_stats", "innovation_stats", "aided_summary",
 ]
 
@@ -31,34 +31,69 @@ def errors_vs_truth(nav, truth) -> dict:
     return metrics.nav_errors(nav, truth.lat, truth.lon, truth.alt, truth.vel_n, truth.quat_nb)
 
 
+def errors_vs_truth_ecef(wnav, truth) -> dict:
+    """Errors computed - true of a wander-frame solution (WNAV rows, :mod:`irsfusion.wander`) formed
+    in ECEF and resolved in the true NED frame at the true position: position C_e^n (r_c - r_t),
+    velocity C_e^n (v_c^e - v_t^e), attitude of the computed C_b^e seen in the true NED frame
+    (C_e^n C_w^e C_b^w; thesis Eq. II.3), so that no computed latitude, longitude or north enters:
+    valid wherever the truth is off the exact pole, for kilometre errors as well (the lat/lon
+    differences of :func:`metrics.nav_errors` are not, within a few kilometres of a pole). Same
+    keys as :func:`errors_vs_truth`."""
+    from . import attitude, earth, wander
+    from .greatcircle import _quat_batch
+
+    w = np.asarray(wnav, float)
+    c_ne = earth.mat_ne(truth.lat, truth.lon)  # (m, 3, 3) C_e^n
+    r_t = getattr(truth, "pos_e", None)
+    if r_t is None:
+        r_t = np.column_stack(earth.lla_to_ecef(truth.lat, truth.lon, truth.alt))
+    v_t = getattr(truth, "vel_e", None)
+    if v_t is None:
+        v_t = np.einsum("kji,kj->ki", c_ne, truth.vel_n)
+    c_we = w[:, :9].reshape(-1, 3, 3)  # C_e^w
+    pos = np.einsum("kij,kj->ki", c_ne, wander.ecef_position(w) - r_t)
+    vel = np.einsum("kij,kj->ki", c_ne, np.einsum("kji,kj->ki", c_we, w[:, 10:13]) - v_t)
+    c_bw = attitude.quat_to_mat_batch(np.ascontiguousarray(w[:, 13:17]))
+    q_c = _quat_batch(np.einsum("kij,kjl,klm->kim", c_ne, np.transpose(c_we, (0, 2, 1)), c_bw))
+    phi, deul = attitude.attitude_error(q_c, truth.quat_nb)
+    return {"pos": pos, "vel": vel, "euler": deul, "phi": phi}
+
+
 def errors_vs_states(nav, ref) -> dict:
     """Errors computed - true of a solution against reference states ``ref`` (m, 10) (lat, lon,
     alt, vN, vE, vD, quat_nb) on the same rows."""
     return metrics.nav_errors(nav, ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3:6], ref[:, 6:10])
 
 
-def model_errors(nav, ref, model, lay_ints) -> np.ndarray:
+def model_errors(nav, ref, model, lay_ints, frame="ned") -> np.ndarray:
     """(m, 9) errors of the states ``nav`` (m, 10) with respect to ``ref`` (m, 10), in the error
     definitions of the filter's model (:func:`irsfusion.errors.nav_error`: psi -- computer-frame
     position/velocity and the psi angle -- or phi), so that an error and the filter's sigma mean
-    the same quantity."""
+    the same quantity. frame "wander": ``nav`` are WNAV rows (m, 17) and the errors those of
+    :func:`irsfusion.wander_errors.nav_error` (psi in the computed wander frame; the true state's
+    wander angle does not enter them)."""
     from . import errors
 
     out = np.empty((len(nav), N_NAV_ERR))
     dx = np.zeros(N_NAV_ERR)
     for j in range(len(nav)):
-        errors.nav_error(np.ascontiguousarray(nav[j]), ref[j], model, lay_ints, dx)
+        if frame == "ned":
+            errors.nav_error(np.ascontiguousarray(nav[j]), ref[j], model, lay_ints, dx)
+        else:
+            from . import wander, wander_errors
+
+            wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
         out[j] = dx
     return out
 
 
-def nees_series(nav, ref, p9, model, layout) -> np.ndarray:
+def nees_series(nav, ref, p9, model, layout, frame="ned") -> np.ndarray:
     """(m, 4) NEES e^T P^-1 e of the 9 navigation error states and of its position / velocity /
     attitude parts (Bar-Shalom, Li & Kirubarajan 2001, Sec. 5.4.2) at m epochs: ``nav``, ``ref``
     (m, 10) the solution and the truth there, ``p9`` (m, 9, 9) the filter's posterior
     covariance of the navigation states; errors in the filter's own definitions
     (:func:`model_errors`)."""
-    e = model_errors(nav, ref, model, layout.ints)
+    e = model_errors(nav, ref, model, layout.ints, frame)
     out = np.empty((len(e), 4))
     for j in range(len(e)):
         p = p9[j]

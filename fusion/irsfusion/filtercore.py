@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import errors
+from . import errors, wander, wander_errors
 from .attitude import quat_rotate, quat_to_mat
 from .state import ALT, LAT, LON, Q0, VD, VE, VN
 from .strapdown import step
@@ -175,6 +175,101 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             est_out[row, i] = est[i]
     nav[LAT], nav[LON], nav[ALT], nav[VN], nav[VE], nav[VD] = lat, lon, h, vn, ve, vd
     nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3] = q[0], q[1], q[2], q[3]
+    prev[0], prev[1], prev[2] = pth[0], pth[1], pth[2]
+    prev[3], prev[4], prev[5] = pdv[0], pdv[1], pdv[2]
+    acc[6] = acc_t
+    return jb
+
+
+@njit(cache=True, inline="always")
+def _put_wnav(out, o, c, h, vx, vy, vz, q):
+    """Write a WNAV row (wander.WNAV_SIZE floats: C_e^w row-major, h, v^w, quat_wb) at out[o:]."""
+    for i in range(9):
+        out[o + i] = c[i]
+    out[o + wander.HGT], out[o + wander.VX], out[o + wander.VY], out[o + wander.VZ] = h, vx, vy, vz
+    for i in range(4):
+        out[o + wander.QW + i] = q[i]
+
+
+@njit(cache=True)
+def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, cov_steps, row0, final,
+              work, acc, nav_out, sd_out, est_out,
+              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec):
+    """The wander-azimuth twin of :func:`propagate` (same arguments without ``model``: the psi
+    model only): nav is the WNAV row (17,) of :mod:`irsfusion.wander` (C_e^w, h, v^w, quat_wb),
+    the mechanization :func:`irsfusion.wander.step`, the error model
+    :func:`irsfusion.wander_errors.fill_F` and the feedback :func:`irsfusion.wander_errors.remove_error`;
+    the increment correction, G Qc G^T (C = C_b^w), the Van Loan step, the covariance sandwich, the
+    baro scalar update and the fixed covariance grid are the shared pieces of :func:`propagate`.
+    A separate kernel because numba compiles one specialization per state layout: taking the
+    frame as a parameter would carry both mechanizations' state in one loop."""
+    n = lay.n
+    F, GQ, Phi, Qd, tmp = work[0], work[1], work[2], work[3], work[4]
+    avec = work[5, 0]
+    xb = work[5, 1]
+    c = (nav[0], nav[1], nav[2], nav[3], nav[4], nav[5], nav[6], nav[7], nav[8])  # C_e^w
+    h, vn, ve, vd = nav[wander.HGT], nav[wander.VX], nav[wander.VY], nav[wander.VZ]  # v^w: x, y, down
+    q = (nav[wander.QW], nav[wander.QW + 1], nav[wander.QW + 2], nav[wander.QW + 3])
+    pth = (prev[0], prev[1], prev[2])
+    pdv = (prev[3], prev[4], prev[5])
+    sth = acc[0:3]
+    sdv = acc[3:6]
+    f_n = np.empty(3)
+    w_b = np.empty(3)
+    sd = np.empty(n)
+    for i in range(n):
+        sd[i] = math.sqrt(P[i, i])
+    nb = baro_idx.shape[0]
+    acc_t = acc[6]
+    for k in range(k0, k1):
+        th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k], est, lay)
+        c, h, vn, ve, vd, q = wander.step(c, h, vn, ve, vd, q, th, vv, pth, pdv, dt[k])
+        pth, pdv = th, vv
+        for i in range(3):
+            sth[i] += th[i]
+            sdv[i] += vv[i]
+        acc_t += dt[k]
+        row = k + 1
+        if (row0 + row) % cov_steps == 0 or (final and row == nav_out.shape[0] - 1):
+            # error model at the current state with the interval's mean f^b and w_ib^b
+            fx, fy, fz = quat_rotate(q, sdv[0] / acc_t, sdv[1] / acc_t, sdv[2] / acc_t)
+            f_n[0], f_n[1], f_n[2] = fx, fy, fz
+            for i in range(3):
+                w_b[i] = sth[i] / acc_t
+            cb = quat_to_mat(q)
+            wander_errors.fill_F(F, c, h, vn, ve, vd, f_n, cb, w_b, lay, tau)
+            errors.fill_GQGt(GQ, cb, qc, lay)
+            errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            _sandwich(P, Phi, Qd, tmp, n)
+            for i in range(n):
+                sd[i] = math.sqrt(P[i, i])
+            for i in range(3):
+                sth[i] = 0.0
+                sdv[i] = 0.0
+            acc_t = 0.0
+        while jb < nb and baro_idx[jb] == row:
+            for i in range(n):
+                xb[i] = 0.0
+            z = (h + vd * baro_back[jb]) - (baro_alt[jb] - est[lay.BARO])
+            ok, nis, y, s = scalar_update(xb, P, baro_hidx, baro_hval, z, baro_r, baro_thr, avec)
+            baro_rec[jb, 0], baro_rec[jb, 1], baro_rec[jb, 2], baro_rec[jb, 3] = nis, 1.0 if ok else 0.0, y, math.sqrt(s)
+            if ok:
+                cur = np.empty(wander.WNAV_SIZE)
+                _put_wnav(cur, 0, c, h, vn, ve, vd, q)
+                new = wander_errors.remove_error(cur, xb, lay)  # closed-loop feedback
+                c = (new[0], new[1], new[2], new[3], new[4], new[5], new[6], new[7], new[8])
+                h, vn, ve, vd = new[wander.HGT], new[wander.VX], new[wander.VY], new[wander.VZ]
+                q = (new[wander.QW], new[wander.QW + 1], new[wander.QW + 2], new[wander.QW + 3])
+                for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
+                    est[i] += xb[i]
+                for i in range(n):
+                    sd[i] = math.sqrt(P[i, i])
+            jb += 1
+        _put_wnav(nav_out[row], 0, c, h, vn, ve, vd, q)
+        for i in range(n):
+            sd_out[row, i] = sd[i]
+            est_out[row, i] = est[i]
+    _put_wnav(nav, 0, c, h, vn, ve, vd, q)
     prev[0], prev[1], prev[2] = pth[0], pth[1], pth[2]
     prev[3], prev[4], prev[5] = pdv[0], pdv[1], pdv[2]
     acc[6] = acc_t

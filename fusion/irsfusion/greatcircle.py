@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from . import attitude, earth
+from .catalog import NAV_FRAME_NAMES
 from .trajectory import Truth, _smooth_profile
 from .units import DEG
 
@@ -327,7 +328,7 @@ def wander_state0(truth: PolarTruth, k: int = 0, alpha: float = 0.0):
 
 # ---- route scenario files ------------------------------------------------------------------
 
-NAV_FRAMES = ("ned", "wander")
+NAV_FRAMES = NAV_FRAME_NAMES  # the frame registry (catalog.NAV_FRAMES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -335,8 +336,9 @@ class NavConfig:
     frame: str = "ned"  # the mechanization frame: "ned" (default) or "wander" (wander azimuth)
 
     def validate(self):
-        if self.frame not in NAV_FRAMES:
-            raise ValueError(f"frame must be one of {', '.join(repr(f) for f in NAV_FRAMES)}, got {self.frame!r}")
+        from .catalog import nav_frame
+
+        nav_frame(self.frame)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -364,59 +366,11 @@ class RouteScenario:
     def duration_s(self) -> float:
         return sum(s.duration_s for s in self.segments)
 
+    def replace(self, **kw) -> "RouteScenario":
+        return dataclasses.replace(self, **kw)
+
 
 _ROUTE_TOP_KEYS = {"name", "description", "seed", "nav", "route", "imu", "gps", "baro", "filter", "segment"}
-
-
-def load_route_scenario(path) -> RouteScenario:
-    """Read and validate a great-circle scenario file (a bundled name such as ``transpolar`` or a
-    path); every error is a ConfigError naming the file and the key."""
-    from pathlib import Path
-
-    from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
-    from .scenario import BaroConfig, FilterConfig, GpsConfig, ImuConfig
-
-    path = Path(path)
-    if not path.is_file() and path.suffix != ".toml":
-        path = resolve_named_file(str(path), "scenarios")
-    data = load_toml(path)
-    unknown = sorted(set(data) - _ROUTE_TOP_KEYS)
-    if unknown:
-        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_ROUTE_TOP_KEYS))})")
-    for key in ("name", "route", "segment"):
-        if key not in data:
-            raise ConfigError(f"{where(path, None, key)}: required key is missing")
-    if not isinstance(data["name"], str):
-        raise ConfigError(f"{where(path, None, 'name')}: expected a string")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"{where(path, None, 'seed')}: expected a non-negative integer, got {seed!r}")
-    desc = data.get("description", "")
-    if not isinstance(desc, str):
-        raise ConfigError(f"{where(path, None, 'description')}: expected a string")
-    segs = data["segment"]
-    if not isinstance(segs, list) or not segs:
-        raise ConfigError(f"{where(path, None, 'segment')}: expected one or more [[segment]] tables")
-    sc = RouteScenario(
-        data["name"], desc, seed,
-        from_mapping(NavConfig, data.get("nav", {}), path, "nav"),
-        from_mapping(RouteStart, data["route"], path, "route"),
-        tuple(from_mapping(RouteSegment, s, path, f"segment[{i}]") for i, s in enumerate(segs)),
-        from_mapping(ImuConfig, data.get("imu", {}), path, "imu"),
-        from_mapping(GpsConfig, data.get("gps", {"enabled": False}), path, "gps"),
-        from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
-        from_mapping(FilterConfig, data.get("filter", {}), path, "filter"),
-        path,
-    )
-    n = round(sc.duration_s * sc.imu.rate_hz)
-    if abs(n / sc.imu.rate_hz - sc.duration_s) > 1e-9 * max(sc.duration_s, 1.0):
-        raise ConfigError(f"{where(path, 'segment')}: total duration {sc.duration_s} s is not a whole number of IMU "
-                          f"intervals at {sc.imu.rate_hz} Hz")
-    try:
-        build_route(sc.start, sc.segments)
-    except ValueError as exc:
-        raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
-    return sc
 
 
 def generate_scenario(sc: RouteScenario) -> PolarTruth:

@@ -37,6 +37,7 @@ class FilterSetup:
     # without them): the part of a log's per-fix sd that is not white measurement noise
     gps_state_var_ned: tuple = (0.0, 0.0, 0.0)
     cfg: object = None  # the scenario.FilterConfig it was built from (measurement models read their keys)
+    frame: str = "ned"  # the navigation frame (catalog.NAV_FRAMES; [nav] frame): its parts in navframe.parts
 
     @property
     def error_model(self):
@@ -45,8 +46,15 @@ class FilterSetup:
 
         return ERROR_MODELS[self.model_name]
 
+    @property
+    def frame_parts(self):
+        """The filter's parts of its navigation frame (:func:`irsfusion.navframe.parts`)."""
+        from .navframe import parts
 
-def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
+        return parts(self.frame)
+
+
+def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned") -> FilterSetup:
     """The filter's process noise, initial covariance and measurement noise from the specs it
     believes in (which may differ from the simulating specs: filter mismatch).
 
@@ -57,13 +65,20 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     as the random-walk intensity q = 2 sigma^2 / tau + rw^2 (Brown & Hwang Sec. 2.9; a
     conservative bound on a first-order Markov process over the flight). GPS Gauss-Markov error:
     states when ``cfg.gps_error_states`` (and the spec has one), otherwise its variance is added
-    to R."""
+    to R. ``frame``: the navigation frame the filter is mechanized in (catalog.NAV_FRAMES); the
+    wander-azimuth frame has the psi model only and no IMU-derived (ZUPT) measurement yet."""
     from . import catalog, state
     from .measurements.baro import Baro
     from .measurements.gps import gm_states
     from .units import DEG
 
     em = catalog.error_model(cfg.error_model)
+    nf = catalog.nav_frame(frame)
+    if em.name not in nf.error_models:
+        raise ValueError(f'error model {em.name!r} is not available in the {nf.label} frame (frame = "{frame}": '
+                         f"{', '.join(nf.error_models)})")
+    if frame != "ned" and getattr(getattr(cfg, "zupt", None), "enabled", False):
+        raise ValueError(f'[filter.zupt] is not available in the {nf.label} frame (frame = "{frame}")')
     gps_states = gm_states(gps_spec, cfg)
     lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + Baro.blocks +
                                    (state.IMU_SCALE if cfg.scale_factor_states else ()) +
@@ -113,7 +128,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
         math.sqrt(baro_spec.variance_m2(include_gm=False)) if baro_spec is not None else 1.0,
         cfg.gate_probability, cfg.cov_interval_s,
         tuple(float(x) for x in d[lay.GPS] ** 2) if gps_states else (0.0, 0.0, 0.0),
-        cfg,
+        cfg, frame,
     )
 
 
@@ -217,10 +232,9 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
     and the carry of the latter after the chunk."""
     from .measurements import IMU_DERIVED
     from .measurements.baro import Baro
-    from .measurements.gps import gps_for_chunk
 
     baro_m = Baro.for_chunk(setup.layout, setup.baro_sigma, t, baro)
-    pos, vel = gps_for_chunk(setup, t, gps, lever_arm_b, use_gps_velocity)
+    pos, vel = setup.frame_parts.gps_for_chunk(setup, t, gps, lever_arm_b, use_gps_velocity)
     models = [pos] + ([vel] if vel is not None else [])
     carry = dict(state.carry)
     for name, m in IMU_DERIVED.items():
@@ -239,10 +253,12 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     indices local to the chunk) and the state after the chunk's last sample."""
     import pandas as pd
 
-    from . import errors, filtercore, kalman
+    from . import errors, kalman
     from .measurements.base import Epoch, apply_epoch, epoch_groups
-    from .state import ALT, LAT, N_NAV, N_NAV_ERR, VD, VE, VN
+    from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
+    fp = setup.frame_parts  # the frame's kernel, feedback and measurement rows (navframe)
+    N_NAV = fp.nav_size
     lay = setup.layout
     li = lay.ints
     n = lay.n
@@ -277,12 +293,12 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         return thresholds[dim]
 
     def run_to(k, kk, jb):
-        return filtercore.propagate(nav, P, est, prev, k, kk, dtheta, dv, dt, setup.model, li, setup.tau, setup.qc,
-                                    cov_steps, row0, final, work, acc, nav_out, sd_out, est_out,
-                                    baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec)
+        args = (nav, P, est, prev, k, kk, dtheta, dv, dt) + ((setup.model,) if fp.name == "ned" else ())
+        return fp.propagate(*args, li, setup.tau, setup.qc, cov_steps, row0, final, work, acc, nav_out, sd_out,
+                            est_out, baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec)
 
     T = np.empty((n, n))
-    needs_T = setup.error_model.needs_T
+    needs_T = setup.error_model.needs_T and fp.needs_T  # the wander rows are psi-form already
 
     def to_model(H):
         """Measurement rows are written for phi-convention errors; psi: H_psi = H_phi T."""
@@ -304,7 +320,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         for m, inn in done:
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(np.sqrt(np.diag(inn.S)))))
         if np.any(x):  # closed-loop feedback and reset
-            nav[:] = errors.remove_error(nav, x, setup.model, li)
+            nav[:] = fp.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
         nav_out[kk] = nav
         sd_out[kk] = np.sqrt(np.diag(P))

@@ -19,8 +19,9 @@ import functools
 
 import numpy as np
 
-from . import __version__, metrics, outputs, strapdown
-from .evaluation import N_NAV_ERR, aided_summary, errors_vs_truth, health_frame, nees_series, outage_stats
+from . import __version__, metrics, outputs
+from .evaluation import (N_NAV_ERR, aided_summary, errors_vs_truth, errors_vs_truth_ecef, health_frame, nees_series,
+                         outage_stats)
 from .frames import aided_frame
 from .navigator import filter_setup, run_aided
 from .simulate import rng_streams, simulate
@@ -40,6 +41,7 @@ class FreeResult:
     nav: np.ndarray  # (n+1, 10)
     err: dict
     summary: dict
+    extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +55,7 @@ class AidedResult:
     innovations: object  # DataFrame
     health: object  # DataFrame: NEES at GPS epochs
     setup: object  # navigator.FilterSetup
+    extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +74,15 @@ def filter_config(sc, error_model=None):
     """The scenario's filter configuration with ``error_model`` overriding its model."""
     cfg = sc.filter if error_model is None else dataclasses.replace(sc.filter, error_model=error_model)
     cfg.validate()
+    from .catalog import nav_frame as frame_info
+
+    nf = frame_info(nav_frame(sc))
+    if cfg.error_model not in nf.error_models:
+        from .config import ConfigError
+
+        key = "--error-model" if error_model is not None else f"{sc.path or sc.name}: filter.error_model"
+        raise ConfigError(f"{key}: {cfg.error_model!r} is not available in the {nf.label} frame ([nav] frame = "
+                          f"\"{nf.name}\" has {', '.join(nf.error_models)})")
     return cfg
 
 
@@ -90,9 +102,40 @@ def truth_of(initial, segments, dt):
     return trajectory.generate(initial, segments, dt)
 
 
+@functools.lru_cache(maxsize=2)
+def route_truth_of(start, segments, dt):
+    """:func:`truth_of` for a great-circle route (:func:`irsfusion.greatcircle.generate`, ECEF truth)."""
+    from . import greatcircle
+
+    return greatcircle.generate(start, segments, dt)
+
+
 def scenario_truth(sc):
-    """The truth trajectory of scenario ``sc`` (:func:`truth_of`, cached)."""
+    """The truth trajectory of scenario ``sc`` (:func:`truth_of` or :func:`route_truth_of`, cached)."""
+    if hasattr(sc, "start"):  # greatcircle.RouteScenario
+        return route_truth_of(sc.start, sc.segments, sc.dt)
     return truth_of(sc.initial, sc.segments, sc.dt)
+
+
+def nav_frame(sc) -> str:
+    """The navigation frame of a scenario (``[nav] frame``, NED by default)."""
+    nav = getattr(sc, "nav", None)
+    return nav.frame if nav is not None else "ned"
+
+
+def check_frame(sc, truth) -> None:
+    """Refuse to mechanize scenario ``sc`` in the NED frame along a truth beyond its latitude limit:
+    a ConfigError (exit 2) naming the latitude, the time and ``[nav] frame = "wander"``
+    (:func:`irsfusion.wander.check_ned_latitude`; the one such check of the pipeline)."""
+    from .config import ConfigError
+    from .wander import check_ned_latitude
+
+    if nav_frame(sc) != "ned":
+        return
+    try:
+        check_ned_latitude(truth.lat, truth.t, source=str(sc.path) if sc.path is not None else sc.name)
+    except ValueError as exc:
+        raise ConfigError(f"{exc} (or pass --frame wander)") from None
 
 
 def output_rows(n_samples: int, dt: float, decimate_s: float) -> np.ndarray:
@@ -111,13 +154,26 @@ def output_rows(n_samples: int, dt: float, decimate_s: float) -> np.ndarray:
 # ---- the runs ----------------------------------------------------------------------------------
 
 
+def refuse_ned_route(sc, truth=None) -> None:
+    """:func:`check_frame` before any simulation for a great-circle route (which may cross a pole)
+    in the NED frame, on its (cached) truth; nothing to do otherwise."""
+    if nav_frame(sc) == "ned" and hasattr(sc, "start"):
+        check_frame(sc, scenario_truth(sc) if truth is None else truth)
+
+
 def run_free_inertial(sim) -> FreeResult:
     """Pure IRS mechanization of the simulated (error-laden) IMU from the true initial state;
-    no aiding at all, vertical channel included."""
+    no aiding at all, vertical channel included; in the scenario's navigation frame
+    (:func:`irsfusion.navframe.run_free`), its NED outputs and errors against truth."""
+    from . import navframe
+
     tr = sim.truth
-    nav = strapdown.run_free(sim.nav0(), np.ascontiguousarray(sim.imu.dtheta), np.ascontiguousarray(sim.imu.dv), sim.dt)
-    err = errors_vs_truth(nav, tr)
-    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err))
+    frame = nav_frame(sim.scenario)
+    check_frame(sim.scenario, tr)
+    fnav = navframe.run_free(sim.nav0(), sim.imu.dtheta, sim.imu.dv, sim.dt, frame)
+    nav, extra = navframe.to_ned(fnav, frame)
+    err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
+    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err), extra)
 
 
 def simulate_summary(sim, files) -> dict:
@@ -142,23 +198,28 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
     ``sim.specs``) and starts from the true state plus an initial error drawn from its own P0
     (position, velocity, attitude) with the ``init`` random stream of the seed
     (:func:`irsfusion.simulate.rng_streams`) unless ``init_rng`` is given."""
-    from . import errors
+    from . import errors, navframe
 
     specs = sim.specs if specs is None else specs
     tr = sim.truth
-    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro)
+    frame = nav_frame(sim.scenario)
+    check_frame(sim.scenario, tr)
+    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
     lay = setup.layout
     rng = init_rng if init_rng is not None else rng_streams(sim.seed)["init"]
     dx0 = np.zeros(lay.n)
     dx0[:N_NAV_ERR] = rng.standard_normal(N_NAV_ERR) * np.sqrt(np.diag(setup.p0)[:N_NAV_ERR])
-    nav0 = errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints)
+    # the initial error is drawn and injected in NED (psi; the wander frame starts with alpha = 0,
+    # its axes those of NED): the same computed initial state in every frame
+    nav0 = navframe.from_ned(errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints), frame)
     lever = sim.scenario.gps.lever_arm_m
-    nav, sd, est, innov, (nidx, p9) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps, sim.baro,
-                                                lever, cfg.gps_velocity)
-    err = errors_vs_truth(nav, tr)
-    nees = nees_series(nav[nidx], tr.nav_state(nidx), p9, setup.model, lay)
+    fnav, sd, est, innov, (nidx, p9) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps,
+                                                 sim.baro, lever, cfg.gps_velocity)
+    nav, extra = navframe.to_ned(fnav, frame)
+    err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
+    nees = nees_series(fnav[nidx], tr.nav_state(nidx), p9, setup.model, lay, frame)
     summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS])
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup)
+    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
@@ -170,6 +231,7 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
     (:func:`scenario_truth`); ``output_rate_hz`` the rate of the rows :func:`compare_frames`
     writes (0: every IMU sample), recorded in the summary."""
     cfg = filter_config(sc, error_model)
+    refuse_ned_route(sc, truth)
     specs = Specs.from_scenario(sc, imu=imu_spec)
     sim = simulate(sc, seed=seed, truth=truth, specs=specs)
     free = run_free_inertial(sim)
@@ -183,6 +245,7 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
         "seed": sim.seed,
         "version": __version__,
         "error_model": cfg.error_model,
+        "nav_frame": nav_frame(sc),
         "created": created or datetime.date.today().isoformat(),
         "imu_rate_hz": sc.imu.rate_hz,
         "output_rate_hz": sc.imu.rate_hz / step,
@@ -217,8 +280,33 @@ def compare_aided_frame(res: CompareResult, rows=slice(None)):
     """aided.csv rows of a compare run (:func:`irsfusion.frames.aided_frame`)."""
     a = res.aided
     err = {k: v[rows] for k, v in a.err.items()}
-    return aided_frame(a.t[rows], a.nav[rows], err, a.sd[rows], a.est[rows], a.setup.layout,
-                       _sensor_truth(res.sim, rows))
+    df = aided_frame(a.t[rows], a.nav[rows], err, a.sd[rows], a.est[rows], a.setup.layout,
+                     _sensor_truth(res.sim, rows))
+    return with_heading_columns(df, a.nav, a.extra, rows)
+
+
+def with_heading_columns(df, nav, extra, rows=slice(None)):
+    """A solution table with the frame's output-only columns beside the true heading (none for
+    NED): ``wander_angle_deg``, ``wander_heading_deg`` (continuous through a pole) and
+    ``grid_heading_deg`` (northern polar grid, wander.grid_heading), inserted after ``yaw_deg``."""
+    if not extra:
+        return df
+    from .attitude import quat_to_euler_batch
+    from .wander import grid_heading, wrap_deg
+
+    yaw = quat_to_euler_batch(np.ascontiguousarray(nav[rows, 6:10]))[:, 2]
+    cols = {"wander_angle_deg": wrap_deg(np.degrees(extra["wander_angle"][rows])),
+            "wander_heading_deg": np.degrees(extra["wander_heading"][rows]),
+            "grid_heading_deg": wrap_deg(np.degrees(grid_heading(yaw, nav[rows, 1])))}
+    at = list(df.columns).index("yaw_deg") + 1 if "yaw_deg" in df.columns else len(df.columns)
+    for i, (k, v) in enumerate(cols.items()):
+        df.insert(at + i, k, v)
+    return df
+
+
+def free_frame(res: FreeResult, rows=slice(None)):
+    """free.csv rows of a free-inertial run (outputs.solution_frame plus the frame's heading columns)."""
+    return with_heading_columns(outputs.solution_frame(res.t, res.nav, res.err, rows), res.nav, res.extra, rows)
 
 
 def compare_frames(res: CompareResult, step: int | None = None) -> dict:
@@ -231,8 +319,8 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     step = res.step if step is None else step
     rows = np.arange(0, len(sim.truth.t), step)
     frames = {
-        "truth": outputs.LazyTable(rows, lambda r: outputs.truth_frame(sim.truth, r)),
-        "free": outputs.LazyTable(rows, lambda r: outputs.solution_frame(res.free.t, res.free.nav, res.free.err, r)),
+        "truth": outputs.LazyTable(rows, lambda r: truth_frame(sim.truth, r)),
+        "free": outputs.LazyTable(rows, lambda r: free_frame(res.free, r)),
         "aided": outputs.LazyTable(rows, lambda r: compare_aided_frame(res, r)),
         "innovations": res.aided.innovations,
         "filter_health": res.aided.health,
@@ -242,6 +330,14 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     if sim.baro is not None:
         frames["baro"] = sim.baro[list(BARO_COLUMNS)]
     return frames
+
+
+def truth_frame(truth, rows=slice(None)):
+    """truth.csv rows (outputs.truth_frame), with ``grid_heading_deg`` for an ECEF (great-circle) truth."""
+    df = outputs.truth_frame(truth, rows)
+    if hasattr(truth, "grid_heading"):
+        df["grid_heading_deg"] = np.degrees(truth.grid_heading[rows])
+    return df
 
 
 def write_compare(res: CompareResult, out_dir) -> list:

@@ -13,6 +13,7 @@ from pathlib import Path
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, repo_root, resolve_named_file, where
 from .measurements.zupt import ZuptConfig
+from .greatcircle import _ROUTE_TOP_KEYS, NavConfig, RouteScenario, RouteSegment, RouteStart, build_route
 from .trajectory import InitialState, Segment
 
 
@@ -84,6 +85,7 @@ class Scenario:
     baro: BaroConfig
     filter: FilterConfig
     path: Path | None = None
+    nav: NavConfig = NavConfig()  # [nav]: the mechanization frame (greatcircle.NavConfig; NED default)
 
     @property
     def dt(self) -> float:
@@ -97,7 +99,7 @@ class Scenario:
         return dataclasses.replace(self, **kw)
 
 
-_TOP_KEYS = {"name", "description", "seed", "initial", "imu", "gps", "baro", "filter", "segment"}
+_TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "gps", "baro", "filter", "segment"}
 
 
 def default_scenario_path() -> Path:
@@ -110,6 +112,8 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     if not path.is_file() and path.suffix != ".toml":
         path = resolve_named_file(str(path), "scenarios")
     data = load_toml(path)
+    if "route" in data and "initial" not in data:  # the great-circle format (README "Great-circle scenarios")
+        return load_route_scenario(path)
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
@@ -134,7 +138,8 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     gps = from_mapping(GpsConfig, data.get("gps", {"enabled": False}), path, "gps")
     baro = from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro")
     filt = from_mapping(FilterConfig, data.get("filter", {}), path, "filter")
-    sc = Scenario(name, desc, seed, initial, segments, imu, gps, baro, filt, path)
+    nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
+    sc = Scenario(name, desc, seed, initial, segments, imu, gps, baro, filt, path, nav)
     total = sc.duration_s
     n = round(total * imu.rate_hz)
     if abs(n / imu.rate_hz - total) > 1e-9 * max(total, 1.0):
@@ -145,6 +150,52 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
 
     try:
         build_profiles(initial, segments)
+    except ValueError as exc:
+        raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
+    return sc
+
+
+def load_route_scenario(path) -> RouteScenario:
+    """Read and validate a great-circle scenario file (a bundled name such as ``transpolar`` or a
+    path); every error is a ConfigError naming the file and the key."""
+    path = Path(path)
+    if not path.is_file() and path.suffix != ".toml":
+        path = resolve_named_file(str(path), "scenarios")
+    data = load_toml(path)
+    unknown = sorted(set(data) - _ROUTE_TOP_KEYS)
+    if unknown:
+        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_ROUTE_TOP_KEYS))})")
+    for key in ("name", "route", "segment"):
+        if key not in data:
+            raise ConfigError(f"{where(path, None, key)}: required key is missing")
+    if not isinstance(data["name"], str):
+        raise ConfigError(f"{where(path, None, 'name')}: expected a string")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{where(path, None, 'seed')}: expected a non-negative integer, got {seed!r}")
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise ConfigError(f"{where(path, None, 'description')}: expected a string")
+    segs = data["segment"]
+    if not isinstance(segs, list) or not segs:
+        raise ConfigError(f"{where(path, None, 'segment')}: expected one or more [[segment]] tables")
+    sc = RouteScenario(
+        data["name"], desc, seed,
+        from_mapping(NavConfig, data.get("nav", {}), path, "nav"),
+        from_mapping(RouteStart, data["route"], path, "route"),
+        tuple(from_mapping(RouteSegment, s, path, f"segment[{i}]") for i, s in enumerate(segs)),
+        from_mapping(ImuConfig, data.get("imu", {}), path, "imu"),
+        from_mapping(GpsConfig, data.get("gps", {"enabled": False}), path, "gps"),
+        from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
+        from_mapping(FilterConfig, data.get("filter", {}), path, "filter"),
+        path,
+    )
+    n = round(sc.duration_s * sc.imu.rate_hz)
+    if abs(n / sc.imu.rate_hz - sc.duration_s) > 1e-9 * max(sc.duration_s, 1.0):
+        raise ConfigError(f"{where(path, 'segment')}: total duration {sc.duration_s} s is not a whole number of IMU "
+                          f"intervals at {sc.imu.rate_hz} Hz")
+    try:
+        build_route(sc.start, sc.segments)
     except ValueError as exc:
         raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
     return sc

@@ -72,7 +72,12 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
     if specs is None:
         specs = Specs.from_scenario(sc, imu=imu_spec)
     if truth is None:
-        truth = trajectory.generate(sc.initial, sc.segments, sc.dt)
+        if hasattr(sc, "start"):  # a great-circle route scenario: the ECEF truth (greatcircle)
+            from .greatcircle import generate_scenario
+
+            truth = generate_scenario(sc)
+        else:
+            truth = trajectory.generate(sc.initial, sc.segments, sc.dt)
     rng = rng_streams(seed)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
     gps = baro = None

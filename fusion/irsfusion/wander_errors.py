@@ -120,7 +120,7 @@ def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
     body rate w_ib_b (3-seq, for the scale-factor columns), lay = errors.StateLayout.ints,
     tau = errors.NoiseParams.taus. The sensor-error blocks are those of errors.fill_F with C = C_b^w
     (Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay[0], lay[1], lay[2], lay[3], lay[4], lay[5], lay[6], lay[7], lay[8]
+    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
@@ -141,20 +141,21 @@ def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
             F[vel + i, sa] = cb[i, 0] * fbx
             F[vel + i, sa + 1] = cb[i, 1] * fby
             F[vel + i, sa + 2] = cb[i, 2] * fbz
-    kg, ka, kb = _inv_tau(tau[0]), _inv_tau(tau[1]), _inv_tau(tau[2])
+    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
     for i in range(3):
         F[bg + i, bg + i] = -kg
         F[ba + i, ba + i] = -ka
-    F[baro, baro] = -kb
+    if baro >= 0:
+        F[baro, baro] = -kb
     if sg >= 0:
-        ks, kf = _inv_tau(tau[3]), _inv_tau(tau[4])
+        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
         for i in range(3):
             F[sg + i, sg + i] = -ks
             F[sa + i, sa + i] = -kf
-    if len(lay) > 17 and lay[17] >= 0:
-        kp = _inv_tau(tau[5])
+    if lay.GPS >= 0:
+        kp = _inv_tau(tau.GPS)
         for i in range(3):
-            F[lay[17] + i, lay[17] + i] = -kp
+            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
 
 
 # ---- error definitions applied to WNAV states --------------------------------------------------
@@ -270,7 +271,7 @@ def error_matrices(wnav, f_b, w_ib_b, layout: errors.StateLayout, noise: errors.
     f_w = cb @ np.asarray(f_b, float)
     F = np.zeros((layout.n, layout.n))
     fill_F(F, tuple(w[:9]), w[9], w[10], w[11], w[12], f_w, cb, np.ascontiguousarray(w_ib_b, dtype=float),
-           layout.ints, tuple(map(float, noise.taus)))
+           layout.ints, noise.taus)
     G = np.zeros((layout.n, layout.n_noise))
     fill_G(G, cb, layout.ints)
     return F, G, np.diag(errors.noise_intensity(noise, layout))
@@ -290,7 +291,7 @@ def free_covariance(wnav, dtheta, dv, dt, p0, qc, layout: errors.StateLayout, ta
     out = np.empty((len(rows), layout.n, layout.n))
     P = np.array(p0, float)
     out[0] = P
-    taus = tuple(map(float, tau))
+    taus = type(tau)(*map(float, tau))  # state.Taus, read by name in fill_F
     qc = np.ascontiguousarray(qc, dtype=float)
     for j in range(1, len(rows)):
         a, b = rows[j - 1], rows[j]
