@@ -10,7 +10,7 @@ import sys
 
 from .progress import Progress as _Progress
 
-from .catalog import ERROR_MODEL_NAMES
+from .catalog import ERROR_MODEL_NAMES, NAV_FRAME_NAMES
 
 
 def _write(p, out, frames, summary=None, fmt="csv"):
@@ -25,10 +25,19 @@ def _scenario(args):
     from .checks import refuse_outputs_over_inputs, scenario_inputs
     from .scenario import load_scenario
 
-    sc = load_scenario(args.scenario)
+    sc = _with_frame(args, load_scenario(args.scenario))
     if getattr(args, "out", None) is not None:  # before any computation (issue 18)
         refuse_outputs_over_inputs(scenario_inputs(sc, getattr(args, "imu", None)), args.out)
     return sc
+
+
+def _with_frame(args, sc):
+    """The scenario with ``--frame`` overriding its ``[nav] frame``."""
+    if getattr(args, "frame", None) is None:
+        return sc
+    from .greatcircle import NavConfig
+
+    return sc.replace(nav=NavConfig(args.frame))
 
 
 def _sim(args, sc, progress, kernels=None):
@@ -69,6 +78,7 @@ def print_summary(summaries: dict):
 
 def cmd_simulate(args):
     from . import outputs
+    from .pipeline import truth_frame
 
     p = _Progress(args.quiet)
     p("loading the scenario")
@@ -76,7 +86,7 @@ def cmd_simulate(args):
     sim = _sim(args, sc, p)
     tr = sim.truth
     frames = {
-        "truth": outputs.truth_frame(tr),
+        "truth": truth_frame(tr),
         "imu": outputs.imu_frame(tr.t[1:], sim.imu.dtheta, sim.imu.dv),
         "imu_ideal": outputs.imu_frame(tr.t[1:], tr.dtheta, tr.dv),
     }
@@ -95,20 +105,20 @@ def cmd_simulate(args):
 
 def cmd_free(args):
     from . import outputs
-    from .pipeline import free_summary, run_free_inertial
+    from .pipeline import free_frame, free_summary, refuse_ned_route, run_free_inertial
     from .progress import PROBE_FREE
     from .summaries import json_ready
 
     p = _Progress(args.quiet)
     p("loading the scenario")
     sc = _scenario(args)
+    refuse_ned_route(sc)
     sim = _sim(args, sc, p, PROBE_FREE)
     p("free-inertial mechanization")
     res = run_free_inertial(sim)
     step = outputs.decimation_step(sc.imu.rate_hz, args.output_rate_hz)
     summary = free_summary(sim, res, sc.imu.rate_hz / step)
-    paths = _write(p, args.out, {"free": outputs.solution_frame(res.t, res.nav, res.err, slice(None, None, step))},
-                   json_ready(summary), args.format)
+    paths = _write(p, args.out, {"free": free_frame(res, slice(None, None, step))}, json_ready(summary), args.format)
     print_summary({"free": res.summary})
     print("wrote " + ", ".join(str(x) for x in paths))
 
@@ -189,7 +199,7 @@ def _cmd_report(args, stack):
         from .scenario import load_scenario
         from .specs import resolve_imu_spec
 
-        sc = load_scenario(args.source)
+        sc = _with_frame(args, load_scenario(args.source))
         resolve_imu_spec(sc, args.imu)  # validated before any work
         if args.output:
             pdf = Path(args.output)
@@ -236,6 +246,11 @@ def cmd_montecarlo(args):
         from .config import ConfigError
 
         raise ConfigError(f"--workers: must be >= 1 (omit the option for all cores), got {args.workers}")
+
+    from .pipeline import filter_config, refuse_ned_route
+
+    filter_config(sc, args.error_model)  # the error model against the frame, before any work
+    refuse_ned_route(sc)  # NED over a pole: refused before any run
     p(f"{args.runs} runs of {sc.name} on {args.executor}" + (f" ({args.scheduler})" if args.scheduler else ""))
     p.compile_notice()
     executor = "dask" if args.scheduler else args.executor
@@ -381,7 +396,7 @@ def build_parser():
                         help="table file format: CSV at round-trip precision or Parquet; same columns and values "
                              "(default csv)")
 
-    def common(sp, out_required=True, rate=True):
+    def common(sp, out_required=True, rate=True, frame=True):
         sp.add_argument("scenario", nargs="?", default=None,
                         help="scenario TOML file or bundled name ('irsfusion presets'; default: algiers)")
         sp.add_argument("--out", required=out_required, metavar="DIR", help="output directory")
@@ -390,13 +405,17 @@ def build_parser():
                         help="IMU spec (bundled name or TOML file) overriding the scenario's")
         sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
         fmt_option(sp)
+        if frame:
+            sp.add_argument("--frame", choices=NAV_FRAME_NAMES, default=None,
+                            help="navigation frame overriding the scenario's [nav] frame (ned; wander: wander azimuth, "
+                                 "valid over the poles)")
         if rate:
             sp.add_argument("--output-rate-hz", type=_rate, default=10.0, metavar="HZ",
                             help="rate of the rows written to the solution tables (default 10; 0: every IMU sample); "
                                  "summary figures always use every IMU sample")
 
     sp = parser("simulate", "simulate truth, IMU, GPS and baro; write them as tables")
-    common(sp, rate=False)
+    common(sp, rate=False, frame=False)
     sp.set_defaults(func=cmd_simulate)
     sp = parser("free", "run the free-inertial baseline against truth")
     common(sp)
@@ -419,6 +438,8 @@ def build_parser():
                     help="error-state model (scenario source only; default: the scenario's)")
     sp.add_argument("--output-rate-hz", type=_rate, default=10.0, metavar="HZ",
                     help="rate of the solution table rows of the run (scenario source only; default 10)")
+    sp.add_argument("--frame", choices=NAV_FRAME_NAMES, default=None,
+                    help="navigation frame overriding the scenario's (scenario source only)")
     fmt_option(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_report)

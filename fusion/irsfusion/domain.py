@@ -87,7 +87,9 @@ def check_flight(initial, segments, source, frame: str = "ned", baro_spec=None) 
     checks = [
         (np.abs(lat_deg) > lat_lim, lat_deg, "latitude", "deg",
          f"beyond the {frame.upper()} frame's limit |lat| <= {lat_lim:g} deg (transport rate tan(lat) at the pole); "
-         'a polar flight needs the wander-azimuth frame: [nav] frame = "wander"'),
+         'a polar flight needs the wander-azimuth frame: [nav] frame = "wander", flown as a great-circle '
+         'route scenario ([route] table, README "Great-circle scenarios"; the [initial]/[[segment]] truth '
+         'generator is NED-based)'),
         (h < ALT_MIN_M, h, "altitude", "m", f"below {ALT_MIN_M:g} m (no ellipsoidal height on earth is that low)"),
         (h > ALT_MAX_M, h, "altitude", "m",
          f"above {ALT_MAX_M / 1000:g} km (aircraft envelope; the normal-gravity height series is a near-earth expansion)"),
