@@ -16,7 +16,7 @@ from .timebase import epoch_index
 
 __all__ = [
     "N_NAV_ERR", "NEES_COLUMNS", "SUMMARY_SENSORS", "errors_vs_truth", "errors_vs_states", "model_errors",
-    "nees_series", "health_frame", "nees_bounds", "nees_stats", "outage_stats", "innovation_stats", "aided_summary",
+    "nees_series", "health_frame", "nees_bounds", "nees_stats", "outage_stats", "innovation_stats", "reset_stats", "aided_summary",
 ]
 
 N_NAV_ERR = 9  # navigation error states: position (3), velocity (3), attitude (3)
@@ -128,17 +128,30 @@ def innovation_stats(innov) -> dict:
     return s
 
 
-def aided_summary(base: dict, innov, setup, nees=None, err_pos=None, sd_pos=None) -> dict:
+def reset_stats(resets) -> dict:
+    """The resets of a run (rows of :data:`irsfusion.measurements.recovery.RESET_COLUMNS`):
+    ``resets`` their number, ``resets_by_sensor`` and ``reset_list`` (time, sensor, states, size)."""
+    by = {}
+    for r in resets:
+        by[r[1]] = by.get(r[1], 0) + 1
+    return {"resets": len(resets), "resets_by_sensor": by,
+            "reset_list": [{"t_s": float(r[0]), "sensor": r[1], "states": r[2], "rejected_for_s": float(r[3]),
+                            "d_pos_m": float(r[5]), "d_vel_mps": float(r[6])} for r in resets]}
+
+
+def aided_summary(base: dict, innov, setup, nees=None, err_pos=None, sd_pos=None, resets=()) -> dict:
     """The ``"aided"`` block of summary.json, the same keys for compare, run and each Monte
     Carlo run: ``base`` (:func:`metrics.summarize` of the errors against truth, plus what the
     caller adds), NEES statistics when ``nees`` (m, 4) is given (a truth), the fraction of
     position errors inside 3 sigma (``err_pos``, ``sd_pos`` (k, 3) on the same rows), the
-    innovation counts and mean NIS, the error model and the number of states."""
+    innovation counts and mean NIS, the resets (:func:`reset_stats`), the error model and the
+    number of states."""
     s = dict(base)
     if nees is not None:
         s.update(nees_stats(nees))
     if err_pos is not None:
         s["frac_within_3sigma"] = float((np.abs(err_pos) <= 3.0 * sd_pos).mean())
     s.update(innovation_stats(innov))
+    s.update(reset_stats(resets))
     s.update(error_model=setup.model_name, n_states=setup.layout.n)
     return s

@@ -147,6 +147,8 @@ class AidedState:
     row0: int
     cov_steps: int
     carry: tuple = ()  # ((name, value), ...)
+    gate: tuple = ()  # the rejection streak per sensor (measurements.recovery.Tracker.carry)
+    resets: tuple = ()  # the resets so far in the run, rows of measurements.recovery.RESET_COLUMNS
 
 
 def aided_start(t, dtheta, dv, dt, nav0, setup: FilterSetup) -> AidedState:
@@ -241,6 +243,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
 
     from . import errors, filtercore, kalman
     from .measurements.base import Epoch, apply_epoch, epoch_groups
+    from .measurements.recovery import Tracker, recover
     from .state import ALT, LAT, N_NAV, N_NAV_ERR, VD, VE, VN
 
     lay = setup.layout
@@ -295,14 +298,27 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     nees_idx, nees_p = [], []
     ep = Epoch(float(t[0]), nav, est, prev, 1.0, state.t_decay)
     k, jb = 0, 0
+    rcfg = getattr(setup.cfg, "reset", None)
+    tracker = Tracker(state.gate)
+    resets = list(state.resets)
+
+    def baro_health(jb0, jb1):  # the compiled loop's baro verdicts into the rejection streak
+        if rcfg is not None and rcfg.enabled:
+            for i in range(jb0, jb1):
+                tracker.update("baro", float(t[baro_m.rows[i]]), bool(b_rec[i, 1]), rcfg.baro_after_s)
+
     for kk, group in epoch_groups(models):
         if kk > k:
+            jb0 = jb
             jb = run_to(k, kk, jb)
+            baro_health(jb0, jb)
             k = kk
         ep.t, ep.dt_prev = t[kk], dt[kk - 1]
         x, done = apply_epoch(group, ep, np.zeros(n), P, to_model, gate)
         for m, inn in done:
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(np.sqrt(np.diag(inn.S)))))
+        if rcfg is not None and rcfg.enabled:
+            x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = errors.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
@@ -313,7 +329,9 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             nees_idx.append(kk)
             nees_p.append(P[:N_NAV_ERR, :N_NAV_ERR].copy())
     if k < nsamp:
+        jb0 = jb
         jb = run_to(k, nsamp, jb)
+        baro_health(jb0, jb)
     cols = list(INNOVATION_COLUMNS)
     frames = [pd.DataFrame(innov, columns=cols)]
     if len(baro_m.rows):
@@ -325,7 +343,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     innov_df = innov_df.sort_values(["t_s", "sensor"], kind="stable").reset_index(drop=True)
     innov_df["accepted"] = innov_df["accepted"].astype(int)
     new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(ep.t_decay), row0 + nsamp,
-                           cov_steps, carry)
+                           cov_steps, carry, tracker.carry(), tuple(resets))
     return (nav_out, sd_out, est_out, innov_df,
             (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, N_NAV_ERR, N_NAV_ERR)), new_state)
 

@@ -22,7 +22,7 @@ import numpy as np
 from . import __version__, metrics, outputs, strapdown
 from .evaluation import N_NAV_ERR, aided_summary, errors_vs_truth, health_frame, nees_series, outage_stats
 from .frames import aided_frame
-from .navigator import filter_setup, run_aided
+from .navigator import aided_start, filter_setup, run_aided, run_aided_chunk
 from .simulate import rng_streams, simulate
 from .specs import Specs, spec_dict
 from .summaries import filter_block, header
@@ -53,6 +53,7 @@ class AidedResult:
     innovations: object  # DataFrame
     health: object  # DataFrame: NEES at GPS epochs
     setup: object  # navigator.FilterSetup
+    resets: tuple = ()  # rows of measurements.recovery.RESET_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,12 +154,13 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
     dx0[:N_NAV_ERR] = rng.standard_normal(N_NAV_ERR) * np.sqrt(np.diag(setup.p0)[:N_NAV_ERR])
     nav0 = errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints)
     lever = sim.scenario.gps.lever_arm_m
-    nav, sd, est, innov, (nidx, p9) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps, sim.baro,
-                                                lever, cfg.gps_velocity)
+    st0 = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)  # run_aided, keeping the end state
+    nav, sd, est, innov, (nidx, p9), st = run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps,
+                                                          sim.baro, lever, cfg.gps_velocity, final=True)
     err = errors_vs_truth(nav, tr)
     nees = nees_series(nav[nidx], tr.nav_state(nidx), p9, setup.model, lay)
-    summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS])
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup)
+    summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS], st.resets)
+    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, st.resets)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
@@ -237,6 +239,10 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
         "innovations": res.aided.innovations,
         "filter_health": res.aided.health,
     }
+    if res.aided.resets:  # resets.csv only when the gate-health recovery acted
+        from .measurements.recovery import reset_frame
+
+        frames["resets"] = reset_frame(res.aided.resets)
     if sim.gps is not None:
         frames["gps"] = sim.gps
     if sim.baro is not None:

@@ -49,6 +49,26 @@ def fix_white_variance(gps, state_var_ned):
     return var, (j, int(np.flatnonzero(~(var[j] > 0))[0]))
 
 
+# receiver "no fix" / "unknown accuracy" placeholders written into an accuracy column (NMEA GST
+# and receiver-log conventions): taken as no accuracy report at all
+SD_PLACEHOLDERS_M = (9999.0, 99.99, 999.9, 99999.0)
+
+
+def implausible_sd(gps, max_sd_m):
+    """Mask of the fixes whose own accuracy report (sd_north_m, sd_east_m, sd_down_m) cannot be
+    believed: not finite, zero or negative, above ``max_sd_m`` or a known placeholder
+    (:data:`SD_PLACEHOLDERS_M`). PX4 EKF2 and ArduPilot EKF3 treat such a report as no fix
+    (EKF2 gps checks ``EKF2_REQ_EPH``/``EKF2_REQ_EPV``; EKF3 ``GPS_REQ_ACC``): the fix is dropped
+    rather than fused with a meaningless weight. All False without the columns."""
+    if not set(GPS_SD_COLUMNS) <= set(gps.columns):
+        return np.zeros(len(gps), bool)
+    sd = gps[list(GPS_SD_COLUMNS)].to_numpy(float)
+    bad = ~np.isfinite(sd) | (sd <= 0.0) | (sd > max_sd_m)
+    for v in SD_PLACEHOLDERS_M:
+        bad |= np.isclose(sd, v, rtol=0.0, atol=1e-6)
+    return bad.any(axis=1)
+
+
 class GpsPosition(Measurement):
     name = "gps_pos"
     dim = 3

@@ -41,6 +41,24 @@ def _frame_info(df, path, off):
             "t_first_s": float(df["t_s"].iloc[0]), "t_last_s": float(df["t_s"].iloc[-1])}
 
 
+def _drop_implausible_sd(rf, gps):
+    """The fixes whose own accuracy report is implausible (:func:`measurements.gps.implausible_sd`)
+    are missing fixes: dropped before the initialization (so the initial position and its
+    covariance never come from one) and the filter; (gps, count, the first 10 times)."""
+    from ..measurements.gps import implausible_sd
+
+    bad = implausible_sd(gps, rf.gps.max_sd_m)
+    if not bad.any():
+        return gps, 0, []
+    first = [float(x) for x in gps["t_s"].to_numpy()[bad][:10]]
+    out = gps[~bad].reset_index(drop=True)
+    out.attrs = dict(gps.attrs)
+    if len(out) == 0:
+        raise LogError(f"{rf.gps_path}: every fix reports an implausible accuracy (sd above [gps] max_sd_m = "
+                       f"{rf.gps.max_sd_m!r} m in {rf.path}, a placeholder, zero or negative): no usable GPS fix")
+    return out, int(bad.sum()), first
+
+
 @dataclasses.dataclass
 class Inputs:
     chunks: object  # iterator of ImuLog
@@ -94,8 +112,12 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         raise LogError(f"{rf.gps_path}: [gps] sd = \"log\" in {rf.path} needs the columns "
                        f"{', '.join(GPS_SD_COLUMNS)} (the fixes' own sigmas); the log has none")
     sd_source = "log" if has_sd and rf.gps.sd != "spec" else "spec"
+    n_bad_sd, bad_t = 0, []
+    if sd_source == "log":
+        gps, n_bad_sd, bad_t = _drop_implausible_sd(rf, gps)
     if sd_source == "spec" and has_sd:
         gps = gps.drop(columns=list(GPS_SD_COLUMNS))
     if info["gps"] is not None:
-        info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source)
+        info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source,
+                           implausible_sd=n_bad_sd, implausible_sd_first_t_s=bad_t, max_sd_m=rf.gps.max_sd_m)
     return Inputs(chunks, gps, baro, truth, info, whole)

@@ -58,8 +58,13 @@ class GpsSection:
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     time_offset_s: float = 0.0
     sd: str = "auto"  # position noise per fix: "auto" | "log" | "spec" (GPS_SD_CHOICES)
+    max_sd_m: float = 100.0  # a fix reporting a larger sd (or a placeholder, 0, negative) is missing
+    lag_warn_s: float = 0.1  # warn when the velocity innovations show a GPS time-tag lag above this
 
     def validate(self):
+        for k in ("max_sd_m", "lag_warn_s"):
+            if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
+                raise ValueError(f"{k} must be a finite number > 0, got {getattr(self, k)}")
         if self.sd not in GPS_SD_CHOICES:
             raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
 

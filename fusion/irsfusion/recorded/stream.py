@@ -277,9 +277,15 @@ class AidedStream:
         frames["aided"] = aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None else None, sd,
                                       est, lay)
         frames["innovations"] = innov
-        summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval),
+        resets = self.state.resets if self.state is not None else ()
+        if resets:  # resets.csv only when the gate-health recovery acted
+            from ..measurements.recovery import reset_frame
+
+            frames["resets"] = reset_frame(resets)
+        summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval, resets),
                 "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}
+        summ["gps_lag"] = _gps_lag(rf, innov, g)
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
@@ -288,6 +294,25 @@ class AidedStream:
         nav, sd, est = self.full if self.full is not None else (None, None, None)
         arrays = dict(aided_nav=nav, aided_sd=sd, aided_est=est, innovations=innov, setup=setup, gps_used=g, baro_used=b)
         return frames, summ, arrays
+
+
+def _gps_lag(rf, innov, gps):
+    """The GPS time-tag lag the velocity innovations show
+    (:func:`irsfusion.measurements.recovery.gps_lag_estimate`), with a warning naming the key
+    when it exceeds ``[gps] lag_warn_s``; None without GPS velocity."""
+    from ..measurements.recovery import gps_lag_estimate
+
+    est = gps_lag_estimate(innov, gps)
+    if est is None:
+        return None
+    tau, n, sd_a = est
+    out = {"estimate_s": tau, "n_fixes": n, "along_track_accel_sd_mps2": sd_a, "warn_above_s": rf.gps.lag_warn_s,
+           "warning": None}
+    if abs(tau) > rf.gps.lag_warn_s:
+        out["warning"] = (f"the GPS velocity innovations correlate with the along-track acceleration as a time-tag lag of "
+                          f"{tau:+.3f} s ({n} fixes): the fixes look {'late' if tau > 0 else 'early'}; set [gps] "
+                          f"time_offset_s = {rf.gps.time_offset_s - tau:.3g} in {rf.path} (it is added to the fix times)")
+    return out
 
 
 def _check_baro_inside(rf, b, baro_all, t0, t1):

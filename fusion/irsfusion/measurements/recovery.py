@@ -1,0 +1,234 @@
+"""Gate health and recovery: a sensor the chi-square gate rejects without pause is taken, after
+a time, as evidence that the filter (not the sensor) is wrong, and the states the sensor
+observes are reset to it.
+
+Reference practice: PX4 EKF2 (``EKF2_*_GATE`` innovation test ratios and the reset of position
+and velocity to GPS once the GPS innovations have failed the test for ``reset_timeout_max``,
+ekf2/EKF/gps_control.cpp; the emergency yaw reset when the velocity innovations fail, there from
+the EKF-GSF yaw estimator) and ArduPilot EKF3 (``gpsRetryTime`` / ``hgtRetryTime``: after that
+time of rejected GPS position/velocity or height the states are reset to the measurement,
+AP_NavEKF3_PosVelFusion.cpp ``ResetPosition``/``ResetVelocity``/``ResetHeight``). Here, per
+sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
+
+- the rejection streak starts at the first rejected epoch after an accepted one, and restarts
+  when two measurements of the sensor are more than the timeout apart (a GPS outage is no
+  evidence: only a timeout's worth of data that all disagree is);
+- when the streak lasts ``[filter.reset] gps_after_s`` (GPS) or ``baro_after_s`` (baro), the
+  reset: the reset states' rows and columns of P are cleared and their variances set to a
+  diffuse value (sd 1e5 m, 1e3 m/s), then the measurement is applied ungated; the update of a
+  diffuse prior puts the states at the measurement and their covariance at the measurement's own
+  (Kalman update with P^-1 -> 0: x = H^-1 z, P = H^-1 R H^-T; Groves 2013 Sec. 3.2.4). GPS
+  position: position and velocity (the velocity fix too when present; EKF3 resets both);
+  GPS velocity (rejected while positions pass): velocity; baro: the baro bias state (the
+  next reading is taken with a diffuse bias prior).
+- heading: at a GPS reset with a velocity fix at a speed above ``course_min_speed_mps``, the
+  angle between the INS and the GPS horizontal velocity (course difference, Groves Sec. 10.1
+  course over ground) is the velocity innovations' evidence of a heading error; when it exceeds
+  3 times its own sigma (sigma_v sqrt(2) / speed) the yaw variance is raised to at least that
+  angle squared plus ``yaw_sd_deg`` squared and its correlations cleared, so that the following
+  GPS velocity fixes under horizontal acceleration re-estimate the heading (psi x a observability,
+  Groves Sec. 14.2.4) instead of being rejected.
+
+Each reset is logged (time, sensor, the states reset, the streak length, the size of the
+correction in position, velocity and yaw) in the aided state and reported as resets.csv and in
+summary.json (``resets``). Defaults: GPS 5 s (five 1-Hz fixes: with the 0.9999 gate the chance of
+five false rejections in a row on consistent data is 1e-20; PX4's reset_timeout_max is 7 s,
+EKF3's gpsRetryTime 10 s for a vehicle without airspeed), baro 5 s (EKF3 hgtRetryTime 5 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "reset_frame", "course_difference", "gps_lag_estimate"]
+
+# resets.csv
+RESET_COLUMNS = ("t_s", "sensor", "states", "rejected_for_s", "n_rejected", "d_pos_m", "d_vel_mps", "course_diff_deg",
+                 "sd_pos_after_m", "sd_vel_after_mps", "sd_yaw_after_deg")
+DIFFUSE_VAR = {"POS": 1e10, "VEL": 1e6, "BARO": 1e10}  # sd 1e5 m, 1e3 m/s, 1e5 m: P^-1 ~ 0 against any fix
+
+
+@dataclasses.dataclass(frozen=True)
+class ResetConfig:
+    """``[filter.reset]`` of a scenario or run file."""
+
+    enabled: bool = True
+    gps_after_s: float = 5.0  # continuous GPS rejection before position/velocity are reset to GPS
+    baro_after_s: float = 5.0  # continuous baro rejection before the baro bias is reset
+    course_min_speed_mps: float = 5.0  # the course difference says something about heading above it
+    yaw_sd_deg: float = 2.0  # added (in quadrature) to the course difference for the yaw variance
+
+    def validate(self):
+        for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+
+
+class Tracker:
+    """The rejection streak of each sensor: (t of the first rejection of the streak or NaN,
+    t of the sensor's last measurement, rejections in the streak), carried across chunks as a
+    tuple (:meth:`carry`)."""
+
+    def __init__(self, carry=()):
+        self.s = {k: tuple(v) for k, v in carry}
+
+    def carry(self):
+        return tuple(sorted(self.s.items()))
+
+    def update(self, sensor, t, accepted, after_s):
+        """Record one gated measurement; True when the streak has lasted ``after_s``."""
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        if accepted:
+            first, n = math.nan, 0
+        elif math.isnan(first) or t - last > after_s:
+            first, n = t, 1
+        else:
+            n += 1
+        self.s[sensor] = (first, float(t), n)
+        return (not accepted) and t - first >= after_s - 1e-9
+
+    def streak(self, sensor):
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        return (0.0 if math.isnan(first) else last - first), n
+
+    def due(self, sensor, after_s):
+        """The sensor's last verdict was a rejection and its streak has lasted ``after_s``."""
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        return (not math.isnan(first)) and last - first >= after_s - 1e-9
+
+    def clear(self, sensor):
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        self.s[sensor] = (math.nan, last, 0)
+
+
+def diffuse(P, idx):
+    """Clear the rows and columns ``idx`` of P and give them a diffuse variance (in place)."""
+    for i, v in idx:
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = v
+
+
+def reset_update(x, P, zhr, to_model):
+    """The ungated update of a measurement onto the diffuse prior (:func:`diffuse`)."""
+    from .. import kalman
+
+    z, H, R = zhr
+    return kalman.correct(x, P, z, R, to_model(H))
+
+
+def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb):
+    """The gate-health step after the update of one epoch (module docstring): record the GPS
+    verdicts of the epoch, reset what has been rejected for the timeout. x (n,) the epoch's
+    error estimate (returned, with the reset's correction), P updated in place, ``resets``
+    (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb])."""
+    from ..state import NAV_VEL
+    from ..units import DEG
+
+    t = float(ep.t)
+    res = {m.name: inn for m, inn in done}
+    at = {m.name: (m, j) for m, j in group}
+    due = {}
+    for name in ("gps_pos", "gps_vel"):
+        if name in res:
+            due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
+    sd = (lambda sl: float(np.sqrt(np.max(np.diag(P)[sl]))))
+    if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
+        sensor = "gps_pos" if due.get("gps_pos") else "gps_vel"
+        streak, nrej = tracker.streak(sensor)
+        x0 = x.copy()
+        states = ["POS"] if sensor == "gps_pos" else []
+        vel = at.get("gps_vel")
+        if vel is not None:
+            states.append("VEL")
+        idx = [(lay.POS.start + i, DIFFUSE_VAR["POS"]) for i in range(3) if "POS" in states]
+        idx += [(lay.VEL.start + i, DIFFUSE_VAR["VEL"]) for i in range(3) if "VEL" in states]
+        cd = None
+        if vel is not None:
+            m, j = vel
+            cd = course_difference(ep.nav[NAV_VEL], m.vel[j], m.sigma_mps, cfg.course_min_speed_mps)
+        if cd is not None and abs(cd[0]) > 3.0 * cd[1]:
+            # heading evidence: the yaw variance covers the course difference (PX4 EKF2 yaw emergency reset)
+            iy = lay.ATT.start + 2
+            var = cd[0] ** 2 + (cfg.yaw_sd_deg * DEG) ** 2
+            if var > P[iy, iy]:
+                diffuse(P, [(iy, var)])
+                states.append("YAW")
+        diffuse(P, idx)
+        if "POS" in states:
+            m, j = at["gps_pos"]
+            x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
+        if "VEL" in states:
+            m, j = vel
+            x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
+        dx = x - x0
+        resets.append((t, sensor, "+".join(states), streak, nrej, float(np.linalg.norm(dx[lay.POS])),
+                       float(np.linalg.norm(dx[lay.VEL])), math.degrees(cd[0]) if cd is not None else math.nan,
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+        tracker.clear("gps_pos")
+        tracker.clear("gps_vel")
+    if lay.BARO is not None and jb > 0 and tracker.due("baro", cfg.baro_after_s):
+        streak, nrej = tracker.streak("baro")
+        diffuse(P, [(lay.BARO.start, DIFFUSE_VAR["BARO"])])  # the next reading sets the bias
+        resets.append((t, "baro", "BARO", streak, nrej, abs(float(b_rec[jb - 1, 2])), math.nan, math.nan,
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+        tracker.clear("baro")
+    return x
+
+
+def reset_frame(resets):
+    """resets.csv from the rows of the aided state."""
+    import pandas as pd
+
+    return pd.DataFrame(list(resets), columns=list(RESET_COLUMNS))
+
+
+def course_difference(v_ins, v_gps, sigma_v, min_speed):
+    """(angle (rad) from the GPS course to the INS course, its sigma) of two NED velocities,
+    or None below ``min_speed`` (Groves Sec. 10.1: course = atan2(vE, vN))."""
+    sp = math.hypot(v_gps[0], v_gps[1])
+    if sp < min_speed or math.hypot(v_ins[0], v_ins[1]) < min_speed:
+        return None
+    d = math.atan2(v_ins[1], v_ins[0]) - math.atan2(v_gps[1], v_gps[0])
+    d = (d + math.pi) % (2.0 * math.pi) - math.pi
+    return d, math.sqrt(2.0) * sigma_v / sp
+
+
+def gps_lag_estimate(innov, gps, min_speed=5.0):
+    """GPS time-tag lag (s, positive: the tags are late) from the GPS velocity innovations.
+
+    A fix tagged tau late measures v(t - tau) = v(t) - a tau, so the innovation
+    y = v_ins - v_gps = a tau (+ noise): regressing the along-track innovation on the along-track
+    acceleration a_t (from the differenced GPS velocities) gives tau = cov(y, a_t) / var(a_t)
+    (least squares through the pairs; with the innovation convention measured - predicted the
+    sign flips: -cov/var). Returns (tau_s, n_pairs, sd_a_mps2) or None when the run has fewer
+    than 10 velocity innovations above ``min_speed`` or no along-track acceleration."""
+    if gps is None or "vn_mps" not in gps.columns:
+        return None
+    sel = innov[(innov.sensor == "gps_vel")]
+    if len(sel) < 10:
+        return None
+    t = gps["t_s"].to_numpy()
+    v = gps[["vn_mps", "ve_mps"]].to_numpy()
+    if len(t) < 3:
+        return None
+    a = np.gradient(v, t, axis=0)  # central differences (Groves Sec. 10.1 velocity differencing)
+    i = np.clip(np.searchsorted(t, sel.t_s.to_numpy() - 0.5 * np.median(np.diff(t))), 0, len(t) - 1)
+    vi, ai = v[i], a[i]
+    sp = np.hypot(vi[:, 0], vi[:, 1])
+    ok = sp > min_speed
+    if ok.sum() < 10:
+        return None
+    u = vi[ok] / sp[ok, None]
+    at = np.sum(ai[ok] * u, axis=1)
+    yt = np.sum(sel[["y0", "y1"]].to_numpy()[ok] * u, axis=1)
+    fin = np.isfinite(at) & np.isfinite(yt)
+    at, yt = at[fin], yt[fin]
+    va = float(np.var(at))
+    if len(at) < 10 or va < 1e-4:
+        return None
+    tau = float(np.mean((yt - yt.mean()) * (at - at.mean())) / va)
+    return tau, int(len(at)), math.sqrt(va)
