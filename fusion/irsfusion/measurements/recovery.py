@@ -21,6 +21,8 @@ sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
   position: position and velocity (the velocity fix too when present; EKF3 resets both);
   GPS velocity (rejected while positions pass): velocity; baro: the baro bias state (the
   next reading is taken with a diffuse bias prior).
+- tilt: at a reset of the velocity, the level-attitude variances are raised by the tilt that
+  explains the velocity found wrong over the streak (|dv_h| / (g T)) when it exceeds 3 sigma;
 - heading: at a GPS reset with a velocity fix at a speed above ``course_min_speed_mps``, the
   angle between the INS and the GPS horizontal velocity (course difference, Groves Sec. 10.1
   course over ground) is the velocity innovations' evidence of a heading error; when it exceeds
@@ -60,9 +62,12 @@ class ResetConfig:
     baro_after_s: float = 5.0  # continuous baro rejection before the baro bias is reset
     course_min_speed_mps: float = 5.0  # the course difference says something about heading above it
     yaw_sd_deg: float = 2.0  # added (in quadrature) to the course difference for the yaw variance
+    attitude_reset_deg: float = 10.0  # tilt evidence above which the attitude is re-levelled (TRIAD)
+    attitude_reset_sd_deg: float = 5.0  # the attitude sd after a re-levelling
 
     def validate(self):
-        for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg"):
+        for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg", "attitude_reset_deg",
+                  "attitude_reset_sd_deg"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
 
@@ -125,12 +130,20 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
     verdicts of the epoch, reset what has been rejected for the timeout. x (n,) the epoch's
     error estimate (returned, with the reset's correction), P updated in place, ``resets``
     (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb])."""
-    from ..state import NAV_VEL
+    from ..state import NAV_QUAT, NAV_VEL
     from ..units import DEG
 
     t = float(ep.t)
     res = {m.name: inn for m, inn in done}
     at = {m.name: (m, j) for m, j in group}
+    a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
+    if "gps_vel" in at:
+        m, j = at["gps_vel"]
+        v = np.asarray(m.vel[j], float)
+        prev_fix = tracker.s.get("gps_vel_fix")
+        if prev_fix is not None and 0.0 < t - prev_fix[0] <= 2.0:
+            a_n = (v - np.asarray(prev_fix[1:])) / (t - prev_fix[0])  # velocity differencing (Groves Sec. 9.4.2)
+        tracker.s["gps_vel_fix"] = (t, *map(float, v))
     due = {}
     for name in ("gps_pos", "gps_vel"):
         if name in res:
@@ -158,12 +171,28 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
                 diffuse(P, [(iy, var)])
                 states.append("YAW")
         diffuse(P, idx)
+        if vel is not None and a_n is not None and "VEL" in states:
+            q = _relevel(ep, vel, a_n, x0, P, lay, cfg, streak)
+            if q is not None:
+                ep.nav[NAV_QUAT] = q
+                x[lay.ATT] = 0.0
+                states.append("ATT")
         if "POS" in states:
             m, j = at["gps_pos"]
             x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
         if "VEL" in states:
             m, j = vel
             x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
+        if "VEL" in states and "ATT" not in states:
+            # tilt evidence: a level-attitude error e makes the horizontal velocity error grow as
+            # g e (Titterton & Weston Sec. 12.3, Schuler-loop error equations, short time); the
+            # velocity found wrong after the streak T bounds it: e ~ |dv_h| / (g T)
+            dvh = float(np.hypot(*(x - x0)[lay.VEL.start:lay.VEL.start + 2]))
+            tilt = dvh / (9.80665 * max(streak, 1.0))
+            it = [lay.ATT.start, lay.ATT.start + 1]
+            if tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
+                diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
+                states.append("TILT")
         dx = x - x0
         resets.append((t, sensor, "+".join(states), streak, nrej, float(np.linalg.norm(dx[lay.POS])),
                        float(np.linalg.norm(dx[lay.VEL])), math.degrees(cd[0]) if cd is not None else math.nan,
@@ -177,6 +206,52 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
                        sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
         tracker.clear("baro")
     return x
+
+
+def _relevel(ep, vel, a_n, x0, P, lay, cfg, streak):
+    """A new attitude when the velocity found wrong over the streak shows a tilt beyond the
+    small-angle range (``attitude_reset_deg``): TRIAD (Shuster & Oh 1981; Groves Sec. 6.1.2)
+    with the specific force as the primary pair -- body: the last corrected accelerometer
+    increment over its interval; navigation: f^n = a^n - g^n, a^n from the GPS velocities --
+    and the body x axis along the GPS velocity as the secondary (zero sideslip: only the
+    rotation about f comes from it). P's attitude block is set to the reset's accuracy
+    (``attitude_reset_sd_deg``), its correlations cleared. None when the evidence is small, the
+    speed below ``course_min_speed_mps`` or the vectors degenerate."""
+    from .. import earth
+    from ..attitude import mat_to_quat  # of C_nb (body to NED): quat_nb, the nav state's
+    from ..state import ALT, LAT, NAV_QUAT, NAV_VEL
+    from ..units import DEG
+
+    m, j = vel
+    v_gps = np.asarray(m.vel[j], float)
+    v_ins = np.asarray(ep.nav[NAV_VEL], float)
+    dvh = float(np.hypot(*(v_ins - v_gps)[:2]))
+    tilt = dvh / (earth.gravity(ep.nav[LAT], ep.nav[ALT]) * max(streak, 1.0))
+    if tilt < cfg.attitude_reset_deg * DEG or np.hypot(v_gps[0], v_gps[1]) < cfg.course_min_speed_mps:
+        return None
+    f_b = np.asarray(ep.prev[3:6], float) / ep.dt_prev
+    f_n = a_n - np.array([0.0, 0.0, earth.gravity(ep.nav[LAT], ep.nav[ALT])])
+
+    def triad(a, b):
+        t1 = a / np.linalg.norm(a)
+        t2 = np.cross(t1, b)
+        nt2 = np.linalg.norm(t2)
+        if nt2 < 1e-3 * np.linalg.norm(b):
+            return None
+        t2 = t2 / nt2
+        return np.column_stack([t1, t2, np.cross(t1, t2)])
+
+    mb, mn = triad(f_b, np.array([1.0, 0.0, 0.0])), triad(f_n, v_gps)
+    if mb is None or mn is None or np.linalg.norm(f_b) < 1.0:
+        return None
+    c_nb = mn @ mb.T
+    q = np.asarray(mat_to_quat(c_nb), float)
+    q_old = np.asarray(ep.nav[NAV_QUAT], float)
+    if float(np.dot(q, q_old)) < 0:
+        q = -q
+    var = (cfg.attitude_reset_sd_deg * DEG) ** 2
+    diffuse(P, [(lay.ATT.start + i, var) for i in range(3)])
+    return q
 
 
 def reset_frame(resets):
