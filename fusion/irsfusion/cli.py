@@ -55,6 +55,47 @@ def print_summary(summaries: dict):
     print(_fmt_table(rows, ["quantity"] + names))
 
 
+def health_line(aided: dict, top: dict | None = None, runs: int | None = None) -> str:
+    """The gate-health line of a run (or of ``runs`` Monte Carlo runs summed): accepted /
+    rejected per sensor (catalog.MEASUREMENTS names, the summary's ``<summary_key>_accepted``),
+    the resets by sensor, the bridged IMU gaps when the summary has ``imu_gaps_bridged``."""
+    from .catalog import MEASUREMENTS
+
+    parts = []
+    for m in MEASUREMENTS.values():
+        acc, rej = aided.get(f"{m.summary_key}_accepted"), aided.get(f"{m.summary_key}_rejected")
+        if acc is not None and rej is not None and (acc or rej):
+            parts.append(f"{m.name} {acc} accepted / {rej} rejected")
+    by = aided.get("resets_by_sensor") or {}
+    n = aided.get("resets", 0) or 0
+    parts.append(f"{n} reset{'s' if n != 1 else ''}" + (" (" + ", ".join(f"{k} {v}" for k, v in by.items()) + ")" if by else ""))
+    for src in (aided, top or {}):
+        if src.get("imu_gaps_bridged") is not None:
+            parts.append(f"{src['imu_gaps_bridged']} IMU gaps bridged")
+            break
+    return ("gate health" + (f" over {runs} runs" if runs else "") + ": " + "; ".join(parts))
+
+
+def _sum_health(summaries):
+    """The counts of :func:`health_line` summed over Monte Carlo runs' aided summaries."""
+    out = {}
+    for a in summaries:
+        for k, v in a.items():
+            if k.endswith(("_accepted", "_rejected")) or k in ("resets", "imu_gaps_bridged"):
+                out[k] = out.get(k, 0) + int(v or 0)
+            elif k == "resets_by_sensor":
+                by = out.setdefault(k, {})
+                for s_, c in v.items():
+                    by[s_] = by.get(s_, 0) + c
+    return out
+
+
+def _print_resets(aided: dict):
+    for r in (aided.get("reset_list") or [])[:10]:
+        print(f"  reset at t = {r['t_s']:.6g} s: {r['sensor']} rejected for {r['rejected_for_s']:.3g} s -> {r['states']} "
+              f"(position {r['d_pos_m']:.4g} m, velocity {r['d_vel_mps']:.4g} m/s)")
+
+
 def cmd_simulate(args):
     from . import outputs
 
@@ -125,6 +166,8 @@ def cmd_compare(args):
     print(f"aided: mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-{a['nees_bounds95'][1]:.2f}), "
           f"{100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS {a['gps_accepted']} accepted / "
           f"{a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
+    print(health_line(a, res.summary))
+    _print_resets(a)
     print(f"wrote {args.out}/")
 
 
@@ -202,6 +245,7 @@ def cmd_montecarlo(args):
     for name, r in s["rms_over_sd"]["per_component"].items():
         if r["mean"] is not None:
             print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+    print(health_line(_sum_health(camp.aided_summaries), runs=len(camp.aided_summaries)))
     print(f"wrote {args.out}/")
 
 
@@ -234,6 +278,17 @@ def cmd_run(args):
         if kh in o:
             print(f"{o['n']} GPS outages ({o['basis']}): horizontal at the end mean {o[kh]['mean']:.4g} / RMS "
                   f"{o[kh]['rms']:.4g} / max {o[kh]['max']:.4g} m; vertical max {o[kv]['max']:.4g} m")
+    gi = (s.get("input") or {}).get("gps") or {}
+    if gi.get("implausible_sd"):
+        print(f"GPS: {gi['implausible_sd']} fixes with an implausible accuracy report (sd above [gps] max_sd_m = "
+              f"{gi['max_sd_m']:g} m, a placeholder, zero or negative) taken as missing, the first at t_s = "
+              f"{gi['implausible_sd_first_t_s'][0]:.6g}")
+    if s.get("aided") is not None:
+        print(health_line(s["aided"], s))
+        _print_resets(s["aided"])
+    lag = s.get("gps_lag")
+    if lag and lag.get("warning"):
+        print(f"warning: {lag['warning']}", file=sys.stderr)
     print(f"wrote {args.out}/")
 
 

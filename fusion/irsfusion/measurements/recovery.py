@@ -22,7 +22,8 @@ sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
   GPS velocity (rejected while positions pass): velocity; baro: the baro bias state (the
   next reading is taken with a diffuse bias prior).
 - tilt: at a reset of the velocity, the level-attitude variances are raised by the tilt that
-  explains the velocity found wrong over the streak (|dv_h| / (g T)) when it exceeds 3 sigma;
+  explains the velocity found wrong over the streak (|dv_h| / (g T)) when the velocity
+  correction exceeds 3 sigma of the velocity before the reset and that tilt 3 sigma of the tilt;
 - heading: at a GPS reset with a velocity fix at a speed above ``course_min_speed_mps``, the
   angle between the INS and the GPS horizontal velocity (course difference, Groves Sec. 10.1
   course over ground) is the velocity innovations' evidence of a heading error; when it exceeds
@@ -170,6 +171,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
             if var > P[iy, iy]:
                 diffuse(P, [(iy, var)])
                 states.append("YAW")
+        sd_vh = math.sqrt(P[lay.VEL.start, lay.VEL.start] + P[lay.VEL.start + 1, lay.VEL.start + 1])
         diffuse(P, idx)
         if vel is not None and a_n is not None and "VEL" in states:
             q = _relevel(ep, vel, a_n, x0, P, lay, cfg, streak)
@@ -190,7 +192,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
             dvh = float(np.hypot(*(x - x0)[lay.VEL.start:lay.VEL.start + 2]))
             tilt = dvh / (9.80665 * max(streak, 1.0))
             it = [lay.ATT.start, lay.ATT.start + 1]
-            if tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
+            if dvh > 3.0 * sd_vh and tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
                 diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
                 states.append("TILT")
         dx = x - x0
@@ -272,38 +274,56 @@ def course_difference(v_ins, v_gps, sigma_v, min_speed):
     return d, math.sqrt(2.0) * sigma_v / sp
 
 
-def gps_lag_estimate(innov, gps, min_speed=5.0):
-    """GPS time-tag lag (s, positive: the tags are late) from the GPS velocity innovations.
+def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0):
+    """GPS time-tag lag (s, positive: the tags are late) from the GPS velocities against the
+    IMU-driven acceleration of the aided solution.
 
-    A fix tagged tau late measures v(t - tau) = v(t) - a tau, so the innovation
-    y = v_ins - v_gps = a tau (+ noise): regressing the along-track innovation on the along-track
-    acceleration a_t (from the differenced GPS velocities) gives tau = cov(y, a_t) / var(a_t)
-    (least squares through the pairs; with the innovation convention measured - predicted the
-    sign flips: -cov/var). Returns (tau_s, n_pairs, sd_a_mps2) or None when the run has fewer
-    than 10 velocity innovations above ``min_speed`` or no along-track acceleration."""
-    if gps is None or "vn_mps" not in gps.columns:
+    A fix tagged tau late measures v(t - tau), so the acceleration of the GPS velocities over a
+    fix interval is a_gps(t) = a(t - tau) = a(t) - tau j(t) (j the jerk). The aided solution
+    between two fixes is the IMU's propagation alone (the updates act at the fixes), so over the
+    rows strictly inside each interval it gives a_ins, and a constant acceleration -- which a
+    filter absorbs into its velocity error -- leaves no trace: only the changes of the
+    acceleration show the lag. Along track (unit vector of the GPS velocity), regressing
+    d = a_gps - a_ins on j = da_ins/dt (Groves 2013 Sec. 17.3, time synchronization errors
+    appear as errors proportional to the rate of change) gives tau = -cov(d, j) / var(j).
+    t_nav (k,), v_nav (k, 3) the aided solution's times and NED velocities (at least 5 Hz);
+    gps with vn/ve/vd_mps. Returns (tau_s, n_intervals, sd_j_mps3) or None with fewer than 10
+    usable intervals or without changes of acceleration (sd of j below 0.05 m/s^3)."""
+    if gps is None or "vn_mps" not in gps.columns or len(gps) < 12:
         return None
-    sel = innov[(innov.sensor == "gps_vel")]
-    if len(sel) < 10:
+    tg = gps["t_s"].to_numpy(float)
+    vg = gps[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(float)
+    t_nav = np.asarray(t_nav, float)
+    v_nav = np.asarray(v_nav, float)
+    eps = 1e-6
+    mids, a_g, a_i, u = [], [], [], []
+    for k in range(1, len(tg)):
+        dt = tg[k] - tg[k - 1]
+        if not 0.0 < dt <= 2.0:
+            continue
+        lo = np.searchsorted(t_nav, tg[k - 1] + eps, side="right")
+        hi = np.searchsorted(t_nav, tg[k] - eps, side="left") - 1
+        if hi - lo < 1:
+            continue
+        vm = 0.5 * (vg[k] + vg[k - 1])
+        sp = math.hypot(vm[0], vm[1])
+        if sp < min_speed:
+            continue
+        mids.append(0.5 * (tg[k] + tg[k - 1]))
+        a_g.append((vg[k] - vg[k - 1]) / dt)
+        a_i.append((v_nav[hi] - v_nav[lo]) / (t_nav[hi] - t_nav[lo]))
+        u.append(np.array([vm[0], vm[1], 0.0]) / sp)
+    if len(mids) < 10:
         return None
-    t = gps["t_s"].to_numpy()
-    v = gps[["vn_mps", "ve_mps"]].to_numpy()
-    if len(t) < 3:
+    mids, u = np.asarray(mids), np.asarray(u)
+    ag = np.sum(np.asarray(a_g) * u, axis=1)
+    ai = np.sum(np.asarray(a_i) * u, axis=1)
+    j = np.gradient(ai, mids)
+    d = ag - ai
+    fin = np.isfinite(d) & np.isfinite(j)
+    d, j = d[fin], j[fin]
+    vj = float(np.var(j))
+    if len(d) < 10 or vj < 0.05**2:
         return None
-    a = np.gradient(v, t, axis=0)  # central differences (Groves Sec. 10.1 velocity differencing)
-    i = np.clip(np.searchsorted(t, sel.t_s.to_numpy() - 0.5 * np.median(np.diff(t))), 0, len(t) - 1)
-    vi, ai = v[i], a[i]
-    sp = np.hypot(vi[:, 0], vi[:, 1])
-    ok = sp > min_speed
-    if ok.sum() < 10:
-        return None
-    u = vi[ok] / sp[ok, None]
-    at = np.sum(ai[ok] * u, axis=1)
-    yt = np.sum(sel[["y0", "y1"]].to_numpy()[ok] * u, axis=1)
-    fin = np.isfinite(at) & np.isfinite(yt)
-    at, yt = at[fin], yt[fin]
-    va = float(np.var(at))
-    if len(at) < 10 or va < 1e-4:
-        return None
-    tau = float(np.mean((yt - yt.mean()) * (at - at.mean())) / va)
-    return tau, int(len(at)), math.sqrt(va)
+    tau = -float(np.mean((d - d.mean()) * (j - j.mean())) / vj)
+    return tau, int(len(d)), math.sqrt(vj)

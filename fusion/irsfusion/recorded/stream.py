@@ -285,7 +285,7 @@ class AidedStream:
         summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval, resets),
                 "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}
-        summ["gps_lag"] = _gps_lag(rf, innov, g)
+        summ["gps_lag"] = _gps_lag(rf, acc, g)
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
@@ -296,21 +296,21 @@ class AidedStream:
         return frames, summ, arrays
 
 
-def _gps_lag(rf, innov, gps):
-    """The GPS time-tag lag the velocity innovations show
+def _gps_lag(rf, acc, gps):
+    """The GPS time-tag lag the GPS velocities show against the aided solution's output rows
     (:func:`irsfusion.measurements.recovery.gps_lag_estimate`), with a warning naming the key
-    when it exceeds ``[gps] lag_warn_s``; None without GPS velocity."""
+    when it exceeds ``[gps] lag_warn_s``; None without GPS velocity (or rows at under 2 Hz)."""
     from ..measurements.recovery import gps_lag_estimate
 
-    est = gps_lag_estimate(innov, gps)
+    est = gps_lag_estimate(acc.rows_t, acc.rows_nav[:, 3:6], gps)
     if est is None:
         return None
     tau, n, sd_a = est
-    out = {"estimate_s": tau, "n_fixes": n, "along_track_accel_sd_mps2": sd_a, "warn_above_s": rf.gps.lag_warn_s,
+    out = {"estimate_s": tau, "n_intervals": n, "along_track_jerk_sd_mps3": sd_a, "warn_above_s": rf.gps.lag_warn_s,
            "warning": None}
     if abs(tau) > rf.gps.lag_warn_s:
-        out["warning"] = (f"the GPS velocity innovations correlate with the along-track acceleration as a time-tag lag of "
-                          f"{tau:+.3f} s ({n} fixes): the fixes look {'late' if tau > 0 else 'early'}; set [gps] "
+        out["warning"] = (f"the GPS velocities lag the IMU-driven along-track acceleration changes by {tau:+.3f} s "
+                          f"({n} fix intervals): the fixes look {'late' if tau > 0 else 'early'}; set [gps] "
                           f"time_offset_s = {rf.gps.time_offset_s - tau:.3g} in {rf.path} (it is added to the fix times)")
     return out
 

@@ -102,6 +102,9 @@ def health_nis(run: RunData) -> Figure:
         ax.axhspan(lo, hi, color=GPS, alpha=0.12, lw=0, label=f"χ²({dof}) 95 % band [{lo:.3g}, {hi:.3g}]")
         ax.axhline(dof, color=GPS, lw=0.8, ls=":", label=f"expected mean {dof}")
         shade_outages(ax, run.outages, scale)
+        for r in run.summary["aided"].get("reset_list") or []:  # the gate-health resets (resets.csv)
+            if r["sensor"] == sname:
+                ax.axvline(r["t_s"] / scale, color=REJECT, lw=0.8, ls="--")
         ax.set_yscale("log")
         plain_log(ax)
         _log_limits(ax, nis, lo, hi)
@@ -128,11 +131,21 @@ def health_nis(run: RunData) -> Figure:
     ax.set_ylabel("measurement epochs")
     a = run.summary["aided"]
     ax.set_title(f"Accepted vs rejected (innovations.csv)\nsummary.json: GPS {a['gps_accepted']} accepted, "
-                 f"{a['gps_rejected']} rejected; baro {a['baro_accepted']} accepted, {a['baro_rejected']} rejected",
-                 loc="left", fontsize=8)
+                 f"{a['gps_rejected']} rejected; baro {a['baro_accepted']} accepted, {a['baro_rejected']} rejected"
+                 + _resets_text(a), loc="left", fontsize=8)
     legend_above(ax, ncol=2)
     ax.grid(False, axis="x")
     return fig
+
+
+def _resets_text(a) -> str:
+    """The resets of the gate-health recovery (dashed lines above), only when there were any."""
+    n = a.get("resets") or 0
+    if not n:
+        return ""
+    by = ", ".join(f"{k} {v}" for k, v in (a.get("resets_by_sensor") or {}).items())
+    first = a["reset_list"][0]
+    return f"\n{n} reset{'s' if n > 1 else ''} to the measurement ({by}; first at t = {first['t_s']:.6g} s: {first['states']})"
 
 
 @styled

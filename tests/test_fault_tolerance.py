@@ -1,0 +1,353 @@
+"""Fault tolerance of the aided filter (issue 17, filter side): gate health and recovery
+(measurements/recovery.py), implausible GPS accuracy reports, GPS latency.
+
+The matrix: on the simulated short flight (scenarios/short.toml cut to 250 s, no outage) and on
+the demo log (examples/make_demo_log.py cut to 330 s), one fault each; for each the reset is
+reported and the aided position and velocity error stays within 3 filter sigma from a stated
+time after the reset (the time the filter is consistent with GPS again) to the end, and the GPS
+gate accepts the last 30 s (no case ends rejecting). Measured recovery times (last sample
+outside 3 sigma minus the last reset) are in the README (fault-tolerance section); the bounds
+here are those times rounded up with margin. Clean data: no reset, results bit for bit those of
+a filter without the recovery.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from irsfusion import errors, evaluation, navigator
+from irsfusion.pipeline import filter_config
+from irsfusion.scenario import load_scenario
+from irsfusion.simulate import simulate
+from irsfusion.units import DEG
+
+FAULT_T = 120.0  # s, simulated flight: the fault, in the climb
+
+
+@pytest.fixture(scope="module")
+def flight():
+    sc = load_scenario("scenarios/short.toml")
+    s = sc.segments  # hold 30 s, takeoff roll, rotate, climb 60 s, 25-deg turn 60 s
+    segs = (dataclasses.replace(s[0], duration_s=30.0), s[1], s[2], dataclasses.replace(s[3], duration_s=60.0),
+            dataclasses.replace(s[5], duration_s=60.0))
+    sc = sc.replace(segments=segs, gps=dataclasses.replace(sc.gps, outages=()))
+    sim = simulate(sc)
+    cfg = filter_config(sc, None)
+    setup = navigator.filter_setup(cfg, sim.specs.filter_imu, sim.specs.filter_gps, sim.specs.filter_baro)
+    return sim, setup
+
+
+def _run(sim, setup, nav0=None, dth=None, dv=None, gps=None, split=None):
+    tr = sim.truth
+    dth = sim.imu.dtheta if dth is None else dth
+    dv = sim.imu.dv if dv is None else dv
+    gps = sim.gps if gps is None else gps
+    nav0 = sim.nav0() if nav0 is None else nav0
+    lever = sim.scenario.gps.lever_arm_m
+    st = navigator.aided_start(tr.t, dth, dv, sim.dt, nav0, setup)
+    bounds = [0, len(sim.dt)] if split is None else [0, split, len(sim.dt)]
+    navs, sds, inns = [], [], []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        t = tr.t[a:b + 1]
+        g, ba = navigator.measurements_in(gps, t), navigator.measurements_in(sim.baro, t)
+        nav, sd, _, inn, _, st = navigator.run_aided_chunk(t, dth[a:b], dv[a:b], sim.dt[a:b], st, setup,
+                                                           g.reset_index(drop=True), ba.reset_index(drop=True), lever,
+                                                           True, final=b == len(sim.dt))
+        navs.append(nav if a == 0 else nav[1:])
+        sds.append(sd if a == 0 else sd[1:])
+        inns.append(inn)
+    nav, sd, inn = np.concatenate(navs), np.concatenate(sds), pd.concat(inns, ignore_index=True)
+    e = evaluation.model_errors(nav, tr.nav_state(np.arange(len(tr.t))), setup.model, setup.layout.ints)
+    return nav, sd, e, inn, st
+
+
+def _last_outside(t, e, sd):
+    """The last time the position or velocity error is outside 3 filter sigma (None: never)."""
+    bad = np.any(np.abs(e[:, :6]) > 3.0 * sd[:, :6], axis=1)
+    return float(t[np.flatnonzero(bad)[-1]]) if bad.any() else None
+
+
+def _gate_ok_at_end(inn, t_end, span=30.0):
+    g = inn[(inn.sensor == "gps_pos") & (inn.t_s > t_end - span)]
+    return len(g) > 0 and g.accepted.mean() >= 0.9
+
+
+def test_clean_flight_no_reset_bit_identical(flight):
+    """Clean data: no reset, and the solution equals the filter without the recovery bit for bit."""
+    sim, setup = flight
+    nav, sd, e, inn, st = _run(sim, setup)
+    assert st.resets == ()
+    off = dataclasses.replace(setup, cfg=dataclasses.replace(setup.cfg, reset=dataclasses.replace(
+        setup.cfg.reset, enabled=False)))
+    nav2, sd2, _, _, _ = _run(sim, off)
+    assert np.array_equal(nav, nav2) and np.array_equal(sd, sd2)
+    assert _last_outside(sim.truth.t, e, sd) is None
+
+
+def test_clean_short_scenario_no_reset():
+    """The whole short scenario (with its 60-s GPS outage: no streak spans an outage)."""
+    from irsfusion.pipeline import run_compare
+
+    res = run_compare(load_scenario("scenarios/short.toml"), created="x")
+    assert res.summary["aided"]["resets"] == 0
+    assert res.aided.resets == ()
+
+
+def _inject(sim, setup, case):
+    tr = sim.truth
+    dth, dv, gps, nav0 = sim.imu.dtheta.copy(), sim.imu.dv.copy(), sim.gps.copy(), sim.nav0()
+    k = int(np.searchsorted(tr.t, FAULT_T))
+    if case == "gyro_spike_1deg":
+        dth[k, 0] += 1.0 * DEG
+    elif case == "accel_spike_1mps":
+        dv[k, 0] += 1.0
+    elif case == "false_roll_5radps_2s":
+        n2 = int(round(2.0 / sim.dt[0]))
+        dth[k:k + n2, 0] += 5.0 * sim.dt[k:k + n2]
+    elif case == "position_10km":
+        nav0 = errors.inject_error(nav0, np.r_[10000.0, np.zeros(setup.layout.n - 1)], setup.model, setup.layout.ints)
+    elif case == "heading_30deg":
+        dx = np.zeros(setup.layout.n)
+        dx[setup.layout.ATT.start + 2] = 30.0 * DEG
+        nav0 = errors.inject_error(nav0, dx, setup.model, setup.layout.ints)
+    return nav0, dth, dv, gps
+
+
+# case -> (sensor of the (first) reset, seconds after the last reset by which the error is back
+# inside 3 sigma for good). Measured: gyro 3 s, accel 15 s, roll 14 s, position 0 s, heading 43 s.
+MATRIX = {
+    "gyro_spike_1deg": ("gps_vel", 10.0),
+    "accel_spike_1mps": ("gps_vel", 25.0),
+    "false_roll_5radps_2s": ("gps_pos", 25.0),
+    "position_10km": ("gps_pos", 5.0),
+    "heading_30deg": ("gps_pos", 60.0),
+}
+
+
+@pytest.mark.parametrize("case", list(MATRIX))
+def test_fault_matrix_simulated(flight, case):
+    sim, setup = flight
+    nav0, dth, dv, gps = _inject(sim, setup, case)
+    nav, sd, e, inn, st = _run(sim, setup, nav0, dth, dv, gps)
+    sensor, within = MATRIX[case]
+    assert st.resets, "the fault must be reported as a reset"
+    gps_resets = [r for r in st.resets if r[1].startswith("gps")]
+    assert gps_resets[0][1] == sensor
+    t_last_reset = max(r[0] for r in gps_resets)
+    last_bad = _last_outside(sim.truth.t, e, sd)
+    assert last_bad is None or last_bad <= t_last_reset + within, (case, st.resets, last_bad)
+    assert _gate_ok_at_end(inn, sim.truth.t[-1])
+    if case not in ("position_10km", "heading_30deg"):
+        assert gps_resets[0][0] > FAULT_T  # nothing before the fault
+    # the reset moved the states to the measurement: its covariance is the measurement's
+    assert gps_resets[0][8] < 10.0
+
+
+def test_reset_streamed_equals_whole(flight):
+    """A reset inside a chunked run: the rejection streak is carried in the aided state."""
+    sim, setup = flight
+    nav0, dth, dv, gps = _inject(sim, setup, "position_10km")
+    whole = _run(sim, setup, nav0, dth, dv, gps)
+    split = _run(sim, setup, nav0, dth, dv, gps, split=int(3.5 / sim.dt[0]))  # inside the streak (reset at 6 s)
+    assert whole[4].resets == split[4].resets and len(whole[4].resets) == 1
+    assert np.array_equal(whole[0], split[0])
+
+
+def test_no_reset_when_disabled_keeps_rejecting(flight):
+    """Without the recovery the 10-km case rejects GPS to the end (what issue 17 reported)."""
+    sim, setup = flight
+    off = dataclasses.replace(setup, cfg=dataclasses.replace(setup.cfg, reset=dataclasses.replace(
+        setup.cfg.reset, enabled=False)))
+    nav0, dth, dv, gps = _inject(sim, setup, "position_10km")
+    _, _, _, inn, st = _run(sim, off, nav0, dth, dv, gps)
+    assert st.resets == () and not _gate_ok_at_end(inn, sim.truth.t[-1])
+
+
+def test_gps_lag_estimate_simulated(flight):
+    """Tags 0.5 s late: the along-track regression finds the lag (within 0.15 s); on time: < 0.1 s."""
+    from irsfusion.measurements.recovery import gps_lag_estimate
+
+    sim, setup = flight
+    g = sim.gps.copy()
+    g["t_s"] = g["t_s"] + 0.5
+    nav, _, _, _, _ = _run(sim, setup, gps=g)
+    tau, n, _ = gps_lag_estimate(sim.truth.t, nav[:, 3:6], g)
+    assert abs(tau - 0.5) < 0.15 and n > 50
+    nav0, _, _, _, _ = _run(sim, setup)
+    tau0, _, _ = gps_lag_estimate(sim.truth.t, nav0[:, 3:6], sim.gps)
+    assert abs(tau0) < 0.1
+
+
+def test_implausible_sd_mask():
+    from irsfusion.measurements.gps import implausible_sd
+
+    g = pd.DataFrame({"t_s": np.arange(7.0), "sd_north_m": [3.0, 9999.0, 99.99, 0.0, -1.0, 1e9, np.nan],
+                      "sd_east_m": 3.0, "sd_down_m": 5.0})
+    assert implausible_sd(g, 100.0).tolist() == [False, True, True, True, True, True, True]
+    assert not implausible_sd(g.drop(columns=["sd_north_m"]), 100.0).any()
+
+
+# ---- the demo log -------------------------------------------------------------------------------
+
+DEMO_END_S = 330.0  # hold 180 s, takeoff, rotate, climb: enough for a fault at 250 s and recovery
+DEMO_FAULT_T = 250.0
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "examples"))
+    try:
+        import make_demo_log
+    finally:
+        sys.path.pop(0)
+    d = tmp_path_factory.mktemp("demo")
+    make_demo_log.make(d)
+    for name in ("imu", "gps", "baro", "truth"):
+        df = pd.read_csv(d / f"{name}.csv")
+        df[df.t_s <= DEMO_END_S].to_csv(d / f"{name}.csv", index=False, float_format="%.17g")
+    return d
+
+
+def _demo_case(demo, tmp_path, imu=None, gps=None, toml_extra=None, initial=None):
+    """A copy of the (cut) demo log with the IMU / GPS tables changed by the callables given."""
+    from irsfusion.recorded import run_logs
+
+    for name in ("imu", "gps", "baro", "truth"):
+        shutil.copy(demo / f"{name}.csv", tmp_path / f"{name}.csv")
+    for name, f in (("imu", imu), ("gps", gps)):
+        if f is not None:
+            df = pd.read_csv(tmp_path / f"{name}.csv")
+            f(df)
+            df.to_csv(tmp_path / f"{name}.csv", index=False, float_format="%.17g")
+    text = (demo / "demo_run.toml").read_text()
+    for old, new in (toml_extra or {}).items():
+        assert old in text
+        text = text.replace(old, new)
+    (tmp_path / "run.toml").write_text(text)
+    return run_logs(tmp_path / "run.toml", created="x")
+
+
+def _demo_recovery(res):
+    a = res.frames["aided"]
+    t = a.t_s.to_numpy()
+    e = a[["err_north_m", "err_east_m", "err_down_m", "err_vn_mps", "err_ve_mps", "err_vd_mps"]].to_numpy()
+    sd = a[["sd_north_m", "sd_east_m", "sd_down_m", "sd_vn_mps", "sd_ve_mps", "sd_vd_mps"]].to_numpy()
+    ok = np.isfinite(e).all(axis=1)
+    return _last_outside(t[ok], e[ok], sd[ok]), res.summary["aided"]
+
+
+def test_demo_clean_no_reset(demo, tmp_path):
+    res = _demo_case(demo, tmp_path)
+    assert res.summary["aided"]["resets"] == 0 and "resets" not in res.frames
+    assert res.summary["input"]["gps"]["implausible_sd"] == 0
+    lag = res.summary["gps_lag"]
+    assert lag is not None and lag["warning"] is None
+
+
+def _row(df, t):
+    return int(np.searchsorted(df.t_s.to_numpy(), t))
+
+
+def _add(col, value, t0, t1=None):
+    """A change of the IMU table: ``value`` added to ``col`` on the row at t0 (t1 None) or on
+    the rows in (t0, t1]."""
+    def f(df):
+        t = df.t_s.to_numpy()
+        sel = (np.arange(len(df)) == np.searchsorted(t, t0)) if t1 is None else (t > t0) & (t <= t1)
+        df[col] = df[col] + np.where(sel, value, 0.0)
+    return f
+
+
+# case -> (IMU change, seconds after the last reset by which it is back inside 3 sigma); the
+# sensor y axis is the body x (roll) axis, 100 Hz
+DEMO_MATRIX = {
+    "gyro_spike_1deg": (_add("dtheta_y_rad", 1.0 * DEG, DEMO_FAULT_T), 30.0),
+    "accel_spike_1mps": (_add("dv_y_mps", 1.0, DEMO_FAULT_T), 30.0),
+    "false_roll_5radps_2s": (_add("dtheta_y_rad", 5.0 * 0.01, DEMO_FAULT_T, DEMO_FAULT_T + 2.0), 40.0),
+}
+
+
+@pytest.mark.parametrize("case", list(DEMO_MATRIX))
+def test_fault_matrix_demo_imu(demo, tmp_path, case):
+    """IMU faults in the recorded increments (sensor y axis = body x, the roll axis)."""
+    f, within = DEMO_MATRIX[case]
+    res = _demo_case(demo, tmp_path, imu=f)
+    last_bad, a = _demo_recovery(res)
+    assert a["resets"] >= 1 and "resets" in res.frames
+    t_reset = max(r["t_s"] for r in a["reset_list"] if r["sensor"].startswith("gps"))
+    assert t_reset > DEMO_FAULT_T
+    assert last_bad is None or last_bad <= t_reset + within, (case, a["reset_list"], last_bad)
+    assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
+
+
+def test_demo_initial_position_10km(demo, tmp_path):
+    """A given [initial] position 10 km north of the truth: reset at the GPS timeout."""
+    tr = pd.read_csv(demo / "truth.csv")
+    r = tr.iloc[0]
+    lat = r.lat_deg + math.degrees(10000.0 / 6378137.0)
+    res = _demo_case(demo, tmp_path, toml_extra={"[initial]\n": f"[initial]\nt_s = {r.t_s!r}\nlat_deg = {lat!r}\n"
+                                                 f"lon_deg = {r.lon_deg!r}\nalt_m = {r.alt_m!r}\n"})
+    last_bad, a = _demo_recovery(res)
+    assert a["reset_list"][0]["sensor"] == "gps_pos" and a["reset_list"][0]["d_pos_m"] > 9000.0
+    assert last_bad is None or last_bad <= a["reset_list"][0]["t_s"] + 5.0
+    assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
+
+
+def test_demo_heading_30deg(demo, tmp_path):
+    """A given heading 30 deg off (gyrocompassing off): the reset at the takeoff roll re-levels
+    and takes the heading from the GPS course."""
+    from irsfusion.attitude import quat_to_euler
+
+    tr = pd.read_csv(demo / "truth.csv")
+    yaw = math.degrees(quat_to_euler(tuple(tr[["q0", "q1", "q2", "q3"]].iloc[0]))[2]) if "q0" in tr else None
+    if yaw is None:
+        yaw = float(tr.yaw_deg.iloc[0])
+    res = _demo_case(demo, tmp_path, toml_extra={"gyrocompass = true": "gyrocompass = false",
+                                                 "# heading_deg = 56.0": f"heading_deg = {yaw + 30.0!r}"})
+    last_bad, a = _demo_recovery(res)
+    assert a["resets"] >= 1
+    t_reset = max(r["t_s"] for r in a["reset_list"] if r["sensor"].startswith("gps"))
+    assert last_bad is None or last_bad <= t_reset + 60.0, (a["reset_list"], last_bad)
+    assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
+
+
+@pytest.mark.parametrize("bad", [9999.0, 1e9])
+def test_demo_sd_placeholder_first_fix(demo, tmp_path, bad):
+    """An implausible accuracy report on the first fix: the fix is missing (counted), the initial
+    position sd does not come from it, and the run equals the run without that fix."""
+    def f(df):
+        df.loc[0, ["sd_north_m", "sd_east_m", "sd_down_m"]] = bad
+
+    res = _demo_case(demo, tmp_path, gps=f)
+    gi = res.summary["input"]["gps"]
+    assert gi["implausible_sd"] == 1 and gi["implausible_sd_first_t_s"][0] == pytest.approx(1.0)
+    assert res.summary["initial"]["filter_init_sd"]["init_pos_sd_m"] < 10.0
+    assert res.summary["aided"]["resets"] == 0
+    ref = _demo_case(demo, tmp_path, gps=lambda df: df.drop(index=0, inplace=True))
+    assert np.array_equal(res.frames["aided"].to_numpy(), ref.frames["aided"].to_numpy())
+
+
+def test_demo_gps_latency(demo, tmp_path):
+    """GPS tags 0.5 s late: a warning with the estimate and the key; with [gps] time_offset_s =
+    -0.5 no warning and the solution as good as the clean run."""
+    def late(df):
+        df["t_s"] = df["t_s"] + 0.5
+
+    res = _demo_case(demo, tmp_path, gps=late)
+    lag = res.summary["gps_lag"]
+    assert lag["warning"] is not None and "time_offset_s" in lag["warning"]
+    assert abs(lag["estimate_s"] - 0.5) < 0.15
+    fixed = _demo_case(demo, tmp_path, gps=late, toml_extra={"time_offset_s = 0.0\nsd": "time_offset_s = -0.5\nsd"})
+    assert fixed.summary["gps_lag"]["warning"] is None
+    last_bad, a = _demo_recovery(fixed)
+    assert a["resets"] == 0 and last_bad is None
