@@ -195,6 +195,19 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
             if dvh > 3.0 * sd_vh and tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
                 diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
                 states.append("TILT")
+        if setup.error_model.needs_T and "POS" in states:
+            # psi model: its attitude error is against the computed frame, which the position
+            # correction moves (att_phi = psi + Theta dr, errors.fill_T); the reset keeps the
+            # attitude against the local level (as levelled, or as re-levelled above):
+            # phi-attitude correction unchanged (zero after a re-levelling)
+            from .. import errors
+            from ..state import ALT, LAT, VD, VE, VN
+
+            T = np.empty((lay.n, lay.n))
+            nv = ep.nav
+            errors.fill_T(T, nv[LAT], nv[ALT], nv[VN], nv[VE], nv[VD], lay.ints, 1.0)
+            want = 0.0 if "ATT" in states else (T @ x0)[lay.ATT]
+            x[lay.ATT] += want - (T @ x)[lay.ATT]
         dx = x - x0
         resets.append((t, sensor, "+".join(states), streak, nrej, float(np.linalg.norm(dx[lay.POS])),
                        float(np.linalg.norm(dx[lay.VEL])), math.degrees(cd[0]) if cd is not None else math.nan,
@@ -274,21 +287,23 @@ def course_difference(v_ins, v_gps, sigma_v, min_speed):
     return d, math.sqrt(2.0) * sigma_v / sp
 
 
-def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0):
+def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0, max_sd_s=0.1):
     """GPS time-tag lag (s, positive: the tags are late) from the GPS velocities against the
-    IMU-driven acceleration of the aided solution.
+    IMU-driven acceleration of the free-inertial solution.
 
     A fix tagged tau late measures v(t - tau), so the acceleration of the GPS velocities over a
-    fix interval is a_gps(t) = a(t - tau) = a(t) - tau j(t) (j the jerk). The aided solution
-    between two fixes is the IMU's propagation alone (the updates act at the fixes), so over the
-    rows strictly inside each interval it gives a_ins, and a constant acceleration -- which a
-    filter absorbs into its velocity error -- leaves no trace: only the changes of the
-    acceleration show the lag. Along track (unit vector of the GPS velocity), regressing
-    d = a_gps - a_ins on j = da_ins/dt (Groves 2013 Sec. 17.3, time synchronization errors
-    appear as errors proportional to the rate of change) gives tau = -cov(d, j) / var(j).
-    t_nav (k,), v_nav (k, 3) the aided solution's times and NED velocities (at least 5 Hz);
-    gps with vn/ve/vd_mps. Returns (tau_s, n_intervals, sd_j_mps3) or None with fewer than 10
-    usable intervals or without changes of acceleration (sd of j below 0.05 m/s^3)."""
+    fix interval is a_gps(t) = a(t - tau) = a(t) - tau j(t) (j the jerk); the free-inertial
+    solution gives a_ins over the rows strictly inside each interval. Only the changes of the
+    acceleration show the lag (a constant offset a tau is what an aided filter absorbs into
+    its velocity error, and in a steady turn into its heading: the aided solution's own
+    innovations show the lag attenuated, so the IMU-only solution is used; its slow drift does
+    not correlate with j). In the horizontal plane (along and across track: a turn entry shows
+    it as well as a change of thrust), regressing d = a_gps - a_ins on j = da_ins/dt (Groves 2013
+    Sec. 17.3: a time-synchronization error appears as an error proportional to the rate of
+    change) gives tau = -cov(d, j) / var(j), with the least-squares sd of the slope. t_nav (k,),
+    v_nav (k, 3) the IMU-only solution's times and NED velocities (at least 2 rows per fix
+    interval); gps with vn/ve/vd_mps. Returns (tau_s, n_intervals, sd_tau_s) or None with fewer
+    than 10 usable intervals or too few changes of acceleration (sd of tau above ``max_sd_s``)."""
     if gps is None or "vn_mps" not in gps.columns or len(gps) < 12:
         return None
     tg = gps["t_s"].to_numpy(float)
@@ -296,7 +311,7 @@ def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0):
     t_nav = np.asarray(t_nav, float)
     v_nav = np.asarray(v_nav, float)
     eps = 1e-6
-    mids, a_g, a_i, u = [], [], [], []
+    mids, a_g, a_i = [], [], []
     for k in range(1, len(tg)):
         dt = tg[k] - tg[k - 1]
         if not 0.0 < dt <= 2.0:
@@ -312,18 +327,20 @@ def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0):
         mids.append(0.5 * (tg[k] + tg[k - 1]))
         a_g.append((vg[k] - vg[k - 1]) / dt)
         a_i.append((v_nav[hi] - v_nav[lo]) / (t_nav[hi] - t_nav[lo]))
-        u.append(np.array([vm[0], vm[1], 0.0]) / sp)
     if len(mids) < 10:
         return None
-    mids, u = np.asarray(mids), np.asarray(u)
-    ag = np.sum(np.asarray(a_g) * u, axis=1)
-    ai = np.sum(np.asarray(a_i) * u, axis=1)
-    j = np.gradient(ai, mids)
+    mids = np.asarray(mids)
+    ag, ai = np.asarray(a_g)[:, :2], np.asarray(a_i)[:, :2]
+    jk = np.gradient(ai, mids, axis=0)
     d = ag - ai
-    fin = np.isfinite(d) & np.isfinite(j)
-    d, j = d[fin], j[fin]
-    vj = float(np.var(j))
-    if len(d) < 10 or vj < 0.05**2:
+    fin = np.all(np.isfinite(d) & np.isfinite(jk), axis=1)
+    d, jk = d[fin] - d[fin].mean(axis=0), jk[fin] - jk[fin].mean(axis=0)
+    sjj = float(np.sum(jk * jk))
+    if len(d) < 10 or sjj <= 0.0:
         return None
-    tau = -float(np.mean((d - d.mean()) * (j - j.mean())) / vj)
-    return tau, int(len(d)), math.sqrt(vj)
+    tau = -float(np.sum(d * jk) / sjj)
+    res = d + tau * jk
+    sd_tau = math.sqrt(float(np.sum(res * res)) / max(2 * len(d) - 1, 1) / sjj)  # least-squares sd of the slope
+    if sd_tau > max_sd_s:
+        return None  # too few changes of acceleration in the run to say anything
+    return tau, int(len(d)), sd_tau

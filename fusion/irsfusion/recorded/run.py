@@ -20,7 +20,7 @@ from .initialize import head_need, initialize, read_head
 from .inputs import load_inputs
 from .outages import parse_gps_outages
 from .runfile import RunFile, load_runfile
-from .stream import Accumulator, AidedStream, free_pass
+from .stream import Accumulator, AidedStream, free_pass, gps_lag
 from .truth import Truth
 
 __all__ = ["RunResult", "run_logs", "write_run", "run_and_write"]
@@ -126,6 +126,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
         if "components" in summ:
             summary["components"]["aided"] = summ.pop("components")
         summary.update(summ)
+        summary["gps_lag"] = gps_lag(rf, facc, arrays["gps_used"])
     return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
 
 

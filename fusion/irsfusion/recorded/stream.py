@@ -22,7 +22,7 @@ from ..summaries import filter_block
 from .outages import outage_report, outage_windows, remove_fixes
 from .truth import MATCH_TOL_S, antenna_vs_fix, interp_nav, truth_errors
 
-__all__ = ["Accumulator", "AidedStream", "free_pass"]
+__all__ = ["Accumulator", "AidedStream", "free_pass", "gps_lag"]
 
 
 class Accumulator:
@@ -285,7 +285,6 @@ class AidedStream:
         summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval, resets),
                 "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}
-        summ["gps_lag"] = _gps_lag(rf, acc, g)
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
@@ -296,19 +295,20 @@ class AidedStream:
         return frames, summ, arrays
 
 
-def _gps_lag(rf, acc, gps):
-    """The GPS time-tag lag the GPS velocities show against the aided solution's output rows
-    (:func:`irsfusion.measurements.recovery.gps_lag_estimate`), with a warning naming the key
-    when it exceeds ``[gps] lag_warn_s``; None without GPS velocity (or rows at under 2 Hz)."""
+def gps_lag(rf, acc, gps):
+    """The GPS time-tag lag the GPS velocities show against the free-inertial solution's output
+    rows (``acc`` its :class:`Accumulator`; :func:`irsfusion.measurements.recovery.gps_lag_estimate`),
+    with a warning naming the key when it exceeds ``[gps] lag_warn_s`` and 3 sd of the estimate;
+    None without GPS velocity (or with rows at under 2 Hz)."""
     from ..measurements.recovery import gps_lag_estimate
 
     est = gps_lag_estimate(acc.rows_t, acc.rows_nav[:, 3:6], gps)
     if est is None:
         return None
     tau, n, sd_a = est
-    out = {"estimate_s": tau, "n_intervals": n, "along_track_jerk_sd_mps3": sd_a, "warn_above_s": rf.gps.lag_warn_s,
+    out = {"estimate_s": tau, "n_intervals": n, "sd_s": sd_a, "warn_above_s": rf.gps.lag_warn_s,
            "warning": None}
-    if abs(tau) > rf.gps.lag_warn_s:
+    if abs(tau) > rf.gps.lag_warn_s and abs(tau) > 3.0 * sd_a:
         out["warning"] = (f"the GPS velocities lag the IMU-driven along-track acceleration changes by {tau:+.3f} s "
                           f"({n} fix intervals): the fixes look {'late' if tau > 0 else 'early'}; set [gps] "
                           f"time_offset_s = {rf.gps.time_offset_s - tau:.3g} in {rf.path} (it is added to the fix times)")
