@@ -136,8 +136,9 @@ def _inject(sim, setup, case):
     return nav0, dth, dv, gps
 
 
-# case -> (sensor of the (first) reset, seconds after the last reset by which the error is back
-# inside 3 sigma for good). Measured: gyro 3 s, accel 15 s, roll 14 s, position 0 s, heading 43 s.
+# case -> (sensor of the (first) GPS reset, seconds after the last reset by which the error is
+# consistent again (recovery_time)). Measured: gyro 0 s, accel 2 s, roll 13 s, position 0 s,
+# heading 0 s (the resets 9, 6, 5, 6 and 11 s after the fault / the takeoff at 30 s).
 MATRIX = {
     "gyro_spike_1deg": ("gps_vel", 10.0),
     "accel_spike_1mps": ("gps_vel", 25.0),
@@ -289,8 +290,9 @@ def _add(col, value, t0, t1=None):
     return f
 
 
-# case -> (IMU change, seconds after the last reset by which it is back inside 3 sigma); the
-# sensor y axis is the body x (roll) axis, 100 Hz
+# case -> (IMU change, seconds after the last reset by which it is consistent again); the sensor
+# y axis is the body x (roll) axis, 100 Hz. Measured: gyro 11 s, accel 0 s, roll 0 s (resets 9, 5
+# and 5 s after the fault).
 DEMO_MATRIX = {
     "gyro_spike_1deg": (_add("dtheta_y_rad", 1.0 * DEG, DEMO_FAULT_T), 30.0),
     "accel_spike_1mps": (_add("dv_y_mps", 1.0, DEMO_FAULT_T), 30.0),
