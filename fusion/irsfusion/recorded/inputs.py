@@ -113,7 +113,7 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
                        f"{', '.join(GPS_SD_COLUMNS)} (the fixes' own sigmas); the log has none")
     sd_source = "log" if has_sd and rf.gps.sd != "spec" else "spec"
     n_bad_sd, bad_t = 0, []
-    if sd_source == "log":
+    if has_sd:  # a receiver that reports no accuracy reports no fix, whatever weights the filter uses
         gps, n_bad_sd, bad_t = _drop_implausible_sd(rf, gps)
     if sd_source == "spec" and has_sd:
         gps = gps.drop(columns=list(GPS_SD_COLUMNS))
