@@ -241,14 +241,23 @@ def test_per_fix_sd_weights_each_fix(short):
     fixes = _fixes_with_noise(tr, lambda t: np.where(((t >= noisy[0]) & (t < noisy[1]))[:, None], 10.0, 1.0)
                               * np.array([1.0, 1.0, 2.0]), np.random.default_rng(7))
 
-    def run(g):
-        nav, _, _, inn, _ = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup, g, sim.baro,
+    # the weighting alone, without the gate-health recovery (which resets a filter rejecting for
+    # 5 s to GPS: measured below with it on)
+    no_reset = dataclasses.replace(setup, cfg=dataclasses.replace(setup.cfg, reset=dataclasses.replace(
+        setup.cfg.reset, enabled=False)))
+
+    def run(g, su=no_reset):
+        nav, _, _, inn, _ = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), su, g, sim.baro,
                                       (0.0, 0.0, 0.0), False)
         e = metrics.nav_errors(nav, tr.lat, tr.lon, tr.alt, tr.vel_n, tr.quat_nb)["pos"]
         return nav, inn[inn.sensor == "gps_pos"], np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))
 
     _, g_log, rms_log = run(fixes)
     _, g_spec, rms_spec = run(fixes[list(GPS_COLUMNS)])
+    _, g_spec_r, rms_spec_r = run(fixes[list(GPS_COLUMNS)], setup)  # with the recovery: fewer lost, smaller error
+    assert (g_spec_r.accepted == 0).sum() < (g_spec.accepted == 0).sum() and rms_spec_r < rms_spec
+    print(f"spec-weighted: rejected {(g_spec.accepted == 0).sum()} / RMS {rms_spec:.3g} m without the recovery, "
+          f"{(g_spec_r.accepted == 0).sum()} / {rms_spec_r:.3g} m with it; log-weighted RMS {rms_log:.3g} m")
     m = len(g_log)
     lo, hi = chi2.ppf([0.025, 0.975], 3 * m) / m
     assert lo < g_log.nis.mean() < hi and g_log.accepted.all()
