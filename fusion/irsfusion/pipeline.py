@@ -24,7 +24,7 @@ from ._version import __version__
 from .evaluation import (N_NAV_ERR, aided_summary, errors_vs_truth, errors_vs_truth_ecef, health_frame, nees_series,
                          outage_stats)
 from .frames import aided_frame
-from .navigator import filter_setup, run_aided
+from .navigator import aided_start, filter_setup, run_aided_chunk
 from .simulate import rng_streams, simulate
 from .specs import Specs, spec_dict
 from .summaries import filter_block, header
@@ -57,6 +57,7 @@ class AidedResult:
     health: object  # DataFrame: NEES at GPS epochs
     setup: object  # navigator.FilterSetup
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
+    resets: tuple = ()  # rows of measurements.recovery.RESET_COLUMNS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,13 +215,14 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
     # its axes those of NED): the same computed initial state in every frame
     nav0 = navframe.from_ned(errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints), frame)
     lever = sim.scenario.gps.lever_arm_m
-    fnav, sd, est, innov, (nidx, p9) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps,
-                                                 sim.baro, lever, cfg.gps_velocity)
+    st0 = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)  # run_aided, keeping the end state
+    fnav, sd, est, innov, (nidx, p9), st = run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps,
+                                                           sim.baro, lever, cfg.gps_velocity, final=True)
     nav, extra = navframe.to_ned(fnav, frame)
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
     nees = nees_series(fnav[nidx], tr.nav_state(nidx), p9, setup.model, lay, frame)
-    summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS])
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra)
+    summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS], st.resets)
+    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra, st.resets)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
@@ -335,6 +337,10 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
         "innovations": outputs.innovation_frame(res.aided.innovations),
         "filter_health": res.aided.health,
     }
+    if res.aided.resets:  # resets.csv only when the gate-health recovery acted
+        from .measurements.recovery import reset_frame
+
+        frames["resets"] = reset_frame(res.aided.resets)
     if sim.gps is not None:
         frames["gps"] = sim.gps
     if sim.baro is not None:

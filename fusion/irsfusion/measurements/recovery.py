@@ -1,0 +1,346 @@
+"""Gate health and recovery: a sensor the chi-square gate rejects without pause is taken, after
+a time, as evidence that the filter (not the sensor) is wrong, and the states the sensor
+observes are reset to it.
+
+Reference practice: PX4 EKF2 (``EKF2_*_GATE`` innovation test ratios and the reset of position
+and velocity to GPS once the GPS innovations have failed the test for ``reset_timeout_max``,
+ekf2/EKF/gps_control.cpp; the emergency yaw reset when the velocity innovations fail, there from
+the EKF-GSF yaw estimator) and ArduPilot EKF3 (``gpsRetryTime`` / ``hgtRetryTime``: after that
+time of rejected GPS position/velocity or height the states are reset to the measurement,
+AP_NavEKF3_PosVelFusion.cpp ``ResetPosition``/``ResetVelocity``/``ResetHeight``). Here, per
+sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
+
+- the rejection streak starts at the first rejected epoch after an accepted one, and restarts
+  when two measurements of the sensor are more than the timeout apart (a GPS outage is no
+  evidence: only a timeout's worth of data that all disagree is);
+- when the streak lasts ``[filter.reset] gps_after_s`` (GPS) or ``baro_after_s`` (baro), the
+  reset: the reset states' rows and columns of P are cleared and their variances set to a
+  diffuse value (sd 1e5 m, 1e3 m/s), then the measurement is applied ungated; the update of a
+  diffuse prior puts the states at the measurement and their covariance at the measurement's own
+  (Kalman update with P^-1 -> 0: x = H^-1 z, P = H^-1 R H^-T; Groves 2013 Sec. 3.2.4). GPS
+  position: position and velocity (the velocity fix too when present; EKF3 resets both);
+  GPS velocity (rejected while positions pass): velocity; baro: the baro bias state (the
+  next reading is taken with a diffuse bias prior).
+- tilt: at a reset of the velocity, the level-attitude variances are raised by the tilt that
+  explains the velocity found wrong over the streak (|dv_h| / (g T)) when the velocity
+  correction exceeds 3 sigma of the velocity before the reset and that tilt 3 sigma of the tilt;
+- heading: at a GPS reset with a velocity fix at a speed above ``course_min_speed_mps``, the
+  angle between the INS and the GPS horizontal velocity (course difference, Groves Sec. 10.1
+  course over ground) is the velocity innovations' evidence of a heading error; when it exceeds
+  3 times its own sigma (sigma_v sqrt(2) / speed) the yaw variance is raised to at least that
+  angle squared plus ``yaw_sd_deg`` squared and its correlations cleared, so that the following
+  GPS velocity fixes under horizontal acceleration re-estimate the heading (psi x a observability,
+  Groves Sec. 14.2.4) instead of being rejected.
+
+Each reset is logged (time, sensor, the states reset, the streak length, the size of the
+correction in position, velocity and yaw) in the aided state and reported as resets.csv and in
+summary.json (``resets``). Defaults: GPS 5 s (five 1-Hz fixes: with the 0.9999 gate the chance of
+five false rejections in a row on consistent data is 1e-20; PX4's reset_timeout_max is 7 s,
+EKF3's gpsRetryTime 10 s for a vehicle without airspeed), baro 5 s (EKF3 hgtRetryTime 5 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "reset_frame", "course_difference", "gps_lag_estimate"]
+
+# resets.csv
+RESET_COLUMNS = ("t_s", "sensor", "states", "rejected_for_s", "n_rejected", "d_pos_m", "d_vel_mps", "course_diff_deg",
+                 "sd_pos_after_m", "sd_vel_after_mps", "sd_yaw_after_deg")
+DIFFUSE_VAR = {"POS": 1e10, "VEL": 1e6, "BARO": 1e10}  # sd 1e5 m, 1e3 m/s, 1e5 m: P^-1 ~ 0 against any fix
+
+
+@dataclasses.dataclass(frozen=True)
+class ResetConfig:
+    """``[filter.reset]`` of a scenario or run file."""
+
+    enabled: bool = True
+    gps_after_s: float = 5.0  # continuous GPS rejection before position/velocity are reset to GPS
+    baro_after_s: float = 5.0  # continuous baro rejection before the baro bias is reset
+    course_min_speed_mps: float = 5.0  # the course difference says something about heading above it
+    yaw_sd_deg: float = 2.0  # added (in quadrature) to the course difference for the yaw variance
+    attitude_reset_deg: float = 10.0  # tilt evidence above which the attitude is re-levelled (TRIAD)
+    attitude_reset_sd_deg: float = 5.0  # the attitude sd after a re-levelling
+
+    def validate(self):
+        for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg", "attitude_reset_deg",
+                  "attitude_reset_sd_deg"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+
+
+class Tracker:
+    """The rejection streak of each sensor: (t of the first rejection of the streak or NaN,
+    t of the sensor's last measurement, rejections in the streak), carried across chunks as a
+    tuple (:meth:`carry`)."""
+
+    def __init__(self, carry=()):
+        self.s = {k: tuple(v) for k, v in carry}
+
+    def carry(self):
+        return tuple(sorted(self.s.items()))
+
+    def update(self, sensor, t, accepted, after_s):
+        """Record one gated measurement; True when the streak has lasted ``after_s``."""
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        if accepted:
+            first, n = math.nan, 0
+        elif math.isnan(first) or t - last > after_s:
+            first, n = t, 1
+        else:
+            n += 1
+        self.s[sensor] = (first, float(t), n)
+        return (not accepted) and t - first >= after_s - 1e-9
+
+    def streak(self, sensor):
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        return (0.0 if math.isnan(first) else last - first), n
+
+    def due(self, sensor, after_s):
+        """The sensor's last verdict was a rejection and its streak has lasted ``after_s``."""
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        return (not math.isnan(first)) and last - first >= after_s - 1e-9
+
+    def clear(self, sensor):
+        first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
+        self.s[sensor] = (math.nan, last, 0)
+
+
+def diffuse(P, idx):
+    """Clear the rows and columns ``idx`` of P and give them a diffuse variance (in place)."""
+    for i, v in idx:
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = v
+
+
+def reset_update(x, P, zhr, to_model):
+    """The ungated update of a measurement onto the diffuse prior (:func:`diffuse`)."""
+    from .. import kalman
+
+    z, H, R = zhr
+    return kalman.correct(x, P, z, R, to_model(H))
+
+
+def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb):
+    """The gate-health step after the update of one epoch (module docstring): record the GPS
+    verdicts of the epoch, reset what has been rejected for the timeout. x (n,) the epoch's
+    error estimate (returned, with the reset's correction), P updated in place, ``resets``
+    (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb])."""
+    from ..state import NAV_QUAT, NAV_VEL
+    from ..units import DEG
+
+    t = float(ep.t)
+    res = {m.name: inn for m, inn in done}
+    at = {m.name: (m, j) for m, j in group}
+    a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
+    if "gps_vel" in at:
+        m, j = at["gps_vel"]
+        v = np.asarray(m.vel[j], float)
+        prev_fix = tracker.s.get("gps_vel_fix")
+        if prev_fix is not None and 0.0 < t - prev_fix[0] <= 2.0:
+            a_n = (v - np.asarray(prev_fix[1:])) / (t - prev_fix[0])  # velocity differencing (Groves Sec. 9.4.2)
+        tracker.s["gps_vel_fix"] = (t, *map(float, v))
+    due = {}
+    for name in ("gps_pos", "gps_vel"):
+        if name in res:
+            due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
+    sd = (lambda sl: float(np.sqrt(np.max(np.diag(P)[sl]))))
+    if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
+        sensor = "gps_pos" if due.get("gps_pos") else "gps_vel"
+        streak, nrej = tracker.streak(sensor)
+        x0 = x.copy()
+        states = ["POS"] if sensor == "gps_pos" else []
+        vel = at.get("gps_vel")
+        if vel is not None:
+            states.append("VEL")
+        idx = [(lay.POS.start + i, DIFFUSE_VAR["POS"]) for i in range(3) if "POS" in states]
+        idx += [(lay.VEL.start + i, DIFFUSE_VAR["VEL"]) for i in range(3) if "VEL" in states]
+        cd = None
+        if vel is not None:
+            m, j = vel
+            cd = course_difference(ep.nav[NAV_VEL], m.vel[j], m.sigma_mps, cfg.course_min_speed_mps)
+        if cd is not None and abs(cd[0]) > 3.0 * cd[1]:
+            # heading evidence: the yaw variance covers the course difference (PX4 EKF2 yaw emergency reset)
+            iy = lay.ATT.start + 2
+            var = cd[0] ** 2 + (cfg.yaw_sd_deg * DEG) ** 2
+            if var > P[iy, iy]:
+                diffuse(P, [(iy, var)])
+                states.append("YAW")
+        sd_vh = math.sqrt(P[lay.VEL.start, lay.VEL.start] + P[lay.VEL.start + 1, lay.VEL.start + 1])
+        diffuse(P, idx)
+        if vel is not None and a_n is not None and "VEL" in states:
+            q = _relevel(ep, vel, a_n, x0, P, lay, cfg, streak)
+            if q is not None:
+                ep.nav[NAV_QUAT] = q
+                x[lay.ATT] = 0.0
+                states.append("ATT")
+        if "POS" in states:
+            m, j = at["gps_pos"]
+            x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
+        if "VEL" in states:
+            m, j = vel
+            x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
+        if "VEL" in states and "ATT" not in states:
+            # tilt evidence: a level-attitude error e makes the horizontal velocity error grow as
+            # g e (Titterton & Weston Sec. 12.3, Schuler-loop error equations, short time); the
+            # velocity found wrong after the streak T bounds it: e ~ |dv_h| / (g T)
+            dvh = float(np.hypot(*(x - x0)[lay.VEL.start:lay.VEL.start + 2]))
+            tilt = dvh / (9.80665 * max(streak, 1.0))
+            it = [lay.ATT.start, lay.ATT.start + 1]
+            if dvh > 3.0 * sd_vh and tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
+                diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
+                states.append("TILT")
+        if setup.error_model.needs_T and "POS" in states:
+            # psi model: its attitude error is against the computed frame, which the position
+            # correction moves (att_phi = psi + Theta dr, errors.fill_T); the reset keeps the
+            # attitude against the local level (as levelled, or as re-levelled above):
+            # phi-attitude correction unchanged (zero after a re-levelling)
+            from .. import errors
+            from ..state import ALT, LAT, VD, VE, VN
+
+            T = np.empty((lay.n, lay.n))
+            nv = ep.nav
+            errors.fill_T(T, nv[LAT], nv[ALT], nv[VN], nv[VE], nv[VD], lay.ints, 1.0)
+            want = 0.0 if "ATT" in states else (T @ x0)[lay.ATT]
+            x[lay.ATT] += want - (T @ x)[lay.ATT]
+        dx = x - x0
+        resets.append((t, sensor, "+".join(states), streak, nrej, float(np.linalg.norm(dx[lay.POS])),
+                       float(np.linalg.norm(dx[lay.VEL])), math.degrees(cd[0]) if cd is not None else math.nan,
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+        tracker.clear("gps_pos")
+        tracker.clear("gps_vel")
+    if lay.BARO is not None and jb > 0 and tracker.due("baro", cfg.baro_after_s):
+        streak, nrej = tracker.streak("baro")
+        diffuse(P, [(lay.BARO.start, DIFFUSE_VAR["BARO"])])  # the next reading sets the bias
+        resets.append((t, "baro", "BARO", streak, nrej, abs(float(b_rec[jb - 1, 2])), math.nan, math.nan,
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+        tracker.clear("baro")
+    return x
+
+
+def _relevel(ep, vel, a_n, x0, P, lay, cfg, streak):
+    """A new attitude when the velocity found wrong over the streak shows a tilt beyond the
+    small-angle range (``attitude_reset_deg``): TRIAD (Shuster & Oh 1981; Groves Sec. 6.1.2)
+    with the specific force as the primary pair -- body: the last corrected accelerometer
+    increment over its interval; navigation: f^n = a^n - g^n, a^n from the GPS velocities --
+    and the body x axis along the GPS velocity as the secondary (zero sideslip: only the
+    rotation about f comes from it). P's attitude block is set to the reset's accuracy
+    (``attitude_reset_sd_deg``), its correlations cleared. None when the evidence is small, the
+    speed below ``course_min_speed_mps`` or the vectors degenerate."""
+    from .. import earth
+    from ..attitude import mat_to_quat  # of C_nb (body to NED): quat_nb, the nav state's
+    from ..state import ALT, LAT, NAV_QUAT, NAV_VEL
+    from ..units import DEG
+
+    m, j = vel
+    v_gps = np.asarray(m.vel[j], float)
+    v_ins = np.asarray(ep.nav[NAV_VEL], float)
+    dvh = float(np.hypot(*(v_ins - v_gps)[:2]))
+    tilt = dvh / (earth.gravity(ep.nav[LAT], ep.nav[ALT]) * max(streak, 1.0))
+    if tilt < cfg.attitude_reset_deg * DEG or np.hypot(v_gps[0], v_gps[1]) < cfg.course_min_speed_mps:
+        return None
+    f_b = np.asarray(ep.prev[3:6], float) / ep.dt_prev
+    f_n = a_n - np.array([0.0, 0.0, earth.gravity(ep.nav[LAT], ep.nav[ALT])])
+
+    def triad(a, b):
+        t1 = a / np.linalg.norm(a)
+        t2 = np.cross(t1, b)
+        nt2 = np.linalg.norm(t2)
+        if nt2 < 1e-3 * np.linalg.norm(b):
+            return None
+        t2 = t2 / nt2
+        return np.column_stack([t1, t2, np.cross(t1, t2)])
+
+    mb, mn = triad(f_b, np.array([1.0, 0.0, 0.0])), triad(f_n, v_gps)
+    if mb is None or mn is None or np.linalg.norm(f_b) < 1.0:
+        return None
+    c_nb = mn @ mb.T
+    q = np.asarray(mat_to_quat(c_nb), float)
+    q_old = np.asarray(ep.nav[NAV_QUAT], float)
+    if float(np.dot(q, q_old)) < 0:
+        q = -q
+    var = (cfg.attitude_reset_sd_deg * DEG) ** 2
+    diffuse(P, [(lay.ATT.start + i, var) for i in range(3)])
+    return q
+
+
+def reset_frame(resets):
+    """resets.csv from the rows of the aided state."""
+    import pandas as pd
+
+    return pd.DataFrame(list(resets), columns=list(RESET_COLUMNS))
+
+
+def course_difference(v_ins, v_gps, sigma_v, min_speed):
+    """(angle (rad) from the GPS course to the INS course, its sigma) of two NED velocities,
+    or None below ``min_speed`` (Groves Sec. 10.1: course = atan2(vE, vN))."""
+    sp = math.hypot(v_gps[0], v_gps[1])
+    if sp < min_speed or math.hypot(v_ins[0], v_ins[1]) < min_speed:
+        return None
+    d = math.atan2(v_ins[1], v_ins[0]) - math.atan2(v_gps[1], v_gps[0])
+    d = (d + math.pi) % (2.0 * math.pi) - math.pi
+    return d, math.sqrt(2.0) * sigma_v / sp
+
+
+def gps_lag_estimate(t_nav, v_nav, gps, min_speed=5.0, max_sd_s=0.1):
+    """GPS time-tag lag (s, positive: the tags are late) from the GPS velocities against the
+    IMU-driven acceleration of the free-inertial solution.
+
+    A fix tagged tau late measures v(t - tau), so the acceleration of the GPS velocities over a
+    fix interval is a_gps(t) = a(t - tau) = a(t) - tau j(t) (j the jerk); the free-inertial
+    solution gives a_ins over the rows strictly inside each interval. Only the changes of the
+    acceleration show the lag (a constant offset a tau is what an aided filter absorbs into
+    its velocity error, and in a steady turn into its heading: the aided solution's own
+    innovations show the lag attenuated, so the IMU-only solution is used; its slow drift does
+    not correlate with j). In the horizontal plane (along and across track: a turn entry shows
+    it as well as a change of thrust), regressing d = a_gps - a_ins on j = da_ins/dt (Groves 2013
+    Sec. 17.3: a time-synchronization error appears as an error proportional to the rate of
+    change) gives tau = -cov(d, j) / var(j), with the least-squares sd of the slope. t_nav (k,),
+    v_nav (k, 3) the IMU-only solution's times and NED velocities (at least 2 rows per fix
+    interval); gps with vn/ve/vd_mps. Returns (tau_s, n_intervals, sd_tau_s) or None with fewer
+    than 10 usable intervals or too few changes of acceleration (sd of tau above ``max_sd_s``)."""
+    if gps is None or "vn_mps" not in gps.columns or len(gps) < 12:
+        return None
+    tg = gps["t_s"].to_numpy(float)
+    vg = gps[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(float)
+    t_nav = np.asarray(t_nav, float)
+    v_nav = np.asarray(v_nav, float)
+    eps = 1e-6
+    mids, a_g, a_i = [], [], []
+    for k in range(1, len(tg)):
+        dt = tg[k] - tg[k - 1]
+        if not 0.0 < dt <= 2.0:
+            continue
+        lo = np.searchsorted(t_nav, tg[k - 1] + eps, side="right")
+        hi = np.searchsorted(t_nav, tg[k] - eps, side="left") - 1
+        if hi - lo < 1:
+            continue
+        vm = 0.5 * (vg[k] + vg[k - 1])
+        sp = math.hypot(vm[0], vm[1])
+        if sp < min_speed:
+            continue
+        mids.append(0.5 * (tg[k] + tg[k - 1]))
+        a_g.append((vg[k] - vg[k - 1]) / dt)
+        a_i.append((v_nav[hi] - v_nav[lo]) / (t_nav[hi] - t_nav[lo]))
+    if len(mids) < 10:
+        return None
+    mids = np.asarray(mids)
+    ag, ai = np.asarray(a_g)[:, :2], np.asarray(a_i)[:, :2]
+    jk = np.gradient(ai, mids, axis=0)
+    d = ag - ai
+    fin = np.all(np.isfinite(d) & np.isfinite(jk), axis=1)
+    d, jk = d[fin] - d[fin].mean(axis=0), jk[fin] - jk[fin].mean(axis=0)
+    sjj = float(np.sum(jk * jk))
+    if len(d) < 10 or sjj <= 0.0:
+        return None
+    tau = -float(np.sum(d * jk) / sjj)
+    res = d + tau * jk
+    sd_tau = math.sqrt(float(np.sum(res * res)) / max(2 * len(d) - 1, 1) / sjj)  # least-squares sd of the slope
+    if sd_tau > max_sd_s:
+        return None  # too few changes of acceleration in the run to say anything
+    return tau, int(len(d)), sd_tau
