@@ -405,6 +405,7 @@ class ImuLog:
     n_dropped_nonfinite: int = 0
     n_duplicates: int = 0
     gaps: tuple = ()
+    lines: np.ndarray | None = None  # the file line of each row (messages of recorded.imugaps)
 
     def __post_init__(self):
         for name in ("t", "dt", "dtheta", "dv", "flags"):
@@ -497,7 +498,8 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
         t = vals[:, 0].copy()
         if len(t) == 0:
             z = np.zeros((0, 3))
-            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup)
+            return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup,
+                          (), np.zeros(0, np.int64))
         prev = np.concatenate([[state["prev_t"] if state["prev_t"] is not None else np.nan], t[:-1]])
         prev_lines = np.concatenate([[state["prev_line"] if state["prev_line"] is not None else -1], lines[:-1]])
         dt = t - prev
@@ -528,7 +530,7 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units) -> It
         gaps = tuple((float(prev[k]) if k or state["prev_t"] is not None else float(t[k] - dt[k]), float(t[k]))
                      for k in np.flatnonzero(gap))
         state["prev_t"], state["prev_line"] = t[-1], lines[-1]
-        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps)
+        return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps, np.asarray(lines))
 
     buf = []
     n_buf = 0
@@ -594,6 +596,7 @@ def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
         sum(c.n_dropped_nonfinite for c in chunks),
         sum(c.n_duplicates for c in chunks),
         tuple(g for c in chunks for g in c.gaps),
+        np.concatenate([c.lines for c in chunks]) if all(c.lines is not None for c in chunks) else None,
     )
 
 

@@ -12,6 +12,7 @@ from .. import logs
 from ..columns import GPS_SD_COLUMNS
 from ..config import ConfigError, where
 from ..logs import LogError
+from .imugaps import DEFAULT_MAX_GAP_S, Bridger, GapConfig
 from .runfile import RunFile
 
 __all__ = ["Inputs", "load_inputs"]
@@ -49,6 +50,20 @@ class Inputs:
     truth: pd.DataFrame | None
     info: dict
     whole: logs.ImuLog | None  # the whole IMU log when not streaming
+    bridger: Bridger | None = None  # the IMU gaps and outliers bridged (imugaps), filled as chunks are read
+
+
+def gap_config(rf: RunFile) -> GapConfig:
+    """The [imu] gap and outlier rules of a run file, with the spec's white noise as floors."""
+    import math
+
+    from ..units import DEG
+
+    im, si = rf.imu, rf.imu_spec.si()
+    return GapConfig(im.on_gap, im.max_gap_s if im.max_gap_s is not None else DEFAULT_MAX_GAP_S, im.outlier_mad,
+                     im.gyro_range_dps * DEG if im.gyro_range_dps is not None else math.inf,
+                     im.accel_range_mps2 if im.accel_range_mps2 is not None else math.inf,
+                     si.gyro_arw_rad_rt_s, si.accel_vrw_mps_rt_s, str(rf.path))
 
 
 def load_inputs(rf: RunFile, chunksize) -> Inputs:
@@ -77,11 +92,12 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     else:
         chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units)
     off = rf.imu.time_offset_s
+    bridger = Bridger(gap_config(rf))
     if whole is not None:
-        whole = _shift_imu(whole, off)
+        whole = next(bridger.chunks([_shift_imu(whole, off)]))
         chunks = iter([whole])
     else:
-        chunks = (_shift_imu(c, off) for c in chunks)
+        chunks = bridger.chunks(_shift_imu(c, off) for c in chunks)
     info = {"gps": _frame_info(gps, rf.gps_path, rf.gps.time_offset_s),
             "baro": _frame_info(baro, rf.baro_path, rf.baro.time_offset_s) if baro is not None else None,
             "truth": _frame_info(truth, rf.truth_path, 0.0) if truth is not None else None}
@@ -98,4 +114,4 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         gps = gps.drop(columns=list(GPS_SD_COLUMNS))
     if info["gps"] is not None:
         info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source)
-    return Inputs(chunks, gps, baro, truth, info, whole)
+    return Inputs(chunks, gps, baro, truth, info, whole, bridger)

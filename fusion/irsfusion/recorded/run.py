@@ -96,10 +96,13 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     if truth is not None and facc.err is None:
         raise LogError(f"{rf.truth_path}: no truth sample within the run {init.info['t_s']!r}..{t_last!r} s")
     gaps = cnt.pop("gaps")
+    if inp.bridger is not None:
+        cnt["rows"] -= inp.bridger.rows_inserted  # the file's rows (the bridged rows are reported apart)
     imu_info = {"file": str(rf.imu_path), "format": rf.logs.format, **cnt, "kind": head_log.kind, "rate_hz": 1.0 / nominal,
                 "gaps": len(gaps), "gap_time_s": float(sum(b - a for a, b in gaps)),
                 "first_gaps": [list(g) for g in gaps[:10]], "t_first_s": t0, "t_last_s": t_last,
-                "axes": list(rf.imu.axes), "time_offset_s": rf.imu.time_offset_s, "streamed_chunksize": chunksize}
+                "axes": list(rf.imu.axes), "time_offset_s": rf.imu.time_offset_s, "streamed_chunksize": chunksize,
+                "on_gap": rf.imu.on_gap, "bridged": inp.bridger.report() if inp.bridger is not None else None}
     summary = {**header("run"), "name": rf.name, "description": rf.description, "runfile": str(rf.path),
                "version": __version__, "created": created or datetime.date.today().isoformat(),
                "error_model": init.cfg.error_model, "output_rate_hz": 1.0 / nominal / step_rows,

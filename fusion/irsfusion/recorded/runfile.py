@@ -45,11 +45,25 @@ class ImuSection:
     axes: tuple[str, str, str] = ("x", "y", "z")
     time_offset_s: float = 0.0
     max_gap_s: float | None = None
+    on_gap: str = "bridge"  # IMU gaps: "bridge" (up to max_gap_s, default 2 s) | "refuse" (recorded.imugaps)
+    outlier_mad: float = 12.0  # single-sample outlier threshold in robust sigmas (0: no MAD test)
+    gyro_range_dps: float | None = None  # per-axis sensor range; samples beyond it are outliers
+    accel_range_mps2: float | None = None
 
     def validate(self):
+        from .imugaps import ON_GAP_CHOICES
+
         logs.AxesMapping(tuple(self.axes))
         if self.max_gap_s is not None and not self.max_gap_s > 0:
             raise ValueError(f"max_gap_s must be > 0, got {self.max_gap_s}")
+        if self.on_gap not in ON_GAP_CHOICES:
+            raise ValueError(f"on_gap must be one of {', '.join(ON_GAP_CHOICES)}, got {self.on_gap!r}")
+        if not (math.isfinite(self.outlier_mad) and self.outlier_mad >= 0):
+            raise ValueError(f"outlier_mad must be >= 0 (0: no test), got {self.outlier_mad}")
+        for k in ("gyro_range_dps", "accel_range_mps2"):
+            v = getattr(self, k)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{k} must be > 0, got {v}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,6 +6,7 @@ solution at the truth times and at the GPS fixes)."""
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 
 import numpy as np
@@ -212,6 +213,9 @@ class AidedStream:
         self.state, self.t0 = None, None
         self.innov, self.health = [], []
         self.full = None
+        self.bridger = getattr(inp, "bridger", None)  # bridged IMU segments: P inflated after each (imugaps)
+        self.n_inflated = 0
+        self.truth_gap_excluded = 0  # NEES epochs inside the truth's span but in a gap of it
 
     def _windows(self, t1):
         try:
@@ -229,12 +233,45 @@ class AidedStream:
 
     def add(self, jbase, T, th, dv, dt, t_known, final):
         """One chunk (T: its nav times, T[0] the previous chunk's last); t_known: the IMU time
-        read so far (the run's end when final or when the log is exhausted)."""
-        from ..navigator import aided_start, measurements_in, run_aided_chunk
+        read so far (the run's end when final or when the log is exhausted). The chunk is split
+        after each bridged IMU segment (:mod:`.imugaps`), where the covariance is inflated by
+        the reconstruction's uncertainty (:func:`imugaps.inflation`)."""
+        from ..navigator import aided_start
 
         if self.state is None:
             self.t0 = float(T[0])
             self.state = aided_start(T, th, dv, dt, self.init.nav0, self.setup)
+        ends = []
+        if self.bridger is not None:
+            evs = [e for e in self.bridger.events if e.kind != "spanned" and T[0] < e.t1 <= T[-1]]
+            ends = sorted({int(np.searchsorted(T, e.t1 - 1e-9)) for e in evs})
+        cuts = [0] + [i for i in ends if 0 < i < len(T) - 1] + [len(T) - 1]
+        full = []
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            self._add_piece(jbase + a, T[a:b + 1], th[a:b], dv[a:b], dt[a:b], t_known, final and b == len(T) - 1)
+            if self.full is not None:
+                full.append(self.full if not full else tuple(x[1:] for x in self.full))
+            self._inflate([e for e in evs if T[a] < e.t1 <= T[b]] if ends else [])
+        if self.keep_full and full:
+            self.full = tuple(np.concatenate(x) for x in zip(*full))
+
+    def _inflate(self, evs):
+        from .imugaps import inflation
+
+        if not evs:
+            return
+        lay = self.setup.layout
+        P = self.state.P.copy()
+        for e in evs:
+            vp, vv, va = inflation(e)
+            for sl, v in ((lay.POS, vp), (lay.VEL, vv), (lay.ATT, va)):
+                idx = np.arange(sl.start, sl.stop)
+                P[idx, idx] += v
+            self.n_inflated += 1
+        self.state = dataclasses.replace(self.state, P=P)
+
+    def _add_piece(self, jbase, T, th, dv, dt, t_known, final):
+        from ..navigator import measurements_in, run_aided_chunk
         after = (lambda df: df[df.t_s > self.t0 + MATCH_TOL_S])  # the start state needs no correction
         g, _ = remove_fixes(after(measurements_in(self.gps, T)), self._windows(t_known))
         b = after(measurements_in(self.baro, T)) if self.baro is not None else None
@@ -246,6 +283,8 @@ class AidedStream:
             self.innov.append(innov)
         if self.truth is not None and len(nidx):
             cov = self.truth.covers(T[nidx])
+            inside = (T[nidx] >= self.truth.t[0] - MATCH_TOL_S) & (T[nidx] <= self.truth.t[-1] + MATCH_TOL_S)
+            self.truth_gap_excluded += int((inside & ~cov).sum())
             kk = nidx[cov]
             h = nees_series(nav[kk], self.truth.at(T[kk]), np9[cov], self.setup.model, self.setup.layout)
             self.health.append(np.column_stack([T[kk], h]))
@@ -280,6 +319,8 @@ class AidedStream:
         summ = {"aided": aided_summary(acc.summary(), innov, setup, nees, err_pos, sd_eval),
                 "filter": filter_block(cfg, setup),
                 "rows_used": (len(g), None if b is None else len(b))}
+        if self.truth is not None:
+            summ["truth_gap_excluded"] = self.truth_gap_excluded
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:

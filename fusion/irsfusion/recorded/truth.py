@@ -11,6 +11,7 @@ from ..evaluation import errors_vs_states
 __all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "truth_errors", "antenna_vs_fix", "wrap_pi"]
 
 MATCH_TOL_S = 1e-6  # a truth (or GPS) time this close to an IMU time is taken as simultaneous
+TRUTH_GAP_FACTOR = 1.5  # a truth interval longer than 1.5 x its median is a gap: no interpolation across
 
 
 def wrap_pi(a):
@@ -44,6 +45,7 @@ class Truth:
 
     def __init__(self, df):
         self.t = df["t_s"].to_numpy()
+        self.step = float(np.median(np.diff(self.t))) if len(self.t) > 1 else 0.0  # the truth's own interval
         rpy = np.radians(df[["roll_deg", "pitch_deg", "yaw_deg"]].to_numpy())
         self.states = np.column_stack([np.radians(df["lat_deg"].to_numpy()), np.radians(df["lon_deg"].to_numpy()),
                                        df["alt_m"].to_numpy(), df[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(),
@@ -54,8 +56,17 @@ class Truth:
         return interp_nav(self.t, self.states, tq)
 
     def covers(self, tq):
+        """Whether the truth covers each time tq: inside its span and, unless tq is a truth
+        sample itself, between two samples no further apart than TRUTH_GAP_FACTOR x the
+        median truth interval (a gap of the reference is never interpolated across)."""
         tq = np.asarray(tq, float)
-        return (tq >= self.t[0] - MATCH_TOL_S) & (tq <= self.t[-1] + MATCH_TOL_S)
+        inside = (tq >= self.t[0] - MATCH_TOL_S) & (tq <= self.t[-1] + MATCH_TOL_S)
+        if len(self.t) < 2:
+            return inside & (np.abs(tq - self.t[0]) <= MATCH_TOL_S)
+        i = np.clip(np.searchsorted(self.t, tq - MATCH_TOL_S), 1, len(self.t) - 1)
+        on = (np.abs(self.t[i] - tq) <= MATCH_TOL_S) | (np.abs(self.t[i - 1] - tq) <= MATCH_TOL_S)
+        short = (self.t[i] - self.t[i - 1]) <= TRUTH_GAP_FACTOR * self.step
+        return inside & (on | short)
 
 
 def truth_errors(nav, ref):

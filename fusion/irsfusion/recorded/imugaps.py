@@ -1,0 +1,292 @@
+"""IMU gaps and single-sample outliers of a recorded log: detected, reported, and either bridged
+or refused (run file ``[imu] on_gap``), never silently lost.
+
+A row k of an :class:`irsfusion.logs.ImuLog` covers (t[k] - dt[k], t[k]]. When rows are missing
+(dropped lines, non-finite rows), dt[k] spans the gap D, but the row's own sample covers one
+nominal interval h: an increment log's increment is the motion of (t[k] - h, t[k]] (the motion of
+the missing part is lost), a rate log's rate is the rate at t[k]. Bridging (``on_gap =
+"bridge"``, gaps up to ``max_gap_s``) gives row k the interval h and inserts rows at the nominal
+interval over (t[k-1], t[k] - h] whose increments integrate the angular rate and the specific
+force interpolated linearly between the two neighbouring samples (trapezoidal rule, exact for a
+linear rate; Savage 2000 Sec. 7.1.1 for increments as integrals of the rate). An increment whose
+size shows that it covers the whole gap (its specific force |dv|/h about D/h times that of the
+previous row) is an accumulating IMU's: kept as it is, counted, not bridged.
+
+Outliers: a sample whose rate or specific force (a) exceeds the range given in the run file, or
+(b) deviates from the mean of its two neighbours, per axis, by more than ``outlier_mad`` times
+the robust scale 1.4826 MAD of that deviation over the surrounding 2 W + 1 samples (floored at
+the spec's white noise per sample: ARW / sqrt(h), VRW / sqrt(h), times sqrt(3/2) for the
+second difference), and is the local maximum of that deviation, is replaced the same way (a run
+of consecutive bad samples is one bridged segment).
+
+Covariance over a bridged segment of length D (:func:`inflation`): the filter propagates over the
+inserted rows, so its process noise of the bridged time (ARW, VRW, bias drives) enters by itself;
+on top, the reconstruction's own uncertainty. Model: the true rate may deviate from the linear
+interpolation by up to the change across the gap, Delta_w = w(after) - w(before) (and Delta_f);
+taken as a 1-sigma error of |Delta_w| / 2 on each axis over the whole segment, the integrated
+attitude error has sigma |Delta_w| D / 2 and the velocity error |Delta_f| D / 2, the position
+error (the velocity error integrated over D, growing linearly) |Delta_f| D^2 / 4. These variances
+are added to P (attitude, velocity, position, isotropic on the three navigation axes) at the
+segment's last row -- the covariance inflation of an unmodelled input over a step (Brown & Hwang
+4th ed. Sec. 9.4, "adding fictitious process noise"; as PX4 EKF2 does over IMU gaps)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .. import logs
+from ..logs import LogError
+
+__all__ = ["GapConfig", "Bridger", "Event", "inflation", "console_lines", "ON_GAP_CHOICES", "DEFAULT_MAX_GAP_S"]
+
+ON_GAP_CHOICES = ("bridge", "refuse")
+DEFAULT_MAX_GAP_S = 2.0  # bridged up to this when [imu] max_gap_s is not given
+GAP_RATIO = 1.5  # an interval > 1.5 nominal has at least one missing sample (one missing: 2 h)
+WINDOW = 10  # half-width W of the outlier test's robust window, samples
+_BLOCK = 1024  # rows per block of the robust test
+MAD_TO_SIGMA = 1.4826  # sigma of a normal = 1.4826 MAD (Huber 1981 Sec. 5.1)
+
+
+@dataclasses.dataclass(frozen=True)
+class GapConfig:
+    """What to do with gaps and outliers: ``on_gap`` "bridge" (up to ``max_gap_s``, refused above)
+    or "refuse" (any gap is an error); ``outlier_mad`` the robust threshold (0: no MAD test);
+    the ranges (rad/s, m/s^2 per axis; inf: none); the spec's white noise per sqrt(s) (floors of
+    the robust scale); ``runfile`` for the messages."""
+
+    on_gap: str = "bridge"
+    max_gap_s: float = DEFAULT_MAX_GAP_S
+    outlier_mad: float = 12.0
+    gyro_range_radps: float = math.inf
+    accel_range_mps2: float = math.inf
+    gyro_arw: float = 0.0
+    accel_vrw: float = 0.0
+    runfile: str = "run file"
+
+
+@dataclasses.dataclass(frozen=True)
+class Event:
+    """One bridged segment: kind ("gap", "outlier_range", "outlier_mad", "spanned"), the file line
+    of its first bad row, t0 -> t1 (s, t1 the segment's last row, where P is inflated), the
+    rate and specific-force change across it (rad/s, m/s^2, norms)."""
+
+    kind: str
+    line: int
+    t0: float
+    t1: float
+    dw: float
+    df: float
+
+    @property
+    def duration_s(self):
+        return self.t1 - self.t0
+
+
+def inflation(ev: Event):
+    """(var_pos m^2, var_vel (m/s)^2, var_att rad^2) added per navigation axis after a bridged
+    segment (the module's model: sigma_att = |dw| D / 2, sigma_vel = |df| D / 2, sigma_pos =
+    |df| D^2 / 4)."""
+    d = ev.duration_s
+    return (ev.df * d * d / 4.0) ** 2, (ev.df * d / 2.0) ** 2, (ev.dw * d / 2.0) ** 2
+
+
+def _rates(kind, t, dt, dth, dv, cover):
+    """Rates and specific forces of the rows and the time each is taken at: an increment over
+    the interval it covers, at that interval's midpoint; a rate log's sample at its own time."""
+    if kind == "rates":
+        return dth / dt[:, None], dv / dt[:, None], t.copy()
+    return dth / cover[:, None], dv / cover[:, None], t - 0.5 * cover
+
+
+def _interp_rows(t_a, w_a, f_a, t_b, w_b, f_b, edges):
+    """Increments of the rows between consecutive times ``edges`` (m+1,) for rates linear between
+    (t_a, w_a) and (t_b, w_b): the rate at each row's midpoint times its interval (the
+    trapezoidal integral of the linear rate)."""
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    lam = ((mid - t_a) / (t_b - t_a))[:, None] if t_b > t_a else np.full((len(mid), 1), 0.5)
+    h = np.diff(edges)[:, None]
+    return (w_a + lam * (w_b - w_a)) * h, (f_a + lam * (f_b - f_a)) * h
+
+
+class Bridger:
+    """Applies the gap and outlier rules to consecutive ImuLog chunks (:meth:`chunks`); the result
+    is the same for any chunking (the last W rows of a chunk wait for the next one's samples,
+    the W before stay as context). ``events`` lists every bridged segment in time order."""
+
+    def __init__(self, cfg: GapConfig):
+        self.cfg = cfg
+        self.events: list[Event] = []
+        self.kept_spanned = 0
+        self.rows_inserted = 0
+
+    # -- the parts --------------------------------------------------------------------------
+    def _cover(self, kind, t, dt, dth, dv, nominal, lines, lo, hi):
+        """The interval each row's sample covers (h for a gap row of an increment log, unless it
+        is an accumulated increment) and the gap rows (index, D) in the rows [1:]."""
+        cover = dt.copy()
+        gaps = []
+        for k in np.flatnonzero(dt[lo:hi] > GAP_RATIO * nominal) + lo:
+            if k == 0:
+                continue
+            d = float(dt[k])
+            if kind == "increments":
+                f_prev = np.linalg.norm(dv[k - 1]) / cover[k - 1]
+                span = np.linalg.norm(dv[k]) / f_prev if f_prev > 0 else nominal
+                if abs(span - d) < abs(span - nominal):
+                    self.kept_spanned += 1
+                    self.events.append(Event("spanned", int(lines[k]), float(t[k] - d), float(t[k]), 0.0, 0.0))
+                    continue
+            cover[k] = nominal
+            gaps.append((int(k), d))
+        return cover, gaps
+
+    def _outliers(self, w, f, nominal, lo, hi):
+        """Bad rows among [lo, hi): beyond the range, or the robust second-difference test."""
+        c = self.cfg
+        bad_range = (np.abs(w) > c.gyro_range_radps).any(axis=1) | (np.abs(f) > c.accel_range_mps2).any(axis=1)
+        bad_mad = np.zeros(len(w), bool)
+        n = len(w)
+        if c.outlier_mad > 0 and n >= 2 * WINDOW + 3:
+            for x, white in ((w, c.gyro_arw), (f, c.accel_vrw)):
+                d = np.zeros_like(x)
+                d[1:-1] = x[1:-1] - 0.5 * (x[:-2] + x[2:])  # second difference / -2
+                win = np.lib.stride_tricks.sliding_window_view(d, 2 * WINDOW + 1, axis=0)  # (n-2W, 3, 2W+1), a view
+                mad = np.empty(win.shape[:2])
+                for j in range(0, len(win), _BLOCK):  # in blocks: the memory stays bounded for a whole file
+                    wb = win[j:j + _BLOCK]
+                    mad[j:j + _BLOCK] = np.median(np.abs(wb - np.median(wb, axis=-1)[..., None]), axis=-1)
+                floor = max(white / math.sqrt(nominal) * math.sqrt(1.5), 1e-9)
+                scale = np.full_like(x, np.inf)
+                scale[WINDOW:n - WINDOW] = np.maximum(MAD_TO_SIGMA * mad, floor)
+                a = np.abs(d)
+                peak = np.zeros(x.shape, bool)
+                peak[1:-1] = (a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])  # the spike, not its neighbours
+                bad_mad |= ((a > c.outlier_mad * scale) & peak).any(axis=1)
+        sel = np.zeros(n, bool)
+        sel[lo:hi] = True
+        return bad_range & sel, bad_mad & sel & ~bad_range
+
+    def _refuse(self, src, lines, t, dt, k, why):
+        raise LogError(f"{src}: line {int(lines[k])}, t_s = {float(t[k])!r}: IMU gap of {float(dt[k]):.6g} s from "
+                       f"t = {float(t[k] - dt[k])!r} s (missing or dropped rows) {why}")
+
+    # -- the stream --------------------------------------------------------------------------
+    def chunks(self, chunks):
+        """Yields the bridged chunks of the ImuLog chunks (rows inserted where bridged)."""
+        c = self.cfg
+        ctx = None  # last W emitted rows (context), as a tuple of arrays
+        tail = None  # rows waiting for the next chunk's samples
+        meta = None
+        it = iter(chunks)
+        nxt = next(it, None)
+        while nxt is not None:
+            cur, nxt = nxt, next(it, None)
+            final = nxt is None
+            if meta is None:
+                meta = cur
+            arrs = (cur.t, cur.dt, cur.dtheta, cur.dv, cur.flags,
+                    cur.lines if cur.lines is not None else np.full(len(cur), -1, np.int64))
+            pieces = [p for p in (ctx, tail) if p is not None] + [arrs]
+            t, dt, dth, dv, flags, lines = (np.concatenate([p[i] for p in pieces]) for i in range(6))
+            dth, dv = dth.copy(), dv.copy()
+            n0 = len(ctx[0]) if ctx is not None else 0
+            hi = len(t) if final else max(len(t) - WINDOW, n0)
+            out = self._process(cur, t, dt, dth, dv, flags, lines, n0, hi)
+            yield dataclasses.replace(cur, t=out[0], dt=out[1], dtheta=out[2], dv=out[3], flags=out[4], lines=out[5])
+            keep = slice(max(hi - WINDOW, 0), hi)
+            ctx = tuple(a[keep] for a in (t, dt, dth, dv, flags, lines))
+            tail = tuple(a[hi:] for a in (t, dt, dth, dv, flags, lines))
+            # the counters of the chunk were passed on with it; later pieces carry none
+        if tail is not None and len(tail[0]):
+            raise AssertionError("IMU rows left unbridged")  # pragma: no cover (final takes all)
+
+    def _process(self, lg, t, dt, dth, dv, flags, lines, lo, hi):
+        c, h = self.cfg, float(lg.nominal_dt)
+        src = lg.source
+        big = np.flatnonzero(dt[lo:hi] > GAP_RATIO * h) + lo
+        big = big[big > 0]
+        if c.on_gap == "refuse" and len(big):
+            self._refuse(src, lines, t, dt, int(big[0]), f"refused by [imu] on_gap = \"refuse\" in {c.runfile} "
+                         f"(on_gap = \"bridge\" reconstructs gaps up to max_gap_s)")
+        for k in big:
+            if dt[k] > c.max_gap_s:
+                self._refuse(src, lines, t, dt, int(k), f"exceeds [imu] max_gap_s = {c.max_gap_s:g} s in {c.runfile} "
+                             f"(the longest gap bridged)")
+        cover, gaps = self._cover(lg.kind, t, dt, dth, dv, h, lines, lo, hi)
+        w, f, ts = _rates(lg.kind, t, dt, dth, dv, cover)
+        bad_r, bad_m = self._outliers(w, f, h, lo, hi)
+        # replace the outlier samples (runs of consecutive bad rows) by the interpolation of their neighbours
+        bad = bad_r | bad_m
+        k = lo
+        while k < hi:
+            if not bad[k] or k == 0 or k + 1 >= len(t):
+                k += 1
+                continue
+            e = k
+            while e + 1 < hi and bad[e + 1]:
+                e += 1
+            if e + 1 >= len(t):
+                break
+            a, b = k - 1, e + 1
+            ta, tb = ts[a], ts[b]
+            edges = np.concatenate([[t[k] - dt[k]], t[k:e + 1]])
+            dth[k:e + 1], dv[k:e + 1] = _interp_rows(ta, w[a], f[a], tb, w[b], f[b], edges)
+            kind = "outlier_range" if bad_r[k:e + 1].any() else "outlier_mad"
+            self.events.append(Event(kind, int(lines[k]), float(t[k] - dt[k]), float(t[e]),
+                                     float(np.linalg.norm(w[b] - w[a])), float(np.linalg.norm(f[b] - f[a]))))
+            w[k:e + 1], f[k:e + 1] = dth[k:e + 1] / dt[k:e + 1, None], dv[k:e + 1] / dt[k:e + 1, None]
+            k = e + 1
+        # bridge the gaps: row k keeps its own sample over h, rows inserted over (t[k-1], t[k] - h]
+        parts, p0 = [], lo
+        for k, d in gaps:
+            a = k - 1
+            m = max(int(round((d - h) / h)), 1)
+            edges = np.linspace(t[a], t[k] - h, m + 1)
+            ta, tb = ts[a], (t[k] if lg.kind == "rates" else t[k] - 0.5 * h)
+            ith, idv = _interp_rows(ta, w[a], f[a], tb, w[k], f[k], edges)
+            if lg.kind == "rates":
+                dth[k], dv[k] = w[k] * h, f[k] * h  # the rate at t[k] over its own interval
+            parts.append(tuple(x[p0:k] for x in (t, dt, dth, dv, flags, lines)))
+            parts.append((edges[1:], np.diff(edges), ith, idv, np.full(m, logs.GAP, np.int32),
+                          np.full(m, lines[k], np.int64)))
+            p0 = k
+            self.rows_inserted += m
+            dt[k] = h
+            self.events.append(Event("gap", int(lines[k]), float(t[a]), float(t[k]),
+                                     float(np.linalg.norm(w[k] - w[a])), float(np.linalg.norm(f[k] - f[a]))))
+        parts.append(tuple(x[p0:hi] for x in (t, dt, dth, dv, flags, lines)))
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(6))
+
+    def report(self):
+        """summary.json's ``input.imu.bridged``: per kind count, total time, first line and time."""
+        out = {"gaps": 0, "gap_time_s": 0.0, "longest_gap_s": 0.0, "outliers_range": 0, "outliers_mad": 0,
+               "spanned_increments": 0, "rows_inserted": self.rows_inserted, "first": {}}
+        key = {"gap": "gaps", "outlier_range": "outliers_range", "outlier_mad": "outliers_mad",
+               "spanned": "spanned_increments"}
+        for ev in self.events:
+            out[key[ev.kind]] += 1
+            if ev.kind == "gap":
+                out["gap_time_s"] += ev.duration_s
+                out["longest_gap_s"] = max(out["longest_gap_s"], ev.duration_s)
+            out["first"].setdefault(ev.kind, {"line": ev.line, "t_s": ev.t1, "duration_s": ev.duration_s})
+        return out
+
+
+_CONSOLE = (("gap", "gaps", "IMU gaps bridged"), ("outlier_range", "outliers_range", "IMU samples beyond the range bridged"),
+            ("outlier_mad", "outliers_mad", "IMU outlier samples (MAD test) bridged"),
+            ("spanned", "spanned_increments", "IMU increments spanning a gap (kept whole)"))
+
+
+def console_lines(report, source):
+    """One line per kind with its count and first line number (``irsfusion run``), from
+    :meth:`Bridger.report` (summary.json ``input.imu.bridged``)."""
+    out = []
+    for kind, key, text in _CONSOLE:
+        if report and report.get(key):
+            first = report["first"][kind]
+            extra = f", {report['gap_time_s']:.3g} s in all" if kind == "gap" else ""
+            out.append(f"{text}: {report[key]}{extra}, first at {source} line {first['line']}, t = {first['t_s']:.3f} s")
+    return out
