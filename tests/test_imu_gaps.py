@@ -285,3 +285,27 @@ def test_nees_excludes_truth_gaps(flight, tmp_path):
     assert 18 <= res.summary["truth_gap_excluded"] <= 21
     h = res.frames["filter_health"]
     assert not ((h.t_s > 60.0) & (h.t_s < 80.0)).any()
+
+
+@pytest.mark.parametrize("grade", ["navigation", "tactical", "automotive", "consumer"])
+def test_every_imu_grade_is_consistent(grade):
+    """GIVEN scenarios/short.toml (imu_equivalent_noise = true) with each bundled IMU grade WHEN 8
+    seeded Monte Carlo runs THEN the time-averaged ANEES of the 9 navigation states lies in the
+    95 % chi-square band of the mean of 8 runs (chi2(0.025 / 0.975, 72) / 8 = 6.5-11.8; the
+    README gives the 50-run figures). Before the equivalent noise, consumer gave 78 and
+    automotive 16 (50 runs)."""
+    import dataclasses
+    from concurrent.futures import ThreadPoolExecutor
+    from pathlib import Path
+
+    from irsfusion.montecarlo import campaign_summary, chi2_band, run_campaign
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "scenarios" / "short.toml")
+    sc = sc.replace(imu=dataclasses.replace(sc.imu, spec=str(root / "models" / f"{grade}.toml")))
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        c = run_campaign(sc, runs=8, executor=ex, covariance=False)
+    a = campaign_summary(c)["anees"]["nees"]
+    lo, hi = (float(x) for x in chi2_band(8, 9))
+    assert a["bounds95"] == pytest.approx([lo, hi])
+    assert lo < a["mean"] < hi, (grade, a["mean"], lo, hi)

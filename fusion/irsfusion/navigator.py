@@ -73,14 +73,18 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     def rw(sig, tau, rw0):
         return math.sqrt(rw0 * rw0 + (2.0 * sig * sig / tau if sig > 0 else 0.0))
 
+    eq_g, eq_a = (equivalent_bias(imu_spec, cfg.scale_factor_states) if getattr(cfg, "imu_equivalent_noise", False)
+                  else (0.0, 0.0))
     bsig = baro_spec.bias_sigma_m if baro_spec is not None else 0.0
     bfix = baro_spec.bias_m if baro_spec is not None else 0.0
     bgm = baro_spec.gm_sigma_m if baro_spec is not None else 0.0
     btau = baro_spec.gm_tau_s if baro_spec is not None and baro_spec.gm_tau_s > 0 else 600.0
     noise = state.NoiseParams(
         gyro_arw=si.gyro_arw_rad_rt_s, accel_vrw=si.accel_vrw_mps_rt_s,
-        gyro_bias_rw=rw(si.gyro_bias_gm_sigma_radps, max(si.gyro_bias_gm_tau_s, 1e-9), si.gyro_bias_rw_radps_rt_s),
-        accel_bias_rw=rw(si.accel_bias_gm_sigma_mps2, max(si.accel_bias_gm_tau_s, 1e-9), si.accel_bias_rw_mps2_rt_s),
+        gyro_bias_rw=math.hypot(rw(si.gyro_bias_gm_sigma_radps, max(si.gyro_bias_gm_tau_s, 1e-9),
+                                   si.gyro_bias_rw_radps_rt_s), eq_g / math.sqrt(EQUIV_TIME_S)),
+        accel_bias_rw=math.hypot(rw(si.accel_bias_gm_sigma_mps2, max(si.accel_bias_gm_tau_s, 1e-9),
+                                    si.accel_bias_rw_mps2_rt_s), eq_a / math.sqrt(EQUIV_TIME_S)),
         baro_bias_rw=rw(bgm, btau, 0.0),
         gyro_scale_rw=rw(si.gyro_scale_instab_sigma, max(si.gyro_scale_instab_tau_s, 1e-9), 0.0),
         accel_scale_rw=rw(si.accel_scale_instab_sigma, max(si.accel_scale_instab_tau_s, 1e-9), 0.0),
@@ -92,8 +96,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
     d[lay.POS] = cfg.init_pos_sd_m
     d[lay.VEL] = cfg.init_vel_sd_mps
     d[lay.ATT] = np.asarray(cfg.init_att_sd_deg) * DEG
-    d[lay.BG] = np.hypot(si.gyro_bias_sigma_radps, si.gyro_bias_gm_sigma_radps)
-    d[lay.BA] = np.hypot(si.accel_bias_sigma_mps2, si.accel_bias_gm_sigma_mps2)
+    d[lay.BG] = np.sqrt(np.square(si.gyro_bias_sigma_radps) + si.gyro_bias_gm_sigma_radps**2 + eq_g**2)
+    d[lay.BA] = np.sqrt(np.square(si.accel_bias_sigma_mps2) + si.accel_bias_gm_sigma_mps2**2 + eq_a**2)
     d[lay.BARO] = max(math.sqrt(bsig**2 + bfix**2 + bgm**2), 1.0)
     if lay.scale_factors:
         d[lay.SG] = np.hypot(si.gyro_scale_sigma, si.gyro_scale_instab_sigma)
@@ -115,6 +119,40 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None) -> FilterSetup:
         tuple(float(x) for x in d[lay.GPS] ** 2) if gps_states else (0.0, 0.0, 0.0),
         cfg,
     )
+
+
+# The IMU error terms the filter has no state for, as an equivalent bias (Groves 2013 Sec. 4.4.6:
+# misalignment / non-orthogonality, scale factor, non-linearity act on the sensed vector like a
+# bias of their size times the sensed magnitude): at the reference rate and specific force below
+# a bias-like error of sigma = term x magnitude, added in quadrature to the bias states' initial
+# sigma and, since it changes with the attitude and the manoeuvre, as a random-walk drive that
+# lets it change by that sigma over EQUIV_TIME_S (Brown & Hwang 4th ed. Sec. 9.4, added process
+# noise for unmodelled errors). Conservative: the reference magnitudes bound a transport
+# aircraft's manoeuvres (6 deg/s, 1 g). Quantization (residual carried over: the angle error is
+# bounded by one LSB / 2, never accumulates) and the dead zone are not modelled (README).
+EQUIV_RATE_RADPS = 0.03  # reference angular rate, 1.7 deg/s: the mean |rate| of a turning departure
+EQUIV_FORCE_MPS2 = 9.80665  # reference specific force, 1 g
+EQUIV_TIME_S = 600.0  # time over which the equivalent bias may change by its sigma
+
+
+def equivalent_bias(imu_spec, scale_factor_states):
+    """(gyro rad/s, accel m/s^2) 1-sigma per axis of the equivalent bias of the unmodelled terms:
+    misalignment (one off-diagonal of a row: the sensed vector along one axis), scale factor and its asymmetry when
+    not states, and the quadratic non-linearity, at EQUIV_RATE_RADPS / EQUIV_FORCE_MPS2."""
+    from .units import DEG, PPM, UG
+
+    si = imu_spec.si()
+    w, f = EQUIV_RATE_RADPS, EQUIV_FORCE_MPS2
+    g_terms = [si.gyro_misalign_sigma_rad * w,
+               imu_spec.gyro_scale_asym_ppm * PPM * w,
+               imu_spec.gyro_nonlin_ppm_per_dps * PPM * w * w / DEG]
+    a_terms = [si.accel_misalign_sigma_rad * f,
+               imu_spec.accel_scale_asym_ppm * PPM * f,
+               imu_spec.accel_nonlin_ug_per_g2 * UG * (f / 9.80665) ** 2]
+    if not scale_factor_states:
+        g_terms.append(max(si.gyro_scale_sigma) * w)
+        a_terms.append(max(si.accel_scale_sigma) * f)
+    return math.sqrt(sum(x * x for x in g_terms)), math.sqrt(sum(x * x for x in a_terms))
 
 
 def _epoch_indices(t_grid, t_meas):

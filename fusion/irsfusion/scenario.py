@@ -61,6 +61,9 @@ class FilterConfig:
     init_vel_sd_mps: float = 0.1
     init_att_sd_deg: tuple[float, float, float] = (0.05, 0.05, 0.2)
     gps_velocity: bool = True  # use GPS velocity fixes when the receiver provides them
+    # the IMU terms without states (misalignment, scale factor without states, non-linearity) as a bounded
+    # equivalent bias (navigator.equivalent_bias); off by default: the default flight's figures are without it
+    imu_equivalent_noise: bool = False
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
 
     def validate(self):

@@ -27,7 +27,11 @@ optional; a full commented example is ``examples/demo_run.toml``)::
     spec = "navigation"           # preset in models/ or an IMU spec file
     axes = ["y", "x", "-z"]       # body FRD axis i = sensor axis axes[i] (logs.AxesMapping)
     time_offset_s = 0.0           # added to the file's t_s (onto the common time base)
-    max_gap_s = 0.5               # an IMU interval longer than this is an error
+    max_gap_s = 0.5               # an IMU gap longer than this is an error (default 2 s)
+    on_gap = "bridge"             # gaps up to max_gap_s bridged (imugaps) | "refuse": any gap is an error
+    outlier_mad = 12.0            # single-sample outlier test, robust sigmas (0: off)
+    gyro_range_dps = 450.0        # optional per-axis ranges: samples beyond are outliers
+    accel_range_mps2 = 160.0
     [gps]
     spec = "gps_sps"
     lever_arm_m = [2.0, 0.0, -1.5]   # IMU -> antenna, body FRD, m
