@@ -97,7 +97,8 @@ def test_monte_carlo_consistency(short):
     inside the per-epoch band (epochs are correlated in time, so runs of outliers come together),
     position errors inside 3 sigma at the expected rate, gyro and accelerometer bias estimates
     within 3 sigma of truth at the end. The unmodelled 100-urad misalignment of the tactical
-    spec makes the filter slightly optimistic (measured ANEES 9.6 for 9 states)."""
+    spec is carried as an equivalent bias (imu_equivalent_noise in short.toml; measured ANEES 9.14,
+    9.59 without it)."""
     sc, truth = short
     n_runs = 50
     nees, zb, inside = [], [], []

@@ -118,8 +118,9 @@ def test_filter_sigma_is_honest(pool, model):
       100-urad misalignment of the tactical spec makes attitude slightly optimistic (measured
       with N = 50: time-averaged ratios 0.98-1.07, yaw 87 % of epochs inside).
     * ANEES (9 states and the 3-state parts) time-averaged inside the per-epoch chi-square band
-      (measured 9.6 for 9 states), NIS per sensor inside its overall band (innovations of a
-      consistent filter are white, so all fixes count), >= 98 % of runs inside 3 sigma.
+      (measured 9.23 for 9 states with short.toml's imu_equivalent_noise, 9.70 without), NIS per
+      sensor inside its overall band (innovations of a consistent filter are white, so all fixes
+      count), >= 98 % of runs inside 3 sigma.
     * Covariance analysis, same model: its aided sigma equals the mean filter sigma within 5 %
       after the first minute. Same F, Q, H, R on the same grid; the only differences are the
       linearisation point (metre-level position and 1e-4 rad attitude errors against an earth
