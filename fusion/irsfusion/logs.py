@@ -482,6 +482,7 @@ class ImuLog:
     gaps: tuple = ()
     first_nonfinite_line: int | None = None  # file line of the first dropped row of each kind
     first_duplicate_line: int | None = None
+    lines: np.ndarray | None = None  # the file line of each row (messages of recorded.imugaps)
 
     def __post_init__(self):
         for name in ("t", "dt", "dtheta", "dv", "flags"):
@@ -589,7 +590,7 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
             z = np.zeros((0, 3))
             first = state.pop("first", None)
             return ImuLog(t, np.zeros(0), z, z.copy(), np.zeros(0, np.int32), nominal, kind, str(path), n_nf, n_dup, (),
-                          *(first if first is not None else (None, None)))
+                          *(first if first is not None else (None, None)), lines=np.zeros(0, np.int64))
         prev = np.concatenate([[state["prev_t"] if state["prev_t"] is not None else np.nan], t[:-1]])
         prev_lines = np.concatenate([[state["prev_line"] if state["prev_line"] is not None else -1], lines[:-1]])
         dt = t - prev
@@ -634,7 +635,7 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
         state["prev_t"], state["prev_line"] = t[-1], lines[-1]
         first = state.pop("first", None)
         return ImuLog(t, dt, dtheta, dv, flags, nominal, kind, str(path), n_nf, n_dup, gaps,
-                      *(first if first is not None else (None, None)))
+                      *(first if first is not None else (None, None)), lines=np.asarray(lines))
 
     buf = []
     n_buf = 0
@@ -707,6 +708,7 @@ def concat_imu(chunks: Iterable[ImuLog]) -> ImuLog:
         tuple(g for c in chunks for g in c.gaps),
         next((c.first_nonfinite_line for c in chunks if c.first_nonfinite_line is not None), None),
         next((c.first_duplicate_line for c in chunks if c.first_duplicate_line is not None), None),
+        np.concatenate([c.lines for c in chunks]) if all(c.lines is not None for c in chunks) else None,
     )
 
 
