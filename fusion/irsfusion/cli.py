@@ -110,10 +110,11 @@ def _run_compare_and_write(args, sc, out_dir, progress):
     progress(f"simulating {sc.name} and running free-inertial and aided ({args.error_model or sc.filter.error_model})"
              f" into {out_dir}")
     res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model,
-                      output_rate_hz=args.output_rate_hz)
+                      output_rate_hz=args.output_rate_hz, smooth=getattr(args, "smooth", False))
     progress("writing outputs")
     write_compare(res, out_dir)
-    print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
+    print_summary({"free": res.summary["free"], "aided": res.summary["aided"],
+                   **({"smoothed": res.summary["smoothed"]} if "smoothed" in res.summary else {})})
     return res
 
 
@@ -125,6 +126,12 @@ def cmd_compare(args):
     print(f"aided: mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-{a['nees_bounds95'][1]:.2f}), "
           f"{100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS {a['gps_accepted']} accepted / "
           f"{a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
+    if "smoothed" in res.summary:
+        s = res.summary["smoothed"]
+        print(f"smoothed: mean NEES {s['nees_mean']:.2f}, {100 * s['frac_within_3sigma']:.1f} % of position errors within 3 sigma; "
+              "end of outage horizontal error forward / smoothed m: " + ", ".join(
+                  f"{f['hor_err_end_m']:.2f} / {g['hor_err_end_m']:.2f}"
+                  for f, g in zip(res.summary["outage_stats"], res.summary["smoothed_outage_stats"])))
     print(f"wrote {args.out}/")
 
 
@@ -262,6 +269,8 @@ def build_parser():
     sp = sub.add_parser("compare", help="free-inertial and GPS/baro-aided runs on the same simulated data")
     common(sp)
     sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None, help="error-state model (default: the scenario's)")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also the Rauch-Tung-Striebel smoothed solution: smoothed.csv, smoothed_health.csv, summary 'smoothed'")
     sp.set_defaults(func=cmd_compare)
     sp = sub.add_parser("report", help="PDF error report: from a scenario (runs compare first) or from a compare output directory")
     sp.add_argument("source", nargs="?", default=None,

@@ -88,7 +88,8 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
 @njit(cache=True)
 def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, cov_steps, row0, final,
               work, acc, nav_out, sd_out, est_out,
-              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec):
+              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec,
+              rec_cnt, rec_rows, rec_pprev, rec_phi, rec_pm, rec_bc):
     """Run IMU intervals k0 .. k1-1 (interval k ends at sample k+1) from nav (10,) at sample k0.
 
     nav, P, est (accumulated sensor-error estimates, indexed like the error state) and prev
@@ -107,7 +108,12 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     (:class:`irsfusion.measurements.baro.Baro`, whose innovation convention the z below is:
     INS height moved to the fix time minus the bias-corrected baro height); jb is the index of
     the next unprocessed baro fix; returns the new jb. baro_rec (m, 4) receives
-    (nis, accepted, y, sqrt(s)) per fix."""
+    (nis, accepted, y, sqrt(s)) per fix.
+
+    Smoother storage (:mod:`irsfusion.smoother`; off when rec_pprev has no row, zero cost then):
+    at every covariance propagation the grid record rec_cnt[0] receives its run row (row0 +
+    row), P before (rec_pprev), Phi (rec_phi) and P after (rec_pm); rec_bc[jb] the correction
+    fed back by baro fix jb (zeros when rejected)."""
     n = lay.n
     F, GQ, Phi, Qd, tmp = work[0], work[1], work[2], work[3], work[4]
     avec = work[5, 0]
@@ -144,7 +150,15 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             errors.fill_F(F, model, lat, h, vn, ve, vd, f_n, c, w_b, lay, tau)
             errors.fill_GQGt(GQ, c, qc, lay)
             errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            g = rec_cnt[0]
+            if g < rec_pprev.shape[0]:  # smoother storage (Rauch, Tung & Striebel 1965)
+                rec_rows[g] = row0 + row
+                rec_pprev[g] = P
+                rec_phi[g] = Phi
             _sandwich(P, Phi, Qd, tmp, n)
+            if g < rec_pprev.shape[0]:
+                rec_pm[g] = P
+                rec_cnt[0] = g + 1
             for i in range(n):
                 sd[i] = math.sqrt(P[i, i])
             for i in range(3):
@@ -164,6 +178,9 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
                 q = (new[Q0], new[Q0 + 1], new[Q0 + 2], new[Q0 + 3])
                 for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
                     est[i] += xb[i]
+                if rec_bc.shape[0] > 0:
+                    for i in range(n):
+                        rec_bc[jb, i] = xb[i]
                 for i in range(n):
                     sd[i] = math.sqrt(P[i, i])
             jb += 1

@@ -183,7 +183,7 @@ def measurements_in(df, t):
 
 
 def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, lever_arm_b=(0.0, 0.0, 0.0),
-              use_gps_velocity=True):
+              use_gps_velocity=True, record=None):
     """Closed-loop error-state EKF: the IRS mechanization at the IMU rate, covariance on a fixed
     grid every cov_interval_s, baro updates inside the compiled loop, the other measurement
     models (GPS position and velocity, ZUPT/ZARU when configured; :mod:`irsfusion.measurements`)
@@ -196,9 +196,11 @@ def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, 
     Gauss-Markov states they stand for the white part); baro: t_s, alt_m.
     Returns (nav (n+1, 10), sd (n+1, n_states), est (n+1, n_states), innovations DataFrame,
     (gps epoch indices, their posterior 9x9 covariances)). One :func:`run_aided_chunk` from
-    :func:`aided_start`."""
+    :func:`aided_start`. record: a smoother store (:class:`irsfusion.smoother.store.ForwardStore`)
+    receiving what the backward pass needs, or None."""
     state = aided_start(t, dtheta, dv, dt, nav0, setup)
-    return run_aided_chunk(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b, use_gps_velocity, final=True)[:5]
+    return run_aided_chunk(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b, use_gps_velocity, final=True,
+                           record=record)[:5]
 
 
 INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2")
@@ -230,12 +232,13 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
 
 
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
-                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True):
+                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
     first chunk, then the state returned by the previous chunk; t[0] of a chunk is the previous
     chunk's t[-1]). gps and baro: the chunk's rows (:func:`measurements_in`). final: this chunk
     ends the run (the covariance is propagated to its last sample). Consecutive chunks equal one
-    call on the whole run bit for bit. Returns run_aided's 5-tuple (row 0 = the state passed in,
+    call on the whole run bit for bit. record: the smoother's store (:func:`run_aided`), which
+    receives the chunk's covariance-grid records and the corrections fed back. Returns run_aided's 5-tuple (row 0 = the state passed in,
     indices local to the chunk) and the state after the chunk's last sample."""
     import pandas as pd
 
@@ -270,6 +273,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
     b_hidx, b_hval = baro_m.row()
     thresholds = {}
+    # smoother storage: grid records and the baro corrections filled by the compiled loop
+    rec = (record.buffers(nsamp // cov_steps + 2, len(baro_m.rows), n) if record is not None else
+           (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, n, n)), np.zeros((0, n, n)),
+            np.zeros((0, n, n)), np.zeros((0, n))))
+    upd = []
 
     def gate(dim):
         if dim not in thresholds:
@@ -279,7 +287,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     def run_to(k, kk, jb):
         return filtercore.propagate(nav, P, est, prev, k, kk, dtheta, dv, dt, setup.model, li, setup.tau, setup.qc,
                                     cov_steps, row0, final, work, acc, nav_out, sd_out, est_out,
-                                    baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec)
+                                    baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec,
+                                    *rec)
 
     T = np.empty((n, n))
     needs_T = setup.error_model.needs_T
@@ -306,6 +315,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = errors.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
+            if record is not None:
+                upd.append((kk, x.copy()))
         nav_out[kk] = nav
         sd_out[kk] = np.sqrt(np.diag(P))
         est_out[kk] = est
@@ -314,6 +325,9 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             nees_p.append(P[:N_NAV_ERR, :N_NAV_ERR].copy())
     if k < nsamp:
         jb = run_to(k, nsamp, jb)
+    if record is not None:
+        record.add_chunk(rec, row0 + np.asarray(baro_m.rows, np.int64), row0 + np.array([r for r, _ in upd], np.int64),
+                         np.array([c for _, c in upd]).reshape(-1, n), P)
     cols = list(INNOVATION_COLUMNS)
     frames = [pd.DataFrame(innov, columns=cols)]
     if len(baro_m.rows):

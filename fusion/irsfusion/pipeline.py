@@ -53,6 +53,7 @@ class AidedResult:
     innovations: object  # DataFrame
     health: object  # DataFrame: NEES at GPS epochs
     setup: object  # navigator.FilterSetup
+    smoothed: object = None  # smoother.evaluate.SmoothedResult (smooth=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +63,11 @@ class CompareResult:
     aided: AidedResult
     summary: dict  # summary.json, "kind": "compare"
     step: int = 1  # row stride of the IMU-rate tables (output_rate_hz)
+
+    @property
+    def smoothed(self):
+        """The RTS-smoothed solution (smoother.evaluate.SmoothedResult) or None."""
+        return self.aided.smoothed
 
 
 # ---- the scenario's pieces, resolved once ------------------------------------------------------
@@ -136,12 +142,13 @@ def free_summary(sim, free: FreeResult, output_rate_hz: float) -> dict:
             "imu_spec": sim.imu_spec.name, "output_rate_hz": output_rate_hz, "free": free.summary}
 
 
-def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> AidedResult:
+def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=False) -> AidedResult:
     """The aided run on simulated data, evaluated against truth. The filter believes the
     filter-belief specs of ``specs`` (default the ones the simulation was made with,
     ``sim.specs``) and starts from the true state plus an initial error drawn from its own P0
     (position, velocity, attitude) with the ``init`` random stream of the seed
-    (:func:`irsfusion.simulate.rng_streams`) unless ``init_rng`` is given."""
+    (:func:`irsfusion.simulate.rng_streams`) unless ``init_rng`` is given. smooth: also the
+    RTS-smoothed solution (:mod:`irsfusion.smoother`; the forward pass records in memory)."""
     from . import errors
 
     specs = sim.specs if specs is None else specs
@@ -153,27 +160,40 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
     dx0[:N_NAV_ERR] = rng.standard_normal(N_NAV_ERR) * np.sqrt(np.diag(setup.p0)[:N_NAV_ERR])
     nav0 = errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints)
     lever = sim.scenario.gps.lever_arm_m
+    store = None
+    if smooth:
+        from .smoother import ForwardStore
+
+        store = ForwardStore(lay.n)
     nav, sd, est, innov, (nidx, p9) = run_aided(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup, sim.gps, sim.baro,
-                                                lever, cfg.gps_velocity)
+                                                lever, cfg.gps_velocity, record=store)
     err = errors_vs_truth(nav, tr)
     nees = nees_series(nav[nidx], tr.nav_state(nidx), p9, setup.model, lay)
     summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS])
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup)
+    smoothed = None
+    if store is not None:
+        from .smoother import backward
+        from .smoother.evaluate import smooth_vs_truth
+
+        smoothed = smooth_vs_truth(tr.t, nav, est, setup, backward(store), tr, nidx)
+        store.close()
+    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, smoothed)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
-                output_rate_hz: float = 0.0) -> CompareResult:
+                output_rate_hz: float = 0.0, smooth: bool = False) -> CompareResult:
     """Simulate once, then run free-inertial and aided on that same sensor realization.
 
     ``imu_spec`` overrides the simulating IMU (an ImuSpec or a preset name / file, as
     ``--imu``), ``error_model`` the filter's; ``truth`` a trajectory of ``sc`` already generated
     (:func:`scenario_truth`); ``output_rate_hz`` the rate of the rows :func:`compare_frames`
-    writes (0: every IMU sample), recorded in the summary."""
+    writes (0: every IMU sample), recorded in the summary; ``smooth`` adds the RTS-smoothed
+    solution (summary keys ``smoothed``, ``components.smoothed``, ``smoothed_outage_stats``)."""
     cfg = filter_config(sc, error_model)
     specs = Specs.from_scenario(sc, imu=imu_spec)
     sim = simulate(sc, seed=seed, truth=truth, specs=specs)
     free = run_free_inertial(sim)
-    aided = aided_from_sim(sim, cfg)
+    aided = aided_from_sim(sim, cfg, smooth=smooth)
     step = outputs.decimation_step(sc.imu.rate_hz, output_rate_hz)
     outs = [list(o) for o in sc.gps.outages] if sc.gps.enabled else []
     summary = {
@@ -194,6 +214,11 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
         "components": {"free": metrics.component_table(free.err), "aided": metrics.component_table(aided.err)},
         "outage_stats": outage_stats(aided.t, aided.err["pos"], sc.gps.outages) if sc.gps.enabled else [],
     }
+    if aided.smoothed is not None:
+        s = aided.smoothed
+        summary["smoothed"] = s.summary
+        summary["components"]["smoothed"] = metrics.component_table(s.err)
+        summary["smoothed_outage_stats"] = outage_stats(s.t, s.err["pos"], sc.gps.outages) if sc.gps.enabled else []
     return CompareResult(sim, free, aided, summary, step)
 
 
@@ -221,6 +246,15 @@ def compare_aided_frame(res: CompareResult, rows=slice(None)):
                        _sensor_truth(res.sim, rows))
 
 
+def compare_smoothed_frame(res: CompareResult, rows=slice(None)):
+    """smoothed.csv rows of a compare run: the aided.csv columns (:func:`irsfusion.frames.aided_frame`)
+    of the RTS-smoothed solution, its errors against truth and its sigmas."""
+    s = res.smoothed
+    err = {k: v[rows] for k, v in s.err.items()}
+    return aided_frame(s.t[rows], s.nav[rows], err, s.sd[rows], s.est[rows], res.aided.setup.layout,
+                       _sensor_truth(res.sim, rows))
+
+
 def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     """The CSV tables of a compare run; the IMU-rate series keep every ``step``-th row (default
     the result's, from ``output_rate_hz``) and are built block by block as they are written
@@ -237,6 +271,9 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
         "innovations": res.aided.innovations,
         "filter_health": res.aided.health,
     }
+    if res.smoothed is not None:
+        frames["smoothed"] = outputs.LazyTable(rows, lambda r: compare_smoothed_frame(res, r))
+        frames["smoothed_health"] = res.smoothed.health
     if sim.gps is not None:
         frames["gps"] = sim.gps
     if sim.baro is not None:

@@ -1,0 +1,167 @@
+"""The backward pass of the closed-loop RTS smoother and the correction of a forward solution
+(formulation and citations: :mod:`irsfusion.smoother`)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from .. import errors
+from ..state import N_NAV, N_NAV_ERR
+
+
+@dataclasses.dataclass(frozen=True)
+class Smoothed:
+    """The smoothed error estimates of a run. Knots (rows increasing, row 0 first): ``x_left``
+    (k, n) the smoothed error of the solution at the knot row *before* the corrections fed back
+    there (the propagated solution), ``x_right`` after them (the stored forward solution); grid
+    (rows increasing): ``p_diag`` (g, n) and ``p9`` (g, 9, 9) the smoothed covariance on the
+    rows before each grid row down to the previous one; ``p_last_diag``/``p9_last`` from the
+    last grid row on."""
+
+    knot_rows: np.ndarray
+    x_left: np.ndarray
+    x_right: np.ndarray
+    grid_rows: np.ndarray
+    p_diag: np.ndarray
+    p9: np.ndarray
+    p_last_diag: np.ndarray
+    p9_last: np.ndarray
+
+
+@njit(cache=True)
+def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd, p9):
+    """One chunk backwards (rows descending). xs (n,), Ps (n, n): the smoothed error and
+    covariance just after the chunk's last node, updated in place. Writes the knots (krows, xl,
+    xr, descending; returns their count) and per grid record the smoothed covariance of the
+    interval before it (pd diagonal, p9 the navigation 9x9), in the records' own order."""
+    n = xs.shape[0]
+    ig = grows.shape[0] - 1
+    iu = urows.shape[0] - 1
+    nk = 0
+    while ig >= 0 or iu >= 0:
+        row = -1
+        if ig >= 0:
+            row = grows[ig]
+        if iu >= 0 and urows[iu] > row:
+            row = urows[iu]
+        krows[nk] = row
+        xr[nk] = xs
+        # measurement updates at this row (no time elapses: A = I, P_s unchanged):
+        # dx_s before the feedback = dx_s after it + c  (e_post = e_prior - c)
+        while iu >= 0 and urows[iu] == row:
+            for i in range(n):
+                xs[i] += uc[iu, i]
+            iu -= 1
+        xl[nk] = xs
+        nk += 1
+        if ig >= 0 and grows[ig] == row:
+            # RTS step over the propagation (Rauch, Tung & Striebel 1965; Brown & Hwang Sec. 6.2):
+            # A = P+ Phi^T (P-)^-1  -> A^T = (P-)^-1 Phi P+ (P- symmetric)
+            pp = np.ascontiguousarray(pprev[ig])
+            at = np.linalg.solve(np.ascontiguousarray(pm[ig]), np.ascontiguousarray(phi[ig]) @ pp)
+            a = np.ascontiguousarray(at.T)
+            xs[:] = a @ xs
+            d = Ps - pm[ig]
+            Ps[:, :] = pp + a @ d @ at
+            Ps[:, :] = 0.5 * (Ps + Ps.T)
+            for i in range(n):
+                pd[ig, i] = Ps[i, i]
+            for i in range(9):
+                for j in range(9):
+                    p9[ig, i, j] = Ps[i, j]
+            ig -= 1
+    return nk
+
+
+def backward(store, p_final=None) -> Smoothed:
+    """The backward pass over a :class:`~irsfusion.smoother.store.ForwardStore` (chunks in
+    reverse), from dx_s = 0 and P_s = ``p_final`` (default the store's: the forward covariance
+    after the last sample)."""
+    n = store.n
+    p_final = store.p_end if p_final is None else p_final
+    xs = np.zeros(n)
+    Ps = np.array(p_final, float)
+    p_last = np.diag(Ps).copy()
+    p9_last = Ps[:N_NAV_ERR, :N_NAV_ERR].copy()
+    knots, grids = [], []
+    for ch in store.reversed_chunks():
+        g, u = len(ch["grid_rows"]), len(ch["upd_rows"])
+        krows = np.empty(g + u, np.int64)
+        xl, xr = np.empty((g + u, n)), np.empty((g + u, n))
+        pd, p9 = np.empty((g, n)), np.empty((g, N_NAV_ERR, N_NAV_ERR))
+        nk = _backward_chunk(np.asarray(ch["grid_rows"]), np.asarray(ch["p_prior_prop"]), np.asarray(ch["phi"]),
+                             np.asarray(ch["p_after_prop"]), np.asarray(ch["upd_rows"]), np.asarray(ch["upd_c"]),
+                             xs, Ps, krows, xl, xr, pd, p9)
+        knots.append((krows[:nk][::-1], xl[:nk][::-1], xr[:nk][::-1]))
+        grids.append((np.asarray(ch["grid_rows"]).copy(), pd, p9))
+    knots, grids = knots[::-1], grids[::-1]
+    # row 0: the start of the run, smoothed by everything after it
+    krows = np.concatenate([[0]] + [k[0] for k in knots]).astype(np.int64)
+    xl = np.vstack([xs[None]] + [k[1] for k in knots])
+    xr = np.vstack([xs[None]] + [k[2] for k in knots])
+    if len(krows) > 1 and krows[1] == 0:  # a node at row 0 itself
+        krows, xl, xr = krows[1:], xl[1:], xr[1:]
+    return Smoothed(krows, xl, xr, np.concatenate([gg[0] for gg in grids]).astype(np.int64) if grids else np.zeros(0, np.int64),
+                    np.vstack([gg[1] for gg in grids]) if grids else np.zeros((0, n)),
+                    np.concatenate([gg[2] for gg in grids]) if grids else np.zeros((0, N_NAV_ERR, N_NAV_ERR)),
+                    p_last, p9_last)
+
+
+def corrections(sm: Smoothed, rows) -> np.ndarray:
+    """(m, n) smoothed error of the forward solution on sample rows ``rows``: exact on a knot
+    row (the value after its feedback), linear in the sample index between the value just after
+    one knot and the value just before the next."""
+    rows = np.asarray(rows, np.int64)
+    kr = sm.knot_rows
+    j = np.searchsorted(kr, rows, side="right") - 1  # last knot <= row
+    j = np.clip(j, 0, len(kr) - 1)
+    out = sm.x_right[j].copy()
+    nxt = j + 1
+    mid = (rows != kr[j]) & (nxt < len(kr))
+    if mid.any():
+        jm, nm = j[mid], nxt[mid]
+        w = ((rows[mid] - kr[jm]) / (kr[nm] - kr[jm]))[:, None]
+        out[mid] = (1.0 - w) * sm.x_right[jm] + w * sm.x_left[nm]
+    return out
+
+
+def covariance_index(sm: Smoothed, rows) -> np.ndarray:
+    """For each row, the grid record whose interval holds it (the first grid row > row); len
+    (grid) for the rows from the last grid row on."""
+    return np.searchsorted(sm.grid_rows, np.asarray(rows, np.int64), side="right")
+
+
+def sd_rows(sm: Smoothed, rows) -> np.ndarray:
+    """(m, n) smoothed 1-sigma on sample rows (piecewise constant on the covariance grid)."""
+    g = covariance_index(sm, rows)
+    pd = np.vstack([sm.p_diag, sm.p_last_diag[None]])
+    return np.sqrt(np.maximum(pd[g], 0.0))
+
+
+def p9_rows(sm: Smoothed, rows) -> np.ndarray:
+    """(m, 9, 9) smoothed navigation-error covariance on sample rows."""
+    g = covariance_index(sm, rows)
+    return np.concatenate([sm.p9, sm.p9_last[None]])[g]
+
+
+@njit(cache=True)
+def _correct_nav(nav, dx, model, lay):
+    out = np.empty((nav.shape[0], N_NAV))
+    for k in range(nav.shape[0]):
+        out[k] = errors.remove_error(np.ascontiguousarray(nav[k]), np.ascontiguousarray(dx[k]), model, lay)
+    return out
+
+
+def smooth_rows(sm: Smoothed, rows, nav, est, setup):
+    """The smoothed solution on sample rows ``rows``: (nav (m, 10), est (m, n), sd (m, n)) from
+    the forward nav and est on the same rows, corrected by the smoothed errors as the forward
+    filter applies its own feedback (remove_error; est + dx for the sensor-error states)."""
+    lay = setup.layout
+    dx = corrections(sm, rows)
+    nav_s = _correct_nav(np.ascontiguousarray(nav, float), np.ascontiguousarray(dx), setup.model, lay.ints)
+    est_s = np.array(est, float)
+    est_s[:, lay.sensor] += dx[:, lay.sensor]
+    return nav_s, est_s, sd_rows(sm, rows)
