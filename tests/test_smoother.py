@@ -133,3 +133,45 @@ def test_smoothed_outage_error_and_summary(short_smoothed):
     smo = res.summary["smoothed_outage_stats"][0]["hor_err_end_m"]
     assert smo < 0.5 * fwd
     assert res.summary["smoothed"]["nees_mean"] is not None
+
+
+def test_streamed_backward_equals_in_memory(tmp_path):
+    """The same forward pass recorded in chunks spilled to disk and smoothed chunk by chunk in
+    reverse (smoother.backward_rows) gives the in-memory backward pass's values on any rows."""
+    from irsfusion.navigator import aided_start, run_aided_chunk
+    from irsfusion.pipeline import filter_config
+    from irsfusion.scenario import load_scenario
+    from irsfusion.simulate import simulate
+    from irsfusion.smoother.rts import backward_rows, p9_rows, sd_rows
+
+    sc = load_scenario("short")
+    sim = simulate(sc)
+    cfg = filter_config(sc)
+    from irsfusion.navigator import filter_setup
+    s = sim.specs
+    setup = filter_setup(cfg, s.filter_imu, s.filter_gps, s.filter_baro)
+    tr = sim.truth
+    n = setup.layout.n
+    whole = ForwardStore(n)
+    state = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup)
+    run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, state, setup, sim.gps, sim.baro, final=True, record=whole)
+    spilled = ForwardStore(n, spill_dir=tmp_path)
+    from irsfusion.navigator import measurements_in
+    state = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup)
+    edges = [0, 3001, 9000, 12345, len(tr.t) - 1]  # chunk boundaries off the covariance grid
+    for a, b in zip(edges[:-1], edges[1:]):
+        T = tr.t[a:b + 1]
+        _, _, _, _, _, state = run_aided_chunk(T, sim.imu.dtheta[a:b], sim.imu.dv[a:b], sim.dt[a:b], state, setup,
+                                               measurements_in(sim.gps, T).reset_index(drop=True),
+                                               measurements_in(sim.baro, T).reset_index(drop=True),
+                                               final=b == len(tr.t) - 1, record=spilled)
+    assert spilled.n_chunks == 4 and len(list(tmp_path.iterdir())) == 1
+    sm = backward(whole)
+    rows = np.unique(np.concatenate([np.arange(0, len(tr.t), 7), [3001, 3002, 9000, len(tr.t) - 1]]))
+    nrows = np.arange(50, len(tr.t), 50)
+    dx, sd, p9 = backward_rows(spilled, rows, nrows)
+    assert np.allclose(dx, corrections(sm, rows), rtol=1e-9, atol=1e-12)
+    assert np.allclose(sd, sd_rows(sm, rows), rtol=1e-9, atol=1e-15)
+    assert np.allclose(p9, p9_rows(sm, nrows), rtol=1e-9, atol=1e-18)
+    spilled.close()
+    assert not any(tmp_path.iterdir())

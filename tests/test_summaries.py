@@ -41,12 +41,16 @@ spec = "baro_adc"
 def outputs(tmp_path_factory):
     """Output directories of every command that writes a summary.json, by kind."""
     root = tmp_path_factory.mktemp("outs")
-    out = {k: root / k for k in ("simulate", "free", "compare", "montecarlo", "run", "run_no_truth")}
+    out = {k: root / k for k in ("simulate", "free", "compare", "montecarlo", "run", "run_no_truth", "compare_smooth",
+                                 "montecarlo_smooth")}
     assert main(["simulate", "short", "--out", str(out["simulate"]), "--quiet"]) == 0
     assert main(["free", "short", "--out", str(out["free"]), "--quiet"]) == 0
     assert main(["compare", "short", "--out", str(out["compare"]), "--quiet", "--output-rate-hz", "1"]) == 0
     assert main(["montecarlo", "short", "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
                  str(out["montecarlo"]), "--quiet"]) == 0
+    assert main(["compare", "short", "--out", str(out["compare_smooth"]), "--quiet", "--output-rate-hz", "1", "--smooth"]) == 0
+    assert main(["montecarlo", "short", "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
+                 str(out["montecarlo_smooth"]), "--quiet", "--smooth"]) == 0
     logs = root / "logs"
     sim = simulate(load_scenario(repo_root() / "scenarios" / "log_demo.toml"))
     recorded.write_sim_logs(sim, logs, axes=("y", "x", "-z"), kfgins=False)
@@ -65,7 +69,8 @@ def _summary(d):
 
 
 @pytest.mark.parametrize("name, kind", [("simulate", "simulate"), ("free", "free"), ("compare", "compare"), ("montecarlo", "montecarlo"),
-                                        ("run", "run"), ("run_no_truth", "run")])
+                                        ("run", "run"), ("run_no_truth", "run"), ("compare_smooth", "compare"),
+                                        ("montecarlo_smooth", "montecarlo")])
 def test_every_summary_has_kind_version_and_follows_its_schema(outputs, name, kind):
     s = _summary(outputs[name])
     assert list(s)[:2] == ["kind", "schema_version"]
@@ -112,6 +117,24 @@ def test_compare_and_run_write_one_aided_csv_schema(outputs):
     assert run["gyro_bias_x_dph"].notna().all()
     comp = pd.read_csv(outputs["compare"] / "aided.csv")
     assert comp["gyro_bias_true_x_dph"].notna().all() and comp["err_north_m"].notna().all()
+
+
+def test_smoothed_outputs_follow_the_aided_vocabulary(outputs):
+    """--smooth: smoothed.csv has the aided.csv columns, the smoothed block the forward block's
+    figures; the schema refuses a smoothed block without its NEES; without --smooth no key."""
+    d = outputs["compare_smooth"]
+    assert list(pd.read_csv(d / "smoothed.csv", nrows=2).columns) == list(AIDED_COLUMNS)
+    s = _summary(d)
+    assert set(s["components"]) == {"free", "aided", "smoothed"}
+    assert len(s["smoothed_outage_stats"]) == len(s["outage_stats"])
+    assert "smoothed" not in _summary(outputs["compare"]) and not (outputs["compare"] / "smoothed.csv").exists()
+    bad = copy.deepcopy(s)
+    del bad["smoothed"]["nees_mean"]
+    with pytest.raises(summaries.SchemaError, match=r"summary\.smoothed: required key 'nees_mean'"):
+        summaries.validate(bad)
+    m = _summary(outputs["montecarlo_smooth"])
+    assert set(m["smoothed"]["anees"]) == set(m["anees"])
+    assert (outputs["montecarlo_smooth"] / "mc_smoothed_epochs.csv").exists()
 
 
 def test_report_reads_the_outputs(outputs, tmp_path):

@@ -196,7 +196,7 @@ def cmd_montecarlo(args):
     executor = "dask" if args.scheduler else args.executor
     camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
                         scheduler=args.scheduler, workers=args.workers, decimate_s=args.decimate_s,
-                        progress=lambda done, total: p(f"run {done}/{total} done"))
+                        progress=lambda done, total: p(f"run {done}/{total} done"), smooth=args.smooth)
     write_campaign(args.out, camp)
     s = campaign_summary(camp)
     print(f"{s['runs']} runs, seeds {s['seeds'][0]}..{s['seeds'][1]}; {s['replay']}")
@@ -209,6 +209,20 @@ def cmd_montecarlo(args):
     for name, r in s["rms_over_sd"]["per_component"].items():
         if r["mean"] is not None:
             print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+    if "smoothed" in s:
+        sm = s["smoothed"]
+        for name, a in sm["anees"].items():
+            if a["mean"] is not None:
+                print(f"smoothed A{name.upper():<9s} {a['mean']:6.2f}  (95 % band {a['bounds95'][0]:.2f}-{a['bounds95'][1]:.2f}, "
+                      f"{100 * a['frac_epochs_in_band']:.0f} % of epochs inside)")
+        print("smoothed RMS error / smoothed sigma, time-averaged:")
+        for name, r in sm["rms_over_sd"]["per_component"].items():
+            if r["mean"] is not None:
+                print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+        for o in sm["outages"]:
+            f, g = o["forward_hor_err_end_m"], o["smoothed_hor_err_end_m"]
+            print(f"outage {o['start_s']:g}+{o['duration_s']:g} s, horizontal error at its end forward / smoothed m: "
+                  f"mean {f['mean']:.2f} / {g['mean']:.2f}, RMS {f['rms']:.2f} / {g['rms']:.2f}, max {f['max']:.2f} / {g['max']:.2f}")
     print(f"wrote {args.out}/")
 
 
@@ -218,7 +232,8 @@ def cmd_run(args):
     from .recorded import run_and_write
 
     res = run_and_write(args.runfile, args.out, error_model=args.error_model, gps_outages=args.gps_outages,
-                        chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz)
+                        chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz,
+                        smooth=args.smooth)
     s = res.summary
     al = s["alignment"]
     if al is not None:
@@ -241,6 +256,15 @@ def cmd_run(args):
         if kh in o:
             print(f"{o['n']} GPS outages ({o['basis']}): horizontal at the end mean {o[kh]['mean']:.4g} / RMS "
                   f"{o[kh]['rms']:.4g} / max {o[kh]['max']:.4g} m; vertical max {o[kv]['max']:.4g} m")
+    so = s.get("smoothed_outage_stats")
+    if so:
+        import numpy as np
+
+        f = np.array([o["forward_hor_err_end_m"] for o in so])
+        g = np.array([o["hor_err_end_m"] for o in so])
+        print(f"{len(so)} GPS outages (output rows), horizontal error at the end forward / smoothed: mean "
+              f"{f.mean():.4g} / {g.mean():.4g}, RMS {np.sqrt(np.mean(f**2)):.4g} / {np.sqrt(np.mean(g**2)):.4g}, "
+              f"max {f.max():.4g} / {g.max():.4g} m")
     print(f"wrote {args.out}/")
 
 
@@ -292,6 +316,8 @@ def build_parser():
                     help="dask scheduler address (tcp://host:8786); implies --executor dask")
     sp.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores)")
     sp.add_argument("--decimate-s", type=float, default=1.0, help="statistics grid, s (default 1)")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also smooth each run (RTS): smoothed RMS/sigma, ANEES and outage errors, mc_smoothed_epochs.csv")
     sp.set_defaults(func=cmd_montecarlo)
     sp = sub.add_parser("run", help="free-inertial and aided solutions of recorded logs described by a run file")
     sp.add_argument("runfile", help="run file (TOML): logs, sensor specs, initialization, filter")
@@ -305,6 +331,9 @@ def build_parser():
     sp.add_argument("--chunk-rows", type=int, default=None, metavar="N",
                     help="stream the IMU CSV N rows at a time in bounded memory (free-inertial and aided)")
     sp.add_argument("--free-only", action="store_true", help="the free-inertial solution only, no aided run")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also the RTS-smoothed solution (smoothed.csv); the forward pass spills to a temporary "
+                         "directory in the output folder's parent")
     sp.add_argument("--quiet", action="store_true", help="no progress lines")
     sp.set_defaults(func=cmd_run)
     return ap

@@ -113,6 +113,7 @@ class RunStats:
     free_summary: dict
     aided_summary: dict
     outages: tuple  # of dicts: evaluation.outage_stats + the drift before the first fix (reduce_run)
+    smoothed: dict | None = None  # the smoother's reduction (smoother.montecarlo.reduce_smoothed), --smooth
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -137,6 +138,7 @@ class Campaign:
     outages: tuple  # per run, a tuple of per-outage dicts
     covariance: pd.DataFrame | None = None
     meta: dict = dataclasses.field(default_factory=dict)  # engine, workers, elapsed_s: not statistics
+    smoothed: dict | None = None  # the runs' smoother reductions stacked (smoother.montecarlo.stack), --smooth
 
 
 # ---- the task ----------------------------------------------------------------------------------
@@ -196,17 +198,24 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
                     tuple(outs))
 
 
-def run_task(scenario, seed: int, error_model: str | None = None, decimate_s: float = 1.0) -> RunStats:
+def run_task(scenario, seed: int, error_model: str | None = None, decimate_s: float = 1.0, smooth: bool = False) -> RunStats:
     """One Monte Carlo run: simulate with ``seed``, run free-inertial and aided, reduce.
 
     A pure function of its arguments (``scenario`` a :class:`~irsfusion.scenario.Scenario` --
     frozen and picklable, so overrides travel with it -- or a scenario file path / bundled
     name). Identical to the run of ``irsfusion compare <scenario> --seed <seed>
     --error-model <error_model>``: the same :func:`irsfusion.pipeline.run_compare`, with the
-    truth trajectory generated once per process (:func:`irsfusion.pipeline.scenario_truth`)."""
+    truth trajectory generated once per process (:func:`irsfusion.pipeline.scenario_truth`);
+    smooth: with the RTS smoother's reduction (:mod:`irsfusion.smoother.montecarlo`)."""
     sc = _as_scenario(scenario)
-    res = run_compare(sc, seed=seed, error_model=error_model, truth=scenario_truth(sc))
-    return reduce_run(res.sim, res.free, res.aided, decimate_s)
+    res = run_compare(sc, seed=seed, error_model=error_model, truth=scenario_truth(sc), smooth=smooth)
+    stats = reduce_run(res.sim, res.free, res.aided, decimate_s)
+    if smooth:
+        from .smoother.montecarlo import reduce_smoothed
+
+        rows = output_rows(len(res.sim.truth.t), res.sim.truth.dt, decimate_s)
+        stats = dataclasses.replace(stats, smoothed=reduce_smoothed(res, rows))
+    return stats
 
 
 def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float, runs, covariance=None,
@@ -224,20 +233,26 @@ def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float,
     def stack(name):
         return np.stack([getattr(r, name) for r in runs])
 
+    smoothed = None
+    if all(r.smoothed is not None for r in runs):
+        from .smoother.montecarlo import stack as stack_smoothed
+
+        smoothed = stack_smoothed([r.smoothed for r in runs])
     return Campaign(scenario, len(runs), int(seed), error_model, float(decimate_s), runs[0].t.copy(),
                     np.array([r.seed for r in runs]), stack("err_aided"), stack("sd_aided"), stack("err_free"),
                     stack("nees"), stack("nis_sum"), stack("nis_count"), tuple(r.free_summary for r in runs),
-                    tuple(r.aided_summary for r in runs), tuple(r.outages for r in runs), covariance, dict(meta or {}))
+                    tuple(r.aided_summary for r in runs), tuple(r.outages for r in runs), covariance, dict(meta or {}),
+                    smoothed)
 
 
 # ---- engines -----------------------------------------------------------------------------------
 
 
-def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress):
+def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth=False):
     from concurrent.futures import as_completed
 
     cov_f = ex.submit(covariance_analysis, sc, model, decimate_s) if covariance else None
-    futs = {ex.submit(run_task, sc, s, model, decimate_s): i for i, s in enumerate(seeds)}
+    futs = {ex.submit(run_task, sc, s, model, decimate_s, smooth): i for i, s in enumerate(seeds)}
     results = [None] * len(seeds)
     for done, f in enumerate(as_completed(futs), 1):
         results[futs[f]] = f.result()
@@ -246,11 +261,12 @@ def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress):
     return results, (cov_f.result() if cov_f is not None else None)
 
 
-def _run_dask(client, sc, seeds, model, decimate_s, covariance, progress):
+def _run_dask(client, sc, seeds, model, decimate_s, covariance, progress, smooth=False):
     from distributed import as_completed
 
     cov_f = client.submit(covariance_analysis, sc, model, decimate_s, pure=True) if covariance else None
-    futs = client.map(run_task, [sc] * len(seeds), list(seeds), error_model=model, decimate_s=decimate_s, pure=True)
+    futs = client.map(run_task, [sc] * len(seeds), list(seeds), error_model=model, decimate_s=decimate_s, smooth=smooth,
+                      pure=True)
     index = {f.key: i for i, f in enumerate(futs)}
     results = [None] * len(seeds)
     for done, f in enumerate(as_completed(futs), 1):
@@ -264,7 +280,7 @@ def _run_dask(client, sc, seeds, model, decimate_s, covariance, progress):
 
 def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str | None = None, executor="local",
                  scheduler: str | None = None, workers: int | None = None, progress=None, decimate_s: float = 1.0,
-                 covariance: bool = True) -> Campaign:
+                 covariance: bool = True, smooth: bool = False) -> Campaign:
     """Run ``runs`` seeded runs (seeds seed, seed+1, ...; default the scenario's seed) of
     ``scenario`` (Scenario or path / bundled name) with the ``error_model`` ('psi' / 'phi',
     default the scenario's) and reduce them to a :class:`Campaign`; also runs the
@@ -273,7 +289,8 @@ def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str 
     executor: "local" (process pool of ``workers``, default ``os.cpu_count()``), "dask"
     (``distributed.Client(scheduler)``, or a loopback LocalCluster of ``workers`` processes when
     ``scheduler`` is None), or an existing concurrent.futures.Executor / distributed.Client.
-    progress: optional callable ``progress(done, total)``, called as runs finish."""
+    progress: optional callable ``progress(done, total)``, called as runs finish. smooth: each run
+    also smoothed (:mod:`irsfusion.smoother.montecarlo`: the ``"smoothed"`` summary block)."""
     from concurrent.futures import Executor
 
     if runs < 1:
@@ -286,7 +303,7 @@ def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str 
     n_workers = workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     if isinstance(executor, Executor):
-        results, cov = _run_local(executor, sc, seeds, model, decimate_s, covariance, progress)
+        results, cov = _run_local(executor, sc, seeds, model, decimate_s, covariance, progress, smooth)
         engine = type(executor).__name__
         n_workers = getattr(executor, "_max_workers", None)
     elif executor == "local":
@@ -296,20 +313,20 @@ def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str 
         ctx = multiprocessing.get_context("spawn")
         n_workers = min(n_workers, runs + int(covariance))
         with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as ex:
-            results, cov = _run_local(ex, sc, seeds, model, decimate_s, covariance, progress)
+            results, cov = _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth)
         engine = "local"
     elif executor == "dask" or type(executor).__name__ == "Client":
         import distributed
 
         if isinstance(executor, distributed.Client):
-            results, cov, n_workers = _run_dask(executor, sc, seeds, model, decimate_s, covariance, progress)
+            results, cov, n_workers = _run_dask(executor, sc, seeds, model, decimate_s, covariance, progress, smooth)
         elif scheduler is not None:
             with distributed.Client(scheduler) as client:
-                results, cov, n_workers = _run_dask(client, sc, seeds, model, decimate_s, covariance, progress)
+                results, cov, n_workers = _run_dask(client, sc, seeds, model, decimate_s, covariance, progress, smooth)
         else:
             with distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                           dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-                results, cov, n_workers = _run_dask(client, sc, seeds, model, decimate_s, covariance, progress)
+                results, cov, n_workers = _run_dask(client, sc, seeds, model, decimate_s, covariance, progress, smooth)
         engine = "dask"
     else:
         raise ValueError(f"executor must be one of {EXECUTORS} or an Executor / distributed.Client, got {executor!r}")
@@ -419,6 +436,10 @@ def campaign_tables(c: Campaign) -> dict[str, pd.DataFrame]:
         nis[f"nis_{name}_hi"] = hi
     out = {"mc_epochs": pd.DataFrame(ep), "mc_runs": _runs_frame(c), "mc_outages": _outages_frame(c),
            "mc_nis": pd.DataFrame(nis)}
+    if c.smoothed is not None:
+        from .smoother.montecarlo import epochs_frame
+
+        out["mc_smoothed_epochs"] = epochs_frame(c.t, c.smoothed)
     if c.covariance is not None:
         out["covariance"] = c.covariance
     return out
@@ -517,6 +538,10 @@ def campaign_summary(c: Campaign) -> dict:
     }
     if c.covariance is not None:
         out["covariance"] = covariance_comparison(c, e)
+    if c.smoothed is not None:
+        from .smoother.montecarlo import campaign_block
+
+        out["smoothed"] = campaign_block(c.smoothed, n, ratio_band, chi2_band, c.outages)
     return out
 
 

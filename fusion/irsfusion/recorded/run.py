@@ -63,13 +63,15 @@ def _request(rf, error_model, gps_outages, chunksize, aided):
 
 
 def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
-             created=None) -> RunResult:
+             created=None, smooth_dir=None) -> RunResult:
     """Load and check the logs of a run file, initialize, run free-inertial and aided, evaluate.
 
     ``error_model`` ("psi"/"phi") overrides ``[filter] error_model``; ``gps_outages`` a string
     (:func:`parse_gps_outages`) or (start, duration) pairs after the navigation start;
     ``chunksize`` streams a CSV IMU log (free-inertial and aided, in bounded memory);
     ``output_rate_hz`` the rate of the rows of the solution tables (0: every IMU sample).
+    ``smooth_dir``: also the RTS-smoothed solution, the forward pass spilling what the backward
+    pass needs to a temporary directory inside it (:mod:`irsfusion.recorded.smoothing`).
     Raises ConfigError / LogError on bad input; writes nothing (see :func:`run_and_write`)."""
     rf = runfile_path if isinstance(runfile_path, RunFile) else load_runfile(runfile_path)
     rf, items = _request(rf, error_model, gps_outages, chunksize, aided)
@@ -87,7 +89,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     step_rows = outputs.decimation_step(1.0 / nominal, output_rate_hz)
     facc = Accumulator(init.j0, step_rows, truth, gps, rf.gps.lever_arm_m)
     T_nav = np.concatenate([[t0], inp.whole.t])[init.j0:] if inp.whole is not None else None
-    ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None) if aided else None
+    ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None, smooth_dir) if aided else None
     if ast is not None and T_nav is not None:
         ast.check(float(T_nav[0]), float(T_nav[-1]))  # whole file: bad input fails before the run
     free_full, t_last, cnt = free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast)
@@ -125,6 +127,8 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
             summary["input"]["baro"]["rows_used"] = n_baro
         if "components" in summ:
             summary["components"]["aided"] = summ.pop("components")
+        if "smoothed_components" in summ:
+            summary["components"]["smoothed"] = summ.pop("smoothed_components")
         summary.update(summ)
     return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
 
@@ -134,8 +138,11 @@ def write_run(result: RunResult, out_dir) -> list[Path]:
     return outputs.write_outputs(out_dir, result.frames, result.summary)
 
 
-def run_and_write(runfile_path, out_dir, **kw) -> RunResult:
-    """:func:`run_logs` then :func:`write_run`: nothing is written unless the run succeeded."""
+def run_and_write(runfile_path, out_dir, smooth=False, **kw) -> RunResult:
+    """:func:`run_logs` then :func:`write_run`: nothing is written unless the run succeeded.
+    smooth: with the RTS smoother, spilling to the output folder's parent."""
+    if smooth:
+        kw["smooth_dir"] = Path(out_dir).resolve().parent
     res = run_logs(runfile_path, **kw)
     write_run(res, out_dir)
     return res

@@ -85,8 +85,10 @@ class Accumulator:
             self.t_eval, self.err = None, None
         return self
 
-    def row_errors(self):
-        """Errors at the output rows that have a truth sample at their time (NaN elsewhere)."""
+    def row_errors(self, nav=None):
+        """Errors at the output rows that have a truth sample at their time (NaN elsewhere), of
+        the solution on those rows (default the accumulated one; the smoothed one: nav)."""
+        nav = self.rows_nav if nav is None else nav
         n = len(self.rows_t)
         err = {k: np.full((n, 3), np.nan) for k in ("pos", "vel", "euler", "phi")}
         if self.truth is None or n == 0:
@@ -94,7 +96,7 @@ class Accumulator:
         i = np.minimum(np.searchsorted(self.truth.t, self.rows_t - MATCH_TOL_S), len(self.truth.t) - 1)
         hit = np.flatnonzero(np.abs(self.truth.t[i] - self.rows_t) <= MATCH_TOL_S)
         if len(hit):
-            e = truth_errors(self.rows_nav[hit], self.truth.states[i[hit]])
+            e = truth_errors(nav[hit], self.truth.states[i[hit]])
             for k in err:
                 err[k][hit] = e[k]
         return err
@@ -197,7 +199,7 @@ class AidedStream:
     rows (decimated), the solution and sigmas at the truth times, NEES at the GPS epochs that
     have truth, and the innovations; the full-rate arrays only with ``keep_full`` (one chunk)."""
 
-    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full):
+    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full, smooth_dir=None):
         from ..navigator import filter_setup
 
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
@@ -212,6 +214,11 @@ class AidedStream:
         self.state, self.t0 = None, None
         self.innov, self.health = [], []
         self.full = None
+        self.smoother = None  # --smooth: the forward pass records for the RTS smoother (recorded.smoothing)
+        if smooth_dir is not None:
+            from .smoothing import StreamSmoother
+
+            self.smoother = StreamSmoother(self.setup, smooth_dir)
 
     def _windows(self, t1):
         try:
@@ -240,8 +247,11 @@ class AidedStream:
         b = after(measurements_in(self.baro, T)) if self.baro is not None else None
         nav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
             T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
-            self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final)
+            self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final,
+            record=self.smoother.store if self.smoother is not None else None)
         self.acc.add(jbase, T, nav, (sd, est))
+        if self.smoother is not None:
+            self.smoother.on_chunk(jbase, T, nav, nidx, self.truth)
         if len(innov):
             self.innov.append(innov)
         if self.truth is not None and len(nidx):
@@ -285,6 +295,10 @@ class AidedStream:
         if wins:
             summ["outages"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
+        if self.smoother is not None:
+            sfr, ssumm = self.smoother.finish(acc, self.truth, wins)
+            frames.update(sfr)
+            summ.update(ssumm)
         nav, sd, est = self.full if self.full is not None else (None, None, None)
         arrays = dict(aided_nav=nav, aided_sd=sd, aided_est=est, innovations=innov, setup=setup, gps_used=g, baro_used=b)
         return frames, summ, arrays

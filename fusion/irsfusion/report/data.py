@@ -73,6 +73,7 @@ class RunData:
     gps: pd.DataFrame | None = None
     baro: pd.DataFrame | None = None
     max_points: int = 5000
+    smoothed: pd.DataFrame | None = None  # smoothed.csv (compare/run --smooth)
 
     @property
     def outages(self) -> list[tuple[float, float]]:
@@ -154,6 +155,8 @@ def load_run(run_dir, max_points: int = 5000) -> RunData:
         truth=frames["truth.csv"], free=frames["free.csv"], aided=frames["aided.csv"],
         innovations=frames["innovations.csv"], health=frames["filter_health.csv"],
         gps=optional["gps.csv"], baro=optional["baro.csv"], max_points=int(max_points),
+        smoothed=read_csv(run_dir / "smoothed.csv", POS_COLUMNS + ERROR_COLUMNS + SD_COLUMNS)
+        if (run_dir / "smoothed.csv").is_file() and "smoothed" in summary.get("components", {}) else None,
     )
 
 

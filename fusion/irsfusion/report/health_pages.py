@@ -197,10 +197,21 @@ def outages_page(run: RunData) -> Figure:
              "not reconverged" if r["reconverge_s"] is None else tables.fmt(r["reconverge_s"])] for r in rows]
     if not body:
         body = [["–", "no GPS outage in this scenario", "", "", "", "", ""]]
-    draw_table(ax, ["outage", "start (s)", "duration (s)", "end (s)", "horizontal error\nat end (m)",
-                    "vertical error\nat end (m)", "time to\nreconverge (s)"], body,
-               [0.1, 0.13, 0.14, 0.13, 0.17, 0.17, 0.16], ["c", "r", "r", "r", "r", "r", "r"], fontsize=8,
-               title="Aided solution at the end of each GPS outage (summary.json)", header_lines=2)
+    smo = run.summary.get("smoothed_outage_stats")
+    if smo is not None and len(smo) == len(rows) and rows:  # --smooth: forward and smoothed error at the end
+        body = [b[:5] + [tables.fmt(o["hor_err_end_m"])] + b[5:6] + [tables.fmt(o["ver_err_end_m"])] + b[6:]
+                for b, o in zip(body, smo)]
+        draw_table(ax, ["outage", "start (s)", "duration (s)", "end (s)", "hor. error\nforward (m)",
+                        "hor. error\nsmoothed (m)", "ver. error\nforward (m)", "ver. error\nsmoothed (m)",
+                        "time to\nreconverge (s)"], body,
+                   [0.08, 0.1, 0.11, 0.1, 0.12, 0.13, 0.12, 0.13, 0.11], ["c"] + ["r"] * 8, fontsize=8,
+                   title="Forward (aided) and RTS-smoothed solution at the end of each GPS outage (summary.json)",
+                   header_lines=2)
+    else:
+        draw_table(ax, ["outage", "start (s)", "duration (s)", "end (s)", "horizontal error\nat end (m)",
+                        "vertical error\nat end (m)", "time to\nreconverge (s)"], body,
+                   [0.1, 0.13, 0.14, 0.13, 0.17, 0.17, 0.16], ["c", "r", "r", "r", "r", "r", "r"], fontsize=8,
+                   title="Aided solution at the end of each GPS outage (summary.json)", header_lines=2)
     ad = run.aided
     t, scale, tlabel = time_of(run, ad)
     ts = ad["t_s"].to_numpy()

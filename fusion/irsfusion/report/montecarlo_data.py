@@ -108,6 +108,7 @@ class MonteCarloData:
     nis: pd.DataFrame
     covariance: pd.DataFrame | None = None
     max_points: int = 5000
+    smoothed_epochs: pd.DataFrame | None = None  # mc_smoothed_epochs.csv (montecarlo --smooth)
 
     @property
     def n_runs(self) -> int:
@@ -210,7 +211,14 @@ def load_montecarlo(run_dir, max_points: int = 5000) -> MonteCarloData:
         raise ReportError(f"report: {run_dir / 'mc_runs.csv'} has {len(runs)} runs, summary.json says {summary['runs']}")
     if cov is not None and (len(cov) != len(epochs) or not np.allclose(cov["t_s"], epochs["t_s"])):
         raise ReportError(f"report: {run_dir / 'covariance.csv'} is not on the grid of mc_epochs.csv")
-    return MonteCarloData(run_dir, summary, epochs, runs, outs, nis, cov, int(max_points))
+    sm = None
+    if "smoothed" in summary:
+        if not (run_dir / "mc_smoothed_epochs.csv").is_file():
+            raise FileNotFoundError(f"report: required file {run_dir / 'mc_smoothed_epochs.csv'} is missing "
+                                    "(summary.json has a 'smoothed' block)")
+        sm = read_csv(run_dir / "mc_smoothed_epochs.csv", ("t_s",) + tuple(
+            f"{k}_{c}" for c in COMPONENT_NAMES for k in ("rms", "sd", "ratio")) + tuple(f"a{p}" for p, _ in NEES_PARTS))
+    return MonteCarloData(run_dir, summary, epochs, runs, outs, nis, cov, int(max_points), sm)
 
 
 # ---------------------------------------------------------------------------------- the table

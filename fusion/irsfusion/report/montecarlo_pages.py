@@ -36,6 +36,7 @@ from .montecarlo_data import (COMPONENT_NAMES, COMPONENTS, DIST_STATS, FINAL_HIS
                               NEES_PARTS, NIS_SENSORS, RATIO_KEYS, RUN_ROWS, SHORT, MonteCarloData, consistency_word,
                               load_montecarlo, montecarlo_rows, montecarlo_verdict, write_montecarlo_table)
 from .pdf import pdf_metadata, write_pdf
+from .smoother_pages import mc_smoothed_anees, mc_smoothed_ratio
 from .style import (AIDED, BARO, FREE, GPS, REJECT, TRUTH, draw_table, footer, page,
                     plain_log, plot_line, shade_outages, style, styled, time_scale)
 from .tables import fmt
@@ -551,6 +552,8 @@ MC_PAGES: tuple[Page, ...] = (
     Page("Filter consistency: ANEES", mc_anees),
     Page("Filter consistency: NIS per sensor", mc_nis, lambda mc: bool(mc.summary["nis"])),
     Page("Distributions over the runs", mc_distributions),
+    Page("RTS smoother: RMS error / σ over time", mc_smoothed_ratio, lambda mc: mc.smoothed_epochs is not None),
+    Page("RTS smoother: ANEES and outage errors", mc_smoothed_anees, lambda mc: mc.smoothed_epochs is not None),
 )
 
 

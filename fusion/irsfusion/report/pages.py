@@ -17,7 +17,7 @@ from .data import (ACCEL_BIAS, ACCEL_BIAS_SD, ACCEL_BIAS_TRUE, AXES, BARO_BIAS, 
                    GYRO_BIAS_TRUE, RunData, decimate_index)
 from .health_pages import health_innovations, health_nees, health_nis, outages_page
 from .layout import ERROR_MODEL_TEXT, Page, cover_header, line_h, outages_text, time_of, wrapped
-from .style import (A4_PORTRAIT, AIDED, BARO, FREE, GPS, OUTAGE, RUN_LABEL, TRUTH, draw_table, legend_above, page,
+from .style import (A4_PORTRAIT, AIDED, BARO, FREE, GPS, OUTAGE, RUN_LABEL, SMOOTHED, TRUTH, draw_table, legend_above, page,
                     plain_log, plot_band, plot_line, range_limits, shade_outages, span_limits, styled, symmetric_limit)
 from .thesis_pages import thesis_attitude_error, thesis_position, thesis_position_error, thesis_velocity_error
 
@@ -113,8 +113,20 @@ def summary_page(run: RunData) -> Figure:
             main.append([q, d["rms"]["unit"]] + [tables.fmt(d[st][run_]) for run_ in ("free", "aided")
                                                  for st in ("rms", "max", "final")])
     ax = fig.add_subplot(gs[0, :])
-    draw_table(ax, ["Error", "unit", "free RMS", "free max", "free final", "aided RMS", "aided max", "aided final"],
-               main, [0.27, 0.07] + [0.11] * 6, fontsize=8, title="Errors (computed − true), whole run")
+    if "smoothed" in s.get("components", {}):  # --smooth: the smoothed solution's column
+        srows = [r for r in rows if r["statistic"] in ("rms", "max", "final")]
+        sm = {}
+        for r in srows:
+            v = s
+            for part in r["key"].format(run="smoothed").split("."):
+                v = v[part]
+            sm.setdefault(r["quantity"], []).append(tables.fmt(v))
+        main = [m + sm[m[0]] for m in main]
+        draw_table(ax, ["Error", "unit"] + [f"{r} {st}" for r in ("free", "aided", "smoothed") for st in ("RMS", "max", "final")],
+                   main, [0.2, 0.05] + [0.0833] * 9, fontsize=7, title="Errors (computed − true), whole run")
+    else:
+        draw_table(ax, ["Error", "unit", "free RMS", "free max", "free final", "aided RMS", "aided max", "aided final"],
+                   main, [0.27, 0.07] + [0.11] * 6, fontsize=8, title="Errors (computed − true), whole run")
     scal = [[r["quantity"], r["unit"], tables.fmt(r["free"]), tables.fmt(r["aided"])]
             for r in rows if r["statistic"] == "value" and r["free"] is not None]
     counts = ("accepted", "rejected")
@@ -272,23 +284,25 @@ def _error_page(run: RunData, group: str, title: str) -> Figure:
     fig = page(title)
     mp = run.max_points
     comp = run.summary["components"]
-    axes = fig.subplots(6, 1)
+    names = ("free", "aided") + (("smoothed",) if run.smoothed is not None else ())  # smoothed: --smooth
+    axes = fig.subplots(3 * len(names), 1)
     for i, (ecol, sdcol, label, unit) in enumerate(ERROR_GROUPS[group]):
         key = COMPONENT_OF[ecol]
-        for j, name in enumerate(("free", "aided")):
-            ax = axes[2 * i + j]
+        for j, name in enumerate(names):
+            ax = axes[len(names) * i + j]
             df = getattr(run, name)
             t, scale, tlabel = time_of(run, df)
             err = df[ecol].to_numpy()
             rms = tables.fmt(comp[name][key]["rms"])
-            if name == "aided":
+            if name != "free":
                 sd3 = 3 * df[sdcol].to_numpy()
-                plot_band(ax, t, np.zeros_like(sd3), sd3, mp, color=AIDED, alpha=0.2, label="±3σ (filter)")
+                plot_band(ax, t, np.zeros_like(sd3), sd3, mp, color=AIDED if name == "aided" else SMOOTHED, alpha=0.2,
+                          label="±3σ (filter)" if name == "aided" else "±3σ (smoother)")
                 lim = symmetric_limit(err, sd3)
                 ylim = (-lim, lim)
             else:
                 ylim = span_limits(err)
-            plot_line(ax, t, err, mp, color=FREE if name == "free" else AIDED,
+            plot_line(ax, t, err, mp, color={"free": FREE, "aided": AIDED}.get(name, SMOOTHED),
                       label=f"{RUN_LABEL[name]} (RMS {rms} {unit})")
             shade_outages(ax, run.outages, scale)
             ax.set_ylim(*ylim)

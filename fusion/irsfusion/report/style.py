@@ -24,7 +24,8 @@ BARO = "#8e44ad"
 OUTAGE = "#f39c12"
 REJECT = "#e31a1c"
 GRAY = "0.45"
-RUN_LABEL = {"free": "free-inertial", "aided": "GPS/baro-aided"}
+SMOOTHED = "#16a085"
+RUN_LABEL = {"free": "free-inertial", "aided": "GPS/baro-aided", "smoothed": "RTS-smoothed"}
 
 RC = {
     "font.size": 8.5,

@@ -110,22 +110,26 @@ def backward(store, p_final=None) -> Smoothed:
                     p_last, p9_last)
 
 
-def corrections(sm: Smoothed, rows) -> np.ndarray:
-    """(m, n) smoothed error of the forward solution on sample rows ``rows``: exact on a knot
-    row (the value after its feedback), linear in the sample index between the value just after
-    one knot and the value just before the next."""
+def _interp(kr, xl, xr, rows) -> np.ndarray:
+    """Knots (kr increasing, x_left, x_right) evaluated on ``rows``: x_right on a knot row,
+    linear in the sample index from x_right of one knot to x_left of the next between them."""
     rows = np.asarray(rows, np.int64)
-    kr = sm.knot_rows
-    j = np.searchsorted(kr, rows, side="right") - 1  # last knot <= row
-    j = np.clip(j, 0, len(kr) - 1)
-    out = sm.x_right[j].copy()
+    j = np.clip(np.searchsorted(kr, rows, side="right") - 1, 0, len(kr) - 1)  # last knot <= row
+    out = xr[j].copy()
     nxt = j + 1
     mid = (rows != kr[j]) & (nxt < len(kr))
     if mid.any():
         jm, nm = j[mid], nxt[mid]
         w = ((rows[mid] - kr[jm]) / (kr[nm] - kr[jm]))[:, None]
-        out[mid] = (1.0 - w) * sm.x_right[jm] + w * sm.x_left[nm]
+        out[mid] = (1.0 - w) * xr[jm] + w * xl[nm]
     return out
+
+
+def corrections(sm: Smoothed, rows) -> np.ndarray:
+    """(m, n) smoothed error of the forward solution on sample rows ``rows``: exact on a knot
+    row (the value after its feedback), linear in the sample index between the value just after
+    one knot and the value just before the next."""
+    return _interp(sm.knot_rows, sm.x_left, sm.x_right, rows)
 
 
 def covariance_index(sm: Smoothed, rows) -> np.ndarray:
@@ -145,6 +149,55 @@ def p9_rows(sm: Smoothed, rows) -> np.ndarray:
     """(m, 9, 9) smoothed navigation-error covariance on sample rows."""
     g = covariance_index(sm, rows)
     return np.concatenate([sm.p9, sm.p9_last[None]])[g]
+
+
+def backward_rows(store, rows, nees_rows, p_final=None):
+    """The backward pass evaluated on the given sample rows only, chunk by chunk in reverse
+    (memory: one chunk of the store and the outputs): (dx (m, n) at ``rows``, sd (m, n) there,
+    p9 (k, 9, 9) at ``nees_rows``); both row lists increasing. Same values as
+    :func:`backward` + :func:`corrections` / :func:`sd_rows` / :func:`p9_rows`."""
+    n = store.n
+    rows = np.asarray(rows, np.int64)
+    nrows = np.asarray(nees_rows, np.int64)
+    xs = np.zeros(n)
+    Ps = np.array(store.p_end if p_final is None else p_final, float)
+    dx, sd, p9o = np.zeros((len(rows), n)), np.zeros((len(rows), n)), np.zeros((len(nrows), N_NAV_ERR, N_NAV_ERR))
+    nxt = None  # (row, x_left, p_diag, p9) of the first knot / grid record of the later chunks
+    cov_after = (np.diag(Ps).copy(), Ps[:N_NAV_ERR, :N_NAV_ERR].copy())  # covariance after the last grid row
+    hi, hi9 = len(rows), len(nrows)
+    for i in range(store.n_chunks - 1, -1, -1):
+        ch = store.chunk(i)
+        grows = np.asarray(ch["grid_rows"])
+        g, u = len(grows), len(ch["upd_rows"])
+        krows = np.empty(g + u, np.int64)
+        xl, xr = np.empty((g + u, n)), np.empty((g + u, n))
+        pd, p9 = np.empty((g, n)), np.empty((g, N_NAV_ERR, N_NAV_ERR))
+        nk = _backward_chunk(grows, np.asarray(ch["p_prior_prop"]), np.asarray(ch["phi"]), np.asarray(ch["p_after_prop"]),
+                             np.asarray(ch["upd_rows"]), np.asarray(ch["upd_c"]), xs, Ps, krows, xl, xr, pd, p9)
+        kr, kl, kx = krows[:nk][::-1], xl[:nk][::-1], xr[:nk][::-1]
+        if i == 0 and (nk == 0 or kr[0] != 0):  # row 0: the start of the run
+            kr, kl, kx = np.concatenate([[0], kr]), np.vstack([xs[None], kl]), np.vstack([xs[None], kx])
+        if len(kr) == 0:
+            continue
+        if nxt is not None:
+            kr, kl, kx = np.append(kr, nxt[0]), np.vstack([kl, nxt[1][None]]), np.vstack([kx, nxt[1][None]])
+        lo_row = 0 if i == 0 else int(kr[0])
+        a = int(np.searchsorted(rows, lo_row))
+        if a < hi:
+            r = rows[a:hi]
+            dx[a:hi] = _interp(kr, kl, kx, r)
+            gi = np.searchsorted(grows, r, side="right")
+            pdx = np.vstack([pd, cov_after[0][None]])
+            sd[a:hi] = np.sqrt(np.maximum(pdx[gi], 0.0))
+        a9 = int(np.searchsorted(nrows, lo_row))
+        if a9 < hi9:
+            gi = np.searchsorted(grows, nrows[a9:hi9], side="right")
+            p9o[a9:hi9] = np.concatenate([p9, cov_after[1][None]])[gi]
+        hi, hi9 = a, a9
+        nxt = (int(kr[0]), kl[0].copy())
+        if g:
+            cov_after = (pd[0].copy(), p9[0].copy())
+    return dx, sd, p9o
 
 
 @njit(cache=True)

@@ -1,0 +1,78 @@
+"""The RTS smoother in a streamed recorded run (``irsfusion run --smooth``): the forward pass
+records into a :class:`~irsfusion.smoother.store.ForwardStore` spilled to a temporary directory
+(in the output folder's parent, removed at the end), one chunk of .npy files per chunk of the
+run; the backward pass reads the chunks in reverse and evaluates the smoothed correction only on
+the output rows and the NEES epochs (:func:`irsfusion.smoother.rts.backward_rows`), so memory is
+one chunk plus the output rows whatever the log's length."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import metrics
+from ..evaluation import health_frame, nees_series, outage_stats
+from ..frames import aided_frame
+from ..smoother.evaluate import smoothed_summary
+from ..smoother.rts import _correct_nav, backward_rows
+from ..smoother.store import ForwardStore
+
+
+class StreamSmoother:
+    """Held by :class:`irsfusion.recorded.stream.AidedStream` when smoothing: ``store`` goes to
+    :func:`irsfusion.navigator.run_aided_chunk` as its ``record``; :meth:`on_chunk` keeps the
+    forward solution at the NEES epochs that have truth; :meth:`finish` runs the backward pass."""
+
+    def __init__(self, setup, spill_dir):
+        self.setup = setup
+        self.store = ForwardStore(setup.layout.n, spill_dir)
+        self.j_first = None
+        self.n_rows, self.n_nav, self.n_ref, self.n_t = [], [], [], []
+
+    def on_chunk(self, jbase, T, nav, nidx, truth):
+        if self.j_first is None:
+            self.j_first = int(jbase)  # run row 0 of the filter (navigator row0)
+        if truth is not None and len(nidx):
+            kk = nidx[truth.covers(T[nidx])]
+            self.n_rows.append(jbase + kk - self.j_first)
+            self.n_nav.append(nav[kk])
+            self.n_ref.append(truth.at(T[kk]))
+            self.n_t.append(T[kk])
+
+    def finish(self, acc, truth, wins):
+        """(frames {"smoothed", "smoothed_health"}, summary keys "smoothed",
+        "components.smoothed", "smoothed_outage_stats") from the accumulator of the forward
+        output rows (rows_t, rows_nav, rows_j, rows_x = (sd, est)) and the outage windows."""
+        setup, lay = self.setup, self.setup.layout
+        try:
+            rows = acc.rows_j - (self.j_first or 0)
+            cat = (lambda x, shape: np.concatenate(x) if x else np.zeros(shape))
+            nrows = cat(self.n_rows, (0,)).astype(np.int64)
+            nnav, nref, nt = cat(self.n_nav, (0, 10)), cat(self.n_ref, (0, 10)), cat(self.n_t, (0,))
+            dx, sd, _ = backward_rows(self.store, rows, np.zeros(0, np.int64))
+            dxn, _, p9 = backward_rows(self.store, nrows, nrows) if len(nrows) else (np.zeros((0, lay.n)), None,
+                                                                                       np.zeros((0, 9, 9)))
+            nbytes = self.store.nbytes
+        finally:
+            self.store.close()
+        sd_f, est_f = acc.rows_x
+        nav = _correct_nav(np.ascontiguousarray(acc.rows_nav), np.ascontiguousarray(dx), setup.model, lay.ints)
+        est = np.array(est_f, float)
+        est[:, lay.sensor] += dx[:, lay.sensor]
+        err = acc.row_errors(nav) if truth is not None else None
+        frames = {"smoothed": aided_frame(acc.rows_t, nav, err, sd, est, lay)}
+        summ = {"smoother": {"store_mb": nbytes / 1e6, "chunks": self.store.n_chunks}}
+        if truth is not None:
+            navn = _correct_nav(np.ascontiguousarray(nnav), np.ascontiguousarray(dxn), setup.model, lay.ints)
+            nees = nees_series(navn, nref, p9, setup.model, lay) if len(nrows) else np.zeros((0, 4))
+            frames["smoothed_health"] = health_frame(nt, nees)
+            hit = np.isfinite(err["pos"][:, 0])
+            e_hit = {k: v[hit] for k, v in err.items()}
+            summ["smoothed"] = smoothed_summary(acc.rows_t[hit], e_hit, sd[hit], setup, nees)
+            summ["smoothed_components"] = metrics.component_table(e_hit)
+            ef = acc.row_errors()["pos"][hit]
+            fwd = outage_stats(acc.rows_t[hit], ef, wins)
+            smo = outage_stats(acc.rows_t[hit], e_hit["pos"], wins)
+            summ["smoothed_outage_stats"] = [dict(s, forward_hor_err_end_m=f["hor_err_end_m"],
+                                                  forward_ver_err_end_m=f["ver_err_end_m"], basis="output rows")
+                                             for f, s in zip(fwd, smo)]
+        return frames, summ
