@@ -23,7 +23,7 @@ from irsfusion.pipeline import filter_config
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 from irsfusion.smoother import ForwardStore
-from irsfusion.smoother.rts import _correct_nav, backward_rows
+from irsfusion.smoother.rts import backward_rows, correct_nav
 
 
 def rss_mb():
@@ -90,7 +90,7 @@ def main():
         rows = np.arange(0, len(sim.truth.t), step)
         t0 = time.perf_counter()
         dx, sd, _ = backward_rows(store, rows, np.zeros(0, np.int64))
-        nav_s = _correct_nav(np.ascontiguousarray(nav[rows]), dx, setup.model, setup.layout.ints)
+        nav_s = correct_nav(np.ascontiguousarray(nav[rows]), dx, setup.model, setup.layout.ints)
         t_bwd = time.perf_counter() - t0
         print(f"backward pass (reverse chunks) + correction of {len(rows)} 10-Hz rows {t_bwd:.2f} s "
               f"({t_bwd / t_plain:.2f} x the forward pass); peak RSS {rss_mb():.0f} MB")

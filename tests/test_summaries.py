@@ -42,7 +42,7 @@ def outputs(tmp_path_factory):
     """Output directories of every command that writes a summary.json, by kind."""
     root = tmp_path_factory.mktemp("outs")
     out = {k: root / k for k in ("simulate", "free", "compare", "montecarlo", "run", "run_no_truth", "compare_smooth",
-                                 "montecarlo_smooth")}
+                                 "montecarlo_smooth", "run_smooth")}
     assert main(["simulate", "short", "--out", str(out["simulate"]), "--quiet"]) == 0
     assert main(["free", "short", "--out", str(out["free"]), "--quiet"]) == 0
     assert main(["compare", "short", "--out", str(out["compare"]), "--quiet", "--output-rate-hz", "1"]) == 0
@@ -61,6 +61,8 @@ def outputs(tmp_path_factory):
     (logs / "n.toml").write_text(RUN.format(truth=""))
     assert main(["run", str(logs / "t.toml"), "--out", str(out["run"]), "--gps-outages", "200:30"]) == 0
     assert main(["run", str(logs / "n.toml"), "--out", str(out["run_no_truth"])]) == 0
+    assert main(["run", str(logs / "t.toml"), "--out", str(out["run_smooth"]), "--gps-outages", "200:30", "--smooth",
+                 "--chunk-rows", "7000"]) == 0
     return out
 
 
@@ -70,7 +72,7 @@ def _summary(d):
 
 @pytest.mark.parametrize("name, kind", [("simulate", "simulate"), ("free", "free"), ("compare", "compare"), ("montecarlo", "montecarlo"),
                                         ("run", "run"), ("run_no_truth", "run"), ("compare_smooth", "compare"),
-                                        ("montecarlo_smooth", "montecarlo")])
+                                        ("montecarlo_smooth", "montecarlo"), ("run_smooth", "run")])
 def test_every_summary_has_kind_version_and_follows_its_schema(outputs, name, kind):
     s = _summary(outputs[name])
     assert list(s)[:2] == ["kind", "schema_version"]
@@ -132,6 +134,12 @@ def test_smoothed_outputs_follow_the_aided_vocabulary(outputs):
     del bad["smoothed"]["nees_mean"]
     with pytest.raises(summaries.SchemaError, match=r"summary\.smoothed: required key 'nees_mean'"):
         summaries.validate(bad)
+    r = _summary(outputs["run_smooth"])  # streamed: the spill directory is gone, the forward figures unchanged
+    assert not any(p.name.startswith(".irsfusion-smoother-") for p in outputs["run_smooth"].parent.iterdir())
+    assert r["smoother"]["chunks"] > 1 and r["smoothed"]["nees_mean"] is not None
+    assert list(pd.read_csv(outputs["run_smooth"] / "smoothed.csv", nrows=2).columns) == list(AIDED_COLUMNS)
+    assert r["aided"]["horizontal_error_m"]["rms"] == pytest.approx(
+        _summary(outputs["run"])["aided"]["horizontal_error_m"]["rms"], rel=1e-9)
     m = _summary(outputs["montecarlo_smooth"])
     assert set(m["smoothed"]["anees"]) == set(m["anees"])
     assert (outputs["montecarlo_smooth"] / "mc_smoothed_epochs.csv").exists()
@@ -140,6 +148,6 @@ def test_smoothed_outputs_follow_the_aided_vocabulary(outputs):
 def test_report_reads_the_outputs(outputs, tmp_path):
     from irsfusion.report import build_report
 
-    for k in ("compare", "montecarlo", "run"):
+    for k in ("compare", "montecarlo", "run", "compare_smooth", "montecarlo_smooth"):
         paths = build_report(outputs[k], tmp_path / f"{k}.pdf")
         assert paths[0].stat().st_size > 10_000

@@ -13,7 +13,7 @@ from .. import metrics
 from ..evaluation import health_frame, nees_series, outage_stats
 from ..frames import aided_frame
 from ..smoother.evaluate import smoothed_summary
-from ..smoother.rts import _correct_nav, backward_rows
+from ..smoother.rts import backward_rows, correct_nav
 from ..smoother.store import ForwardStore
 
 
@@ -55,14 +55,14 @@ class StreamSmoother:
         finally:
             self.store.close()
         sd_f, est_f = acc.rows_x
-        nav = _correct_nav(np.ascontiguousarray(acc.rows_nav), np.ascontiguousarray(dx), setup.model, lay.ints)
+        nav = correct_nav(np.ascontiguousarray(acc.rows_nav), np.ascontiguousarray(dx), setup.model, lay.ints)
         est = np.array(est_f, float)
         est[:, lay.sensor] += dx[:, lay.sensor]
         err = acc.row_errors(nav) if truth is not None else None
         frames = {"smoothed": aided_frame(acc.rows_t, nav, err, sd, est, lay)}
         summ = {"smoother": {"store_mb": nbytes / 1e6, "chunks": self.store.n_chunks}}
         if truth is not None:
-            navn = _correct_nav(np.ascontiguousarray(nnav), np.ascontiguousarray(dxn), setup.model, lay.ints)
+            navn = correct_nav(np.ascontiguousarray(nnav), np.ascontiguousarray(dxn), setup.model, lay.ints)
             nees = nees_series(navn, nref, p9, setup.model, lay) if len(nrows) else np.zeros((0, 4))
             frames["smoothed_health"] = health_frame(nt, nees)
             hit = np.isfinite(err["pos"][:, 0])

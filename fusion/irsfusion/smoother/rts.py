@@ -201,7 +201,9 @@ def backward_rows(store, rows, nees_rows, p_final=None):
 
 
 @njit(cache=True)
-def _correct_nav(nav, dx, model, lay):
+def correct_nav(nav, dx, model, lay):
+    """(m, 10) the solutions nav (m, 10) corrected by the errors dx (m, n), row by row, as the
+    filter feeds back (errors.remove_error)."""
     out = np.empty((nav.shape[0], N_NAV))
     for k in range(nav.shape[0]):
         out[k] = errors.remove_error(np.ascontiguousarray(nav[k]), np.ascontiguousarray(dx[k]), model, lay)
@@ -214,7 +216,7 @@ def smooth_rows(sm: Smoothed, rows, nav, est, setup):
     filter applies its own feedback (remove_error; est + dx for the sensor-error states)."""
     lay = setup.layout
     dx = corrections(sm, rows)
-    nav_s = _correct_nav(np.ascontiguousarray(nav, float), np.ascontiguousarray(dx), setup.model, lay.ints)
+    nav_s = correct_nav(np.ascontiguousarray(nav, float), np.ascontiguousarray(dx), setup.model, lay.ints)
     est_s = np.array(est, float)
     est_s[:, lay.sensor] += dx[:, lay.sensor]
     return nav_s, est_s, sd_rows(sm, rows)
