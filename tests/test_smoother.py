@@ -109,13 +109,15 @@ def test_linear_gaussian_equals_batch_least_squares():
     assert np.allclose(sols[-1], xb[-1], atol=1e-10)
 
 
-@pytest.fixture(scope="module")
-def short_smoothed():
+@pytest.fixture(scope="module", params=["psi", "phi"])
+def short_smoothed(request):
+    """The short flight smoothed under both error models (the feedback differs: psi corrects in
+    the computer frame, phi in the true frame; errors.remove_error)."""
     from irsfusion.pipeline import run_compare
     from irsfusion.scenario import load_scenario
 
     sc = load_scenario("short")
-    return sc, run_compare(sc, smooth=True)
+    return sc, run_compare(sc, error_model=request.param, smooth=True)
 
 
 def test_smoothed_sigma_never_above_forward(short_smoothed):
