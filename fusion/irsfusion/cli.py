@@ -177,11 +177,12 @@ def _run_compare_and_write(args, sc, out_dir, progress, before_write=None):
     progress(f"running {sc.name}: free-inertial and aided ({args.error_model or sc.filter.error_model}) into {out_dir}")
     progress.compile_notice()
     res = run_compare(sc, seed=args.seed, imu_spec=spec, error_model=args.error_model,
-                      output_rate_hz=args.output_rate_hz, progress=progress)
+                      output_rate_hz=args.output_rate_hz, progress=progress, smooth=getattr(args, "smooth", False))
     if before_write is not None:
         before_write()
     _write(progress, out_dir, compare_frames(res), json_ready(res.summary), args.format)
-    print_summary({"free": res.summary["free"], "aided": res.summary["aided"]})
+    print_summary({"free": res.summary["free"], "aided": res.summary["aided"],
+                   **({"smoothed": res.summary["smoothed"]} if "smoothed" in res.summary else {})})
     return res
 
 
@@ -200,6 +201,12 @@ def cmd_compare(args):
           f"{a['gps_accepted']} accepted / {a['gps_rejected']} rejected, baro {a['baro_accepted']} / {a['baro_rejected']}")
     print(health_line(a, res.summary))
     _print_resets(a)
+    if "smoothed" in res.summary:
+        s = res.summary["smoothed"]
+        print(f"smoothed: mean NEES {s['nees_mean']:.2f}, {100 * s['frac_within_3sigma']:.1f} % of position errors within 3 sigma; "
+              "end of outage horizontal error forward / smoothed m: " + ", ".join(
+                  f"{f['hor_err_end_m']:.2f} / {g['hor_err_end_m']:.2f}"
+                  for f, g in zip(res.summary["outage_stats"], res.summary["smoothed_outage_stats"])))
     print(f"wrote {args.out}/")
 
 
@@ -300,7 +307,7 @@ def cmd_montecarlo(args):
     with p.bar(args.runs, "Monte Carlo", unit="run") as bar:
         camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
                             scheduler=args.scheduler, workers=args.workers, decimate_s=args.decimate_s,
-                            progress=bar)
+                            progress=bar, smooth=args.smooth)
     p("writing the campaign tables")
     write_campaign(args.out, camp, fmt=args.format)
     s = campaign_summary(camp)
@@ -319,6 +326,20 @@ def cmd_montecarlo(args):
             inband = f"  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)" if s["runs"] >= 2 else ""
             print(f"  {name:<13s} {r['mean']:.3f}{inband}")
     print(health_line(_sum_health(camp.aided_summaries), runs=len(camp.aided_summaries)))
+    if "smoothed" in s:
+        sm = s["smoothed"]
+        for name, a in sm["anees"].items():
+            if a["mean"] is not None:
+                print(f"smoothed A{name.upper():<9s} {a['mean']:6.2f}  (95 % band {a['bounds95'][0]:.2f}-{a['bounds95'][1]:.2f}, "
+                      f"{100 * a['frac_epochs_in_band']:.0f} % of epochs inside)")
+        print("smoothed RMS error / smoothed sigma, time-averaged:")
+        for name, r in sm["rms_over_sd"]["per_component"].items():
+            if r["mean"] is not None:
+                print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+        for o in sm["outages"]:
+            f, g = o["forward_hor_err_end_m"], o["smoothed_hor_err_end_m"]
+            print(f"outage {o['start_s']:g}+{o['duration_s']:g} s, horizontal error at its end forward / smoothed m: "
+                  f"mean {f['mean']:.2f} / {g['mean']:.2f}, RMS {f['rms']:.2f} / {g['rms']:.2f}, max {f['max']:.2f} / {g['max']:.2f}")
     print(f"wrote {args.out}/")
 
 
@@ -326,6 +347,8 @@ def cmd_run(args):
     """``irsfusion run RUNFILE --out DIR [--error-model psi|phi] [--gps-outages ...]
     [--output-rate-hz HZ] [--chunk-rows N] [--free-only]``."""
     from .checks import refuse_outputs_over_inputs, runfile_inputs
+    from pathlib import Path
+
     from .recorded import load_runfile, run_logs
 
     # an output path equal to an input (log, truth, run file, spec) is refused before anything is computed
@@ -349,7 +372,7 @@ def cmd_run(args):
     try:
         res = run_logs(args.runfile, error_model=args.error_model, gps_outages=args.gps_outages,
                        chunksize=args.chunk_rows, aided=not args.free_only, output_rate_hz=args.output_rate_hz,
-                       progress=hook)
+                       progress=hook, smooth_dir=Path(args.out).resolve().parent if args.smooth else None)
     finally:
         while bars:
             bars.pop().__exit__(None, None, None)
@@ -391,6 +414,15 @@ def cmd_run(args):
     lag = s.get("gps_lag")
     if lag and lag.get("warning"):
         print(f"warning: {lag['warning']}", file=sys.stderr)
+    so = s.get("smoothed_outage_stats")
+    if so:
+        import numpy as np
+
+        f = np.array([o["forward_hor_err_end_m"] for o in so])
+        g = np.array([o["hor_err_end_m"] for o in so])
+        print(f"{len(so)} GPS outages (output rows), horizontal error at the end forward / smoothed: mean "
+              f"{f.mean():.4g} / {g.mean():.4g}, RMS {np.sqrt(np.mean(f**2)):.4g} / {np.sqrt(np.mean(g**2)):.4g}, "
+              f"max {f.max():.4g} / {g.max():.4g} m")
     print(f"wrote {args.out}/")
 
 
@@ -482,6 +514,8 @@ def build_parser():
     sp = parser("compare", "free-inertial and GPS/baro-aided runs on the same simulated data")
     common(sp)
     sp.add_argument("--error-model", choices=ERROR_MODEL_NAMES, default=None, help="error-state model (default: the scenario's)")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also the Rauch-Tung-Striebel smoothed solution: smoothed.csv, smoothed_health.csv, summary 'smoothed'")
     sp.set_defaults(func=cmd_compare)
     sp = parser("report", "PDF error report: from a scenario (runs compare first) or from an output directory")
     sp.add_argument("source", nargs="?", default=None,
@@ -513,6 +547,8 @@ def build_parser():
     sp.add_argument("--workers", type=int, default=None, metavar="K", help="local worker processes (default: all cores)")
     sp.add_argument("--decimate-s", type=float, default=1.0, metavar="S",
                     help="grid of the statistics, s (default 1)")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also smooth each run (RTS): smoothed RMS/sigma, ANEES and outage errors, mc_smoothed_epochs.csv")
     sp.set_defaults(func=cmd_montecarlo)
     sp = parser("run", "free-inertial and aided solutions of recorded logs described by a run file")
     sp.add_argument("runfile", help="run file (TOML): logs, sensor specs, initialization, filter")
@@ -526,6 +562,9 @@ def build_parser():
     sp.add_argument("--chunk-rows", type=int, default=None, metavar="N",
                     help="stream the IMU CSV N rows at a time in bounded memory (free-inertial and aided)")
     sp.add_argument("--free-only", action="store_true", help="the free-inertial solution only, no aided run")
+    sp.add_argument("--smooth", action="store_true",
+                    help="also the RTS-smoothed solution (smoothed.csv); the forward pass spills to a temporary "
+                         "directory in the output folder's parent")
     fmt_option(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_run)
