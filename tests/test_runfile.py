@@ -228,9 +228,10 @@ def test_outages_remove_fixes_and_report_drift(demo, truth):
     sim, folder = demo
     res = recorded.run_logs(write_run(folder, f"o{truth}.toml", truth=truth), gps_outages="60@180+240")
     s = res.summary
-    assert s["outages"] == [[240.0, 60.0], [420.0, 60.0]]
+    assert s["outages_after_nav_start_s"] == [[240.0, 60.0], [420.0, 60.0]]
+    assert s["outages"] == [[s["initial"]["t_s"] + a, d] for a, d in s["outages_after_nav_start_s"]]  # absolute
     t_gps = res.innovations.t_s[res.innovations.sensor == "gps_pos"].to_numpy()
-    for start, dur in s["outages"]:
+    for start, dur in s["outages_after_nav_start_s"]:
         t0 = s["initial"]["t_s"] + start
         assert not np.any((t_gps >= t0) & (t_gps < t0 + dur))
     assert [o["fixes_removed"] for o in s["outage_stats"]] == [60, 60]
@@ -517,7 +518,7 @@ def test_cli_run_command(small_logs, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "heading from gyrocompass" in text and "1 GPS outages (truth)" in text and "aided" in text
     s = json.loads((out / "summary.json").read_text())
-    assert s["error_model"] == "phi" and s["aided"]["error_model"] == "phi" and s["outages"] == [[100.0, 30.0]]
+    assert s["error_model"] == "phi" and s["aided"]["error_model"] == "phi" and s["outages_after_nav_start_s"] == [[100.0, 30.0]]
     # irsfusion report works on the result (no seed, no sensor-error truth in a log)
     pdf = tmp_path / "run.pdf"
     assert main(["report", str(out), "-o", str(pdf), "--quiet"]) == 0

@@ -234,6 +234,8 @@ def cmd_run(args):
         if kh in o:
             print(f"{o['n']} GPS outages ({o['basis']}): horizontal at the end mean {o[kh]['mean']:.4g} / RMS "
                   f"{o[kh]['rms']:.4g} / max {o[kh]['max']:.4g} m; vertical max {o[kv]['max']:.4g} m")
+        print("  outages at log time (after the navigation start): " + "; ".join(
+            f"{a:.6g} s (+{r:.6g} s), {d:.6g} s" for (a, d), (r, _) in zip(s["outages"], s["outages_after_nav_start_s"])))
     print(f"wrote {args.out}/")
 
 

@@ -10,7 +10,7 @@ import re
 import numpy as np
 
 from ..evaluation import outage_stats
-from ..timebase import in_outages
+from ..timebase import epoch_index, in_outages
 
 __all__ = ["parse_gps_outages", "outage_windows", "remove_fixes", "outage_report"]
 
@@ -104,15 +104,20 @@ def outage_report(wins, removed, innov, acc, t0):
         e = {"start_s": float(s), "start_after_nav_start_s": float(s - t0), "duration_s": float(d), "fixes_removed": nrem}
         st = by_truth.get(float(s))
         if st is not None:
-            ks, ke = int(np.searchsorted(acc.t_eval, s)), int(np.searchsorted(acc.t_eval, s + d))
-            dd = acc.err["pos"][ke] - acc.err["pos"][ks]
+            # drift from the last truth epoch before the outage to the last one before the first
+            # returning fix is applied (evaluation.outage_stats: the coasting error, not the corrected one)
+            ks = max(int(epoch_index(acc.t_eval, s)) - 1, 0)
+            kd = max(int(epoch_index(acc.t_eval, s + d)) - 1, 0)
+            dd = acc.err["pos"][kd] - acc.err["pos"][ks]
             e.update(hor_err_end_m=st["hor_err_end_m"], ver_err_end_m=st["ver_err_end_m"],
                      hor_drift_m=float(np.hypot(dd[0], dd[1])), ver_drift_m=float(abs(dd[2])),
-                     reconverge_s=st["reconverge_s"])
+                     reconverge_s=st["reconverge_s"], t_end_eval_s=float(acc.t_eval[kd]),
+                     t_end_eval_after_nav_start_s=float(acc.t_eval[kd] - t0))
         k = np.flatnonzero(tg >= s + d)
         if len(k):
             r = g.iloc[int(k[0])]
-            e.update(first_fix_after_t_s=float(r.t_s), innov_hor_m=float(math.hypot(r.y0, r.y1)),
+            e.update(first_fix_after_t_s=float(r.t_s), first_fix_after_nav_start_s=float(r.t_s - t0),
+                     innov_hor_m=float(math.hypot(r.y0, r.y1)),
                      innov_ver_m=float(abs(r.y2)), innov_accepted=bool(r.accepted))
         out.append(e)
     basis = "truth" if acc.err is not None else "gps_innovation"

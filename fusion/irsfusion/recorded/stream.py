@@ -86,15 +86,15 @@ class Accumulator:
         return self
 
     def row_errors(self):
-        """Errors at the output rows that have a truth sample at their time (NaN elsewhere)."""
+        """Errors at the output rows that truth covers: the truth interpolated to the row time
+        (:meth:`Truth.at`: linear position/velocity, quaternion slerp), NaN outside its span."""
         n = len(self.rows_t)
         err = {k: np.full((n, 3), np.nan) for k in ("pos", "vel", "euler", "phi")}
         if self.truth is None or n == 0:
             return err
-        i = np.minimum(np.searchsorted(self.truth.t, self.rows_t - MATCH_TOL_S), len(self.truth.t) - 1)
-        hit = np.flatnonzero(np.abs(self.truth.t[i] - self.rows_t) <= MATCH_TOL_S)
+        hit = np.flatnonzero(self.truth.covers(self.rows_t))
         if len(hit):
-            e = truth_errors(self.rows_nav[hit], self.truth.states[i[hit]])
+            e = truth_errors(self.rows_nav[hit], self.truth.at(self.rows_t[hit]))
             for k in err:
                 err[k][hit] = e[k]
         return err
@@ -283,7 +283,9 @@ class AidedStream:
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
-            summ["outages"] = [[float(s - self.t0), float(d)] for s, d in wins]
+            # one time base: absolute log time (the report's axis), the offset from the start beside it
+            summ["outages"] = [[float(s), float(d)] for s, d in wins]
+            summ["outages_after_nav_start_s"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
         nav, sd, est = self.full if self.full is not None else (None, None, None)
         arrays = dict(aided_nav=nav, aided_sd=sd, aided_est=est, innovations=innov, setup=setup, gps_used=g, baro_used=b)

@@ -8,7 +8,7 @@ import numpy as np
 from .. import attitude, earth
 from ..evaluation import errors_vs_states
 
-__all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "truth_errors", "antenna_vs_fix", "wrap_pi"]
+__all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "slerp", "truth_errors", "antenna_vs_fix", "wrap_pi"]
 
 MATCH_TOL_S = 1e-6  # a truth (or GPS) time this close to an IMU time is taken as simultaneous
 
@@ -19,8 +19,8 @@ def wrap_pi(a):
 
 def interp_nav(T, nav, tq):
     """States (n, 10) at increasing times T -> at times tq inside [T[0], T[-1]]: the sample itself
-    within MATCH_TOL_S, else linear in position/velocity (longitude wrapped) and normalized
-    linear in the quaternion (hemisphere-aligned; error O(angle^3) over one interval)."""
+    within MATCH_TOL_S, else linear in position/velocity (longitude wrapped) and the attitude by
+    quaternion slerp (:func:`slerp`)."""
     tq = np.asarray(tq, float)
     i = np.minimum(np.searchsorted(T, tq - MATCH_TOL_S), len(T) - 1)
     out = nav[i].copy()
@@ -32,11 +32,24 @@ def interp_nav(T, nav, tq):
         a, b = nav[i0], nav[i1]
         o = a[:, :6] + w * (b[:, :6] - a[:, :6])
         o[:, 1] = a[:, 1] + w[:, 0] * wrap_pi(b[:, 1] - a[:, 1])
-        qa, qb = a[:, 6:], b[:, 6:]
-        qb = qb * np.where(np.einsum("ki,ki->k", qa, qb) < 0, -1.0, 1.0)[:, None]
-        qq = qa + w * (qb - qa)
-        out[ne] = np.column_stack([o, qq / np.linalg.norm(qq, axis=1, keepdims=True)])
+        out[ne] = np.column_stack([o, slerp(a[:, 6:], b[:, 6:], w[:, 0])])
     return out
+
+
+def slerp(qa, qb, w):
+    """Spherical linear interpolation of unit quaternions (k, 4) at fractions w (k,) (Shoemake
+    1985; Groves 2013 App. E.6 for the quaternion attitude): a constant-rate rotation between
+    the two, the shorter way (hemisphere-aligned), so the yaw needs no unwrapping."""
+    qb = qb * np.where(np.einsum("ki,ki->k", qa, qb) < 0, -1.0, 1.0)[:, None]
+    c = np.clip(np.einsum("ki,ki->k", qa, qb), -1.0, 1.0)
+    ang = np.arccos(c)
+    s = np.sin(ang)
+    small = s < 1e-9  # (nearly) equal: the linear form is exact to O(angle^2)
+    ss = np.where(small, 1.0, s)
+    ka = np.where(small, 1.0 - w, np.sin((1.0 - w) * ang) / ss)
+    kb = np.where(small, w, np.sin(w * ang) / ss)
+    q = ka[:, None] * qa + kb[:, None] * qb
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 class Truth:
