@@ -69,4 +69,6 @@ MEASUREMENTS = {m.name: m for m in (
     MeasurementInfo("zupt", "Zero velocity (ZUPT)", "zero velocity", 3, "m/s", ("north", "east", "down"), "zupt",
                     True),
     MeasurementInfo("zaru", "Zero angular rate (ZARU)", "zero angular rate", 3, "rad/s", ("x", "y", "z"), "zaru", True),
+    MeasurementInfo("nhc", "Non-holonomic constraint (NHC)", "non-holonomic constraint", 2, "m/s", ("lateral", "vertical"),
+                    "nhc", True),
 )}

@@ -50,7 +50,8 @@ def print_summary(summaries: dict):
     for key, label in [("horizontal_error_m", "horizontal error m"), ("vertical_error_m", "vertical error m"),
                        ("velocity_error_mps", "velocity error m/s"), ("attitude_error_deg", "attitude error deg")]:
         for stat in ("rms", "max", "final"):
-            rows.append([f"{label} {stat}"] + [f"{summaries[n][key][stat]:.4g}" for n in names])
+            rows.append([f"{label} {stat}"] + [f"{summaries[n][key][stat]:.4g}" if summaries[n][key][stat] is not None
+                                               else "-" for n in names])  # None: no truth attitude
     rows.append(["drift NM/h"] + [f"{summaries[n]['drift_nmi_per_h']:.4g}" for n in names])
     print(_fmt_table(rows, ["quantity"] + names))
 

@@ -6,6 +6,8 @@ IMU_RATE_COLUMNS = ("t_s", "gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "acce
 GPS_COLUMNS = ("t_s", "lat_deg", "lon_deg", "alt_m")
 GPS_SD_COLUMNS = ("sd_north_m", "sd_east_m", "sd_down_m")
 GPS_VEL_COLUMNS = ("vn_mps", "ve_mps", "vd_mps")
+GPS_VEL_SD_COLUMNS = ("sd_vn_mps", "sd_ve_mps", "sd_vd_mps")  # a fix's own velocity 1-sigma
+GPS_QUALITY_COLUMN = "quality"  # a receiver's fix-quality flag ([gps] quality_accept)
 BARO_COLUMNS = ("t_s", "alt_m")
 ERROR_COLUMNS = (
     "err_north_m", "err_east_m", "err_down_m",

@@ -66,8 +66,10 @@ from .columns import (  # the column names are defined once, in columns.py, and 
     BARO_COLUMNS,
     FLOAT_FORMAT,
     GPS_COLUMNS,
+    GPS_QUALITY_COLUMN,
     GPS_SD_COLUMNS,
     GPS_VEL_COLUMNS,
+    GPS_VEL_SD_COLUMNS,
     IMU_INC_COLUMNS,
     IMU_RATE_COLUMNS,
     TRUTH_COLUMNS,
@@ -618,9 +620,9 @@ def imu_log_from_frame(df: pd.DataFrame, source: str = "<DataFrame>", max_gap_s:
 # ---- GPS, baro, truth ---------------------------------------------------------------------
 
 
-def _table(path: Path, required, groups, check_units, checker):
+def _table(path: Path, required, groups, check_units, checker, skip=()):
     names = _read_header(path)
-    _check_columns(path, names, required, groups)
+    _check_columns(path, [c for c in names if c not in skip], required, groups)
     cols = list(required) + [c for g in groups for c in g if c in names]
     tf = _TimeFilter(path)
     parts = [tf.apply(v, ln)[:2] for v, ln in _blocks(path, names, cols, None)]
@@ -713,11 +715,21 @@ def _check_truth(path, df, lines, check_units):
     _range_check(path, df, lines, "yaw_deg", -180.0, 360.0, "[-180, 360] deg")
 
 
-def load_gps(path, check_units: bool = True) -> pd.DataFrame:
-    """GPS fixes: GPS_COLUMNS [+ GPS_SD_COLUMNS] [+ GPS_VEL_COLUMNS], in that order, float64.
-    Non-finite rows are dropped (``attrs['n_dropped_nonfinite']``), duplicates dropped with a
-    warning (``attrs['n_duplicates']``)."""
-    return _table(Path(path), GPS_COLUMNS, (GPS_SD_COLUMNS, GPS_VEL_COLUMNS), check_units, _check_gps)
+def load_gps(path, check_units: bool = True, ignore_extra: bool = False) -> pd.DataFrame:
+    """GPS fixes: GPS_COLUMNS [+ GPS_SD_COLUMNS] [+ GPS_VEL_COLUMNS] [+ GPS_VEL_SD_COLUMNS]
+    [+ quality], in that order, float64. Non-finite rows are dropped (``attrs['n_dropped_nonfinite']``),
+    duplicates dropped with a warning (``attrs['n_duplicates']``). With ``ignore_extra`` a column
+    of no known name (and not a near-miss of one) is not read and listed in ``attrs['ignored_columns']``."""
+    groups = (GPS_SD_COLUMNS, GPS_VEL_COLUMNS, GPS_VEL_SD_COLUMNS, (GPS_QUALITY_COLUMN,))
+    path = Path(path)
+    if not ignore_extra:
+        return _table(path, GPS_COLUMNS, groups, check_units, _check_gps)
+    known = list(GPS_COLUMNS) + [c for g in groups for c in g]
+    found = _read_header(path)
+    extra = [c for c in found if c not in known and _closest(c, [k for k in known if k not in found]) is None]
+    df = _table(path, GPS_COLUMNS, groups, check_units, _check_gps, skip=extra)
+    df.attrs["ignored_columns"] = extra
+    return df
 
 
 def load_baro(path, check_units: bool = True) -> pd.DataFrame:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, repo_root, resolve_named_file, where
+from .measurements.nhc import NhcConfig
 from .measurements.zupt import ZuptConfig
 from .trajectory import InitialState, Segment
 
@@ -62,6 +63,7 @@ class FilterConfig:
     init_att_sd_deg: tuple[float, float, float] = (0.05, 0.05, 0.2)
     gps_velocity: bool = True  # use GPS velocity fixes when the receiver provides them
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
+    nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:

@@ -21,14 +21,15 @@ calls for every chunk (reading its own keys from ``setup.cfg``); names, titles a
 for summaries and report pages are in :data:`irsfusion.catalog.MEASUREMENTS`.
 """
 
-from . import zupt
+from . import nhc, zupt
 from .base import Epoch, Measurement, apply_epoch
 from .baro import Baro
 from .gps import GpsPosition, GpsVelocity
+from .nhc import NhcConfig, NonHolonomic
 from .zupt import ZeroAngularRate, ZeroVelocity, ZuptConfig
 
-MODELS = {m.name: m for m in (Baro, GpsPosition, GpsVelocity, ZeroVelocity, ZeroAngularRate)}
-IMU_DERIVED = {"zupt": zupt}
+MODELS = {m.name: m for m in (Baro, GpsPosition, GpsVelocity, ZeroVelocity, ZeroAngularRate, NonHolonomic)}
+IMU_DERIVED = {"zupt": zupt, "nhc": nhc}
 
 __all__ = ["Epoch", "Measurement", "apply_epoch", "Baro", "GpsPosition", "GpsVelocity", "ZeroVelocity",
-           "ZeroAngularRate", "ZuptConfig", "MODELS", "IMU_DERIVED"]
+           "ZeroAngularRate", "ZuptConfig", "NonHolonomic", "NhcConfig", "MODELS", "IMU_DERIVED"]

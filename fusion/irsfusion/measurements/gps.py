@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import earth
 from ..attitude import quat_to_mat
-from ..columns import GPS_SD_COLUMNS
+from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
 from ..state import ALT, GPS, LAT, LON, NAV_QUAT, NAV_VEL, VD, VE, VN
 from .base import Epoch, Measurement, epoch_rows
@@ -89,12 +89,13 @@ class GpsVelocity(Measurement):
     dim = 3
     after = "gps_pos"
 
-    def __init__(self, layout, lever_arm_b, sigma_mps, rows=None, vel=None):
+    def __init__(self, layout, lever_arm_b, sigma_mps, rows=None, vel=None, var=None):
         self.layout = layout
         self.lever = np.asarray(lever_arm_b, float)
         self.sigma_mps = sigma_mps
         self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
         self.vel = vel  # (m, 3) NED m/s
+        self.var = var  # (m, 3) the fixes' own velocity variances (sd_vn/ve/vd_mps), None: the spec
 
     def measure(self, j: int, ep: Epoch):
         nav = ep.nav
@@ -102,8 +103,11 @@ class GpsVelocity(Measurement):
         # increment minus the earth rate (transport rate neglected, < 3e-5 rad/s)
         c_bn = quat_to_mat(tuple(nav[NAV_QUAT])).T
         w_eb = ep.prev[:3] / ep.dt_prev - c_bn @ np.array(earth.omega_ie_n(nav[LAT]))
-        return gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], *self.vel[j], self.lever,
-                                                   w_eb, self.sigma_mps, self.layout.n)
+        z, H, R = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], *self.vel[j], self.lever,
+                                                      w_eb, self.sigma_mps, self.layout.n)
+        if self.var is not None:
+            R = np.diag(self.var[j])
+        return z, H, R
 
 
 def gps_for_chunk(setup, t, gps, lever_arm_b, use_velocity=True):
@@ -130,5 +134,6 @@ def gps_for_chunk(setup, t, gps, lever_arm_b, use_velocity=True):
                       back, var)
     vel = None
     if use_velocity and "vn_mps" in g.columns:
-        vel = GpsVelocity(lay, lever_arm_b, setup.gps_vel_sigma, idx, g[["vn_mps", "ve_mps", "vd_mps"]].to_numpy())
+        vvar = g[list(GPS_VEL_SD_COLUMNS)].to_numpy() ** 2 if set(GPS_VEL_SD_COLUMNS) <= set(g.columns) else None
+        vel = GpsVelocity(lay, lever_arm_b, setup.gps_vel_sigma, idx, g[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(), vvar)
     return pos, vel

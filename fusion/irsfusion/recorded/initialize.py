@@ -24,7 +24,7 @@ from .truth import MATCH_TOL_S, Truth, wrap_pi
 __all__ = ["Head", "Init", "read_head", "head_need", "initialize", "ALIGN_END_MARGIN_S", "COURSE_MIN_SPEED_MPS"]
 
 ALIGN_END_MARGIN_S = alignment.WINDOW_S  # trimmed from a detected still period that ends in motion
-COURSE_MIN_SPEED_MPS = 10.0  # GPS course as heading: 0.1 m/s velocity noise -> 0.6 deg
+COURSE_MIN_SPEED_MPS = 10.0  # default [initial] course_min_speed_mps: 0.1 m/s velocity noise -> 0.6 deg
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,30 +84,77 @@ def _imu_from_antenna(lat, lon, alt, quat_nb, lever):
     return float(lat + dlat), float(lon + dlon), float(alt + dalt)
 
 
-def _course(gps, t_after, t_before, gps_spec):
-    """(t, course rad, sigma rad, how) of the first fix after t_after faster than
-    COURSE_MIN_SPEED_MPS, or None."""
+def _course_candidates(gps, gps_spec):
+    """(t, vN, vE, sigma of each velocity, how): the fixes' velocity columns (their own sd
+    columns when present), else the differences of consecutive fixes at their mid times
+    (sigma from the fixes' sd columns, else sqrt(2) sigma_h / dt)."""
     t = gps["t_s"].to_numpy()
     if "vn_mps" in gps.columns:
-        vn, ve = gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy()
-        sp = np.hypot(vn, ve)
-        k = np.flatnonzero((t > t_after) & (t <= t_before) & (sp >= COURSE_MIN_SPEED_MPS))
-        if not len(k):
-            return None
-        k = int(k[0])
-        c = alignment.heading_from_gps_course(vn[k], ve[k], COURSE_MIN_SPEED_MPS)
-        return float(t[k]), c, max(gps_spec.sigma_vel_mps, 1e-3) / float(sp[k]), "gps velocity"
+        sig = (np.hypot(gps["sd_vn_mps"].to_numpy(), gps["sd_ve_mps"].to_numpy()) / math.sqrt(2.0)
+               if "sd_vn_mps" in gps.columns else np.full(len(t), gps_spec.sigma_vel_mps))
+        return t, gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy(), np.maximum(sig, 1e-3), "gps velocity"
     lat, lon, alt = (np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy()), gps["alt_m"].to_numpy())
     dn, de, _ = earth.local_ned_offset(lat[1:], lon[1:], alt[1:], lat[:-1], lon[:-1], alt[:-1])
-    dist = np.hypot(dn, de)
-    sp = dist / np.maximum(np.diff(t), 1e-9)
-    tm = 0.5 * (t[1:] + t[:-1])
-    k = np.flatnonzero((t[:-1] > t_after) & (tm <= t_before) & (sp >= COURSE_MIN_SPEED_MPS))
-    if not len(k):
-        return None
-    k = int(k[0])
-    c = alignment.heading_from_gps_course(dn[k] / (t[k + 1] - t[k]), de[k] / (t[k + 1] - t[k]), COURSE_MIN_SPEED_MPS)
-    return float(tm[k]), c, math.sqrt(2.0) * max(gps_spec.sigma_h_m, 1e-3) / float(dist[k]), "gps position difference"
+    dtf = np.maximum(np.diff(t), 1e-9)
+    if "sd_north_m" in gps.columns:  # the fixes' own sigmas: per axis sqrt(sd_k^2 + sd_k+1^2) / dt
+        s2 = 0.5 * (gps["sd_north_m"].to_numpy() ** 2 + gps["sd_east_m"].to_numpy() ** 2)
+        sig = np.sqrt(s2[1:] + s2[:-1]) / dtf
+    else:
+        sig = math.sqrt(2.0) * max(gps_spec.sigma_h_m, 1e-3) / dtf
+    return 0.5 * (t[1:] + t[:-1]), dn / dtf, de / dtf, sig, "gps position difference"
+
+
+def _imu_speed_bound(head, f_rest, ta, tb):
+    """Upper bound of the horizontal speed change between ta and tb from the IMU: the integral
+    of |f_xy^b - f_xy,rest| (the still period's mean removes the mounting tilt's gravity part)."""
+    T = head.T[1:]
+    rows = (T > ta) & (T <= tb)
+    dv = head.dv[rows, :2] - np.asarray(f_rest, float)[:2] * head.dt[rows, None]
+    return float(np.linalg.norm(dv, axis=1).sum())
+
+
+COURSE_SPEED_AGREE_MPS = 0.3  # consecutive course fixes: speeds within max(0.3 m/s, 15 % of their median)
+COURSE_SPEED_AGREE_FRAC = 0.15  # of their linear trend, and each change within the IMU bound + 0.3 m/s
+
+
+def _course(gps, t_after, t_before, gps_spec, vmin, n, head=None, f_rest=None):
+    """The GPS course from the first n consecutive velocities (fix velocities or position
+    differences) faster than vmin whose speeds agree with each other and with the IMU (a
+    position jump gives two apparent speeds far from their neighbours': rejected). Returns
+    ((t, course rad, sigma rad, how), n rejected windows) or (None, n rejected). The course is
+    the circular mean at the mean time; its sigma the velocity noise over the speed, averaged
+    over n, combined with the scatter of the courses about their linear trend."""
+    t, vn, ve, sig, how = _course_candidates(gps, gps_spec)
+    sp = np.hypot(vn, ve)
+    ok = (t > t_after) & (t <= t_before) & (sp >= vmin)
+    dts = np.diff(t)
+    step = float(np.median(dts)) if len(dts) else 1.0
+    rejected = 0
+    for k in np.flatnonzero(ok):
+        w = slice(int(k), int(k) + n)
+        if k + n > len(t) or not ok[w].all() or np.any(np.diff(t[w]) > 1.5 * step):
+            continue
+        s = sp[w]
+        med = float(np.median(s))
+        # with each other: about their linear trend in time (an accelerating vehicle agrees)
+        fit = np.polyval(np.polyfit(t[w] - t[w].mean(), s, 1), t[w] - t[w].mean()) if n >= 3 else np.full(n, s.mean())
+        agree = np.max(np.abs(s - fit)) <= max(COURSE_SPEED_AGREE_MPS, COURSE_SPEED_AGREE_FRAC * med)
+        if agree and head is not None:
+            tw = t[w]
+            agree = all(abs(s[i + 1] - s[i]) <= _imu_speed_bound(head, f_rest, tw[i], tw[i + 1]) + COURSE_SPEED_AGREE_MPS
+                        for i in range(n - 1))
+        if not agree:
+            rejected += 1
+            continue
+        c = np.arctan2(ve[w], vn[w])
+        cm = math.atan2(float(np.sin(c).mean()), float(np.cos(c).mean()))
+        tm = float(t[w].mean())
+        r = wrap_pi(c - cm)
+        resid = r - np.polyval(np.polyfit(t[w] - tm, r, 1), t[w] - tm) if n >= 3 else r
+        s_noise = math.sqrt(float(np.mean((sig[w] / s) ** 2)) / n)
+        s_scatter = float(np.sqrt(np.sum(resid ** 2) / max(n - 2, 1)) / math.sqrt(n))
+        return (tm, float(wrap_pi(cm)), math.hypot(s_noise, s_scatter), how), rejected
+    return None, rejected
 
 
 @dataclasses.dataclass
@@ -123,6 +170,7 @@ class _Start:
     src: dict = dataclasses.field(default_factory=dict)
     sig: dict = dataclasses.field(default_factory=dict)  # FilterConfig initial sigmas that follow the data
     align: dict | None = None
+    course: dict | None = None  # the GPS-course heading used (time, course, its sigma, windows rejected)
 
 
 def _j_of(T, t):
@@ -147,10 +195,10 @@ def _still_window(rf, head, mode):
 def _course_heading(rf, head, gps, st, w1, lvl, kw):
     """Levelled result ``lvl`` with the yaw from the GPS course of the first fast fix after the
     window, carried back to the start sample through the gyros (module docstring)."""
-    T = head.T
-    c = _course(gps, w1, T[-1], rf.gps_spec)
+    T, ini = head.T, rf.initial
+    c, rejected = _course(gps, w1, T[-1], rf.gps_spec, ini.course_min_speed_mps, ini.course_fixes, head, lvl.mean_f_b)
     if c is None:
-        return None
+        return None, rejected
     tc, course, s_course, how = c
     jc = min(_j_of(T, tc), len(T) - 1)
     lat, lon, alt = st.lla
@@ -162,8 +210,12 @@ def _course_heading(rf, head, gps, st, w1, lvl, kw):
         nv = run_free_chunk(nav_s, prev, *(np.ascontiguousarray(a[sl]) for a in (head.dtheta, head.dv, head.dt)))
         yaw = float(wrap_pi(yaw + course - attitude.quat_to_euler(tuple(nv[-1, 6:10]))[2]))
     s_drift = kw["gyro_bias_sigma_radps"] * float(T[jc] - T[st.j0])
-    st.src["heading"] = f"GPS course ({how}) at t = {tc:.6g} s, carried back through the gyros"
-    return dataclasses.replace(lvl, yaw=yaw, sigma_yaw=math.hypot(s_course, s_drift), heading_source="gps_course")
+    st.src["heading"] = (f"GPS course ({how}, {ini.course_fixes} consecutive fixes above course_min_speed_mps = "
+                         f"{ini.course_min_speed_mps:g} m/s whose speeds agree; {rejected} window(s) rejected as speed "
+                         f"jumps) at t = {tc:.3f} s, sigma {math.degrees(s_course):.3g} deg, carried back through the gyros")
+    st.course = {"t_s": tc, "course_deg": math.degrees(course), "sigma_deg": math.degrees(s_course), "source": how,
+                 "n_fixes": ini.course_fixes, "rejected_windows": rejected, "min_speed_mps": ini.course_min_speed_mps}
+    return dataclasses.replace(lvl, yaw=yaw, sigma_yaw=math.hypot(s_course, s_drift), heading_source="gps_course"), rejected
 
 
 def _align_attitude(rf, head, gps, st, w0, w1):
@@ -186,11 +238,14 @@ def _align_attitude(rf, head, gps, st, w0, w1):
     if ini.heading_deg is not None:
         return alignment.align(*args, heading=math.radians(ini.heading_deg),
                                heading_sigma_rad=math.radians(ini.heading_sd_deg), **kw), refused
-    res = _course_heading(rf, head, gps, st, w1, alignment.align(*args, heading=0.0, **kw), kw)
+    res, rejected = _course_heading(rf, head, gps, st, w1, alignment.align(*args, heading=0.0, **kw), kw)
     if res is None:
         raise alignment.AlignmentError(
-            f"{refused}; no heading_deg in the run file and no GPS fix faster than {COURSE_MIN_SPEED_MPS:g} m/s within "
-            f"the first {ini.alignment_search_s:g} s for the GPS course: give {where(rf.path, 'initial')}.heading_deg")
+            f"{refused}; no heading_deg in the run file and no {ini.course_fixes} consecutive GPS fixes faster than "
+            f"course_min_speed_mps = {ini.course_min_speed_mps:g} m/s with agreeing speeds ({rejected} window(s) "
+            f"rejected as speed jumps) within alignment_search_s = {ini.alignment_search_s:g} s for the GPS course: "
+            f"lower {where(rf.path, 'initial')}.course_min_speed_mps or course_fixes, raise alignment_search_s, or give "
+            "heading_deg")
     return res, refused
 
 
@@ -223,7 +278,8 @@ def _init_aligned(rf, head, gps, mode, st):
                 "sigma_yaw_deg": math.degrees(res.sigma_yaw), "window_s": [w0, w1], "duration_s": res.duration_s,
                 "n_samples": res.n_samples, "mode": "auto" if mode == "auto" else "given window",
                 "heading_source": res.heading_source, "gyrocompass_refused": refused,
-                "mean_f_b_mps2": list(res.mean_f_b), "mean_w_b_dph": [x / DPH for x in res.mean_w_b]}
+                "mean_f_b_mps2": list(res.mean_f_b), "mean_w_b_dph": [x / DPH for x in res.mean_w_b],
+                "gps_course": st.course}
 
 
 def _gps_velocity(rf, gps, st, t_nav):

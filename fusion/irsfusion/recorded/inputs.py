@@ -9,9 +9,10 @@ import numpy as np
 import pandas as pd
 
 from .. import logs
-from ..columns import GPS_SD_COLUMNS
+from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..config import ConfigError, where
 from ..logs import LogError
+from .receiver import screen_fixes, stamp_shift_s
 from .runfile import RunFile
 
 __all__ = ["Inputs", "load_inputs"]
@@ -41,6 +42,15 @@ def _frame_info(df, path, off):
             "t_first_s": float(df["t_s"].iloc[0]), "t_last_s": float(df["t_s"].iloc[-1])}
 
 
+def _shift_stamped(chunks, off, stamp):
+    """Streamed chunks shifted by the time offset and the [imu] stamp (the first chunk's nominal dt)."""
+    shift = None
+    for c in chunks:
+        if shift is None and len(c):
+            shift = off + stamp_shift_s(stamp, c.nominal_dt)
+        yield _shift_imu(c, shift if shift is not None else off)
+
+
 @dataclasses.dataclass
 class Inputs:
     chunks: object  # iterator of ImuLog
@@ -61,8 +71,15 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
                               "convert the KF-GINS IMU file with logs.import_kfgins and write it as CSV")
         d = logs.import_kfgins(rf.imu_path, rf.gps_path, rf.truth_path, check_units=lg.check_units)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
+    elif lg.format == "rtkexplorer":
+        from .rtkexplorer import import_rtkexplorer
+
+        if chunksize is not None:
+            raise ConfigError(f"{where(rf.path, 'logs', 'format')}: streaming (chunksize) reads CSV IMU logs only")
+        d = import_rtkexplorer(rf.imu_path, rf.gps_path, rf.truth_path)
+        imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
     else:
-        gps = logs.load_gps(rf.gps_path, check_units=lg.check_units)
+        gps = logs.load_gps(rf.gps_path, check_units=lg.check_units, ignore_extra=True)
         truth = logs.load_truth(rf.truth_path, check_units=lg.check_units) if rf.truth_path else None
     if rf.baro_path is not None:
         baro = logs.load_baro(rf.baro_path, check_units=lg.check_units)
@@ -78,13 +95,14 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units)
     off = rf.imu.time_offset_s
     if whole is not None:
-        whole = _shift_imu(whole, off)
+        whole = _shift_imu(whole, off + stamp_shift_s(rf.imu.stamp, whole.nominal_dt))
         chunks = iter([whole])
     else:
-        chunks = (_shift_imu(c, off) for c in chunks)
+        chunks = _shift_stamped(chunks, off, rf.imu.stamp)
     info = {"gps": _frame_info(gps, rf.gps_path, rf.gps.time_offset_s),
             "baro": _frame_info(baro, rf.baro_path, rf.baro.time_offset_s) if baro is not None else None,
             "truth": _frame_info(truth, rf.truth_path, 0.0) if truth is not None else None}
+    gps, screen_info = screen_fixes(rf, gps)
     gps = _shift_frame(gps, rf.gps.time_offset_s)
     baro = _shift_frame(baro, rf.baro.time_offset_s) if baro is not None else None
     if baro is not None:
@@ -96,6 +114,10 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     sd_source = "log" if has_sd and rf.gps.sd != "spec" else "spec"
     if sd_source == "spec" and has_sd:
         gps = gps.drop(columns=list(GPS_SD_COLUMNS))
+    if rf.gps.sd == "spec":  # the spec's velocity sigma too
+        gps = gps.drop(columns=[c for c in GPS_VEL_SD_COLUMNS if c in gps.columns])
     if info["gps"] is not None:
-        info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source)
+        info["gps"].update(velocity="vn_mps" in gps.columns, sd_columns=has_sd, sd_source=sd_source, **screen_info,
+                           velocity_sd_columns=set(GPS_VEL_SD_COLUMNS) <= set(gps.columns))
+    info["imu_stamp"] = rf.imu.stamp
     return Inputs(chunks, gps, baro, truth, info, whole)

@@ -15,7 +15,9 @@ from ..scenario import FilterConfig
 __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
            "FORMATS", "GPS_SD_CHOICES"]
 
-FORMATS = ("csv", "kfgins")
+FORMATS = ("csv", "kfgins", "rtkexplorer")
+IMU_STAMPS = ("end", "mid", "start")  # [imu] stamp: where in its interval a sample is time-tagged
+SHARED_VAR = "${IRSFUSION_SHARED}"  # in [logs] folder: $IRSFUSION_SHARED, else the shared/ folder beside the checkout
 _TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "initial", "filter")
 
 
@@ -28,6 +30,7 @@ class LogsSection:
     truth: str | None = None
     format: str = "csv"
     check_units: bool = True
+    folder: str | None = None  # the log paths are relative to it (itself relative to the run file)
 
     def validate(self):
         if self.format not in FORMATS:
@@ -45,8 +48,11 @@ class ImuSection:
     axes: tuple[str, str, str] = ("x", "y", "z")
     time_offset_s: float = 0.0
     max_gap_s: float | None = None
+    stamp: str = "end"  # a sample's stamp: "end" (of its interval), "mid" or "start" (IMU_STAMPS)
 
     def validate(self):
+        if self.stamp not in IMU_STAMPS:
+            raise ValueError(f"stamp: expected one of {', '.join(repr(c) for c in IMU_STAMPS)}, got {self.stamp!r}")
         logs.AxesMapping(tuple(self.axes))
         if self.max_gap_s is not None and not self.max_gap_s > 0:
             raise ValueError(f"max_gap_s must be > 0, got {self.max_gap_s}")
@@ -58,8 +64,12 @@ class GpsSection:
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     time_offset_s: float = 0.0
     sd: str = "auto"  # position noise per fix: "auto" | "log" | "spec" (GPS_SD_CHOICES)
+    quality_accept: tuple[int, ...] | None = None  # the quality-flag values kept (None: every fix)
+    drop_held: bool = True  # drop a fix that repeats the previous one exactly (a held output)
 
     def validate(self):
+        if self.quality_accept is not None and not self.quality_accept:
+            raise ValueError("quality_accept: an empty list would drop every fix; remove the key to keep them all")
         if self.sd not in GPS_SD_CHOICES:
             raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
 
@@ -96,15 +106,19 @@ class InitialSection:
     gyrocompass: bool = True
     max_heading_sd_deg: float = math.degrees(alignment.MAX_HEADING_SIGMA_RAD)
     alignment_search_s: float = 600.0
+    course_min_speed_mps: float = 10.0  # GPS-course heading: fixes at least this fast (initialize.COURSE_*)
+    course_fixes: int = 3  # ... this many consecutive ones whose speeds agree
 
     def validate(self):
+        if not self.course_fixes >= 2:
+            raise ValueError(f"course_fixes must be >= 2 (consecutive fixes whose speeds agree), got {self.course_fixes}")
         for g in _GROUPS:
             have = [k for k in g if getattr(self, k) is not None]
             if have and len(have) != 3:
                 raise ValueError(f"{', '.join(g)} go together; got only {', '.join(have)}")
         if self.lat_deg is not None and not -90.0 <= self.lat_deg <= 90.0:
             raise ValueError(f"lat_deg must be within [-90, 90], got {self.lat_deg}")
-        for k in ("heading_sd_deg", "max_heading_sd_deg", "alignment_search_s"):
+        for k in ("heading_sd_deg", "max_heading_sd_deg", "alignment_search_s", "course_min_speed_mps"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
 
@@ -151,6 +165,22 @@ def _alignment_value(v, path):
     raise ConfigError(f'{loc}: expected "auto", "none" or [t0_s, t1_s], got {v!r}')
 
 
+def _log_folder(folder, base, path):
+    """[logs] folder: ${IRSFUSION_SHARED} -> that environment variable, else the shared/ folder
+    beside the checkout (config.repo_root().parent / "shared"); relative to the run file's folder."""
+    import os
+
+    from ..config import repo_root
+
+    text = folder.replace(SHARED_VAR, os.environ.get("IRSFUSION_SHARED") or str(repo_root().parent / "shared"))
+    p = Path(text)
+    p = p if p.is_absolute() else base / p
+    if not p.is_dir():
+        raise ConfigError(f"{where(path, 'logs', 'folder')}: folder not found: {p} (from {folder!r}; "
+                          f"{SHARED_VAR} is $IRSFUSION_SHARED or the shared/ folder beside the checkout)")
+    return p
+
+
 def load_runfile(path) -> RunFile:
     """Read and validate a run file; every problem is a ConfigError naming the file and key."""
     from ..sensors.baro import load_baro_spec
@@ -170,6 +200,8 @@ def load_runfile(path) -> RunFile:
             raise ConfigError(f"{where(path, None, key)}: expected a string")
     lg = from_mapping(LogsSection, data["logs"], path, "logs")
     base = path.parent
+    if lg.folder is not None:
+        base = _log_folder(lg.folder, base, path)
 
     def file_of(key, value):
         if value is None:

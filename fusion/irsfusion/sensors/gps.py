@@ -95,8 +95,12 @@ class GpsSpec:
 
     def validate(self):
         """Raise ValueError naming the bad field."""
-        _check_positive(self, ("rate_hz", "gm_tau_s"))
+        _check_positive(self, ("rate_hz",))
         _check_finite_nonneg(self, ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "sigma_vel_mps"))
+        if max(self.gm_sigma_h_m, self.gm_sigma_v_m) > 0:  # a correlation time only matters for a GM process
+            _check_positive(self, ("gm_tau_s",))
+        else:
+            _check_finite_nonneg(self, ("gm_tau_s",))
         if not isinstance(self.velocity, bool):
             raise ValueError(f"velocity must be true/false, got {self.velocity!r}")
 
@@ -324,7 +328,8 @@ def simulate_gps(
     sig_w = np.array([spec.sigma_h_m, spec.sigma_h_m, spec.sigma_v_m])
     sig_gm = np.array([spec.gm_sigma_h_m, spec.gm_sigma_h_m, spec.gm_sigma_v_m])
     err = rng.standard_normal((n_ep, 3)) * sig_w
-    err += gauss_markov(rng, n_ep, sig_gm, spec.gm_tau_s, dt_ep)
+    if spec.gm_tau_s > 0:  # gm_tau_s = 0 only with zero GM sigmas (validate): no GM part
+        err += gauss_markov(rng, n_ep, sig_gm, spec.gm_tau_s, dt_ep)
     for tj, dn, de, dd in events.jumps:
         err[t_ep >= tj] += (dn, de, dd)
     for to, dn, de, dd in events.outliers:

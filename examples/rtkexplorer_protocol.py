@@ -1,0 +1,82 @@
+"""The author's protocol on the real car log rtkexplorer_drive0708 (rtklibexplorer GNSS_IMU,
+src/GNSS_IMU.py "simulated coast intervals"): GNSS withheld for 15 s, the first outage 40 s after
+the first GNSS epoch, then every 45 s (15 s coasting, 30 s with GNSS: "delay between coasts is
+twice length of coast"), the last ending by 30 s before the last GNSS epoch. Scored: the
+horizontal error at the end of each outage (the last withheld RTK fix before GNSS returns)
+against that fix: mean, RMS, max, with and without ZUPT and NHC.
+
+    IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv]
+
+(without IRSFUSION_SHARED the data are looked up in shared/ beside the checkout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from irsfusion import recorded
+
+HERE = Path(__file__).resolve().parent
+RUNFILE = HERE / "rtkexplorer_drive0708.toml"
+START_S, END_BEFORE_S, COAST_S, PERIOD_S = 40.0, 30.0, 15.0, 45.0  # drive_config.py start/end_coast, coast_len
+
+
+def outage_windows(gps_t0: float, gps_t1: float) -> list[tuple[float, float]]:
+    """Absolute (start, duration) of the author's coasting intervals."""
+    out, s = [], gps_t0 + START_S
+    while s + COAST_S <= gps_t1 - END_BEFORE_S:
+        out.append((s, COAST_S))
+        s += PERIOD_S
+    return out
+
+
+def variants(rf):
+    z, n = rf.filter.zupt, rf.filter.nhc
+    for name, zon, non in (("ZUPT+NHC", True, True), ("ZUPT", True, False), ("NHC", False, True), ("neither", False, False)):
+        f = dataclasses.replace(rf.filter, zupt=dataclasses.replace(z, enabled=zon), nhc=dataclasses.replace(n, enabled=non))
+        yield name, dataclasses.replace(rf, filter=f)
+
+
+def run_protocol(runfile=RUNFILE, names=None):
+    """[(variant, outage_stats rows, outage_summary)] of the protocol; names: the variants to run."""
+    rf = recorded.load_runfile(runfile)
+    gps = pd.read_csv(rf.gps_path, usecols=["t"])
+    wins = outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
+    t0 = recorded.run_logs(rf, aided=False).summary["initial"]["t_s"]
+    rel = [(s - t0, d) for s, d in wins]
+    out = []
+    for name, v in variants(rf):
+        if names is None or name in names:
+            s = recorded.run_logs(v, gps_outages=rel).summary
+            out.append((name, s["outage_stats"], s["outage_summary"]))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--csv", type=Path, help="write the per-outage errors here")
+    args = ap.parse_args(argv)
+    res = run_protocol()
+    rows = []
+    print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}")
+    for name, stats, summ in res:
+        h = summ["hor_err_end_m"]
+        print(f"{name:10s} {summ['n']:3d} {h['mean']:8.3f} {h['rms']:8.3f} {h['max']:8.3f}")
+        for o in stats:
+            rows.append({"variant": name, "start_s": o["start_s"], "start_after_nav_start_s": o["start_after_nav_start_s"],
+                         "t_end_eval_s": o["t_end_eval_s"], "hor_err_end_m": o["hor_err_end_m"],
+                         "ver_err_end_m": o["ver_err_end_m"], "reconverge_s": o["reconverge_s"]})
+    if args.csv:
+        pd.DataFrame(rows).to_csv(args.csv, index=False)
+    bad = [r for r in rows if not math.isfinite(r["hor_err_end_m"])]
+    return 1 if bad or not rows else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
