@@ -15,6 +15,7 @@ import numpy as np
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from .measurements.recovery import ResetConfig
+from .measurements.nhc import NhcConfig
 from .measurements.zupt import ZuptConfig
 from .greatcircle import _ROUTE_TOP_KEYS, NavConfig, RouteScenario, RouteSegment, RouteStart, build_route
 from .trajectory import InitialState, Segment
@@ -73,6 +74,7 @@ class FilterConfig:
     imu_equivalent_noise: bool = False
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
     reset: ResetConfig = ResetConfig()  # [filter.reset]: reset to a sensor rejected for a timeout (measurements.recovery)
+    nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:

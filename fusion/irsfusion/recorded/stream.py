@@ -87,17 +87,17 @@ class Accumulator:
         return self
 
     def row_errors(self, nav=None):
-        """Errors at the output rows that have a truth sample at their time (NaN elsewhere), of
+        """Errors at the output rows that truth covers: the truth interpolated to the row time
+        (:meth:`Truth.at`: linear position/velocity, quaternion slerp), NaN outside its span; of
         the solution on those rows (default the accumulated one; the smoothed one: nav)."""
         nav = self.rows_nav if nav is None else nav
         n = len(self.rows_t)
         err = {k: np.full((n, 3), np.nan) for k in ("pos", "vel", "euler", "phi")}
         if self.truth is None or n == 0:
             return err
-        i = np.minimum(np.searchsorted(self.truth.t, self.rows_t - MATCH_TOL_S), len(self.truth.t) - 1)
-        hit = np.flatnonzero(np.abs(self.truth.t[i] - self.rows_t) <= MATCH_TOL_S)
+        hit = np.flatnonzero(self.truth.covers(self.rows_t))
         if len(hit):
-            e = truth_errors(nav[hit], self.truth.states[i[hit]])
+            e = truth_errors(nav[hit], self.truth.at(self.rows_t[hit]))
             for k in err:
                 err[k][hit] = e[k]
         return err
@@ -344,7 +344,9 @@ class AidedStream:
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
-            summ["outages"] = [[float(s - self.t0), float(d)] for s, d in wins]
+            # one time base: absolute log time (the report's axis), the offset from the start beside it
+            summ["outages"] = [[float(s), float(d)] for s, d in wins]
+            summ["outages_after_nav_start_s"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
         if self.smoother is not None:
             sfr, ssumm = self.smoother.finish(acc, self.truth, wins)
