@@ -30,7 +30,7 @@ import pytest
 
 from irsfusion import outdir, outputs
 from irsfusion.cli import main
-from irsfusion.config import repo_root
+from _repo import repo_root
 
 TRACEBACK = "Traceback (most recent call last)"
 PY = sys.executable
@@ -555,11 +555,7 @@ def test_report_adds_to_a_run_folder_as_one_set(inputs, tmp_path, capsys):
 def test_report_of_a_scenario_is_one_set(inputs, tmp_path, capsys, monkeypatch):
     """report SCENARIO: by default its run folder reports/NAME/ with the PDF inside is one set;
     with -o FILE.pdf the run folder FILE_run/ is one set and the PDF and its tables sit beside it."""
-    import irsfusion.config
-
-    for d in ("models", "scenarios"):  # the bundled files stay reachable from the patched root
-        (tmp_path / d).symlink_to(repo_root() / d)
-    monkeypatch.setattr(irsfusion.config, "repo_root", lambda: tmp_path)
+    monkeypatch.chdir(tmp_path)  # the default run folder is ./reports/NAME under the current folder
     rc, text = run_cli(["report", inputs / "tiny.toml", "--quiet"], capsys)
     assert rc == 0 and TRACEBACK not in text, text
     run_dir = tmp_path / "reports" / "tiny"

@@ -19,7 +19,7 @@ import pandas as pd
 import pytest
 
 from irsfusion import cli, recorded
-from irsfusion.config import repo_root
+from _repo import repo_root
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 

@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 from irsfusion import recorded
-from irsfusion.config import ConfigError, repo_root
+from _repo import repo_root
+from irsfusion.config import ConfigError
 from irsfusion.scenario import load_scenario
 from irsfusion.sensors.gps import load_gps_spec
 from irsfusion.simulate import simulate

@@ -15,7 +15,7 @@ import pytest
 
 from irsfusion import recorded, summaries
 from irsfusion.cli import main
-from irsfusion.config import repo_root
+from _repo import repo_root
 from irsfusion.frames import AIDED_COLUMNS
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate

@@ -11,7 +11,7 @@ import pytest
 
 from irsfusion import attitude, metrics, outputs, recorded
 from irsfusion.columns import ERROR_COLUMNS, IMU_INC_COLUMNS
-from irsfusion.config import repo_root
+from _repo import repo_root
 from irsfusion.recorded.truth import Truth, interp_nav, slerp, truth_errors
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate

@@ -189,19 +189,31 @@ def _alignment_value(v, path):
     raise ConfigError(f'{loc}: expected "auto", "none" or [t0_s, t1_s], got {v!r}')
 
 
+def _shared_folder(base: Path) -> Path | None:
+    """The ``shared/`` folder nearest above the run file's folder ``base`` (the run file's own
+    folder, then each parent, looked at for a child named ``shared``), or None."""
+    for d in (base, *base.parents):
+        if (d / "shared").is_dir():
+            return d / "shared"
+    return None
+
+
 def _log_folder(folder, base, path):
-    """[logs] folder: ${IRSFUSION_SHARED} -> that environment variable, else the shared/ folder
-    beside the checkout (config.repo_root().parent / "shared"); relative to the run file's folder."""
+    """[logs] folder: ${IRSFUSION_SHARED} -> that environment variable, else the nearest shared/
+    folder above the run file (:func:`_shared_folder`; for a checkout, the one beside it); a
+    relative folder is taken from the run file's folder."""
     import os
 
-    from ..config import repo_root
-
-    text = folder.replace(SHARED_VAR, os.environ.get("IRSFUSION_SHARED") or str(repo_root().parent / "shared"))
+    shared = os.environ.get("IRSFUSION_SHARED") or _shared_folder(Path(base).resolve())
+    if SHARED_VAR in folder and shared is None:
+        raise ConfigError(f"{where(path, 'logs', 'folder')}: {folder!r} names {SHARED_VAR}, but $IRSFUSION_SHARED is not "
+                          f"set and no shared/ folder is above {base}")
+    text = folder.replace(SHARED_VAR, str(shared)) if shared is not None else folder
     p = Path(text)
     p = p if p.is_absolute() else base / p
     if not p.is_dir():
         raise ConfigError(f"{where(path, 'logs', 'folder')}: folder not found: {p} (from {folder!r}; "
-                          f"{SHARED_VAR} is $IRSFUSION_SHARED or the shared/ folder beside the checkout)")
+                          f"{SHARED_VAR} is $IRSFUSION_SHARED or the nearest shared/ folder above the run file)")
     return p
 
 
