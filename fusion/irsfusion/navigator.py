@@ -329,7 +329,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         ep.t, ep.dt_prev = t[kk], dt[kk - 1]
         x, done = apply_epoch(group, ep, np.zeros(n), P, to_model, gate)
         for m, inn in done:
-            innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(np.sqrt(np.diag(inn.S)))))
+            sd_y = np.sqrt(np.diag(inn.S))
+            if m.dim == 3:
+                innov.append((t[kk], m.name, 3, inn.nis, inn.accepted, *inn.y, *sd_y))
+            else:
+                innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = errors.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
