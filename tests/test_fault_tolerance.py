@@ -67,12 +67,6 @@ def _run(sim, setup, nav0=None, dth=None, dv=None, gps=None, split=None):
     return nav, sd, e, inn, st
 
 
-def _last_outside(t, e, sd):
-    """The last time the position or velocity error is outside 3 filter sigma (None: never)."""
-    bad = np.any(np.abs(e[:, :6]) > 3.0 * sd[:, :6], axis=1)
-    return float(t[np.flatnonzero(bad)[-1]]) if bad.any() else None
-
-
 def _consistent_after(t, e, sd, t0):
     """From t0 on, the position and velocity errors are within 3 filter sigma but for the
     excursions of a consistent filter: at most 3 % of the samples of each component outside
