@@ -552,14 +552,18 @@ MC_PAGES: tuple[Page, ...] = (
     Page("Filter consistency: ANEES", mc_anees),
     Page("Filter consistency: NIS per sensor", mc_nis, lambda mc: bool(mc.summary["nis"])),
     Page("Distributions over the runs", mc_distributions),
-    Page("RTS smoother: RMS error / σ over time", mc_smoothed_ratio, lambda mc: mc.smoothed_epochs is not None),
-    Page("RTS smoother: ANEES and outage errors", mc_smoothed_anees, lambda mc: mc.smoothed_epochs is not None),
+)
+# a campaign run with --smooth: the smoother's pages after those of the forward filter
+SMOOTHER_PAGES: tuple[Page, ...] = (
+    Page("RTS smoother: RMS error / σ over time", mc_smoothed_ratio),
+    Page("RTS smoother: ANEES and outage errors", mc_smoothed_anees),
 )
 
 
 def montecarlo_pages_for(mc: MonteCarloData) -> list[Page]:
-    """The pages of a campaign: :data:`MC_PAGES` and one page per further five outages."""
-    pages = [p for p in MC_PAGES if p.when(mc)]
+    """The pages of a campaign: :data:`MC_PAGES` (then :data:`SMOOTHER_PAGES` with --smooth) and one
+    page per further five outages."""
+    pages = [p for p in MC_PAGES if p.when(mc)] + (list(SMOOTHER_PAGES) if mc.smoothed_epochs is not None else [])
     n = len(mc.summary["outages"])
     for first in range(OUTAGES_ON_FIRST_PAGE, n, OUTAGES_PER_PAGE):
         last = min(first + OUTAGES_PER_PAGE, n)
