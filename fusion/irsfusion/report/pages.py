@@ -39,6 +39,11 @@ COMPONENT_OF = {
 
 
 @styled
+
+def _num(x):
+    """A summary figure, NaN for None (a truth without attitude has no attitude figures)."""
+    return float("nan") if x is None else float(x)
+
 def cover(run: RunData) -> Figure:
     s = run.summary
     fig, x0, y = cover_header("irsfusion error report", s["scenario"], s["description"])
@@ -143,12 +148,12 @@ def summary_page(run: RunData) -> Figure:
         ax = fig.add_subplot(gs[2, j])
         x = np.arange(len(keys))
         for k, (runname, col) in enumerate((("free", FREE), ("aided", AIDED))):
-            vals = [max(comp[runname][key]["rms"], 1e-12) for key in keys]
+            vals = [max(_num(comp[runname][key]["rms"]), 1e-12) for key in keys]  # None: no truth attitude
             ax.bar(x + (k - 0.5) * 0.38, vals, 0.38, color=col, label=RUN_LABEL[runname])
         ax.set_yscale("log")
         plain_log(ax)
-        top = max(comp[r][key]["rms"] for r in ("free", "aided") for key in keys)
-        bottom = max(min(comp[r][key]["rms"] for r in ("free", "aided") for key in keys), 1e-12)
+        top = np.nanmax([_num(comp[r][key]["rms"]) for r in ("free", "aided") for key in keys] + [1e-12])
+        bottom = max(np.nanmin([_num(comp[r][key]["rms"]) for r in ("free", "aided") for key in keys] + [np.inf]), 1e-12)
         ax.set_ylim(bottom / 3, max(top, bottom) * 40)
         ax.set_xticks(x, [k.rsplit("_", 1)[0].replace("horizontal", "hor.") for k in keys])
         ax.set_xlabel(f"{title} component")

@@ -1,0 +1,48 @@
+"""The real car log rtkexplorer_drive0708 (shared/data beside the checkout, or $IRSFUSION_SHARED)
+through the example run file and the author's protocol (examples/rtkexplorer_protocol.py):
+skipped with its reason when the data folder is absent."""
+
+import importlib.util
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from irsfusion.config import repo_root
+
+DATA = Path(os.environ.get("IRSFUSION_SHARED") or repo_root().parent / "shared") / "data" / "rtkexplorer_drive0708"
+pytestmark = pytest.mark.skipif(not (DATA / "imu.csv").is_file(),
+                                reason=f"real log not present: {DATA} (set IRSFUSION_SHARED to the shared/ folder)")
+
+
+def _protocol():
+    spec = importlib.util.spec_from_file_location("rtkexplorer_protocol", repo_root() / "examples" / "rtkexplorer_protocol.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_author_protocol_windows():
+    """15-s outages from 40 s after the first GNSS epoch, every 45 s, the last ending by 30 s
+    before the last GNSS epoch (GNSS_IMU.py's coast loop)."""
+    p = _protocol()
+    w = p.outage_windows(243258.499, 243807.499)
+    assert w[0] == (pytest.approx(243298.499), 15.0) and len(w) == 11
+    assert all(b[0] - a[0] == pytest.approx(45.0) for a, b in zip(w, w[1:]))
+    assert w[-1][0] + 15.0 <= 243807.499 - 30.0 < w[-1][0] + 45.0 + 15.0
+
+
+def test_protocol_zupt_nhc_end_of_outage_errors():
+    """GIVEN the example run file with ZUPT and NHC WHEN the author's 11 outages are withheld THEN
+    every end-of-outage horizontal error against the withheld RTK fix is finite and below 15 m
+    (a consumer MEMS coasting 15 s: a 0.05 m/s^2 residual acceleration error alone gives
+    0.5 a t^2 = 5.6 m), and the summary's mean/RMS/max are those of the list."""
+    p = _protocol()
+    ((name, stats, summ),) = p.run_protocol(names=["ZUPT+NHC"])
+    h = [o["hor_err_end_m"] for o in stats]
+    assert len(h) == 11 and all(math.isfinite(x) and x < 15.0 for x in h)
+    assert summ["hor_err_end_m"]["max"] == pytest.approx(max(h))
+    assert summ["hor_err_end_m"]["rms"] == pytest.approx(math.sqrt(sum(x * x for x in h) / len(h)))
+    for o in stats:  # scored at the last withheld fix, inside the outage
+        assert o["start_s"] < o["t_end_eval_s"] < o["start_s"] + o["duration_s"]
