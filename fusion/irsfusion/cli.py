@@ -217,7 +217,7 @@ def cmd_montecarlo(args):
         from .config import ConfigError
 
         raise ConfigError(f"--runs: must be >= 1, got {args.runs}")
-    from .pipeline import filter_config, refuse_ned_route
+    from .pipeline import filter_config, nav_frame, refuse_ned_route
 
     filter_config(sc, args.error_model)  # the error model against the frame, before any work
     refuse_ned_route(sc)  # NED over a pole: refused before any run
@@ -225,7 +225,8 @@ def cmd_montecarlo(args):
     executor = "dask" if args.scheduler else args.executor
     camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
                         scheduler=args.scheduler, workers=args.workers, decimate_s=args.decimate_s,
-                        progress=lambda done, total: p(f"run {done}/{total} done"))
+                        progress=lambda done, total: p(f"run {done}/{total} done"),
+                        covariance=nav_frame(sc) == "ned")  # the covariance analysis is written in NED
     write_campaign(args.out, camp)
     s = campaign_summary(camp)
     print(f"{s['runs']} runs, seeds {s['seeds'][0]}..{s['seeds'][1]}; {s['replay']}")

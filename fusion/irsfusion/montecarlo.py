@@ -143,9 +143,17 @@ class Campaign:
 
 
 def _as_scenario(scenario):
+    from .greatcircle import RouteScenario
     from .scenario import Scenario, load_scenario
 
-    return scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    return scenario if isinstance(scenario, (Scenario, RouteScenario)) else load_scenario(scenario)
+
+
+def _frame_nav(res):
+    """The solution rows in the navigation frame's own state layout (pipeline results carry them
+    beside the NED outputs when the frame is not NED)."""
+    fn = getattr(res, "frame_nav", None)
+    return res.nav if fn is None else fn
 
 
 def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
@@ -157,8 +165,9 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
     rows = output_rows(len(t), tr.dt, decimate_s)
     m = len(rows)
     ref = tr.nav_state(rows)
-    err_a = model_errors(aided.nav[rows], ref, aided.setup.model, li)
-    err_f = model_errors(free.nav[rows], ref, aided.setup.model, li)
+    frame = aided.setup.frame  # errors in the filter's own frame and definitions (its sigmas' axes)
+    err_a = model_errors(_frame_nav(aided)[rows], ref, aided.setup.model, li, frame)
+    err_f = model_errors(_frame_nav(free)[rows], ref, aided.setup.model, li, frame)
     sd = np.column_stack([aided.sd[rows][:, lay.POS], aided.sd[rows][:, lay.VEL], aided.sd[rows][:, lay.ATT]])
 
     nees = np.full((m, 4), np.nan)

@@ -42,6 +42,7 @@ class FreeResult:
     err: dict
     summary: dict
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
+    frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,6 +57,7 @@ class AidedResult:
     health: object  # DataFrame: NEES at GPS epochs
     setup: object  # navigator.FilterSetup
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
+    frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,7 +175,7 @@ def run_free_inertial(sim) -> FreeResult:
     fnav = navframe.run_free(sim.nav0(), sim.imu.dtheta, sim.imu.dv, sim.dt, frame)
     nav, extra = navframe.to_ned(fnav, frame)
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
-    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err), extra)
+    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err), extra, None if frame == "ned" else fnav)
 
 
 def simulate_summary(sim, files) -> dict:
@@ -219,7 +221,8 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None) -> Aided
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
     nees = nees_series(fnav[nidx], tr.nav_state(nidx), p9, setup.model, lay, frame)
     summ = aided_summary(metrics.summarize(tr.t, err), innov, setup, nees, err["pos"], sd[:, lay.POS])
-    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra)
+    return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra,
+                       None if frame == "ned" else fnav)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,

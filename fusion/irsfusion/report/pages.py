@@ -169,6 +169,20 @@ def _local_km(lat_deg, lon_deg, lat0, lon0):
     return east, north
 
 
+POLAR_MAP_LAT_DEG = 80.0  # a flight beyond this latitude is mapped in a polar projection
+
+
+def _polar_km(lat_deg, lon_deg, north: bool):
+    """Azimuthal equidistant projection about the pole (Snyder 1987, Sec. 25, polar aspect, on the
+    sphere of the mean radius a (1 - f/3)): rho = R (pi/2 -+ lat), x = rho sin(lon),
+    y = -+ rho cos(lon) (north: the Greenwich meridian points down the page); km. Continuous
+    through the pole, where a local north/east plot of latitude and longitude is not."""
+    r = earth.A * (1.0 - earth.FLAT / 3.0) / 1000.0
+    lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
+    rho = r * (0.5 * np.pi - (lat if north else -lat))
+    return rho * np.sin(lon), (-rho if north else rho) * np.cos(lon)
+
+
 def _outage_mask(t, outages):
     m = np.zeros(t.size, bool)
     for a, b in outages:
@@ -184,7 +198,14 @@ def trajectory(run: RunData) -> Figure:
     tr, fr, ad = run.truth, run.free, run.aided
     lat0, lon0 = float(tr["lat_deg"].iloc[0]), float(tr["lon_deg"].iloc[0])
     ax = fig.add_subplot(gs[0, :])
-    xy = {k: _local_km(df["lat_deg"], df["lon_deg"], lat0, lon0) for k, df in (("truth", tr), ("free", fr), ("aided", ad))}
+    lat_t = tr["lat_deg"].to_numpy()
+    polar = bool(np.nanmax(np.abs(lat_t)) > POLAR_MAP_LAT_DEG)
+    north = bool(lat_t[np.nanargmax(np.abs(lat_t))] > 0)
+
+    def to_map(la, lo):
+        return _polar_km(la, lo, north) if polar else _local_km(la, lo, lat0, lon0)
+
+    xy = {k: to_map(df["lat_deg"], df["lon_deg"]) for k, df in (("truth", tr), ("free", fr), ("aided", ad))}
     ref = np.concatenate([xy["truth"][0], xy["aided"][0]]), np.concatenate([xy["truth"][1], xy["aided"][1]])
     span = max(np.ptp(ref[0]), np.ptp(ref[1]), 1e-3)
     free_span = max(np.ptp(xy["free"][0]), np.ptp(xy["free"][1]))
@@ -198,7 +219,7 @@ def trajectory(run: RunData) -> Figure:
         ax.plot(ee[idx], nn[idx], color=OUTAGE, lw=7, alpha=0.6, solid_capstyle="butt",
                 label="flown during GPS outage")
     if run.gps is not None and len(run.gps):
-        ge, gn = _local_km(run.gps["lat_deg"], run.gps["lon_deg"], lat0, lon0)
+        ge, gn = to_map(run.gps["lat_deg"], run.gps["lon_deg"])
         idx = decimate_index(ge.size, max_points=mp // 2)
         ax.plot(ge[idx], gn[idx], ".", ms=1.8, color=GPS, label="GPS fixes", zorder=1)
     for k, col, ls, lw in (("truth", TRUTH, "-", 1.4), ("free", FREE, "-", 1.0), ("aided", AIDED, "--", 1.0)):
@@ -212,9 +233,16 @@ def trajectory(run: RunData) -> Figure:
         pad = 0.08 * span
         ax.set_xlim(ref[0].min() - pad, ref[0].max() + pad)
         ax.set_ylim(ref[1].min() - pad, ref[1].max() + pad)
-    ax.set_xlabel(f"east of start (km); start {lat0:.5f}° N, {lon0:.5f}° E")
-    ax.set_ylabel("north of start (km)")
-    ax.set_title("Map view" + (" (the free-inertial track leaves the frame)" if clipped else ""), loc="left")
+    if polar:
+        ax.plot(0.0, 0.0, "+", color="k", ms=9, label=f"{'North' if north else 'South'} Pole", zorder=4)
+        ax.set_xlabel(f"x (km), polar azimuthal equidistant projection (pole at 0, 0; 0° E "
+                      f"{'down' if north else 'up'}); start {lat0:.5f}°, {lon0:.5f}° E")
+        ax.set_ylabel("y (km)")
+    else:
+        ax.set_xlabel(f"east of start (km); start {lat0:.5f}° N, {lon0:.5f}° E")
+        ax.set_ylabel("north of start (km)")
+    ax.set_title(("Polar map view" if polar else "Map view") +
+                 (" (the free-inertial track leaves the frame)" if clipped else ""), loc="left")
     legend_above(ax, ncol=4)
     # altitude profile
     ax = fig.add_subplot(gs[1, :2])
