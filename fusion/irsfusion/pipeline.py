@@ -43,6 +43,7 @@ class FreeResult:
     err: dict
     summary: dict
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
+    frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +60,7 @@ class AidedResult:
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
     resets: tuple = ()  # rows of measurements.recovery.RESET_COLUMNS
     smoothed: object = None  # smoother.evaluate.SmoothedResult (smooth=True)
+    frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -181,7 +183,7 @@ def run_free_inertial(sim) -> FreeResult:
     fnav = navframe.run_free(sim.nav0(), sim.imu.dtheta, sim.imu.dv, sim.dt, frame)
     nav, extra = navframe.to_ned(fnav, frame)
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
-    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err), extra)
+    return FreeResult(tr.t, nav, err, metrics.summarize(tr.t, err), extra, None if frame == "ned" else fnav)
 
 
 def simulate_summary(sim, files) -> dict:
@@ -242,7 +244,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
         smoothed = smooth_vs_truth(tr.t, nav, est, setup, backward(store), tr, nidx)
         store.close()
     return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra, st.resets,
-                       smoothed)
+                       smoothed, None if frame == "ned" else fnav)
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
