@@ -372,7 +372,7 @@ def test_compare_without_gps_epoch_exits_0_with_a_note(tmp_path, capsys):
 
 def test_workers_0_is_refused(tmp_path, capsys):
     rc, _, err = run_cli(["montecarlo", "short", "--runs", "2", "--workers", "0", "--out", tmp_path / "mc"], capsys)
-    assert rc == 2 and "--workers" in err and "got 0" in err
+    assert rc == 2 and "--workers" in err and ("got 0" in err or "got '0'" in err), err
     assert not (tmp_path / "mc").exists()
 
 

@@ -300,11 +300,18 @@ def test_fault_matrix_demo_imu(demo, tmp_path, case):
     f, within = DEMO_MATRIX[case]
     res = _demo_case(demo, tmp_path, imu=f)
     a = res.summary["aided"]
-    assert a["resets"] >= 1 and "resets" in res.frames
-    t_reset = max(r["t_s"] for r in a["reset_list"] if r["sensor"].startswith("gps"))
-    assert t_reset > DEMO_FAULT_T
-    rec, _ = _demo_recovery(res, t_reset)
-    assert rec is not None and rec <= within, (case, a["reset_list"], rec)
+    br = res.summary["input"]["imu"].get("bridged") or {}
+    if a["resets"] == 0:
+        # the IMU side caught the fault first: a single-sample outlier detected at its line and
+        # bridged (recorded.imugaps), so the filter never had to reset
+        assert br.get("outliers_range", 0) + br.get("outliers_mad", 0) >= 1, (case, br)
+        t_ref = DEMO_FAULT_T
+    else:
+        assert "resets" in res.frames
+        t_ref = max(r["t_s"] for r in a["reset_list"] if r["sensor"].startswith("gps"))
+        assert t_ref > DEMO_FAULT_T
+    rec, _ = _demo_recovery(res, t_ref)
+    assert rec is not None and rec <= within, (case, a["reset_list"], br, rec)
     assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
 
 

@@ -108,6 +108,8 @@ def test_report_without_output_writes_under_the_current_directory(tmp_path, monk
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr("irsfusion.report.build_report", lambda run_dir, pdf: seen.update(run=run_dir, pdf=pdf) or [pdf])
     assert cli.main(["report", "short", "--quiet"]) == 0
-    assert (tmp_path / seen["run"]).resolve() == (tmp_path / "reports" / "short").resolve()
-    assert Path(seen["run"]) == Path("reports") / "short" and not Path(seen["run"]).is_absolute()
+    # the report is built inside the run folder's transaction (its temporary sibling in ./reports/,
+    # renamed to ./reports/short when complete: irsfusion.outdir)
+    assert (tmp_path / seen["run"]).resolve().parent == (tmp_path / "reports").resolve()
+    assert not Path(seen["run"]).is_absolute()
     assert (tmp_path / "reports" / "short" / "summary.json").is_file()

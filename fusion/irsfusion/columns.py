@@ -1,5 +1,7 @@
 """CSV column names, defined once; every name carries its unit."""
 
+from .catalog import MEASUREMENTS
+
 TRUTH_COLUMNS = ("t_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps", "roll_deg", "pitch_deg", "yaw_deg")
 IMU_INC_COLUMNS = ("t_s", "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad", "dv_x_mps", "dv_y_mps", "dv_z_mps")
 IMU_RATE_COLUMNS = ("t_s", "gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2")
@@ -23,10 +25,14 @@ FLOAT_FORMAT = None  # pandas writes the shortest repr that round-trips: full do
 # innovations.csv: one row per measurement update (t_s, sensor, dim, nis, accepted), then the
 # innovation (measurement minus prediction, as the filter forms it: z = INS - sensor) and its
 # 1-sigma sqrt(diag S) in named columns per sensor; the other sensors' columns are empty (NaN).
+_UNIT_SUFFIX = {"m": "m", "m/s": "mps", "rad/s": "radps"}
 INNOVATION_COMPONENTS = {
     "gps_pos": ("north_m", "east_m", "down_m"),
     "gps_vel": ("vn_mps", "ve_mps", "vd_mps"),
     "baro": ("alt_m",),
+    # every other measurement of the registry: <sensor>_<component>_<unit> (zupt_north_mps, ...)
+    **{m.name: tuple(f"{m.name}_{c}_{_UNIT_SUFFIX[m.unit]}" for c in m.components)
+       for m in MEASUREMENTS.values() if m.name not in ("gps_pos", "gps_vel", "baro")},
 }
 INNOVATION_VALUE_COLUMNS = tuple(f"innov_{c}" for comps in INNOVATION_COMPONENTS.values() for c in comps)
 INNOVATION_SD_COLUMNS = tuple(f"sd_innov_{c}" for comps in INNOVATION_COMPONENTS.values() for c in comps)

@@ -175,7 +175,10 @@ def preflight(args) -> None:
     if getattr(args, "scheduler", None):
         check_scheduler(args.scheduler)
     cmd = getattr(args, "cmd", None)
-    if cmd == "run" and getattr(args, "out", None) is not None:
+    txn = _out_transaction(args)
+    if txn is not None:  # the --out folder's place first (a file, the root, the current folder)
+        txn.check_place()
+    if cmd == "run" and getattr(args, "out", None) is not None and os.path.isfile(args.runfile):
         # an output path equal to an input (log, truth, run file, spec) is refused before the
         # folder is even looked at, whatever --overwrite says (issue 18)
         from .checks import refuse_outputs_over_inputs, runfile_inputs

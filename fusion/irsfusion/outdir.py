@@ -333,13 +333,18 @@ class Transaction:
             shutil.rmtree(p, ignore_errors=True)
 
     # -- enter / exit
-    def __enter__(self) -> "Transaction":
+    def check_place(self) -> None:
+        """The folder's place alone (no file looked at): not a file, not the root, not the current
+        folder or one holding it. Also run by the CLI's pre-flight, before any other check."""
         if self.folder.exists() and not self.folder.is_dir():
             raise self._err("is an existing file, not a folder")
         if self.folder == self.parent:
             raise self._err("is the root folder; name a folder below it")
         if inside(os.getcwd(), self.folder):  # the swap would leave the shell in a removed folder
             raise self._err("is the current folder or contains it; name a folder of its own")
+
+    def __enter__(self) -> "Transaction":
+        self.check_place()
         try:
             missing = [p for p in [self.parent, *self.parent.parents] if not p.exists()]
             self.parent.mkdir(parents=True, exist_ok=True)
