@@ -289,14 +289,14 @@ def _setup(case: Case, out: Path, monkeypatch) -> dict | None:
         holder.__enter__()
         monkeypatch.setattr(sys.modules[__name__], "_holder", holder, raising=False)
     if s.endswith(("bug", "interrupt", "oom")):
-        from irsfusion import navigator
+        from irsfusion import pipeline
 
         exc = {"bug": RuntimeError("injected fault"), "interrupt": KeyboardInterrupt(),
                "oom": MemoryError()}[s.rsplit("+", 1)[-1]]
 
         def boom(*a, **k):
             raise exc
-        monkeypatch.setattr(navigator, "run_free_inertial", boom)
+        monkeypatch.setattr(pipeline, "run_free_inertial", boom)
     for k, v in case.env:
         monkeypatch.setenv(k, v)
     return snapshot(out)
