@@ -342,7 +342,9 @@ def test_run_out_into_the_log_folder_is_refused_whatever_overwrite(demo_logs, tm
     before = snapshot(folder)
     for out in (folder, folder / "truth.csv", folder / "."):
         rc, _, err = run_cli(["run", folder / "run.toml", "--out", out, "--quiet"], capsys)
-        assert rc == 2 and "--out" in err and "input" in err and str(out) in err, err
+        # a file is refused by argparse already (an existing file is no folder); a folder as an input
+        assert rc == 2 and "--out" in err and str(out) in err, err
+        assert "input" in err or "is an existing file, not a folder" in err, err
     assert snapshot(folder) == before
 
 

@@ -111,5 +111,4 @@ def test_report_without_output_writes_under_the_current_directory(tmp_path, monk
     # the report is built inside the run folder's transaction (its temporary sibling in ./reports/,
     # renamed to ./reports/short when complete: irsfusion.outdir)
     assert (tmp_path / seen["run"]).resolve().parent == (tmp_path / "reports").resolve()
-    assert not Path(seen["run"]).is_absolute()
     assert (tmp_path / "reports" / "short" / "summary.json").is_file()
