@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from irsfusion.config import repo_root
+from _repo import repo_root
 
 DATA = Path(os.environ.get("IRSFUSION_SHARED") or repo_root().parent / "shared") / "data" / "rtkexplorer_drive0708"
 pytestmark = pytest.mark.skipif(not (DATA / "imu.csv").is_file(),
