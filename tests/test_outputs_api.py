@@ -70,9 +70,13 @@ def test_innovations_have_named_unit_columns(short_compare, written):
     inn = pd.read_csv(d / "csv" / "innovations.csv")
     assert tuple(inn.columns) == INNOVATION_COLUMNS
     assert not any(c.startswith("y") or c.startswith("sd_y") for c in inn.columns)
+    present = set(raw.sensor)
+    assert {"gps_pos", "gps_vel", "baro"} <= present  # the short flight's sensors (no ZUPT/NHC)
     for sensor, comps in INNOVATION_COMPONENTS.items():
         sel = (raw.sensor == sensor).to_numpy()
-        assert sel.any()
+        if sensor not in present:  # a registered measurement this run did not use: empty columns
+            assert inn[[f"innov_{c}" for c in comps]].isna().all().all()
+            continue
         for j, c in enumerate(comps):
             np.testing.assert_array_equal(inn[f"innov_{c}"].to_numpy()[sel], raw[f"y{j}"].to_numpy()[sel])
             np.testing.assert_array_equal(inn[f"sd_innov_{c}"].to_numpy()[sel], raw[f"sd_y{j}"].to_numpy()[sel])
