@@ -28,8 +28,18 @@ def test_there_are_examples():
     assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py"}
 
 
+# examples that read the shared real-car log (referenced by path, never copied into the project)
+from _repo import shared_folder  # noqa: E402
+
+_SHARED = shared_folder()
+NEEDS_DATA = {"rtkexplorer_protocol.py": _SHARED / "data" / "rtkexplorer_drive0708" / "imu.csv"}
+
+
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_example_runs(script, tmp_path):
+    need = NEEDS_DATA.get(script.name)
+    if need is not None and not need.is_file():
+        pytest.skip(f"real log not present: {need.parent} (set IRSFUSION_SHARED to the shared/ folder)")
     r = subprocess.run([sys.executable, str(script), *ARGS.get(script.name, [])], cwd=tmp_path, env=_env(),
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr

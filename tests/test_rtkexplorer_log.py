@@ -4,14 +4,12 @@ skipped with its reason when the data folder is absent."""
 
 import importlib.util
 import math
-import os
-from pathlib import Path
 
 import pytest
 
-from _repo import repo_root
+from _repo import repo_root, shared_folder
 
-DATA = Path(os.environ.get("IRSFUSION_SHARED") or repo_root().parent / "shared") / "data" / "rtkexplorer_drive0708"
+DATA = shared_folder() / "data" / "rtkexplorer_drive0708"
 pytestmark = pytest.mark.skipif(not (DATA / "imu.csv").is_file(),
                                 reason=f"real log not present: {DATA} (set IRSFUSION_SHARED to the shared/ folder)")
 
