@@ -515,3 +515,21 @@ def test_verdict_words(run_dir):
     assert "optimistic" in verdict(s)
     s["aided"]["nees_mean"] = 0.1 * s["aided"]["nees_bounds95"][0]
     assert "pessimistic" in verdict(s)
+
+
+def test_recorded_run_summary_lists_dropped_and_repaired_input():
+    """A recorded run's summary table (and so the report's summary page and report_summary.csv)
+    carries the dropped and repaired input as summary.json records it (issues 16, 17); a
+    simulated run has no such rows."""
+    from irsfusion.report.tables import input_rows
+
+    s = {"kind": "run", "aided": {"resets": 2},
+         "input": {"imu": {"dropped_nonfinite": 3, "first_nonfinite_line": 30001, "duplicates": 0,
+                           "bridged": {"gaps": 1, "outliers_range": 0, "outliers_mad": 2}},
+                   "gps": {"implausible_sd": 1, "dropped_held": 4}}}
+    got = {r["key"]: r["aided"] for r in input_rows(s)}
+    assert got == {"input.imu.dropped_nonfinite": 3, "input.imu.first_nonfinite_line": 30001,
+                   "input.imu.duplicates": 0, "input.imu.bridged.gaps": 1, "input.imu.bridged.outliers_range": 0,
+                   "input.imu.bridged.outliers_mad": 2, "input.gps.implausible_sd": 1, "input.gps.dropped_held": 4,
+                   "aided.resets": 2}
+    assert input_rows({**s, "kind": "compare"}) == []

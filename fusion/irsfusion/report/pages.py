@@ -135,8 +135,10 @@ def summary_page(run: RunData) -> Figure:
     scal = [[r["quantity"], r["unit"], tables.fmt(r["free"]), tables.fmt(r["aided"])]
             for r in rows if r["statistic"] == "value" and r["free"] is not None]
     counts = ("accepted", "rejected")
+    inputs = {r["key"] for r in tables.input_rows(s)}  # a recorded run's dropped / repaired input
+    in_rows = [[r["quantity"], tables.fmt(r["aided"])] for r in rows if r["key"] in inputs]
     filt_rows = [[r["quantity"], tables.fmt(r["aided"])] for r in rows
-                 if r["free"] is None and not r["key"].endswith(counts)]
+                 if r["free"] is None and not r["key"].endswith(counts) and r["key"] not in inputs]
     acc_rows = [[r["quantity"].replace(" epochs", ""), tables.fmt(r["aided"])] for r in rows
                 if r["free"] is None and r["key"].endswith(counts)]
     ax = fig.add_subplot(gs[1, 0:2])
@@ -151,6 +153,10 @@ def summary_page(run: RunData) -> Figure:
     ax.set_axis_off()
     sub = ax.inset_axes((0, 0.48, 1, 0.52))
     draw_table(sub, ["Measurements", "value"], acc_rows, [0.68, 0.32], fontsize=8, title="Acceptance")
+    if in_rows:
+        sub = ax.inset_axes((0, -0.08, 1, 0.5))
+        draw_table(sub, ["Input (summary.json input)", "value"], in_rows, [0.76, 0.24], fontsize=6.5,
+                   title="Dropped and repaired input")
     # RMS bars, one chart per unit
     comp = s["components"]
     for j, (keys, unit, title) in enumerate((

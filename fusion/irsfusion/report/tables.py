@@ -91,7 +91,34 @@ def summary_rows(summary: dict) -> list[dict]:
         ("Baro epochs rejected", a["baro_rejected"], "aided.baro_rejected"),
     ):
         rows.append({"quantity": label, "unit": "", "statistic": "value", "free": None, "aided": value, "key": key})
+    rows += input_rows(summary)
     return rows
+
+
+def input_rows(summary: dict) -> list[dict]:
+    """A recorded run's dropped and repaired input (issues 16, 17): the rows the console prints,
+    values straight from summary.json (``input.imu``, ``input.gps``, ``aided.resets``); none for
+    a simulated run."""
+    if summary.get("kind") != "run":
+        return []
+    inp = summary.get("input") or {}
+    imu, gps = inp.get("imu") or {}, inp.get("gps") or {}
+    br = imu.get("bridged") or {}
+    a = summary.get("aided") or {}
+    found = [
+        ("IMU rows dropped (non-finite)", imu.get("dropped_nonfinite"), "input.imu.dropped_nonfinite"),
+        ("IMU first non-finite row (file line)", imu.get("first_nonfinite_line"), "input.imu.first_nonfinite_line"),
+        ("IMU duplicate time stamps dropped", imu.get("duplicates"), "input.imu.duplicates"),
+        ("IMU gaps bridged", br.get("gaps"), "input.imu.bridged.gaps"),
+        ("IMU outlier samples bridged (range)", br.get("outliers_range"), "input.imu.bridged.outliers_range"),
+        ("IMU outlier samples bridged (MAD)", br.get("outliers_mad"), "input.imu.bridged.outliers_mad"),
+        ("GPS fixes dropped (implausible accuracy)", gps.get("implausible_sd"), "input.gps.implausible_sd"),
+        ("GPS fixes dropped (held)", gps.get("dropped_held"), "input.gps.dropped_held"),
+        ("GPS fixes dropped (quality flag)", gps.get("dropped_quality"), "input.gps.dropped_quality"),
+        ("Filter resets (gate-health recovery)", a.get("resets"), "aided.resets"),
+    ]
+    return [{"quantity": label, "unit": "", "statistic": "value", "free": None, "aided": value, "key": key}
+            for label, value, key in found if value is not None]
 
 
 def outage_rows(summary: dict) -> list[dict]:
