@@ -40,20 +40,28 @@ def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@njit(cache=True)
-def step(lat, lon, h, vn, ve, vd, q, dth, dvk, dth_prev, dv_prev, dt):
-    """One mechanization step; q, dth, dvk, dth_prev, dv_prev are 4-/3-sequences.
-    Returns (lat, lon, h, vn, ve, vd, q_new)."""
-    # 1. coning (Savage Eq. 7.1.1.1-11)
+@njit(cache=True, inline="always")
+def body_increments(dth, dvk, dth_prev, dv_prev):
+    """Coning-corrected rotation vector and sculling-compensated velocity increment, body axes,
+    shared by :func:`step` and the wander-azimuth mechanization (wander.step).
+    Coning: Savage Eq. 7.1.1.1-11; rotation + sculling: Savage Eq. 7.2.2.2-22."""
     cx, cy, cz = _cross(dth_prev[0], dth_prev[1], dth_prev[2], dth[0], dth[1], dth[2])
     px, py, pz = dth[0] + cx / 12.0, dth[1] + cy / 12.0, dth[2] + cz / 12.0
-    # 2. rotation + sculling (Savage Eq. 7.2.2.2-22)
     rx, ry, rz = _cross(dth[0], dth[1], dth[2], dvk[0], dvk[1], dvk[2])
     s1x, s1y, s1z = _cross(dth_prev[0], dth_prev[1], dth_prev[2], dvk[0], dvk[1], dvk[2])
     s2x, s2y, s2z = _cross(dv_prev[0], dv_prev[1], dv_prev[2], dth[0], dth[1], dth[2])
     bx = dvk[0] + 0.5 * rx + (s1x + s2x) / 12.0
     by = dvk[1] + 0.5 * ry + (s1y + s2y) / 12.0
     bz = dvk[2] + 0.5 * rz + (s1z + s2z) / 12.0
+    return px, py, pz, bx, by, bz
+
+
+@njit(cache=True)
+def step(lat, lon, h, vn, ve, vd, q, dth, dvk, dth_prev, dv_prev, dt):
+    """One mechanization step; q, dth, dvk, dth_prev, dv_prev are 4-/3-sequences.
+    Returns (lat, lon, h, vn, ve, vd, q_new)."""
+    # 1-2. coning, rotation and sculling of the body increments (Savage Eq. 7.1.1.1-11, 7.2.2.2-22)
+    px, py, pz, bx, by, bz = body_increments(dth, dvk, dth_prev, dv_prev)
     fx, fy, fz = quat_rotate(q, bx, by, bz)  # C_b^n(k-1) dv_b
     m0, n0 = earth.radii(lat)
     # 3-5. predictor (quantities at t_{k-1}) then corrector (at the interval midpoint)

@@ -61,7 +61,7 @@ from numba import njit
 
 from . import earth
 from .attitude import quat_mult, quat_normalize, quat_rotate, quat_to_euler, rotvec_to_quat
-from .strapdown import _cross
+from .strapdown import _cross, body_increments
 
 WNAV_SIZE = 17
 C0, HGT, VX, VY, VZ, QW = 0, 9, 10, 11, 12, 13  # offsets in the WNAV layout
@@ -151,19 +151,6 @@ def orthonormalize(c):
     )
 
 
-@njit(cache=True, inline="always")
-def body_increments(dth, dvk, dth_prev, dv_prev):
-    """Coning-corrected rotation vector and sculling-compensated velocity increment, body axes:
-    exactly the formulas of strapdown.step (Savage Eq. 7.1.1.1-11 and 7.2.2.2-22)."""
-    cx, cy, cz = _cross(dth_prev[0], dth_prev[1], dth_prev[2], dth[0], dth[1], dth[2])
-    px, py, pz = dth[0] + cx / 12.0, dth[1] + cy / 12.0, dth[2] + cz / 12.0
-    rx, ry, rz = _cross(dth[0], dth[1], dth[2], dvk[0], dvk[1], dvk[2])
-    s1x, s1y, s1z = _cross(dth_prev[0], dth_prev[1], dth_prev[2], dvk[0], dvk[1], dvk[2])
-    s2x, s2y, s2z = _cross(dv_prev[0], dv_prev[1], dv_prev[2], dth[0], dth[1], dth[2])
-    bx = dvk[0] + 0.5 * rx + (s1x + s2x) / 12.0
-    by = dvk[1] + 0.5 * ry + (s1y + s2y) / 12.0
-    bz = dvk[2] + 0.5 * rz + (s1z + s2z) / 12.0
-    return px, py, pz, bx, by, bz
 
 
 # ---- the mechanization ---------------------------------------------------------------------
