@@ -47,6 +47,94 @@ def fresh_process(code):
     return time.perf_counter() - t0
 
 
+def shared_folder():
+    """The workplace's shared/ folder ($IRSFUSION_SHARED, else the nearest shared/ above the
+    checkout), holding perf/ with the hand-written baseline; None when absent."""
+    if os.environ.get("IRSFUSION_SHARED"):
+        return Path(os.environ["IRSFUSION_SHARED"])
+    for d in ROOT.parents:
+        if (d / "shared" / "perf" / "baseline.py").is_file():
+            return d / "shared"
+    return None
+
+
+def baseline(sc, reps, scenario_arg=None):
+    """Wall time (median, compile excluded) of ../shared/perf/baseline.py W2b (a plain numba
+    15-state ESKF, GPS 1 Hz + baro 10 Hz, covariance every 1 s) on this scenario's simulated
+    hour, fed by ../shared/perf/make_traj.py from `irsfusion simulate`; None without shared/."""
+    import json
+    import tempfile
+
+    sh = shared_folder()
+    if sh is None:
+        print("hand-written baseline: ../shared/perf not found (set IRSFUSION_SHARED); ratios not printed")
+        return None
+    perf = sh / "perf"
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        (d / "data").mkdir()
+        subprocess.run([sys.executable, "-m", "irsfusion", "simulate", scenario_arg or "algiers", "--out", str(d / "sim")],
+                       check=True, capture_output=True)
+        dur = int(round(sc.duration_s))
+        subprocess.run([sys.executable, str(perf / "make_traj.py"), str(d / "sim"), str(d / "data" / f"traj_{dur}.npz")],
+                       check=True, capture_output=True)
+        every = int(round(sc.filter.cov_interval_s * sc.imu.rate_hz))
+        out = subprocess.run([sys.executable, str(perf / "baseline.py"), "W2b", "numba", str(dur), str(max(reps, 3)),
+                              str(every)], cwd=d, check=True, capture_output=True, text=True,
+                             env={**os.environ, "BASELINE_NUMBA_CACHE": "1"})
+    res = json.loads(out.stdout.split("RESULT", 1)[1])
+    return float(res["wall_s"])
+
+
+def epoch_split(sim, setup, cfg, sc, reps):
+    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the compiled
+    rows and gates (measurements.gps.gps_epoch_kernel), the one filterpy update of the stacked
+    rows (kalman.update_rows), the compiled feedback (filtercore.epoch_feedback)."""
+    import timeit
+
+    from irsfusion import filtercore, kalman, navigator
+    from irsfusion.measurements import gps as mg
+    from irsfusion.measurements import stacked
+
+    lay = setup.layout
+    n = lay.n
+    k = len(sim.dt) // 2
+    st = navigator.run_aided_chunk(sim.truth.t[:k + 1], sim.imu.dtheta[:k], sim.imu.dv[:k], sim.dt[:k],
+                                   navigator.aided_start(sim.truth.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup),
+                                   setup, navigator.measurements_in(sim.gps, sim.truth.t[:k + 1]), None,
+                                   sc.gps.lever_arm_m, cfg.gps_velocity, final=False)[5]
+    gate = stacked.Gate(setup.gate_probability)
+    i = int(np.argmin(np.abs(sim.gps["t_s"].to_numpy() - sim.truth.t[k])))
+    pos, vel = mg.gps_for_chunk(setup, sim.truth.t[k - 1:k + 2], sim.gps.iloc[i:i + 1].assign(t_s=sim.truth.t[k]),
+                                sc.gps.lever_arm_m, True)
+    pdat, vdat, par = mg.fast_data(pos, vel, setup.error_model.needs_T, gate)
+    T = np.empty((n, n))
+    bufs = (np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros((2, 10)))
+    est = st.est.copy()
+
+    def kern():
+        return mg.gps_epoch_kernel(st.nav, est, st.prev, 0.01, float(sim.truth.t[k]), float(sim.truth.t[k]), 0, True, pdat,
+                                   vdat, par, lay.ints, st.P, T, *bufs, 0)
+
+    _, kacc, _, zc, hc, rc = kern()
+    x0 = np.zeros(n)
+    outs = (np.zeros((2, len(st.nav))), np.zeros((2, n)), np.zeros((2, n)), np.zeros((1, 9, 9)))
+    xn, Pn = kalman.update_rows(x0, st.P, zc, rc, hc)
+    Pc, navc, estc = st.P.copy(), st.nav.copy(), st.est.copy()
+
+    def fb():
+        return filtercore.epoch_feedback(navc, estc, x0, Pn, Pc, setup.model, lay.ints, 1, *outs, 0)
+
+    fb()
+    num = 2000
+    parts = [("compiled rows + gates (gps_epoch_kernel)", kern),
+             (f"filterpy update, {kacc} stacked rows, {n} states", lambda: kalman.update_rows(x0, st.P, zc, rc, hc)),
+             ("compiled feedback + outputs (epoch_feedback)", fb)]
+    for name, f in parts:
+        tcall = min(timeit.repeat(f, number=num, repeat=max(reps, 3))) / num
+        print(f"{'    ' + name:<58s} {tcall * 1e6:9.1f} us a call")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -80,6 +168,10 @@ def main(argv=None):
     t_free = median_time(lambda: strapdown.run_free(nav0, th, dv, dt), reps)
     row("free-inertial mechanization (increments -> nav states)", t_free, n, target_us=0.3)
 
+    base = baseline(sc, reps, args.scenario)  # the hand-written numba 15-state ESKF on this same hour (../shared/perf)
+    if base is not None:
+        row("hand-written numba ESKF baseline (15 states, GPS 1 Hz + baro 10 Hz, P every 1 s)", base, n)
+    n_gps = len(sim.gps)
     for em in ("psi", "phi"):
         for sf in (False, True):
             cfg = dataclasses.replace(sc.filter, error_model=em, scale_factor_states=sf)
@@ -88,21 +180,19 @@ def main(argv=None):
             t_prop = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup), reps)
             row(f"aided per-sample part ({em}, {setup.layout.n} states, cov every {cfg.cov_interval_s:g} s)", t_prop, n,
                 target_us=1.0)
+            t_baro = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, None, sim.baro,
+                                                   sc.gps.lever_arm_m, cfg.gps_velocity), reps)
             t_all = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro,
                                                   sc.gps.lever_arm_m, cfg.gps_velocity), reps)
             row(f"aided whole loop incl. GPS 1 Hz + baro 10 Hz updates ({em}, {setup.layout.n})", t_all, n,
                 target_us=5.0)
-    # filterpy update cost at this state size
-    setup = filter_setup(sc.filter, sim.imu_spec, sim.gps_spec, sim.baro_spec)
-    m = setup.layout.n
-    x, P = np.zeros(m), setup.p0.copy()
-    H = np.zeros((3, m))
-    H[:, :3] = np.eye(3)
-    R = np.eye(3) * 9.0
-    z = np.ones(3)
-    k = 2000
-    t_up = median_time(lambda: [kalman.correct(x, P, z, R, H) for _ in range(k)], reps) / k
-    print(f"{'filterpy update via the adapter (' + str(m) + ' states, 3-D GPS)':<58s} {t_up * 1e6:9.1f} us a call")
+            if base is not None:
+                print(f"{'  ratio to the hand-written baseline (same run)':<58s} {t_all / base:9.2f} x  target 1.5 x"
+                      f"  ratio {t_all / base / 1.5:5.2f}")
+            row(f"  GPS epoch (position + velocity), (whole - baro only) / {n_gps}", t_all - t_baro, n_gps,
+                target_us=60.0, unit="us/epoch")
+            if em == "psi" and not sf:
+                epoch_split(sim, setup, cfg, sc, reps)
     t_cmp = median_time(lambda: aided_from_sim(sim, sc.filter), reps)
     row("aided run with evaluation against truth (aided_from_sim)", t_cmp, n)
     help_t = min(fresh_process("from irsfusion.cli import main; import sys; sys.argv=['irsfusion','--help']\n"

@@ -106,9 +106,10 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     The measurements are the filter's own models (:mod:`irsfusion.measurements`: the GPS
     position and velocity models with the truth as both the navigation state and the fix, the
     baro model's sparse row) through the filter's update path
-    (:func:`irsfusion.measurements.base.apply_epoch`, every fix accepted)."""
+    (:func:`irsfusion.measurements.stacked.stacked_epoch`, every fix accepted)."""
     from . import errors, filtercore
-    from .measurements.base import Epoch, apply_epoch, epoch_groups
+    from .measurements.base import Epoch, epoch_groups
+    from .measurements.stacked import stacked_epoch
     from .measurements.baro import Baro
     from .measurements.gps import GpsPosition, GpsVelocity
     from .navigator import filter_setup
@@ -195,7 +196,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
             ep.t, ep.t_decay = float(tr.t[r]), float(tr.t[r])
             ep.nav[:] = np.concatenate([[tr.lat[r], tr.lon[r], tr.alt[r]], tr.vel_n[r], tr.quat_nb[r]])
             ep.prev[:3] = tr.dtheta[r - 1]
-            apply_epoch(groups[r], ep, np.zeros(n), p_aid, to_model, lambda dim: math.inf)
+            stacked_epoch(groups[r], ep, p_aid, to_model, lambda dim: math.inf)
         if is_out[r]:
             sd_free[k_out] = np.sqrt(np.maximum(np.diag(p_free)[:N_NAV_ERR], 0.0))
             sd_aid[k_out] = np.sqrt(np.maximum(np.diag(p_aid)[:N_NAV_ERR], 0.0))

@@ -76,7 +76,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import earth
+from . import earth, kerneltypes  # noqa: F401  (fast typing of LayoutIndex / Taus arguments)
 from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, rotvec_to_quat
 from .catalog import ERROR_MODELS as _REGISTRY
 from .catalog import ErrorModel, error_model  # noqa: F401

@@ -291,3 +291,42 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
     prev[3], prev[4], prev[5] = pdv[0], pdv[1], pdv[2]
     acc[6] = acc_t
     return jb
+
+
+@njit(cache=True)
+def epoch_feedback(nav, est, x, Pn, P, model, lay, row, nav_out, sd_out, est_out, nees_p, ine):
+    """After the update of a measurement epoch at sample ``row``: P <- (Pn + Pn^T) / 2 (the
+    updated covariance, symmetrized; Pn may be P itself), the closed-loop feedback of x
+    (n,) into nav (errors.remove_error) and the accumulated sensor-error estimates, then reset
+    (Groves 2013 Sec. 14.1.4: the error state is zero again), the outputs of the row written,
+    and, when ine >= 0, P's navigation block stored as nees_p[ine] (the NEES epochs). nav, est
+    updated in place. Returns ine + 1 (or ine when < 0)."""
+    n = lay.n
+    for i in range(n):
+        for j in range(i, n):
+            v = 0.5 * (Pn[i, j] + Pn[j, i])
+            P[i, j] = v
+            P[j, i] = v
+    nz = False
+    for i in range(n):
+        if x[i] != 0.0:
+            nz = True
+            break
+    if nz:
+        new = errors.remove_error(nav, x, model, lay)
+        for i in range(nav.shape[0]):
+            nav[i] = new[i]
+        for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
+            est[i] += x[i]
+    for i in range(nav.shape[0]):
+        nav_out[row, i] = nav[i]
+    for i in range(n):
+        sd_out[row, i] = math.sqrt(P[i, i])
+        est_out[row, i] = est[i]
+    if ine < 0:
+        return ine
+    k = nees_p.shape[1]
+    for i in range(k):
+        for j in range(k):
+            nees_p[ine, i, j] = P[i, j]
+    return ine + 1

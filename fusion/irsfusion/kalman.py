@@ -69,3 +69,14 @@ def correct(x, P, z, R, H):
     if xn.shape != x.shape or Pn.shape != P.shape:  # guard against filterpy broadcasting
         raise RuntimeError(f"filterpy returned state {xn.shape} / covariance {Pn.shape}, expected {x.shape} / {P.shape}")
     return xn, 0.5 * (Pn + Pn.T)
+
+
+def update_rows(x, P, z, R, H):
+    """The one filterpy update of a stacked epoch (:mod:`irsfusion.measurements.stacked`) on
+    arrays built by the compiled kernels (float64, the shapes of :func:`_check`, checked by the
+    kernels' construction). Returns (x_new, P_new) with P_new not yet symmetrized (the caller's
+    compiled feedback does it: :func:`irsfusion.filtercore.epoch_feedback`)."""
+    xn, Pn = _filterpy_update(x, P, z, R, H)
+    if xn.shape != x.shape or Pn.shape != P.shape:  # guard against filterpy broadcasting
+        raise RuntimeError(f"filterpy returned state {xn.shape} / covariance {Pn.shape}, expected {x.shape} / {P.shape}")
+    return xn, Pn

@@ -296,8 +296,10 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     indices local to the chunk) and the state after the chunk's last sample."""
     import pandas as pd
 
-    from . import errors, kalman
-    from .measurements.base import Epoch, apply_epoch, epoch_groups
+    from . import errors, filtercore, kalman
+    from .measurements import stacked
+    from .measurements.base import Epoch, epoch_groups
+    from .measurements.gps import GpsPosition, GpsVelocity, fast_data, gps_epoch_kernel
     from .measurements.recovery import Tracker, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
@@ -333,24 +335,26 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     b_rec = np.zeros((len(baro_m.rows), 4))
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
     b_hidx, b_hval = baro_m.row()
-    thresholds = {}
+    gate = stacked.Gate(setup.gate_probability)
     # smoother storage: grid records and the baro corrections filled by the compiled loop
     rec = (record.buffers(nsamp // cov_steps + 2, len(baro_m.rows), n) if record is not None else
            (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, n, n)), np.zeros((0, n, n)),
             np.zeros((0, n, n)), np.zeros((0, n))))
     upd = []
 
-    def gate(dim):
-        if dim not in thresholds:
-            thresholds[dim] = kalman.gate_threshold(dim, setup.gate_probability)
-        return thresholds[dim]
+    prop, model, tau, qc = fp.propagate, setup.model, setup.tau, setup.qc
+    b_rows, b_alt, b_back, b_r = baro_m.rows, baro_m.alt, baro_m.back, baro_m.r
+    if fp.name == "ned":
+        r0, r1, r2, r3, r4, r5 = rec  # the smoother's storage: NED kernel only
 
-    def run_to(k, kk, jb):
-        args = (nav, P, est, prev, k, kk, dtheta, dv, dt) + ((setup.model,) if fp.name == "ned" else ())
-        tail = rec if fp.name == "ned" else ()  # the smoother's storage: NED kernel only
-        return fp.propagate(*args, li, setup.tau, setup.qc, cov_steps, row0, final, work, acc, nav_out, sd_out,
-                            est_out, baro_m.rows, baro_m.alt, baro_m.back, jb, b_hidx, b_hval, baro_m.r, b_thr, b_rec,
-                            *tail)
+        def run_to(k, kk, jb):
+            return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final, work,
+                        acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec,
+                        r0, r1, r2, r3, r4, r5)
+    else:
+        def run_to(k, kk, jb):
+            return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, li, tau, qc, cov_steps, row0, final, work, acc,
+                        nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec)
 
     T = np.empty((n, n))
     needs_T = setup.error_model.needs_T and fp.needs_T  # the wander rows are psi-form already
@@ -363,34 +367,86 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         return H
 
     innov = []
-    nees_idx, nees_p = [], []
+    nees_idx = []
+    nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
+    ine = 0
     ep = Epoch(float(t[0]), nav, est, prev, 1.0, state.t_decay)
     k, jb = 0, 0
     # the gate-health recovery reads NED fixes (measurements.recovery): NED frame only for now
     rcfg = getattr(setup.cfg, "reset", None) if fp.name == "ned" else None
+    rec_on = rcfg is not None and rcfg.enabled
     tracker = Tracker(state.gate)
     resets = list(state.resets)
+    # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity)
+    pos = models[0] if models and type(models[0]) is GpsPosition and fp.name == "ned" else None
+    vel = models[1] if pos is not None and len(models) > 1 and type(models[1]) is GpsVelocity else None
+    if pos is not None:
+        pdat, vdat, gpar = fast_data(pos, vel, needs_T, gate)
+        g_rec = np.empty((2 * len(pos.rows), 10))  # t, block (0 pos, 1 vel), nis, accepted, y0..2, sd_y0..2
+        st_b, nis_b, yb_b, sb_b = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
+        x0 = np.zeros(n)
+    ig = 0
+    last_vel = None  # the last velocity fix of a quiet epoch, for the tracker (materialized when needed)
 
     def baro_health(jb0, jb1):  # the compiled loop's baro verdicts into the rejection streak
-        if rcfg is not None and rcfg.enabled:
-            for i in range(jb0, jb1):
-                tracker.update("baro", float(t[baro_m.rows[i]]), bool(b_rec[i, 1]), rcfg.baro_after_s)
+        if jb1 <= jb0:
+            return
+        if b_rec[jb0:jb1, 1].all() and tracker.quiet("baro"):  # all accepted, no streak open
+            tracker.accepted("baro", float(t[baro_m.rows[jb1 - 1]]))
+            return
+        for i in range(jb0, jb1):
+            tracker.update("baro", float(t[baro_m.rows[i]]), bool(b_rec[i, 1]), rcfg.baro_after_s)
 
     for kk, group in epoch_groups(models):
         if kk > k:
             jb0 = jb
             jb = run_to(k, kk, jb)
-            baro_health(jb0, jb)
+            if rec_on:
+                baro_health(jb0, jb)
             k = kk
         ep.t, ep.dt_prev = t[kk], dt[kk - 1]
-        x, done = apply_epoch(group, ep, np.zeros(n), P, to_model, gate)
+        m0, j0 = group[0]
+        if m0 is pos and (len(group) == 1 or (len(group) == 2 and group[1][0] is vel and group[1][1] == j0)):
+            wv = len(group) == 2
+            ep.t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, ep.dt_prev, ep.t, ep.t_decay, j0, wv,
+                                                                pdat, vdat, gpar, li, P, T, st_b, nis_b, yb_b, sb_b,
+                                                                g_rec, ig)
+            x, Pn = x0, P
+            if kacc:
+                x, Pn = kalman.update_rows(x0, P, zc, rc, hc)
+            if rec_on:
+                if (st_b[0] == stacked.ACCEPTED and (not wv or st_b[1] == stacked.ACCEPTED)
+                        and tracker.quiet("gps_pos", "gps_vel")):
+                    tracker.accepted("gps_pos", ep.t)
+                    if wv:
+                        tracker.accepted("gps_vel", ep.t)
+                        last_vel = (ep.t, j0)
+                else:
+                    if last_vel is not None:
+                        tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
+                        last_vel = None
+                    if Pn is not P:
+                        P[:] = 0.5 * (Pn + Pn.T)
+                        Pn = P
+                    nblk = 2 if wv and st_b[1] != stacked.SKIPPED else 1
+                    done = [(m, kalman.Innovation(yb_b[b].copy(), sb_b[b].copy(), float(nis_b[b]),
+                                                  bool(st_b[b] == stacked.ACCEPTED))) for b, (m, _) in
+                            enumerate(group[:nblk])]
+                    x = recover(tracker, resets, rcfg, group, done, ep, x.copy(), P, to_model, lay, setup, b_rec, jb)
+            if record is not None and np.any(x):
+                upd.append((kk, x.copy()))
+            nees_idx.append(kk)
+            ine = filtercore.epoch_feedback(nav, est, x, Pn, P, setup.model, li, kk, nav_out, sd_out, est_out, nees_p,
+                                            ine)
+            continue
+        x, done = stacked.stacked_epoch(group, ep, P, to_model, gate)
         for m, inn in done:
             sd_y = np.sqrt(np.diag(inn.S))
-            if m.dim == 3:
-                innov.append((t[kk], m.name, 3, inn.nis, inn.accepted, *inn.y, *sd_y))
-            else:
-                innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
-        if rcfg is not None and rcfg.enabled:
+            innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
+        if rec_on:
+            if last_vel is not None:
+                tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
+                last_vel = None
             x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = fp.remove_error(nav, x, setup.model, li)
@@ -402,16 +458,27 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         est_out[kk] = est
         if any(m.nees_epoch for m, _ in group):
             nees_idx.append(kk)
-            nees_p.append(P[:N_NAV_ERR, :N_NAV_ERR].copy())
+            nees_p[ine] = P[:N_NAV_ERR, :N_NAV_ERR]
+            ine += 1
     if k < nsamp:
         jb0 = jb
         jb = run_to(k, nsamp, jb)
-        baro_health(jb0, jb)
+        if rec_on:
+            baro_health(jb0, jb)
+    if last_vel is not None:
+        tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
     if record is not None:
         record.add_chunk(rec, row0 + np.asarray(baro_m.rows, np.int64), row0 + np.array([r for r, _ in upd], np.int64),
                          np.array([c for _, c in upd]).reshape(-1, n), P)
+    nees_p = nees_p[:ine]
     cols = list(INNOVATION_COLUMNS)
     frames = [pd.DataFrame(innov, columns=cols)]
+    if pos is not None and ig:
+        gr = g_rec[:ig]
+        frames.append(pd.DataFrame({"t_s": gr[:, 0], "sensor": np.where(gr[:, 1] == 0, pos.name, GpsVelocity.name),
+                                    "dim": 3, "nis": gr[:, 2], "accepted": gr[:, 3] == stacked.ACCEPTED,
+                                    "y0": gr[:, 4], "y1": gr[:, 5], "y2": gr[:, 6], "sd_y0": gr[:, 7],
+                                    "sd_y1": gr[:, 8], "sd_y2": gr[:, 9]}))
     if len(baro_m.rows):
         nanc = np.full(len(baro_m.rows), np.nan)
         frames.append(pd.DataFrame({"t_s": t[baro_m.rows], "sensor": baro_m.name, "dim": baro_m.dim, "nis": b_rec[:, 0],
@@ -423,5 +490,5 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(ep.t_decay), row0 + nsamp,
                            cov_steps, carry, tracker.carry(), tuple(resets))
     return (nav_out, sd_out, est_out, innov_df,
-            (np.asarray(nees_idx, int), np.asarray(nees_p).reshape(-1, N_NAV_ERR, N_NAV_ERR)), new_state)
+            (np.asarray(nees_idx, int), nees_p), new_state)
 

@@ -14,6 +14,45 @@ VL_THETA = 0.5  # scaling target: h * max(||F||_1, ||F||_inf) <= 0.5 after scali
 VL_ORDER_PHI = 13  # Taylor order guaranteeing < 1e-14 relative error of Phi at theta = 0.5
 VL_ORDER_QD = 17  # number of Taylor terms guaranteeing < 1e-14 relative error of Qd at theta = 0.5
 _VL_STOP = 1e-17  # early stop: a term below this fraction of the sum (remainder < that term)
+VL_BALANCE_SWEEPS = 3  # diagonal balancing sweeps before the scaling (see _balance)
+
+
+@njit(cache=True)
+def _balance(F, d, n):
+    """Diagonal balancing (Osborne 1960; Parlett & Reinsch 1969, as LAPACK dgebal without the
+    permutations) by powers of 2, so that the scaling is exact in floating point: d (n,) with
+    D^-1 F D (entries F_ij d_j / d_i) having comparable off-diagonal row and column norms; at
+    most VL_BALANCE_SWEEPS sweeps. exp(D^-1 F D h) = D^-1 exp(F h) D exactly, and the error-state
+    F (position <- velocity <- attitude, metres next to radians: norm 15-30 at 1 g, 5-6
+    squarings at a 1-s step) balances to a norm below 0.1 in 2-3 sweeps (no squaring)."""
+    for i in range(n):
+        d[i] = 1.0
+    for _ in range(VL_BALANCE_SWEEPS):
+        changed = False
+        for i in range(n):
+            c = 0.0
+            r = 0.0
+            for j in range(n):
+                if j != i:
+                    c += abs(F[j, i]) * d[i] / d[j]
+                    r += abs(F[i, j]) * d[j] / d[i]
+            if c == 0.0 or r == 0.0:
+                continue
+            f = 1.0
+            c0, r0 = c, r
+            while c < 0.5 * r:
+                c *= 2.0
+                r *= 0.5
+                f *= 2.0
+            while c >= 2.0 * r:
+                c *= 0.5
+                r *= 2.0
+                f *= 0.5
+            if f != 1.0 and c + r < 0.95 * (c0 + r0):
+                d[i] *= f
+                changed = True
+        if not changed:
+            break
 
 
 @njit(cache=True)
@@ -36,6 +75,22 @@ def _norminf(a, n):
             s += abs(a[i, j])
         best = max(best, s)
     return best
+
+
+@njit(cache=True)
+def _balanced_norm(F, d, n):
+    """max(||D^-1 F D||_1, ||D^-1 F D||_inf)."""
+    c1 = 0.0
+    ci = 0.0
+    for j in range(n):
+        sc = 0.0
+        sr = 0.0
+        for i in range(n):
+            sc += abs(F[i, j]) * d[j] / d[i]
+            sr += abs(F[j, i]) * d[i] / d[j]
+        c1 = max(c1, sc)
+        ci = max(ci, sr)
+    return max(c1, ci)
 
 
 @njit(cache=True)
@@ -68,14 +123,26 @@ def matmul_into(out, a, b, n):
 def discretize_into(Phi, Qd, F, GQGt, dt):
     """Van Loan discretization written into Phi and Qd (n, n); see :func:`discretize`."""
     n = F.shape[0]
-    # scaling: h = dt / 2^s with h * max(||F||_1, ||F||_inf) <= VL_THETA
-    nrm = max(_norm1(F, n), _norminf(F, n)) * abs(dt)
+    # balancing: the series below run on Fb = D^-1 F D, Qb = D^-1 GQGt D^-1 (exact powers of 2);
+    # Phi = D Phi_b D^-1, Qd = D Qd_b D at the end
+    d = np.empty(n)
+    _balance(F, d, n)
+    dmax, dmin = 1.0, 1.0
+    for i in range(n):
+        dmax = max(dmax, d[i])
+        dmin = min(dmin, d[i])
+    cond = dmax / dmin
+    # the early stop of the series in the balanced coordinates, tightened so that the remainder
+    # stays below _VL_STOP of the sum in the original ones: ||D X D^-1|| <= cond ||X||
+    stop = _VL_STOP / (cond * cond)
+    # scaling: h = dt / 2^s with h * max(||Fb||_1, ||Fb||_inf) <= VL_THETA
+    nrm = _balanced_norm(F, d, n) * abs(dt)
     s = 0
     while nrm > VL_THETA:
         nrm *= 0.5
         s += 1
     h = dt / 2.0**s
-    # compressed rows of F h
+    # compressed rows of Fb h
     rowptr = np.zeros(n + 1, np.int64)
     cols = np.empty(n * n, np.int64)
     vals = np.empty(n * n)
@@ -84,7 +151,7 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
         for j in range(n):
             if F[i, j] != 0.0:
                 cols[nz] = j
-                vals[nz] = F[i, j] * h
+                vals[nz] = F[i, j] * (d[j] / d[i]) * h
                 nz += 1
         rowptr[i + 1] = nz
     term = np.empty((n, n))
@@ -108,13 +175,13 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
         if k % 2 == 1 or k == VL_ORDER_PHI:  # norms are cheap but not free: every other term
             tn = _norm1(term, n)
             phi_norm = _norm1(Phi, n)
-            if tn <= _VL_STOP * phi_norm:
+            if tn <= stop * phi_norm:
                 break
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
     for i in range(n):
         for j in range(n):
-            tq[i, j] = 0.5 * h * (GQGt[i, j] + GQGt[j, i])
+            tq[i, j] = 0.5 * h * (GQGt[i, j] + GQGt[j, i]) / (d[i] * d[j])
             Qd[i, j] = tq[i, j]
     qd_norm = _norm1(Qd, n)
     if qd_norm > 0.0:
@@ -130,7 +197,7 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
                 for j in range(n):
                     Qd[i, j] += tq[i, j]
             if k % 2 == 1 or k == VL_ORDER_QD - 1:
-                if _norm1(tq, n) <= _VL_STOP * _norm1(Qd, n):
+                if _norm1(tq, n) <= stop * _norm1(Qd, n):
                     break
     # squaring of the block exponential, in the (Phi, Qd) coordinates:
     # Phi(2h) = Phi(h)^2,  Qd(2h) = Phi(h) Qd(h) Phi(h)^T + Qd(h)
@@ -149,6 +216,11 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
         for i in range(n):
             for j in range(n):
                 Phi[i, j] = work[i, j]
+    # back from the balanced coordinates (exact: powers of 2)
+    for i in range(n):
+        for j in range(n):
+            Phi[i, j] *= d[i] / d[j]
+            Qd[i, j] *= d[i] * d[j]
 
 
 @njit(cache=True)

@@ -71,7 +71,8 @@ def epoch_groups(models):
 
 
 def apply_epoch(group, ep: Epoch, x, P, to_model, gate):
-    """The measurement update of one epoch: for each (model, j) in order, z, H, R from the model,
+    """The sequential reference of :func:`irsfusion.measurements.stacked.stacked_epoch` (the
+    filter's update path, which the tests check against this): for each (model, j) in order, z, H, R from the model,
     H mapped to the filter's error model (``to_model``), innovation and chi-square gate
     (``gate(dim)`` the threshold), Kalman update through :mod:`irsfusion.kalman` (Joseph form)
     when accepted. x (n,) the error-state estimate of this epoch, P (n, n) updated in place.

@@ -18,11 +18,14 @@ import math
 
 import numpy as np
 
-from .. import earth
+from numba import njit
+
+from .. import earth, errors
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LON, NAV_QUAT, NAV_VEL, VD, VE, VN
+from ..state import ALT, GPS, LAT, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN
+from . import stacked
 from .base import Epoch, Measurement, epoch_rows
 
 
@@ -128,6 +131,135 @@ class GpsVelocity(Measurement):
         if self.var is not None:
             R = np.diag(self.var[j])
         return z, H, R
+
+
+# ---- the compiled GPS epoch (NED frame) -----------------------------------------------------
+# par: the constants of a chunk's GPS models, one float array (fewer arguments to dispatch)
+P_SNE, P_SD, P_TAU, P_LX, P_LY, P_LZ, P_SV, P_THR_P, P_THR_V, P_PSI, P_VEL, P_PVAR, P_VVAR, P_SIZE = range(14)
+# the per-fix data: pdat (m, 7) lat, lon (rad), alt (m), back (s), white variance N, E, D (m^2;
+# NaN: the spec's sigmas); vdat (m, 6) vn, ve, vd (m/s), variance (m^2/s^2; NaN: the spec's)
+
+
+@njit(cache=True)
+def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vdat, par, li, P, T, status, nis, yb, sb,
+                     g_rec, ig):
+    """The GPS epoch of the NED filter in one compiled call: the rows of :class:`GpsPosition`
+    and (``with_vel``) :class:`GpsVelocity` for fix j stacked (the same equations as their
+    ``measure``: :func:`irsfusion.sensors.gps.gps_position_measurement` /
+    ``gps_velocity_measurement``, Groves 2013 Sec. 14.3.1, the Gauss-Markov estimate decayed,
+    Brown & Hwang Sec. 2.9), mapped to the psi model when ``par[P_PSI]`` (T scratch (n, n),
+    :func:`irsfusion.errors.fill_T`), then gated block by block (:func:`stacked.gate_blocks`:
+    velocity after position). est is updated in place (the decay); the innovation of each gated
+    block is recorded as row ig, ig + 1 of g_rec (t, block 0 position / 1 velocity, NIS,
+    status, y (3), sd of y (3)). Returns (t_decay, k, ig, z, H, R): the k accepted rows for the
+    one filterpy update and the next free row of g_rec."""
+    n = P.shape[0]
+    nvel = with_vel
+    m = 6 if nvel else 3
+    z = np.zeros(6)
+    H = np.zeros((6, n))
+    R = np.zeros((6, 6))
+    lat, lon, alt = nav[LAT], nav[LON], nav[ALT]
+    q = (nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3])
+    c = quat_to_mat(q)
+    # position: z = r_ins,antenna - r_gps = dr + [(C l) x] phi (- e_gps) + v
+    rm, rn = earth.radii(lat)
+    for i in range(3):
+        H[i, li.POS + i] = 1.0
+    a, b, d = gps_sensor._rotate_and_skew_into(H[0:3], li.ATT, c, par[P_LX], par[P_LY], par[P_LZ])
+    z[0] = (lat - pdat[j, 0]) * (rm + alt) + a
+    z[1] = (lon - pdat[j, 1]) * (rn + alt) * math.cos(lat) + b
+    z[2] = -(alt - pdat[j, 2]) + d
+    back = pdat[j, 3]
+    if back != 0.0:  # the fix is older than the IMU sample: move the INS back along v
+        z[0] -= nav[VN] * back
+        z[1] -= nav[VE] * back
+        z[2] -= nav[VD] * back
+    if par[P_PVAR] > 0.5:
+        R[0, 0], R[1, 1], R[2, 2] = pdat[j, 4], pdat[j, 5], pdat[j, 6]
+    else:
+        R[0, 0], R[1, 1], R[2, 2] = par[P_SNE] ** 2, par[P_SNE] ** 2, par[P_SD] ** 2
+    g0 = li.GPS
+    if g0 >= 0:
+        # the estimate of a Gauss-Markov error decays like its mean: e_hat(t) = e_hat exp(-dt/tau)
+        f = math.exp(-(t - t_decay) / par[P_TAU])
+        t_decay = t
+        for i in range(3):
+            est[g0 + i] *= f
+            z[i] += est[g0 + i]  # INS - (GPS - e_hat)
+            H[i, g0 + i] = -1.0
+    if nvel:
+        # w_eb = last corrected gyro rate - C_bn w_ie^n (transport rate neglected, < 3e-5 rad/s)
+        wie_n, wie_d = earth.OMEGA_IE * math.cos(lat), -earth.OMEGA_IE * math.sin(lat)
+        wx = prev[0] / dt_prev - (c[0, 0] * wie_n + c[2, 0] * wie_d)
+        wy = prev[1] / dt_prev - (c[0, 1] * wie_n + c[2, 1] * wie_d)
+        wz = prev[2] / dt_prev - (c[0, 2] * wie_n + c[2, 2] * wie_d)
+        lx, ly, lz = par[P_LX], par[P_LY], par[P_LZ]
+        cx, cy, cz = wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx  # w_eb x l
+        for i in range(3):
+            H[3 + i, li.VEL + i] = 1.0
+        a, b, d = gps_sensor._rotate_and_skew_into(H[3:6], li.ATT, c, cx, cy, cz)
+        z[3] = nav[VN] - vdat[j, 0] + a
+        z[4] = nav[VE] - vdat[j, 1] + b
+        z[5] = nav[VD] - vdat[j, 2] + d
+        if par[P_VVAR] > 0.5:
+            R[3, 3], R[4, 4], R[5, 5] = vdat[j, 3], vdat[j, 4], vdat[j, 5]
+        else:
+            R[3, 3], R[4, 4], R[5, 5] = par[P_SV] ** 2, par[P_SV] ** 2, par[P_SV] ** 2
+    if par[P_PSI] > 0.5:  # rows written for phi-convention errors: H_psi = H_phi T
+        errors.fill_T(T, lat, alt, nav[VN], nav[VE], nav[VD], li, 1.0)
+        Hm = np.empty((6, n))
+        stacked.apply_psi_map(H, m, T, Hm)
+        H = Hm
+    starts = np.array([0, 3])
+    dims = np.array([3, 3])
+    after = np.array([-1, 0])
+    thr = np.array([par[P_THR_P], par[P_THR_V]])
+    keep = np.empty(6, np.int64)
+    k = stacked.gate_blocks(P, z, H, R, m, starts[: m // 3], dims[: m // 3], after[: m // 3], thr[: m // 3], status,
+                            nis, yb, sb, keep)
+    for b in range(m // 3):
+        if status[b] == stacked.SKIPPED:
+            continue
+        g_rec[ig, 0], g_rec[ig, 1], g_rec[ig, 2], g_rec[ig, 3] = t, b, nis[b], status[b]
+        for i in range(3):
+            g_rec[ig, 4 + i] = yb[b, i]
+            g_rec[ig, 7 + i] = math.sqrt(sb[b, i, i])
+        ig += 1
+    zc = np.empty(k)
+    hc = np.empty((k, n))
+    rc = np.empty((k, k))
+    for a_ in range(k):
+        zc[a_] = z[keep[a_]]
+        for i in range(n):
+            hc[a_, i] = H[keep[a_], i]
+        for b_ in range(k):
+            rc[a_, b_] = R[keep[a_], keep[b_]]
+    return t_decay, k, ig, zc, hc, rc
+
+
+def fast_data(pos, vel, psi, gate):
+    """(pdat, vdat, par) of a chunk's GPS models for :func:`gps_epoch_kernel`."""
+    m = len(pos.rows)
+    pdat = np.empty((m, 7))
+    if m:
+        pdat[:, 0], pdat[:, 1], pdat[:, 2], pdat[:, 3] = pos.lat, pos.lon, pos.alt, pos.back
+        pdat[:, 4:7] = pos.var if pos.var is not None else np.nan
+    vdat = np.full((m, 6), np.nan)
+    if vel is not None and m:
+        vdat[:, 0:3] = vel.vel
+        if vel.var is not None:
+            vdat[:, 3:6] = vel.var
+    par = np.zeros(P_SIZE)
+    par[P_SNE], par[P_SD], par[P_TAU] = pos.sigma_ne_m, pos.sigma_d_m, pos.gm_tau_s
+    par[P_LX:P_LZ + 1] = pos.lever
+    par[P_SV] = float(vel.sigma_mps) if vel is not None else 0.0
+    par[P_THR_P], par[P_THR_V] = gate(3), gate(3)
+    par[P_PSI] = 1.0 if psi else 0.0
+    par[P_VEL] = 1.0 if vel is not None else 0.0
+    par[P_PVAR] = 1.0 if pos.var is not None else 0.0
+    par[P_VVAR] = 1.0 if vel is not None and vel.var is not None else 0.0
+    return np.ascontiguousarray(pdat), np.ascontiguousarray(vdat), par
 
 
 def gps_for_chunk(setup, t, gps, lever_arm_b, use_velocity=True):

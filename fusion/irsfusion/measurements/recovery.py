@@ -96,6 +96,20 @@ class Tracker:
         self.s[sensor] = (first, float(t), n)
         return (not accepted) and t - first >= after_s - 1e-9
 
+    def quiet(self, *sensors):
+        """No rejection streak open for any of ``sensors``: an accepted measurement changes
+        nothing but the time of the last one (:meth:`accepted`)."""
+        s = self.s
+        for k in sensors:
+            v = s.get(k)
+            if v is not None and not math.isnan(v[0]):
+                return False
+        return True
+
+    def accepted(self, sensor, t):
+        """Record an accepted measurement at t (what :meth:`update` does with accepted=True)."""
+        self.s[sensor] = (math.nan, float(t), 0)
+
     def streak(self, sensor):
         first, last, n = self.s.get(sensor, (math.nan, math.nan, 0))
         return (0.0 if math.isnan(first) else last - first), n
