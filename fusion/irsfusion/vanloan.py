@@ -232,7 +232,12 @@ def discretize(F, GQGt, dt):
 
     The block exponential is evaluated by scaling and squaring of its Taylor series, using its
     block-triangular structure instead of forming the 2n x 2n matrix:
-      * scaling: h = dt / 2^s with theta = h max(||F||_1, ||F||_inf) <= 0.5;
+      * balancing (:func:`_balance`): the series run on Fb = D^-1 F D and D^-1 GQGt D^-1 with
+        D diagonal, powers of 2 (exact), and the results are mapped back (Phi = D Phi_b D^-1,
+        Qd = D Qd_b D); the error-state F balances from a norm of 15-30 to below 0.1, so a 1-s
+        step needs no squaring; the early stop below is tightened by cond(D)^2 so that the
+        remainder bound holds in the original coordinates;
+      * scaling: h = dt / 2^s with theta = h max(||Fb||_1, ||Fb||_inf) <= 0.5;
       * Taylor series of the two blocks at h: Phi(h) = sum (F h)^k / k! and
         Qd(h) = sum_{k>=1} h^k/k! L^{k-1}(GQGt) with L(X) = F X + X F^T, ||h L|| <= 2 theta;
         the remainder bounds (theta^(m+1)/(m+1)! e^theta for Phi, (2 theta)^m / (m+1)! / (3 - e)
