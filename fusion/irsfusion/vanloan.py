@@ -164,19 +164,35 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
             Phi[i, j] = 0.0
         term[i, i] = 1.0
         Phi[i, i] = 1.0
-    phi_norm = 1.0
+    # one pass per term: the product, the division by k, the sum and the norms together
+    cur, nxt = term, work
+    ct = np.empty(n)
+    cp = np.empty(n)
     for k in range(1, VL_ORDER_PHI + 1):
-        _sparse_left(work, rowptr, cols, vals, term, n)
         inv = 1.0 / k
+        check = k % 2 == 1 or k == VL_ORDER_PHI  # norms are cheap but not free: every other term
+        if check:
+            for j in range(n):
+                ct[j] = 0.0
+                cp[j] = 0.0
         for i in range(n):
             for j in range(n):
-                term[i, j] = work[i, j] * inv
-                Phi[i, j] += term[i, j]
-        if k % 2 == 1 or k == VL_ORDER_PHI:  # norms are cheap but not free: every other term
-            tn = _norm1(term, n)
-            phi_norm = _norm1(Phi, n)
-            if tn <= stop * phi_norm:
-                break
+                nxt[i, j] = 0.0
+            for p in range(rowptr[i], rowptr[i + 1]):
+                c = cols[p]
+                v = vals[p]
+                for j in range(n):
+                    nxt[i, j] += v * cur[c, j]
+            for j in range(n):
+                t = nxt[i, j] * inv
+                nxt[i, j] = t
+                Phi[i, j] += t
+                if check:
+                    ct[j] += abs(t)
+                    cp[j] += abs(Phi[i, j])
+        cur, nxt = nxt, cur
+        if check and ct.max() <= stop * cp.max():
+            break
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
     for i in range(n):
@@ -188,17 +204,24 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
         for k in range(1, VL_ORDER_QD):
             _sparse_left(work, rowptr, cols, vals, tq, n)
             inv = 1.0 / (k + 1)
-            for i in range(n):
+            check = k % 2 == 1 or k == VL_ORDER_QD - 1
+            if check:
+                for j in range(n):
+                    ct[j] = 0.0
+            for i in range(n):  # symmetrize, sum and norm in one pass over the upper triangle
                 for j in range(i, n):
                     v = (work[i, j] + work[j, i]) * inv
                     tq[i, j] = v
                     tq[j, i] = v
-            for i in range(n):
-                for j in range(n):
-                    Qd[i, j] += tq[i, j]
-            if k % 2 == 1 or k == VL_ORDER_QD - 1:
-                if _norm1(tq, n) <= stop * _norm1(Qd, n):
-                    break
+                    Qd[i, j] += v
+                    if j != i:
+                        Qd[j, i] += v
+                    if check:
+                        ct[j] += abs(v)
+                        if j != i:
+                            ct[i] += abs(v)
+            if check and ct.max() <= stop * _norm1(Qd, n):
+                break
     # squaring of the block exponential, in the (Phi, Qd) coordinates:
     # Phi(2h) = Phi(h)^2,  Qd(2h) = Phi(h) Qd(h) Phi(h)^T + Qd(h)
     for _ in range(s):
