@@ -105,4 +105,5 @@ MEASUREMENTS = {m.name: m for m in (
     MeasurementInfo("zaru", "Zero angular rate (ZARU)", "zero angular rate", 3, "rad/s", ("x", "y", "z"), "zaru", True),
     MeasurementInfo("nhc", "Non-holonomic constraint (NHC)", "non-holonomic constraint", 2, "m/s", ("lateral", "vertical"),
                     "nhc", True),
+    MeasurementInfo("odo", "Odometer speed", "odometer speed", 1, "m/s", ("speed",), "odo", True),
 )}

@@ -11,6 +11,7 @@ GPS_VEL_COLUMNS = ("vn_mps", "ve_mps", "vd_mps")
 GPS_VEL_SD_COLUMNS = ("sd_vn_mps", "sd_ve_mps", "sd_vd_mps")  # a fix's own velocity 1-sigma
 GPS_QUALITY_COLUMN = "quality"  # a receiver's fix-quality flag ([gps] quality_accept)
 BARO_COLUMNS = ("t_s", "alt_m")
+ODOMETER_COLUMNS = ("t_s", "speed_mps")  # forward speed of the odometer point, signed (reverse < 0)
 ERROR_COLUMNS = (
     "err_north_m", "err_east_m", "err_down_m",
     "err_vn_mps", "err_ve_mps", "err_vd_mps",

@@ -70,6 +70,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
     from . import catalog, state
     from .measurements.baro import Baro
     from .measurements.gps import gm_states
+    from .measurements.odometer import blocks_of as odometer_blocks, odometer_config
     from .units import DEG
 
     em = catalog.error_model(cfg.error_model)
@@ -79,10 +80,12 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
                          f"{', '.join(nf.error_models)})")
     if frame != "ned" and getattr(getattr(cfg, "zupt", None), "enabled", False):
         raise ValueError(f'[filter.zupt] is not available in the {nf.label} frame (frame = "{frame}")')
+    if frame != "ned" and odometer_config(cfg).enabled:
+        raise ValueError(f'[filter.odometer] is not available in the {nf.label} frame (frame = "{frame}")')
     gps_states = gm_states(gps_spec, cfg)
     lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + Baro.blocks +
                                    (state.IMU_SCALE if cfg.scale_factor_states else ()) +
-                                   ((state.GPS,) if gps_states else ()))
+                                   ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -122,6 +125,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         sg_ned = np.array([gps_spec.gm_sigma_h_m, gps_spec.gm_sigma_h_m, gps_spec.gm_sigma_v_m])
         d[lay.GPS] = sg_ned
         qc[lay.W_GPS] = 2.0 * sg_ned**2 / gps_spec.gm_tau_s
+    if lay.ODO is not None:  # odometer scale factor, a random constant from its initial sigma
+        d[lay.ODO] = odometer_config(cfg).scale_factor_sd
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)
@@ -238,7 +243,7 @@ def measurements_in(df, t):
 
 
 def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, lever_arm_b=(0.0, 0.0, 0.0),
-              use_gps_velocity=True, record=None):
+              use_gps_velocity=True, record=None, odometer=None):
     """Closed-loop error-state EKF: the IRS mechanization at the IMU rate, covariance on a fixed
     grid every cov_interval_s, baro updates inside the compiled loop, the other measurement
     models (GPS position and velocity, ZUPT/ZARU when configured; :mod:`irsfusion.measurements`)
@@ -252,10 +257,11 @@ def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, 
     Returns (nav (n+1, 10), sd (n+1, n_states), est (n+1, n_states), innovations DataFrame,
     (gps epoch indices, their posterior 9x9 covariances)). One :func:`run_aided_chunk` from
     :func:`aided_start`. record: a smoother store (:class:`irsfusion.smoother.store.ForwardStore`)
-    receiving what the backward pass needs, or None."""
+    receiving what the backward pass needs, or None. odometer: t_s, speed_mps (applied with
+    ``[filter.odometer] enabled``; :mod:`irsfusion.measurements.odometer`)."""
     state = aided_start(t, dtheta, dv, dt, nav0, setup)
     return run_aided_chunk(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b, use_gps_velocity, final=True,
-                           record=record)[:5]
+                           record=record, odometer=odometer)[:5]
 
 
 INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2")
@@ -267,7 +273,7 @@ def _pad3(v):
 
 
 def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
-                       lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True):
+                       lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, odometer=None):
     """The measurement models of one chunk, in the filter's order at one IMU sample: the compiled
     baro model, then GPS position and velocity (those present), then the models derived from the
     IMU stream itself (:data:`irsfusion.measurements.IMU_DERIVED`: ZUPT/ZARU when configured);
@@ -282,11 +288,15 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
     for name, m in IMU_DERIVED.items():
         ms, carry[name] = m.for_chunk(setup, carry.get(name), state.row0, dtheta, dv, dt)
         models += ms
+    if odometer is not None and getattr(getattr(setup.cfg, "odometer", None), "enabled", False):
+        from .measurements.odometer import odometer_for_chunk
+
+        models.append(odometer_for_chunk(setup, t, odometer))  # the odometer log's speeds
     return baro_m, models, tuple(carry.items())
 
 
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
-                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None):
+                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None, odometer=None):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
     first chunk, then the state returned by the previous chunk; t[0] of a chunk is the previous
     chunk's t[-1]). gps and baro: the chunk's rows (:func:`measurements_in`). final: this chunk
@@ -329,7 +339,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     work = np.zeros((6, n, n))
 
     baro_m, models, carry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
-                                                use_gps_velocity)
+                                                use_gps_velocity, odometer)
     b_rec = np.zeros((len(baro_m.rows), 4))
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
     b_hidx, b_hval = baro_m.row()

@@ -16,6 +16,7 @@ from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from .measurements.recovery import ResetConfig
 from .measurements.nhc import NhcConfig
+from .measurements.odometer import OdometerConfig
 from .measurements.zupt import ZuptConfig
 from .greatcircle import _ROUTE_TOP_KEYS, NavConfig, RouteScenario, RouteSegment, RouteStart, build_route
 from .trajectory import InitialState, Segment
@@ -75,6 +76,7 @@ class FilterConfig:
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
     reset: ResetConfig = ResetConfig()  # [filter.reset]: reset to a sensor rejected for a timeout (measurements.recovery)
     nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)
+    odometer: OdometerConfig = OdometerConfig()  # [filter.odometer]: wheel-speed aiding from an odometer log (off)
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:

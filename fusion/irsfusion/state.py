@@ -11,6 +11,8 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
     BARO   1     baro measurement (measurements/baro) W_BARO
     SG, SA 3+3   IMU scale factors, optional          W_SG, W_SA
     GPS    3     GPS position Gauss-Markov error, optional (measurements/gps) W_GPS
+    ODO    1     odometer scale-factor error, optional (measurements/odometer) -  (random constant)
+    LEVER  3     GPS antenna lever-arm error, body x y z, optional (measurements/gps) -  (random constant)
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -69,10 +71,12 @@ IMU_SCALE = (SG, SA)
 # aiding-sensor errors (contributed by their measurement models)
 BARO = StateBlock("BARO", 1, "W_BARO", "")
 GPS = StateBlock("GPS", 3, "W_GPS", "NED")
+ODO = StateBlock("ODO", 1, None, "")  # odometer scale factor, a random constant (the tyre's rolling radius)
+LEVER = StateBlock("LEVER", 3, None, "xyz")  # GPS antenna lever arm in the body frame, a random constant
 
 
 class LayoutIndex(NamedTuple):
-    """Start index of every block in the error state (POS .. GPS, then n) and in the noise input
+    """Start index of every block in the error state (POS .. LEVER, then n) and in the noise input
     (W_GYRO .. W_GPS, then n_noise); -1 for a block the layout does not contain. A numba-
     compatible named tuple: the compiled kernels read ``lay.BG``, never a position."""
 
@@ -85,6 +89,8 @@ class LayoutIndex(NamedTuple):
     SG: int
     SA: int
     GPS: int
+    ODO: int
+    LEVER: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -126,6 +132,8 @@ class StateLayout:
     n_noise: int
     GPS: slice | None = None
     W_GPS: slice | None = None
+    ODO: slice | None = None
+    LEVER: slice | None = None
     blocks: tuple = ()
 
     @property

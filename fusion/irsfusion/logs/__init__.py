@@ -8,6 +8,7 @@ CSV schema (the simulator writes the same columns, floats at full precision)
 ``gps.csv``   ``GPS_COLUMNS`` [+ ``GPS_SD_COLUMNS``] [+ ``GPS_VEL_COLUMNS``] (optional groups are
               all-or-none).
 ``baro.csv``  ``BARO_COLUMNS``.
+``odometer.csv`` ``ODOMETER_COLUMNS`` (forward speed, signed; `[filter.odometer]`).
 ``truth.csv`` ``TRUTH_COLUMNS``.
 A rate log becomes increments as rate sample at t_k x (t_k - t_{k-1}) (the sample is taken as the
 mean rate over the interval that ends at it); the first row, whose interval is unknown, uses the
@@ -64,6 +65,7 @@ from ..columns import (  # the column names are defined once, in columns.py, and
     GPS_VEL_SD_COLUMNS,
     IMU_INC_COLUMNS,
     IMU_RATE_COLUMNS,
+    ODOMETER_COLUMNS,
     TRUTH_COLUMNS,
 )
 from .schema import (
@@ -99,6 +101,7 @@ from .imu import (
 from .tables import (
     load_gps,
     load_baro,
+    load_odometer,
     load_truth,
     check_overlap,
     check_altitude_units,
@@ -117,7 +120,7 @@ __all__ = [
     "IMU_RATE_COLUMNS", "TRUTH_COLUMNS", "GAP", "AFTER_DROP", "LogError", "LogWarning", "ImuLog",
     "load_imu", "iter_imu_chunks", "concat_imu", "imu_log_from_frame", "load_gps", "load_baro",
     "load_truth", "check_overlap", "check_altitude_units", "import_kfgins", "export_kfgins",
-    "AxesMapping", "remap_axes",
+    "AxesMapping", "remap_axes", "ODOMETER_COLUMNS", "load_odometer",
 ]
 # The module-level constants (flags' companions, unit-sanity thresholds, KF-GINS names) of the
 # single logs.py, still importable from irsfusion.logs now that they live in the sub-modules.

@@ -54,6 +54,9 @@ LATLON_MIN_SPEED_MPS = 5.0  # velocity samples slower than this do not enter the
 ALT_MAX_M = 30000.0
 ALT_MIN_M = -1000.0
 FT_RATIO_BAND = (2.8, 3.8)  # 1 / 0.3048 = 3.281, +-15 % for baro-vs-GPS offsets and noise
+# Odometer speed: a road vehicle stays below 100 m/s (360 km/h); a larger |speed_mps| is a unit
+# slip (km/h, mm/s) or a corrupt reading
+ODO_MAX_SPEED_MPS = 100.0
 
 KFGINS_FILES = {"imu": "imu.txt", "gps": "gnss.txt", "truth": "truth.nav"}  # export_kfgins names
 SECONDS_PER_WEEK = 604800.0

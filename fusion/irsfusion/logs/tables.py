@@ -16,6 +16,7 @@ from ..columns import (
     GPS_SD_COLUMNS,
     GPS_VEL_COLUMNS,
     GPS_VEL_SD_COLUMNS,
+    ODOMETER_COLUMNS,
     TRUTH_COLUMNS,
 )
 from ..units import FT
@@ -26,6 +27,7 @@ from .schema import (
     LATLON_MIN_SPEED_MPS,
     LATLON_NEAR_ZERO,
     LATLON_RAD_MAX_SPEED_MPS,
+    ODO_MAX_SPEED_MPS,
     LogError,
     _TimeFilter,
     _blocks,
@@ -153,6 +155,17 @@ def load_gps(path, check_units: bool = True, ignore_extra: bool = False) -> pd.D
 def load_baro(path, check_units: bool = True) -> pd.DataFrame:
     """Barometric altitude: BARO_COLUMNS, float64; same row rules as :func:`load_gps`."""
     return _table(Path(path), BARO_COLUMNS, (), check_units, _check_alt)
+
+
+def _check_speed(path, df, lines, check_units):
+    _range_check(path, df, lines, "speed_mps", -ODO_MAX_SPEED_MPS, ODO_MAX_SPEED_MPS,
+                 f"[-{ODO_MAX_SPEED_MPS:g}, {ODO_MAX_SPEED_MPS:g}] m/s (a road vehicle's speed; km/h given as m/s?)")
+
+
+def load_odometer(path, check_units: bool = True) -> pd.DataFrame:
+    """Odometer forward speed: ODOMETER_COLUMNS (t_s, speed_mps), float64; same row rules as
+    :func:`load_gps`; a |speed_mps| above ODO_MAX_SPEED_MPS is refused with its line."""
+    return _table(Path(path), ODOMETER_COLUMNS, (), check_units, _check_speed)
 
 
 def load_truth(path, check_units: bool = True) -> pd.DataFrame:

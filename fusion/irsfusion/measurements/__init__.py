@@ -26,10 +26,13 @@ from .base import Epoch, Measurement, apply_epoch
 from .baro import Baro
 from .gps import GpsPosition, GpsVelocity
 from .nhc import NhcConfig, NonHolonomic
+from .odometer import Odometer, OdometerConfig
 from .zupt import ZeroAngularRate, ZeroVelocity, ZuptConfig
 
-MODELS = {m.name: m for m in (Baro, GpsPosition, GpsVelocity, ZeroVelocity, ZeroAngularRate, NonHolonomic)}
+MODELS = {m.name: m for m in (Baro, GpsPosition, GpsVelocity, ZeroVelocity, ZeroAngularRate, NonHolonomic,
+                                Odometer)}
 IMU_DERIVED = {"zupt": zupt, "nhc": nhc}
 
 __all__ = ["Epoch", "Measurement", "apply_epoch", "Baro", "GpsPosition", "GpsVelocity", "ZeroVelocity",
-           "ZeroAngularRate", "ZuptConfig", "NonHolonomic", "NhcConfig", "MODELS", "IMU_DERIVED"]
+           "ZeroAngularRate", "ZuptConfig", "NonHolonomic", "NhcConfig", "Odometer", "OdometerConfig", "MODELS",
+           "IMU_DERIVED"]

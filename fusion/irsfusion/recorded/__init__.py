@@ -21,6 +21,7 @@ optional; a full commented example is ``examples/demo_run.toml``)::
     imu = "imu.csv"               # kfgins: "imu.txt"
     gps = "gps.csv"               # csv only; kfgins: gnss = "gnss.txt"
     baro = "baro.csv"             # optional, our CSV schema in both formats
+    odometer = "odometer.csv"     # optional forward-speed log t_s, speed_mps ([filter.odometer])
     truth = "truth.csv"           # optional reference; kfgins: "truth.nav"
     check_units = true            # unit-sanity tests of logs.py
     [imu]

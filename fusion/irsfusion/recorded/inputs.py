@@ -80,6 +80,7 @@ class Inputs:
     info: dict
     whole: logs.ImuLog | None  # the whole IMU log when not streaming
     bridger: Bridger | None = None  # the IMU gaps and outliers bridged (imugaps), filled as chunks are read
+    odometer: pd.DataFrame | None = None  # t_s, speed_mps on the common time base ([filter.odometer])
 
 
 def gap_config(rf: RunFile) -> GapConfig:
@@ -160,4 +161,10 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
                            velocity_sd_columns=set(GPS_VEL_SD_COLUMNS) <= set(gps.columns),
                            implausible_sd=n_bad_sd, implausible_sd_first_t_s=bad_t, max_sd_m=rf.gps.max_sd_m)
     info["imu_stamp"] = rf.imu.stamp
-    return Inputs(chunks, gps, baro, truth, info, whole, bridger)
+    odo = None
+    if rf.odometer_path is not None:  # [logs] odometer: read and checked; applied with [filter.odometer] enabled
+        odo = logs.load_odometer(rf.odometer_path, check_units=lg.check_units)
+        info["odometer"] = {**_frame_info(odo, rf.odometer_path, rf.odometer.time_offset_s),
+                            "used": bool(rf.filter.odometer.enabled)}
+        odo = _shift_frame(odo, rf.odometer.time_offset_s)
+    return Inputs(chunks, gps, baro, truth, info, whole, bridger, odo)

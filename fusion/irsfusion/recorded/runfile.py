@@ -19,7 +19,7 @@ __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSec
 FORMATS = ("csv", "kfgins", "rtkexplorer")
 IMU_STAMPS = ("end", "mid", "start")  # [imu] stamp: where in its interval a sample is time-tagged
 SHARED_VAR = "${IRSFUSION_SHARED}"  # in [logs] folder: $IRSFUSION_SHARED, else the shared/ folder beside the checkout
-_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "initial", "filter")
+_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,6 +28,7 @@ class LogsSection:
     gps: str | None = None
     gnss: str | None = None
     baro: str | None = None
+    odometer: str | None = None  # forward-speed log t_s, speed_mps (used with [filter.odometer] enabled)
     truth: str | None = None
     format: str = "csv"
     check_units: bool = True
@@ -110,6 +111,15 @@ class BaroSection:
     time_offset_s: float = 0.0
 
 
+@dataclasses.dataclass(frozen=True)
+class OdometerSection:
+    time_offset_s: float = 0.0  # added to the odometer log's t_s
+
+    def validate(self):
+        if not math.isfinite(self.time_offset_s):
+            raise ValueError(f"time_offset_s must be finite, got {self.time_offset_s!r}")
+
+
 _GROUPS = (("lat_deg", "lon_deg", "alt_m"), ("vn_mps", "ve_mps", "vd_mps"), ("roll_deg", "pitch_deg", "yaw_deg"))
 
 
@@ -173,6 +183,8 @@ class RunFile:
     imu_spec: object
     gps_spec: object
     baro_spec: object | None
+    odometer_path: Path | None = None  # [logs] odometer
+    odometer: OdometerSection | None = None
 
 
 def _alignment_value(v, path):
@@ -251,11 +263,15 @@ def load_runfile(path) -> RunFile:
     gps_key = "gps" if lg.format == "csv" else "gnss"
     imu_p, gps_p = file_of("imu", lg.imu), file_of(gps_key, getattr(lg, gps_key))
     baro_p, truth_p = file_of("baro", lg.baro), file_of("truth", lg.truth)
+    odo_p = file_of("odometer", lg.odometer)
     imu = from_mapping(ImuSection, data["imu"], path, "imu")
     gps = from_mapping(GpsSection, data.get("gps", {}), path, "gps")
     if "baro" in data and baro_p is None:
         raise ConfigError(f"{where(path, 'baro')}: a [baro] table without [logs] baro (the baro log)")
     baro = from_mapping(BaroSection, data.get("baro", {}), path, "baro") if baro_p is not None else None
+    if "odometer" in data and odo_p is None:
+        raise ConfigError(f"{where(path, 'odometer')}: an [odometer] table without [logs] odometer (the odometer log)")
+    odo = from_mapping(OdometerSection, data.get("odometer", {}), path, "odometer") if odo_p is not None else None
     init_data = dict(data.get("initial", {})) if isinstance(data.get("initial", {}), dict) else data["initial"]
     align_v = _alignment_value(init_data.pop("alignment"), path) if isinstance(init_data, dict) and "alignment" in init_data else None
     initial = from_mapping(InitialSection, init_data, path, "initial")
@@ -272,9 +288,12 @@ def load_runfile(path) -> RunFile:
                 raise ConfigError(f"{where(path, 'filter', k)}: in a run file the filter believes the [{k[:-5]}] spec; "
                                   "give it there")
     filt = from_mapping(FilterConfig, fdata, path, "filter")
+    if filt.odometer.enabled and odo_p is None:
+        raise ConfigError(f"{where(path, 'filter.odometer', 'enabled')}: true needs [logs] odometer = \"...\" (a "
+                          "t_s, speed_mps log)")
     imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
     gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
     baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
     return RunFile(path, data.get("name", path.stem), data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
                    imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
-                   imu_spec, gps_spec, baro_spec)
+                   imu_spec, gps_spec, baro_spec, odo_p, odo)

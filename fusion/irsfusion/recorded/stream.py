@@ -214,6 +214,7 @@ class AidedStream:
         _check_fix_sd(rf, inp.gps, self.setup)
         self.baro_all = inp.baro
         self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
+        self.odo = inp.odometer if init.cfg.odometer.enabled else None  # [filter.odometer]
         self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m)
         # a periodic outage is in the run when it ends by the run's end: read that far ahead
         self.lookahead_s = max([it[1] for it in items if it[0] == "every"], default=0.0)
@@ -287,10 +288,11 @@ class AidedStream:
         after = (lambda df: df[df.t_s > self.t0 + MATCH_TOL_S])  # the start state needs no correction
         g, _ = remove_fixes(after(measurements_in(self.gps, T)), self._windows(t_known))
         b = after(measurements_in(self.baro, T)) if self.baro is not None else None
+        o = after(measurements_in(self.odo, T)).reset_index(drop=True) if self.odo is not None else None
         nav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
             T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
             self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final,
-            record=self.smoother.store if self.smoother is not None else None)
+            record=self.smoother.store if self.smoother is not None else None, odometer=o)
         self.acc.add(jbase, T, nav, (sd, est))
         if self.smoother is not None:
             self.smoother.on_chunk(jbase, T, nav, nidx, self.truth)
