@@ -150,6 +150,9 @@ def test_odometer_scale_factor_and_consistency(car):
     after = odo.t_s.to_numpy() > res.t[0]
     assert n == int(after.sum())  # and each one after the navigation start applied once
     assert not runs["none"].summary["input"].get("odometer")
+    sf = res.summary["odometer_scale_factor"]  # at the run's end, in ppm
+    assert abs(sf["estimated_ppm"] - co.ODO_SCALE * 1e6) < 3.0 * sf["sd_ppm"] and sf["sd_ppm"] < 600.0
+    assert "odometer_scale_factor" not in runs["odometer_no_scale_state"].summary
 
 
 # ---- bad values: file, key, value; exit 2; nothing written -----------------------------------------

@@ -82,10 +82,13 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         raise ValueError(f'[filter.zupt] is not available in the {nf.label} frame (frame = "{frame}")')
     if frame != "ned" and odometer_config(cfg).enabled:
         raise ValueError(f'[filter.odometer] is not available in the {nf.label} frame (frame = "{frame}")')
+    if frame != "ned" and getattr(cfg, "gps_lever_arm_states", False):
+        raise ValueError(f'[filter] gps_lever_arm_states is not available in the {nf.label} frame (frame = "{frame}")')
     gps_states = gm_states(gps_spec, cfg)
     lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + Baro.blocks +
                                    (state.IMU_SCALE if cfg.scale_factor_states else ()) +
-                                   ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg))
+                                   ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg) +
+                                   ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -127,6 +130,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         qc[lay.W_GPS] = 2.0 * sg_ned**2 / gps_spec.gm_tau_s
     if lay.ODO is not None:  # odometer scale factor, a random constant from its initial sigma
         d[lay.ODO] = odometer_config(cfg).scale_factor_sd
+    if lay.LEVER is not None:  # GPS antenna lever arm, a random constant about the configured one
+        d[lay.LEVER] = cfg.gps_lever_arm_sd_m
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)

@@ -77,6 +77,10 @@ class FilterConfig:
     reset: ResetConfig = ResetConfig()  # [filter.reset]: reset to a sensor rejected for a timeout (measurements.recovery)
     nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)
     odometer: OdometerConfig = OdometerConfig()  # [filter.odometer]: wheel-speed aiding from an odometer log (off)
+    # estimate the GPS antenna lever arm (3 states LEVER, body axes; measurements/gps.lever_columns), started
+    # from the configured lever arm with this 1-sigma per axis
+    gps_lever_arm_states: bool = False
+    gps_lever_arm_sd_m: float = 1.0
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:
@@ -85,6 +89,9 @@ class FilterConfig:
             raise ValueError(f"cov_interval_s must be in (0, 1], got {self.cov_interval_s}")
         if not 0.5 < self.gate_probability < 1.0:
             raise ValueError(f"gate_probability must be in (0.5, 1), got {self.gate_probability}")
+        if not (np.isfinite(self.gps_lever_arm_sd_m) and self.gps_lever_arm_sd_m > 0):
+            raise ValueError(f"gps_lever_arm_sd_m must be a finite number > 0 (m, 1 sigma per axis), "
+                             f"got {self.gps_lever_arm_sd_m!r}")
         # initial sigmas: zero means "known exactly" (P0 = 0 is a valid covariance), negative is refused
         for name in ("init_pos_sd_m", "init_vel_sd_mps", "init_att_sd_deg"):
             v = getattr(self, name)

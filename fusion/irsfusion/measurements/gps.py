@@ -10,6 +10,14 @@ e_hat(t) = e_hat exp(-dt / tau) (Brown & Hwang 4th ed. Sec. 2.9).
 Velocity (:func:`irsfusion.sensors.gps.gps_velocity_measurement`): z = v + C~ (w_eb x l) - v_gps,
 w_eb the last corrected gyro rate minus the earth rate (the transport rate neglected,
 < 3e-5 rad/s). A fix whose position fails the gate is discarded whole (``after``).
+
+Lever-arm states (``[filter] gps_lever_arm_states``, block LEVER; Groves 2013 Sec. 14.3.1): the
+rows are formed with the estimated lever arm l^ = l_cfg + est[LEVER], and the state is the
+remaining error dl = l - l^ (true - estimate, like every sensor-error state: fed back by
+est += dl). The receiver reports the antenna at r + C l, the INS predicts r~ + C~ l^, so
+    position: z = ... + C (l^ - l) = ... - C dl                     H[:, LEVER] = -C_b^n
+    velocity: z = ... + C (w_eb x (l^ - l)) = ... - C [w_eb x] dl   H[:, LEVER] = -C_b^n [w_eb x]
+(:func:`lever_columns`).
 """
 
 from __future__ import annotations
@@ -22,8 +30,32 @@ from .. import earth
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LON, NAV_QUAT, NAV_VEL, VD, VE, VN
+from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, VD, VE, VN
 from .base import Epoch, Measurement, epoch_rows
+
+
+def lever_estimate(lever_cfg, est, layout):
+    """The lever arm the rows use: the configured one plus the accumulated estimate of the
+    LEVER states (the configured one without them)."""
+    if layout.LEVER is None:
+        return lever_cfg
+    return lever_cfg + est[layout.LEVER]
+
+
+def lever_columns(H, layout, quat_nb, w_eb=None):
+    """Write the LEVER columns of a GPS position row block (``w_eb`` None: H[:, LEVER] = -C_b^n)
+    or velocity row block (``w_eb`` (3,) rad/s: H[:, LEVER] = -C_b^n [w_eb x]), module docstring;
+    nothing without the states."""
+    sl = layout.LEVER
+    if sl is None:
+        return H
+    c_nb = quat_to_mat(tuple(quat_nb))
+    if w_eb is None:
+        H[:, sl] = -c_nb
+    else:
+        wx = np.array([[0.0, -w_eb[2], w_eb[1]], [w_eb[2], 0.0, -w_eb[0]], [-w_eb[1], w_eb[0], 0.0]])
+        H[:, sl] = -c_nb @ wx
+    return H
 
 
 def gm_states(gps_spec, cfg) -> bool:
@@ -79,7 +111,7 @@ class GpsPosition(Measurement):
         self.layout = layout
         self.lever = np.asarray(lever_arm_b, float)
         self.sigma_ne_m, self.sigma_d_m, self.gm_tau_s = float(sigma_ne_m), float(sigma_d_m), float(gm_tau_s)
-        self.blocks = (GPS,) if layout.GPS is not None else ()
+        self.blocks = ((GPS,) if layout.GPS is not None else ()) + ((LEVER,) if layout.LEVER is not None else ())
         self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
         self.lat, self.lon, self.alt = lat, lon, alt  # rad, rad, m
         self.back = np.zeros(len(self.rows)) if back is None else back
@@ -87,9 +119,11 @@ class GpsPosition(Measurement):
 
     def measure(self, j: int, ep: Epoch):
         nav = ep.nav
+        lever = lever_estimate(self.lever, ep.est, self.layout)
         z, H, R = gps_sensor.gps_position_measurement(nav[LAT], nav[LON], nav[ALT], nav[NAV_QUAT], self.lat[j],
-                                                      self.lon[j], self.alt[j], self.lever, self.sigma_ne_m,
+                                                      self.lon[j], self.alt[j], lever, self.sigma_ne_m,
                                                       self.sigma_d_m, self.layout.n)
+        lever_columns(H, self.layout, nav[NAV_QUAT])
         if self.var is not None:
             R = np.diag(self.var[j])
         if self.back[j] != 0.0:  # the fix is older than the IMU sample: move the INS back along v
@@ -123,8 +157,10 @@ class GpsVelocity(Measurement):
         # increment minus the earth rate (transport rate neglected, < 3e-5 rad/s)
         c_bn = quat_to_mat(tuple(nav[NAV_QUAT])).T
         w_eb = ep.prev[:3] / ep.dt_prev - c_bn @ np.array(earth.omega_ie_n(nav[LAT]))
-        z, H, R = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], *self.vel[j], self.lever,
+        lever = lever_estimate(self.lever, ep.est, self.layout)
+        z, H, R = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], *self.vel[j], lever,
                                                       w_eb, self.sigma_mps, self.layout.n)
+        lever_columns(H, self.layout, nav[NAV_QUAT], w_eb)
         if self.var is not None:
             R = np.diag(self.var[j])
         return z, H, R

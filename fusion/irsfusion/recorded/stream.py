@@ -343,6 +343,7 @@ class AidedStream:
                 "rows_used": (len(g), None if b is None else len(b))}
         if self.truth is not None:
             summ["truth_gap_excluded"] = self.truth_gap_excluded
+        summ.update(estimated_constants(rf, self.state, lay))
         if self.truth is not None:
             summ["components"] = metrics.component_table(acc.err)
         if wins:
@@ -357,6 +358,26 @@ class AidedStream:
         nav, sd, est = self.full if self.full is not None else (None, None, None)
         arrays = dict(aided_nav=nav, aided_sd=sd, aided_est=est, innovations=innov, setup=setup, gps_used=g, baro_used=b)
         return frames, summ, arrays
+
+
+def estimated_constants(rf, state, lay) -> dict:
+    """The optional random-constant states at the run's end, for summary.json: the GPS antenna
+    lever arm (``gps_lever_arm``: configured, estimated = configured + est[LEVER], sd; m, body
+    x y z) and the odometer scale factor (``odometer_scale_factor``: estimate and sd, ppm)."""
+    out = {}
+    if state is None:
+        return out
+    sd = np.sqrt(np.diag(state.P))
+    if lay.LEVER is not None:
+        cfg = np.asarray(rf.gps.lever_arm_m, float)
+        out["gps_lever_arm"] = {"configured_m": cfg.tolist(), "estimated_m": (cfg + state.est[lay.LEVER]).tolist(),
+                                "sd_m": sd[lay.LEVER].tolist()}
+    if lay.ODO is not None:
+        from ..units import PPM
+
+        out["odometer_scale_factor"] = {"estimated_ppm": float(state.est[lay.ODO][0]) / PPM,
+                                        "sd_ppm": float(sd[lay.ODO][0]) / PPM}
+    return out
 
 
 def gps_lag(rf, acc, gps):
