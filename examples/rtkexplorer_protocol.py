@@ -3,9 +3,10 @@ src/GNSS_IMU.py "simulated coast intervals"): GNSS withheld for 15 s, the first 
 the first GNSS epoch, then every 45 s (15 s coasting, 30 s with GNSS: "delay between coasts is
 twice length of coast"), the last ending by 30 s before the last GNSS epoch. Scored: the
 horizontal error at the end of each outage (the last withheld RTK fix before GNSS returns)
-against that fix: mean, RMS, max, with and without ZUPT and NHC.
+against that fix: mean, RMS, max, with and without ZUPT and NHC; with ``--smooth`` also the
+RTS-smoothed solution's (``irsfusion run --smooth``) at the same epochs.
 
-    IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv]
+    IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv] [--smooth]
 
 (without IRSFUSION_SHARED the data are looked up in shared/ beside the checkout).
 """
@@ -16,7 +17,10 @@ import argparse
 import dataclasses
 import math
 import sys
+import tempfile
 from pathlib import Path
+
+import numpy as np
 
 import pandas as pd
 
@@ -43,8 +47,9 @@ def variants(rf):
         yield name, dataclasses.replace(rf, filter=f)
 
 
-def run_protocol(runfile=RUNFILE, names=None):
-    """[(variant, outage_stats rows, outage_summary)] of the protocol; names: the variants to run."""
+def run_protocol(runfile=RUNFILE, names=None, smooth=False):
+    """[(variant, outage_stats rows, outage_summary, smoothed_outage_stats rows or None)] of the
+    protocol; names: the variants to run; smooth: also the RTS-smoothed solution."""
     rf = recorded.load_runfile(runfile)
     gps = pd.read_csv(rf.gps_path, usecols=["t"])
     wins = outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
@@ -53,25 +58,58 @@ def run_protocol(runfile=RUNFILE, names=None):
     out = []
     for name, v in variants(rf):
         if names is None or name in names:
-            s = recorded.run_logs(v, gps_outages=rel).summary
-            out.append((name, s["outage_stats"], s["outage_summary"]))
+            if smooth:
+                with tempfile.TemporaryDirectory() as tmp:
+                    res = recorded.run_logs(v, gps_outages=rel, smooth_dir=Path(tmp))
+                sm = [dict(o, hor_err_max_in_m=_max_inside(res.frames["smoothed"], w),
+                           forward_hor_err_max_in_m=_max_inside(res.frames["aided"], w))
+                      for o, w in zip(res.summary["smoothed_outage_stats"], wins)]
+            else:
+                res, sm = recorded.run_logs(v, gps_outages=rel), None
+            s = res.summary
+            out.append((name, s["outage_stats"], s["outage_summary"], sm))
     return out
+
+
+def _max_inside(frame, win):
+    """The largest horizontal error of a solution table (aided.csv / smoothed.csv rows) inside
+    the outage window (absolute start, duration)."""
+    t = frame.t_s.to_numpy()
+    inside = (t > win[0]) & (t < win[0] + win[1])
+    h = np.hypot(frame.err_north_m.to_numpy()[inside], frame.err_east_m.to_numpy()[inside])
+    return float(np.nanmax(h)) if np.isfinite(h).any() else math.nan  # rows outside the truth: NaN
+
+
+def _stats(x):
+    x = np.asarray(x, float)
+    return float(x.mean()), float(np.sqrt(np.mean(x * x))), float(x.max())
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--csv", type=Path, help="write the per-outage errors here")
+    ap.add_argument("--smooth", action="store_true", help="also score the RTS-smoothed solution")
     args = ap.parse_args(argv)
-    res = run_protocol()
+    res = run_protocol(smooth=args.smooth)
     rows = []
-    print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}")
-    for name, stats, summ in res:
+    print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}" +
+          ("   output rows, end: forward | smoothed; largest inside, mean / max: forward | smoothed (m)"
+           if args.smooth else ""))
+    for name, stats, summ, sm in res:
         h = summ["hor_err_end_m"]
-        print(f"{name:10s} {summ['n']:3d} {h['mean']:8.3f} {h['rms']:8.3f} {h['max']:8.3f}")
-        for o in stats:
+        line = f"{name:10s} {summ['n']:3d} {h['mean']:8.3f} {h['rms']:8.3f} {h['max']:8.3f}"
+        if sm is not None:
+            line += "   {:.3f} / {:.3f} / {:.3f} | {:.3f} / {:.3f} / {:.3f}".format(
+                *_stats([o["forward_hor_err_end_m"] for o in sm]), *_stats([o["hor_err_end_m"] for o in sm]))
+            fi, si = _stats([o["forward_hor_err_max_in_m"] for o in sm]), _stats([o["hor_err_max_in_m"] for o in sm])
+            line += f"   {fi[0]:.3f} / {fi[2]:.3f} | {si[0]:.3f} / {si[2]:.3f}"
+        print(line)
+        for i, o in enumerate(stats):
             rows.append({"variant": name, "start_s": o["start_s"], "start_after_nav_start_s": o["start_after_nav_start_s"],
                          "t_end_eval_s": o["t_end_eval_s"], "hor_err_end_m": o["hor_err_end_m"],
-                         "ver_err_end_m": o["ver_err_end_m"], "reconverge_s": o["reconverge_s"]})
+                         "ver_err_end_m": o["ver_err_end_m"], "reconverge_s": o["reconverge_s"],
+                         "smoothed_hor_err_end_m": sm[i]["hor_err_end_m"] if sm is not None else math.nan,
+                         "smoothed_hor_err_max_in_m": sm[i]["hor_err_max_in_m"] if sm is not None else math.nan})
     if args.csv:
         pd.DataFrame(rows).to_csv(args.csv, index=False)
     bad = [r for r in rows if not math.isfinite(r["hor_err_end_m"])]

@@ -37,7 +37,7 @@ def test_protocol_zupt_nhc_end_of_outage_errors():
     (a consumer MEMS coasting 15 s: a 0.05 m/s^2 residual acceleration error alone gives
     0.5 a t^2 = 5.6 m), and the summary's mean/RMS/max are those of the list."""
     p = _protocol()
-    ((name, stats, summ),) = p.run_protocol(names=["ZUPT+NHC"])
+    ((name, stats, summ, _),) = p.run_protocol(names=["ZUPT+NHC"])
     h = [o["hor_err_end_m"] for o in stats]
     assert len(h) == 11 and all(math.isfinite(x) and x < 15.0 for x in h)
     assert summ["hor_err_end_m"]["max"] == pytest.approx(max(h))
