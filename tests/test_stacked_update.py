@@ -96,8 +96,9 @@ def test_gate_blocks_rejects_what_its_threshold_says():
         assert (k == 2) == ok and st[0] == (stacked.ACCEPTED if ok else stacked.REJECTED)
 
 
-@pytest.mark.parametrize("model, gps_states, per_fix_var", [("psi", False, False), ("phi", True, True)])
-def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix_var):
+@pytest.mark.parametrize("model, gps_states, per_fix_var, lever_states",
+                         [("psi", False, False, False), ("phi", True, True, False), ("psi", True, False, True)])
+def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix_var, lever_states):
     """GIVEN a filter mid-flight (the short scenario's state after 300 s of aiding, lever arm,
     a fix older than the IMU sample) WHEN one GPS epoch (position + velocity) goes through the
     compiled kernel and through GpsPosition/GpsVelocity.measure + the stacked generic path THEN
@@ -108,9 +109,11 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
     from irsfusion.simulate import simulate
 
     sc = load_scenario("short")
-    cfg = dataclasses.replace(sc.filter, error_model=model, gps_error_states=gps_states)
+    cfg = dataclasses.replace(sc.filter, error_model=model, gps_error_states=gps_states,
+                              gps_lever_arm_states=lever_states)
     sim = simulate(dataclasses.replace(sc, filter=cfg))
     setup = navigator.filter_setup(cfg, sim.imu_spec, sim.gps_spec, sim.baro_spec)
+    assert (setup.layout.LEVER is not None) == lever_states
     k = 30000 if len(sim.dt) > 30000 else len(sim.dt) // 2
     nav, sd, est, _, _, st = navigator.run_aided_chunk(sim.truth.t[:k + 1], sim.imu.dtheta[:k], sim.imu.dv[:k],
                                                        sim.dt[:k], navigator.aided_start(sim.truth.t, sim.imu.dtheta,
@@ -130,8 +133,10 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
     t = sim.truth.t[k - 1:k + 2]
     pos, vel = mg.gps_for_chunk(setup, t, g, np.array([1.5, -0.5, -2.0]), True)
     j = 0
-    ep1 = Epoch(float(t[1]), st.nav.copy(), st.est.copy() + (0.3 if gps_states else 0.0), st.prev.copy(), float(sim.dt[k - 1]),
-                float(t[1]) - 7.0)
+    est1 = st.est.copy() + (0.3 if gps_states else 0.0)
+    if lever_states:
+        est1[setup.layout.LEVER] = (0.2, -0.1, 0.3)  # an estimated lever-arm correction
+    ep1 = Epoch(float(t[1]), st.nav.copy(), est1, st.prev.copy(), float(sim.dt[k - 1]), float(t[1]) - 7.0)
     ep2 = dataclasses.replace(ep1, nav=ep1.nav.copy(), est=ep1.est.copy())
     gate = stacked.Gate(setup.gate_probability)
     needs_T = setup.error_model.needs_T
