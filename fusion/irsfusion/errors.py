@@ -391,6 +391,17 @@ def nav_error(nav_c, nav_t, model, lay, dx):
 
 
 @njit(cache=True)
+def nav_error_rows(nav_c, nav_t, model, lay, out):
+    """:func:`nav_error` of every row of ``nav_c`` (m, 10) against ``nav_t`` (m, 10) into
+    ``out`` (m, >= 9): one compiled loop instead of one call per row (Monte Carlo reductions)."""
+    dx = np.zeros(out.shape[1])
+    for j in range(nav_c.shape[0]):
+        nav_error(nav_c[j], nav_t[j], model, lay, dx)
+        for i in range(out.shape[1]):
+            out[j, i] = dx[i]
+
+
+@njit(cache=True)
 def inject_error(nav_t, dx, model, lay):
     """The computed state whose error with respect to nav_t is the POS/VEL/ATT part of dx
     (inverse of :func:`nav_error`); used to build perturbed runs."""

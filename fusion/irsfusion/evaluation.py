@@ -78,14 +78,14 @@ def model_errors(nav, ref, model, lay_ints, frame="ned") -> np.ndarray:
     from . import errors
 
     out = np.empty((len(nav), N_NAV_ERR))
+    if frame == "ned":  # one compiled loop over the rows
+        errors.nav_error_rows(np.ascontiguousarray(nav, float), np.ascontiguousarray(ref, float), model, lay_ints, out)
+        return out
     dx = np.zeros(N_NAV_ERR)
     for j in range(len(nav)):
-        if frame == "ned":
-            errors.nav_error(np.ascontiguousarray(nav[j]), ref[j], model, lay_ints, dx)
-        else:
-            from . import wander, wander_errors
+        from . import wander, wander_errors
 
-            wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
+        wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
         out[j] = dx
     return out
 
@@ -98,11 +98,14 @@ def nees_series(nav, ref, p9, model, layout, frame="ned") -> np.ndarray:
     (:func:`model_errors`)."""
     e = model_errors(nav, ref, model, layout.ints, frame)
     out = np.empty((len(e), 4))
-    for j in range(len(e)):
-        p = p9[j]
-        out[j, 0] = e[j] @ np.linalg.solve(p, e[j])
-        for b, sl in enumerate((layout.POS, layout.VEL, layout.ATT)):
-            out[j, 1 + b] = e[j, sl] @ np.linalg.solve(p[sl, sl], e[j, sl])
+    if not len(e):
+        return out
+    p9 = np.asarray(p9, float)
+    # stacked solves (one LAPACK call per block instead of four per epoch)
+    for b, sl in enumerate((slice(0, N_NAV_ERR), layout.POS, layout.VEL, layout.ATT)):
+        es = np.ascontiguousarray(e[:, sl])
+        x = np.linalg.solve(p9[:, sl, sl], es[:, :, None])[:, :, 0]
+        out[:, b] = (es[:, None, :] @ x[:, :, None])[:, 0, 0]  # the same dot products as e @ x per epoch
     return out
 
 

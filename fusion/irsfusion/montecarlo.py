@@ -259,6 +259,23 @@ def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float,
 # ---- engines -----------------------------------------------------------------------------------
 
 
+def retain_heap() -> bool:
+    """Keep freed memory in the process for reuse (glibc ``mallopt``: large blocks from the heap,
+    no trimming). A run allocates and frees about 0.4 GB of arrays; by default glibc maps each
+    large array afresh and the kernel zero-fills every page again at first touch (measured: about
+    20,000 page faults and 0.05-0.35 s of system time per run of the default hour). The worker
+    processes of a campaign call it once; the peak resident size grows by a few percent. Returns
+    whether it applied (False off glibc)."""
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+    return bool(mallopt(m_mmap_threshold, 1 << 30)) and bool(mallopt(m_trim_threshold, (1 << 31) - 1))
+
+
 def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth=False):
     from concurrent.futures import as_completed
 
@@ -323,7 +340,7 @@ def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str 
 
         ctx = multiprocessing.get_context("spawn")
         n_workers = min(n_workers, runs + int(covariance))
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as ex:
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=retain_heap) as ex:
             results, cov = _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth)
         engine = "local"
     elif executor == "dask" or type(executor).__name__ == "Client":
