@@ -31,7 +31,7 @@ from .summaries import filter_block, header
 
 __all__ = [
     "FreeResult", "AidedResult", "CompareResult", "Specs", "spec_dict", "filter_config", "filter_specs", "truth_of",
-    "scenario_truth", "output_rows", "run_free_inertial", "simulate_summary", "free_summary", "aided_from_sim", "run_compare",
+    "scenario_truth", "output_rows", "initial_estimate", "run_free_inertial", "simulate_summary", "free_summary", "aided_from_sim", "run_compare",
     "compare_frames", "write_compare", "aided_table", "compare_aided_frame",
 ]
 
@@ -202,6 +202,19 @@ def free_summary(sim, free: FreeResult, output_rate_hz: float) -> dict:
             "imu_spec": sim.imu_spec.name, "output_rate_hz": output_rate_hz, "free": free.summary}
 
 
+def initial_estimate(nav0_true, setup, rng, frame: str = "ned") -> np.ndarray:
+    """The aided filter's initial state: the true state plus an error drawn from its own P0
+    (position, velocity, attitude) with ``rng`` (the ``init`` stream of the seed)."""
+    from . import errors, navframe
+
+    lay = setup.layout
+    dx0 = np.zeros(lay.n)
+    dx0[:N_NAV_ERR] = rng.standard_normal(N_NAV_ERR) * np.sqrt(np.diag(setup.p0)[:N_NAV_ERR])
+    # the initial error is drawn and injected in NED (psi; the wander frame starts with alpha = 0,
+    # its axes those of NED): the same computed initial state in every frame
+    return navframe.from_ned(errors.inject_error(nav0_true, dx0, setup.model, lay.ints), frame)
+
+
 def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=False) -> AidedResult:
     """The aided run on simulated data, evaluated against truth. The filter believes the
     filter-belief specs of ``specs`` (default the ones the simulation was made with,
@@ -209,7 +222,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
     (position, velocity, attitude) with the ``init`` random stream of the seed
     (:func:`irsfusion.simulate.rng_streams`) unless ``init_rng`` is given. smooth: also the
     RTS-smoothed solution (:mod:`irsfusion.smoother`; the forward pass records in memory)."""
-    from . import errors, navframe
+    from . import navframe
 
     specs = sim.specs if specs is None else specs
     tr = sim.truth
@@ -218,11 +231,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
     setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
     lay = setup.layout
     rng = init_rng if init_rng is not None else rng_streams(sim.seed)["init"]
-    dx0 = np.zeros(lay.n)
-    dx0[:N_NAV_ERR] = rng.standard_normal(N_NAV_ERR) * np.sqrt(np.diag(setup.p0)[:N_NAV_ERR])
-    # the initial error is drawn and injected in NED (psi; the wander frame starts with alpha = 0,
-    # its axes those of NED): the same computed initial state in every frame
-    nav0 = navframe.from_ned(errors.inject_error(sim.nav0(), dx0, setup.model, lay.ints), frame)
+    nav0 = initial_estimate(sim.nav0(), setup, rng, frame)
     lever = sim.scenario.gps.lever_arm_m
     store = None
     if smooth:

@@ -320,14 +320,20 @@ class Truth:
         return np.column_stack([self.lat[k], self.lon[k], self.alt[k], self.vel_n[k], self.quat_nb[k]])
 
 
-def generate(initial: InitialState, segments: tuple[Segment, ...], dt: float) -> Truth:
-    """Integrate the segment model and return truth and exact ideal IMU increments at rate 1/dt."""
-    prof = build_profiles(initial, segments)
+def _samples(segments, dt) -> int:
     total = sum(s.duration_s for s in segments)
     n = int(round(total / dt))
     if abs(n * dt - total) > 1e-9 * max(total, 1.0):
         raise ValueError(f"total duration {total} s is not a whole number of IMU intervals dt={dt} s")
-    t = np.arange(n + 1) * dt
+    return n
+
+
+def _span(prof: Profiles, dt: float, k0: int, k1: int, lat0: float, lon0: float, h0: float) -> Truth:
+    """Truth at samples k0..k1 (t_k = k dt) from the position at sample k0: every quantity of a
+    sample depends only on its time and on the position integrated up to it, so consecutive
+    spans equal one span over the whole flight bit for bit (:func:`generate_chunks`)."""
+    n = k1 - k0
+    t = np.arange(k0, k1 + 1) * dt
     s_nodes = 0.5 * (_GL_X + 1.0)  # node fractions in [0, 1]
     w_nodes = 0.5 * _GL_W
     tn = (t[:-1, None] + dt * s_nodes[None, :]).ravel()  # GL nodes of every interval
@@ -336,7 +342,6 @@ def generate(initial: InitialState, segments: tuple[Segment, ...], dt: float) ->
     kin_n = prof.kinematics(tn)
     vel_g = _velocity_kernel(kin_g["v"], kin_g["gamma"], kin_g["psi"])
     vel_nodes = _velocity_kernel(kin_n["v"], kin_n["gamma"], kin_n["psi"]).reshape(n, len(s_nodes), 3)
-    lat0, lon0, h0 = initial.lat_deg * DEG, initial.lon_deg * DEG, initial.alt_m
     lat, lon, h, lat_nodes, h_nodes = _integrate_position(vel_g, vel_nodes, s_nodes, w_nodes, dt, lat0, lon0, h0)
     w_ib, f_b, _ = _sensor_truth(kin_n, lat_nodes.ravel(), h_nodes.ravel())
 
@@ -348,6 +353,38 @@ def generate(initial: InitialState, segments: tuple[Segment, ...], dt: float) ->
     rpy_wrapped = rpy.copy()
     rpy_wrapped[:, 2] = (rpy[:, 2] + np.pi) % (2 * np.pi) - np.pi
     return Truth(t, lat, lon, h, vel_g, quat_nb, rpy_wrapped, dtheta, dv, dt)
+
+
+def generate(initial: InitialState, segments: tuple[Segment, ...], dt: float) -> Truth:
+    """Integrate the segment model and return truth and exact ideal IMU increments at rate 1/dt."""
+    prof = build_profiles(initial, segments)
+    n = _samples(segments, dt)
+    return _span(prof, dt, 0, n, initial.lat_deg * DEG, initial.lon_deg * DEG, initial.alt_m)
+
+
+def n_samples(segments, dt) -> int:
+    """Number of IMU intervals of a flight (its duration a whole number of dt, else ValueError)."""
+    return _samples(segments, dt)
+
+
+def generate_chunks(initial: InitialState, segments: tuple[Segment, ...], dt: float, chunk: int, extra: int = 0):
+    """The truth of :func:`generate` in pieces of ``chunk`` intervals, without holding the whole
+    flight: yields (k0, Truth of samples k0..k1 + extra), k1 = min(k0 + chunk, n), each piece
+    starting at the previous one's k1 (its first sample repeats the previous piece's last).
+    ``extra`` samples past k1 (never past the end) are a look-ahead for central differences;
+    the next piece recomputes them identically. Pieces equal the rows of :func:`generate` bit
+    for bit."""
+    if chunk < 1:
+        raise ValueError(f"chunk must be >= 1 interval, got {chunk}")
+    prof = build_profiles(initial, segments)
+    n = _samples(segments, dt)
+    k0, lat0, lon0, h0 = 0, initial.lat_deg * DEG, initial.lon_deg * DEG, initial.alt_m
+    while k0 < n:
+        k1 = min(k0 + chunk, n)
+        piece = _span(prof, dt, k0, min(k1 + extra, n), lat0, lon0, h0)
+        yield k0, piece
+        j = k1 - k0
+        k0, lat0, lon0, h0 = k1, float(piece.lat[j]), float(piece.lon[j]), float(piece.alt[j])
 
 
 def sensor_truth_at(initial: InitialState, segments, t, lat, h):

@@ -164,15 +164,28 @@ def simulate_baro(t, alt, spec: BaroSpec, rng: np.random.Generator) -> pd.DataFr
     if alt.shape != t.shape:
         raise ValueError("alt must have the shape of t")
     idx = epoch_indices(t, spec.rate_hz)
-    n_ep = idx.size
-    h_p = pressure_altitude(alt[idx], spec.qnh_offset_hpa, spec.temp_offset_k)
+    return baro_readings(t[idx], alt[idx], spec, baro_errors(idx.size, spec, rng))
+
+
+def baro_errors(n_ep: int, spec: BaroSpec, rng: np.random.Generator):
+    """The random part of :func:`simulate_baro` over n_ep epochs, in its order: (turn-on bias m,
+    GM drift (n_ep,) m, white noise (n_ep,) m); no truth needed (streamed runs draw it upfront)."""
     b_on = spec.bias_sigma_m * rng.standard_normal()
     gm = gauss_markov(rng, n_ep, spec.gm_sigma_m, spec.gm_tau_s, 1.0 / spec.rate_hz)
     white = spec.sigma_m * rng.standard_normal(n_ep)
+    return b_on, gm, white
+
+
+def baro_readings(t_ep, alt_ep, spec: BaroSpec, errors) -> pd.DataFrame:
+    """The baro table at epochs t_ep with true heights alt_ep and ``errors`` of those epochs
+    (:func:`baro_errors`): the deterministic part of :func:`simulate_baro`."""
+    b_on, gm, white = errors
+    alt_ep = np.asarray(alt_ep, float)
+    h_p = pressure_altitude(alt_ep, spec.qnh_offset_hpa, spec.temp_offset_k)
     h_baro = h_p * (1.0 + spec.scale_ppm * PPM) + spec.bias_m + b_on + gm + white
     # bias_true_m: the slowly varying part of the error (weather, scale, bias, drift; no white
     # noise), the truth against which the filter's baro-bias estimate is judged; not in baro.csv
-    return pd.DataFrame({"t_s": t[idx], "alt_m": h_baro, "bias_true_m": h_baro - white - alt[idx]})
+    return pd.DataFrame({"t_s": np.asarray(t_ep, float), "alt_m": h_baro, "bias_true_m": h_baro - white - alt_ep})
 
 
 def baro_measurement(alt_ins, baro_alt, sigma_m, n, bias_index=None):

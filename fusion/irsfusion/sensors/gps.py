@@ -213,12 +213,19 @@ def epoch_indices(t_truth: np.ndarray, rate_hz: float) -> np.ndarray:
         raise ValueError("t_truth must be uniformly spaced and increasing")
     if not rate_hz > 0 or rate_hz * dt > 1.0 + 1e-9:
         raise ValueError(f"sensor rate {rate_hz} Hz must be positive and not above the truth rate {1 / dt:.6g} Hz")
+    return grid_epoch_indices(t.size, dt, rate_hz, t[-1] - t[0])
+
+
+def grid_epoch_indices(size: int, dt: float, rate_hz: float, span_s: float | None = None) -> np.ndarray:
+    """:func:`epoch_indices` of a uniform grid of ``size`` samples ``dt`` apart spanning
+    ``span_s`` (default (size - 1) dt), without the time array (streamed runs)."""
+    span_s = (size - 1) * dt if span_s is None else span_s
     k = int(round(1.0 / (rate_hz * dt)))
     if abs(k * dt * rate_hz - 1.0) <= 1e-6:
-        return np.arange(k, t.size, k)
-    n_ep = int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9))
+        return np.arange(k, size, k)
+    n_ep = int(np.floor(span_s * rate_hz + 1e-9))
     idx = np.rint(np.arange(1, n_ep + 1) / (rate_hz * dt)).astype(np.int64)
-    return idx[idx < t.size]
+    return idx[idx < size]
 
 
 def gauss_markov(rng: np.random.Generator, n: int, sigma, tau_s: float, dt_s: float) -> np.ndarray:
@@ -322,22 +329,17 @@ def simulate_gps(
     events = events if events is not None else GpsEvents()
     events.validate()
     t = np.asarray(t_truth, float)
-    lat, lon, alt = (np.asarray(a, float) for a in (lat, lon, alt))
-    q = np.ascontiguousarray(quat_nb, dtype=float)
-    lever = np.asarray(lever_arm_b, float).reshape(3)
-    if q.shape != (t.size, 4) or not (lat.shape == lon.shape == alt.shape == t.shape):
-        raise ValueError("lat, lon, alt must be (N,) and quat_nb (N, 4) with N = len(t_truth)")
-
     idx = epoch_indices(t, spec.rate_hz)
-    n_ep = idx.size
-    t_ep, lat_e, lon_e, alt_e = t[idx], lat[idx], lon[idx], alt[idx]
-    mat_nb = attitude.quat_to_mat_batch(np.ascontiguousarray(q[idx]))
+    return gps_fixes(t, lat, lon, alt, vn, ve, vd, quat_nb, lever_arm_b, spec, events, idx,
+                     gps_errors(t[idx], spec, events, rng), omega_nb_b=omega_nb_b)
 
-    # antenna = IMU + C_nb l (Groves Sec. 14.3.1 lever arm), NED metres -> curvilinear (Eq. 2.119)
-    lever_n = mat_nb @ lever
-    dlat, dlon, dalt = ned_to_lla_offset(lat_e, alt_e, lever_n)
-    lat_a, lon_a, alt_a = lat_e + dlat, lon_e + dlon, alt_e + dalt
 
+def gps_errors(t_ep, spec: GpsSpec, events: GpsEvents, rng: np.random.Generator):
+    """The random part of :func:`simulate_gps` on the full epoch grid ``t_ep``: (position error
+    (n_epochs, 3) NED m -- white + Gauss-Markov + jumps + outliers --, velocity noise (n_epochs,
+    3) m/s or None), drawn in simulate_gps's order. It needs no truth, so a streamed run draws it
+    for the whole flight at the start (a few MB) and applies it chunk by chunk (:func:`gps_fixes`)."""
+    n_ep = len(t_ep)
     # position error, NED metres: white + GM (exact discretisation at the epoch interval)
     dt_ep = 1.0 / spec.rate_hz
     sig_w = np.array([spec.sigma_h_m, spec.sigma_h_m, spec.sigma_v_m])
@@ -354,6 +356,30 @@ def simulate_gps(
         if abs(t_ep[k] - to) > 0.5 * dt_ep + 1e-9:
             raise ValueError(f"outlier at t={to} s is outside the GPS epochs [{t_ep[0]}, {t_ep[-1]}] s")
         err[k] += (dn, de, dd)
+    vel = rng.standard_normal((n_ep, 3)) * spec.sigma_vel_mps if spec.velocity else None
+    return err, vel
+
+
+def gps_fixes(t_truth, lat, lon, alt, vn, ve, vd, quat_nb, lever_arm_b, spec: GpsSpec, events: GpsEvents, idx, errors,
+              *, omega_nb_b=None) -> pd.DataFrame:
+    """The fixes at truth samples ``idx`` with ``errors`` (:func:`gps_errors` of those epochs):
+    the deterministic part of :func:`simulate_gps` (lever arm, error applied, lever-arm
+    velocity, outages removed). The truth arrays may be a piece of a flight holding its epochs
+    and, for the velocity's central difference, one sample on each side (:func:`simulate_gps`)."""
+    t = np.asarray(t_truth, float)
+    lat, lon, alt = (np.asarray(a, float) for a in (lat, lon, alt))
+    q = np.ascontiguousarray(quat_nb, dtype=float)
+    lever = np.asarray(lever_arm_b, float).reshape(3)
+    if q.shape != (t.size, 4) or not (lat.shape == lon.shape == alt.shape == t.shape):
+        raise ValueError("lat, lon, alt must be (N,) and quat_nb (N, 4) with N = len(t_truth)")
+    err, vel_noise = errors
+    t_ep, lat_e, lon_e, alt_e = t[idx], lat[idx], lon[idx], alt[idx]
+    mat_nb = attitude.quat_to_mat_batch(np.ascontiguousarray(q[idx]))
+
+    # antenna = IMU + C_nb l (Groves Sec. 14.3.1 lever arm), NED metres -> curvilinear (Eq. 2.119)
+    lever_n = mat_nb @ lever
+    dlat, dlon, dalt = ned_to_lla_offset(lat_e, alt_e, lever_n)
+    lat_a, lon_a, alt_a = lat_e + dlat, lon_e + dlon, alt_e + dalt
     dlat, dlon, dalt = ned_to_lla_offset(lat_a, alt_a, err)
 
     cols = {
@@ -372,7 +398,7 @@ def simulate_gps(
         w_eb = w_nb + np.einsum("kji,kj->ki", mat_nb, w_en_n)  # w_eb^b = w_nb^b + C_bn w_en^n
         # v_ant = v + C_nb (w_eb^b x l^b)  (Groves Sec. 14.3.1 lever-arm velocity)
         v_ant = v + np.einsum("kij,kj->ki", mat_nb, np.cross(w_eb, lever))
-        v_ant += rng.standard_normal((n_ep, 3)) * spec.sigma_vel_mps
+        v_ant += vel_noise
         cols.update(vn_mps=v_ant[:, 0], ve_mps=v_ant[:, 1], vd_mps=v_ant[:, 2])
 
     keep = ~in_outages(t_ep, events.outages)

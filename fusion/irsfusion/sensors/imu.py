@@ -359,21 +359,25 @@ def _ar1(w, phi, y0):
     return _ar1_varying(np.ascontiguousarray(w), np.ascontiguousarray(phi, dtype=float), np.asarray(y0, float))
 
 
-def _gauss_markov(sigma, tau, dt, n, rng):
+def _gauss_markov_chunk(sigma, tau, dt, n, g, y_prev):
     """Stationary first-order Gauss-Markov samples (n, 3), sampled exactly (Brown & Hwang Ch. 2):
-    x_k = phi x_{k-1} + w_k, phi = exp(-dt/tau), var(w_k) = sigma^2 (1 - phi^2), x_{-1} ~ N(0, sigma^2)."""
-    x0 = sigma * rng.standard_normal(3)
+    x_k = phi x_{k-1} + w_k, phi = exp(-dt/tau), var(w_k) = sigma^2 (1 - phi^2), x_{-1} ~ N(0, sigma^2)
+    (drawn first when ``y_prev`` is None, else the last sample of the previous chunk)."""
+    x0 = sigma * g.standard_normal(3) if y_prev is None else y_prev
     phi = np.exp(-dt / tau)
     q = sigma * np.sqrt(-np.expm1(-2.0 * dt / tau))  # sigma sqrt(1 - phi^2), accurate for dt << tau
-    w = rng.standard_normal((n, 3)) * (q if np.ndim(q) == 0 else q[:, None])
+    w = g.standard_normal((n, 3)) * (q if np.ndim(q) == 0 else q[:, None])
     return _ar1(w, phi, x0)
 
 
-def _random_walk(k_rt_s, dt, n, rng):
-    """Random walk b_k = b_{k-1} + K sqrt(dt_k) n_k, b_{-1} = 0, so var(b_k) = K^2 t_k
-    (IEEE Std 952-1997 Annex C rate random walk)."""
+def _random_walk_chunk(k_rt_s, dt, n, g, carry):
+    """Random walk b_k = b_{k-1} + K sqrt(dt_k) n_k, b_{-1} = 0 (or ``carry``, the previous
+    chunk's last value), so var(b_k) = K^2 t_k (IEEE Std 952-1997 Annex C rate random walk)."""
     sd = k_rt_s * np.sqrt(dt)
-    return np.cumsum(rng.standard_normal((n, 3)) * (sd if np.ndim(sd) == 0 else sd[:, None]), axis=0)
+    x = g.standard_normal((n, 3)) * (sd if np.ndim(sd) == 0 else sd[:, None])
+    if carry is not None and n:
+        x[0] += carry  # the same additions, in the same order, as one cumulative sum over the run
+    return np.cumsum(x, axis=0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -407,20 +411,62 @@ def _triad_params(spec: ImuSpec, gyro: bool) -> _TriadParams:
     )
 
 
-def _corrupt_triad(inc, dt, dtc, p: _TriadParams, bias, scale, asym, nonlin, mis, rng):
-    """One triad: returns (corrupted increments, bias series, scale series), all (n, 3)."""
+class _TriadSeries:
+    """The random streams and the state carried between chunks of one triad's time series.
+
+    ``gens``: the generator of each term (bias_gm, bias_rw, scale_gm, white); the same generator
+    for all of them in a whole run (the draws then come in the order of the terms, as they
+    always have), one snapshot per term in a streamed run (:class:`ImuStream`), so that a run
+    cut into chunks draws exactly the numbers of the whole run."""
+
+    TERMS = ("bias_gm", "bias_rw", "scale_gm", "white")
+
+    def __init__(self, gens):
+        self.gens = gens
+        self.bias_gm = self.bias_rw = self.scale_gm = None  # last values of the previous chunk
+        self.q_sum = self.q_count = None  # quantization: running sum and count
+
+    @classmethod
+    def shared(cls, rng):
+        return cls(dict.fromkeys(cls.TERMS, rng))
+
+
+def _term_draws(p: _TriadParams, n: int) -> dict:
+    """Normals each present term of a triad draws over n intervals (GM: the start value first)."""
+    out = {}
+    if p.bias_gm_sigma > 0:
+        out["bias_gm"] = 3 + 3 * n
+    if p.bias_rw > 0:
+        out["bias_rw"] = 3 * n
+    if p.scale_instab > 0:
+        out["scale_gm"] = 3 + 3 * n
+    if p.white > 0:
+        out["white"] = 3 * n
+    return out
+
+
+def _corrupt_triad(inc, dt, dtc, p: _TriadParams, bias, scale, asym, nonlin, mis, ser: _TriadSeries):
+    """One triad over one chunk (or the whole run): returns (corrupted increments, bias series,
+    scale series), all (n, 3); ``ser`` carries the time series across chunks."""
     n = inc.shape[0]
+    g = ser.gens
     # time series first, in a fixed order, each only if present
     bias_t = np.empty((n, 3))
     bias_t[:] = bias
     if p.bias_gm_sigma > 0:
-        bias_t += _gauss_markov(p.bias_gm_sigma, p.bias_gm_tau, dt, n, rng)
+        y = _gauss_markov_chunk(p.bias_gm_sigma, p.bias_gm_tau, dt, n, g["bias_gm"], ser.bias_gm)
+        ser.bias_gm = y[-1].copy() if n else ser.bias_gm
+        bias_t += y
     if p.bias_rw > 0:
-        bias_t += _random_walk(p.bias_rw, dt, n, rng)
+        y = _random_walk_chunk(p.bias_rw, dt, n, g["bias_rw"], ser.bias_rw)
+        ser.bias_rw = y[-1].copy() if n else ser.bias_rw
+        bias_t += y
     scale_t = np.empty((n, 3))
     scale_t[:] = scale
     if p.scale_instab > 0:
-        scale_t += _gauss_markov(p.scale_instab, p.scale_instab_tau, dt, n, rng)
+        y = _gauss_markov_chunk(p.scale_instab, p.scale_instab_tau, dt, n, g["scale_gm"], ser.scale_gm)
+        ser.scale_gm = y[-1].copy() if n else ser.scale_gm
+        scale_t += y
     has = {
         "mis": bool(np.any(mis)),
         "scale": bool(np.any(scale)) or p.scale_instab > 0,
@@ -447,10 +493,14 @@ def _corrupt_triad(inc, dt, dtc, p: _TriadParams, bias, scale, asym, nonlin, mis
     if p.dead_zone > 0:  # step 5, thesis II.7.1.5: no output while the sensed rate is small
         out[np.abs(rate + err) < p.dead_zone] = 0.0
     if p.white > 0:  # step 6, thesis Eq. II.26-27: increment noise sd = ARW sqrt(dt) (IEEE 952 Annex C)
-        out += rng.standard_normal((n, 3)) * (p.white * np.sqrt(dtc))
-    if p.quant > 0:  # step 7, quantization with the residual carried over
-        counts = np.rint(np.cumsum(out, axis=0) / p.quant)
-        out = np.diff(counts, axis=0, prepend=0.0) * p.quant
+        out += g["white"].standard_normal((n, 3)) * (p.white * np.sqrt(dtc))
+    if p.quant > 0 and n:  # step 7, quantization with the residual carried over (across chunks too)
+        if ser.q_sum is not None:
+            out[0] += ser.q_sum
+        csum = np.cumsum(out, axis=0)
+        counts = np.rint(csum / p.quant)
+        out = np.diff(counts, axis=0, prepend=np.zeros((1, 3)) if ser.q_count is None else ser.q_count[None]) * p.quant
+        ser.q_sum, ser.q_count = csum[-1].copy(), counts[-1].copy()
     return out, bias_t, scale_t
 
 
@@ -488,13 +538,17 @@ def corrupt_imu(dtheta, dv, dt, spec: ImuSpec, rng: np.random.Generator, draw: I
     dtc = dt if np.ndim(dt) == 0 else dt[:, None]
     if draw is None:
         draw = draw_imu_errors(spec, rng)
+    return _corrupt_both(dtheta, dv, dt, dtc, spec, draw, _TriadSeries.shared(rng), _TriadSeries.shared(rng))
+
+
+def _corrupt_both(dtheta, dv, dt, dtc, spec, draw, g_ser, a_ser) -> ImuOutput:
     g_out, g_bias, g_scale = _corrupt_triad(
         dtheta, dt, dtc, _triad_params(spec, True), draw.gyro_bias_radps, draw.gyro_scale,
-        draw.gyro_asym, draw.gyro_nonlin_per_radps, draw.gyro_misalign, rng,
+        draw.gyro_asym, draw.gyro_nonlin_per_radps, draw.gyro_misalign, g_ser,
     )
     a_out, a_bias, a_scale = _corrupt_triad(
         dv, dt, dtc, _triad_params(spec, False), draw.accel_bias_mps2, draw.accel_scale,
-        draw.accel_asym, draw.accel_nonlin_per_mps2, draw.accel_misalign, rng,
+        draw.accel_asym, draw.accel_nonlin_per_mps2, draw.accel_misalign, a_ser,
     )
     return ImuOutput(g_out, a_out, g_bias, a_bias, g_scale, a_scale, draw)
 

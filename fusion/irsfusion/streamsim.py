@@ -1,0 +1,157 @@
+"""A simulated scenario run streamed: truth, sensors, free-inertial and aided filter chunk by
+chunk, without holding the whole run in memory (long flights at high IMU rates: 10 h at 200 Hz
+is 7.2 million samples, about 0.9 GB of truth alone).
+
+Each chunk of ``chunk_s`` seconds is simulated (:func:`irsfusion.trajectory.generate_chunks`,
+the IMU errors by :class:`irsfusion.sensors.imustream.ImuStream`, the GPS and baro errors drawn
+for the whole flight at the start -- they need no truth, a few MB -- and applied to the chunk's
+epochs by :func:`irsfusion.sensors.gps.gps_fixes` / :func:`irsfusion.sensors.baro.baro_readings`),
+then mechanized free (:func:`irsfusion.strapdown.run_free_chunk`) and filtered
+(:func:`irsfusion.navigator.run_aided_chunk`), both carrying their state across chunks. Only the
+rows of the decimated output grid (:func:`irsfusion.pipeline.output_rows`), the innovations and
+the NEES at the GPS epochs are kept.
+
+Every piece equals its whole-run counterpart bit for bit, so a streamed run has exactly the
+numbers of ``irsfusion compare`` with the same seed on those rows (tested on a short scenario
+with several chunk lengths). What differs is the summary: its RMS / max / CEP figures are taken
+on the decimated rows, not on every IMU sample. NED frame, segment scenarios (not great-circle
+routes), no smoother.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+
+from . import metrics, trajectory
+from .evaluation import aided_summary, errors_vs_states, model_errors, nees_series
+from .navigator import aided_start, filter_setup, run_aided_chunk
+from .pipeline import filter_config, initial_estimate, nav_frame, output_rows
+from .sensors import baro as baro_mod
+from .sensors import gps as gps_mod
+from .sensors.imustream import ImuStream
+from .simulate import rng_streams
+from .specs import Specs
+from .strapdown import run_free_chunk
+
+__all__ = ["StreamResult", "run_streamed"]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StreamResult:
+    """The decimated rows of a streamed run (m rows, sample indices ``rows``)."""
+
+    rows: np.ndarray  # (m,) IMU sample index of each row
+    t: np.ndarray  # (m,) s
+    truth: np.ndarray  # (m, 10) true navigation state
+    free: np.ndarray  # (m, 10) free-inertial solution
+    aided: np.ndarray  # (m, 10) aided solution
+    sd: np.ndarray  # (m, n_states) filter 1-sigma
+    est: np.ndarray  # (m, n_states) accumulated sensor-error estimates
+    innovations: pd.DataFrame
+    nees: np.ndarray  # (k, 4) NEES at the GPS epochs (evaluation.nees_series)
+    nees_t: np.ndarray  # (k,) s
+    setup: object  # navigator.FilterSetup
+    summary: dict  # free / aided summary figures on the decimated rows
+    samples: int  # IMU intervals run
+    chunks: int
+
+
+def _in(idx, k0, k1):
+    """Positions of the sorted epoch indices ``idx`` inside (k0, k1]."""
+    return np.searchsorted(idx, k0, side="right"), np.searchsorted(idx, k1, side="right")
+
+
+def run_streamed(sc, seed: int | None = None, error_model: str | None = None, chunk_s: float = 300.0,
+                 decimate_s: float = 1.0, progress=None) -> StreamResult:
+    """Simulate, mechanize free and filter scenario ``sc`` in chunks of ``chunk_s`` seconds (see
+    the module docstring); ``progress(t_s)`` after each chunk."""
+    if hasattr(sc, "start") or nav_frame(sc) != "ned":
+        raise ValueError("a streamed run takes a segment scenario in the NED frame")
+    seed = sc.seed if seed is None else int(seed)
+    cfg = filter_config(sc, error_model)
+    specs = Specs.from_scenario(sc)
+    dt = sc.dt
+    n = trajectory.n_samples(sc.segments, dt)
+    chunk = max(1, int(round(chunk_s / dt)))
+    rng = rng_streams(seed)
+    imu = ImuStream(specs.imu, rng["imu"], n, dt)
+    events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
+    g_idx = b_idx = None
+    if specs.gps is not None:
+        specs.gps.validate()
+        events.validate()
+        g_idx = gps_mod.grid_epoch_indices(n + 1, dt, specs.gps.rate_hz)
+        g_err = gps_mod.gps_errors(g_idx * dt, specs.gps, events, rng["gps"])
+    if specs.baro is not None:
+        specs.baro.validate()
+        b_idx = gps_mod.grid_epoch_indices(n + 1, dt, specs.baro.rate_hz)
+        b_err = baro_mod.baro_errors(b_idx.size, specs.baro, rng["baro"])
+    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame="ned")
+    lay = setup.layout
+    lever = np.asarray(sc.gps.lever_arm_m, float)
+    out_rows = output_rows(n + 1, dt, decimate_s)
+    keep = {k: [] for k in ("truth", "free", "aided", "sd", "est")}
+    innov, nees, nees_t = [], [], []
+    free_nav = free_prev = st = None
+    chunks = 0
+    for k0, piece in trajectory.generate_chunks(sc.initial, sc.segments, dt, chunk, extra=1):
+        k1 = min(k0 + chunk, n)
+        j = k1 - k0
+        T = piece.t[:j + 1]
+        out = imu.corrupt(piece.dtheta[:j], piece.dv[:j])
+        th, dv = np.ascontiguousarray(out.dtheta), np.ascontiguousarray(out.dv)
+        dts = np.full(j, dt)
+        gps = baro = None
+        if g_idx is not None:
+            a, b = _in(g_idx, k0, k1)
+            gps = gps_mod.gps_fixes(piece.t, piece.lat, piece.lon, piece.alt, piece.vel_n[:, 0], piece.vel_n[:, 1],
+                                    piece.vel_n[:, 2], piece.quat_nb, lever, specs.gps, events, g_idx[a:b] - k0,
+                                    tuple(e[a:b] if e is not None else None for e in g_err))
+        if b_idx is not None:
+            a, b = _in(b_idx, k0, k1)
+            baro = baro_mod.baro_readings(b_idx[a:b] * dt, piece.alt[b_idx[a:b] - k0], specs.baro,
+                                          (b_err[0], b_err[1][a:b], b_err[2][a:b]))
+        if st is None:  # the start of the run: the true state, the filter's drawn initial error
+            nav0 = piece.nav_state(0)
+            free_nav, free_prev = nav0.copy(), np.concatenate([th[0], dv[0]])
+            st = aided_start(T, th, dv, dts, initial_estimate(nav0, setup, rng["init"]), setup)
+        fnav = run_free_chunk(free_nav, free_prev, th, dv, dts)
+        free_nav = fnav[-1].copy()
+        anav, sd, est, inn, (nidx, p9), st = run_aided_chunk(T, th, dv, dts, st, setup, gps, baro, lever,
+                                                            cfg.gps_velocity, final=k1 == n)
+        a, b = _in(out_rows, k0 - 1 if k0 == 0 else k0, k1)
+        loc = out_rows[a:b] - k0
+        keep["truth"].append(piece.nav_state(loc))
+        keep["free"].append(fnav[loc])
+        keep["aided"].append(anav[loc])
+        keep["sd"].append(sd[loc])
+        keep["est"].append(est[loc])
+        if len(inn):
+            innov.append(inn)
+        if len(nidx):
+            nidx = np.asarray(nidx)
+            nees.append(nees_series(anav[nidx], piece.nav_state(nidx), np.asarray(p9), setup.model, lay))
+            nees_t.append(T[nidx])
+        chunks += 1
+        if progress is not None:
+            progress(float(T[-1]))
+    cat = {k: np.concatenate(v) for k, v in keep.items()}
+    t = out_rows * dt
+    innov_df = pd.concat(innov, ignore_index=True) if innov else pd.DataFrame()
+    nees_a = np.concatenate(nees) if nees else np.zeros((0, 4))
+    err_f = errors_vs_states(cat["free"], cat["truth"])
+    err_a = errors_vs_states(cat["aided"], cat["truth"])
+    summary = {"free": metrics.summarize(t, err_f),
+               "aided": aided_summary(metrics.summarize(t, err_a), innov_df, setup, nees_a if len(nees_a) else None,
+                                      err_a["pos"], cat["sd"][:, lay.POS], st.resets),
+               "rows": "decimated", "decimate_s": float(decimate_s)}
+    return StreamResult(out_rows, t, cat["truth"], cat["free"], cat["aided"], cat["sd"], cat["est"], innov_df,
+                        nees_a, np.concatenate(nees_t) if nees_t else np.zeros(0), setup, summary, n, chunks)
+
+
+def model_error_rows(res: StreamResult) -> np.ndarray:
+    """(m, 9) aided errors of a streamed run in the filter's own definitions (as the Monte Carlo)."""
+    return model_errors(res.aided, res.truth, res.setup.model, res.setup.layout.ints)
