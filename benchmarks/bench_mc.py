@@ -173,7 +173,7 @@ def main(argv=None):
     ap.add_argument("--split-runs", type=int, default=3, help="seeds for the per-run split (median)")
     ap.add_argument("--stream-hours", type=float, default=10.0)
     ap.add_argument("--stream-rate-hz", type=float, default=200.0)
-    ap.add_argument("--chunk-s", type=float, default=300.0)
+    ap.add_argument("--chunk-s", type=float, default=60.0)
     ap.add_argument("--skip-mc", action="store_true")
     ap.add_argument("--skip-stream", action="store_true")
     ap.add_argument("--stream-child", action="store_true", help=argparse.SUPPRESS)

@@ -21,6 +21,7 @@ routes), no smoother.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pandas as pd
@@ -59,15 +60,30 @@ class StreamResult:
     chunks: int
 
 
+class _Clock:
+    """Adds the time since the previous call to ``timings[phase]`` (nothing when timings is None)."""
+
+    def __init__(self, timings):
+        self.timings, self.t = timings, time.perf_counter()
+
+    def __call__(self, phase):
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[phase] = self.timings.get(phase, 0.0) + now - self.t
+            self.t = now
+
+
 def _in(idx, k0, k1):
     """Positions of the sorted epoch indices ``idx`` inside (k0, k1]."""
     return np.searchsorted(idx, k0, side="right"), np.searchsorted(idx, k1, side="right")
 
 
-def run_streamed(sc, seed: int | None = None, error_model: str | None = None, chunk_s: float = 300.0,
-                 decimate_s: float = 1.0, progress=None) -> StreamResult:
+def run_streamed(sc, seed: int | None = None, error_model: str | None = None, chunk_s: float = 60.0,
+                 decimate_s: float = 1.0, progress=None, timings: dict | None = None) -> StreamResult:
     """Simulate, mechanize free and filter scenario ``sc`` in chunks of ``chunk_s`` seconds (see
-    the module docstring); ``progress(t_s)`` after each chunk."""
+    the module docstring); ``progress(t_s)`` after each chunk; ``timings``, a dict, receives the
+    seconds spent in each phase (truth, imu, gps_baro, free, aided, keep, setup, evaluation)."""
+    clock = _Clock(timings)
     if hasattr(sc, "start") or nav_frame(sc) != "ned":
         raise ValueError("a streamed run takes a segment scenario in the NED frame")
     seed = sc.seed if seed is None else int(seed)
@@ -97,13 +113,16 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     innov, nees, nees_t = [], [], []
     free_nav = free_prev = st = None
     chunks = 0
+    clock("setup")
     for k0, piece in trajectory.generate_chunks(sc.initial, sc.segments, dt, chunk, extra=1):
+        clock("truth")
         k1 = min(k0 + chunk, n)
         j = k1 - k0
         T = piece.t[:j + 1]
         out = imu.corrupt(piece.dtheta[:j], piece.dv[:j])
         th, dv = np.ascontiguousarray(out.dtheta), np.ascontiguousarray(out.dv)
         dts = np.full(j, dt)
+        clock("imu")
         gps = baro = None
         if g_idx is not None:
             a, b = _in(g_idx, k0, k1)
@@ -114,14 +133,17 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
             a, b = _in(b_idx, k0, k1)
             baro = baro_mod.baro_readings(b_idx[a:b] * dt, piece.alt[b_idx[a:b] - k0], specs.baro,
                                           (b_err[0], b_err[1][a:b], b_err[2][a:b]))
+        clock("gps_baro")
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)
             free_nav, free_prev = nav0.copy(), np.concatenate([th[0], dv[0]])
             st = aided_start(T, th, dv, dts, initial_estimate(nav0, setup, rng["init"]), setup)
         fnav = run_free_chunk(free_nav, free_prev, th, dv, dts)
         free_nav = fnav[-1].copy()
+        clock("free")
         anav, sd, est, inn, (nidx, p9), st = run_aided_chunk(T, th, dv, dts, st, setup, gps, baro, lever,
                                                             cfg.gps_velocity, final=k1 == n)
+        clock("aided")
         a, b = _in(out_rows, k0 - 1 if k0 == 0 else k0, k1)
         loc = out_rows[a:b] - k0
         keep["truth"].append(piece.nav_state(loc))
@@ -138,6 +160,7 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         chunks += 1
         if progress is not None:
             progress(float(T[-1]))
+        clock("keep")
     cat = {k: np.concatenate(v) for k, v in keep.items()}
     t = out_rows * dt
     innov_df = pd.concat(innov, ignore_index=True) if innov else pd.DataFrame()
@@ -148,6 +171,7 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
                "aided": aided_summary(metrics.summarize(t, err_a), innov_df, setup, nees_a if len(nees_a) else None,
                                       err_a["pos"], cat["sd"][:, lay.POS], st.resets),
                "rows": "decimated", "decimate_s": float(decimate_s)}
+    clock("evaluation")
     return StreamResult(out_rows, t, cat["truth"], cat["free"], cat["aided"], cat["sd"], cat["est"], innov_df,
                         nees_a, np.concatenate(nees_t) if nees_t else np.zeros(0), setup, summary, n, chunks)
 

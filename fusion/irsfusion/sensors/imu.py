@@ -411,6 +411,41 @@ def _triad_params(spec: ImuSpec, gyro: bool) -> _TriadParams:
     )
 
 
+@njit(cache=True)
+def _apply_errors(inc, dt, mw, scale_t, asym, nonlin, bias_t, flags, dead_zone, white, arw):
+    """Steps 1-6 of the model (module docstring) per sample, in the rate domain from the true
+    average rate w = inc / dt: err = M w (given, ``mw``) + s w (thesis Eq. II.23) + a |w|
+    (II.7.1.4) + K2 w^2 (Eq. II.24) + b (Eq. II.22 / II.25), out = inc + err dt; dead zone
+    (II.7.1.5): no output while |w + err| < dead_zone; white increment noise ARW sqrt(dt) n
+    (Eq. II.26-27, IEEE 952 Annex C). ``flags``: which terms are present (mis, scale, asym,
+    nonlin, bias); the terms are added in that order, as the vectorized form did."""
+    n = inc.shape[0]
+    out = np.empty((n, 3))
+    anyterm = flags[0] or flags[1] or flags[2] or flags[3] or flags[4]
+    for k in range(n):
+        sw = arw * math.sqrt(dt[k]) if white.shape[0] else 0.0
+        for i in range(3):
+            r = inc[k, i] / dt[k]
+            e = 0.0
+            if flags[0]:
+                e += mw[k, i]
+            if flags[1]:
+                e += scale_t[k, i] * r
+            if flags[2]:
+                e += asym[i] * abs(r)
+            if flags[3]:
+                e += nonlin[i] * (r * r)
+            if flags[4]:
+                e += bias_t[k, i]
+            o = inc[k, i] + e * dt[k] if anyterm else inc[k, i]
+            if dead_zone > 0 and abs(r + e) < dead_zone:
+                o = 0.0
+            if white.shape[0]:
+                o += white[k, i] * sw
+            out[k, i] = o
+    return out
+
+
 class _TriadSeries:
     """The random streams and the state carried between chunks of one triad's time series.
 
@@ -475,25 +510,16 @@ def _corrupt_triad(inc, dt, dtc, p: _TriadParams, bias, scale, asym, nonlin, mis
         "bias": bool(np.any(bias)) or p.bias_gm_sigma > 0 or p.bias_rw > 0,
     }
 
-    # steps 1-4 in the rate domain, all from the true average rate (module docstring)
-    rate = inc / dtc
-    err = np.zeros((n, 3))
-    if has["mis"]:
-        err += rate @ mis.T  # M w, Groves Eq. 4.16-4.18
-    if has["scale"]:
-        err += scale_t * rate  # s w, thesis Eq. II.23 (K = 1 + s)
-    if has["asym"]:
-        err += asym * np.abs(rate)  # a |w|: scale 1+s+a for w > 0, 1+s-a for w < 0 (II.7.1.4)
-    if has["nonlin"]:
-        err += nonlin * np.square(rate)  # K2 w^2, thesis Eq. II.24
-    if has["bias"]:
-        err += bias_t  # thesis Eq. II.22 / II.25
-    out = inc + err * dtc if any(has.values()) else inc.copy()
-
-    if p.dead_zone > 0:  # step 5, thesis II.7.1.5: no output while the sensed rate is small
-        out[np.abs(rate + err) < p.dead_zone] = 0.0
-    if p.white > 0:  # step 6, thesis Eq. II.26-27: increment noise sd = ARW sqrt(dt) (IEEE 952 Annex C)
-        out += g["white"].standard_normal((n, 3)) * (p.white * np.sqrt(dtc))
+    # steps 1-6 in one compiled pass (_apply_errors); the misalignment product stays a matrix
+    # product (M w, Groves Eq. 4.16-4.18), computed first from the true average rate
+    inc = np.ascontiguousarray(inc, float)
+    dtv = np.ascontiguousarray(np.broadcast_to(np.asarray(dtc, float).reshape(-1), (n,)) if np.ndim(dtc) else
+                               np.full(n, float(dtc)))
+    mw = (inc / dtc) @ mis.T if has["mis"] else np.zeros((0, 3))
+    white = (g["white"].standard_normal((n, 3)) if p.white > 0 else np.zeros((0, 3)))
+    flags = np.array([has["mis"], has["scale"], has["asym"], has["nonlin"], has["bias"]])
+    out = _apply_errors(inc, dtv, mw, scale_t, np.asarray(asym, float), np.asarray(nonlin, float), bias_t, flags,
+                        float(p.dead_zone), white, float(p.white))
     if p.quant > 0 and n:  # step 7, quantization with the residual carried over (across chunks too)
         if ser.q_sum is not None:
             out[0] += ser.q_sum
