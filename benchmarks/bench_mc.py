@@ -60,6 +60,18 @@ def long_scenario(sc, hours: float, rate_hz: float):
     return dataclasses.replace(sc, segments=tuple(segs), imu=dataclasses.replace(sc.imu, rate_hz=rate_hz))
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory: VmHWM of /proc/self/status (Linux; getrusage's
+    ru_maxrss would include the parent's size at fork, kept across exec), else ru_maxrss."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 def stream_child(hours, rate_hz, chunk_s, scenario):
     """Run in a fresh process: the streamed run; prints one JSON line."""
     t0 = time.perf_counter()
@@ -73,7 +85,7 @@ def stream_child(hours, rate_hz, chunk_s, scenario):
     wall = time.perf_counter() - t1
     ru = resource.getrusage(resource.RUSAGE_SELF)
     a = res.summary["aided"]
-    print(json.dumps({"wall_s": wall, "import_s": t_imp, "maxrss_mb": ru.ru_maxrss / 1024.0, "samples": res.samples,
+    print(json.dumps({"wall_s": wall, "import_s": t_imp, "maxrss_mb": peak_rss_mb(), "samples": res.samples,
                       "chunks": res.chunks, "cpu_s": ru.ru_utime + ru.ru_stime,
                       "aided_hor_rms_m": a["horizontal_error_m"]["rms"], "nees_mean": a.get("nees_mean"),
                       "free_drift_nmi_per_h": res.summary["free"]["drift_nmi_per_h"]}))
@@ -99,10 +111,12 @@ def run_split(sc, seeds):
     from irsfusion.navigator import aided_start, filter_setup, run_aided_chunk
     from irsfusion.simulate import simulate
 
+    mc.retain_heap()  # as the campaign's workers do
     tr = pipeline.scenario_truth(sc)
     cfg = pipeline.filter_config(sc, None)
     mc.run_task(sc, seeds[0])  # warm
-    parts = {k: [] for k in ("simulation", "free", "aided loop", "aided evaluation", "reduce", "pickle", "run_task")}
+    parts = {k: [] for k in ("simulation", "free", "aided loop", "aided loop without GPS", "gps epochs",
+                             "aided evaluation", "reduce", "pickle", "run_task")}
     for s in seeds:
         t = time.perf_counter()
         sim = simulate(sc, seed=s, truth=tr)
@@ -119,6 +133,11 @@ def run_split(sc, seeds):
         run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps, sim.baro,
                         sc.gps.lever_arm_m, cfg.gps_velocity, final=True)
         loop = time.perf_counter() - t
+        t = time.perf_counter()  # the same loop without GPS: the per-sample part (mechanization, P, baro)
+        run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, None, sim.baro,
+                        sc.gps.lever_arm_m, cfg.gps_velocity, final=True)
+        parts["aided loop without GPS"].append(time.perf_counter() - t)
+        parts["gps epochs"].append(len(sim.gps))
         parts["aided loop"].append(loop)
         parts["aided evaluation"].append(max(whole - loop, 0.0))
         t = time.perf_counter()
@@ -198,9 +217,14 @@ def main(argv=None):
         print(f"per run (median of {args.split_runs} seeds, one process, warm):")
         for k in ("simulation", "free", "aided loop", "aided evaluation", "reduce", "pickle", "run_task"):
             row(f"  {k}" + (f" ({nbytes / 1e6:.1f} MB)" if k == "pickle" else ""), split[k], n)
+            if k == "aided loop":
+                epoch = (split["aided loop"] - split["aided loop without GPS"]) / split["gps epochs"]
+                row("    of which without GPS (per-sample part: mechanization, P grid, baro)",
+                    split["aided loop without GPS"], n)
+                print(f"    GPS epochs: {split['gps epochs']:.0f}, {epoch * 1e6:.0f} us each (the lead's per-epoch path)")
         other = split["run_task"] - sum(split[k] for k in ("simulation", "free", "aided loop", "aided evaluation",
                                                            "reduce"))
-        row("  rest of run_task (compare summary, component tables)", max(other, 0.0), n)
+        row("  rest of run_task (compare summary)", max(other, 0.0), n)
         t_cov, t_stats, t_truth = campaign_parts(sc, stats, args.runs)
         t_start = worker_start()
         print("per campaign:")

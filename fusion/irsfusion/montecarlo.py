@@ -219,7 +219,8 @@ def run_task(scenario, seed: int, error_model: str | None = None, decimate_s: fl
     truth trajectory generated once per process (:func:`irsfusion.pipeline.scenario_truth`);
     smooth: with the RTS smoother's reduction (:mod:`irsfusion.smoother.montecarlo`)."""
     sc = _as_scenario(scenario)
-    res = run_compare(sc, seed=seed, error_model=error_model, truth=scenario_truth(sc), smooth=smooth)
+    res = run_compare(sc, seed=seed, error_model=error_model, truth=scenario_truth(sc), smooth=smooth,
+                      components=False)
     stats = reduce_run(res.sim, res.free, res.aided, decimate_s)
     if smooth:
         from .smoother.montecarlo import reduce_smoothed

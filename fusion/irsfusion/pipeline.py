@@ -257,7 +257,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
-                output_rate_hz: float = 0.0, progress=None, smooth: bool = False) -> CompareResult:
+                output_rate_hz: float = 0.0, progress=None, smooth: bool = False, components: bool = True) -> CompareResult:
     """Simulate once, then run free-inertial and aided on that same sensor realization.
 
     ``imu_spec`` overrides the simulating IMU (an ImuSpec or a preset name / file, as
@@ -265,7 +265,9 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
     (:func:`scenario_truth`); ``output_rate_hz`` the rate of the rows :func:`compare_frames`
     writes (0: every IMU sample), recorded in the summary; ``smooth`` adds the RTS-smoothed
     solution (summary keys ``smoothed``, ``components.smoothed``, ``smoothed_outage_stats``).
-    ``progress(message)``, when given, is called at the start of each phase."""
+    ``progress(message)``, when given, is called at the start of each phase. ``components=False``
+    leaves the per-component tables out of the summary (the Monte Carlo tasks, which reduce the
+    runs themselves: 0.05 s of a default run)."""
     say = progress or (lambda msg: None)
     cfg = filter_config(sc, error_model)
     refuse_ned_route(sc, truth)
@@ -294,13 +296,15 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
         "outages": outs,
         "free": free.summary,
         "aided": aided.summary,
-        "components": {"free": metrics.component_table(free.err), "aided": metrics.component_table(aided.err)},
+        "components": ({"free": metrics.component_table(free.err), "aided": metrics.component_table(aided.err)}
+                       if components else {}),
         "outage_stats": outage_stats(aided.t, aided.err["pos"], sc.gps.outages) if sc.gps.enabled else [],
     }
     if aided.smoothed is not None:
         s = aided.smoothed
         summary["smoothed"] = s.summary
-        summary["components"]["smoothed"] = metrics.component_table(s.err)
+        if components:
+            summary["components"]["smoothed"] = metrics.component_table(s.err)
         summary["smoothed_outage_stats"] = outage_stats(s.t, s.err["pos"], sc.gps.outages) if sc.gps.enabled else []
     return CompareResult(sim, free, aided, summary, step)
 
