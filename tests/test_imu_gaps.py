@@ -309,3 +309,27 @@ def test_every_imu_grade_is_consistent(grade):
     lo, hi = (float(x) for x in chi2_band(8, 9))
     assert a["bounds95"] == pytest.approx([lo, hi])
     assert lo < a["mean"] < hi, (grade, a["mean"], lo, hi)
+
+
+def test_rolling_mad_equals_numpy_median_form():
+    """The compiled sliding-window MAD of the outlier test selects the same order statistics as
+    numpy.median(|x - numpy.median(x)|) over each window of 2 W + 1 samples: equal bit for bit,
+    also with ties and signed zeros, and non-finite input takes the numpy form (NaN windows)."""
+    from irsfusion.recorded.imugaps import WINDOW, rolling_mad
+
+    def numpy_form(d):
+        win = np.lib.stride_tricks.sliding_window_view(d, 2 * WINDOW + 1, axis=0)
+        return np.median(np.abs(win - np.median(win, axis=-1)[..., None]), axis=-1)
+
+    rng = np.random.default_rng(15)
+    cases = [rng.normal(size=(500, 3)), np.round(rng.normal(size=(400, 3)), 1) * 1e-3,
+             np.where(rng.random((300, 3)) < 0.3, -0.0, 0.0) + (np.arange(300)[:, None] % 7 == 0)]
+    for d in cases:
+        got, want = rolling_mad(d, WINDOW), numpy_form(d)
+        assert got.shape == (len(d) - 2 * WINDOW, 3)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))
+    d = cases[0].copy()
+    d[50, 1] = np.nan
+    got, want = rolling_mad(d, WINDOW), numpy_form(d)
+    assert np.array_equal(got, want, equal_nan=True) and np.isnan(got[40:51, 1]).all()
+    assert rolling_mad(d[:2 * WINDOW], WINDOW).shape == (0, 3)

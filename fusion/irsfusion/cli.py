@@ -593,9 +593,12 @@ def main(argv=None):
 
     known = (ConfigError,)
     from .logs import LogError, LogWarning
-    from .report.data import ReportError
 
-    known = known + (LogError, ReportError)
+    known = known + (LogError,)
+    if args.func is cmd_report:  # only the report raises it; its package imports matplotlib and scipy (~1 s)
+        from .report.data import ReportError
+
+        known = known + (ReportError,)
     import warnings
 
     from .guard import run

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
-from . import metrics
+from . import errors, metrics
 from .catalog import MEASUREMENTS
 from .timebase import epoch_index
 
@@ -75,17 +76,25 @@ def model_errors(nav, ref, model, lay_ints, frame="ned") -> np.ndarray:
     the same quantity. frame "wander": ``nav`` are WNAV rows (m, 17) and the errors those of
     :func:`irsfusion.wander_errors.nav_error` (psi in the computed wander frame; the true state's
     wander angle does not enter them)."""
-    from . import errors
+    if frame == "ned":  # the compiled loop over the rows (the same kernel per row, the same values)
+        return _model_errors_ned(np.ascontiguousarray(nav, dtype=np.float64), np.ascontiguousarray(ref, dtype=np.float64),
+                                 model, lay_ints)
+    from . import wander, wander_errors
 
     out = np.empty((len(nav), N_NAV_ERR))
     dx = np.zeros(N_NAV_ERR)
     for j in range(len(nav)):
-        if frame == "ned":
-            errors.nav_error(np.ascontiguousarray(nav[j]), ref[j], model, lay_ints, dx)
-        else:
-            from . import wander, wander_errors
+        wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
+        out[j] = dx
+    return out
 
-            wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
+
+@njit(cache=True)
+def _model_errors_ned(nav, ref, model, lay_ints):  # pragma: no cover (compiled)
+    out = np.empty((nav.shape[0], N_NAV_ERR))
+    dx = np.zeros(N_NAV_ERR)
+    for j in range(nav.shape[0]):
+        errors.nav_error(nav[j], ref[j], model, lay_ints, dx)
         out[j] = dx
     return out
 
@@ -98,11 +107,14 @@ def nees_series(nav, ref, p9, model, layout, frame="ned") -> np.ndarray:
     (:func:`model_errors`)."""
     e = model_errors(nav, ref, model, layout.ints, frame)
     out = np.empty((len(e), 4))
-    for j in range(len(e)):
-        p = p9[j]
-        out[j, 0] = e[j] @ np.linalg.solve(p, e[j])
-        for b, sl in enumerate((layout.POS, layout.VEL, layout.ATT)):
-            out[j, 1 + b] = e[j, sl] @ np.linalg.solve(p[sl, sl], e[j, sl])
+    if len(e) == 0:
+        return out
+    p9 = np.asarray(p9, dtype=np.float64)
+    # one batched LAPACK solve per block (the same gesv per epoch as a loop of solves)
+    out[:, 0] = np.einsum("ki,ki->k", e, np.linalg.solve(p9, e[:, :, None])[:, :, 0])
+    for b, sl in enumerate((layout.POS, layout.VEL, layout.ATT)):
+        es = e[:, sl]
+        out[:, 1 + b] = np.einsum("ki,ki->k", es, np.linalg.solve(p9[:, sl, sl], es[:, :, None])[:, :, 0])
     return out
 
 

@@ -36,6 +36,7 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import njit
 
 from .. import logs
 from ..logs import LogError
@@ -153,11 +154,7 @@ class Bridger:
             for x, white in ((w, c.gyro_arw), (f, c.accel_vrw)):
                 d = np.zeros_like(x)
                 d[1:-1] = x[1:-1] - 0.5 * (x[:-2] + x[2:])  # second difference / -2
-                win = np.lib.stride_tricks.sliding_window_view(d, 2 * WINDOW + 1, axis=0)  # (n-2W, 3, 2W+1), a view
-                mad = np.empty(win.shape[:2])
-                for j in range(0, len(win), _BLOCK):  # in blocks: the memory stays bounded for a whole file
-                    wb = win[j:j + _BLOCK]
-                    mad[j:j + _BLOCK] = np.median(np.abs(wb - np.median(wb, axis=-1)[..., None]), axis=-1)
+                mad = rolling_mad(d, WINDOW)  # (n-2W, 3)
                 floor = max(white / math.sqrt(nominal) * math.sqrt(1.5), 1e-9)
                 scale = np.full_like(x, np.inf)
                 scale[WINDOW:n - WINDOW] = np.maximum(MAD_TO_SIGMA * mad, floor)
@@ -278,6 +275,64 @@ class Bridger:
 _CONSOLE = (("gap", "gaps", "IMU gaps bridged"), ("outlier_range", "outliers_range", "IMU samples beyond the range bridged"),
             ("outlier_mad", "outliers_mad", "IMU outlier samples (MAD test) bridged"),
             ("spanned", "spanned_increments", "IMU increments spanning a gap (kept whole)"))
+
+
+def rolling_mad(d, half):
+    """MAD of each column of ``d`` (n, m) over the windows d[i:i + 2 half + 1]: the median of
+    |d - median| (Huber 1981 Sec. 5.1), (n - 2 half, m). The compiled kernel
+    (:func:`_rolling_mad_kernel`) selects the same order statistics as ``numpy.median`` and forms
+    the same differences, so the values are equal bit for bit; non-finite input (where
+    numpy.median's NaN rules apply) takes the numpy form."""
+    d = np.ascontiguousarray(d, dtype=np.float64)
+    if len(d) < 2 * half + 1:
+        return np.empty((0,) + d.shape[1:])
+    if np.isfinite(d).all():
+        return _rolling_mad_kernel(d, int(half))
+    win = np.lib.stride_tricks.sliding_window_view(d, 2 * half + 1, axis=0)  # (n-2W, m, 2W+1), a view
+    mad = np.empty(win.shape[:2])
+    for j in range(0, len(win), _BLOCK):  # in blocks: the memory stays bounded for a whole file
+        wb = win[j:j + _BLOCK]
+        mad[j:j + _BLOCK] = np.median(np.abs(wb - np.median(wb, axis=-1)[..., None]), axis=-1)
+    return mad
+
+
+@njit(cache=True)
+def _rolling_mad_kernel(d, half):  # pragma: no cover (compiled)
+    """Sliding sorted window (one value out, one in per step); the MAD is the half-th smallest
+    distance to the median, merged from the two sorted sides of the window."""
+    n, m = d.shape
+    L = 2 * half + 1
+    out = np.empty((n - L + 1, m))
+    buf = np.empty(L)
+    for j in range(m):
+        for k in range(L):
+            buf[k] = d[k, j]
+        buf.sort()
+        for i in range(n - L + 1):
+            if i > 0:
+                old, new = d[i - 1, j], d[i + L - 1, j]
+                p = np.searchsorted(buf, old)  # buf[p] == old (finite values: found)
+                q = np.searchsorted(buf, new)
+                if q > p:
+                    for k in range(p, q - 1):
+                        buf[k] = buf[k + 1]
+                    buf[q - 1] = new
+                else:
+                    for k in range(p, q, -1):
+                        buf[k] = buf[k - 1]
+                    buf[q] = new
+            med = buf[half]
+            lo, hi = half - 1, half + 1  # distances grow away from the median on both sides
+            dist = 0.0
+            for _ in range(half):
+                if hi >= L or (lo >= 0 and abs(buf[lo] - med) <= abs(buf[hi] - med)):
+                    dist = abs(buf[lo] - med)
+                    lo -= 1
+                else:
+                    dist = abs(buf[hi] - med)
+                    hi += 1
+            out[i, j] = dist
+    return out
 
 
 def console_lines(report, source):
