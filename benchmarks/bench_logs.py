@@ -150,6 +150,7 @@ def _instrument(pt: PhaseTimer):
     for name in ("add", "finish", "frame", "summary"):
         pt.wrap(stream.Accumulator, name, "evaluation")
     pt.wrap(stream.AidedStream, "finish", "evaluation")
+    pt.wrap(stream, "nees_series", "evaluation")  # NEES at the GPS epochs, inside the aided chunk loop
     pt.wrap(run_mod, "gps_lag", "evaluation")
     pt.wrap(run_mod, "json_ready", "evaluation")
 

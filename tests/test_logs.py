@@ -484,3 +484,44 @@ def test_frame_path_equals_file_path_and_kfgins_keeps_imu_rows(tmp_path):
     assert len(back) == len(df) and np.isnan(back.loc[50, "dv_x_mps"])  # row for row
     c = logs.imu_log_from_frame(back)
     assert c.n_dropped_nonfinite == 1 and c.flags[50] == GAP | AFTER_DROP
+
+
+def test_decimated_sim_logs_integrate_the_rate_over_the_longer_interval(tmp_path):
+    """write_sim_logs(imu_decimate=k) (benchmarks/bench_logs.py's 10-Hz log): each row is the
+    sum of k increments, i.e. the integral of the rate over the k-times longer interval (the
+    increments of w = a + b cos(om t) are exact integrals here, so the sums are, to round-off);
+    the truth is written at the same times, the start included; a partial last group is dropped."""
+    from types import SimpleNamespace
+
+    from irsfusion.recorded import write_sim_logs
+    from irsfusion.recorded.export import decimate_increments
+
+    dt, n, k = 0.01, 1003, 10  # 100 Hz, 100 whole groups of 10 and 3 rows left over
+    t = np.arange(n + 1) * dt
+    a, b, om = np.array([0.01, -0.02, 0.03]), 0.5, 2.0
+
+    def integral(t0, t1):  # int_t0^t1 (a + b cos(om t)) dt, per axis
+        return a * (t1 - t0)[:, None] + (b / om) * (np.sin(om * t1) - np.sin(om * t0))[:, None]
+
+    dth = integral(t[:-1], t[1:])
+    dv = 2.0 * dth + np.array([0.0, 0.0, -9.8 * dt])
+    tk, sth, sdv = decimate_increments(t[1:], dth, dv, k)
+    assert len(tk) == n // k and np.allclose(tk, t[k::k][: n // k], rtol=0, atol=1e-12)
+    assert np.allclose(sth, integral(tk - k * dt, tk), rtol=0, atol=1e-15)
+    assert np.allclose(sdv, 2.0 * sth + np.array([0.0, 0.0, -9.8 * k * dt]), rtol=0, atol=1e-14)
+    same = decimate_increments(t[1:], dth, dv, 1)
+    assert same[1] is dth and same[2] is dv
+    with pytest.raises(ValueError, match="imu_decimate"):
+        decimate_increments(t[1:], dth, dv, 0)
+
+    z = np.zeros(n + 1)
+    truth = SimpleNamespace(t=t, lat=z + 0.6, lon=z + 0.05, alt=z + 100.0, vel_n=np.zeros((n + 1, 3)),
+                            rpy=np.zeros((n + 1, 3)))
+    gps = pd.DataFrame({"t_s": t[::100], "lat_deg": 34.4, "lon_deg": 2.9, "alt_m": 100.0})
+    spec = SimpleNamespace(position_sigma_m=lambda include_gm: (3.0, 5.0))
+    sim = SimpleNamespace(truth=truth, imu=SimpleNamespace(dtheta=dth, dv=dv), gps=gps, gps_spec=spec, baro=None)
+    write_sim_logs(sim, tmp_path, kfgins=False, imu_decimate=k)
+    imu = logs.load_imu(tmp_path / "imu.csv")
+    tr = logs.load_truth(tmp_path / "truth.csv")
+    assert len(imu) == n // k and np.array_equal(imu.dtheta, sth) and np.array_equal(imu.t, tk)
+    assert np.array_equal(tr["t_s"].to_numpy(), np.concatenate([[0.0], tk]))

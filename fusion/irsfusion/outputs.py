@@ -148,13 +148,16 @@ def innovation_frame(raw: pd.DataFrame) -> pd.DataFrame:
     n = len(raw)
     out = {c: raw[c].to_numpy() if c in raw else np.empty(0) for c in INNOVATION_COLUMNS[:5]}
     sensor = raw["sensor"].to_numpy() if n else np.empty(0, dtype=object)
+    src_cols = {}  # each raw component column converted once
     for name, comps in INNOVATION_COMPONENTS.items():
-        sel = sensor == name
+        sel = np.flatnonzero(sensor == name) if n else None
         for j, c in enumerate(comps):
             for src, dst in ((f"y{j}", f"innov_{c}"), (f"sd_y{j}", f"sd_innov_{c}")):
                 col = np.full(n, np.nan)
-                if n:
-                    col[sel] = raw[src].to_numpy(dtype=float)[sel]
+                if n and len(sel):
+                    if src not in src_cols:
+                        src_cols[src] = raw[src].to_numpy(dtype=float)
+                    col[sel] = src_cols[src][sel]
                 out[dst] = col
     unknown = sorted(set(sensor) - set(INNOVATION_COMPONENTS))
     if unknown:

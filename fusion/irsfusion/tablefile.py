@@ -59,9 +59,13 @@ class TableWriter:
                 opts = pacsv.WriteOptions(include_header=False, quoting_style="none")
                 self._w = pacsv.CSVWriter(self._sink, self._schema, write_options=opts)
             else:
+                import pyarrow as pa
                 import pyarrow.parquet as pq
 
-                self._w = pq.ParquetWriter(str(self.path), self._schema)
+                # dictionary encoding only for the text columns: on float columns of distinct
+                # values it costs 4/5 of the write time and makes the file larger (same values)
+                text = [f.name for f in self._schema if not (pa.types.is_floating(f.type) or pa.types.is_integer(f.type))]
+                self._w = pq.ParquetWriter(str(self.path), self._schema, use_dictionary=text)
         self._w.write_table(table)
 
     def close(self) -> None:

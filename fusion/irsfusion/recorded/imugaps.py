@@ -217,10 +217,10 @@ class Bridger:
         bad_r, bad_m = self._outliers(w, f, h, lo, hi)
         # replace the outlier samples (runs of consecutive bad rows) by the interpolation of their neighbours
         bad = bad_r | bad_m
-        k = lo
-        while k < hi:
-            if not bad[k] or k == 0 or k + 1 >= len(t):
-                k += 1
+        nxt = lo  # the bad rows only (a whole file has few): the first row not yet in a replaced run
+        for k in np.flatnonzero(bad[lo:hi]) + lo:
+            k = int(k)
+            if k < nxt or k == 0 or k + 1 >= len(t):
                 continue
             e = k
             while e + 1 < hi and bad[e + 1]:
@@ -235,7 +235,7 @@ class Bridger:
             self.events.append(Event(kind, int(lines[k]), float(t[k] - dt[k]), float(t[e]),
                                      float(np.linalg.norm(w[b] - w[a])), float(np.linalg.norm(f[b] - f[a]))))
             w[k:e + 1], f[k:e + 1] = dth[k:e + 1] / dt[k:e + 1, None], dv[k:e + 1] / dt[k:e + 1, None]
-            k = e + 1
+            nxt = e + 1
         # bridge the gaps: row k keeps its own sample over h, rows inserted over (t[k-1], t[k] - h]
         parts, p0 = [], lo
         for k, d in gaps:
