@@ -126,11 +126,12 @@ def health_frame(t, nees) -> pd.DataFrame:
 def nees_bounds(dof: int, m: int) -> list[float]:
     """95 % two-sided band of the mean of m chi-square(dof) values: chi2.ppf(0.025 / 0.975,
     m dof) / m (Bar-Shalom et al. 2001, Sec. 5.4.2); [] when m = 0."""
-    from scipy.stats import chi2
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q), scipy.stats' own form
 
     if m == 0:
         return []
-    return [float(chi2.ppf(0.025, dof * m) / m), float(chi2.ppf(0.975, dof * m) / m)]
+    k = dof * m
+    return [float(2.0 * gammaincinv(k / 2, 0.025) / m), float(2.0 * gammaincinv(k / 2, 0.975) / m)]
 
 
 def nees_stats(nees) -> dict:
