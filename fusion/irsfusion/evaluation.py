@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import metrics
+from . import errors, metrics
 from .catalog import MEASUREMENTS
 from .timebase import epoch_index
 
@@ -75,16 +75,14 @@ def model_errors(nav, ref, model, lay_ints, frame="ned") -> np.ndarray:
     the same quantity. frame "wander": ``nav`` are WNAV rows (m, 17) and the errors those of
     :func:`irsfusion.wander_errors.nav_error` (psi in the computed wander frame; the true state's
     wander angle does not enter them)."""
-    from . import errors
-
     out = np.empty((len(nav), N_NAV_ERR))
     if frame == "ned":  # one compiled loop over the rows
         errors.nav_error_rows(np.ascontiguousarray(nav, float), np.ascontiguousarray(ref, float), model, lay_ints, out)
         return out
+    from . import wander, wander_errors
+
     dx = np.zeros(N_NAV_ERR)
     for j in range(len(nav)):
-        from . import wander, wander_errors
-
         wander_errors.nav_error(np.ascontiguousarray(nav[j]), wander.from_ned(ref[j], 0.0), lay_ints, dx)
         out[j] = dx
     return out
@@ -117,11 +115,12 @@ def health_frame(t, nees) -> pd.DataFrame:
 def nees_bounds(dof: int, m: int) -> list[float]:
     """95 % two-sided band of the mean of m chi-square(dof) values: chi2.ppf(0.025 / 0.975,
     m dof) / m (Bar-Shalom et al. 2001, Sec. 5.4.2); [] when m = 0."""
-    from scipy.stats import chi2
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q), scipy.stats' own form
 
     if m == 0:
         return []
-    return [float(chi2.ppf(0.025, dof * m) / m), float(chi2.ppf(0.975, dof * m) / m)]
+    k = dof * m
+    return [float(2.0 * gammaincinv(k / 2, 0.025) / m), float(2.0 * gammaincinv(k / 2, 0.975) / m)]
 
 
 def nees_stats(nees) -> dict:
