@@ -100,11 +100,13 @@ class PhaseTimer:
 
     def __init__(self):
         self.total = collections.defaultdict(float)
+        self.by_name = collections.defaultdict(float)  # (phase, wrapped function) -> exclusive seconds
         self._stack = []
         self._undo = []
 
     def wrap(self, owner, name, phase):
         fn = getattr(owner, name)
+        label = f"{getattr(owner, '__name__', owner)}.{name}".replace("irsfusion.", "")
 
         def timed(*a, **kw):
             t0 = time.perf_counter()
@@ -115,6 +117,7 @@ class PhaseTimer:
                 inner = self._stack.pop()
                 el = time.perf_counter() - t0
                 self.total[phase] += el - inner
+                self.by_name[(phase, label)] += el - inner
                 if self._stack:
                     self._stack[-1] += el
 
@@ -169,6 +172,7 @@ def phases_once(runfile):
         pt.restore()
     ph = {p: pt.total.get(p, 0.0) for p in PHASES}
     ph["other"] = total - sum(ph.values())
+    ph.update({k: v for k, v in pt.by_name.items()})
     return ph, total, res
 
 
@@ -199,6 +203,7 @@ def main(argv=None):
     ap.add_argument("--keep", default=None, metavar="DIR", help="build the logs into DIR and keep them")
     ap.add_argument("--logs", default=None, metavar="DIR", help="time an existing log set (DIR/bench_run.toml) instead")
     ap.add_argument("--seed", type=int, default=SEED)
+    ap.add_argument("--detail", action="store_true", help="also each timed function's exclusive time")
     args = ap.parse_args(argv)
     reps = max(1, args.reps)
     with tempfile.TemporaryDirectory() as tmp:
@@ -228,6 +233,9 @@ def main(argv=None):
                 row(f"  {p}: filter set-up and aided chunk loop", med[p], n_imu, target_us=10.0)
             else:
                 row(f"  {p}", med[p], n_imu)
+        if args.detail:
+            for key in sorted({k for r in runs for k in r[0] if isinstance(k, tuple)}):
+                row(f"    {key[0]}: {key[1]}", statistics.median(r[0].get(key, 0.0) for r in runs), n_imu)
         row("  writing CSV (write_run)", t_csv, n_imu)
         row("  writing Parquet (write_run)", t_pq, n_imu)
         row("in-process sum: run_logs + writing CSV", t_total + t_csv, n_imu, target_s=5.0)
