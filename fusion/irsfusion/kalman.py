@@ -13,7 +13,6 @@ import dataclasses
 import numpy as np
 from filterpy.kalman import update as _filterpy_update
 from numba import njit
-from scipy.stats import chi2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,8 +39,12 @@ def _check(x, P, z, R, H):
 
 
 def gate_threshold(m: int, probability: float) -> float:
-    """Chi-square innovation gate for an m-dimensional measurement."""
-    return float(chi2.ppf(probability, m))
+    """Chi-square innovation gate for an m-dimensional measurement: the chi-square(m) quantile of
+    ``probability``, chi2.ppf(p, m) = 2 gammaincinv(m / 2, p) (the form scipy.stats uses, equal
+    bit for bit; scipy.special alone keeps scipy.stats out of every command's start)."""
+    from scipy.special import gammaincinv
+
+    return float(2.0 * gammaincinv(m / 2.0, probability))
 
 
 def innovation(x, P, z, R, H, threshold=np.inf) -> Innovation:

@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 from numba import njit
-from scipy.signal import lfilter
 
 from .. import attitude, earth
+from ._signal import lfilter as _lfilter
 from ..timebase import in_outages
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from ..state import make_layout
@@ -244,7 +244,7 @@ def gauss_markov(rng: np.random.Generator, n: int, sigma, tau_s: float, dt_s: fl
     if n:
         scale[0] = 1.0
     w = w * scale.reshape((n,) + (1,) * sig.ndim)
-    return lfilter([1.0], [1.0, -a], w, axis=0) * sig
+    return _lfilter([1.0], [1.0, -a], w, axis=0) * sig
 
 
 def ned_to_lla_offset(lat, alt, d_ned):

@@ -53,9 +53,9 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit
-from scipy.signal import lfilter
 
 from .. import units
+from ._signal import lfilter as _lfilter
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 
 GYRO_NONLIN = units.PPM / units.DEG  # 1/(rad/s) per ppm/(deg/s) (quadratic coefficient K2)
@@ -355,7 +355,7 @@ def _ar1_varying(w, phi, y0):
 def _ar1(w, phi, y0):
     """y_k = phi_k y_{k-1} + w_k along axis 0 with y_{-1} = y0; scalar phi uses lfilter."""
     if np.ndim(phi) == 0:
-        return lfilter([1.0], [1.0, -float(phi)], w, axis=0, zi=(phi * y0)[None, :])[0]
+        return _lfilter([1.0], [1.0, -float(phi)], w, axis=0, zi=(phi * y0)[None, :])[0]
     return _ar1_varying(np.ascontiguousarray(w), np.ascontiguousarray(phi, dtype=float), np.asarray(y0, float))
 
 
