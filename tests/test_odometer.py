@@ -205,3 +205,17 @@ def test_bad_odometer_log_names_line_and_value(car, tmp_path, capsys):
     for s in ("odometer_bad.csv", "line 102", "speed_mps", "150.0"):
         assert s in err, (s, err)
     assert not out.exists()
+
+
+def test_streamed_equals_whole(car):
+    """The odometer rows follow the chunks (navigator.measurements_in): the aided solution of a
+    run streamed in 7000-row chunks equals the whole-file run (the filter state carried across
+    chunks; bit for bit as the other measurements)."""
+    co, folder, runs = car
+    whole = runs["odometer"]
+    streamed = recorded.run_logs(folder / "car_odometer.toml", gps_outages=[co.OUTAGE], chunksize=7000)
+    a, b = whole.frames["aided"], streamed.frames["aided"]
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(a[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy(),
+                                  b[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy())
+    assert streamed.summary["odometer_scale_factor"] == whole.summary["odometer_scale_factor"]
