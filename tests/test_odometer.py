@@ -219,3 +219,17 @@ def test_streamed_equals_whole(car):
     np.testing.assert_array_equal(a[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy(),
                                   b[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy())
     assert streamed.summary["odometer_scale_factor"] == whole.summary["odometer_scale_factor"]
+
+
+def test_log_without_enabled_is_read_not_applied(car):
+    """[logs] odometer without [filter.odometer] enabled: the log is read and checked, reported
+    in summary.json input.odometer with used = false, and no odometer update is applied (the
+    solution equals the GPS-only run)."""
+    co, folder, runs = car
+    rf = folder / "car_log_only.toml"
+    rf.write_text(co.RUN.format(variant="log_only", odometer_log='odometer = "odometer.csv"', filter_extra=""))
+    res = recorded.run_logs(rf, gps_outages=[co.OUTAGE])
+    s = res.summary["input"]["odometer"]
+    assert s["used"] is False and s["rows"] == len(pd.read_csv(folder / "odometer.csv"))
+    assert "odo" not in res.innovations.sensor.unique()
+    np.testing.assert_array_equal(res.frames["aided"].lat_deg.to_numpy(), runs["none"].frames["aided"].lat_deg.to_numpy())

@@ -44,3 +44,16 @@ def test_protocol_zupt_nhc_end_of_outage_errors():
     assert summ["hor_err_end_m"]["rms"] == pytest.approx(math.sqrt(sum(x * x for x in h) / len(h)))
     for o in stats:  # scored at the last withheld fix, inside the outage
         assert o["start_s"] < o["t_end_eval_s"] < o["start_s"] + o["duration_s"]
+
+
+def test_protocol_smoothed_errors():
+    """GIVEN ZUPT and NHC WHEN the RTS smoother runs over the protocol (``--smooth``) THEN at every
+    outage's end the smoothed horizontal error is below the forward one and below 0.5 m (the
+    returning fix, weighted 0.1 m per axis, pins the smoothed solution: 3 sigma horizontal 0.42 m),
+    and the largest smoothed error inside each outage is below the largest forward one there."""
+    p = _protocol()
+    ((name, stats, summ, sm),) = p.run_protocol(names=["ZUPT+NHC"], smooth=True)
+    assert len(sm) == len(stats) == 11
+    for o in sm:
+        assert o["hor_err_end_m"] < min(o["forward_hor_err_end_m"], 0.5), o
+        assert o["hor_err_max_in_m"] < o["forward_hor_err_max_in_m"], o
