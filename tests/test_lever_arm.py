@@ -176,7 +176,11 @@ def test_recorded_run_reports_the_estimated_lever_arm(car_logs, tmp_path):
     co, folder = car_logs
     rf = _runfile(co, folder, "lever_on", "gps_lever_arm_states = true\ngps_lever_arm_sd_m = 3.0")
     recorded.run_and_write(rf, tmp_path / "out")
-    s = json.loads((tmp_path / "out" / "summary.json").read_text())["gps_lever_arm"]
+    from irsfusion.summaries import validate
+
+    full = json.loads((tmp_path / "out" / "summary.json").read_text())
+    validate(full)  # run.schema.json: gps_lever_arm
+    s = full["gps_lever_arm"]
     assert s["configured_m"] == [2.5, 0.0, -1.2]
     est, sd = np.array(s["estimated_m"]), np.array(s["sd_m"])
     true = np.array([0.5, 0.0, -1.2])
