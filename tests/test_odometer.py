@@ -205,3 +205,31 @@ def test_bad_odometer_log_names_line_and_value(car, tmp_path, capsys):
     for s in ("odometer_bad.csv", "line 102", "speed_mps", "150.0"):
         assert s in err, (s, err)
     assert not out.exists()
+
+
+def test_streamed_equals_whole(car):
+    """The odometer rows follow the chunks (navigator.measurements_in): the aided solution of a
+    run streamed in 7000-row chunks equals the whole-file run (the filter state carried across
+    chunks; bit for bit as the other measurements)."""
+    co, folder, runs = car
+    whole = runs["odometer"]
+    streamed = recorded.run_logs(folder / "car_odometer.toml", gps_outages=[co.OUTAGE], chunksize=7000)
+    a, b = whole.frames["aided"], streamed.frames["aided"]
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(a[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy(),
+                                  b[["lat_deg", "lon_deg", "alt_m", "vn_mps"]].to_numpy())
+    assert streamed.summary["odometer_scale_factor"] == whole.summary["odometer_scale_factor"]
+
+
+def test_log_without_enabled_is_read_not_applied(car):
+    """[logs] odometer without [filter.odometer] enabled: the log is read and checked, reported
+    in summary.json input.odometer with used = false, and no odometer update is applied (the
+    solution equals the GPS-only run)."""
+    co, folder, runs = car
+    rf = folder / "car_log_only.toml"
+    rf.write_text(co.RUN.format(variant="log_only", odometer_log='odometer = "odometer.csv"', filter_extra=""))
+    res = recorded.run_logs(rf, gps_outages=[co.OUTAGE])
+    s = res.summary["input"]["odometer"]
+    assert s["used"] is False and s["rows"] == len(pd.read_csv(folder / "odometer.csv"))
+    assert "odo" not in res.innovations.sensor.unique()
+    np.testing.assert_array_equal(res.frames["aided"].lat_deg.to_numpy(), runs["none"].frames["aided"].lat_deg.to_numpy())
