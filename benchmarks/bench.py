@@ -1,8 +1,15 @@
-"""Speed benchmarks (issue 5): prints, for each target, the median of several runs, the
+"""Speed benchmarks (issues 5 and 15): prints, for each target, the median of several runs, the
 per-sample figure and the ratio to the target. No timed assertion lives in the test suite.
 
-    python benchmarks/bench.py            # all figures, default scenario (1 h at 100 Hz)
-    python benchmarks/bench.py --quick    # fewer repetitions
+    python benchmarks/bench.py            # every section, default scenario (1 h at 100 Hz)
+    python benchmarks/bench.py --quick    # fewer repetitions, 20 Monte Carlo runs, 1-h stream
+    python benchmarks/bench.py --only core,logs,mc,compile
+
+Sections: core (this file: simulation, free, aided per-sample part and whole loop, the GPS
+epoch and its split, the hand-written numba baseline of ../shared/perf in the same run and the
+ratio), logs (benchmarks/bench_logs.py: the 1-h 10-Hz recorded log end to end), mc
+(benchmarks/bench_mc.py: 100-run Monte Carlo, 10-h 200-Hz streamed run), compile
+(benchmarks/bench_compile.py: first compile with an empty cache, cached load).
 """
 
 from __future__ import annotations
@@ -139,10 +146,36 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenario", default=None)
+    ap.add_argument("--only", default="core,logs,mc,compile", help="comma-separated sections")
     args = ap.parse_args(argv)
     reps = 3 if args.quick else 5
+    only = {x.strip() for x in args.only.split(",") if x.strip()}
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    if "core" in only:
+        core(args, reps)
+    if "logs" in only:
+        print("\n== recorded log (benchmarks/bench_logs.py)", flush=True)
+        import bench_logs
 
-    from irsfusion import kalman, strapdown, trajectory
+        bench_logs.main(["--reps", str(reps)])
+    if "mc" in only:
+        print("\n== Monte Carlo and the streamed long run (benchmarks/bench_mc.py)", flush=True)
+        import bench_mc
+
+        bench_mc.main(["--runs", "20", "--stream-hours", "1"] if args.quick else [])
+    if "compile" in only:
+        print("\n== first compile and cached load (benchmarks/bench_compile.py)", flush=True)
+        try:
+            import bench_compile
+        except ImportError:
+            print("benchmarks/bench_compile.py not present")
+        else:
+            bench_compile.main([])
+
+
+def core(args, reps):
+    """The simulated hour: simulation, free, the aided loop and its GPS epoch, the baseline."""
+    from irsfusion import strapdown, trajectory
     from irsfusion.navigator import filter_setup, run_aided
     from irsfusion.pipeline import aided_from_sim
     from irsfusion.scenario import load_scenario
