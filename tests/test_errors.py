@@ -295,6 +295,55 @@ def test_van_loan_matches_scipy_reference(window, model):
         assert _qd_rel(phi, phi_r) < 1e-12 and _qd_rel(qd, qd_r) < 1e-12, dt
 
 
+def _expm_longdouble(a):
+    """exp(a) in numpy long double (x86: 64-bit mantissa): scaling to norm 1/4, 40 Taylor
+    terms, squaring (the reference for the entry-wise check below)."""
+    a = np.asarray(a, np.longdouble)
+    s = max(0, int(np.ceil(np.log2(float(np.abs(a).sum(0).max()) / 0.25))))
+    a = a / (2**s)
+    e = np.eye(len(a), dtype=np.longdouble)
+    t = e.copy()
+    for k in range(1, 40):
+        t = t @ a / k
+        e = e + t
+    for _ in range(s):
+        e = e @ e
+    return e
+
+
+@pytest.mark.parametrize("model", ["psi", "phi"])
+def test_van_loan_every_entry_against_long_double(model):
+    """GIVEN the 25-state F of a manoeuvre (1.5 g, 0.1-0.3 rad/s) with every noise input WHEN
+    discretized over 0.1, 1 and 10 s (balanced: no squaring at 1 s) THEN every nonzero entry of
+    Phi and Qd is within 1e-11 relative of the Van Loan block exponential in long double, and
+    the zeros of Phi are exact zeros (the norm-wise test above cannot see a small entry's
+    error)."""
+    if np.finfo(np.longdouble).nmant < 60:
+        pytest.skip("no extended long double on this platform")
+    lay = errors.make_layout(True, gps_states=True)
+    noise = errors.NoiseParams(gyro_arw=1e-5, accel_vrw=1e-4, gyro_bias_tau=3600.0, accel_bias_tau=3600.0,
+                               baro_bias_tau=600.0, gyro_bias_rw=1e-7, accel_bias_rw=1e-6, gps_tau=300.0, gps_rw=0.1,
+                               gyro_scale_rw=1e-7, accel_scale_rw=1e-7, baro_bias_rw=0.01)
+    nav = np.r_[0.64, 0.05, 3000.0, 200.0, 30.0, -2.0, mat_to_quat(euler_to_mat(0.2, 0.1, 0.8))]
+    F, G, Qc = errors.error_matrices(model, nav, [3.0, 2.0, -15.0], [0.1, 0.2, 0.3], lay, noise)
+    Q = G @ Qc @ G.T
+    n = F.shape[0]
+    for dt in (0.1, 1.0, 10.0):
+        phi, qd = errors.discretize(F, Q, dt)
+        sc = np.abs(Q).max()
+        a = np.zeros((2 * n, 2 * n))
+        a[:n, :n], a[:n, n:], a[n:, n:] = -F, Q / sc, F.T
+        e = _expm_longdouble(a * dt)
+        phi_r = e[n:, n:].T
+        qd_r = phi_r @ e[:n, n:] * sc
+        qd_r = (qd_r + qd_r.T) / 2
+        for got, ref, name in ((phi, phi_r, "Phi"), (qd, qd_r, "Qd")):
+            nz = ref != 0
+            rel = float((np.abs(got - ref)[nz] / np.abs(ref)[nz]).max())
+            assert rel < 1e-11, (name, dt, rel)
+        assert np.array_equal(phi == 0, phi_r == 0), dt
+
+
 def test_van_loan_double_integrator_closed_form():
     q = 0.37
     F = np.array([[0.0, 1.0], [0.0, 0.0]])

@@ -127,14 +127,18 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
     # Phi = D Phi_b D^-1, Qd = D Qd_b D at the end
     d = np.empty(n)
     _balance(F, d, n)
+    # the early stop of the series: a term below _VL_STOP of the sum in the balanced coordinates,
+    # where every state is in the unit the balancing gives it (entries of comparable size): the
+    # remainder bound holds there (||Fb h|| <= VL_THETA), entry by entry up to that scaling
+    stop = _VL_STOP
+    # Qd's entries are products of two states' scales (D Qd_b D): its stop is tightened by
+    # cond(D), which keeps every entry as accurate as before (measured against a long-double
+    # reference, tests/test_errors.py)
     dmax, dmin = 1.0, 1.0
     for i in range(n):
         dmax = max(dmax, d[i])
         dmin = min(dmin, d[i])
-    cond = dmax / dmin
-    # the early stop of the series in the balanced coordinates, tightened so that the remainder
-    # stays below _VL_STOP of the sum in the original ones: ||D X D^-1|| <= cond ||X||
-    stop = _VL_STOP / (cond * cond)
+    stop_q = _VL_STOP / (dmax / dmin)
     # scaling: h = dt / 2^s with h * max(||Fb||_1, ||Fb||_inf) <= VL_THETA
     nrm = _balanced_norm(F, d, n) * abs(dt)
     s = 0
@@ -220,7 +224,7 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
                         ct[j] += abs(v)
                         if j != i:
                             ct[i] += abs(v)
-            if check and ct.max() <= stop * _norm1(Qd, n):
+            if check and ct.max() <= stop_q * _norm1(Qd, n):
                 break
     # squaring of the block exponential, in the (Phi, Qd) coordinates:
     # Phi(2h) = Phi(h)^2,  Qd(2h) = Phi(h) Qd(h) Phi(h)^T + Qd(h)
@@ -258,8 +262,10 @@ def discretize(F, GQGt, dt):
       * balancing (:func:`_balance`): the series run on Fb = D^-1 F D and D^-1 GQGt D^-1 with
         D diagonal, powers of 2 (exact), and the results are mapped back (Phi = D Phi_b D^-1,
         Qd = D Qd_b D); the error-state F balances from a norm of 15-30 to below 0.1, so a 1-s
-        step needs no squaring; the early stop below is tightened by cond(D)^2 so that the
-        remainder bound holds in the original coordinates;
+        step needs no squaring; the early stop below is taken in the balanced coordinates (the
+        remainder below 1e-17 of the balanced norm: every entry accurate relative to the scale
+        of its two states, which the original norm, dominated by the metre-per-radian entries,
+        did not give the attitude and bias entries);
       * scaling: h = dt / 2^s with theta = h max(||Fb||_1, ||Fb||_inf) <= 0.5;
       * Taylor series of the two blocks at h: Phi(h) = sum (F h)^k / k! and
         Qd(h) = sum_{k>=1} h^k/k! L^{k-1}(GQGt) with L(X) = F X + X F^T, ||h L|| <= 2 theta;
