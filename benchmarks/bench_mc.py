@@ -81,12 +81,13 @@ def stream_child(hours, rate_hz, chunk_s, scenario):
     t_imp = time.perf_counter() - t0
     sc = long_scenario(load_scenario(scenario), hours, rate_hz)
     t1 = time.perf_counter()
-    res = run_streamed(sc, chunk_s=chunk_s)
+    phases = {}
+    res = run_streamed(sc, chunk_s=chunk_s, timings=phases)
     wall = time.perf_counter() - t1
     ru = resource.getrusage(resource.RUSAGE_SELF)
     a = res.summary["aided"]
     print(json.dumps({"wall_s": wall, "import_s": t_imp, "maxrss_mb": peak_rss_mb(), "samples": res.samples,
-                      "chunks": res.chunks, "cpu_s": ru.ru_utime + ru.ru_stime,
+                      "chunks": res.chunks, "cpu_s": ru.ru_utime + ru.ru_stime, "phases": phases,
                       "aided_hor_rms_m": a["horizontal_error_m"]["rms"], "nees_mean": a.get("nees_mean"),
                       "free_drift_nmi_per_h": res.summary["free"]["drift_nmi_per_h"]}))
 
@@ -246,6 +247,8 @@ def main(argv=None):
               f"ratio {r['maxrss_mb'] / STREAM_TARGET_MB:5.2f}   (CPU {r['cpu_s']:.1f} s, import {r['import_s']:.1f} s; "
               f"aided horizontal RMS {r['aided_hor_rms_m']:.2f} m, ANEES {r['nees_mean']:.2f}, "
               f"free drift {r['free_drift_nmi_per_h']:.1f} NM/h)")
+        for k, v in r["phases"].items():
+            row(f"  {k}", v, r["samples"])
 
 
 if __name__ == "__main__":
