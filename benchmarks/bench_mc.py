@@ -106,7 +106,8 @@ def mc_cli(scenario, runs, workers):
 
 
 def run_split(sc, seeds):
-    """Median seconds of each part of one Monte Carlo run (montecarlo.run_task's pieces)."""
+    """Median CPU seconds (process time: robust on a shared machine) of each part of one Monte Carlo
+    run (montecarlo.run_task's pieces)."""
     from irsfusion import montecarlo as mc
     from irsfusion import pipeline
     from irsfusion.navigator import aided_start, filter_setup, run_aided_chunk
@@ -119,38 +120,38 @@ def run_split(sc, seeds):
     parts = {k: [] for k in ("simulation", "free", "aided loop", "aided loop without GPS", "gps epochs",
                              "aided evaluation", "reduce", "pickle", "run_task")}
     for s in seeds:
-        t = time.perf_counter()
+        t = time.process_time()
         sim = simulate(sc, seed=s, truth=tr)
-        parts["simulation"].append(time.perf_counter() - t)
-        t = time.perf_counter()
+        parts["simulation"].append(time.process_time() - t)
+        t = time.process_time()
         free = pipeline.run_free_inertial(sim)
-        parts["free"].append(time.perf_counter() - t)
-        t = time.perf_counter()
+        parts["free"].append(time.process_time() - t)
+        t = time.process_time()
         aided = pipeline.aided_from_sim(sim, cfg)
-        whole = time.perf_counter() - t
+        whole = time.process_time() - t
         setup = filter_setup(cfg, sim.specs.filter_imu, sim.specs.filter_gps, sim.specs.filter_baro)
         st0 = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup)
-        t = time.perf_counter()
+        t = time.process_time()
         run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps, sim.baro,
                         sc.gps.lever_arm_m, cfg.gps_velocity, final=True)
-        loop = time.perf_counter() - t
-        t = time.perf_counter()  # the same loop without GPS: the per-sample part (mechanization, P, baro)
+        loop = time.process_time() - t
+        t = time.process_time()  # the same loop without GPS: the per-sample part (mechanization, P, baro)
         run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, None, sim.baro,
                         sc.gps.lever_arm_m, cfg.gps_velocity, final=True)
-        parts["aided loop without GPS"].append(time.perf_counter() - t)
+        parts["aided loop without GPS"].append(time.process_time() - t)
         parts["gps epochs"].append(len(sim.gps))
         parts["aided loop"].append(loop)
         parts["aided evaluation"].append(max(whole - loop, 0.0))
-        t = time.perf_counter()
+        t = time.process_time()
         stats = mc.reduce_run(sim, free, aided, 1.0)
-        parts["reduce"].append(time.perf_counter() - t)
-        t = time.perf_counter()
+        parts["reduce"].append(time.process_time() - t)
+        t = time.process_time()
         blob = pickle.dumps(stats)
         pickle.loads(blob)
-        parts["pickle"].append(time.perf_counter() - t)
-        t = time.perf_counter()
+        parts["pickle"].append(time.process_time() - t)
+        t = time.process_time()
         mc.run_task(sc, s)
-        parts["run_task"].append(time.perf_counter() - t)
+        parts["run_task"].append(time.process_time() - t)
     return {k: statistics.median(v) for k, v in parts.items()}, stats, len(blob)
 
 
@@ -215,7 +216,7 @@ def main(argv=None):
         row(f"  CPU time of it (all processes), {cpu / args.runs:.2f} s per run", cpu, 0)
         print(f"  peak resident memory of its largest process: {rss:.0f} MB")
         split, stats, nbytes = run_split(sc, [sc.seed + 1000 + i for i in range(args.split_runs)])
-        print(f"per run (median of {args.split_runs} seeds, one process, warm):")
+        print(f"per run (CPU seconds, median of {args.split_runs} seeds, one process, warm):")
         for k in ("simulation", "free", "aided loop", "aided evaluation", "reduce", "pickle", "run_task"):
             row(f"  {k}" + (f" ({nbytes / 1e6:.1f} MB)" if k == "pickle" else ""), split[k], n)
             if k == "aided loop":
