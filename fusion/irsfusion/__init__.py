@@ -44,6 +44,10 @@ report_pdf     the PDF report of an output directory or of a result
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
+from . import blasthreads as _blasthreads  # noqa: E402
+
+_blasthreads.configure()  # one BLAS thread unless the environment says otherwise (before numpy loads)
+
 from ._version import __version__  # noqa: E402
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
