@@ -315,7 +315,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
     from .measurements.gps import GpsPosition, GpsVelocity, fast_data, gps_epoch_kernel
-    from .measurements.recovery import Tracker, recover
+    from .measurements.recovery import Tracker, heading_check, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
     fp = setup.frame_parts  # the frame's kernel, feedback and measurement rows (navframe)
@@ -390,6 +390,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     # the gate-health recovery reads NED fixes (measurements.recovery): NED frame only for now
     rcfg = getattr(setup.cfg, "reset", None) if fp.name == "ned" else None
     rec_on = rcfg is not None and rcfg.enabled
+    hdg_on = rec_on and rcfg.heading_check_sigma > 0  # the heading consistency test (recovery.heading_check)
+    iy = lay.ATT.start + 2
     tracker = Tracker(state.gate)
     resets = list(state.resets)
     # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity)
@@ -429,6 +431,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             x, Pn = x0, P
             if kacc:
                 x, Pn = kalman.update_rows(x0, P, zc, rc, hc)
+                if hdg_on:
+                    heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
             if rec_on:
                 if (st_b[0] == stacked.ACCEPTED and (not wv or st_b[1] == stacked.ACCEPTED)
                         and tracker.quiet("gps_pos", "gps_vel")):
@@ -454,7 +458,10 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             ine = filtercore.epoch_feedback(nav, est, x, Pn, P, setup.model, li, kk, nav_out, sd_out, est_out, nees_p,
                                             ine)
             continue
+        p_yaw = P[iy, iy]
         x, done = stacked.stacked_epoch(group, ep, P, to_model, gate)
+        if hdg_on and np.any(x):
+            heading_check(tracker, rcfg, resets, float(t[kk]), x, p_yaw, P, lay)
         for m, inn in done:
             sd_y = np.sqrt(np.diag(inn.S))
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))

@@ -31,6 +31,18 @@ sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
   angle squared plus ``yaw_sd_deg`` squared and its correlations cleared, so that the following
   GPS velocity fixes under horizontal acceleration re-estimate the heading (psi x a observability,
   Groves Sec. 14.2.4) instead of being rejected.
+- heading consistency (:func:`heading_check`, no gate rejection needed): a heading error far
+  beyond the yaw sigma the filter claims (a given heading 30 deg off with the default 2-deg sd)
+  is not rejected by the gate when the heading is only weakly observable (gyrocompassing at rest:
+  the velocity error it makes grows slowly), but the filter's own yaw corrections show it: the
+  corrections of a consistent Kalman filter are white, each with the variance by which its update
+  reduced the yaw variance (c_k = K_k nu_k, Var c_k = K_k S_k K_k^T = P_k^- - P_k^+: Groves 2013
+  Sec. 3.2.2 and 3.4.1; Bar-Shalom, Li & Kirubarajan 2001 Sec. 5.4 on innovation whiteness), so
+  their sum C since the start has the variance V = sum (P_k^- - P_k^+). C^2 > k^2 V
+  (``heading_check_sigma`` k, default 5) says the prior heading (or a later yaw) error is far
+  outside its variance; the horizontal navigation block of P is then inflated by the factor
+  C^2 / V (the fading-memory filter's covariance scaling with an adaptive factor; the heading
+  counterpart of PX4 EKF2's yaw reset), and the test starts afresh.
 
 Each reset is logged (time, sensor, the states reset, the streak length, the size of the
 correction in position, velocity and yaw) in the aided state and reported as resets.csv and in
@@ -46,11 +58,12 @@ import math
 
 import numpy as np
 
-__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "reset_frame", "course_difference", "gps_lag_estimate"]
+__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "heading_check", "reset_frame", "course_difference",
+           "gps_lag_estimate"]
 
 # resets.csv
 RESET_COLUMNS = ("t_s", "sensor", "states", "rejected_for_s", "n_rejected", "d_pos_m", "d_vel_mps", "course_diff_deg",
-                 "sd_pos_after_m", "sd_vel_after_mps", "sd_yaw_after_deg")
+                 "sd_pos_after_m", "sd_vel_after_mps", "sd_yaw_after_deg", "d_yaw_deg")
 DIFFUSE_VAR = {"POS": 1e10, "VEL": 1e6, "BARO": 1e10}  # sd 1e5 m, 1e3 m/s, 1e5 m: P^-1 ~ 0 against any fix
 
 
@@ -65,12 +78,15 @@ class ResetConfig:
     yaw_sd_deg: float = 2.0  # added (in quadrature) to the course difference for the yaw variance
     attitude_reset_deg: float = 10.0  # tilt evidence above which the attitude is re-levelled (TRIAD)
     attitude_reset_sd_deg: float = 5.0  # the attitude sd after a re-levelling
+    heading_check_sigma: float = 5.0  # yaw corrections beyond this many sigma inflate the yaw variance; 0: off
 
     def validate(self):
         for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg", "attitude_reset_deg",
                   "attitude_reset_sd_deg"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+        if not self.heading_check_sigma >= 0:
+            raise ValueError(f"heading_check_sigma must be >= 0 (0: off), got {self.heading_check_sigma}")
 
 
 class Tracker:
@@ -225,16 +241,72 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
         dx = x - x0
         resets.append((t, sensor, "+".join(states), streak, nrej, float(np.linalg.norm(dx[lay.POS])),
                        float(np.linalg.norm(dx[lay.VEL])), math.degrees(cd[0]) if cd is not None else math.nan,
-                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2])),
+                       math.degrees(float(dx[lay.ATT.start + 2]))))
         tracker.clear("gps_pos")
         tracker.clear("gps_vel")
+        tracker.s.pop(HEADING_KEY, None)  # the reset's own correction is no evidence: the heading test starts afresh
     if lay.BARO is not None and jb > 0 and tracker.due("baro", cfg.baro_after_s):
         streak, nrej = tracker.streak("baro")
         diffuse(P, [(lay.BARO.start, DIFFUSE_VAR["BARO"])])  # the next reading sets the bias
         resets.append((t, "baro", "BARO", streak, nrej, abs(float(b_rec[jb - 1, 2])), math.nan, math.nan,
-                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2]))))
+                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2])),
+                       0.0))
         tracker.clear("baro")
     return x
+
+
+HEADING_KEY = "heading_check"  # the tracker's entry: (sum of yaw corrections, its variance, t of the start, n)
+
+
+def heading_check(tracker, cfg, resets, t, x, p_prior, Pn, lay):
+    """The heading consistency test after one measurement update (module docstring): x (n,) the
+    update's correction, p_prior the yaw variance before it, Pn the covariance after it (its
+    navigation block inflated in place when the test fires). Every epoch: two additions and a
+    comparison (the fast path's cost).
+
+    A consistent filter's corrections c_k of a state are zero-mean and white with variance
+    P_k^- - P_k^+ (module docstring), so their sum C has variance V = sum (P_k^- - P_k^+); the
+    test fires when C^2 > k^2 V. The heading error has then acted, unmodelled, on the velocity,
+    the level attitude and the position through the strapdown error dynamics (Groves 2013 Sec.
+    14.2: psi x f into the velocity, the earth rate acting on psi into the tilt) over the
+    test's span, so inflating the yaw variance alone leaves those states overconfident (tried:
+    the heading then overshoots to -14 deg from 30 deg). The remedy is the fading-memory
+    filter's (Sorenson & Sacks 1971; Anderson & Moore 1979 Sec. 6.2 exponential data
+    weighting; Simon 2006 Sec. 7.4) with the adaptive factor of the fading Kalman filters (the
+    observed over the predicted dispersion, here a^2 = C^2 / V >= k^2) on the horizontal
+    channels the heading error acts on (north and east position and velocity, the three
+    attitude errors): P <- D P D, D = a on those rows and 1 elsewhere. P stays positive
+    semi-definite and the correlations the filter has built are kept (at rest the tilt and the
+    horizontal accelerometer biases are inseparable: their correlation carries what the filter
+    knows of the combination; tried: adding (a^2 - 1) P_ii to the diagonal instead leaves the
+    pitch beyond 3 sigma for 100 s). The vertical channel is left alone: the heading error does
+    not act on it to first order (Groves Sec. 14.2; Titterton & Weston Sec. 12.3), and scaling
+    it against its near-unit correlations with the baro bias and the GPS height error states
+    creates information (tried: the down sd fell from 2.2 to 0.27 m, the error 8 sigma).
+    Logged as a reset (sensor ``heading``, states ``HPOS+HVEL+ATT``) with the span and number
+    of updates of the test and C (``d_yaw_deg``); the test starts afresh with the inflated
+    covariance as its prior."""
+    iy = lay.ATT.start + 2
+    c0, v0, t0, n0 = tracker.s.get(HEADING_KEY, (0.0, 0.0, t, 0))
+    c = c0 + float(x[iy])
+    v = v0 + (p_prior - float(Pn[iy, iy]))
+    k = cfg.heading_check_sigma
+    if v > 0.0 and c * c > k * k * v:
+        # fading memory on the horizontal channels (docstring): P <- D P D, D = a on their rows,
+        # a^2 = C^2 / V the factor by which the corrections outgrew their variance
+        a = math.sqrt(c * c / v)
+        for i in (lay.POS.start, lay.POS.start + 1, lay.VEL.start, lay.VEL.start + 1, lay.ATT.start,
+                  lay.ATT.start + 1, lay.ATT.start + 2):
+            Pn[i, :] *= a
+            Pn[:, i] *= a
+        resets.append((float(t), "heading", "HPOS+HVEL+ATT", float(t - t0), n0 + 1, 0.0, 0.0, math.nan,
+                       math.sqrt(max(Pn[lay.POS.start + i, lay.POS.start + i] for i in range(3))),
+                       math.sqrt(max(Pn[lay.VEL.start + i, lay.VEL.start + i] for i in range(3))),
+                       math.degrees(math.sqrt(Pn[iy, iy])), math.degrees(c)))
+        tracker.s.pop(HEADING_KEY, None)
+        return
+    tracker.s[HEADING_KEY] = (c, v, t0, n0 + 1)
 
 
 def _relevel(ep, vel, a_n, x0, P, lay, cfg, streak):
