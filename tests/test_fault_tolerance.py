@@ -329,25 +329,104 @@ def test_demo_initial_position_10km(demo, tmp_path):
     assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
 
 
-def test_demo_heading_30deg(demo, tmp_path):
-    """A given heading 30 deg off (gyrocompassing off). On the demo's navigation-grade IMU the
-    filter itself gyrocompasses during the 180-s hold (the GPS velocity at rest against the
-    earth rate): the GPS gate never rejects for long, so no reset is needed, the heading error is
-    below 0.5 deg at takeoff and the position stays inside 3 sigma throughout. Known residue
-    (README): the linearized convergence from 30 deg leaves the yaw sigma optimistic by about 2,
-    so the east velocity error exceeds 3 sigma (at most 3.8) in part of the climb."""
+# given heading error (deg), its claimed sd (deg; None: the run file's default 2 deg) -> seconds
+# after the heading reset by which the errors are consistent again. Measured: the test fires at
+# 37 s (30 deg) and 109 s (2 deg), both in the hold; from the reset on, recovery_time 0 s, and the
+# east velocity and the yaw inside 3 sigma at every sample (at most 2.2 and 2.6 sigma; 2.6, 2.8).
+DEMO_HEADING = {"30deg_sd2": (30.0, None, 15.0), "2deg_sd0.133": (2.0, 2.0 / 15.0, 20.0)}
+
+
+@pytest.mark.parametrize("case", list(DEMO_HEADING))
+def test_demo_heading_off(demo, tmp_path, case):
+    """A given heading 15 of its sigmas off (gyrocompassing off): 30 deg with the default 2-deg
+    sd, and 2 deg claimed to 0.133 deg (the same mismatch in the small-angle range: the
+    linearization is not the cause). On the demo's navigation-grade IMU the filter gyrocompasses
+    during the 180-s hold, so the GPS gate never rejects for long; its yaw corrections outgrow
+    their variance and the heading test (recovery.heading_check) inflates the horizontal
+    navigation covariance in the hold. From a stated time after that the east velocity and the
+    yaw are within 3 sigma at every sample, the position and velocity consistent (the matrix's
+    criterion), the heading error below 0.05 deg over the last 30 s of the climb, no GPS reset,
+    the gate accepting at the end. Without the test the east velocity left 3 sigma (3.8 at most) in the climb."""
+    off, sd, within = DEMO_HEADING[case]
     tr = pd.read_csv(demo / "truth.csv")
     yaw = float(tr.yaw_deg.iloc[0])
-    res = _demo_case(demo, tmp_path, toml_extra={"gyrocompass = true": "gyrocompass = false",
-                                                 "# heading_deg = 56.0": f"heading_deg = {yaw + 30.0!r}"})
-    assert res.summary["alignment"]["error_vs_truth_deg"][2] == pytest.approx(30.0, abs=0.01)
+    extra = {"gyrocompass = true": "gyrocompass = false", "# heading_deg = 56.0": f"heading_deg = {yaw + off!r}"}
+    if sd is not None:
+        extra["# heading_sd_deg = 2.0"] = f"heading_sd_deg = {sd!r}"
+    res = _demo_case(demo, tmp_path, toml_extra=extra)
+    assert res.summary["alignment"]["error_vs_truth_deg"][2] == pytest.approx(off, abs=0.01)
+    a = res.summary["aided"]
+    heading = [r for r in a["reset_list"] if r["sensor"] == "heading"]
+    assert heading and all(r["sensor"] == "heading" for r in a["reset_list"]), a["reset_list"]
+    t_ref = heading[-1]["t_s"]
+    assert t_ref < 180.0  # in the hold
+    rec, _ = _demo_recovery(res, t_ref)
+    assert rec is not None and rec <= within, (a["reset_list"], rec)
     f = res.frames["aided"]
+    after = f[f.t_s >= t_ref + within]
+    assert np.all(np.abs(after.err_ve_mps) <= 3.0 * after.sd_ve_mps)
+    assert np.all(np.abs(after.err_yaw_deg) <= 3.0 * after.sd_yaw_deg)
     pos = f[["err_north_m", "err_east_m", "err_down_m"]].to_numpy()
-    sd = f[["sd_north_m", "sd_east_m", "sd_down_m"]].to_numpy()
-    assert np.all(np.abs(pos) <= 3.0 * sd)
-    assert np.all(np.abs(f[f.t_s >= 180.0].err_yaw_deg) < 0.5)
-    assert np.all(np.abs(f[f.t_s >= 180.0].err_ve_mps) < 5.0 * f[f.t_s >= 180.0].sd_ve_mps)
+    assert np.all(np.abs(pos) <= 3.0 * f[["sd_north_m", "sd_east_m", "sd_down_m"]].to_numpy())
+    assert np.all(np.abs(f[f.t_s >= DEMO_END_S - 30.0].err_yaw_deg) < 0.05)  # the climb's acceleration shows it
     assert _gate_ok_at_end(res.frames["innovations"], DEMO_END_S)
+
+
+def test_demo_heading_check_off(demo, tmp_path):
+    """``[filter.reset] heading_check_sigma = 0`` switches the test off: the 30-deg case of
+    :func:`test_demo_heading_off` then has no reset and its east velocity error leaves 3 sigma in
+    the climb (measured 3.8 at most, what the test repairs)."""
+    tr = pd.read_csv(demo / "truth.csv")
+    res = _demo_case(demo, tmp_path, toml_extra={
+        "gyrocompass = true": "gyrocompass = false", "# heading_deg = 56.0": f"heading_deg = {float(tr.yaw_deg.iloc[0]) + 30.0!r}",
+        "baro_after_s = 5.0": "baro_after_s = 5.0\nheading_check_sigma = 0.0"})
+    assert res.summary["aided"]["resets"] == 0
+    f = res.frames["aided"]
+    climb = f[f.t_s >= 200.0]
+    assert np.max(np.abs(climb.err_ve_mps) / climb.sd_ve_mps) > 3.0
+
+
+def test_heading_check_scalar():
+    """The test's statistic on a filter of a random-constant yaw observed directly (white noise
+    sd 1 deg, 1000 updates): consistent priors (the error drawn from the prior, 200 seeds) never
+    fire it at 5 sigma; a prior 15 of its sigmas off fires it, and the inflation raises the yaw
+    variance by C^2 / V (the other horizontal states too, the vertical left alone)."""
+    from types import SimpleNamespace
+
+    from irsfusion.measurements.recovery import HEADING_KEY, ResetConfig, Tracker, heading_check
+
+    lay = SimpleNamespace(POS=slice(0, 3), VEL=slice(3, 6), ATT=slice(6, 9))
+    cfg = ResetConfig()
+    r = (1.0 * DEG) ** 2
+
+    def run(e0, sd0, rng):
+        P = np.eye(9) * 1e-4
+        P[8, 8] = sd0 ** 2
+        e = e0  # the true yaw error of the closed-loop solution
+        tracker, resets = Tracker(), []
+        for k in range(1000):
+            z = e + rng.normal(0.0, math.sqrt(r))
+            kg = P[8, 8] / (P[8, 8] + r)
+            x = np.zeros(9)
+            x[8] = kg * z
+            Pn = P.copy()
+            Pn[8, 8] = (1.0 - kg) * P[8, 8]
+            state = tracker.s.get(HEADING_KEY, (0.0, 0.0, 0.0, 0))
+            heading_check(tracker, cfg, resets, float(k), x, P[8, 8], Pn, lay)
+            if resets:
+                c, v = state[0] + x[8], state[1] + P[8, 8] - (1.0 - kg) * P[8, 8]
+                assert Pn[8, 8] == pytest.approx((1.0 - kg) * P[8, 8] * c * c / v)
+                assert Pn[0, 0] == pytest.approx(1e-4 * c * c / v) and Pn[2, 2] == 1e-4 and Pn[5, 5] == 1e-4
+                return resets
+            e -= x[8]
+            P = Pn
+        return resets
+
+    rng = np.random.default_rng(17)
+    sd0 = 2.0 * DEG
+    assert all(not run(rng.normal(0.0, sd0), sd0, rng) for _ in range(200))
+    fired = run(30.0 * DEG, sd0, rng)
+    assert fired and fired[0][1] == "heading" and fired[0][2] == "HPOS+HVEL+ATT"
 
 
 @pytest.mark.parametrize("bad", [9999.0, 1e9])
