@@ -37,7 +37,7 @@ sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
   the velocity error it makes grows slowly), but the filter's own yaw corrections show it: the
   corrections of a consistent Kalman filter are white, each with the variance by which its update
   reduced the yaw variance (c_k = K_k nu_k, Var c_k = K_k S_k K_k^T = P_k^- - P_k^+: Groves 2013
-  Sec. 3.2.2 and 3.4.1; Bar-Shalom, Li & Kirubarajan 2001 Sec. 5.4 on innovation whiteness), so
+  Sec. 3.2.2; Bar-Shalom, Li & Kirubarajan 2001 Sec. 5.4 on the innovations' whiteness), so
   their sum C since the start has the variance V = sum (P_k^- - P_k^+). C^2 > k^2 V
   (``heading_check_sigma`` k, default 5) says the prior heading (or a later yaw) error is far
   outside its variance; the horizontal navigation block of P is then inflated by the factor
@@ -78,7 +78,7 @@ class ResetConfig:
     yaw_sd_deg: float = 2.0  # added (in quadrature) to the course difference for the yaw variance
     attitude_reset_deg: float = 10.0  # tilt evidence above which the attitude is re-levelled (TRIAD)
     attitude_reset_sd_deg: float = 5.0  # the attitude sd after a re-levelling
-    heading_check_sigma: float = 5.0  # yaw corrections beyond this many sigma inflate the yaw variance; 0: off
+    heading_check_sigma: float = 5.0  # summed yaw corrections beyond this many sigma inflate the covariance; 0: off
 
     def validate(self):
         for k in ("gps_after_s", "baro_after_s", "course_min_speed_mps", "yaw_sd_deg", "attitude_reset_deg",
