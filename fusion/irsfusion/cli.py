@@ -113,7 +113,9 @@ def _sum_health(summaries):
 
 def _print_resets(aided: dict):
     for r in (aided.get("reset_list") or [])[:10]:
-        print(f"  reset at t = {r['t_s']:.6g} s: {r['sensor']} rejected for {r['rejected_for_s']:.3g} s -> {r['states']} "
+        why = (f"yaw corrections beyond their sigma over {r['rejected_for_s']:.3g} s" if r["sensor"] == "heading" else
+               f"{r['sensor']} rejected for {r['rejected_for_s']:.3g} s")  # heading: measurements.recovery.heading_check
+        print(f"  reset at t = {r['t_s']:.6g} s: {why} -> {r['states']} "
               f"(position {r['d_pos_m']:.4g} m, velocity {r['d_vel_mps']:.4g} m/s)")
 
 
