@@ -386,6 +386,20 @@ def test_demo_heading_check_off(demo, tmp_path):
     assert np.max(np.abs(climb.err_ve_mps) / climb.sd_ve_mps) > 3.0
 
 
+def test_demo_heading_streamed_equals_whole(demo, tmp_path):
+    """The heading test's sum and variance are carried in the aided state: the 30-deg case
+    streamed in 1500-row IMU chunks (the test fires at 37 s, row 3700) equals the whole run."""
+    from irsfusion.recorded import run_logs
+
+    tr = pd.read_csv(demo / "truth.csv")
+    whole = _demo_case(demo, tmp_path, toml_extra={"gyrocompass = true": "gyrocompass = false",
+                                                   "# heading_deg = 56.0": f"heading_deg = {float(tr.yaw_deg.iloc[0]) + 30.0!r}"})
+    streamed = run_logs(tmp_path / "run.toml", created="x", chunksize=1500)
+    assert whole.summary["aided"]["reset_list"] == streamed.summary["aided"]["reset_list"]
+    assert whole.summary["aided"]["reset_list"][0]["sensor"] == "heading"
+    assert np.array_equal(whole.frames["aided"].to_numpy(float), streamed.frames["aided"].to_numpy(float), equal_nan=True)
+
+
 def test_heading_check_scalar():
     """The test's statistic on a filter of a random-constant yaw observed directly (white noise
     sd 1 deg, 1000 updates): consistent priors (the error drawn from the prior, 200 seeds) never
