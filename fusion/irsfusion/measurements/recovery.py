@@ -280,7 +280,7 @@ def heading_check(tracker, cfg, resets, t, x, p_prior, Pn, lay):
     semi-definite and the correlations the filter has built are kept (at rest the tilt and the
     horizontal accelerometer biases are inseparable: their correlation carries what the filter
     knows of the combination; tried: adding (a^2 - 1) P_ii to the diagonal instead leaves the
-    pitch beyond 3 sigma for 100 s). The vertical channel is left alone: the heading error does
+    pitch beyond 3 sigma for 120 s). The vertical channel is left alone: the heading error does
     not act on it to first order (Groves Sec. 14.2; Titterton & Weston Sec. 12.3), and scaling
     it against its near-unit correlations with the baro bias and the GPS height error states
     creates information (tried: the down sd fell from 2.2 to 0.27 m, the error 8 sigma).
