@@ -403,7 +403,20 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         st_b, nis_b, yb_b, sb_b = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
         x0 = np.zeros(n)
     ig = 0
-    last_vel = None  # the last velocity fix of a quiet epoch, for the tracker (materialized when needed)
+    ACCEPTED = stacked.ACCEPTED
+    gps_quiet = tracker.quiet("gps_pos", "gps_vel")
+    quiet_pos = quiet_vel = None  # the last quiet GPS epoch (t) and velocity fix (t, j) not yet in the tracker
+
+    def flush_quiet():
+        """Write the last quiet GPS epoch into the tracker (what Tracker.accepted would have done
+        at each: only the time of the last measurement and the last velocity fix change)."""
+        nonlocal quiet_pos, quiet_vel
+        if quiet_pos is not None:
+            tracker.accepted("gps_pos", quiet_pos)
+        if quiet_vel is not None:
+            tracker.accepted("gps_vel", quiet_vel[0])
+            tracker.s["gps_vel_fix"] = (float(quiet_vel[0]), *map(float, vel.vel[quiet_vel[1]]))
+        quiet_pos = quiet_vel = None
 
     def baro_health(jb0, jb1):  # the compiled loop's baro verdicts into the rejection streak
         if jb1 <= jb0:
@@ -434,16 +447,14 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                 if hdg_on:
                     heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
             if rec_on:
-                if (st_b[0] == stacked.ACCEPTED and (not wv or st_b[1] == stacked.ACCEPTED)
-                        and tracker.quiet("gps_pos", "gps_vel")):
-                    tracker.accepted("gps_pos", ep.t)
+                if gps_quiet and st_b[0] == ACCEPTED and (not wv or st_b[1] == ACCEPTED):
+                    # no streak open, all accepted: only the time of the last fix changes
+                    # (Tracker.accepted, written when the tracker is next read: flush_quiet)
+                    quiet_pos = ep.t
                     if wv:
-                        tracker.accepted("gps_vel", ep.t)
-                        last_vel = (ep.t, j0)
+                        quiet_vel = (ep.t, j0)
                 else:
-                    if last_vel is not None:
-                        tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
-                        last_vel = None
+                    flush_quiet()
                     if Pn is not P:
                         P[:] = 0.5 * (Pn + Pn.T)
                         Pn = P
@@ -452,6 +463,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                                                   bool(st_b[b] == stacked.ACCEPTED))) for b, (m, _) in
                             enumerate(group[:nblk])]
                     x = recover(tracker, resets, rcfg, group, done, ep, x.copy(), P, to_model, lay, setup, b_rec, jb)
+                    gps_quiet = tracker.quiet("gps_pos", "gps_vel")
             if record is not None and np.any(x):
                 upd.append((kk, x.copy()))
             nees_idx.append(kk)
@@ -466,10 +478,9 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             sd_y = np.sqrt(np.diag(inn.S))
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
         if rec_on:
-            if last_vel is not None:
-                tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
-                last_vel = None
+            flush_quiet()
             x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
+            gps_quiet = tracker.quiet("gps_pos", "gps_vel")
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = fp.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
@@ -487,8 +498,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         jb = run_to(k, nsamp, jb)
         if rec_on:
             baro_health(jb0, jb)
-    if last_vel is not None:
-        tracker.s["gps_vel_fix"] = (last_vel[0], *map(float, vel.vel[last_vel[1]]))
+    flush_quiet()
     if record is not None:
         record.add_chunk(rec, row0 + np.asarray(baro_m.rows, np.int64), row0 + np.array([r for r, _ in upd], np.int64),
                          np.array([c for _, c in upd]).reshape(-1, n), P)
