@@ -1,0 +1,215 @@
+"""First compile of the numba kernels on a fresh install (issue 15: <= 20 s), and the cached load.
+
+    python benchmarks/bench_compile.py            # all jobs, fresh cache
+    python benchmarks/bench_compile.py --top 25   # the 25 costliest kernels
+
+In a fresh subprocess with an empty temporary numba cache directory (``NUMBA_CACHE_DIR``, which
+irsfusion.jitcache honours), every main job of the command line runs twice through
+``irsfusion.cli.main``: simulate, free, compare with psi and with phi, compare in the wander
+frame, compare --smooth, run of a recorded log (the demo flight of examples/make_demo_log.py)
+and report. The first call of a job compiles what it needs and runs; the second only runs;
+their difference is the job's compile cost. A second fresh subprocess on the now filled cache
+times the same jobs once: the cached load. numba's compile events give the per-kernel cost
+(exclusive of the callees compiled inside it, so the column sums to the total) and the number of
+type signatures each kernel was compiled for (more than one is a candidate for a consistent call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+from bench import row  # noqa: E402
+
+TARGET_S = 20.0
+
+# the child: runs the jobs through the command line, records numba's compile events
+CHILD = r"""
+import contextlib, io, json, sys, time
+from collections import defaultdict
+t_start = time.process_time()
+from numba.core import event
+
+class Rec(event.Listener):
+    def __init__(self):
+        self.stack, self.by = [], defaultdict(lambda: {"s": 0.0, "llvm": 0.0, "n": 0, "sigs": []})
+        self.top = 0.0  # CPU time of the outermost compile events (the whole compile of a job)
+        self.job = None
+    def on_start(self, ev):
+        self.stack.append([time.process_time(), 0.0, 0.0])
+    def on_end(self, ev):
+        t, inner, llvm = self.stack.pop()
+        d = time.process_time() - t
+        if self.stack:
+            self.stack[-1][1] += d
+        else:
+            self.top += d
+        f = ev.data["dispatcher"].py_func
+        r = self.by[f"{f.__module__.replace('irsfusion.', '')}.{f.__qualname__}"]
+        r["s"] += d - inner
+        r["llvm"] += llvm
+        r["n"] += 1
+        r["sigs"].append(str(ev.data["args"]))
+        r.setdefault("jobs", {})
+        r["jobs"][self.job] = r["jobs"].get(self.job, 0.0) + d - inner
+
+class Llvm(event.Listener):  # time holding the LLVM lock (optimisation, code generation), per compile
+    depth = 0
+    def on_start(self, ev):
+        self.depth += 1
+        if self.depth == 1:
+            self.t = time.process_time()
+    def on_end(self, ev):
+        self.depth -= 1
+        if self.depth == 0 and rec.stack:
+            rec.stack[-1][2] += time.process_time() - self.t
+
+rec = Rec()
+event.register("numba:compile", rec)
+event.register("numba:llvm_lock", Llvm())
+from irsfusion.cli import main
+t_import = time.process_time() - t_start
+jobs, twice, work = json.loads(sys.argv[1]), sys.argv[2] == "1", sys.argv[3]
+out = {"import_s": t_import, "jobs": []}
+for name, argv in jobs:
+    times, walls = [], []
+    rec.job = name
+    for k in range(2 if twice else 1):
+        a = [x.replace("{OUT}", f"{work}/{name.split(' (')[0].replace(' ', '_')}_{k}") for x in argv]
+        err = io.StringIO()
+        top0 = rec.top
+        t0, w0 = time.process_time(), time.perf_counter()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(a + (["--overwrite"] if "--out" in a else []))
+        times.append(time.process_time() - t0)
+        walls.append(time.perf_counter() - w0)
+        if rc != 0:
+            raise SystemExit(f"{name}: status {rc}\n{err.getvalue()}")
+        if k == 0:
+            notice = "compiling numba kernels" in err.getvalue()
+            compiled = rec.top - top0
+    out["jobs"].append({"name": name, "times": times, "walls": walls, "notice": notice, "compile": compiled})
+from numba.core.registry import CPUDispatcher
+import gc
+disp = [o for o in gc.get_objects() if isinstance(o, CPUDispatcher) and o.py_func.__module__.startswith("irsfusion")]
+out["cache"] = {"hits": sum(sum(d.stats.cache_hits.values()) for d in disp),
+                "misses": sum(sum(d.stats.cache_misses.values()) for d in disp)}
+out["kernels"] = dict(rec.by)
+print(json.dumps(out))
+"""
+
+
+def jobs(demo: Path):
+    run = str(demo / "demo_run.toml")
+    return [
+        ("simulate", ["simulate", "short", "--out", "{OUT}", "--quiet"]),
+        ("free", ["free", "short", "--out", "{OUT}"]),
+        ("compare psi", ["compare", "short", "--error-model", "psi", "--out", "{OUT}"]),
+        ("compare phi", ["compare", "short", "--error-model", "phi", "--out", "{OUT}"]),
+        ("run (recorded log)", ["run", run, "--out", "{OUT}"]),
+        ("report", ["report", "{WORK}/compare_psi_0", "-o", "{OUT}.pdf"]),
+        ("compare wander", ["compare", "short", "--frame", "wander", "--out", "{OUT}"]),
+        ("compare --smooth", ["compare", "short", "--smooth", "--out", "{OUT}"]),
+    ]
+
+
+def child(job_list, cache_dir, work, twice, opt=None):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), PYTHONPATH=str(ROOT / "fusion") + os.pathsep
+               + os.environ.get("PYTHONPATH", ""))
+    if opt is not None:
+        env["NUMBA_OPT"] = str(opt)
+    job_list = [(n, [a.replace("{WORK}", str(work)) for a in argv]) for n, argv in job_list]
+    t0 = time.perf_counter()
+    p = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job_list), "1" if twice else "0", str(work)],
+                       env=env, capture_output=True, text=True, cwd=work)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"child failed:\n{p.stderr[-4000:]}")
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    res["wall_s"] = wall
+    return res
+
+
+def make_demo(out: Path):
+    """The demo log, written by this process (its own numba cache, not the measured one)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "fusion") + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    subprocess.run([sys.executable, str(ROOT / "examples" / "make_demo_log.py"), str(out)], env=env, check=True,
+                   capture_output=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--top", type=int, default=15, help="kernels listed, costliest first (default 15)")
+    ap.add_argument("--jobs", default=None, help="comma-separated job names (default: all)")
+    ap.add_argument("--by-job", action="store_true", help="also the costliest kernels of each job")
+    ap.add_argument("--numba-opt", default=None, help="NUMBA_OPT of the measured processes (default: numba's, 3)")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="irsfusion_bench_compile_") as tmp:
+        tmp = Path(tmp)
+        make_demo(tmp / "demo")
+        jl = jobs(tmp / "demo")
+        if args.jobs:
+            keep = {s.strip() for s in args.jobs.split(",")}
+            jl = [j for j in jl if j[0] in keep]
+        cache = tmp / "numba_cache"
+        cache.mkdir()
+        (tmp / "w1").mkdir()
+        (tmp / "w2").mkdir()
+        cold = child(jl, cache, tmp / "w1", twice=True, opt=args.numba_opt)
+        n_files = sum(1 for _ in cache.rglob("*.nbi"))
+        warm = child(jl, cache, tmp / "w2", twice=False, opt=args.numba_opt)
+
+    print(f"first compile on a fresh install (empty NUMBA_CACHE_DIR), {os.cpu_count()} cores, CPU seconds of the "
+          f"measuring process (wall in brackets); a job's compile = its first call - its second call")
+    total = total_wall = 0.0
+    for j in cold["jobs"]:
+        (first, second), (wf, ws) = j["times"], j["walls"]
+        total += first - second
+        total_wall += wf - ws
+        row(f"  {j['name']}: compiling (first call {first:.2f} s, second {second:.2f} s) [{wf - ws:.1f} s]", j["compile"], 0)
+    k_total = sum(r["s"] for r in cold["kernels"].values())
+    row(f"first compile of all kernels (numba's compile events, sum over the jobs)", k_total, 0, target_s=TARGET_S)
+    row(f"  the same as sum(first call - second call) [wall {total_wall:.1f} s]", total, 0)
+    row("    of which holding the LLVM lock (optimisation, machine code)", sum(r["llvm"] for r in cold["kernels"].values()), 0)
+    row("fresh process: import irsfusion.cli (numba, numpy)", cold["import_s"], 0)
+    print(f"cache: {n_files} index files; second process: {warm['cache']['hits']} cache hits, "
+          f"{warm['cache']['misses']} misses, {len(warm['kernels'])} kernels compiled "
+          f"({sum(r['s'] for r in warm['kernels'].values()):.2f} s); wall of the processes {cold['wall_s']:.1f} s, "
+          f"{warm['wall_s']:.1f} s")
+    for jc, jw in zip(cold["jobs"], warm["jobs"]):
+        row(f"  {jw['name']}: cached load + run (warm run {jc['times'][1]:.2f} s) [{jw['walls'][0]:.1f} s]"
+            + ("" if not jw["notice"] else "  [compile notice printed]"), jw["times"][0], 0)
+    print(f"kernels compiled: {len(cold['kernels'])}, signatures: {sum(r['n'] for r in cold['kernels'].values())}; "
+          f"the {args.top} costliest (CPU s, exclusive of the callees compiled inside them):")
+    for name, r in sorted(cold["kernels"].items(), key=lambda kv: -kv[1]["s"])[:args.top]:
+        print(f"  {name:<60s} {r['s']:7.2f} s  (LLVM {r['llvm']:5.2f} s)  {r['n']} signature{'s' if r['n'] != 1 else ''}")
+    if args.by_job:
+        for j in cold["jobs"]:
+            ks = sorted(((r["jobs"][j["name"]], k) for k, r in cold["kernels"].items() if j["name"] in r.get("jobs", {})),
+                        reverse=True)
+            if ks:
+                print(f"{j['name']}: {len(ks)} kernels, {sum(t for t, _ in ks):.2f} s; "
+                      + ", ".join(f"{k} {t:.2f}" for t, k in ks[:12]))
+    multi = {k: r for k, r in cold["kernels"].items() if r["n"] > 1 and not k.startswith("numba.")}
+    if multi:
+        print("irsfusion kernels compiled for more than one signature:")
+        for name, r in sorted(multi.items(), key=lambda kv: -kv[1]["s"]):
+            print(f"  {name} ({r['s']:.2f} s):")
+            for sig in r["sigs"]:
+                print(f"      {sig}")
+    if warm["kernels"]:
+        print("compiled again in the second process (not cached):", ", ".join(sorted(warm["kernels"])))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
