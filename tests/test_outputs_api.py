@@ -129,12 +129,12 @@ def test_compile_notice_only_on_a_cold_cache(monkeypatch):
     assert buf.getvalue() == ""
     monkeypatch.setattr(progress, "kernels_cached", lambda modules=(): False)
     p.compile_notice()
-    assert "compiling numba kernels, about a minute, once" in buf.getvalue()
+    assert progress.COMPILE_NOTICE in buf.getvalue() and "compiling numba kernels" in buf.getvalue()
 
 
 def test_kernels_cached_sees_the_numba_index(tmp_path, monkeypatch):
-    """After the kernels ran in this process their index files exist (in-tree __pycache__ or
-    NUMBA_CACHE_DIR); an empty cache folder elsewhere reads as cold."""
+    """After the kernels ran in this process their index files exist (in the cache folder of
+    irsfusion.jitcache); an empty cache folder elsewhere reads as cold."""
     from irsfusion import strapdown  # noqa: F401  (compiled by the fixtures above or earlier tests)
 
     run_compare(load_scenario("short"), seed=1)

@@ -45,6 +45,9 @@ Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names
 """
 
 from ._version import __version__  # noqa: E402
+from . import jitcache as _jitcache  # noqa: E402
+
+_jitcache.configure()  # numba's cache folder, before any kernel module imports numba (jitcache.py)
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402

@@ -472,11 +472,17 @@ def _rate(text):
     return v
 
 
+def _jitcache_line():
+    from .jitcache import describe
+
+    return describe().replace(" (", "\n(", 1)  # the folder on its own line
+
+
 def build_parser():
     ap = argparse.ArgumentParser(
         prog="irsfusion", description="Strapdown IRS mechanization and INS/GPS/baro fusion (psi/phi error-state EKF).",
         epilog="examples:\n  irsfusion presets\n  irsfusion compare short --out cmp_short\n  irsfusion report cmp_short -o cmp.pdf\n"
-               "Run 'irsfusion COMMAND --help' for the options of a command.",
+               "Run 'irsfusion COMMAND --help' for the options of a command.\n" + _jitcache_line(),
         formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="store_true", help="print the version and exit")
     sub = ap.add_subparsers(dest="cmd", metavar="COMMAND")
@@ -593,9 +599,12 @@ def main(argv=None):
 
     known = (ConfigError,)
     from .logs import LogError, LogWarning
-    from .report.data import ReportError
 
-    known = known + (LogError, ReportError)
+    known = known + (LogError,)
+    if args.cmd == "report":  # only the report modules raise it; importing them costs matplotlib and scipy.stats
+        from .report.data import ReportError
+
+        known = known + (ReportError,)
     import warnings
 
     from .guard import run

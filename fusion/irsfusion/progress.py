@@ -12,7 +12,6 @@ rate and ETA instead of carriage returns. ``quiet`` silences everything.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -23,33 +22,32 @@ from pathlib import Path
 PROBE_SIMULATE = ("trajectory",)
 PROBE_FREE = ("trajectory", "strapdown")
 PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
-COMPILE_NOTICE = "compiling numba kernels, about a minute, once (cached for later runs)"
+COMPILE_NOTICE = "compiling numba kernels, about 20 s, once"  # + the cache folder (benchmarks/bench_compile.py)
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
 
 
 def _cache_dirs() -> list[Path]:
-    """Where numba keeps the on-disk cache of this package's kernels: ``__pycache__`` beside
-    the sources, or NUMBA_CACHE_DIR / the user cache when the package folder is read-only."""
-    here = Path(__file__).resolve().parent
-    dirs = [here / "__pycache__"]
-    env = os.environ.get("NUMBA_CACHE_DIR")
-    if env:
-        dirs.append(Path(env))
-    dirs.append(Path.home() / ".cache" / "numba")
-    return dirs
+    """Where numba keeps the on-disk cache of this package's kernels: the folder chosen by
+    :mod:`irsfusion.jitcache` (NUMBA_CACHE_DIR, else the per-user cache)."""
+    from .jitcache import cache_dir
+
+    return [cache_dir()]
 
 
 def _module_cached(module: str) -> bool:
-    src = Path(__file__).resolve().parent / f"{module}.py"
+    src = Path(__file__).parent / f"{module}.py"
     try:
         stamp = src.stat().st_mtime
     except OSError:
         return True
     for d in _cache_dirs():
+        if d.name != "__pycache__":
+            from .jitcache import source_cache_dir
+
+            d = d / source_cache_dir(src).name  # numba's subfolder of this source directory
         if not d.is_dir():
             continue
-        hits = d.glob(f"{module}.*.nbi") if d.name == "__pycache__" else d.rglob(f"{module}.*.nbi")
-        for p in hits:
+        for p in d.glob(f"{module}.*.nbi"):
             try:
                 if p.stat().st_mtime >= stamp:
                     return True
@@ -140,7 +138,9 @@ class Progress:
     def compile_notice(self, modules=PROBE_AIDED) -> None:
         """Say so when the command's first call will compile kernels (cold numba cache)."""
         if not self.quiet and not kernels_cached(modules):
-            self.phase(COMPILE_NOTICE)
+            from .jitcache import cache_dir
+
+            self.phase(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
 
     def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
         """A bar with rate and ETA (a context manager); silent with ``quiet``."""

@@ -1,0 +1,135 @@
+"""Where numba keeps irsfusion's compiled kernels: the on-disk cache directory, chosen once when
+the package is imported, before any kernel module imports numba.
+
+numba's own default is ``__pycache__`` beside the sources, which a read-only installation
+(system site-packages, a container image, a shared cluster environment) cannot write: numba then
+falls back silently to another folder or compiles every run (about 20 s each). So the folder is
+chosen here, in this order:
+
+1. ``NUMBA_CACHE_DIR`` when the user has set it (numba's own variable; every numba program of
+   the process uses it);
+2. the per-user cache ``$XDG_CACHE_HOME/irsfusion/numba-<version>`` (``~/.cache/...`` when
+   ``XDG_CACHE_HOME`` is unset; ``%LOCALAPPDATA%`` on Windows), one folder per irsfusion version
+   so that an upgrade never loads kernels compiled from another version's callees;
+3. ``<tempdir>/irsfusion-numba-<user>-<version>`` when the per-user folder cannot be written.
+
+The choice is exported as ``NUMBA_CACHE_DIR`` (so Monte Carlo worker processes share it; set
+before numba reads it at its import) and, when numba was imported before irsfusion, written to
+``numba.config.CACHE_DIR`` as well: numba's cache locator reads that value when a kernel module
+is imported (at decoration), so either way every irsfusion kernel is cached there. Inside the
+folder numba keeps one subfolder per source directory (named after it and a hash of its path),
+so several checkouts or environments share it without conflict. numba checks each entry against
+the source file's content and its own version; it does not notice a change in a *callee*'s
+source (delete the folder after editing a kernel that others call).
+
+``irsfusion --help`` states the folder (:func:`describe`). This module imports nothing heavy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from ._version import __version__
+
+ENV = "NUMBA_CACHE_DIR"
+
+# (folder, how it was chosen) once configure() ran
+_chosen: tuple[Path, str] | None = None
+
+
+def per_user_dir(version: str = __version__) -> Path:
+    """The per-user cache folder of this irsfusion version (not created)."""
+    if sys.platform == "win32" and os.environ.get("LOCALAPPDATA"):
+        base = Path(os.environ["LOCALAPPDATA"])
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "irsfusion" / f"numba-{version}"
+
+
+def temp_dir(version: str = __version__) -> Path:
+    """The fallback folder in the system temporary directory (per user)."""
+    try:
+        user = str(os.getuid())
+    except AttributeError:  # Windows
+        user = os.environ.get("USERNAME", "user")
+    return Path(tempfile.gettempdir()) / f"irsfusion-numba-{user}-{version}"
+
+
+def _writable(folder: Path) -> bool:
+    """Whether ``folder`` exists or can be created and a file can be written in it (the test
+    numba's own locator makes)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+        return True
+    except OSError:
+        return False
+
+
+def choose(environ=os.environ, version: str = __version__) -> tuple[Path, str]:
+    """(folder, how it was chosen) by the rules of the module docstring."""
+    given = environ.get(ENV)
+    if given:
+        return Path(given), f"{ENV} set"
+    for folder, why in ((per_user_dir(version), "per-user cache"),
+                        (temp_dir(version), "temporary folder: the per-user cache is not writable")):
+        if _writable(folder):
+            return folder, why
+    return per_user_dir(version), "per-user cache, not writable: kernels are compiled in every run"
+
+
+def configure() -> Path:
+    """Choose the folder (once per process) and hand it to numba. Returns it."""
+    global _chosen
+    if _chosen is None:
+        _chosen = choose()
+        folder = str(_chosen[0])
+        os.environ[ENV] = folder
+        config = sys.modules.get("numba.core.config")
+        if config is not None:  # numba imported before irsfusion: it has read the environment already
+            config.CACHE_DIR = folder
+    return _chosen[0]
+
+
+def cache_dir() -> Path:
+    """The folder of the compiled kernels (configured on first use)."""
+    return configure()
+
+
+def describe() -> str:
+    """One line for ``irsfusion --help``: the folder and why."""
+    folder = configure()
+    return f"compiled numba kernels are cached in {folder} ({_chosen[1]}; {ENV} overrides)"
+
+
+def source_cache_dir(source_file) -> Path:
+    """The subfolder numba uses for the kernels of ``source_file`` inside the cache folder
+    (numba.core.caching's _CacheLocator.get_suitable_cache_subpath: the source directory's name
+    and the SHA-1 of its absolute path)."""
+    parent = os.path.dirname(os.path.abspath(source_file))
+    return cache_dir() / f"{os.path.split(parent)[-1]}_{hashlib.sha1(parent.encode()).hexdigest()}"
+
+
+def kernel_array(a):
+    """``a`` as a C-contiguous float64 array typed *writable* for numba, without a copy when it
+    is a read-only view of writable memory (the recorded logs' arrays, :class:`irsfusion.logs.ImuLog`).
+
+    numba compiles one specialization per type signature, and a read-only array is another type
+    than a writable one: a kernel fed read-only log arrays in one job and writable simulated arrays
+    in another compiles twice (2-3 s for the filter loop). The kernels given these arrays only
+    read them."""
+    import numpy as np
+
+    v = np.ascontiguousarray(a, dtype=np.float64)
+    if v.flags.writeable:
+        return v
+    v = v.view()
+    try:
+        v.flags.writeable = True  # allowed when the memory's owner is writable
+    except ValueError:
+        v = v.copy()
+    return v
