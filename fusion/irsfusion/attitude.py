@@ -191,7 +191,10 @@ def quat_to_euler_batch(q):
 def quat_to_mat_batch(q):
     out = np.empty((q.shape[0], 3, 3))
     for k in range(q.shape[0]):
-        out[k] = quat_to_mat((q[k, 0], q[k, 1], q[k, 2], q[k, 3]))
+        m = quat_to_mat((q[k, 0], q[k, 1], q[k, 2], q[k, 3]))
+        for i in range(3):  # element loops, not out[k] = m: numba's array assignment costs ~2 s of compile
+            for j in range(3):
+                out[k, i, j] = m[i, j]
     return out
 
 

@@ -153,11 +153,15 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             g = rec_cnt[0]
             if g < rec_pprev.shape[0]:  # smoother storage (Rauch, Tung & Striebel 1965)
                 rec_rows[g] = row0 + row
-                rec_pprev[g] = P
-                rec_phi[g] = Phi
+                for i in range(n):  # element loops: numba's array assignment costs ~2 s of compile
+                    for j in range(n):
+                        rec_pprev[g, i, j] = P[i, j]
+                        rec_phi[g, i, j] = Phi[i, j]
             _sandwich(P, Phi, Qd, tmp, n)
             if g < rec_pprev.shape[0]:
-                rec_pm[g] = P
+                for i in range(n):
+                    for j in range(n):
+                        rec_pm[g, i, j] = P[i, j]
                 rec_cnt[0] = g + 1
             for i in range(n):
                 sd[i] = math.sqrt(P[i, i])

@@ -102,7 +102,8 @@ def run_free_chunk(nav0, prev, dtheta, dv, dt):
     concatenation bit for bit (streamed logs). Returns nav (n+1, 10), nav[0] = nav0."""
     n = dtheta.shape[0]
     out = np.empty((n + 1, NAV_SIZE))
-    out[0] = nav0
+    for i in range(NAV_SIZE):  # not out[0] = nav0: numba's array assignment costs ~2 s of compile
+        out[0, i] = nav0[i]
     lat, lon, h, vn, ve, vd = nav0[0], nav0[1], nav0[2], nav0[3], nav0[4], nav0[5]
     q = (nav0[6], nav0[7], nav0[8], nav0[9])
     pth = (prev[0], prev[1], prev[2])

@@ -197,7 +197,8 @@ def run_free_chunk(wnav0, prev, dtheta, dv, dt):
     dt (n,). Returns wnav (n+1, 17), wnav[0] = wnav0."""
     n = dtheta.shape[0]
     out = np.empty((n + 1, WNAV_SIZE))
-    out[0] = wnav0
+    for i in range(WNAV_SIZE):  # not out[0] = wnav0: numba's array assignment costs ~2 s of compile
+        out[0, i] = wnav0[i]
     c = (wnav0[0], wnav0[1], wnav0[2], wnav0[3], wnav0[4], wnav0[5], wnav0[6], wnav0[7], wnav0[8])
     h, vx, vy, vz = wnav0[9], wnav0[10], wnav0[11], wnav0[12]
     q = (wnav0[13], wnav0[14], wnav0[15], wnav0[16])

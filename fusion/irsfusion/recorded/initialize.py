@@ -14,6 +14,7 @@ import pandas as pd
 
 from .. import alignment, attitude, earth, logs
 from ..config import ConfigError, where
+from ..jitcache import kernel_array
 from ..logs import LogError
 from ..scenario import FilterConfig
 from ..strapdown import run_free_chunk
@@ -207,7 +208,7 @@ def _course_heading(rf, head, gps, st, w1, lvl, kw):
     for _ in range(2):  # the second pass compensates the earth rate with the right heading
         nav_s = np.array([lat, lon, alt, *st.vel, *attitude.euler_to_quat(lvl.roll, lvl.pitch, yaw)])
         prev = np.concatenate([head.dtheta[st.j0], head.dv[st.j0]])
-        nv = run_free_chunk(nav_s, prev, *(np.ascontiguousarray(a[sl]) for a in (head.dtheta, head.dv, head.dt)))
+        nv = run_free_chunk(nav_s, prev, *(kernel_array(a[sl]) for a in (head.dtheta, head.dv, head.dt)))
         yaw = float(wrap_pi(yaw + course - attitude.quat_to_euler(tuple(nv[-1, 6:10]))[2]))
     s_drift = kw["gyro_bias_sigma_radps"] * float(T[jc] - T[st.j0])
     st.src["heading"] = (f"GPS course ({how}, {ini.course_fixes} consecutive fixes above course_min_speed_mps = "

@@ -17,6 +17,7 @@ from ..columns import BARO_COLUMNS, GPS_SD_COLUMNS
 from ..config import ConfigError
 from ..evaluation import aided_summary, health_frame, nees_series
 from ..frames import aided_frame
+from ..jitcache import kernel_array
 from ..logs import LogError
 from ..strapdown import NAV_SIZE, run_free_chunk
 from ..summaries import filter_block
@@ -159,7 +160,7 @@ def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None):
         r1 = r0 + len(c)
         if r1 > j0:
             lo = max(j0 - r0, 0)
-            th, dv, dt = (np.ascontiguousarray(a[lo:]) for a in (c.dtheta, c.dv, c.dt))
+            th, dv, dt = (kernel_array(a[lo:]) for a in (c.dtheta, c.dv, c.dt))  # one compiled specialization
             T = np.concatenate([[c.t[lo - 1] if lo > 0 else t_prev], c.t[lo:]])
             if prev is None:
                 prev = np.concatenate([th[0], dv[0]])

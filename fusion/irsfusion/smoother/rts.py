@@ -48,14 +48,16 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
         if iu >= 0 and urows[iu] > row:
             row = urows[iu]
         krows[nk] = row
-        xr[nk] = xs
+        for i in range(n):  # element loops, not xr[nk] = xs: numba's array assignment costs ~2 s of compile
+            xr[nk, i] = xs[i]
         # measurement updates at this row (no time elapses: A = I, P_s unchanged):
         # dx_s before the feedback = dx_s after it + c  (e_post = e_prior - c)
         while iu >= 0 and urows[iu] == row:
             for i in range(n):
                 xs[i] += uc[iu, i]
             iu -= 1
-        xl[nk] = xs
+        for i in range(n):
+            xl[nk, i] = xs[i]
         nk += 1
         if ig >= 0 and grows[ig] == row:
             # RTS step over the propagation (Rauch, Tung & Striebel 1965; Brown & Hwang Sec. 6.2):
@@ -63,10 +65,14 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
             pp = np.ascontiguousarray(pprev[ig])
             at = np.linalg.solve(np.ascontiguousarray(pm[ig]), np.ascontiguousarray(phi[ig]) @ pp)
             a = np.ascontiguousarray(at.T)
-            xs[:] = a @ xs
+            y = a @ xs
+            for i in range(n):
+                xs[i] = y[i]
             d = Ps - pm[ig]
-            Ps[:, :] = pp + a @ d @ at
-            Ps[:, :] = 0.5 * (Ps + Ps.T)
+            t = pp + a @ d @ at
+            for i in range(n):
+                for j in range(n):
+                    Ps[i, j] = 0.5 * (t[i, j] + t[j, i])
             for i in range(n):
                 pd[ig, i] = Ps[i, i]
             for i in range(9):
@@ -206,7 +212,9 @@ def correct_nav(nav, dx, model, lay):
     filter feeds back (errors.remove_error)."""
     out = np.empty((nav.shape[0], N_NAV))
     for k in range(nav.shape[0]):
-        out[k] = errors.remove_error(np.ascontiguousarray(nav[k]), np.ascontiguousarray(dx[k]), model, lay)
+        r = errors.remove_error(np.ascontiguousarray(nav[k]), np.ascontiguousarray(dx[k]), model, lay)
+        for i in range(N_NAV):  # not out[k] = r: numba's array assignment costs ~2 s of compile
+            out[k, i] = r[i]
     return out
 
 
