@@ -32,6 +32,45 @@ class Smoothed:
 
 
 @njit(cache=True)
+def _solve_into(A, B, lu, X):
+    """X <- A^-1 B (A (n, n), B (n, m)) by Gaussian elimination with partial pivoting (Golub &
+    Van Loan 4th ed. Alg. 3.4.1, the algorithm of LAPACK dgesv), written as loops: numba's
+    np.linalg.solve costs ~3 s of first compile for its checks and copies. lu (n, n) scratch."""
+    n, m = A.shape[0], B.shape[1]
+    for i in range(n):
+        for j in range(n):
+            lu[i, j] = A[i, j]
+        for j in range(m):
+            X[i, j] = B[i, j]
+    for k in range(n):
+        p = k
+        big = abs(lu[k, k])
+        for i in range(k + 1, n):
+            if abs(lu[i, k]) > big:
+                p, big = i, abs(lu[i, k])
+        if p != k:
+            for j in range(n):
+                lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
+            for j in range(m):
+                X[k, j], X[p, j] = X[p, j], X[k, j]
+        piv = lu[k, k]
+        for i in range(k + 1, n):
+            f = lu[i, k] / piv
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    lu[i, j] -= f * lu[k, j]
+                for j in range(m):
+                    X[i, j] -= f * X[k, j]
+    for k in range(n - 1, -1, -1):  # back substitution
+        piv = lu[k, k]
+        for j in range(m):
+            s = X[k, j]
+            for i in range(k + 1, n):
+                s -= lu[k, i] * X[i, j]
+            X[k, j] = s / piv
+
+
+@njit(cache=True)
 def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd, p9):
     """One chunk backwards (rows descending). xs (n,), Ps (n, n): the smoothed error and
     covariance just after the chunk's last node, updated in place. Writes the knots (krows, xl,
@@ -41,6 +80,8 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
     ig = grows.shape[0] - 1
     iu = urows.shape[0] - 1
     nk = 0
+    b, at, e, lu = np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    y = np.empty(n)
     while ig >= 0 or iu >= 0:
         row = -1
         if ig >= 0:
@@ -62,17 +103,37 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
         if ig >= 0 and grows[ig] == row:
             # RTS step over the propagation (Rauch, Tung & Striebel 1965; Brown & Hwang Sec. 6.2):
             # A = P+ Phi^T (P-)^-1  -> A^T = (P-)^-1 Phi P+ (P- symmetric)
-            pp = np.ascontiguousarray(pprev[ig])
-            at = np.linalg.solve(np.ascontiguousarray(pm[ig]), np.ascontiguousarray(phi[ig]) @ pp)
-            a = np.ascontiguousarray(at.T)
-            y = a @ xs
+            # (products and solve written as loops, not @ / np.linalg: ~4 s less first compile)
+            pp, f, pmi = pprev[ig], phi[ig], pm[ig]
+            for i in range(n):  # b = Phi P+
+                for j in range(n):
+                    s = 0.0
+                    for k in range(n):
+                        s += f[i, k] * pp[k, j]
+                    b[i, j] = s
+            _solve_into(pmi, b, lu, at)  # A^T = (P-)^-1 Phi P+
+            for i in range(n):  # dx_s <- A dx_s
+                s = 0.0
+                for k in range(n):
+                    s += at[k, i] * xs[k]
+                y[i] = s
             for i in range(n):
                 xs[i] = y[i]
-            d = Ps - pm[ig]
-            t = pp + a @ d @ at
+            for i in range(n):  # e = A (P_s - P-)
+                for j in range(n):
+                    s = 0.0
+                    for k in range(n):
+                        s += at[k, i] * (Ps[k, j] - pmi[k, j])
+                    e[i, j] = s
+            for i in range(n):  # P_s <- P+ + e A^T (b: scratch), symmetrized
+                for j in range(n):
+                    s = 0.0
+                    for k in range(n):
+                        s += e[i, k] * at[k, j]
+                    b[i, j] = pp[i, j] + s
             for i in range(n):
                 for j in range(n):
-                    Ps[i, j] = 0.5 * (t[i, j] + t[j, i])
+                    Ps[i, j] = 0.5 * (b[i, j] + b[j, i])
             for i in range(n):
                 pd[ig, i] = Ps[i, i]
             for i in range(9):
