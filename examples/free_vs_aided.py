@@ -5,7 +5,7 @@ navigation on the same sensor data, and plot the aided north error with its 3-si
 
 Every table is a pandas DataFrame with the CSV column names of the README ("Output files and
 columns"); the summaries are the summary.json content. Run as is it takes seconds (the bundled
-8-minute ``short`` flight; the first run ever also compiles the numba kernels, about a minute).
+8-minute ``short`` flight; the first run ever also compiles the numba kernels, about 20 s).
 """
 
 # %% imports -- irsfusion itself imports nothing heavy until a function is called

@@ -114,7 +114,7 @@ def mat_ne(lat, lon):
 def local_ned_offset(lat, lon, h, lat_ref, lon_ref, h_ref):
     """North, east, down differences (m) of (lat, lon, h) from the reference, using the radii at
     the reference (Groves Eq. 2.119 linearised); adequate for navigation errors below ~10 km."""
-    m, n = radii(np.asarray(lat_ref, float))
+    m, n = radii(np.require(lat_ref, float, "C"))  # contiguous: one compiled signature for every caller
     dn = (np.asarray(lat) - lat_ref) * (m + h_ref)
     de = (np.asarray(lon) - lon_ref) * (n + h_ref) * np.cos(lat_ref)
     dd = -(np.asarray(h) - h_ref)

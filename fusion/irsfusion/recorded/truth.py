@@ -92,7 +92,8 @@ def antenna_vs_fix(nav, gps_lla, lever):
     from ..sensors.gps import ned_to_lla_offset
 
     lever_n = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10])) @ np.asarray(lever, float)
-    dlat, dlon, dalt = ned_to_lla_offset(nav[:, 0], nav[:, 2], lever_n)
+    # a contiguous latitude column: earth.radii compiles once for C arrays (a strided one is another signature)
+    dlat, dlon, dalt = ned_to_lla_offset(np.ascontiguousarray(nav[:, 0]), nav[:, 2], lever_n)
     dn, de, dd = earth.local_ned_offset(nav[:, 0] + dlat, nav[:, 1] + dlon, nav[:, 2] + dalt,
                                         gps_lla[:, 0], gps_lla[:, 1], gps_lla[:, 2])
     return np.stack([dn, de, dd], -1)
