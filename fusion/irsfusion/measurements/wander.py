@@ -34,6 +34,17 @@ _V = slice(wander.VX, wander.VX + 3)
 _Q = slice(wander.QW, wander.QW + 4)
 
 
+def _ned_to_wander_cov(w, var_ned):
+    """A fix's diagonal NED covariance (variances N, E, D) in the computed wander axes:
+    C_n^c diag(var) C_n^c^T, C_n^c = Rz(alpha) (the wander module docstring; the covariance of the
+    rotated vector C x is C R C^T); equal to diag(var) when var_N = var_E."""
+    c = w[_C]
+    alpha = math.atan2(c[5], c[2])
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    rz = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ np.diag(var_ned) @ rz.T
+
+
 class WanderGpsPosition(GpsPosition):
     """:class:`~irsfusion.measurements.gps.GpsPosition` with the wander-frame rows (module docstring)."""
 
@@ -43,8 +54,8 @@ class WanderGpsPosition(GpsPosition):
             self._r_e = np.column_stack(earth.lla_to_ecef(self.lat, self.lon, self.alt))
         z, H, R = wander_errors.gps_position_measurement(w, self._r_e[j], self.lever, self.sigma_ne_m, self.sigma_d_m,
                                                          self.layout)
-        if self.var is not None:
-            R = np.diag(self.var[j])
+        if self.var is not None:  # the fix's own NED variances, resolved in the computed wander axes
+            R = _ned_to_wander_cov(w, self.var[j])
         if self.back[j] != 0.0:  # the fix is older than the IMU sample: move the INS back along v
             z = z - w[_V] * self.back[j]
         gsl = self.layout.GPS
@@ -82,6 +93,8 @@ class WanderGpsVelocity(GpsVelocity):
         c_bw = quat_to_mat(tuple(w[_Q]))
         w_eb = ep.prev[:3] / ep.dt_prev - c_bw.T @ np.array(wander.earth_rate(c))
         z, H, R = wander_errors.gps_velocity_measurement(w, v_e, self.lever, w_eb, self.sigma_mps, self.layout)
+        if self.var is not None:  # the fix's own NED velocity variances (sd_vn/ve/vd_mps), in wander axes
+            R = rz @ np.diag(self.var[j]) @ rz.T
         # the receiver resolves its velocity in the NED frame at the true position, turned from the
         # computed one by Theta dr (errors.fill_T): dv_phi = dv_psi + [v x] Theta dr, in wander axes
         # Rz B Rz^T with B the velocity block of the NED T (Groves Sec. 14.3.1 with the psi -> phi map

@@ -46,6 +46,9 @@ optional; a full commented example is ``examples/demo_run.toml``)::
     heading_deg = 56.0            # used when gyrocompassing is refused or gyrocompass = false
     [filter]                      # scenario.FilterConfig keys
     error_model = "psi"
+    [nav]
+    frame = "ned"                 # "ned" (default) | "wander" (wander azimuth; run.check_ned_logs,
+                                  # runfile.check_frame_filter)
 
 Initialization rules (each recorded in ``summary.json["initial"]``)
 ------------------------------------------------------------------

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import math
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +61,30 @@ def _request(rf, error_model, gps_outages, chunksize, aided):
         raise ConfigError(str(exc)) from None
     if items and not aided:
         raise ConfigError("--gps-outages apply to the aided run, which is switched off")
+    from .runfile import check_frame_filter
+
+    check_frame_filter(rf.path, rf.frame, rf.filter, None, error_model_option=error_model is not None)
     return rf, items
+
+
+def check_ned_logs(rf, gps, truth_df) -> None:
+    """Refuse a run in the NED frame whose logs reach beyond its latitude limit (the GPS fixes,
+    the truth log, the [initial] position): a ConfigError (exit 2, before any work) naming the
+    log, the latitude, its time and ``[nav] frame = "wander"`` (:func:`irsfusion.wander.check_ned_latitude`,
+    the check of the simulated scenarios)."""
+    from ..wander import check_ned_latitude
+
+    if rf.frame != "ned":
+        return
+    tabs = [(rf.gps_path, gps)] + ([(rf.truth_path, truth_df)] if truth_df is not None and len(truth_df) else [])
+    try:
+        if rf.initial.lat_deg is not None:
+            check_ned_latitude([math.radians(rf.initial.lat_deg)], None,
+                               source=f"{rf.path}: initial.lat_deg")
+        for p, df in tabs:
+            check_ned_latitude(np.radians(df["lat_deg"].to_numpy()), df["t_s"].to_numpy(), source=str(p))
+    except ValueError as exc:
+        raise ConfigError(f"{exc} (run file {rf.path})") from None
 
 
 def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
@@ -81,8 +105,12 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     say("loading and checking the logs")
     rf = runfile_path if isinstance(runfile_path, RunFile) else load_runfile(runfile_path)
     rf, items = _request(rf, error_model, gps_outages, chunksize, aided)
+    if smooth_dir is not None and rf.frame != "ned":
+        raise ConfigError(f'--smooth: the RTS smoother runs in the NED frame only ({rf.path}: [nav] frame = '
+                          f'"{rf.frame}")')
     inp = load_inputs(rf, chunksize)
     gps = inp.gps
+    check_ned_logs(rf, gps, inp.truth)
     truth = Truth(inp.truth) if inp.truth is not None and len(inp.truth) else None
     if inp.whole is not None:
         logs.check_overlap(inp.whole, gps)
@@ -106,7 +134,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     say("free-inertial" + (" and aided" if aided else ""))
     span = (t0, float(gps["t_s"].iloc[-1]))
     free_full, t_last, cnt = free_pass(chunks, init.j0, init.nav0, t0, facc, inp.whole is not None, ast,
-                                       None if progress is None else (lambda t: progress(t, span)))
+                                       None if progress is None else (lambda t: progress(t, span)), frame=rf.frame)
     overlap = logs.check_overlap(np.array([t0, t_last]), gps)
     facc.finish()
     if truth is not None and facc.err is None:
@@ -121,7 +149,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
                 "on_gap": rf.imu.on_gap, "bridged": inp.bridger.report() if inp.bridger is not None else None}
     summary = {**header("run"), "name": rf.name, "description": rf.description, "runfile": str(rf.path),
                "version": __version__, "created": created or datetime.date.today().isoformat(),
-               "error_model": init.cfg.error_model, "output_rate_hz": 1.0 / nominal / step_rows,
+               "error_model": init.cfg.error_model, "nav_frame": rf.frame, "output_rate_hz": 1.0 / nominal / step_rows,
                "input": {"imu": imu_info, **inp.info, "overlap_s": list(overlap)},
                "initial": init.info, "alignment": init.align, "free": facc.summary(), "aided": None,
                "outages": [], "outage_stats": [], "outage_summary": None,

@@ -11,7 +11,7 @@ from pathlib import Path
 from .. import alignment, logs
 from ..checks import check_lever_arm
 from ..config import ConfigError, from_mapping, load_toml, where
-from ..scenario import FilterConfig
+from ..scenario import FilterConfig, NavConfig
 
 __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
            "FORMATS", "GPS_SD_CHOICES"]
@@ -19,7 +19,7 @@ __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSec
 FORMATS = ("csv", "kfgins", "rtkexplorer")
 IMU_STAMPS = ("end", "mid", "start")  # [imu] stamp: where in its interval a sample is time-tagged
 SHARED_VAR = "${IRSFUSION_SHARED}"  # in [logs] folder: $IRSFUSION_SHARED, else the shared/ folder beside the checkout
-_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter")
+_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter", "nav")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,6 +185,34 @@ class RunFile:
     baro_spec: object | None
     odometer_path: Path | None = None  # [logs] odometer
     odometer: OdometerSection | None = None
+    frame: str = "ned"  # [nav] frame: the mechanization frame (catalog.NAV_FRAMES; navframe)
+
+
+def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
+    """Refuse the [filter] parts the filter of frame ``frame`` has no form for (the wander-azimuth
+    filter: the psi model only; no ZUPT, odometer, lever-arm states or gate-health recovery yet,
+    :func:`irsfusion.navigator.filter_setup` / ``run_aided_chunk``): a ConfigError naming the key.
+    The gate-health recovery is on by default in the NED frame; in the wander frame it is off
+    unless ``[filter.reset]`` is given, which is then refused (``fdata``: the [filter] table as
+    written). ``error_model_option``: the error model came from ``--error-model``."""
+    if frame == "ned":
+        return
+    from ..catalog import nav_frame
+
+    nf = nav_frame(frame)
+    why = f'with [nav] frame = "{frame}" ({nf.label}: not available in that frame yet; use frame = "ned")'
+    if filt.error_model not in nf.error_models:
+        key = "--error-model" if error_model_option else where(path, "filter", "error_model")
+        raise ConfigError(f"{key}: {filt.error_model!r} is not available {why}; the {nf.label} filter has "
+                          f"{', '.join(nf.error_models)} only")
+    for table, key, on in (("filter.zupt", "enabled", filt.zupt.enabled), ("filter.odometer", "enabled", filt.odometer.enabled),
+                           ("filter", "gps_lever_arm_states", filt.gps_lever_arm_states)):
+        if on:
+            raise ConfigError(f"{where(path, table, key)}: true is not available {why}")
+    reset = fdata.get("reset") if isinstance(fdata, dict) else None
+    if isinstance(reset, dict) and reset.get("enabled", True):
+        raise ConfigError(f"{where(path, 'filter.reset', 'enabled')}: the gate-health recovery is not available {why}; "
+                          "set enabled = false or remove [filter.reset] (off by default in that frame)")
 
 
 def _alignment_value(v, path):
@@ -291,9 +319,13 @@ def load_runfile(path) -> RunFile:
     if filt.odometer.enabled and odo_p is None:
         raise ConfigError(f"{where(path, 'filter.odometer', 'enabled')}: true needs [logs] odometer = \"...\" (a "
                           "t_s, speed_mps log)")
+    nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
+    check_frame_filter(path, nav.frame, filt, fdata)
+    if nav.frame != "ned" and not (isinstance(fdata, dict) and "reset" in fdata):  # off there (check_frame_filter)
+        filt = dataclasses.replace(filt, reset=dataclasses.replace(filt.reset, enabled=False))
     imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
     gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
     baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
     return RunFile(path, data.get("name", path.stem), data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
                    imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
-                   imu_spec, gps_spec, baro_spec, odo_p, odo)
+                   imu_spec, gps_spec, baro_spec, odo_p, odo, nav.frame)

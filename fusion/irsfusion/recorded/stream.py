@@ -40,13 +40,16 @@ class Accumulator:
         self.tr_idx, self.tr_nav = [], []
         self.g_t, self.g_d = [], []
         self.rows_x, self.tr_x = [], []  # extra per-sample arrays: at the output rows, at the truth times
+        self.rows_h = []  # a wander-frame solution's (wander angle, wander heading) at the output rows, rad
         self.first = True
         self.t_end = None
         self.nav_end = None
 
-    def add(self, jbase, T, nav, extra=()):
+    def add(self, jbase, T, nav, extra=(), heading=None):
         """extra: arrays (m+1, ...) on the piece's samples (the aided sd, est) kept at the output
-        rows and, at the sample at or just after each truth time, in ``tr_x``."""
+        rows and, at the sample at or just after each truth time, in ``tr_x``. heading: (m+1, 2)
+        wander angle and wander heading (rad) of a wander-frame solution (:func:`frame_pieces`),
+        written beside the true heading (:meth:`frame`)."""
         lo = 0 if self.first else 1
         t_lo = T[0] - (MATCH_TOL_S if self.first else -MATCH_TOL_S)
         self.first = False
@@ -56,6 +59,8 @@ class Accumulator:
         self.rows_nav.append(nav[sel])
         self.rows_j.append(jbase + sel)
         self.rows_x.append([x[sel] for x in extra])
+        if heading is not None:
+            self.rows_h.append(heading[sel])
         t_hi = T[-1] + MATCH_TOL_S
         if self.truth is not None:
             k = np.flatnonzero((self.truth.t > t_lo) & (self.truth.t <= t_hi))
@@ -79,6 +84,7 @@ class Accumulator:
         self.g_t, self.g_d = cat(self.g_t, (0,)), cat(self.g_d, (0, 3))
         self.rows_x = [np.concatenate(x) for x in zip(*self.rows_x)]
         self.tr_x = [np.concatenate(x) for x in zip(*self.tr_x)]
+        self.rows_h = np.concatenate(self.rows_h) if self.rows_h else None
         if self.truth is not None and len(self.tr_idx):
             self.t_eval = self.truth.t[self.tr_idx]
             self.err = truth_errors(self.tr_nav, self.truth.states[self.tr_idx])
@@ -103,10 +109,21 @@ class Accumulator:
         return err
 
     def frame(self):
-        base = outputs.nav_frame(self.rows_t, self.rows_nav)
+        base = self.with_heading(outputs.nav_frame(self.rows_t, self.rows_nav))
         if self.truth is None:
             return base
         return pd.concat([base, outputs.error_frame(self.row_errors())], axis=1)
+
+    def with_heading(self, df):
+        """A table of the output rows with a wander-frame solution's ``wander_angle_deg``,
+        ``wander_heading_deg`` and ``grid_heading_deg`` after ``yaw_deg``, as compare writes them
+        (:func:`irsfusion.pipeline.with_heading_columns`); unchanged for an NED solution."""
+        if self.rows_h is None:
+            return df
+        from ..pipeline import with_heading_columns
+
+        return with_heading_columns(df, self.rows_nav, {"wander_angle": self.rows_h[:, 0],
+                                                         "wander_heading": self.rows_h[:, 1]})
 
     def summary(self):
         s = {"duration_s": float(self.t_end - self.rows_t[0]) if len(self.rows_t) else 0.0,
@@ -121,14 +138,33 @@ class Accumulator:
         return s
 
 
-def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None):
+def frame_pieces(fnav, frame):
+    """(NED rows (m, 10), heading (m, 2) or None) of a piece of the frame's state rows: the NED
+    solution the tables and the evaluation read, and for the wander frame its output-only wander
+    angle and wander heading (:func:`irsfusion.navframe.to_ned`)."""
+    if frame == "ned":
+        return fnav, None
+    from ..navframe import to_ned
+
+    nav, ex = to_ned(fnav, frame)
+    return nav, np.column_stack([ex["wander_angle"], ex["wander_heading"]])
+
+
+def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None, frame="ned"):
     """Free-inertial (and, with ``aided``, the aided filter: :class:`AidedStream`) over the
     chunks from nav index j0, the coning/sculling increments carried across chunks; returns
     (full-rate nav or None, t of the last sample, IMU counters). Chunks are read ahead until a
     non-empty one follows (the aided run must know its last chunk) and, for GPS outages, until
     the IMU time passes the end of any outage that may contain this chunk's fixes (whether a
-    periodic outage is in the run depends on the run's end)."""
-    state, prev, r0, t_prev, full = nav0.copy(), None, 0, t0, None
+    periodic outage is in the run depends on the run's end). frame: the mechanization frame
+    (``[nav] frame``; nav0 is the NED initial state, the wander frame starts with wander angle 0),
+    the solution kept and returned in NED (:func:`frame_pieces`)."""
+    from ..navframe import from_ned
+
+    step = run_free_chunk
+    if frame != "ned":
+        from ..wander import run_free_chunk as step
+    state, prev, r0, t_prev, full = from_ned(nav0, frame), None, 0, t0, None
     cnt = {"rows": 0, "dropped_nonfinite": 0, "duplicates": 0, "gaps": [], "first_nonfinite_line": None,
            "first_duplicate_line": None}
     src, buf, done = iter(chunks), collections.deque(), False
@@ -163,9 +199,10 @@ def free_pass(chunks, j0, nav0, t0, acc, keep_full, aided=None, progress=None):
             T = np.concatenate([[c.t[lo - 1] if lo > 0 else t_prev], c.t[lo:]])
             if prev is None:
                 prev = np.concatenate([th[0], dv[0]])
-            nav = run_free_chunk(state, prev, th, dv, dt)
-            state = nav[-1].copy()
-            acc.add(r0 + lo, T, nav)
+            fnav = step(state, prev, th, dv, dt)
+            state = fnav[-1].copy()
+            nav, heading = frame_pieces(fnav, frame)
+            acc.add(r0 + lo, T, nav, heading=heading)
             full = nav if keep_full else None
             if aided is not None:
                 need = float(T[-1]) + aided.lookahead_s
@@ -209,7 +246,7 @@ class AidedStream:
         from ..navigator import filter_setup
 
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
-        self.setup = filter_setup(init.cfg, rf.imu_spec, rf.gps_spec, rf.baro_spec)
+        self.setup = filter_setup(init.cfg, rf.imu_spec, rf.gps_spec, rf.baro_spec, frame=rf.frame)
         self.gps = inp.gps
         _check_fix_sd(rf, inp.gps, self.setup)
         self.baro_all = inp.baro
@@ -249,11 +286,12 @@ class AidedStream:
         read so far (the run's end when final or when the log is exhausted). The chunk is split
         after each bridged IMU segment (:mod:`.imugaps`), where the covariance is inflated by
         the reconstruction's uncertainty (:func:`imugaps.inflation`)."""
+        from ..navframe import from_ned
         from ..navigator import aided_start
 
         if self.state is None:
             self.t0 = float(T[0])
-            self.state = aided_start(T, th, dv, dt, self.init.nav0, self.setup)
+            self.state = aided_start(T, th, dv, dt, from_ned(self.init.nav0, self.rf.frame), self.setup)
         ends = []
         if self.bridger is not None:
             evs = [e for e in self.bridger.events if e.kind != "spanned" and T[0] < e.t1 <= T[-1]]
@@ -289,11 +327,12 @@ class AidedStream:
         g, _ = remove_fixes(after(measurements_in(self.gps, T)), self._windows(t_known))
         b = after(measurements_in(self.baro, T)) if self.baro is not None else None
         o = after(measurements_in(self.odo, T)).reset_index(drop=True) if self.odo is not None else None
-        nav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
+        fnav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
             T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
             self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final,
             record=self.smoother.store if self.smoother is not None else None, odometer=o)
-        self.acc.add(jbase, T, nav, (sd, est))
+        nav, heading = frame_pieces(fnav, self.rf.frame)  # the frame's rows -> the NED solution
+        self.acc.add(jbase, T, nav, (sd, est), heading)
         if self.smoother is not None:
             self.smoother.on_chunk(jbase, T, nav, nidx, self.truth)
         if len(innov):
@@ -303,7 +342,8 @@ class AidedStream:
             inside = (T[nidx] >= self.truth.t[0] - MATCH_TOL_S) & (T[nidx] <= self.truth.t[-1] + MATCH_TOL_S)
             self.truth_gap_excluded += int((inside & ~cov).sum())
             kk = nidx[cov]
-            h = nees_series(nav[kk], self.truth.at(T[kk]), np9[cov], self.setup.model, self.setup.layout)
+            h = nees_series(fnav[kk], self.truth.at(T[kk]), np9[cov], self.setup.model, self.setup.layout,
+                            self.rf.frame)  # in the frame's own error definitions
             self.health.append(np.column_stack([T[kk], h]))
         if self.keep_full:
             self.full = (nav, sd, est)
@@ -330,8 +370,8 @@ class AidedStream:
             nees, err_pos = h[:, 1:], acc.err["pos"]
             sd_eval = acc.tr_x[0][:, lay.POS] if acc.tr_x else np.zeros((0, 3))
         sd, est = acc.rows_x
-        frames["aided"] = aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None else None, sd,
-                                      est, lay)
+        frames["aided"] = acc.with_heading(aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None
+                                                       else None, sd, est, lay))
         frames["innovations"] = outputs.innovation_frame(innov)
         resets = self.state.resets if self.state is not None else ()
         if resets:  # resets.csv only when the gate-health recovery acted

@@ -1,0 +1,234 @@
+"""``[nav] frame`` in run files (irsfusion run on recorded logs): a log written from a simulated
+flight runs in the NED and the wander-azimuth frames to the same NED solution away from the pole
+(free and aided, whole file and streamed), a transpolar log runs in the wander frame through the
+crossing and is refused in the NED frame, and what the wander filter cannot do yet is refused
+naming the run-file key (exit 2, nothing written)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from irsfusion import earth, recorded
+from irsfusion.attitude import quat_mult
+from irsfusion.cli import main
+from irsfusion.config import ConfigError
+from irsfusion.scenario import load_route_scenario, load_scenario
+from irsfusion.simulate import simulate
+
+RUN = """{nav}
+[logs]
+imu = "imu.csv"
+gps = "gps.csv"
+baro = "baro.csv"
+truth = "truth.csv"
+[imu]
+spec = "{spec}"
+{axes}
+[gps]
+spec = "gps_sps"
+{lever}
+[baro]
+spec = "baro_adc"
+[initial]
+{initial}
+[filter]
+error_model = "psi"
+{filt}
+"""
+
+
+def write_run(folder, name, frame=None, spec="navigation", axes='axes = ["y", "x", "-z"]',
+              lever="lever_arm_m = [2.0, 0.0, -1.5]", initial='alignment = "auto"',
+              filt="scale_factor_states = true\ncov_interval_s = 1.0"):
+    nav = f'[nav]\nframe = "{frame}"' if frame is not None else ""
+    p = folder / name
+    p.write_text(RUN.format(nav=nav, spec=spec, axes=axes, lever=lever, initial=initial, filt=filt))
+    return p
+
+
+def _pos_diff(a, b):
+    ra = np.column_stack(earth.lla_to_ecef(a[:, 0], a[:, 1], a[:, 2]))
+    rb = np.column_stack(earth.lla_to_ecef(b[:, 0], b[:, 1], b[:, 2]))
+    return np.linalg.norm(ra - rb, axis=1)
+
+
+def _att_diff(a, b):
+    q = np.array([quat_mult(tuple(x), (y[0], -y[1], -y[2], -y[3])) for x, y in zip(a[:, 6:10], b[:, 6:10])])
+    return 2.0 * np.arcsin(np.minimum(np.linalg.norm(q[:, 1:], axis=1), 1.0))
+
+
+@pytest.fixture(scope="module")
+def demo_logs(tmp_path_factory):
+    """The log_demo flight (180 s alignment hold, take-off, climb, turn; navigation-grade IMU,
+    GPS 1 Hz with velocity and lever arm, baro) written as recorded logs, IMU in sensor axes."""
+    folder = tmp_path_factory.mktemp("wander_logs")
+    recorded.write_sim_logs(simulate(load_scenario("log_demo")), folder, axes=("y", "x", "-z"), kfgins=False)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def both(demo_logs):
+    """The same run file in each frame (no [nav] table: NED, the default)."""
+    return {"ned": recorded.run_logs(write_run(demo_logs, "ned.toml")),
+            "wander": recorded.run_logs(write_run(demo_logs, "wander.toml", frame="wander"))}
+
+
+def test_free_inertial_same_solution_in_both_frames(both):
+    """The two mechanizations integrate the same increments from the same aligned state: the NED
+    outputs agree to round-off (measured 2.9e-6 m, 3.3e-13 rad, 6.6e-11 m/s over the 600 s)."""
+    a, b = both["ned"].free_nav, both["wander"].free_nav
+    assert a.shape == b.shape and len(a) > 50000
+    assert _pos_diff(a, b).max() < 1e-4
+    assert _att_diff(a[::20], b[::20]).max() < 1e-11
+    assert np.abs(a[:, 3:6] - b[:, 3:6]).max() < 1e-8
+
+
+def test_aided_same_solution_in_both_frames(both):
+    """Aided (GPS position + velocity with lever arm, baro, scale-factor states): the psi states of
+    the two filters differ by Rz(alpha) only (measured 2.5e-5 m, 1.1e-9 rad, 1.0e-7 m/s; the
+    simulated default flight's 830 s: 3.6e-5 m, 7.1e-9 rad, tests/test_navframe.py)."""
+    a, b = both["ned"], both["wander"]
+    assert _pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
+    assert _att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8
+    assert np.abs(a.aided_nav[:, 3:6] - b.aided_nav[:, 3:6]).max() < 1e-5
+    sa, sb = a.summary["aided"], b.summary["aided"]
+    assert sa["gps_accepted"] == sb["gps_accepted"] > 500 and sa["baro_accepted"] == sb["baro_accepted"]
+    assert sa["nees_mean"] == pytest.approx(sb["nees_mean"], rel=1e-4)
+    assert sa["horizontal_error_m"]["rms"] == pytest.approx(sb["horizontal_error_m"]["rms"], abs=1e-3)
+
+
+def test_outputs_keep_the_ned_columns_and_add_the_wander_headings(both):
+    a, b = both["ned"], both["wander"]
+    assert a.summary["nav_frame"] == "ned" and b.summary["nav_frame"] == "wander"
+    assert b.setup.frame == "wander" and b.setup.frame_parts.nav_size == 17
+    extra = ["wander_angle_deg", "wander_heading_deg", "grid_heading_deg"]
+    for name in ("free", "aided"):
+        ca, cb = list(a.frames[name].columns), list(b.frames[name].columns)
+        i = ca.index("yaw_deg") + 1
+        assert cb == ca[:i] + extra + ca[i:]  # the NED run's columns, the wander ones after yaw_deg
+        da, db = a.frames[name], b.frames[name]
+        np.testing.assert_allclose(db["lat_deg"], da["lat_deg"], rtol=0, atol=1e-9)  # deg: < 0.1 mm
+        # wander heading = true heading + alpha (wander.py), alpha = -int lon_dot sin(lat) (thesis Eq. II.5)
+        d = (db["wander_heading_deg"] - db["yaw_deg"] - db["wander_angle_deg"] + 180.0) % 360.0 - 180.0
+        assert np.abs(d).max() < 1e-6
+        assert db["wander_angle_deg"].iloc[0] == 0.0
+        dlon = np.radians(db["lon_deg"].iloc[-1] - db["lon_deg"].iloc[0])
+        assert np.radians(db["wander_angle_deg"].iloc[-1]) == pytest.approx(
+            -dlon * math.sin(np.radians(db["lat_deg"].mean())), rel=0.05)
+
+
+def test_streamed_wander_run_equals_the_whole_file(demo_logs, both):
+    """--chunk-rows: the wander filter carried across chunks, equal to the whole-file run."""
+    res = recorded.run_logs(demo_logs / "wander.toml", chunksize=7001)
+    for name in ("free", "aided"):
+        x, y = res.frames[name], both["wander"].frames[name]
+        assert list(x.columns) == list(y.columns)
+        np.testing.assert_allclose(x.to_numpy(float), y.to_numpy(float), rtol=1e-12, atol=1e-9, equal_nan=True)
+    assert res.summary["aided"]["nees_mean"] == pytest.approx(both["wander"].summary["aided"]["nees_mean"], rel=1e-12)
+
+
+# ---- what the wander filter cannot do yet: refused, naming the key ---------------------------
+
+
+@pytest.mark.parametrize("filt, key", [
+    ('error_model = "phi"', "filter.error_model"),
+    ("[filter.zupt]\nenabled = true", "filter.zupt.enabled"),
+    ("gps_lever_arm_states = true", "filter.gps_lever_arm_states"),
+    ("[filter.reset]\ngps_after_s = 5.0", "filter.reset.enabled"),
+])
+def test_wander_refuses_what_its_filter_cannot_do(demo_logs, filt, key):
+    text = write_run(demo_logs, "bad.toml", frame="wander").read_text()
+    text = text.replace('error_model = "psi"\n', "") + filt + "\n" if "error_model" in filt else text + filt + "\n"
+    p = demo_logs / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        recorded.load_runfile(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: {key}") and 'frame = "wander"' in msg
+
+
+def test_wander_refuses_odometer_and_bad_frame(demo_logs):
+    (demo_logs / "odo.csv").write_text("t_s,speed_mps\n0.0,0.0\n1.0,0.0\n")
+    p = write_run(demo_logs, "odo.toml", frame="wander", filt="[filter.odometer]\nenabled = true")
+    p.write_text(p.read_text().replace('truth = "truth.csv"', 'truth = "truth.csv"\nodometer = "odo.csv"'))
+    with pytest.raises(ConfigError, match=r"odo\.toml: filter\.odometer\.enabled: true is not available with \[nav\] "
+                                          r'frame = "wander"'):
+        recorded.load_runfile(p)
+    p = write_run(demo_logs, "ecef.toml", frame="ecef")
+    with pytest.raises(ConfigError, match=r"ecef\.toml: nav: frame must be one of 'ned', 'wander', got 'ecef'"):
+        recorded.load_runfile(p)
+    p.write_text(p.read_text().replace('frame = "ecef"', 'frames = "ned"'))
+    with pytest.raises(ConfigError, match=r"ecef\.toml: nav\.frames: unknown key"):
+        recorded.load_runfile(p)
+    # the reset table given and switched off is accepted; not given, the recovery is off in that frame
+    p = write_run(demo_logs, "reset_off.toml", frame="wander", filt="[filter.reset]\nenabled = false")
+    assert recorded.load_runfile(p).filter.reset.enabled is False
+    assert recorded.load_runfile(demo_logs / "wander.toml").filter.reset.enabled is False
+    assert recorded.load_runfile(demo_logs / "ned.toml").filter.reset.enabled is True
+
+
+@pytest.mark.parametrize("argv, key", [(["--error-model", "phi"], "--error-model: 'phi' is not available"),
+                                        (["--smooth"], "--smooth: the RTS smoother runs in the NED frame only")])
+def test_cli_wander_refusals_exit_2_write_nothing(demo_logs, tmp_path, capsys, argv, key):
+    out = tmp_path / "out"
+    assert main(["run", str(demo_logs / "wander.toml"), "--out", str(out), "--quiet", *argv]) == 2
+    err = capsys.readouterr().err
+    assert key in err and 'frame = "wander"' in err
+    assert not out.exists() or not any(out.iterdir())
+    assert not any(p.name.startswith("irsfusion") for p in tmp_path.iterdir() if p != out)  # no smoother spill
+
+
+# ---- over the pole -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def polar_logs(tmp_path_factory):
+    """transpolar_short at 10 Hz cut to 41 min (the pole passed 1.9 km away at t = 1809 s; 89 deg
+    passed at t = 1345 s), tactical IMU, written as recorded logs; run files starting from the true
+    state in flight (no alignment) in each frame."""
+    sc = load_route_scenario("transpolar_short")
+    segs = sc.segments[:2] + (dataclasses.replace(sc.segments[2], duration_s=2280.0),)
+    sim = simulate(dataclasses.replace(sc, segments=segs, imu=dataclasses.replace(sc.imu, rate_hz=10.0)))
+    folder = tmp_path_factory.mktemp("polar_logs")
+    recorded.write_sim_logs(sim, folder, kfgins=False)
+    tr = sim.truth
+    r, p, y = (float(x) for x in np.degrees(tr.rpy[0]))
+    v = [float(x) for x in tr.vel_n[0]]
+    init = (f'alignment = "none"\nlat_deg = {math.degrees(tr.lat[0])!r}\nlon_deg = {math.degrees(tr.lon[0])!r}\n'
+            f"alt_m = {float(tr.alt[0])!r}\nvn_mps = {v[0]!r}\nve_mps = {v[1]!r}\nvd_mps = {v[2]!r}\n"
+            f"roll_deg = {r!r}\npitch_deg = {p!r}\nyaw_deg = {y!r}")
+    for fr in ("ned", "wander"):
+        write_run(folder, f"{fr}.toml", frame=fr, spec="tactical", axes="", lever="", initial=init,
+                  filt="[filter.reset]\nenabled = false")
+    return folder
+
+
+def test_ned_run_file_over_the_pole_refused_naming_latitude_and_key(polar_logs, tmp_path, capsys):
+    with pytest.raises(ConfigError) as exc:
+        recorded.run_logs(polar_logs / "ned.toml")
+    msg = str(exc.value)
+    assert "gps.csv: the path reaches latitude 89.98" in msg and "+-89 deg" in msg and "t = 1346.00 s" in msg
+    assert '[nav] frame = "wander"' in msg and "ned.toml" in msg
+    out = tmp_path / "out"
+    assert main(["run", str(polar_logs / "ned.toml"), "--out", str(out), "--quiet"]) == 2
+    assert "latitude 89.98" in capsys.readouterr().err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_wander_run_file_through_the_crossing(polar_logs):
+    """The wander filter on the recorded transpolar log: aided horizontal RMS 1.92 m (GPS sd 2.5 m
+    + Gauss-Markov), mean NEES 5.7 (9 states, one run); the wander and grid headings step at most
+    0.0103 deg per 0.1-s row within 100 s of the crossing while the true heading steps 0.73 deg
+    (it turns by 2 atan(x / d) past a pole at distance d = 1.9 km, README "Polar navigation")."""
+    res = recorded.run_logs(polar_logs / "wander.toml")
+    s = res.summary["aided"]
+    assert s["horizontal_error_m"]["rms"] < 4.0 and s["horizontal_error_m"]["max"] < 10.0
+    assert 3.0 < s["nees_mean"] < 15.0
+    df = res.frames["aided"]
+    assert df["lat_deg"].max() > 89.98 and np.isfinite(df.drop(columns=df.columns[df.isna().all()]).to_numpy(float)).all()
+    near = np.abs(df["t_s"].to_numpy() - 1809.0) < 100.0
+    step = (lambda c: np.abs((np.diff(df[c].to_numpy()[near]) + 180.0) % 360.0 - 180.0).max())
+    assert step("yaw_deg") > 0.5
+    assert step("wander_heading_deg") < 0.02 and step("grid_heading_deg") < 0.02
