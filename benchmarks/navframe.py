@@ -2,13 +2,17 @@
 simulated data of the default flight, through the real pipeline (pipeline.run_compare), free and
 aided; prints the largest differences of their NED outputs.
 
-    PYTHONPATH=fusion python benchmarks/navframe.py [--segments K]
+    PYTHONPATH=fusion python benchmarks/navframe.py [--segments K] [--cov-interval-s T]
 
 (K = 6: the first 830 s of algiers -- hold, take-off, rotate, climb, level-off, first turn; the
-whole flight with --segments 0.)
+whole flight with --segments 0. T overrides the scenario's covariance grid, 1 s: the continuous
+error models of the two frames are the same model rotated by Rz(alpha) (F_w = R F_n R^T + dR/dt R^T
+to round-off), so the aided difference is that of their Van Loan steps with F frozen over T, which
+differ at O(T^2 [F, dalpha/dt]) per step.)
 """
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -31,8 +35,11 @@ def _att(a, b):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--segments", type=int, default=6, help="first K segments of algiers (0: all)")
+    ap.add_argument("--cov-interval-s", type=float, default=None, help="covariance grid (default the scenario's, 1 s)")
     args = ap.parse_args()
     sc = scenario.load_scenario("algiers")
+    if args.cov_interval_s is not None:
+        sc = sc.replace(filter=dataclasses.replace(sc.filter, cov_interval_s=args.cov_interval_s))
     if args.segments > 0:
         sc = sc.replace(segments=sc.segments[:args.segments])
     res = {}
@@ -43,7 +50,7 @@ def main():
     for kind in ("free", "aided"):
         a, b = getattr(res["ned"], kind).nav, getattr(res["wander"], kind).nav
         print(f"{kind:5s} wander vs NED: position max {_pos(a, b):.2e} m, attitude max {_att(a[::10], b[::10]):.2e} rad, "
-              f"velocity max {np.abs(a[:, 3:6] - b[:, 3:6]).max():.2e} m/s")
+              f"velocity max {np.abs(a[:, 3:6] - b[:, 3:6]).max():.2e} m/s (covariance grid {sc.filter.cov_interval_s:g} s)")
     sa, sb = res["ned"].summary["aided"], res["wander"].summary["aided"]
     print(f"aided NEES mean NED {sa['nees_mean']:.4f}, wander {sb['nees_mean']:.4f}")
 

@@ -115,3 +115,34 @@ def test_cli_ned_over_the_pole_exits_2_and_writes_nothing(tmp_path, capsys, cmd)
     err = capsys.readouterr().err
     assert "latitude 89.98" in err and 'frame = "wander"' in err
     assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.4, -2.5])
+def test_wander_error_model_is_the_ned_one_rotated(alpha):
+    """The two continuous psi models are one model in two frames: psi_w = R psi_n with R = Rz(alpha)
+    on the position, velocity and attitude blocks, so F_w = R F_n R^T + (dR/dt) R^T, dR/dt R^T =
+    alpha_dot [e_z x] on each block, alpha_dot = -lon_dot sin(lat) (thesis Eq. II.5); sensor blocks
+    unchanged (body axes). What remains between the aided filters is the discretization of each
+    frame's time-varying F (README "Polar navigation": the covariance grid)."""
+    from irsfusion import errors, wander, wander_errors
+    from irsfusion.attitude import euler_to_quat
+
+    sc = scenario.load_scenario("algiers")
+    s = pipeline.Specs.from_scenario(sc)
+    setup = navigator.filter_setup(sc.filter, s.filter_imu, s.filter_gps, s.filter_baro)
+    lay = setup.layout
+    nav = np.array([np.radians(37.2), np.radians(3.5), 6000.0, 90.0, 130.0, -2.0, *euler_to_quat(0.3, 0.05, 0.9)])
+    f_b, w_b = np.array([0.3, 3.0, -9.5]), np.array([0.001, 0.01, 0.05])
+    Fn, Gn, _ = errors.error_matrices("psi", nav, f_b, w_b, lay, setup.noise)
+    Fw, Gw, _ = wander_errors.error_matrices(wander.from_ned(nav, alpha), f_b, w_b, lay, setup.noise)
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    rz = np.array([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]])
+    _m, n_r = earth.radii(nav[0])
+    alpha_dot = -nav[4] / ((n_r + nav[2]) * np.cos(nav[0])) * np.sin(nav[0])
+    R, Om = np.eye(lay.n), np.zeros((lay.n, lay.n))
+    for sl in (lay.POS, lay.VEL, lay.ATT):
+        R[sl, sl] = rz
+        Om[sl, sl] = alpha_dot * np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    assert abs(alpha_dot) > 1e-5  # the frame-rate term is there to be matched (-1.5e-5 rad/s)
+    np.testing.assert_allclose(Fw, R @ Fn @ R.T + Om, rtol=0, atol=1e-13)  # entries up to 8.2 (f x psi)
+    np.testing.assert_allclose(Gw, R @ Gn, rtol=0, atol=1e-14)  # the noise enters through C_b^w = Rz C_b^n
