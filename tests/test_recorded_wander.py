@@ -226,9 +226,60 @@ def test_wander_run_file_through_the_crossing(polar_logs):
     s = res.summary["aided"]
     assert s["horizontal_error_m"]["rms"] < 4.0 and s["horizontal_error_m"]["max"] < 10.0
     assert 3.0 < s["nees_mean"] < 15.0
+    # the free-inertial errors (64 km at the end, the tactical IMU unaided for 40 min) formed in ECEF:
+    # the true heading of a solution kilometres off near the pole is measured in the true NED frame
+    # (0.63 deg max; 132 deg from latitude / longitude differences), and the error against truth and
+    # against the GPS fixes agree (recorded.truth.ecef_errors, antenna_vs_fix)
+    f = res.summary["free"]
+    assert f["horizontal_error_m"]["max"] > 3e4 and f["attitude_error_deg"]["max"] < 2.0
+    assert f["vs_gps"]["horizontal_m"]["rms"] == pytest.approx(f["horizontal_error_m"]["rms"], rel=0.01)
     df = res.frames["aided"]
     assert df["lat_deg"].max() > 89.98 and np.isfinite(df.drop(columns=df.columns[df.isna().all()]).to_numpy(float)).all()
     near = np.abs(df["t_s"].to_numpy() - 1809.0) < 100.0
     step = (lambda c: np.abs((np.diff(df[c].to_numpy()[near]) + 180.0) % 360.0 - 180.0).max())
     assert step("yaw_deg") > 0.5
     assert step("wander_heading_deg") < 0.02 and step("grid_heading_deg") < 0.02
+
+
+def test_ecef_errors_near_the_pole_and_off_it():
+    """recorded.truth.ecef_errors: off the poles equal to the latitude / longitude differences to
+    second order in the error (100 m: < 1 mm); 1.1 km from the pole with the solution 2 km away on the
+    far side, the true offset (ECEF, resolved in the true NED frame), where the linearized
+    differences are off by kilometres."""
+    from irsfusion.attitude import euler_to_quat
+    from irsfusion.evaluation import errors_vs_states
+    from irsfusion.recorded.truth import ecef_errors
+
+    def state(lat, lon, alt, yaw):
+        return np.array([lat, lon, alt, 200.0, 10.0, -1.0, *euler_to_quat(0.01, 0.02, yaw)])
+
+    lat, lon, h = np.radians(45.0), np.radians(7.0), 3000.0
+    m, n = earth.radii(lat)
+    ref = state(lat, lon, h, 0.5)[None]
+    nav = state(lat + 100.0 / (m + h), lon + 50.0 / ((n + h) * np.cos(lat)), h - 20.0, 0.5 + 1e-4)[None]
+    a, b = ecef_errors(nav, ref), errors_vs_states(nav, ref)
+    np.testing.assert_allclose(a["pos"], b["pos"], atol=1e-3)
+    np.testing.assert_allclose(a["pos"][0], [100.0, 50.0, 20.0], atol=2e-3)
+    # attitude: the solution's in the true NED frame against each in its own NED frame; they differ
+    # by the frames' rotation Theta dr (errors.py: 1.6e-5 rad tilt, 7.8e-6 rad about down here)
+    np.testing.assert_allclose(a["euler"], b["euler"], atol=2.5e-5)
+    assert np.abs(a["euler"] - b["euler"]).max() > 5e-6
+    np.testing.assert_allclose(a["vel"], b["vel"], atol=4e-3)  # [v x] Theta dr: 200 m/s x 1.6e-5 rad
+    # near the North Pole: the truth 1.1 km from it at longitude 0, the solution 0.9 km past it
+    # (longitude 180 deg): 2 km north of the truth along its meridian, same attitude in space
+    lat_t = np.radians(90.0) - 1100.0 / 6.4e6
+    lat_c = np.radians(90.0) - 900.0 / 6.4e6
+    r_t = np.array(earth.lla_to_ecef(lat_t, 0.0, h))
+    r_c = np.array(earth.lla_to_ecef(lat_c, np.pi, h))
+    ref = state(lat_t, 0.0, h, 0.0)[None]
+    # the same body attitude over the pole: north at the solution points back at the truth (yaw + 180 deg)
+    nav = state(lat_c, np.pi, h, np.pi)[None]
+    nav[0, 3:6] = [-200.0, -10.0, -1.0]  # the same velocity vector, resolved in the solution's NED
+    e = ecef_errors(nav, ref)
+    c_t = earth.mat_ne(lat_t, 0.0)
+    np.testing.assert_allclose(e["pos"][0], c_t @ (r_c - r_t), atol=1e-6)
+    assert e["pos"][0, 0] == pytest.approx(2000.0, rel=1e-3) and abs(e["pos"][0, 1]) < 1e-3
+    # the same NED components 2 km apart: the frames tilt by 2000 / R = 3.1e-4 rad, 0.063 m/s of 200 m/s
+    np.testing.assert_allclose(e["vel"][0], 0.0, atol=0.08)
+    assert np.abs(e["phi"][0]).max() < 1e-3  # attitudes agree but for the 3e-4 rad of the frames' tilt
+    assert np.abs(errors_vs_states(nav, ref)["euler"]).max() > 3.0  # the NED yaw difference: 180 deg

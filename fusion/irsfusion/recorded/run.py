@@ -126,7 +126,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     init = initialize(rf, head, gps, truth)
     nominal = float(head_log.nominal_dt)
     step_rows = outputs.decimation_step(1.0 / nominal, output_rate_hz)
-    facc = Accumulator(init.j0, step_rows, truth, gps, rf.gps.lever_arm_m)
+    facc = Accumulator(init.j0, step_rows, truth, gps, rf.gps.lever_arm_m, rf.frame)
     T_nav = np.concatenate([[t0], inp.whole.t])[init.j0:] if inp.whole is not None else None
     ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None, smooth_dir) if aided else None
     if ast is not None and T_nav is not None:

@@ -31,8 +31,9 @@ class Accumulator:
     solution at the truth times and at the GPS epochs. Pieces are (T (m+1,), nav (m+1, 10)) whose
     first row repeats the previous piece's last row (it is skipped, except for the first piece)."""
 
-    def __init__(self, j0, step_rows, truth, gps, lever):
+    def __init__(self, j0, step_rows, truth, gps, lever, frame="ned"):
         self.j0, self.step, self.truth, self.lever = j0, step_rows, truth, lever
+        self.nav_frame = frame  # the solution's mechanization frame: how its errors are formed (truth.truth_errors)
         self.gps_t = gps["t_s"].to_numpy() if gps is not None else np.zeros(0)
         self.gps_lla = (np.column_stack([np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy()),
                                          gps["alt_m"].to_numpy()]) if gps is not None else np.zeros((0, 3)))
@@ -73,7 +74,7 @@ class Accumulator:
         if len(k):
             i = np.minimum(np.searchsorted(T, self.gps_t[k] - MATCH_TOL_S), len(T) - 1)
             self.g_t.append(self.gps_t[k])
-            self.g_d.append(antenna_vs_fix(nav[i], self.gps_lla[k], self.lever))
+            self.g_d.append(antenna_vs_fix(nav[i], self.gps_lla[k], self.lever, self.nav_frame))
         self.t_end, self.nav_end = float(T[-1]), nav[-1].copy()
 
     def finish(self):
@@ -87,7 +88,7 @@ class Accumulator:
         self.rows_h = np.concatenate(self.rows_h) if self.rows_h else None
         if self.truth is not None and len(self.tr_idx):
             self.t_eval = self.truth.t[self.tr_idx]
-            self.err = truth_errors(self.tr_nav, self.truth.states[self.tr_idx])
+            self.err = truth_errors(self.tr_nav, self.truth.states[self.tr_idx], self.nav_frame)
         else:
             self.t_eval, self.err = None, None
         return self
@@ -103,7 +104,7 @@ class Accumulator:
             return err
         hit = np.flatnonzero(self.truth.covers(self.rows_t))
         if len(hit):
-            e = truth_errors(nav[hit], self.truth.at(self.rows_t[hit]))
+            e = truth_errors(nav[hit], self.truth.at(self.rows_t[hit]), self.nav_frame)
             for k in err:
                 err[k][hit] = e[k]
         return err
@@ -252,7 +253,7 @@ class AidedStream:
         self.baro_all = inp.baro
         self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
         self.odo = inp.odometer if init.cfg.odometer.enabled else None  # [filter.odometer]
-        self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m)
+        self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m, rf.frame)
         # a periodic outage is in the run when it ends by the run's end: read that far ahead
         self.lookahead_s = max([it[1] for it in items if it[0] == "every"], default=0.0)
         self.state, self.t0 = None, None

@@ -8,7 +8,7 @@ import numpy as np
 from .. import attitude, earth
 from ..evaluation import errors_vs_states
 
-__all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "slerp", "truth_errors", "antenna_vs_fix", "wrap_pi"]
+__all__ = ["MATCH_TOL_S", "Truth", "interp_nav", "slerp", "truth_errors", "ecef_errors", "antenna_vs_fix", "wrap_pi"]
 
 MATCH_TOL_S = 1e-6  # a truth (or GPS) time this close to an IMU time is taken as simultaneous
 TRUTH_GAP_FACTOR = 1.5  # a truth interval longer than 1.5 x its median is a gap: no interpolation across
@@ -82,15 +82,53 @@ class Truth:
         return inside & (on | short)
 
 
-def truth_errors(nav, ref):
-    """Errors of the states nav against the reference states ref on the same rows."""
+def truth_errors(nav, ref, frame="ned"):
+    """Errors of the states nav against the reference states ref on the same rows: latitude /
+    longitude differences in the NED frame (:func:`irsfusion.evaluation.errors_vs_states`), formed
+    in ECEF for a wander-frame solution (:func:`ecef_errors`, valid near a pole)."""
+    if frame != "ned":
+        return ecef_errors(nav, ref)
     return errors_vs_states(nav, ref)
 
 
-def antenna_vs_fix(nav, gps_lla, lever):
-    """Antenna position of the solution minus the GPS fix, NED m (radii at the fix)."""
+def _ecef(nav):
+    return np.column_stack(earth.lla_to_ecef(nav[:, 0], nav[:, 1], nav[:, 2]))
+
+
+def ecef_errors(nav, ref):
+    """Errors computed - true of NED states nav (m, 10) against ref (m, 10) formed in ECEF and
+    resolved in the true NED frame at the true position (thesis Eq. II.3; the NED-row form of
+    :func:`irsfusion.evaluation.errors_vs_truth_ecef`): position C_e^n (r_c - r_t), velocity
+    C_e^n (C_n'^e v_c - C_n^e v_t), attitude of C_e^n C_n'^e C_b^n' against the true C_b^n. No
+    latitude / longitude difference enters, so kilometre errors within kilometres of a pole are
+    measured as they are (the linearized differences of metrics.nav_errors are not); off the poles
+    equal to those to second order in the error."""
+    from ..greatcircle import _quat_batch
+
+    nav, ref = np.atleast_2d(np.asarray(nav, float)), np.atleast_2d(np.asarray(ref, float))
+    c_t = earth.mat_ne(ref[:, 0], ref[:, 1])  # (m, 3, 3) C_e^n at the truth
+    c_c = earth.mat_ne(nav[:, 0], nav[:, 1])  # C_e^n' at the solution
+    pos = np.einsum("kij,kj->ki", c_t, _ecef(nav) - _ecef(ref))
+    v_e = np.einsum("kji,kj->ki", c_c, nav[:, 3:6]) - np.einsum("kji,kj->ki", c_t, ref[:, 3:6])
+    vel = np.einsum("kij,kj->ki", c_t, v_e)
+    c_bn = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10]))
+    q_c = _quat_batch(np.einsum("kij,klj,klm->kim", c_t, c_c, c_bn))  # C_e^n C_n'^e C_b^n'
+    phi, deul = attitude.attitude_error(q_c, ref[:, 6:10])
+    return {"pos": pos, "vel": vel, "euler": deul, "phi": phi}
+
+
+def antenna_vs_fix(nav, gps_lla, lever, frame="ned"):
+    """Antenna position of the solution minus the GPS fix, NED m (radii at the fix); for a
+    wander-frame solution formed in ECEF and resolved in the NED frame at the fix (valid near a
+    pole, as :func:`ecef_errors`)."""
     from ..sensors.gps import ned_to_lla_offset
 
+    if frame != "ned":
+        c_c = earth.mat_ne(nav[:, 0], nav[:, 1])
+        lever_n = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10])) @ np.asarray(lever, float)
+        r_ant = _ecef(nav) + np.einsum("kji,kj->ki", c_c, lever_n)  # r + C_n^e C_b^n l
+        c_f = earth.mat_ne(gps_lla[:, 0], gps_lla[:, 1])
+        return np.einsum("kij,kj->ki", c_f, r_ant - _ecef(gps_lla))
     lever_n = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10])) @ np.asarray(lever, float)
     dlat, dlon, dalt = ned_to_lla_offset(nav[:, 0], nav[:, 2], lever_n)
     dn, de, dd = earth.local_ned_offset(nav[:, 0] + dlat, nav[:, 1] + dlon, nav[:, 2] + dalt,
