@@ -74,6 +74,8 @@ def run_protocol(runfile=RUNFILE, names=None, smooth=False):
 def _max_inside(frame, win):
     """The largest horizontal error of a solution table (aided.csv / smoothed.csv rows) inside
     the outage window (absolute start, duration)."""
+    if hasattr(frame, "build"):  # smoothed.csv: an outputs.LazyTable
+        frame = frame.build(frame.rows)
     t = frame.t_s.to_numpy()
     inside = (t > win[0]) & (t < win[0] + win[1])
     h = np.hypot(frame.err_north_m.to_numpy()[inside], frame.err_east_m.to_numpy()[inside])

@@ -3,7 +3,7 @@ records into a :class:`~irsfusion.smoother.store.ForwardStore` spilled to a temp
 (in the output folder's parent, removed at the end), one chunk of .npy files per chunk of the
 run; the backward pass reads the chunks in reverse and evaluates the smoothed correction only on
 the output rows and the NEES epochs (:func:`irsfusion.smoother.rts.backward_rows`), so memory is
-one chunk plus the output rows whatever the log's length."""
+one chunk plus the output rows whatever the log's length (measured: benchmarks/bench_smoother_10h.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 from .. import metrics
 from ..evaluation import health_frame, nees_series, outage_stats
 from ..frames import aided_frame
+from ..outputs import LazyTable
 from ..smoother.evaluate import smoothed_summary
 from ..smoother.rts import backward_rows, correct_nav
 from ..smoother.store import ForwardStore
@@ -41,7 +42,10 @@ class StreamSmoother:
     def finish(self, acc, truth, wins):
         """(frames {"smoothed", "smoothed_health"}, summary keys "smoothed",
         "components.smoothed", "smoothed_outage_stats") from the accumulator of the forward
-        output rows (rows_t, rows_nav, rows_j, rows_x = (sd, est)) and the outage windows."""
+        output rows (rows_t, rows_nav, rows_j, rows_x = (sd, est)) and the outage windows.
+        ``smoothed`` is a :class:`~irsfusion.outputs.LazyTable` built block by block when written
+        (the whole table at once would hold about twice its columns on every output row: 0.6 GB
+        more at the peak of a 10-h run at 10 Hz, benchmarks/bench_smoother_10h.py)."""
         setup, lay = self.setup, self.setup.layout
         try:
             rows = acc.rows_j - (self.j_first or 0)
@@ -54,24 +58,29 @@ class StreamSmoother:
             nbytes = self.store.nbytes
         finally:
             self.store.close()
-        sd_f, est_f = acc.rows_x
+        est_f = acc.rows_x[1]
         nav = correct_nav(np.ascontiguousarray(acc.rows_nav), np.ascontiguousarray(dx), setup.model, lay.ints)
         est = np.array(est_f, float)
         est[:, lay.sensor] += dx[:, lay.sensor]
+        del dx
         err = acc.row_errors(nav) if truth is not None else None
-        frames = {"smoothed": aided_frame(acc.rows_t, nav, err, sd, est, lay)}
+        t_rows = acc.rows_t
+        frames = {"smoothed": LazyTable(np.arange(len(t_rows)), lambda r: aided_frame(
+            t_rows[r], nav[r], {k: v[r] for k, v in err.items()} if err is not None else None, sd[r], est[r], lay))}
         summ = {"smoother": {"store_mb": nbytes / 1e6, "chunks": self.store.n_chunks}}
         if truth is not None:
             navn = correct_nav(np.ascontiguousarray(nnav), np.ascontiguousarray(dxn), setup.model, lay.ints)
             nees = nees_series(navn, nref, p9, setup.model, lay) if len(nrows) else np.zeros((0, 4))
             frames["smoothed_health"] = health_frame(nt, nees)
             hit = np.isfinite(err["pos"][:, 0])
-            e_hit = {k: v[hit] for k, v in err.items()}
-            summ["smoothed"] = smoothed_summary(acc.rows_t[hit], e_hit, sd[hit], setup, nees)
+            every = bool(hit.all())  # the usual case: truth over the whole run, no copies
+            e_hit = err if every else {k: v[hit] for k, v in err.items()}
+            t_hit = t_rows if every else t_rows[hit]
+            summ["smoothed"] = smoothed_summary(t_hit, e_hit, sd if every else sd[hit], setup, nees)
             summ["smoothed_components"] = metrics.component_table(e_hit)
             ef = acc.row_errors()["pos"][hit]
-            fwd = outage_stats(acc.rows_t[hit], ef, wins)
-            smo = outage_stats(acc.rows_t[hit], e_hit["pos"], wins)
+            fwd = outage_stats(t_hit, ef, wins)
+            smo = outage_stats(t_hit, e_hit["pos"], wins)
             summ["smoothed_outage_stats"] = [dict(s, forward_hor_err_end_m=f["hor_err_end_m"],
                                                   forward_ver_err_end_m=f["ver_err_end_m"], basis="output rows")
                                              for f, s in zip(fwd, smo)]

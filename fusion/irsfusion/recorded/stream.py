@@ -44,9 +44,9 @@ class Accumulator:
         self.t_end = None
         self.nav_end = None
 
-    def add(self, jbase, T, nav, extra=()):
+    def add(self, jbase, T, nav, extra=(), tr_extra=None):
         """extra: arrays (m+1, ...) on the piece's samples (the aided sd, est) kept at the output
-        rows and, at the sample at or just after each truth time, in ``tr_x``."""
+        rows; tr_extra (default extra) at the sample at or just after each truth time, in ``tr_x``."""
         lo = 0 if self.first else 1
         t_lo = T[0] - (MATCH_TOL_S if self.first else -MATCH_TOL_S)
         self.first = False
@@ -63,7 +63,7 @@ class Accumulator:
                 self.tr_idx.append(k)
                 self.tr_nav.append(interp_nav(T, nav, self.truth.t[k]))
                 i = np.minimum(np.searchsorted(T, self.truth.t[k] - MATCH_TOL_S), len(T) - 1)
-                self.tr_x.append([x[i] for x in extra])
+                self.tr_x.append([x[i] for x in (extra if tr_extra is None else tr_extra)])
         k = np.flatnonzero((self.gps_t > t_lo) & (self.gps_t <= t_hi))
         if len(k):
             i = np.minimum(np.searchsorted(T, self.gps_t[k] - MATCH_TOL_S), len(T) - 1)
@@ -293,7 +293,7 @@ class AidedStream:
             T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
             self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final,
             record=self.smoother.store if self.smoother is not None else None, odometer=o)
-        self.acc.add(jbase, T, nav, (sd, est))
+        self.acc.add(jbase, T, nav, (sd, est), tr_extra=(sd[:, self.setup.layout.POS],))  # truth times: sd_pos only
         if self.smoother is not None:
             self.smoother.on_chunk(jbase, T, nav, nidx, self.truth)
         if len(innov):
@@ -328,7 +328,7 @@ class AidedStream:
             h = np.concatenate(self.health) if self.health else np.zeros((0, 5))
             frames["filter_health"] = health_frame(h[:, 0], h[:, 1:])
             nees, err_pos = h[:, 1:], acc.err["pos"]
-            sd_eval = acc.tr_x[0][:, lay.POS] if acc.tr_x else np.zeros((0, 3))
+            sd_eval = acc.tr_x[0] if acc.tr_x else np.zeros((0, 3))
         sd, est = acc.rows_x
         frames["aided"] = aided_frame(acc.rows_t, acc.rows_nav, acc.row_errors() if self.truth is not None else None, sd,
                                       est, lay)
