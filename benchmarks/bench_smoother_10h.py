@@ -18,8 +18,10 @@ examples/make_demo_log.py), ``truth.csv`` (at ``--truth-rate-hz``), then ``gps.c
 columns) and ``baro.csv``; the log set goes to a temporary folder under /tmp (removed at the
 end unless ``--keep``).
 
-Then ``irsfusion run`` runs twice in a fresh process under ``/usr/bin/time -v`` (peak resident
-set size, wall), without and with ``--smooth``. The child wraps the functions doing each phase
+Then, after a warm-up run on a 0.1-h log (the compiled kernels loaded into the numba cache, or
+compiled on a first run), ``irsfusion run --chunk-rows N --output-rate-hz HZ`` runs twice in a
+fresh process under ``/usr/bin/time -v`` (peak resident set size, wall), without and with
+``--smooth``. The child wraps the functions doing each phase
 (inclusive wall time): the forward aided pass (every ``navigator.run_aided_chunk`` call, with
 the store's spill to .npy when smoothing, ``ForwardStore.add_chunk`` also apart), the
 free-inertial kernel, the backward pass (``smoother.rts.backward_rows``: reverse chunks, on the
@@ -242,7 +244,7 @@ def du(path: Path) -> int:
     return sum(f.stat().st_size for f in Path(path).rglob("*") if f.is_file())
 
 
-def run_once(rf: Path, out: Path, chunk_rows: int, smooth: bool) -> dict:
+def run_once(rf: Path, out: Path, chunk_rows: int, smooth: bool, output_rate_hz: float = 10.0) -> dict:
     import irsfusion
 
     env = dict(os.environ)  # the fresh process imports the irsfusion this one runs
@@ -250,7 +252,7 @@ def run_once(rf: Path, out: Path, chunk_rows: int, smooth: bool) -> dict:
     env["PYTHONPATH"] = os.pathsep.join([src] + [p for p in [env.get("PYTHONPATH")] if p])
     rep = out.parent / f".{out.name}.json"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", str(rep), "run", str(rf), "--out", str(out),
-           "--chunk-rows", str(chunk_rows), "--quiet"] + (["--smooth"] if smooth else [])
+           "--chunk-rows", str(chunk_rows), "--output-rate-hz", f"{output_rate_hz:g}", "--quiet"] + (["--smooth"] if smooth else [])
     timev = shutil.which("time") and Path("/usr/bin/time").exists()
     t0 = time.perf_counter()
     p = subprocess.run((["/usr/bin/time", "-v"] if timev else []) + cmd, capture_output=True, text=True, env=env)
@@ -276,6 +278,7 @@ def main(argv=None):
     ap.add_argument("--rate-hz", type=float, default=200.0, help="IMU rate (default 200)")
     ap.add_argument("--truth-rate-hz", type=float, default=10.0, help="rate of truth.csv (default 10: the output rate)")
     ap.add_argument("--chunk-rows", type=int, default=100_000, help="irsfusion run --chunk-rows (default 100000)")
+    ap.add_argument("--output-rate-hz", type=float, default=10.0, help="irsfusion run --output-rate-hz (default 10)")
     ap.add_argument("--seed", type=int, default=SEED)
     ap.add_argument("--keep", default=None, metavar="DIR", help="build the log set into DIR and keep it")
     ap.add_argument("--logs", default=None, metavar="DIR", help="an existing log set (DIR/bench_run.toml)")
@@ -312,9 +315,10 @@ def main(argv=None):
             out = base / f"out_{name}"
             if out.exists():
                 shutil.rmtree(out)
-            runs[name] = r = run_once(rf, out, args.chunk_rows, name == "smooth")
+            runs[name] = r = run_once(rf, out, args.chunk_rows, name == "smooth", args.output_rate_hz)
             t, h = r["t"], r["hwm_mb"]
-            label = f"irsfusion run --chunk-rows {args.chunk_rows}" + (" --smooth" if name == "smooth" else "")
+            label = (f"irsfusion run --chunk-rows {args.chunk_rows} --output-rate-hz {args.output_rate_hz:g}"
+                     + (" --smooth" if name == "smooth" else ""))
             print(f"{label}: peak RSS {r['maxrss_mb']:.0f} MB (/usr/bin/time -v), wall {r['wall_s']:.1f} s; peak RSS at "
                   f"the end of the chunk loop {h.get('evaluation_start', float('nan')):.0f} MB, after the evaluation "
                   f"{h.get('evaluation_end', float('nan')):.0f} MB, after writing {h.get('writing_end', float('nan')):.0f} MB")
