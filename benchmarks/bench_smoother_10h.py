@@ -16,7 +16,9 @@ at ``--rate-hz``. Truth by :func:`irsfusion.trajectory.generate_chunks`, IMU err
 chunk appended to ``imu.csv`` (increments in sensor axes x-right, y-forward, z-up, as
 examples/make_demo_log.py), ``truth.csv`` (at ``--truth-rate-hz``), then ``gps.csv`` (with sd
 columns) and ``baro.csv``; the log set goes to a temporary folder under /tmp (removed at the
-end unless ``--keep``).
+end unless ``--keep``). The files equal those of :func:`irsfusion.recorded.write_sim_logs` on the
+whole-run simulation with the same seed (checked on a 0.1-h flight with the truth at 200 Hz: every
+value of the four files equal).
 
 Then, after a warm-up run on a 0.1-h log (the compiled kernels loaded into the numba cache, or
 compiled on a first run), ``irsfusion run --chunk-rows N --output-rate-hz HZ`` runs twice in a
