@@ -1,7 +1,8 @@
 """First compile of the numba kernels on a fresh install (issue 15: <= 20 s), and the cached load.
 
-    python benchmarks/bench_compile.py            # all jobs, fresh cache
-    python benchmarks/bench_compile.py --top 25   # the 25 costliest kernels
+    PYTHONPATH=fusion python benchmarks/bench_compile.py            # all jobs, fresh cache
+    PYTHONPATH=fusion python benchmarks/bench_compile.py --top 25 --by-job   # costliest kernels, per job
+    PYTHONPATH=fusion python benchmarks/bench_compile.py --jobs simulate,free
 
 In a fresh subprocess with an empty temporary numba cache directory (``NUMBA_CACHE_DIR``, which
 irsfusion.jitcache honours), every main job of the command line runs twice through
@@ -31,6 +32,11 @@ sys.path.insert(0, str(HERE))
 from bench import row  # noqa: E402
 
 TARGET_S = 20.0
+
+
+def line(name, seconds):
+    """A figure without a target (bench.row's layout without the per-sample column)."""
+    print(f"{name:<58s} {seconds:9.3f} s")
 
 # the child: runs the jobs through the command line, records numba's compile events
 CHILD = r"""
@@ -175,19 +181,19 @@ def main(argv=None):
         (first, second), (wf, ws) = j["times"], j["walls"]
         total += first - second
         total_wall += wf - ws
-        row(f"  {j['name']}: compiling (first call {first:.2f} s, second {second:.2f} s) [{wf - ws:.1f} s]", j["compile"], 0)
+        line(f"  {j['name']}: compiling (first call {first:.2f} s, second {second:.2f} s) [{wf - ws:.1f} s]", j["compile"])
     k_total = sum(r["s"] for r in cold["kernels"].values())
-    row(f"first compile of all kernels (numba's compile events, sum over the jobs)", k_total, 0, target_s=TARGET_S)
-    row(f"  the same as sum(first call - second call) [wall {total_wall:.1f} s]", total, 0)
-    row("    of which holding the LLVM lock (optimisation, machine code)", sum(r["llvm"] for r in cold["kernels"].values()), 0)
-    row("fresh process: import irsfusion.cli (numba, numpy)", cold["import_s"], 0)
+    row("first compile of all kernels (numba's compile events, sum over the jobs)", k_total, 0, target_s=TARGET_S)
+    line(f"  the same as sum(first call - second call) [wall {total_wall:.1f} s]", total)
+    line("    of which holding the LLVM lock (optimisation, machine code)", sum(r["llvm"] for r in cold["kernels"].values()))
+    line("fresh process: import irsfusion.cli (numba, numpy)", cold["import_s"])
     print(f"cache: {n_files} index files; second process: {warm['cache']['hits']} cache hits, "
           f"{warm['cache']['misses']} misses, {len(warm['kernels'])} kernels compiled "
           f"({sum(r['s'] for r in warm['kernels'].values()):.2f} s); wall of the processes {cold['wall_s']:.1f} s, "
           f"{warm['wall_s']:.1f} s")
     for jc, jw in zip(cold["jobs"], warm["jobs"]):
-        row(f"  {jw['name']}: cached load + run (warm run {jc['times'][1]:.2f} s) [{jw['walls'][0]:.1f} s]"
-            + ("" if not jw["notice"] else "  [compile notice printed]"), jw["times"][0], 0)
+        line(f"  {jw['name']}: cached load + run (warm run {jc['times'][1]:.2f} s) [{jw['walls'][0]:.1f} s]"
+             + ("" if not jw["notice"] else "  [compile notice printed]"), jw["times"][0])
     print(f"kernels compiled: {len(cold['kernels'])}, signatures: {sum(r['n'] for r in cold['kernels'].values())}; "
           f"the {args.top} costliest (CPU s, exclusive of the callees compiled inside them):")
     for name, r in sorted(cold["kernels"].items(), key=lambda kv: -kv[1]["s"])[:args.top]:

@@ -80,7 +80,7 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
     ig = grows.shape[0] - 1
     iu = urows.shape[0] - 1
     nk = 0
-    b, at, e, lu = np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    b, at, e, lu, a = np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
     y = np.empty(n)
     while ig >= 0 or iu >= 0:
         row = -1
@@ -105,31 +105,41 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
             # A = P+ Phi^T (P-)^-1  -> A^T = (P-)^-1 Phi P+ (P- symmetric)
             # (products and solve written as loops, not @ / np.linalg: ~4 s less first compile)
             pp, f, pmi = pprev[ig], phi[ig], pm[ig]
+            # (row-major loop order, k ascending in every sum; the zeros of Phi skipped)
             for i in range(n):  # b = Phi P+
                 for j in range(n):
-                    s = 0.0
-                    for k in range(n):
-                        s += f[i, k] * pp[k, j]
-                    b[i, j] = s
+                    b[i, j] = 0.0
+                for k in range(n):
+                    fik = f[i, k]
+                    if fik != 0.0:
+                        for j in range(n):
+                            b[i, j] += fik * pp[k, j]
             _solve_into(pmi, b, lu, at)  # A^T = (P-)^-1 Phi P+
+            for i in range(n):
+                for j in range(n):
+                    a[i, j] = at[j, i]
             for i in range(n):  # dx_s <- A dx_s
                 s = 0.0
                 for k in range(n):
-                    s += at[k, i] * xs[k]
+                    s += a[i, k] * xs[k]
                 y[i] = s
             for i in range(n):
                 xs[i] = y[i]
-            for i in range(n):  # e = A (P_s - P-)
+            for k in range(n):  # d = P_s - P- (lu: scratch)
                 for j in range(n):
-                    s = 0.0
-                    for k in range(n):
-                        s += at[k, i] * (Ps[k, j] - pmi[k, j])
-                    e[i, j] = s
+                    lu[k, j] = Ps[k, j] - pmi[k, j]
+            for i in range(n):  # e = A d
+                for j in range(n):
+                    e[i, j] = 0.0
+                for k in range(n):
+                    aik = a[i, k]
+                    for j in range(n):
+                        e[i, j] += aik * lu[k, j]
             for i in range(n):  # P_s <- P+ + e A^T (b: scratch), symmetrized
                 for j in range(n):
                     s = 0.0
                     for k in range(n):
-                        s += e[i, k] * at[k, j]
+                        s += e[i, k] * a[j, k]
                     b[i, j] = pp[i, j] + s
             for i in range(n):
                 for j in range(n):
