@@ -7,8 +7,9 @@ aided; prints the largest differences of their NED outputs.
 (K = 6: the first 830 s of algiers -- hold, take-off, rotate, climb, level-off, first turn; the
 whole flight with --segments 0. T overrides the scenario's covariance grid, 1 s: the continuous
 error models of the two frames are the same model rotated by Rz(alpha) (F_w = R F_n R^T + dR/dt R^T
-to round-off), so the aided difference is that of their Van Loan steps with F frozen over T, which
-differ at O(T^2 [F, dalpha/dt]) per step.)
+to round-off) and the covariance step takes each frame's rotation exactly
+(errors.discretize_transported: Phi_w = R(t1) Phi_n R(t0)^T to round-off), so what differs is the
+second order of the corrections and the rounding.)
 """
 
 import argparse

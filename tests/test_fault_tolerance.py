@@ -161,6 +161,31 @@ def test_fault_matrix_simulated(flight, case):
     assert gps_resets[0][8] < 10.0
 
 
+def test_baro_step_with_healthy_gps_resets_the_baro_bias(flight):
+    """A 200-m step of the baro at 120 s while GPS is healthy: every baro reading is rejected
+    from then on; after ``baro_after_s`` (5 s) of rejection the baro bias is reset at the next
+    GPS epoch (measured: at 126 s) and every later reading is accepted, the height consistent.
+    (Before the fix the compiled GPS epoch skipped the gate-health step whenever GPS itself was
+    quiet, so the baro stayed rejected to the end.)"""
+    sim, setup = flight
+    tr = sim.truth
+    baro = sim.baro.copy()
+    col = [c for c in baro.columns if c != "t_s"][0]
+    baro.loc[baro["t_s"] > FAULT_T, col] += 200.0
+    st0 = navigator.aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup)
+    nav, sd, _, inn, _, st = navigator.run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps,
+                                                       baro, sim.scenario.gps.lever_arm_m, True, final=True)
+    resets = [r for r in st.resets if r[1] == "baro"]
+    assert len(resets) == 1 and FAULT_T + 5.0 <= resets[0][0] <= FAULT_T + 7.0, st.resets
+    assert not [r for r in st.resets if r[1] != "baro"]
+    b = inn[inn["sensor"] == "baro"]
+    assert b[b["t_s"] > resets[0][0] + 0.5]["accepted"].all()
+    assert not b[(b["t_s"] > FAULT_T + 0.05) & (b["t_s"] < resets[0][0])]["accepted"].any()
+    e = evaluation.model_errors(nav, tr.nav_state(np.arange(len(tr.t))), setup.model, setup.layout.ints)
+    late = tr.t > resets[0][0] + 10.0
+    assert np.max(np.abs(e[late, 2]) / sd[late, 2]) < 4.0  # height (dr_D) within its sigma
+
+
 def test_reset_streamed_equals_whole(flight):
     """A reset inside a chunked run: the rejection streak is carried in the aided state."""
     sim, setup = flight

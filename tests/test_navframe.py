@@ -28,10 +28,10 @@ def _att_diff(a, b):
 
 @pytest.fixture(scope="module")
 def both_frames():
-    """compare of the default flight's first 830 s (hold, take-off, climb, level-off, first turn:
-    speeds up to 158 m/s, alpha drifting with the longitude) in each frame, same seed."""
+    """compare of the whole default flight (1 h: hold, take-off, climb, three turns, the 150-s
+    GPS outage in the second, descent; speeds up to 158 m/s, alpha drifting with the longitude)
+    in each frame, same seed (about 22 s)."""
     sc = scenario.load_scenario("algiers")
-    sc = sc.replace(segments=sc.segments[:6])
     return {fr: pipeline.run_compare(sc.replace(nav=greatcircle.NavConfig(fr))) for fr in ("ned", "wander")}
 
 
@@ -60,9 +60,11 @@ def test_free_inertial_same_solution_in_both_frames(both_frames):
 
 
 def test_aided_same_solution_in_both_frames(both_frames):
-    """Aided (GPS position + velocity with lever arm, Gauss-Markov receiver states, baro): the psi
-    states of the two filters differ by the rotation Rz(alpha) only, so the estimates agree up to
-    second-order terms of the corrections (measured 3.6e-5 m, 7e-9 rad, 3.3e-7 m/s)."""
+    """Aided (GPS position + velocity with lever arm, Gauss-Markov receiver states, baro), on the
+    scenario's own 1-s covariance grid: the psi states of the two filters differ by the rotation
+    Rz(alpha) only and the covariance step is frame-covariant (errors.discretize_transported), so
+    the estimates agree up to second-order terms of the corrections (measured 1.7e-4 m in the
+    GPS outage, 3.9e-9 rad, 2.9e-6 m/s; with the frozen-F step of before: 2.7e-8 rad)."""
     a, b = both_frames["ned"].aided, both_frames["wander"].aided
     assert _pos_diff(a.nav, b.nav).max() < 1e-3
     assert _att_diff(a.nav[::20], b.nav[::20]).max() < 1e-8
@@ -70,6 +72,82 @@ def test_aided_same_solution_in_both_frames(both_frames):
     sa, sb = a.summary, b.summary
     assert sa["nees_mean"] == pytest.approx(sb["nees_mean"], rel=1e-4)
     assert sa["gps_accepted"] == sb["gps_accepted"] and sa["baro_accepted"] == sb["baro_accepted"]
+
+
+def _rz_blocks(lay, a):
+    ca, sa = np.cos(a), np.sin(a)
+    R = np.eye(lay.n)
+    for sl in (lay.POS, lay.VEL, lay.ATT):
+        R[sl, sl] = [[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]]
+    return R
+
+
+def test_covariance_step_is_the_same_in_both_frames():
+    """One 1-s covariance step at a cruise state (37 deg N, 160 m/s, in a bank) in the NED and in a
+    wander frame at alpha = 0.4 rad: the psi state of the wander frame is R x_n with R = Rz(alpha)
+    on the position, velocity and attitude blocks, and alpha turns at d(alpha)/dt = -lon_dot sin(lat)
+    over the step, so a frame-consistent step has Phi_w = R(t1) Phi_n R(t0)^T and
+    Qd_w = R(t1) Qd_n R(t1)^T. errors.discretize_transported (F = G - [w_eL x], Phi = exp(G T) M,
+    M = C_e^L(t1) C_e^L(t0)^T) holds it to round-off (entries up to 9); the frozen-F step
+    exp(F T) misses it by 4e-5 (what made the aided filters differ by 2.7e-8 rad)."""
+    from irsfusion import errors, wander, wander_errors
+    from irsfusion.attitude import euler_to_quat
+
+    sc = scenario.load_scenario("algiers")
+    s = pipeline.Specs.from_scenario(sc)
+    setup = navigator.filter_setup(sc.filter, s.filter_imu, s.filter_gps, s.filter_baro)
+    lay, li, n, T, alpha = setup.layout, setup.layout.ints, setup.layout.n, 1.0, 0.4
+    nav = np.array([np.radians(37.2), np.radians(3.5), 6000.0, 90.0, 130.0, -2.0, *euler_to_quat(0.3, 0.05, 0.9)])
+    f_b, w_b = np.array([0.3, 3.0, -9.5]), np.array([0.001, 0.01, 0.05])
+    m, nr = earth.radii(nav[0])
+    lon_dot = nav[4] / ((nr + nav[2]) * np.cos(nav[0]))
+    alpha_dot = -lon_dot * np.sin(nav[0])
+    nav0 = nav.copy()  # the position one step earlier (straight flight)
+    nav0[0] -= nav[3] / (m + nav[2]) * T
+    nav0[1] -= lon_dot * T
+    w1, w0 = wander.from_ned(nav, alpha), wander.from_ned(nav0, alpha - alpha_dot * T)
+    Fn, Gn, Qc = errors.error_matrices("psi", nav, f_b, w_b, lay, setup.noise)
+    Fw, Gw, _ = wander_errors.error_matrices(w1, f_b, w_b, lay, setup.noise)
+    steps = {}
+    for fr, F, G, w, c1, c0 in (
+            ("ned", Fn, Gn, errors.transport_rate(nav[0], nav[2], nav[3], nav[4]), errors.mat_en9(nav[0], nav[1]),
+             errors.mat_en9(nav0[0], nav0[1])),
+            ("wander", Fw, Gw, wander.transport_rate(tuple(w1[:9]), w1[9], w1[10], w1[11]), tuple(w1[:9]),
+             tuple(w0[:9]))):
+        Phi, Qd, Phi_f, Qd_f = (np.empty((n, n)) for _ in range(4))
+        errors.discretize_transported(Phi, Qd, F.copy(), G @ Qc @ G.T, T, *w, c1, np.array(c0), li)
+        errors.discretize_into(Phi_f, Qd_f, F.copy(), G @ Qc @ G.T, T)
+        steps[fr] = Phi, Qd, Phi_f
+    R1, R0 = _rz_blocks(lay, alpha), _rz_blocks(lay, alpha - alpha_dot * T)
+    (Pn, Qn, Pn_f), (Pw, Qw, Pw_f) = steps["ned"], steps["wander"]
+    assert np.abs(Pn).max() > 5.0
+    np.testing.assert_allclose(Pw, R1 @ Pn @ R0.T, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(Qw, R1 @ Qn @ R1.T, rtol=0, atol=1e-12 * np.abs(Qn).max())
+    assert np.abs(Pw_f - R1 @ Pn_f @ R0.T).max() > 1e-5  # the frozen-F step is not frame-consistent
+    # and the step is exp(F T) to first order: they differ at O(T^2 [G, w]) ~ 9 * 2e-5 ~ 2e-4
+    assert np.abs(Pn - Pn_f).max() < 1e-3
+
+
+def test_covariance_step_of_a_pure_frame_rotation_is_exact():
+    """F = -[w x] on the three blocks (a frame turning at a constant w over states that do not
+    change in earth axes): G = 0, so Phi = M, the frame's rotation, which for the constant rate
+    is exp(-[w x] T) -- the exact solution; the frozen-F step gives the same here (F constant)."""
+    from scipy.linalg import expm
+
+    from irsfusion import errors, state
+
+    lay = state.make_layout(False)
+    n, T = lay.n, 1.0
+    w = np.array([2e-5, -1.4e-5, -1.5e-5])
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    F = np.zeros((n, n))
+    for sl in (lay.POS, lay.VEL, lay.ATT):
+        F[sl, sl] = -W
+    c0 = errors.mat_en9(0.6, 0.06)
+    c1 = tuple((expm(-W * T) @ np.array(c0).reshape(3, 3)).ravel())  # C_e^L(t1) = exp(-[w x] T) C_e^L(t0)
+    Phi, Qd = np.empty((n, n)), np.empty((n, n))
+    errors.discretize_transported(Phi, Qd, F.copy(), np.zeros((n, n)), T, *w, c1, np.array(c0), lay.ints)
+    np.testing.assert_allclose(Phi, expm(F * T), rtol=0, atol=1e-15)
 
 
 def test_wander_frame_refuses_phi_and_zupt():

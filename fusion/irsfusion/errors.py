@@ -303,6 +303,65 @@ def fill_GQGt(Q, mat_nb, qc, lay):
 
 
 @njit(cache=True)
+def discretize_transported(Phi, Qd, F, GQGt, dt, wx, wy, wz, c1, c0, lay):
+    """Van Loan step of the psi model with the frame's own rotation taken exactly (F is scratch:
+    it is modified). The psi model's POS, VEL and ATT states are vectors resolved in the
+    computed local-level frame L, which turns against the earth at the transport rate
+    w = w_eL^L (NED: Groves Eq. 5.44; wander: w_ew^w, zero vertical by thesis Eq. II.5), so F
+    holds -[w x] on each of their diagonal blocks (Benson 1975; module docstring): F = G - Omega,
+    Omega = [w x] on the three blocks, G the dynamics resolved in earth axes and rotated into L
+    (frame-covariant: G_w = R G_n R^T for a wander frame at angle alpha to north, R = Rz(alpha)
+    on the blocks). With x_L = C_e^L y and G frozen over the step (as F was),
+    Phi = exp(G dt) M, M = C_e^L(t1) C_e^L(t0)^T the frame's actual rotation over the step
+    (on the three blocks; c1, c0 the 9 entries of C_e^L, row-major, at the step's end and start;
+    Savage 2000 Ch. 12, error vectors differentiated in earth axes). Freezing F itself
+    (exp(F dt)) differs from it at O(dt^2 [G, Omega]), and from frame to frame, NED against
+    wander, at O(dt^2 [F, d(alpha)/dt]) (README, Polar navigation); this step is the same in
+    every local-level frame to round-off (Phi_w = R1 Phi_n R0^T). Qd: Van Loan of G with GQGt
+    (the noise resolved in L at the step's end, as before)."""
+    pos, vel, att = lay.POS, lay.VEL, lay.ATT
+    for b in (pos, vel, att):  # G = F + [w x] on the three diagonal blocks
+        F[b, b + 1] -= wz
+        F[b, b + 2] += wy
+        F[b + 1, b] += wz
+        F[b + 1, b + 2] -= wx
+        F[b + 2, b] -= wy
+        F[b + 2, b + 1] += wx
+    discretize_into(Phi, Qd, F, GQGt, dt)
+    # M = C1 C0^T: M[i, j] = sum_k C1[i, k] C0[j, k]
+    m00 = c1[0] * c0[0] + c1[1] * c0[1] + c1[2] * c0[2]
+    m01 = c1[0] * c0[3] + c1[1] * c0[4] + c1[2] * c0[5]
+    m02 = c1[0] * c0[6] + c1[1] * c0[7] + c1[2] * c0[8]
+    m10 = c1[3] * c0[0] + c1[4] * c0[1] + c1[5] * c0[2]
+    m11 = c1[3] * c0[3] + c1[4] * c0[4] + c1[5] * c0[5]
+    m12 = c1[3] * c0[6] + c1[4] * c0[7] + c1[5] * c0[8]
+    m20 = c1[6] * c0[0] + c1[7] * c0[1] + c1[8] * c0[2]
+    m21 = c1[6] * c0[3] + c1[7] * c0[4] + c1[8] * c0[5]
+    m22 = c1[6] * c0[6] + c1[7] * c0[7] + c1[8] * c0[8]
+    n = Phi.shape[0]
+    for b in (pos, vel, att):  # Phi[:, b:b+3] <- Phi[:, b:b+3] M
+        for i in range(n):
+            p0, p1, p2 = Phi[i, b], Phi[i, b + 1], Phi[i, b + 2]
+            Phi[i, b] = p0 * m00 + p1 * m10 + p2 * m20
+            Phi[i, b + 1] = p0 * m01 + p1 * m11 + p2 * m21
+            Phi[i, b + 2] = p0 * m02 + p1 * m12 + p2 * m22
+
+
+@njit(cache=True, inline="always")
+def mat_en9(lat, lon):
+    """C_e^n as 9 floats, row-major (Groves Eq. 2.150)."""
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    return (-sl * co, -sl * so, cl, -so, co, 0.0, -cl * co, -cl * so, -sl)
+
+
+@njit(cache=True, inline="always")
+def transport_rate(lat, h, vn, ve):
+    """w_en^n (rad/s), Groves Eq. 5.44 (as in :func:`fill_F`)."""
+    m, nr = earth.radii(lat)
+    return ve / (nr + h), -vn / (m + h), -ve * math.tan(lat) / (nr + h)
+
+
+@njit(cache=True)
 def fill_T(T, lat, h, vn, ve, vd, lay, sign):
     """Fill the psi -> phi mapping (sign = +1) or its inverse phi -> psi (sign = -1):
     att_phi = psi + Theta dr,  dv_phi = dv_psi + [v x] Theta dr,  everything else unchanged.

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import errors, wander, wander_errors
+from . import earth, errors, wander, wander_errors
 from .attitude import quat_rotate, quat_to_mat
 from .state import ALT, LAT, LON, Q0, VD, VE, VN
 from .strapdown import step
@@ -94,8 +94,9 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
 
     nav, P, est (accumulated sensor-error estimates, indexed like the error state) and prev
     (6,: previous corrected increments, for coning/sculling) are updated in place; rows k+1 of
-    nav_out, sd_out (sqrt diag P) and est_out are written. work: (6, n, n) scratch; acc (7,):
-    the increments and time accumulated since the last covariance grid point (kept across calls).
+    nav_out, sd_out (sqrt diag P) and est_out are written. work: (6, n, n) scratch; acc (16,):
+    the increments and time accumulated since the last covariance grid point and C_e^n there,
+    after its updates (kept across calls; errors.discretize_transported).
     The covariance is propagated at every sample index that is a multiple of cov_steps (a fixed
     grid, so that 1-Hz GPS epochs coincide with it); a measurement between two grid points
     uses P from the last grid point (the cost of this is measured in the README). The grid is
@@ -131,6 +132,9 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
         sd[i] = math.sqrt(P[i, i])
     nb = baro_idx.shape[0]
     acc_t = acc[6]
+    c0 = acc[7:16]  # C_e^n at the last grid point, after its updates (errors.discretize_transported)
+    if (row0 + k0) % cov_steps == 0:
+        _put9(c0, errors.mat_en9(lat, lon))
     for k in range(k0, k1):
         th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k], est, lay)
         lat, lon, h, vn, ve, vd, q = step(lat, lon, h, vn, ve, vd, q, th, vv, pth, pdv, dt[k])
@@ -140,7 +144,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             sdv[i] += vv[i]
         acc_t += dt[k]
         row = k + 1
-        if (row0 + row) % cov_steps == 0 or (final and row == nav_out.shape[0] - 1):
+        grid = (row0 + row) % cov_steps == 0 or (final and row == nav_out.shape[0] - 1)
+        if grid:
             # error model at the current state with the interval's mean f^b and w_ib^b
             fx, fy, fz = quat_rotate(q, sdv[0] / acc_t, sdv[1] / acc_t, sdv[2] / acc_t)
             f_n[0], f_n[1], f_n[2] = fx, fy, fz
@@ -149,7 +154,14 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             c = quat_to_mat(q)
             errors.fill_F(F, model, lat, h, vn, ve, vd, f_n, c, w_b, lay, tau)
             errors.fill_GQGt(GQ, c, qc, lay)
-            errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            c1 = errors.mat_en9(lat, lon)
+            if model == errors.PSI:  # the frame's rotation over the step taken exactly
+                m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44 (as in errors.fill_F)
+                errors.discretize_transported(Phi, Qd, F, GQ, acc_t, ve / (n_ + h), -vn / (m_ + h),
+                                              -ve * math.tan(lat) / (n_ + h), c1, c0, lay)
+            else:
+                errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            _put9(c0, c1)
             g = rec_cnt[0]
             if g < rec_pprev.shape[0]:  # smoother storage (Rauch, Tung & Striebel 1965)
                 rec_rows[g] = row0 + row
@@ -187,6 +199,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
                         rec_bc[jb, i] = xb[i]
                 for i in range(n):
                     sd[i] = math.sqrt(P[i, i])
+                if grid:  # the frame after the grid point's updates
+                    _put9(c0, errors.mat_en9(lat, lon))
             jb += 1
         nav_out[row, LAT], nav_out[row, LON], nav_out[row, ALT] = lat, lon, h
         nav_out[row, VN], nav_out[row, VE], nav_out[row, VD] = vn, ve, vd
@@ -200,6 +214,12 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     prev[3], prev[4], prev[5] = pdv[0], pdv[1], pdv[2]
     acc[6] = acc_t
     return jb
+
+
+@njit(cache=True, inline="always")
+def _put9(a, c):
+    for i in range(9):
+        a[i] = c[i]
 
 
 @njit(cache=True, inline="always")
@@ -242,6 +262,9 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
         sd[i] = math.sqrt(P[i, i])
     nb = baro_idx.shape[0]
     acc_t = acc[6]
+    c0 = acc[7:16]  # C_e^w at the last grid point, after its updates (errors.discretize_transported)
+    if (row0 + k0) % cov_steps == 0:
+        _put9(c0, c)
     for k in range(k0, k1):
         th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k], est, lay)
         c, h, vn, ve, vd, q = wander.step(c, h, vn, ve, vd, q, th, vv, pth, pdv, dt[k])
@@ -251,7 +274,8 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
             sdv[i] += vv[i]
         acc_t += dt[k]
         row = k + 1
-        if (row0 + row) % cov_steps == 0 or (final and row == nav_out.shape[0] - 1):
+        grid = (row0 + row) % cov_steps == 0 or (final and row == nav_out.shape[0] - 1)
+        if grid:
             # error model at the current state with the interval's mean f^b and w_ib^b
             fx, fy, fz = quat_rotate(q, sdv[0] / acc_t, sdv[1] / acc_t, sdv[2] / acc_t)
             f_n[0], f_n[1], f_n[2] = fx, fy, fz
@@ -260,7 +284,9 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
             cb = quat_to_mat(q)
             wander_errors.fill_F(F, c, h, vn, ve, vd, f_n, cb, w_b, lay, tau)
             errors.fill_GQGt(GQ, cb, qc, lay)
-            errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            wx, wy, wz = wander.transport_rate(c, h, vn, ve)  # w_ew^w (zero vertical: thesis Eq. II.5)
+            errors.discretize_transported(Phi, Qd, F, GQ, acc_t, wx, wy, wz, c, c0, lay)
+            _put9(c0, c)
             _sandwich(P, Phi, Qd, tmp, n)
             for i in range(n):
                 sd[i] = math.sqrt(P[i, i])
@@ -285,6 +311,8 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
                     est[i] += xb[i]
                 for i in range(n):
                     sd[i] = math.sqrt(P[i, i])
+                if grid:  # the frame after the grid point's updates
+                    _put9(c0, c)
             jb += 1
         _put_wnav(nav_out[row], 0, c, h, vn, ve, vd, q)
         for i in range(n):

@@ -195,7 +195,7 @@ class AidedState:
 
     nav (10,) navigation state at the chunk's last sample; P (n, n) covariance; est (n,)
     accumulated sensor-error estimates; prev (6,) the last corrected increments (coning and
-    sculling); acc (7,) increments and time accumulated since the last covariance grid point;
+    sculling); acc (16,) increments and time accumulated since the last covariance grid point, and C_e^L there (filtercore.propagate);
     t_decay the time the GPS Gauss-Markov estimates were last decayed to; row0 the run's sample
     index of the next chunk's first row (its t[0]); cov_steps the covariance grid step; carry
     what the IMU-derived measurements (:data:`irsfusion.measurements.IMU_DERIVED`) carry from
@@ -225,7 +225,7 @@ def aided_start(t, dtheta, dv, dt, nav0, setup: FilterSetup) -> AidedState:
     prev = np.concatenate([dtheta[0], dv[0]]).astype(float) if len(dtheta) else np.zeros(6)
     cov_steps = max(1, int(round(setup.cov_interval_s / float(np.median(dt))))) if len(dt) else 1
     carry = tuple((name, m.start(setup, dt)) for name, m in IMU_DERIVED.items())
-    return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(7), float(t[0]), 0,
+    return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(16), float(t[0]), 0,
                       cov_steps, carry)
 
 
@@ -418,14 +418,18 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             tracker.s["gps_vel_fix"] = (float(quiet_vel[0]), *map(float, vel.vel[quiet_vel[1]]))
         quiet_pos = quiet_vel = None
 
+    baro_open = not tracker.quiet("baro")  # a baro rejection streak is open (recover must see it)
+
     def baro_health(jb0, jb1):  # the compiled loop's baro verdicts into the rejection streak
+        nonlocal baro_open
         if jb1 <= jb0:
             return
-        if b_rec[jb0:jb1, 1].all() and tracker.quiet("baro"):  # all accepted, no streak open
+        if not baro_open and b_rec[jb0:jb1, 1].all():  # all accepted, no streak open
             tracker.accepted("baro", float(t[baro_m.rows[jb1 - 1]]))
             return
         for i in range(jb0, jb1):
             tracker.update("baro", float(t[baro_m.rows[i]]), bool(b_rec[i, 1]), rcfg.baro_after_s)
+        baro_open = not tracker.quiet("baro")
 
     for kk, group in epoch_groups(models):
         if kk > k:
@@ -447,8 +451,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                 if hdg_on:
                     heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
             if rec_on:
-                if gps_quiet and st_b[0] == ACCEPTED and (not wv or st_b[1] == ACCEPTED):
-                    # no streak open, all accepted: only the time of the last fix changes
+                if gps_quiet and not baro_open and st_b[0] == ACCEPTED and (not wv or st_b[1] == ACCEPTED):
+                    # no streak open (GPS or baro), all accepted: only the time of the last fix changes
                     # (Tracker.accepted, written when the tracker is next read: flush_quiet)
                     quiet_pos = ep.t
                     if wv:
@@ -464,6 +468,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                             enumerate(group[:nblk])]
                     x = recover(tracker, resets, rcfg, group, done, ep, x.copy(), P, to_model, lay, setup, b_rec, jb)
                     gps_quiet = tracker.quiet("gps_pos", "gps_vel")
+                    baro_open = not tracker.quiet("baro")
             if record is not None and np.any(x):
                 upd.append((kk, x.copy()))
             nees_idx.append(kk)
@@ -481,6 +486,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             flush_quiet()
             x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
             gps_quiet = tracker.quiet("gps_pos", "gps_vel")
+            baro_open = not tracker.quiet("baro")
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = fp.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
