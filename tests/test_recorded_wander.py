@@ -87,8 +87,8 @@ def test_free_inertial_same_solution_in_both_frames(both):
 
 def test_aided_same_solution_in_both_frames(both):
     """Aided (GPS position + velocity with lever arm, baro, scale-factor states): the psi states of
-    the two filters differ by Rz(alpha) only (measured 2.5e-5 m, 1.1e-9 rad, 1.0e-7 m/s; the
-    simulated default flight's 830 s: 3.6e-5 m, 7.1e-9 rad, tests/test_navframe.py)."""
+    the two filters differ by Rz(alpha) only (measured 4.1e-6 m, 3.3e-10 rad, 7.1e-8 m/s; the
+    simulated default flight's hour: 1.7e-4 m, 3.9e-9 rad, tests/test_navframe.py)."""
     a, b = both["ned"], both["wander"]
     assert _pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
     assert _att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8
