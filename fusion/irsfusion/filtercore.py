@@ -88,7 +88,7 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
 @njit(cache=True)
 def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, cov_steps, row0, final,
               work, acc, nav_out, sd_out, est_out,
-              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec,
+              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec, baro_nrej,
               rec_cnt, rec_rows, rec_pprev, rec_phi, rec_pm, rec_bc):
     """Run IMU intervals k0 .. k1-1 (interval k ends at sample k+1) from nav (10,) at sample k0.
 
@@ -109,7 +109,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     (:class:`irsfusion.measurements.baro.Baro`, whose innovation convention the z below is:
     INS height moved to the fix time minus the bias-corrected baro height); jb is the index of
     the next unprocessed baro fix; returns the new jb. baro_rec (m, 4) receives
-    (nis, accepted, y, sqrt(s)) per fix.
+    (nis, accepted, y, sqrt(s)) per fix; baro_nrej[0] counts the rejected ones (so that the
+    caller's gate-health step reads the verdicts only when one was rejected).
 
     Smoother storage (:mod:`irsfusion.smoother`; off when rec_pprev has no row, zero cost then):
     at every covariance propagation the grid record rec_cnt[0] receives its run row (row0 +
@@ -187,6 +188,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             z = (h + vd * baro_back[jb]) - (baro_alt[jb] - est[lay.BARO])
             ok, nis, y, s = scalar_update(xb, P, baro_hidx, baro_hval, z, baro_r, baro_thr, avec)
             baro_rec[jb, 0], baro_rec[jb, 1], baro_rec[jb, 2], baro_rec[jb, 3] = nis, 1.0 if ok else 0.0, y, math.sqrt(s)
+            if not ok:
+                baro_nrej[0] += 1
             if ok:
                 cur = np.array([lat, lon, h, vn, ve, vd, q[0], q[1], q[2], q[3]])
                 new = errors.remove_error(cur, xb, model, lay)  # closed-loop feedback
@@ -235,7 +238,7 @@ def _put_wnav(out, o, c, h, vx, vy, vz, q):
 @njit(cache=True)
 def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, cov_steps, row0, final,
               work, acc, nav_out, sd_out, est_out,
-              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec):
+              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec, baro_nrej):
     """The wander-azimuth twin of :func:`propagate` (same arguments without ``model``: the psi
     model only): nav is the WNAV row (17,) of :mod:`irsfusion.wander` (C_e^w, h, v^w, quat_wb),
     the mechanization :func:`irsfusion.wander.step`, the error model
@@ -300,6 +303,8 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
             z = (h + vd * baro_back[jb]) - (baro_alt[jb] - est[lay.BARO])
             ok, nis, y, s = scalar_update(xb, P, baro_hidx, baro_hval, z, baro_r, baro_thr, avec)
             baro_rec[jb, 0], baro_rec[jb, 1], baro_rec[jb, 2], baro_rec[jb, 3] = nis, 1.0 if ok else 0.0, y, math.sqrt(s)
+            if not ok:
+                baro_nrej[0] += 1
             if ok:
                 cur = np.empty(wander.WNAV_SIZE)
                 _put_wnav(cur, 0, c, h, vn, ve, vd, q)

@@ -300,6 +300,57 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
     return baro_m, models, tuple(carry.items())
 
 
+def _innovation_table(innov, gr, pos_name, t_baro, baro_name, baro_dim, b_rec):
+    """innovations.csv's rows of a chunk (:data:`INNOVATION_COLUMNS`) from the Python epochs'
+    tuples (innov), the compiled GPS epochs' records gr (t, block 0 position / 1 velocity, NIS,
+    status, y (3), sd (3)) and the compiled loop's baro records, sorted by time, then sensor
+    name (stable): one DataFrame built from columns (pandas concat and sort of three frames cost
+    about 4 us per GPS epoch)."""
+    import pandas as pd
+
+    from .measurements import stacked
+    from .measurements.gps import GpsVelocity
+
+    cols = list(INNOVATION_COLUMNS)
+    parts, keys = [], []  # per source: the columns, and the sensor name of each row (as a rank below)
+    if innov:
+        c = list(zip(*innov))
+        parts.append([np.asarray(c[0], float), np.asarray(c[1], object), np.asarray(c[2], np.int64),
+                      np.asarray(c[3], float), np.asarray(c[4], bool)] + [np.asarray(v, float) for v in c[5:]])
+        keys.append(("rows", list(c[1]), None))
+    if gr is not None and len(gr):
+        vel = gr[:, 1] != 0
+        parts.append([gr[:, 0], np.where(vel, GpsVelocity.name, pos_name).astype(object),
+                      np.full(len(gr), 3, np.int64), gr[:, 2], gr[:, 3] == stacked.ACCEPTED] +
+                     [gr[:, 4 + i] for i in range(6)])
+        keys.append(("gps", (pos_name, GpsVelocity.name), vel))
+    if t_baro is not None:
+        m = len(t_baro)
+        nanc = np.full(m, np.nan)
+        parts.append([np.asarray(t_baro, float), np.full(m, baro_name, object), np.full(m, baro_dim, np.int64),
+                      b_rec[:, 0], b_rec[:, 1].astype(bool), b_rec[:, 2], nanc, nanc, b_rec[:, 3], nanc, nanc])
+        keys.append(("const", (baro_name,), m))
+    if not parts:
+        df = pd.DataFrame([], columns=cols)
+        df["accepted"] = df["accepted"].astype(int)
+        return df
+    data = [np.concatenate([p[i] for p in parts]) for i in range(len(cols))]
+    rk = {x: i for i, x in enumerate(sorted({x for _, nm, _ in keys for x in nm}))}
+    rank = []
+    for kind, nm, arg in keys:
+        if kind == "rows":  # one name per row
+            rank.append(np.array([rk[x] for x in nm], np.int64))
+        elif kind == "gps":  # position / velocity by the block flag
+            rank.append(np.where(arg, rk[nm[1]], rk[nm[0]]).astype(np.int64))
+        else:
+            rank.append(np.full(arg, rk[nm[0]], np.int64))
+    rank = np.concatenate(rank)
+    order = np.lexsort((rank, data[0]))  # by t_s, then sensor; stable
+    df = pd.DataFrame({c: d[order] for c, d in zip(cols, data)})
+    df["accepted"] = df["accepted"].astype(int)
+    return df
+
+
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
                     lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None, odometer=None):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
@@ -314,7 +365,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     from . import errors, filtercore, kalman
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
-    from .measurements.gps import GpsPosition, GpsVelocity, fast_data, gps_epoch_kernel
+    from .measurements.gps import GpsPosition, GpsVelocity, fast_data, gps_step
     from .measurements.recovery import Tracker, heading_check, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
@@ -348,6 +399,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     baro_m, models, carry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
                                                 use_gps_velocity, odometer)
     b_rec = np.zeros((len(baro_m.rows), 4))
+    b_nrej = np.zeros(1, np.int64)  # baro fixes rejected so far in the chunk (the compiled loop counts)
     b_thr = kalman.gate_threshold(1, setup.gate_probability)
     b_hidx, b_hval = baro_m.row()
     gate = stacked.Gate(setup.gate_probability)
@@ -365,11 +417,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         def run_to(k, kk, jb):
             return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final, work,
                         acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec,
-                        r0, r1, r2, r3, r4, r5)
+                        b_nrej, r0, r1, r2, r3, r4, r5)
     else:
         def run_to(k, kk, jb):
             return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, li, tau, qc, cov_steps, row0, final, work, acc,
-                        nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec)
+                        nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec, b_nrej)
 
     T = np.empty((n, n))
     needs_T = setup.error_model.needs_T and fp.needs_T  # the wander rows are psi-form already
@@ -419,32 +471,54 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         quiet_pos = quiet_vel = None
 
     baro_open = not tracker.quiet("baro")  # a baro rejection streak is open (recover must see it)
+    jb_seen, nrej_seen = 0, 0  # the baro verdicts [0, jb_seen) are in the tracker; rejections counted then
 
-    def baro_health(jb0, jb1):  # the compiled loop's baro verdicts into the rejection streak
-        nonlocal baro_open
-        if jb1 <= jb0:
+    def baro_health(jb1, flush=False):
+        """The compiled loop's baro verdicts [jb_seen, jb1) into the rejection streak. Without a
+        rejection since the last call and no streak open, only the time of the last accepted fix
+        would change (Tracker.accepted): that is written when the tracker is next read (flush:
+        before recover and at the end), so a quiet segment costs one comparison."""
+        nonlocal baro_open, jb_seen, nrej_seen
+        if jb1 <= jb_seen:
             return
-        if not baro_open and b_rec[jb0:jb1, 1].all():  # all accepted, no streak open
-            tracker.accepted("baro", float(t[baro_m.rows[jb1 - 1]]))
+        if not baro_open and b_nrej[0] == nrej_seen:  # all accepted, no streak open
+            if flush:
+                tracker.accepted("baro", float(t[baro_m.rows[jb1 - 1]]))
+                jb_seen = jb1
             return
-        for i in range(jb0, jb1):
+        for i in range(jb_seen, jb1):
             tracker.update("baro", float(t[baro_m.rows[i]]), bool(b_rec[i, 1]), rcfg.baro_after_s)
+        jb_seen, nrej_seen = jb1, int(b_nrej[0])
         baro_open = not tracker.quiet("baro")
 
+    # the fast GPS epoch's feedback is deferred into the next compiled call (gps_step), or applied
+    # alone before any other epoch and at the end (flush_feedback): the same order of operations
+    pend_x, pend_p, pend_row = (x0, P, -1) if pos is not None else (None, None, -1)
+    lit, taut = tuple(li), tuple(tau)  # plain tuples: cheaper to dispatch (gps_step)
+
+    def flush_feedback():
+        nonlocal pend_row, ine
+        if pend_row >= 0:
+            ine = filtercore.epoch_feedback(nav, est, pend_x, pend_p, P, model, li, pend_row, nav_out, sd_out, est_out,
+                                            nees_p, ine)
+            pend_row = -1
+
     for kk, group in epoch_groups(models):
-        if kk > k:
-            jb0 = jb
-            jb = run_to(k, kk, jb)
-            if rec_on:
-                baro_health(jb0, jb)
-            k = kk
-        ep.t, ep.dt_prev = t[kk], dt[kk - 1]
         m0, j0 = group[0]
         if m0 is pos and (len(group) == 1 or (len(group) == 2 and group[1][0] is vel and group[1][1] == j0)):
             wv = len(group) == 2
-            ep.t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, ep.dt_prev, ep.t, ep.t_decay, j0, wv,
-                                                                pdat, vdat, gpar, li, P, T, st_b, nis_b, yb_b, sb_b,
-                                                                g_rec, ig)
+            tk = t[kk]
+            ep.t, ep.dt_prev = tk, dt[kk - 1]
+            # feedback of the last fast epoch + propagation to kk + this epoch's rows, one compiled call
+            ine, jb, ep.t_decay, kacc, ig, zc, hc, rc = gps_step(
+                pend_x, pend_p, pend_row, nees_p, ine, nav, P, est, prev, k, kk, dtheta, dv, dt, model, lit, taut, qc,
+                cov_steps, row0, final, work, acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx,
+                b_hval, b_r, b_thr, b_rec, b_nrej, r0, r1, r2, r3, r4, r5, tk, ep.t_decay, j0, wv, pdat, vdat, gpar, T,
+                st_b, nis_b, yb_b, sb_b, g_rec, ig)
+            pend_row = -1
+            k = kk
+            if rec_on:
+                baro_health(jb)
             x, Pn = x0, P
             if kacc:
                 x, Pn = kalman.update_rows(x0, P, zc, rc, hc)
@@ -459,6 +533,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                         quiet_vel = (ep.t, j0)
                 else:
                     flush_quiet()
+                    baro_health(jb, True)
                     if Pn is not P:
                         P[:] = 0.5 * (Pn + Pn.T)
                         Pn = P
@@ -472,9 +547,15 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             if record is not None and np.any(x):
                 upd.append((kk, x.copy()))
             nees_idx.append(kk)
-            ine = filtercore.epoch_feedback(nav, est, x, Pn, P, setup.model, li, kk, nav_out, sd_out, est_out, nees_p,
-                                            ine)
+            pend_x, pend_p, pend_row = x, Pn, kk
             continue
+        flush_feedback()
+        if kk > k:
+            jb = run_to(k, kk, jb)
+            if rec_on:
+                baro_health(jb)
+            k = kk
+        ep.t, ep.dt_prev = t[kk], dt[kk - 1]
         p_yaw = P[iy, iy]
         x, done = stacked.stacked_epoch(group, ep, P, to_model, gate)
         if hdg_on and np.any(x):
@@ -484,6 +565,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
         if rec_on:
             flush_quiet()
+            baro_health(jb, True)
             x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
             gps_quiet = tracker.quiet("gps_pos", "gps_vel")
             baro_open = not tracker.quiet("baro")
@@ -499,32 +581,19 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             nees_idx.append(kk)
             nees_p[ine] = P[:N_NAV_ERR, :N_NAV_ERR]
             ine += 1
+    flush_feedback()
     if k < nsamp:
-        jb0 = jb
         jb = run_to(k, nsamp, jb)
-        if rec_on:
-            baro_health(jb0, jb)
+    if rec_on:
+        baro_health(jb, True)
     flush_quiet()
     if record is not None:
         record.add_chunk(rec, row0 + np.asarray(baro_m.rows, np.int64), row0 + np.array([r for r, _ in upd], np.int64),
                          np.array([c for _, c in upd]).reshape(-1, n), P)
     nees_p = nees_p[:ine]
-    cols = list(INNOVATION_COLUMNS)
-    frames = [pd.DataFrame(innov, columns=cols)]
-    if pos is not None and ig:
-        gr = g_rec[:ig]
-        frames.append(pd.DataFrame({"t_s": gr[:, 0], "sensor": np.where(gr[:, 1] == 0, pos.name, GpsVelocity.name),
-                                    "dim": 3, "nis": gr[:, 2], "accepted": gr[:, 3] == stacked.ACCEPTED,
-                                    "y0": gr[:, 4], "y1": gr[:, 5], "y2": gr[:, 6], "sd_y0": gr[:, 7],
-                                    "sd_y1": gr[:, 8], "sd_y2": gr[:, 9]}))
-    if len(baro_m.rows):
-        nanc = np.full(len(baro_m.rows), np.nan)
-        frames.append(pd.DataFrame({"t_s": t[baro_m.rows], "sensor": baro_m.name, "dim": baro_m.dim, "nis": b_rec[:, 0],
-                                    "accepted": b_rec[:, 1].astype(bool), "y0": b_rec[:, 2], "y1": nanc, "y2": nanc,
-                                    "sd_y0": b_rec[:, 3], "sd_y1": nanc, "sd_y2": nanc}))
-    innov_df = pd.concat([f for f in frames if len(f)], ignore_index=True) if any(len(f) for f in frames) else frames[0]
-    innov_df = innov_df.sort_values(["t_s", "sensor"], kind="stable").reset_index(drop=True)
-    innov_df["accepted"] = innov_df["accepted"].astype(int)
+    innov_df = _innovation_table(innov, g_rec[:ig] if pos is not None else None,
+                                 pos.name if pos is not None else None, t[baro_m.rows] if len(baro_m.rows) else None,
+                                 baro_m.name, baro_m.dim, b_rec)
     new_state = AidedState(nav.copy(), P.copy(), est.copy(), prev.copy(), acc.copy(), float(ep.t_decay), row0 + nsamp,
                            cov_steps, carry, tracker.carry(), tuple(resets))
     return (nav_out, sd_out, est_out, innov_df,

@@ -60,13 +60,23 @@ def epoch_groups(models):
     """The epochs of the non-compiled models merged in time: a list of (row, [(model, j), ...]),
     rows increasing; within a row the models keep their order, and a model's second epoch on
     the same row opens a new group (each group is one update, fed back before the next)."""
-    ev = [(int(r), i, j) for i, m in enumerate(models) for j, r in enumerate(m.rows)]
-    ev.sort()
+    if not models:
+        return []
+    rows = [np.asarray(m.rows, np.int64).ravel() for m in models]
+    r_all = np.concatenate(rows)
+    i_all = np.concatenate([np.full(len(r), i, np.int64) for i, r in enumerate(rows)])
+    j_all = np.concatenate([np.arange(len(r), dtype=np.int64) for r in rows])
+    order = np.lexsort((j_all, i_all, r_all))  # by row, then model, then epoch (stable)
     groups = []
-    for r, i, j in ev:
-        if not groups or groups[-1][0] != r or any(mm is models[i] for mm, _ in groups[-1][1]):
-            groups.append((r, []))
-        groups[-1][1].append((models[i], j))
+    prev_r, prev_i, cur = None, -1, None
+    # sorted by (row, model, epoch): a model's second epoch on a row directly follows its first
+    for r, i, j in zip(r_all[order].tolist(), i_all[order].tolist(), j_all[order].tolist()):
+        if r != prev_r or i == prev_i:
+            cur = []
+            groups.append((r, cur))
+            prev_r = r
+        cur.append((models[i], j))
+        prev_i = i
     return groups
 
 

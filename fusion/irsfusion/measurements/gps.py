@@ -28,11 +28,11 @@ import numpy as np
 
 from numba import njit
 
-from .. import earth, errors
+from .. import earth, errors, filtercore
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN
+from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN, LayoutIndex, Taus
 from . import stacked
 from .base import Epoch, Measurement, epoch_rows
 
@@ -284,6 +284,35 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
         for b_ in range(k):
             rc[a_, b_] = R[keep[a_], keep[b_]]
     return t_decay, k, ig, zc, hc, rc
+
+
+@njit(cache=True)
+def gps_step(fb_x, fb_pn, fb_row, nees_p, ine,
+             nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lit, taut, qc, cov_steps, row0, final, work, acc,
+             nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec, b_nrej,
+             r0, r1, r2, r3, r4, r5,
+             t, t_decay, j, with_vel, pdat, vdat, par, T, status, nis, yb, sb, g_rec, ig):
+    """One compiled call between two filterpy updates of the NED filter's GPS epochs: the
+    feedback of the previous epoch's update (when fb_row >= 0: filtercore.epoch_feedback of
+    fb_x, fb_pn at row fb_row), the propagation to this epoch's sample k1
+    (filtercore.propagate, with the baro fixes in between) and this epoch's stacked, gated rows
+    (:func:`gps_epoch_kernel`, fix j at time t); the arguments are those three calls'. The same
+    arithmetic in the same order as the three calls (their dispatch, about 6 us an epoch, once).
+    The layout and the time constants come as plain tuples (lit = tuple(LayoutIndex), taut =
+    tuple(Taus)), rebuilt as the named tuples here: numba types a plain tuple of numbers in its
+    C dispatcher, a named tuple in Python (1.2 us less a call, measured). Returns (ine, jb,
+    t_decay, k, ig, z, H, R)."""
+    li = LayoutIndex(*lit)
+    tau = Taus(*taut)
+    if fb_row >= 0:
+        ine = filtercore.epoch_feedback(nav, est, fb_x, fb_pn, P, model, li, fb_row, nav_out, sd_out, est_out,
+                                        nees_p, ine)
+    jb = filtercore.propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final,
+                              work, acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r,
+                              b_thr, b_rec, b_nrej, r0, r1, r2, r3, r4, r5)
+    t_decay, k, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[k1 - 1], t, t_decay, j, with_vel, pdat, vdat,
+                                                  par, li, P, T, status, nis, yb, sb, g_rec, ig)
+    return ine, jb, t_decay, k, ig, zc, hc, rc
 
 
 def fast_data(pos, vel, psi, gate):
