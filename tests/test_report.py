@@ -533,3 +533,44 @@ def test_recorded_run_summary_lists_dropped_and_repaired_input():
                    "input.imu.bridged.outliers_mad": 2, "input.gps.implausible_sd": 1, "input.gps.dropped_held": 4,
                    "aided.resets": 2}
     assert input_rows({**s, "kind": "compare"}) == []
+
+
+def test_trajectory_page_of_a_transpolar_flight_is_a_polar_map(tmp_path):
+    """A run that passes the North Pole 1.5 km away (truth, free and aided tracks from 84 deg N on
+    the 10 deg E meridian over the pole down the 170 deg E one): the trajectory page switches to
+    the polar azimuthal equidistant projection (beyond 80 deg), marks the pole, and the track is
+    continuous through the crossing (where the longitude jumps by 180 deg): no step between two
+    plotted points longer than the distance flown between them, and the closest point to the pole
+    marker 1.5 km (the projection's rho = R (90 deg - lat), Snyder 1987 Sec. 25)."""
+    from irsfusion import earth
+    from irsfusion.report.pages import trajectory
+
+    d = make_fake_run(tmp_path / "polar", duration_s=600.0, rate_hz=10.0)
+    r = earth.A * (1.0 - earth.FLAT / 3.0)
+    for name in ("truth", "free", "aided"):
+        df = pd.read_csv(d / f"{name}.csv")
+        s = np.linspace(-670e3, 670e3, len(df))  # along-track distance from the closest approach, m
+        x, y = s, np.full_like(s, 1500.0)  # a straight line in the pole's tangent plane, 1.5 km abeam
+        rho = np.hypot(x, y)
+        lat = 90.0 - np.degrees(rho / r)
+        lon = np.degrees(np.arctan2(y, x)) + 10.0
+        df["lat_deg"], df["lon_deg"] = lat, (lon + 180.0) % 360.0 - 180.0
+        _write(df, d / f"{name}.csv")
+    for name in ("gps",):
+        df = pd.read_csv(d / f"{name}.csv")
+        df["lat_deg"], df["lon_deg"] = 85.0, 10.0
+        _write(df, d / f"{name}.csv")
+    fig = trajectory(load_run(d))
+    ax = fig.axes[0]
+    assert ax.get_title(loc="left").startswith("Polar map view")
+    assert "polar azimuthal equidistant" in ax.get_xlabel()
+    pole = [ln for ln in ax.lines if ln.get_label() == "North Pole"]
+    assert len(pole) == 1 and tuple(pole[0].get_xdata()) == (0.0,) and tuple(pole[0].get_ydata()) == (0.0,)
+    truth = [ln for ln in ax.lines if ln.get_label() == "truth"][0]
+    xs, ys = np.asarray(truth.get_xdata(), float), np.asarray(truth.get_ydata(), float)
+    assert xs.size > 100
+    assert np.hypot(np.diff(xs), np.diff(ys)).max() < 20.0  # km: decimated points of a 1340-km straight track
+    assert np.hypot(xs, ys).min() == pytest.approx(1.5, abs=0.1)  # km from the pole
+    assert np.hypot(xs[-1] - xs[0], ys[-1] - ys[0]) == pytest.approx(1340.0, rel=0.02)  # km, end to end
+    ux, uy = (xs[-1] - xs[0]) / 1340.0, (ys[-1] - ys[0]) / 1340.0
+    assert np.abs((xs - xs[0]) * uy - (ys - ys[0]) * ux).max() < 1.0  # km: and stays on its chord
