@@ -304,11 +304,11 @@ def fill_GQGt(Q, mat_nb, qc, lay):
 
 @njit(cache=True)
 def discretize_transported(Phi, Qd, F, GQGt, dt, wx, wy, wz, c1, c0, lay):
-    """Van Loan step of the psi model with the frame's own rotation taken exactly (F is scratch:
-    it is modified). The psi model's POS, VEL and ATT states are vectors resolved in the
-    computed local-level frame L, which turns against the earth at the transport rate
-    w = w_eL^L (NED: Groves Eq. 5.44; wander: w_ew^w, zero vertical by thesis Eq. II.5), so F
-    holds -[w x] on each of their diagonal blocks (Benson 1975; module docstring): F = G - Omega,
+    """Van Loan step with the frame's own rotation taken exactly (F is scratch: it is modified).
+    The POS, VEL and ATT states are vectors resolved in a local-level frame L (psi: the computed
+    one; phi: the true one), which turns against the earth at the transport rate w = w_eL^L
+    (NED: Groves Eq. 5.44; wander: w_ew^w, zero vertical by thesis Eq. II.5), so F holds
+    -[w x] on each of their diagonal blocks (Benson 1975; module docstring): F = G - Omega,
     Omega = [w x] on the three blocks, G the dynamics resolved in earth axes and rotated into L
     (frame-covariant: G_w = R G_n R^T for a wander frame at angle alpha to north, R = Rz(alpha)
     on the blocks). With x_L = C_e^L y and G frozen over the step (as F was),
@@ -317,8 +317,11 @@ def discretize_transported(Phi, Qd, F, GQGt, dt, wx, wy, wz, c1, c0, lay):
     Savage 2000 Ch. 12, error vectors differentiated in earth axes). Freezing F itself
     (exp(F dt)) differs from it at O(dt^2 [G, Omega]), and from frame to frame, NED against
     wander, at O(dt^2 [F, d(alpha)/dt]) (README, Polar navigation); this step is the same in
-    every local-level frame to round-off (Phi_w = R1 Phi_n R0^T). Qd: Van Loan of G with GQGt
-    (the noise resolved in L at the step's end, as before)."""
+    every local-level frame to round-off (Phi_w = R1 Phi_n R0^T). The phi model's position block
+    carries more than -[w x] (the dtheta x v term), so its G is not frame-covariant, but the step
+    is the same first-order-exact discretization (and psi and phi filters agree as closely as
+    with the frozen-F step: README). Qd: Van Loan of G with GQGt (the noise resolved in L at the
+    step's end, as before)."""
     pos, vel, att = lay.POS, lay.VEL, lay.ATT
     for b in (pos, vel, att):  # G = F + [w x] on the three diagonal blocks
         F[b, b + 1] -= wz

@@ -3,9 +3,9 @@ the IRS mechanization (the same :func:`irsfusion.strapdown.step` as the free-ine
 the error-state covariance propagation, between two measurement epochs.
 
 The covariance is propagated every ``cov_steps`` IMU samples (and at every measurement epoch)
-with Phi, Qd from the Van Loan discretization of the psi or phi model
-(:func:`irsfusion.errors.discretize_into`), evaluated at the current state with the mean
-specific force and rate of the interval. In the closed loop the error state is zero between
+with Phi, Qd from the Van Loan discretization of the psi or phi model with the frame's own
+rotation over the interval taken exactly (:func:`irsfusion.errors.discretize_transported`),
+evaluated at the current state with the mean specific force and rate of the interval. In the closed loop the error state is zero between
 updates, so only P is propagated.
 """
 
@@ -155,13 +155,11 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             c = quat_to_mat(q)
             errors.fill_F(F, model, lat, h, vn, ve, vd, f_n, c, w_b, lay, tau)
             errors.fill_GQGt(GQ, c, qc, lay)
+            # the Van Loan step with the frame's rotation over it taken exactly (C_e^n then and now)
             c1 = errors.mat_en9(lat, lon)
-            if model == errors.PSI:  # the frame's rotation over the step taken exactly
-                m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44 (as in errors.fill_F)
-                errors.discretize_transported(Phi, Qd, F, GQ, acc_t, ve / (n_ + h), -vn / (m_ + h),
-                                              -ve * math.tan(lat) / (n_ + h), c1, c0, lay)
-            else:
-                errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44 (as in errors.fill_F)
+            errors.discretize_transported(Phi, Qd, F, GQ, acc_t, ve / (n_ + h), -vn / (m_ + h),
+                                          -ve * math.tan(lat) / (n_ + h), c1, c0, lay)
             _put9(c0, c1)
             g = rec_cnt[0]
             if g < rec_pprev.shape[0]:  # smoother storage (Rauch, Tung & Striebel 1965)
