@@ -322,16 +322,28 @@ def discretize_transported(Phi, Qd, F, GQGt, dt, wx, wy, wz, c1, c0, lay):
     is the same first-order-exact discretization (and psi and phi filters agree as closely as
     with the frozen-F step: README). Qd: Van Loan of G with GQGt (the noise resolved in L at the
     step's end, as before)."""
-    pos, vel, att = lay.POS, lay.VEL, lay.ATT
-    for b in (pos, vel, att):  # G = F + [w x] on the three diagonal blocks
+    add_transport(F, wx, wy, wz, lay)
+    discretize_into(Phi, Qd, F, GQGt, dt)
+    rotate_columns(Phi, c1, c0, lay)
+
+
+@njit(cache=True)
+def add_transport(F, wx, wy, wz, lay):
+    """G = F + [w x] on the POS, VEL and ATT diagonal blocks (:func:`discretize_transported`)."""
+    for b in (lay.POS, lay.VEL, lay.ATT):
         F[b, b + 1] -= wz
         F[b, b + 2] += wy
         F[b + 1, b] += wz
         F[b + 1, b + 2] -= wx
         F[b + 2, b] -= wy
         F[b + 2, b + 1] += wx
-    discretize_into(Phi, Qd, F, GQGt, dt)
-    # M = C1 C0^T: M[i, j] = sum_k C1[i, k] C0[j, k]
+
+
+@njit(cache=True)
+def rotate_columns(Phi, c1, c0, lay):
+    """Phi[:, b:b+3] <- Phi[:, b:b+3] M on the POS, VEL and ATT columns, M = C1 C0^T (c1, c0 the
+    9 entries of C_e^L row-major at the step's end and start: :func:`discretize_transported`)."""
+    # M[i, j] = sum_k C1[i, k] C0[j, k]
     m00 = c1[0] * c0[0] + c1[1] * c0[1] + c1[2] * c0[2]
     m01 = c1[0] * c0[3] + c1[1] * c0[4] + c1[2] * c0[5]
     m02 = c1[0] * c0[6] + c1[1] * c0[7] + c1[2] * c0[8]
@@ -342,7 +354,7 @@ def discretize_transported(Phi, Qd, F, GQGt, dt, wx, wy, wz, c1, c0, lay):
     m21 = c1[6] * c0[3] + c1[7] * c0[4] + c1[8] * c0[5]
     m22 = c1[6] * c0[6] + c1[7] * c0[7] + c1[8] * c0[8]
     n = Phi.shape[0]
-    for b in (pos, vel, att):  # Phi[:, b:b+3] <- Phi[:, b:b+3] M
+    for b in (lay.POS, lay.VEL, lay.ATT):
         for i in range(n):
             p0, p1, p2 = Phi[i, b], Phi[i, b + 1], Phi[i, b + 2]
             Phi[i, b] = p0 * m00 + p1 * m10 + p2 * m20

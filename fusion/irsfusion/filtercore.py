@@ -87,10 +87,10 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
 
 @njit(cache=True)
 def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, cov_steps, row0, final,
-              work, acc, nav_out, sd_out, est_out,
-              baro_idx, baro_alt, baro_back, jb, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec, baro_nrej,
-              rec_cnt, rec_rows, rec_pprev, rec_phi, rec_pm, rec_bc):
+              work, acc, nav_out, sd_out, est_out, baro, jb, rec):
     """Run IMU intervals k0 .. k1-1 (interval k ends at sample k+1) from nav (10,) at sample k0.
+    baro = (baro_idx, baro_alt, baro_back, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec,
+    baro_nrej) and rec = (rec_cnt, rec_rows, rec_pprev, rec_phi, rec_pm, rec_bc), as tuples.
 
     nav, P, est (accumulated sensor-error estimates, indexed like the error state) and prev
     (6,: previous corrected increments, for coning/sculling) are updated in place; rows k+1 of
@@ -129,6 +129,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     f_n = np.empty(3)
     w_b = np.empty(3)
     sd = np.empty(n)
+    baro_idx, baro_alt, baro_back, baro_hidx, baro_hval, baro_r, baro_thr, baro_rec, baro_nrej = baro
+    rec_cnt, rec_rows, rec_pprev, rec_phi, rec_pm, rec_bc = rec
     for i in range(n):
         sd[i] = math.sqrt(P[i, i])
     nb = baro_idx.shape[0]
@@ -158,8 +160,9 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             # the Van Loan step with the frame's rotation over it taken exactly (C_e^n then and now)
             c1 = errors.mat_en9(lat, lon)
             m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44 (as in errors.fill_F)
-            errors.discretize_transported(Phi, Qd, F, GQ, acc_t, ve / (n_ + h), -vn / (m_ + h),
-                                          -ve * math.tan(lat) / (n_ + h), c1, c0, lay)
+            errors.add_transport(F, ve / (n_ + h), -vn / (m_ + h), -ve * math.tan(lat) / (n_ + h), lay)
+            errors.discretize_into(Phi, Qd, F, GQ, acc_t)  # errors.discretize_transported, in three calls
+            errors.rotate_columns(Phi, c1, c0, lay)
             _put9(c0, c1)
             g = rec_cnt[0]
             if g < rec_pprev.shape[0]:  # smoother storage (Rauch, Tung & Striebel 1965)
@@ -286,7 +289,9 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
             wander_errors.fill_F(F, c, h, vn, ve, vd, f_n, cb, w_b, lay, tau)
             errors.fill_GQGt(GQ, cb, qc, lay)
             wx, wy, wz = wander.transport_rate(c, h, vn, ve)  # w_ew^w (zero vertical: thesis Eq. II.5)
-            errors.discretize_transported(Phi, Qd, F, GQ, acc_t, wx, wy, wz, c, c0, lay)
+            errors.add_transport(F, wx, wy, wz, lay)  # errors.discretize_transported, in three calls
+            errors.discretize_into(Phi, Qd, F, GQ, acc_t)
+            errors.rotate_columns(Phi, c, c0, lay)
             _put9(c0, c)
             _sandwich(P, Phi, Qd, tmp, n)
             for i in range(n):

@@ -365,7 +365,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     from . import errors, filtercore, kalman
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
-    from .measurements.gps import GpsPosition, GpsVelocity, fast_data, gps_step
+    from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, gps_step
     from .measurements.recovery import Tracker, heading_check, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
@@ -412,12 +412,12 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     prop, model, tau, qc = fp.propagate, setup.model, setup.tau, setup.qc
     b_rows, b_alt, b_back, b_r = baro_m.rows, baro_m.alt, baro_m.back, baro_m.r
     if fp.name == "ned":
-        r0, r1, r2, r3, r4, r5 = rec  # the smoother's storage: NED kernel only
+        rec = tuple(rec)  # the smoother's storage: NED kernel only
+        baro_t = (b_rows, b_alt, b_back, b_hidx, b_hval, b_r, b_thr, b_rec, b_nrej)
 
         def run_to(k, kk, jb):
             return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final, work,
-                        acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec,
-                        b_nrej, r0, r1, r2, r3, r4, r5)
+                        acc, nav_out, sd_out, est_out, baro_t, jb, rec)
     else:
         def run_to(k, kk, jb):
             return prop(nav, P, est, prev, k, kk, dtheta, dv, dt, li, tau, qc, cov_steps, row0, final, work, acc,
@@ -452,8 +452,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     if pos is not None:
         pdat, vdat, gpar = fast_data(pos, vel, needs_T, gate)
         g_rec = np.empty((2 * len(pos.rows), 10))  # t, block (0 pos, 1 vel), nis, accepted, y0..2, sd_y0..2
-        st_b, nis_b, yb_b, sb_b = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
-        x0 = np.zeros(n)
+    else:  # (gps_step's arguments, unused without GPS rows)
+        pdat, vdat, gpar, g_rec = np.zeros((0, 7)), np.zeros((0, 6)), np.zeros(P_SIZE), np.zeros((0, 10))
+    st_b, nis_b, yb_b, sb_b = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
+    x0 = np.zeros(n)
+    lit, taut = tuple(li), tuple(tau)  # plain tuples: cheaper to dispatch (gps_step)
     ig = 0
     ACCEPTED = stacked.ACCEPTED
     gps_quiet = tracker.quiet("gps_pos", "gps_vel")
@@ -493,8 +496,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
 
     # the fast GPS epoch's feedback is deferred into the next compiled call (gps_step), or applied
     # alone before any other epoch and at the end (flush_feedback): the same order of operations
-    pend_x, pend_p, pend_row = (x0, P, -1) if pos is not None else (None, None, -1)
-    lit, taut = tuple(li), tuple(tau)  # plain tuples: cheaper to dispatch (gps_step)
+    pend_x, pend_p, pend_row = x0, P, -1
 
     def flush_feedback():
         nonlocal pend_row, ine
@@ -512,9 +514,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             # feedback of the last fast epoch + propagation to kk + this epoch's rows, one compiled call
             ine, jb, ep.t_decay, kacc, ig, zc, hc, rc = gps_step(
                 pend_x, pend_p, pend_row, nees_p, ine, nav, P, est, prev, k, kk, dtheta, dv, dt, model, lit, taut, qc,
-                cov_steps, row0, final, work, acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx,
-                b_hval, b_r, b_thr, b_rec, b_nrej, r0, r1, r2, r3, r4, r5, tk, ep.t_decay, j0, wv, pdat, vdat, gpar, T,
-                st_b, nis_b, yb_b, sb_b, g_rec, ig)
+                cov_steps, row0, final, work, acc, nav_out, sd_out, est_out, baro_t, jb, rec, tk, ep.t_decay, j0, wv,
+                pdat, vdat, gpar, T, st_b, nis_b, yb_b, sb_b, g_rec, ig)
             pend_row = -1
             k = kk
             if rec_on:

@@ -28,11 +28,11 @@ import numpy as np
 
 from numba import njit
 
-from .. import earth, errors, filtercore
+from .. import earth, errors, filtercore, kerneltypes
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN, LayoutIndex, Taus
+from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN
 from . import stacked
 from .base import Epoch, Measurement, epoch_rows
 
@@ -289,8 +289,7 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
 @njit(cache=True)
 def gps_step(fb_x, fb_pn, fb_row, nees_p, ine,
              nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lit, taut, qc, cov_steps, row0, final, work, acc,
-             nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r, b_thr, b_rec, b_nrej,
-             r0, r1, r2, r3, r4, r5,
+             nav_out, sd_out, est_out, baro, jb, rec,
              t, t_decay, j, with_vel, pdat, vdat, par, T, status, nis, yb, sb, g_rec, ig):
     """One compiled call between two filterpy updates of the NED filter's GPS epochs: the
     feedback of the previous epoch's update (when fb_row >= 0: filtercore.epoch_feedback of
@@ -298,18 +297,19 @@ def gps_step(fb_x, fb_pn, fb_row, nees_p, ine,
     (filtercore.propagate, with the baro fixes in between) and this epoch's stacked, gated rows
     (:func:`gps_epoch_kernel`, fix j at time t); the arguments are those three calls'. The same
     arithmetic in the same order as the three calls (their dispatch, about 6 us an epoch, once).
+    (numba optimizes the three again in this kernel's module: about 2 s of first compile,
+    measured; inlining them at numba's IR level instead costs as much in typing.)
     The layout and the time constants come as plain tuples (lit = tuple(LayoutIndex), taut =
     tuple(Taus)), rebuilt as the named tuples here: numba types a plain tuple of numbers in its
     C dispatcher, a named tuple in Python (1.2 us less a call, measured). Returns (ine, jb,
     t_decay, k, ig, z, H, R)."""
-    li = LayoutIndex(*lit)
-    tau = Taus(*taut)
+    li = kerneltypes.layout_from_tuple(lit)
+    tau = kerneltypes.taus_from_tuple(taut)
     if fb_row >= 0:
         ine = filtercore.epoch_feedback(nav, est, fb_x, fb_pn, P, model, li, fb_row, nav_out, sd_out, est_out,
                                         nees_p, ine)
     jb = filtercore.propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final,
-                              work, acc, nav_out, sd_out, est_out, b_rows, b_alt, b_back, jb, b_hidx, b_hval, b_r,
-                              b_thr, b_rec, b_nrej, r0, r1, r2, r3, r4, r5)
+                              work, acc, nav_out, sd_out, est_out, baro, jb, rec)
     t_decay, k, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[k1 - 1], t, t_decay, j, with_vel, pdat, vdat,
                                                   par, li, P, T, status, nis, yb, sb, g_rec, ig)
     return ine, jb, t_decay, k, ig, zc, hc, rc
