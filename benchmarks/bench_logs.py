@@ -43,11 +43,8 @@ SEED = 1515
 IMU_RATE_HZ = 10.0
 AXES = ("y", "x", "-z")  # body FRD x = sensor y, body y = sensor x, body z = -sensor z (make_demo_log.py)
 
-RUNFILE = """# 1-h 10-Hz tactical IMU log written by benchmarks/bench_logs.py (seed {seed})
-name = "bench_log_10hz"
-description = "default scenario as a recorded log, IMU decimated to 10 Hz"
-
-[logs]
+# the run file's tables (also benchmarks/bench_smoother_10h.py's)
+RUNFILE_TABLES = """[logs]
 format = "csv"
 imu = "imu.csv"
 gps = "gps.csv"
@@ -73,6 +70,12 @@ error_model = "psi"
 scale_factor_states = true
 cov_interval_s = 1.0
 """
+
+RUNFILE = """# 1-h 10-Hz tactical IMU log written by benchmarks/bench_logs.py (seed {seed})
+name = "bench_log_10hz"
+description = "default scenario as a recorded log, IMU decimated to 10 Hz"
+
+""" + RUNFILE_TABLES
 
 
 def build_logs(out_dir, seed: int = SEED, rate_hz: float = IMU_RATE_HZ) -> Path:

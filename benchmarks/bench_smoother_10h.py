@@ -50,6 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench import row  # noqa: E402  (the figure style of benchmarks/bench.py)
+from bench_logs import RUNFILE_TABLES  # noqa: E402  (the same run file tables)
 
 SEED = 1111
 AXES = ("y", "x", "-z")  # body FRD x = sensor y, body y = sensor x, body z = -sensor z (make_demo_log.py)
@@ -58,32 +59,7 @@ RUNFILE = """# {hours:g}-h {rate:g}-Hz tactical IMU log written by benchmarks/be
 name = "bench_smoother_long"
 description = "default flight stretched by a long cruise, as a recorded log"
 
-[logs]
-format = "csv"
-imu = "imu.csv"
-gps = "gps.csv"
-baro = "baro.csv"
-truth = "truth.csv"
-
-[imu]
-spec = "tactical"
-axes = ["y", "x", "-z"]
-
-[gps]
-spec = "gps_sps"
-lever_arm_m = [2.0, 0.0, -1.5]
-
-[baro]
-spec = "baro_adc"
-
-[initial]
-alignment = "auto"          # the 120-s hold; the tactical gyro's gyrocompass is refused: GPS course
-
-[filter]
-error_model = "psi"
-scale_factor_states = true
-cov_interval_s = 1.0
-"""
+""" + RUNFILE_TABLES
 
 
 def long_scenario(sc, hours: float, rate_hz: float):
