@@ -94,12 +94,14 @@ def baseline(sc, reps, scenario_arg=None):
 
 
 def epoch_split(sim, setup, cfg, sc, reps):
-    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the compiled
-    rows and gates (measurements.gps.gps_epoch_kernel), the one filterpy update of the stacked
-    rows (kalman.update_rows), the compiled feedback (filtercore.epoch_feedback)."""
+    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the one
+    compiled call of an epoch (measurements.gps.gps_step: the previous epoch's feedback, the
+    propagation -- here over no sample -- and this epoch's rows and gates), the one filterpy
+    update of the stacked rows (kalman.update_rows); the rest of the epoch is the Python of the
+    loop and the propagation's share of the epoch."""
     import timeit
 
-    from irsfusion import filtercore, kalman, navigator
+    from irsfusion import kalman, navigator
     from irsfusion.measurements import gps as mg
     from irsfusion.measurements import stacked
 
@@ -117,26 +119,28 @@ def epoch_split(sim, setup, cfg, sc, reps):
     pdat, vdat, par = mg.fast_data(pos, vel, setup.error_model.needs_T, gate)
     T = np.empty((n, n))
     bufs = (np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros((2, 10)))
-    est = st.est.copy()
+    nav, P, est, prev, acc = st.nav.copy(), st.P.copy(), st.est.copy(), st.prev.copy(), st.acc.copy()
+    m = 3
+    dth, dvv, dtt = np.zeros((m, 3)), np.zeros((m, 3)), np.full(m, 0.01)
+    outs = (np.zeros((m + 1, len(nav))), np.zeros((m + 1, n)), np.zeros((m + 1, n)))
+    baro = (np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(1, np.int64), np.zeros(1), 1.0, 1.0,
+            np.zeros((0, 4)), np.zeros(1, np.int64))
+    rec = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, n, n)), np.zeros((0, n, n)), np.zeros((0, n, n)),
+           np.zeros((0, n)))
+    x0, nees = np.zeros(n), np.zeros((1, 9, 9))
+    lit, taut = tuple(lay.ints), tuple(setup.tau)
+    work = np.zeros((6, n, n))
+    t_k = float(sim.truth.t[k])
 
-    def kern():
-        return mg.gps_epoch_kernel(st.nav, est, st.prev, 0.01, float(sim.truth.t[k]), float(sim.truth.t[k]), 0, True, pdat,
-                                   vdat, par, lay.ints, st.P, T, *bufs, 0)
+    def step():  # feedback of a zero correction at row 1, no propagation (k0 = k1 = 1), the rows at t_k
+        return mg.gps_step(x0, P, 1, nees, 0, nav, P, est, prev, 1, 1, dth, dvv, dtt, setup.model, lit, taut,
+                           setup.qc, 100, 1, False, work, acc, *outs, baro, 0, rec, t_k, t_k, 0, True, pdat, vdat, par,
+                           T, *bufs, 0)
 
-    _, kacc, _, zc, hc, rc = kern()
-    x0 = np.zeros(n)
-    outs = (np.zeros((2, len(st.nav))), np.zeros((2, n)), np.zeros((2, n)), np.zeros((1, 9, 9)))
-    xn, Pn = kalman.update_rows(x0, st.P, zc, rc, hc)
-    Pc, navc, estc = st.P.copy(), st.nav.copy(), st.est.copy()
-
-    def fb():
-        return filtercore.epoch_feedback(navc, estc, x0, Pn, Pc, setup.model, lay.ints, 1, *outs, 0)
-
-    fb()
+    _, _, _, kacc, _, zc, hc, rc = step()
     num = 2000
-    parts = [("compiled rows + gates (gps_epoch_kernel)", kern),
-             (f"filterpy update, {kacc} stacked rows, {n} states", lambda: kalman.update_rows(x0, st.P, zc, rc, hc)),
-             ("compiled feedback + outputs (epoch_feedback)", fb)]
+    parts = [("compiled call: feedback + rows + gates (gps_step)", step),
+             (f"filterpy update, {kacc} stacked rows, {n} states", lambda: kalman.update_rows(x0, P, zc, rc, hc))]
     for name, f in parts:
         tcall = min(timeit.repeat(f, number=num, repeat=max(reps, 3))) / num
         print(f"{'    ' + name:<58s} {tcall * 1e6:9.1f} us a call")
@@ -224,7 +228,7 @@ def core(args, reps):
                       f"  ratio {t_all / base / 1.5:5.2f}")
             row(f"  GPS epoch (position + velocity), (whole - baro only) / {n_gps}", t_all - t_baro, n_gps,
                 target_us=60.0, unit="us/epoch")
-            if em == "psi" and not sf:
+            if em == "psi":
                 epoch_split(sim, setup, cfg, sc, reps)
     t_cmp = median_time(lambda: aided_from_sim(sim, sc.filter), reps)
     row("aided run with evaluation against truth (aided_from_sim)", t_cmp, n)
