@@ -186,6 +186,39 @@ def test_baro_step_with_healthy_gps_resets_the_baro_bias(flight):
     assert np.max(np.abs(e[late, 2]) / sd[late, 2]) < 4.0  # height (dr_D) within its sigma
 
 
+@pytest.mark.parametrize("case", ["position_10km", "gps_jump_200m"])
+def test_wander_frame_recovers_as_the_ned_filter(flight, case):
+    """The gate-health recovery in the wander-azimuth filter (measurements.recovery with the wander
+    frame's shift Theta_w dr = (J K_w dr_h, 0) for the psi attitude at a position reset, the INS
+    velocity turned to NED for the course difference; no TRIAD re-levelling): the same resets at the
+    same epochs as the NED filter, and the same solution after them (measured: 10-km start error
+    reset at 6 s, the two solutions 6.7 cm apart just after the reset, 1 mm at the end; a GPS that
+    jumps 200 m north at 120 s and stays: reset at 126 s, 8e-5 m apart)."""
+    from irsfusion import earth, wander
+
+    sim, setup = flight
+    if case == "position_10km":
+        nav0, dth, dv, gps = _inject(sim, setup, case)
+    else:
+        nav0, dth, dv, gps = sim.nav0(), sim.imu.dtheta, sim.imu.dv, sim.gps.copy()
+        gps.loc[gps["t_s"] > FAULT_T, "lat_deg"] += 200.0 / 111.1e3
+    tr = sim.truth
+    out = {}
+    for fr in ("ned", "wander"):
+        su = navigator.filter_setup(setup.cfg, sim.specs.filter_imu, sim.specs.filter_gps, sim.specs.filter_baro, frame=fr)
+        n0 = nav0 if fr == "ned" else wander.from_ned(nav0, 0.0)
+        st = navigator.aided_start(tr.t, dth, dv, sim.dt, n0, su)
+        nav, _, _, inn, _, st = navigator.run_aided_chunk(tr.t, dth, dv, sim.dt, st, su, gps, sim.baro,
+                                                          sim.scenario.gps.lever_arm_m, True, final=True)
+        out[fr] = (nav if fr == "ned" else wander.to_ned(nav)[0], st.resets, inn)
+    (a, ra, ia), (b, rb, ib) = out["ned"], out["wander"]
+    assert [r[:3] for r in ra] == [r[:3] for r in rb] and len(ra) == 1
+    dn, de, _ = earth.local_ned_offset(a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2])
+    d = np.hypot(dn, de)
+    assert d.max() < 0.2 and d[-1] < 0.01
+    assert _gate_ok_at_end(ib, tr.t[-1])
+
+
 def test_reset_streamed_equals_whole(flight):
     """A reset inside a chunked run: the rejection streak is carried in the aided state."""
     sim, setup = flight

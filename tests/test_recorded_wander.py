@@ -136,7 +136,6 @@ def test_streamed_wander_run_equals_the_whole_file(demo_logs, both):
     ('error_model = "phi"', "filter.error_model"),
     ("[filter.zupt]\nenabled = true", "filter.zupt.enabled"),
     ("gps_lever_arm_states = true", "filter.gps_lever_arm_states"),
-    ("[filter.reset]\ngps_after_s = 5.0", "filter.reset.enabled"),
 ])
 def test_wander_refuses_what_its_filter_cannot_do(demo_logs, filt, key):
     text = write_run(demo_logs, "bad.toml", frame="wander").read_text()
@@ -162,10 +161,12 @@ def test_wander_refuses_odometer_and_bad_frame(demo_logs):
     p.write_text(p.read_text().replace('frame = "ecef"', 'frames = "ned"'))
     with pytest.raises(ConfigError, match=r"ecef\.toml: nav\.frames: unknown key"):
         recorded.load_runfile(p)
-    # the reset table given and switched off is accepted; not given, the recovery is off in that frame
+    # the gate-health recovery works in both frames: on by default, [filter.reset] taken as written
     p = write_run(demo_logs, "reset_off.toml", frame="wander", filt="[filter.reset]\nenabled = false")
     assert recorded.load_runfile(p).filter.reset.enabled is False
-    assert recorded.load_runfile(demo_logs / "wander.toml").filter.reset.enabled is False
+    p = write_run(demo_logs, "reset_on.toml", frame="wander", filt="[filter.reset]\ngps_after_s = 4.0")
+    assert recorded.load_runfile(p).filter.reset.gps_after_s == 4.0
+    assert recorded.load_runfile(demo_logs / "wander.toml").filter.reset.enabled is True
     assert recorded.load_runfile(demo_logs / "ned.toml").filter.reset.enabled is True
 
 

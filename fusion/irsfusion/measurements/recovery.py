@@ -44,6 +44,11 @@ sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
   C^2 / V (the fading-memory filter's covariance scaling with an adaptive factor; the heading
   counterpart of PX4 EKF2's yaw reset), and the test starts afresh.
 
+Both navigation frames: in the wander-azimuth frame (``setup.frame == "wander"``) the psi
+attitude of a position reset is kept through the level frame's own shift (Theta_w dr =
+(J K_w dr_h, 0), wander_errors._frame_shift; thesis Eq. II.5), the course difference takes the
+INS velocity turned to NED (v^n = Rz(alpha)^T v^w), and there is no TRIAD re-levelling.
+
 Each reset is logged (time, sensor, the states reset, the streak length, the size of the
 correction in position, velocity and yaw) in the aided state and reported as resets.csv and in
 summary.json (``resets``). Defaults: GPS 5 s (five 1-Hz fixes: with the 0.9999 gate the chance of
@@ -167,6 +172,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
     t = float(ep.t)
     res = {m.name: inn for m, inn in done}
     at = {m.name: (m, j) for m, j in group}
+    wander = getattr(setup, "frame", "ned") == "wander"  # the wander-azimuth filter (reset_frame_parts)
     a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
     if "gps_vel" in at:
         m, j = at["gps_vel"]
@@ -193,7 +199,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
         cd = None
         if vel is not None:
             m, j = vel
-            cd = course_difference(ep.nav[NAV_VEL], m.vel[j], m.sigma_mps, cfg.course_min_speed_mps)
+            cd = course_difference(_ins_velocity_ned(ep.nav, wander), m.vel[j], m.sigma_mps, cfg.course_min_speed_mps)
         if cd is not None and abs(cd[0]) > 3.0 * cd[1]:
             # heading evidence: the yaw variance covers the course difference (PX4 EKF2 yaw emergency reset)
             iy = lay.ATT.start + 2
@@ -203,7 +209,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
                 states.append("YAW")
         sd_vh = math.sqrt(P[lay.VEL.start, lay.VEL.start] + P[lay.VEL.start + 1, lay.VEL.start + 1])
         diffuse(P, idx)
-        if vel is not None and a_n is not None and "VEL" in states:
+        if vel is not None and a_n is not None and "VEL" in states and not wander:  # TRIAD in NED (below)
             q = _relevel(ep, vel, a_n, x0, P, lay, cfg, streak)
             if q is not None:
                 ep.nav[NAV_QUAT] = q
@@ -225,7 +231,17 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
             if dvh > 3.0 * sd_vh and tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
                 diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
                 states.append("TILT")
-        if setup.error_model.needs_T and "POS" in states:
+        if wander and "POS" in states:
+            # the wander psi model: as below with the level frame's own shift, Theta_w dr =
+            # (J K_w dr_h, 0) (wander_errors._frame_shift; zero vertical: thesis Eq. II.5)
+            from ..wander import HGT
+            from ..wander_errors import _frame_shift
+
+            d = x0[lay.POS] - x[lay.POS]
+            sx, sy = _frame_shift(tuple(ep.nav[:9]), float(ep.nav[HGT]), float(d[0]), float(d[1]))
+            x[lay.ATT.start] += sx
+            x[lay.ATT.start + 1] += sy
+        elif setup.error_model.needs_T and "POS" in states:
             # psi model: its attitude error is against the computed frame, which the position
             # correction moves (att_phi = psi + Theta dr, errors.fill_T); the reset keeps the
             # attitude against the local level (as levelled, or as re-levelled above):
@@ -360,6 +376,22 @@ def reset_frame(resets):
     import pandas as pd
 
     return pd.DataFrame(list(resets), columns=list(RESET_COLUMNS))
+
+
+def _ins_velocity_ned(nav, wander):
+    """The INS velocity in NED axes: the NED state's, or the wander state's v^w turned by the
+    wander angle (v^n = Rz(alpha)^T v^w, alpha from C_e^w: measurements/wander.py)."""
+    from ..state import NAV_VEL
+
+    if not wander:
+        return nav[NAV_VEL]
+    from .. import wander as wmod
+
+    c = nav[:9]
+    alpha = math.atan2(c[5], c[2])
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    vx, vy, vz = nav[wmod.VX], nav[wmod.VY], nav[wmod.VZ]
+    return np.array([ca * vx + sa * vy, -sa * vx + ca * vy, vz])
 
 
 def course_difference(v_ins, v_gps, sigma_v, min_speed):

@@ -190,11 +190,11 @@ class RunFile:
 
 def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
     """Refuse the [filter] parts the filter of frame ``frame`` has no form for (the wander-azimuth
-    filter: the psi model only; no ZUPT, odometer, lever-arm states or gate-health recovery yet,
+    filter: the psi model only; no ZUPT, odometer or lever-arm states yet,
     :func:`irsfusion.navigator.filter_setup` / ``run_aided_chunk``): a ConfigError naming the key.
-    The gate-health recovery is on by default in the NED frame; in the wander frame it is off
-    unless ``[filter.reset]`` is given, which is then refused (``fdata``: the [filter] table as
-    written). ``error_model_option``: the error model came from ``--error-model``."""
+    The gate-health recovery (``[filter.reset]``) works in both frames (``fdata``: the [filter]
+    table as written, unused now). ``error_model_option``: the error model came from
+    ``--error-model``."""
     if frame == "ned":
         return
     from ..catalog import nav_frame
@@ -209,10 +209,6 @@ def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
                            ("filter", "gps_lever_arm_states", filt.gps_lever_arm_states)):
         if on:
             raise ConfigError(f"{where(path, table, key)}: true is not available {why}")
-    reset = fdata.get("reset") if isinstance(fdata, dict) else None
-    if isinstance(reset, dict) and reset.get("enabled", True):
-        raise ConfigError(f"{where(path, 'filter.reset', 'enabled')}: the gate-health recovery is not available {why}; "
-                          "set enabled = false or remove [filter.reset] (off by default in that frame)")
 
 
 def _alignment_value(v, path):
@@ -321,8 +317,6 @@ def load_runfile(path) -> RunFile:
                           "t_s, speed_mps log)")
     nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
     check_frame_filter(path, nav.frame, filt, fdata)
-    if nav.frame != "ned" and not (isinstance(fdata, dict) and "reset" in fdata):  # off there (check_frame_filter)
-        filt = dataclasses.replace(filt, reset=dataclasses.replace(filt.reset, enabled=False))
     imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
     gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
     baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
