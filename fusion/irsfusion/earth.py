@@ -1,7 +1,11 @@
 """WGS-84 earth model: radii, earth and transport rates, normal gravity, LLA <-> ECEF.
 
 Scalar functions are numba-compiled and are the single definition used both by the compiled
-kernels and by Python code (numba functions accept NumPy arrays as well as floats).
+kernels and by Python code (numba functions accept NumPy arrays as well as floats). The three
+that Python code also calls with arrays (radii, omega_en_n, lla_to_ecef) are registered with
+numba.extending.register_jitable instead: compiled (for scalars) where a kernel calls them, plain
+NumPy when Python calls them, so that no array specialization is compiled (about 1 s of first
+compile; the array results agree with the compiled ones to the last bit or two).
 Sources: NIMA TR8350.2 (3rd ed., 2000) Ch. 3-4; Groves, *Principles of GNSS, Inertial and
 Multisensor Integrated Navigation Systems*, 2nd ed. (2013), Sec. 2.4 and 2.4.7; thesis Eq. II.2-II.3.
 """
@@ -9,6 +13,7 @@ Multisensor Integrated Navigation Systems*, 2nd ed. (2013), Sec. 2.4 and 2.4.7; 
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 A = 6378137.0  # WGS-84 semi-major axis, m (TR8350.2 Tab. 3.1)
 FLAT = 1.0 / 298.257223563  # WGS-84 flattening
@@ -21,7 +26,7 @@ K_SOMIGLIANA = 0.00193185265241  # Somigliana constant (TR8350.2 Tab. 3.3)
 M_RATIO = OMEGA_IE**2 * A**2 * B / GM  # m = w^2 a^2 b / GM (TR8350.2 Eq. 4-3)
 
 
-@njit(cache=True)
+@register_jitable
 def radii(lat):
     """Meridian (M) and transverse/normal (N) radii of curvature, m (Groves Eq. 2.105-2.106).
 
@@ -63,14 +68,14 @@ def omega_ie_n(lat):
     return OMEGA_IE * np.cos(lat), 0.0 * lat, -OMEGA_IE * np.sin(lat)
 
 
-@njit(cache=True)
+@register_jitable
 def omega_en_n(lat, h, vn, ve):
     """Transport rate of the NED frame over the earth, rad/s (Groves Eq. 5.44)."""
     m, n = radii(lat)
     return ve / (n + h), -vn / (m + h), -ve * np.tan(lat) / (n + h)
 
 
-@njit(cache=True)
+@register_jitable
 def lla_to_ecef(lat, lon, h):
     """Geodetic latitude, longitude (rad), height (m) to ECEF (m): thesis Eq. II.2 with the
     ellipsoidal radii (Groves Eq. 2.112). The thesis writes lambda for latitude and phi for
@@ -114,7 +119,7 @@ def mat_ne(lat, lon):
 def local_ned_offset(lat, lon, h, lat_ref, lon_ref, h_ref):
     """North, east, down differences (m) of (lat, lon, h) from the reference, using the radii at
     the reference (Groves Eq. 2.119 linearised); adequate for navigation errors below ~10 km."""
-    m, n = radii(np.require(lat_ref, float, "C"))  # contiguous: one compiled signature for every caller
+    m, n = radii(np.require(lat_ref, float, "C"))  # NumPy for arrays (earth: register_jitable)
     dn = (np.asarray(lat) - lat_ref) * (m + h_ref)
     de = (np.asarray(lon) - lon_ref) * (n + h_ref) * np.cos(lat_ref)
     dd = -(np.asarray(h) - h_ref)

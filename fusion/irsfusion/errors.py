@@ -135,7 +135,7 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     axes (3-seq), mat_nb (3, 3), body rate w_ib_b (3-seq, for the scale-factor columns),
     lay = StateLayout.ints (state.LayoutIndex), tau = NoiseParams.taus (state.Taus, s, inf
     allowed). See the module docstring for the equations and their sources."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    pos, vel, att, n = lay.POS, lay.VEL, lay.ATT, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
@@ -163,38 +163,7 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     # vertical gravity: dg_D = -(dg/dh) dr_D + (dg/dlat) dr_N/(M+h)  (TR8350.2 Eq. 4-3 derivative)
     F[vel + 2, pos + 2] = -dg_dh
     F[vel + 2, pos] = dg_dlat / rm
-    # sensor errors: d(att)/dt -= C dw^b, d(dv)/dt += C df^b  (Groves Eq. 14.63 F15, F24)
-    for i in range(3):
-        for j in range(3):
-            F[att + i, bg + j] = -c[i, j]
-            F[vel + i, ba + j] = c[i, j]
-    if sg >= 0:
-        fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
-        fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
-        fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
-        for i in range(3):
-            F[att + i, sg] = -c[i, 0] * w_ib_b[0]  # dw^b = diag(w_ib^b) s_g
-            F[att + i, sg + 1] = -c[i, 1] * w_ib_b[1]
-            F[att + i, sg + 2] = -c[i, 2] * w_ib_b[2]
-            F[vel + i, sa] = c[i, 0] * fbx  # df^b = diag(f^b) s_a
-            F[vel + i, sa + 1] = c[i, 1] * fby
-            F[vel + i, sa + 2] = c[i, 2] * fbz
-    # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
-    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
-    for i in range(3):
-        F[bg + i, bg + i] = -kg
-        F[ba + i, ba + i] = -ka
-    if baro >= 0:
-        F[baro, baro] = -kb
-    if sg >= 0:
-        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
-        for i in range(3):
-            F[sg + i, sg + i] = -ks
-            F[sa + i, sa + i] = -kf
-    if lay.GPS >= 0:
-        kp = _inv_tau(tau.GPS)
-        for i in range(3):
-            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
+    fill_sensor_blocks(F, c, f_n, w_ib_b, lay, tau)  # the sensor-error columns and rows
 
     if model == PSI:
         # -- psi model (Benson 1975; Titterton & Weston Sec. 12.3) ---------------------------
@@ -250,6 +219,49 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     F[vel, pos + 2] += x
     F[vel + 1, pos + 2] += y
     F[vel + 2, pos + 2] += z
+
+
+@njit(cache=True)
+def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
+    """The sensor-error part of F (the columns of the sensor states in the attitude and velocity
+    rows, and their own Gauss-Markov rows), common to the psi and phi models of any level frame:
+    mat_nb the body-to-frame C (3, 3), f_n the specific force in that frame (3-seq), w_ib_b the
+    body rate (3-seq). Writes only those entries (the rest of F is the caller's)."""
+    att, vel, bg, ba, baro, sg, sa = lay.ATT, lay.VEL, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA
+    c = mat_nb
+    fn, fe, fd = f_n[0], f_n[1], f_n[2]
+    # sensor errors: d(att)/dt -= C dw^b, d(dv)/dt += C df^b  (Groves Eq. 14.63 F15, F24)
+    for i in range(3):
+        for j in range(3):
+            F[att + i, bg + j] = -c[i, j]
+            F[vel + i, ba + j] = c[i, j]
+    if sg >= 0:
+        fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
+        fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
+        fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
+        for i in range(3):
+            F[att + i, sg] = -c[i, 0] * w_ib_b[0]  # dw^b = diag(w_ib^b) s_g
+            F[att + i, sg + 1] = -c[i, 1] * w_ib_b[1]
+            F[att + i, sg + 2] = -c[i, 2] * w_ib_b[2]
+            F[vel + i, sa] = c[i, 0] * fbx  # df^b = diag(f^b) s_a
+            F[vel + i, sa + 1] = c[i, 1] * fby
+            F[vel + i, sa + 2] = c[i, 2] * fbz
+    # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
+    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
+    for i in range(3):
+        F[bg + i, bg + i] = -kg
+        F[ba + i, ba + i] = -ka
+    if baro >= 0:
+        F[baro, baro] = -kb
+    if sg >= 0:
+        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
+        for i in range(3):
+            F[sg + i, sg + i] = -ks
+            F[sa + i, sa + i] = -kf
+    if lay.GPS >= 0:
+        kp = _inv_tau(tau.GPS)
+        for i in range(3):
+            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
 
 
 @njit(cache=True)

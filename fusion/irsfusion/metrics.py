@@ -14,7 +14,7 @@ def nav_errors(nav: np.ndarray, lat, lon, alt, vel_n, quat_nb) -> dict[str, np.n
     velocity, Euler-angle differences (rad, wrapped), and the small-angle attitude error phi (n)."""
     dn, de, dd = earth.local_ned_offset(nav[:, 0], nav[:, 1], nav[:, 2], lat, lon, alt)
     # longitude wrap for flights crossing +-180 deg
-    _, nrad = earth.radii(np.require(lat, float, "C"))  # contiguous: one compiled signature for every caller
+    _, nrad = earth.radii(np.require(lat, float, "C"))  # NumPy for arrays (earth: register_jitable)
     dlon = (nav[:, 1] - lon + np.pi) % (2 * np.pi) - np.pi
     de = dlon * (nrad + alt) * np.cos(lat)
     dvel = nav[:, 3:6] - vel_n

@@ -40,8 +40,8 @@ from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, rotve
 from .errors import fill_G, fill_GQGt  # noqa: F401  (frame-agnostic given C = C_b^w)
 from .wander import curvature, earth_rate, rotate_left, transport_rate
 
-# errors.py's three private scalar helpers, restated here (6 lines) so that this module depends
-# on errors.py's public API only (StateLayout, NoiseParams, fill_G, fill_GQGt, discretize)
+# errors.py's two private scalar helpers, restated here so that this module depends on errors.py's
+# public API only (StateLayout, NoiseParams, fill_sensor_blocks, fill_G, fill_GQGt, discretize)
 
 
 @njit(cache=True, inline="always")
@@ -53,11 +53,6 @@ def _put_skew(F, r, c, s, x, y, z):
     F[r + 1, c + 2] = -s * x
     F[r + 2, c] = -s * y
     F[r + 2, c + 1] = s * x
-
-
-@njit(cache=True, inline="always")
-def _inv_tau(tau):
-    return 0.0 if math.isinf(tau) else 1.0 / tau
 
 
 @njit(cache=True)
@@ -119,43 +114,13 @@ def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
     state: c the 9-sequence C_e^w, h (m), v^w, specific force f_w in w (3-seq), mat_wb (3, 3),
     body rate w_ib_b (3-seq, for the scale-factor columns), lay = errors.StateLayout.ints,
     tau = errors.NoiseParams.taus. The sensor-error blocks are those of errors.fill_F with C = C_b^w
-    (Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    (errors.fill_sensor_blocks: Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
+    pos, vel, att, n = lay.POS, lay.VEL, lay.ATT, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
     fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w)
-    cb = mat_wb
-    for i in range(3):
-        for j in range(3):
-            F[att + i, bg + j] = -cb[i, j]
-            F[vel + i, ba + j] = cb[i, j]
-    if sg >= 0:
-        fbx = cb[0, 0] * f_w[0] + cb[1, 0] * f_w[1] + cb[2, 0] * f_w[2]
-        fby = cb[0, 1] * f_w[0] + cb[1, 1] * f_w[1] + cb[2, 1] * f_w[2]
-        fbz = cb[0, 2] * f_w[0] + cb[1, 2] * f_w[1] + cb[2, 2] * f_w[2]
-        for i in range(3):
-            F[att + i, sg] = -cb[i, 0] * w_ib_b[0]
-            F[att + i, sg + 1] = -cb[i, 1] * w_ib_b[1]
-            F[att + i, sg + 2] = -cb[i, 2] * w_ib_b[2]
-            F[vel + i, sa] = cb[i, 0] * fbx
-            F[vel + i, sa + 1] = cb[i, 1] * fby
-            F[vel + i, sa + 2] = cb[i, 2] * fbz
-    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
-    for i in range(3):
-        F[bg + i, bg + i] = -kg
-        F[ba + i, ba + i] = -ka
-    if baro >= 0:
-        F[baro, baro] = -kb
-    if sg >= 0:
-        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
-        for i in range(3):
-            F[sg + i, sg + i] = -ks
-            F[sa + i, sa + i] = -kf
-    if lay.GPS >= 0:
-        kp = _inv_tau(tau.GPS)
-        for i in range(3):
-            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
+    errors.fill_sensor_blocks(F, mat_wb, f_w, w_ib_b, lay, tau)  # as the NED model's, with C = C_b^w
 
 
 # ---- error definitions applied to WNAV states --------------------------------------------------

@@ -297,6 +297,20 @@ def rolling_mad(d, half):
 
 
 @njit(cache=True)
+def _left_index(a, v):  # pragma: no cover (compiled)
+    """The first index i with a[i] >= v of the sorted a (numpy.searchsorted, side 'left'), by
+    bisection."""
+    lo, hi = 0, a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
 def _rolling_mad_kernel(d, half):  # pragma: no cover (compiled)
     """Sliding sorted window (one value out, one in per step); the MAD is the half-th smallest
     distance to the median, merged from the two sorted sides of the window."""
@@ -305,14 +319,20 @@ def _rolling_mad_kernel(d, half):  # pragma: no cover (compiled)
     out = np.empty((n - L + 1, m))
     buf = np.empty(L)
     for j in range(m):
+        # insertion sort of the first window (L = 21; numba's sort and searchsorted cost ~1 s
+        # of first compile for their generic code)
         for k in range(L):
-            buf[k] = d[k, j]
-        buf.sort()
+            v = d[k, j]
+            p = k
+            while p > 0 and buf[p - 1] > v:
+                buf[p] = buf[p - 1]
+                p -= 1
+            buf[p] = v
         for i in range(n - L + 1):
             if i > 0:
                 old, new = d[i - 1, j], d[i + L - 1, j]
-                p = np.searchsorted(buf, old)  # buf[p] == old (finite values: found)
-                q = np.searchsorted(buf, new)
+                p = _left_index(buf, old)  # buf[p] == old (finite values: found)
+                q = _left_index(buf, new)
                 if q > p:
                     for k in range(p, q - 1):
                         buf[k] = buf[k + 1]

@@ -130,7 +130,7 @@ def antenna_vs_fix(nav, gps_lla, lever, frame="ned"):
         c_f = earth.mat_ne(gps_lla[:, 0], gps_lla[:, 1])
         return np.einsum("kij,kj->ki", c_f, r_ant - _ecef(gps_lla))
     lever_n = attitude.quat_to_mat_batch(np.ascontiguousarray(nav[:, 6:10])) @ np.asarray(lever, float)
-    # a contiguous latitude column: earth.radii compiles once for C arrays (a strided one is another signature)
+    # a contiguous latitude column (earth.radii runs as NumPy for arrays: any layout would do)
     dlat, dlon, dalt = ned_to_lla_offset(np.ascontiguousarray(nav[:, 0]), nav[:, 2], lever_n)
     dn, de, dd = earth.local_ned_offset(nav[:, 0] + dlat, nav[:, 1] + dlon, nav[:, 2] + dalt,
                                         gps_lla[:, 0], gps_lla[:, 1], gps_lla[:, 2])
