@@ -44,6 +44,18 @@ def rotvec_to_quat(x, y, z):
 
 
 @njit(cache=True)
+def quat_to_rotvec(q):
+    """Rotation vector of a unit quaternion, the shortest rotation (inverse of rotvec_to_quat;
+    Groves Eq. 2.37 inverted: angle 2 atan2(|u|, w) about u/|u|)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
+    return k * x, k * y, k * z
+
+
+@njit(cache=True)
 def quat_normalize(q):
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

@@ -75,9 +75,10 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth, kerneltypes  # noqa: F401  (fast typing of LayoutIndex / Taus arguments)
-from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, rotvec_to_quat
+from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .catalog import ERROR_MODELS as _REGISTRY
 from .catalog import ErrorModel, error_model  # noqa: F401
 from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex, NoiseParams,  # noqa: F401
@@ -369,16 +370,6 @@ def _conj(q):
 
 
 @njit(cache=True)
-def _quat_to_rotvec(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
-    return k * x, k * y, k * z
-
-
-@njit(cache=True)
 def nav_error(nav_c, nav_t, model, lay, dx):
     """Write the POS, VEL, ATT parts of dx = error of nav_c with respect to nav_t (NAV layout
     [lat, lon, h, vN, vE, vD, q0..q3]) in the definitions of the model (0 psi, 1 phi); the
@@ -398,7 +389,7 @@ def nav_error(nav_c, nav_t, model, lay, dx):
     else:
         vx, vy, vz = nav_t[VN], nav_t[VE], nav_t[VD]
     dx[vel], dx[vel + 1], dx[vel + 2] = nav_c[VN] - vx, nav_c[VE] - vy, nav_c[VD] - vz
-    rx, ry, rz = _quat_to_rotvec(quat_mult(qc, _conj(qt)))  # C_c C_t^T = exp(-[att x])
+    rx, ry, rz = quat_to_rotvec(quat_mult(qc, _conj(qt)))  # C_c C_t^T = exp(-[att x])
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
 
@@ -413,10 +404,12 @@ def nav_error_rows(nav_c, nav_t, model, lay, out):
             out[j, i] = dx[i]
 
 
-@njit(cache=True)
+@register_jitable
 def inject_error(nav_t, dx, model, lay):
     """The computed state whose error with respect to nav_t is the POS/VEL/ATT part of dx
-    (inverse of :func:`nav_error`); used to build perturbed runs."""
+    (inverse of :func:`nav_error`); used to build perturbed runs. Called once per run from
+    Python, so it runs there (register_jitable: compiled only if a kernel calls it), which saves
+    its first compile."""
     pos, vel, att = lay.POS, lay.VEL, lay.ATT
     out = np.empty(N_NAV)
     lat, lon, h = nav_t[LAT], nav_t[LON], nav_t[ALT]

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth
 from .attitude import quat_mult, quat_normalize, quat_rotate, rotvec_to_quat
@@ -121,7 +122,7 @@ def run_free_chunk(nav0, prev, dtheta, dv, dt):
     return out
 
 
-@njit(cache=True)
+@register_jitable  # a thin wrapper, run from Python: only run_free_chunk is compiled
 def run_free(nav0, dtheta, dv, dt):
     """Free-inertial integration of IMU increments. nav0 (10,), dtheta/dv (n, 3), dt (n,).
     Returns nav (n+1, 10) with nav[0] = nav0 and nav[k] the state at t_k. The first interval

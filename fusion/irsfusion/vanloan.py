@@ -195,8 +195,13 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
                     ct[j] += abs(t)
                     cp[j] += abs(Phi[i, j])
         cur, nxt = nxt, cur
-        if check and ct.max() <= stop * cp.max():
-            break
+        if check:  # max of ct and cp by loops (ndarray.max adds numba's reduction to the compile)
+            mt, mp = 0.0, 0.0
+            for j in range(n):
+                mt = max(mt, ct[j])
+                mp = max(mp, cp[j])
+            if mt <= stop * mp:
+                break
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
     for i in range(n):
@@ -224,8 +229,12 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
                         ct[j] += abs(v)
                         if j != i:
                             ct[i] += abs(v)
-            if check and ct.max() <= stop_q * _norm1(Qd, n):
-                break
+            if check:
+                mt = 0.0
+                for j in range(n):
+                    mt = max(mt, ct[j])
+                if mt <= stop_q * _norm1(Qd, n):
+                    break
     # squaring of the block exponential, in the (Phi, Qd) coordinates:
     # Phi(2h) = Phi(h)^2,  Qd(2h) = Phi(h) Qd(h) Phi(h)^T + Qd(h)
     for _ in range(s):

@@ -58,6 +58,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth
 from .attitude import quat_mult, quat_normalize, quat_rotate, quat_to_euler, rotvec_to_quat
@@ -218,7 +219,7 @@ def run_free_chunk(wnav0, prev, dtheta, dv, dt):
     return out
 
 
-@njit(cache=True)
+@register_jitable  # a thin wrapper, run from Python: only run_free_chunk is compiled
 def run_free(wnav0, dtheta, dv, dt):
     """Free-inertial integration from wnav0 (17,); the first interval stands in for its own
     predecessor (as strapdown.run_free). Returns wnav (n+1, 17)."""

@@ -36,11 +36,11 @@ import numpy as np
 from numba import njit
 
 from . import earth, errors
-from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .errors import fill_G, fill_GQGt  # noqa: F401  (frame-agnostic given C = C_b^w)
 from .wander import curvature, earth_rate, rotate_left, transport_rate
 
-# errors.py's two private scalar helpers, restated here so that this module depends on errors.py's
+# errors.py's private helper _put_skew, restated here so that this module depends on errors.py's
 # public API only (StateLayout, NoiseParams, fill_sensor_blocks, fill_G, fill_GQGt, discretize)
 
 
@@ -53,17 +53,6 @@ def _put_skew(F, r, c, s, x, y, z):
     F[r + 1, c + 2] = -s * x
     F[r + 2, c] = -s * y
     F[r + 2, c + 1] = s * x
-
-
-@njit(cache=True)
-def _quat_to_rotvec(q):
-    """Rotation vector of a unit quaternion (shortest rotation)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
-    return k * x, k * y, k * z
 
 
 @njit(cache=True)
@@ -165,7 +154,7 @@ def nav_error(w_c, w_t, lay, dx):
         dx[vel + i] = w_c[10 + i] - (m[i, 0] * w_t[10] + m[i, 1] * w_t[11] + m[i, 2] * w_t[12])
     qt = quat_mult(mat_to_quat(m), (w_t[13], w_t[14], w_t[15], w_t[16]))  # true attitude in c
     qc = (w_c[13], w_c[14], w_c[15], w_c[16])
-    rx, ry, rz = _quat_to_rotvec(quat_mult(qc, (qt[0], -qt[1], -qt[2], -qt[3])))
+    rx, ry, rz = quat_to_rotvec(quat_mult(qc, (qt[0], -qt[1], -qt[2], -qt[3])))
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
 
