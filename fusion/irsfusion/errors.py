@@ -86,6 +86,9 @@ from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex,
 from .vanloan import (VL_ORDER_PHI, VL_ORDER_QD, VL_THETA, discretize, discretize_into,  # noqa: F401
                       discretize_reference, matmul_into)
 
+# helpers only kernels call are numba.extending.register_jitable: compiled into their callers, without
+# a CPython wrapper and a cache entry of their own (about a third less first compile each; README Speed)
+
 # the registry (catalog.ERROR_MODELS, the one place a model is named) and its codes for the
 # compiled functions, which branch on ``model == PSI``
 ERROR_MODELS = _REGISTRY
@@ -222,7 +225,7 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     F[vel + 2, pos + 2] += z
 
 
-@njit(cache=True)
+@register_jitable
 def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
     """The sensor-error part of F (the columns of the sensor states in the attitude and velocity
     rows, and their own Gauss-Markov rows), common to the psi and phi models of any level frame:
@@ -340,7 +343,7 @@ def fill_T(T, lat, h, vn, ve, vd, lay, sign):
 # ---- error-state definitions applied to navigation states --------------------------------------
 
 
-@njit(cache=True)
+@register_jitable
 def _mat_ne(lat, lon):
     """C_e^n (Groves Eq. 2.150), as earth.mat_ne for scalars."""
     sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
@@ -351,7 +354,7 @@ def _mat_ne(lat, lon):
     return m
 
 
-@njit(cache=True)
+@register_jitable
 def _quat_nn(lat_c, lon_c, lat_t, lon_t):
     """Quaternion of C_n'n = C_n'e C_en: rotation from the true to the computed NED frame
     (C_n'n = I - [dtheta x] for small errors)."""

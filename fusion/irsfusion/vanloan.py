@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 VL_THETA = 0.5  # scaling target: h * max(||F||_1, ||F||_inf) <= 0.5 after scaling
 VL_ORDER_PHI = 13  # Taylor order guaranteeing < 1e-14 relative error of Phi at theta = 0.5
@@ -16,8 +17,11 @@ VL_ORDER_QD = 17  # number of Taylor terms guaranteeing < 1e-14 relative error o
 _VL_STOP = 1e-17  # early stop: a term below this fraction of the sum (remainder < that term)
 VL_BALANCE_SWEEPS = 3  # diagonal balancing sweeps before the scaling (see _balance)
 
+# helpers only kernels call are numba.extending.register_jitable: compiled into their callers, without
+# a CPython wrapper and a cache entry of their own (about a third less first compile each; README Speed)
 
-@njit(cache=True)
+
+@register_jitable
 def _balance(F, d, n):
     """Diagonal balancing (Osborne 1960; Parlett & Reinsch 1969, as LAPACK dgebal without the
     permutations) by powers of 2, so that the scaling is exact in floating point: d (n,) with
@@ -55,7 +59,7 @@ def _balance(F, d, n):
             break
 
 
-@njit(cache=True)
+@register_jitable
 def _norm1(a, n):
     best = 0.0
     for j in range(n):
@@ -66,7 +70,7 @@ def _norm1(a, n):
     return best
 
 
-@njit(cache=True)
+@register_jitable
 def _norminf(a, n):
     best = 0.0
     for i in range(n):
@@ -77,7 +81,7 @@ def _norminf(a, n):
     return best
 
 
-@njit(cache=True)
+@register_jitable
 def _balanced_norm(F, d, n):
     """max(||D^-1 F D||_1, ||D^-1 F D||_inf)."""
     c1 = 0.0
@@ -93,7 +97,7 @@ def _balanced_norm(F, d, n):
     return max(c1, ci)
 
 
-@njit(cache=True)
+@register_jitable
 def _sparse_left(out, rowptr, cols, vals, x, n):
     """out = S x for S in compressed-row form (S = F h, mostly zeros)."""
     for i in range(n):
@@ -106,7 +110,7 @@ def _sparse_left(out, rowptr, cols, vals, x, n):
                 out[i, j] += v * x[k, j]
 
 
-@njit(cache=True)
+@register_jitable
 def matmul_into(out, a, b, n):
     """out = a b for n x n arrays, plain loops skipping the zeros of a (no BLAS dispatch)."""
     for i in range(n):

@@ -34,11 +34,15 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth, errors
 from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .errors import fill_G, fill_GQGt  # noqa: F401  (frame-agnostic given C = C_b^w)
 from .wander import curvature, earth_rate, rotate_left, transport_rate
+
+# helpers only kernels call are numba.extending.register_jitable: compiled into their callers, without
+# a CPython wrapper and a cache entry of their own (about a third less first compile each; README Speed)
 
 # errors.py's private helper _put_skew, restated here so that this module depends on errors.py's
 # public API only (StateLayout, NoiseParams, fill_sensor_blocks, fill_G, fill_GQGt, discretize)
@@ -55,7 +59,7 @@ def _put_skew(F, r, c, s, x, y, z):
     F[r + 2, c + 1] = s * x
 
 
-@njit(cache=True)
+@register_jitable
 def dgravity_ds2(s2, h):
     """d(normal gravity)/d(sin^2 lat) at height h, m/s^2 (TR8350.2 Eq. 4-1 and 4-3 differentiated;
     earth.gravity is the function)."""
@@ -68,7 +72,7 @@ def dgravity_ds2(s2, h):
     return dg0 * hf + g0 * dhf
 
 
-@njit(cache=True)
+@register_jitable
 def fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w):
     """The navigation rows of the psi model in wander axes (module docstring): F[POS|VEL|ATT,
     POS|VEL|ATT] += the frame's terms; c the 9-tuple C_e^w, f_w the specific force in w."""
@@ -128,7 +132,7 @@ def _ecef(w):
     return (n + w[9]) * ux, (n + w[9]) * uy, (n + w[9]) * uz - n * earth.E2 * uz
 
 
-@njit(cache=True)
+@njit(cache=True)  # a dispatcher: register_jitable would compile it twice (nested in _assemble)
 def _rel(a, b):
     """C_a C_b^T (3, 3) for 9-tuples: projects frame-b components into frame a."""
     m = np.empty((3, 3))
@@ -158,14 +162,14 @@ def nav_error(w_c, w_t, lay, dx):
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
 
-@njit(cache=True)
+@register_jitable
 def _frame_shift(c, h, drx, dry):
     """Rotation vector (J K_w dr_h, 0) of the level frame moved by the level displacement dr_h."""
     kxx, kxy, kyy = curvature(c, h)
     return kxy * drx + kyy * dry, -(kxx * drx + kxy * dry)
 
 
-@njit(cache=True)
+@register_jitable
 def _assemble(c_new, c_old, h_new, vx, vy, vz, q_old_frame):
     """WNAV row with the velocity and attitude re-resolved from frame c_old into c_new."""
     out = np.empty(17)
