@@ -75,15 +75,19 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth, kerneltypes  # noqa: F401  (fast typing of LayoutIndex / Taus arguments)
-from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, rotvec_to_quat
+from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .catalog import ERROR_MODELS as _REGISTRY
 from .catalog import ErrorModel, error_model  # noqa: F401
 from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex, NoiseParams,  # noqa: F401
                     StateLayout, Taus, make_layout, noise_intensity)
 from .vanloan import (VL_ORDER_PHI, VL_ORDER_QD, VL_THETA, discretize, discretize_into,  # noqa: F401
                       discretize_reference, matmul_into)
+
+# helpers only kernels call are numba.extending.register_jitable: compiled into their callers, without
+# a CPython wrapper and a cache entry of their own (about a third less first compile each; README Speed)
 
 # the registry (catalog.ERROR_MODELS, the one place a model is named) and its codes for the
 # compiled functions, which branch on ``model == PSI``
@@ -135,7 +139,7 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     axes (3-seq), mat_nb (3, 3), body rate w_ib_b (3-seq, for the scale-factor columns),
     lay = StateLayout.ints (state.LayoutIndex), tau = NoiseParams.taus (state.Taus, s, inf
     allowed). See the module docstring for the equations and their sources."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    pos, vel, att, n = lay.POS, lay.VEL, lay.ATT, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
@@ -163,38 +167,7 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     # vertical gravity: dg_D = -(dg/dh) dr_D + (dg/dlat) dr_N/(M+h)  (TR8350.2 Eq. 4-3 derivative)
     F[vel + 2, pos + 2] = -dg_dh
     F[vel + 2, pos] = dg_dlat / rm
-    # sensor errors: d(att)/dt -= C dw^b, d(dv)/dt += C df^b  (Groves Eq. 14.63 F15, F24)
-    for i in range(3):
-        for j in range(3):
-            F[att + i, bg + j] = -c[i, j]
-            F[vel + i, ba + j] = c[i, j]
-    if sg >= 0:
-        fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
-        fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
-        fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
-        for i in range(3):
-            F[att + i, sg] = -c[i, 0] * w_ib_b[0]  # dw^b = diag(w_ib^b) s_g
-            F[att + i, sg + 1] = -c[i, 1] * w_ib_b[1]
-            F[att + i, sg + 2] = -c[i, 2] * w_ib_b[2]
-            F[vel + i, sa] = c[i, 0] * fbx  # df^b = diag(f^b) s_a
-            F[vel + i, sa + 1] = c[i, 1] * fby
-            F[vel + i, sa + 2] = c[i, 2] * fbz
-    # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
-    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
-    for i in range(3):
-        F[bg + i, bg + i] = -kg
-        F[ba + i, ba + i] = -ka
-    if baro >= 0:
-        F[baro, baro] = -kb
-    if sg >= 0:
-        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
-        for i in range(3):
-            F[sg + i, sg + i] = -ks
-            F[sa + i, sa + i] = -kf
-    if lay.GPS >= 0:
-        kp = _inv_tau(tau.GPS)
-        for i in range(3):
-            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
+    fill_sensor_blocks(F, c, f_n, w_ib_b, lay, tau)  # the sensor-error columns and rows
 
     if model == PSI:
         # -- psi model (Benson 1975; Titterton & Weston Sec. 12.3) ---------------------------
@@ -250,6 +223,49 @@ def fill_F(F, model, lat, h, vn, ve, vd, f_n, mat_nb, w_ib_b, lay, tau):
     F[vel, pos + 2] += x
     F[vel + 1, pos + 2] += y
     F[vel + 2, pos + 2] += z
+
+
+@register_jitable
+def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
+    """The sensor-error part of F (the columns of the sensor states in the attitude and velocity
+    rows, and their own Gauss-Markov rows), common to the psi and phi models of any level frame:
+    mat_nb the body-to-frame C (3, 3), f_n the specific force in that frame (3-seq), w_ib_b the
+    body rate (3-seq). Writes only those entries (the rest of F is the caller's)."""
+    att, vel, bg, ba, baro, sg, sa = lay.ATT, lay.VEL, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA
+    c = mat_nb
+    fn, fe, fd = f_n[0], f_n[1], f_n[2]
+    # sensor errors: d(att)/dt -= C dw^b, d(dv)/dt += C df^b  (Groves Eq. 14.63 F15, F24)
+    for i in range(3):
+        for j in range(3):
+            F[att + i, bg + j] = -c[i, j]
+            F[vel + i, ba + j] = c[i, j]
+    if sg >= 0:
+        fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
+        fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
+        fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
+        for i in range(3):
+            F[att + i, sg] = -c[i, 0] * w_ib_b[0]  # dw^b = diag(w_ib^b) s_g
+            F[att + i, sg + 1] = -c[i, 1] * w_ib_b[1]
+            F[att + i, sg + 2] = -c[i, 2] * w_ib_b[2]
+            F[vel + i, sa] = c[i, 0] * fbx  # df^b = diag(f^b) s_a
+            F[vel + i, sa + 1] = c[i, 1] * fby
+            F[vel + i, sa + 2] = c[i, 2] * fbz
+    # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
+    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
+    for i in range(3):
+        F[bg + i, bg + i] = -kg
+        F[ba + i, ba + i] = -ka
+    if baro >= 0:
+        F[baro, baro] = -kb
+    if sg >= 0:
+        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
+        for i in range(3):
+            F[sg + i, sg + i] = -ks
+            F[sa + i, sa + i] = -kf
+    if lay.GPS >= 0:
+        kp = _inv_tau(tau.GPS)
+        for i in range(3):
+            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
 
 
 @njit(cache=True)
@@ -401,7 +417,7 @@ def fill_T(T, lat, h, vn, ve, vd, lay, sign):
 # ---- error-state definitions applied to navigation states --------------------------------------
 
 
-@njit(cache=True)
+@register_jitable
 def _mat_ne(lat, lon):
     """C_e^n (Groves Eq. 2.150), as earth.mat_ne for scalars."""
     sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
@@ -412,7 +428,7 @@ def _mat_ne(lat, lon):
     return m
 
 
-@njit(cache=True)
+@register_jitable
 def _quat_nn(lat_c, lon_c, lat_t, lon_t):
     """Quaternion of C_n'n = C_n'e C_en: rotation from the true to the computed NED frame
     (C_n'n = I - [dtheta x] for small errors)."""
@@ -428,16 +444,6 @@ def _quat_nn(lat_c, lon_c, lat_t, lon_t):
 @njit(cache=True, inline="always")
 def _conj(q):
     return (q[0], -q[1], -q[2], -q[3])
-
-
-@njit(cache=True)
-def _quat_to_rotvec(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
-    return k * x, k * y, k * z
 
 
 @njit(cache=True)
@@ -460,7 +466,7 @@ def nav_error(nav_c, nav_t, model, lay, dx):
     else:
         vx, vy, vz = nav_t[VN], nav_t[VE], nav_t[VD]
     dx[vel], dx[vel + 1], dx[vel + 2] = nav_c[VN] - vx, nav_c[VE] - vy, nav_c[VD] - vz
-    rx, ry, rz = _quat_to_rotvec(quat_mult(qc, _conj(qt)))  # C_c C_t^T = exp(-[att x])
+    rx, ry, rz = quat_to_rotvec(quat_mult(qc, _conj(qt)))  # C_c C_t^T = exp(-[att x])
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
 
@@ -475,10 +481,12 @@ def nav_error_rows(nav_c, nav_t, model, lay, out):
             out[j, i] = dx[i]
 
 
-@njit(cache=True)
+@register_jitable
 def inject_error(nav_t, dx, model, lay):
     """The computed state whose error with respect to nav_t is the POS/VEL/ATT part of dx
-    (inverse of :func:`nav_error`); used to build perturbed runs."""
+    (inverse of :func:`nav_error`); used to build perturbed runs. Called once per run from
+    Python, so it runs there (register_jitable: compiled only if a kernel calls it), which saves
+    its first compile."""
     pos, vel, att = lay.POS, lay.VEL, lay.ATT
     out = np.empty(N_NAV)
     lat, lon, h = nav_t[LAT], nav_t[LON], nav_t[ALT]

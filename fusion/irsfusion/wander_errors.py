@@ -34,14 +34,18 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from . import earth, errors
-from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, rotvec_to_quat
+from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .errors import fill_G, fill_GQGt  # noqa: F401  (frame-agnostic given C = C_b^w)
 from .wander import curvature, earth_rate, rotate_left, transport_rate
 
-# errors.py's three private scalar helpers, restated here (6 lines) so that this module depends
-# on errors.py's public API only (StateLayout, NoiseParams, fill_G, fill_GQGt, discretize)
+# helpers only kernels call are numba.extending.register_jitable: compiled into their callers, without
+# a CPython wrapper and a cache entry of their own (about a third less first compile each; README Speed)
+
+# errors.py's private helper _put_skew, restated here so that this module depends on errors.py's
+# public API only (StateLayout, NoiseParams, fill_sensor_blocks, fill_G, fill_GQGt, discretize)
 
 
 @njit(cache=True, inline="always")
@@ -55,23 +59,7 @@ def _put_skew(F, r, c, s, x, y, z):
     F[r + 2, c + 1] = s * x
 
 
-@njit(cache=True, inline="always")
-def _inv_tau(tau):
-    return 0.0 if math.isinf(tau) else 1.0 / tau
-
-
-@njit(cache=True)
-def _quat_to_rotvec(q):
-    """Rotation vector of a unit quaternion (shortest rotation)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0 / w
-    return k * x, k * y, k * z
-
-
-@njit(cache=True)
+@register_jitable
 def dgravity_ds2(s2, h):
     """d(normal gravity)/d(sin^2 lat) at height h, m/s^2 (TR8350.2 Eq. 4-1 and 4-3 differentiated;
     earth.gravity is the function)."""
@@ -84,7 +72,7 @@ def dgravity_ds2(s2, h):
     return dg0 * hf + g0 * dhf
 
 
-@njit(cache=True)
+@register_jitable
 def fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w):
     """The navigation rows of the psi model in wander axes (module docstring): F[POS|VEL|ATT,
     POS|VEL|ATT] += the frame's terms; c the 9-tuple C_e^w, f_w the specific force in w."""
@@ -119,43 +107,13 @@ def fill_F(F, c, h, vx, vy, vz, f_w, mat_wb, w_ib_b, lay, tau):
     state: c the 9-sequence C_e^w, h (m), v^w, specific force f_w in w (3-seq), mat_wb (3, 3),
     body rate w_ib_b (3-seq, for the scale-factor columns), lay = errors.StateLayout.ints,
     tau = errors.NoiseParams.taus. The sensor-error blocks are those of errors.fill_F with C = C_b^w
-    (Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
-    pos, vel, att, bg, ba, baro, sg, sa, n = lay.POS, lay.VEL, lay.ATT, lay.BG, lay.BA, lay.BARO, lay.SG, lay.SA, lay.n
+    (errors.fill_sensor_blocks: Groves Eq. 14.63 F15, F24; Brown & Hwang Ch. 2)."""
+    pos, vel, att, n = lay.POS, lay.VEL, lay.ATT, lay.n
     for i in range(n):
         for j in range(n):
             F[i, j] = 0.0
     fill_nav_blocks(F, pos, vel, att, c, h, vx, vy, vz, f_w)
-    cb = mat_wb
-    for i in range(3):
-        for j in range(3):
-            F[att + i, bg + j] = -cb[i, j]
-            F[vel + i, ba + j] = cb[i, j]
-    if sg >= 0:
-        fbx = cb[0, 0] * f_w[0] + cb[1, 0] * f_w[1] + cb[2, 0] * f_w[2]
-        fby = cb[0, 1] * f_w[0] + cb[1, 1] * f_w[1] + cb[2, 1] * f_w[2]
-        fbz = cb[0, 2] * f_w[0] + cb[1, 2] * f_w[1] + cb[2, 2] * f_w[2]
-        for i in range(3):
-            F[att + i, sg] = -cb[i, 0] * w_ib_b[0]
-            F[att + i, sg + 1] = -cb[i, 1] * w_ib_b[1]
-            F[att + i, sg + 2] = -cb[i, 2] * w_ib_b[2]
-            F[vel + i, sa] = cb[i, 0] * fbx
-            F[vel + i, sa + 1] = cb[i, 1] * fby
-            F[vel + i, sa + 2] = cb[i, 2] * fbz
-    kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
-    for i in range(3):
-        F[bg + i, bg + i] = -kg
-        F[ba + i, ba + i] = -ka
-    if baro >= 0:
-        F[baro, baro] = -kb
-    if sg >= 0:
-        ks, kf = _inv_tau(tau.SG), _inv_tau(tau.SA)
-        for i in range(3):
-            F[sg + i, sg + i] = -ks
-            F[sa + i, sa + i] = -kf
-    if lay.GPS >= 0:
-        kp = _inv_tau(tau.GPS)
-        for i in range(3):
-            F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
+    errors.fill_sensor_blocks(F, mat_wb, f_w, w_ib_b, lay, tau)  # as the NED model's, with C = C_b^w
 
 
 # ---- error definitions applied to WNAV states --------------------------------------------------
@@ -174,7 +132,7 @@ def _ecef(w):
     return (n + w[9]) * ux, (n + w[9]) * uy, (n + w[9]) * uz - n * earth.E2 * uz
 
 
-@njit(cache=True)
+@njit(cache=True)  # a dispatcher: register_jitable would compile it twice (nested in _assemble)
 def _rel(a, b):
     """C_a C_b^T (3, 3) for 9-tuples: projects frame-b components into frame a."""
     m = np.empty((3, 3))
@@ -200,18 +158,18 @@ def nav_error(w_c, w_t, lay, dx):
         dx[vel + i] = w_c[10 + i] - (m[i, 0] * w_t[10] + m[i, 1] * w_t[11] + m[i, 2] * w_t[12])
     qt = quat_mult(mat_to_quat(m), (w_t[13], w_t[14], w_t[15], w_t[16]))  # true attitude in c
     qc = (w_c[13], w_c[14], w_c[15], w_c[16])
-    rx, ry, rz = _quat_to_rotvec(quat_mult(qc, (qt[0], -qt[1], -qt[2], -qt[3])))
+    rx, ry, rz = quat_to_rotvec(quat_mult(qc, (qt[0], -qt[1], -qt[2], -qt[3])))
     dx[att], dx[att + 1], dx[att + 2] = -rx, -ry, -rz
 
 
-@njit(cache=True)
+@register_jitable
 def _frame_shift(c, h, drx, dry):
     """Rotation vector (J K_w dr_h, 0) of the level frame moved by the level displacement dr_h."""
     kxx, kxy, kyy = curvature(c, h)
     return kxy * drx + kyy * dry, -(kxx * drx + kxy * dry)
 
 
-@njit(cache=True)
+@register_jitable
 def _assemble(c_new, c_old, h_new, vx, vy, vz, q_old_frame):
     """WNAV row with the velocity and attitude re-resolved from frame c_old into c_new."""
     out = np.empty(17)
