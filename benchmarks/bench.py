@@ -37,6 +37,21 @@ def median_time(fn, reps):
     return statistics.median(times)
 
 
+def paired_times(fn_a, fn_b, reps):
+    """fn_a and fn_b run alternately reps times: (median time of a, median time of b, median of
+    the reps differences a - b). The GPS epoch is such a difference (the whole loop minus the same
+    loop without GPS); on this shared machine a slow spell of a few seconds moves one median of
+    five by 20 %, and the difference of two separately taken medians by more than the epoch
+    itself, while each pair's two runs share the spell."""
+    ta, tb = [], []
+    for _ in range(reps):
+        for fn, acc in ((fn_a, ta), (fn_b, tb)):
+            t0 = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t0)
+    return statistics.median(ta), statistics.median(tb), statistics.median([a - b for a, b in zip(ta, tb)])
+
+
 def row(name, seconds, n_samples, target_us=None, target_s=None, unit="us/sample"):
     per = seconds / n_samples * 1e6 if n_samples else float("nan")
     if target_us is not None:
@@ -217,16 +232,17 @@ def core(args, reps):
             t_prop = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup), reps)
             row(f"aided per-sample part ({em}, {setup.layout.n} states, cov every {cfg.cov_interval_s:g} s)", t_prop, n,
                 target_us=1.0)
-            t_baro = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, None, sim.baro,
-                                                   sc.gps.lever_arm_m, cfg.gps_velocity), reps)
-            t_all = median_time(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro,
-                                                  sc.gps.lever_arm_m, cfg.gps_velocity), reps)
+            t_all, t_baro, t_gps = paired_times(
+                lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro, sc.gps.lever_arm_m,
+                                  cfg.gps_velocity),
+                lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, None, sim.baro, sc.gps.lever_arm_m,
+                                  cfg.gps_velocity), 2 * reps - 1)
             row(f"aided whole loop incl. GPS 1 Hz + baro 10 Hz updates ({em}, {setup.layout.n})", t_all, n,
                 target_us=5.0)
             if base is not None:
                 print(f"{'  ratio to the hand-written baseline (same run)':<58s} {t_all / base:9.2f} x  target 1.5 x"
                       f"  ratio {t_all / base / 1.5:5.2f}")
-            row(f"  GPS epoch (position + velocity), (whole - baro only) / {n_gps}", t_all - t_baro, n_gps,
+            row(f"  GPS epoch (position + velocity), median of paired (whole - baro only) / {n_gps}", t_gps, n_gps,
                 target_us=60.0, unit="us/epoch")
             if em == "psi":
                 epoch_split(sim, setup, cfg, sc, reps)
