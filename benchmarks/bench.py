@@ -25,6 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchrow import row  # noqa: E402  (the figure layout shared by the bench scripts)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -50,17 +53,6 @@ def paired_times(fn_a, fn_b, reps):
             fn()
             acc.append(time.perf_counter() - t0)
     return statistics.median(ta), statistics.median(tb), statistics.median([a - b for a, b in zip(ta, tb)])
-
-
-def row(name, seconds, n_samples, target_us=None, target_s=None, unit="us/sample"):
-    per = seconds / n_samples * 1e6 if n_samples else float("nan")
-    if target_us is not None:
-        ratio = per / target_us
-        print(f"{name:<58s} {seconds:9.3f} s  {per:9.3f} {unit:<10s} target {target_us:g} {unit}  ratio {ratio:5.2f}")
-    elif target_s is not None:
-        print(f"{name:<58s} {seconds:9.3f} s  {'':9s} {'':10s} target {target_s:g} s  ratio {seconds / target_s:5.2f}")
-    else:
-        print(f"{name:<58s} {seconds:9.3f} s  {per:9.3f} {unit}")
 
 
 def fresh_process(code):

@@ -29,7 +29,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from bench import row  # noqa: E402
+from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
 
 TARGET_S = 20.0
 

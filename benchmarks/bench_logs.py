@@ -37,7 +37,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench import row  # noqa: E402  (the figure style of benchmarks/bench.py)
+from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
 
 SEED = 1515
 IMU_RATE_HZ = 10.0

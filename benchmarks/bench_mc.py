@@ -34,7 +34,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench import row  # noqa: E402  (benchmarks/bench.py)
+from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
 
 MC_TARGET_S = 60.0  # issue 15: 100 runs of the default hour on 2 cores
 STREAM_TARGET_S = 40.0  # 10 h at 200 Hz, free + aided

@@ -49,7 +49,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench import row  # noqa: E402  (the figure style of benchmarks/bench.py)
+from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
 from bench_logs import RUNFILE_TABLES  # noqa: E402  (the same run file tables)
 
 SEED = 1111
