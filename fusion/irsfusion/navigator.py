@@ -312,39 +312,33 @@ def _innovation_table(innov, gr, pos_name, t_baro, baro_name, baro_dim, b_rec):
     from .measurements.gps import GpsVelocity
 
     cols = list(INNOVATION_COLUMNS)
-    parts, keys = [], []  # per source: the columns, and the sensor name of each row (as a rank below)
+    # per source: its columns, the distinct sensor names and each row's index into them
+    parts = []
     if innov:
         c = list(zip(*innov))
-        parts.append([np.asarray(c[0], float), np.asarray(c[1], object), np.asarray(c[2], np.int64),
-                      np.asarray(c[3], float), np.asarray(c[4], bool)] + [np.asarray(v, float) for v in c[5:]])
-        keys.append(("rows", list(c[1]), None))
+        names = tuple(dict.fromkeys(c[1]))
+        codes = np.array([names.index(x) for x in c[1]], np.int64)
+        parts.append(([np.asarray(c[0], float), np.asarray(c[1], object), np.asarray(c[2], np.int64),
+                       np.asarray(c[3], float), np.asarray(c[4], bool)] + [np.asarray(v, float) for v in c[5:]],
+                      names, codes))
     if gr is not None and len(gr):
-        vel = gr[:, 1] != 0
-        parts.append([gr[:, 0], np.where(vel, GpsVelocity.name, pos_name).astype(object),
-                      np.full(len(gr), 3, np.int64), gr[:, 2], gr[:, 3] == stacked.ACCEPTED] +
-                     [gr[:, 4 + i] for i in range(6)])
-        keys.append(("gps", (pos_name, GpsVelocity.name), vel))
+        names = (pos_name, GpsVelocity.name)  # block 0 position, 1 velocity
+        codes = (gr[:, 1] != 0).astype(np.int64)
+        parts.append(([gr[:, 0], np.asarray(names, object)[codes], np.full(len(gr), 3, np.int64), gr[:, 2],
+                       gr[:, 3] == stacked.ACCEPTED] + [gr[:, 4 + i] for i in range(6)], names, codes))
     if t_baro is not None:
         m = len(t_baro)
         nanc = np.full(m, np.nan)
-        parts.append([np.asarray(t_baro, float), np.full(m, baro_name, object), np.full(m, baro_dim, np.int64),
-                      b_rec[:, 0], b_rec[:, 1].astype(bool), b_rec[:, 2], nanc, nanc, b_rec[:, 3], nanc, nanc])
-        keys.append(("const", (baro_name,), m))
+        parts.append(([np.asarray(t_baro, float), np.full(m, baro_name, object), np.full(m, baro_dim, np.int64),
+                       b_rec[:, 0], b_rec[:, 1].astype(bool), b_rec[:, 2], nanc, nanc, b_rec[:, 3], nanc, nanc],
+                      (baro_name,), np.zeros(m, np.int64)))
     if not parts:
         df = pd.DataFrame([], columns=cols)
         df["accepted"] = df["accepted"].astype(int)
         return df
-    data = [np.concatenate([p[i] for p in parts]) for i in range(len(cols))]
-    rk = {x: i for i, x in enumerate(sorted({x for _, nm, _ in keys for x in nm}))}
-    rank = []
-    for kind, nm, arg in keys:
-        if kind == "rows":  # one name per row
-            rank.append(np.array([rk[x] for x in nm], np.int64))
-        elif kind == "gps":  # position / velocity by the block flag
-            rank.append(np.where(arg, rk[nm[1]], rk[nm[0]]).astype(np.int64))
-        else:
-            rank.append(np.full(arg, rk[nm[0]], np.int64))
-    rank = np.concatenate(rank)
+    data = [np.concatenate([p[0][i] for p in parts]) for i in range(len(cols))]
+    rk = {x: i for i, x in enumerate(sorted({x for p in parts for x in p[1]}))}  # the names' sort order
+    rank = np.concatenate([np.array([rk[x] for x in names], np.int64)[codes] for _, names, codes in parts])
     order = np.lexsort((rank, data[0]))  # by t_s, then sensor; stable
     df = pd.DataFrame({c: d[order] for c, d in zip(cols, data)})
     df["accepted"] = df["accepted"].astype(int)
@@ -360,8 +354,6 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     call on the whole run bit for bit. record: the smoother's store (:func:`run_aided`), which
     receives the chunk's covariance-grid records and the corrections fed back. Returns run_aided's 5-tuple (row 0 = the state passed in,
     indices local to the chunk) and the state after the chunk's last sample."""
-    import pandas as pd
-
     from . import errors, filtercore, kalman
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
