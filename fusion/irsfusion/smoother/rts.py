@@ -10,6 +10,7 @@ from numba import njit
 
 from .. import errors
 from ..state import N_NAV, N_NAV_ERR
+from ..vanloan import matmul_into
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,15 +106,7 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
             # A = P+ Phi^T (P-)^-1  -> A^T = (P-)^-1 Phi P+ (P- symmetric)
             # (products and solve written as loops, not @ / np.linalg: ~4 s less first compile)
             pp, f, pmi = pprev[ig], phi[ig], pm[ig]
-            # (row-major loop order, k ascending in every sum; the zeros of Phi skipped)
-            for i in range(n):  # b = Phi P+
-                for j in range(n):
-                    b[i, j] = 0.0
-                for k in range(n):
-                    fik = f[i, k]
-                    if fik != 0.0:
-                        for j in range(n):
-                            b[i, j] += fik * pp[k, j]
+            matmul_into(b, f, pp, n)  # b = Phi P+ (k ascending, the zeros of Phi skipped)
             _solve_into(pmi, b, lu, at)  # A^T = (P-)^-1 Phi P+
             for i in range(n):
                 for j in range(n):
