@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from irsfusion import earth, greatcircle, pipeline, scenario
-from irsfusion.attitude import quat_mult
+from irsfusion.attitude import attitude_error
 
 
 def _pos(a, b):
@@ -29,8 +29,7 @@ def _pos(a, b):
 
 
 def _att(a, b):
-    q = np.array([quat_mult(tuple(x), (y[0], -y[1], -y[2], -y[3])) for x, y in zip(a[:, 6:10], b[:, 6:10])])
-    return float((2.0 * np.arcsin(np.minimum(np.linalg.norm(q[:, 1:], axis=1), 1.0))).max())
+    return float(np.linalg.norm(attitude_error(a[:, 6:10], b[:, 6:10])[0], axis=1).max())
 
 
 def main():

@@ -8,22 +8,12 @@ import numpy as np
 import pytest
 
 from irsfusion import catalog, earth, greatcircle, navigator, pipeline, scenario
-from irsfusion.attitude import quat_mult
+from _navdiff import att_diff, pos_diff
 from irsfusion.cli import main
 from irsfusion.config import ConfigError
 from irsfusion.scenario import load_route_scenario
 
 
-def _pos_diff(a, b):
-    ra = np.column_stack(earth.lla_to_ecef(a[:, 0], a[:, 1], a[:, 2]))
-    rb = np.column_stack(earth.lla_to_ecef(b[:, 0], b[:, 1], b[:, 2]))
-    return np.linalg.norm(ra - rb, axis=1)
-
-
-def _att_diff(a, b):
-    """Angle (rad) of q_a q_b^* per row."""
-    q = np.array([quat_mult(tuple(x), (y[0], -y[1], -y[2], -y[3])) for x, y in zip(a[:, 6:10], b[:, 6:10])])
-    return 2.0 * np.arcsin(np.minimum(np.linalg.norm(q[:, 1:], axis=1), 1.0))
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +44,8 @@ def test_free_inertial_same_solution_in_both_frames(both_frames):
     for the kernel); through the pipeline the NED outputs agree to round-off (measured 2.7e-6 m,
     3e-13 rad)."""
     a, b = both_frames["ned"].free.nav, both_frames["wander"].free.nav
-    assert _pos_diff(a, b).max() < 1e-3
-    assert _att_diff(a[::20], b[::20]).max() < 1e-8
+    assert pos_diff(a, b).max() < 1e-3
+    assert att_diff(a[::20], b[::20]).max() < 1e-8
     assert np.abs(a[:, 3:6] - b[:, 3:6]).max() < 1e-6
 
 
@@ -66,8 +56,8 @@ def test_aided_same_solution_in_both_frames(both_frames):
     the estimates agree up to second-order terms of the corrections (measured 1.7e-4 m in the
     GPS outage, 3.9e-9 rad, 2.9e-6 m/s; with the frozen-F step of before: 2.7e-8 rad)."""
     a, b = both_frames["ned"].aided, both_frames["wander"].aided
-    assert _pos_diff(a.nav, b.nav).max() < 1e-3
-    assert _att_diff(a.nav[::20], b.nav[::20]).max() < 1e-8
+    assert pos_diff(a.nav, b.nav).max() < 1e-3
+    assert att_diff(a.nav[::20], b.nav[::20]).max() < 1e-8
     assert np.abs(a.nav[:, 3:6] - b.nav[:, 3:6]).max() < 1e-5
     sa, sb = a.summary, b.summary
     assert sa["nees_mean"] == pytest.approx(sb["nees_mean"], rel=1e-4)

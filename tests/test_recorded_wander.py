@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from irsfusion import earth, recorded
-from irsfusion.attitude import quat_mult
+from _navdiff import att_diff, pos_diff
 from irsfusion.cli import main
 from irsfusion.config import ConfigError
 from irsfusion.scenario import load_route_scenario, load_scenario
@@ -48,15 +48,6 @@ def write_run(folder, name, frame=None, spec="navigation", axes='axes = ["y", "x
     return p
 
 
-def _pos_diff(a, b):
-    ra = np.column_stack(earth.lla_to_ecef(a[:, 0], a[:, 1], a[:, 2]))
-    rb = np.column_stack(earth.lla_to_ecef(b[:, 0], b[:, 1], b[:, 2]))
-    return np.linalg.norm(ra - rb, axis=1)
-
-
-def _att_diff(a, b):
-    q = np.array([quat_mult(tuple(x), (y[0], -y[1], -y[2], -y[3])) for x, y in zip(a[:, 6:10], b[:, 6:10])])
-    return 2.0 * np.arcsin(np.minimum(np.linalg.norm(q[:, 1:], axis=1), 1.0))
 
 
 @pytest.fixture(scope="module")
@@ -80,8 +71,8 @@ def test_free_inertial_same_solution_in_both_frames(both):
     outputs agree to round-off (measured 2.9e-6 m, 3.3e-13 rad, 6.6e-11 m/s over the 600 s)."""
     a, b = both["ned"].free_nav, both["wander"].free_nav
     assert a.shape == b.shape and len(a) > 50000
-    assert _pos_diff(a, b).max() < 1e-4
-    assert _att_diff(a[::20], b[::20]).max() < 1e-11
+    assert pos_diff(a, b).max() < 1e-4
+    assert att_diff(a[::20], b[::20]).max() < 1e-11
     assert np.abs(a[:, 3:6] - b[:, 3:6]).max() < 1e-8
 
 
@@ -90,8 +81,8 @@ def test_aided_same_solution_in_both_frames(both):
     the two filters differ by Rz(alpha) only (measured 4.1e-6 m, 3.3e-10 rad, 7.1e-8 m/s; the
     simulated default flight's hour: 1.7e-4 m, 3.9e-9 rad, tests/test_navframe.py)."""
     a, b = both["ned"], both["wander"]
-    assert _pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
-    assert _att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8
+    assert pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
+    assert att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8
     assert np.abs(a.aided_nav[:, 3:6] - b.aided_nav[:, 3:6]).max() < 1e-5
     sa, sb = a.summary["aided"], b.summary["aided"]
     assert sa["gps_accepted"] == sb["gps_accepted"] > 500 and sa["baro_accepted"] == sb["baro_accepted"]
