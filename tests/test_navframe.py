@@ -100,7 +100,7 @@ def test_covariance_step_is_the_same_in_both_frames():
     Fw, Gw, _ = wander_errors.error_matrices(w1, f_b, w_b, lay, setup.noise)
     steps = {}
     for fr, F, G, w, c1, c0 in (
-            ("ned", Fn, Gn, errors.transport_rate(nav[0], nav[2], nav[3], nav[4]), errors.mat_en9(nav[0], nav[1]),
+            ("ned", Fn, Gn, earth.omega_en_n(nav[0], nav[2], nav[3], nav[4]), errors.mat_en9(nav[0], nav[1]),
              errors.mat_en9(nav0[0], nav0[1])),
             ("wander", Fw, Gw, wander.transport_rate(tuple(w1[:9]), w1[9], w1[10], w1[11]), tuple(w1[:9]),
              tuple(w0[:9]))):

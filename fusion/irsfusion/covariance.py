@@ -96,9 +96,8 @@ def _transitions(truth, rows, model, setup):
         # the filter's step (filtercore.propagate): the frame's rotation over the step exact
         r0 = starts[j]
         lat, h, vn, ve = truth.lat[r], truth.alt[r], truth.vel_n[r, 0], truth.vel_n[r, 1]
-        m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44
-        errors.discretize_transported(Phi[j], Qd[j], F, GQ, T, ve / (n_ + h), -vn / (m_ + h),
-                                      -ve * np.tan(lat) / (n_ + h), errors.mat_en9(lat, truth.lon[r]),
+        errors.discretize_transported(Phi[j], Qd[j], F, GQ, T, *earth.omega_en_n(lat, h, vn, ve),  # Groves Eq. 5.44
+                                      errors.mat_en9(lat, truth.lon[r]),
                                       np.array(errors.mat_en9(truth.lat[r0], truth.lon[r0])), li)
     return Phi, Qd
 

@@ -385,13 +385,6 @@ def mat_en9(lat, lon):
     return (-sl * co, -sl * so, cl, -so, co, 0.0, -cl * co, -cl * so, -sl)
 
 
-@njit(cache=True, inline="always")
-def transport_rate(lat, h, vn, ve):
-    """w_en^n (rad/s), Groves Eq. 5.44 (as in :func:`fill_F`)."""
-    m, nr = earth.radii(lat)
-    return ve / (nr + h), -vn / (m + h), -ve * math.tan(lat) / (nr + h)
-
-
 @njit(cache=True)
 def fill_T(T, lat, h, vn, ve, vd, lay, sign):
     """Fill the psi -> phi mapping (sign = +1) or its inverse phi -> psi (sign = -1):

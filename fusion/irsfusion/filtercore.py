@@ -159,8 +159,8 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             errors.fill_GQGt(GQ, c, qc, lay)
             # the Van Loan step with the frame's rotation over it taken exactly (C_e^n then and now)
             c1 = errors.mat_en9(lat, lon)
-            m_, n_ = earth.radii(lat)  # w_en^n, Groves Eq. 5.44 (as in errors.fill_F)
-            errors.add_transport(F, ve / (n_ + h), -vn / (m_ + h), -ve * math.tan(lat) / (n_ + h), lay)
+            wx, wy, wz = earth.omega_en_n(lat, h, vn, ve)  # w_en^n (Groves Eq. 5.44, as in errors.fill_F)
+            errors.add_transport(F, wx, wy, wz, lay)
             errors.discretize_into(Phi, Qd, F, GQ, acc_t)  # errors.discretize_transported, in three calls
             errors.rotate_columns(Phi, c1, c0, lay)
             _put9(c0, c1)
