@@ -28,11 +28,11 @@ import numpy as np
 
 from numba import njit
 
-from .. import earth, errors, filtercore, kerneltypes
+from .. import earth, errors, filtercore
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN
+from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN, LayoutIndex, Taus
 from . import stacked
 from .base import Epoch, Measurement, epoch_rows
 
@@ -303,8 +303,8 @@ def gps_step(fb_x, fb_pn, fb_row, nees_p, ine,
     tuple(Taus)), rebuilt as the named tuples here: numba types a plain tuple of numbers in its
     C dispatcher, a named tuple in Python (1.2 us less a call, measured). Returns (ine, jb,
     t_decay, k, ig, z, H, R)."""
-    li = kerneltypes.layout_from_tuple(lit)
-    tau = kerneltypes.taus_from_tuple(taut)
+    li = LayoutIndex(*lit)
+    tau = Taus(*taut)
     if fb_row >= 0:
         ine = filtercore.epoch_feedback(nav, est, fb_x, fb_pn, P, model, li, fb_row, nav_out, sd_out, est_out,
                                         nees_p, ine)
