@@ -160,8 +160,10 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             # the Van Loan step with the frame's rotation over it taken exactly (C_e^n then and now)
             c1 = errors.mat_en9(lat, lon)
             wx, wy, wz = earth.omega_en_n(lat, h, vn, ve)  # w_en^n (Groves Eq. 5.44, as in errors.fill_F)
+            # errors.discretize_transported's three steps, called here so that every caller shares
+            # the one compiled Van Loan kernel
             errors.add_transport(F, wx, wy, wz, lay)
-            errors.discretize_into(Phi, Qd, F, GQ, acc_t)  # errors.discretize_transported, in three calls
+            errors.discretize_into(Phi, Qd, F, GQ, acc_t)
             errors.rotate_columns(Phi, c1, c0, lay)
             _put9(c0, c1)
             g = rec_cnt[0]
@@ -289,7 +291,7 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
             wander_errors.fill_F(F, c, h, vn, ve, vd, f_n, cb, w_b, lay, tau)
             errors.fill_GQGt(GQ, cb, qc, lay)
             wx, wy, wz = wander.transport_rate(c, h, vn, ve)  # w_ew^w (zero vertical: thesis Eq. II.5)
-            errors.add_transport(F, wx, wy, wz, lay)  # errors.discretize_transported, in three calls
+            errors.add_transport(F, wx, wy, wz, lay)  # errors.discretize_transported's steps (above)
             errors.discretize_into(Phi, Qd, F, GQ, acc_t)
             errors.rotate_columns(Phi, c, c0, lay)
             _put9(c0, c)

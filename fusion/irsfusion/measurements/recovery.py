@@ -172,7 +172,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
     t = float(ep.t)
     res = {m.name: inn for m, inn in done}
     at = {m.name: (m, j) for m, j in group}
-    wander = getattr(setup, "frame", "ned") == "wander"  # the wander-azimuth filter (reset_frame_parts)
+    wander = setup.frame == "wander"  # the wander-azimuth filter (module docstring)
     a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
     if "gps_vel" in at:
         m, j = at["gps_vel"]
@@ -379,19 +379,15 @@ def reset_frame(resets):
 
 
 def _ins_velocity_ned(nav, wander):
-    """The INS velocity in NED axes: the NED state's, or the wander state's v^w turned by the
-    wander angle (v^n = Rz(alpha)^T v^w, alpha from C_e^w: measurements/wander.py)."""
+    """The INS velocity in NED axes: the NED state's, or the wander state's as its NED output
+    (wander.to_ned: v^n = Rz(alpha)^T v^w)."""
     from ..state import NAV_VEL
 
     if not wander:
         return nav[NAV_VEL]
     from .. import wander as wmod
 
-    c = nav[:9]
-    alpha = math.atan2(c[5], c[2])
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    vx, vy, vz = nav[wmod.VX], nav[wmod.VY], nav[wmod.VZ]
-    return np.array([ca * vx + sa * vy, -sa * vx + ca * vy, vz])
+    return wmod.to_ned(nav)[0][0, NAV_VEL]
 
 
 def course_difference(v_ins, v_gps, sigma_v, min_speed):
