@@ -341,8 +341,9 @@ def test_fault_matrix(name, inputs, tmp_path, capsys, monkeypatch):
 
 
 def test_case_count_in_readme():
-    """The README's fault-table section states this file's case count."""
-    text = (repo_root() / "README.md").read_text()
+    """The fault-tolerance page (docs/fault-tolerance.md, the README's former fault-table section)
+    states this file's case count."""
+    text = (repo_root() / "docs" / "fault-tolerance.md").read_text()
     n = len(CASES) + len(KILL_POINTS) + len(RANDOM_KILL_FRACTIONS) + 5  # + the five separate tests below
     assert f"{n} cases" in text, n
 

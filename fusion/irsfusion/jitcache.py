@@ -3,7 +3,7 @@ the package is imported, before any kernel module imports numba.
 
 numba's own default is ``__pycache__`` beside the sources, which a read-only installation
 (system site-packages, a container image, a shared cluster environment) cannot write: numba then
-falls back silently to another folder or compiles every run (about 20 s each). So the folder is
+falls back silently to another folder or compiles every run (about 30 s of CPU each). So the folder is
 chosen here, in this order:
 
 1. ``NUMBA_CACHE_DIR`` when the user has set it (numba's own variable; every numba program of

@@ -22,7 +22,7 @@ from pathlib import Path
 PROBE_SIMULATE = ("trajectory",)
 PROBE_FREE = ("trajectory", "strapdown")
 PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
-COMPILE_NOTICE = "compiling numba kernels, about 20 s, once"  # + the cache folder (benchmarks/bench_compile.py)
+COMPILE_NOTICE = "compiling numba kernels once: about 30 s of CPU, 1-2 min on a busy 2-core machine"  # + the cache folder (benchmarks/bench_compile.py: 28-30 s CPU idle; 49-106 s wall seen)
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
 
 
