@@ -70,6 +70,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
     from . import catalog, state
     from .measurements.baro import Baro
     from .measurements.gps import gm_states
+    from .measurements.mounting import blocks_of as mounting_blocks, mounting_config
     from .measurements.odometer import blocks_of as odometer_blocks, odometer_config
     from .units import DEG
 
@@ -84,11 +85,14 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         raise ValueError(f'[filter.odometer] is not available in the {nf.label} frame (frame = "{frame}")')
     if frame != "ned" and getattr(cfg, "gps_lever_arm_states", False):
         raise ValueError(f'[filter] gps_lever_arm_states is not available in the {nf.label} frame (frame = "{frame}")')
+    if frame != "ned" and mounting_config(cfg).enabled:
+        raise ValueError(f'[filter.mounting] is not available in the {nf.label} frame (frame = "{frame}")')
     gps_states = gm_states(gps_spec, cfg)
     lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + Baro.blocks +
                                    (state.IMU_SCALE if cfg.scale_factor_states else ()) +
                                    ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg) +
-                                   ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()))
+                                   ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()) +
+                                   mounting_blocks(cfg))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -132,6 +136,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         d[lay.ODO] = odometer_config(cfg).scale_factor_sd
     if lay.LEVER is not None:  # GPS antenna lever arm, a random constant about the configured one
         d[lay.LEVER] = cfg.gps_lever_arm_sd_m
+    if lay.MOUNT is not None:  # IMU-to-vehicle boresight, random constants about the prior (measurements/mounting)
+        d[lay.MOUNT] = mounting_config(cfg).sd
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)

@@ -15,6 +15,7 @@ import numpy as np
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from .measurements.recovery import ResetConfig
+from .measurements.mounting import MountingConfig
 from .measurements.nhc import NhcConfig
 from .measurements.odometer import OdometerConfig
 from .measurements.zupt import ZuptConfig
@@ -26,10 +27,16 @@ from .trajectory import InitialState, Segment
 class ImuConfig:
     spec: str = "tactical"
     rate_hz: float = 100.0
+    # the IMU's true boresight against the vehicle axes (roll, pitch, yaw deg, C_b^v ZYX;
+    # trajectory.mount_imu): the trajectory is the vehicle's, the IMU senses in its own rotated axes
+    mounting_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def validate(self):
         if not 1.0 <= self.rate_hz <= 2000.0:
             raise ValueError(f"rate_hz must be within 1..2000, got {self.rate_hz}")
+        if len(self.mounting_deg) != 3 or not all(np.isfinite(x) and abs(x) <= 45.0 for x in self.mounting_deg):
+            raise ValueError(f"mounting_deg must be 3 finite angles within +-45 deg (roll, pitch, yaw), "
+                             f"got {list(self.mounting_deg)!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +88,8 @@ class FilterConfig:
     # from the configured lever arm with this 1-sigma per axis
     gps_lever_arm_states: bool = False
     gps_lever_arm_sd_m: float = 1.0
+    # [filter.mounting]: IMU-to-vehicle boresight states for NHC and odometer (measurements/mounting; off)
+    mounting: MountingConfig = MountingConfig()
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:

@@ -78,6 +78,8 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
             truth = generate_scenario(sc)
         else:
             truth = trajectory.generate(sc.initial, sc.segments, sc.dt)
+        if any(sc.imu.mounting_deg):  # the IMU rotated against the vehicle (trajectory.mount_imu)
+            truth = trajectory.mount_imu(truth, np.radians(sc.imu.mounting_deg))
     rng = rng_streams(seed)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
     gps = baro = None

@@ -13,6 +13,8 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
     GPS    3     GPS position Gauss-Markov error, optional (measurements/gps) W_GPS
     ODO    1     odometer scale-factor error, optional (measurements/odometer) -  (random constant)
     LEVER  3     GPS antenna lever-arm error, body x y z, optional (measurements/gps) -  (random constant)
+    MOUNT  3     IMU-to-vehicle mounting (boresight) roll, pitch, yaw error, optional
+                 (measurements/mounting, for NHC and odometer) -  (random constant)
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -73,10 +75,11 @@ BARO = StateBlock("BARO", 1, "W_BARO", "")
 GPS = StateBlock("GPS", 3, "W_GPS", "NED")
 ODO = StateBlock("ODO", 1, None, "")  # odometer scale factor, a random constant (the tyre's rolling radius)
 LEVER = StateBlock("LEVER", 3, None, "xyz")  # GPS antenna lever arm in the body frame, a random constant
+MOUNT = StateBlock("MOUNT", 3, None, "rpy")  # IMU-to-vehicle boresight roll, pitch, yaw, a random constant
 
 
 class LayoutIndex(NamedTuple):
-    """Start index of every block in the error state (POS .. LEVER, then n) and in the noise input
+    """Start index of every block in the error state (POS .. MOUNT, then n) and in the noise input
     (W_GYRO .. W_GPS, then n_noise); -1 for a block the layout does not contain. A numba-
     compatible named tuple: the compiled kernels read ``lay.BG``, never a position."""
 
@@ -91,6 +94,7 @@ class LayoutIndex(NamedTuple):
     GPS: int
     ODO: int
     LEVER: int
+    MOUNT: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -134,6 +138,7 @@ class StateLayout:
     W_GPS: slice | None = None
     ODO: slice | None = None
     LEVER: slice | None = None
+    MOUNT: slice | None = None
     blocks: tuple = ()
 
     @property

@@ -320,6 +320,27 @@ class Truth:
         return np.column_stack([self.lat[k], self.lon[k], self.alt[k], self.vel_n[k], self.quat_nb[k]])
 
 
+def mount_imu(truth: Truth, mounting_rad) -> Truth:
+    """The truth of an IMU mounted with the boresight ``mounting_rad`` (roll, pitch, yaw rad) against
+    the vehicle whose motion ``truth`` is: C_b^n = C_v^n C_b^v with C_b^v = Rz Ry Rx of the angles
+    (measurements/mounting; Groves 2013 Sec. 2.2.1 for composing frame rotations), and the ideal
+    increments resolved in the IMU's axes, dtheta^b = C_v^b dtheta^v, dv^b = C_v^b dv^v (exact for
+    a rigid, constant rotation: the attitude increment of b is that of v conjugated by C_b^v, whose
+    rotation vector is the rotated one, and the integrated specific force rotates with it; the
+    IMU is taken at the vehicle's reference point, so no lever-arm term). Position and velocity
+    are unchanged."""
+    r, p, y = (float(v) for v in mounting_rad)
+    q_vb = np.asarray(attitude.euler_to_quat(r, p, y))
+    c_vb = attitude.euler_to_mat(r, p, y).T
+    a, b = np.asarray(truth.quat_nb, float).T, q_vb  # Hamilton product q_nv * q_vb (Titterton & Weston Eq. 3.56)
+    quat = np.column_stack([a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+                            a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+                            a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+                            a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]])
+    return dataclasses.replace(truth, quat_nb=quat, rpy=attitude.quat_to_euler_batch(quat),
+                               dtheta=truth.dtheta @ c_vb.T, dv=truth.dv @ c_vb.T)
+
+
 def _samples(segments, dt) -> int:
     total = sum(s.duration_s for s in segments)
     n = int(round(total / dt))

@@ -13,6 +13,11 @@ with the computed C~_bn = C_bn (I + [phi x]) and v~^n = v^n + dv (phi convention
 Applied every ``interval_s`` while the solution's speed is above ``min_speed_mps`` (at rest the
 constraint tells nothing ZUPT does not) and the body rate below ``max_rate_dps`` (tight turns
 slide). Off unless ``[filter.nhc] enabled = true``.
+
+With the mounting states (``[filter.mounting]``, :mod:`.mounting`) the constraint holds in the
+vehicle frame: z = (C^_bv C~_bn v~^n)_{y,z}, C^_bv = C_b^v(a^) the estimated boresight, so
+    H[:, VEL] = (C^_bv C_bn)[1:3], H[:, ATT] = -(C^_bv C_bn [v^n x])[1:3],
+    H[:, MOUNT_i] = -(dC_bv/da_i C_bn v^n)[1:3]           (:func:`.mounting.mount_columns`).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import numpy as np
 from ..attitude import quat_to_mat
 from ..state import NAV_QUAT, NAV_VEL
 from ..units import DEG
+from . import mounting
 from .base import Epoch, Measurement
 
 __all__ = ["NhcConfig", "NonHolonomic", "start", "for_chunk"]
@@ -57,8 +63,9 @@ class NonHolonomic(Measurement):
     name = "nhc"
     dim = 2
 
-    def __init__(self, layout, cfg: NhcConfig, rows=None, rate=None):
-        self.layout, self.cfg = layout, cfg
+    def __init__(self, layout, cfg: NhcConfig, rows=None, rate=None, filter_cfg=None):
+        self.layout, self.cfg, self.filter_cfg = layout, cfg, filter_cfg
+        self.blocks = (mounting.MOUNT,) if layout.MOUNT is not None else ()
         self.rows = np.zeros(0, np.int64) if rows is None else rows
         self.rate = rate  # |w_ib^b| of the interval ending at each epoch, rad/s
 
@@ -69,9 +76,17 @@ class NonHolonomic(Measurement):
         c_bn = quat_to_mat(tuple(ep.nav[NAV_QUAT])).T
         vx = np.array([[0.0, -v_n[2], v_n[1]], [v_n[2], 0.0, -v_n[0]], [-v_n[1], v_n[0], 0.0]])
         H = np.zeros((2, self.layout.n))
-        H[:, self.layout.VEL] = c_bn[1:3]
-        H[:, self.layout.ATT] = -(c_bn @ vx)[1:3]
-        return (c_bn @ v_n)[1:3], H, np.eye(2) * self.cfg.sd_mps**2
+        a_hat = mounting.estimate(self.layout, self.filter_cfg, ep.est)
+        if a_hat is None:
+            H[:, self.layout.VEL] = c_bn[1:3]
+            H[:, self.layout.ATT] = -(c_bn @ vx)[1:3]
+            return (c_bn @ v_n)[1:3], H, np.eye(2) * self.cfg.sd_mps**2
+        v_b = c_bn @ v_n
+        c_vn = mounting.c_bv(a_hat) @ c_bn  # C^_bv C_bn (module docstring)
+        H[:, self.layout.VEL] = c_vn[1:3]
+        H[:, self.layout.ATT] = -(c_vn @ vx)[1:3]
+        mounting.mount_columns(H, self.layout, a_hat, v_b, slice(1, 3))
+        return (c_vn @ v_n)[1:3], H, np.eye(2) * self.cfg.sd_mps**2
 
 
 def _config(setup) -> NhcConfig:
@@ -94,5 +109,5 @@ def for_chunk(setup, carry: NhcCarry | None, row0: int, dtheta, dv, dt):
     rows = np.arange(1, m + 1)
     rows = rows[(row0 + rows) % carry.steps == 0].astype(np.int64)
     rate = np.linalg.norm(dtheta[rows - 1], axis=1) / dt[rows - 1] if len(rows) else np.zeros(0)
-    return [NonHolonomic(setup.layout, _config(setup), rows, rate)], carry
+    return [NonHolonomic(setup.layout, _config(setup), rows, rate, setup.cfg)], carry
 

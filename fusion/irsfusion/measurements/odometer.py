@@ -26,6 +26,13 @@ stamp; the speed change over that offset (below one IMU interval: 0.03 m/s at 10
 is not compensated. Wheel slip and skid appear as innovations beyond the gate and are rejected.
 The scale-factor state (``scale_factor_states = true``) is a random constant started at
 ``scale_factor_sd_ppm``. Off unless ``[filter.odometer] enabled = true``.
+
+With the mounting states (``[filter.mounting]``, :mod:`.mounting`) the odometer measures the
+forward speed in the vehicle frame, s = (1 + k) e_x^T C_b^v v_o^b + w, and the row is formed with
+the estimated boresight C^_bv: H[0, VEL] = (C^_bv C_bn)_x, H[0, ATT] = -(C^_bv C_bn [v^n x])_x,
+H[0, ODO] = -(C^_bv v~_o^b)_x / (1 + k^), H[0, MOUNT_i] = -(dC_bv/da_i v~_o^b)_x (to first order
+in the angles the forward speed changes by V (1 - cos a): the odometer alone sees the boresight
+only through the lateral velocity a turn's lever-arm term w x l_o gives).
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from ..attitude import quat_to_mat
 from ..checks import check_lever_arm
 from ..state import LAT, NAV_QUAT, NAV_VEL, ODO
 from ..units import PPM
+from . import mounting
 from .base import Epoch, Measurement, epoch_rows
 
 __all__ = ["OdometerConfig", "Odometer", "odometer_for_chunk", "odometer_row"]
@@ -81,16 +89,22 @@ def blocks_of(cfg) -> tuple:
     return (ODO,) if o.enabled and o.scale_factor_states else ()
 
 
-def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout):
+def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout, a_hat=None):
     """(z, H (1, n)) of one reading (module docstring): nav (10,) the NED navigation state,
     w_eb (3,) rad/s, lever_b (3,) m, speed the measured forward speed (m/s), k_hat the scale
-    factor estimate."""
+    factor estimate, a_hat the estimated boresight (rad, :mod:`.mounting`; None: none, the body
+    axes are the vehicle's)."""
     v_n = np.asarray(nav[NAV_VEL], float)
     c_bn = quat_to_mat(tuple(nav[NAV_QUAT])).T
     v_o = c_bn @ v_n + np.cross(w_eb, lever_b)  # velocity of the odometer point, body axes
     s_c = speed / (1.0 + k_hat)
     vx = np.array([[0.0, -v_n[2], v_n[1]], [v_n[2], 0.0, -v_n[0]], [-v_n[1], v_n[0], 0.0]])
     H = np.zeros((1, layout.n))
+    if a_hat is not None:  # the vehicle frame (module docstring)
+        v_ob = v_o
+        c_bv = mounting.c_bv(a_hat)
+        c_bn, v_o = c_bv @ c_bn, c_bv @ v_ob
+        mounting.mount_columns(H, layout, a_hat, v_ob, slice(0, 1))
     H[0, layout.VEL] = c_bn[0]
     H[0, layout.ATT] = -(c_bn @ vx)[0]
     if layout.ODO is not None:
@@ -102,10 +116,10 @@ class Odometer(Measurement):
     name = "odo"
     dim = 1
 
-    def __init__(self, layout, cfg: OdometerConfig, rows=None, speed=None):
-        self.layout, self.cfg = layout, cfg
+    def __init__(self, layout, cfg: OdometerConfig, rows=None, speed=None, filter_cfg=None):
+        self.layout, self.cfg, self.filter_cfg = layout, cfg, filter_cfg
         self.lever = np.asarray(cfg.lever_arm_m, float)
-        self.blocks = (ODO,) if layout.ODO is not None else ()
+        self.blocks = ((ODO,) if layout.ODO is not None else ()) + ((mounting.MOUNT,) if layout.MOUNT is not None else ())
         self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
         self.speed = np.zeros(0) if speed is None else np.asarray(speed, float)
 
@@ -115,7 +129,8 @@ class Odometer(Measurement):
         # body rate over the earth (GPS velocity's w_eb, measurements/gps): transport rate neglected
         w_eb = ep.prev[:3] / ep.dt_prev - c_bn @ np.array(earth.omega_ie_n(nav[LAT]))
         k_hat = float(ep.est[lay.ODO][0]) if lay.ODO is not None else 0.0
-        z, H = odometer_row(nav, w_eb, self.lever, self.speed[j], k_hat, lay)
+        a_hat = mounting.estimate(lay, self.filter_cfg, ep.est)
+        z, H = odometer_row(nav, w_eb, self.lever, self.speed[j], k_hat, lay, a_hat)
         return z, H, np.array([[(self.cfg.sd_mps / (1.0 + k_hat)) ** 2]])
 
 
@@ -124,8 +139,8 @@ def odometer_for_chunk(setup, t, table) -> Odometer:
     sample times t (a reading at or before t[0] precedes the chunk)."""
     cfg = odometer_config(setup.cfg)
     if table is None or not len(table):
-        return Odometer(setup.layout, cfg)
+        return Odometer(setup.layout, cfg, filter_cfg=setup.cfg)
     idx, _, ok = epoch_rows(t, table["t_s"].to_numpy())
     s = table["speed_mps"].to_numpy(float)[ok]
     later = idx > 0
-    return Odometer(setup.layout, cfg, idx[later], s[later])
+    return Odometer(setup.layout, cfg, idx[later], s[later], setup.cfg)

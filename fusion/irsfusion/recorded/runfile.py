@@ -206,7 +206,8 @@ def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
         raise ConfigError(f"{key}: {filt.error_model!r} is not available {why}; the {nf.label} filter has "
                           f"{', '.join(nf.error_models)} only")
     for table, key, on in (("filter.zupt", "enabled", filt.zupt.enabled), ("filter.odometer", "enabled", filt.odometer.enabled),
-                           ("filter", "gps_lever_arm_states", filt.gps_lever_arm_states)):
+                           ("filter", "gps_lever_arm_states", filt.gps_lever_arm_states),
+                           ("filter.mounting", "enabled", filt.mounting.enabled)):
         if on:
             raise ConfigError(f"{where(path, table, key)}: true is not available {why}")
 

@@ -406,7 +406,10 @@ class AidedStream:
 def estimated_constants(rf, state, lay) -> dict:
     """The optional random-constant states at the run's end, for summary.json: the GPS antenna
     lever arm (``gps_lever_arm``: configured, estimated = configured + est[LEVER], sd; m, body
-    x y z) and the odometer scale factor (``odometer_scale_factor``: estimate and sd, ppm)."""
+    x y z), the odometer scale factor (``odometer_scale_factor``: estimate and sd, ppm) and the
+    IMU-to-vehicle boresight (``mounting``: prior, prior sd, estimate = prior + est[MOUNT], sd;
+    deg, roll pitch yaw; the roll is unobservable from NHC and odometer, measurements/mounting,
+    and its sd stays near its prior's)."""
     out = {}
     if state is None:
         return out
@@ -420,7 +423,22 @@ def estimated_constants(rf, state, lay) -> dict:
 
         out["odometer_scale_factor"] = {"estimated_ppm": float(state.est[lay.ODO][0]) / PPM,
                                         "sd_ppm": float(sd[lay.ODO][0]) / PPM}
+    if lay.MOUNT is not None:
+        out["mounting"] = mounting_summary(rf.filter, state.est, sd, lay)
     return out
+
+
+def mounting_summary(cfg, est, sd, lay) -> dict:
+    """summary.json ``mounting`` of a filter config ``cfg`` with the MOUNT block: the boresight
+    prior and its sd, the estimate a^ = prior + est[MOUNT] and its sd, deg (roll, pitch, yaw)."""
+    from ..measurements.mounting import mounting_config
+    from ..units import DEG
+
+    m = mounting_config(cfg)
+    return {"prior_deg": list(m.angles_deg), "prior_sd_deg": list(m.sd_deg),
+            "estimated_deg": ((m.angles + np.asarray(est[lay.MOUNT], float)) / DEG).tolist(),
+            "sd_deg": (np.asarray(sd[lay.MOUNT], float) / DEG).tolist(),
+            "roll_observable": False}
 
 
 def gps_lag(rf, acc, gps):
