@@ -96,9 +96,10 @@ def test_gate_blocks_rejects_what_its_threshold_says():
         assert (k == 2) == ok and st[0] == (stacked.ACCEPTED if ok else stacked.REJECTED)
 
 
-@pytest.mark.parametrize("model, gps_states, per_fix_var, lever_states",
-                         [("psi", False, False, False), ("phi", True, True, False), ("psi", True, False, True)])
-def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix_var, lever_states):
+@pytest.mark.parametrize("model, gps_states, per_fix_var, lever_states, toff_states",
+                         [("psi", False, False, False, False), ("phi", True, True, False, False),
+                          ("psi", True, False, True, False), ("psi", True, False, False, True)])
+def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix_var, lever_states, toff_states):
     """GIVEN a filter mid-flight (the short scenario's state after 300 s of aiding, lever arm,
     a fix older than the IMU sample) WHEN one GPS epoch (position + velocity) goes through the
     compiled kernel and through GpsPosition/GpsVelocity.measure + the stacked generic path THEN
@@ -110,7 +111,7 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
 
     sc = load_scenario("short")
     cfg = dataclasses.replace(sc.filter, error_model=model, gps_error_states=gps_states,
-                              gps_lever_arm_states=lever_states)
+                              gps_lever_arm_states=lever_states, gps_time_offset_states=toff_states)
     sim = simulate(dataclasses.replace(sc, filter=cfg))
     setup = navigator.filter_setup(cfg, sim.imu_spec, sim.gps_spec, sim.baro_spec)
     assert (setup.layout.LEVER is not None) == lever_states
@@ -136,6 +137,8 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
     est1 = st.est.copy() + (0.3 if gps_states else 0.0)
     if lever_states:
         est1[setup.layout.LEVER] = (0.2, -0.1, 0.3)  # an estimated lever-arm correction
+    if toff_states:
+        est1[setup.layout.TOFF] = 0.08  # an estimated time-tag lag, s
     ep1 = Epoch(float(t[1]), st.nav.copy(), est1, st.prev.copy(), float(sim.dt[k - 1]), float(t[1]) - 7.0)
     ep2 = dataclasses.replace(ep1, nav=ep1.nav.copy(), est=ep1.est.copy())
     gate = stacked.Gate(setup.gate_probability)

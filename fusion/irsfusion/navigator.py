@@ -85,6 +85,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         raise ValueError(f'[filter.odometer] is not available in the {nf.label} frame (frame = "{frame}")')
     if frame != "ned" and getattr(cfg, "gps_lever_arm_states", False):
         raise ValueError(f'[filter] gps_lever_arm_states is not available in the {nf.label} frame (frame = "{frame}")')
+    if frame != "ned" and getattr(cfg, "gps_time_offset_states", False):
+        raise ValueError(f'[filter] gps_time_offset_states is not available in the {nf.label} frame (frame = "{frame}")')
     if frame != "ned" and mounting_config(cfg).enabled:
         raise ValueError(f'[filter.mounting] is not available in the {nf.label} frame (frame = "{frame}")')
     gps_states = gm_states(gps_spec, cfg)
@@ -92,7 +94,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
                                    (state.IMU_SCALE if cfg.scale_factor_states else ()) +
                                    ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg) +
                                    ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()) +
-                                   mounting_blocks(cfg))
+                                   mounting_blocks(cfg) +
+                                   ((state.TOFF,) if getattr(cfg, "gps_time_offset_states", False) else ()))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -138,6 +141,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         d[lay.LEVER] = cfg.gps_lever_arm_sd_m
     if lay.MOUNT is not None:  # IMU-to-vehicle boresight, random constants about the prior (measurements/mounting)
         d[lay.MOUNT] = mounting_config(cfg).sd
+    if lay.TOFF is not None:  # GPS time-tag lag, a random constant about the configured offset (measurements/gps)
+        d[lay.TOFF] = cfg.gps_time_offset_sd_s
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)

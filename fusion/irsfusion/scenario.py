@@ -88,6 +88,10 @@ class FilterConfig:
     # from the configured lever arm with this 1-sigma per axis
     gps_lever_arm_states: bool = False
     gps_lever_arm_sd_m: float = 1.0
+    # estimate the GPS time-tag lag against the IMU clock (1 state TOFF, s; measurements/gps), a random
+    # constant about [gps] time_offset_s with this 1-sigma
+    gps_time_offset_states: bool = False
+    gps_time_offset_sd_s: float = 0.1
     # [filter.mounting]: IMU-to-vehicle boresight states for NHC and odometer (measurements/mounting; off)
     mounting: MountingConfig = MountingConfig()
 
@@ -101,6 +105,9 @@ class FilterConfig:
         if not (np.isfinite(self.gps_lever_arm_sd_m) and self.gps_lever_arm_sd_m > 0):
             raise ValueError(f"gps_lever_arm_sd_m must be a finite number > 0 (m, 1 sigma per axis), "
                              f"got {self.gps_lever_arm_sd_m!r}")
+        if not (np.isfinite(self.gps_time_offset_sd_s) and 0.0 < self.gps_time_offset_sd_s <= 10.0):
+            raise ValueError(f"gps_time_offset_sd_s must be a finite number in (0, 10] (s, 1 sigma), "
+                             f"got {self.gps_time_offset_sd_s!r}")
         # initial sigmas: zero means "known exactly" (P0 = 0 is a valid covariance), negative is refused
         for name in ("init_pos_sd_m", "init_vel_sd_mps", "init_att_sd_deg"):
             v = getattr(self, name)

@@ -15,6 +15,7 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
     LEVER  3     GPS antenna lever-arm error, body x y z, optional (measurements/gps) -  (random constant)
     MOUNT  3     IMU-to-vehicle mounting (boresight) roll, pitch, yaw error, optional
                  (measurements/mounting, for NHC and odometer) -  (random constant)
+    TOFF   1     GPS time-tag lag against the IMU clock, s, optional (measurements/gps) - (random constant)
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -76,10 +77,11 @@ GPS = StateBlock("GPS", 3, "W_GPS", "NED")
 ODO = StateBlock("ODO", 1, None, "")  # odometer scale factor, a random constant (the tyre's rolling radius)
 LEVER = StateBlock("LEVER", 3, None, "xyz")  # GPS antenna lever arm in the body frame, a random constant
 MOUNT = StateBlock("MOUNT", 3, None, "rpy")  # IMU-to-vehicle boresight roll, pitch, yaw, a random constant
+TOFF = StateBlock("TOFF", 1, None, "")  # GPS time-tag lag against the IMU clock (s), a random constant
 
 
 class LayoutIndex(NamedTuple):
-    """Start index of every block in the error state (POS .. MOUNT, then n) and in the noise input
+    """Start index of every block in the error state (POS .. TOFF, then n) and in the noise input
     (W_GYRO .. W_GPS, then n_noise); -1 for a block the layout does not contain. A numba-
     compatible named tuple: the compiled kernels read ``lay.BG``, never a position."""
 
@@ -95,6 +97,7 @@ class LayoutIndex(NamedTuple):
     ODO: int
     LEVER: int
     MOUNT: int
+    TOFF: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -139,6 +142,7 @@ class StateLayout:
     ODO: slice | None = None
     LEVER: slice | None = None
     MOUNT: slice | None = None
+    TOFF: slice | None = None
     blocks: tuple = ()
 
     @property

@@ -18,6 +18,20 @@ est += dl). The receiver reports the antenna at r + C l, the INS predicts r~ + C
     position: z = ... + C (l^ - l) = ... - C dl                     H[:, LEVER] = -C_b^n
     velocity: z = ... + C (w_eb x (l^ - l)) = ... - C [w_eb x] dl   H[:, LEVER] = -C_b^n [w_eb x]
 (:func:`lever_columns`).
+
+Time-tag lag state (``[filter] gps_time_offset_states``, block TOFF, s; Groves 2013 Sec. 17.3:
+a time-synchronization error appears as an error proportional to the rate of change of the
+measured quantity): a fix tagged t measures the state at t - tau (tau > 0: the tags are late
+against the IMU clock, the sign of ``summary.json`` ``gps_lag``). With the estimate tau^ =
+est[TOFF] the INS is moved back by tau^ as well, and the state is dtau = tau - tau^ (true -
+estimate, fed back by est += dtau):
+    position: z = r_ins(t - tau^) - r(t - tau) = ... + v^n dtau    H[:, TOFF] = v^n
+    velocity: z = v_ins(t - tau^) - v(t - tau) = ... + a^n dtau    H[:, TOFF] = a^n,
+a^n = C_b^n f^b + g^n the INS's acceleration (Groves Eq. 5.54 with the Coriolis and transport
+terms neglected, below 3e-3 m/s^2 at 20 m/s; f^b the last corrected accelerometer increment
+over its interval). Observable when the velocity changes direction (turns) or magnitude: a
+constant along-track v tau is otherwise the GPS error's along-track component. The corrected
+lag is ``[gps] time_offset_s`` - tau^ (``summary.json`` ``gps_time_offset``).
 """
 
 from __future__ import annotations
@@ -32,7 +46,7 @@ from .. import earth, errors, filtercore
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
-from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, VD, VE, VN, LayoutIndex, Taus
+from ..state import ALT, GPS, LAT, LEVER, LON, NAV_QUAT, NAV_VEL, Q0, TOFF, VD, VE, VN, LayoutIndex, Taus
 from . import stacked
 from .base import Epoch, Measurement, epoch_rows
 
@@ -114,7 +128,8 @@ class GpsPosition(Measurement):
         self.layout = layout
         self.lever = np.asarray(lever_arm_b, float)
         self.sigma_ne_m, self.sigma_d_m, self.gm_tau_s = float(sigma_ne_m), float(sigma_d_m), float(gm_tau_s)
-        self.blocks = ((GPS,) if layout.GPS is not None else ()) + ((LEVER,) if layout.LEVER is not None else ())
+        self.blocks = ((GPS,) if layout.GPS is not None else ()) + ((LEVER,) if layout.LEVER is not None else ()) + \
+            ((TOFF,) if layout.TOFF is not None else ())
         self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
         self.lat, self.lon, self.alt = lat, lon, alt  # rad, rad, m
         self.back = np.zeros(len(self.rows)) if back is None else back
@@ -131,6 +146,10 @@ class GpsPosition(Measurement):
             R = np.diag(self.var[j])
         if self.back[j] != 0.0:  # the fix is older than the IMU sample: move the INS back along v
             z = z - nav[NAV_VEL] * self.back[j]
+        tsl = self.layout.TOFF
+        if tsl is not None:  # and by the estimated time-tag lag; H[:, TOFF] = v^n (module docstring)
+            z = z - nav[NAV_VEL] * ep.est[tsl][0]
+            H[:, tsl.start] = nav[NAV_VEL]
         gsl = self.layout.GPS
         if gsl is not None:
             # the estimate of a Gauss-Markov error decays like its mean: e_hat(t) = e_hat exp(-dt/tau)
@@ -164,9 +183,23 @@ class GpsVelocity(Measurement):
         z, H, R = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], *self.vel[j], lever,
                                                       w_eb, self.sigma_mps, self.layout.n)
         lever_columns(H, self.layout, nav[NAV_QUAT], w_eb)
+        tsl = self.layout.TOFF
+        if tsl is not None:  # the estimated time-tag lag: v_ins(t - tau^), H[:, TOFF] = a^n (module docstring)
+            a_n = ins_acceleration(nav, ep.prev, ep.dt_prev)
+            z = z - a_n * ep.est[tsl][0]
+            H[:, tsl.start] = a_n
         if self.var is not None:
             R = np.diag(self.var[j])
         return z, H, R
+
+
+def ins_acceleration(nav, prev, dt_prev):
+    """a^n = C_b^n f^b + g^n of the INS (m/s^2, NED): f^b the last corrected accelerometer
+    increment over its interval, g^n = (0, 0, g) normal gravity (Groves Eq. 5.54 without the
+    Coriolis and transport terms; module docstring)."""
+    a = quat_to_mat(tuple(nav[NAV_QUAT])) @ (np.asarray(prev[3:6], float) / dt_prev)
+    a[2] += earth.gravity(nav[LAT], nav[ALT])
+    return a
 
 
 # ---- the compiled GPS epoch (NED frame) -----------------------------------------------------
@@ -219,6 +252,11 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
         z[0] -= nav[VN] * back
         z[1] -= nav[VE] * back
         z[2] -= nav[VD] * back
+    t0 = li.TOFF
+    if t0 >= 0:  # and by the estimated time-tag lag; H[:, TOFF] = v^n (GpsPosition.measure)
+        for i in range(3):
+            z[i] -= nav[VN + i] * est[t0]
+            H[i, t0] = nav[VN + i]
     if par[P_PVAR] > 0.5:
         R[0, 0], R[1, 1], R[2, 2] = pdat[j, 4], pdat[j, 5], pdat[j, 6]
     else:
@@ -250,6 +288,14 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
         z[3] = nav[VN] - vdat[j, 0] + a
         z[4] = nav[VE] - vdat[j, 1] + b
         z[5] = nav[VD] - vdat[j, 2] + d
+        if t0 >= 0:  # v_ins(t - tau^), H[:, TOFF] = a^n = C_b^n f^b + g^n (ins_acceleration)
+            fx, fy, fz = prev[3] / dt_prev, prev[4] / dt_prev, prev[5] / dt_prev
+            for i in range(3):
+                an = c[i, 0] * fx + c[i, 1] * fy + c[i, 2] * fz
+                if i == 2:
+                    an += earth.gravity(lat, alt)
+                z[3 + i] -= an * est[t0]
+                H[3 + i, t0] = an
         if par[P_VVAR] > 0.5:
             R[3, 3], R[4, 4], R[5, 5] = vdat[j, 3], vdat[j, 4], vdat[j, 5]
         else:

@@ -207,7 +207,8 @@ def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
                           f"{', '.join(nf.error_models)} only")
     for table, key, on in (("filter.zupt", "enabled", filt.zupt.enabled), ("filter.odometer", "enabled", filt.odometer.enabled),
                            ("filter", "gps_lever_arm_states", filt.gps_lever_arm_states),
-                           ("filter.mounting", "enabled", filt.mounting.enabled)):
+                           ("filter.mounting", "enabled", filt.mounting.enabled),
+                           ("filter", "gps_time_offset_states", filt.gps_time_offset_states)):
         if on:
             raise ConfigError(f"{where(path, table, key)}: true is not available {why}")
 

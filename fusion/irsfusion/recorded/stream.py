@@ -409,7 +409,9 @@ def estimated_constants(rf, state, lay) -> dict:
     x y z), the odometer scale factor (``odometer_scale_factor``: estimate and sd, ppm) and the
     IMU-to-vehicle boresight (``mounting``: prior, prior sd, estimate = prior + est[MOUNT], sd;
     deg, roll pitch yaw; the roll is unobservable from NHC and odometer, measurements/mounting,
-    and its sd stays near its prior's)."""
+    and its sd stays near its prior's) and the GPS time-tag lag (``gps_time_offset``: the lag
+    estimate tau^ of the tags after ``[gps] time_offset_s``, positive late, its sd, and the
+    ``time_offset_s`` that would remove it)."""
     out = {}
     if state is None:
         return out
@@ -425,6 +427,11 @@ def estimated_constants(rf, state, lay) -> dict:
                                         "sd_ppm": float(sd[lay.ODO][0]) / PPM}
     if lay.MOUNT is not None:
         out["mounting"] = mounting_summary(rf.filter, state.est, sd, lay)
+    if lay.TOFF is not None:  # the lag tau^ of the tags as shifted by [gps] time_offset_s (measurements/gps)
+        tau = float(state.est[lay.TOFF][0])
+        out["gps_time_offset"] = {"lag_estimated_s": tau, "sd_s": float(sd[lay.TOFF][0]),
+                                  "configured_time_offset_s": rf.gps.time_offset_s,
+                                  "time_offset_s_to_set": rf.gps.time_offset_s - tau}
     return out
 
 
