@@ -4,9 +4,11 @@ the first GNSS epoch, then every 45 s (15 s coasting, 30 s with GNSS: "delay bet
 twice length of coast"), the last ending by 30 s before the last GNSS epoch. Scored: the
 horizontal error at the end of each outage (the last withheld RTK fix before GNSS returns)
 against that fix: mean, RMS, max, with and without ZUPT and NHC; with ``--smooth`` also the
-RTS-smoothed solution's (``irsfusion run --smooth``) at the same epochs.
+RTS-smoothed solution's (``irsfusion run --smooth``) at the same epochs; with ``--mounting`` also
+the NHC variants with the IMU-to-vehicle boresight states (``[filter.mounting]``, prior 0, sd
+MOUNT_SD_DEG; measurements/mounting.py), their boresight estimates printed below the table.
 
-    IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv] [--smooth]
+    IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv] [--smooth] [--mounting]
 
 (without IRSFUSION_SHARED the data are looked up in shared/ beside the checkout).
 """
@@ -29,6 +31,7 @@ from irsfusion import recorded
 HERE = Path(__file__).resolve().parent
 RUNFILE = HERE / "rtkexplorer_drive0708.toml"
 START_S, END_BEFORE_S, COAST_S, PERIOD_S = 40.0, 30.0, 15.0, 45.0  # drive_config.py start/end_coast, coast_len
+MOUNT_SD_DEG = (2.0, 3.0, 3.0)  # the boresight prior's 1-sigma, roll / pitch / yaw (the roll is unobservable)
 
 
 def outage_windows(gps_t0: float, gps_t1: float) -> list[tuple[float, float]]:
@@ -40,23 +43,35 @@ def outage_windows(gps_t0: float, gps_t1: float) -> list[tuple[float, float]]:
     return out
 
 
-def variants(rf):
+def variants(rf, mounting=False):
     z, n = rf.filter.zupt, rf.filter.nhc
-    for name, zon, non in (("ZUPT+NHC", True, True), ("ZUPT", True, False), ("NHC", False, True), ("neither", False, False)):
+    cases = (("ZUPT+NHC", True, True), ("ZUPT", True, False), ("NHC", False, True), ("neither", False, False))
+    for name, zon, non in cases:
         f = dataclasses.replace(rf.filter, zupt=dataclasses.replace(z, enabled=zon), nhc=dataclasses.replace(n, enabled=non))
         yield name, dataclasses.replace(rf, filter=f)
+    if mounting:
+        from irsfusion.measurements.mounting import MountingConfig
+
+        m = MountingConfig(enabled=True, sd_deg=MOUNT_SD_DEG)
+        for name, zon, non in cases:
+            if non:
+                f = dataclasses.replace(rf.filter, zupt=dataclasses.replace(z, enabled=zon),
+                                        nhc=dataclasses.replace(n, enabled=True), mounting=m)
+                yield name + "+mount", dataclasses.replace(rf, filter=f)
 
 
-def run_protocol(runfile=RUNFILE, names=None, smooth=False):
+def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summaries=None):
     """[(variant, outage_stats rows, outage_summary, smoothed_outage_stats rows or None)] of the
-    protocol; names: the variants to run; smooth: also the RTS-smoothed solution."""
+    protocol; names: the variants to run; smooth: also the RTS-smoothed solution; mounting: also
+    the NHC variants with the boresight states; summaries: a dict that receives each variant's
+    summary.json."""
     rf = recorded.load_runfile(runfile)
     gps = pd.read_csv(rf.gps_path, usecols=["t"])
     wins = outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
     t0 = recorded.run_logs(rf, aided=False).summary["initial"]["t_s"]
     rel = [(s - t0, d) for s, d in wins]
     out = []
-    for name, v in variants(rf):
+    for name, v in variants(rf, mounting):
         if names is None or name in names:
             if smooth:
                 with tempfile.TemporaryDirectory() as tmp:
@@ -67,6 +82,8 @@ def run_protocol(runfile=RUNFILE, names=None, smooth=False):
             else:
                 res, sm = recorded.run_logs(v, gps_outages=rel), None
             s = res.summary
+            if summaries is not None:
+                summaries[name] = s
             out.append((name, s["outage_stats"], s["outage_summary"], sm))
     return out
 
@@ -91,8 +108,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--csv", type=Path, help="write the per-outage errors here")
     ap.add_argument("--smooth", action="store_true", help="also score the RTS-smoothed solution")
+    ap.add_argument("--mounting", action="store_true", help="also the NHC variants with the boresight states")
     args = ap.parse_args(argv)
-    res = run_protocol(smooth=args.smooth)
+    summaries = {}
+    res = run_protocol(smooth=args.smooth, mounting=args.mounting, summaries=summaries)
     rows = []
     print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}" +
           ("   output rows, end: forward | smoothed; largest inside, mean / max: forward | smoothed (m)"
@@ -112,6 +131,11 @@ def main(argv=None):
                          "ver_err_end_m": o["ver_err_end_m"], "reconverge_s": o["reconverge_s"],
                          "smoothed_hor_err_end_m": sm[i]["hor_err_end_m"] if sm is not None else math.nan,
                          "smoothed_hor_err_max_in_m": sm[i]["hor_err_max_in_m"] if sm is not None else math.nan})
+    for name, s in summaries.items():
+        if "mounting" in s:
+            m = s["mounting"]
+            print(f"{name}: boresight roll / pitch / yaw " + " / ".join(
+                f"{e:+.3f} (sd {d:.3f})" for e, d in zip(m["estimated_deg"], m["sd_deg"])) + " deg")
     if args.csv:
         pd.DataFrame(rows).to_csv(args.csv, index=False)
     bad = [r for r in rows if not math.isfinite(r["hor_err_end_m"])]

@@ -74,7 +74,7 @@ def test_nhc_rows_match_finite_differences(model):
     dx is halved; the boresight columns carry the 15 m/s x 0.5 deg = 0.13 m/s of the error."""
     code = errors.PHI if model == "phi" else errors.PSI
     lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + (state.MOUNT,))
-    cfg = FilterConfig(mounting=mounting.MountingConfig(enabled=True, angles_deg=(0.5, 0.0, 1.0)))
+    cfg = FilterConfig(mounting=mounting.MountingConfig(enabled=True, angles_deg=(0.5, 0.0, 1.0), estimate_roll=True))
     nav_t = _nav_true()
     m = NonHolonomic(lay, NhcConfig(enabled=True), rows=np.array([1]), rate=np.zeros(1), filter_cfg=cfg)
     res = []
@@ -110,7 +110,7 @@ def test_odometer_row_matches_finite_differences(model):
         nav_c, dx = _perturb(lay, code, nav_t, f, 12)
         dx[lay.ODO] = 3e-3 * f
         a_hat = A_TRUE - dx[lay.MOUNT]
-        z, H = odometer_row(nav_c, w_eb, lever, s, k - dx[lay.ODO][0], lay, a_hat)
+        z, H = odometer_row(nav_c, w_eb, lever, s, k - dx[lay.ODO][0], lay, a_hat, estimate_roll=True)
         H = _to_model(H, nav_c, lay, code)
         assert abs(float(H[0] @ dx)) > 0.02 * f
         res.append(abs(float(z[0] - H[0] @ dx)))
@@ -118,6 +118,23 @@ def test_odometer_row_matches_finite_differences(model):
         bound = e * np.linalg.norm(dx[lay.VEL]) + e * e * 8.0 + 3e-3 * f * 0.5 + 1e-5
         assert res[-1] < bound, (res[-1], bound)
     assert res[1] < res[0] / 3.0, res
+
+
+def test_roll_held_at_its_prior_by_default():
+    """Without ``estimate_roll`` the roll's column is zero (the roll held at its prior), the pitch
+    and yaw columns are those of the full Jacobian."""
+    lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + (state.MOUNT,))
+    nav = _nav_true()
+    est = np.zeros(lay.n)
+    est[lay.MOUNT] = A_TRUE
+    rows = {}
+    for roll in (False, True):
+        cfg = FilterConfig(mounting=mounting.MountingConfig(enabled=True, estimate_roll=roll))
+        m = NonHolonomic(lay, NhcConfig(enabled=True), rows=np.array([1]), rate=np.zeros(1), filter_cfg=cfg)
+        rows[roll] = m.measure(0, Epoch(0.0, nav, est, np.zeros(6), 0.01))[1]
+    r0 = lay.MOUNT.start
+    assert np.all(rows[False][:, r0] == 0.0) and np.abs(rows[True][:, r0]).max() > 0.1  # 15 m/s x 2 deg coupling
+    np.testing.assert_array_equal(rows[False][:, r0 + 1:r0 + 3], rows[True][:, r0 + 1:r0 + 3])
 
 
 def test_rows_without_mounting_are_unchanged():
@@ -237,7 +254,7 @@ def test_boresight_estimated(car, name):
     from the end of the first turn (the run starts parked at 0 s, drives off at 120 s, turns from
     165 to 180 s, transitions included by 182 s) to the end (measured: below 0.2 deg within 10 s of
     driving off, 0.07 / 0.055 deg at the end); the roll, unobservable from NHC and odometer
-    (measurements/mounting), keeps a sigma above 80 % of its 2-deg prior and is reported so."""
+    (measurements/mounting), is held at its prior (value and 2-deg sd) and reported so."""
     res = car[name]
     s = res.summary["mounting"]
     lay = res.setup.layout
@@ -247,7 +264,8 @@ def test_boresight_estimated(car, name):
     k = int(np.searchsorted(res.t, res.t[0] + 182.0))
     sd = res.aided_sd[k:, lay.MOUNT] / DEG
     assert sd[:, 1:].max() < 0.2, sd[:, 1:].max(axis=0)
-    assert s["sd_deg"][0] > 0.8 * s["prior_sd_deg"][0] and s["roll_observable"] is False
+    assert s["sd_deg"][0] == pytest.approx(s["prior_sd_deg"][0], rel=1e-9) and s["estimated_deg"][0] == 0.0
+    assert s["roll_observable"] is False and s["roll_held_at_prior"] is True
     assert "mounting" not in car["nhc"].summary  # off by default
 
 

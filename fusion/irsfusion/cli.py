@@ -419,6 +419,16 @@ def cmd_run(args):
     lag = s.get("gps_lag")
     if lag and lag.get("warning"):
         print(f"warning: {lag['warning']}", file=sys.stderr)
+    mo = s.get("mounting")
+    if mo:  # [filter.mounting] (measurements/mounting): the roll is unobservable, its sd stays at the prior's
+        print("IMU-to-vehicle boresight roll / pitch / yaw: " + " / ".join(
+            f"{e:+.3f} (sd {d:.3f})" for e, d in zip(mo["estimated_deg"], mo["sd_deg"])) +
+            " deg (the roll is unobservable from NHC and odometer" +
+            (": held at its prior)" if mo.get("roll_held_at_prior") else ")"))
+    to = s.get("gps_time_offset")
+    if to:  # [filter] gps_time_offset_states (measurements/gps)
+        print(f"GPS time-tag lag (state): {to['lag_estimated_s']:+.4f} s (sd {to['sd_s']:.4f} s, positive: late); "
+              f"[gps] time_offset_s = {to['time_offset_s_to_set']:.4g} would remove it")
     so = s.get("smoothed_outage_stats")
     if so:
         import numpy as np

@@ -19,11 +19,15 @@ rotation about an axis e: R'(t) = [e x] R = R [e x]).
 Observability (stated, not hidden): NHC and odometer constrain the direction of the vehicle's x
 axis in the body frame (2 degrees of freedom: the boresight pitch and yaw, through the lateral
 and vertical body velocity v_y, v_z = V * angle). A rotation of the IMU about the vehicle's
-forward axis leaves that direction, and so every NHC and odometer measurement, unchanged: the
-boresight roll is unobservable from them, whatever the vehicle does (it enters only through the
-product of the other two angles), and its sigma stays at the prior -- give the roll prior the
-installation's own tolerance (``summary.json`` ``mounting`` reports each angle's sd next to its
-prior sd).
+forward axis leaves that direction, and so every NHC and odometer measurement, unchanged to first
+order, whatever the vehicle does: the boresight roll enters only through its product with the
+other two angles (15 m/s x 2 deg of yaw gives 0.5 m/s per rad of roll), and there it competes with
+what the constraint does not model (side-slip, the IMU's offset from the rear axle, w x l, in
+turns). On the real rtkexplorer drive an estimated roll wandered 1.9 deg from its prior on those.
+So by default the roll is held at its prior (``estimate_roll = false``: its column of H is zero,
+its estimate stays ``angles_deg[0]`` and its sd ``sd_deg[0]``; the state stays in the layout, so
+that ``estimate_roll = true`` gives the exact Jacobian for a vehicle model that makes the roll
+observable). ``summary.json`` ``mounting`` reports each angle's sd next to its prior sd.
 
 Off by default: without ``[filter.mounting]`` the layout has no MOUNT block and the measurements
 are formed as before (the identity, not applied), so every output is unchanged.
@@ -51,13 +55,15 @@ class MountingConfig:
     enabled: bool = False
     angles_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     sd_deg: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    estimate_roll: bool = False  # the roll is unobservable from NHC and odometer: held at its prior (docstring)
 
     def validate(self):
         if len(self.angles_deg) != 3 or not all(math.isfinite(x) and abs(x) <= 45.0 for x in self.angles_deg):
             raise ValueError(f"angles_deg must be 3 finite angles within +-45 deg (roll, pitch, yaw), "
                              f"got {list(self.angles_deg)!r}")
         if len(self.sd_deg) != 3 or not all(math.isfinite(x) and 0.0 < x <= 30.0 for x in self.sd_deg):
-            raise ValueError(f"sd_deg must be 3 finite sigmas in (0, 30] deg (roll, pitch, yaw), got {list(self.sd_deg)!r}")
+            raise ValueError(f"sd_deg must be 3 finite sigmas in (0, 30] deg (roll, pitch, yaw), "
+                             f"got {list(self.sd_deg)!r}")
 
     @property
     def angles(self) -> np.ndarray:
@@ -106,9 +112,10 @@ def estimate(layout, cfg, est) -> np.ndarray | None:
     return mounting_config(cfg).angles + np.asarray(est[layout.MOUNT], float)
 
 
-def mount_columns(H, layout, a_hat, v_b, rows):
+def mount_columns(H, layout, a_hat, v_b, rows, estimate_roll=False):
     """Write H[:, MOUNT] = -(dC/da_i v^b)[rows] (module docstring) for the vehicle-frame
     components ``rows`` of C_b^v(a^) v^b; v_b (3,) the body-frame velocity the row is formed
-    with."""
+    with; the roll column stays zero unless ``estimate_roll`` (the roll held at its prior)."""
     for i, dc in enumerate(c_bv_partials(a_hat)):
-        H[:, layout.MOUNT.start + i] = -(dc @ v_b)[rows]
+        if i > 0 or estimate_roll:
+            H[:, layout.MOUNT.start + i] = -(dc @ v_b)[rows]

@@ -17,7 +17,8 @@ slide). Off unless ``[filter.nhc] enabled = true``.
 With the mounting states (``[filter.mounting]``, :mod:`.mounting`) the constraint holds in the
 vehicle frame: z = (C^_bv C~_bn v~^n)_{y,z}, C^_bv = C_b^v(a^) the estimated boresight, so
     H[:, VEL] = (C^_bv C_bn)[1:3], H[:, ATT] = -(C^_bv C_bn [v^n x])[1:3],
-    H[:, MOUNT_i] = -(dC_bv/da_i C_bn v^n)[1:3]           (:func:`.mounting.mount_columns`).
+    H[:, MOUNT_i] = -(dC_bv/da_i C_bn v^n)[1:3]           (:func:`.mounting.mount_columns`;
+                                                           the roll's column zero unless estimate_roll).
 """
 
 from __future__ import annotations
@@ -85,7 +86,8 @@ class NonHolonomic(Measurement):
         c_vn = mounting.c_bv(a_hat) @ c_bn  # C^_bv C_bn (module docstring)
         H[:, self.layout.VEL] = c_vn[1:3]
         H[:, self.layout.ATT] = -(c_vn @ vx)[1:3]
-        mounting.mount_columns(H, self.layout, a_hat, v_b, slice(1, 3))
+        roll = mounting.mounting_config(self.filter_cfg).estimate_roll
+        mounting.mount_columns(H, self.layout, a_hat, v_b, slice(1, 3), roll)
         return (c_vn @ v_n)[1:3], H, np.eye(2) * self.cfg.sd_mps**2
 
 

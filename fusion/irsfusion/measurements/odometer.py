@@ -89,11 +89,11 @@ def blocks_of(cfg) -> tuple:
     return (ODO,) if o.enabled and o.scale_factor_states else ()
 
 
-def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout, a_hat=None):
+def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout, a_hat=None, estimate_roll=False):
     """(z, H (1, n)) of one reading (module docstring): nav (10,) the NED navigation state,
     w_eb (3,) rad/s, lever_b (3,) m, speed the measured forward speed (m/s), k_hat the scale
     factor estimate, a_hat the estimated boresight (rad, :mod:`.mounting`; None: none, the body
-    axes are the vehicle's)."""
+    axes are the vehicle's), estimate_roll: the boresight roll's column too (else held)."""
     v_n = np.asarray(nav[NAV_VEL], float)
     c_bn = quat_to_mat(tuple(nav[NAV_QUAT])).T
     v_o = c_bn @ v_n + np.cross(w_eb, lever_b)  # velocity of the odometer point, body axes
@@ -104,7 +104,7 @@ def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout, a_hat=None):
         v_ob = v_o
         c_bv = mounting.c_bv(a_hat)
         c_bn, v_o = c_bv @ c_bn, c_bv @ v_ob
-        mounting.mount_columns(H, layout, a_hat, v_ob, slice(0, 1))
+        mounting.mount_columns(H, layout, a_hat, v_ob, slice(0, 1), estimate_roll)
     H[0, layout.VEL] = c_bn[0]
     H[0, layout.ATT] = -(c_bn @ vx)[0]
     if layout.ODO is not None:
@@ -130,7 +130,8 @@ class Odometer(Measurement):
         w_eb = ep.prev[:3] / ep.dt_prev - c_bn @ np.array(earth.omega_ie_n(nav[LAT]))
         k_hat = float(ep.est[lay.ODO][0]) if lay.ODO is not None else 0.0
         a_hat = mounting.estimate(lay, self.filter_cfg, ep.est)
-        z, H = odometer_row(nav, w_eb, self.lever, self.speed[j], k_hat, lay, a_hat)
+        z, H = odometer_row(nav, w_eb, self.lever, self.speed[j], k_hat, lay, a_hat,
+                            mounting.mounting_config(self.filter_cfg).estimate_roll)
         return z, H, np.array([[(self.cfg.sd_mps / (1.0 + k_hat)) ** 2]])
 
 

@@ -409,7 +409,7 @@ def estimated_constants(rf, state, lay) -> dict:
     x y z), the odometer scale factor (``odometer_scale_factor``: estimate and sd, ppm) and the
     IMU-to-vehicle boresight (``mounting``: prior, prior sd, estimate = prior + est[MOUNT], sd;
     deg, roll pitch yaw; the roll is unobservable from NHC and odometer, measurements/mounting,
-    and its sd stays near its prior's) and the GPS time-tag lag (``gps_time_offset``: the lag
+    and held at its prior unless ``estimate_roll``) and the GPS time-tag lag (``gps_time_offset``: the lag
     estimate tau^ of the tags after ``[gps] time_offset_s``, positive late, its sd, and the
     ``time_offset_s`` that would remove it)."""
     out = {}
@@ -445,7 +445,7 @@ def mounting_summary(cfg, est, sd, lay) -> dict:
     return {"prior_deg": list(m.angles_deg), "prior_sd_deg": list(m.sd_deg),
             "estimated_deg": ((m.angles + np.asarray(est[lay.MOUNT], float)) / DEG).tolist(),
             "sd_deg": (np.asarray(sd[lay.MOUNT], float) / DEG).tolist(),
-            "roll_observable": False}
+            "roll_observable": False, "roll_held_at_prior": not m.estimate_roll}
 
 
 def gps_lag(rf, acc, gps):
