@@ -277,3 +277,26 @@ def test_bad_mounting_key_is_refused():
                         ({"sd_deg": [1.0, 1.0]}, "sd_deg")):
         with pytest.raises((ConfigError, ValueError), match=needle):
             from_mapping(FilterConfig, {"mounting": {"enabled": True, **bad}}, None, "filter")
+
+
+def test_scenario_keys(tmp_path):
+    """A scenario carries the simulated boresight ([imu] mounting_deg) and the filter's prior
+    ([filter.mounting]) in degrees; the filter composition then holds the MOUNT block with its
+    prior sd (rad) in P0, and the roll held."""
+    from _repo import repo_root
+
+    from irsfusion import navigator
+    from irsfusion.scenario import load_scenario
+    from irsfusion.specs import Specs
+
+    text = (repo_root() / "scenarios" / "car.toml").read_text()
+    text = text.replace('rate_hz = 100.0\n', 'rate_hz = 100.0\nmounting_deg = [0.0, 1.0, 2.0]\n', 1)
+    text += "\n[filter.nhc]\nenabled = true\n[filter.mounting]\nenabled = true\nangles_deg = [0.0, 0.5, 1.5]\nsd_deg = [1.0, 2.0, 2.5]\n"
+    (tmp_path / "car_mounted.toml").write_text(text)
+    sc = load_scenario(tmp_path / "car_mounted.toml")
+    assert sc.imu.mounting_deg == (0.0, 1.0, 2.0) and sc.filter.mounting.angles_deg == (0.0, 0.5, 1.5)
+    sp = Specs.from_scenario(sc)
+    setup = navigator.filter_setup(sc.filter, sp.filter_imu, sp.filter_gps, sp.filter_baro)
+    sd = np.sqrt(np.diag(setup.p0))[setup.layout.MOUNT] / DEG
+    np.testing.assert_allclose(sd, (1.0, 2.0, 2.5))
+    assert not sc.filter.mounting.estimate_roll
