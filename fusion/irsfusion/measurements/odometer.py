@@ -30,9 +30,10 @@ The scale-factor state (``scale_factor_states = true``) is a random constant sta
 With the mounting states (``[filter.mounting]``, :mod:`.mounting`) the odometer measures the
 forward speed in the vehicle frame, s = (1 + k) e_x^T C_b^v v_o^b + w, and the row is formed with
 the estimated boresight C^_bv: H[0, VEL] = (C^_bv C_bn)_x, H[0, ATT] = -(C^_bv C_bn [v^n x])_x,
-H[0, ODO] = -(C^_bv v~_o^b)_x / (1 + k^), H[0, MOUNT_i] = -(dC_bv/da_i v~_o^b)_x (to first order
-in the angles the forward speed changes by V (1 - cos a): the odometer alone sees the boresight
-only through the lateral velocity a turn's lever-arm term w x l_o gives).
+H[0, ODO] = -(C^_bv v~_o^b)_x / (1 + k^), H[0, MOUNT_i] = -(dC_bv/da_i v~_o^b)_x (the forward
+speed changes by V (1 - cos a) only, second order in the angles: the yaw column is minus the
+vehicle-frame lateral velocity of the odometer point, zero where the NHC holds, so the odometer
+hardly sees the boresight; its pitch and yaw come from the NHC).
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ def odometer_row(nav, w_eb, lever_b, speed, k_hat, layout, a_hat=None, estimate_
     if a_hat is not None:  # the vehicle frame (module docstring)
         v_ob = v_o
         c_bv = mounting.c_bv(a_hat)
-        c_bn, v_o = c_bv @ c_bn, c_bv @ v_ob
+        c_bn, v_o = c_bv @ c_bn, c_bv @ v_ob  # from here C^_bv C_bn and v_o^v: the rows below unchanged
         mounting.mount_columns(H, layout, a_hat, v_ob, slice(0, 1), estimate_roll)
     H[0, layout.VEL] = c_bn[0]
     H[0, layout.ATT] = -(c_bn @ vx)[0]
