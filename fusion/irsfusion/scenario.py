@@ -15,6 +15,7 @@ import numpy as np
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 from .measurements.recovery import ResetConfig
+from .measurements.mounting import MountingConfig
 from .measurements.nhc import NhcConfig
 from .measurements.odometer import OdometerConfig
 from .measurements.zupt import ZuptConfig
@@ -26,10 +27,16 @@ from .trajectory import InitialState, Segment
 class ImuConfig:
     spec: str = "tactical"
     rate_hz: float = 100.0
+    # the IMU's true boresight against the vehicle axes (roll, pitch, yaw deg, C_b^v ZYX;
+    # trajectory.mount_imu): the trajectory is the vehicle's, the IMU senses in its own rotated axes
+    mounting_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def validate(self):
         if not 1.0 <= self.rate_hz <= 2000.0:
             raise ValueError(f"rate_hz must be within 1..2000, got {self.rate_hz}")
+        if len(self.mounting_deg) != 3 or not all(np.isfinite(x) and abs(x) <= 45.0 for x in self.mounting_deg):
+            raise ValueError(f"mounting_deg must be 3 finite angles within +-45 deg (roll, pitch, yaw), "
+                             f"got {list(self.mounting_deg)!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +88,12 @@ class FilterConfig:
     # from the configured lever arm with this 1-sigma per axis
     gps_lever_arm_states: bool = False
     gps_lever_arm_sd_m: float = 1.0
+    # estimate the GPS time-tag lag against the IMU clock (1 state TOFF, s; measurements/gps), a random
+    # constant about [gps] time_offset_s with this 1-sigma
+    gps_time_offset_states: bool = False
+    gps_time_offset_sd_s: float = 0.1
+    # [filter.mounting]: IMU-to-vehicle boresight states for NHC and odometer (measurements/mounting; off)
+    mounting: MountingConfig = MountingConfig()
 
     def validate(self):
         if self.error_model not in ERROR_MODELS:
@@ -92,6 +105,9 @@ class FilterConfig:
         if not (np.isfinite(self.gps_lever_arm_sd_m) and self.gps_lever_arm_sd_m > 0):
             raise ValueError(f"gps_lever_arm_sd_m must be a finite number > 0 (m, 1 sigma per axis), "
                              f"got {self.gps_lever_arm_sd_m!r}")
+        if not (np.isfinite(self.gps_time_offset_sd_s) and 0.0 < self.gps_time_offset_sd_s <= 10.0):
+            raise ValueError(f"gps_time_offset_sd_s must be a finite number in (0, 10] (s, 1 sigma), "
+                             f"got {self.gps_time_offset_sd_s!r}")
         # initial sigmas: zero means "known exactly" (P0 = 0 is a valid covariance), negative is refused
         for name in ("init_pos_sd_m", "init_vel_sd_mps", "init_att_sd_deg"):
             v = getattr(self, name)
