@@ -3,13 +3,14 @@ per-sample figure and the ratio to the target. No timed assertion lives in the t
 
     python benchmarks/bench.py            # every section, default scenario (1 h at 100 Hz)
     python benchmarks/bench.py --quick    # fewer repetitions, 20 Monte Carlo runs, 1-h stream
-    python benchmarks/bench.py --only core,logs,mc,compile
+    python benchmarks/bench.py --only core,logs,mc,compile,user
 
 Sections: core (this file: simulation, free, aided per-sample part and whole loop, the GPS
 epoch and its split, the hand-written numba baseline of ../shared/perf in the same run and the
 ratio), logs (benchmarks/bench_logs.py: the 1-h 10-Hz recorded log end to end), mc
 (benchmarks/bench_mc.py: 100-run Monte Carlo, 10-h 200-Hz streamed run), compile
-(benchmarks/bench_compile.py: first compile with an empty cache, cached load).
+(benchmarks/bench_compile.py: first compile with an empty cache, cached load), user
+(benchmarks/bench_user.py: the PDF of `short` from an existing folder, the cached `--help`).
 """
 
 from __future__ import annotations
@@ -157,7 +158,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scenario", default=None)
-    ap.add_argument("--only", default="core,logs,mc,compile", help="comma-separated sections")
+    ap.add_argument("--only", default="core,logs,mc,compile,user", help="comma-separated sections")
     args = ap.parse_args(argv)
     reps = 3 if args.quick else 5
     only = {x.strip() for x in args.only.split(",") if x.strip()}
@@ -182,6 +183,11 @@ def main(argv=None):
             print("benchmarks/bench_compile.py not present")
         else:
             bench_compile.main([])
+    if "user" in only:
+        print("\n== what a user waits for: the report, the cached start (benchmarks/bench_user.py)", flush=True)
+        import bench_user
+
+        bench_user.main(["--reps", str(reps)])
 
 
 def core(args, reps):
