@@ -115,8 +115,9 @@ def _print_resets(aided: dict):
     for r in (aided.get("reset_list") or [])[:10]:
         why = (f"yaw corrections beyond their sigma over {r['rejected_for_s']:.3g} s" if r["sensor"] == "heading" else
                f"{r['sensor']} rejected for {r['rejected_for_s']:.3g} s")  # heading: measurements.recovery.heading_check
+        # a baro reset moves no position or velocity: its sizes are NaN, None in summary.json ('n/a')
         print(f"  reset at t = {r['t_s']:.6g} s: {why} -> {r['states']} "
-              f"(position {r['d_pos_m']:.4g} m, velocity {r['d_vel_mps']:.4g} m/s)")
+              f"(position {_g(r.get('d_pos_m'))} m, velocity {_g(r.get('d_vel_mps'))} m/s)")
 
 
 def cmd_simulate(args):
@@ -414,8 +415,14 @@ def cmd_run(args):
               f"{gi['max_sd_m']:g} m, a placeholder, zero or negative) taken as missing, the first at t_s = "
               f"{gi['implausible_sd_first_t_s'][0]:.6g}")
     if s.get("aided") is not None:
-        print(health_line(s["aided"], s))
-        _print_resets(s["aided"])
+        a = s["aided"]
+        if a.get("nees_mean") is not None and len(a.get("nees_bounds95") or ()) == 2:  # with a truth log (issue 27)
+            print(f"aided: mean NEES {a['nees_mean']:.2f} ({a['nees_dof']} states, 95 % band {a['nees_bounds95'][0]:.2f}-"
+                  f"{a['nees_bounds95'][1]:.2f}), {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma")
+        else:
+            print("aided: NEES not evaluated (it needs [logs] truth)")
+        print(health_line(a, s))
+        _print_resets(a)
     lag = s.get("gps_lag")
     if lag and lag.get("warning"):
         print(f"warning: {lag['warning']}", file=sys.stderr)
@@ -587,6 +594,32 @@ def build_parser():
 
 
 def main(argv=None):
+    """The command line; Ctrl-C anywhere (also during the heavy imports of the first half second)
+    is one line and exit 130: the SIGINT handler is installed before them, and an interrupt that an
+    imported library swallowed still stops the command before it starts (issue 27)."""
+    import signal
+
+    interrupted = []
+
+    def _sigint(signum, frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGINT, _sigint)
+    except ValueError:  # not the main thread (an in-process caller's worker): signals are left alone
+        previous = None
+    try:
+        return _main(argv, interrupted)
+    except KeyboardInterrupt:
+        print("irsfusion: interrupted; the output folder keeps its previous contents", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _main(argv, interrupted):
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.version:
@@ -621,6 +654,8 @@ def main(argv=None):
         show = warnings.showwarning
         warnings.simplefilter("always", LogWarning)
         warnings.showwarning = _note
+        if interrupted:  # a Ctrl-C during the imports above that a library caught: do not start
+            raise KeyboardInterrupt
         return run(args.func, args, known)  # pre-flight, --out transaction, exit 2 / 1 (issue 16)
 
 
