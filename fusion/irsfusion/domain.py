@@ -101,17 +101,55 @@ def check_flight(initial, segments, source, frame: str = "ned", baro_spec=None) 
          "fly the turn faster/slower"),
     ]
     if baro_spec is not None:
-        from .sensors.baro import H_MAX_M, pressure_altitude
+        checks.append(_baro_check(h, baro_spec))
+    _report_first(t, checks, segments, source)
 
-        bad = h > H_MAX_M
-        try:
-            pressure_altitude(np.clip(h, ALT_MIN_M, None), baro_spec.qnh_offset_hpa, baro_spec.temp_offset_k)
-        except ValueError:
-            if not bad.any():
-                bad = h >= np.max(h)
-        checks.append((bad, h, "altitude", "m",
-                       f"above the baro's ISA model ceiling ({H_MAX_M / 1000:g} km with the spec's weather offsets; "
-                       "ICAO Doc 7488); set [baro] enabled = false for a higher flight"))
+
+def _baro_check(h, baro_spec):
+    """The check row of the baro's ISA ceiling (the baro's weather offsets applied)."""
+    from .sensors.baro import H_MAX_M, pressure_altitude
+
+    bad = h > H_MAX_M
+    try:
+        pressure_altitude(np.clip(h, ALT_MIN_M, None), baro_spec.qnh_offset_hpa, baro_spec.temp_offset_k)
+    except ValueError:
+        if not bad.any():
+            bad = h >= np.max(h)
+    return (bad, h, "altitude", "m",
+            f"above the baro's ISA model ceiling ({H_MAX_M / 1000:g} km with the spec's weather offsets; "
+            "ICAO Doc 7488); set [baro] enabled = false for a higher flight")
+
+
+def check_route(start, segments, source, baro_spec=None) -> None:
+    """The limits of the module docstring for a great-circle route scenario (greatcircle.py): the
+    same altitude, speed, pitch and baro limits as :func:`check_flight`, evaluated on the route's
+    closed-form profiles (height h(t), speed V(t), flight-path angle atan(h'/V) plus the pitch
+    offset, greatcircle module docstring) on the same coarse grid; no latitude limit (the route
+    is flown in the wander-azimuth frame, or refused over a pole by pipeline.refuse_ned_route)."""
+    from .greatcircle import build_route
+
+    prof = build_route(start, segments)
+    total = sum(s.duration_s for s in segments)
+    n = int(min(MAX_POINTS, max(2, math.ceil(total / GRID_STEP_S) + 1)))
+    t = np.union1d(np.linspace(0.0, total, n), np.clip(prof.speed.x, 0.0, total))
+    h, v = prof.height(t), prof.speed(t)
+    pitch = np.arctan2(prof.height.derivative()(t), v) + prof.pitch_offset(t)
+    checks = [
+        (h < ALT_MIN_M, h, "altitude", "m", f"below {ALT_MIN_M:g} m (no ellipsoidal height on earth is that low)"),
+        (h > ALT_MAX_M, h, "altitude", "m",
+         f"above {ALT_MAX_M / 1000:g} km (aircraft envelope; the normal-gravity height series is a near-earth expansion)"),
+        (v > SPEED_MAX_MPS, v, "speed", "m/s", f"above {SPEED_MAX_MPS:g} m/s (Mach 3: no aircraft model applies)"),
+        (np.abs(pitch) > PITCH_MAX_DEG * DEG, np.degrees(pitch), "pitch", "deg",
+         f"beyond |pitch| <= {PITCH_MAX_DEG:g} deg (the Euler angles of truth.csv are singular at 90 deg)"),
+    ]
+    if baro_spec is not None:
+        checks.append(_baro_check(h, baro_spec))
+    _report_first(t, checks, segments, source)
+
+
+def _report_first(t, checks, segments, source) -> None:
+    """Raise the ConfigError of the earliest violation among ``checks`` (bad mask, values, what,
+    unit, why), naming ``source``, the segment and the time."""
     first = None
     for bad, val, what, unit, why in checks:
         if bad.any():

@@ -93,6 +93,9 @@ def filter_config(sc, error_model=None):
         key = "--error-model" if error_model is not None else f"{sc.path or sc.name}: filter.error_model"
         raise ConfigError(f"{key}: {cfg.error_model!r} is not available in the {nf.label} frame ([nav] frame = "
                           f"\"{nf.name}\" has {', '.join(nf.error_models)})")
+    from .scenario import check_frame_features
+
+    check_frame_features(cfg, nf.name, sc.path or sc.name)  # [filter.zupt] etc. with --frame wander (issue 27)
     return cfg
 
 

@@ -194,7 +194,7 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
     return sc
 
 
-def _check_sensors(sc: Scenario) -> None:
+def _check_sensors(sc) -> None:
     """Where the input enters: sensor rates against the IMU rate and the duration, GPS outages
     against the flight, and the flight against the simulator's domain (domain.py, which needs the
     baro spec for the ISA ceiling). Errors name the scenario file and the key."""
@@ -231,7 +231,27 @@ def _check_sensors(sc: Scenario) -> None:
             keep &= ~((epochs >= start) & (epochs < start + dur))  # gps.GpsEvents: start <= t < start + duration
         if not keep.any():
             raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
-    check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    if isinstance(sc, RouteScenario):  # one validation path for both formats (issue 27)
+        from .domain import check_route
+
+        check_route(sc.start, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    else:
+        check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    check_frame_features(sc.filter, sc.nav.frame, path)
+
+
+def check_frame_features(cfg, frame: str, source) -> None:
+    """Refuse the filter features the navigation frame ``frame`` does not have (the wander-azimuth
+    filter has no ZUPT, odometer or lever-arm states yet; navigator.build_filter), naming the
+    scenario ``source`` and the key: at load time for ``[nav] frame``, and again in
+    pipeline.filter_config for ``--frame``."""
+    if frame == "ned":
+        return
+    for table, key, on in (("filter.zupt", "enabled", cfg.zupt.enabled), ("filter.odometer", "enabled", cfg.odometer.enabled),
+                           ("filter", "gps_lever_arm_states", cfg.gps_lever_arm_states)):
+        if on:
+            raise ConfigError(f'{where(source, table, key)}: true is not available with the navigation frame "{frame}" '
+                              f'([nav] frame or --frame; not in that frame yet: use frame = "ned")')
 
 
 def load_route_scenario(path) -> RouteScenario:
@@ -277,4 +297,5 @@ def load_route_scenario(path) -> RouteScenario:
         build_route(sc.start, sc.segments)
     except ValueError as exc:
         raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
+    _check_sensors(sc)  # the load-time checks of segment scenarios: rates, outages, the flight's domain
     return sc
