@@ -311,8 +311,10 @@ def test_gps_nan_row_dropped_and_sd_checked(tmp_path):
     assert list(gps.columns) == list(GPS_COLUMNS + GPS_SD_COLUMNS)
     df = gps_frame()
     df.loc[3, "sd_east_m"] = -1.0
-    with pytest.raises(LogError, match=r"gps2\.csv: line 5, column 'sd_east_m': -1\.0 is outside \(0, inf\)"):
-        logs.load_gps(write(df, tmp_path / "gps2.csv"))
+    # a negative sd is an implausible accuracy report: the loader keeps the row and the run drops and counts
+    # it as a missing fix (measurements.gps.implausible_sd, issue 27), instead of refusing the whole log
+    gps = logs.load_gps(write(df, tmp_path / "gps2.csv"))
+    assert len(gps) == len(df) and gps["sd_east_m"].iloc[3] == -1.0
 
 
 def test_baro_and_truth_load(tmp_path):

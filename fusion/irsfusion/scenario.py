@@ -97,6 +97,9 @@ class FilterConfig:
             v = getattr(self, name)
             if min(v if isinstance(v, tuple) else (v,)) < 0:
                 raise ValueError(f"{name} must be >= 0 (a standard deviation), got {list(v) if isinstance(v, tuple) else v}")
+        from .sensors.ranges import FILTER, check_ranges
+
+        check_ranges(self, FILTER, "initialization")  # 1e30 m gave NaN positions (docs/spec-ranges.md)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -122,9 +122,8 @@ def _check_latlon(path, df, lines, check_units, vel=True):
 def _check_gps(path, df, lines, check_units):
     _check_latlon(path, df, lines, check_units)
     _check_alt(path, df, lines, check_units)
-    for c in GPS_SD_COLUMNS:
-        if c in df:
-            _range_check(path, df, lines, c, np.nextafter(0.0, 1.0), np.inf, "(0, inf): a standard deviation must be > 0")
+    # a zero or negative sd_*_m is not refused here: the fix is an implausible accuracy report, dropped and
+    # counted as a missing fix by the run (measurements.gps.implausible_sd; README "Fault tolerance", issue 27)
 
 
 def _check_truth(path, df, lines, check_units):

@@ -155,6 +155,22 @@ class InitialSection:
         for k in ("heading_sd_deg", "max_heading_sd_deg", "alignment_search_s", "course_min_speed_mps"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+        from ..domain import ALT_MAX_M, ALT_MIN_M, SPEED_MAX_MPS
+
+        # the domain of the mechanization (domain.py: altitude envelope, Mach 3) and of the angles (issue 27)
+        for k, lo, hi, why in (("lon_deg", -180.0, 360.0, "deg"),
+                               ("alt_m", ALT_MIN_M, ALT_MAX_M, "m (domain.py: no height on earth below, the aircraft "
+                                                               "envelope and the normal-gravity series above)"),
+                               ("vn_mps", -SPEED_MAX_MPS, SPEED_MAX_MPS, "m/s (Mach 3, domain.py)"),
+                               ("ve_mps", -SPEED_MAX_MPS, SPEED_MAX_MPS, "m/s (Mach 3, domain.py)"),
+                               ("vd_mps", -SPEED_MAX_MPS, SPEED_MAX_MPS, "m/s (Mach 3, domain.py)"),
+                               ("roll_deg", -180.0, 180.0, "deg"), ("pitch_deg", -90.0, 90.0, "deg"),
+                               ("yaw_deg", -360.0, 360.0, "deg"), ("heading_deg", -360.0, 360.0, "deg"),
+                               ("heading_sd_deg", 0.0, 180.0, "deg"), ("max_heading_sd_deg", 0.0, 180.0, "deg"),
+                               ("course_min_speed_mps", 0.0, SPEED_MAX_MPS, "m/s (Mach 3, domain.py)")):
+            v = getattr(self, k)
+            if v is not None and not lo <= v <= hi:
+                raise ValueError(f"{k} must be within {lo:g}..{hi:g} {why}, got {v!r}")
 
     def group(self, i):
         g = _GROUPS[i]

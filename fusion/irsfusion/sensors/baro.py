@@ -123,6 +123,9 @@ class BaroSpec:
             raise ValueError(f"qnh_offset_hpa must be within +-200 hPa, got {self.qnh_offset_hpa!r}")
         if not -100.0 < self.temp_offset_k < 100.0:
             raise ValueError(f"temp_offset_k must be within +-100 K, got {self.temp_offset_k!r}")
+        from .ranges import BARO, check_ranges
+
+        check_ranges(self, BARO, "barometric altimeter")  # physical plausibility (docs/spec-ranges.md)
 
     def filter_usable(self):
         """Raise ValueError for a zero white sigma (refused in spec files, not read as "perfect":

@@ -103,6 +103,9 @@ class GpsSpec:
             _check_finite_nonneg(self, ("gm_tau_s",))
         if not isinstance(self.velocity, bool):
             raise ValueError(f"velocity must be true/false, got {self.velocity!r}")
+        from .ranges import GPS, check_ranges
+
+        check_ranges(self, GPS, "GNSS receiver")  # physical plausibility (docs/spec-ranges.md); 1e200 overflowed
 
     def filter_usable(self):
         """Raise ValueError for a zero white sigma. A spec *file* is refused with it (every file can

@@ -56,40 +56,13 @@ from numba import njit
 
 from .. import units
 from ._signal import lfilter as _lfilter
+from .ranges import IMU as IMU_RANGES, check_ranges
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
 
 GYRO_NONLIN = units.PPM / units.DEG  # 1/(rad/s) per ppm/(deg/s) (quadratic coefficient K2)
 ACCEL_NONLIN = units.UG / units.G0**2  # 1/(m/s^2) per ug/g^2 (quadratic coefficient K2)
 
 Vec3 = tuple[float, float, float]
-
-
-# Plausibility ceilings of the spec values, by unit suffix. Each is 100x or more above the worst
-# consumer MEMS datasheet (models/consumer.toml: 360 deg/h bias, 0.84 deg/sqrt(h) ARW, 2400 ug,
-# 10000 ppm, 5000 urad); above them the value is a unit slip, and e.g. an ARW of 1e200 deg/sqrt(h)
-# overflows the noise draws (non-finite increments deep in the filter).
-_UPPER_LIMITS = (
-    ("_deg_rt_h", 600.0, "1 deg/sqrt(s) of angle random walk"),
-    ("_dph_rt_h", 3.6e5, "100 deg/s per sqrt(h)"),
-    ("_dph", 3.6e5, "100 deg/s"),
-    ("_ug_rt_h", 1e6, "1 g per sqrt(h)"),
-    ("_ug_per_g2", 1e6, "1 g per g^2"),
-    ("_ug", 1e6, "1 g"),
-    ("_mps_rt_h", 600.0, "10 m/s per sqrt(s) of velocity random walk"),
-    ("_ppm_per_dps", 1e5, "10 % per deg/s"),
-    ("_ppm", 1e5, "10 %"),
-    ("_urad", 1e5, "0.1 rad"),
-    ("_dps", 100.0, "100 deg/s"),
-    ("_quant_rad", 0.1, "0.1 rad per LSB"),
-    ("_quant_mps", 1.0, "1 m/s per LSB"),
-)
-
-
-def _upper_limit(name):
-    for suffix, lim, what in _UPPER_LIMITS:
-        if name.endswith(suffix):
-            return lim, what
-    return None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,7 +119,8 @@ class ImuSpec:
 
     def validate(self):
         """Raise ValueError naming the key for a negative sigma/time/threshold, a non-finite
-        value, a wrong vector length, or a Gauss-Markov sigma without a correlation time."""
+        value, a wrong vector length, a value outside its physical range (sensors/ranges.py), or a
+        Gauss-Markov sigma without a correlation time."""
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if f.name in ("name", "source"):
@@ -156,18 +130,13 @@ class ImuSpec:
             if "_fixed_" in f.name:
                 if not isinstance(v, tuple) or len(v) != 3 or not all(math.isfinite(x) for x in v):
                     raise ValueError(f"{f.name}: expected 3 finite numbers, got {v!r}")
-                lim = _upper_limit(f.name)
-                if lim is not None and max(abs(x) for x in v) > lim[0]:
-                    raise ValueError(f"{f.name}: {v!r} exceeds {lim[0]:g} ({lim[1]}) in magnitude: not an inertial sensor")
                 continue
             if not math.isfinite(v):
                 raise ValueError(f"{f.name}: must be finite, got {v!r}")
             if v < 0:
                 raise ValueError(f"{f.name}: must be >= 0, got {v!r}")
-            lim = _upper_limit(f.name)
-            if lim is not None and abs(v) > lim[0]:
-                raise ValueError(f"{f.name}: {v!r} is above {lim[0]:g} ({lim[1]}): not an inertial sensor, and the "
-                                 "simulated errors would not be finite")
+        # physical plausibility of every key (sensors/ranges.py, docs/spec-ranges.md with the sources)
+        check_ranges(self, IMU_RANGES, "inertial sensor")
         for sigma, tau in (
             ("gyro_bias_gm_sigma_dph", "gyro_bias_gm_tau_s"),
             ("gyro_scale_instab_ppm", "gyro_scale_instab_tau_s"),
