@@ -420,7 +420,7 @@ def cmd_run(args):
             print(f"aided: mean NEES {a['nees_mean']:.2f} ({a['nees_dof']} states, 95 % band {a['nees_bounds95'][0]:.2f}-"
                   f"{a['nees_bounds95'][1]:.2f}), {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma")
         else:
-            print("aided: NEES not evaluated (it needs [logs] truth)")
+            print("aided: NEES not evaluated (it needs [logs] truth and GPS fixes)")
         print(health_line(a, s))
         _print_resets(a)
     lag = s.get("gps_lag")

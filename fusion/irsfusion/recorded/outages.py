@@ -12,10 +12,10 @@ import numpy as np
 from ..evaluation import outage_stats
 from ..timebase import epoch_index, in_outages
 
-__all__ = ["parse_gps_outages", "outage_windows", "remove_fixes", "outage_report"]
+__all__ = ["parse_gps_outages", "outage_windows", "check_windows", "remove_fixes", "outage_report"]
 
 
-_NUM = r"([0-9]+(?:\.[0-9]*)?|\.[0-9]+)"
+_NUM = r"((?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)"  # also 1e9 notation (issue 27)
 _EXPLICIT_RE = re.compile(rf"^{_NUM}:{_NUM}$")
 _PERIODIC_RE = re.compile(rf"^{_NUM}@{_NUM}(?:\+{_NUM})?$")
 
@@ -38,6 +38,8 @@ def parse_gps_outages(text) -> tuple:
     for it in items:
         if not it:
             raise ValueError(f"--gps-outages {text!r}: empty item (two commas or a trailing comma)")
+        if any(not math.isfinite(float(x)) for x in re.findall(_NUM, it)):
+            raise ValueError(f"--gps-outages item {it!r}: every number must be finite")
         m = _EXPLICIT_RE.match(it)
         if m:
             s, d = float(m.group(1)), float(m.group(2))
@@ -76,6 +78,22 @@ def outage_windows(items, t0: float, t1: float) -> list[tuple[float, float]]:
         if s1 < s0 + d0:
             raise ValueError(f"GPS outages overlap: {s0 - t0:g}+{d0:g} s and {s1 - t0:g} s after the start")
     return wins
+
+
+def check_windows(items, wins, gps_t, t0: float, t1: float) -> None:
+    """ValueError for outages that say nothing about the run over [t0, t1]: an item starting at
+    or after its end, or windows that remove every GPS fix (an "aided" run without GPS; issue 27)."""
+    for it in items:
+        start = it[1] if it[0] == "once" else it[3]
+        if t0 + start >= t1:
+            what = f"{start:g}:{it[2]:g}" if it[0] == "once" else f"{it[1]:g}@{it[2]:g}+{it[3]:g}"
+            raise ValueError(f"item {what} starts {start:g} s after the navigation start, at or after the end of the "
+                             f"run ({t1 - t0:.6g} s after it)")
+    t = np.asarray(gps_t, float)
+    t = t[(t > t0) & (t <= t1)]
+    if len(t) and wins and in_outages(t, wins).all():
+        raise ValueError(f"the outages remove every GPS fix of the run ({len(t)} fixes over {t1 - t0:.6g} s after the "
+                         "navigation start); use --free-only for a free-inertial run")
 
 
 def remove_fixes(gps, wins):

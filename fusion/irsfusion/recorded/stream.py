@@ -21,7 +21,7 @@ from ..jitcache import kernel_array
 from ..logs import LogError
 from ..strapdown import NAV_SIZE, run_free_chunk
 from ..summaries import filter_block
-from .outages import outage_report, outage_windows, remove_fixes
+from .outages import check_windows, outage_report, outage_windows, remove_fixes
 from .truth import MATCH_TOL_S, antenna_vs_fix, interp_nav, truth_errors
 
 __all__ = ["Accumulator", "AidedStream", "free_pass", "gps_lag"]
@@ -275,10 +275,18 @@ class AidedStream:
         except ValueError as exc:
             raise ConfigError(f"--gps-outages: {exc}") from None
 
+    def _check_windows(self, t1):
+        wins = self._windows(t1)
+        try:
+            check_windows(self.items, wins, self.gps["t_s"].to_numpy(), self.t0, t1)
+        except ValueError as exc:
+            raise ConfigError(f"--gps-outages: {exc}") from None
+        return wins
+
     def check(self, t0, t1):
         """The outage and baro checks of :meth:`finish` for a run over [t0, t1] known upfront."""
         self.t0 = t0
-        self._windows(t1)
+        self._check_windows(t1)
         if self.baro is not None:
             b = self.baro[(self.baro.t_s > t0 + MATCH_TOL_S) & (self.baro.t_s <= t1 + MATCH_TOL_S)]
             _check_baro_inside(self.rf, b, self.baro_all, t0, t1)
@@ -357,7 +365,7 @@ class AidedStream:
         lay = setup.layout
         acc = self.acc.finish()
         inside = (lambda df: df[(df.t_s > self.t0 + MATCH_TOL_S) & (df.t_s <= t_end + MATCH_TOL_S)].reset_index(drop=True))
-        wins = self._windows(t_end)
+        wins = self._check_windows(t_end)  # a streamed run: its end known only now, still before any output
         g, removed = remove_fixes(inside(self.gps), wins)
         b = inside(self.baro) if self.baro is not None else None
         _check_baro_inside(rf, b, self.baro_all, self.t0, t_end)
