@@ -68,6 +68,19 @@ def positive_float(text: str) -> float:
     return v
 
 
+#: --output-rate-hz above this is a unit slip (5x the 2000-Hz IMU-rate limit of a scenario, scenario.ImuConfig;
+#: a rate between the IMU rate and it writes every IMU sample, outputs.decimation_step).
+MAX_OUTPUT_RATE_HZ = 1e4
+
+
+def output_rate_type(text: str) -> float:
+    v = nonnegative_float(text)
+    if v > MAX_OUTPUT_RATE_HZ:
+        raise argparse.ArgumentTypeError(f"must be <= {MAX_OUTPUT_RATE_HZ:g} Hz (above any IMU rate; 0 writes every IMU "
+                                         f"sample), got {text!r}")
+    return v
+
+
 def parse_scheduler(text: str) -> tuple[str, str, int]:
     """``[scheme://]host:port`` -> (scheme, host, port); scheme tcp (default), tls, ws or wss."""
     s = text.strip()
@@ -105,7 +118,7 @@ def report_output_type(text: str) -> str:
 def _types():
     from .outdir import out_argument
 
-    return {"seed": seed_type, "output_rate_hz": nonnegative_float, "workers": positive_int, "chunk_rows": positive_int,
+    return {"seed": seed_type, "output_rate_hz": output_rate_type, "workers": positive_int, "chunk_rows": positive_int,
             "runs": positive_int, "decimate_s": positive_float, "scheduler": scheduler_type, "out": out_argument}
 
 
@@ -194,6 +207,10 @@ def preflight(args) -> None:
     from .scenario import load_scenario
 
     sc = load_scenario(source)
+    dec = getattr(args, "decimate_s", None)
+    if cmd == "montecarlo" and dec is not None and dec > sc.duration_s:  # the statistics grid would be empty (issue 27)
+        raise ConfigError(f"--decimate-s {dec:g}: above the {sc.duration_s:g} s flight of {source or sc.name}; the grid of "
+                          "the statistics needs at least one epoch inside it")
     if getattr(args, "out", None) is not None:  # outputs never over the scenario's inputs (issue 18)
         from .checks import refuse_outputs_over_inputs, scenario_inputs
 

@@ -222,17 +222,15 @@ def _check_sensors(sc) -> None:
                               f"{total:g} s flight (the first comes 1/rate_hz = {1 / spec.rate_hz:g} s after the start)")
     if "gps" in specs:
         rate = specs["gps"].rate_hz
-        epochs = np.arange(1, int(np.floor(total * rate + 1e-9)) + 1) / rate
-        keep = np.ones(epochs.size, bool)
-        for i, (start, dur) in enumerate(sc.gps.outages):
+        n_epochs = int(np.floor(total * rate + 1e-9))  # epochs k / rate, k = 1..n_epochs (no array: a 1e12-s
+        for i, (start, dur) in enumerate(sc.gps.outages):  # flight is refused by the memory estimate, issue 27)
             if start >= total:
                 raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: starts at {start:g} s, at or after the end of the "
                                   f"{total:g} s flight")
-            if start <= epochs[0] and start + dur >= total:
+            if start <= 1.0 / rate and start + dur >= total:
                 raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: {start:g}..{start + dur:g} s covers the whole "
                                   f"{total:g} s flight (no GPS fix left; set [gps] enabled = false for a free-inertial run)")
-            keep &= ~((epochs >= start) & (epochs < start + dur))  # gps.GpsEvents: start <= t < start + duration
-        if not keep.any():
+        if not _epoch_left(n_epochs, rate, sc.gps.outages):
             raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
     if isinstance(sc, RouteScenario):  # one validation path for both formats (issue 27)
         from .domain import check_route
@@ -241,6 +239,21 @@ def _check_sensors(sc) -> None:
     else:
         check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
     check_frame_features(sc.filter, sc.nav.frame, path)
+
+
+def _epoch_left(n_epochs: int, rate: float, outages) -> bool:
+    """Whether a GPS epoch k / rate (k = 1..n_epochs) lies outside every outage window
+    start <= t < start + duration (gps.GpsEvents), found by walking the sorted windows."""
+    k = 1  # the first epoch not yet known to be inside a window
+    for start, dur in sorted(outages):
+        if k > n_epochs:
+            break
+        if k / rate < start:
+            return True
+        k = max(k, int(np.ceil((start + dur) * rate - 1e-9)))  # the first epoch at or after the window's end
+        while k / rate < start + dur:
+            k += 1
+    return k <= n_epochs
 
 
 def check_frame_features(cfg, frame: str, source) -> None:
