@@ -264,7 +264,8 @@ def _cmd_report(args, stack):
         from .checks import refuse_outputs_over_inputs, scenario_inputs
 
         refuse_outputs_over_inputs(scenario_inputs(sc, args.imu), run_dir, [("-o", pdf)], option="run folder")
-        _run_compare_and_write(args, sc, run_dir, p, before_write=lambda: folder(run_dir, keep=False))
+        folder(run_dir, keep=False)  # the run folder's lock from the start of the run, not only while writing (issue 27)
+        _run_compare_and_write(args, sc, run_dir, p)
     from .report import build_report
 
     p(f"building {pdf}")
