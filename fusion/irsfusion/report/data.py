@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -237,6 +238,35 @@ def read_summary(run_dir, what: str = "run directory") -> tuple[Path, Path, dict
                           "(a garbled file)") from None
 
 
+def check_own_files(run_dir, names) -> None:
+    """Refuse report inputs that are not the files the run wrote: a folder with a manifest
+    (outdir.MANIFEST: size and modification time of each file written) whose ``aided.csv`` was
+    copied in from another run (another seed) would be drawn against a truth and summary it does
+    not belong to (issue 27). Inside the report's own transaction the folder is a temporary copy:
+    a hard link of the run's file is checked against the run folder's manifest, a file this
+    command has just written is its own. A folder without a manifest is not checked."""
+    from .. import outdir
+
+    run_dir = Path(run_dir)
+    for name in names:
+        p = run_dir / name
+        real = outdir.unstaged(p)
+        if real != p:  # a transaction's temporary folder
+            try:
+                carried = real.is_file() and os.path.samefile(p, real)
+            except OSError:
+                carried = False
+            if not carried:
+                continue  # written by this command
+        own = outdir.read_manifest(real.parent)
+        if not own:
+            continue
+        if name in outdir.foreign_files(real.parent):
+            raise ReportError(f"report: {real}: not the file the run wrote ({outdir.MANIFEST} records another size or "
+                              "modification time): it comes from another run (another seed?) or was edited; rerun the "
+                              f"command that wrote {real.parent}")
+
+
 def load_run(run_dir, max_points: int = 5000) -> RunData:
     """Read a run directory (see :data:`REQUIRED_FILES`); raise before drawing if anything lacks."""
     from ..tablefile import locate
@@ -247,6 +277,8 @@ def load_run(run_dir, max_points: int = 5000) -> RunData:
     optional = {name: (read_csv(run_dir / name, cols) if locate(run_dir / name).is_file() else None)
                 for name, cols in OPTIONAL_FILES.items()}
     check_spans({**frames, **optional}, summary, run_dir)
+    check_own_files(run_dir, ["summary.json"] + [locate(run_dir / n).name for n in (*frames, *optional)
+                                                  if locate(run_dir / n).is_file()])
     return RunData(
         run_dir=run_dir, summary=summary,
         truth=frames["truth.csv"], free=frames["free.csv"], aided=frames["aided.csv"],
