@@ -14,6 +14,72 @@ import tempfile
 import numpy as np
 
 _KEYS = ("grid_rows", "p_prior_prop", "phi", "p_after_prop", "upd_rows", "upd_c")
+PREFIX = ".irsfusion-smoother-"  # spill directories: <spill_dir>/.irsfusion-smoother-XXXX
+OWNER_LOCK = "owner.lock"  # flock-ed by the live store; the kernel releases it when its process dies
+#: a spill directory without an owner lock (written before the lock existed) older than this is a leftover
+UNLOCKED_AGE_S = 3600.0
+
+
+def _hold(path):
+    """Open and flock ``path`` for the store's lifetime (None where flock does not exist)."""
+    try:
+        import fcntl
+    except ImportError:
+        return None
+    tmp = path + ".new"
+    fd = os.open(tmp, os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.rename(tmp, path)  # visible only once locked: remove_leftovers never takes a live store's lock
+    return fd
+
+
+def remove_leftovers(spill_dir) -> list[str]:
+    """Remove the spill directories that killed runs left in ``spill_dir`` (SIGKILL, power loss:
+    close() never ran): those whose owner lock can be taken (its process is gone), and those
+    without one older than UNLOCKED_AGE_S. One note names what was removed (issue 27); a live
+    run's directory (its lock held) is left alone. Returns the names removed."""
+    import time
+    import warnings
+
+    try:
+        import fcntl
+    except ImportError:
+        return []
+    removed, freed = [], 0
+    for name in sorted(os.listdir(spill_dir)):
+        d = os.path.join(spill_dir, name)
+        if not name.startswith(PREFIX) or not os.path.isdir(d) or os.path.islink(d):
+            continue
+        try:
+            fd = os.open(os.path.join(d, OWNER_LOCK), os.O_RDWR)
+        except FileNotFoundError:
+            try:
+                dead = time.time() - os.stat(d).st_mtime > UNLOCKED_AGE_S
+            except OSError:
+                continue
+            fd = None
+        except OSError:
+            continue
+        else:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                dead = True
+            except OSError:  # held: a run is using it
+                dead = False
+        try:
+            if dead:
+                freed += sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(d) for f in fs)
+                shutil.rmtree(d, ignore_errors=True)
+                removed.append(name)
+        finally:
+            if fd is not None:
+                os.close(fd)
+    if removed:
+        from ..logs import LogWarning
+
+        warnings.warn(f"{spill_dir}: removed {len(removed)} smoother spill folder(s) left by a killed run "
+                      f"({', '.join(removed)}; {freed / 2**20:.1f} MB)", LogWarning, stacklevel=2)
+    return removed
 
 
 class ForwardStore:
@@ -27,9 +93,12 @@ class ForwardStore:
         self.nbytes = 0
         self.n_chunks = 0
         self.p_end = None
+        self._lock_fd = None
         if spill_dir is not None:
             os.makedirs(spill_dir, exist_ok=True)
-            self.dir = tempfile.mkdtemp(prefix=".irsfusion-smoother-", dir=spill_dir)
+            remove_leftovers(spill_dir)
+            self.dir = tempfile.mkdtemp(prefix=PREFIX, dir=spill_dir)
+            self._lock_fd = _hold(os.path.join(self.dir, OWNER_LOCK))
 
     def buffers(self, n_grid: int, n_baro: int, n: int):
         """Buffers of one chunk for the compiled loop: (count (1,), grid rows, P before,
@@ -75,6 +144,9 @@ class ForwardStore:
         if self.dir is not None:
             shutil.rmtree(self.dir, ignore_errors=True)
             self.dir = None
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # releases the owner's flock
+            self._lock_fd = None
 
     def __enter__(self):
         return self
