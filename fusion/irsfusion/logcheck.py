@@ -21,7 +21,8 @@ cannot see and why.
 4. GPS altitude in feet: the GPS vertical velocity vd_mps (Doppler, unaffected by the altitude
    column's unit) integrated over climbs and descents against the alt_m change: a slope of 3.28
    means feet. With a baro log the existing GPS-vs-baro comparison (logs.check_altitude_units)
-   then tells whether the baro is in feet too.
+   then tells whether the baro is in feet too. The truth log gets the same test (its alt_m against
+   its own vd_mps): a truth in feet would make every vertical error and NEES meaningless.
 """
 
 from __future__ import annotations
@@ -207,8 +208,9 @@ def _check_course(imu, gps):
             "mirrors the vertical); or set [logs] check_units = false")
 
 
-def _check_gps_feet(gps, baro):
-    if "vd_mps" not in gps:
+def _check_gps_feet(gps, baro, what="GPS"):
+    """Also the truth log (``what`` = "truth"): its alt_m against its own vd_mps (issue 27)."""
+    if "vd_mps" not in gps or "alt_m" not in gps:
         return
     t, h, vd = gps["t_s"].to_numpy(), gps["alt_m"].to_numpy(), gps["vd_mps"].to_numpy()
     if len(t) < 10:
@@ -220,18 +222,20 @@ def _check_gps_feet(gps, baro):
         return
     slope = float(dh @ dc / (dc @ dc))
     if FT_RATIO_BAND[0] < slope < FT_RATIO_BAND[1]:
-        src = gps.attrs.get("source", "GPS log")
+        src = gps.attrs.get("source", f"{what} log")
         also = (f"; the baro log {baro.attrs.get('source', '')} agrees with it, so it is in feet too"
                 if baro is not None else "")
         raise LogError(
-            f"{src}: column 'alt_m' changes {slope:.3g} x as fast as the GPS vertical velocity vd_mps says (over "
+            f"{src}: column 'alt_m' changes {slope:.3g} x as fast as the {what} vertical velocity vd_mps says (over "
             f"{np.abs(dc).sum():.0f} m of climbs and descents; 1 m = 3.281 ft): the altitude is likely in feet (multiply "
             f"by 0.3048){also}; or set [logs] check_units = false")
 
 
-def check_logs(imu, gps, baro, imu_spec) -> None:
+def check_logs(imu, gps, baro, imu_spec, truth=None) -> None:
     """Run the checks of the module docstring on an ImuLog (body axes, common time base), the
-    GPS and baro frames and the run file's IMU spec; LogError naming the file and columns."""
+    GPS, baro and truth frames and the run file's IMU spec; LogError naming the file and columns."""
+    if truth is not None and len(truth) >= 10:
+        _check_gps_feet(truth, None, "truth")  # the truth's altitude against its own vd_mps (check 4)
     if len(imu) < 10 or len(gps) < 2:
         return
     _check_gps_feet(gps, baro)

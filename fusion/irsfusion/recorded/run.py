@@ -118,7 +118,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     if rf.logs.check_units:  # unit checks on every log, not only inside the alignment (logcheck.py)
         from ..logcheck import check_logs
 
-        check_logs(inp.whole if inp.whole is not None else head_log, gps, inp.baro, rf.imu_spec)
+        check_logs(inp.whole if inp.whole is not None else head_log, gps, inp.baro, rf.imu_spec, inp.truth)
     t0 = float(head.T[0])
     if inp.whole is None and gps["t_s"].iloc[-1] < t0:
         logs.check_overlap(head_log, gps)
