@@ -231,6 +231,39 @@ def _check_gps_feet(gps, baro, what="GPS"):
             f"by 0.3048){also}; or set [logs] check_units = false")
 
 
+ODO_MIN_SPEED_MPS = 2.0  # GPS speeds above this enter the odometer comparison
+ODO_KMH_BAND = (3.0, 4.3)  # odometer / GPS speed of a log in km/h: 3.6
+
+
+def check_odometer(odo, gps) -> str:
+    """The odometer's speed against the GPS ground speed sqrt(vn^2 + ve^2) at the odometer times
+    (fixes faster than ODO_MIN_SPEED_MPS): the least-squares slope is about 1 for a good log, -1 for
+    a sign-flipped one (speed negative forward), 3.6 for km/h. Returns a warning ('' when none),
+    issued by the caller as a note (the filter would reject most updates, seen only in the counts)."""
+    if odo is None or "vn_mps" not in gps or len(odo) < 10 or len(gps) < 10:
+        return ""
+    tg = gps["t_s"].to_numpy()
+    sg = np.hypot(gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy())
+    t, v = odo["t_s"].to_numpy(), odo["speed_mps"].to_numpy()
+    inside = (t >= tg[0]) & (t <= tg[-1])
+    g = np.interp(t[inside], tg, sg)
+    v = v[inside]
+    fast = g > ODO_MIN_SPEED_MPS
+    if fast.sum() < 10:
+        return ""
+    slope = float(v[fast] @ g[fast] / (g[fast] @ g[fast]))
+    src = odo.attrs.get("source", "odometer log")
+    if slope < -0.5:
+        return (f"{src}: column 'speed_mps' is {slope:.3g} x the GPS ground speed (over {int(fast.sum())} samples above "
+                f"{ODO_MIN_SPEED_MPS:g} m/s): the sign looks flipped (forward must be positive); the filter will reject "
+                "most odometer updates")
+    if ODO_KMH_BAND[0] < slope < ODO_KMH_BAND[1]:
+        return (f"{src}: column 'speed_mps' is {slope:.3g} x the GPS ground speed (over {int(fast.sum())} samples above "
+                f"{ODO_MIN_SPEED_MPS:g} m/s): it looks like km/h labelled m/s (divide by 3.6); the filter will reject "
+                "most odometer updates")
+    return ""
+
+
 def check_logs(imu, gps, baro, imu_spec, truth=None) -> None:
     """Run the checks of the module docstring on an ImuLog (body axes, common time base), the
     GPS, baro and truth frames and the run file's IMU spec; LogError naming the file and columns."""

@@ -119,6 +119,13 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
         from ..logcheck import check_logs
 
         check_logs(inp.whole if inp.whole is not None else head_log, gps, inp.baro, rf.imu_spec, inp.truth)
+        from ..logcheck import check_odometer
+
+        odo_warning = check_odometer(inp.odometer, gps)
+        if odo_warning:
+            import warnings
+
+            warnings.warn(odo_warning, logs.LogWarning, stacklevel=2)
     t0 = float(head.T[0])
     if inp.whole is None and gps["t_s"].iloc[-1] < t0:
         logs.check_overlap(head_log, gps)
