@@ -137,7 +137,7 @@ def markdown() -> str:
     for kind, table in TABLES.items():
         out += [f"### [{kind}]", "", "| key | range | why (source) |", "|---|---|---|"]
         for name, r in table.items():
-            rng = f"0 or {r.lo:g} .. {r.hi:g}" if r.lo > 0 else f"|value| <= {r.hi:g}"
+            rng = f"0 or {r.lo:g} .. {r.hi:g}" if r.lo > 0 else f"magnitude <= {r.hi:g}"
             why = r.why + (f"; floor: {r.lo_why}" if r.lo > 0 else "")
             out.append(f"| `{name}` | {rng} | {why} |")
         out.append("")
