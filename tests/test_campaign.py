@@ -157,6 +157,20 @@ def car_run_row(odometer_edit):
     return build
 
 
+def kfgins_degrees_row(c: Ctx):
+    """argv: the demo log's KF-GINS files (examples/demo_run_kfgins.toml) with imu.txt's angle
+    increments written in degrees."""
+    logs_dir = c.fixture("demo_logs") / "kfgins"
+    a = np.loadtxt(logs_dir / "imu.txt")
+    a[:, 1:4] = np.degrees(a[:, 1:4])
+    np.savetxt(c.tmp / "imu.txt", a, fmt="%.12g")
+    text = (ROOT / "examples" / "demo_run_kfgins.toml").read_text()
+    text = _edit(text, 'imu = "kfgins/imu.txt"', f'imu = "{c.tmp / "imu.txt"}"')
+    text = _edit(text, 'gnss = "kfgins/gnss.txt"', f'gnss = "{logs_dir / "gnss.txt"}"')
+    text = _edit(text, 'truth = "kfgins/truth.nav"', f'truth = "{logs_dir / "truth.nav"}"')
+    return ["run", c.write("run.toml", text), "--out", c.out, "--quiet"]
+
+
 def _baro_step(df):  # +100 m from t = 200 s (a baro that jumps: the reset to it)
     df.loc[df.t_s >= 200.0, "alt_m"] += 100.0
 
@@ -352,6 +366,9 @@ ROWS = [
         demo_run_row(edit_log=("gps", _sd_zero_negative)), 0,
         ("GPS: 21 fixes with an implausible accuracy report", "zero or negative) taken as missing",
          "gps_pos 579 accepted"), True),
+    Row("KF-GINS IMU in degrees (refused with a 'vehicle was turning' message)", kfgins_degrees_row, 2,
+        ("imu.txt: columns dtheta_x_rad/dtheta_y_rad/dtheta_z_rad", "57.3 x the earth rate", "degrees labelled radians"),
+        False),
     Row("[initial] alt_m = 1e7 (blamed on acceleration)",
         demo_run_row(edit_run=_initial("lat_deg = 36.702064\nlon_deg = 3.228181\nalt_m = 1e7")), 2,
         ("run.toml: initial: alt_m must be within -1000..30000 m", "10000000.0"), False),
@@ -424,7 +441,7 @@ def test_campaign_row(row, tmp_path, request, capsys):
 
 def test_row_count():
     """The closing note of issue 27 states this count."""
-    assert len(ROWS) == 37
+    assert len(ROWS) == 38
 
 
 # ---- the plausibility ranges: no bundled file refused, the reference in the docs ----------------------

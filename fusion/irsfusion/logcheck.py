@@ -45,6 +45,7 @@ COURSE_MIN_SPEED_MPS = 10.0
 COURSE_BASE_S = 10.0  # course samples this far apart (1-Hz GPS noise over a >= 100 m chord: ~2 deg)
 COURSE_MIN_TURN_DEG = 20.0  # total course change needed for the slope
 CLIMB_MIN_M = 100.0  # total vertical motion needed for the feet test
+POS_SPEED_BASE_S = 30.0  # GPS speed from positions (no velocity columns): fixes this far apart
 
 
 def _gps_speed(gps):
@@ -52,10 +53,14 @@ def _gps_speed(gps):
     t = gps["t_s"].to_numpy()
     if "vn_mps" in gps:
         return t, np.hypot(gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy())
+    # position differences over POS_SPEED_BASE_S: over 1 s the noise of SPS fixes (2.9 m per axis) alone makes
+    # ~4 m/s and no window would be still (a KF-GINS gnss.txt has no velocity; issue 27); over 30 s it is 0.14 m/s
     la, lo = np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy())
-    d = np.hypot(np.diff(la) * 6371000.0, np.diff(lo) * 6371000.0 * np.cos(la[:-1]))
-    dtt = np.maximum(np.diff(t), 1e-9)
-    return 0.5 * (t[1:] + t[:-1]), d / dtt
+    m = max(1, int(round(POS_SPEED_BASE_S / max(float(np.median(np.diff(t))) if len(t) > 1 else 1.0, 1e-9))))
+    m = min(m, max(1, len(t) - 1))
+    d = np.hypot((la[m:] - la[:-m]) * 6371000.0, (lo[m:] - lo[:-m]) * 6371000.0 * np.cos(la[:-m]))
+    dtt = np.maximum(t[m:] - t[:-m], 1e-9)
+    return 0.5 * (t[m:] + t[:-m]), d / dtt
 
 
 def _still_period(imu, gps=None):
@@ -120,7 +125,8 @@ def _check_still(imu, gps, spec):
             f"{imu.source}: columns {gyro}: over the still period {t0:.1f}..{t1:.1f} s the mean rotation rate is "
             f"{wn:.4g} rad/s, {wn / OMEGA_IE:.3g} x the earth rate {OMEGA_IE:.4g} rad/s, above the {bound:.3g} rad/s that "
             f"the earth rate and the [imu] spec {spec.name!r} bias allow (5 sigma); read as deg/s it is {wn * DEG:.3g} rad/s, "
-            "which fits: the gyro is likely in deg/s labelled rad/s (multiply by pi/180); or set [logs] check_units = false")
+            f"which fits: the gyro is likely in {'deg/s labelled rad/s' if imu.kind != 'increments' else 'degrees labelled radians'} "
+            "(multiply by pi/180); or set [logs] check_units = false")
     # 3a: the vertical earth-rate component W sin(lat) against the GPS latitude
     s_imu = float(w @ up) / OMEGA_IE
     s_sd = 5.0 * sd / OMEGA_IE + 0.02  # 5 sigma of the bias along u, + 0.02 for the levelling / motion residue
