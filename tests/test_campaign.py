@@ -396,6 +396,10 @@ ROWS = [
         ("--gps-outages: the outages remove every GPS fix of the run", "--free-only"), False),
     Row("--gps-outages after the log's end", demo_run_row(extra=("--gps-outages", "2000:60")), 2,
         ("--gps-outages: item 2000:60 starts 2000 s after the navigation start, at or after the end of the run",), False),
+    Row("IMU axes declared x,y,z for a y,x,-z mount (attitude 180 deg off, no warning)",
+        demo_run_row(edit_run=lambda t: _edit(t, 'axes = ["y", "x", "-z"]', 'axes = ["x", "y", "z"]')), 0,
+        ("run.toml: imu.axes = ['x', 'y', 'z']: the alignment finds the vehicle upside down (roll -178",
+         "axes mapping is likely wrong"), True),
     Row("truth log in feet: unit-checked",
         demo_run_row(edit_log=("truth", lambda d: d.__setitem__("alt_m", d.alt_m / 0.3048))), 2,
         ("truth.csv: column 'alt_m' changes 3.28 x as fast as the truth vertical velocity", "feet"), False),
@@ -441,7 +445,7 @@ def test_campaign_row(row, tmp_path, request, capsys):
 
 def test_row_count():
     """The closing note of issue 27 states this count."""
-    assert len(ROWS) == 38
+    assert len(ROWS) == 39
 
 
 # ---- the plausibility ranges: no bundled file refused, the reference in the docs ----------------------

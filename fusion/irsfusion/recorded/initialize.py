@@ -281,6 +281,13 @@ def _init_aligned(rf, head, gps, mode, st):
                 "heading_source": res.heading_source, "gyrocompass_refused": refused,
                 "mean_f_b_mps2": list(res.mean_f_b), "mean_w_b_dph": [x / DPH for x in res.mean_w_b],
                 "gps_course": st.course}
+    if abs(res.roll) > math.pi / 2:  # the axes mapping against gravity (issue 27): body z must point down at rest
+        import warnings
+
+        warnings.warn(f"{rf.path}: imu.axes = {list(rf.imu.axes)}: the alignment finds the vehicle upside down (roll "
+                      f"{math.degrees(res.roll):.1f} deg: the mean specific force {np.round(res.mean_f_b, 2).tolist()} "
+                      "m/s^2 points along body +z, down, where at rest it points up); the [imu] axes mapping is likely wrong "
+                      '(a z-up sensor needs "-z"; body axes are forward, right, down)', logs.LogWarning, stacklevel=2)
 
 
 def _gps_velocity(rf, gps, st, t_nav):
