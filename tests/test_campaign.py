@@ -171,6 +171,19 @@ def kfgins_degrees_row(c: Ctx):
     return ["run", c.write("run.toml", text), "--out", c.out, "--quiet"]
 
 
+def _jitter_recovered(c: Ctx) -> bool:
+    """The jittered log's solution is the clean log's: the free-inertial horizontal RMS within 2 %
+    and the aided one within 5 % of the clean run's (7.12 m and 1.64 m over the 600 s; measured
+    0.2 % and 1.5 % off: the stamps' own 1-ms error moves the comparison times). With the raw
+    jittered intervals the free-inertial run drifted 55 m horizontally and 4.9 km vertically. (The
+    free vertical channel is unstable and its RMS depends on the jitter's draw by +-15 %: not used.)"""
+    import json
+
+    s = json.loads((c.out / "summary.json").read_text())
+    return (abs(s["free"]["horizontal_error_m"]["rms"] / 7.12 - 1) < 0.02
+            and abs(s["aided"]["horizontal_error_m"]["rms"] / 1.644 - 1) < 0.05)
+
+
 def _baro_step(df):  # +100 m from t = 200 s (a baro that jumps: the reset to it)
     df.loc[df.t_s >= 200.0, "alt_m"] += 100.0
 
@@ -366,6 +379,11 @@ ROWS = [
         demo_run_row(edit_log=("gps", _sd_zero_negative)), 0,
         ("GPS: 21 fixes with an implausible accuracy report", "zero or negative) taken as missing",
          "gps_pos 579 accepted"), True),
+    Row("+-1 ms IMU stamp jitter (refused as 'no stationary period')",
+        demo_run_row(edit_log=("imu", lambda d: d.__setitem__("t_s", d.t_s + np.random.default_rng(27).uniform(
+            -1e-3, 1e-3, len(d))))), 0,
+        ("imu.csv: the time stamps jitter by up to ", "a time-tag jitter", "regular grid under the stamps",
+         "alignment over "), True, after=_jitter_recovered),
     Row("KF-GINS IMU in degrees (refused with a 'vehicle was turning' message)", kfgins_degrees_row, 2,
         ("imu.txt: columns dtheta_x_rad/dtheta_y_rad/dtheta_z_rad", "57.3 x the earth rate", "degrees labelled radians"),
         False),
@@ -445,7 +463,7 @@ def test_campaign_row(row, tmp_path, request, capsys):
 
 def test_row_count():
     """The closing note of issue 27 states this count."""
-    assert len(ROWS) == 39
+    assert len(ROWS) == 40
 
 
 # ---- the plausibility ranges: no bundled file refused, the reference in the docs ----------------------

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from ..columns import (
     IMU_INC_COLUMNS,
@@ -136,6 +137,47 @@ def _nominal_dt(t):
     return float(np.median(np.diff(t[: NOMINAL_WINDOW + 1])))
 
 
+#: time-tag jitter (issue 27): every interval within this fraction of the nominal one, and consecutive
+#: intervals anti-correlated below TAG_JITTER_R (a stamp error e_k gives dt_k = T + e_k - e_{k-1}: lag-1
+#: correlation -1/2 for white e; a sampling-interval variation is uncorrelated or positively correlated)
+TAG_JITTER_FRAC = 0.25
+TAG_JITTER_R = -0.35
+
+
+def _tag_jitter(t, nominal):
+    """(max |dt - nominal|, lag-1 correlation, mean interval) of the first intervals when they show
+    a time-tag jitter (the stamps scatter about a regular grid while the sensor samples regularly),
+    else None."""
+    w = t[: NOMINAL_WINDOW + 1]
+    dev = np.diff(w) - nominal
+    if len(dev) < 20 or not np.std(dev) > 1e-6 * nominal or np.max(np.abs(dev)) > TAG_JITTER_FRAC * nominal:
+        return None
+    r = float(np.corrcoef(dev[:-1], dev[1:])[0, 1])
+    return (float(np.max(np.abs(dev))), r, float((w[-1] - w[0]) / (len(w) - 1))) if r < TAG_JITTER_R else None
+
+
+#: gains of the grid-tracking loop (an alpha-beta tracker on the stamps, Bar-Shalom, Li & Kirubarajan,
+#: Estimation with Applications to Tracking and Navigation, 2001, Ch. 6; beta = alpha^2 / 4, well damped):
+#: the grid's interval noise is ~alpha x the stamp jitter (2 us for 1 ms: the gravity term g dt of the
+#: mechanization then errs by 2e-4 relative), its sum follows the stamps without drift
+GRID_ALPHA = 0.002
+GRID_BETA = GRID_ALPHA**2 / 4.0
+
+
+@njit(cache=True)
+def _track_grid(t, g_prev, period):
+    """The regular grid under jittered stamps ``t``: g_k = g_{k-1} + T + alpha r_k, T += beta r_k,
+    r_k = t_k - (g_{k-1} + T) (an alpha-beta tracker); returns (grid, last grid point, period)."""
+    g = np.empty(t.size)
+    for k in range(t.size):
+        pred = g_prev + period
+        r = t[k] - pred
+        g_prev = pred + GRID_ALPHA * r
+        period += GRID_BETA * r
+        g[k] = g_prev
+    return g, g_prev, period
+
+
 ON_NONFINITE = ("error", "drop")
 _INC_NONFINITE_WHY = ("; a dropped increment loses the motion of its interval, so an increment log with a non-finite "
                       'sample is refused (the run file\'s [imu] on_nonfinite = "drop" drops it and reports it)')
@@ -187,6 +229,16 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
                     f"{_loc(path, lines[k], 't_s')}: IMU gap of {_num(dt[k])} s from t = {float(prev[k])!r} s (line "
                     f"{prev_lines[k]}) to t = {float(t[k])!r} s exceeds max_gap_s = {max_gap_s:g} s"
                 )
+        if state.get("jitter") is not None:  # time-tag jitter: the intervals of a tracked regular grid
+            near = np.abs(dt - nominal) <= TAG_JITTER_FRAC * nominal
+            g_prev, period = state.get("grid", (t[0] - nominal, state["jitter"][2]))
+            grid, g_last, period = _track_grid(t, float(g_prev), float(period))
+            state["grid"] = (g_last, period)
+            dt_grid = np.diff(np.concatenate([[g_prev], grid]))
+            state["n_jitter"] = state.get("n_jitter", 0) + int(np.count_nonzero(near))
+            dt = np.where(near, dt_grid, dt)
+            if state["prev_t"] is None:
+                dt[0] = nominal
         gap = (dt > GAP_FACTOR * nominal) | after
         missing = (dt > GAP_FACTOR * nominal) & ~after  # samples absent from the file (not dropped here)
         if missing.any():
@@ -225,6 +277,9 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
             kept = tuple(np.concatenate(x) for x in zip(*buf))
             buf = []
             state["nominal"] = _nominal_dt(kept[0][:, 0])
+            state["jitter"] = _tag_jitter(kept[0][:, 0], state["nominal"])
+            if state["jitter"] is not None:  # the median of jittered intervals is biased: the mean interval
+                state["nominal"] = state["jitter"][2]
             out = emit(*kept)
             if check_units:
                 stats.check(path, cols)  # early check on the first block; repeated at the end
@@ -237,7 +292,15 @@ def _imu_process(blocks, source, kind, cols, max_gap_s, axes, check_units, on_no
         if len(kept[0]) < 2:
             raise LogError(f"{path}: fewer than 2 valid IMU samples ({len(kept[0])} kept); cannot form an interval")
         state["nominal"] = _nominal_dt(kept[0][:, 0])
+        state["jitter"] = _tag_jitter(kept[0][:, 0], state["nominal"])
+        if state["jitter"] is not None:  # the median of jittered intervals is biased: the mean interval
+            state["nominal"] = state["jitter"][2]
         yield emit(*kept)
+    if state.get("jitter") is not None:  # a correct, reported recovery
+        warnings.warn(f"{path}: the time stamps jitter by up to {state['jitter'][0] * 1e3:.3g} ms about the nominal "
+                      f"{_num(state['nominal'])} s interval with consecutive intervals anti-correlated (r = "
+                      f"{state['jitter'][1]:.2f}: a time-tag jitter, the sampling itself regular); the intervals of "
+                      f"{state.get('n_jitter', 0)} rows taken from the regular grid under the stamps", LogWarning, stacklevel=2)
     if check_units:
         stats.check(path, cols)
     if state["n_gaps"]:  # repaired: the next row spans the gap (rate x true interval, or the increment as given)
