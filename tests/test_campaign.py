@@ -205,18 +205,26 @@ def _env():
     return {**os.environ, "PYTHONPATH": SRC + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
+# the console script's own start (irsfusion/bin: ``from irsfusion.cli import main``, a few ms: the package and
+# cli.py import nothing heavy), then a line on stdout when main() is about to run
+_CHILD = ("import sys; from irsfusion.cli import main; print('ready', flush=True); "
+          "sys.exit(main(sys.argv[1:]))")
+
+
 def ctrl_c_row(c: Ctx):
-    """SIGINT at 0.1..0.5 s after the start (the imports of the first half second): exit 130 and
-    one line each time, never a traceback and never a finished run."""
+    """SIGINT 0.01..0.5 s after main() starts (the heavy imports of its first half second, then the
+    run): exit 130 and one line each time, never a traceback and never a finished run. (A Ctrl-C
+    before main() -- inside the interpreter's own start-up -- is Python's, not irsfusion's.)"""
     logs_dir = c.fixture("demo_logs")
     text = DEMO_RUN
     for name in LOGS:
         text = _edit(text, f'{name} = "{name}.csv"', f'{name} = "{logs_dir / (name + ".csv")}"')
     rf = c.write("run.toml", text)
     outs = []
-    for delay in (0.1, 0.2, 0.3, 0.5):
-        p = subprocess.Popen([sys.executable, "-m", "irsfusion", "run", str(rf), "--out", str(c.out), "--quiet"],
+    for delay in (0.01, 0.03, 0.1, 0.2, 0.5):
+        p = subprocess.Popen([sys.executable, "-c", _CHILD, "run", str(rf), "--out", str(c.out), "--quiet"],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+        assert p.stdout.readline() == "ready\n"
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=120)
