@@ -426,6 +426,10 @@ ROWS = [
         demo_run_row(edit_run=lambda t: _edit(t, 'axes = ["y", "x", "-z"]', 'axes = ["x", "y", "z"]')), 0,
         ("run.toml: imu.axes = ['x', 'y', 'z']: the alignment finds the vehicle upside down (roll -178",
          "axes mapping is likely wrong"), True),
+    Row("IMU mount turned 180 deg about z, axes undeclared (heading 180 deg off, no warning)",
+        demo_run_row(edit_run=lambda t: _edit(t, 'axes = ["y", "x", "-z"]', 'axes = ["-y", "-x", "-z"]')), 0,
+        ("run.toml: imu.axes = ['-y', '-x', '-z']: the gyrocompass heading -124.0 deg differs by 179.8 deg from the GPS "
+         "course", "axes mapping is likely turned"), True),
     Row("truth log in feet: unit-checked",
         demo_run_row(edit_log=("truth", lambda d: d.__setitem__("alt_m", d.alt_m / 0.3048))), 2,
         ("truth.csv: column 'alt_m' changes 3.28 x as fast as the truth vertical velocity", "feet"), False),
@@ -471,7 +475,7 @@ def test_campaign_row(row, tmp_path, request, capsys):
 
 def test_row_count():
     """The closing note of issue 27 states this count."""
-    assert len(ROWS) == 40
+    assert len(ROWS) == 41
 
 
 # ---- the plausibility ranges: no bundled file refused, the reference in the docs ----------------------

@@ -219,14 +219,49 @@ def _course_heading(rf, head, gps, st, w1, lvl, kw):
     return dataclasses.replace(lvl, yaw=yaw, sigma_yaw=math.hypot(s_course, s_drift), heading_source="gps_course"), rejected
 
 
+def _align_kw(rf, head, alt):
+    """The sensor figures :func:`alignment.align` takes from the run file's IMU spec."""
+    si = rf.imu_spec.si()
+    return dict(gyro_bias_sigma_radps=math.hypot(max(si.gyro_bias_sigma_radps), si.gyro_bias_gm_sigma_radps),
+                accel_bias_sigma_mps2=math.hypot(max(si.accel_bias_sigma_mps2), si.accel_bias_gm_sigma_mps2),
+                height_m=alt, dt=head.dt)
+
+
+#: a gyrocompass heading this far (or 5 sigma) from the GPS course carried back is an axes-mapping warning
+COURSE_CHECK_MIN_DEG = 30.0
+
+
+def _check_heading_against_course(rf, head, gps, st, w1, res):
+    """The axes mapping against the GPS course (issue 27): a gyrocompassed heading is compared with
+    the heading the first fast GPS course gives when carried back through the gyros
+    (:func:`_course_heading`, on a copy of the start state); beyond COURSE_CHECK_MIN_DEG and 5
+    sigma, a note names imu.axes (a mount turned 180 deg about z reads as a heading 180 deg off).
+    Returns the difference in deg (None without a usable course)."""
+    probe = dataclasses.replace(st, src=dict(st.src))
+    try:
+        c, _ = _course_heading(rf, head, gps, probe, w1, res, _align_kw(rf, head, st.lla[2]))
+    except (alignment.AlignmentError, ValueError):
+        return None
+    if c is None:
+        return None
+    d = math.degrees(float(wrap_pi(res.yaw - c.yaw)))
+    lim = max(COURSE_CHECK_MIN_DEG, 5.0 * math.degrees(math.hypot(res.sigma_yaw, c.sigma_yaw)))
+    if abs(d) > lim:
+        import warnings
+
+        warnings.warn(f"{rf.path}: imu.axes = {list(rf.imu.axes)}: the gyrocompass heading {math.degrees(res.yaw):.1f} deg "
+                      f"differs by {d:.1f} deg from the GPS course carried back to the start ({math.degrees(c.yaw):.1f} "
+                      f"deg; limit {lim:.3g} deg): the [imu] axes mapping is likely turned (body x must point forward), "
+                      "or the vehicle started backwards", logs.LogWarning, stacklevel=3)
+    return d
+
+
 def _align_attitude(rf, head, gps, st, w0, w1):
     """Levelling and heading: gyrocompass, else heading_deg, else GPS course. Returns the
     AlignmentResult and why gyrocompassing was not used (None when it was)."""
-    ini, si = rf.initial, rf.imu_spec.si()
+    ini = rf.initial
     lat, _, alt = st.lla
-    kw = dict(gyro_bias_sigma_radps=math.hypot(max(si.gyro_bias_sigma_radps), si.gyro_bias_gm_sigma_radps),
-              accel_bias_sigma_mps2=math.hypot(max(si.accel_bias_sigma_mps2), si.accel_bias_gm_sigma_mps2),
-              height_m=alt, dt=head.dt)
+    kw = _align_kw(rf, head, alt)
     args = (head.T[1:], head.dtheta, head.dv, lat, (w0, w1))
     refused = "gyrocompassing not wanted (gyrocompass = false)"
     if ini.gyrocompass:
@@ -281,6 +316,8 @@ def _init_aligned(rf, head, gps, mode, st):
                 "heading_source": res.heading_source, "gyrocompass_refused": refused,
                 "mean_f_b_mps2": list(res.mean_f_b), "mean_w_b_dph": [x / DPH for x in res.mean_w_b],
                 "gps_course": st.course}
+    if res.heading_source == "gyrocompass" and abs(res.roll) <= math.pi / 2:  # the axes mapping against the course
+        st.align["heading_vs_gps_course_deg"] = _check_heading_against_course(rf, head, gps, st, w1, res)
     if abs(res.roll) > math.pi / 2:  # the axes mapping against gravity (issue 27): body z must point down at rest
         import warnings
 
