@@ -21,7 +21,8 @@ cannot see and why.
 4. GPS altitude in feet: the GPS vertical velocity vd_mps (Doppler, unaffected by the altitude
    column's unit) integrated over climbs and descents against the alt_m change: a slope of 3.28
    means feet. With a baro log the existing GPS-vs-baro comparison (logs.check_altitude_units)
-   then tells whether the baro is in feet too.
+   then tells whether the baro is in feet too. The truth log gets the same test (its alt_m against
+   its own vd_mps): a truth in feet would make every vertical error and NEES meaningless.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ COURSE_MIN_SPEED_MPS = 10.0
 COURSE_BASE_S = 10.0  # course samples this far apart (1-Hz GPS noise over a >= 100 m chord: ~2 deg)
 COURSE_MIN_TURN_DEG = 20.0  # total course change needed for the slope
 CLIMB_MIN_M = 100.0  # total vertical motion needed for the feet test
+POS_SPEED_BASE_S = 30.0  # GPS speed from positions (no velocity columns): fixes this far apart
 
 
 def _gps_speed(gps):
@@ -51,10 +53,14 @@ def _gps_speed(gps):
     t = gps["t_s"].to_numpy()
     if "vn_mps" in gps:
         return t, np.hypot(gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy())
+    # position differences over POS_SPEED_BASE_S: over 1 s the noise of SPS fixes (2.9 m per axis) alone makes
+    # ~4 m/s and no window would be still (a KF-GINS gnss.txt has no velocity; issue 27); over 30 s it is 0.14 m/s
     la, lo = np.radians(gps["lat_deg"].to_numpy()), np.radians(gps["lon_deg"].to_numpy())
-    d = np.hypot(np.diff(la) * 6371000.0, np.diff(lo) * 6371000.0 * np.cos(la[:-1]))
-    dtt = np.maximum(np.diff(t), 1e-9)
-    return 0.5 * (t[1:] + t[:-1]), d / dtt
+    m = max(1, int(round(POS_SPEED_BASE_S / max(float(np.median(np.diff(t))) if len(t) > 1 else 1.0, 1e-9))))
+    m = min(m, max(1, len(t) - 1))
+    d = np.hypot((la[m:] - la[:-m]) * 6371000.0, (lo[m:] - lo[:-m]) * 6371000.0 * np.cos(la[:-m]))
+    dtt = np.maximum(t[m:] - t[:-m], 1e-9)
+    return 0.5 * (t[m:] + t[:-m]), d / dtt
 
 
 def _still_period(imu, gps=None):
@@ -119,7 +125,8 @@ def _check_still(imu, gps, spec):
             f"{imu.source}: columns {gyro}: over the still period {t0:.1f}..{t1:.1f} s the mean rotation rate is "
             f"{wn:.4g} rad/s, {wn / OMEGA_IE:.3g} x the earth rate {OMEGA_IE:.4g} rad/s, above the {bound:.3g} rad/s that "
             f"the earth rate and the [imu] spec {spec.name!r} bias allow (5 sigma); read as deg/s it is {wn * DEG:.3g} rad/s, "
-            "which fits: the gyro is likely in deg/s labelled rad/s (multiply by pi/180); or set [logs] check_units = false")
+            f"which fits: the gyro is likely in {'deg/s labelled rad/s' if imu.kind != 'increments' else 'degrees labelled radians'} "
+            "(multiply by pi/180); or set [logs] check_units = false")
     # 3a: the vertical earth-rate component W sin(lat) against the GPS latitude
     s_imu = float(w @ up) / OMEGA_IE
     s_sd = 5.0 * sd / OMEGA_IE + 0.02  # 5 sigma of the bias along u, + 0.02 for the levelling / motion residue
@@ -207,8 +214,9 @@ def _check_course(imu, gps):
             "mirrors the vertical); or set [logs] check_units = false")
 
 
-def _check_gps_feet(gps, baro):
-    if "vd_mps" not in gps:
+def _check_gps_feet(gps, baro, what="GPS"):
+    """Also the truth log (``what`` = "truth"): its alt_m against its own vd_mps (issue 27)."""
+    if "vd_mps" not in gps or "alt_m" not in gps:
         return
     t, h, vd = gps["t_s"].to_numpy(), gps["alt_m"].to_numpy(), gps["vd_mps"].to_numpy()
     if len(t) < 10:
@@ -220,18 +228,53 @@ def _check_gps_feet(gps, baro):
         return
     slope = float(dh @ dc / (dc @ dc))
     if FT_RATIO_BAND[0] < slope < FT_RATIO_BAND[1]:
-        src = gps.attrs.get("source", "GPS log")
+        src = gps.attrs.get("source", f"{what} log")
         also = (f"; the baro log {baro.attrs.get('source', '')} agrees with it, so it is in feet too"
                 if baro is not None else "")
         raise LogError(
-            f"{src}: column 'alt_m' changes {slope:.3g} x as fast as the GPS vertical velocity vd_mps says (over "
+            f"{src}: column 'alt_m' changes {slope:.3g} x as fast as the {what} vertical velocity vd_mps says (over "
             f"{np.abs(dc).sum():.0f} m of climbs and descents; 1 m = 3.281 ft): the altitude is likely in feet (multiply "
             f"by 0.3048){also}; or set [logs] check_units = false")
 
 
-def check_logs(imu, gps, baro, imu_spec) -> None:
+ODO_MIN_SPEED_MPS = 2.0  # GPS speeds above this enter the odometer comparison
+ODO_KMH_BAND = (3.0, 4.3)  # odometer / GPS speed of a log in km/h: 3.6
+
+
+def check_odometer(odo, gps) -> str:
+    """The odometer's speed against the GPS ground speed sqrt(vn^2 + ve^2) at the odometer times
+    (fixes faster than ODO_MIN_SPEED_MPS): the least-squares slope is about 1 for a good log, -1 for
+    a sign-flipped one (speed negative forward), 3.6 for km/h. Returns a warning ('' when none),
+    issued by the caller as a note (the filter would reject most updates, seen only in the counts)."""
+    if odo is None or "vn_mps" not in gps or len(odo) < 10 or len(gps) < 10:
+        return ""
+    tg = gps["t_s"].to_numpy()
+    sg = np.hypot(gps["vn_mps"].to_numpy(), gps["ve_mps"].to_numpy())
+    t, v = odo["t_s"].to_numpy(), odo["speed_mps"].to_numpy()
+    inside = (t >= tg[0]) & (t <= tg[-1])
+    g = np.interp(t[inside], tg, sg)
+    v = v[inside]
+    fast = g > ODO_MIN_SPEED_MPS
+    if fast.sum() < 10:
+        return ""
+    slope = float(v[fast] @ g[fast] / (g[fast] @ g[fast]))
+    src = odo.attrs.get("source", "odometer log")
+    if slope < -0.5:
+        return (f"{src}: column 'speed_mps' is {slope:.3g} x the GPS ground speed (over {int(fast.sum())} samples above "
+                f"{ODO_MIN_SPEED_MPS:g} m/s): the sign looks flipped (forward must be positive); the filter will reject "
+                "most odometer updates")
+    if ODO_KMH_BAND[0] < slope < ODO_KMH_BAND[1]:
+        return (f"{src}: column 'speed_mps' is {slope:.3g} x the GPS ground speed (over {int(fast.sum())} samples above "
+                f"{ODO_MIN_SPEED_MPS:g} m/s): it looks like km/h labelled m/s (divide by 3.6); the filter will reject "
+                "most odometer updates")
+    return ""
+
+
+def check_logs(imu, gps, baro, imu_spec, truth=None) -> None:
     """Run the checks of the module docstring on an ImuLog (body axes, common time base), the
-    GPS and baro frames and the run file's IMU spec; LogError naming the file and columns."""
+    GPS, baro and truth frames and the run file's IMU spec; LogError naming the file and columns."""
+    if truth is not None and len(truth) >= 10:
+        _check_gps_feet(truth, None, "truth")  # the truth's altitude against its own vd_mps (check 4)
     if len(imu) < 10 or len(gps) < 2:
         return
     _check_gps_feet(gps, baro)

@@ -113,6 +113,9 @@ class FilterConfig:
             v = getattr(self, name)
             if min(v if isinstance(v, tuple) else (v,)) < 0:
                 raise ValueError(f"{name} must be >= 0 (a standard deviation), got {list(v) if isinstance(v, tuple) else v}")
+        from .sensors.ranges import FILTER, check_ranges
+
+        check_ranges(self, FILTER, "initialization")  # 1e30 m gave NaN positions (docs/spec-ranges.md)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,7 +213,7 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
     return sc
 
 
-def _check_sensors(sc: Scenario) -> None:
+def _check_sensors(sc) -> None:
     """Where the input enters: sensor rates against the IMU rate and the duration, GPS outages
     against the flight, and the flight against the simulator's domain (domain.py, which needs the
     baro spec for the ISA ceiling). Errors name the scenario file and the key."""
@@ -235,19 +238,52 @@ def _check_sensors(sc: Scenario) -> None:
                               f"{total:g} s flight (the first comes 1/rate_hz = {1 / spec.rate_hz:g} s after the start)")
     if "gps" in specs:
         rate = specs["gps"].rate_hz
-        epochs = np.arange(1, int(np.floor(total * rate + 1e-9)) + 1) / rate
-        keep = np.ones(epochs.size, bool)
-        for i, (start, dur) in enumerate(sc.gps.outages):
+        n_epochs = int(np.floor(total * rate + 1e-9))  # epochs k / rate, k = 1..n_epochs (no array: a 1e12-s
+        for i, (start, dur) in enumerate(sc.gps.outages):  # flight is refused by the memory estimate, issue 27)
             if start >= total:
                 raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: starts at {start:g} s, at or after the end of the "
                                   f"{total:g} s flight")
-            if start <= epochs[0] and start + dur >= total:
+            if start <= 1.0 / rate and start + dur >= total:
                 raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: {start:g}..{start + dur:g} s covers the whole "
                                   f"{total:g} s flight (no GPS fix left; set [gps] enabled = false for a free-inertial run)")
-            keep &= ~((epochs >= start) & (epochs < start + dur))  # gps.GpsEvents: start <= t < start + duration
-        if not keep.any():
+        if not _epoch_left(n_epochs, rate, sc.gps.outages):
             raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
-    check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    if isinstance(sc, RouteScenario):  # one validation path for both formats (issue 27)
+        from .domain import check_route
+
+        check_route(sc.start, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    else:
+        check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+    check_frame_features(sc.filter, sc.nav.frame, path)
+
+
+def _epoch_left(n_epochs: int, rate: float, outages) -> bool:
+    """Whether a GPS epoch k / rate (k = 1..n_epochs) lies outside every outage window
+    start <= t < start + duration (gps.GpsEvents), found by walking the sorted windows."""
+    k = 1  # the first epoch not yet known to be inside a window
+    for start, dur in sorted(outages):
+        if k > n_epochs:
+            break
+        if k / rate < start:
+            return True
+        k = max(k, int(np.ceil((start + dur) * rate - 1e-9)))  # the first epoch at or after the window's end
+        while k / rate < start + dur:
+            k += 1
+    return k <= n_epochs
+
+
+def check_frame_features(cfg, frame: str, source) -> None:
+    """Refuse the filter features the navigation frame ``frame`` does not have (the wander-azimuth
+    filter has no ZUPT, odometer or lever-arm states yet; navigator.build_filter), naming the
+    scenario ``source`` and the key: at load time for ``[nav] frame``, and again in
+    pipeline.filter_config for ``--frame``."""
+    if frame == "ned":
+        return
+    for table, key, on in (("filter.zupt", "enabled", cfg.zupt.enabled), ("filter.odometer", "enabled", cfg.odometer.enabled),
+                           ("filter", "gps_lever_arm_states", cfg.gps_lever_arm_states)):
+        if on:
+            raise ConfigError(f'{where(source, table, key)}: true is not available with the navigation frame "{frame}" '
+                              f'([nav] frame or --frame; not in that frame yet: use frame = "ned")')
 
 
 def load_route_scenario(path) -> RouteScenario:
@@ -293,4 +329,5 @@ def load_route_scenario(path) -> RouteScenario:
         build_route(sc.start, sc.segments)
     except ValueError as exc:
         raise ConfigError(f"{where(path, 'segment')}: {exc}") from None
+    _check_sensors(sc)  # the load-time checks of segment scenarios: rates, outages, the flight's domain
     return sc
