@@ -45,6 +45,7 @@ nav:
   - How-to:
       - Scenario files: scenarios.md
       - Sensor specification files: specs.md
+      - Spec plausibility ranges: spec-ranges.md
       - Recorded logs: recorded-logs.md
   - Manual:
       - Monte Carlo and covariance analysis: monte-carlo.md
