@@ -106,12 +106,13 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
                               "convert the KF-GINS IMU file with logs.import_kfgins and write it as CSV")
         d = logs.import_kfgins(rf.imu_path, rf.gps_path, rf.truth_path, check_units=lg.check_units)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
-    elif lg.format == "rtkexplorer":
-        from .rtkexplorer import import_rtkexplorer
+    elif lg.format in ("rtkexplorer", "rtkexplorer_sf"):
+        from .rtkexplorer import import_rtkexplorer, import_rtkexplorer_sf
 
         if chunksize is not None:
             raise ConfigError(f"{where(rf.path, 'logs', 'format')}: streaming (chunksize) reads CSV IMU logs only")
-        d = import_rtkexplorer(rf.imu_path, rf.gps_path, rf.truth_path)
+        reader = import_rtkexplorer if lg.format == "rtkexplorer" else import_rtkexplorer_sf
+        d = reader(rf.imu_path, rf.gps_path, rf.truth_path)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
     else:
         gps = logs.load_gps(rf.gps_path, check_units=lg.check_units, ignore_extra=True)

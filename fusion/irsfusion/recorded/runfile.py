@@ -16,7 +16,7 @@ from ..scenario import FilterConfig, NavConfig
 __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
            "FORMATS", "GPS_SD_CHOICES"]
 
-FORMATS = ("csv", "kfgins", "rtkexplorer")
+FORMATS = ("csv", "kfgins", "rtkexplorer", "rtkexplorer_sf")
 IMU_STAMPS = ("end", "mid", "start")  # [imu] stamp: where in its interval a sample is time-tagged
 SHARED_VAR = "${IRSFUSION_SHARED}"  # in [logs] folder: $IRSFUSION_SHARED, else the shared/ folder beside the checkout
 _TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter", "nav")
