@@ -209,7 +209,26 @@ def cmd_compare(args):
               "end of outage horizontal error forward / smoothed m: " + ", ".join(
                   f"{f['hor_err_end_m']:.2f} / {g['hor_err_end_m']:.2f}"
                   for f, g in zip(res.summary["outage_stats"], res.summary["smoothed_outage_stats"])))
+    _print_smoother_consistency(res.summary)
     print(f"wrote {args.out}/")
+
+
+def _print_smoother_consistency(summary):
+    """The ``smoother_consistency`` verdicts (irsfusion.smoother.consistency): NEES of both
+    solutions against their band, and whether their sigmas are to be trusted."""
+    c = summary.get("smoother_consistency")
+    if not c:
+        return
+    print(f"smoother consistency ({c['basis']}):")
+    for sol in ("forward", "smoothed"):
+        parts = [f"{n} {p['mean']:.3g} [{p['band95'][0]:.3g}-{p['band95'][1]:.3g}] {p['verdict']}"
+                 for n, p in c[sol].items() if p["mean"] is not None]
+        if parts:
+            print(f"  {sol} NEES (time mean [95 % band over the effective epochs]): " + "; ".join(parts))
+    for sensor, n in (c.get("forward_nis") or {}).items():
+        print(f"  forward NIS {sensor} {n['mean']:.3g} ({n['dof']} dof) [{n['band95'][0]:.3g}-{n['band95'][1]:.3g}] {n['verdict']}")
+    for line in c["messages"]:
+        print(f"  {line}")
 
 
 def cmd_report(args):
@@ -428,6 +447,7 @@ def cmd_run(args):
         print(f"{len(so)} GPS outages (output rows), horizontal error at the end forward / smoothed: mean "
               f"{f.mean():.4g} / {g.mean():.4g}, RMS {np.sqrt(np.mean(f**2)):.4g} / {np.sqrt(np.mean(g**2)):.4g}, "
               f"max {f.max():.4g} / {g.max():.4g} m")
+    _print_smoother_consistency(s)
     print(f"wrote {args.out}/")
 
 

@@ -306,7 +306,23 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
         if components:
             summary["components"]["smoothed"] = metrics.component_table(s.err)
         summary["smoothed_outage_stats"] = outage_stats(s.t, s.err["pos"], sc.gps.outages) if sc.gps.enabled else []
+        summary["smoother_consistency"] = smoother_consistency(aided, s)
     return CompareResult(sim, free, aided, summary, step)
+
+
+def smoother_consistency(aided: AidedResult, s) -> dict:
+    """The ``"smoother_consistency"`` block of a simulated run (:mod:`irsfusion.smoother.consistency`):
+    forward and smoothed NEES at the GPS epochs against the truth, and the whole-run horizontal,
+    vertical and heading RMS of both solutions."""
+    from .smoother.consistency import BASIS_TRUTH, accuracy_entry, consistency_block
+
+    fc, sc_ = metrics.component_table(aided.err), metrics.component_table(s.err)
+    acc = {k: accuracy_entry(fc[c]["rms"], sc_[c]["rms"])
+           for k, c in (("horizontal_m", "horizontal_m"), ("vertical_m", "vertical_m"), ("heading_deg", "yaw_deg"))}
+    cols = ["nees", "nees_pos", "nees_vel", "nees_att"]
+    return consistency_block(BASIS_TRUTH, aided.health[cols].to_numpy(), aided.health["t_s"].to_numpy(),
+                             s.health[cols].to_numpy(), s.health["t_s"].to_numpy(), acc,
+                             "whole run, every sample, against the simulated truth")
 
 
 # ---- the tables --------------------------------------------------------------------------------

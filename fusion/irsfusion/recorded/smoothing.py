@@ -39,7 +39,7 @@ class StreamSmoother:
             self.n_ref.append(truth.at(T[kk]))
             self.n_t.append(T[kk])
 
-    def finish(self, acc, truth, wins):
+    def finish(self, acc, truth, wins, forward_health=None, gps=None, innov=None):
         """(frames {"smoothed", "smoothed_health"}, summary keys "smoothed",
         "components.smoothed", "smoothed_outage_stats") from the accumulator of the forward
         output rows (rows_t, rows_nav, rows_j, rows_x = (sd, est)) and the outage windows.
@@ -84,4 +84,55 @@ class StreamSmoother:
             summ["smoothed_outage_stats"] = [dict(s, forward_hor_err_end_m=f["hor_err_end_m"],
                                                   forward_ver_err_end_m=f["ver_err_end_m"], basis="output rows")
                                              for f, s in zip(fwd, smo)]
+            summ["smoother_consistency"] = run_consistency(
+                t_rows, acc.row_errors(), acc.rows_x[0], err, sd, lay, wins, truth, gps, forward_health, (nt, nees), innov)
         return frames, summ
+
+
+def _rms(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
+
+
+def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, smoothed_nees, innov) -> dict:
+    """The ``"smoother_consistency"`` block of a recorded run (:mod:`irsfusion.smoother.consistency`).
+    When the truth is the GNSS input (:func:`~irsfusion.smoother.consistency.truth_is_gnss`): the
+    output rows inside the outage windows ``wins`` (the withheld fixes) carry the NEES (diagonal
+    sigmas, position and velocity; attitude where the truth has it) and the accuracy figures,
+    and the forward NIS the rest; otherwise the NEES at the GPS epochs and the whole run's rows."""
+    from ..smoother import consistency as sc
+
+    gnss = gps is not None and sc.truth_is_gnss(truth.t, np.degrees(truth.states[:, 0]), np.degrees(truth.states[:, 1]),
+                                                gps["t_s"].to_numpy(), gps["lat_deg"].to_numpy(), gps["lon_deg"].to_numpy())
+    hit = np.isfinite(ef["pos"][:, 0]) & np.isfinite(es["pos"][:, 0])
+    has_att = bool(np.isfinite(truth.states[:, 6:10]).all())  # the rtkexplorer truth logs: attitude NaN
+    if gnss:
+        inside = np.zeros(len(t), bool)
+        for a, d in wins:
+            inside |= (t > a) & (t < a + d)
+        rows = hit & inside
+        basis = sc.BASIS_WITHHELD if rows.any() else sc.BASIS_NONE
+        acc_basis = ("output rows inside the GNSS outages against the withheld fixes" if rows.any() else
+                     "not evaluated (no GNSS withheld)")
+
+        def dn(e, s):
+            att = e["phi"][rows] if has_att else None
+            return sc.diagonal_nees(e["pos"][rows], e["vel"][rows], s[rows][:, lay.POS], s[rows][:, lay.VEL],
+                                    att, s[rows][:, lay.ATT] if att is not None else None)
+        fn, fnt, snn, snt = dn(ef, sdf), t[rows], dn(es, sds), t[rows]
+    else:
+        rows = hit
+        basis, acc_basis = sc.BASIS_TRUTH, "every output row the truth covers"
+        fh = forward_health if forward_health is not None else np.zeros((0, 5))
+        fn, fnt = fh[:, 1:], fh[:, 0]
+        snt, snn = smoothed_nees
+    acc = {"horizontal_m": sc.accuracy_entry(_rms(np.hypot(ef["pos"][rows, 0], ef["pos"][rows, 1])),
+                                             _rms(np.hypot(es["pos"][rows, 0], es["pos"][rows, 1]))),
+           "vertical_m": sc.accuracy_entry(_rms(ef["pos"][rows, 2]), _rms(es["pos"][rows, 2])),
+           "heading_deg": (sc.accuracy_entry(_rms(np.degrees(ef["euler"][rows, 2])), _rms(np.degrees(es["euler"][rows, 2])))
+                           if has_att else dict(sc.accuracy_entry(None, None), note="no attitude reference in the truth log"))}
+    out = sc.consistency_block(basis, fn, fnt, snn, snt, acc, acc_basis, innov)
+    out["truth_is_gnss"] = bool(gnss)
+    out["scored_rows"] = int(rows.sum())
+    return out

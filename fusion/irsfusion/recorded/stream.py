@@ -395,7 +395,9 @@ class AidedStream:
             summ["outages_after_nav_start_s"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
         if self.smoother is not None:
-            sfr, ssumm = self.smoother.finish(acc, self.truth, wins)
+            fh = (np.column_stack([frames["filter_health"][c].to_numpy() for c in frames["filter_health"].columns])
+                  if "filter_health" in frames else None)
+            sfr, ssumm = self.smoother.finish(acc, self.truth, wins, fh, self.gps, innov)
             frames.update(sfr)
             summ.update(ssumm)
         nav, sd, est = self.full if self.full is not None else (None, None, None)

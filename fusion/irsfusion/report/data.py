@@ -173,6 +173,8 @@ def check_spans(frames: dict, summary: dict, run_dir: Path) -> None:
         df = frames.get(name)
         if df is None or len(df) < 2:
             continue
+        if name == "truth.csv" and not simulated:  # a recorded reference as given may have gaps (the walk's
+            continue  # RTK-fixed epochs: the float ones left out); the run counts them (truth_gap_excluded)
         t = df["t_s"].to_numpy()
         dt = float(np.median(np.diff(t)))
         span = float(t[-1] - t[0])

@@ -19,6 +19,7 @@ from .health_pages import health_innovations, health_nees, health_nis, outages_p
 from .layout import ERROR_MODEL_TEXT, Page, cover_header, line_h, outages_text, time_of, wrapped
 from .style import (A4_PORTRAIT, AIDED, BARO, FREE, GPS, OUTAGE, RUN_LABEL, SMOOTHED, TRUTH, draw_table, legend_above, page,
                     plain_log, plot_band, plot_line, range_limits, shade_outages, span_limits, styled, symmetric_limit)
+from .smoother_pages import smoother_consistency_page
 from .thesis_pages import thesis_attitude_error, thesis_position, thesis_position_error, thesis_velocity_error
 
 # (error column, sd column, label, unit) per error group
@@ -319,6 +320,16 @@ def trajectory(run: RunData) -> Figure:
 
 
 # ---------------------------------------------------------------------------------- 4 errors
+def _untrusted(run: RunData, name: str) -> str:
+    """" -- NOT to be trusted (NEES outside its band)" for a solution whose sigmas the
+    ``smoother_consistency`` block of summary.json found inconsistent (--smooth runs)."""
+    c = run.summary.get("smoother_consistency")
+    sol = "forward" if name == "aided" else name
+    if not c or c["sigmas_trusted"].get(sol) is not False:
+        return ""
+    return " — NOT to be trusted (NEES outside its band, see the smoother page)"
+
+
 def _error_page(run: RunData, group: str, title: str) -> Figure:
     fig = page(title)
     mp = run.max_points
@@ -336,7 +347,7 @@ def _error_page(run: RunData, group: str, title: str) -> Figure:
             if name != "free":
                 sd3 = 3 * df[sdcol].to_numpy()
                 plot_band(ax, t, np.zeros_like(sd3), sd3, mp, color=AIDED if name == "aided" else SMOOTHED, alpha=0.2,
-                          label="±3σ (filter)" if name == "aided" else "±3σ (smoother)")
+                          label=("±3σ (filter)" if name == "aided" else "±3σ (smoother)") + _untrusted(run, name))
                 lim = symmetric_limit(err, sd3)
                 ylim = (-lim, lim)
             else:
@@ -416,6 +427,8 @@ PAGES: tuple[Page, ...] = (
     Page("Filter health: NIS and measurement acceptance", health_nis),
     Page("Filter health: innovation sequences", health_innovations),
     Page("GPS outages", outages_page),
+    Page("RTS smoother: consistency and accuracy", smoother_consistency_page,
+         lambda run: "smoother_consistency" in run.summary),
     Page("Thesis comparison: position vs iteration", thesis_position, lambda run: run.is_thesis),
     Page("Thesis comparison: position error vs iteration", thesis_position_error, lambda run: run.is_thesis),
     Page("Thesis comparison: attitude error vs iteration", thesis_attitude_error, lambda run: run.is_thesis),

@@ -108,3 +108,66 @@ def mc_smoothed_anees(mc: MonteCarloData) -> Figure:
                     "smoothed RMS", "smoothed max"], body, [0.12, 0.12] + [0.126] * 6, fontsize=8,
                title="Horizontal error at the end of each outage over the runs (m), forward vs smoothed")
     return fig
+
+
+# ------------------------------------------------------------ single run (compare / run --smooth)
+_PART_LABEL = {"nees": "9 states", "nees_pos": "position", "nees_vel": "velocity", "nees_att": "attitude"}
+
+
+def _band(p):
+    return f"{fmt(p['band95'][0])}–{fmt(p['band95'][1])}" if p["band95"] else "–"
+
+
+@styled
+def smoother_consistency_page(run) -> Figure:
+    """The ``smoother_consistency`` block of summary.json (irsfusion.smoother.consistency): the
+    forward and smoothed NEES next to their chi-square band with the verdict, whether each
+    solution's sigmas are to be trusted, the accuracy of both and, on a recorded log, the
+    forward NIS per sensor."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from .layout import wrapped
+
+    c = run.summary["smoother_consistency"]
+    fig = page("RTS smoother: consistency and accuracy")
+    fig.set_layout_engine("none")  # placed by hand: axes stacked below the measured text blocks
+    FigureCanvasAgg(fig)  # a renderer to measure the wrapped text blocks while stacking them
+    y = 0.95
+    y = wrapped(fig, 0.06, y, f"Scored on: {c['basis']}.", 110, 8) - 0.004
+    y = wrapped(fig, 0.06, y, f"Band: {c['band_rule']}; above the band the solution is overconfident (its sigmas are "
+                "smaller than its errors and are not to be trusted), below it conservative.", 120, 7.5, color="0.3") - 0.01
+    for line in c["messages"]:
+        bad = "NOT" in line or "worse" in line
+        y = wrapped(fig, 0.06, y, ("⚠ " if bad else "") + line, 98, 8, color=REJECT if bad else "0.1",
+                    fontweight="bold" if bad else "normal") - 0.004
+    rows = []
+    for name in ("nees", "nees_pos", "nees_vel", "nees_att"):
+        f, s = c["forward"][name], c["smoothed"][name]
+        rows.append([_PART_LABEL[name], str(f["dof"]), fmt(f["mean"]), _band(f), f["verdict"], fmt(f["effective_epochs"]),
+                     fmt(s["mean"]), _band(s), s["verdict"], fmt(s["effective_epochs"])])
+    h = 0.03 * (len(rows) + 2)
+    ax = fig.add_axes((0.06, y - 0.02 - h, 0.88, h))
+    draw_table(ax, ["NEES part", "dof", "forward\nmean", "forward\n95 % band", "forward", "eff.\nepochs", "smoothed\nmean",
+                    "smoothed\n95 % band", "smoothed", "eff.\nepochs"], rows,
+               [0.11, 0.05, 0.09, 0.13, 0.12, 0.07, 0.09, 0.13, 0.12, 0.07], fontsize=7, header_lines=2,
+               title="Time-mean NEES against its band")
+    y -= h + 0.07
+    arows = []
+    for k, a in c["accuracy"].items():
+        ok = a["smoothed_not_worse"]
+        arows.append([k, fmt(a["forward"]), fmt(a["smoothed"]),
+                      "n/a" + (f" ({a['note']})" if a.get("note") else "") if ok is None else ("yes" if ok else "NO")])
+    h = 0.028 * (len(arows) + 1)
+    ax = fig.add_axes((0.06, y - h, 0.88, h))
+    draw_table(ax, ["RMS error", "forward", "smoothed", "smoothed not worse"], arows, [0.25, 0.2, 0.2, 0.35], fontsize=7.5,
+               title=f"Accuracy ({c['accuracy_basis']})")
+    y -= h + 0.06
+    nis = c.get("forward_nis") or {}
+    if nis:
+        nrows = [[k, str(n["dof"]), fmt(n["mean"]), _band(n), fmt(n["effective_epochs"]), n["verdict"]] for k, n in nis.items()]
+        h = 0.028 * (len(nrows) + 1)
+        ax = fig.add_axes((0.06, y - h, 0.88, h))
+        draw_table(ax, ["sensor", "dof", "mean NIS", "95 % band", "eff. epochs", "verdict"], nrows,
+                   [0.22, 0.08, 0.14, 0.22, 0.14, 0.2], fontsize=7.5,
+                   title="Forward filter NIS (accepted innovations; the check that needs no truth)")
+    return fig

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..evaluation import model_errors, outage_stats
-from ..covariance import NAV_COMPONENTS
+from ..covariance import ATT_SLICE, NAV_COMPONENTS
 from ..timebase import epoch_index
 
 NEES_PARTS = ("nees", "nees_pos", "nees_vel", "nees_att")
@@ -29,6 +29,8 @@ def reduce_smoothed(res, rows) -> dict:
     m = len(rows)
     err = model_errors(s.nav[rows], tr.nav_state(rows), a.setup.model, lay.ints)
     sd = np.column_stack([s.sd[rows][:, lay.POS], s.sd[rows][:, lay.VEL], s.sd[rows][:, lay.ATT]])
+    for a in (err, sd):  # the attitude components in degrees, as the forward reduction's (montecarlo.reduce_run)
+        a[:, ATT_SLICE] = np.degrees(a[:, ATT_SLICE])  # and the _deg columns of mc_smoothed_epochs.csv say
     nees = np.full((m, 4), np.nan)
     h = s.health
     if len(h):
