@@ -57,3 +57,32 @@ def test_protocol_smoothed_errors():
     for o in sm:
         assert o["hor_err_end_m"] < min(o["forward_hor_err_end_m"], 0.5), o
         assert o["hor_err_max_in_m"] < o["forward_hor_err_max_in_m"], o
+
+
+def test_protocol_smoother_consistency_and_never_worse():
+    """GIVEN the example run file (ZUPT on, NHC off) WHEN the author's 11 outages are withheld and
+    the run is smoothed THEN the truth is recognised as the GNSS input (the RTK-fixed epochs), the
+    consistency and the accuracy are scored on the output rows inside the outages; there the
+    smoothed horizontal and vertical RMS are not above the forward ones (measured 0.35 vs 3.31 m
+    and 0.069 vs 0.39 m); the smoothed NEES is reported with its band and, being far above it
+    (measured: velocity 62 against 2.45-3.61), the smoothed sigmas are flagged as not to be trusted."""
+    import tempfile
+    from pathlib import Path
+
+    import pandas as pd
+
+    from irsfusion import recorded
+
+    p = _protocol()
+    rf = recorded.load_runfile(p.RUNFILE)
+    gps = pd.read_csv(rf.gps_path, usecols=["t"])
+    wins = p.outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
+    with tempfile.TemporaryDirectory() as tmp:
+        res = recorded.run_logs(rf, gps_outages=[(s - rf.initial.t_s, d) for s, d in wins], smooth_dir=Path(tmp))
+    c = res.summary["smoother_consistency"]
+    assert c["truth_is_gnss"] and "withheld" in c["basis"]
+    for k in ("horizontal_m", "vertical_m"):
+        assert c["accuracy"][k]["smoothed_not_worse"] is True, c["accuracy"]
+    v = c["smoothed"]["nees_vel"]
+    assert v["mean"] > v["band95"][1] and v["verdict"] == "overconfident"
+    assert c["sigmas_trusted"]["smoothed"] is False

@@ -167,25 +167,42 @@ def read_sf_imu(path, g_mps2: float = None) -> pd.DataFrame:
     path = Path(path)
     g = G0 if g_mps2 is None else float(g_mps2)
     try:
-        raw = pd.read_csv(path, header=None, dtype=str, skip_blank_lines=True)
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
-        raise LogError(f"{path}: cannot read as CSV: {exc}") from None
-    if raw.shape[1] < len(SF_IMU_FIELDS):
-        raise LogError(f"{path}: line 1: {raw.shape[1]} fields; the rtkexplorer_sf IMU file has at least "
-                       f"{len(SF_IMU_FIELDS)} ({', '.join(SF_IMU_FIELDS)}), no header")
-    num = raw.iloc[:, :len(SF_IMU_FIELDS)].apply(pd.to_numeric, errors="coerce")
-    bad = num.isna().to_numpy()
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        what = "a header line? the rtkexplorer_sf IMU file has none" if i == 0 else "not a number"
-        raise LogError(f"{path}: line {i + 1}, field {j + 1} ({SF_IMU_FIELDS[j]}): {raw.iat[i, j]!r}: {what}")
-    a = num.to_numpy(float)
+        with open(path, encoding="utf-8", errors="replace") as f:
+            lines = f.readlines()
+    except OSError as exc:
+        raise LogError(f"{path}: cannot read: {exc}") from None
+    nf = len(SF_IMU_FIELDS)
+    rows = []
+    for ln_no, ln in enumerate(lines, 1):
+        if not ln.strip():
+            continue
+        f = ln.split(",")
+        if len(f) < nf:
+            raise LogError(f"{path}: line {ln_no}: {len(f)} fields; the rtkexplorer_sf IMU file has at least {nf} "
+                           f"({', '.join(SF_IMU_FIELDS)}), no header")
+        try:
+            rows.append([float(x) for x in f[:nf]])
+        except ValueError:
+            j = next(k for k, x in enumerate(f[:nf]) if not _is_number(x))
+            what = "a header line? the rtkexplorer_sf IMU file has none" if not rows else "not a number"
+            raise LogError(f"{path}: line {ln_no}, field {j + 1} ({SF_IMU_FIELDS[j]}): {f[j].strip()!r}: {what}") from None
+    if not rows:
+        raise LogError(f"{path}: no IMU sample")
+    a = np.asarray(rows, float)
     out = pd.DataFrame({"t_posix_s": a[:, 0]})
     for k, c in enumerate(IMU_RATE_COLUMNS[1:4]):  # gyro, rad/s as logged
         out[c] = a[:, 4 + k]
     for k, c in enumerate(IMU_RATE_COLUMNS[4:7]):  # accel g -> m/s^2
         out[c] = a[:, 1 + k] * g
     return out
+
+
+def _is_number(x) -> bool:
+    try:
+        float(x)
+        return True
+    except ValueError:
+        return False
 
 
 def import_rtkexplorer_sf(imu_path, gnss_path, truth_path=None, g_mps2=None) -> dict:

@@ -1,0 +1,139 @@
+"""The smoother's honesty figures (irsfusion.smoother.consistency) and the claim "smoothed never
+worse than forward" on the simulated scenarios short, car and taxi."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from _repo import repo_root
+from irsfusion.smoother import consistency as sc
+
+
+def test_effective_count_white_and_ar1():
+    """White noise: every epoch independent (m_eff = m within 10 %: each lag's sample
+    autocorrelation scatters by 1/sqrt(m) = 0.016, and the positive ones before the first
+    negative one add twice that to tau). AR(1) with phi = 0.9: the
+    integrated autocorrelation time is (1 + phi) / (1 - phi) = 19 (Sokal 1997 Eq. 2.18); the
+    truncated estimate of 20000 samples within 25 % (its truncation at the first non-positive
+    lag biases it low by a few %, the sampling scatter at this length is ~10 %)."""
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal(4000)
+    assert sc.effective_count(x, np.arange(4000.0)) == pytest.approx(4000, rel=0.1)
+    w = rng.standard_normal(20000)
+    e = np.zeros_like(w)
+    for i in range(1, len(w)):
+        e[i] = 0.9 * e[i - 1] + w[i]
+    tau = 20000 / sc.effective_count(e, np.arange(20000.0))
+    assert tau == pytest.approx(19.0, rel=0.25)
+
+
+def test_effective_count_does_not_correlate_across_gaps():
+    """Two stretches separated by a gap: a constant offset per stretch is not read as a lag
+    correlation across the gap (each stretch's own lags only)."""
+    rng = np.random.default_rng(3)
+    t = np.concatenate([np.arange(500.0), 1000.0 + np.arange(500.0)])
+    x = rng.standard_normal(1000)
+    assert sc.effective_count(x, t) == pytest.approx(1000, rel=0.1)
+
+
+def test_nees_verdicts():
+    """chi-square(3) samples: consistent; the same errors against sigmas half as large (NEES x 4):
+    overconfident, errors 2 x the sigmas; sigmas twice too large (NEES / 4): conservative."""
+    rng = np.random.default_rng(11)
+    z = rng.standard_normal((3000, 9))
+    nees = np.column_stack([(z ** 2).sum(1), (z[:, :3] ** 2).sum(1), (z[:, 3:6] ** 2).sum(1), (z[:, 6:] ** 2).sum(1)])
+    t = np.arange(3000.0)
+    ok = sc.nees_check(nees, t)
+    assert all(p["verdict"] == "consistent" for p in ok.values()), ok
+    over = sc.nees_check(4 * nees, t)
+    assert over["nees_pos"]["verdict"] == "overconfident"
+    assert over["nees_pos"]["error_over_sigma"] == pytest.approx(2.0, rel=0.05)  # 3000 samples: 2.6 % sd of the mean
+    assert sc.nees_check(nees / 4, t)["nees_vel"]["verdict"] == "conservative"
+    blk = sc.consistency_block("test", 4 * nees, t, nees, t, {"h": sc.accuracy_entry(1.0, 2.0)}, "test")
+    assert blk["sigmas_trusted"] == {"forward": False, "smoothed": True}
+    assert any("forward (aided) sigmas NOT to be trusted" in m for m in blk["messages"])
+    assert any("smoothed worse than forward in h RMS" in m for m in blk["messages"])
+
+
+def test_nis_check_and_truth_is_gnss():
+    """NIS per sensor from accepted innovations only; the rtkexplorer truth (the fixes themselves)
+    is recognised, a truth 1 m off is not."""
+    rng = np.random.default_rng(5)
+    z = rng.standard_normal((400, 3))
+    innov = pd.DataFrame({"t_s": np.arange(400.0), "sensor": "gps_pos", "dim": 3, "nis": (z ** 2).sum(1),
+                          "accepted": np.r_[np.ones(390, int), np.zeros(10, int)]})
+    innov.loc[390:, "nis"] = 1e6  # rejected: not in the statistic
+    n = sc.nis_check(innov)["gps_pos"]
+    assert n["epochs"] == 390 and n["verdict"] == "consistent"
+    t = np.arange(10.0)
+    lat = 40.0 + 1e-5 * t
+    assert sc.truth_is_gnss(t, lat, lat, t, lat, lat)
+    assert not sc.truth_is_gnss(t, lat + 1e-5, lat, t, lat, lat)
+
+
+# ------------------------------------------------------------------------- simulated scenarios
+N_SEEDS = 8
+
+
+@pytest.fixture(scope="module")
+def ensembles():
+    """short, car and taxi (the bundled scenarios: 480 s, 420 s and 200 s) over N_SEEDS seeds
+    each, forward and smoothed, with the scenario's own filter model (the truth model)."""
+    from irsfusion.pipeline import run_compare
+    from irsfusion.scenario import load_scenario
+
+    out = {}
+    for name in ("short", "car", "taxi"):
+        sc_ = load_scenario(repo_root() / "scenarios" / f"{name}.toml")
+        rows = []
+        for i in range(N_SEEDS):
+            r = run_compare(sc_, seed=sc_.seed + i, smooth=True)
+            c = r.summary["components"]
+            rows.append([c[run][k]["rms"] for run in ("aided", "smoothed") for k in ("horizontal_m", "vertical_m", "yaw_deg")])
+            if i == 0:
+                out[name + "_summary"] = r.summary
+        out[name] = np.array(rows)
+    return out
+
+
+@pytest.mark.parametrize("name", ["short", "car", "taxi"])
+def test_smoothed_never_worse_than_forward(ensembles, name):
+    """GIVEN the filter's model equal to the simulation's WHEN each of N_SEEDS runs is smoothed
+    THEN over the runs the smoothed mean-square horizontal, vertical and heading error is not
+    above the forward one. The RTS smoother minimizes the expected squared error at every time
+    (Rauch, Tung & Striebel 1965), so the claim holds in expectation, not run by run: in the
+    channels the fixes' own time-correlated error dominates (vertical; car horizontal: smoothed
+    sigma only 7 % below the forward one) single runs are worse (measured: 3 of 8). The test
+    therefore bounds the paired difference d = smoothed^2 - forward^2 of the run RMS figures:
+    mean(d) <= 2 standard errors of the mean (a defective smoother, e.g. a sign error in the
+    backward gain, is worse by many standard errors)."""
+    a = ensembles[name]
+    for j, q in enumerate(("horizontal", "vertical", "heading")):
+        f, s = a[:, j], a[:, 3 + j]
+        d = s ** 2 - f ** 2
+        se = d.std(ddof=1) / math.sqrt(len(d))
+        assert d.mean() <= 2.0 * se, (name, q, f, s)
+
+
+def test_smoothed_better_where_the_model_says_so(ensembles):
+    """short (a 60-s outage in the turn): the smoothed horizontal and heading RMS over the runs
+    at least 20 % below the forward ones (measured: 2.19 vs 3.02 m, 0.042 vs 0.101 deg), so a
+    smoother doing nothing fails."""
+    a = ensembles["short"]
+    rms = np.sqrt(np.mean(a ** 2, axis=0))
+    assert rms[3] < 0.8 * rms[0] and rms[5] < 0.8 * rms[2]
+
+
+def test_simulated_summary_consistency_block(ensembles):
+    """The compare summary's smoother_consistency: both solutions' NEES next to a band over the
+    effective epochs, consistent on the model-matched short scenario, the accuracy side by side."""
+    c = ensembles["short_summary"]["smoother_consistency"]
+    assert c["basis"] == sc.BASIS_TRUTH
+    for sol in ("forward", "smoothed"):
+        p = c[sol]["nees"]
+        assert p["epochs"] == 420 and 1 <= p["effective_epochs"] < p["epochs"]
+        assert p["band95"][0] < 9 < p["band95"][1]
+        assert c["sigmas_trusted"][sol] is True, c[sol]
+    assert set(c["accuracy"]) == {"horizontal_m", "vertical_m", "heading_deg"}
