@@ -65,7 +65,7 @@ def test_protocol_smoother_consistency_and_never_worse():
     consistency and the accuracy are scored on the output rows inside the outages; there the
     smoothed horizontal and vertical RMS are not above the forward ones (measured 0.35 vs 3.31 m
     and 0.069 vs 0.39 m); the smoothed NEES is reported with its band and, being far above it
-    (measured: velocity 62 against 2.45-3.61), the smoothed sigmas are flagged as not to be trusted."""
+    (measured: velocity 10.2 against 2.33-3.76, the withheld fixes' own sigmas included), the smoothed sigmas are flagged as not to be trusted."""
     import tempfile
     from pathlib import Path
 

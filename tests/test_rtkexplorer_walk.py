@@ -128,8 +128,9 @@ def test_walk_run_smoothed_never_worse(walk_run):
 def test_walk_run_sigmas_reported_with_their_band(walk_run):
     """The smoothed NEES of the withheld epochs next to its band, and a verdict that agrees with
     it; on this log the velocity NEES is far above its band (the believed IMU noise is the drive
-    log's, the hand moves more: measured smoothed velocity NEES 96 against 2.2-3.9), so the
-    summary says the smoothed sigmas are not to be trusted."""
+    log's, the hand moves more: measured smoothed velocity NEES 13.2 against 2.15-3.98, the
+    reference's own 5-cm/s sigma included), so the summary says the smoothed sigmas are not to be
+    trusted."""
     c = walk_run.summary["smoother_consistency"]
     for sol in ("forward", "smoothed"):
         for name, p in c[sol].items():

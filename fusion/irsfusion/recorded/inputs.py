@@ -81,6 +81,7 @@ class Inputs:
     whole: logs.ImuLog | None  # the whole IMU log when not streaming
     bridger: Bridger | None = None  # the IMU gaps and outliers bridged (imugaps), filled as chunks are read
     odometer: pd.DataFrame | None = None  # t_s, speed_mps on the common time base ([filter.odometer])
+    fix_sd: pd.DataFrame | None = None  # t_s and the fixes' own sd columns as logged (whatever [gps] sd says)
 
 
 def gap_config(rf: RunFile) -> GapConfig:
@@ -153,6 +154,10 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     n_bad_sd, bad_t = 0, []
     if has_sd:  # a receiver that reports no accuracy reports no fix, whatever weights the filter uses
         gps, n_bad_sd, bad_t = _drop_implausible_sd(rf, gps)
+    # the fixes' own sigmas as reported, kept apart from what the filter uses: the noise of a
+    # reference that is the GNSS input itself (smoother consistency at the withheld fixes)
+    own = [c for c in (*GPS_SD_COLUMNS, *GPS_VEL_SD_COLUMNS) if c in gps.columns]
+    fix_sd = gps[["t_s", *own]].reset_index(drop=True) if own else None
     if sd_source == "spec" and has_sd:
         gps = gps.drop(columns=list(GPS_SD_COLUMNS))
     if rf.gps.sd == "spec":  # the spec's velocity sigma too
@@ -168,4 +173,4 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         info["odometer"] = {**_frame_info(odo, rf.odometer_path, rf.odometer.time_offset_s),
                             "used": bool(rf.filter.odometer.enabled)}
         odo = _shift_frame(odo, rf.odometer.time_offset_s)
-    return Inputs(chunks, gps, baro, truth, info, whole, bridger, odo)
+    return Inputs(chunks, gps, baro, truth, info, whole, bridger, odo, fix_sd)

@@ -39,7 +39,7 @@ class StreamSmoother:
             self.n_ref.append(truth.at(T[kk]))
             self.n_t.append(T[kk])
 
-    def finish(self, acc, truth, wins, forward_health=None, gps=None, innov=None):
+    def finish(self, acc, truth, wins, forward_health=None, gps=None, innov=None, fix_sd=None):
         """(frames {"smoothed", "smoothed_health"}, summary keys "smoothed",
         "components.smoothed", "smoothed_outage_stats") from the accumulator of the forward
         output rows (rows_t, rows_nav, rows_j, rows_x = (sd, est)) and the outage windows.
@@ -85,7 +85,8 @@ class StreamSmoother:
                                                   forward_ver_err_end_m=f["ver_err_end_m"], basis="output rows")
                                              for f, s in zip(fwd, smo)]
             summ["smoother_consistency"] = run_consistency(
-                t_rows, acc.row_errors(), acc.rows_x[0], err, sd, lay, wins, truth, gps, forward_health, (nt, nees), innov)
+                t_rows, acc.row_errors(), acc.rows_x[0], err, sd, lay, wins, truth, gps, forward_health, (nt, nees), innov,
+                fix_sd)
         return frames, summ
 
 
@@ -95,7 +96,23 @@ def _rms(x):
     return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
-def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, smoothed_nees, innov) -> dict:
+def _reference_sd(t, fix_sd, cols):
+    """(m, 3) the reported sigma of the fix nearest each time t (columns ``cols``; NaN-free: a
+    missing column or value counts 0)."""
+    out = np.zeros((len(t), 3))
+    if fix_sd is None or not len(fix_sd) or not len(t):
+        return out
+    ft = fix_sd["t_s"].to_numpy()
+    i = np.clip(np.searchsorted(ft, t), 1, max(len(ft) - 1, 1)) if len(ft) > 1 else np.zeros(len(t), int)
+    j = np.where(np.abs(ft[i - 1] - t) < np.abs(ft[i] - t), i - 1, i) if len(ft) > 1 else i
+    for k, c in enumerate(cols):
+        if c in fix_sd.columns:
+            out[:, k] = np.nan_to_num(fix_sd[c].to_numpy(float)[j])
+    return out
+
+
+def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, smoothed_nees, innov,
+                    fix_sd=None) -> dict:
     """The ``"smoother_consistency"`` block of a recorded run (:mod:`irsfusion.smoother.consistency`).
     When the truth is the GNSS input (:func:`~irsfusion.smoother.consistency.truth_is_gnss`): the
     output rows inside the outage windows ``wins`` (the withheld fixes) carry the NEES (diagonal
@@ -116,10 +133,16 @@ def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, 
         acc_basis = ("output rows inside the GNSS outages against the withheld fixes" if rows.any() else
                      "not evaluated (no GNSS withheld)")
 
+        # the reference is a withheld fix with its own noise: the error against it has covariance
+        # P + R_ref (independent: the fix was not used), R_ref from the fix's reported sigmas
+        from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
+
+        rp, rv = _reference_sd(t[rows], fix_sd, GPS_SD_COLUMNS), _reference_sd(t[rows], fix_sd, GPS_VEL_SD_COLUMNS)
+
         def dn(e, s):
             att = e["phi"][rows] if has_att else None
-            return sc.diagonal_nees(e["pos"][rows], e["vel"][rows], s[rows][:, lay.POS], s[rows][:, lay.VEL],
-                                    att, s[rows][:, lay.ATT] if att is not None else None)
+            return sc.diagonal_nees(e["pos"][rows], e["vel"][rows], np.hypot(s[rows][:, lay.POS], rp),
+                                    np.hypot(s[rows][:, lay.VEL], rv), att, s[rows][:, lay.ATT] if att is not None else None)
         fn, fnt, snn, snt = dn(ef, sdf), t[rows], dn(es, sds), t[rows]
     else:
         rows = hit

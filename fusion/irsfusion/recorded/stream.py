@@ -250,6 +250,7 @@ class AidedStream:
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
         self.setup = filter_setup(init.cfg, rf.imu_spec, rf.gps_spec, rf.baro_spec, frame=rf.frame)
         self.gps = inp.gps
+        self.fix_sd = getattr(inp, "fix_sd", None)  # the fixes' own sigmas (smoother consistency at withheld fixes)
         _check_fix_sd(rf, inp.gps, self.setup)
         self.baro_all = inp.baro
         self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
@@ -397,7 +398,7 @@ class AidedStream:
         if self.smoother is not None:
             fh = (np.column_stack([frames["filter_health"][c].to_numpy() for c in frames["filter_health"].columns])
                   if "filter_health" in frames else None)
-            sfr, ssumm = self.smoother.finish(acc, self.truth, wins, fh, self.gps, innov)
+            sfr, ssumm = self.smoother.finish(acc, self.truth, wins, fh, self.gps, innov, self.fix_sd)
             frames.update(sfr)
             summ.update(ssumm)
         nav, sd, est = self.full if self.full is not None else (None, None, None)

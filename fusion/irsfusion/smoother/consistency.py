@@ -21,7 +21,8 @@ is exact), the 9 states and each part. When the truth is the GNSS input itself (
 the shared rtkexplorer logs: :func:`truth_is_gnss`) the NEES at the fixes the filter used is no
 consistency test (the estimate was pulled to that very "truth"); there the NEES is formed only at
 the output rows inside the GNSS outages (the withheld fixes), per axis with the diagonal sigmas
-(sum (e_i / sigma_i)^2: expectation dof whatever the correlations, so the band of the mean applies),
+(sum (e_i / sigma_i)^2: expectation dof whatever the correlations, so the band of the mean applies;
+sigma_i^2 = P_ii + the withheld fix's own reported variance, the reference's noise),
 and the forward filter's innovations (NIS against chi-square(dim), same band rule) stand for the
 rest of the run."""
 
@@ -40,7 +41,8 @@ PARTS = (("nees", 9, "9 states"), ("nees_pos", 3, "position"), ("nees_vel", 3, "
 GAP_FACTOR = 1.5  # a gap longer than this many median intervals starts a new stretch of the series
 BASIS_TRUTH = "truth at the NEES epochs (GPS epochs)"
 BASIS_WITHHELD = ("withheld GNSS epochs only (the truth is the GNSS input): output rows inside the GNSS outages, "
-                  "diagonal sigmas; the forward NIS for the rest of the run")
+                  "diagonal sigmas combined with the withheld fix's own reported sigma; the forward NIS for the rest "
+                  "of the run")
 BASIS_NONE = ("not evaluated: the truth is the GNSS input and no GNSS was withheld (use --gps-outages); "
               "the forward NIS only")
 BAND_RULE = ("95 % chi-square band of the time-mean NEES over the effective number of independent epochs "
