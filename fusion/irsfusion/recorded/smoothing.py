@@ -86,7 +86,7 @@ class StreamSmoother:
                                              for f, s in zip(fwd, smo)]
             summ["smoother_consistency"] = run_consistency(
                 t_rows, acc.row_errors(), acc.rows_x[0], err, sd, lay, wins, truth, gps, forward_health, (nt, nees), innov,
-                fix_sd)
+                fix_sd, acc.rows_nav, nav)
         return frames, summ
 
 
@@ -111,8 +111,40 @@ def _reference_sd(t, fix_sd, cols):
     return out
 
 
+COURSE_MIN_SPEED_MPS = 5.0  # the course of a 4-cm/s RTK velocity is good to 0.5 deg above it
+
+
+def _heading_vs_course(t, rows, truth, nav_f, nav_s) -> dict:
+    """Heading RMS against the course over ground of the reference velocity, on the scored rows
+    where the reference moves faster than COURSE_MIN_SPEED_MPS: a land vehicle's heading when the
+    truth log has no attitude (side-slip and the residual mounting yaw included in the figure;
+    a handheld log never gets that fast, and is left unscored)."""
+    from ..smoother.consistency import accuracy_entry
+
+    note = (f"no attitude reference in the truth log; heading against the reference's course over ground where it "
+            f"moves faster than {COURSE_MIN_SPEED_MPS:g} m/s (side-slip and mounting yaw included)")
+    k = np.flatnonzero(rows)
+    if nav_f is None or nav_s is None or not len(k):
+        return dict(accuracy_entry(None, None), note=note + ": no such row")
+    ref = truth.at(t[k])
+    vn, ve = ref[:, 3], ref[:, 4]
+    fast = np.hypot(vn, ve) > COURSE_MIN_SPEED_MPS
+    if not fast.any():
+        return dict(accuracy_entry(None, None), note=note + ": no such row")
+    course = np.arctan2(ve[fast], vn[fast])
+
+    def rms(nav):
+        from ..attitude import quat_to_euler_batch
+
+        yaw = quat_to_euler_batch(np.ascontiguousarray(nav[k[fast], 6:10]))[:, 2]
+        d = np.degrees(np.angle(np.exp(1j * (yaw - course))))  # wrapped to (-180, 180]
+        return _rms(d)
+
+    return dict(accuracy_entry(rms(nav_f), rms(nav_s)), note=note, rows=int(fast.sum()))
+
+
 def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, smoothed_nees, innov,
-                    fix_sd=None) -> dict:
+                    fix_sd=None, nav_f=None, nav_s=None) -> dict:
     """The ``"smoother_consistency"`` block of a recorded run (:mod:`irsfusion.smoother.consistency`).
     When the truth is the GNSS input (:func:`~irsfusion.smoother.consistency.truth_is_gnss`): the
     output rows inside the outage windows ``wins`` (the withheld fixes) carry the NEES (diagonal
@@ -154,7 +186,7 @@ def run_consistency(t, ef, sdf, es, sds, lay, wins, truth, gps, forward_health, 
                                              _rms(np.hypot(es["pos"][rows, 0], es["pos"][rows, 1]))),
            "vertical_m": sc.accuracy_entry(_rms(ef["pos"][rows, 2]), _rms(es["pos"][rows, 2])),
            "heading_deg": (sc.accuracy_entry(_rms(np.degrees(ef["euler"][rows, 2])), _rms(np.degrees(es["euler"][rows, 2])))
-                           if has_att else dict(sc.accuracy_entry(None, None), note="no attitude reference in the truth log"))}
+                           if has_att else _heading_vs_course(t, rows, truth, nav_f, nav_s))}
     out = sc.consistency_block(basis, fn, fnt, snn, snt, acc, acc_basis, innov)
     out["truth_is_gnss"] = bool(gnss)
     out["scored_rows"] = int(rows.sum())
