@@ -63,9 +63,11 @@ def test_protocol_smoother_consistency_and_never_worse():
     """GIVEN the example run file (ZUPT on, NHC off) WHEN the author's 11 outages are withheld and
     the run is smoothed THEN the truth is recognised as the GNSS input (the RTK-fixed epochs), the
     consistency and the accuracy are scored on the output rows inside the outages; there the
-    smoothed horizontal and vertical RMS are not above the forward ones (measured 0.35 vs 3.31 m
-    and 0.069 vs 0.39 m), nor the heading against the withheld fixes' course (0.62 vs 1.45 deg); the smoothed NEES is reported with its band and, being far above it
-    (measured: velocity 10.2 against 2.33-3.76, the withheld fixes' own sigmas included), the smoothed sigmas are flagged as not to be trusted."""
+    smoothed horizontal and vertical RMS are not above the forward ones (measured 1.64 vs 3.31 m
+    and 0.078 vs 0.39 m: the 5th outage ends in a gate-health reset, across which the smoother
+    takes nothing back, 12.9 m smoothed at its end against 15.5 m forward), nor the heading
+    against the withheld fixes' course (0.63 vs 1.45 deg); the smoothed NEES is reported with its band and, being far above it
+    (measured: velocity 11.6 against 2.26-3.84, the withheld fixes' own sigmas included), the smoothed sigmas are flagged as not to be trusted."""
     import tempfile
     from pathlib import Path
 
@@ -83,7 +85,7 @@ def test_protocol_smoother_consistency_and_never_worse():
     assert c["truth_is_gnss"] and "withheld" in c["basis"]
     for k in ("horizontal_m", "vertical_m", "heading_deg"):  # heading: against the withheld fixes' course > 5 m/s
         assert c["accuracy"][k]["smoothed_not_worse"] is True, c["accuracy"]
-    assert c["accuracy"]["heading_deg"]["rows"] > 500  # measured 1274 rows: 1.45 deg forward, 0.62 deg smoothed
+    assert c["accuracy"]["heading_deg"]["rows"] > 500  # measured 1274 rows: 1.45 deg forward, 0.63 deg smoothed
     v = c["smoothed"]["nees_vel"]
     assert v["mean"] > v["band95"][1] and v["verdict"] == "overconfident"
     assert c["sigmas_trusted"]["smoothed"] is False

@@ -137,3 +137,46 @@ def test_simulated_summary_consistency_block(ensembles):
         assert p["band95"][0] < 9 < p["band95"][1]
         assert c["sigmas_trusted"][sol] is True, c[sol]
     assert set(c["accuracy"]) == {"horizontal_m", "vertical_m", "heading_deg"}
+
+
+GPS_OVERCONFIDENT = """name = "gps_oc"
+source = "gps_sps with every sigma / 4: a filter that believes its GPS 4 x better than it is"
+[gps]
+rate_hz = 1.0
+sigma_h_m = 0.625
+sigma_v_m = 1.125
+gm_sigma_h_m = 0.375
+gm_sigma_v_m = 0.625
+gm_tau_s = 600.0
+velocity = true
+sigma_vel_mps = 0.025
+"""
+
+
+def test_smoother_across_gate_health_resets(tmp_path):
+    """GIVEN the car scenario with a filter believing its GPS 4 x better than it is (forward mean
+    NEES about 240: the gate rejects the fixes and the gate-health recovery resets 28-37 times a
+    run, re-levelling the attitude in some) WHEN smoothed THEN over 4 seeds the smoothed
+    horizontal and vertical RMS are not above the forward ones and the heading within 10 % of it.
+    Each reset's diffuse prior is a covariance step the smoother must cross as such
+    (smoother.store inflation records); before, it carried every reset's correction back as an
+    error of the solution before it: smoothed horizontal RMS 1064 m against 8.2 m forward
+    (measured over 8 seeds; now 8.0 m)."""
+    import dataclasses
+
+    from irsfusion.pipeline import run_compare
+    from irsfusion.scenario import load_scenario
+
+    (tmp_path / "gps_oc.toml").write_text(GPS_OVERCONFIDENT)
+    sc_ = load_scenario(repo_root() / "scenarios" / "car.toml")
+    sc_ = dataclasses.replace(sc_, filter=dataclasses.replace(sc_.filter, gps_spec=str(tmp_path / "gps_oc.toml")))
+    rows, resets = [], 0
+    for i in range(4):
+        r = run_compare(sc_, seed=sc_.seed + i, smooth=True)
+        c = r.summary["components"]
+        resets += r.summary["aided"]["resets"]
+        rows.append([c[run][k]["rms"] for run in ("aided", "smoothed") for k in ("horizontal_m", "vertical_m", "yaw_deg")])
+    a = np.sqrt(np.mean(np.array(rows) ** 2, axis=0))
+    assert resets >= 4 * 20  # the case under test: resets in every run
+    assert a[3] <= a[0] and a[4] <= a[1], a
+    assert a[5] <= 1.1 * a[2], a  # heading: measured 7.67 vs 7.18 deg over 8 seeds (the noise model, not the smoother)

@@ -345,6 +345,31 @@ def _innovation_table(innov, gr, pos_name, t_baro, baro_name, baro_dim, b_rec):
     return df
 
 
+def _heading_check(marks, tracker, rcfg, resets, t, x, p_prior, Pn, lay):
+    """:func:`~irsfusion.measurements.recovery.heading_check`, its inflation of Pn (when it
+    fires) kept as an inflation record for the smoother in ``marks`` (None: no smoother)."""
+    from .measurements.recovery import heading_check
+
+    pb = Pn.copy() if marks is not None else None
+    heading_check(tracker, rcfg, resets, t, x, p_prior, Pn, lay)
+    if marks is not None and not np.array_equal(pb, Pn):
+        marks.append([pb, Pn.copy(), np.array(x, float)])
+
+
+def _record_epoch(record, upd, kk, x, marks):
+    """The smoother's records of one measurement epoch: each covariance change that was no
+    measurement update (``marks``: [P before, P after, the correction so far]) as an inflation
+    record with the part of the correction fed back before it (smoother.store), the rest of the
+    correction x as the epoch's update."""
+    done = None
+    for pb, pa, xc in marks or ():
+        record.inflation(kk, pb, pa, xc if done is None else xc - done)
+        done = xc
+    rest = x if done is None else x - done
+    if np.any(rest):
+        upd.append((kk, np.array(rest, float)))
+
+
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
                     lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None, odometer=None):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
@@ -358,7 +383,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
     from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, gps_step
-    from .measurements.recovery import Tracker, heading_check, recover
+    from .measurements.recovery import Tracker, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
     fp = setup.frame_parts  # the frame's kernel, feedback and measurement rows (navframe)
@@ -514,10 +539,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             if rec_on:
                 baro_health(jb)
             x, Pn = x0, P
+            marks = [] if record is not None else None  # the smoother's inflation records of this epoch
             if kacc:
                 x, Pn = kalman.update_rows(x0, P, zc, rc, hc)
                 if hdg_on:
-                    heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
+                    _heading_check(marks, tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
             if rec_on:
                 if gps_quiet and not baro_open and st_b[0] == ACCEPTED and (not wv or st_b[1] == ACCEPTED):
                     # no streak open (GPS or baro), all accepted: only the time of the last fix changes
@@ -535,11 +561,12 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                     done = [(m, kalman.Innovation(yb_b[b].copy(), sb_b[b].copy(), float(nis_b[b]),
                                                   bool(st_b[b] == stacked.ACCEPTED))) for b, (m, _) in
                             enumerate(group[:nblk])]
-                    x = recover(tracker, resets, rcfg, group, done, ep, x.copy(), P, to_model, lay, setup, b_rec, jb)
+                    x = recover(tracker, resets, rcfg, group, done, ep, x.copy(), P, to_model, lay, setup, b_rec, jb,
+                                marks)
                     gps_quiet = tracker.quiet("gps_pos", "gps_vel")
                     baro_open = not tracker.quiet("baro")
-            if record is not None and np.any(x):
-                upd.append((kk, x.copy()))
+            if record is not None:
+                _record_epoch(record, upd, kk, x, marks)
             nees_idx.append(kk)
             pend_x, pend_p, pend_row = x, Pn, kk
             continue
@@ -551,23 +578,24 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             k = kk
         ep.t, ep.dt_prev = t[kk], dt[kk - 1]
         p_yaw = P[iy, iy]
+        marks = [] if record is not None else None
         x, done = stacked.stacked_epoch(group, ep, P, to_model, gate)
         if hdg_on and np.any(x):
-            heading_check(tracker, rcfg, resets, float(t[kk]), x, p_yaw, P, lay)
+            _heading_check(marks, tracker, rcfg, resets, float(t[kk]), x, p_yaw, P, lay)
         for m, inn in done:
             sd_y = np.sqrt(np.diag(inn.S))
             innov.append((t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
         if rec_on:
             flush_quiet()
             baro_health(jb, True)
-            x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb)
+            x = recover(tracker, resets, rcfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb, marks)
             gps_quiet = tracker.quiet("gps_pos", "gps_vel")
             baro_open = not tracker.quiet("baro")
+        if record is not None:
+            _record_epoch(record, upd, kk, x, marks)
         if np.any(x):  # closed-loop feedback and reset
             nav[:] = fp.remove_error(nav, x, setup.model, li)
             est[lay.sensor] += x[lay.sensor]
-            if record is not None:
-                upd.append((kk, x.copy()))
         nav_out[kk] = nav
         sd_out[kk] = np.sqrt(np.diag(P))
         est_out[kk] = est

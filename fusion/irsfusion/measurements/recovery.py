@@ -161,11 +161,35 @@ def reset_update(x, P, zhr, to_model):
     return kalman.correct(x, P, z, R, to_model(H))
 
 
-def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb):
+def _mark(marks, P, x):
+    """Before a covariance change that is no measurement update (a diffuse prior, an inflation):
+    P and the epoch's correction so far (the smoother's inflation record, smoother.store)."""
+    if marks is not None:
+        marks.append([P.copy(), None, x.copy()])
+
+
+RESTART_VAR = 1e6  # a restarted state's variance in the smoother's record: nothing after it carries back
+
+
+def _marked(marks, P, restart=()):
+    """After that change: P as it left it. ``restart``: states the step replaced outright (the
+    re-levelled attitude: a new quaternion, not a correction the error state can express), in
+    the record diffuse (RESTART_VAR, uncorrelated), so that the smoother's gain across the step
+    A = P_before P_after^-1 takes nothing of them back (their estimate before the reset stays
+    the one the data before it give)."""
+    if marks is not None:
+        pa = P.copy()
+        diffuse(pa, [(i, RESTART_VAR) for i in restart])
+        marks[-1][1] = pa
+
+
+def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb, marks=None):
     """The gate-health step after the update of one epoch (module docstring): record the GPS
     verdicts of the epoch, reset what has been rejected for the timeout. x (n,) the epoch's
     error estimate (returned, with the reset's correction), P updated in place, ``resets``
-    (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb])."""
+    (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb]).
+    ``marks`` (a list, for the smoother): each covariance change that is no measurement update
+    appended as [P before, P after, the correction fed back before it] (:func:`_mark`)."""
     from ..state import NAV_QUAT, NAV_VEL
     from ..units import DEG
 
@@ -190,6 +214,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
         sensor = "gps_pos" if due.get("gps_pos") else "gps_vel"
         streak, nrej = tracker.streak(sensor)
         x0 = x.copy()
+        _mark(marks, P, x0)  # the diffuse prior (yaw, position, velocity, re-levelled attitude) up to the reset update
         states = ["POS"] if sensor == "gps_pos" else []
         vel = at.get("gps_vel")
         if vel is not None:
@@ -215,6 +240,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
                 ep.nav[NAV_QUAT] = q
                 x[lay.ATT] = 0.0
                 states.append("ATT")
+        _marked(marks, P, range(lay.ATT.start, lay.ATT.stop) if "ATT" in states else ())
         if "POS" in states:
             m, j = at["gps_pos"]
             x, P[:] = reset_update(x, P, m.measure(j, ep), to_model)
@@ -229,7 +255,9 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
             tilt = dvh / (9.80665 * max(streak, 1.0))
             it = [lay.ATT.start, lay.ATT.start + 1]
             if dvh > 3.0 * sd_vh and tilt > 3.0 * math.sqrt(max(P[it[0], it[0]], P[it[1], it[1]])):
+                _mark(marks, P, x)
                 diffuse(P, [(i, P[i, i] + tilt * tilt) for i in it])
+                _marked(marks, P)
                 states.append("TILT")
         if wander and "POS" in states:
             # the wander psi model: as below with the level frame's own shift, Theta_w dr =
@@ -264,7 +292,9 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
         tracker.s.pop(HEADING_KEY, None)  # the reset's own correction is no evidence: the heading test starts afresh
     if lay.BARO is not None and jb > 0 and tracker.due("baro", cfg.baro_after_s):
         streak, nrej = tracker.streak("baro")
+        _mark(marks, P, x)
         diffuse(P, [(lay.BARO.start, DIFFUSE_VAR["BARO"])])  # the next reading sets the bias
+        _marked(marks, P)
         resets.append((t, "baro", "BARO", streak, nrej, abs(float(b_rec[jb - 1, 2])), math.nan, math.nan,
                        sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2])),
                        0.0))

@@ -322,6 +322,8 @@ class AidedStream:
                 idx = np.arange(sl.start, sl.stop)
                 P[idx, idx] += v
             self.n_inflated += 1
+        if self.smoother is not None:  # at the next chunk's first row (the piece's last): an inflation record
+            self.smoother.store.inflation(self.state.row0, self.state.P, P)
         self.state = dataclasses.replace(self.state, P=P)
 
     def _add_piece(self, jbase, T, th, dv, dt, t_known, final):

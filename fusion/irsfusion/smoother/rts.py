@@ -72,11 +72,60 @@ def _solve_into(A, B, lu, X):
 
 
 @njit(cache=True)
-def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd, p9):
+def _rts_step(ig, pprev, phi, pm, xs, Ps, pd, p9, b, at, e, lu, a, y):
+    """The RTS step over grid record ig (Rauch, Tung & Striebel 1965; Brown & Hwang Sec. 6.2):
+    A = P+ Phi^T (P-)^-1, dx_s <- A dx_s, P_s <- P+ + A (P_s - P-) A^T (symmetrized), in place;
+    writes the record's pd (diagonal) and p9 (navigation 9x9). A^T = (P-)^-1 Phi P+ (P-
+    symmetric); products and solve written as loops, not @ / np.linalg: ~4 s less first compile."""
+    n = xs.shape[0]
+    pp, f, pmi = pprev[ig], phi[ig], pm[ig]
+    matmul_into(b, f, pp, n)  # b = Phi P+ (k ascending, the zeros of Phi skipped)
+    _solve_into(pmi, b, lu, at)  # A^T = (P-)^-1 Phi P+
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = at[j, i]
+    for i in range(n):  # dx_s <- A dx_s
+        s = 0.0
+        for k in range(n):
+            s += a[i, k] * xs[k]
+        y[i] = s
+    for i in range(n):
+        xs[i] = y[i]
+    for k in range(n):  # d = P_s - P- (lu: scratch)
+        for j in range(n):
+            lu[k, j] = Ps[k, j] - pmi[k, j]
+    for i in range(n):  # e = A d
+        for j in range(n):
+            e[i, j] = 0.0
+        for k in range(n):
+            aik = a[i, k]
+            for j in range(n):
+                e[i, j] += aik * lu[k, j]
+    for i in range(n):  # P_s <- P+ + e A^T (b: scratch), symmetrized
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += e[i, k] * a[j, k]
+            b[i, j] = pp[i, j] + s
+    for i in range(n):
+        for j in range(n):
+            Ps[i, j] = 0.5 * (b[i, j] + b[j, i])
+    for i in range(n):
+        pd[ig, i] = Ps[i, i]
+    for i in range(9):
+        for j in range(9):
+            p9[ig, i, j] = Ps[i, j]
+
+
+@njit(cache=True)
+def _backward_chunk(grows, pprev, phi, pm, gc, gk, urows, uc, xs, Ps, krows, xl, xr, pd, p9):
     """One chunk backwards (rows descending). xs (n,), Ps (n, n): the smoothed error and
     covariance just after the chunk's last node, updated in place. Writes the knots (krows, xl,
     xr, descending; returns their count) and per grid record the smoothed covariance of the
-    interval before it (pd diagonal, p9 the navigation 9x9), in the records' own order."""
+    interval before it (pd diagonal, p9 the navigation 9x9), in the records' own order. gk: 1
+    for an inflation record (smoother.store: Phi = I at its row, after the row's propagation),
+    crossed with its row's updates before the knot's x_left is written; gc the correction fed
+    back before it."""
     n = xs.shape[0]
     ig = grows.shape[0] - 1
     iu = urows.shape[0] - 1
@@ -98,50 +147,19 @@ def _backward_chunk(grows, pprev, phi, pm, urows, uc, xs, Ps, krows, xl, xr, pd,
             for i in range(n):
                 xs[i] += uc[iu, i]
             iu -= 1
+        # inflation records at this row (latest first): the step x+ = x + w (Phi = I), then the
+        # part of the row's correction fed back before it
+        while ig >= 0 and grows[ig] == row and gk[ig] == 1:
+            _rts_step(ig, pprev, phi, pm, xs, Ps, pd, p9, b, at, e, lu, a, y)
+            for i in range(n):
+                xs[i] += gc[ig, i]
+            ig -= 1
         for i in range(n):
             xl[nk, i] = xs[i]
         nk += 1
         if ig >= 0 and grows[ig] == row:
-            # RTS step over the propagation (Rauch, Tung & Striebel 1965; Brown & Hwang Sec. 6.2):
-            # A = P+ Phi^T (P-)^-1  -> A^T = (P-)^-1 Phi P+ (P- symmetric)
-            # (products and solve written as loops, not @ / np.linalg: ~4 s less first compile)
-            pp, f, pmi = pprev[ig], phi[ig], pm[ig]
-            matmul_into(b, f, pp, n)  # b = Phi P+ (k ascending, the zeros of Phi skipped)
-            _solve_into(pmi, b, lu, at)  # A^T = (P-)^-1 Phi P+
-            for i in range(n):
-                for j in range(n):
-                    a[i, j] = at[j, i]
-            for i in range(n):  # dx_s <- A dx_s
-                s = 0.0
-                for k in range(n):
-                    s += a[i, k] * xs[k]
-                y[i] = s
-            for i in range(n):
-                xs[i] = y[i]
-            for k in range(n):  # d = P_s - P- (lu: scratch)
-                for j in range(n):
-                    lu[k, j] = Ps[k, j] - pmi[k, j]
-            for i in range(n):  # e = A d
-                for j in range(n):
-                    e[i, j] = 0.0
-                for k in range(n):
-                    aik = a[i, k]
-                    for j in range(n):
-                        e[i, j] += aik * lu[k, j]
-            for i in range(n):  # P_s <- P+ + e A^T (b: scratch), symmetrized
-                for j in range(n):
-                    s = 0.0
-                    for k in range(n):
-                        s += e[i, k] * a[j, k]
-                    b[i, j] = pp[i, j] + s
-            for i in range(n):
-                for j in range(n):
-                    Ps[i, j] = 0.5 * (b[i, j] + b[j, i])
-            for i in range(n):
-                pd[ig, i] = Ps[i, i]
-            for i in range(9):
-                for j in range(9):
-                    p9[ig, i, j] = Ps[i, j]
+            # RTS step over the propagation that ends at this row
+            _rts_step(ig, pprev, phi, pm, xs, Ps, pd, p9, b, at, e, lu, a, y)
             ig -= 1
     return nk
 
@@ -163,8 +181,8 @@ def backward(store, p_final=None) -> Smoothed:
         xl, xr = np.empty((g + u, n)), np.empty((g + u, n))
         pd, p9 = np.empty((g, n)), np.empty((g, N_NAV_ERR, N_NAV_ERR))
         nk = _backward_chunk(np.asarray(ch["grid_rows"]), np.asarray(ch["p_prior_prop"]), np.asarray(ch["phi"]),
-                             np.asarray(ch["p_after_prop"]), np.asarray(ch["upd_rows"]), np.asarray(ch["upd_c"]),
-                             xs, Ps, krows, xl, xr, pd, p9)
+                             np.asarray(ch["p_after_prop"]), np.asarray(ch["grid_c"]), np.asarray(ch["grid_kind"]),
+                             np.asarray(ch["upd_rows"]), np.asarray(ch["upd_c"]), xs, Ps, krows, xl, xr, pd, p9)
         knots.append((krows[:nk][::-1], xl[:nk][::-1], xr[:nk][::-1]))
         grids.append((np.asarray(ch["grid_rows"]).copy(), pd, p9))
     knots, grids = knots[::-1], grids[::-1]
@@ -243,7 +261,8 @@ def backward_rows(store, rows, nees_rows, p_final=None):
         xl, xr = np.empty((g + u, n)), np.empty((g + u, n))
         pd, p9 = np.empty((g, n)), np.empty((g, N_NAV_ERR, N_NAV_ERR))
         nk = _backward_chunk(grows, np.asarray(ch["p_prior_prop"]), np.asarray(ch["phi"]), np.asarray(ch["p_after_prop"]),
-                             np.asarray(ch["upd_rows"]), np.asarray(ch["upd_c"]), xs, Ps, krows, xl, xr, pd, p9)
+                             np.asarray(ch["grid_c"]), np.asarray(ch["grid_kind"]), np.asarray(ch["upd_rows"]),
+                             np.asarray(ch["upd_c"]), xs, Ps, krows, xl, xr, pd, p9)
         kr, kl, kx = krows[:nk][::-1], xl[:nk][::-1], xr[:nk][::-1]
         if i == 0 and (nk == 0 or kr[0] != 0):  # row 0: the start of the run
             kr, kl, kx = np.concatenate([[0], kr]), np.vstack([xs[None], kl]), np.vstack([xs[None], kx])

@@ -1,6 +1,16 @@
 """What the forward pass records for the backward pass (:mod:`irsfusion.smoother`), chunk by
 chunk: the covariance grid records (run row, P before the propagation, Phi, P after it) and the
-corrections fed back at the measurement epochs (run row, correction c (n,)). In memory, or
+corrections fed back at the measurement epochs (run row, correction c (n,)). A covariance change
+that is neither a propagation nor a measurement update -- the gate-health reset's diffuse prior,
+the heading check's fading-memory inflation, the inflation after a bridged IMU gap -- is an
+*inflation record*: a grid record with Phi = I, P before and P after it, placed after the row's
+propagation record, with the part of the row's correction fed back before it (``grid_c``; zero
+for a propagation record). For the smoother it is the step x+ = x + w, Q = P after - P before
+(Rauch, Tung & Striebel 1965 with Phi = I): A = P before (P after)^-1 decouples what the
+measurements after a diffuse reset say from the solution before it; without it the backward
+pass carried every reset's correction back through the whole run as if it were an error of the
+solution before (measured: the car scenario with a GPS noise believed 4 x too small, 34
+resets: smoothed horizontal RMS 1064 m against 8.2 m forward). In memory, or
 spilled to one .npy file per array and chunk in a temporary directory (``spill_dir``: the
 directory is created inside it and removed by :meth:`ForwardStore.close`), so that a long
 streamed run holds one chunk at a time. The backward pass reads the chunks in reverse."""
@@ -13,7 +23,7 @@ import tempfile
 
 import numpy as np
 
-_KEYS = ("grid_rows", "p_prior_prop", "phi", "p_after_prop", "upd_rows", "upd_c")
+_KEYS = ("grid_rows", "p_prior_prop", "phi", "p_after_prop", "grid_c", "grid_kind", "upd_rows", "upd_c")
 
 
 class ForwardStore:
@@ -27,6 +37,7 @@ class ForwardStore:
         self.nbytes = 0
         self.n_chunks = 0
         self.p_end = None
+        self._pending = []  # inflation records (row, P before, P after, c before) for the next chunk
         if spill_dir is not None:
             os.makedirs(spill_dir, exist_ok=True)
             self.dir = tempfile.mkdtemp(prefix=".irsfusion-smoother-", dir=spill_dir)
@@ -37,19 +48,40 @@ class ForwardStore:
         return (np.zeros(1, np.int64), np.zeros(n_grid, np.int64), np.empty((n_grid, n, n)), np.empty((n_grid, n, n)),
                 np.empty((n_grid, n, n)), np.zeros((n_baro, n)))
 
+    def inflation(self, row: int, p_before, p_after, c_before=None):
+        """An inflation record at run row ``row`` (module docstring), kept for the next
+        :meth:`add_chunk` (the chunk holding that row); ``c_before`` the part of the row's
+        correction fed back before it (default none)."""
+        n = self.n
+        c = np.zeros(n) if c_before is None else np.asarray(c_before, float).reshape(n)
+        self._pending.append((int(row), np.array(p_before, float), np.array(p_after, float), c.copy()))
+
     def add_chunk(self, rec, baro_rows, upd_rows, upd_c, p_end):
-        """Keep a chunk: the filled part of the grid buffers and the corrections of the
-        accepted baro fixes and of the other measurement updates, sorted by row (run rows);
-        p_end the forward covariance after the chunk's last sample (the backward pass starts
-        from the last chunk's)."""
+        """Keep a chunk: the filled part of the grid buffers with the inflation records given
+        since the last chunk merged in (after the propagation record of their row, in the order
+        given), and the corrections of the accepted baro fixes and of the other measurement
+        updates, sorted by row (run rows); p_end the forward covariance after the chunk's last
+        sample (the backward pass starts from the last chunk's)."""
         self.p_end = np.array(p_end, float)
         cnt, grows, pprev, phi, pm, bc = rec
         g = int(cnt[0])
+        n = self.n
         ok = np.any(bc != 0.0, axis=1)
         rows = np.concatenate([np.asarray(baro_rows, np.int64)[ok], np.asarray(upd_rows, np.int64)])
-        cs = np.concatenate([bc[ok], np.asarray(upd_c, float).reshape(-1, self.n)])
+        cs = np.concatenate([bc[ok], np.asarray(upd_c, float).reshape(-1, n)])
         order = np.argsort(rows, kind="stable")
-        arrays = (grows[:g].copy(), pprev[:g].copy(), phi[:g].copy(), pm[:g].copy(), rows[order], cs[order])
+        grid = (grows[:g].copy(), pprev[:g].copy(), phi[:g].copy(), pm[:g].copy(), np.zeros((g, n)),
+                np.zeros(g, np.int64))
+        if self._pending:
+            k = len(self._pending)
+            infl = (np.array([r for r, *_ in self._pending], np.int64), np.stack([a for _, a, _, _ in self._pending]),
+                    np.broadcast_to(np.eye(n), (k, n, n)), np.stack([b for _, _, b, _ in self._pending]),
+                    np.stack([c for *_, c in self._pending]), np.ones(k, np.int64))
+            self._pending = []
+            both = tuple(np.concatenate([a, b]) for a, b in zip(grid, infl))
+            go = np.lexsort((np.arange(g + k), both[5], both[0]))  # by row; a row's propagation first, then in order
+            grid = tuple(np.ascontiguousarray(a[go]) for a in both)
+        arrays = (*grid, rows[order], cs[order])
         self.nbytes += sum(a.nbytes for a in arrays)
         if self.dir is None:
             self._mem.append(arrays)
