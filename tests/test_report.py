@@ -321,7 +321,7 @@ def test_returns_pdf_and_csv_paths(built):
 def test_pages_in_order(built_texts):
     """GIVEN a non-thesis run WHEN the report is built THEN every page title appears, in order."""
     texts = [_norm(t) for t in built_texts]
-    expected = [p.title for p in PAGES if not p.title.startswith("Thesis")]
+    expected = [p.title for p in PAGES if not p.title.startswith(("Thesis", "RTS smoother"))]  # the smoother page: --smooth
     assert len(texts) == len(expected)
     for i, (text, title) in enumerate(zip(texts, expected)):
         assert title in text, f"page {i + 1}: {title!r} not in {text[:200]!r}"

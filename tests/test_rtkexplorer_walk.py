@@ -111,7 +111,8 @@ def test_walk_run_smoothed_never_worse(walk_run):
     """GIVEN the example run file WHEN the author's two 15-s outages are withheld and the run is
     smoothed THEN: the truth is recognised as the GNSS input, so the NEES and the accuracy are
     scored on the output rows inside the outages only; there the smoothed horizontal and vertical
-    RMS are not above the forward ones (measured 0.31 vs 2.10 m, 0.23 vs 1.44 m); heading has
+    RMS are not above the forward ones (measured 0.91 vs 2.10 m, 0.77 vs 1.44 m; the first
+    outage ends in a gate-health reset the smoother does not cross back); heading has
     no reference and says so; every end-of-outage forward error is finite and below 15 m (a MEMS
     coasting 15 s in the hand)."""
     s = walk_run.summary
@@ -128,7 +129,7 @@ def test_walk_run_smoothed_never_worse(walk_run):
 def test_walk_run_sigmas_reported_with_their_band(walk_run):
     """The smoothed NEES of the withheld epochs next to its band, and a verdict that agrees with
     it; on this log the velocity NEES is far above its band (the believed IMU noise is the drive
-    log's, the hand moves more: measured smoothed velocity NEES 13.2 against 2.15-3.98, the
+    log's, the hand moves more: measured smoothed velocity NEES 12.9 against 2.17-3.96, the
     reference's own 5-cm/s sigma included), so the summary says the smoothed sigmas are not to be
     trusted."""
     c = walk_run.summary["smoother_consistency"]

@@ -180,3 +180,33 @@ def test_smoother_across_gate_health_resets(tmp_path):
     assert resets >= 4 * 20  # the case under test: resets in every run
     assert a[3] <= a[0] and a[4] <= a[1], a
     assert a[5] <= 1.1 * a[2], a  # heading: measured 7.67 vs 7.18 deg over 8 seeds (the noise model, not the smoother)
+
+
+def test_report_page_and_untrusted_labels(tmp_path):
+    """GIVEN compare --smooth outputs WHEN the report is drawn THEN the smoother page shows both
+    NEES next to their band and the verdicts; with the smoothed sigmas marked untrusted in
+    summary.json the error pages' smoothed 3-sigma label says so."""
+    import json
+
+    from irsfusion.pipeline import run_compare, write_compare
+    from irsfusion.report.data import load_run
+    from irsfusion.report.pages import position_errors
+    from irsfusion.report.smoother_pages import smoother_consistency_page
+    from irsfusion.scenario import load_scenario
+
+    res = run_compare(load_scenario(repo_root() / "scenarios" / "taxi.toml"), smooth=True, output_rate_hz=10.0)
+    write_compare(res, tmp_path)
+    run = load_run(tmp_path)
+
+    def texts(fig):  # every text artist of the page: titles, table cells, legend labels
+        return " ".join(t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text")))
+
+    page_text = texts(smoother_consistency_page(run))
+    c = run.summary["smoother_consistency"]
+    assert "Time-mean NEES against its band" in page_text and c["messages"][0].split(":")[0] in page_text
+    assert "consistent" in page_text or "overconfident" in page_text or "conservative" in page_text
+    assert "NOT to be trusted" not in texts(position_errors(run)) or c["sigmas_trusted"]["smoothed"] is False
+    s = json.loads((tmp_path / "summary.json").read_text())
+    s["smoother_consistency"]["sigmas_trusted"]["smoothed"] = False
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    assert "±3σ (smoother) — NOT to be trusted" in texts(position_errors(load_run(tmp_path)))
