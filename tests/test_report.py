@@ -332,7 +332,7 @@ def test_thesis_pages(thesis_dir, tmp_path):
     """GIVEN the thesis scenario THEN the four thesis pages follow the common pages."""
     pdf = build_report(thesis_dir, tmp_path / "thesis.pdf")[0]
     reader = pypdf.PdfReader(pdf)
-    assert len(reader.pages) == len(PAGES)
+    assert len(reader.pages) == len([p for p in PAGES if not p.title.startswith("RTS smoother")])  # that one: --smooth
     for i, p in enumerate(PAGES):
         if p.title.startswith("Thesis"):
             text = _norm(reader.pages[i].extract_text())
@@ -475,7 +475,7 @@ def test_optional_measurements_and_no_outage(tmp_path):
     (d / "gps.csv").unlink()
     run = load_run(d)
     assert run.gps is None and run.baro is None and run.outages == []
-    assert len(build_figures(run)) == len([p for p in PAGES if not p.title.startswith("Thesis")])
+    assert len(build_figures(run)) == len([p for p in PAGES if not p.title.startswith(("Thesis", "RTS smoother"))])
     assert "outage" not in verdict(run.summary)
 
 

@@ -427,12 +427,12 @@ PAGES: tuple[Page, ...] = (
     Page("Filter health: NIS and measurement acceptance", health_nis),
     Page("Filter health: innovation sequences", health_innovations),
     Page("GPS outages", outages_page),
-    Page("RTS smoother: consistency and accuracy", smoother_consistency_page,
-         lambda run: "smoother_consistency" in run.summary),
     Page("Thesis comparison: position vs iteration", thesis_position, lambda run: run.is_thesis),
     Page("Thesis comparison: position error vs iteration", thesis_position_error, lambda run: run.is_thesis),
     Page("Thesis comparison: attitude error vs iteration", thesis_attitude_error, lambda run: run.is_thesis),
     Page("Thesis comparison: velocity error vs iteration", thesis_velocity_error, lambda run: run.is_thesis),
+    Page("RTS smoother: consistency and accuracy", smoother_consistency_page,
+         lambda run: "smoother_consistency" in run.summary),  # --smooth
 )
 
 
