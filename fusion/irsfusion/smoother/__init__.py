@@ -20,7 +20,12 @@ the navigation states, est + dx_s for the sensor-error states), exactly as the f
 applies its own corrections.
 
 Nodes are the covariance grid (every ``cov_interval_s`` and the run's last sample: P+ before
-and P- after each propagation, and Phi) and the measurement epochs (the correction fed back).
+and P- after each propagation, and Phi), the measurement epochs (the correction fed back) and
+the inflations -- covariance changes that are neither: the gate-health reset's diffuse prior, the
+heading check's fading-memory inflation, the inflation after a bridged IMU gap -- each crossed
+as a step with Phi = I and Q = P after - P before (A = P before (P after)^-1: what the data after
+a diffuse reset say does not flow back into the solution before it, the forward filter's own
+model of the reset; a re-levelled attitude is recorded as a restart, :mod:`.store`).
 Between two nodes the forward filter holds P (it propagates the covariance on the grid only)
 and so does the smoother: the smoothed covariance is piecewise constant on the grid, never
 above the forward one at any row. The smoothed correction is exact on the node rows (grid and
@@ -28,7 +33,8 @@ measurement epochs, where the NEES and the consistency figures are evaluated) an
 the sample index between the correction just after one node and the one just before the next.
 
 Modules: :mod:`.store` (what the forward pass records, in memory or spilled to .npy files per
-chunk), :mod:`.rts` (the backward pass and the correction of a solution).
+chunk), :mod:`.rts` (the backward pass and the correction of a solution), :mod:`.consistency`
+(whether the forward and smoothed sigmas are to be trusted: NEES against its band).
 """
 
 from .rts import Smoothed, backward, smooth_rows
