@@ -135,9 +135,10 @@ def smoother_consistency_page(run) -> Figure:
     y = 0.95
     y = wrapped(fig, 0.06, y, f"Scored on: {c['basis']}.", 110, 8) - 0.004
     y = wrapped(fig, 0.06, y, f"Band: {c['band_rule']}; above the band the solution is overconfident (its sigmas are "
-                "smaller than its errors and are not to be trusted), below it conservative.", 120, 7.5, color="0.3") - 0.01
+                "smaller than its errors and are not to be trusted), below it conservative (sigmas safe as bounds, "
+                "larger than the errors).", 120, 7.5, color="0.3") - 0.01
     for line in c["messages"]:
-        bad = "NOT" in line or "worse" in line
+        bad = "NOT" in line or "worse" in line or "conservative" in line
         y = wrapped(fig, 0.06, y, ("⚠ " if bad else "") + line, 98, 8, color=REJECT if bad else "0.1",
                     fontweight="bold" if bad else "normal") - 0.004
     rows = []

@@ -12,8 +12,8 @@ m_eff = m / tau, tau = 1 + 2 sum_k rho_k the integrated autocorrelation time of 
 1992 "initial positive sequence"), the lags taken inside the series' contiguous stretches only
 (a gap longer than 1.5 median intervals starts a new stretch). A part is "consistent" when its
 time-mean NEES lies inside the 95 % band, "overconfident" above it (the errors larger than the
-sigmas say: the sigmas are NOT to be trusted), "conservative" below it (sigmas larger than the
-errors: safe bounds, not accurate ones, also flagged).
+sigmas say: the sigmas are NOT to be trusted, ``sigmas_trusted`` false), "conservative" below it
+(sigmas larger than the errors: safe as bounds, not accurate; ``inside_band`` false).
 
 What is scored. With an independent truth (simulated runs, a reference log that is not the GNSS
 input): the NEES at the NEES epochs (GPS epochs; knot rows of the smoother, where its correction
@@ -186,6 +186,13 @@ def accuracy_entry(forward, smoothed) -> dict:
 
 
 def _trusted(check: dict):
+    """False when a part is overconfident (its errors beyond what the sigmas say), else True;
+    None when nothing was evaluated. Conservative parts keep the sigmas usable as bounds."""
+    ev = [c for c in check.values() if c["verdict"] != "not evaluated"]
+    return None if not ev else not any(c["verdict"] == "overconfident" for c in ev)
+
+
+def _inside(check: dict):
     ev = [c for c in check.values() if c["verdict"] != "not evaluated"]
     return None if not ev else all(c["verdict"] == "consistent" for c in ev)
 
@@ -198,6 +205,7 @@ def consistency_block(basis, forward_nees, forward_t, smoothed_nees, smoothed_t,
     smo = nees_check(smoothed_nees, smoothed_t)
     block = {"basis": basis, "band_rule": BAND_RULE, "forward": fwd, "smoothed": smo,
              "sigmas_trusted": {"forward": _trusted(fwd), "smoothed": _trusted(smo)},
+             "inside_band": {"forward": _inside(fwd), "smoothed": _inside(smo)},
              "accuracy": accuracy, "accuracy_basis": accuracy_basis}
     if innov is not None:
         block["forward_nis"] = nis_check(innov)
@@ -223,8 +231,10 @@ def trust_lines(block) -> list[str]:
         what = "; ".join(f"{lab} NEES {c['mean']:.3g} {'above' if c['verdict'] == 'overconfident' else 'below'} its band "
                          f"{c['band95'][0]:.3g}-{c['band95'][1]:.3g} ({c['dof']} dof, {c['effective_epochs']:.0f} effective "
                          f"epochs): errors {c['error_over_sigma']:.2g} x the sigmas" for lab, c in bad)
-        over = any(c["verdict"] == "overconfident" for _, c in bad)
-        lines.append(f"{label} sigmas NOT to be trusted ({'overconfident' if over else 'conservative'}): {what}")
+        if any(c["verdict"] == "overconfident" for _, c in bad):
+            lines.append(f"{label} sigmas NOT to be trusted (overconfident): {what}")
+        else:
+            lines.append(f"{label} sigmas conservative (safe as bounds, larger than the errors): {what}")
     worse = [k for k, a in block["accuracy"].items() if a["smoothed_not_worse"] is False]
     if worse:
         lines.append("smoothed worse than forward in " + ", ".join(
