@@ -161,8 +161,8 @@ def check_spans(frames: dict, summary: dict, run_dir: Path) -> None:
     """Truncation that leaves whole lines: a simulated run's truth, free and aided tables must
     reach the end of the run (summary ``free.duration_s``, to within one output interval), hold
     the rows their time span and step imply, and gps.csv must reach the last GPS epoch outside
-    the outages. Recorded-log runs (``kind = "run"``) carry the user's own truth and are checked
-    for missing rows only."""
+    the outages. Recorded-log runs (``kind = "run"``) are checked for missing rows only, and not
+    their truth.csv: the user's own reference may have gaps (the run counts them)."""
     dur = summary["free"].get("duration_s")
     rate = summary.get("output_rate_hz")
     if not isinstance(dur, (int, float)) or not math.isfinite(dur):
