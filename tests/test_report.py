@@ -321,7 +321,7 @@ def test_returns_pdf_and_csv_paths(built):
 def test_pages_in_order(built_texts):
     """GIVEN a non-thesis run WHEN the report is built THEN every page title appears, in order."""
     texts = [_norm(t) for t in built_texts]
-    expected = [p.title for p in PAGES if not p.title.startswith("Thesis")]
+    expected = [p.title for p in PAGES if not p.title.startswith(("Thesis", "RTS smoother"))]  # the smoother page: --smooth
     assert len(texts) == len(expected)
     for i, (text, title) in enumerate(zip(texts, expected)):
         assert title in text, f"page {i + 1}: {title!r} not in {text[:200]!r}"
@@ -332,7 +332,7 @@ def test_thesis_pages(thesis_dir, tmp_path):
     """GIVEN the thesis scenario THEN the four thesis pages follow the common pages."""
     pdf = build_report(thesis_dir, tmp_path / "thesis.pdf")[0]
     reader = pypdf.PdfReader(pdf)
-    assert len(reader.pages) == len(PAGES)
+    assert len(reader.pages) == len([p for p in PAGES if not p.title.startswith("RTS smoother")])  # that one: --smooth
     for i, p in enumerate(PAGES):
         if p.title.startswith("Thesis"):
             text = _norm(reader.pages[i].extract_text())
@@ -475,7 +475,7 @@ def test_optional_measurements_and_no_outage(tmp_path):
     (d / "gps.csv").unlink()
     run = load_run(d)
     assert run.gps is None and run.baro is None and run.outages == []
-    assert len(build_figures(run)) == len([p for p in PAGES if not p.title.startswith("Thesis")])
+    assert len(build_figures(run)) == len([p for p in PAGES if not p.title.startswith(("Thesis", "RTS smoother"))])
     assert "outage" not in verdict(run.summary)
 
 

@@ -250,6 +250,7 @@ class AidedStream:
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
         self.setup = filter_setup(init.cfg, rf.imu_spec, rf.gps_spec, rf.baro_spec, frame=rf.frame)
         self.gps = inp.gps
+        self.fix_sd = getattr(inp, "fix_sd", None)  # the fixes' own sigmas (smoother consistency at withheld fixes)
         _check_fix_sd(rf, inp.gps, self.setup)
         self.baro_all = inp.baro
         self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
@@ -329,6 +330,8 @@ class AidedStream:
                 idx = np.arange(sl.start, sl.stop)
                 P[idx, idx] += v
             self.n_inflated += 1
+        if self.smoother is not None:  # at the next chunk's first row (the piece's last): an inflation record
+            self.smoother.store.inflation(self.state.row0, self.state.P, P)
         self.state = dataclasses.replace(self.state, P=P)
 
     def _add_piece(self, jbase, T, th, dv, dt, t_known, final):
@@ -403,7 +406,9 @@ class AidedStream:
             summ["outages_after_nav_start_s"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
         if self.smoother is not None:
-            sfr, ssumm = self.smoother.finish(acc, self.truth, wins)
+            fh = (np.column_stack([frames["filter_health"][c].to_numpy() for c in frames["filter_health"].columns])
+                  if "filter_health" in frames else None)
+            sfr, ssumm = self.smoother.finish(acc, self.truth, wins, fh, self.gps, innov, self.fix_sd)
             frames.update(sfr)
             summ.update(ssumm)
         nav, sd, est = self.full if self.full is not None else (None, None, None)
