@@ -8,11 +8,14 @@ layout is derived from the blocks a filter is composed of):
   ATT  (3) attitude error angle, rad (phi or psi, below; the package docstring's definitions)
   BG   (3) gyro bias, rad/s       BA (3) accelerometer bias, m/s^2      BARO (1) baro bias, m
   SG, SA (3 + 3, optional) gyro / accelerometer scale-factor errors, 1
+  MG, MA (6 + 6, optional) gyro / accelerometer misalignment / non-orthogonality, the six
+       off-diagonals of M (row-major: M_xy, M_xz, M_yx, M_yz, M_zx, M_zy), rad
   GPS  (3, optional) GPS receiver position error (first-order Gauss-Markov), NED m; the fixes
        are corrected with its estimate (z = INS - (GPS - e_hat), H[:, GPS] = -I)
 The sensor states are the residual sensor errors of a closed-loop filter (their estimate is fed
 back into the increments and the state reset to zero): the increments the mechanization uses
-carry  dw^b = b_g + diag(w_ib^b) s_g  and  df^b = b_a + diag(f^b) s_a.
+carry  dw^b = b_g + diag(w_ib^b) s_g + M_g w_ib^b  and  df^b = b_a + diag(f^b) s_a + M_a f^b
+(Groves 2013 Eq. 4.16-4.18; M zero on its diagonal).
 
 Definitions (exact, so that the two models map into each other to first order)
 -----------------------------------------------------------------------------
@@ -239,10 +242,10 @@ def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
         for j in range(3):
             F[att + i, bg + j] = -c[i, j]
             F[vel + i, ba + j] = c[i, j]
+    fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
+    fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
+    fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
     if sg >= 0:
-        fbx = c[0, 0] * fn + c[1, 0] * fe + c[2, 0] * fd  # f^b = C^T f^n
-        fby = c[0, 1] * fn + c[1, 1] * fe + c[2, 1] * fd
-        fbz = c[0, 2] * fn + c[1, 2] * fe + c[2, 2] * fd
         for i in range(3):
             F[att + i, sg] = -c[i, 0] * w_ib_b[0]  # dw^b = diag(w_ib^b) s_g
             F[att + i, sg + 1] = -c[i, 1] * w_ib_b[1]
@@ -250,6 +253,15 @@ def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
             F[vel + i, sa] = c[i, 0] * fbx  # df^b = diag(f^b) s_a
             F[vel + i, sa + 1] = c[i, 1] * fby
             F[vel + i, sa + 2] = c[i, 2] * fbz
+    if lay.MG >= 0:
+        # misalignment / non-orthogonality, dw^b = M_g w^b and df^b = M_a f^b with M's six
+        # off-diagonals as states (state.MISALIGN_IJ order, row-major): component (i, j) puts
+        # M_ij w_j on sensor axis i, so d(att)/dt -= C[:, i] w_j and d(dv)/dt += C[:, i] f_j
+        # (Groves 2013 Eq. 4.18 in Eq. 14.63 F15, F24; Titterton & Weston 2004 Sec. 12.5);
+        # random constants (no row of their own)
+        _put_misalign(F, att, lay.MG, c, w_ib_b[0], w_ib_b[1], w_ib_b[2], -1.0)
+    if lay.MA >= 0:
+        _put_misalign(F, vel, lay.MA, c, fbx, fby, fbz, 1.0)
     # first-order Gauss-Markov / random-walk sensor errors (Brown & Hwang Ch. 2)
     kg, ka, kb = _inv_tau(tau.BG), _inv_tau(tau.BA), _inv_tau(tau.BARO)
     for i in range(3):
@@ -266,6 +278,20 @@ def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
         kp = _inv_tau(tau.GPS)
         for i in range(3):
             F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
+
+
+@register_jitable
+def _put_misalign(F, row, col, c, ux, uy, uz, sign):
+    """F[row:row+3, col:col+6] = sign C [e_i u_j] for the six off-diagonals (i, j) of a
+    misalignment matrix M (state.MISALIGN_IJ, row-major), u the sensed body vector: the error
+    M u^b resolved by C (:func:`fill_sensor_blocks`)."""
+    for k in range(3):
+        F[row + k, col] = sign * c[k, 0] * uy  # (0, 1)
+        F[row + k, col + 1] = sign * c[k, 0] * uz  # (0, 2)
+        F[row + k, col + 2] = sign * c[k, 1] * ux  # (1, 0)
+        F[row + k, col + 3] = sign * c[k, 1] * uz  # (1, 2)
+        F[row + k, col + 4] = sign * c[k, 2] * ux  # (2, 0)
+        F[row + k, col + 5] = sign * c[k, 2] * uy  # (2, 1)
 
 
 @njit(cache=True)

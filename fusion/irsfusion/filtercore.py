@@ -37,13 +37,42 @@ def _sandwich(P, Phi, Qd, tmp, n):
             P[j, i] = s
 
 
+@njit(cache=True, inline="always")
+def _unmix(est, m, sx, sy, sz, ux, uy, uz):
+    """w with (I + diag(s) + M) w = u, M the misalignment matrix whose six off-diagonals are
+    est[m:m+6] (state.MISALIGN_IJ order): the exact inverse by Cramer's rule (3x3)."""
+    a00, a01, a02 = 1.0 + sx, est[m], est[m + 1]
+    a10, a11, a12 = est[m + 2], 1.0 + sy, est[m + 3]
+    a20, a21, a22 = est[m + 4], est[m + 5], 1.0 + sz
+    c00, c01, c02 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20  # cofactors
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    wx = (ux * c00 + uy * (a02 * a21 - a01 * a22) + uz * (a01 * a12 - a02 * a11)) / det
+    wy = (ux * c01 + uy * (a00 * a22 - a02 * a20) + uz * (a02 * a10 - a00 * a12)) / det
+    wz = (ux * c02 + uy * (a01 * a20 - a00 * a21) + uz * (a00 * a11 - a01 * a10)) / det
+    return wx, wy, wz
+
+
 @njit(cache=True)
 def correct_increments(th, dv, dt, est, lay):
     """Subtract the estimated sensor errors from raw increments: (x_meas - b dt) / (1 + s)
-    (inverse of the measurement model x_meas = (1 + s) x + b dt; Groves Eq. 4.17/4.18)."""
+    (inverse of the measurement model x_meas = (1 + s) x + b dt; Groves Eq. 4.17/4.18); with
+    misalignment states (I + diag(s) + M)^-1 (x_meas - b dt), the inverse of
+    x_meas = (I + S + M) x + b dt (Groves Eq. 4.16-4.18)."""
     bg, ba, sg, sa = lay.BG, lay.BA, lay.SG, lay.SA
     gx, gy, gz = th[0] - est[bg] * dt, th[1] - est[bg + 1] * dt, th[2] - est[bg + 2] * dt
     ax, ay, az = dv[0] - est[ba] * dt, dv[1] - est[ba + 1] * dt, dv[2] - est[ba + 2] * dt
+    if lay.MG >= 0 or lay.MA >= 0:
+        s0, s1, s2 = (est[sg], est[sg + 1], est[sg + 2]) if sg >= 0 else (0.0, 0.0, 0.0)
+        f0, f1, f2 = (est[sa], est[sa + 1], est[sa + 2]) if sa >= 0 else (0.0, 0.0, 0.0)
+        if lay.MG >= 0:
+            gx, gy, gz = _unmix(est, lay.MG, s0, s1, s2, gx, gy, gz)
+        else:
+            gx, gy, gz = gx / (1.0 + s0), gy / (1.0 + s1), gz / (1.0 + s2)
+        if lay.MA >= 0:
+            ax, ay, az = _unmix(est, lay.MA, f0, f1, f2, ax, ay, az)
+        else:
+            ax, ay, az = ax / (1.0 + f0), ay / (1.0 + f1), az / (1.0 + f2)
+        return (gx, gy, gz), (ax, ay, az)
     if sg >= 0:
         gx, gy, gz = gx / (1.0 + est[sg]), gy / (1.0 + est[sg + 1]), gz / (1.0 + est[sg + 2])
         ax, ay, az = ax / (1.0 + est[sa]), ay / (1.0 + est[sa + 1]), az / (1.0 + est[sa + 2])

@@ -95,14 +95,15 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
                                    ((state.GPS,) if gps_states else ()) + odometer_blocks(cfg) +
                                    ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()) +
                                    mounting_blocks(cfg) +
-                                   ((state.TOFF,) if getattr(cfg, "gps_time_offset_states", False) else ()))
+                                   ((state.TOFF,) if getattr(cfg, "gps_time_offset_states", False) else ()) +
+                                   (state.IMU_MISALIGN if getattr(cfg, "misalignment_states", False) else ()))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
         return math.sqrt(rw0 * rw0 + (2.0 * sig * sig / tau if sig > 0 else 0.0))
 
-    eq_g, eq_a = (equivalent_bias(imu_spec, cfg.scale_factor_states) if getattr(cfg, "imu_equivalent_noise", False)
-                  else (0.0, 0.0))
+    eq_g, eq_a = (equivalent_bias(imu_spec, cfg.scale_factor_states, lay.misalignment)
+                  if getattr(cfg, "imu_equivalent_noise", False) else (0.0, 0.0))
     bsig = baro_spec.bias_sigma_m if baro_spec is not None else 0.0
     bfix = baro_spec.bias_m if baro_spec is not None else 0.0
     bgm = baro_spec.gm_sigma_m if baro_spec is not None else 0.0
@@ -143,6 +144,10 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
         d[lay.MOUNT] = mounting_config(cfg).sd
     if lay.TOFF is not None:  # GPS time-tag lag, a random constant about the configured offset (measurements/gps)
         d[lay.TOFF] = cfg.gps_time_offset_sd_s
+    if lay.MG is not None:  # misalignment / non-orthogonality: random constants, the spec's 1-sigma per off-diagonal
+        d[lay.MG] = si.gyro_misalign_sigma_rad
+    if lay.MA is not None:
+        d[lay.MA] = si.accel_misalign_sigma_rad
     d = np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
     p0[np.diag_indices(lay.n)] = d * d
     s_ne, s_d = gps_spec.position_sigma_m(include_gm=not gps_states) if gps_spec is not None else (1.0, 1.0)
@@ -171,20 +176,21 @@ EQUIV_FORCE_MPS2 = 9.80665  # reference specific force, 1 g
 EQUIV_TIME_S = 600.0  # time over which the equivalent bias may change by its sigma
 
 
-def equivalent_bias(imu_spec, scale_factor_states):
+def equivalent_bias(imu_spec, scale_factor_states, misalignment_states=False):
     """(gyro rad/s, accel m/s^2) 1-sigma per axis of the equivalent bias of the unmodelled terms:
-    misalignment (one off-diagonal of a row: the sensed vector along one axis), scale factor and its asymmetry when
-    not states, and the quadratic non-linearity, at EQUIV_RATE_RADPS / EQUIV_FORCE_MPS2."""
+    misalignment (one off-diagonal of a row: the sensed vector along one axis) when not states, scale factor
+    when not states, its asymmetry, and the quadratic non-linearity, at EQUIV_RATE_RADPS / EQUIV_FORCE_MPS2."""
     from .units import DEG, PPM, UG
 
     si = imu_spec.si()
     w, f = EQUIV_RATE_RADPS, EQUIV_FORCE_MPS2
-    g_terms = [si.gyro_misalign_sigma_rad * w,
-               imu_spec.gyro_scale_asym_ppm * PPM * w,
+    g_terms = [imu_spec.gyro_scale_asym_ppm * PPM * w,
                imu_spec.gyro_nonlin_ppm_per_dps * PPM * w * w / DEG]
-    a_terms = [si.accel_misalign_sigma_rad * f,
-               imu_spec.accel_scale_asym_ppm * PPM * f,
+    a_terms = [imu_spec.accel_scale_asym_ppm * PPM * f,
                imu_spec.accel_nonlin_ug_per_g2 * UG * (f / 9.80665) ** 2]
+    if not misalignment_states:
+        g_terms.insert(0, si.gyro_misalign_sigma_rad * w)
+        a_terms.insert(0, si.accel_misalign_sigma_rad * f)
     if not scale_factor_states:
         g_terms.append(max(si.gyro_scale_sigma) * w)
         a_terms.append(max(si.accel_scale_sigma) * f)

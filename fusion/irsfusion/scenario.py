@@ -80,6 +80,9 @@ class FilterConfig:
     # the IMU terms without states (misalignment, scale factor without states, non-linearity) as a bounded
     # equivalent bias (navigator.equivalent_bias); off by default: the default flight's figures are without it
     imu_equivalent_noise: bool = False
+    # estimate the IMU misalignment / non-orthogonality (6 + 6 states MG, MA: the off-diagonals of the gyro and
+    # accelerometer M, random constants from the spec's *_misalign_urad); off by default
+    misalignment_states: bool = False
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
     reset: ResetConfig = ResetConfig()  # [filter.reset]: reset to a sensor rejected for a timeout (measurements.recovery)
     nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)

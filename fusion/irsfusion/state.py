@@ -16,6 +16,8 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
     MOUNT  3     IMU-to-vehicle mounting (boresight) roll, pitch, yaw error, optional
                  (measurements/mounting, for NHC and odometer) -  (random constant)
     TOFF   1     GPS time-tag lag against the IMU clock, s, optional (measurements/gps) - (random constant)
+    MG, MA 6+6   IMU misalignment / non-orthogonality, the off-diagonals of M (sensors/imu), optional
+                 -  (random constants)
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -50,7 +52,8 @@ N_NAV_ERR = 9  # POS (3), VEL (3), ATT (3)
 class StateBlock:
     """One block of the error state: ``name`` (a :class:`LayoutIndex` field), ``size``,
     ``noise`` the name of its white driving-noise block (None: not driven), ``axes`` the
-    component labels (one character each; "" for a scalar)."""
+    component labels (a string of one character each, a tuple of labels for a block of matrix
+    entries; "" for a scalar)."""
 
     name: str
     size: int
@@ -78,10 +81,18 @@ ODO = StateBlock("ODO", 1, None, "")  # odometer scale factor, a random constant
 LEVER = StateBlock("LEVER", 3, None, "xyz")  # GPS antenna lever arm in the body frame, a random constant
 MOUNT = StateBlock("MOUNT", 3, None, "rpy")  # IMU-to-vehicle boresight roll, pitch, yaw, a random constant
 TOFF = StateBlock("TOFF", 1, None, "")  # GPS time-tag lag against the IMU clock (s), a random constant
+# IMU misalignment / non-orthogonality: the six off-diagonals of M in measured = (I + S + M) true
+# (sensors/imu.py; Groves 2013 Eq. 4.18), row-major (M_xy, M_xz, M_yx, M_yz, M_zx, M_zy: sensor axis i's
+# sensitivity to body axis j), random constants
+MISALIGN_AXES = ("xy", "xz", "yx", "yz", "zx", "zy")
+MISALIGN_IJ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))  # (i, j) of each component
+MG = StateBlock("MG", 6, None, MISALIGN_AXES)
+MA = StateBlock("MA", 6, None, MISALIGN_AXES)
+IMU_MISALIGN = (MG, MA)
 
 
 class LayoutIndex(NamedTuple):
-    """Start index of every block in the error state (POS .. TOFF, then n) and in the noise input
+    """Start index of every block in the error state (POS .. MA, then n) and in the noise input
     (W_GYRO .. W_GPS, then n_noise); -1 for a block the layout does not contain. A numba-
     compatible named tuple: the compiled kernels read ``lay.BG``, never a position."""
 
@@ -98,6 +109,8 @@ class LayoutIndex(NamedTuple):
     LEVER: int
     MOUNT: int
     TOFF: int
+    MG: int
+    MA: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -143,11 +156,17 @@ class StateLayout:
     LEVER: slice | None = None
     MOUNT: slice | None = None
     TOFF: slice | None = None
+    MG: slice | None = None
+    MA: slice | None = None
     blocks: tuple = ()
 
     @property
     def scale_factors(self) -> bool:
         return self.SG is not None
+
+    @property
+    def misalignment(self) -> bool:
+        return self.MG is not None
 
     @property
     def nav(self) -> slice:
