@@ -22,7 +22,8 @@ NOISE = errors.NoiseParams(gyro_arw=1e-4, accel_vrw=1e-3)  # tau = inf: constant
 
 # perturbation size per block: 5 m, 0.05 m/s, 1e-4 rad, 1e-5 rad/s (2 deg/h), 1e-3 m/s^2 (100 ug),
 # 1 m baro bias, 1e-4 (100 ppm) scale factors
-BLOCK_SCALE = {"POS": 5.0, "VEL": 0.05, "ATT": 1e-4, "BG": 1e-5, "BA": 1e-3, "BARO": 1.0, "SG": 1e-4, "SA": 1e-4}
+BLOCK_SCALE = {"POS": 5.0, "VEL": 0.05, "ATT": 1e-4, "BG": 1e-5, "BA": 1e-3, "BARO": 1.0, "SG": 1e-4, "SA": 1e-4,
+               "MG": 1e-4, "MA": 1e-4}  # misalignment 100 urad
 # float noise floors of the perturbed-minus-nominal errors after 20 s (latitude round-off
 # accumulates ~3e-8 m): below these a residual is not a model error
 FLOOR = {"POS": 2e-7, "VEL": 1e-10, "ATT": 1e-13}
@@ -94,10 +95,23 @@ def perturbed_error(window, model, lay, dx0):
     if lay.scale_factors:
         th = th + dth * dx0[lay.SG]
         vv = vv + dv * dx0[lay.SA]
+    if lay.misalignment:  # + M dtheta, M dv with M's off-diagonals from dx0 (sensors/imu.py, Groves Eq. 4.18)
+        th = th + dth @ _misalign_matrix(dx0[lay.MG]).T
+        vv = vv + dv @ _misalign_matrix(dx0[lay.MA]).T
     run = strapdown.run_free(nav_c, np.ascontiguousarray(th), np.ascontiguousarray(vv), np.full(K, DT))
     dx = dx0.copy()  # sensor errors are constant (tau = inf); BARO is not observed by the INS
     errors.nav_error(run[-1], nom[-1], code, lay.ints, dx)
     return dx
+
+
+def _misalign_matrix(m6):
+    """The 3x3 M whose off-diagonals, row-major, are m6 (state.MISALIGN_IJ)."""
+    from irsfusion.state import MISALIGN_IJ
+
+    m = np.zeros((3, 3))
+    for v, (i, j) in zip(m6, MISALIGN_IJ):
+        m[i, j] = v
+    return m
 
 
 def block_norms(lay, x):
@@ -218,6 +232,37 @@ def test_jacobian_columns(window, model):
         n = block_norms(lay, nl)
         for b in NAV_BLOCKS:
             assert r[b] <= COLUMN_RTOL * n[b] + FLOOR[b], (names[j], b, r[b], n[b])
+
+
+@pytest.mark.parametrize("model", ["psi", "phi"])
+def test_jacobian_misalignment_columns(window, model):
+    """GIVEN the 34-state layout with the misalignment states MG, MA, WHEN one off-diagonal of
+    the gyro or accelerometer M is perturbed alone (100 urad) and the increments run through the
+    nonlinear mechanization, THEN every nav block of its column of Phi(T) matches (the F columns
+    -C[:, i] w_j and C[:, i] f_j of errors.fill_sensor_blocks); each response is far above the
+    float floor, so a wrong sign or a swapped (i, j) fails. And the full perturbation of all 34
+    states agrees to second order (residual quartered when dx0 is halved)."""
+    lay = errors.make_layout(True, misalignment=True)
+    assert lay.n == 34 and lay.names()[lay.MG.start + 1] == "MG_xz"
+    P = transition(window, model, lay)
+    scales = _scales(lay)
+    for j in list(range(lay.MG.start, lay.MG.stop)) + list(range(lay.MA.start, lay.MA.stop)):
+        dx0 = np.zeros(lay.n)
+        dx0[j] = scales[j]
+        nl = perturbed_error(window, model, lay, dx0)
+        r = block_norms(lay, nl - P @ dx0)
+        n = block_norms(lay, nl)
+        blk = "ATT" if j < lay.MG.stop else "VEL"  # the block a gyro / accelerometer misalignment drives
+        assert n[blk] > 1e4 * FLOOR[blk], (lay.names()[j], n)
+        for b in NAV_BLOCKS:
+            assert r[b] <= COLUMN_RTOL * n[b] + FLOOR[b], (lay.names()[j], b, r[b], n[b])
+    rng = np.random.default_rng(8)
+    dx0 = scales * rng.choice([-1.0, 1.0], lay.n) * rng.uniform(0.5, 1.0, lay.n)
+    (r1, n1), (r2, _) = [(block_norms(lay, perturbed_error(window, model, lay, s * dx0) - P @ (s * dx0)),
+                          block_norms(lay, perturbed_error(window, model, lay, s * dx0))) for s in (1.0, 0.5)]
+    for b in NAV_BLOCKS:
+        assert r1[b] < 1e-3 * n1[b], (b, r1[b], n1[b])  # as test_jacobian_full_perturbation_second_order
+        assert 3.0 < r1[b] / r2[b] < 5.5, (b, r1[b], r2[b])
 
 
 # ---- psi <-> phi mapping --------------------------------------------------------------------------

@@ -15,7 +15,8 @@ DT = 0.01
 K0, K = 1500, 2000  # 20-s windows
 COLUMN_RTOL = 2e-4
 NOISE = errors.NoiseParams(gyro_arw=1e-4, accel_vrw=1e-3)
-BLOCK_SCALE = {"POS": 5.0, "VEL": 0.05, "ATT": 1e-4, "BG": 1e-5, "BA": 1e-3, "BARO": 1.0, "SG": 1e-4, "SA": 1e-4}
+BLOCK_SCALE = {"POS": 5.0, "VEL": 0.05, "ATT": 1e-4, "BG": 1e-5, "BA": 1e-3, "BARO": 1.0, "SG": 1e-4, "SA": 1e-4,
+               "MG": 1e-4, "MA": 1e-4}  # misalignment 100 urad
 FLOOR = {"POS": 2e-7, "VEL": 1e-10, "ATT": 1e-13}  # float floors after 20 s (ECEF coordinates ~6e6 m)
 NAV_BLOCKS = ("POS", "VEL", "ATT")
 
@@ -87,10 +88,23 @@ def perturbed(window, lay, dx0):
     if lay.scale_factors:
         th = th + dth * dx0[lay.SG]
         vv = vv + dv * dx0[lay.SA]
+    if lay.misalignment:  # + M dtheta, M dv with M's off-diagonals from dx0 (sensors/imu.py, Groves Eq. 4.18)
+        th = th + dth @ _misalign_matrix(dx0[lay.MG]).T
+        vv = vv + dv @ _misalign_matrix(dx0[lay.MA]).T
     run = wander.run_free(wc, np.ascontiguousarray(th), np.ascontiguousarray(vv), np.full(K, DT))
     end = dx0.copy()
     we.nav_error(run[-1], nom[-1], lay.ints, end)
     return start, end
+
+
+def _misalign_matrix(m6):
+    """The 3x3 M whose off-diagonals, row-major, are m6 (state.MISALIGN_IJ)."""
+    from irsfusion.state import MISALIGN_IJ
+
+    m = np.zeros((3, 3))
+    for v, (i, j) in zip(m6, MISALIGN_IJ):
+        m[i, j] = v
+    return m
 
 
 def block_norms(lay, x):
@@ -127,6 +141,25 @@ def test_jacobian_columns(window):
         start, end = perturbed(window, lay, dx0)
         r = block_norms(lay, end - P @ start)
         n = block_norms(lay, end)
+        for b in NAV_BLOCKS:
+            assert r[b] <= COLUMN_RTOL * n[b] + FLOOR[b], (lay.names()[j], b, r[b], n[b])
+
+
+def test_jacobian_misalignment_columns(window):
+    """The misalignment states MG, MA in the wander frame (the F columns are the NED model's
+    errors.fill_sensor_blocks with C = C_b^w): each off-diagonal perturbed alone matches the
+    nonlinear wander mechanization, its response far above the float floor."""
+    lay = errors.make_layout(True, misalignment=True)
+    P = transition(window, lay)
+    scales = _scales(lay)
+    for j in list(range(lay.MG.start, lay.MG.stop)) + list(range(lay.MA.start, lay.MA.stop)):
+        dx0 = np.zeros(lay.n)
+        dx0[j] = scales[j]
+        start, end = perturbed(window, lay, dx0)
+        r = block_norms(lay, end - P @ start)
+        n = block_norms(lay, end)
+        blk = "ATT" if j < lay.MG.stop else "VEL"  # the block a gyro / accelerometer misalignment drives
+        assert n[blk] > 1e4 * FLOOR[blk], (lay.names()[j], n)
         for b in NAV_BLOCKS:
             assert r[b] <= COLUMN_RTOL * n[b] + FLOOR[b], (lay.names()[j], b, r[b], n[b])
 

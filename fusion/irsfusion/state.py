@@ -226,12 +226,13 @@ def layout_from_blocks(blocks) -> StateLayout:
     return StateLayout(**fields, n=n, n_noise=i, blocks=blocks)
 
 
-def make_layout(scale_factors: bool, gps_states: bool = False) -> StateLayout:
+def make_layout(scale_factors: bool, gps_states: bool = False, misalignment: bool = False) -> StateLayout:
     """The standard composition (:func:`irsfusion.navigator.filter_setup` builds the same from
-    its models): navigation error, IMU biases, baro bias, the optional IMU scale factors and the
-    optional GPS Gauss-Markov error -- 16 states, 22 with scale factors, 3 more with GPS states."""
+    its models): navigation error, IMU biases, baro bias, the optional IMU scale factors, the
+    optional GPS Gauss-Markov error and the optional IMU misalignment -- 16 states, 22 with scale
+    factors, 3 more with GPS states, 12 more with misalignment states."""
     return layout_from_blocks(NAV_ERROR + IMU_BIAS + (BARO,) + (IMU_SCALE if scale_factors else ()) +
-                              ((GPS,) if gps_states else ()))
+                              ((GPS,) if gps_states else ()) + (IMU_MISALIGN if misalignment else ()))
 
 
 # ---- continuous noise of the sensor-error states ----------------------------------------------
