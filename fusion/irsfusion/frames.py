@@ -11,6 +11,12 @@ simulated truth and its sigma in datasheet units -- ``gyro_bias_<ax>_dph``,
 ``sd_gps_err_*_m``. A column that does not apply is there, empty (NaN): the ``*_true_*``
 columns of a recorded log (no truth of its sensor errors), the scale-factor columns without
 scale-factor states, the ``gps_err_*`` columns without GPS error states.
+
+With misalignment states (``[filter] misalignment_states``, blocks MG, MA) the table goes on
+with ``MISALIGN_COLUMNS``: per triad and off-diagonal ``ij`` of M (sensor axis i's sensitivity to
+body axis j: xy, xz, yx, yz, zx, zy) ``gyro_misalign_<ij>_urad``, ``gyro_misalign_true_<ij>_urad``,
+``sd_gyro_misalign_<ij>_urad``, likewise ``accel_misalign_*``; without them the table is
+``AIDED_COLUMNS`` exactly, as before those states existed.
 """
 
 from __future__ import annotations
@@ -20,9 +26,10 @@ import pandas as pd
 
 from . import attitude, outputs
 from .columns import ERROR_COLUMNS, SD_COLUMNS, TRUTH_COLUMNS
-from .units import DPH, UG
+from .state import MISALIGN_AXES
+from .units import DPH, UG, URAD
 
-__all__ = ["AIDED_COLUMNS", "SENSOR_GROUPS", "aided_frame", "euler_sd"]
+__all__ = ["AIDED_COLUMNS", "MISALIGN_COLUMNS", "MISALIGN_GROUPS", "SENSOR_GROUPS", "aided_frame", "euler_sd"]
 
 # sensor-error group -> (unit suffix, factor SI -> datasheet unit, StateLayout attribute)
 SENSOR_GROUPS = {"gyro_bias": ("dph", DPH, "BG"), "accel_bias": ("ug", UG, "BA"),
@@ -33,6 +40,11 @@ AIDED_COLUMNS = (TRUTH_COLUMNS + ERROR_COLUMNS + SD_COLUMNS
                          for c in (f"{g}_{ax}_{u}", f"{g}_true_{ax}_{u}", f"sd_{g}_{ax}_{u}"))
                  + ("baro_bias_m", "baro_bias_true_m", "sd_baro_bias_m")
                  + tuple(c for ax in GPS_AXES for c in (f"gps_err_{ax}_m", f"sd_gps_err_{ax}_m")))
+
+# misalignment group -> StateLayout attribute (rad inside, urad in the columns)
+MISALIGN_GROUPS = {"gyro_misalign": "MG", "accel_misalign": "MA"}
+MISALIGN_COLUMNS = tuple(c for g in MISALIGN_GROUPS for ax in MISALIGN_AXES
+                         for c in (f"{g}_{ax}_urad", f"{g}_true_{ax}_urad", f"sd_{g}_{ax}_urad"))
 
 
 def euler_sd(quat_nb, sd_att):
@@ -82,4 +94,12 @@ def aided_frame(t, nav, err, sd, est, layout, sensor_truth=None) -> pd.DataFrame
     for i, ax in enumerate(GPS_AXES):
         cols[f"gps_err_{ax}_m"] = est[:, lay.GPS.start + i] if lay.GPS is not None else nan
         cols[f"sd_gps_err_{ax}_m"] = sd[:, lay.GPS.start + i] if lay.GPS is not None else nan
-    return pd.DataFrame(cols, columns=list(AIDED_COLUMNS))
+    if not lay.misalignment:
+        return pd.DataFrame(cols, columns=list(AIDED_COLUMNS))
+    for name, attr in MISALIGN_GROUPS.items():
+        sl, true = getattr(lay, attr), truth.get(name)  # true: (k, 6) in MISALIGN_AXES order
+        for i, ax in enumerate(MISALIGN_AXES):
+            cols[f"{name}_{ax}_urad"] = est[:, sl.start + i] / URAD
+            cols[f"{name}_true_{ax}_urad"] = true[:, i] / URAD if true is not None else nan
+            cols[f"sd_{name}_{ax}_urad"] = sd[:, sl.start + i] / URAD
+    return pd.DataFrame(cols, columns=list(AIDED_COLUMNS + MISALIGN_COLUMNS))

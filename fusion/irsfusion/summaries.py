@@ -150,6 +150,9 @@ def validate(summary: dict, kind: str | None = None) -> None:
 def filter_block(cfg, setup) -> dict:
     """The ``"filter"`` block of summary.json (compare, run): the filter configuration in use."""
     lay = setup.layout
-    return {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
-            "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
-            "gps_velocity": cfg.gps_velocity}
+    out = {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
+           "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
+           "gps_velocity": cfg.gps_velocity}
+    if lay.misalignment:  # only when on: a summary without these states is as before they existed
+        out["misalignment_states"] = True
+    return out
