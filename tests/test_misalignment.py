@@ -128,9 +128,10 @@ def test_filter_setup_prior_and_equivalent_bias():
     np.testing.assert_allclose(np.sqrt(np.diag(fs.p0)[lay.MG]), 5e-3, rtol=1e-12)
     np.testing.assert_allclose(np.sqrt(np.diag(fs.p0)[lay.MA]), 5e-3, rtol=1e-12)
     assert lay.n_noise == filter_setup(sc.filter, spec).layout.n_noise  # not driven
-    assert equivalent_bias(spec, True, True) == (0.0, 0.0)
-    g, a = equivalent_bias(spec, True, False)
+    assert equivalent_bias(spec, True, True, True) == (0.0, 0.0)
+    g, a = equivalent_bias(spec, True, False, False)
     assert g == pytest.approx(5e-3 * 0.03) and a == pytest.approx(5e-3 * 9.80665)
+    assert equivalent_bias(spec, True, True, False) == (0.0, a)  # each triad's term left out with its block
     assert lay.names()[lay.MG.start:lay.MG.stop] == tuple(f"MG_{ax}" for ax in state.MISALIGN_AXES)
 
 

@@ -102,7 +102,7 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
     def rw(sig, tau, rw0):
         return math.sqrt(rw0 * rw0 + (2.0 * sig * sig / tau if sig > 0 else 0.0))
 
-    eq_g, eq_a = (equivalent_bias(imu_spec, cfg.scale_factor_states, lay.misalignment)
+    eq_g, eq_a = (equivalent_bias(imu_spec, cfg.scale_factor_states, lay.MG is not None, lay.MA is not None)
                   if getattr(cfg, "imu_equivalent_noise", False) else (0.0, 0.0))
     bsig = baro_spec.bias_sigma_m if baro_spec is not None else 0.0
     bfix = baro_spec.bias_m if baro_spec is not None else 0.0
@@ -176,10 +176,11 @@ EQUIV_FORCE_MPS2 = 9.80665  # reference specific force, 1 g
 EQUIV_TIME_S = 600.0  # time over which the equivalent bias may change by its sigma
 
 
-def equivalent_bias(imu_spec, scale_factor_states, misalignment_states=False):
+def equivalent_bias(imu_spec, scale_factor_states, gyro_misalign_states=False, accel_misalign_states=False):
     """(gyro rad/s, accel m/s^2) 1-sigma per axis of the equivalent bias of the unmodelled terms:
-    misalignment (one off-diagonal of a row: the sensed vector along one axis) when not states, scale factor
-    when not states, its asymmetry, and the quadratic non-linearity, at EQUIV_RATE_RADPS / EQUIV_FORCE_MPS2."""
+    misalignment (one off-diagonal of a row: the sensed vector along one axis) when not states (MG, MA),
+    scale factor when not states, its asymmetry, and the quadratic non-linearity, at EQUIV_RATE_RADPS /
+    EQUIV_FORCE_MPS2."""
     from .units import DEG, PPM, UG
 
     si = imu_spec.si()
@@ -188,8 +189,9 @@ def equivalent_bias(imu_spec, scale_factor_states, misalignment_states=False):
                imu_spec.gyro_nonlin_ppm_per_dps * PPM * w * w / DEG]
     a_terms = [imu_spec.accel_scale_asym_ppm * PPM * f,
                imu_spec.accel_nonlin_ug_per_g2 * UG * (f / 9.80665) ** 2]
-    if not misalignment_states:
+    if not gyro_misalign_states:
         g_terms.insert(0, si.gyro_misalign_sigma_rad * w)
+    if not accel_misalign_states:
         a_terms.insert(0, si.accel_misalign_sigma_rad * f)
     if not scale_factor_states:
         g_terms.append(max(si.gyro_scale_sigma) * w)
