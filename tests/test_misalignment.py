@@ -14,8 +14,9 @@ from scipy.stats import chi2
 
 from irsfusion import earth, filtercore, state, trajectory
 from irsfusion.config import ConfigError
+from irsfusion.frames import MISALIGN_GROUPS
 from irsfusion.navigator import equivalent_bias, filter_setup
-from irsfusion.pipeline import aided_from_sim
+from irsfusion.pipeline import aided_from_sim, aided_table
 from irsfusion.scenario import load_scenario
 from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
 from irsfusion.simulate import simulate
@@ -33,13 +34,18 @@ def consumer():
     return sc, [simulate(sc, seed=sc.seed + i, truth=truth) for i in range(N_RUNS)]
 
 
-def _anees(sims, cfg):
-    """Per-epoch ANEES over the runs (epochs, 2: 9 states, attitude part) and the epoch times."""
+def _anees(sims, cfg, z=None):
+    """Per-epoch ANEES over the runs (epochs, 2: 9 states, attitude part) and the epoch times;
+    appends to ``z`` each run's final misalignment errors over their sigma (aided.csv columns)."""
     nees, t = [], None
     for s in sims:
-        h = aided_from_sim(s, cfg).health
-        nees.append(h[["nees", "nees_att"]].to_numpy())
-        t = h["t_s"].to_numpy()
+        ar = aided_from_sim(s, cfg)
+        nees.append(ar.health[["nees", "nees_att"]].to_numpy())
+        t = ar.health["t_s"].to_numpy()
+        if z is not None:
+            row = aided_table(ar, s).iloc[-1]
+            z += [(row[f"{g}_{ax}_urad"] - row[f"{g}_true_{ax}_urad"]) / row[f"sd_{g}_{ax}_urad"]
+                  for g in MISALIGN_GROUPS for ax in state.MISALIGN_AXES]
     a = np.mean(nees, axis=0)
     ok = ~np.isnan(a[:, 0])  # the epochs with a GPS update (none in the outage)
     return a[ok], t[ok]
@@ -58,11 +64,17 @@ def test_consumer_filter_consistent_per_epoch(consumer):
     sc, sims = consumer
     lo9, hi9 = chi2.ppf([0.025, 0.975], 9 * N_RUNS) / N_RUNS
     lo3, hi3 = chi2.ppf([0.025, 0.975], 3 * N_RUNS) / N_RUNS
-    a, t = _anees(sims, dataclasses.replace(sc.filter, misalignment_states=True))
+    z = []
+    a, t = _anees(sims, dataclasses.replace(sc.filter, misalignment_states=True), z)
     after_turn = t >= 390.0  # the turn ends at 410 s, the GPS returns at 390 s
     assert lo9 < a[:, 0].mean() < hi9, a[:, 0].mean()  # measured 8.25
     assert np.mean((a[:, 0] >= lo9) & (a[:, 0] <= hi9)) >= 0.85
     assert a[after_turn, 1].max() < hi3, a[after_turn, 1].max()
+    # the misalignment estimates at the end (aided.csv against the drawn M): within 3 sigma at
+    # the Gaussian rate (96 values: 0.26 outside expected), normalized RMS near 1 (measured all
+    # inside, RMS 0.88; 0.99 and 0.89 on the other seed sets)
+    z = np.asarray(z)
+    assert np.mean(np.abs(z) < 3) > 0.97 and 0.6 < np.sqrt(np.mean(z**2)) < 1.3, (np.mean(np.abs(z) < 3), np.sqrt(np.mean(z**2)))
     b, _ = _anees(sims, dataclasses.replace(sc.filter, misalignment_states=False))
     assert b[after_turn, 1].mean() > hi3, b[after_turn, 1].mean()  # the over-confident filter of before
 

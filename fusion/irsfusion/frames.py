@@ -99,7 +99,7 @@ def aided_frame(t, nav, err, sd, est, layout, sensor_truth=None) -> pd.DataFrame
     for name, attr in MISALIGN_GROUPS.items():
         sl, true = getattr(lay, attr), truth.get(name)  # true: (k, 6) in MISALIGN_AXES order
         for i, ax in enumerate(MISALIGN_AXES):
-            cols[f"{name}_{ax}_urad"] = est[:, sl.start + i] / URAD
+            cols[f"{name}_{ax}_urad"] = est[:, sl.start + i] / URAD if sl is not None else nan
             cols[f"{name}_true_{ax}_urad"] = true[:, i] / URAD if true is not None else nan
-            cols[f"sd_{name}_{ax}_urad"] = sd[:, sl.start + i] / URAD
+            cols[f"sd_{name}_{ax}_urad"] = sd[:, sl.start + i] / URAD if sl is not None else nan
     return pd.DataFrame(cols, columns=list(AIDED_COLUMNS + MISALIGN_COLUMNS))

@@ -320,11 +320,13 @@ def _sensor_truth(sim, rows) -> dict:
     imu = sim.imu
     out = {"gyro_bias": with_first(imu.gyro_bias_radps), "accel_bias": with_first(imu.accel_bias_mps2),
            "gyro_scale": with_first(imu.gyro_scale), "accel_scale": with_first(imu.accel_scale)}
-    from .state import MISALIGN_IJ
+    draw = getattr(imu, "draw", None)  # the per-run constants (sensors/imu.ImuErrorDraw)
+    if draw is not None:
+        from .state import MISALIGN_IJ
 
-    k = len(with_first(imu.gyro_scale))
-    for name, m in (("gyro_misalign", imu.draw.gyro_misalign), ("accel_misalign", imu.draw.accel_misalign)):
-        out[name] = np.broadcast_to(np.array([m[i, j] for i, j in MISALIGN_IJ]), (k, 6))  # per-run constants
+        k = len(out["gyro_scale"])
+        for name, m in (("gyro_misalign", draw.gyro_misalign), ("accel_misalign", draw.accel_misalign)):
+            out[name] = np.broadcast_to(np.array([m[i, j] for i, j in MISALIGN_IJ]), (k, 6))
     if sim.baro is not None and "bias_true_m" in sim.baro:
         out["baro_bias"] = np.interp(sim.truth.t[rows], sim.baro.t_s.to_numpy(), sim.baro.bias_true_m.to_numpy())
     return out

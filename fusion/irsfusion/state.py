@@ -166,7 +166,8 @@ class StateLayout:
 
     @property
     def misalignment(self) -> bool:
-        return self.MG is not None
+        """The layout holds IMU misalignment states (MG and/or MA)."""
+        return self.MG is not None or self.MA is not None
 
     @property
     def nav(self) -> slice:
