@@ -37,7 +37,6 @@ def test_per_user_folder_then_temporary_folder(tmp_path, monkeypatch):
 def test_the_configured_folder_is_numbas_and_stated_in_the_help(capsys):
     import numba
 
-    assert os.environ["NUMBA_CACHE_DIR"] == str(jitcache.cache_dir())
     assert numba.config.CACHE_DIR == str(jitcache.cache_dir())
     from irsfusion.cli import main
 
@@ -47,6 +46,45 @@ def test_the_configured_folder_is_numbas_and_stated_in_the_help(capsys):
         pass
     out = " ".join(capsys.readouterr().out.split())  # argparse wraps the epilog
     assert f"cached in {jitcache.cache_dir()}" in out
+
+
+def test_import_leaves_the_environment_unchanged(tmp_path):
+    """GIVEN a fresh process without NUMBA_CACHE_DIR or BLAS variables, WHEN it imports irsfusion
+    and runs a kernel, THEN os.environ is as it was, no hook is left in sys.meta_path, and numba
+    caches into the chosen folder all the same (numba.config.CACHE_DIR)."""
+    code = """
+import os, sys
+before = dict(os.environ)
+import irsfusion
+after_import = dict(os.environ)
+from irsfusion import earth, jitcache
+earth.gravity(0.6, 120.0)
+import numba
+hooks = [type(h).__name__ for h in sys.meta_path if type(h).__name__ == "_ConfigHook"]
+print(after_import == before, dict(os.environ) == before, hooks == [], numba.config.CACHE_DIR == str(jitcache.cache_dir()))
+"""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "LOCALAPPDATA")}
+    env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                         cwd=tmp_path).stdout.split()
+    assert out == ["True"] * 4
+
+
+def test_api_calls_run_with_one_blas_thread_scoped(monkeypatch):
+    """Inside blasthreads.limited() the BLAS pool has one thread, restored after (threadpoolctl)."""
+    from threadpoolctl import threadpool_info
+
+    from irsfusion import blasthreads
+
+    for v in blasthreads.VARIABLES:
+        monkeypatch.delenv(v, raising=False)
+    before = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    with blasthreads.limited():
+        inside = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    after = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    assert inside and all(n == 1 for n in inside)
+    assert after == before
 
 
 def _read_only_copy(tmp_path) -> Path:

@@ -44,14 +44,12 @@ report_pdf     the PDF report of an output directory or of a result
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
-from . import blasthreads as _blasthreads  # noqa: E402
+from ._version import __version__
+from . import jitcache as _jitcache
 
-_blasthreads.configure()  # one BLAS thread unless the environment says otherwise (before numpy loads)
-
-from ._version import __version__  # noqa: E402
-from . import jitcache as _jitcache  # noqa: E402
-
-_jitcache.configure()  # numba's cache folder, before any kernel module imports numba (jitcache.py)
+# numba's cache folder, handed to numba.config before any kernel module decorates (jitcache.py);
+# os.environ is left unchanged (the BLAS thread limit is scoped: blasthreads.py)
+_jitcache.configure()
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402

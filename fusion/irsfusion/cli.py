@@ -587,6 +587,9 @@ def build_parser():
 
 
 def main(argv=None):
+    from .blasthreads import configure_process
+
+    configure_process()  # the command line's own process (and its workers): one BLAS thread (blasthreads.py)
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.version:

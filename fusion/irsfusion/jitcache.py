@@ -13,10 +13,17 @@ chosen here, in this order:
    so that an upgrade never loads kernels compiled from another version's callees;
 3. ``<tempdir>/irsfusion-numba-<user>-<version>`` when the per-user folder cannot be written.
 
-The choice is exported as ``NUMBA_CACHE_DIR`` (so Monte Carlo worker processes share it; set
-before numba reads it at its import) and, when numba was imported before irsfusion, written to
-``numba.config.CACHE_DIR`` as well: numba's cache locator reads that value when a kernel module
-is imported (at decoration), so either way every irsfusion kernel is cached there. Inside the
+The choice is handed to numba as ``numba.config.CACHE_DIR``, never through ``os.environ``
+(importing irsfusion leaves the environment of a notebook or a host program unchanged): numba's
+cache locator reads that value when a kernel module is imported (at decoration), and numba's
+``reload_config`` re-reads the environment only when a ``NUMBA_*`` variable changed, so a value
+written into the config module stays (numba.core.config, ``_EnvReloader.update``). numba itself
+costs about 1 s to import, so the package does not import it: when numba is not loaded yet, a
+one-shot import hook (:class:`_ConfigHook`, removed after it fired) writes the folder right after
+``numba.core.config`` executes, before any kernel module decorates a function; when numba was
+imported before irsfusion, the value is written at once. Monte Carlo worker processes import
+irsfusion and choose the same folder by the same rules (the choice depends on the environment
+only). Inside the
 folder numba keeps one subfolder per source directory (named after it and a hash of its path),
 so several checkouts or environments share it without conflict. numba checks each entry against
 the source file's content and its own version; it does not notice a change in a *callee*'s
@@ -28,6 +35,8 @@ source (delete the folder after editing a kernel that others call).
 from __future__ import annotations
 
 import hashlib
+import importlib.abc
+import importlib.machinery
 import os
 import sys
 import tempfile
@@ -82,16 +91,51 @@ def choose(environ=os.environ, version: str = __version__) -> tuple[Path, str]:
     return per_user_dir(version), "per-user cache, not writable: kernels are compiled in every run"
 
 
+class _Loader(importlib.abc.Loader):
+    """numba.core.config's own loader, then the cache folder written into the module."""
+
+    def __init__(self, inner, folder: str):
+        self.inner, self.folder = inner, folder
+
+    def create_module(self, spec):
+        return self.inner.create_module(spec)
+
+    def exec_module(self, module):
+        self.inner.exec_module(module)
+        if not os.environ.get(ENV):  # numba's own variable, set after irsfusion's import, wins
+            module.CACHE_DIR = self.folder
+
+
+class _ConfigHook(importlib.abc.MetaPathFinder):
+    """Fires once, when ``numba.core.config`` is imported: its spec with :class:`_Loader`."""
+
+    def __init__(self, folder: str):
+        self.folder = folder
+
+    def find_spec(self, name, path, target=None):
+        if name != "numba.core.config":
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _Loader(spec.loader, self.folder)
+        return spec
+
+
 def configure() -> Path:
-    """Choose the folder (once per process) and hand it to numba. Returns it."""
+    """Choose the folder (once per process) and hand it to numba (``numba.config.CACHE_DIR``,
+    now or when numba is imported; ``os.environ`` is left as it is). Returns it."""
     global _chosen
     if _chosen is None:
         _chosen = choose()
-        folder = str(_chosen[0])
-        os.environ[ENV] = folder
-        config = sys.modules.get("numba.core.config")
-        if config is not None:  # numba imported before irsfusion: it has read the environment already
-            config.CACHE_DIR = folder
+        if not os.environ.get(ENV):  # else numba reads the user's NUMBA_CACHE_DIR itself
+            folder = str(_chosen[0])
+            config = sys.modules.get("numba.core.config")
+            if config is not None:  # numba imported before irsfusion
+                config.CACHE_DIR = folder
+            elif not any(isinstance(h, _ConfigHook) for h in sys.meta_path):
+                sys.meta_path.insert(0, _ConfigHook(folder))
     return _chosen[0]
 
 

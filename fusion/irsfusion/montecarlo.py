@@ -260,6 +260,15 @@ def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float,
 # ---- engines -----------------------------------------------------------------------------------
 
 
+def worker_start() -> None:
+    """A local worker process's start: :func:`retain_heap` and one BLAS thread for the process
+    (it is irsfusion's own; :func:`irsfusion.blasthreads.configure_process`)."""
+    from .blasthreads import configure_process
+
+    retain_heap()
+    configure_process()
+
+
 def retain_heap() -> bool:
     """Keep freed memory in the process for reuse (glibc ``mallopt``: large blocks from the heap,
     no trimming). A run allocates and frees about 0.4 GB of arrays; by default glibc maps each
@@ -341,7 +350,7 @@ def run_campaign(scenario, runs: int, seed: int | None = None, error_model: str 
 
         ctx = multiprocessing.get_context("spawn")
         n_workers = min(n_workers, runs + int(covariance))
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=retain_heap) as ex:
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=worker_start) as ex:
             results, cov = _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth)
         engine = "local"
     elif executor == "dask" or type(executor).__name__ == "Client":
