@@ -2,32 +2,170 @@
 
 Every function returns a :class:`Result` whose ``tables`` are DataFrames with exactly the
 columns (names and units) of the CSV files the matching command writes, and whose ``summary`` is
-the content of its ``summary.json``; ``result.write(DIR)`` writes them as the command would.
-Importing :mod:`irsfusion` stays cheap: the numerical modules are imported inside the functions.
+the content of its ``summary.json``; ``result.write(DIR)`` writes them as the command would (and
+refuses what the command refuses: a folder holding the run's inputs, a folder of the user's
+files without ``overwrite=True``). The run functions take the command line's options as
+keywords (``frame``, ``smooth``, ``gps_outages``, ``error_model``, ``output_rate_hz``,
+``seed``, ``imu``); a bad argument raises TypeError / ValueError naming it.
+Importing :mod:`irsfusion` stays cheap and changes nothing in the process (no environment
+variable): the numerical modules are imported inside the functions, which run with one BLAS
+thread (:mod:`irsfusion.blasthreads`).
+
+Progress and the first-compile notice go to the ``logging`` logger ``"irsfusion"``: the compile
+notice at WARNING (shown by default, it precedes up to a minute of silence), the phases at INFO
+(``logging.basicConfig(level=logging.INFO)`` shows them); ``quiet=True`` silences both, and a
+``progress`` callback, when given, receives the phases instead.
 
     import irsfusion as irs
     sim = irs.simulate_scenario("short", seed=1)
     free = irs.free_inertial(sim)                  # the same sensor realization
-    aided = irs.aided(sim)
+    aided = irs.aided(sim, smooth=True)            # + the RTS-smoothed solution
     aided.tables["aided"][["t_s", "err_north_m", "sd_north_m"]]
+    aided.table("smoothed", time_index=True)       # indexed by t_s
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import logging
+import numbers
 from pathlib import Path
 
+LOGGER = logging.getLogger("irsfusion")
 
-@dataclasses.dataclass(frozen=True)
+
+# ---- argument checks: errors naming the argument -----------------------------------------------
+
+
+def _int_arg(name: str, value, minimum: int | None = None, allow_none: bool = True):
+    """``value`` as an int (numpy integers too; never a bool or a float such as 2.5), or None."""
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name}: expected an integer{' or None' if allow_none else ''}, got {value!r} "
+                        f"({type(value).__name__})")
+    value = int(value)
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name}: must be >= {minimum}, got {value}")
+    return value
+
+
+def _float_arg(name: str, value, minimum: float | None = None, positive: bool = False):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name}: expected a number, got {value!r} ({type(value).__name__})")
+    value = float(value)
+    if not value == value or value in (float("inf"), float("-inf")):
+        raise ValueError(f"{name}: must be finite, got {value}")
+    if positive and not value > 0:
+        raise ValueError(f"{name}: must be > 0, got {value}")
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name}: must be >= {minimum:g}, got {value}")
+    return value
+
+
+def _choice_arg(name: str, value, choices):
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise TypeError(f"{name}: expected one of {', '.join(map(repr, choices))} or None, got {value!r} "
+                        f"({type(value).__name__})")
+    if value not in choices:
+        import difflib
+
+        close = difflib.get_close_matches(value, choices, n=1)
+        raise ValueError(f"{name}: expected one of {', '.join(map(repr, choices))}, got {value!r}"
+                         + (f" (did you mean {close[0]!r}?)" if close else ""))
+    return value
+
+
+def _bool_arg(name: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise TypeError(f"{name}: expected True or False, got {value!r} ({type(value).__name__})")
+    return value
+
+
+def _callable_arg(name: str, value):
+    if value is not None and not callable(value):
+        raise TypeError(f"{name}: expected a callable or None, got {value!r} ({type(value).__name__})")
+    return value
+
+
+def _error_model_arg(value):
+    from .catalog import ERROR_MODEL_NAMES
+
+    return _choice_arg("error_model", value, ERROR_MODEL_NAMES)
+
+
+def _frame_arg(value):
+    from .catalog import NAV_FRAME_NAMES
+
+    return _choice_arg("frame", value, NAV_FRAME_NAMES)
+
+
+def _api(func):
+    """A public function of the API: one BLAS thread inside the call (blasthreads.limited)."""
+
+    @functools.wraps(func)
+    def call(*args, **kw):
+        from .blasthreads import limited
+
+        with limited():
+            return func(*args, **kw)
+
+    return call
+
+
+# ---- progress through logging ------------------------------------------------------------------
+
+
+def _say(progress, quiet: bool):
+    """The phase callback of a run: the user's ``progress``, else the logger at INFO (nothing
+    with ``quiet``). Calls with more than a message (the recorded run's chunk positions) go to
+    the user's callback only."""
+    progress = _callable_arg("progress", progress)
+    quiet = _bool_arg("quiet", quiet)
+    if progress is not None:
+        return progress
+    if quiet:
+        return lambda *a: None
+
+    def say(*a):
+        if len(a) == 1 and isinstance(a[0], str):
+            LOGGER.info(a[0])
+
+    return say
+
+
+def _compile_notice(quiet: bool, modules=None) -> None:
+    """The command line's first-compile notice (progress.compile_notice) as a WARNING of the
+    ``irsfusion`` logger when the kernels the call runs are not cached yet."""
+    if quiet:
+        return
+    from .progress import COMPILE_NOTICE, PROBE_AIDED, kernels_cached
+
+    if not kernels_cached(modules or PROBE_AIDED):
+        from .jitcache import cache_dir
+
+        LOGGER.warning(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
+
+
+# ---- the result --------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
 class Result:
     """Tables (name -> DataFrame, the output file names without suffix) and the summary of a
     job; ``raw`` is the internal result object (arrays in SI units) for those who need it.
-    ``result["aided"]`` and ``result.aided`` give the table of that name."""
+    ``result["aided"]`` and ``result.aided`` give the table of that name,
+    ``result.table("aided", time_index=True)`` the same indexed by its ``t_s`` column.
+    ``inputs`` ({label: path}) are the run's input files, which :meth:`write` never writes over."""
 
     kind: str
     tables: dict
     summary: dict | None = None
     raw: object = None
+    inputs: dict = dataclasses.field(default_factory=dict)
 
     def __getitem__(self, name):
         return self.tables[name]
@@ -39,24 +177,80 @@ class Result:
         raise AttributeError(f"{type(self).__name__} of kind {self.kind!r} has no table or attribute {name!r} "
                              f"(tables: {', '.join(tables)})")
 
-    def write(self, out_dir, fmt: str = "csv") -> list[Path]:
-        """Write the tables (``fmt`` "csv" or "parquet") and summary.json into ``out_dir``."""
+    def __repr__(self) -> str:
+        s = self.summary or {}
+        head = ", ".join(f"{k}={s[k]!r}" for k in ("scenario", "name", "seed", "error_model") if s.get(k) is not None)
+        lines = [f"Result(kind={self.kind!r}" + (f", {head}" if head else "") + ")"]
+        lines.append("  tables: " + ", ".join(f"{k} ({len(v)} x {len(v.columns)})" if hasattr(v, "columns") else k
+                                            for k, v in self.tables.items()))
+        if s:
+            keys = list(s)
+            lines.append("  summary: " + ", ".join(keys[:12]) + (f", ... ({len(keys)} keys)" if len(keys) > 12 else ""))
+        return "\n".join(lines)
+
+    def table(self, name: str, time_index: bool = False):
+        """Table ``name``; with ``time_index`` indexed by its time column ``t_s`` (kept as the
+        index, seconds; a table without one raises KeyError naming it)."""
+        if name not in self.tables:
+            raise KeyError(f"{name!r}: no such table (tables: {', '.join(self.tables)})")
+        df = self.tables[name]
+        if not time_index:
+            return df
+        if "t_s" not in df.columns:
+            raise KeyError(f"{name!r}: the table has no t_s column to index by")
+        return df.set_index("t_s")
+
+    def write(self, out_dir, fmt: str = "csv", overwrite: bool = False) -> list[Path]:
+        """Write the tables (``fmt`` "csv" or "parquet") and summary.json into ``out_dir``, as the
+        command line's ``--out`` does: never into a folder holding one of the run's inputs (a
+        log, the run file, the scenario, a spec; :func:`irsfusion.checks.refuse_outputs_over_inputs`),
+        the whole set at once (:class:`irsfusion.outdir.Transaction`), and a folder holding files
+        irsfusion did not write only with ``overwrite=True``. Returns the files written."""
+        from .checks import refuse_outputs_over_inputs
+        from .outdir import Transaction
         from .outputs import write_outputs
 
-        return write_outputs(out_dir, self.tables, self.summary, fmt=fmt)
+        fmt = _choice_arg("fmt", fmt, ("csv", "parquet"))
+        overwrite = _bool_arg("overwrite", overwrite)
+        if not isinstance(out_dir, (str, Path)):
+            raise TypeError(f"out_dir: expected a folder path, got {out_dir!r} ({type(out_dir).__name__})")
+        refuse_outputs_over_inputs(self.inputs, out_dir, option="out_dir")
+        with Transaction(out_dir, option="out_dir", overwrite=overwrite, command=self.kind):
+            return write_outputs(out_dir, self.tables, self.summary, fmt=fmt)
+
+
+def _files(inputs: dict) -> dict:
+    """The inputs that are files (a DataFrame's label or a mapping's is not)."""
+    return {k: Path(v) for k, v in inputs.items() if v is not None and Path(v).is_file()}
+
+
+def _scenario_inputs(sc, imu=None) -> dict:
+    from .checks import scenario_inputs
+
+    try:
+        return _files(scenario_inputs(sc, imu if isinstance(imu, (str, Path)) else None))
+    except Exception:  # a route scenario or an in-memory spec: the scenario file alone
+        return _files({"scenario": getattr(sc, "path", None)})
+
+
+# ---- scenarios ---------------------------------------------------------------------------------
 
 
 def load_scenario(source=None):
     """A validated scenario from a TOML file path, a bundled name (``"short"``; see
     :func:`presets`), a dict with the TOML file's content, or None for the bundled default
     (``algiers``). A scenario object is returned as is. Bad input raises
-    :class:`irsfusion.config.ConfigError` naming the file (or ``<mapping>``) and the key."""
+    :class:`irsfusion.config.ConfigError` naming the file (or ``<mapping>``) and the key; a
+    ``source`` of another type a TypeError naming it."""
     from .scenario import Scenario, load_scenario as _load, scenario_from_mapping
 
-    if isinstance(source, Scenario):
+    if isinstance(source, Scenario) or type(source).__name__ == "RouteScenario":
         return source
     if isinstance(source, dict):
         return scenario_from_mapping(source)
+    if source is not None and not isinstance(source, (str, Path)):
+        raise TypeError(f"source: expected a scenario file path, a bundled name, a dict or a scenario, got "
+                        f"{source!r} ({type(source).__name__})")
     return _load(source)
 
 
@@ -70,25 +264,80 @@ def presets() -> dict:
 def _spec(imu):
     if imu is None:
         return None
-    from .sensors.imu import load_imu_spec
+    from .sensors.imu import ImuSpec, load_imu_spec
 
-    return load_imu_spec(imu, None, "imu") if isinstance(imu, (str, Path)) else imu
+    if isinstance(imu, (str, Path)):
+        return load_imu_spec(imu, None, "imu")
+    if isinstance(imu, ImuSpec):
+        return imu
+    raise TypeError(f"imu: expected a bundled spec name, a spec file or an ImuSpec, got {imu!r} ({type(imu).__name__})")
 
 
-def simulate_scenario(scenario=None, seed: int | None = None, imu=None) -> Result:
+def _outage_windows(gps_outages, duration_s: float) -> tuple:
+    """``gps_outages`` (the ``--gps-outages`` text, ``"300:60,60@180+400"``, or (start_s,
+    duration_s) pairs; seconds after the start) as the scenario's ``[gps] outages``."""
+    from .recorded.outages import outage_windows, parse_gps_outages
+
+    if not isinstance(gps_outages, (str, list, tuple)):
+        raise TypeError(f"gps_outages: expected a text such as '300:60,60@180+400' or (start_s, duration_s) pairs, "
+                        f"got {gps_outages!r} ({type(gps_outages).__name__})")
+    try:
+        return tuple((float(s), float(d)) for s, d in outage_windows(parse_gps_outages(gps_outages), 0.0, duration_s))
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"gps_outages: {exc}") from None
+
+
+def _scenario_with(sc, frame=None, gps_outages=None):
+    """The scenario with ``frame`` overriding its ``[nav] frame`` and ``gps_outages`` replacing
+    its ``[gps] outages`` (validated as the file's would be)."""
+    frame = _frame_arg(frame)
+    if frame is not None:
+        from .greatcircle import NavConfig
+
+        sc = sc.replace(nav=NavConfig(frame))
+    if gps_outages is not None:
+        from .config import ConfigError
+        from .scenario import _check_sensors
+
+        if not sc.gps.enabled:
+            raise ValueError(f"gps_outages: the scenario {sc.name!r} has no GPS ([gps] enabled = false)")
+        sc = sc.replace(gps=dataclasses.replace(sc.gps, outages=_outage_windows(gps_outages, sc.duration_s)))
+        try:
+            sc.gps.validate()
+            _check_sensors(sc)
+        except (ValueError, ConfigError) as exc:
+            raise ValueError(f"gps_outages: {exc}") from None
+    return sc
+
+
+@_api
+def simulate_scenario(scenario=None, seed: int | None = None, imu=None, *, gps_outages=None,
+                      quiet: bool = False) -> Result:
     """Simulate truth, IMU (with errors and ideal), GPS and baro of a scenario (anything
     :func:`load_scenario` takes); ``seed`` overrides the scenario's, ``imu`` (a bundled name or
-    spec file) its IMU spec. Tables: ``truth``, ``imu``, ``imu_ideal``, ``gps``, ``baro`` (as
-    ``irsfusion simulate``); ``raw`` is the simulation that :func:`free_inertial` and
-    :func:`aided` accept to run on the same sensor realization."""
+    spec file) its IMU spec, ``gps_outages`` its GPS outages (``"300:60,60@180+400"`` or
+    (start_s, duration_s) pairs; the other fixes are the same draws). Tables: ``truth``, ``imu``,
+    ``imu_ideal``, ``gps``, ``baro`` (as ``irsfusion simulate``); ``raw`` is the simulation
+    that :func:`free_inertial` and :func:`aided` accept to run on the same sensor realization."""
     from . import outputs
     from .columns import BARO_COLUMNS
+    from .progress import PROBE_SIMULATE
     from .simulate import simulate as _simulate
     from .specs import resolve_imu_spec
 
-    sc = load_scenario(scenario)
+    seed = _int_arg("seed", seed, 0)
+    sc = _scenario_with(load_scenario(scenario), gps_outages=gps_outages)
     spec = _spec(imu) or resolve_imu_spec(sc)
+    _compile_notice(quiet, PROBE_SIMULATE)
+    _say(None, quiet)(f"simulating {sc.name}: {sc.duration_s:.0f} s at {sc.imu.rate_hz:g} Hz, IMU {spec.name}")
     sim = _simulate(sc, seed=seed, imu_spec=spec)
+    return _sim_result(sim, _scenario_inputs(sc, imu))
+
+
+def _sim_result(sim, inputs) -> Result:
+    from . import outputs
+    from .columns import BARO_COLUMNS
+
     tr = sim.truth
     tables = {"truth": outputs.truth_frame(tr), "imu": outputs.imu_frame(tr.t[1:], sim.imu.dtheta, sim.imu.dv),
               "imu_ideal": outputs.imu_frame(tr.t[1:], tr.dtheta, tr.dv)}
@@ -96,136 +345,304 @@ def simulate_scenario(scenario=None, seed: int | None = None, imu=None) -> Resul
         tables["gps"] = sim.gps
     if sim.baro is not None:
         tables["baro"] = sim.baro[list(BARO_COLUMNS)]
-    return Result("simulate", tables, None, sim)
+    summary = {"scenario": sim.scenario.name, "seed": sim.seed, "imu_spec": sim.imu_spec.name,
+               "duration_s": float(tr.t[-1] - tr.t[0]), "imu_rate_hz": sim.scenario.imu.rate_hz,
+               "outages": [list(o) for o in sim.scenario.gps.outages] if sim.scenario.gps.enabled else []}
+    return Result("simulate", tables, summary, sim, inputs)
 
 
-def _sim_of(source, seed, imu):
-    if isinstance(source, Result) and source.kind == "simulate":
+def _sim_of(source, seed, imu, frame=None, gps_outages=None):
+    """(simulation, inputs) of a :func:`simulate_scenario` result or of a fresh simulation of a
+    scenario, with ``frame`` and ``gps_outages`` applied (a given simulation is drawn again with
+    its own seed, specs and truth: the same sensor realization without the fixes of the new
+    outages)."""
+    seed = _int_arg("seed", seed, 0)
+    if isinstance(source, Result):
+        if source.kind != "simulate":
+            raise TypeError(f"source: a Result of {source.kind!r} is not a simulation (give simulate_scenario's result "
+                            "or a scenario)")
         if seed is not None or imu is not None:
             raise ValueError("seed and imu apply when simulating; this simulation is given")
-        return source.raw
-    return simulate_scenario(source, seed=seed, imu=imu).raw
+        sim = source.raw
+        sc = _scenario_with(sim.scenario, frame, gps_outages)
+        if gps_outages is not None:
+            from .simulate import simulate as _simulate
+
+            sim = _simulate(sc, seed=sim.seed, truth=sim.truth, specs=sim.specs)
+        elif sc is not sim.scenario:
+            sim = dataclasses.replace(sim, scenario=sc)
+        return sim, source.inputs
+    from .simulate import simulate as _simulate
+    from .specs import resolve_imu_spec
+
+    sc = _scenario_with(load_scenario(source), frame, gps_outages)
+    spec = _spec(imu) or resolve_imu_spec(sc)
+    return _simulate(sc, seed=seed, imu_spec=spec), _scenario_inputs(sc, imu)
 
 
 def _step(sim, output_rate_hz):
     from .outputs import decimation_step
 
-    return decimation_step(sim.scenario.imu.rate_hz, output_rate_hz)
+    return decimation_step(sim.scenario.imu.rate_hz, _float_arg("output_rate_hz", output_rate_hz, 0.0))
 
 
-def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz: float = 10.0) -> Result:
+@_api
+def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz: float = 10.0, *,
+                  frame: str | None = None, quiet: bool = False) -> Result:
     """Free-inertial mechanization of a simulation (a :func:`simulate_scenario` result) or of a fresh
-    simulation of a scenario. Table ``free`` (solution and errors, rows at ``output_rate_hz``;
-    0: every IMU sample) and the summary (figures from every IMU sample)."""
-    from . import outputs
-    from .pipeline import free_summary, run_free_inertial
+    simulation of a scenario, in the navigation frame ``frame`` ("ned" or "wander"; default the
+    scenario's). Table ``free`` (solution and errors, rows at ``output_rate_hz``; 0: every IMU
+    sample) and the summary (figures from every IMU sample). No aiding at all: the vertical
+    channel is unaided too (it diverges, Titterton & Weston Sec. 3.5)."""
+    from .pipeline import free_frame, free_summary, run_free_inertial
+    from .progress import PROBE_FREE
     from .summaries import json_ready
 
-    sim = _sim_of(source, seed, imu)
+    _compile_notice(quiet, PROBE_FREE)
+    sim, inputs = _sim_of(source, seed, imu, frame)
+    _say(None, quiet)("free-inertial mechanization")
     res = run_free_inertial(sim)
     step = _step(sim, output_rate_hz)
     summary = json_ready(free_summary(sim, res, sim.scenario.imu.rate_hz / step))  # as summary.json of 'free'
-    return Result("free", {"free": outputs.solution_frame(res.t, res.nav, res.err, slice(None, None, step))}, summary, res)
+    return Result("free", {"free": free_frame(res, slice(None, None, step))}, summary, res, inputs)
 
 
+@_api
 def aided(source=None, seed: int | None = None, imu=None, error_model: str | None = None,
-          output_rate_hz: float = 10.0) -> Result:
+          output_rate_hz: float = 10.0, *, frame: str | None = None, smooth: bool = False, gps_outages=None,
+          quiet: bool = False, progress=None) -> Result:
     """The GPS/baro-aided error-state filter on a simulation (or a fresh one of a scenario).
     Tables ``aided`` (solution, errors, filter 1-sigma, sensor-error estimates against their
-    simulated truth), ``innovations``, ``filter_health``; the summary is the ``aided`` block of
-    ``irsfusion compare``'s summary.json. ``error_model`` "psi" or "phi" overrides the scenario's."""
+    simulated truth), ``innovations``, ``filter_health``; with ``smooth`` also ``smoothed`` and
+    ``smoothed_health`` (the Rauch-Tung-Striebel smoothed solution, as ``compare --smooth``).
+    The summary is the ``aided`` block of ``irsfusion compare``'s summary.json (+ ``smoothed``).
+    ``error_model`` "psi" or "phi" and ``frame`` "ned" or "wander" override the scenario's;
+    ``gps_outages`` replaces its GPS outages (``"300:60,60@180+400"`` or (start_s,
+    duration_s) pairs). ``progress(message)``, when given, receives the phases (else the
+    ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
     from .outputs import innovation_frame
-    from .pipeline import aided_from_sim, aided_table, filter_config
+    from .pipeline import aided_from_sim, aided_table, filter_config, nav_frame, smoothed_table
 
-    sim = _sim_of(source, seed, imu)
+    error_model = _error_model_arg(error_model)
+    smooth = _bool_arg("smooth", smooth)
+    say = _say(progress, quiet)
+    sim, inputs = _sim_of(source, seed, imu, frame, gps_outages)
     sc = sim.scenario
     cfg = filter_config(sc, error_model)
-    res = aided_from_sim(sim, cfg)  # the filter believes the specs the simulation carries (sim.specs)
     step = _step(sim, output_rate_hz)
-    tables = {"aided": aided_table(res, sim, slice(None, None, step)), "innovations": innovation_frame(res.innovations),
+    _compile_notice(quiet)
+    say(f"aided ({cfg.error_model}-angle error-state filter)" + (" and RTS smoother" if smooth else ""))
+    res = aided_from_sim(sim, cfg, smooth=smooth)  # the filter believes the specs the simulation carries (sim.specs)
+    rows = slice(None, None, step)
+    tables = {"aided": aided_table(res, sim, rows), "innovations": innovation_frame(res.innovations),
               "filter_health": res.health}
-    summary = {"scenario": sc.name, "seed": sim.seed, "error_model": cfg.error_model, "aided": res.summary,
-               "output_rate_hz": sc.imu.rate_hz / step}
-    return Result("aided", tables, summary, res)
-
-
-def compare(scenario=None, seed: int | None = None, imu=None, error_model: str | None = None,
-            output_rate_hz: float = 10.0, progress=None) -> Result:
-    """``irsfusion compare``: simulate once, run free-inertial and aided on that realization.
-    Tables ``truth``, ``free``, ``aided``, ``innovations``, ``filter_health``, ``gps``,
-    ``baro``; the summary is summary.json. ``progress(message)`` is called at each phase."""
-    from .outputs import LazyTable
-    from .pipeline import compare_frames, run_compare
-
-    sc = load_scenario(scenario)
+    summary = {"scenario": sc.name, "seed": sim.seed, "error_model": cfg.error_model, "nav_frame": nav_frame(sc),
+               "aided": res.summary, "output_rate_hz": sc.imu.rate_hz / step}
+    if res.smoothed is not None:
+        tables["smoothed"] = smoothed_table(res, sim, rows)
+        tables["smoothed_health"] = res.smoothed.health
+        summary["smoothed"] = res.smoothed.summary
     from .summaries import json_ready
 
-    res = run_compare(sc, seed=seed, imu_spec=_spec(imu), error_model=error_model, progress=progress,
-                      output_rate_hz=output_rate_hz)
+    return Result("aided", tables, json_ready(summary), res, inputs)
+
+
+@_api
+def compare(scenario=None, seed: int | None = None, imu=None, error_model: str | None = None,
+            output_rate_hz: float = 10.0, progress=None, *, frame: str | None = None, smooth: bool = False,
+            gps_outages=None, quiet: bool = False) -> Result:
+    """``irsfusion compare``: simulate once, run free-inertial and aided on that realization.
+    Tables ``truth``, ``free``, ``aided``, ``innovations``, ``filter_health``, ``gps``,
+    ``baro`` (+ ``smoothed``, ``smoothed_health`` with ``smooth``); the summary is summary.json.
+    ``frame``, ``error_model``, ``gps_outages`` as :func:`aided`. ``progress(message)`` is called
+    at each phase (else the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
+    from .outputs import LazyTable
+    from .pipeline import compare_frames, run_compare
+    from .summaries import json_ready
+
+    seed = _int_arg("seed", seed, 0)
+    error_model = _error_model_arg(error_model)
+    smooth = _bool_arg("smooth", smooth)
+    rate = _float_arg("output_rate_hz", output_rate_hz, 0.0)
+    say = _say(progress, quiet)
+    sc = _scenario_with(load_scenario(scenario), frame, gps_outages)
+    spec = _spec(imu)
+    _compile_notice(quiet)
+    res = run_compare(sc, seed=seed, imu_spec=spec, error_model=error_model, progress=say, output_rate_hz=rate,
+                      smooth=smooth)
     frames = {k: (v.build(v.rows) if isinstance(v, LazyTable) else v) for k, v in compare_frames(res).items()}
-    return Result("compare", frames, json_ready(res.summary), res)
+    return Result("compare", frames, json_ready(res.summary), res, _scenario_inputs(sc, imu))
 
 
+@_api
 def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_model: str | None = None,
                 workers: int | None = None, decimate_s: float = 1.0, scheduler: str | None = None,
-                progress=None) -> Result:
+                progress=None, *, imu=None, frame: str | None = None, smooth: bool = False,
+                quiet: bool = False) -> Result:
     """``irsfusion montecarlo``: ``runs`` seeded runs (run i has seed S + i) of free-inertial
     and aided, on local processes (``workers``, default all cores) or a dask cluster
     (``scheduler`` address). Tables ``mc_epochs``, ``mc_runs``, ``mc_outages``, ``mc_nis``,
-    ``covariance``; ``progress(done, total)`` is called as runs finish."""
+    ``covariance`` (NED frame); ``smooth`` smooths each run too. ``progress(done, total)`` is
+    called as runs finish."""
     from .montecarlo import campaign_summary, campaign_tables, run_campaign
+    from .pipeline import filter_config, nav_frame, refuse_ned_route
 
-    sc = load_scenario(scenario)
+    runs = _int_arg("runs", runs, 1, allow_none=False)
+    seed = _int_arg("seed", seed, 0)
+    workers = _int_arg("workers", workers, 1)
+    decimate_s = _float_arg("decimate_s", decimate_s, positive=True)
+    error_model = _error_model_arg(error_model)
+    smooth = _bool_arg("smooth", smooth)
+    progress = _callable_arg("progress", progress)
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise TypeError(f"scheduler: expected an address such as 'tcp://host:8786', got {scheduler!r}")
+    sc = _scenario_with(load_scenario(scenario), frame)
+    inputs = _scenario_inputs(sc, imu)
+    if imu is not None:
+        if not isinstance(imu, (str, Path)):
+            raise TypeError(f"imu: a Monte Carlo campaign takes a bundled spec name or a spec file, got {type(imu).__name__}")
+        from .config import resolve_named_file
+
+        _spec(imu)  # validated
+        sc = sc.replace(imu=dataclasses.replace(sc.imu, spec=str(resolve_named_file(imu, "models", None, "imu").resolve())))
+    filter_config(sc, error_model)
+    refuse_ned_route(sc)
+    _compile_notice(quiet)
+    _say(None, quiet)(f"{runs} runs of {sc.name}" + (f" on {scheduler}" if scheduler else ""))
     camp = run_campaign(sc, runs, seed=seed, error_model=error_model, executor="dask" if scheduler else "local",
-                        scheduler=scheduler, workers=workers, decimate_s=decimate_s, progress=progress)
+                        scheduler=scheduler, workers=workers, decimate_s=decimate_s, progress=progress, smooth=smooth,
+                        covariance=nav_frame(sc) == "ned")
     summary = campaign_summary(camp)
     summary["engine"] = dict(camp.meta)
-    return Result("montecarlo", campaign_tables(camp), summary, camp)
+    return Result("montecarlo", campaign_tables(camp), summary, camp, inputs)
 
 
-_LOG_KEYS = {"imu": "imu_path", "gps": "gps_path", "baro": "baro_path", "truth": "truth_path"}
+# ---- recorded logs -----------------------------------------------------------------------------
 
 
-def run_logs(runfile, imu=None, gps=None, baro=None, truth=None, error_model: str | None = None,
+_LOGS = ("imu", "gps", "baro", "truth")
+
+
+def _runfile_of(runfile, given: dict, imu_spec, gps_spec, baro_spec):
+    """The RunFile of ``run_logs``: a TOML path, a dict of its content or None (the specs as
+    keywords), with the logs of ``given`` (DataFrames in memory, or file paths) in place of the
+    run file's."""
+    from .config import load_toml
+    from .recorded.runfile import runfile_from_mapping
+
+    path = None
+    if runfile is None:
+        if imu_spec is None:
+            raise TypeError("imu_spec: needed without a run file (a bundled spec name such as 'navigation' or a spec "
+                            "file), or give runfile=PATH or a dict of the run file's content")
+        data = {}
+    elif isinstance(runfile, dict):
+        data = runfile
+    elif isinstance(runfile, (str, Path)):
+        path = Path(runfile)
+        data = load_toml(path)
+    else:
+        raise TypeError(f"runfile: expected a run file path, a dict of its content or None, got {runfile!r} "
+                        f"({type(runfile).__name__})")
+    data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for key, name in (("imu", imu_spec), ("gps", gps_spec), ("baro", baro_spec)):
+        if name is not None:
+            if not isinstance(name, (str, Path)):
+                raise TypeError(f"{key}_spec: expected a bundled spec name or a spec file, got {name!r}")
+            data.setdefault(key, {})
+            if not isinstance(data[key], dict):
+                raise TypeError(f"runfile[{key!r}]: expected a table (dict)")
+            data[key]["spec"] = str(name)
+    if "baro" in given and given["baro"] is not None and "baro" not in data:
+        data["baro"] = {}
+    frames, files = {}, {}
+    for key, v in given.items():
+        if v is None:
+            continue
+        if hasattr(v, "columns"):
+            frames[key] = v
+        elif isinstance(v, (str, Path)):
+            files[key] = str(Path(v).resolve())
+        else:
+            raise TypeError(f"{key}: expected a pandas DataFrame or a file path, got {v!r} ({type(v).__name__})")
+    if frames or files:
+        lg = dict(data.get("logs", {})) if isinstance(data.get("logs", {}), dict) else data["logs"]
+        if isinstance(lg, dict):
+            for key in list(frames) + list(files):
+                lg.pop(key, None)
+                if key == "gps":
+                    lg.pop("gnss", None)
+            if lg.get("format", "csv") != "csv" and {"imu", "gps"} & (set(frames) | set(files)):
+                lg["format"] = "csv"  # the logs given are in our CSV schema
+            lg.update(files)
+            data["logs"] = lg
+    return runfile_from_mapping(data, path, frames)
+
+
+@_api
+def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_model: str | None = None,
              gps_outages=None, output_rate_hz: float = 10.0, aided: bool = True, chunk_rows: int | None = None,
-             progress=None) -> Result:
+             progress=None, *, imu_spec=None, gps_spec=None, baro_spec=None, smooth: bool = False,
+             quiet: bool = False) -> Result:
     """``irsfusion run``: recorded logs through alignment, free-inertial and aided.
 
-    ``runfile`` is a run file (TOML path; see ``examples/demo_run.toml``) giving the sensor
-    specs, initialization and filter. ``imu``, ``gps``, ``baro``, ``truth``, when given,
-    replace the run file's logs: each a file path or a pandas DataFrame in the CSV schema of the
-    README (IMU increments or rates, GPS ``t_s, lat_deg, lon_deg, alt_m`` ..., baro
-    ``t_s, alt_m``, truth in the truth schema), checked exactly as files are (an error names
-    the temporary file ``imu.csv`` etc. it was written to, and the line and column). Tables
-    ``free``, ``aided``, ``innovations``, ``filter_health``, ``truth`` (when there is one).
+    ``runfile`` is a run file (TOML path; ``irsfusion examples DIR`` writes one), a dict with
+    its content, or None. ``imu``, ``gps``, ``baro``, ``truth``, when given, replace the run
+    file's logs: each a file path or a pandas DataFrame in the CSV schema of the README (IMU
+    increments or rates, GPS ``t_s, lat_deg, lon_deg, alt_m`` ..., baro ``t_s, alt_m``, truth
+    in the truth schema), checked in memory exactly as files are (an error names ``<imu
+    DataFrame>`` etc., the line as if read from a CSV file with a header, and the column).
+    Without a run file, ``imu_spec`` (and ``gps_spec``, default ``gps_sps``; ``baro_spec``,
+    default ``baro_adc``) name the sensor specs and the rest takes the run file's defaults
+    (alignment "auto", the psi model)::
+
+        irs.run_logs(imu=imu_df, gps=gps_df, baro=baro_df, imu_spec="navigation")
+
+    Options as ``irsfusion run``: ``error_model``, ``gps_outages`` (``"300:60,60@180+400"``
+    or (start_s, duration_s) pairs after the navigation start), ``output_rate_hz``, ``aided``
+    (False: free-inertial only), ``chunk_rows`` (stream a CSV IMU file), ``smooth`` (the
+    RTS-smoothed solution, the forward pass spilled to a temporary folder). Tables ``free``,
+    ``aided``, ``innovations``, ``filter_health``, ``truth`` (when there is one), ``smoothed``.
     ``progress``, when given, is called as ``progress(message)`` at each phase and as
-    ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk of ``chunk_rows`` rows."""
+    ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk of ``chunk_rows`` rows (else
+    the phases go to the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
     import tempfile
 
-    from .recorded import load_runfile, run_logs as _run_logs
-    from .tablefile import write_frame
+    from .checks import runfile_inputs
+    from .progress import PROBE_AIDED, PROBE_FREE
+    from .recorded import run_logs as _run_logs
 
-    rf = load_runfile(runfile)
-    given = {"imu": imu, "gps": gps, "baro": baro, "truth": truth}
-    with tempfile.TemporaryDirectory(prefix="irsfusion_logs_") as tmp:
-        repl = {}
-        for key, v in given.items():
-            if v is None:
-                continue
-            if hasattr(v, "columns"):  # a DataFrame: written in our CSV schema, read back with every check
-                p = Path(tmp) / f"{key}.csv"
-                write_frame(p, v)
-                v = p
-            repl[_LOG_KEYS[key]] = Path(v)
-        if repl:
-            if rf.logs.format != "csv" and any(k in repl for k in ("imu_path", "gps_path")):
-                rf = dataclasses.replace(rf, logs=dataclasses.replace(rf.logs, format="csv"))
-            rf = dataclasses.replace(rf, **repl)
+    error_model = _error_model_arg(error_model)
+    aided = _bool_arg("aided", aided)
+    smooth = _bool_arg("smooth", smooth)
+    chunk_rows = _int_arg("chunk_rows", chunk_rows, 1)
+    rate = _float_arg("output_rate_hz", output_rate_hz, 0.0)
+    if gps_outages is not None and not isinstance(gps_outages, (str, list, tuple)):
+        raise TypeError(f"gps_outages: expected a text such as '300:60,60@180+400' or (start_s, duration_s) pairs, "
+                        f"got {gps_outages!r} ({type(gps_outages).__name__})")
+    say = _say(progress, quiet)
+    rf = _runfile_of(runfile, {"imu": imu, "gps": gps, "baro": baro, "truth": truth}, imu_spec, gps_spec, baro_spec)
+    try:
+        inputs = _files(runfile_inputs(rf))
+    except Exception:  # a spec given as an object: the files alone
+        inputs = _files({"run file": rf.path, "imu": rf.imu_path, "gps": rf.gps_path, "baro": rf.baro_path,
+                         "truth": rf.truth_path})
+    _compile_notice(quiet, PROBE_AIDED if aided else PROBE_FREE)
+    with tempfile.TemporaryDirectory(prefix="irsfusion_smooth_") if smooth else _nothing() as tmp:
         res = _run_logs(rf, error_model=error_model, gps_outages=gps_outages, chunksize=chunk_rows, aided=aided,
-                        output_rate_hz=output_rate_hz, progress=progress)
-    return Result("run", dict(res.frames), res.summary, res)
+                        output_rate_hz=rate, progress=say, smooth_dir=Path(tmp) if smooth else None)
+    return Result("run", dict(res.frames), res.summary, res, inputs)
 
 
+class _nothing:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+@_api
 def report_pdf(source, output=None) -> list[Path]:
     """The PDF report of an output directory (written by compare, run or montecarlo, or by
     ``Result.write``) or of a :class:`Result` of :func:`compare`, :func:`run_logs` or
@@ -236,12 +653,14 @@ def report_pdf(source, output=None) -> list[Path]:
 
     if isinstance(source, Result):
         if output is None:
-            raise ValueError("report(Result): give output=FILE.pdf")
+            raise ValueError("output: report_pdf(Result) needs output=FILE.pdf")
         pdf = Path(output)
         run_dir = pdf.with_name(pdf.stem + "_run")
         source.write(run_dir)
-    else:
+    elif isinstance(source, (str, Path)):
         run_dir = Path(source)
         pdf = Path(output) if output is not None else run_dir / "report.pdf"
+    else:
+        raise TypeError(f"source: expected a run directory or a Result, got {source!r} ({type(source).__name__})")
     pdf.parent.mkdir(parents=True, exist_ok=True)
     return build_report(run_dir, pdf)

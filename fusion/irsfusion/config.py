@@ -151,7 +151,16 @@ def resolve_named_file(name_or_path: str, folder: str, source=None, key=None):
     if bundled is not None:
         return bundled
     known = resources.bundled_names(folder)
+    import difflib
+
+    close = difflib.get_close_matches(str(name_or_path), known, n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    # a name given on its own (the command line's scenario argument) is named by what it is, not <mapping>
+    label = where(source, None, key) if source is not None else (key or _WHAT.get(folder, folder))
     raise ConfigError(
-        f"{where(source, None, key)}: no file or preset {name_or_path!r} (presets in {folder}: {', '.join(known)}; "
+        f"{label}: no file or preset {name_or_path!r}{hint} (presets in {folder}: {', '.join(known)}; "
         f"'irsfusion presets' lists them)"
     )
+
+
+_WHAT = {"scenarios": "scenario", "models": "sensor spec"}

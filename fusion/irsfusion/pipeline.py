@@ -32,7 +32,7 @@ from .summaries import filter_block, header
 __all__ = [
     "FreeResult", "AidedResult", "CompareResult", "Specs", "spec_dict", "filter_config", "filter_specs", "truth_of",
     "scenario_truth", "output_rows", "initial_estimate", "run_free_inertial", "simulate_summary", "free_summary", "aided_from_sim", "run_compare",
-    "compare_frames", "write_compare", "aided_table", "compare_aided_frame",
+    "compare_frames", "write_compare", "aided_table", "compare_aided_frame", "smoothed_table",
 ]
 
 
@@ -362,13 +362,19 @@ def free_frame(res: FreeResult, rows=slice(None)):
     return with_heading_columns(outputs.solution_frame(res.t, res.nav, res.err, rows), res.nav, res.extra, rows)
 
 
-def compare_smoothed_frame(res: CompareResult, rows=slice(None)):
-    """smoothed.csv rows of a compare run: the aided.csv columns (:func:`irsfusion.frames.aided_frame`)
-    of the RTS-smoothed solution, its errors against truth and its sigmas."""
-    s = res.smoothed
+def smoothed_table(aided: AidedResult, sim, rows=slice(None)):
+    """smoothed.csv rows of an aided run on simulated data with ``smooth``: the aided.csv columns
+    (:func:`irsfusion.frames.aided_frame`) of the RTS-smoothed solution, its errors against truth
+    and its sigmas."""
+    s = aided.smoothed
     err = {k: v[rows] for k, v in s.err.items()}
-    return aided_frame(s.t[rows], s.nav[rows], err, s.sd[rows], s.est[rows], res.aided.setup.layout,
-                       _sensor_truth(res.sim, rows))
+    return aided_frame(s.t[rows], s.nav[rows], err, s.sd[rows], s.est[rows], aided.setup.layout,
+                       _sensor_truth(sim, rows))
+
+
+def compare_smoothed_frame(res: CompareResult, rows=slice(None)):
+    """smoothed.csv rows of a compare run (:func:`smoothed_table`)."""
+    return smoothed_table(res.aided, res.sim, rows)
 
 
 def compare_frames(res: CompareResult, step: int | None = None) -> dict:

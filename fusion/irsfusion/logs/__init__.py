@@ -103,6 +103,7 @@ from .tables import (
     load_baro,
     load_odometer,
     load_truth,
+    table_from_frame,
     check_overlap,
     check_altitude_units,
 )
@@ -120,7 +121,7 @@ __all__ = [
     "IMU_RATE_COLUMNS", "TRUTH_COLUMNS", "GAP", "AFTER_DROP", "LogError", "LogWarning", "ImuLog",
     "load_imu", "iter_imu_chunks", "concat_imu", "imu_log_from_frame", "load_gps", "load_baro",
     "load_truth", "check_overlap", "check_altitude_units", "import_kfgins", "export_kfgins",
-    "AxesMapping", "remap_axes", "ODOMETER_COLUMNS", "load_odometer",
+    "AxesMapping", "remap_axes", "ODOMETER_COLUMNS", "load_odometer", "table_from_frame",
 ]
 # The module-level constants (flags' companions, unit-sanity thresholds, KF-GINS names) of the
 # single logs.py, still importable from irsfusion.logs now that they live in the sub-modules.

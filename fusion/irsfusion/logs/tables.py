@@ -30,6 +30,7 @@ from .schema import (
     ODO_MAX_SPEED_MPS,
     LogError,
     _TimeFilter,
+    _as_float,
     _blocks,
     _check_columns,
     _closest,
@@ -53,6 +54,56 @@ def _table(path: Path, required, groups, check_units, checker, skip=()):
     df.attrs.update(source=str(path), n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup,
                     first_nonfinite_line=tf.first_nonfinite, first_duplicate_line=tf.first_dup[0] if tf.first_dup else None)
     return df
+
+
+def _frame_table(df, source: str, required, groups, check_units, checker, skip=()):
+    """:func:`_table` for a DataFrame in the CSV schema (the Python API's logs): the same column,
+    time and value checks, messages naming ``source`` and calling row i "line i + 2" as if it
+    had been read from a CSV file with a header (as :func:`irsfusion.logs.imu_log_from_frame`)."""
+    if not isinstance(df, pd.DataFrame):
+        raise TypeError(f"{source}: expected a pandas DataFrame, got {type(df).__name__}")
+    names = [str(c) for c in df.columns]
+    if len(set(names)) != len(names):
+        dup = sorted({c for c in names if names.count(c) > 1})
+        raise LogError(f"{source}: line 1 (header): duplicated column {dup[0]!r}")
+    _check_columns(source, [c for c in names if c not in skip], required, groups)
+    cols = list(required) + [c for g in groups for c in g if c in names]
+    lines = np.arange(len(df), dtype=np.int64) + 2
+    if len(df) == 0:
+        raise LogError(f"{source}: no data rows")
+    sub = df.set_axis(names, axis=1)
+    vals = np.column_stack([_as_float(sub[c].reset_index(drop=True), source, c, lines) for c in cols])
+    tf = _TimeFilter(source)
+    vals, lines = tf.apply(vals, lines)[:2]
+    tf.warn_duplicates()
+    out = pd.DataFrame(vals, columns=cols)
+    checker(source, out, lines, check_units)
+    out.attrs.update(source=source, n_dropped_nonfinite=tf.n_nonfinite, n_duplicates=tf.n_dup,
+                     first_nonfinite_line=tf.first_nonfinite, first_duplicate_line=tf.first_dup[0] if tf.first_dup else None)
+    return out
+
+
+_FRAME_KINDS = {"gps": (GPS_COLUMNS, (GPS_SD_COLUMNS, GPS_VEL_COLUMNS, GPS_VEL_SD_COLUMNS, (GPS_QUALITY_COLUMN,))),
+                "baro": (BARO_COLUMNS, ()), "truth": (TRUTH_COLUMNS, ()), "odometer": (ODOMETER_COLUMNS, ())}
+
+
+def table_from_frame(df, kind: str, source: str | None = None, check_units: bool = True,
+                     ignore_extra: bool = False) -> pd.DataFrame:
+    """A GPS, baro, truth or odometer log given as a DataFrame (``kind``), checked exactly as
+    :func:`load_gps` / :func:`load_baro` / :func:`load_truth` / :func:`load_odometer` check the
+    file (no temporary file). ``source`` names it in messages (default ``"<kind> DataFrame"``)."""
+    required, groups = _FRAME_KINDS[kind]
+    checker = {"gps": _check_gps, "baro": _check_alt, "truth": _check_truth, "odometer": _check_speed}[kind]
+    source = source or f"<{kind} DataFrame>"
+    skip = ()
+    if ignore_extra and kind == "gps":
+        known = list(required) + [c for g in groups for c in g]
+        found = [str(c) for c in df.columns] if isinstance(df, pd.DataFrame) else []
+        skip = [c for c in found if c not in known and _closest(c, [k for k in known if k not in found]) is None]
+    out = _frame_table(df, source, required, groups, check_units, checker, skip)
+    if ignore_extra and kind == "gps":
+        out.attrs["ignored_columns"] = list(skip)
+    return out
 
 
 def _range_check(path, df, lines, column, lo, hi, what):

@@ -96,6 +96,15 @@ def gap_config(rf: RunFile) -> GapConfig:
                      si.gyro_arw_rad_rt_s, si.accel_vrw_mps_rt_s, str(rf.path))
 
 
+def _table(rf: RunFile, key: str, path, load):
+    """Log ``key`` read from its file with ``load`` or, given in memory (the Python API), checked
+    by :func:`irsfusion.logs.table_from_frame` with the same rules; None without one."""
+    df = rf.frame_of(key)
+    if df is not None:
+        return logs.table_from_frame(df, key, str(path), check_units=rf.logs.check_units, ignore_extra=key == "gps")
+    return load(path) if path is not None else None
+
+
 def load_inputs(rf: RunFile, chunksize) -> Inputs:
     lg, axes = rf.logs, logs.AxesMapping(tuple(rf.imu.axes))
     gps = baro = truth = None
@@ -114,14 +123,22 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         d = import_rtkexplorer(rf.imu_path, rf.gps_path, rf.truth_path)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
     else:
-        gps = logs.load_gps(rf.gps_path, check_units=lg.check_units, ignore_extra=True)
-        truth = logs.load_truth(rf.truth_path, check_units=lg.check_units) if rf.truth_path else None
+        gps = _table(rf, "gps", rf.gps_path, lambda p: logs.load_gps(p, check_units=lg.check_units, ignore_extra=True))
+        truth = _table(rf, "truth", rf.truth_path, lambda p: logs.load_truth(p, check_units=lg.check_units))
     if rf.baro_path is not None:
-        baro = logs.load_baro(rf.baro_path, check_units=lg.check_units)
+        baro = _table(rf, "baro", rf.baro_path, lambda p: logs.load_baro(p, check_units=lg.check_units))
     if len(gps) == 0:
         raise LogError(f"{rf.gps_path}: no valid GPS fixes")
     whole = None
-    if imu_df is not None:
+    if rf.frame_of("imu") is not None:  # the Python API's DataFrame: checked as the file would be
+        if chunksize is not None:
+            raise ConfigError("chunk_rows: streaming reads a CSV IMU file; this IMU log is a DataFrame in memory")
+        imu_df = rf.frame_of("imu")
+        if not isinstance(imu_df, pd.DataFrame):
+            raise TypeError(f"imu: expected a pandas DataFrame or a file path, got {type(imu_df).__name__}")
+        whole = logs.imu_log_from_frame(imu_df, str(rf.imu_path), rf.imu.max_gap_s, axes, lg.check_units,
+                                        on_nonfinite=rf.imu.on_nonfinite)
+    elif imu_df is not None:
         whole = logs.imu_log_from_frame(imu_df, str(rf.imu_path), rf.imu.max_gap_s, axes, lg.check_units,
                                         lines=np.arange(len(imu_df)) + 1, on_nonfinite=rf.imu.on_nonfinite)
     elif chunksize is None:
@@ -163,7 +180,7 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     info["imu_stamp"] = rf.imu.stamp
     odo = None
     if rf.odometer_path is not None:  # [logs] odometer: read and checked; applied with [filter.odometer] enabled
-        odo = logs.load_odometer(rf.odometer_path, check_units=lg.check_units)
+        odo = _table(rf, "odometer", rf.odometer_path, lambda p: logs.load_odometer(p, check_units=lg.check_units))
         info["odometer"] = {**_frame_info(odo, rf.odometer_path, rf.odometer.time_offset_s),
                             "used": bool(rf.filter.odometer.enabled)}
         odo = _shift_frame(odo, rf.odometer.time_offset_s)

@@ -14,6 +14,7 @@ from ..config import ConfigError, from_mapping, load_toml, where
 from ..scenario import FilterConfig, NavConfig
 
 __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
+           "runfile_from_mapping", "frame_label",
            "FORMATS", "GPS_SD_CHOICES"]
 
 FORMATS = ("csv", "kfgins", "rtkexplorer")
@@ -186,6 +187,18 @@ class RunFile:
     odometer_path: Path | None = None  # [logs] odometer
     odometer: OdometerSection | None = None
     frame: str = "ned"  # [nav] frame: the mechanization frame (catalog.NAV_FRAMES; navframe)
+    # logs given in memory (the Python API): {"imu" | "gps" | "baro" | "truth" | "odometer": DataFrame};
+    # their *_path is the label frame_label(key) ("<gps DataFrame>"), never a file
+    frames: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    def frame_of(self, key: str):
+        """The DataFrame given in memory for log ``key`` or None (a file)."""
+        return self.frames.get(key)
+
+
+def frame_label(key: str) -> str:
+    """The name a log given as a DataFrame goes by in messages and summary.json."""
+    return f"<{key} DataFrame>"
 
 
 def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
@@ -260,7 +273,36 @@ def load_runfile(path) -> RunFile:
     from ..sensors.imu import load_imu_spec
 
     path = Path(path)
-    data = load_toml(path)
+    return runfile_from_mapping(load_toml(path), path)
+
+
+def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
+    """:func:`load_runfile` of a run file's content given as a dict (the Python API; ``path``
+    None: messages say ``<mapping>``, relative paths are taken from the current folder).
+    ``frames``: logs given as DataFrames ({"imu" | "gps" | "baro" | "truth" | "odometer": df});
+    a [logs] key they give may be left out (``[logs]`` as a whole too), and a file named for the
+    same log is an error."""
+    frames = dict(frames or {})
+    unknown_frames = sorted(set(frames) - {"imu", "gps", "baro", "truth", "odometer"})
+    if unknown_frames:
+        raise ConfigError(f"{unknown_frames[0]}: not a log (imu, gps, baro, truth, odometer)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where(path, None)}: a run file's content must be a dict, got {type(data).__name__}")
+    data = dict(data)
+    if frames:
+        lg0 = data.get("logs", {})
+        if not isinstance(lg0, dict):
+            raise ConfigError(f"{where(path, 'logs')}: expected a table")
+        lg0 = dict(lg0)
+        if lg0.get("format", "csv") != "csv":  # DataFrames are in the CSV schema
+            if {"imu", "gps"} & set(frames):
+                lg0["format"] = "csv"
+                lg0.pop("gnss", None)
+        for key in frames:
+            if key in lg0:
+                raise ConfigError(f"{where(path, 'logs', key)}: the {key} log is given twice (a file and a DataFrame)")
+            lg0[key] = frame_label(key)
+        data["logs"] = lg0
     unknown = sorted(set(data) - set(_TOP_KEYS))
     if unknown:
         raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(_TOP_KEYS)})")
@@ -271,13 +313,15 @@ def load_runfile(path) -> RunFile:
         if not isinstance(data.get(key, ""), str):
             raise ConfigError(f"{where(path, None, key)}: expected a string")
     lg = from_mapping(LogsSection, data["logs"], path, "logs")
-    base = path.parent
+    base = path.parent if path is not None else Path.cwd()
     if lg.folder is not None:
         base = _log_folder(lg.folder, base, path)
 
     def file_of(key, value):
         if value is None:
             return None
+        if key in frames:  # in memory: its label stands for the path
+            return Path(frame_label(key))
         p = Path(value)
         p = p if p.is_absolute() else base / p
         if not p.is_file():
@@ -320,6 +364,7 @@ def load_runfile(path) -> RunFile:
     imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
     gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
     baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
-    return RunFile(path, data.get("name", path.stem), data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
+    return RunFile(path if path is not None else Path("<mapping>"), data.get("name", path.stem if path is not None else "logs"),
+                   data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
                    imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
-                   imu_spec, gps_spec, baro_spec, odo_p, odo, nav.frame)
+                   imu_spec, gps_spec, baro_spec, odo_p, odo, nav.frame, frames)
