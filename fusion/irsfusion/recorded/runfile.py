@@ -268,10 +268,6 @@ def _log_folder(folder, base, path):
 
 def load_runfile(path) -> RunFile:
     """Read and validate a run file; every problem is a ConfigError naming the file and key."""
-    from ..sensors.baro import load_baro_spec
-    from ..sensors.gps import load_gps_spec
-    from ..sensors.imu import load_imu_spec
-
     path = Path(path)
     return runfile_from_mapping(load_toml(path), path)
 
@@ -282,6 +278,10 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     ``frames``: logs given as DataFrames ({"imu" | "gps" | "baro" | "truth" | "odometer": df});
     a [logs] key they give may be left out (``[logs]`` as a whole too), and a file named for the
     same log is an error."""
+    from ..sensors.baro import load_baro_spec
+    from ..sensors.gps import load_gps_spec
+    from ..sensors.imu import load_imu_spec
+
     frames = dict(frames or {})
     unknown_frames = sorted(set(frames) - {"imu", "gps", "baro", "truth", "odometer"})
     if unknown_frames:
