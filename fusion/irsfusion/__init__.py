@@ -41,6 +41,9 @@ compare        simulate once, free-inertial and aided side by side
 monte_carlo    a seeded Monte Carlo campaign with covariance analysis
 run_logs       recorded logs (files or pandas DataFrames) through alignment, free and aided
 report_pdf     the PDF report of an output directory or of a result
+AidedFilter    the aided filter stepped by the caller (propagate, update_gps, update_baro)
+plot_error     errors against truth with the filter's 3-sigma band (matplotlib)
+plot_nees      NEES at the GPS epochs with its chi-square band (matplotlib)
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
@@ -56,4 +59,14 @@ from .api import (Result, aided, compare, free_inertial, load_scenario, monte_ca
                   report_pdf, run_logs, simulate_scenario)
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
-           "run_logs", "simulate_scenario", "__version__"]
+           "run_logs", "simulate_scenario", "AidedFilter", "plot_error", "plot_nees", "__version__"]
+
+_LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots"}
+
+
+def __getattr__(name):  # the names whose modules import numpy / matplotlib: loaded on first use
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'irsfusion' has no attribute {name!r}")
