@@ -52,7 +52,7 @@ ax0.set_ylabel("free north error (m)")
 ax1.fill_between(t_min, -3 * df["sd_north_m"], 3 * df["sd_north_m"], color="tab:blue", alpha=0.2, label="±3 sigma (filter)")
 ax1.plot(t_min, df["err_north_m"], color="tab:blue", lw=0.8, label="aided north error")
 for start, dur in sc.gps.outages:
-    ax1.axvspan(start / 60, (start + dur) / 60, color="0.85", label="GPS outage")
+    ax1.axvspan(start / 60, (start + dur) / 60, color="0.85", zorder=0, label="GPS outage")  # under the band
 ax1.set_xlabel("time (min)")
 ax1.set_ylabel("aided north error (m)")
 ax1.legend(loc="upper left", fontsize=8)

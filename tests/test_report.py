@@ -29,7 +29,7 @@ from matplotlib.text import Text
 from irsfusion.columns import ERROR_COLUMNS, FLOAT_FORMAT, SD_COLUMNS, TRUTH_COLUMNS
 from irsfusion.outputs import innovation_frame
 from irsfusion.report import (PAGES, REQUIRED_FILES, ReportError, build_figures, build_report, decimate_index,
-                              fmt, load_run, outage_rows, summary_rows, verdict)
+                              fmt, load_run, outage_rows, pages_for, summary_rows, verdict)
 
 pypdf = pytest.importorskip("pypdf")
 
@@ -318,10 +318,14 @@ def test_returns_pdf_and_csv_paths(built):
     assert all(p.is_file() and p.stat().st_size > 0 for p in built)
 
 
-def test_pages_in_order(built_texts):
+def test_pages_in_order(built_texts, run_dir):
     """GIVEN a non-thesis run WHEN the report is built THEN every page title appears, in order."""
     texts = [_norm(t) for t in built_texts]
     expected = [p.title for p in PAGES if not p.title.startswith("Thesis")]
+    at = expected.index("GPS outages") + 1  # one close-up page per outage after the outages page (issue 25)
+    run = load_run(run_dir)
+    expected[at:at] = [f"GPS outage {i + 1} (close-up)" for i in range(len(run.outages))]
+    assert len(run.outages) >= 1
     assert len(texts) == len(expected)
     for i, (text, title) in enumerate(zip(texts, expected)):
         assert title in text, f"page {i + 1}: {title!r} not in {text[:200]!r}"
@@ -332,8 +336,9 @@ def test_thesis_pages(thesis_dir, tmp_path):
     """GIVEN the thesis scenario THEN the four thesis pages follow the common pages."""
     pdf = build_report(thesis_dir, tmp_path / "thesis.pdf")[0]
     reader = pypdf.PdfReader(pdf)
-    assert len(reader.pages) == len(PAGES)
-    for i, p in enumerate(PAGES):
+    pages = pages_for(load_run(thesis_dir))
+    assert len(reader.pages) == len(pages)
+    for i, p in enumerate(pages):
         if p.title.startswith("Thesis"):
             text = _norm(reader.pages[i].extract_text())
             assert p.title in text and "iteration" in text
@@ -392,11 +397,14 @@ def test_summary_csv_equals_json(built, run_dir):
     summary = json.loads((run_dir / "summary.json").read_text())
     df = pd.read_csv(built[1], keep_default_na=False)
     assert list(df.columns) == ["quantity", "unit", "statistic", "free", "aided", "key"]
-    assert len(df) == 11 * 3 + 2 * 3 + 4 + 9
+    # the band of the mean NEES (epochs taken as independent) is no longer a row (issue 25)
+    assert len(df) == 11 * 3 + 2 * 3 + 4 + 7
     for r in df.itertuples():
         for run in ("free", "aided"):
             cell = getattr(r, run)
-            if r.key.startswith("{run}") or r.key.startswith("components.{run}") or r.key.startswith(run):
+            if run == "aided" and r.key == "{run}.drift_nmi_per_h":  # a drift rate of the free solution only
+                assert cell == ""
+            elif r.key.startswith("{run}") or r.key.startswith("components.{run}") or r.key.startswith(run):
                 expect = _json_value(summary, r.key, run)
                 assert float(cell) == float(expect), (r.key, run, cell, expect)
             else:
@@ -422,7 +430,7 @@ def test_pdf_text_holds_the_table_numbers(built_texts, run_dir):
             s = fmt(v)
             assert s in tokens, f"{r['quantity']} {r['statistic']} {run}: {s} not on the summary page"
             assert float(s) == pytest.approx(float(v), rel=6e-4, abs=0.5 if abs(v) >= 1e4 else 0)
-    outage_page = set(_norm(texts[-1]).split(" "))
+    outage_page = set(_norm([t for t in texts if "GPS outages" in t and "close-up" not in t][-1]).split(" "))
     for r in outage_rows(summary):
         for k in ("start_s", "duration_s", "hor_err_end_m", "ver_err_end_m"):
             assert fmt(r[k]) in outage_page, (k, fmt(r[k]))
@@ -508,13 +516,24 @@ def test_decimation_keeps_extremes():
 
 
 def test_verdict_words(run_dir):
+    """A single run's verdict gives the fraction of NEES epochs in the per-epoch band and points to
+    the Monte Carlo test; no 'optimistic' / 'pessimistic' from its mean NEES (whatever it is), a
+    hint only when most epochs are outside the band on one side."""
+    from irsfusion.report.tables import epoch_band
+
     s = json.loads((run_dir / "summary.json").read_text())
-    text = verdict(s)
-    assert "NM/h" in text and "times better" in text and "consistent" in text
-    s["aided"]["nees_mean"] = 10 * s["aided"]["nees_bounds95"][1]
-    assert "optimistic" in verdict(s)
-    s["aided"]["nees_mean"] = 0.1 * s["aided"]["nees_bounds95"][0]
-    assert "pessimistic" in verdict(s)
+    health = pd.read_csv(run_dir / "filter_health.csv")
+    text = verdict(s, health)
+    assert "NM/h" in text and "times smaller" in text and "Monte Carlo" in text and "per-epoch 95 %" in text
+    lo, hi = epoch_band(9)
+    inside = np.mean((health.nees >= lo) & (health.nees <= hi))
+    assert f"{100 * inside:.1f} % of the {len(health)} GPS epochs" in text
+    for m in (10 * s["aided"]["nees_bounds95"][1], 0.1 * s["aided"]["nees_bounds95"][0]):
+        s["aided"]["nees_mean"] = m
+        assert not re.search("optimistic|pessimistic", verdict(s, health))
+    assert "understated" in verdict(s, health.assign(nees=health.nees * 10))
+    assert "overstated" in verdict(s, health.assign(nees=health.nees / 10))
+    assert "unaided" in text and "e+0" not in text
 
 
 def test_recorded_run_summary_lists_dropped_and_repaired_input():

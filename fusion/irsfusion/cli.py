@@ -72,7 +72,8 @@ def print_summary(summaries: dict):
                        ("velocity_error_mps", "velocity error m/s"), ("attitude_error_deg", "attitude error deg")]:
         for stat in ("rms", "max", "final"):
             rows.append([f"{label} {stat}"] + [_g(summaries[n][key][stat]) for n in names])
-    rows.append(["drift NM/h"] + [_g(summaries[n]["drift_nmi_per_h"]) for n in names])
+    # a drift rate means something for the free-inertial solution only (report.tables.FREE_ONLY)
+    rows.append(["drift NM/h (free-inertial)"] + [_g(summaries[n]["drift_nmi_per_h"]) if n == "free" else "-" for n in names])
     print(_fmt_table(rows, ["quantity"] + names))
 
 
@@ -194,9 +195,12 @@ def cmd_compare(args):
     sc = _scenario(args)
     res = _run_compare_and_write(args, sc, args.out, p)
     a = res.summary["aided"]
-    if len(a["nees_bounds95"]) == 2:
-        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-"
-                f"{a['nees_bounds95'][1]:.2f})")
+    if len(a["nees_bounds95"]) == 2:  # no band of the mean: one run's epochs are correlated (report.tables.consistency)
+        from .evaluation import nees_in_epoch_band
+
+        b = nees_in_epoch_band(res.aided.health["nees"].to_numpy())
+        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states; {100 * b['inside']:.1f} % of the GPS epochs inside the per-epoch "
+                "95 % band, consistency is tested by montecarlo)")
     else:  # the NEES is evaluated at the GPS epochs: none, no statistic (not a failure)
         nees = "no GPS epoch in the run: NEES not evaluated"
     print(f"aided: {nees}, {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS "

@@ -123,6 +123,27 @@ def nees_bounds(dof: int, m: int) -> list[float]:
     return [float(2.0 * gammaincinv(k / 2, 0.025) / m), float(2.0 * gammaincinv(k / 2, 0.975) / m)]
 
 
+def nees_epoch_band(dof: int, p: float = 0.95) -> tuple[float, float]:
+    """The two-sided per-epoch band of probability ``p`` of a chi-square(dof) NEES (Bar-Shalom,
+    Li & Kirubarajan 2001, Sec. 5.4.2: a consistent filter's NEES at one epoch is chi2(dof))."""
+    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q)
+
+    return float(2.0 * gammaincinv(dof / 2, (1 - p) / 2)), float(2.0 * gammaincinv(dof / 2, (1 + p) / 2))
+
+
+def nees_in_epoch_band(nees, dof: int = N_NAV_ERR, p: float = 0.95) -> dict | None:
+    """A NEES series against its per-epoch band (:func:`nees_epoch_band`): ``n`` and the fractions
+    ``inside``, ``above``, ``below``, with the ``band`` and ``dof``; None without a finite epoch.
+    Descriptive for one run (its epochs are time-correlated); the test is the Monte Carlo ANEES."""
+    x = np.asarray(nees, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return None
+    lo, hi = nees_epoch_band(dof, p)
+    return {"n": int(x.size), "inside": float(np.mean((x >= lo) & (x <= hi))), "above": float(np.mean(x > hi)),
+            "below": float(np.mean(x < lo)), "band": (lo, hi), "dof": int(dof)}
+
+
 def nees_stats(nees) -> dict:
     """Mean NEES (9 states and the position / velocity / attitude parts) with the band of the
     9-state mean; None when there is no epoch."""

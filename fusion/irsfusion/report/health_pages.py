@@ -14,7 +14,7 @@ from ..columns import INNOVATION_COMPONENTS
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps
-from .style import (AIDED, BARO, GPS, OUTAGE, REJECT, draw_table, legend_above, page, plain_log, plot_band, plot_line,
+from .style import (AIDED, BARO, GPS, OUTAGE, REJECT, SMOOTHED, draw_table, legend_above, page, plain_log, plot_band, plot_line,
                     shade_outages, styled, symmetric_limit, time_scale)
 
 # innovations.csv sensor -> (title, unit, component names), from the measurement registry
@@ -62,10 +62,9 @@ def health_nees(run: RunData) -> Figure:
         ax.set_ylabel(f"NEES ({dof} dof)")
         ax.set_xlabel(tlabel)
         sub = f"{inside:.1f} % of the epochs inside the band"
-        if col == "nees":
-            blo, bhi = a["nees_bounds95"]
-            sub += (f"\nmean {tables.fmt(a['nees_mean'])}; 95 % band of the mean [{tables.fmt(blo)}, {tables.fmt(bhi)}]"
-                    f" → {tables.consistency(run.summary)}")
+        if col == "nees":  # no verdict from one run's mean: its epochs are correlated (tables.consistency)
+            sub += (f"; mean {tables.fmt(a['nees_mean'])}\n(epochs correlated: a Monte Carlo campaign tests "
+                    "consistency)")
         ax.set_title(f"NEES, {label}: {sub}", loc="left", fontsize=8)
         legend_above(ax, ncol=2)
     return fig
@@ -265,7 +264,7 @@ def outages_page(run: RunData) -> Figure:
             plot_band(ax, x, 1.5 * sdh[sel], 1.5 * sdh[sel], run.max_points, color=AIDED, alpha=0.18, label="3σ hor.")
             plot_line(ax, x, hor[sel], run.max_points, color=AIDED, label="horizontal")
             plot_line(ax, x, ver[sel], run.max_points, color=BARO, lw=0.8, label="|down|")
-            ax.axvspan(0, d, color=OUTAGE, alpha=0.18, lw=0)
+            ax.axvspan(0, d, color=OUTAGE, alpha=0.18, lw=0, zorder=0.5)  # under the band
             if r["reconverge_s"] is not None:
                 ax.axvline(d + r["reconverge_s"], color=GPS, ls="--", lw=0.8)
             ax.set_xlim(x[0], x[-1]) if x.size else None
@@ -274,6 +273,62 @@ def outages_page(run: RunData) -> Figure:
             ax.set_xlabel("time from outage start (s)")
             ax.set_ylabel("error (m)")
             ax.legend(loc="upper left", fontsize=6.2, handlelength=1.2, borderaxespad=0.3, labelspacing=0.25)
+    return fig
+
+
+# ---------------------------------------------------------------------------------- 7b outage zooms
+MAX_ZOOM_PAGES = 6  # one page per outage, the longest ones (a periodic-outage run stays a short report)
+ZOOM_ROWS = (("err_north_m", "sd_north_m", "north", "m"), ("err_east_m", "sd_east_m", "east", "m"),
+             ("err_down_m", "sd_down_m", "down", "m"), ("err_yaw_deg", "sd_yaw_deg", "yaw", "deg"))
+
+
+def zoom_outages(run: RunData) -> list[dict]:
+    """The outage rows (tables.outage_rows) that get a zoom page: the MAX_ZOOM_PAGES longest, in time order."""
+    rows = tables.outage_rows(run.summary)
+    zoom = sorted(rows, key=lambda r: -r["duration_s"])[:MAX_ZOOM_PAGES]
+    return sorted(zoom, key=lambda r: r["start_s"])
+
+
+def zoom_window(r: dict) -> tuple[float, float]:
+    """(first, last) time of an outage's zoom: 30 % of its duration before it, after it half its
+    duration, twice its reconvergence time or 10 s, whichever is longest."""
+    a, d = float(r["start_s"]), float(r["duration_s"])
+    return a - 0.3 * d, a + d + max(0.5 * d, 2 * float(r["reconverge_s"] or 0.0), 10.0)
+
+
+@styled
+def outage_zoom(run: RunData, outage: int) -> Figure:
+    """One GPS outage in close-up: north, east, down position and yaw errors with the filter's
+    ±3σ band (drawn over the outage shading), the smoothed solution when the run has one."""
+    r = next(x for x in tables.outage_rows(run.summary) if x["outage"] == outage)
+    a, d = float(r["start_s"]), float(r["duration_s"])
+    fig = page(f"GPS outage {outage} (close-up): {tables.fmt(d)} s from {tables.fmt(a)} s")
+    t0, t1 = zoom_window(r)
+    axes = fig.subplots(len(ZOOM_ROWS), 1)
+    sources = [("aided", run.aided, AIDED)] + ([("smoothed", run.smoothed, SMOOTHED)] if run.smoothed is not None else [])
+    for ax, (ecol, scol, what, unit) in zip(axes, ZOOM_ROWS):
+        ax.axvspan(0, d, color=OUTAGE, alpha=0.18, lw=0, zorder=0.5, label="GPS outage")  # under the bands
+        lim = []
+        for name, df, col in sources:
+            ts = df["t_s"].to_numpy()
+            sel = (ts >= t0) & (ts <= t1)
+            x = ts[sel] - a
+            e, sd = df[ecol].to_numpy()[sel], df[scol].to_numpy()[sel]
+            plot_band(ax, x, np.zeros_like(sd), 3 * sd, run.max_points, color=col, alpha=0.22 if name == "aided" else 0.15,
+                      label=f"±3σ {name}", zorder=1)
+            plot_line(ax, x, e, run.max_points, color=col, lw=0.9, label=f"{what} error, {name}", zorder=2)
+            lim += [e, 3 * sd]
+        if r["reconverge_s"] is not None:
+            ax.axvline(d + float(r["reconverge_s"]), color=GPS, ls="--", lw=0.8, label="reconverged")
+        both = np.concatenate(lim) if lim else np.zeros(1)
+        top = symmetric_limit(both[np.isfinite(both)] if np.isfinite(both).any() else np.zeros(1))
+        ax.set_ylim(-top, top)
+        ax.set_xlim(t0 - a, t1 - a)
+        ax.set_ylabel(f"{what} error ({unit})")
+        ax.set_title(f"{what.capitalize()} error and ±3σ", loc="left", fontsize=8)
+        ax.set_xlabel("time from the outage start (s)")
+        ax.grid(True, alpha=0.3)
+        legend_above(ax, ncol=4)
     return fig
 
 

@@ -15,7 +15,7 @@ from .. import earth
 from . import tables
 from .data import (ACCEL_BIAS, ACCEL_BIAS_SD, ACCEL_BIAS_TRUE, AXES, BARO_BIAS, GYRO_BIAS, GYRO_BIAS_SD,
                    GYRO_BIAS_TRUE, RunData, decimate_index)
-from .health_pages import health_innovations, health_nees, health_nis, outages_page
+from .health_pages import health_innovations, health_nees, health_nis, outage_zoom, outages_page, zoom_outages
 from .layout import ERROR_MODEL_TEXT, Page, cover_header, line_h, outages_text, time_of, wrapped
 from .style import (A4_PORTRAIT, AIDED, BARO, FREE, GPS, OUTAGE, RUN_LABEL, SMOOTHED, TRUTH, draw_table, legend_above, page,
                     plain_log, plot_band, plot_line, range_limits, shade_outages, span_limits, styled, symmetric_limit)
@@ -63,7 +63,7 @@ def cover(run: RunData) -> Figure:
     # verdict
     y = wrapped(fig, x0, y - 0.014, "Verdict", 30, 11, fontweight="bold") - 0.008
     y_top = y
-    y = wrapped(fig, x0 + 0.012, y, tables.verdict(s), 100, 9.5)
+    y = wrapped(fig, x0 + 0.012, y, tables.verdict(s, run.health), 100, 9.5)
     fig.patches.append(FancyBboxPatch(
         (x0 - 0.002, y + 0.001), 0.864, y_top - y + 0.002, boxstyle="round,pad=0.008", transform=fig.transFigure,
         facecolor="#eef3fa", edgecolor="#9db4d6", lw=0.8, zorder=-1))
@@ -128,11 +128,11 @@ def summary_page(run: RunData) -> Figure:
             sm.setdefault(r["quantity"], []).append(tables.fmt(v))
         main = [m + sm[m[0]] for m in main]
         draw_table(ax, ["Error", "unit"] + [f"{r} {st}" for r in ("free", "aided", "smoothed") for st in ("RMS", "max", "final")],
-                   main, [0.2, 0.05] + [0.0833] * 9, fontsize=7, title="Errors (computed − true), whole run")
+                   main, [0.2, 0.05] + [0.0833] * 9, fontsize=7, title="Errors (computed − true), whole run; free-inertial: unaided, its vertical channel too")
     else:
         draw_table(ax, ["Error", "unit", "free RMS", "free max", "free final", "aided RMS", "aided max", "aided final"],
-                   main, [0.27, 0.07] + [0.11] * 6, fontsize=8, title="Errors (computed − true), whole run")
-    scal = [[r["quantity"], r["unit"], tables.fmt(r["free"]), tables.fmt(r["aided"])]
+                   main, [0.27, 0.07] + [0.11] * 6, fontsize=8, title="Errors (computed − true), whole run; free-inertial: unaided, its vertical channel too")
+    scal = [[r["quantity"], r["unit"], tables.fmt(r["free"]), "–" if r["aided"] is None else tables.fmt(r["aided"])]
             for r in rows if r["statistic"] == "value" and r["free"] is not None]
     counts = ("accepted", "rejected")
     inputs = {r["key"] for r in tables.input_rows(s)}  # a recorded run's dropped / repaired input
@@ -148,7 +148,7 @@ def summary_page(run: RunData) -> Figure:
                title="Accuracy and drift")
     sub = ax.inset_axes((0, -0.08, 1, 0.44))
     draw_table(sub, ["Filter figure (aided)", "value"], filt_rows, [0.7, 0.3], fontsize=8,
-               title=f"Filter consistency: {tables.consistency(s)}")
+               title="Filter figures (one run; a Monte Carlo campaign tests consistency)")
     ax = fig.add_subplot(gs[1, 2])
     ax.set_axis_off()
     sub = ax.inset_axes((0, 0.48, 1, 0.52))
@@ -424,4 +424,16 @@ PAGES: tuple[Page, ...] = (
 
 
 def pages_for(run: RunData) -> list[Page]:
-    return [p for p in PAGES if p.when(run)]
+    """:data:`PAGES` (those whose condition holds), with one close-up page per GPS outage
+    (health_pages.zoom_outages: the longest six) after the outages page."""
+    import functools
+
+    out = []
+    for p in PAGES:
+        if not p.when(run):
+            continue
+        out.append(p)
+        if p.build is outages_page:
+            for r in zoom_outages(run):
+                out.append(Page(f"GPS outage {r['outage']} (close-up)", functools.partial(outage_zoom, outage=r["outage"])))
+    return out

@@ -87,7 +87,7 @@ def time_scale(duration_s: float) -> tuple[float, str]:
 
 def shade_outages(ax, outages, scale: float = 1.0, label: bool = True) -> list:
     """Shade the GPS outage windows; returns the spans (the first one carries the legend label)."""
-    return [ax.axvspan(a / scale, b / scale, color=OUTAGE, alpha=0.18, lw=0,
+    return [ax.axvspan(a / scale, b / scale, color=OUTAGE, alpha=0.18, lw=0, zorder=0.5,  # under the 3-sigma bands (1)
                        label="GPS outage" if (label and i == 0) else "_nolegend_") for i, (a, b) in enumerate(outages)]
 
 

@@ -35,9 +35,12 @@ NORM_ROWS = (
 SCALAR_ROWS = (
     ("cep50_m", "Horizontal CEP50", "m"),
     ("r95_m", "Horizontal R95", "m"),
-    ("drift_nmi_per_h", "Radial drift rate", "NM/h"),
+    ("drift_nmi_per_h", "Radial drift rate (free-inertial)", "NM/h"),
     ("duration_s", "Duration", "s"),
 )
+# figures that mean something for the free-inertial solution only: an aided error does not grow
+# with time, so a drift rate (final radial error / duration) of it describes nothing
+FREE_ONLY = ("drift_nmi_per_h",)
 STAT_LABELS = {"rms": "RMS", "max": "max", "final": "final"}
 SUMMARY_CSV_COLUMNS = ("quantity", "unit", "statistic", "free", "aided", "key")
 OUTAGE_CSV_COLUMNS = ("outage", "start_s", "duration_s", "end_s", "hor_err_end_m", "ver_err_end_m", "reconverge_s")
@@ -76,14 +79,12 @@ def summary_rows(summary: dict) -> list[dict]:
                          "key": f"{{run}}.{key}.{st}"})
     for key, label, unit in SCALAR_ROWS:
         rows.append({"quantity": label, "unit": unit, "statistic": "value",
-                     "free": summary["free"][key], "aided": summary["aided"][key], "key": f"{{run}}.{key}"})
+                     "free": summary["free"][key], "aided": None if key in FREE_ONLY else summary["aided"][key],
+                     "key": f"{{run}}.{key}"})
     a = summary["aided"]
-    lo, hi = a["nees_bounds95"]
     for label, value, key in (
         ("Mean NEES", a["nees_mean"], "aided.nees_mean"),
         ("NEES degrees of freedom", a["nees_dof"], "aided.nees_dof"),
-        ("NEES 95 % band, lower", lo, "aided.nees_bounds95[0]"),
-        ("NEES 95 % band, upper", hi, "aided.nees_bounds95[1]"),
         ("Fraction of errors within 3 sigma", a["frac_within_3sigma"], "aided.frac_within_3sigma"),
         ("GPS epochs accepted", a["gps_accepted"], "aided.gps_accepted"),
         ("GPS epochs rejected", a["gps_rejected"], "aided.gps_rejected"),
@@ -218,31 +219,76 @@ def _duration(s: float) -> str:
     return f"{s:.3g} s"
 
 
-def consistency(summary: dict) -> str:
-    """'consistent' / 'optimistic' / 'pessimistic' from the mean NEES against its 95 % band."""
+def epoch_band(dof: int) -> tuple[float, float]:
+    """The per-epoch 95 % chi-square band of a NEES with ``dof`` states (evaluation.nees_epoch_band)."""
+    from ..evaluation import nees_epoch_band
+
+    return nees_epoch_band(dof)
+
+
+def nees_in_band(summary: dict, health=None) -> dict | None:
+    """The NEES epochs (``filter_health.csv``) against the per-epoch band
+    (:func:`irsfusion.evaluation.nees_in_epoch_band`); None without epochs or without the table."""
+    if health is None or "nees" not in getattr(health, "columns", ()) or len(health) == 0:
+        return None
+    from ..evaluation import nees_in_epoch_band
+
+    return nees_in_epoch_band(health["nees"].to_numpy(float), int(summary["aided"].get("nees_dof") or 9))
+
+
+# a single run's epochs are time-correlated (the error states are Gauss-Markov and random-walk
+# processes: successive NEES values share most of their error), so the band of the *mean* NEES,
+# chi2(m dof)/m for m independent epochs, is far too narrow: on the default flight the mean NEES
+# of four seeds spans 6.85-9.90 against that band's 8.86-9.14, while the 50- and 100-run Monte
+# Carlo ANEES are inside theirs. An effective sample size from the NEES autocorrelation (Geyer's
+# initial positive sequence) gave 18-75 epochs of 3,450 and still labelled two seeds of four
+# "pessimistic" -- the spread across seeds shows it overestimates the independent information
+# (about 9 effective epochs per hour). So one run gets no consistency label from its mean: it
+# reports the fraction of epochs inside the per-epoch band (descriptive) and points to the Monte
+# Carlo ANEES, the test. Only a gross departure -- most epochs outside on one side, which no
+# correlation makes likely for a consistent filter -- is named, as a hint to confirm.
+GROSS_FRACTION = 0.5
+
+
+def consistency(summary: dict, health=None) -> str:
+    """A single run's consistency phrase, never a verdict from a test assuming independent epochs
+    (see GROSS_FRACTION): the fraction of GPS epochs whose NEES is inside the per-epoch 95 % band
+    and the pointer to the Monte Carlo test; a hint when most epochs are above (σ understated) or
+    below (σ overstated) the band."""
     a = summary["aided"]
-    lo, hi = a["nees_bounds95"]
-    m = a["nees_mean"]
+    m = a.get("nees_mean")
     if m is None or not math.isfinite(float(m)):
-        return "unknown"
-    if m > hi:
-        return "optimistic"
-    if m < lo:
-        return "pessimistic"
-    return "consistent"
+        return "not evaluated (no GPS epoch)"
+    b = nees_in_band(summary, health)
+    if b is None:
+        return "see the NEES page; a Monte Carlo campaign tests it"
+    if b["above"] > GROSS_FRACTION:
+        return (f"σ likely understated: NEES above the per-epoch 95 % band at {100 * b['above']:.0f} % of the epochs "
+                "(confirm with a Monte Carlo campaign)")
+    if b["below"] > GROSS_FRACTION:
+        return (f"σ likely overstated: NEES below the per-epoch 95 % band at {100 * b['below']:.0f} % of the epochs "
+                "(confirm with a Monte Carlo campaign)")
+    return f"{100 * b['inside']:.1f} % of the epochs in the per-epoch 95 % band; a Monte Carlo campaign tests it"
 
 
-def verdict(summary: dict) -> str:
-    """One paragraph in plain words, generated from summary.json."""
+def _ratio(x: float) -> str:
+    """A ratio in words: 2 significant digits below 100, a whole number (thousands separated) above."""
+    return f"{x:.2g}" if x < 100 else f"{x:,.0f}"
+
+
+def verdict(summary: dict, health=None) -> str:
+    """One paragraph in plain words, generated from summary.json (and the NEES epochs of
+    ``filter_health.csv`` when given)."""
     f, a = summary["free"], summary["aided"]
     fh, ah = f["horizontal_error_m"], a["horizontal_error_m"]
     fv, av = f["vertical_error_m"], a["vertical_error_m"]
     parts = [
         f"Over {_duration(f['duration_s'])} the free-inertial solution drifts {fmt(f['drift_nmi_per_h'])} NM/h "
-        f"(horizontal error {fmt(fh['final'])} m at the end, {fmt(fh['rms'])} m RMS; vertical {fmt(fv['rms'])} m RMS)."
+        f"(horizontal error {fmt(fh['final'])} m at the end, {fmt(fh['rms'])} m RMS); its vertical channel is "
+        f"unaided (no baro: it diverges, Titterton & Weston Sec. 3.5), {fmt(fv['rms'])} m RMS."
     ]
     ratio = fh["rms"] / ah["rms"] if ah["rms"] else math.inf
-    better = f", {ratio:.3g} times better" if math.isfinite(ratio) and ratio >= 1 else ""
+    better = f", {_ratio(ratio)} times smaller than free-inertial" if math.isfinite(ratio) and ratio >= 1 else ""
     has_baro = bool((summary.get("specs") or {}).get("baro")) or a.get("baro_accepted", 0) + a.get("baro_rejected", 0) > 0
     parts.append(
         f"{'GPS/baro' if has_baro else 'GPS'} aiding keeps the horizontal error at {fmt(ah['rms'])} m RMS (max {fmt(ah['max'])} m){better}, "
@@ -256,21 +302,27 @@ def verdict(summary: dict) -> str:
         txt = (f"Across {n} GPS outage{'s' if n > 1 else ''} the aided horizontal error grows to at most "
                f"{fmt(worst['hor_err_end_m'])} m (after the {fmt(worst['duration_s'])} s outage at {fmt(worst['start_s'])} s)")
         if all(r is not None and math.isfinite(float(r)) for r in rec):
-            txt += f" and reconverges within {fmt(max(rec))} s."
+            longest = max(float(r) for r in rec)
+            txt += (" and is back below twice its pre-outage RMS at the first fix after GPS returns." if longest == 0
+                    else f" and is back below twice its pre-outage RMS within {fmt(longest)} s of GPS returning.")
         else:
             txt += f"; {sum(r is None or not math.isfinite(float(r)) for r in rec)} outage(s) did not reconverge."
         parts.append(txt)
-    lo, hi = a["nees_bounds95"]
-    word = consistency(summary)
-    meaning = {"consistent": "its σ match the actual errors",
-               "optimistic": "its σ understate the actual errors",
-               "pessimistic": "its σ overstate the actual errors",
-               "unknown": "no NEES available"}[word]
-    parts.append(
-        f"The filter is {word} ({meaning}): mean NEES {fmt(a['nees_mean'])} for {fmt(a['nees_dof'])} states, "
-        f"95 % band [{fmt(lo)}, {fmt(hi)}]; {100 * a['frac_within_3sigma']:.1f} % of the error components lie "
-        f"within ±3σ (99.7 % expected)."
-    )
+    b = nees_in_band(summary, health)
+    if a.get("nees_mean") is None or not math.isfinite(float(a["nees_mean"])):
+        parts.append("No GPS epoch: the NEES is not evaluated.")
+    else:
+        inband = (f"the NEES is inside the per-epoch 95 % χ²({b['dof']}) band at {100 * b['inside']:.1f} % of the "
+                  f"{b['n']} GPS epochs (95 % expected), " if b is not None else "")
+        hint = ""
+        if b is not None and max(b["above"], b["below"]) > GROSS_FRACTION:
+            hint = f" Here {consistency(summary, health)}."
+        parts.append(
+            f"Filter consistency, single run: {inband}mean NEES {fmt(a['nees_mean'])} for {fmt(a['nees_dof'])} states; "
+            f"{100 * a['frac_within_3sigma']:.1f} % of the error components lie within ±3σ (99.7 % expected). "
+            "Successive epochs are correlated, so one run cannot test consistency: a Monte Carlo campaign does "
+            f"(irsfusion montecarlo, ANEES).{hint}"
+        )
     parts.append(
         f"GPS: {a['gps_accepted']} epochs accepted, {a['gps_rejected']} rejected"
         + (f"; baro: {a['baro_accepted']} accepted, {a['baro_rejected']} rejected." if has_baro else "; no baro.")
