@@ -112,3 +112,41 @@ def test_report_without_output_writes_under_the_current_directory(tmp_path, monk
     # renamed to ./reports/short when complete: irsfusion.outdir)
     assert (tmp_path / seen["run"]).resolve().parent == (tmp_path / "reports").resolve()
     assert (tmp_path / "reports" / "short" / "summary.json").is_file()
+
+
+def test_license_file_and_a_short_long_description():
+    """LICENSE (MIT, as the metadata says) is in the repository and named for the wheel; the wheel's
+    long description is a short page without relative links (they break on the package index)."""
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert cfg["license"] == "MIT" and cfg["license-files"] == ["LICENSE"]
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+    text = (ROOT / cfg["readme"]["file"]).read_text()
+    assert len(text.splitlines()) < 80
+    import re
+
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert all(link.startswith("https://") for link in links), links
+
+
+def test_examples_command_writes_a_runnable_demo(tmp_path, monkeypatch, capsys):
+    """`irsfusion examples DIR` writes logs and run files from the bundle (no checkout needed), and
+    `irsfusion run DIR/demo_run.toml` runs them."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["examples", "demo", "--quiet"]) == 0
+    assert "next: irsfusion run demo/demo_run.toml" in capsys.readouterr().out
+    for name in ("imu.csv", "gps.csv", "baro.csv", "truth.csv", "demo_run.toml", "demo_run_kfgins.toml"):
+        assert (tmp_path / "demo" / name).is_file(), name
+    assert main(["run", "demo/demo_run.toml", "--out", "out", "--quiet"]) == 0
+    assert (tmp_path / "out" / "aided.csv").is_file()
+
+
+def test_report_of_a_missing_folder_is_not_a_scenario_name(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cmp_short").mkdir()
+    (tmp_path / "cmp_short" / "summary.json").write_text("{}")
+    assert main(["report", "cmp_shrt"]) == 2
+    err = capsys.readouterr().err
+    assert "cmp_shrt: no such run directory, scenario file or bundled scenario; did you mean 'cmp_short'?" in err
+    assert main(["compare", "shrt", "--out", "x"]) == 2
+    err = capsys.readouterr().err
+    assert "irsfusion: error: scenario: no file or preset 'shrt'; did you mean 'short'?" in err and "<mapping>" not in err

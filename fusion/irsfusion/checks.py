@@ -71,6 +71,28 @@ def scenario_inputs(sc, imu_override=None) -> dict:
     return out
 
 
+def check_report_source(source: str) -> None:
+    """``irsfusion report SOURCE``: an existing run directory, a scenario file or a bundled
+    scenario name; anything else is a ConfigError saying so (a mistyped run folder is not looked
+    up as a scenario name), with the closest bundled name or sibling folder suggested."""
+    import difflib
+    import os
+
+    from .resources import bundled_file, bundled_names
+
+    p = Path(source)
+    if p.is_dir() or p.is_file() or (p.suffix != ".toml" and bundled_file("scenarios", str(source)) is not None):
+        return
+    parent = p.parent if str(p.parent) else Path(".")
+    folders = [d for d in (os.listdir(parent) if parent.is_dir() else []) if (parent / d / "summary.json").is_file()]
+    names = [str(parent / d) if str(p.parent) not in ("", ".") else d for d in folders] + bundled_names("scenarios")
+    close = difflib.get_close_matches(str(source), names, n=1)
+    raise ConfigError(f"{source}: no such run directory, scenario file or bundled scenario"
+                      + (f"; did you mean {close[0]!r}?" if close else "")
+                      + " (a run directory is the --out folder of compare, run or montecarlo; 'irsfusion presets' "
+                        "lists the scenarios)")
+
+
 LEVER_ARM_MAX_M = 100.0  # the largest aircraft (An-225: 84 m long, 88 m span) keeps its antenna within 100 m
 
 

@@ -435,6 +435,19 @@ def cmd_run(args):
     print(f"wrote {args.out}/")
 
 
+def cmd_examples(args):
+    """``irsfusion examples DIR``: the demo flight as recorded logs and its run files (demo.py)."""
+    from .demo import write_demo
+    from .progress import PROBE_SIMULATE
+
+    p = _Progress(args.quiet)
+    p.compile_notice(PROBE_SIMULATE)
+    p("writing the demo flight as recorded logs and run files")
+    paths = write_demo(args.out, seed=args.seed)
+    print("wrote " + ", ".join(str(x) for x in paths))
+    print(f"next: irsfusion run {args.out}/demo_run.toml --out {args.out.rstrip('/')}_out")
+
+
 def cmd_presets(args):
     from .resources import bundled_names, describe
 
@@ -464,8 +477,11 @@ _EPILOG = {
   irsfusion montecarlo --runs 100 --workers 2 --out mc    (the default one-hour flight)
   irsfusion montecarlo short --runs 200 --scheduler tcp://host:8786 --out mc""",
     "run": """examples:
-  irsfusion run examples/demo_run.toml --out demo_out
+  irsfusion examples demo && irsfusion run demo/demo_run.toml --out demo_out
   irsfusion run my_log.toml --gps-outages 300:60,60@180+400 --chunk-rows 100000 --out out""",
+    "examples": """examples:
+  irsfusion examples demo                          (then: irsfusion run demo/demo_run.toml --out demo_out)
+  irsfusion examples demo --seed 7""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
@@ -583,6 +599,12 @@ def build_parser():
     fmt_option(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_run)
+    sp = parser("examples", "write a demo flight as recorded logs with its run files (for 'irsfusion run')")
+    sp.add_argument("out", metavar="DIR", help="folder to write (imu.csv, gps.csv, baro.csv, truth.csv, kfgins/, "
+                                               "demo_run.toml, demo_run_kfgins.toml)")
+    sp.add_argument("--seed", type=int, default=None, metavar="N", help="override the demo scenario's seed")
+    sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sp.set_defaults(func=cmd_examples)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")
     sp.set_defaults(func=cmd_presets)
     from .guard import install

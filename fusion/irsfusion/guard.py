@@ -190,6 +190,10 @@ def preflight(args) -> None:
     source = args.source if cmd == "report" else args.scenario
     if cmd == "report" and source is not None and os.path.isdir(source):
         return
+    if cmd == "report" and source is not None:  # neither a run folder nor a scenario: said so (issue 25)
+        from .checks import check_report_source
+
+        check_report_source(source)
     from .estimate import check_resources
     from .scenario import load_scenario
 

@@ -13,12 +13,12 @@ from __future__ import annotations
 import importlib.resources
 from pathlib import Path
 
-KINDS = ("scenarios", "models")
+KINDS = ("scenarios", "models", "examples")  # examples: the demo run files (irsfusion examples DIR)
 
 
 def bundle(kind: str):
     """The folder (a :class:`pathlib.Path` for any file-system install) of the bundled
-    ``kind`` ("scenarios" or "models")."""
+    ``kind`` ("scenarios", "models" or "examples")."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     inside = importlib.resources.files("irsfusion") / "_data" / kind
