@@ -22,7 +22,9 @@ from pathlib import Path
 PROBE_SIMULATE = ("trajectory",)
 PROBE_FREE = ("trajectory", "strapdown")
 PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
-COMPILE_NOTICE = "compiling numba kernels, about 20 s, once"  # + the cache folder (benchmarks/bench_compile.py)
+# + the cache folder; 20 s of CPU on an idle machine (benchmarks/bench_compile.py), 60-85 s measured on
+# the 2 shared cores under load (issue 25)
+COMPILE_NOTICE = "compiling numba kernels once per installation (20 s to over a minute, with the machine's load)"
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
 
 
