@@ -101,6 +101,10 @@ def test_repr_is_a_few_lines(sim):
     text = repr(sim)
     assert len(text.splitlines()) <= 4 and len(text) < 400, text  # was 17,020 characters
     assert "truth (24001 x" in text and "scenario='short'" in text
+    a = irs.aided(sim, quiet=True)
+    for obj in (sim.raw, a.raw, irs.load_scenario("short"), irs.load_scenario("transpolar"), a):
+        assert len(repr(obj)) < 400 and len(repr(obj).splitlines()) <= 4, repr(obj)[:200]
+    assert repr(irs.load_scenario("short")).startswith("Scenario('short': 480 s, 7 segments")
 
 
 def test_tables_indexed_by_time(sim):

@@ -356,6 +356,11 @@ class RouteScenario:
     gps: object  # scenario.GpsConfig
     baro: object  # scenario.BaroConfig
     filter: object  # scenario.FilterConfig
+
+    def __repr__(self) -> str:  # one line (scenario.scenario_repr)
+        from .scenario import scenario_repr
+
+        return scenario_repr(self)
     path: object = None
 
     @property

@@ -45,6 +45,9 @@ class FreeResult:
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
     frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
+    def __repr__(self) -> str:
+        return f"FreeResult({len(self.t)} samples, horizontal RMS {self.summary['horizontal_error_m']['rms']:.4g} m)"
+
 
 @dataclasses.dataclass(frozen=True)
 class AidedResult:
@@ -62,6 +65,11 @@ class AidedResult:
     smoothed: object = None  # smoother.evaluate.SmoothedResult (smooth=True)
     frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
+    def __repr__(self) -> str:
+        return (f"AidedResult({self.setup.model_name}-angle, {self.setup.layout.n} states, {len(self.t)} samples, "
+                f"horizontal RMS {self.summary['horizontal_error_m']['rms']:.4g} m"
+                + (", smoothed" if self.smoothed is not None else "") + ")")
+
 
 @dataclasses.dataclass(frozen=True)
 class CompareResult:
@@ -75,6 +83,9 @@ class CompareResult:
     def smoothed(self):
         """The RTS-smoothed solution (smoother.evaluate.SmoothedResult) or None."""
         return self.aided.smoothed
+
+    def __repr__(self) -> str:
+        return f"CompareResult({self.sim!r}, {self.free!r}, {self.aided!r})"
 
 
 # ---- the scenario's pieces, resolved once ------------------------------------------------------

@@ -43,6 +43,12 @@ class SimData:
     gps: object | None  # DataFrame
     baro: object | None  # DataFrame
 
+    def __repr__(self) -> str:  # one line: the arrays and tables are the content, not the name
+        n = len(self.truth.t)
+        gps = "no GPS" if self.gps is None else f"{len(self.gps)} GPS fixes"
+        baro = "no baro" if self.baro is None else f"{len(self.baro)} baro samples"
+        return f"SimData({self.scenario.name!r}, seed {self.seed}: {n} IMU samples, {gps}, {baro})"
+
     @property
     def imu_spec(self):
         return self.specs.imu
