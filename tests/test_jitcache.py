@@ -71,6 +71,22 @@ print(after_import == before, dict(os.environ) == before, hooks == [], numba.con
     assert out == ["True"] * 4
 
 
+def test_api_calls_leave_the_environment_unchanged():
+    """GIVEN a fresh process WHEN it runs API functions (the kernels cached by this test session's
+    own runs) THEN os.environ is as before the import (threadpoolctl's KMP_DUPLICATE_LIB_OK too)."""
+    code = """
+import os
+before = dict(os.environ)
+import irsfusion as irs
+sim = irs.simulate_scenario("short", seed=1, quiet=True)
+irs.free_inertial(sim, quiet=True)
+print(dict(os.environ) == before, sorted(set(os.environ) ^ set(before)))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "KMP_DUPLICATE_LIB_OK")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    assert out.split()[0] == "True", out
+
+
 def test_api_calls_run_with_one_blas_thread_scoped(monkeypatch):
     """Inside blasthreads.limited() the BLAS pool has one thread, restored after (threadpoolctl)."""
     from threadpoolctl import threadpool_info

@@ -92,3 +92,26 @@ def test_built_from_specs_equals_from_simulation():
                 f.update_gps(g)
     np.testing.assert_array_equal(a.nav, b.nav)
     np.testing.assert_array_equal(a.P, b.P)
+
+
+def test_initial_estimate_given_with_units():
+    """nav0 as a dict with units (degrees, m, m/s) is the same state as the SI row it was read
+    from: the filters step alike (1e-12 rad: the Euler -> quaternion round trip, Groves 2013
+    Sec. 2.2.3, loses a few ulp)."""
+    sim = irs.simulate_scenario("short", seed=2, quiet=True)
+    a = irs.AidedFilter.from_simulation(sim)
+    raw = sim.raw
+    kw = dict(t0_s=0.0, imu_rate_hz=raw.scenario.imu.rate_hz, imu_spec=raw.specs.filter_imu, gps_spec=raw.specs.filter_gps,
+              baro_spec=raw.specs.filter_baro, filter=raw.scenario.filter, lever_arm_m=raw.scenario.gps.lever_arm_m)
+    row = irs.AidedFilter(a.nav, **kw)
+    units = irs.AidedFilter({k: v for k, v in a.solution().items() if k != "t_s"}, **kw)
+    t, dth, dv = raw.truth.t, raw.imu.dtheta, raw.imu.dv
+    for k in range(1, 51):
+        for f in (row, units):
+            f.propagate(t[k], dth[k - 1], dv[k - 1])
+    d = np.abs(row.nav - units.nav)
+    assert d[:2].max() < 1e-12 and d[6:].max() < 1e-12 and d[2:6].max() < 1e-9
+    with pytest.raises(ValueError, match="nav0: missing roll_deg"):
+        irs.AidedFilter({"lat_deg": 1, "lon_deg": 2, "alt_m": 3, "vn_mps": 0, "ve_mps": 0, "vd_mps": 0}, **kw)
+    with pytest.raises(TypeError, match="imu_spec: "):
+        irs.AidedFilter(a.nav, 0.0, 50.0, None)

@@ -42,9 +42,20 @@ def configure_process(environ=os.environ) -> None:
         for var in VARIABLES:
             environ.setdefault(var, "1")
         return
+    _threadpool_limits()(1, user_api="blas")
+
+
+def _threadpool_limits():
+    """threadpoolctl's ``threadpool_limits``, imported without its side effect on the environment:
+    threadpoolctl sets ``KMP_DUPLICATE_LIB_OK=True`` at its import (for processes that load two
+    Intel OpenMP runtimes), which would change the user's environment from inside a library call;
+    a value the user set is kept, ours is removed."""
+    had = "KMP_DUPLICATE_LIB_OK" in os.environ
     from threadpoolctl import threadpool_limits
 
-    threadpool_limits(1, user_api="blas")
+    if not had:
+        os.environ.pop("KMP_DUPLICATE_LIB_OK", None)
+    return threadpool_limits
 
 
 @contextlib.contextmanager
@@ -55,7 +66,6 @@ def limited():
         yield
         return
     import numpy  # noqa: F401  (threadpoolctl limits the BLAS libraries loaded: load numpy's first)
-    from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(1, user_api="blas"):
+    with _threadpool_limits()(1, user_api="blas"):
         yield
