@@ -164,3 +164,15 @@ def resolve_named_file(name_or_path: str, folder: str, source=None, key=None):
 
 
 _WHAT = {"scenarios": "scenario", "models": "sensor spec"}
+
+
+def scenario_repr(sc) -> str:
+    """One line about a scenario (flight or great-circle route): name, duration, segments, IMU,
+    GPS outages, frame, seed and file."""
+    outs = len(sc.gps.outages) if sc.gps.enabled else None
+    nav = getattr(sc, "nav", None)
+    parts = [f"{sc.duration_s:g} s", f"{len(sc.segments)} segments", f"IMU {sc.imu.spec} at {sc.imu.rate_hz:g} Hz",
+             "no GPS" if outs is None else f"{outs} GPS outage{'s' if outs != 1 else ''}",
+             f"frame {nav.frame if nav is not None else 'ned'}", f"seed {sc.seed}"]
+    where = f", {sc.path.name}" if getattr(sc, "path", None) is not None else ""
+    return f"{type(sc).__name__}({sc.name!r}: {', '.join(parts)}{where})"

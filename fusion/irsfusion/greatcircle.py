@@ -357,8 +357,8 @@ class RouteScenario:
     baro: object  # scenario.BaroConfig
     filter: object  # scenario.FilterConfig
 
-    def __repr__(self) -> str:  # one line (scenario.scenario_repr)
-        from .scenario import scenario_repr
+    def __repr__(self) -> str:  # one line (config.scenario_repr)
+        from .config import scenario_repr
 
         return scenario_repr(self)
     path: object = None

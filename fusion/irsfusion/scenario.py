@@ -114,6 +114,8 @@ class Scenario:
     nav: NavConfig = NavConfig()  # [nav]: the mechanization frame (greatcircle.NavConfig; NED default)
 
     def __repr__(self) -> str:  # one line: the dataclass's own repr is thousands of characters
+        from .config import scenario_repr
+
         return scenario_repr(self)
 
     @property
@@ -126,18 +128,6 @@ class Scenario:
 
     def replace(self, **kw) -> "Scenario":
         return dataclasses.replace(self, **kw)
-
-
-def scenario_repr(sc) -> str:
-    """One line about a scenario (flight or great-circle route): name, duration, segments, IMU,
-    GPS outages, frame, seed and file."""
-    outs = len(sc.gps.outages) if sc.gps.enabled else None
-    nav = getattr(sc, "nav", None)
-    parts = [f"{sc.duration_s:g} s", f"{len(sc.segments)} segments", f"IMU {sc.imu.spec} at {sc.imu.rate_hz:g} Hz",
-             "no GPS" if outs is None else f"{outs} GPS outage{'s' if outs != 1 else ''}",
-             f"frame {nav.frame if nav is not None else 'ned'}", f"seed {sc.seed}"]
-    where = f", {sc.path.name}" if getattr(sc, "path", None) is not None else ""
-    return f"{type(sc).__name__}({sc.name!r}: {', '.join(parts)}{where})"
 
 
 _TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "gps", "baro", "filter", "segment"}
