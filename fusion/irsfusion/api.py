@@ -227,10 +227,7 @@ def _files(inputs: dict) -> dict:
 def _scenario_inputs(sc, imu=None) -> dict:
     from .checks import scenario_inputs
 
-    try:
-        return _files(scenario_inputs(sc, imu if isinstance(imu, (str, Path)) else None))
-    except Exception:  # a route scenario or an in-memory spec: the scenario file alone
-        return _files({"scenario": getattr(sc, "path", None)})
+    return _files(scenario_inputs(sc, imu if isinstance(imu, (str, Path)) else None))
 
 
 # ---- scenarios ---------------------------------------------------------------------------------
@@ -622,11 +619,7 @@ def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_mode
                         f"got {gps_outages!r} ({type(gps_outages).__name__})")
     say = _say(progress, quiet)
     rf = _runfile_of(runfile, {"imu": imu, "gps": gps, "baro": baro, "truth": truth}, imu_spec, gps_spec, baro_spec)
-    try:
-        inputs = _files(runfile_inputs(rf))
-    except Exception:  # a spec given as an object: the files alone
-        inputs = _files({"run file": rf.path, "imu": rf.imu_path, "gps": rf.gps_path, "baro": rf.baro_path,
-                         "truth": rf.truth_path})
+    inputs = _files(runfile_inputs(rf))  # the logs given as DataFrames are no files: only the others
     _compile_notice(quiet, PROBE_AIDED if aided else PROBE_FREE)
     with tempfile.TemporaryDirectory(prefix="irsfusion_smooth_") if smooth else _nothing() as tmp:
         res = _run_logs(rf, error_model=error_model, gps_outages=gps_outages, chunksize=chunk_rows, aided=aided,

@@ -342,7 +342,7 @@ def cmd_montecarlo(args):
         print("smoothed RMS error / smoothed sigma, time-averaged:")
         for name, r in sm["rms_over_sd"]["per_component"].items():
             if r["mean"] is not None:
-                print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+                print(f"  {name:<13s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
         for o in sm["outages"]:
             f, g = o["forward_hor_err_end_m"], o["smoothed_hor_err_end_m"]
             print(f"outage {o['start_s']:g}+{o['duration_s']:g} s, horizontal error at its end forward / smoothed m: "
@@ -387,7 +387,8 @@ def cmd_run(args):
     s = res.summary
     al = s["alignment"]
     if al is not None:
-        print(f"alignment over {al['window_s'][0]:.6g}..{al['window_s'][1]:.6g} s: roll {al['roll_deg']:.4f}, pitch "
+        w0, w1 = (round(float(x), 6) + 0.0 for x in al["window_s"])  # a 4e-16 s start is 0 s (the log's microseconds)
+        print(f"alignment over {w0:.6g}..{w1:.6g} s: roll {al['roll_deg']:.4f}, pitch "
               f"{al['pitch_deg']:.4f}, yaw {al['yaw_deg']:.3f} deg (1 sigma {al['sigma_roll_deg']:.2g} / "
               f"{al['sigma_pitch_deg']:.2g} / {al['sigma_yaw_deg']:.2g} deg), heading from {al['heading_source']}"
               + (f" ({al['gyrocompass_refused']})" if al["gyrocompass_refused"] else ""))
