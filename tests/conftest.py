@@ -1,7 +1,13 @@
 import pytest
 
-from irsfusion import trajectory
-from irsfusion.scenario import load_scenario
+from irsfusion import blasthreads
+
+# the test process is irsfusion's own, as the command line's: one BLAS thread for the session (set
+# before numpy loads; importing irsfusion itself no longer sets it, blasthreads.py)
+blasthreads.configure_process()
+
+from irsfusion import trajectory  # noqa: E402
+from irsfusion.scenario import load_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="session")
