@@ -480,7 +480,7 @@ def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_m
     and aided, on local processes (``workers``, default all cores) or a dask cluster
     (``scheduler`` address). Tables ``mc_epochs``, ``mc_runs``, ``mc_outages``, ``mc_nis``,
     ``covariance`` (NED frame); ``smooth`` smooths each run too. ``progress(done, total)`` is
-    called as runs finish."""
+    called as runs finish (else the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
     from .montecarlo import campaign_summary, campaign_tables, run_campaign
     from .pipeline import filter_config, nav_frame, refuse_ned_route
 
@@ -506,6 +506,9 @@ def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_m
     refuse_ned_route(sc)
     _compile_notice(quiet)
     _say(None, quiet)(f"{runs} runs of {sc.name}" + (f" on {scheduler}" if scheduler else ""))
+    if progress is None and not quiet:  # the runs as they finish, to the logger at INFO
+        def progress(done, total=None):
+            LOGGER.info(f"Monte Carlo: {done}/{total if total is not None else runs} runs done")
     camp = run_campaign(sc, runs, seed=seed, error_model=error_model, executor="dask" if scheduler else "local",
                         scheduler=scheduler, workers=workers, decimate_s=decimate_s, progress=progress, smooth=smooth,
                         covariance=nav_frame(sc) == "ned")
