@@ -316,8 +316,6 @@ def simulate_scenario(scenario=None, seed: int | None = None, imu=None, *, gps_o
     (start_s, duration_s) pairs; the other fixes are the same draws). Tables: ``truth``, ``imu``,
     ``imu_ideal``, ``gps``, ``baro`` (as ``irsfusion simulate``); ``raw`` is the simulation
     that :func:`free_inertial` and :func:`aided` accept to run on the same sensor realization."""
-    from . import outputs
-    from .columns import BARO_COLUMNS
     from .progress import PROBE_SIMULATE
     from .simulate import simulate as _simulate
     from .specs import resolve_imu_spec
