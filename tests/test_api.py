@@ -43,8 +43,8 @@ def test_aided_smooth_equals_compare_smooth(sim):
         pd.testing.assert_frame_equal(a[name], c[name], check_exact=True)
     assert a.summary["smoothed"] == c.summary["smoothed"]
     # RTS: the smoothed covariance never exceeds the forward one (P_s = P + C (P_s' - P') C^T with
-    # P_s' <= P'; Brown & Hwang Sec. 8.2); 1e-9 relative is round-off. Inside the 60-s outage the
-    # future fixes shrink it clearly: at its middle below 0.8 of the forward sigma (measured ~0.5)
+    # P_s' <= P'; Rauch, Tung & Striebel 1965; Brown & Hwang 2012, Sec. 6.2); 1e-9 relative is
+    # round-off. Inside the 60-s outage the future fixes shrink it clearly: at its middle below 0.8 of the forward sigma (measured ~0.5)
     for c in ("sd_north_m", "sd_east_m", "sd_down_m"):
         assert (a.smoothed[c] <= a.aided[c] * (1 + 1e-9)).all(), c
     mid = (a.aided.t_s - 360.0).abs().idxmin()

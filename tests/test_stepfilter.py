@@ -96,8 +96,8 @@ def test_built_from_specs_equals_from_simulation():
 
 def test_initial_estimate_given_with_units():
     """nav0 as a dict with units (degrees, m, m/s) is the same state as the SI row it was read
-    from: the filters step alike (1e-12 rad: the Euler -> quaternion round trip, Groves 2013
-    Sec. 2.2.3, loses a few ulp)."""
+    from: the filters step alike (1e-12 rad: the quaternion -> Euler -> quaternion round trip
+    loses a few ulp)."""
     sim = irs.simulate_scenario("short", seed=2, quiet=True)
     a = irs.AidedFilter.from_simulation(sim)
     raw = sim.raw

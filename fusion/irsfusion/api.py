@@ -388,7 +388,8 @@ def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz
     simulation of a scenario, in the navigation frame ``frame`` ("ned" or "wander"; default the
     scenario's). Table ``free`` (solution and errors, rows at ``output_rate_hz``; 0: every IMU
     sample) and the summary (figures from every IMU sample). No aiding at all: the vertical
-    channel is unaided too (it diverges, Titterton & Weston Sec. 3.5)."""
+    channel is unaided too: it diverges (gravity falls with height, so an altitude error feeds
+    itself back through the computed gravity)."""
     from .pipeline import free_frame, free_summary, run_free_inertial
     from .progress import PROBE_FREE
     from .summaries import json_ready

@@ -285,7 +285,7 @@ def verdict(summary: dict, health=None) -> str:
     parts = [
         f"Over {_duration(f['duration_s'])} the free-inertial solution drifts {fmt(f['drift_nmi_per_h'])} NM/h "
         f"(horizontal error {fmt(fh['final'])} m at the end, {fmt(fh['rms'])} m RMS); its vertical channel is "
-        f"unaided (no baro: it diverges, Titterton & Weston Sec. 3.5), {fmt(fv['rms'])} m RMS."
+        f"unaided (no baro: it diverges), {fmt(fv['rms'])} m RMS."
     ]
     ratio = fh["rms"] / ah["rms"] if ah["rms"] else math.inf
     better = f", {_ratio(ratio)} times smaller than free-inertial" if math.isfinite(ratio) and ratio >= 1 else ""
