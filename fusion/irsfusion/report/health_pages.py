@@ -311,7 +311,8 @@ def outage_zoom(run: RunData, outage: int) -> Figure:
         lim = []
         for name, df, col in sources:
             ts = df["t_s"].to_numpy()
-            sel = (ts >= t0) & (ts <= t1)
+            # the rows with an error (a recorded log's truth may be sparser than the output rows)
+            sel = (ts >= t0) & (ts <= t1) & np.isfinite(df[ecol].to_numpy())
             x = ts[sel] - a
             e, sd = df[ecol].to_numpy()[sel], df[scol].to_numpy()[sel]
             plot_band(ax, x, np.zeros_like(sd), 3 * sd, run.max_points, color=col, alpha=0.22 if name == "aided" else 0.15,
