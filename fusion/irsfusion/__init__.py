@@ -41,21 +41,32 @@ compare        simulate once, free-inertial and aided side by side
 monte_carlo    a seeded Monte Carlo campaign with covariance analysis
 run_logs       recorded logs (files or pandas DataFrames) through alignment, free and aided
 report_pdf     the PDF report of an output directory or of a result
+AidedFilter    the aided filter stepped by the caller (propagate, update_gps, update_baro)
+plot_error     errors against truth with the filter's 3-sigma band (matplotlib)
+plot_nees      NEES at the GPS epochs with its chi-square band (matplotlib)
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
-from . import blasthreads as _blasthreads  # noqa: E402
+from ._version import __version__
+from . import jitcache as _jitcache
 
-_blasthreads.configure()  # one BLAS thread unless the environment says otherwise (before numpy loads)
-
-from ._version import __version__  # noqa: E402
-from . import jitcache as _jitcache  # noqa: E402
-
-_jitcache.configure()  # numba's cache folder, before any kernel module imports numba (jitcache.py)
+# numba's cache folder, handed to numba.config before any kernel module decorates (jitcache.py);
+# os.environ is left unchanged (the BLAS thread limit is scoped: blasthreads.py)
+_jitcache.configure()
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402
                   report_pdf, run_logs, simulate_scenario)
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
-           "run_logs", "simulate_scenario", "__version__"]
+           "run_logs", "simulate_scenario", "AidedFilter", "plot_error", "plot_nees", "__version__"]
+
+_LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots"}
+
+
+def __getattr__(name):  # the names whose modules import numpy / matplotlib: loaded on first use
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'irsfusion' has no attribute {name!r}")

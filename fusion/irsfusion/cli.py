@@ -72,7 +72,8 @@ def print_summary(summaries: dict):
                        ("velocity_error_mps", "velocity error m/s"), ("attitude_error_deg", "attitude error deg")]:
         for stat in ("rms", "max", "final"):
             rows.append([f"{label} {stat}"] + [_g(summaries[n][key][stat]) for n in names])
-    rows.append(["drift NM/h"] + [_g(summaries[n]["drift_nmi_per_h"]) for n in names])
+    # a drift rate means something for the free-inertial solution only (report.tables.FREE_ONLY)
+    rows.append(["drift NM/h (free-inertial)"] + [_g(summaries[n]["drift_nmi_per_h"]) if n == "free" else "-" for n in names])
     print(_fmt_table(rows, ["quantity"] + names))
 
 
@@ -195,9 +196,12 @@ def cmd_compare(args):
     sc = _scenario(args)
     res = _run_compare_and_write(args, sc, args.out, p)
     a = res.summary["aided"]
-    if len(a["nees_bounds95"]) == 2:
-        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states, 95 % band {a['nees_bounds95'][0]:.2f}-"
-                f"{a['nees_bounds95'][1]:.2f})")
+    if len(a["nees_bounds95"]) == 2:  # no band of the mean: one run's epochs are correlated (report.tables.consistency)
+        from .evaluation import nees_in_epoch_band
+
+        b = nees_in_epoch_band(res.aided.health["nees"].to_numpy())
+        nees = (f"mean NEES {a['nees_mean']:.2f} (9 states; {100 * b['inside']:.1f} % of the GPS epochs inside the per-epoch "
+                "95 % band, consistency is tested by montecarlo)")
     else:  # the NEES is evaluated at the GPS epochs: none, no statistic (not a failure)
         nees = "no GPS epoch in the run: NEES not evaluated"
     print(f"aided: {nees}, {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma; GPS "
@@ -359,7 +363,7 @@ def cmd_montecarlo(args):
         print("smoothed RMS error / smoothed sigma, time-averaged:")
         for name, r in sm["rms_over_sd"]["per_component"].items():
             if r["mean"] is not None:
-                print(f"  {name:<10s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
+                print(f"  {name:<13s} {r['mean']:.3f}  ({100 * r['frac_epochs_in_band']:.0f} % of epochs in band)")
         for o in sm["outages"]:
             f, g = o["forward_hor_err_end_m"], o["smoothed_hor_err_end_m"]
             print(f"outage {o['start_s']:g}+{o['duration_s']:g} s, horizontal error at its end forward / smoothed m: "
@@ -404,7 +408,8 @@ def cmd_run(args):
     s = res.summary
     al = s["alignment"]
     if al is not None:
-        print(f"alignment over {al['window_s'][0]:.6g}..{al['window_s'][1]:.6g} s: roll {al['roll_deg']:.4f}, pitch "
+        w0, w1 = (round(float(x), 6) + 0.0 for x in al["window_s"])  # a 4e-16 s start is 0 s (the log's microseconds)
+        print(f"alignment over {w0:.6g}..{w1:.6g} s: roll {al['roll_deg']:.4f}, pitch "
               f"{al['pitch_deg']:.4f}, yaw {al['yaw_deg']:.3f} deg (1 sigma {al['sigma_roll_deg']:.2g} / "
               f"{al['sigma_pitch_deg']:.2g} / {al['sigma_yaw_deg']:.2g} deg), heading from {al['heading_source']}"
               + (f" ({al['gyrocompass_refused']})" if al["gyrocompass_refused"] else ""))
@@ -469,6 +474,19 @@ def cmd_run(args):
     print(f"wrote {args.out}/")
 
 
+def cmd_examples(args):
+    """``irsfusion examples DIR``: the demo flight as recorded logs and its run files (demo.py)."""
+    from .demo import write_demo
+    from .progress import PROBE_SIMULATE
+
+    p = _Progress(args.quiet)
+    p.compile_notice(PROBE_SIMULATE)
+    p("writing the demo flight as recorded logs and run files")
+    paths = write_demo(args.out, seed=args.seed)
+    print("wrote " + ", ".join(str(x) for x in paths))
+    print(f"next: irsfusion run {args.out}/demo_run.toml --out {args.out.rstrip('/')}_out")
+
+
 def cmd_presets(args):
     from .resources import bundled_names, describe
 
@@ -498,8 +516,11 @@ _EPILOG = {
   irsfusion montecarlo --runs 100 --workers 2 --out mc    (the default one-hour flight)
   irsfusion montecarlo short --runs 200 --scheduler tcp://host:8786 --out mc""",
     "run": """examples:
-  irsfusion run examples/demo_run.toml --out demo_out
+  irsfusion examples demo && irsfusion run demo/demo_run.toml --out demo_out
   irsfusion run my_log.toml --gps-outages 300:60,60@180+400 --chunk-rows 100000 --out out""",
+    "examples": """examples:
+  irsfusion examples demo                          (then: irsfusion run demo/demo_run.toml --out demo_out)
+  irsfusion examples demo --seed 7""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
@@ -617,6 +638,12 @@ def build_parser():
     fmt_option(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_run)
+    sp = parser("examples", "write a demo flight as recorded logs with its run files (for 'irsfusion run')")
+    sp.add_argument("out", metavar="DIR", help="folder to write (imu.csv, gps.csv, baro.csv, truth.csv, kfgins/, "
+                                               "demo_run.toml, demo_run_kfgins.toml)")
+    sp.add_argument("--seed", type=int, default=None, metavar="N", help="override the demo scenario's seed")
+    sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sp.set_defaults(func=cmd_examples)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")
     sp.set_defaults(func=cmd_presets)
     from .guard import install
@@ -651,6 +678,9 @@ def main(argv=None):
 
 
 def _main(argv, interrupted):
+    from .blasthreads import configure_process
+
+    configure_process()  # the command line's own process (and its workers): one BLAS thread (blasthreads.py)
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.version:

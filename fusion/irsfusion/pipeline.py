@@ -32,7 +32,7 @@ from .summaries import filter_block, header
 __all__ = [
     "FreeResult", "AidedResult", "CompareResult", "Specs", "spec_dict", "filter_config", "filter_specs", "truth_of",
     "scenario_truth", "output_rows", "initial_estimate", "run_free_inertial", "simulate_summary", "free_summary", "aided_from_sim", "run_compare",
-    "compare_frames", "write_compare", "aided_table", "compare_aided_frame",
+    "compare_frames", "write_compare", "aided_table", "compare_aided_frame", "smoothed_table",
 ]
 
 
@@ -44,6 +44,9 @@ class FreeResult:
     summary: dict
     extra: dict = dataclasses.field(default_factory=dict)  # frame outputs beside NED (navframe.to_ned)
     frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
+
+    def __repr__(self) -> str:
+        return f"FreeResult({len(self.t)} samples, horizontal RMS {self.summary['horizontal_error_m']['rms']:.4g} m)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,6 +65,11 @@ class AidedResult:
     smoothed: object = None  # smoother.evaluate.SmoothedResult (smooth=True)
     frame_nav: np.ndarray | None = None  # the frame's own state rows (None: NED, the same as nav)
 
+    def __repr__(self) -> str:
+        return (f"AidedResult({self.setup.model_name}-angle, {self.setup.layout.n} states, {len(self.t)} samples, "
+                f"horizontal RMS {self.summary['horizontal_error_m']['rms']:.4g} m"
+                + (", smoothed" if self.smoothed is not None else "") + ")")
+
 
 @dataclasses.dataclass(frozen=True)
 class CompareResult:
@@ -75,6 +83,9 @@ class CompareResult:
     def smoothed(self):
         """The RTS-smoothed solution (smoother.evaluate.SmoothedResult) or None."""
         return self.aided.smoothed
+
+    def __repr__(self) -> str:
+        return f"CompareResult({self.sim!r}, {self.free!r}, {self.aided!r})"
 
 
 # ---- the scenario's pieces, resolved once ------------------------------------------------------
@@ -388,13 +399,19 @@ def free_frame(res: FreeResult, rows=slice(None)):
     return with_heading_columns(outputs.solution_frame(res.t, res.nav, res.err, rows), res.nav, res.extra, rows)
 
 
-def compare_smoothed_frame(res: CompareResult, rows=slice(None)):
-    """smoothed.csv rows of a compare run: the aided.csv columns (:func:`irsfusion.frames.aided_frame`)
-    of the RTS-smoothed solution, its errors against truth and its sigmas."""
-    s = res.smoothed
+def smoothed_table(aided: AidedResult, sim, rows=slice(None)):
+    """smoothed.csv rows of an aided run on simulated data with ``smooth``: the aided.csv columns
+    (:func:`irsfusion.frames.aided_frame`) of the RTS-smoothed solution, its errors against truth
+    and its sigmas."""
+    s = aided.smoothed
     err = {k: v[rows] for k, v in s.err.items()}
-    return aided_frame(s.t[rows], s.nav[rows], err, s.sd[rows], s.est[rows], res.aided.setup.layout,
-                       _sensor_truth(res.sim, rows))
+    return aided_frame(s.t[rows], s.nav[rows], err, s.sd[rows], s.est[rows], aided.setup.layout,
+                       _sensor_truth(sim, rows))
+
+
+def compare_smoothed_frame(res: CompareResult, rows=slice(None)):
+    """smoothed.csv rows of a compare run (:func:`smoothed_table`)."""
+    return smoothed_table(res.aided, res.sim, rows)
 
 
 def compare_frames(res: CompareResult, step: int | None = None) -> dict:

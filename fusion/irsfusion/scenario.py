@@ -135,6 +135,11 @@ class Scenario:
     path: Path | None = None
     nav: NavConfig = NavConfig()  # [nav]: the mechanization frame (greatcircle.NavConfig; NED default)
 
+    def __repr__(self) -> str:  # one line: the dataclass's own repr is thousands of characters
+        from .config import scenario_repr
+
+        return scenario_repr(self)
+
     @property
     def dt(self) -> float:
         return 1.0 / self.imu.rate_hz
