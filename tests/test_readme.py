@@ -68,7 +68,7 @@ def test_every_irsfusion_command_parses():
             fixed.append(a)
             if a in fill and (i + 1 == len(argv) or argv[i + 1].startswith("-")):
                 fixed.append(fill[a])
-        needs = {"montecarlo": "short", "run": "run.toml"}  # their positional argument is required
+        needs = {"montecarlo": "short", "run": "run.toml", "examples": "demo"}  # their positional argument is required
         if fixed[0] in needs and (len(fixed) == 1 or fixed[1].startswith("-")):
             fixed.insert(1, needs[fixed[0]])
         try:
