@@ -148,6 +148,9 @@ def _compile_notice(quiet: bool, modules=None) -> None:
         from .jitcache import cache_dir
 
         LOGGER.warning(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
+        from .progress import CompileHeartbeat
+
+        CompileHeartbeat(LOGGER.info).start()  # INFO lines every few seconds while numba compiles
 
 
 # ---- the result --------------------------------------------------------------------------------

@@ -487,6 +487,61 @@ def cmd_examples(args):
     print(f"next: irsfusion run {args.out}/demo_run.toml --out {args.out.rstrip('/')}_out")
 
 
+WARMUP_JOBS = ("simulate", "free", "compare", "phi", "wander", "smooth", "run")
+
+
+def cmd_warmup(args):
+    """``irsfusion warmup``: compile (or load) every kernel the commands run, ahead of the first
+    real run (a container build, a cluster image): the bundled ``short`` flight through
+    simulate, free, compare with psi and phi, in the wander frame and smoothed, and the demo
+    flight as a recorded log, in a temporary folder that is removed. Afterwards no command
+    compiles (checked by .ci/run in a fresh cache folder)."""
+    import shutil
+    import tempfile
+    import time as _time
+    from pathlib import Path
+
+    from . import api
+    from .jitcache import cache_dir
+
+    jobs = [j.strip() for j in args.jobs.split(",") if j.strip()] if args.jobs else list(WARMUP_JOBS)
+    bad = [j for j in jobs if j not in WARMUP_JOBS]
+    if bad:
+        from .config import ConfigError
+
+        raise ConfigError(f"--jobs: unknown job {bad[0]!r} (jobs: {', '.join(WARMUP_JOBS)})")
+    p = _Progress(args.quiet)
+    p.compile_notice()
+    t0 = _time.perf_counter()
+    work = Path(tempfile.mkdtemp(prefix="irsfusion-warmup-"))
+    try:
+        sim = None
+        for job in jobs:
+            p(f"warmup: {job}")
+            if job == "run":
+                from .demo import write_demo
+
+                write_demo(work / "demo", seed=None)
+                api.run_logs(work / "demo" / "demo_run.toml", smooth=True, quiet=True)
+                continue
+            if sim is None:
+                sim = api.simulate_scenario("short", quiet=True)
+            if job == "free":
+                api.free_inertial(sim, quiet=True)
+            elif job == "compare":
+                api.aided(sim, quiet=True)
+            elif job == "phi":
+                api.aided(sim, error_model="phi", quiet=True)
+            elif job == "wander":
+                api.free_inertial(sim, frame="wander", quiet=True)
+                api.aided(sim, frame="wander", quiet=True)
+            elif job == "smooth":
+                api.aided(sim, smooth=True, quiet=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print(f"warmup: {', '.join(jobs)} in {_time.perf_counter() - t0:.1f} s; kernels cached in {cache_dir()}")
+
+
 def cmd_presets(args):
     from .resources import bundled_names, describe
 
@@ -521,6 +576,9 @@ _EPILOG = {
     "examples": """examples:
   irsfusion examples demo                          (then: irsfusion run demo/demo_run.toml --out demo_out)
   irsfusion examples demo --seed 7""",
+    "warmup": """examples:
+  irsfusion warmup                    (everything: about 30 s of CPU on an empty cache, seconds when cached)
+  irsfusion warmup --jobs simulate,compare""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
@@ -644,6 +702,11 @@ def build_parser():
     sp.add_argument("--seed", type=int, default=None, metavar="N", help="override the demo scenario's seed")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_examples)
+    sp = parser("warmup", "compile every kernel ahead of the first run (a container build), into the numba cache")
+    sp.add_argument("--jobs", default=None, metavar="LIST",
+                    help=f"comma-separated subset of: {', '.join(WARMUP_JOBS)} (default: all)")
+    sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sp.set_defaults(func=cmd_warmup)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")
     sp.set_defaults(func=cmd_presets)
     from .guard import install

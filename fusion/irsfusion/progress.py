@@ -26,6 +26,86 @@ PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
 # on the 2 shared cores under load (issues 25, 26)
 COMPILE_NOTICE = "compiling numba kernels once: about 30 s of CPU, 1-2 min on a busy 2-core machine"
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
+HEARTBEAT_S = 5.0  # while numba compiles, a line at least this often (issue 26: at least every 10 s)
+HEARTBEAT_IDLE_S = 60.0  # the heartbeat ends after this long without a compile
+HEARTBEAT_THREAD = "irsfusion-compile-heartbeat"
+
+
+class CompileHeartbeat:
+    """Lines while numba compiles: every ``interval_s`` during a compile, ``emit`` gets
+    "compiling numba kernels: MODULE.FUNCTION (N compiled, T s)", the outermost kernel being
+    compiled (the group: its callees compile inside it) and the count of kernels compiled so far.
+    It listens to numba's own compile events (``numba:compile``, numba.core.event) and ends by
+    itself after ``idle_s`` without a compile, so a long-lived process (a notebook) keeps no
+    listener. One per process: :meth:`start` does nothing while another one runs."""
+
+    def __init__(self, emit, interval_s: float = HEARTBEAT_S, idle_s: float = HEARTBEAT_IDLE_S):
+        import threading
+
+        self.emit, self.interval_s, self.idle_s = emit, interval_s, idle_s
+        self.depth, self.done, self.group, self.t_first, self.t_last = 0, 0, "", None, time.perf_counter()
+        self._stop = threading.Event()
+        self._thread = None
+        self._listener = None
+
+    def _on_start(self, event):
+        if self.depth == 0:
+            disp = event.data.get("dispatcher") if isinstance(event.data, dict) else None
+            f = getattr(disp, "py_func", None)
+            mod = getattr(f, "__module__", "") or ""
+            self.group = f"{mod.rsplit('.', 1)[-1]}.{getattr(f, '__qualname__', '?')}" if f is not None else "?"
+            if self.t_first is None:
+                self.t_first = time.perf_counter()
+        self.depth += 1
+
+    def _on_end(self, event):
+        self.depth = max(0, self.depth - 1)
+        self.done += 1
+        self.t_last = time.perf_counter()
+
+    def _run(self):
+        from numba.core import event as ev
+
+        try:
+            while not self._stop.wait(self.interval_s):
+                now = time.perf_counter()
+                if self.depth > 0:
+                    self.emit(f"compiling numba kernels: {self.group} ({self.done} compiled, "
+                              f"{now - self.t_first:.0f} s)")
+                elif now - self.t_last > self.idle_s:
+                    break
+        finally:
+            ev.unregister("numba:compile", self._listener)
+
+    def start(self) -> "CompileHeartbeat":
+        import threading
+
+        from numba.core import event as ev
+
+        if any(t.name == HEARTBEAT_THREAD and t.is_alive() for t in threading.enumerate()):
+            return self
+        hb = self
+
+        class _Listener(ev.Listener):
+            def on_start(self, event):
+                hb._on_start(event)
+
+            def on_end(self, event):
+                hb._on_end(event)
+
+        self._listener = _Listener()
+        ev.register("numba:compile", self._listener)
+        self._thread = threading.Thread(target=self._run, name=HEARTBEAT_THREAD, daemon=True)
+        self._thread.start()
+        import atexit
+
+        atexit.register(self._stop.set)  # no line from a daemon thread while the interpreter ends
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
 
 
 def _cache_dirs() -> list[Path]:
@@ -143,6 +223,7 @@ class Progress:
             from .jitcache import cache_dir
 
             self.phase(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
+            CompileHeartbeat(self.phase).start()  # a line every few seconds while it compiles
 
     def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
         """A bar with rate and ETA (a context manager); silent with ``quiet``."""

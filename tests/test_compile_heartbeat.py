@@ -1,0 +1,66 @@
+"""The first-compile heartbeat (issue 26: a cold run prints progress at least every 10 s while
+numba compiles): it follows numba's own compile events, names the kernel group being compiled,
+and ends by itself when compiling stops, leaving no listener behind."""
+
+import threading
+import time
+
+from numba import njit
+from numba.core import event as ev
+
+from irsfusion import progress
+
+
+def _fresh_kernel():
+    """A kernel nobody has compiled in this process (cache=False, a new function object): its first
+    call compiles it, which takes well over the test's 10-ms heartbeat interval (type inference
+    and LLVM: about 0.1-1 s)."""
+
+    @njit(cache=False)
+    def heartbeat_probe_kernel(x):
+        s = 0.0
+        for i in range(x.shape[0]):
+            s += x[i] * x[i] - 0.5 * x[i]
+        return s
+
+    return heartbeat_probe_kernel
+
+
+def test_heartbeat_names_the_kernel_while_it_compiles_then_ends():
+    import numpy as np
+
+    lines = []
+    hb = progress.CompileHeartbeat(lines.append, interval_s=0.01, idle_s=0.3)
+    n_listeners = len(ev._registered["numba:compile"])
+    hb.start()
+    assert len(ev._registered["numba:compile"]) == n_listeners + 1
+    k = _fresh_kernel()
+    assert k(np.arange(5.0)) == sum(v * v - 0.5 * v for v in range(5))
+    assert hb.done >= 1 and hb.depth == 0
+    assert any("compiling numba kernels: test_compile_heartbeat." in x and "heartbeat_probe_kernel" in x
+               for x in lines), lines
+    # silent once nothing compiles, then the thread ends and the listener is gone
+    n = len(lines)
+    hb._thread.join(timeout=5.0)
+    assert not hb._thread.is_alive() and len(lines) == n
+    assert len(ev._registered["numba:compile"]) == n_listeners
+
+
+def test_one_heartbeat_per_process():
+    a = progress.CompileHeartbeat(lambda s: None, interval_s=0.01, idle_s=0.2).start()
+    b = progress.CompileHeartbeat(lambda s: None, interval_s=0.01, idle_s=0.2).start()
+    alive = [t for t in threading.enumerate() if t.name == progress.HEARTBEAT_THREAD and t.is_alive()]
+    assert len(alive) == 1 and b._thread is None
+    a.stop()
+    time.sleep(0.05)
+    assert not a._thread.is_alive()
+
+
+def test_warmup_runs_the_jobs_it_is_given_and_refuses_unknown_ones(capsys):
+    from irsfusion import cli
+
+    assert cli.main(["warmup", "--jobs", "simulate,free", "--quiet"]) in (0, None)
+    out = capsys.readouterr().out
+    assert "warmup: simulate, free in" in out and "kernels cached in" in out
+    assert cli.main(["warmup", "--jobs", "simulate,nope"]) == 2
+    assert "--jobs: unknown job 'nope'" in capsys.readouterr().err
