@@ -41,6 +41,7 @@ compare        simulate once, free-inertial and aided side by side
 monte_carlo    a seeded Monte Carlo campaign with covariance analysis
 run_logs       recorded logs (files or pandas DataFrames) through alignment, free and aided
 report_pdf     the PDF report of an output directory or of a result
+tune           the IMU and GPS noise identified from a recorded log (tuned spec files)
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
@@ -55,7 +56,7 @@ _jitcache.configure()  # numba's cache folder, before any kernel module imports 
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402
-                  report_pdf, run_logs, simulate_scenario)
+                  report_pdf, run_logs, simulate_scenario, tune)
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
-           "run_logs", "simulate_scenario", "__version__"]
+           "run_logs", "simulate_scenario", "tune", "__version__"]

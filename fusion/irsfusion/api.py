@@ -226,6 +226,48 @@ def run_logs(runfile, imu=None, gps=None, baro=None, truth=None, error_model: st
     return Result("run", dict(res.frames), res.summary, res)
 
 
+@dataclasses.dataclass(frozen=True)
+class TuneResult(Result):
+    """The :class:`Result` of :func:`tune`: the tables, a summary, and the tuned specs
+    (``imu_spec``, ``gps_spec``: frozen :class:`~irsfusion.sensors.imu.ImuSpec` /
+    :class:`~irsfusion.sensors.gps.GpsSpec`); ``write(DIR)`` writes the spec TOMLs and the tables."""
+
+    @property
+    def imu_spec(self):
+        return self.raw.imu_spec
+
+    @property
+    def gps_spec(self):
+        return self.raw.gps_spec
+
+    def write(self, out_dir, fmt: str = "csv") -> list[Path]:
+        """imu_tuned.toml, gps_tuned.toml and the tables as CSV (``fmt`` must be "csv")."""
+        from .config import ConfigError
+        from .tuning import write_specs
+
+        if fmt != "csv":
+            raise ConfigError(f"tune writes CSV tables only, got fmt={fmt!r}")
+        return write_specs(self.raw, out_dir)
+
+
+def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResult:
+    """``irsfusion tune``: the IMU noise identified from the log's still periods (overlapping Allan
+    deviation, IEEE Std 952-1997: ARW / VRW, bias instability, rate random walk where the data
+    support them) and the GPS noise from the innovations (structure function of the receiver error,
+    then NIS / covariance matching); the filter run with the run file's specs and with the tuned
+    ones. Tables ``table`` (before / after: NEES, NIS per sensor with the band of its mean,
+    horizontal / vertical / heading RMS), ``imu_terms``, ``gps_terms``, ``gps_iterations``,
+    ``allan``; ``result.imu_spec`` / ``result.gps_spec`` the tuned specs; ``result.write(DIR)``
+    writes imu_tuned.toml, gps_tuned.toml and the tables (:mod:`irsfusion.tuning`)."""
+    from .tuning import tune as _tune
+
+    res = _tune(runfile, iterations=iterations, seed=seed, progress=progress)
+    summary = {"kind": "tune", "runfile": res.before["runfile"], "still_periods_s": [list(p) for p in res.still_periods],
+               "imu_spec": dataclasses.asdict(res.imu_spec), "gps_spec": dataclasses.asdict(res.gps_spec),
+               "before": res.before.get("aided"), "after": res.after.get("aided")}
+    return TuneResult("tune", dict(res.tables), summary, res)
+
+
 def report_pdf(source, output=None) -> list[Path]:
     """The PDF report of an output directory (written by compare, run or montecarlo, or by
     ``Result.write``) or of a :class:`Result` of :func:`compare`, :func:`run_logs` or

@@ -346,6 +346,25 @@ def cmd_montecarlo(args):
     print(f"wrote {args.out}/")
 
 
+def cmd_tune(args):
+    """``irsfusion tune RUNFILE --out DIR [--iterations N] [--seed N]``: the IMU and GPS noise
+    identified from the log (:mod:`irsfusion.tuning`), the tuned spec TOMLs and the tables."""
+    from .checks import refuse_outputs_over_inputs, runfile_inputs
+    from .recorded import load_runfile
+    from .tuning import console_lines, tune, write_specs
+
+    rf = load_runfile(args.runfile)
+    refuse_outputs_over_inputs(runfile_inputs(rf), args.out)
+    p = _Progress(getattr(args, "quiet", False))
+    p.compile_notice()
+    res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p)
+    write_specs(res, args.out)
+    for line in console_lines(res):
+        print(line)
+    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, table.csv, imu_terms.csv, gps_terms.csv, "
+          "gps_iterations.csv, allan.csv)")
+
+
 def cmd_run(args):
     """``irsfusion run RUNFILE --out DIR [--error-model psi|phi] [--gps-outages ...]
     [--output-rate-hz HZ] [--chunk-rows N] [--free-only]``."""
@@ -462,6 +481,9 @@ _EPILOG = {
     "run": """examples:
   irsfusion run examples/demo_run.toml --out demo_out
   irsfusion run my_log.toml --gps-outages 300:60,60@180+400 --chunk-rows 100000 --out out""",
+    "tune": """examples:
+  irsfusion tune examples/rtkexplorer_drive0708.toml --out tuned_car
+  (then point the run file's [imu] spec / [gps] spec at tuned_car/imu_tuned.toml, gps_tuned.toml)""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
@@ -579,6 +601,16 @@ def build_parser():
     fmt_option(sp)
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_run)
+    sp = parser("tune", "identify the IMU noise (Allan deviation of the still periods) and the GPS noise (innovations) "
+                        "of a recorded log; write tuned spec files and a before/after table")
+    sp.add_argument("runfile", help="run file (TOML) of the log to tune")
+    sp.add_argument("--out", required=True, metavar="DIR", help="output directory for the tuned specs and tables")
+    sp.add_argument("--iterations", type=int, default=6, metavar="N",
+                    help="covariance-matching iterations of the GPS noise at most (default 6)")
+    sp.add_argument("--seed", type=int, default=0, metavar="N",
+                    help="seed of the bootstrap of the bias-instability uncertainty (default 0)")
+    sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    sp.set_defaults(func=cmd_tune)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")
     sp.set_defaults(func=cmd_presets)
     from .guard import install

@@ -1,0 +1,165 @@
+"""Write a simulated recorded log whose run file's IMU and GPS specs are 10x wrong, for ``irsfusion tune``.
+
+    python examples/make_tune_log.py OUT_DIR [--seed N] [--hold-s S] [--tune]
+
+The flight: a ``hold`` of ``--hold-s`` (default 3600 s: the still period the Allan deviation needs
+for a 20-s bias correlation time) on the Algiers apron, then take-off, climb, a turn and cruise
+(345 s); IMU at 10 Hz with white noise and first-order Gauss-Markov bias drift, GPS at 1 Hz with
+white plus Gauss-Markov position error and white velocity noise (``imu_true.toml``,
+``gps_true.toml``, written beside the logs). The run file ``run.toml`` believes ``imu_wrong.toml``
+and ``gps_wrong.toml``: ARW / VRW ten times too large, bias-instability sigmas ten times too small
+and their correlation times ten times too long, GPS sigmas ten times too large and its correlation
+time ten times too short. With ``--tune`` the script runs :func:`irsfusion.tuning.tune` on it,
+prints the result and writes the tuned specs and tables into ``OUT_DIR/tuned``.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+TRUE_IMU = """name = "tune_true_imu"
+source = "examples/make_tune_log.py: the simulated IMU"
+[imu]
+gyro_bias_sigma_dph = 3.0
+gyro_bias_gm_sigma_dph = 5.0
+gyro_bias_gm_tau_s = 20.0
+gyro_arw_deg_rt_h = 0.15
+accel_bias_sigma_ug = 300.0
+accel_bias_gm_sigma_ug = 60.0
+accel_bias_gm_tau_s = 20.0
+accel_vrw_mps_rt_h = 0.03
+"""
+TRUE_GPS = """name = "tune_true_gps"
+source = "examples/make_tune_log.py: the simulated receiver"
+[gps]
+rate_hz = 1.0
+sigma_h_m = 1.0
+sigma_v_m = 2.0
+gm_sigma_h_m = 1.5
+gm_sigma_v_m = 2.5
+gm_tau_s = 30.0
+velocity = true
+sigma_vel_mps = 0.05
+"""
+# ten times wrong, in both directions (the turn-on bias sigmas are right: one log cannot tell them)
+WRONG = {"gyro_arw_deg_rt_h": 10.0, "gyro_bias_gm_sigma_dph": 0.1, "gyro_bias_gm_tau_s": 10.0,
+         "accel_vrw_mps_rt_h": 10.0, "accel_bias_gm_sigma_ug": 0.1, "accel_bias_gm_tau_s": 10.0,
+         "sigma_h_m": 10.0, "sigma_v_m": 10.0, "gm_sigma_h_m": 10.0, "gm_sigma_v_m": 10.0, "gm_tau_s": 0.1,
+         "sigma_vel_mps": 10.0}
+FLIGHT = """
+[[segment]]
+kind = "takeoff_roll"
+duration_s = 35.0
+accel_mps2 = 1.9
+transition_s = 3.0
+[[segment]]
+kind = "rotate"
+duration_s = 10.0
+accel_mps2 = 0.5
+path_angle_deg = 6.0
+pitch_offset_deg = 5.0
+transition_s = 6.0
+[[segment]]
+kind = "climb"
+duration_s = 120.0
+accel_mps2 = 0.15
+pitch_offset_deg = 3.0
+transition_s = 10.0
+[[segment]]
+kind = "turn"
+duration_s = 60.0
+bank_deg = 25.0
+transition_s = 8.0
+[[segment]]
+kind = "cruise"
+duration_s = 120.0
+"""
+
+
+def _wrong(text):
+    out = []
+    for line in text.splitlines():
+        key = line.split("=")[0].strip()
+        if key in WRONG:
+            line = f"{key} = {float(line.split('=')[1]) * WRONG[key]!r}"
+        elif key == "name":
+            line = line.replace("true", "wrong")
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def make(out_dir, seed: int = 5, hold_s: float = 3600.0):
+    """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path."""
+    import pandas as pd
+
+    from irsfusion.recorded import write_sim_logs
+    from irsfusion.scenario import load_scenario
+    from irsfusion.simulate import simulate
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, text in (("imu_true.toml", TRUE_IMU), ("gps_true.toml", TRUE_GPS)):
+        (out / name).write_text(text)
+        (out / name.replace("true", "wrong")).write_text(_wrong(text))
+    (out / "scenario.toml").write_text(f"""name = "tune_log"
+seed = {int(seed)}
+[initial]
+lat_deg = 36.7
+lon_deg = 3.2
+alt_m = 26.0
+yaw_deg = 56.0
+pitch_deg = 1.9
+speed_mps = 0.0
+[imu]
+spec = "imu_true.toml"
+rate_hz = 10.0
+[gps]
+spec = "gps_true.toml"
+[[segment]]
+kind = "hold"
+duration_s = {float(hold_s)!r}
+""" + FLIGHT)
+    write_sim_logs(simulate(load_scenario(out / "scenario.toml")), out / "logs", kfgins=False)
+    tr = pd.read_csv(out / "logs" / "truth.csv").iloc[0]
+    init = "\n".join(f"{k} = {float(tr[k])!r}" for k in ("t_s", "lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg",
+                                                          "yaw_deg"))
+    (out / "run.toml").write_text(f"""# A simulated log whose specs are 10x wrong (examples/make_tune_log.py); irsfusion tune finds them.
+name = "tune_log"
+[logs]
+imu = "logs/imu.csv"
+gps = "logs/gps.csv"
+truth = "logs/truth.csv"
+[imu]
+spec = "imu_wrong.toml"
+[gps]
+spec = "gps_wrong.toml"
+sd = "spec"
+[initial]
+{init}
+vn_mps = 0.0
+ve_mps = 0.0
+vd_mps = 0.0
+""")
+    return out / "run.toml"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out_dir", nargs="?", default="tune_log")
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--hold-s", type=float, default=3600.0)
+    ap.add_argument("--tune", action="store_true", help="also run irsfusion tune on it")
+    args = ap.parse_args(argv)
+    run = make(args.out_dir, args.seed, args.hold_s)
+    print(f"wrote {run}")
+    if args.tune:
+        from irsfusion.tuning import console_lines, tune, write_specs
+
+        res = tune(run)
+        write_specs(res, Path(args.out_dir) / "tuned")
+        print("\n".join(console_lines(res)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,541 @@
+"""Noise identification from a recorded log: ``irsfusion tune RUNFILE`` (issue 23).
+
+1. IMU: the still periods of the log (the alignment window the run file gives, and every period
+   :func:`irsfusion.alignment.detect_stationary` finds -- with the run file's ZUPT thresholds when
+   [filter.zupt] is on -- where the GPS speed stays below the ZUPT speed gate) give the pooled
+   overlapping Allan deviation per axis (:mod:`irsfusion.allan`, IEEE Std 952-1997 Annex C); the
+   white noise (ARW / VRW), the bias instability (as a first-order Gauss-Markov drift) and the rate
+   random walk are read where the data's tau range supports them. The spec takes the largest
+   axis value of each identified term (one scalar per triad in the spec; the conservative axis);
+   a term not identified keeps the run file's value and the table says why.
+2. GPS: with the tuned IMU, the filter is run with the GPS error taken as white (no GPS
+   Gauss-Markov states, R = white + GM variance); covariance matching on the innovations gives
+   the measurement variance the filter should have used (Mehra 1972; Myers & Tapley 1976:
+   R_hat = mean(nu nu^T) - H P- H^T = mean(nu^2) - mean(S) + R_used, per axis), and the
+   innovations' autocorrelation at lags of 1 .. ``MAX_LAG`` epochs, fitted by A exp(-k dt / tau)
+   for k >= 1 (first-order Gauss-Markov, Brown & Hwang 4th ed. Sec. 2.9: a white part has no
+   correlation at k >= 1, so A is the Gauss-Markov share of the variance), splits it into the
+   white sigma and the Gauss-Markov sigma and correlation time. R is iterated (the gain depends
+   on it) ``iterations`` times. The filter removes the slowest part of a correlated error from
+   its innovations (it is absorbed into the position estimate), so a correlation time much
+   longer than the filter's memory is underestimated; it is claimed only when the fitted share
+   A is significant (the lag-1 correlation above 3 / sqrt(n), Box & Jenkins' white-noise bound).
+3. The tuned run (GPS Gauss-Markov states when the tuned spec has them) against the run file's:
+   NEES (with truth), NIS per sensor against the chi-square band of its mean, horizontal /
+   vertical / heading RMS (with truth).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import allan
+from .units import DEG_RT_H, DPH, DPH_RT_H, MPS_RT_H, UG, UG_RT_H
+
+__all__ = ["TuneResult", "tune", "still_periods", "imu_terms", "gps_noise", "consistency_table", "write_specs",
+           "MAX_LAG_S"]
+
+MAX_LAG_S = 300.0  # the longest lag of the structure-function fit, s
+MIN_STILL_S = 10.0  # a still period shorter than this is not used (alignment.MIN_DURATION_S)
+AXES = ("x", "y", "z")
+# term -> (spec key, SI per datasheet unit) of the gyro and the accelerometer
+_KEYS = {
+    ("gyro", "white"): ("gyro_arw_deg_rt_h", DEG_RT_H),
+    ("gyro", "bias_instability"): ("gyro_bias_gm_sigma_dph", DPH),
+    ("gyro", "rate_random_walk"): ("gyro_bias_rw_dph_rt_h", DPH_RT_H),
+    ("accel", "white"): ("accel_vrw_mps_rt_h", MPS_RT_H),
+    ("accel", "bias_instability"): ("accel_bias_gm_sigma_ug", UG),
+    ("accel", "rate_random_walk"): ("accel_bias_rw_ug_rt_h", UG_RT_H),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune` found: the tuned specs, the tables (``allan``: the curves; ``imu_terms``,
+    ``gps_terms``: each term with its value, 1-sigma, identified or why not; ``iterations``: the
+    GPS covariance-matching steps; ``table``: before / after consistency and accuracy) and the two
+    runs' summaries."""
+
+    imu_spec: object
+    gps_spec: object
+    still_periods: tuple
+    tables: dict
+    before: dict
+    after: dict
+
+    @property
+    def table(self) -> pd.DataFrame:
+        return self.tables["table"]
+
+
+# ---------------------------------------------------------------------------------------------- IMU
+
+
+def still_periods(rf, imu, gps) -> list[tuple[float, float]]:
+    """(t0, t1) of the still periods used for the Allan deviation: the run file's alignment
+    window when it gives one, and each period of :func:`alignment.detect_stationary` (searched
+    again after each one found; thresholds from [filter.zupt] when it is on) in which every GPS
+    speed is below the ZUPT speed gate (``max_speed_mps``)."""
+    from .alignment import AlignmentError, detect_stationary
+    from .units import DEG
+
+    z = rf.filter.zupt
+    kw = {}
+    if z.enabled:  # the run file's own at-rest thresholds (an engine-on vehicle vibrates above the defaults)
+        kw = dict(accel_std_max_mps2=z.accel_threshold_mps2, gyro_std_max_radps=z.gyro_threshold_dps * DEG)
+    t, dt = np.asarray(imu.t), np.asarray(imu.dt)
+    gt = gps["t_s"].to_numpy()
+    speed = (np.sqrt(sum(gps[c].to_numpy() ** 2 for c in ("vn_mps", "ve_mps", "vd_mps")))
+             if "vn_mps" in gps.columns else None)
+    out = []
+    if isinstance(rf.alignment, tuple):
+        out.append((float(rf.alignment[0]), float(rf.alignment[1])))
+    k = 0
+    while k < len(t) - 2:
+        try:
+            a, b = detect_stationary(t[k:], imu.dtheta[k:], imu.dv[k:], dt[k:], min_duration_s=MIN_STILL_S, **kw)
+        except AlignmentError:
+            break
+        inside = (gt >= a) & (gt <= b)
+        if speed is None or not inside.any() or float(np.nanmax(speed[inside])) <= z.max_speed_mps:
+            out.append((a, b))
+        k = int(np.searchsorted(t, b, side="right")) + 1
+    merged = []
+    for a, b in sorted(out):  # the given window and a detected one may overlap
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], b))
+        else:
+            merged.append((a, b))
+    return merged
+
+
+def imu_terms(imu, periods):
+    """The Allan curves (DataFrame: sensor, axis, tau_s, sigma_si, clusters, rel_sd), the terms
+    (list of (sensor, axis, NoiseTerm)) and the segment lengths of the IMU log's still periods.
+    A gap (an interval above 1.5 nominal) splits a period; the samples are taken as rates
+    (increment / its interval) on the nominal interval, so that a jittered time stamp does not
+    enter the Allan deviation as noise."""
+    t, dt = np.asarray(imu.t), np.asarray(imu.dt)
+    h = float(imu.nominal_dt)
+    segs = []
+    for a, b in periods:
+        sel = np.flatnonzero((t - dt >= a - 1e-9) & (t <= b + 1e-9))
+        if sel.size < 3:
+            continue
+        for i0, i1 in _true_runs(dt[sel] <= 1.5 * h):
+            segs.append(sel[i0:i1])
+    if not segs:
+        raise ValueError("no still period with IMU samples")
+    curves, terms = [], []
+    for sensor, inc in (("gyro", imu.dtheta), ("accel", imu.dv)):
+        c = allan.pooled_allan([np.asarray(inc)[s] / dt[s, None] * h for s in segs], h)
+        for j, ax in enumerate(AXES):
+            curves.append(pd.DataFrame({"sensor": sensor, "axis": ax, "tau_s": c.tau, "sigma_si": c.sigma[:, j],
+                                        "clusters": c.clusters, "rel_sd": c.rel_sd}))
+            for term in allan.read_terms(c.tau, c.sigma[:, j], c.rel_sd):
+                terms.append((sensor, ax, term))
+    return pd.concat(curves, ignore_index=True), terms, [len(x) for x in segs]
+
+
+def _true_runs(mask):
+    edges = np.diff(np.concatenate([[0], np.asarray(mask).astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+MAX_REL_SD_CLAIM = 0.2  # a term is claimed when its relative 1-sigma is <= 20 % (a factor 1.5 is 2 sigma)
+
+
+def tuned_imu_spec(spec, terms, lengths, dt, rng):
+    """The spec with each identified term replaced and the term table (one row per axis and term,
+    then one row per spec key with the value written). The spec has one value per triad: the
+    largest axis value (the conservative one); the Gauss-Markov correlation time is the geometric
+    mean of the axes' fits. The Gauss-Markov sigma and time are claimed when their parametric
+    bootstrap relative 1-sigma (:func:`allan.gm_bootstrap`) is at most ``MAX_REL_SD_CLAIM``; else the
+    estimate is written (the spec needs a value) and the table says it is not claimed."""
+    rows, new = [], {}
+    for (sensor, name), (key, k) in _KEYS.items():
+        sel = [(ax, tm) for s_, ax, tm in terms if s_ == sensor and tm.name == name]
+        for ax, tm in sel:
+            val = tm.gm_sigma if name == "bias_instability" else tm.value
+            ok = tm.identified and val is not None
+            rows.append({"sensor": sensor, "axis": ax, "term": name, "key": key,
+                         "value": val / k if ok else math.nan,
+                         "rel_sd": tm.sd / tm.value if ok else math.nan,
+                         "read_at_tau_s": tm.tau_s if ok else math.nan,
+                         "corr_time_s": tm.corr_time_s if ok and tm.corr_time_s else math.nan,
+                         "before": getattr(spec, key), "identified": ok,
+                         "reason": tm.reason if not tm.identified else ("" if ok else "no Gauss-Markov fit")})
+        got = [r for r in rows[-len(sel):] if r["identified"]]
+        if len(got) != len(sel) or not sel:
+            why = next((r["reason"] for r in rows[-len(sel):] if not r["identified"]), "no axis")
+            rows.append({"sensor": sensor, "axis": "xyz", "term": name, "key": key, "value": getattr(spec, key),
+                         "before": getattr(spec, key), "identified": False,
+                         "reason": f"not identified on every axis ({why}): the run file's value kept"})
+            continue
+        top = max(got, key=lambda r: r["value"])
+        row = {"sensor": sensor, "axis": "xyz", "term": name, "key": key, "value": float(top["value"]),
+               "rel_sd": top["rel_sd"], "before": getattr(spec, key), "identified": True, "reason": ""}
+        new[key] = float(top["value"])
+        if name == "bias_instability":
+            tkey = f"{sensor}_bias_gm_tau_s"
+            tc = float(np.exp(np.mean(np.log([r["corr_time_s"] for r in got]))))
+            white = [r for r in rows if r["sensor"] == sensor and r["axis"] == "xyz" and r["term"] == "white"]
+            n_si = (white[0]["value"] if white else getattr(spec, _KEYS[(sensor, "white")][0])) * _KEYS[(sensor, "white")][1]
+            sd_s, sd_t = allan.gm_bootstrap(lengths, dt, n_si, new[key] * k, tc, rng)
+            row["rel_sd"] = sd_s
+            if sd_s > MAX_REL_SD_CLAIM:
+                row.update(identified=False, reason=f"bootstrap relative sd {sd_s:.2f} > {MAX_REL_SD_CLAIM}: estimated, "
+                                                    "not claimed (a longer still period is needed)")
+            rows.append(row)
+            claim_t = sd_t <= MAX_REL_SD_CLAIM
+            rows.append({"sensor": sensor, "axis": "xyz", "term": "bias_corr_time", "key": tkey, "value": tc,
+                         "rel_sd": sd_t, "before": getattr(spec, tkey), "identified": claim_t,
+                         "reason": "" if claim_t else f"bootstrap relative sd {sd_t:.2f} > {MAX_REL_SD_CLAIM}: estimated, "
+                                                      "not claimed (a longer still period is needed)"})
+            new[tkey] = tc
+        else:
+            rows.append(row)
+    return dataclasses.replace(spec, **new), pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------------------------- GPS
+
+_POS = ("north_m", "east_m", "down_m")
+_VEL = ("vn_mps", "ve_mps", "vd_mps")
+
+
+def structure_function(x, t, dt_nom, max_lag):
+    """D(m) = mean((x_{k+m} - x_k)^2) at lags m = 1..max_lag epochs, over the pairs whose epochs
+    are m nominal intervals apart (an outage or a gap breaks a pair); (D, n) (NaN where < 10 pairs)."""
+    x = np.asarray(x, float)
+    d, n = np.full(max_lag, np.nan), np.zeros(max_lag, int)
+    for m in range(1, min(max_lag, len(x) - 1) + 1):
+        ok = (np.abs((t[m:] - t[:-m]) - m * dt_nom) <= 0.1 * dt_nom) & np.isfinite(x[m:]) & np.isfinite(x[:-m])
+        if ok.sum() >= 10:
+            d[m - 1] = float(np.mean((x[m:][ok] - x[:-m][ok]) ** 2))
+            n[m - 1] = int(ok.sum())
+    return d, n
+
+
+def gm_structure_fit(d, n, dt_nom):
+    """Fit D(m) = 2 sigma_w^2 + 2 sigma_gm^2 (1 - exp(-m dt / tau)) + q m dt + a (m dt)^2 (white plus
+    first-order Gauss-Markov receiver error, Brown & Hwang 4th ed. Sec. 2.9: var(e_{k+m} - e_k) =
+    2 sigma^2 (1 - rho(m)); plus the drift of the velocity-aided INS position between the epochs,
+    a random walk q and a velocity error a) by non-negative least squares for each tau on a log grid
+    (weights n / D^2: D's relative variance is about 1 / n for independent pairs), the tau of the
+    smallest residual kept. Returns (sigma_w, sigma_gm, tau, (q, a)); sigma_gm = 0 and tau None
+    when the fit has no Gauss-Markov part, or its tau is not inside the fitted lags (2 .. max/3)."""
+    from scipy.optimize import nnls
+
+    ok = np.isfinite(d)
+    m = np.arange(1, len(d) + 1)[ok] * dt_nom
+    y, w = d[ok], np.sqrt(n[ok]) / d[ok]
+    best = (math.inf, None, None)
+    for tau in np.logspace(math.log10(dt_nom), math.log10(m[-1]), 100):
+        a = np.column_stack([np.full(m.size, 2.0), 2.0 * (1.0 - np.exp(-m / tau)), m, m * m])
+        coef, res = nnls(a * w[:, None], y * w)
+        if res < best[0]:
+            best = (res, coef, float(tau))
+    _, coef, tau = best
+    sw, sg = math.sqrt(coef[0]), math.sqrt(coef[1])
+    if sg == 0.0 or not (2.0 * dt_nom <= tau <= m[-1] / 3.0):
+        a = np.column_stack([np.full(m.size, 2.0), m, m * m])
+        c2, _ = nnls(a * w[:, None], y * w)
+        return math.sqrt(c2[0]), 0.0, None, (float(c2[1]), float(c2[2]))
+    return sw, sg, tau, (float(coef[2]), float(coef[3]))
+
+
+def _innov(res, sensor, cols):
+    inn = res.frames["innovations"]
+    x = inn[inn.sensor == sensor]
+    return x.t_s.to_numpy(), x[[f"innov_{c}" for c in cols]].to_numpy(), x[[f"sd_innov_{c}" for c in cols]].to_numpy()
+
+
+def _matched(res, sensor, cols, r_used):
+    """Covariance matching (Mehra 1972; Myers & Tapley 1976): R_hat = mean(nu^2) - mean(H P- H^T)
+    per axis, H P- H^T = S - R_used (diag S = sd_innov^2); every update, gated ones included."""
+    _, nu, sd = _innov(res, sensor, cols)
+    return np.nanmean(nu**2, axis=0) - np.nanmean(sd**2, axis=0) + np.asarray(r_used, float)
+
+
+def _damped(r_hat, r_used):
+    """The next R of a covariance-matching step: half-way (geometrically) from the R used to the
+    estimate, which is only right near the right R (it uses the filter's P, computed with the R
+    used: a full step overshoots and oscillates); a non-positive estimate halves R."""
+    return float(math.sqrt(r_used * r_hat)) if r_hat > 0 else float(r_used / 2.0)
+
+
+CONVERGED = 0.01  # the matching stops when every axis' mean nu^2 / S is within 1 % of 1
+MAX_STEP = 4.0  # a matching step changes a sigma by at most this factor
+
+
+def _secant(hist, sigma, k):
+    """The next sigma of the NIS matching: solve ln k(ln sigma) = 0 by the secant through the last
+    two (sigma, k) of ``hist`` (appended to), the first step ln sigma += ln k / 2 (k = nu^2 / S
+    falls as R^-1 at most: S grows with R); each step at most a factor ``MAX_STEP``."""
+    hist.append((math.log(sigma), math.log(max(k, 1e-12))))
+    if len(hist) >= 2 and hist[-1][0] != hist[-2][0] and hist[-1][1] != hist[-2][1]:
+        slope = (hist[-1][1] - hist[-2][1]) / (hist[-1][0] - hist[-2][0])
+        step = -hist[-1][1] / slope if slope < 0 else 0.5 * hist[-1][1]
+    else:
+        step = 0.5 * hist[-1][1]
+    return sigma * math.exp(max(min(step, math.log(MAX_STEP)), -math.log(MAX_STEP)))
+
+
+MIN_WHITE_M = 1e-3  # a white sigma below 1 mm from the structure function: none found
+GPS_MONITOR_SIGMA_M = 1000.0  # the position R of the velocity-aided run: the fixes only monitored
+
+
+def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None):
+    """Tuned GpsSpec, the iteration table and the term table (module docstring, step 2). ``run(rf)``
+    runs the filter (default :func:`recorded.run_logs`)."""
+    from .recorded import run_logs
+
+    run = run or (lambda r: run_logs(r, output_rate_hz=1.0))
+    say = progress or (lambda *a: None)
+    g0 = rf.gps_spec
+    dt_nom = 1.0 / g0.rate_hz
+    filt = dataclasses.replace(rf.filter, gps_error_states=False)
+    gps_sec = dataclasses.replace(rf.gps, sd="spec")
+    r_vel = g0.sigma_vel_mps**2
+    rows = []
+    # (a) the receiver's error structure: position fixes monitored only (R = 1 km^2), the INS aided by
+    # the GPS velocity; the innovations are then the receiver error plus the slow INS drift
+    for it in range(iterations if g0.velocity else 1):
+        spec_m = dataclasses.replace(g0, sigma_h_m=GPS_MONITOR_SIGMA_M, sigma_v_m=GPS_MONITOR_SIGMA_M, gm_sigma_h_m=0.0,
+                                     gm_sigma_v_m=0.0, gm_tau_s=0.0, sigma_vel_mps=math.sqrt(r_vel))
+        res = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec_m, filter=filt, gps=gps_sec))
+        say(f"GPS: velocity-aided run {it + 1}")
+        row = {"step": "velocity_aided", "iteration": it + 1, "r_used_vel_mps2": r_vel}
+        if g0.velocity and (res.frames["innovations"].sensor == "gps_vel").any():
+            rv = _matched(res, "gps_vel", _VEL, [r_vel] * 3)
+            row.update({f"r_hat_{c}2": v for c, v in zip(_VEL, rv)})
+            r_vel = _damped(float(np.max(rv)), r_vel)  # one sigma for the three axes: the largest
+        rows.append(row)
+    t, nu, _ = _innov(res, "gps_pos", _POS)
+    max_lag = int(min(MAX_LAG_S / dt_nom, max(len(t) // 10, 3)))
+    fits = [gm_structure_fit(*structure_function(nu[:, j], t, dt_nom, max_lag), dt_nom) for j in range(3)]
+    for c, f in zip(_POS, fits):
+        rows[-1].update({f"sf_sigma_w_{c}": f[0], f"sf_sigma_gm_{c}": f[1], f"sf_tau_{c[:-2]}_s": f[2]})
+    sw_h = math.sqrt(0.5 * (fits[0][0] ** 2 + fits[1][0] ** 2))
+    sg_h = math.sqrt(0.5 * (fits[0][1] ** 2 + fits[1][1] ** 2))
+    sw_v, sg_v = fits[2][0], fits[2][1]
+    # a receiver's correlated error (multipath, atmosphere, orbit) shows on both horizontal axes; a
+    # Gauss-Markov part on one axis alone is that channel's INS drift (the vertical one, mostly)
+    horiz = fits[0][2] is not None and fits[1][2] is not None
+    taus = [f[2] for f in fits if f[2] is not None] if horiz else []
+    tau = float(np.exp(np.mean(np.log(taus)))) if taus else 0.0  # one time for the three axes: the geometric mean
+    gm_why = "" if taus else (
+        "no Gauss-Markov part on both horizontal axes of the innovations' structure function (white, or hidden by the "
+        "INS drift" + (f"; the one on the down axis, tau {fits[2][2]:.3g} s, is taken as the INS vertical drift)"
+                       if fits[2][2] is not None else ")"))
+    if not taus:
+        sg_h = sg_v = 0.0
+        sw_v = max(sw_v, 0.0)
+    base_w = (sw_h, sw_v)
+    # the matching starts from the structure function's white sigma, or from the run file's when the
+    # structure function has none (the INS drift between the epochs hides the receiver's white noise)
+    spec = dataclasses.replace(g0, sigma_h_m=sw_h if sw_h > MIN_WHITE_M else g0.sigma_h_m,
+                               sigma_v_m=sw_v if sw_v > MIN_WHITE_M else g0.sigma_v_m, gm_sigma_h_m=sg_h,
+                               gm_sigma_v_m=sg_v, gm_tau_s=tau, sigma_vel_mps=math.sqrt(r_vel))
+    # (b) the white R the whole model needs beyond the receiver's (unmodelled INS errors, the real
+    # log's vibration and time-correlated INS error between fixes): each axis' white variance scaled
+    # by its mean normalized innovation squared nu_i^2 / S_ii until it is 1 (the NIS-matching scale
+    # of adaptive filtering, Mohamed & Schwarz 1999 Sec. 3; Mehra 1972's covariance matching in ratio
+    # form: at the fixed point mean(nu^2) = mean(S), R_hat = mean(nu^2) - H P- H^T). The ratio step
+    # is monotone (S grows less than R), so it converges without the sign problems of the difference.
+    hist = {}
+    for it in range(max(iterations, 1)):
+        res = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec, gps=gps_sec))
+        say(f"GPS: covariance matching {it + 1}")
+        _, nu, sd = _innov(res, "gps_pos", _POS)
+        kp = np.nanmean(nu**2 / sd**2, axis=0)
+        inn = res.frames["innovations"]
+        row = {"step": "covariance_matching", "iteration": it + 1, "sigma_h_m": spec.sigma_h_m,
+               "sigma_v_m": spec.sigma_v_m, "k_north": kp[0], "k_east": kp[1], "k_down": kp[2],
+               "nis_gps_pos": float(inn.nis[inn.sensor == "gps_pos"].mean())}
+        ks = {"sigma_h_m": 0.5 * (kp[0] + kp[1]), "sigma_v_m": kp[2]}
+        if g0.velocity and (inn.sensor == "gps_vel").any():
+            _, nv, sv = _innov(res, "gps_vel", _VEL)
+            ks["sigma_vel_mps"] = float(np.nanmean(nv**2 / sv**2))
+            row.update(sigma_vel_mps=spec.sigma_vel_mps, k_vel=ks["sigma_vel_mps"],
+                       nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()))
+        rows.append(row)
+        if max(abs(k - 1.0) for k in ks.values()) < CONVERGED:
+            break
+        spec = dataclasses.replace(spec, **{key: _secant(hist.setdefault(key, []), getattr(spec, key), k)
+                                            for key, k in ks.items()})
+    terms = pd.DataFrame([
+        {"term": k, "before": getattr(g0, k), "after": getattr(spec, k),
+         "identified": not (gm_why and k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")),
+         "reason": gm_why if k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s") else
+         (f"receiver white sigma from the structure function {base_w[k == 'sigma_v_m']:.4g} m; the filter's after the "
+          "NIS matching" if k in ("sigma_h_m", "sigma_v_m") else "")}
+        for k in ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s", "sigma_vel_mps")
+        if k != "sigma_vel_mps" or g0.velocity])
+    return spec, pd.DataFrame(rows), terms
+
+
+def _floor_white(spec):
+    """A white sigma of zero is refused by the filter (GpsSpec.filter_usable): floor at 1 % of the total."""
+    out = {}
+    for w, g in (("sigma_h_m", "gm_sigma_h_m"), ("sigma_v_m", "gm_sigma_v_m")):
+        tot = math.hypot(getattr(spec, w), getattr(spec, g))
+        if getattr(spec, w) < 0.01 * tot:
+            out[w] = 0.01 * tot
+    return dataclasses.replace(spec, **out)
+
+
+# ---------------------------------------------------------------------------------------------- table
+
+
+def _band_of_mean(dof_sum: float, m: int):
+    """95 % band of the mean of m chi-square values with dof_sum degrees of freedom in all
+    (Bar-Shalom et al. 2001 Sec. 5.4.2: chi2.ppf(0.025 / 0.975, dof_sum) / m)."""
+    from scipy.special import gammaincinv
+
+    if m == 0:
+        return math.nan, math.nan
+    return 2.0 * gammaincinv(dof_sum / 2, 0.025) / m, 2.0 * gammaincinv(dof_sum / 2, 0.975) / m
+
+
+def consistency_table(runs: dict) -> pd.DataFrame:
+    """Rows (run, quantity, sensor, value, band_lo, band_hi, inside) for each run (label -> RunResult):
+    mean NEES (9 states, with truth), mean NIS per sensor (every update, gated ones included)
+    with the band of its mean, horizontal / vertical / heading RMS (with truth)."""
+    rows = []
+    for label, res in runs.items():
+        s = res.summary["aided"] or {}
+        if s.get("nees_mean") is not None:
+            lo, hi = s["nees_bounds95"]
+            rows.append((label, "nees_mean", "", s["nees_mean"], lo, hi))
+        inn = res.frames["innovations"]
+        for sensor, g in inn.groupby("sensor", sort=False):
+            lo, hi = _band_of_mean(float(g.dim.sum()), len(g))
+            rows.append((label, "nis_mean", sensor, float(g.nis.mean()), lo, hi))
+        comp = (res.summary.get("components") or {}).get("aided")
+        if comp:
+            rows.append((label, "horizontal_rms_m", "", s["horizontal_error_m"]["rms"], math.nan, math.nan))
+            rows.append((label, "vertical_rms_m", "", s["vertical_error_m"]["rms"], math.nan, math.nan))
+            rows.append((label, "heading_rms_deg", "", comp["yaw_deg"]["rms"], math.nan, math.nan))
+    df = pd.DataFrame(rows, columns=["run", "quantity", "sensor", "value", "band_lo", "band_hi"])
+    df["inside"] = np.where(df.band_lo.notna(), (df.value >= df.band_lo) & (df.value <= df.band_hi), np.nan)
+    return df
+
+
+# ---------------------------------------------------------------------------------------------- files
+
+
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, tuple):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)  # the shortest form that reads back to the same double, always with a point
+    return repr(v)
+
+
+def spec_toml(spec, table: str, header: str) -> str:
+    """The TOML text of a spec (the models/*.toml layout: name, source, one table of unit-suffixed
+    keys; an ImuSpec writes only its non-zero keys)."""
+    lines = [f"# {ln}" if ln else "#" for ln in header.splitlines()]
+    lines += [f'name = "{spec.name}"', f'source = "{spec.source}"', "", f"[{table}]"]
+    for f in dataclasses.fields(spec):
+        if f.name in ("name", "source"):
+            continue
+        v = getattr(spec, f.name)
+        if table == "imu" and (v == f.default):
+            continue
+        val = _toml_value(float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v)
+        lines.append(f"{f.name} = {val}")
+    return "\n".join(lines) + "\n"
+
+
+def write_specs(result: TuneResult, out_dir) -> list[Path]:
+    """imu_tuned.toml, gps_tuned.toml and the tables (CSV) into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    src = "irsfusion tune: Allan deviation of the log's still periods (IEEE Std 952-1997 Annex C)"
+    imu_hdr = (f"Tuned by irsfusion tune from {result.before['runfile']}.\nStill periods used (s): "
+               + ", ".join(f"{a:.6g}-{b:.6g}" for a, b in result.still_periods)
+               + "\nTerms not identified keep the run file's value (imu_terms.csv says why).")
+    gps_hdr = (f"Tuned by irsfusion tune from {result.before['runfile']}: the receiver's white and Gauss-Markov\n"
+               "error from the structure function of the innovations of a velocity-aided run, then the white sigmas\n"
+               "matched to the innovations (NIS / covariance matching, Mehra 1972; gps_iterations.csv, gps_terms.csv).")
+    paths = []
+    for name, spec, table, hdr in (("imu_tuned.toml", dataclasses.replace(result.imu_spec, source=src), "imu", imu_hdr),
+                                   ("gps_tuned.toml", dataclasses.replace(
+                                       result.gps_spec, source="irsfusion tune: innovation structure function, NIS matching"),
+                                    "gps", gps_hdr)):
+        p = out / name
+        p.write_text(spec_toml(spec, table, hdr))
+        paths.append(p)
+    for name, df in result.tables.items():
+        if name == "allan":
+            df = df.assign(sigma=df.sigma_si)  # SI (rad/s, m/s^2) as computed
+        p = out / f"{name}.csv"
+        df.to_csv(p, index=False)
+        paths.append(p)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------- tune
+
+
+def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResult:
+    """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
+    specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
+    on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
+    ``seed``: the bootstrap's random stream (the same seed, the same result)."""
+    from .recorded import load_runfile, run_logs
+    from .recorded.inputs import load_inputs
+
+    say = progress or (lambda *a: None)
+    rf = runfile if not isinstance(runfile, (str, Path)) else load_runfile(runfile)
+    say("loading the logs")
+    inp = load_inputs(rf, None)
+    periods = still_periods(rf, inp.whole, inp.gps)
+    if not periods:
+        raise ValueError(f"{rf.path}: no still period of at least {MIN_STILL_S:g} s in the IMU log (the Allan "
+                         "deviation needs one; give [initial] alignment = [t0, t1] or ZUPT thresholds)")
+    say(f"Allan deviation over {len(periods)} still period(s), {sum(b - a for a, b in periods):.0f} s")
+    curves, terms, lengths = imu_terms(inp.whole, periods)
+    imu_spec, imu_table = tuned_imu_spec(rf.imu_spec, terms, lengths, float(inp.whole.nominal_dt),
+                                         np.random.default_rng(seed))
+    imu_spec = dataclasses.replace(imu_spec, name=f"{rf.imu_spec.name}_tuned")
+    say("GPS noise from the innovations")
+    run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
+    gps_spec, iters, gps_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say)
+    gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
+    say("the run file's specs and the tuned ones")
+    before = run(rf)
+    after = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=gps_spec,
+                                    gps=dataclasses.replace(rf.gps, sd="spec")))
+    table = consistency_table({"before": before, "after": after})
+    tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves}
+    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary)
+
+
+def console_lines(result: TuneResult) -> list[str]:
+    """The console summary of ``irsfusion tune``: the still periods, each spec term before -> after
+    (or why it was not identified), and the before / after table."""
+    out = ["still periods used for the Allan deviation: " + ", ".join(
+        f"{a:.6g}-{b:.6g} s" for a, b in result.still_periods) + f" ({sum(b - a for a, b in result.still_periods):.0f} s)"]
+    it = result.tables["imu_terms"]
+    for r in it[it.axis == "xyz"].itertuples():
+        mark = f"+-{100 * r.rel_sd:.0f} %" if r.identified and math.isfinite(r.rel_sd) else "not identified"
+        out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.value:<12.6g} {mark}" + (f": {r.reason}" if r.reason else ""))
+    for r in result.tables["gps_terms"].itertuples():
+        out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} " + ("" if r.identified else "not identified")
+                   + (f": {r.reason}" if r.reason and not r.identified else ""))
+    out.append(f"{'run':<7s} {'quantity':<18s} {'sensor':<8s} {'value':>10s}  95 % band")
+    for r in result.table.itertuples():
+        band = f"{r.band_lo:.3f}-{r.band_hi:.3f} {'inside' if r.inside == 1 else 'OUTSIDE'}" if math.isfinite(r.band_lo) else ""
+        out.append(f"{r.run:<7s} {r.quantity:<18s} {r.sensor:<8s} {r.value:>10.4g}  {band}")
+    return out
