@@ -88,7 +88,7 @@ def _wrong(text):
     return "\n".join(out) + "\n"
 
 
-def make(out_dir, seed: int = 5, hold_s: float = 3600.0):
+def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True):
     """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path."""
     import pandas as pd
 
@@ -139,6 +139,11 @@ sd = "spec"
 vn_mps = 0.0
 ve_mps = 0.0
 vd_mps = 0.0
+[filter.zupt]
+enabled = {'true' if zupt else 'false'}
+angular_rate = true         # ZARU: at rest the gyros see the earth rate only, their bias is observed (without it
+                            # the filter's heading wanders at rest: 70-80 deg after the hour in 2 of 4 runs)
+interval_s = 1.0            # one ZUPT / ZARU a second (the default 0.1 s costs 10x the time for the same result)
 """)
     return out / "run.toml"
 

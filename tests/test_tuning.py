@@ -101,15 +101,25 @@ def test_claimed_terms_are_within_a_factor_of_the_truth(tuned):
 
 def test_tuned_run_nis_inside_band_and_nees_closer(tuned):
     """Before: NIS 0.02-0.04 and NEES 0.5 (the 10x too large sigmas); after: each GPS sensor's mean
-    NIS inside the 95 % band of its mean, and the mean NEES within 15 % of its 9 degrees of freedom
-    (a single run's epochs are correlated, so the band of independent epochs is too narrow for it;
-    the Monte Carlo ANEES is benchmarks/tune_anees.py's)."""
-    _, res = tuned
+    NIS inside the 95 % band of its mean, the GPS innovations white (lag-1 autocorrelation below
+    0.1: an optimal filter's are, Mehra 1970), and the mean NEES that of the filter given the true
+    specs to 15 % (a factor 1.5 on a term moves it by more). Both are below 9: the filter models
+    the Gauss-Markov bias drift as a random walk of the same short-term intensity
+    (navigator.filter_setup), conservative over the 1-h hold (benchmarks/tune_anees.py)."""
+    import dataclasses
+
+    from irsfusion import recorded
+
+    base, res = tuned
+    rf = recorded.load_runfile(base / "run.toml")
+    true = recorded.run_logs(dataclasses.replace(rf, imu_spec=load_imu_spec(str(base / "imu_true.toml")),
+                                                 gps_spec=load_gps_spec(str(base / "gps_true.toml"))), output_rate_hz=1.0)
     t = res.table
     after = t[t.run == "after"].set_index(["quantity", "sensor"])
     for sensor in ("gps_pos", "gps_vel"):
         assert after.loc[("nis_mean", sensor), "inside"] == 1, after.loc[("nis_mean", sensor)]
-    assert abs(after.loc[("nees_mean", ""), "value"] / 9 - 1) < 0.15
+        assert abs(after.loc[("innov_lag1_corr", sensor), "value"]) < 0.1
+    assert abs(after.loc[("nees_mean", ""), "value"] / true.summary["aided"]["nees_mean"] - 1) < 0.15
     before = t[t.run == "before"].set_index(["quantity", "sensor"])
     assert before.loc[("nees_mean", ""), "value"] < 0.2 * 9
 
@@ -128,15 +138,20 @@ def test_written_specs_read_back(tuned, tmp_path):
 
 
 def test_cli_and_api(tuned, tmp_path, capsys):
-    """The command writes the files and prints the table; the API returns the same specs."""
+    """The command writes the files and prints the table; the API gives the same specs (the same
+    seed and iterations, the same result; one matching step each, to keep the test short)."""
+    import dataclasses
+
     import irsfusion
     from irsfusion.cli import main
 
     base, res = tuned
     out = tmp_path / "out"
-    assert main(["tune", str(base / "run.toml"), "--out", str(out), "--quiet"]) == 0
+    assert main(["tune", str(base / "run.toml"), "--out", str(out), "--iterations", "1", "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "gyro_arw_deg_rt_h" in text and "nis_mean" in text and (out / "gps_tuned.toml").is_file()
-    api = irsfusion.tune(base / "run.toml")
-    assert api.imu_spec == res.imu_spec and api.gps_spec == res.gps_spec  # the same seed, the same result
+    api = irsfusion.tune(base / "run.toml", iterations=1)
     assert set(api.tables) >= {"table", "imu_terms", "gps_terms", "gps_iterations", "allan"}
+    assert api.imu_spec == dataclasses.replace(load_imu_spec(str(out / "imu_tuned.toml")), source=api.imu_spec.source)
+    assert api.gps_spec == dataclasses.replace(load_gps_spec(str(out / "gps_tuned.toml")), source=api.gps_spec.source)
+    assert api.imu_spec == res.imu_spec  # the IMU part does not depend on the GPS iterations

@@ -8,18 +8,19 @@
    random walk are read where the data's tau range supports them. The spec takes the largest
    axis value of each identified term (one scalar per triad in the spec; the conservative axis);
    a term not identified keeps the run file's value and the table says why.
-2. GPS: with the tuned IMU, the filter is run with the GPS error taken as white (no GPS
-   Gauss-Markov states, R = white + GM variance); covariance matching on the innovations gives
-   the measurement variance the filter should have used (Mehra 1972; Myers & Tapley 1976:
-   R_hat = mean(nu nu^T) - H P- H^T = mean(nu^2) - mean(S) + R_used, per axis), and the
-   innovations' autocorrelation at lags of 1 .. ``MAX_LAG`` epochs, fitted by A exp(-k dt / tau)
-   for k >= 1 (first-order Gauss-Markov, Brown & Hwang 4th ed. Sec. 2.9: a white part has no
-   correlation at k >= 1, so A is the Gauss-Markov share of the variance), splits it into the
-   white sigma and the Gauss-Markov sigma and correlation time. R is iterated (the gain depends
-   on it) ``iterations`` times. The filter removes the slowest part of a correlated error from
-   its innovations (it is absorbed into the position estimate), so a correlation time much
-   longer than the filter's memory is underestimated; it is claimed only when the fitted share
-   A is significant (the lag-1 correlation above 3 / sqrt(n), Box & Jenkins' white-noise bound).
+2. GPS, with the tuned IMU: (a) the receiver's error structure from a velocity-aided run (the
+   position fixes only monitored, R = 1 km^2; GPS velocity aiding, its R iterated by covariance
+   matching, Mehra 1972 / Myers & Tapley 1976: R_hat = mean(nu^2) - H P- H^T): the position
+   innovations are then the receiver error plus the slow drift of the velocity-aided INS, and
+   their structure function D(m) = mean((nu_{k+m} - nu_k)^2) is fitted by 2 sigma_w^2 +
+   2 sigma_gm^2 (1 - exp(-m dt / tau)) + q m dt + a (m dt)^2 (white plus first-order Gauss-Markov,
+   Brown & Hwang 4th ed. Sec. 2.9, plus the INS drift) per axis; a Gauss-Markov part is claimed
+   only when both horizontal axes show one (on one axis alone it is that channel's INS drift).
+   (b) the white sigmas of the whole model (position horizontal / vertical, velocity) are then
+   scaled until each axis' mean nu^2 / S is 1 (NIS matching, the ratio form of covariance
+   matching; Mohamed & Schwarz 1999), by a secant step in log sigma: the white R the filter
+   needs, which on a real log includes what the INS model misses. The matching makes the mean
+   NIS right, not the innovations white: their lag-1 correlation is in ``gps_iterations``.
 3. The tuned run (GPS Gauss-Markov states when the tuned spec has them) against the run file's:
    NEES (with truth), NIS per sensor against the chi-square band of its mean, horizontal /
    vertical / heading RMS (with truth).
@@ -250,6 +251,25 @@ def gm_structure_fit(d, n, dt_nom):
     return sw, sg, tau, (float(coef[2]), float(coef[3]))
 
 
+def lag1_correlation(t, x) -> float:
+    """Mean over the columns of the lag-1 sample autocorrelation of x at consecutive epochs (pairs
+    one median interval apart): 0 for the white innovations of an optimal filter (Mehra 1970's
+    whiteness test), near 1 when the model misses a time-correlated error."""
+    t = np.asarray(t, float)
+    x = np.asarray(x, float).reshape(len(t), -1)
+    if len(t) < 3:
+        return math.nan
+    d = np.diff(t)
+    ok = np.abs(d - np.median(d)) <= 0.1 * np.median(d)
+    out = []
+    for j in range(x.shape[1]):
+        v = x[:, j] - np.nanmean(x[:, j])
+        den = np.nanmean(v * v)
+        if ok.sum() > 10 and den > 0:
+            out.append(float(np.nanmean(v[1:][ok] * v[:-1][ok]) / den))
+    return float(np.mean(out)) if out else math.nan
+
+
 def _innov(res, sensor, cols):
     inn = res.frames["innovations"]
     x = inn[inn.sensor == sensor]
@@ -358,13 +378,15 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None):
         inn = res.frames["innovations"]
         row = {"step": "covariance_matching", "iteration": it + 1, "sigma_h_m": spec.sigma_h_m,
                "sigma_v_m": spec.sigma_v_m, "k_north": kp[0], "k_east": kp[1], "k_down": kp[2],
-               "nis_gps_pos": float(inn.nis[inn.sensor == "gps_pos"].mean())}
+               "nis_gps_pos": float(inn.nis[inn.sensor == "gps_pos"].mean()),
+               "lag1_corr_gps_pos": lag1_correlation(*_innov(res, "gps_pos", _POS)[:2])}
         ks = {"sigma_h_m": 0.5 * (kp[0] + kp[1]), "sigma_v_m": kp[2]}
         if g0.velocity and (inn.sensor == "gps_vel").any():
             _, nv, sv = _innov(res, "gps_vel", _VEL)
             ks["sigma_vel_mps"] = float(np.nanmean(nv**2 / sv**2))
             row.update(sigma_vel_mps=spec.sigma_vel_mps, k_vel=ks["sigma_vel_mps"],
-                       nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()))
+                       nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()),
+                       lag1_corr_gps_vel=lag1_correlation(*_innov(res, "gps_vel", _VEL)[:2]))
         rows.append(row)
         if max(abs(k - 1.0) for k in ks.values()) < CONVERGED:
             break
@@ -407,7 +429,8 @@ def _band_of_mean(dof_sum: float, m: int):
 def consistency_table(runs: dict) -> pd.DataFrame:
     """Rows (run, quantity, sensor, value, band_lo, band_hi, inside) for each run (label -> RunResult):
     mean NEES (9 states, with truth), mean NIS per sensor (every update, gated ones included)
-    with the band of its mean, horizontal / vertical / heading RMS (with truth)."""
+    with the band of its mean, the GPS innovations' lag-1 autocorrelation, horizontal / vertical /
+    heading RMS (with truth)."""
     rows = []
     for label, res in runs.items():
         s = res.summary["aided"] or {}
@@ -418,11 +441,16 @@ def consistency_table(runs: dict) -> pd.DataFrame:
         for sensor, g in inn.groupby("sensor", sort=False):
             lo, hi = _band_of_mean(float(g.dim.sum()), len(g))
             rows.append((label, "nis_mean", sensor, float(g.nis.mean()), lo, hi))
+        for sensor, cols in (("gps_pos", _POS), ("gps_vel", _VEL)):
+            if (inn.sensor == sensor).any():  # whiteness (Mehra 1970): the lag-1 autocorrelation, 0 if optimal
+                rows.append((label, "innov_lag1_corr", sensor, lag1_correlation(*_innov(res, sensor, cols)[:2]),
+                             math.nan, math.nan))
         comp = (res.summary.get("components") or {}).get("aided")
         if comp:
             rows.append((label, "horizontal_rms_m", "", s["horizontal_error_m"]["rms"], math.nan, math.nan))
             rows.append((label, "vertical_rms_m", "", s["vertical_error_m"]["rms"], math.nan, math.nan))
-            rows.append((label, "heading_rms_deg", "", comp["yaw_deg"]["rms"], math.nan, math.nan))
+            if math.isfinite(comp["yaw_deg"]["rms"]):  # a truth log without attitude has none
+                rows.append((label, "heading_rms_deg", "", comp["yaw_deg"]["rms"], math.nan, math.nan))
     df = pd.DataFrame(rows, columns=["run", "quantity", "sensor", "value", "band_lo", "band_hi"])
     df["inside"] = np.where(df.band_lo.notna(), (df.value >= df.band_lo) & (df.value <= df.band_hi), np.nan)
     return df

@@ -1,0 +1,82 @@
+"""Monte Carlo ANEES of the filter tuned by ``irsfusion tune`` (issue 23).
+
+    python benchmarks/tune_anees.py [--runs 10] [--seed 5]
+
+Tunes examples/make_tune_log.py's simulated log (seed ``--seed``, specs 10x wrong), then runs the
+filter on ``--runs`` new realizations of the same flight (seeds 101, 102, ...) with the tuned
+specs, with the true ones and with the wrong ones, and prints per case the average NEES (9 states)
+over the runs at each GPS epoch, ANEES(t) = mean_r NEES_r(t), its time mean, the fraction of the
+epochs inside the 95 % band of a mean of R chi-square(9) values, chi2.ppf(0.025 / 0.975, 9 R) / R
+(Bar-Shalom et al. 2001 Sec. 5.4.2), and the same over the hold and over the flight.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("make_tune_log", ROOT / "examples" / "make_tune_log.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=5)
+    args = ap.parse_args(argv)
+    from irsfusion import recorded
+    from irsfusion.evaluation import nees_bounds
+    from irsfusion.sensors.gps import load_gps_spec
+    from irsfusion.sensors.imu import load_imu_spec
+    from irsfusion.tuning import tune
+
+    ex = _example()
+    t0 = time.time()
+    with tempfile.TemporaryDirectory() as tmp:
+        run0 = ex.make(Path(tmp) / "tuned_on", seed=args.seed)
+        res = tune(run0)
+        base = run0.parent
+        specs = {"tuned": (res.imu_spec, res.gps_spec),
+                 "true": (load_imu_spec(str(base / "imu_true.toml")), load_gps_spec(str(base / "gps_true.toml"))),
+                 "wrong": (load_imu_spec(str(base / "imu_wrong.toml")), load_gps_spec(str(base / "gps_wrong.toml")))}
+        nees = {k: [] for k in specs}
+        hold_end = None
+        for i in range(args.runs):
+            run = ex.make(Path(tmp) / f"mc{i}", seed=101 + i)
+            rf = recorded.load_runfile(run)
+            for k, (imu, gps) in specs.items():
+                h = recorded.run_logs(dataclasses.replace(rf, imu_spec=imu, gps_spec=gps), output_rate_hz=1.0)
+                fh = h.frames["filter_health"]
+                nees[k].append(fh[["t_s", "nees"]].to_numpy())
+            hold_end = float(np.min(fh.t_s)) + 3600.0
+    print(f"tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
+          f"{time.time() - t0:.0f} s")
+    lo, hi = nees_bounds(9, args.runs)
+    print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")
+    print(f"{'specs':7s} {'ANEES mean':>10s} {'in band':>8s} {'hold mean':>10s} {'flight mean':>12s}")
+    for k, rows in nees.items():
+        t = rows[0][:, 0]
+        for r in rows[1:]:  # the epochs every run has (the GPS epochs; ZUPT epochs follow the detector)
+            t = t[np.isin(np.round(t, 6), np.round(r[:, 0], 6))]
+        a = np.mean([r[np.isin(np.round(r[:, 0], 6), np.round(t, 6)), 1] for r in rows], axis=0)
+        inside = (a >= lo) & (a <= hi)
+        hold = t < hold_end
+        print(f"{k:7s} {a.mean():10.3f} {100 * inside.mean():7.1f}% {a[hold].mean():10.3f} {a[~hold].mean():12.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
