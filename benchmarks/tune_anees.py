@@ -1,6 +1,6 @@
 """Monte Carlo ANEES of the filter tuned by ``irsfusion tune`` (issue 23).
 
-    python benchmarks/tune_anees.py [--runs 10] [--seed 5]
+    python benchmarks/tune_anees.py [--runs 10] [--seed 5] [--bias gm|rw]
 
 Tunes examples/make_tune_log.py's simulated log (seed ``--seed``, specs 10x wrong), then runs the
 filter on ``--runs`` new realizations of the same flight (seeds 101, 102, ...) with the tuned
@@ -36,6 +36,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--bias", choices=("gm", "rw"), default="gm", help="the simulated bias drift (make_tune_log.py)")
     args = ap.parse_args(argv)
     from irsfusion import recorded
     from irsfusion.evaluation import nees_bounds
@@ -46,7 +47,7 @@ def main(argv=None):
     ex = _example()
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
-        run0 = ex.make(Path(tmp) / "tuned_on", seed=args.seed)
+        run0 = ex.make(Path(tmp) / "tuned_on", seed=args.seed, bias=args.bias)
         res = tune(run0)
         base = run0.parent
         specs = {"tuned": (res.imu_spec, res.gps_spec),
@@ -55,14 +56,14 @@ def main(argv=None):
         nees = {k: [] for k in specs}
         hold_end = None
         for i in range(args.runs):
-            run = ex.make(Path(tmp) / f"mc{i}", seed=101 + i)
+            run = ex.make(Path(tmp) / f"mc{i}", seed=101 + i, bias=args.bias)
             rf = recorded.load_runfile(run)
             for k, (imu, gps) in specs.items():
                 h = recorded.run_logs(dataclasses.replace(rf, imu_spec=imu, gps_spec=gps), output_rate_hz=1.0)
                 fh = h.frames["filter_health"]
                 nees[k].append(fh[["t_s", "nees"]].to_numpy())
             hold_end = float(np.min(fh.t_s)) + 3600.0
-    print(f"tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
+    print(f"bias drift {args.bias}, tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
           f"{time.time() - t0:.0f} s")
     lo, hi = nees_bounds(9, args.runs)
     print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")

@@ -1,6 +1,6 @@
 """Write a simulated recorded log whose run file's IMU and GPS specs are 10x wrong, for ``irsfusion tune``.
 
-    python examples/make_tune_log.py OUT_DIR [--seed N] [--hold-s S] [--tune]
+    python examples/make_tune_log.py OUT_DIR [--seed N] [--hold-s S] [--bias gm|rw] [--tune]
 
 The flight: a ``hold`` of ``--hold-s`` (default 3600 s: the still period the Allan deviation needs
 for a 20-s bias correlation time) on the Algiers apron, then take-off, climb, a turn and cruise
@@ -9,7 +9,8 @@ white plus Gauss-Markov position error and white velocity noise (``imu_true.toml
 ``gps_true.toml``, written beside the logs). The run file ``run.toml`` believes ``imu_wrong.toml``
 and ``gps_wrong.toml``: ARW / VRW ten times too large, bias-instability sigmas ten times too small
 and their correlation times ten times too long, GPS sigmas ten times too large and its correlation
-time ten times too short. With ``--tune`` the script runs :func:`irsfusion.tuning.tune` on it,
+time ten times too short (``--bias rw``: the bias drift a random walk, 31 deg/h/sqrt(h) and 180
+ug/sqrt(h), believed ten times too small and ten times too large). With ``--tune`` the script runs :func:`irsfusion.tuning.tune` on it,
 prints the result and writes the tuned specs and tables into ``OUT_DIR/tuned``.
 """
 
@@ -29,6 +30,9 @@ accel_bias_gm_sigma_ug = 60.0
 accel_bias_gm_tau_s = 20.0
 accel_vrw_mps_rt_h = 0.03
 """
+# --bias rw: the bias drift a random walk (IEEE 952 rate random walk) instead, the filter's own model
+TRUE_IMU_RW = (TRUE_IMU.replace("gyro_bias_gm_sigma_dph = 5.0\ngyro_bias_gm_tau_s = 20.0", "gyro_bias_rw_dph_rt_h = 31.0")
+               .replace("accel_bias_gm_sigma_ug = 60.0\naccel_bias_gm_tau_s = 20.0", "accel_bias_rw_ug_rt_h = 180.0"))
 TRUE_GPS = """name = "tune_true_gps"
 source = "examples/make_tune_log.py: the simulated receiver"
 [gps]
@@ -42,7 +46,7 @@ velocity = true
 sigma_vel_mps = 0.05
 """
 # ten times wrong, in both directions (the turn-on bias sigmas are right: one log cannot tell them)
-WRONG = {"gyro_arw_deg_rt_h": 10.0, "gyro_bias_gm_sigma_dph": 0.1, "gyro_bias_gm_tau_s": 10.0,
+WRONG = {"gyro_bias_rw_dph_rt_h": 0.1, "accel_bias_rw_ug_rt_h": 10.0, "gyro_arw_deg_rt_h": 10.0, "gyro_bias_gm_sigma_dph": 0.1, "gyro_bias_gm_tau_s": 10.0,
          "accel_vrw_mps_rt_h": 10.0, "accel_bias_gm_sigma_ug": 0.1, "accel_bias_gm_tau_s": 10.0,
          "sigma_h_m": 10.0, "sigma_v_m": 10.0, "gm_sigma_h_m": 10.0, "gm_sigma_v_m": 10.0, "gm_tau_s": 0.1,
          "sigma_vel_mps": 10.0}
@@ -88,8 +92,9 @@ def _wrong(text):
     return "\n".join(out) + "\n"
 
 
-def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True):
-    """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path."""
+def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias: str = "gm"):
+    """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path.
+    ``bias``: "gm" (Gauss-Markov bias instability) or "rw" (a bias random walk)."""
     import pandas as pd
 
     from irsfusion.recorded import write_sim_logs
@@ -98,7 +103,7 @@ def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True):
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for name, text in (("imu_true.toml", TRUE_IMU), ("gps_true.toml", TRUE_GPS)):
+    for name, text in (("imu_true.toml", TRUE_IMU if bias == "gm" else TRUE_IMU_RW), ("gps_true.toml", TRUE_GPS)):
         (out / name).write_text(text)
         (out / name.replace("true", "wrong")).write_text(_wrong(text))
     (out / "scenario.toml").write_text(f"""name = "tune_log"
@@ -153,9 +158,11 @@ def main(argv=None):
     ap.add_argument("out_dir", nargs="?", default="tune_log")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--hold-s", type=float, default=3600.0)
+    ap.add_argument("--bias", choices=("gm", "rw"), default="gm",
+                    help="the simulated bias drift: Gauss-Markov (bias instability) or random walk")
     ap.add_argument("--tune", action="store_true", help="also run irsfusion tune on it")
     args = ap.parse_args(argv)
-    run = make(args.out_dir, args.seed, args.hold_s)
+    run = make(args.out_dir, args.seed, args.hold_s, bias=args.bias)
     print(f"wrote {run}")
     if args.tune:
         from irsfusion.tuning import console_lines, tune, write_specs

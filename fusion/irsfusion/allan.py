@@ -39,6 +39,7 @@ GM_PEAK_TAU = 1.89  # tau of the Allan maximum of a first-order Gauss-Markov pro
 MAX_REL_SD = 0.25  # a tau is used only where sigma's relative 1-sigma <= 25 % (N / n >= 9 clusters)
 MIN_SLOPE_POINTS = 3  # a slope must hold over at least 3 taus (of 10 per decade) to be claimed
 SLOPE_TOL = 0.2  # local log-log slope within +-0.2 of -1/2, 0, +1/2
+MIN_GM_SHARE = 0.5  # a bias instability is claimed when its Gauss-Markov fit is half the Allan variance at its peak
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,24 +130,32 @@ def gm_avar(tau, tc):
     return (2.0 / r) * (1.0 - (3.0 - 4.0 * np.exp(-r) + np.exp(-2.0 * r)) / (2.0 * r))
 
 
-def gauss_markov_fit(tau, sigma, rel_sd):
-    """(sigma_gm, T_c) of the Gauss-Markov drift that, with a white part N^2 / tau, best fits the
-    Allan variance: for each T_c on a log grid over the usable taus, (N^2, sigma_gm^2) by weighted
-    linear least squares (weight 1 / (sigma^2 rel)^2: sigma^2's relative 1-sigma is about 2 rel;
-    the terms' variances add, IEEE 952 Eq. C.2), the T_c of the smallest residual kept.
-    (None, None) when no fit has both parts positive."""
+def gauss_markov_fit(tau, sigma, rel_sd, with_share: bool = False):
+    """(sigma_gm, T_c) of the Gauss-Markov drift that, with a white part N^2 / tau and a rate random
+    walk K^2 tau / 3, best fits the Allan variance: for each T_c on a log grid over the usable taus,
+    (N^2, sigma_gm^2, K^2) by weighted non-negative least squares (weight 1 / (sigma^2 rel)^2:
+    sigma^2's relative 1-sigma is about 2 rel; the terms' variances add, IEEE 952 Eq. C.2), the T_c
+    of the smallest residual kept. (None, None) when no fit has a Gauss-Markov part. With
+    ``with_share`` also the Gauss-Markov share of the Allan variance at its peak (tau = 1.89 T_c,
+    within the usable taus): a flat part that is only the crossover of the white noise and the
+    rate random walk has a small one."""
+    from scipy.optimize import nnls
+
     avar = sigma**2
     w = 1.0 / (2.0 * rel_sd * avar)
-    best = (math.inf, None, None)
+    best = (math.inf, None, None, None)
     for tc in np.logspace(math.log10(tau[0]), math.log10(tau[-1] / 2.0), 120):
-        a = np.column_stack([1.0 / tau, gm_avar(tau, tc)]) * w[:, None]
-        coef, *_ = np.linalg.lstsq(a, avar * w, rcond=None)
-        if coef[1] <= 0 or coef[0] < 0:
-            continue
-        sse = float(np.sum((a @ coef - avar * w) ** 2))
-        if sse < best[0]:
-            best = (sse, math.sqrt(coef[1]), float(tc))
-    return best[1], best[2]
+        a = np.column_stack([1.0 / tau, gm_avar(tau, tc), tau / 3.0])
+        coef, res = nnls(a * w[:, None], avar * w)
+        if coef[1] > 0 and res < best[0]:
+            best = (res, math.sqrt(coef[1]), float(tc), coef)
+    if best[1] is None:
+        return (None, None, 0.0) if with_share else (None, None)
+    _, sg, tc, coef = best
+    tp = float(np.clip(GM_PEAK_TAU * tc, tau[0], tau[-1]))
+    parts = np.array([coef[0] / tp, coef[1] * float(gm_avar(np.array([tp]), tc)[0]), coef[2] * tp / 3.0])
+    share = float(parts[1] / parts.sum())
+    return (sg, tc, share) if with_share else (sg, tc)
 
 
 def gm_bootstrap(lengths, dt: float, white: float, gm_sigma: float, corr_time: float, rng: np.random.Generator,
@@ -221,9 +230,15 @@ def read_terms(tau, sigma, rel_sd) -> tuple[NoiseTerm, NoiseTerm, NoiseTerm]:
         s2 = sig_g[a:b] ** 2 - (white.value**2 / tau_g[a:b] if white.identified else 0.0)
         i_b = a + int(np.argmax(s2))
         b_val = math.sqrt(max(s2[i_b - a], 0.25 * sig_g[i_b] ** 2)) / BI_FACTOR
-        sg, tc = gauss_markov_fit(tau_g, sig_g, rel_g)
-        bias = NoiseTerm("bias_instability", b_val, b_val * float(rel_g[i_b]), float(tau_g[i_b]),
-                         corr_time_s=tc if tc is not None else float(tau_g[i_b] / GM_PEAK_TAU), gm_sigma=sg)
+        sg, tc, share = gauss_markov_fit(tau_g, sig_g, rel_g, with_share=True)
+        if sg is None or share < MIN_GM_SHARE:
+            bias = NoiseTerm("bias_instability", None, None, None,
+                             f"the flat part at {tau_g[i_b]:.3g} s is the crossover of the white noise and the rate random "
+                             f"walk: a Gauss-Markov drift would carry {100 * share:.0f} % of the Allan variance at its peak "
+                             f"(at least {100 * MIN_GM_SHARE:.0f} % to be claimed)")
+        else:
+            bias = NoiseTerm("bias_instability", b_val, b_val * float(rel_g[i_b]), float(tau_g[i_b]),
+                             corr_time_s=tc, gm_sigma=sg)
         b_end = b
     else:
         bias = NoiseTerm("bias_instability", None, None, None,

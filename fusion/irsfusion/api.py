@@ -250,7 +250,7 @@ class TuneResult(Result):
         return write_specs(self.raw, out_dir)
 
 
-def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResult:
+def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False) -> TuneResult:
     """``irsfusion tune``: the IMU noise identified from the log's still periods (overlapping Allan
     deviation, IEEE Std 952-1997: ARW / VRW, bias instability, rate random walk where the data
     support them) and the GPS noise from the innovations (structure function of the receiver error,
@@ -258,10 +258,11 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResu
     ones. Tables ``table`` (before / after: NEES, NIS per sensor with the band of its mean,
     horizontal / vertical / heading RMS), ``imu_terms``, ``gps_terms``, ``gps_iterations``,
     ``allan``; ``result.imu_spec`` / ``result.gps_spec`` the tuned specs; ``result.write(DIR)``
-    writes imu_tuned.toml, gps_tuned.toml and the tables (:mod:`irsfusion.tuning`)."""
+    writes imu_tuned.toml, gps_tuned.toml and the tables (:mod:`irsfusion.tuning`). ``decorrelate``:
+    the GPS white variances inflated for the innovations' time correlation (NIS then below its band)."""
     from .tuning import tune as _tune
 
-    res = _tune(runfile, iterations=iterations, seed=seed, progress=progress)
+    res = _tune(runfile, iterations=iterations, seed=seed, progress=progress, decorrelate=decorrelate)
     summary = {"kind": "tune", "runfile": res.before["runfile"], "still_periods_s": [list(p) for p in res.still_periods],
                "imu_spec": dataclasses.asdict(res.imu_spec), "gps_spec": dataclasses.asdict(res.gps_spec),
                "before": res.before.get("aided"), "after": res.after.get("aided")}

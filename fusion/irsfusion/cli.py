@@ -347,7 +347,7 @@ def cmd_montecarlo(args):
 
 
 def cmd_tune(args):
-    """``irsfusion tune RUNFILE --out DIR [--iterations N] [--seed N]``: the IMU and GPS noise
+    """``irsfusion tune RUNFILE --out DIR [--iterations N] [--seed N] [--decorrelate]``: the IMU and GPS noise
     identified from the log (:mod:`irsfusion.tuning`), the tuned spec TOMLs and the tables."""
     from .checks import refuse_outputs_over_inputs, runfile_inputs
     from .recorded import load_runfile
@@ -357,7 +357,7 @@ def cmd_tune(args):
     refuse_outputs_over_inputs(runfile_inputs(rf), args.out)
     p = _Progress(getattr(args, "quiet", False))
     p.compile_notice()
-    res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p)
+    res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p, decorrelate=args.decorrelate)
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
@@ -609,6 +609,9 @@ def build_parser():
                     help="covariance-matching iterations of the GPS noise at most (default 6)")
     sp.add_argument("--seed", type=int, default=0, metavar="N",
                     help="seed of the bootstrap of the bias-instability uncertainty (default 0)")
+    sp.add_argument("--decorrelate", action="store_true",
+                    help="inflate the GPS white variances by (1 + rho) / (1 - rho) for the innovations' lag-1 "
+                         "correlation rho (time-correlated fixes weighed as fewer independent ones; NIS then below its band)")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_tune)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")

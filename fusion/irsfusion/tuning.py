@@ -21,6 +21,11 @@
    matching; Mohamed & Schwarz 1999), by a secant step in log sigma: the white R the filter
    needs, which on a real log includes what the INS model misses. The matching makes the mean
    NIS right, not the innovations white: their lag-1 correlation is in ``gps_iterations``.
+   (c) optional (``decorrelate``): a white R given to innovations whose lag-1 autocorrelation is
+   rho weighs n correlated fixes as n independent ones; the variance of the mean of n AR(1)
+   samples is sigma^2 / n (1 + rho) / (1 - rho) (the equivalent sample size, Bayley & Hammersley
+   1946; von Storch & Zwiers 1999 Sec. 6.6.8), so the white variances are multiplied by that
+   factor: the mean NIS then falls below its band by it, by design.
 3. The tuned run (GPS Gauss-Markov states when the tuned spec has them) against the run file's:
    NEES (with truth), NIS per sensor against the chi-square band of its mean, horizontal /
    vertical / heading RMS (with truth).
@@ -291,6 +296,7 @@ def _damped(r_hat, r_used):
 
 
 CONVERGED = 0.01  # the matching stops when every axis' mean nu^2 / S is within 1 % of 1
+MAX_RHO = 0.95  # the lag-1 correlation used by decorrelate at most (the factor (1 + rho) / (1 - rho) <= 39)
 MAX_STEP = 4.0  # a matching step changes a sigma by at most this factor
 
 
@@ -311,7 +317,7 @@ MIN_WHITE_M = 1e-3  # a white sigma below 1 mm from the structure function: none
 GPS_MONITOR_SIGMA_M = 1000.0  # the position R of the velocity-aided run: the fixes only monitored
 
 
-def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None):
+def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False):
     """Tuned GpsSpec, the iteration table and the term table (module docstring, step 2). ``run(rf)``
     runs the filter (default :func:`recorded.run_logs`)."""
     from .recorded import run_logs
@@ -392,6 +398,16 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None):
             break
         spec = dataclasses.replace(spec, **{key: _secant(hist.setdefault(key, []), getattr(spec, key), k)
                                             for key, k in ks.items()})
+    if decorrelate:  # white R of correlated innovations: the equivalent sample size (module docstring, 2 c)
+        last = rows[-1]
+        upd = {}
+        for keys, rho in ((("sigma_h_m", "sigma_v_m"), last.get("lag1_corr_gps_pos")),
+                          (("sigma_vel_mps",), last.get("lag1_corr_gps_vel"))):
+            if rho is not None and math.isfinite(rho) and rho > 0:
+                rho = min(rho, MAX_RHO)
+                upd.update({k: getattr(spec, k) * math.sqrt((1 + rho) / (1 - rho)) for k in keys if k in ks})
+        spec = dataclasses.replace(spec, **upd)
+        rows.append({"step": "decorrelate", **{k: getattr(spec, k) for k in upd}})
     terms = pd.DataFrame([
         {"term": k, "before": getattr(g0, k), "after": getattr(spec, k),
          "identified": not (gm_why and k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")),
@@ -449,8 +465,9 @@ def consistency_table(runs: dict) -> pd.DataFrame:
         if comp:
             rows.append((label, "horizontal_rms_m", "", s["horizontal_error_m"]["rms"], math.nan, math.nan))
             rows.append((label, "vertical_rms_m", "", s["vertical_error_m"]["rms"], math.nan, math.nan))
-            if math.isfinite(comp["yaw_deg"]["rms"]):  # a truth log without attitude has none
-                rows.append((label, "heading_rms_deg", "", comp["yaw_deg"]["rms"], math.nan, math.nan))
+            yaw = comp["yaw_deg"]["rms"]
+            if yaw is not None and math.isfinite(yaw):  # a truth log without attitude has none
+                rows.append((label, "heading_rms_deg", "", yaw, math.nan, math.nan))
     df = pd.DataFrame(rows, columns=["run", "quantity", "sensor", "value", "band_lo", "band_hi"])
     df["inside"] = np.where(df.band_lo.notna(), (df.value >= df.band_lo) & (df.value <= df.band_hi), np.nan)
     return df
@@ -516,11 +533,12 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
 # ---------------------------------------------------------------------------------------------- tune
 
 
-def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResult:
+def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False) -> TuneResult:
     """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
     specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
     on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
-    ``seed``: the bootstrap's random stream (the same seed, the same result)."""
+    ``seed``: the bootstrap's random stream (the same seed, the same result); ``decorrelate``: the
+    GPS white variances inflated for the innovations' time correlation (module docstring, 2 c)."""
     from .recorded import load_runfile, run_logs
     from .recorded.inputs import load_inputs
 
@@ -539,7 +557,7 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None) -> TuneResu
     imu_spec = dataclasses.replace(imu_spec, name=f"{rf.imu_spec.name}_tuned")
     say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
-    gps_spec, iters, gps_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say)
+    gps_spec, iters, gps_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say, decorrelate=decorrelate)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf)
