@@ -67,7 +67,7 @@ def main(argv=None):
           f"{time.time() - t0:.0f} s")
     lo, hi = nees_bounds(9, args.runs)
     print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")
-    print(f"{'specs':7s} {'ANEES mean':>10s} {'in band':>8s} {'hold mean':>10s} {'flight mean':>12s}")
+    print(f"{'specs':7s} {'ANEES mean':>10s} {'in band':>8s} {'hold mean':>10s} {'flight mean':>12s} {'flight in band':>15s}")
     for k, rows in nees.items():
         t = rows[0][:, 0]
         for r in rows[1:]:  # the epochs every run has (the GPS epochs; ZUPT epochs follow the detector)
@@ -75,7 +75,8 @@ def main(argv=None):
         a = np.mean([r[np.isin(np.round(r[:, 0], 6), np.round(t, 6)), 1] for r in rows], axis=0)
         inside = (a >= lo) & (a <= hi)
         hold = t < hold_end
-        print(f"{k:7s} {a.mean():10.3f} {100 * inside.mean():7.1f}% {a[hold].mean():10.3f} {a[~hold].mean():12.3f}")
+        print(f"{k:7s} {a.mean():10.3f} {100 * inside.mean():7.1f}% {a[hold].mean():10.3f} {a[~hold].mean():12.3f} "
+              f"{100 * inside[~hold].mean():14.1f}%")
     return 0
 
 
