@@ -331,8 +331,9 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
     r_vel = g0.sigma_vel_mps**2
     rows = []
     # (a) the receiver's error structure: position fixes monitored only (R = 1 km^2), the INS aided by
-    # the GPS velocity; the innovations are then the receiver error plus the slow INS drift
-    for it in range(iterations if g0.velocity else 1):
+    # the GPS velocity; the innovations are then the receiver error plus the slow INS drift (without
+    # GPS velocity the INS would be free: (a) is skipped, (b) starts from the run file's sigmas)
+    for it in range(iterations if g0.velocity else 0):
         spec_m = dataclasses.replace(g0, sigma_h_m=GPS_MONITOR_SIGMA_M, sigma_v_m=GPS_MONITOR_SIGMA_M, gm_sigma_h_m=0.0,
                                      gm_sigma_v_m=0.0, gm_tau_s=0.0, sigma_vel_mps=math.sqrt(r_vel))
         res = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec_m, filter=filt, gps=gps_sec))
@@ -343,11 +344,14 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
             row.update({f"r_hat_{c}2": v for c, v in zip(_VEL, rv)})
             r_vel = _damped(float(np.max(rv)), r_vel)  # one sigma for the three axes: the largest
         rows.append(row)
-    t, nu, _ = _innov(res, "gps_pos", _POS)
-    max_lag = int(min(MAX_LAG_S / dt_nom, max(len(t) // 10, 3)))
-    fits = [gm_structure_fit(*structure_function(nu[:, j], t, dt_nom, max_lag), dt_nom) for j in range(3)]
-    for c, f in zip(_POS, fits):
-        rows[-1].update({f"sf_sigma_w_{c}": f[0], f"sf_sigma_gm_{c}": f[1], f"sf_tau_{c[:-2]}_s": f[2]})
+    if g0.velocity:
+        t, nu, _ = _innov(res, "gps_pos", _POS)
+        max_lag = int(min(MAX_LAG_S / dt_nom, max(len(t) // 10, 3)))
+        fits = [gm_structure_fit(*structure_function(nu[:, j], t, dt_nom, max_lag), dt_nom) for j in range(3)]
+        for c, f in zip(_POS, fits):
+            rows[-1].update({f"sf_sigma_w_{c}": f[0], f"sf_sigma_gm_{c}": f[1], f"sf_tau_{c[:-2]}_s": f[2]})
+    else:
+        fits = [(0.0, 0.0, None, (0.0, 0.0))] * 3
     sw_h = math.sqrt(0.5 * (fits[0][0] ** 2 + fits[1][0] ** 2))
     sg_h = math.sqrt(0.5 * (fits[0][1] ** 2 + fits[1][1] ** 2))
     sw_v, sg_v = fits[2][0], fits[2][1]
@@ -357,12 +361,12 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
     taus = [f[2] for f in fits if f[2] is not None] if horiz else []
     tau = float(np.exp(np.mean(np.log(taus)))) if taus else 0.0  # one time for the three axes: the geometric mean
     gm_why = "" if taus else (
+        "no GPS velocity in the log: the receiver's error is not separable from the free INS drift" if not g0.velocity else
         "no Gauss-Markov part on both horizontal axes of the innovations' structure function (white, or hidden by the "
         "INS drift" + (f"; the one on the down axis, tau {fits[2][2]:.3g} s, is taken as the INS vertical drift)"
                        if fits[2][2] is not None else ")"))
     if not taus:
         sg_h = sg_v = 0.0
-        sw_v = max(sw_v, 0.0)
     base_w = (sw_h, sw_v)
     # the matching starts from the structure function's white sigma, or from the run file's when the
     # structure function has none (the INS drift between the epochs hides the receiver's white noise)
@@ -417,16 +421,6 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
         for k in ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s", "sigma_vel_mps")
         if k != "sigma_vel_mps" or g0.velocity])
     return spec, pd.DataFrame(rows), terms
-
-
-def _floor_white(spec):
-    """A white sigma of zero is refused by the filter (GpsSpec.filter_usable): floor at 1 % of the total."""
-    out = {}
-    for w, g in (("sigma_h_m", "gm_sigma_h_m"), ("sigma_v_m", "gm_sigma_v_m")):
-        tot = math.hypot(getattr(spec, w), getattr(spec, g))
-        if getattr(spec, w) < 0.01 * tot:
-            out[w] = 0.01 * tot
-    return dataclasses.replace(spec, **out)
 
 
 # ---------------------------------------------------------------------------------------------- table
