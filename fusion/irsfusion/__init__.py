@@ -44,6 +44,7 @@ report_pdf     the PDF report of an output directory or of a result
 AidedFilter    the aided filter stepped by the caller (propagate, update_gps, update_baro)
 plot_error     errors against truth with the filter's 3-sigma band (matplotlib)
 plot_nees      NEES at the GPS epochs with its chi-square band (matplotlib)
+tune           the IMU and GPS noise identified from a recorded log (tuned spec files)
 Each returns a :class:`Result` (``tables``: DataFrames with the CSV column names, ``summary``).
 """
 
@@ -56,10 +57,10 @@ _jitcache.configure()
 
 # (simulate_scenario / report_pdf: the names simulate and report are the sub-modules)
 from .api import (Result, aided, compare, free_inertial, load_scenario, monte_carlo, presets,  # noqa: E402
-                  report_pdf, run_logs, simulate_scenario)
+                  report_pdf, run_logs, simulate_scenario, tune)
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
-           "run_logs", "simulate_scenario", "AidedFilter", "plot_error", "plot_nees", "__version__"]
+           "run_logs", "simulate_scenario", "tune", "AidedFilter", "plot_error", "plot_nees", "__version__"]
 
 _LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots"}
 
