@@ -362,7 +362,7 @@ def test_fault_matrix_demo_imu(demo, tmp_path, case):
     if a["resets"] == 0:
         # the IMU side caught the fault first: a single-sample outlier detected at its line and
         # bridged (recorded.imugaps), so the filter never had to reset
-        assert br.get("outliers_range", 0) + br.get("outliers_mad", 0) >= 1, (case, br)
+        assert br.get("outliers_range", 0) + br.get("outliers_gnss", 0) >= 1, (case, br)
         t_ref = DEMO_FAULT_T
     else:
         assert "resets" in res.frames

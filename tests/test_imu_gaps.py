@@ -166,7 +166,7 @@ def test_clean_log_bridges_nothing(clean):
     """GIVEN the clean log WHEN run THEN nothing is bridged (the rules never trigger on clean
     data) and the aided errors stay within 3 sigma."""
     b = clean.summary["input"]["imu"]["bridged"]
-    assert b["gaps"] == b["outliers_mad"] == b["outliers_range"] == b["spanned_increments"] == 0
+    assert b["gaps"] == b["outliers_gnss"] == b["outliers_range"] == b["spanned_increments"] == 0
     assert _within_3_sigma_after(clean, 10.0) < 3.0
 
 
@@ -250,8 +250,8 @@ def test_single_sample_outlier_detected_and_bridged(flight, clean, tmp_path, col
     df.loc[row, col] += delta
     res = _run(_copy(flight, tmp_path / "o", df))
     b = res.summary["input"]["imu"]["bridged"]
-    assert b["outliers_mad"] == 1 and b["gaps"] == 0, b
-    assert b["first"]["outlier_mad"]["line"] == row + 2
+    assert b["outliers_gnss"] == 1 and b["gaps"] == 0, b
+    assert b["first"]["outlier_gnss"]["line"] == row + 2
     assert _within_3_sigma_after(res, GAP_T) < 3.0
     rej, _ = _rejected_after(res, GAP_T, "gps_pos")
     assert rej <= _rejected_after(clean, GAP_T, "gps_pos")[0] + 2
@@ -264,7 +264,7 @@ def test_range_outlier_in_a_rate_log(flight, tmp_path):
     df.loc[9000, "gyro_z_radps"] = math.radians(400.0)
     res = _run(_copy(flight, tmp_path / "r", df), aided=False, extra_imu="gyro_range_dps = 300.0")
     b = res.summary["input"]["imu"]["bridged"]
-    assert b["outliers_range"] == 1 and b["outliers_mad"] == 0 and b["first"]["outlier_range"]["line"] == 9002
+    assert b["outliers_range"] == 1 and b["outliers_gnss"] == 0 and b["first"]["outlier_range"]["line"] == 9002
 
 
 def test_inflation_model():

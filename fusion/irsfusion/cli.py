@@ -387,9 +387,11 @@ def cmd_run(args):
               f"{al['pitch_deg']:.4f}, yaw {al['yaw_deg']:.3f} deg (1 sigma {al['sigma_roll_deg']:.2g} / "
               f"{al['sigma_pitch_deg']:.2g} / {al['sigma_yaw_deg']:.2g} deg), heading from {al['heading_source']}"
               + (f" ({al['gyrocompass_refused']})" if al["gyrocompass_refused"] else ""))
-    from .recorded.imugaps import console_lines
+    from .recorded.imugaps import console_lines, transient_lines
 
     for line in console_lines(s["input"]["imu"].get("bridged"), s["input"]["imu"]["file"]):
+        print(line)
+    for line in transient_lines(s["input"]["imu"].get("imu_transients_kept")):
         print(line)
     runs = {k: s[k] for k in ("free", "aided") if s.get(k) is not None}
     if all("horizontal_error_m" in v for v in runs.values()):

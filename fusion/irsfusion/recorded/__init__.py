@@ -30,7 +30,9 @@ optional; a full commented example is ``examples/demo_run.toml``)::
     time_offset_s = 0.0           # added to the file's t_s (onto the common time base)
     max_gap_s = 0.5               # an IMU gap longer than this is an error (default 2 s)
     on_gap = "bridge"             # gaps up to max_gap_s bridged (imugaps) | "refuse": any gap is an error
-    outlier_mad = 12.0            # single-sample outlier test, robust sigmas (0: off)
+    outlier_mad = 12.0            # transient screen, robust sigmas (0: off): screened samples are
+                                  # replaced only when the GNSS velocity contradicts them (imucheck)
+    outlier_pfa_per_h = 1e-3      # that test's false-replacement probability per hour
     gyro_range_dps = 450.0        # optional per-axis ranges: samples beyond are outliers
     accel_range_mps2 = 160.0
     [gps]

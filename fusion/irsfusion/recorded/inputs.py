@@ -12,6 +12,7 @@ from .. import logs
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..config import ConfigError, where
 from ..logs import LogError
+from . import imucheck
 from .imugaps import DEFAULT_MAX_GAP_S, Bridger, GapConfig
 from .receiver import screen_fixes, stamp_shift_s
 from .runfile import RunFile
@@ -83,17 +84,32 @@ class Inputs:
     odometer: pd.DataFrame | None = None  # t_s, speed_mps on the common time base ([filter.odometer])
 
 
-def gap_config(rf: RunFile) -> GapConfig:
-    """The [imu] gap and outlier rules of a run file, with the spec's white noise as floors."""
+def gap_config(rf: RunFile, gnss=None) -> GapConfig:
+    """The [imu] gap and outlier rules of a run file, with the spec's white noise as floors, and
+    the GNSS consistency test's half-window from the IMU spec's gyro bias and the GNSS velocity
+    sd (:func:`imucheck.window_halfwidth_s`; 0, no test, without GNSS velocity)."""
     import math
 
     from ..units import DEG
 
     im, si = rf.imu, rf.imu_spec.si()
+    window = 0.0
+    if gnss is not None:
+        window = imucheck.window_halfwidth_s(max(si.gyro_bias_sigma_radps) + si.gyro_bias_gm_sigma_radps,
+                                             float(np.median(gnss.sd)), gnss.median_interval_s)
     return GapConfig(im.on_gap, im.max_gap_s if im.max_gap_s is not None else DEFAULT_MAX_GAP_S, im.outlier_mad,
                      im.gyro_range_dps * DEG if im.gyro_range_dps is not None else math.inf,
                      im.accel_range_mps2 if im.accel_range_mps2 is not None else math.inf,
-                     si.gyro_arw_rad_rt_s, si.accel_vrw_mps_rt_s, str(rf.path))
+                     si.gyro_arw_rad_rt_s, si.accel_vrw_mps_rt_s, str(rf.path), im.outlier_pfa_per_h,
+                     tuple(float(x) for x in rf.gps.lever_arm_m), window)
+
+
+def _gnss_for_check(rf: RunFile, gps):
+    """The GNSS velocity the IMU consistency test uses: the fixes the filter gets, when it uses
+    their velocity ([filter] gps_velocity), with the sd the filter gives them."""
+    if not rf.filter.gps_velocity or not rf.gps_spec.velocity:
+        return None
+    return imucheck.gnss_velocity(gps, rf.gps_spec.sigma_vel_mps)
 
 
 def load_inputs(rf: RunFile, chunksize) -> Inputs:
@@ -129,13 +145,6 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
     else:
         chunks = logs.iter_imu_chunks(rf.imu_path, int(chunksize), rf.imu.max_gap_s, axes, lg.check_units,
                                       on_nonfinite=rf.imu.on_nonfinite)
-    off = rf.imu.time_offset_s
-    bridger = Bridger(gap_config(rf))
-    if whole is not None:
-        whole = next(bridger.chunks([_shift_imu(whole, off + stamp_shift_s(rf.imu.stamp, whole.nominal_dt))]))
-        chunks = iter([whole])
-    else:
-        chunks = bridger.chunks(_shift_stamped(chunks, off, rf.imu.stamp))
     info = {"gps": _frame_info(gps, rf.gps_path, rf.gps.time_offset_s),
             "baro": _frame_info(baro, rf.baro_path, rf.baro.time_offset_s) if baro is not None else None,
             "truth": _frame_info(truth, rf.truth_path, 0.0) if truth is not None else None}
@@ -161,6 +170,14 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
                            velocity_sd_columns=set(GPS_VEL_SD_COLUMNS) <= set(gps.columns),
                            implausible_sd=n_bad_sd, implausible_sd_first_t_s=bad_t, max_sd_m=rf.gps.max_sd_m)
     info["imu_stamp"] = rf.imu.stamp
+    off = rf.imu.time_offset_s
+    gnss = _gnss_for_check(rf, gps)
+    bridger = Bridger(gap_config(rf, gnss), gnss)
+    if whole is not None:
+        whole = next(bridger.chunks([_shift_imu(whole, off + stamp_shift_s(rf.imu.stamp, whole.nominal_dt))]))
+        chunks = iter([whole])
+    else:
+        chunks = bridger.chunks(_shift_stamped(chunks, off, rf.imu.stamp))
     odo = None
     if rf.odometer_path is not None:  # [logs] odometer: read and checked; applied with [filter.odometer] enabled
         odo = logs.load_odometer(rf.odometer_path, check_units=lg.check_units)

@@ -146,7 +146,8 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
                 "gaps": len(gaps), "gap_time_s": float(sum(b - a for a, b in gaps)),
                 "first_gaps": [list(g) for g in gaps[:10]], "t_first_s": t0, "t_last_s": t_last,
                 "axes": list(rf.imu.axes), "time_offset_s": rf.imu.time_offset_s, "streamed_chunksize": chunksize,
-                "on_gap": rf.imu.on_gap, "bridged": inp.bridger.report() if inp.bridger is not None else None}
+                "on_gap": rf.imu.on_gap, "bridged": inp.bridger.report() if inp.bridger is not None else None,
+                "imu_transients_kept": inp.bridger.transients_report() if inp.bridger is not None else None}
     summary = {**header("run"), "name": rf.name, "description": rf.description, "runfile": str(rf.path),
                "version": __version__, "created": created or datetime.date.today().isoformat(),
                "error_model": init.cfg.error_model, "nav_frame": rf.frame, "output_rate_hz": 1.0 / nominal / step_rows,

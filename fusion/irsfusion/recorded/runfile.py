@@ -52,7 +52,8 @@ class ImuSection:
     max_gap_s: float | None = None
     on_nonfinite: str = "error"  # increment logs: "error" refuses a non-finite sample, "drop" drops and reports it
     on_gap: str = "bridge"  # IMU gaps: "bridge" (up to max_gap_s, default 2 s) | "refuse" (recorded.imugaps)
-    outlier_mad: float = 12.0  # single-sample outlier threshold in robust sigmas (0: no MAD test)
+    outlier_mad: float = 12.0  # the transient screen, robust sigmas (0: off); screened samples are tested
+    outlier_pfa_per_h: float = 1e-3  # false replacements per hour of the GNSS consistency test (recorded.imucheck)
     gyro_range_dps: float | None = None  # per-axis sensor range; samples beyond it are outliers
     accel_range_mps2: float | None = None
     stamp: str = "end"  # a sample's stamp: "end" (of its interval), "mid" or "start" (IMU_STAMPS)
@@ -71,6 +72,8 @@ class ImuSection:
             raise ValueError(f"on_gap must be one of {', '.join(ON_GAP_CHOICES)}, got {self.on_gap!r}")
         if not (math.isfinite(self.outlier_mad) and self.outlier_mad >= 0):
             raise ValueError(f"outlier_mad must be >= 0 (0: no test), got {self.outlier_mad}")
+        if not (math.isfinite(self.outlier_pfa_per_h) and 0.0 < self.outlier_pfa_per_h < 1.0):
+            raise ValueError(f"outlier_pfa_per_h must be in (0, 1) (false replacements per hour), got {self.outlier_pfa_per_h}")
         for k in ("gyro_range_dps", "accel_range_mps2"):
             v = getattr(self, k)
             if v is not None and not (math.isfinite(v) and v > 0):
