@@ -19,6 +19,7 @@ from .measurements.nhc import NhcConfig
 from .measurements.odometer import OdometerConfig
 from .measurements.zupt import ZuptConfig
 from .greatcircle import _ROUTE_TOP_KEYS, NavConfig, RouteScenario, RouteSegment, RouteStart, build_route
+from .sensors.vibration import VibrationConfig
 from .trajectory import InitialState, Segment
 
 
@@ -112,6 +113,7 @@ class Scenario:
     filter: FilterConfig
     path: Path | None = None
     nav: NavConfig = NavConfig()  # [nav]: the mechanization frame (greatcircle.NavConfig; NED default)
+    vibration: VibrationConfig = VibrationConfig()  # [vibration]: road vibration and shocks (sensors.vibration; off)
 
     @property
     def dt(self) -> float:
@@ -125,7 +127,7 @@ class Scenario:
         return dataclasses.replace(self, **kw)
 
 
-_TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "gps", "baro", "filter", "segment"}
+_TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "gps", "baro", "filter", "segment", "vibration"}
 
 
 def default_scenario_path():
@@ -177,7 +179,8 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
     baro = from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro")
     filt = from_mapping(FilterConfig, data.get("filter", {}), path, "filter")
     nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
-    sc = Scenario(name, desc, seed, initial, segments, imu, gps, baro, filt, path, nav)
+    vib = from_mapping(VibrationConfig, data.get("vibration", {}), path, "vibration")
+    sc = Scenario(name, desc, seed, initial, segments, imu, gps, baro, filt, path, nav, vib)
     total = sc.duration_s
     n = round(total * imu.rate_hz)
     if abs(n / imu.rate_hz - total) > 1e-9 * max(total, 1.0):

@@ -1,8 +1,8 @@
 """Scenario -> truth, IMU (ideal and with errors), GPS and baro: the simulation pipeline.
 
 Randomness (:func:`rng_streams`): one ``numpy.random.SeedSequence(seed)`` gives each named
-stream its own child (``STREAMS``: imu, gps, baro, and init -- the aided filter's initial-error
-draw), so that changing one sensor's spec does not change another's noise, and a new sensor
+stream its own child (``STREAMS``: imu, gps, baro, init -- the aided filter's initial-error
+draw -- and vibration, the road vibration and shocks of ``[vibration]``), so that changing one sensor's spec does not change another's noise, and a new sensor
 gets a new child index instead of silently sharing one.
 """
 
@@ -24,7 +24,7 @@ __all__ = ["STREAMS", "SimData", "rng_streams", "simulate"]
 # SeedSequence child index of each named random stream. Never renumber: the indices are the
 # reproducibility contract (run i of a campaign = ``compare --seed S+i``); append a new name
 # with the next index. Child i of SeedSequence(seed) does not depend on how many are spawned.
-STREAMS = {"imu": 0, "gps": 1, "baro": 2, "init": 3}
+STREAMS = {"imu": 0, "gps": 1, "baro": 2, "init": 3, "vibration": 4}
 
 
 def rng_streams(seed: int) -> dict[str, np.random.Generator]:
@@ -79,6 +79,12 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
         else:
             truth = trajectory.generate(sc.initial, sc.segments, sc.dt)
     rng = rng_streams(seed)
+    vib = getattr(sc, "vibration", None)
+    if vib is not None and vib.enabled:  # real body motion: into the truth, so every sensor sees it
+        from .sensors import vibration
+
+        pert = vibration.perturbation(vib, truth.t, np.linalg.norm(truth.vel_n, axis=1), rng["vibration"])
+        truth = vibration.apply_to_truth(truth, pert)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
     gps = baro = None
     if specs.gps is not None:

@@ -86,6 +86,8 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     clock = _Clock(timings)
     if hasattr(sc, "start") or nav_frame(sc) != "ned":
         raise ValueError("a streamed run takes a segment scenario in the NED frame")
+    if sc.vibration.enabled:  # sensors.vibration synthesises the whole record in the frequency domain
+        raise ValueError("a streamed run takes no [vibration] (the vibration is drawn for the whole flight at once)")
     seed = sc.seed if seed is None else int(seed)
     cfg = filter_config(sc, error_model)
     specs = Specs.from_scenario(sc)
