@@ -78,13 +78,12 @@ from numba import njit
 
 from .. import earth
 
-__all__ = ["GnssVelocity", "gnss_velocity", "threshold", "window_halfwidth_s", "glrt", "window_cost",
+__all__ = ["GnssVelocity", "gnss_velocity", "threshold", "window_halfwidth_s", "bias_prior_sd", "glrt", "window_fit", "whitened_residuals",
            "DEFAULT_PFA_PER_H", "MAX_WINDOW_S"]
 
 DEFAULT_PFA_PER_H = 1e-3  # false replacements per hour, at most (the union bound above)
 MAX_WINDOW_S = 10.0  # the longest half-window, s (beyond it the IMU's attitude drift dominates)
-FIT_PFA = 1e-6  # H1 must fit: J1 below the chi-square (3 m - 9) quantile of 1 - FIT_PFA
-N_UNKNOWNS = 9  # v0' (3), b (3), C (3)
+N_UNKNOWNS = 6  # v0 (3) and C (3); the six biases come with their prior (one pseudo-measurement each)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,54 +128,83 @@ def threshold(rate_hz, pfa_per_h=DEFAULT_PFA_PER_H):
     return z * z
 
 
-def window_halfwidth_s(gyro_bias_radps, sigma_vel_mps, gnss_interval_s, g=9.81):
-    """The largest H with 1/2 (b_g + Omega_ie) g H^2 <= sigma_v / 2 (the quadratic tilt-drift
-    term the window does not model, Groves Sec. 5.7), between 2 GNSS intervals and
-    MAX_WINDOW_S."""
-    rate = abs(float(gyro_bias_radps)) + earth.OMEGA_IE
-    h = math.sqrt(float(sigma_vel_mps) / (rate * g))
-    return float(min(max(h, 2.0 * gnss_interval_s), MAX_WINDOW_S))
+def window_halfwidth_s(gnss_interval_s):
+    """H: MAX_WINDOW_S, or 3 GNSS intervals when they are longer (module docstring)."""
+    return float(max(MAX_WINDOW_S, 3.0 * gnss_interval_s))
+
+
+def bias_prior_sd(si):
+    """The six bias sd of the window fit from an IMU spec (:class:`sensors.imu.ImuNoiseSI`): the
+    turn-on and in-run sd per axis (the largest axis), the gyro's with the earth rate (the body
+    rotation is taken against inertial space, the NED frame turns with the earth: to the window
+    that is a gyro bias of up to Omega_ie) added in quadrature."""
+    g = math.hypot(max(si.gyro_bias_sigma_radps) + si.gyro_bias_gm_sigma_radps, earth.OMEGA_IE)
+    a = max(max(si.accel_bias_sigma_mps2) + si.accel_bias_gm_sigma_mps2, 1e-6)
+    return (g, g, g, a, a, a)
 
 
 # ---- the compiled parts ----------------------------------------------------------------------
 
 
 @njit(cache=True)
-def _rotvec(a):  # pragma: no cover (compiled)
-    """exp([a x]) (Rodrigues; Groves Eq. 5.73 with the rotation vector a)."""
-    th = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-    R = np.eye(3)
+def _rotvec_into(a0, a1, a2, E):  # pragma: no cover (compiled)
+    """E = exp([a x]) (Rodrigues; Groves Eq. 5.73 with the rotation vector a), in place."""
+    th = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if th < 1e-300:
-        return R
-    k = a / th
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return R + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)
+        s, c = 0.0, 0.0
+    else:
+        s, c = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
+    E[0, 0] = 1.0 - c * (a1 * a1 + a2 * a2)
+    E[1, 1] = 1.0 - c * (a0 * a0 + a2 * a2)
+    E[2, 2] = 1.0 - c * (a0 * a0 + a1 * a1)
+    E[0, 1] = -s * a2 + c * a0 * a1
+    E[1, 0] = s * a2 + c * a0 * a1
+    E[0, 2] = s * a1 + c * a0 * a2
+    E[2, 0] = -s * a1 + c * a0 * a2
+    E[1, 2] = -s * a0 + c * a1 * a2
+    E[2, 1] = s * a0 + c * a1 * a2
 
 
 @njit(cache=True)
-def _integrate(t_end, dt, dth, dv, t_ep, lever):  # pragma: no cover (compiled)
+def _integrate(t_end, dt, dth, dv, t_ep, lever, bg, ba):  # pragma: no cover (compiled)
     """y_j = S(t_j) + R(t_j) (w_j x l) for the epochs t_ep (sorted, inside the rows' span): the
-    specific-force integral in the body axes at the first row's start (module docstring)."""
+    specific-force integral in the body axes at the first row's start (module docstring), the
+    increments corrected by the biases bg (rad/s) and ba (m/s^2)."""
     m = t_ep.shape[0]
     y = np.zeros((m, 3))
     R = np.eye(3)
+    Rn = np.empty((3, 3))
+    E = np.empty((3, 3))
     S = np.zeros(3)
+    v = np.empty(3)
     j = 0
     for r in range(t_end.shape[0]):
-        a = t_end[r] - dt[r]
+        h = dt[r]
+        x0, x1, x2 = dth[r, 0] - bg[0] * h, dth[r, 1] - bg[1] * h, dth[r, 2] - bg[2] * h
+        u0, u1, u2 = dv[r, 0] - ba[0] * h, dv[r, 1] - ba[1] * h, dv[r, 2] - ba[2] * h
+        a = t_end[r] - h
         while j < m and t_ep[j] <= t_end[r]:
-            phi = min(max((t_ep[j] - a) / dt[r], 0.0), 1.0)
-            w = dth[r] / dt[r]
-            wl = np.array([w[1] * lever[2] - w[2] * lever[1], w[2] * lever[0] - w[0] * lever[2],
-                           w[0] * lever[1] - w[1] * lever[0]])
-            y[j] = S + R @ (phi * dv[r]) + R @ wl
+            phi = min(max((t_ep[j] - a) / h, 0.0), 1.0)
+            w0, w1, w2 = dth[r, 0] / h, dth[r, 1] / h, dth[r, 2] / h
+            v[0] = phi * u0 + w1 * lever[2] - w2 * lever[1]  # the row's part to the epoch, and w x l
+            v[1] = phi * u1 + w2 * lever[0] - w0 * lever[2]
+            v[2] = phi * u2 + w0 * lever[1] - w1 * lever[0]
+            for i in range(3):
+                y[j, i] = S[i] + R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
             j += 1
         if j >= m:
             break
-        x, u = dth[r], dv[r]
-        c = np.array([x[1] * u[2] - x[2] * u[1], x[2] * u[0] - x[0] * u[2], x[0] * u[1] - x[1] * u[0]])
-        S = S + R @ (u + 0.5 * c)  # Savage 1998 Part 2 Eq. 22 (rotation compensation)
-        R = R @ _rotvec(x)
+        # Savage 1998 Part 2 Eq. 22 (rotation compensation 1/2 alpha x upsilon)
+        v[0] = u0 + 0.5 * (x1 * u2 - x2 * u1)
+        v[1] = u1 + 0.5 * (x2 * u0 - x0 * u2)
+        v[2] = u2 + 0.5 * (x0 * u1 - x1 * u0)
+        for i in range(3):
+            S[i] += R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
+        _rotvec_into(x0, x1, x2, E)
+        for i in range(3):
+            for k in range(3):
+                Rn[i, k] = R[i, 0] * E[0, k] + R[i, 1] * E[1, k] + R[i, 2] * E[2, k]
+        R[:, :] = Rn
     return y
 
 
@@ -193,90 +221,150 @@ def _gravity_coriolis(gv: GnssVelocity, idx):
     return np.vstack([np.zeros((1, 3)), np.cumsum(inc, axis=0)])
 
 
-def window_cost(x, y, t, w):
-    """J = min over v0', b, C of sum w_j |x_j - v0' - b (t_j - tbar) - C y_j|^2 (module
-    docstring: weighted projection, then Markley's SVD solution of Wahba's problem); also the
-    projected, whitened residual (m, 3)."""
-    A = np.stack([np.ones_like(t), t - np.average(t, weights=w)], axis=1)
-    AtW = A.T * w
-    P = np.eye(len(t)) - A @ np.linalg.solve(AtW @ A, AtW)  # weighted projector onto span(A)'s complement
-    px, py = P @ x, P @ y
+def _procrustes(px, py, w):
+    """The rotation C minimising sum w_j |px_j - C py_j|^2 (Markley 1988: B = sum w x y^T = U S
+    V^T, C = U diag(1, 1, det U det V) V^T)."""
     B = (px * w[:, None]).T @ py
     U, _, Vt = np.linalg.svd(B)
-    C = U @ np.diag([1.0, 1.0, np.linalg.det(U) * np.linalg.det(Vt)]) @ Vt
-    r = (px - py @ C.T) * np.sqrt(w)[:, None]
-    return float(np.sum(r * r)), r
+    return U @ np.diag([1.0, 1.0, np.linalg.det(U) * np.linalg.det(Vt)]) @ Vt
+
+
+def window_fit(x, integ, w, prior_sd, iterations=4):
+    """J = min over v0, C, b = (b_g, b_a) of sum w_j |x_j - v0 - C y_j(b)|^2 + |b / prior_sd|^2
+    (module docstring). ``integ(b)`` gives y (m, 3) for the bias corrections b (6,); v0 is the
+    weighted mean (eliminated), C the Procrustes rotation, b Gauss-Newton steps on the
+    finite-difference Jacobian of y (exact in b_a, which enters linearly; b_g to first order,
+    relinearised each step). Returns (J, the whitened residual (m, 3), b)."""
+    wn = w / w.sum()
+    sw = np.sqrt(w)[:, None]
+    b = np.zeros(6)
+    eps = np.where(np.arange(6) < 3, 1e-4, 1e-3)  # rad/s, m/s^2: well inside the linear range
+    px = x - wn @ x
+    for it in range(iterations + 1):
+        y = integ(b)
+        py = y - wn @ y
+        C = _procrustes(px, py, w)
+        e = (px - py @ C.T) * sw
+        if it == iterations:
+            break
+        Jm = np.empty((e.size, 6))
+        for i in range(6):
+            db = b.copy()
+            db[i] += eps[i]
+            yi = integ(db)
+            Jm[:, i] = (((yi - wn @ yi) - py) @ C.T * sw).ravel() / eps[i]
+        # e(b + d) = e - Jm d: minimise |e - Jm d|^2 + |(b + d) / sd|^2
+        Wp = np.diag(1.0 / prior_sd ** 2)
+        d = np.linalg.solve(Jm.T @ Jm + Wp, Jm.T @ e.ravel() - Wp @ b)
+        b = b + d
+    return float(np.sum(e * e) + np.sum((b / prior_sd) ** 2)), e, b
+
+
+FIT_SIGMAS = 3.0  # H1 must fit along the sample's own deviation: J1 - J_min <= FIT_SIGMAS^2 (scaled)
 
 
 @dataclasses.dataclass(frozen=True)
 class Verdict:
-    """The test of one sample: lam = J0 - J1, j1 and its bound, m epochs (0: untestable)."""
+    """The test of one sample: lam = J0 - J1, j0, j1, j2 (the sample's deviation from the
+    interpolation doubled), dof (3 m - 6), m epochs (0: untestable)."""
 
     lam: float
     j0: float
     j1: float
-    j1_bound: float
+    j2: float
+    dof: int
     m: int
 
+    @property
+    def scale(self):
+        """The variance factor: J1 / dof when the window's residuals show more noise than the GNSS
+        sd says (never less than 1: the stated sd is a floor)."""
+        return max(1.0, self.j1 / self.dof) if self.dof > 0 else 1.0
+
+    @property
+    def excess_at_zero(self):
+        """J(0) - min J(alpha) along sample = interpolation + alpha deviation (the parabola through
+        alpha = 0, 1, 2): how far the replaced sample (alpha = 0) is from the value the GNSS
+        velocity would choose. inf when J is not convex along alpha."""
+        a = 0.5 * (self.j2 - 2.0 * self.j0 + self.j1)
+        if not a > 0:
+            return math.inf
+        b = self.j0 - self.j1 - a
+        return b * b / (4.0 * a)
+
     def replace(self, lam_threshold):
-        return self.m > 0 and self.lam > lam_threshold and self.j1 <= self.j1_bound
+        """Replace: the sample as real motion rejected (lam above the threshold, scaled) and the
+        replacement consistent (the GNSS-preferred alpha within FIT_SIGMAS of 0): a window whose
+        misfit the replacement only reduces (an IMU error spread over the window, e.g. a
+        vibration episode's integration error) is not a single-sample fault."""
+        return (self.m > 0 and self.lam > lam_threshold * self.scale
+                and self.excess_at_zero <= FIT_SIGMAS ** 2 * self.scale)
 
 
-UNTESTABLE = Verdict(0.0, 0.0, 0.0, 0.0, 0)
+UNTESTABLE = Verdict(0.0, 0.0, 0.0, 0.0, 0, 0)
 
 
-def glrt(t, dt, dth, dv, k, rep_dth, rep_dv, gv: GnssVelocity, lever, half_s, lo_t=-math.inf, hi_t=math.inf):
+def _window(gv, t, dt, tc, half_s, lo_t=-math.inf, hi_t=math.inf):
+    """The GNSS epochs (indices) within half_s of tc inside the rows' span and (lo_t, hi_t), and
+    the rows [r0, r1) that cover them."""
+    t0 = max(tc - half_s, t[0] - dt[0], lo_t)
+    t1 = min(tc + half_s, t[-1], hi_t)
+    idx = np.arange(np.searchsorted(gv.t, t0, "left"), np.searchsorted(gv.t, t1, "right"))
+    if len(idx) == 0:
+        return idx, 0, 0
+    r0 = int(np.searchsorted(t, gv.t[idx[0]], "left"))  # the first row ending at or after the first epoch
+    r1 = min(int(np.searchsorted(t, gv.t[idx[-1]], "left")) + 1, len(t))
+    return idx, r0, r1
+
+
+def _integrator(t, dt, dth, dv, r0, r1, tep, lever):
+    te, de = np.ascontiguousarray(t[r0:r1]), np.ascontiguousarray(dt[r0:r1])
+    a_th, a_v = np.ascontiguousarray(dth[r0:r1]), np.ascontiguousarray(dv[r0:r1])
+    lev = np.asarray(lever, float)
+    return lambda b: _integrate(te, de, a_th, a_v, tep, lev, b[:3].copy(), b[3:].copy())
+
+
+def glrt(t, dt, dth, dv, k, rep_dth, rep_dv, gv: GnssVelocity, lever, half_s, prior_sd, lo_t=-math.inf,
+         hi_t=math.inf):
     """The test of row k of the IMU rows (t the row ends, dt their intervals, increments in the
     body axes) against the GNSS velocity: H1 replaces the row's increments by (rep_dth, rep_dv).
     The epochs used lie within half_s of t[k], inside the rows' span and (lo_t, hi_t) (the
     caller's limits: no IMU gap inside); at least one before the row's start and one after its
-    end, and more than 3 in all (9 unknowns). Returns a :class:`Verdict`."""
-    from scipy.stats import chi2
-
-    t0 = max(t[k] - half_s, t[0] - dt[0], lo_t)
-    t1 = min(t[k] + half_s, t[-1], hi_t)
-    i0, i1 = np.searchsorted(gv.t, t0, "left"), np.searchsorted(gv.t, t1, "right")
-    idx = np.arange(i0, i1)
+    end, and more than 3 in all. ``prior_sd`` (6,): the gyro and accelerometer bias sd (rad/s,
+    m/s^2, per axis). Returns a :class:`Verdict`."""
+    idx, r0, r1 = _window(gv, t, dt, t[k], half_s, lo_t, hi_t)
     m = len(idx)
     if m < 4 or not (gv.t[idx[0]] <= t[k] - dt[k] and gv.t[idx[-1]] >= t[k]):
         return UNTESTABLE
-    r0 = max(int(np.searchsorted(t, gv.t[idx[0]], "left")), 0)  # first row ending at or after the first epoch
-    r1 = min(int(np.searchsorted(t, gv.t[idx[-1]], "left")) + 1, len(t))
-    sl = slice(r0, r1)
-    te, de = np.ascontiguousarray(t[sl]), np.ascontiguousarray(dt[sl])
-    a_th, a_v = np.ascontiguousarray(dth[sl]), np.ascontiguousarray(dv[sl])
     tep = gv.t[idx]
-    lev = np.asarray(lever, float)
-    G = _gravity_coriolis(gv, idx)
-    x = gv.v[idx] - G
+    x = gv.v[idx] - _gravity_coriolis(gv, idx)
     w = 1.0 / gv.sd[idx] ** 2
-    j0, _ = window_cost(x, _integrate(te, de, a_th, a_v, tep, lev), tep, w)
-    b_th, b_v = a_th.copy(), a_v.copy()
+    sd = np.asarray(prior_sd, float)
+    j0, _, _ = window_fit(x, _integrator(t, dt, dth, dv, r0, r1, tep, lever), w, sd)
+    b_th, b_v = dth[r0:r1].copy(), dv[r0:r1].copy()
     b_th[k - r0], b_v[k - r0] = rep_dth, rep_dv
-    j1, _ = window_cost(x, _integrate(te, de, b_th, b_v, tep, lev), tep, w)
-    dof = 3 * m - N_UNKNOWNS
-    return Verdict(j0 - j1, j0, j1, float(chi2.isf(FIT_PFA, dof)), m)
+    j1, _, _ = window_fit(x, _integrator(t[r0:r1], dt[r0:r1], b_th, b_v, 0, r1 - r0, tep, lever), w, sd)
+    b_th[k - r0], b_v[k - r0] = 2.0 * dth[k] - rep_dth, 2.0 * dv[k] - rep_dv
+    j2, _, _ = window_fit(x, _integrator(t[r0:r1], dt[r0:r1], b_th, b_v, 0, r1 - r0, tep, lever), w, sd)
+    return Verdict(j0 - j1, j0, j1, j2, 3 * m - N_UNKNOWNS, m)
 
 
-def whitened_residuals(t, dt, dth, dv, gv: GnssVelocity, lever, half_s, step_s):
-    """The whitened, projected residuals of consecutive windows (every step_s) of a log, for
-    the real-data check of the Gaussian assumption: (residual rows (n, 3), J / dof per window)."""
-    out, ratio = [], []
-    lev = np.asarray(lever, float)
+def whitened_residuals(t, dt, dth, dv, gv: GnssVelocity, lever, half_s, prior_sd, step_s):
+    """The whitened residuals of windows centred every step_s along a log (the real-data check
+    of the Gaussian assumption): (residual rows (n, 3) scaled to unit variance by the degrees of
+    freedom, J / dof per window, the fitted biases (windows, 6))."""
+    out, ratio, biases = [], [], []
+    sd = np.asarray(prior_sd, float)
     for tc in np.arange(t[0] + half_s, t[-1] - half_s, step_s):
-        i0, i1 = np.searchsorted(gv.t, tc - half_s), np.searchsorted(gv.t, tc + half_s, "right")
-        idx = np.arange(i0, i1)
-        if len(idx) < 4:
+        idx, r0, r1 = _window(gv, t, dt, tc, half_s)
+        m = len(idx)
+        if m < 4:
             continue
-        r0 = int(np.searchsorted(t, gv.t[idx[0]], "left"))
-        r1 = min(int(np.searchsorted(t, gv.t[idx[-1]], "left")) + 1, len(t))
         tep = gv.t[idx]
         x = gv.v[idx] - _gravity_coriolis(gv, idx)
-        y = _integrate(np.ascontiguousarray(t[r0:r1]), np.ascontiguousarray(dt[r0:r1]),
-                       np.ascontiguousarray(dth[r0:r1]), np.ascontiguousarray(dv[r0:r1]), tep, lev)
-        j, r = window_cost(x, y, tep, 1.0 / gv.sd[idx] ** 2)
-        # the projection and the fit take 9 of the 3 m degrees of freedom: scale to unit variance
-        m = len(idx)
-        out.append(r * math.sqrt(3 * m / (3 * m - N_UNKNOWNS)))
-        ratio.append(j / (3 * m - N_UNKNOWNS))
-    return (np.vstack(out) if out else np.empty((0, 3))), np.asarray(ratio)
+        j, r, b = window_fit(x, _integrator(t, dt, dth, dv, r0, r1, tep, lever), 1.0 / gv.sd[idx] ** 2, sd)
+        dof = 3 * m - N_UNKNOWNS
+        out.append(r * math.sqrt(3 * m / dof))
+        ratio.append(j / dof)
+        biases.append(b)
+    return (np.vstack(out) if out else np.empty((0, 3))), np.asarray(ratio), np.asarray(biases)

@@ -75,7 +75,7 @@ class GapConfig:
     white noise per sqrt(s) (floors of the robust scale); the GNSS consistency test
     (:mod:`.imucheck`): ``outlier_pfa_per_h`` its false-replacement probability per hour,
     ``lever_arm_m`` the antenna lever arm (body FRD), ``window_s`` the half-window H (s; 0: no
-    test); ``runfile`` for the messages."""
+    test), ``bias_sd`` its bias prior; ``runfile`` for the messages."""
 
     on_gap: str = "bridge"
     max_gap_s: float = DEFAULT_MAX_GAP_S
@@ -88,6 +88,7 @@ class GapConfig:
     outlier_pfa_per_h: float = imucheck.DEFAULT_PFA_PER_H
     lever_arm_m: tuple = (0.0, 0.0, 0.0)
     window_s: float = 0.0
+    bias_sd: tuple = (1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2)  # the test's bias prior, rad/s x 3, m/s^2 x 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -317,7 +318,7 @@ class Bridger:
             if self.gnss is not None:
                 lo_t, hi_t = self._gnss_limits(t, dt, k, h)
                 verdict = imucheck.glrt(t, cover, tdth, tdv, k, rth[0], rv[0], self.gnss, c.lever_arm_m, c.window_s,
-                                        lo_t, hi_t)
+                                        c.bias_sd, lo_t, hi_t)
             if verdict.replace(self.lam):
                 dth[k], dv[k] = rth[0], rv[0]
                 self.events.append(Event("outlier_gnss", int(lines[k]), float(t[k] - dt[k]), float(t[k]),

@@ -86,22 +86,19 @@ class Inputs:
 
 def gap_config(rf: RunFile, gnss=None) -> GapConfig:
     """The [imu] gap and outlier rules of a run file, with the spec's white noise as floors, and
-    the GNSS consistency test's half-window from the IMU spec's gyro bias and the GNSS velocity
-    sd (:func:`imucheck.window_halfwidth_s`; 0, no test, without GNSS velocity)."""
+    the GNSS consistency test's half-window (:func:`imucheck.window_halfwidth_s`; 0, no test,
+    without GNSS velocity) and bias prior (:func:`imucheck.bias_prior_sd`)."""
     import math
 
     from ..units import DEG
 
     im, si = rf.imu, rf.imu_spec.si()
-    window = 0.0
-    if gnss is not None:
-        window = imucheck.window_halfwidth_s(max(si.gyro_bias_sigma_radps) + si.gyro_bias_gm_sigma_radps,
-                                             float(np.median(gnss.sd)), gnss.median_interval_s)
+    window = imucheck.window_halfwidth_s(gnss.median_interval_s) if gnss is not None else 0.0
     return GapConfig(im.on_gap, im.max_gap_s if im.max_gap_s is not None else DEFAULT_MAX_GAP_S, im.outlier_mad,
                      im.gyro_range_dps * DEG if im.gyro_range_dps is not None else math.inf,
                      im.accel_range_mps2 if im.accel_range_mps2 is not None else math.inf,
                      si.gyro_arw_rad_rt_s, si.accel_vrw_mps_rt_s, str(rf.path), im.outlier_pfa_per_h,
-                     tuple(float(x) for x in rf.gps.lever_arm_m), window)
+                     tuple(float(x) for x in rf.gps.lever_arm_m), window, imucheck.bias_prior_sd(si))
 
 
 def _gnss_for_check(rf: RunFile, gps):

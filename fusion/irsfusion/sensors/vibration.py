@@ -9,10 +9,12 @@ angle all start and end at zero). Three parts:
 
 * random vibration (engine and road): band-limited Gaussian noise with a flat acceleration PSD
   between ``band_low_hz`` and ``band_high_hz`` (Bendat & Piersol, *Random Data*, 4th ed. 2010,
-  Sec. 5.2: band-limited white noise), ``accel_rms_mps2`` and ``gyro_rms_dps`` the RMS per axis.
-  Synthesised in the frequency domain (random phases and Gaussian amplitudes on the FFT bins of
-  the band), and integrated there (divided by i 2 pi f), so u and theta are the exact integrals
-  of the acceleration and the rate;
+  Sec. 5.2: band-limited white noise), ``accel_rms_mps2`` and ``gyro_rms_dps`` the RMS per axis
+  at speed (road vibration grows with speed: from ``idle_fraction`` of the level at rest to the
+  full level at ``full_speed_mps``, a smoothstep envelope). Synthesised in the frequency domain
+  (random phases and Gaussian amplitudes on the FFT bins of the band) on a grid fine enough for
+  the band, and integrated there (divided by i 2 pi f): u and theta are then enveloped, and the
+  IMU increments are their differences, so the motion and the increments agree exactly;
 * pothole shocks at random times (Poisson, ``pothole_per_min``): a vertical velocity pulse
   u_z = V hann(t / T) sin(4 pi t / T) (two wheel-hop cycles, T = ``pothole_duration_s``) of
   peak acceleration ``pothole_accel_mps2``, with a pitch pulse of the same form (one cycle, the
@@ -65,6 +67,8 @@ class VibrationConfig:
     gyro_rms_dps: float = 0.0  # random vibration, RMS angular rate per axis, deg/s
     band_low_hz: float = 3.0  # flat PSD from ... (body and suspension modes)
     band_high_hz: float = 50.0  # ... to (engine, road texture)
+    full_speed_mps: float = 2.0  # the random vibration grows from idle_fraction at rest to its level at this speed
+    idle_fraction: float = 0.0  # its fraction at rest (0: engine off while parked, the alignment stays still)
     pothole_per_min: float = 0.0
     pothole_accel_mps2: float = 0.0  # peak vertical acceleration of a shock
     pothole_rate_dps: float = 0.0  # peak pitch rate of a shock
@@ -84,6 +88,10 @@ class VibrationConfig:
             v = getattr(self, k)
             if not (math.isfinite(v) and 0 < v <= 10.0):
                 raise ValueError(f"{k} must be within (0, 10] s, got {v!r}")
+        if not (math.isfinite(self.full_speed_mps) and self.full_speed_mps > 0):
+            raise ValueError(f"full_speed_mps must be > 0, got {self.full_speed_mps!r}")
+        if not (0.0 <= self.idle_fraction <= 1.0):
+            raise ValueError(f"idle_fraction must be within [0, 1], got {self.idle_fraction!r}")
         if not (0 < self.band_low_hz < self.band_high_hz <= 500.0):
             raise ValueError(f"band_low_hz < band_high_hz within (0, 500] Hz needed, got {self.band_low_hz!r}, "
                              f"{self.band_high_hz!r}")
@@ -155,13 +163,19 @@ def perturbation(cfg: VibrationConfig, t, speed, rng: np.random.Generator) -> Pe
     u = np.zeros((n, 3))
     r = np.zeros((n, 3))
     th = np.zeros((n, 3))
-    if cfg.accel_rms_mps2 > 0:
-        uu, rr = _band_noise(nn, fs * m, cfg.band_low_hz, cfg.band_high_hz, cfg.accel_rms_mps2, rng, (1, 2))
-        u += uu[::m]
-        r += rr[::m]
-    if cfg.gyro_rms_dps > 0:
-        (tt,) = _band_noise(nn, fs * m, cfg.band_low_hz, cfg.band_high_hz, cfg.gyro_rms_dps * DEG, rng, (1,))
-        th += tt[::m]
+    if cfg.accel_rms_mps2 > 0 or cfg.gyro_rms_dps > 0:
+        tf = t[0] + np.arange(nn) / (fs * m)
+        x = np.clip(np.interp(tf, t, speed) / cfg.full_speed_mps, 0.0, 1.0)
+        env = (cfg.idle_fraction + (1.0 - cfg.idle_fraction) * x * x * (3.0 - 2.0 * x))[:, None]  # smoothstep
+        if cfg.accel_rms_mps2 > 0:
+            (uu,) = _band_noise(nn, fs * m, cfg.band_low_hz, cfg.band_high_hz, cfg.accel_rms_mps2, rng, (1,))
+            uf = uu * env  # the velocity itself is enveloped: its increments stay exact differences
+            rf = np.vstack([np.zeros((1, 3)), np.cumsum(0.5 * (uf[1:] + uf[:-1]), axis=0) / (fs * m)])
+            u += uf[::m]
+            r += rf[::m]
+        if cfg.gyro_rms_dps > 0:
+            (tt,) = _band_noise(nn, fs * m, cfg.band_low_hz, cfg.band_high_hz, cfg.gyro_rms_dps * DEG, rng, (1,))
+            th += (tt * env)[::m]
     moving = speed > 1.0
     shocks = {}
     for name, rate, T, acc, rate_dps, c_lin, c_ang, axis, sign in (
