@@ -14,46 +14,54 @@ not. The GNSS velocity over the seconds around the sample measures exactly that.
 The model (attitude-free)
 -------------------------
 Over a window of GNSS velocity epochs t_0 < ... < t_m around the sample (|t_j - t_k| <= H) the
-velocity of the antenna obeys the navigation equation (Groves 2013 Eq. 5.54, NED, integrated):
+velocity of the antenna obeys the NED velocity equation (Groves 2013 Sec. 5.4), integrated:
 
-    v_j = v_0' + b (t_j - tbar) + C [S_j + R_j (w_j x l)] + G_j + n_j
+    v_j = v_0 + C [S_j(b) + R_j (w_j x l)] + G_j + n_j
 
-* S_j = sum over the IMU rows from t_0 to t_j of R_{i-1} (dv_i + 1/2 dtheta_i x dv_i): the
+* S_j(b) = sum over the IMU rows from t_0 to t_j of R_{i-1} (dv_i + 1/2 dtheta_i x dv_i): the
   specific-force integral resolved in the body axes at t_0, R_i the body attitude at row i
-  relative to t_0 from the gyro increments (rotation-vector update, Groves Eq. 5.73; the
-  rotation compensation 1/2 alpha x upsilon of Savage 1998 Part 2 Eq. 22); rows straddling an
-  epoch contribute the fraction of their interval before it.
+  relative to t_0 from the gyro increments (the rotation-vector attitude update, Groves 2013
+  Sec. 5.5.1; the rotation compensation 1/2 alpha x upsilon of the velocity increment, Savage
+  1998 Part 2 Sec. 2); rows straddling an epoch contribute the fraction of their interval before
+  it. The increments are corrected by the six IMU biases b = (b_g, b_a) of the window.
 * C = C_b^n(t_0), the unknown attitude at the window start: one rotation for the window.
-* R_j (w_j x l): the lever-arm velocity of the antenna (Groves Eq. 14.? / our
-  measurements.gps: v_ant = v + C_b^n (w_ib^b x l^b)).
+* R_j (w_j x l): the lever-arm velocity of the antenna (Groves 2013 Sec. 14.3.1, as in
+  measurements/gps.py: v_ant = v + C_b^n (w_ib^b x l^b)).
 * G_j = integral of g^n - (2 Omega_ie^n + omega_en^n) x v^n from t_0 to t_j (normal gravity
   at the GNSS position, Coriolis and transport rate from the GNSS velocities, trapezoidal).
-* v_0' and b: a velocity offset and a constant acceleration in the navigation frame -- the
-  unknown initial velocity and whatever of the IMU's accelerometer bias and tilt error is
-  linear over the window. They are eliminated by projecting both sequences onto the complement
-  of span{1, t - tbar} (weighted), after which the best C is the weighted orthogonal Procrustes
-  / Wahba solution (Markley 1988: SVD of B = sum w_j x_j y_j^T, C = U diag(1, 1, det U det V)
-  V^T), and J = min sum w_j |x_j - C y_j|^2, w_j = 1 / sigma_j^2 (the GNSS velocity sd).
+* v_0, the unknown initial velocity, and n_j the GNSS velocity noise, sd sigma_j (the sd the
+  filter gives the fix).
 
-What is left unmodelled is the IMU's error growth that is not linear over the window: the tilt
-drift of a gyro bias b_g (plus the earth rate, since the body rotation is taken from the gyros
-against inertial space while the NED frame turns with the earth) resolves gravity into a
-quadratic velocity error 1/2 (b_g + Omega_ie) g t^2 (Groves Sec. 5.7). The window half-width H
-is the largest with that term at most half the GNSS velocity sd (:func:`window_halfwidth_s`),
-between 2 GNSS intervals and 10 s.
+J = min over v_0, C, b of sum w_j |x_j - v_0 - C y_j(b)|^2 + |b / sd_b|^2 (w_j = 1 / sigma_j^2,
+x_j = v_j - G_j, y_j = S_j + R_j (w_j x l); sd_b the spec's turn-on plus in-run bias sd, the
+gyro's with the earth rate in quadrature: the gyros measure the rotation against inertial
+space, the NED frame turns with the earth, which to a 20-s window is a gyro bias of at most
+Omega_ie). v_0 is eliminated by removing the weighted mean, C is the weighted orthogonal
+Procrustes / Wahba solution (Markley 1988: SVD of B = sum w_j x_j y_j^T, C = U diag(1, 1,
+det U det V) V^T), b is found by Gauss-Newton steps (b_a enters linearly, b_g to first order,
+relinearised). Estimating the biases is what lets the window be long (H = 10 s): without them
+the tilt drift of a gyro bias, 1/2 b_g g t^2 (Groves Sec. 5.7), limits a consumer IMU to 2 s.
+What is left unmodelled -- scale factors, misalignment, the bias change within 20 s, the
+integration errors of a rate-sampled IMU in vibration -- shows as a window misfit (J / dof above
+1); the variance factor below takes it in.
 
 The test (a generalised likelihood ratio)
 -----------------------------------------
 Two hypotheses about sample k: H0, the sample is the IMU's reading of real motion (J0 from the
 log as it is), and H1, it is a fault whose true value is the interpolation of its neighbours
-(J1 with the sample replaced). Lambda = J0 - J1. The sample is replaced when Lambda > lambda and
-H1 itself fits (J1 within the chi-square bound of its 3 m - 9 degrees of freedom at 1e-6: a
-window the replacement does not make consistent holds some other fault, and the sample is kept).
+(J1 with the sample replaced). Lambda = J0 - J1, scaled by the window's variance factor
+s = max(1, J1 / dof) (dof = 3 m - 6; the stated GNSS sd is a floor: a window whose residuals
+show more noise, e.g. unmodelled IMU errors, needs a proportionally larger Lambda). The sample
+is replaced when Lambda / s > lambda AND the replacement is what the GNSS velocity asks for:
+along the sample's own deviation (sample = interpolation + alpha deviation, J(alpha) the
+parabola through alpha = 0, 1, 2: J2 with the deviation doubled), the GNSS-preferred alpha is
+within 3 (scaled) sigma of 0. A window whose misfit the replacement only reduces (the GNSS
+wants alpha = -3, an IMU error spread over the window) holds no single-sample fault.
 
 False-alarm probability. Let a be the whitened change that the replacement makes to the
-projected residual and r the whitened residual under H0 (to first order in the rotation, r and
-the replacement's effect live in the same linear space). Then Lambda = 2 r.a - |a|^2 and, with r
-~ N(0, I), r.a ~ N(0, |a|^2), so
+residual and r the whitened residual under H0 (to first order in the rotation and the biases,
+r and the replacement's effect live in the same linear space). Then Lambda = 2 r.a - |a|^2 and,
+with r ~ N(0, I), r.a ~ N(0, |a|^2), so
 
     P(Lambda > lambda | H0) = Q((lambda + |a|^2) / (2 |a|)) <= Q(sqrt(lambda))
 
@@ -61,11 +69,15 @@ the replacement's effect live in the same linear space). Then Lambda = 2 r.a - |
 can at most be one test, so with n = 3600 f tests per hour at sample rate f the union bound
 gives P(a false replacement in an hour) <= n Q(sqrt(lambda)); :func:`threshold` takes the
 lambda for a stated probability per hour (default 1e-3: one false replacement per 1000 h; at
-100 Hz lambda = 34.0, sqrt 5.83). Only the samples the screen flags are tested, so the figure is
-an upper bound. It holds as long as the GNSS velocity errors are no larger than the sd the
-filter is told and the IMU errors are within the window's budget: the real-log check of
-tests/test_imu_transients.py (and benchmarks/imu_transients.py) measures the whitened
-residuals and Lambda on the real logs.
+100 Hz lambda = 34.0, sqrt 5.83). The fit condition only removes replacements, and only the
+samples the robust screen flags are tested (6.6 per hour on the rtkexplorer drive), so the
+figure is an upper bound -- as long as the GNSS velocity errors are Gaussian with at most the
+variance-factor-scaled sd. On real vibration they are not quite: benchmarks/imu_transients.py
+measures the whitened residuals and Lambda on the real logs (and tests/test_imu_transients.py
+asserts what it found): on the drive the residuals are 0.3 of the stated sd with a light tail,
+but of the 200 samples the screen ranks highest (screen statistic 5-15 sigmas, in a few
+vibration episodes), 3 have Lambda / s above lambda and 1 passes the fit condition too: the
+screen at 12 sigmas is needed for the stated figure on such an IMU.
 """
 
 from __future__ import annotations
@@ -148,7 +160,7 @@ def bias_prior_sd(si):
 
 @njit(cache=True)
 def _rotvec_into(a0, a1, a2, E):  # pragma: no cover (compiled)
-    """E = exp([a x]) (Rodrigues; Groves Eq. 5.73 with the rotation vector a), in place."""
+    """E = exp([a x]) in place (Rodrigues' formula of the rotation vector a, Groves 2013 Sec. 2.2.3)."""
     th = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if th < 1e-300:
         s, c = 0.0, 0.0
@@ -194,7 +206,7 @@ def _integrate(t_end, dt, dth, dv, t_ep, lever, bg, ba):  # pragma: no cover (co
             j += 1
         if j >= m:
             break
-        # Savage 1998 Part 2 Eq. 22 (rotation compensation 1/2 alpha x upsilon)
+        # the rotation compensation 1/2 alpha x upsilon (Savage 1998 Part 2 Sec. 2)
         v[0] = u0 + 0.5 * (x1 * u2 - x2 * u1)
         v[1] = u1 + 0.5 * (x2 * u0 - x0 * u2)
         v[2] = u2 + 0.5 * (x0 * u1 - x1 * u0)
@@ -210,7 +222,7 @@ def _integrate(t_end, dt, dth, dv, t_ep, lever, bg, ba):  # pragma: no cover (co
 
 def _gravity_coriolis(gv: GnssVelocity, idx):
     """G_j (m, 3): integral of g^n - (2 Omega_ie^n + omega_en^n) x v^n from the first epoch
-    (Groves Eq. 5.54; trapezoidal over the GNSS velocities)."""
+    (Groves 2013 Sec. 5.4; trapezoidal over the GNSS velocities)."""
     t, v, lat, alt = gv.t[idx], gv.v[idx], gv.lat[idx], gv.alt[idx]
     wie = np.stack(earth.omega_ie_n(lat), axis=1)
     wen = np.stack([np.asarray(c, float) * np.ones_like(lat) for c in earth.omega_en_n(lat, alt, v[:, 0], v[:, 1])],

@@ -31,14 +31,17 @@ body whose attitude is C_b^n (I + [theta x]) and velocity v^n + C_b^n u):
 
 * truth: v^n += C_b^n u, position += C_b^n r (r = integral of u), quat_nb = quat_nb (x)
   q(theta); so the GPS fixes (position, antenna velocity) see the motion too;
-* IMU increments over (t_{k-1}, t_k]: dtheta += theta(t_k) - theta(t_{k-1}) (exact integral of
-  the perturbation rate), dv += u(t_k) - u(t_{k-1}) + (w x u - theta x f) h (the transport of u
-  by the body rate w and the ideal specific force f resolved through the perturbed attitude,
-  at the interval's midpoint).
+* IMU increments over (t_{k-1}, t_k], the perturbed body being C_b^n R(theta):
+  dv = R(theta)^T (dv_ideal + u(t_k) - u(t_{k-1}) + (w x u) h) (the kinematic acceleration of
+  C_b^n u is C_b^n (du/dt + w x u), and the specific force is resolved in the perturbed axes),
+  dtheta = R(theta)^T dtheta_ideal + theta(t_k) - theta(t_{k-1}), theta and u at the interval's
+  midpoint.
 
-Neglected (second order): theta x w (below 1e-4 rad/s at 0.1 rad/s body rate and 1e-3 rad),
-the change of C_b^n during one shock (0.6 deg over a 0.1-s shock in a 6-deg/s turn) and the
-earth-rate and transport terms of u (below 1e-4 m/s^2).
+Neglected: the right-Jacobian term 1/2 theta x d(theta)/dt of the body rate (zero for the
+single-axis shocks, below 1e-7 rad/s for the random part), the change of C_b^n during one shock
+in the velocity and position mapping (0.6 deg over a 0.1-s shock in a 6-deg/s turn) and the
+earth-rate and transport terms of u (below 1e-4 m/s^2). Measured: the ideal IMU's free-inertial
+solution follows the vibrating truth (tests/test_imu_transients.py).
 
 Randomness: only the generator passed in (``simulate.STREAMS["vibration"]``, a child of the
 scenario's SeedSequence of its own: enabling vibration does not shift the IMU, GPS, baro or
@@ -223,11 +226,22 @@ def apply_to_truth(truth, pert: Perturbation):
     q = np.array([attitude.quat_mult(a, b) for a, b in zip(truth.quat_nb, dq)])
     rpy = attitude.quat_to_euler_batch(q)
     h = float(truth.dt)
-    dth = truth.dtheta + np.diff(pert.theta, axis=0)
     w = truth.dtheta / h
     f = truth.dv / h
     um = 0.5 * (pert.u[1:] + pert.u[:-1])
     thm = 0.5 * (pert.theta[1:] + pert.theta[:-1])
-    dv = truth.dv + np.diff(pert.u, axis=0) + (np.cross(w, um) - np.cross(thm, f)) * h
+    # the body rate of C_b^n R(theta): R^T w + d(theta)/dt (the right-Jacobian term 1/2 theta x
+    # d(theta)/dt is zero for the single-axis shocks and below 1e-7 rad/s for the random part)
+    dth = _rotate_back(thm, truth.dtheta) + np.diff(pert.theta, axis=0)
+    dv = _rotate_back(thm, truth.dv + np.diff(pert.u, axis=0) + np.cross(w, um) * h)
     return dataclasses.replace(truth, lat=lat, lon=lon, alt=alt, vel_n=truth.vel_n + dvn, quat_nb=q, rpy=rpy,
                                dtheta=dth, dv=dv)
+
+
+def _rotate_back(theta, v):
+    """R(theta)^T v row by row, R = exp([theta x]) (Rodrigues' formula of the rotation vector,
+    Groves 2013 Sec. 2.2.3; R^T = R(-theta))."""
+    a = np.linalg.norm(theta, axis=1, keepdims=True)
+    k = np.divide(theta, a, out=np.zeros_like(theta), where=a > 0)
+    c, s = np.cos(a), np.sin(a)
+    return v * c - np.cross(k, v) * s + k * np.sum(k * v, axis=1, keepdims=True) * (1.0 - c)
