@@ -2,6 +2,7 @@
 screen's rate and the GNSS consistency statistic's distribution on real vibration.
 
     python benchmarks/imu_transients.py [SHARED_FOLDER]
+    python benchmarks/imu_transients.py --car [FOLDER]     # the simulated vibrating car, every preset
 
 For the rtkexplorer drive (the run file examples/rtkexplorer_drive0708.toml, loaded as
 ``irsfusion run`` loads it) and the rtkexplorer walk (imu_1730_sf.csv: Unix seconds, accel in g,
@@ -175,11 +176,91 @@ def statistics(lg, gv, cfg, n=200, seed=1):
     return out
 
 
+def car_inputs(grade, rate, folder, short=False):
+    """The car scenario (its road vibration on) with IMU preset ``grade`` at ``rate`` Hz, written
+    as recorded logs into ``folder`` and loaded as ``irsfusion run`` loads them: (sim, Inputs).
+    ``short``: 80 s (parked 20 s, away to 15 m/s, 30 s straight, the first 15-s turn)."""
+    import dataclasses
+
+    from irsfusion import recorded
+    from irsfusion.recorded.inputs import load_inputs
+    from irsfusion.recorded.runfile import load_runfile
+    from irsfusion.scenario import load_scenario
+    from irsfusion.simulate import simulate
+
+    root = Path(__file__).resolve().parents[1]
+    sc = load_scenario(root / "scenarios" / "car.toml")
+    s = sc.segments
+    segs = (dataclasses.replace(s[0], duration_s=20.0), s[1], s[2], s[3]) if short else s
+    spec = root / "models" / f"{grade}.toml"
+    sc = sc.replace(segments=segs, imu=dataclasses.replace(sc.imu, spec=str(spec), rate_hz=rate))
+    sim = simulate(sc)
+    folder = Path(folder)
+    recorded.write_sim_logs(sim, folder, kfgins=False)
+    tr = pd.read_csv(folder / "truth.csv").iloc[0]
+    init = "\n".join(f"{c} = {float(tr[c])!r}" for c in ("t_s", "lat_deg", "lon_deg", "alt_m", "roll_deg",
+                                                         "pitch_deg", "yaw_deg"))
+    (folder / "run.toml").write_text(f"""name = "car"
+[logs]
+imu = "imu.csv"
+gps = "gps.csv"
+[imu]
+spec = "{spec}"
+[gps]
+spec = "gps_sps"
+lever_arm_m = {list(sc.gps.lever_arm_m)}
+[initial]
+{init}
+vn_mps = 0.0
+ve_mps = 0.0
+vd_mps = 0.0
+""")
+    return sim, load_inputs(load_runfile(folder / "run.toml"), None)
+
+
+def car_table(folder, grades=("navigation", "tactical", "automotive", "consumer", "thesis", "ideal"),
+              rates=(10.0, 100.0, 200.0), n=20, seed=3):
+    """Per preset and rate on the whole 405-s vibrating car: samples replaced, transients kept,
+    and the detection rate of +1 m/s and +1 deg spikes at n random moving samples each."""
+    from irsfusion.recorded import imucheck
+
+    rows = []
+    for g in grades:
+        for r in rates:
+            sim, inp = car_inputs(g, r, Path(folder) / f"{g}_{int(r)}")
+            b, lg = inp.bridger, inp.whole
+            t, dt, dth, dv = lg.t, lg.dt, lg.dtheta, lg.dv
+            lam = b.lam
+            rng = np.random.default_rng(seed)
+            moving = np.flatnonzero((t > 130.0) & (t < t[-1] - 12.0))
+            caught = {}
+            for col, val in (("dv", 1.0), ("dth", math.radians(1.0))):
+                c = 0
+                for k in rng.choice(moving, n, replace=False):
+                    a_th, a_v = dth.copy(), dv.copy()
+                    (a_v if col == "dv" else a_th)[k, rng.integers(3)] += val
+                    v = imucheck.glrt(t, dt, a_th, a_v, int(k), 0.5 * (a_th[k - 1] + a_th[k + 1]),
+                                      0.5 * (a_v[k - 1] + a_v[k + 1]), b.gnss, b.cfg.lever_arm_m, b.cfg.window_s,
+                                      b.cfg.bias_sd)
+                    c += v.replace(lam)
+                caught[col] = c / n
+            k = b.transients_report()
+            rows.append({"imu": g, "rate_hz": r, "replaced": b.report()["outliers_gnss"] + b.report()["outliers_range"],
+                         "kept": k["count"], "kept_max_lambda": max([x for x in k["gnss_lambda"] if x is not None],
+                                                                     default=None),
+                         "accel_1mps_caught": caught["dv"], "gyro_1deg_caught": caught["dth"]})
+    return pd.DataFrame(rows)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from _repo import shared_folder
 
+    if argv and argv[0] == "--car":  # the simulated table: python benchmarks/imu_transients.py --car FOLDER
+        with pd.option_context("display.width", 200):
+            print(car_table(argv[1] if len(argv) > 1 else "/tmp/imu_transients_car").to_string(index=False))
+        return
     shared = Path(argv[0]) if argv else shared_folder()
     for name, get in (("rtkexplorer_drive0708", lambda: drive_inputs(shared)),
                       ("rtkexplorer_walk0827", lambda: walk_inputs(shared / "data" / "rtkexplorer_walk0827"))):

@@ -165,6 +165,7 @@ def clean(flight, tmp_path_factory):
 def test_clean_log_bridges_nothing(clean):
     """GIVEN the clean log WHEN run THEN nothing is bridged (the rules never trigger on clean
     data) and the aided errors stay within 3 sigma."""
+    assert clean.summary["input"]["imu"]["imu_transients_kept"]["count"] == 0
     b = clean.summary["input"]["imu"]["bridged"]
     assert b["gaps"] == b["outliers_gnss"] == b["outliers_range"] == b["spanned_increments"] == 0
     assert _within_3_sigma_after(clean, 10.0) < 3.0
@@ -210,12 +211,15 @@ def test_the_lost_motion_is_restored(flight, tmp_path):
 
 def test_bridging_is_independent_of_the_chunking(flight, tmp_path):
     """GIVEN a log with a gap and an outlier WHEN run whole and streamed in 997-row chunks THEN
-    the same rows are bridged and the free solutions agree exactly."""
+    the same rows are bridged (the outlier by the GNSS test, whose window is longer than a
+    chunk), the same transients kept, and the free solutions agree exactly."""
     df = _drop(pd.read_csv(flight / "imu.csv"), GAP_T, 0.1)
-    df.loc[8000, "dtheta_x_rad"] += math.radians(1.0)
+    df.loc[11990, "dtheta_x_rad"] += math.radians(1.0)  # t = 120 s: the climb, 20 s after the gap
     folder = _copy(flight, tmp_path / "g", df)
     r = [_run(folder, aided=False, chunksize=c) for c in (None, 997)]
     assert r[0].summary["input"]["imu"]["bridged"] == r[1].summary["input"]["imu"]["bridged"]
+    assert r[0].summary["input"]["imu"]["bridged"]["outliers_gnss"] == 1  # the GNSS test's 10-s window spans chunks
+    assert r[0].summary["input"]["imu"]["imu_transients_kept"] == r[1].summary["input"]["imu"]["imu_transients_kept"]
     pd.testing.assert_frame_equal(r[0].frames["free"], r[1].frames["free"], check_exact=True)
 
 
@@ -243,8 +247,9 @@ def test_gap_above_max_gap_is_refused(flight, tmp_path):
 @pytest.mark.parametrize("col,delta", [("dtheta_x_rad", math.radians(1.0)), ("dv_y_mps", 1.0)])
 def test_single_sample_outlier_detected_and_bridged(flight, clean, tmp_path, col, delta):
     """GIVEN one gyro sample +1 deg (a 100 deg/s spike) or one accelerometer sample +1 m/s WHEN run
-    THEN one MAD outlier is reported at its line, and the aided solution stays within 3 sigma
-    with no more rejections than the clean run's plus 2."""
+    THEN the screen flags it and the GNSS velocity contradicts it: one outlier replaced at its
+    line, and the aided solution stays within 3 sigma with no more rejections than the clean
+    run's plus 2."""
     df = pd.read_csv(flight / "imu.csv")
     row = int(np.searchsorted(df.t_s.to_numpy(), GAP_T))
     df.loc[row, col] += delta

@@ -16,15 +16,11 @@ import math
 import sys
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from _repo import repo_root, shared_folder
-from irsfusion import recorded
 from irsfusion.recorded import imucheck
 from irsfusion.recorded.imugaps import Bridger
-from irsfusion.recorded.inputs import load_inputs
-from irsfusion.recorded.runfile import load_runfile
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 
@@ -134,32 +130,7 @@ def test_threshold_is_the_union_bound():
 
 
 def _car(grade, rate, tmp_path_factory):
-    sc = load_scenario(repo_root() / "scenarios" / "car.toml")
-    s = sc.segments
-    sc = sc.replace(segments=(dataclasses.replace(s[0], duration_s=20.0), s[1], s[2], s[3]),
-                    imu=dataclasses.replace(sc.imu, spec=str(repo_root() / "models" / f"{grade}.toml"), rate_hz=rate))
-    sim = simulate(sc)
-    d = tmp_path_factory.mktemp(f"car_{grade}_{int(rate)}")
-    recorded.write_sim_logs(sim, d, kfgins=False)
-    tr = pd.read_csv(d / "truth.csv").iloc[0]
-    init = "\n".join(f"{c} = {float(tr[c])!r}" for c in ("t_s", "lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg",
-                                                         "yaw_deg"))
-    (d / "run.toml").write_text(f"""name = "car"
-[logs]
-imu = "imu.csv"
-gps = "gps.csv"
-[imu]
-spec = "{repo_root() / 'models' / f'{grade}.toml'}"
-[gps]
-spec = "gps_sps"
-lever_arm_m = {list(sc.gps.lever_arm_m)}
-[initial]
-{init}
-vn_mps = 0.0
-ve_mps = 0.0
-vd_mps = 0.0
-""")
-    return sim, load_inputs(load_runfile(d / "run.toml"), None)
+    return bench.car_inputs(grade, rate, tmp_path_factory.mktemp(f"car_{grade}_{int(rate)}"), short=True)
 
 
 @pytest.fixture(scope="module")

@@ -36,7 +36,7 @@ def test_named_streams_keep_their_seedsequence_children(seed):
     spawn(4)[3]: child i does not depend on the spawn count, so the names keep those numbers."""
     r = rng_streams(seed)
     for name, i in STREAMS.items():
-        for n in (i + 1, 4, 8):
+        for n in (i + 1, max(i + 1, 4), 8):  # any spawn count that has child i
             ref = np.random.default_rng(np.random.SeedSequence(seed).spawn(n)[i])
             assert np.array_equal(rng_streams(seed)[name].standard_normal(4), ref.standard_normal(4)), (name, n)
     draws = {name: g.standard_normal(8) for name, g in r.items()}

@@ -525,12 +525,14 @@ def test_recorded_run_summary_lists_dropped_and_repaired_input():
 
     s = {"kind": "run", "aided": {"resets": 2},
          "input": {"imu": {"dropped_nonfinite": 3, "first_nonfinite_line": 30001, "duplicates": 0,
-                           "bridged": {"gaps": 1, "outliers_range": 0, "outliers_mad": 2}},
+                           "bridged": {"gaps": 1, "outliers_range": 0, "outliers_gnss": 2},
+                           "imu_transients_kept": {"count": 5}},
                    "gps": {"implausible_sd": 1, "dropped_held": 4}}}
     got = {r["key"]: r["aided"] for r in input_rows(s)}
     assert got == {"input.imu.dropped_nonfinite": 3, "input.imu.first_nonfinite_line": 30001,
                    "input.imu.duplicates": 0, "input.imu.bridged.gaps": 1, "input.imu.bridged.outliers_range": 0,
-                   "input.imu.bridged.outliers_mad": 2, "input.gps.implausible_sd": 1, "input.gps.dropped_held": 4,
+                   "input.imu.bridged.outliers_gnss": 2, "input.imu.imu_transients_kept.count": 5,
+                   "input.gps.implausible_sd": 1, "input.gps.dropped_held": 4,
                    "aided.resets": 2}
     assert input_rows({**s, "kind": "compare"}) == []
 
