@@ -150,10 +150,13 @@ def _peak_slope(cycles):
 
 
 def _pulse_integral(s, cycles, T):
-    """Integral over time of the pulse (T times the integral over s), by cumulative sum on s."""
-    p, _ = _hann_pulse(s, cycles)
-    ds = np.diff(s, prepend=s[0])
-    return np.cumsum(p * ds) * T
+    """Integral over time of the pulse from its start, at the pulse times s (T times the integral
+    over s: trapezoidal on 4001 points of the pulse, interpolated; zero after the pulse, the
+    sine's odd symmetry about s = 1/2)."""
+    g = np.linspace(0.0, 1.0, 4001)
+    p, _ = _hann_pulse(g, cycles)
+    c = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(g))]) * T
+    return np.interp(s, g, c, left=0.0, right=c[-1])
 
 
 def perturbation(cfg: VibrationConfig, t, speed, rng: np.random.Generator) -> Perturbation:
@@ -198,6 +201,8 @@ def perturbation(cfg: VibrationConfig, t, speed, rng: np.random.Generator) -> Pe
             for tc in times:
                 s = (t - tc) / T
                 sel = (s >= -0.01) & (s <= 1.01)
+                if not sel.any():  # a shock between two samples of a low-rate grid: no sample sees it
+                    continue
                 ss = s[sel]
                 if acc > 0:  # velocity pulse V p(s): acceleration V p'(s) / T, peak acc
                     V = acc * T / _peak_slope(c_lin)
