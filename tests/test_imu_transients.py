@@ -21,6 +21,7 @@ import pytest
 from _repo import repo_root, shared_folder
 from irsfusion.recorded import imucheck
 from irsfusion.recorded.imugaps import Bridger
+from irsfusion.recorded.runfile import load_runfile
 from irsfusion.scenario import load_scenario
 from irsfusion.simulate import simulate
 
@@ -217,3 +218,28 @@ def test_vibration_has_its_own_random_stream():
     de = (on.gps.lon_deg - off.gps.lon_deg).to_numpy() * 111.0e3 * math.cos(math.radians(36.7))
     assert np.max(np.hypot(dn, de)) < 0.3
     assert not np.array_equal(on.imu.dv, off.imu.dv)
+
+
+def test_bad_keys_are_refused_naming_the_key(cars, tmp_path):
+    """A run file's [imu] outlier_pfa_per_h outside (0, 1) and a scenario's bad [vibration] level
+    are ConfigErrors naming the file and the key; a streamed simulation refuses [vibration] (its
+    spectrum is drawn for the whole flight at once)."""
+    from pathlib import Path
+
+    from irsfusion.config import ConfigError
+    from irsfusion.streamsim import run_streamed
+
+    _, inp = cars[("tactical", 100.0)]
+    folder = Path(inp.info["gps"]["file"]).parent
+    text = (folder / "run.toml").read_text().replace("[imu]\n", "[imu]\noutlier_pfa_per_h = 2.0\n")
+    for name in ("imu.csv", "gps.csv"):
+        (tmp_path / name).write_bytes((folder / name).read_bytes())
+    (tmp_path / "run.toml").write_text(text)
+    with pytest.raises(ConfigError, match=r"run\.toml.*outlier_pfa_per_h"):
+        load_runfile(tmp_path / "run.toml")
+    car = (repo_root() / "scenarios" / "car.toml").read_text()
+    (tmp_path / "car.toml").write_text(car.replace("accel_rms_mps2 = 0.5", "accel_rms_mps2 = -0.5"))
+    with pytest.raises(ConfigError, match=r"car\.toml.*vibration.*accel_rms_mps2"):
+        load_scenario(tmp_path / "car.toml")
+    with pytest.raises(ValueError, match=r"\[vibration\]"):
+        run_streamed(load_scenario(repo_root() / "scenarios" / "car.toml"))
