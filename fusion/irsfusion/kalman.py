@@ -83,3 +83,145 @@ def update_rows(x, P, z, R, H):
     if xn.shape != x.shape or Pn.shape != P.shape:  # guard against filterpy broadcasting
         raise RuntimeError(f"filterpy returned state {xn.shape} / covariance {Pn.shape}, expected {x.shape} / {P.shape}")
     return xn, Pn
+
+
+# ---- the compiled update of the built-in measurements --------------------------------------
+
+
+@njit(cache=True)
+def _inv_lu(S, m, out, lu, perm):
+    """out[:m, :m] = S[:m, :m]^-1 by LU with partial pivoting (what numpy.linalg.inv, the
+    inverse filterpy's update takes, does through LAPACK getrf/getri; Golub & Van Loan 4th ed.
+    Sec. 3.4), written out for the small S of one epoch (m <= 6 for the GPS epoch)."""
+    for i in range(m):
+        perm[i] = i
+        for j in range(m):
+            lu[i, j] = S[i, j]
+    for c in range(m):
+        p, big = c, abs(lu[c, c])
+        for r in range(c + 1, m):
+            if abs(lu[r, c]) > big:
+                p, big = r, abs(lu[r, c])
+        if p != c:
+            for j in range(m):
+                lu[c, j], lu[p, j] = lu[p, j], lu[c, j]
+            perm[c], perm[p] = perm[p], perm[c]
+        for r in range(c + 1, m):
+            f = lu[r, c] / lu[c, c]
+            lu[r, c] = f
+            for j in range(c + 1, m):
+                lu[r, j] -= f * lu[c, j]
+    for col in range(m):  # solve L U out[:, col] = e_perm
+        for i in range(m):
+            s = 1.0 if perm[i] == col else 0.0
+            for j in range(i):
+                s -= lu[i, j] * out[j, col]
+            out[i, col] = s
+        for i in range(m - 1, -1, -1):
+            s = out[i, col]
+            for j in range(i + 1, m):
+                s -= lu[i, j] * out[j, col]
+            out[i, col] = s / lu[i, i]
+
+
+@njit(cache=True)
+def joseph_update_into(x, P, z, R, H, m, xo, Po):
+    """The Kalman update of filterpy.kalman.update as kalman.update_rows calls it, compiled:
+    the same algebra (Joseph form; Brown & Hwang 4th ed. Sec. 4.2, Eq. 4.2.18; Bucy & Joseph
+    1968), step by step as filterpy takes it:
+
+        y = z - H x,  S = H P H^T + R,  K = P H^T S^-1,  x+ = x + K y,
+        P+ = (I - K H) P (I - K H)^T + K R K^T,
+
+    on the first m rows of z (>= m,), H (>= m, n) and R (>= m, >= m); x (n,), P (n, n) are
+    read only, the result goes to xo (n,) and Po (n, n). The products are associated for
+    small work: (I - K H) P = P - K (H P), and A (I - K H)^T + K R K^T = A - (A H^T - K R) K^T
+    (A = (I - K H) P), the upper triangle computed and mirrored (filterpy's result differs from
+    its transpose by round-off, which the caller's symmetrization removes); only the columns of
+    H with a nonzero entry enter the products with H (a GPS epoch's rows touch 6 to 12 states).
+    So the round-off differs from that of filterpy's BLAS calls, nothing else:
+    tests/test_fast_update.py checks 1e-12 relative on every built-in measurement."""
+    n = P.shape[0]
+    nzc = np.empty(n, np.int64)  # the columns of H with a nonzero entry
+    c = 0
+    for k in range(n):
+        for r in range(m):
+            if H[r, k] != 0.0:
+                nzc[c] = k
+                c += 1
+                break
+    pht = np.empty((n, m))  # P H^T
+    K = np.empty((n, m))
+    W = np.empty((n, m))  # K R, then A H^T - K R
+    HP = np.empty((m, n))
+    Kt = np.empty((m, n))
+    S = np.empty((m, m))
+    Si = np.empty((m, m))
+    lu = np.empty((m, m))
+    perm = np.empty(m, np.int64)
+    y = np.empty(m)
+    for r in range(m):  # y = z - H x;  H P (row by row)
+        hx = 0.0
+        for j in range(n):
+            HP[r, j] = 0.0
+        for a in range(c):
+            k = nzc[a]
+            h = H[r, k]
+            hx += h * x[k]
+            for j in range(n):
+                HP[r, j] += h * P[k, j]
+        y[r] = z[r] - hx
+    for i in range(n):  # P H^T
+        for r in range(m):
+            s = 0.0
+            for a in range(c):
+                k = nzc[a]
+                s += P[i, k] * H[r, k]
+            pht[i, r] = s
+    for r in range(m):  # S = (H P) H^T + R
+        for q in range(m):
+            s = 0.0
+            for a in range(c):
+                k = nzc[a]
+                s += HP[r, k] * H[q, k]
+            S[r, q] = s + R[r, q]
+    _inv_lu(S, m, Si, lu, perm)
+    for i in range(n):  # K = P H^T S^-1;  x+ = x + K y;  K R
+        dx = 0.0
+        for q in range(m):
+            s = 0.0
+            for r in range(m):
+                s += pht[i, r] * Si[r, q]
+            K[i, q] = s
+            Kt[q, i] = s
+            dx += s * y[q]
+        xo[i] = x[i] + dx
+        for q in range(m):
+            s = 0.0
+            for r in range(m):
+                s += K[i, r] * R[r, q]
+            W[i, q] = s
+    A = Po  # (I - K H) P = P - K (H P), then the result in place
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = P[i, j]
+        for q in range(m):
+            f = K[i, q]
+            for j in range(n):
+                A[i, j] -= f * HP[q, j]
+    for i in range(n):  # W = A H^T - K R
+        for r in range(m):
+            s = 0.0
+            for a in range(c):
+                k = nzc[a]
+                s += A[i, k] * H[r, k]
+            W[i, r] = s - W[i, r]
+    # P+ = A - W K^T, upper triangle (row i of A is read for row i of the result only), mirrored
+    for i in range(n):
+        for q in range(m):
+            f = W[i, q]
+            for j in range(i, n):
+                A[i, j] -= f * Kt[q, j]
+    for i in range(n):
+        for j in range(i):
+            A[i, j] = A[j, i]

@@ -368,8 +368,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     from . import errors, filtercore, kalman
     from .measurements import stacked
     from .measurements.base import Epoch, epoch_groups
-    from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, gps_step
-    from .measurements.recovery import Tracker, heading_check, recover
+    from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, fast_epochs, gps_run
+    from .measurements.recovery import HEADING_KEY, Tracker, heading_check, recover
     from .state import ALT, LAT, N_NAV_ERR, VD, VE, VN
 
     fp = setup.frame_parts  # the frame's kernel, feedback and measurement rows (navframe)
@@ -456,11 +456,11 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     if pos is not None:
         pdat, vdat, gpar = fast_data(pos, vel, needs_T, gate)
         g_rec = np.empty((2 * len(pos.rows), 10))  # t, block (0 pos, 1 vel), nis, accepted, y0..2, sd_y0..2
-    else:  # (gps_step's arguments, unused without GPS rows)
+    else:  # (gps_run's arguments, unused without GPS rows)
         pdat, vdat, gpar, g_rec = np.zeros((0, 7)), np.zeros((0, 6)), np.zeros(P_SIZE), np.zeros((0, 10))
     st_b, nis_b, yb_b, sb_b = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3))
     x0 = np.zeros(n)
-    lit, taut = tuple(li), tuple(tau)  # plain tuples: cheaper to dispatch (gps_step)
+    lit, taut = tuple(li), tuple(tau)  # plain tuples: cheaper to dispatch (gps_run)
     ig = 0
     ACCEPTED = stacked.ACCEPTED
     gps_quiet = tracker.quiet("gps_pos", "gps_vel")
@@ -498,8 +498,9 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
         jb_seen, nrej_seen = jb1, int(b_nrej[0])
         baro_open = not tracker.quiet("baro")
 
-    # the fast GPS epoch's feedback is deferred into the next compiled call (gps_step), or applied
+    # the fast GPS epoch's feedback is deferred into the next compiled call (gps_run), or applied
     # alone before any other epoch and at the end (flush_feedback): the same order of operations
+    xbuf, pbuf = np.zeros(n), np.zeros((n, n))  # gps_run's update (x, P+) and the feedback pending
     pend_x, pend_p, pend_row = x0, P, -1
 
     def flush_feedback():
@@ -509,26 +510,56 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                                             nees_p, ine)
             pend_row = -1
 
-    for kk, group in epoch_groups(models):
-        m0, j0 = group[0]
-        if m0 is pos and (len(group) == 1 or (len(group) == 2 and group[1][0] is vel and group[1][1] == j0)):
-            wv = len(group) == 2
-            tk = t[kk]
-            ep.t, ep.dt_prev = tk, dt[kk - 1]
-            # feedback of the last fast epoch + propagation to kk + this epoch's rows, one compiled call
-            ine, jb, ep.t_decay, kacc, ig, zc, hc, rc = gps_step(
-                pend_x, pend_p, pend_row, nees_p, ine, nav, P, est, prev, k, kk, dtheta, dv, dt, model, lit, taut, qc,
-                cov_steps, row0, final, work, acc, nav_out, sd_out, est_out, baro_t, jb, rec, tk, ep.t_decay, j0, wv,
-                pdat, vdat, gpar, T, st_b, nis_b, yb_b, sb_b, g_rec, ig)
+    groups, fast, f_end, fk, fj, fw = fast_epochs(models, pos, vel)
+    batch = record is None  # the smoother records each epoch's correction: one epoch a call then
+    hst = np.zeros(5)  # the heading test's running sums for gps_run (recovery.heading_check)
+    hdg_k = rcfg.heading_check_sigma if hdg_on else 0.0
+    gi, ng = 0, len(groups)
+    while gi < ng:
+        if fast[gi]:
+            # the run of GPS epochs gi .. f_end[gi] - 1 in one compiled call, up to the first that needs
+            # the gate-health step (gps_run): feedback, propagation, rows, gates and update
+            bt = batch and (not rec_on or (gps_quiet and not baro_open))
+            if pend_row >= 0:  # the pending feedback goes in through gps_run's buffers
+                if pend_x is not xbuf:
+                    xbuf[:] = pend_x
+                if pend_p is not pbuf:
+                    pbuf[:] = pend_p
+            if hdg_on:
+                h = tracker.s.get(HEADING_KEY)
+                hst[:] = (*h, 1.0) if h is not None else 0.0
+            i, handed, ine, jb, ep.t_decay, kacc, ig = gps_run(
+                xbuf, pbuf, pend_row, nees_p, ine, nav, P, est, prev, k, dtheta, dv, dt, model, lit, taut, qc,
+                cov_steps, row0, final, work, acc, nav_out, sd_out, est_out, baro_t, jb, rec, t, ep.t_decay, fk, fj,
+                fw, gi, f_end[gi] if bt else gi + 1, pdat, vdat, gpar, T, st_b, nis_b, yb_b, sb_b, g_rec, ig, bt,
+                rec_on, int(b_nrej[0]), hdg_k, iy, hst)
             pend_row = -1
+            if hdg_on and hst[4] > 0.5:
+                tracker.s[HEADING_KEY] = (float(hst[0]), float(hst[1]), float(hst[2]), int(hst[3]))
+            if i > gi:  # epochs gi .. i - 1 were quiet: their feedback pending, the last fix's time only
+                nees_idx.extend(fk[gi:i].tolist())
+                if rec_on:
+                    quiet_pos = t[fk[i - 1]]
+                    w = np.flatnonzero(fw[gi:i])
+                    if len(w):
+                        quiet_vel = (t[fk[gi + w[-1]]], int(fj[gi + w[-1]]))
+                pend_x, pend_p, pend_row = xbuf, pbuf, int(fk[i - 1])
+                k = int(fk[i - 1])
+                ep.t, ep.dt_prev = t[k], dt[k - 1]
+            if not handed:
+                gi = i
+                continue
+            # epoch i: updated, handed back for the gate-health step
+            kk, group = groups[i]
+            j0, wv = int(fj[i]), bool(fw[i])
             k = kk
+            ep.t, ep.dt_prev = t[kk], dt[kk - 1]
+            gi = i + 1
             if rec_on:
                 baro_health(jb)
-            x, Pn = x0, P
-            if kacc:
-                x, Pn = kalman.update_rows(x0, P, zc, rc, hc)
-                if hdg_on:
-                    heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
+            x, Pn = xbuf, pbuf
+            if kacc and hdg_on:
+                heading_check(tracker, rcfg, resets, ep.t, x, P[iy, iy], Pn, lay)
             if rec_on:
                 if gps_quiet and not baro_open and st_b[0] == ACCEPTED and (not wv or st_b[1] == ACCEPTED):
                     # no streak open (GPS or baro), all accepted: only the time of the last fix changes
@@ -539,9 +570,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
                 else:
                     flush_quiet()
                     baro_health(jb, True)
-                    if Pn is not P:
-                        P[:] = 0.5 * (Pn + Pn.T)
-                        Pn = P
+                    P[:] = 0.5 * (Pn + Pn.T)
+                    Pn = P
                     nblk = 2 if wv and st_b[1] != stacked.SKIPPED else 1
                     done = [(m, kalman.Innovation(yb_b[b].copy(), sb_b[b].copy(), float(nis_b[b]),
                                                   bool(st_b[b] == stacked.ACCEPTED))) for b, (m, _) in
@@ -554,6 +584,8 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
             nees_idx.append(kk)
             pend_x, pend_p, pend_row = x, Pn, kk
             continue
+        kk, group = groups[gi]
+        gi += 1
         flush_feedback()
         if kk > k:
             jb = run_to(k, kk, jb)

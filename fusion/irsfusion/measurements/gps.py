@@ -42,7 +42,7 @@ import numpy as np
 
 from numba import njit
 
-from .. import earth, errors, filtercore
+from .. import earth, errors, filtercore, kalman
 from ..attitude import quat_to_mat
 from ..columns import GPS_SD_COLUMNS, GPS_VEL_SD_COLUMNS
 from ..sensors import gps as gps_sensor
@@ -333,32 +333,125 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
 
 
 @njit(cache=True)
-def gps_step(fb_x, fb_pn, fb_row, nees_p, ine,
-             nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lit, taut, qc, cov_steps, row0, final, work, acc,
-             nav_out, sd_out, est_out, baro, jb, rec,
-             t, t_decay, j, with_vel, pdat, vdat, par, T, status, nis, yb, sb, g_rec, ig):
-    """One compiled call between two filterpy updates of the NED filter's GPS epochs: the
-    feedback of the previous epoch's update (when fb_row >= 0: filtercore.epoch_feedback of
-    fb_x, fb_pn at row fb_row), the propagation to this epoch's sample k1
-    (filtercore.propagate, with the baro fixes in between) and this epoch's stacked, gated rows
-    (:func:`gps_epoch_kernel`, fix j at time t); the arguments are those three calls'. The same
-    arithmetic in the same order as the three calls (their dispatch, about 6 us an epoch, once).
-    (numba optimizes the three again in this kernel's module: about 2 s of first compile,
-    measured; inlining them at numba's IR level instead costs as much in typing.)
+def gps_run(xb, pb, fb_row, nees_p, ine,
+            nav, P, est, prev, k0, dtheta, dv, dt, model, lit, taut, qc, cov_steps, row0, final, work, acc,
+            nav_out, sd_out, est_out, baro, jb, rec,
+            t_grid, t_decay, ek, ej, ewv, i0, i1, pdat, vdat, par, T, status, nis, yb, sb, g_rec, ig,
+            batch, strict, nrej_seen, hdg_k, iy, hst):
+    """The NED filter's GPS epochs i0 .. i1 - 1 of a chunk (sample ek[i], fix ej[i], with its
+    velocity fix when ewv[i]) in one compiled call, each epoch: the feedback of the previous
+    epoch's update (filtercore.epoch_feedback of xb, pb at row fb_row, when fb_row >= 0), the
+    propagation to its sample (filtercore.propagate, with the baro fixes in between), its
+    stacked, gated rows (:func:`gps_epoch_kernel`) and their Kalman update
+    (:func:`irsfusion.kalman.joseph_update_into`, filterpy's algebra; into xb, pb, zero and a
+    copy of P when no row was accepted). The arguments are those calls'.
+
+    An epoch is done here (quiet) when it needs nothing of the gate-health step
+    (:mod:`irsfusion.measurements.recovery`): with ``strict`` (the recovery on, no GPS or baro
+    rejection streak open) every block accepted and no baro fix rejected since the caller last
+    read the verdicts (``baro[8][0] == nrej_seen``); and, with ``hdg_k`` > 0, the heading
+    consistency test quiet: hst = (C, V, t0, n, present) its running sums
+    (recovery.heading_check: C += x[iy], V += P-[iy, iy] - P+[iy, iy], fired when C^2 > k^2 V),
+    advanced here for the quiet epochs. The first epoch that is not quiet -- or every epoch
+    when not ``batch`` -- is handed back after its update (xb, pb, the statuses) for the
+    caller's Python step; a quiet epoch's feedback is left pending for the next epoch's call
+    (or the caller's). The same arithmetic in the same order as the caller's per-epoch path.
     The layout and the time constants come as plain tuples (lit = tuple(LayoutIndex), taut =
     tuple(Taus)), rebuilt as the named tuples here: numba types a plain tuple of numbers in its
-    C dispatcher, a named tuple in Python (1.2 us less a call, measured). Returns (ine, jb,
-    t_decay, k, ig, z, H, R)."""
+    C dispatcher, a named tuple in Python (1.2 us less a call, measured).
+
+    Returns (i, handed, ine, jb, t_decay, k, ig): epochs i0 .. i - 1 quiet (the last one's
+    feedback pending: xb, pb at row ek[i - 1]); handed: epoch i was updated and is the caller's
+    (its feedback not yet applied, k its accepted rows); else i == i1."""
     li = LayoutIndex(*lit)
     tau = Taus(*taut)
-    if fb_row >= 0:
-        ine = filtercore.epoch_feedback(nav, est, fb_x, fb_pn, P, model, li, fb_row, nav_out, sd_out, est_out,
-                                        nees_p, ine)
-    jb = filtercore.propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0, final,
-                              work, acc, nav_out, sd_out, est_out, baro, jb, rec)
-    t_decay, k, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[k1 - 1], t, t_decay, j, with_vel, pdat, vdat,
-                                                  par, li, P, T, status, nis, yb, sb, g_rec, ig)
-    return ine, jb, t_decay, k, ig, zc, hc, rc
+    n = P.shape[0]
+    x0 = np.zeros(n)
+    nrej = baro[8]
+    kacc = 0
+    for i in range(i0, i1):
+        kk = ek[i]
+        if fb_row >= 0:
+            ine = filtercore.epoch_feedback(nav, est, xb, pb, P, model, li, fb_row, nav_out, sd_out, est_out,
+                                            nees_p, ine)
+            fb_row = -1
+        jb = filtercore.propagate(nav, P, est, prev, k0, kk, dtheta, dv, dt, model, li, tau, qc, cov_steps, row0,
+                                  final, work, acc, nav_out, sd_out, est_out, baro, jb, rec)
+        k0 = kk
+        t = t_grid[kk]
+        wv = ewv[i] != 0
+        t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[kk - 1], t, t_decay, ej[i], wv, pdat,
+                                                         vdat, par, li, P, T, status, nis, yb, sb, g_rec, ig)
+        if kacc > 0:
+            kalman.joseph_update_into(x0, P, zc, rc, hc, kacc, xb, pb)
+        else:
+            for a in range(n):
+                xb[a] = 0.0
+                for b in range(n):
+                    pb[a, b] = P[a, b]
+        quiet = batch
+        if quiet and strict:
+            quiet = nrej[0] == nrej_seen and status[0] == stacked.ACCEPTED and (not wv or status[1] == stacked.ACCEPTED)
+        if quiet and hdg_k > 0.0 and kacc > 0:
+            c0, v0, t0, n0 = (hst[0], hst[1], hst[2], hst[3]) if hst[4] > 0.5 else (0.0, 0.0, t, 0.0)
+            c = c0 + xb[iy]
+            v = v0 + (P[iy, iy] - pb[iy, iy])
+            if v > 0.0 and c * c > hdg_k * hdg_k * v:
+                quiet = False  # the test fires: the caller's heading_check acts
+            else:
+                hst[0], hst[1], hst[2], hst[3], hst[4] = c, v, t0, n0 + 1.0, 1.0
+        if not quiet:
+            return i, True, ine, jb, t_decay, kacc, ig
+        fb_row = kk
+    return i1, False, ine, jb, t_decay, kacc, ig
+
+
+def fast_epochs(models, pos, vel):
+    """The epochs of a chunk's measurement models (:func:`irsfusion.measurements.base.epoch_groups`)
+    with, for :func:`gps_run`, those that are one GPS fix of ``pos`` (with its velocity fix of
+    ``vel`` when present), the compiled GPS epoch: (groups, fast, end, k, j, wv), fast[g] whether
+    group g is one, end[g] the end of the run of fast groups that holds it, and k, j, wv the
+    group's sample, fix and whether it has the velocity fix (arrays over the groups). pos None
+    (no compiled GPS epoch in this frame): no group is fast."""
+    from .base import epoch_groups
+
+    if pos is not None and len(models) == (2 if vel is not None else 1) and models[0] is pos and \
+            (vel is None or models[1] is vel) and (vel is None or np.array_equal(vel.rows, pos.rows)) and \
+            np.all(np.diff(pos.rows) > 0):
+        # GPS alone, a fix per sample at most: every epoch is (pos j[, vel j]) (epoch_groups' order)
+        m = len(pos.rows)
+        pair = [(pos, 0), (vel, 0)] if vel is not None else [(pos, 0)]
+        groups = _LazyGroups(pos.rows, pair)
+        return (groups, np.ones(m, bool), np.full(m, m, np.int64), np.asarray(pos.rows, np.int64),
+                np.arange(m, dtype=np.int64), np.full(m, vel is not None))
+    groups = epoch_groups(models)
+    ng = len(groups)
+    fast = np.zeros(ng, bool)
+    k, j, wv = np.zeros(ng, np.int64), np.zeros(ng, np.int64), np.zeros(ng, bool)
+    if pos is not None:
+        for g, (kk, group) in enumerate(groups):
+            m0, j0 = group[0]
+            if m0 is pos and (len(group) == 1 or (len(group) == 2 and group[1][0] is vel and group[1][1] == j0)):
+                fast[g], k[g], j[g], wv[g] = True, kk, j0, len(group) == 2
+    end = np.arange(1, ng + 1, dtype=np.int64)
+    for g in range(ng - 2, -1, -1):
+        if fast[g] and fast[g + 1]:
+            end[g] = end[g + 1]
+    return groups, fast, end, k, j, wv
+
+
+class _LazyGroups:
+    """The epoch groups of GPS alone, (row, [(pos, j), (vel, j)]), built when one is read (the
+    compiled path reads only those it hands back)."""
+
+    def __init__(self, rows, pair):
+        self.rows, self.pair = rows, pair
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __getitem__(self, g):
+        return int(self.rows[g]), [(m, g) for m, _ in self.pair]
 
 
 def fast_data(pos, vel, psi, gate):
