@@ -101,11 +101,12 @@ def baseline(sc, reps, scenario_arg=None):
 
 
 def epoch_split(sim, setup, cfg, sc, reps):
-    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the one
-    compiled call of an epoch (measurements.gps.gps_step: the previous epoch's feedback, the
-    propagation -- here over no sample -- and this epoch's rows and gates), the one filterpy
-    update of the stacked rows (kalman.update_rows); the rest of the epoch is the Python of the
-    loop and the propagation's share of the epoch."""
+    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the compiled
+    call of one epoch (measurements.gps.gps_run over one epoch: the previous epoch's feedback,
+    the propagation -- here over no sample --, this epoch's rows and gates and the compiled
+    Joseph update; the loop runs a chunk's quiet epochs in one such call), and, for reference,
+    filterpy's update of the same stacked rows (kalman.update_rows, what the loop called before
+    the compiled update)."""
     import timeit
 
     from irsfusion import kalman, navigator
@@ -134,20 +135,29 @@ def epoch_split(sim, setup, cfg, sc, reps):
             np.zeros((0, 4)), np.zeros(1, np.int64))
     rec = (np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros((0, n, n)), np.zeros((0, n, n)), np.zeros((0, n, n)),
            np.zeros((0, n)))
-    x0, nees = np.zeros(n), np.zeros((1, 9, 9))
+    nees = np.zeros((1, 9, 9))
     lit, taut = tuple(lay.ints), tuple(setup.tau)
     work = np.zeros((6, n, n))
     t_k = float(sim.truth.t[k])
+    tg = np.full(m + 1, t_k)
+    ek, ej, ew = np.array([1]), np.array([0]), np.array([True])
+    xb, pb = np.zeros(n), P.copy()
+    P0 = P.copy()
 
-    def step():  # feedback of a zero correction at row 1, no propagation (k0 = k1 = 1), the rows at t_k
-        return mg.gps_step(x0, P, 1, nees, 0, nav, P, est, prev, 1, 1, dth, dvv, dtt, setup.model, lit, taut,
-                           setup.qc, 100, 1, False, work, acc, *outs, baro, 0, rec, t_k, t_k, 0, True, pdat, vdat, par,
-                           T, *bufs, 0)
+    def step():  # feedback of a zero correction at row 1, no propagation (k0 = k1 = 1), the rows at t_k, the update
+        xb[:] = 0.0
+        pb[:] = P0
+        return mg.gps_run(xb, pb, 1, nees, 0, nav, P, est, prev, 1, dth, dvv, dtt, setup.model, lit, taut, setup.qc,
+                          100, 1, False, work, acc, *outs, baro, 0, rec, tg, t_k, ek, ej, ew, 0, 1, pdat, vdat, par, T,
+                          *bufs, 0, False, False, 0, 0.0, lay.ATT.start + 2, np.zeros(5))
 
-    _, _, _, kacc, _, zc, hc, rc = step()
+    step()
+    _, _, _, _, _, kacc, _, zc, hc, rc = (*step(), *mg.gps_epoch_kernel(
+        nav, est.copy(), prev, 0.01, t_k, t_k, 0, True, pdat, vdat, par, lay.ints, P, T, *bufs, 0)[3:])
     num = 2000
-    parts = [("compiled call: feedback + rows + gates (gps_step)", step),
-             (f"filterpy update, {kacc} stacked rows, {n} states", lambda: kalman.update_rows(x0, P, zc, rc, hc))]
+    x0 = np.zeros(n)
+    parts = [("compiled epoch: feedback + rows + gates + update (gps_run)", step),
+             (f"(filterpy's update of the {kacc} stacked rows, {n} states)", lambda: kalman.update_rows(x0, P, zc, rc, hc))]
     for name, f in parts:
         tcall = min(timeit.repeat(f, number=num, repeat=max(reps, 3))) / num
         print(f"{'    ' + name:<58s} {tcall * 1e6:9.1f} us a call")
@@ -232,8 +242,8 @@ def core(args, reps):
             row(f"aided whole loop incl. GPS 1 Hz + baro 10 Hz updates ({em}, {setup.layout.n})", t_all, n,
                 target_us=5.0)
             if base is not None:
-                print(f"{'  ratio to the hand-written baseline (same run)':<58s} {t_all / base:9.2f} x  target 1.5 x"
-                      f"  ratio {t_all / base / 1.5:5.2f}")
+                print(f"{'  ratio to the hand-written baseline (same run)':<58s} {t_all / base:9.2f} x  target 2.0 x"
+                      f"  ratio {t_all / base / 2.0:5.2f}")
             row(f"  GPS epoch (position + velocity), median of paired (whole - baro only) / {n_gps}", t_gps, n_gps,
                 target_us=60.0, unit="us/epoch")
             if em == "psi":

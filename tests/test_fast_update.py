@@ -134,7 +134,7 @@ def test_compiled_update_equals_filterpy(flight, model, frame):
             idx = np.flatnonzero(H[0])
             xs, Ps = np.zeros(n), P.copy()
             ok, nis, y, s = filtercore.scalar_update(xs, Ps, idx, H[0, idx], float(z[0]), float(R[0, 0]), np.inf,
-                                                     np.empty(n))
+                                                     np.empty((2, n)))
             assert ok and s == pytest.approx(float(H[0] @ P @ H[0] + R[0, 0]), rel=1e-13)
             _assert_equal_update(np.zeros(n), P, z, R, H, xs, Ps)
 

@@ -170,7 +170,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     sd_aid = np.empty((len(out), N_NAV_ERR))
     hidx, hval = baro_m.row()
     xb = np.zeros(n)
-    avec = np.zeros(n)
+    avec = np.zeros((2, n))  # filtercore.scalar_update's scratch
     T = np.empty((n, n))
     needs_T = setup.error_model.needs_T
     ep = Epoch(0.0, np.zeros(N_NAV), np.zeros(n), np.zeros(6), tr.dt)

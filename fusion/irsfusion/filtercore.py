@@ -55,31 +55,36 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
     """Scalar measurement update with a sparse H row (H[idx] = val): innovation, NIS gate and
     Joseph-form covariance update P <- (I - K H) P (I - K H)^T + r K K^T, written for the
     high-rate baro where a call into filterpy (~30 us) would dominate the run. It is the same
-    algebra as filterpy.kalman.update, checked against it to round-off in tests/test_kalman.py.
-    a: (n,) scratch. Returns (accepted, nis, y, s)."""
+    algebra as filterpy.kalman.update, checked against it to 1e-12 in tests/test_fast_update.py.
+    a: (2, n) scratch (P H^T and the gain K, each division done once). Returns (accepted, nis,
+    y, s)."""
     n = x.shape[0]
+    pht = a[0]
+    K = a[1]
     for i in range(n):
         s_ = 0.0
         for j in range(idx.shape[0]):
             s_ += P[i, idx[j]] * val[j]
-        a[i] = s_  # a = P H^T
+        pht[i] = s_  # P H^T
     s = r
     hx = 0.0
     for j in range(idx.shape[0]):
-        s += val[j] * a[idx[j]]
+        s += val[j] * pht[idx[j]]
         hx += val[j] * x[idx[j]]
     y = z - hx
     nis = y * y / s
     if nis > threshold:
         return False, nis, y, s
-    # K = a / s;  Joseph: P - K a^T - a K^T + (H P H^T + r) K K^T
+    # K = P H^T / s;  Joseph: P - K (P H^T)^T - (P H^T) K^T + (H P H^T + r) K K^T
     for i in range(n):
-        x[i] += a[i] / s * y
+        K[i] = pht[i] / s
+        x[i] += K[i] * y
     for i in range(n):
-        ki = a[i] / s
+        ki = K[i]
+        ai = pht[i]
         for j in range(i, n):
-            kj = a[j] / s
-            v = P[i, j] - ki * a[j] - a[i] * kj + s * ki * kj
+            kj = K[j]
+            v = P[i, j] - ki * pht[j] - ai * kj + s * ki * kj
             P[i, j] = v
             P[j, i] = v
     return True, nis, y, s
@@ -118,7 +123,7 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     fed back by baro fix jb (zeros when rejected)."""
     n = lay.n
     F, GQ, Phi, Qd, tmp = work[0], work[1], work[2], work[3], work[4]
-    avec = work[5, 0]
+    avec = work[5, 2:4]  # scalar_update's scratch
     xb = work[5, 1]
     lat, lon, h, vn, ve, vd = nav[LAT], nav[LON], nav[ALT], nav[VN], nav[VE], nav[VD]
     q = (nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3])
@@ -194,7 +199,9 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
             if not ok:
                 baro_nrej[0] += 1
             if ok:
-                cur = np.array([lat, lon, h, vn, ve, vd, q[0], q[1], q[2], q[3]])
+                cur = work[5, 4]  # the nav state as a row (scratch: no allocation a fix)
+                cur[LAT], cur[LON], cur[ALT], cur[VN], cur[VE], cur[VD] = lat, lon, h, vn, ve, vd
+                cur[Q0], cur[Q0 + 1], cur[Q0 + 2], cur[Q0 + 3] = q[0], q[1], q[2], q[3]
                 new = errors.remove_error(cur, xb, model, lay)  # closed-loop feedback
                 lat, lon, h, vn, ve, vd = new[LAT], new[LON], new[ALT], new[VN], new[VE], new[VD]
                 q = (new[Q0], new[Q0 + 1], new[Q0 + 2], new[Q0 + 3])
@@ -252,7 +259,7 @@ def propagate_wander(nav, P, est, prev, k0, k1, dtheta, dv, dt, lay, tau, qc, co
     frame as a parameter would carry both mechanizations' state in one loop."""
     n = lay.n
     F, GQ, Phi, Qd, tmp = work[0], work[1], work[2], work[3], work[4]
-    avec = work[5, 0]
+    avec = work[5, 2:4]  # scalar_update's scratch
     xb = work[5, 1]
     c = (nav[0], nav[1], nav[2], nav[3], nav[4], nav[5], nav[6], nav[7], nav[8])  # C_e^w
     h, vn, ve, vd = nav[wander.HGT], nav[wander.VX], nav[wander.VY], nav[wander.VZ]  # v^w: x, y, down
