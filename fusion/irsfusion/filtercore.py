@@ -24,15 +24,28 @@ from .strapdown import step
 def _sandwich(P, Phi, Qd, tmp, n):
     """P <- Phi P Phi^T + Qd with plain loops (no BLAS dispatch on small matrices), skipping the
     zeros of Phi: the sensor-error rows of Phi are diagonal (sensor errors drive the navigation
-    errors, not the reverse), so about 60 % of its entries are zero."""
+    errors, not the reverse), so about 60-75 % of its entries are zero. The second product runs
+    over Phi's nonzeros in compressed rows, in the order of the columns (the same sums as a
+    dense loop skipping the zeros, without a branch per entry)."""
     errors.matmul_into(tmp, Phi, P, n)
+    rowptr = np.empty(n + 1, np.int64)
+    cols = np.empty(n * n, np.int64)
+    vals = np.empty(n * n)
+    nz = 0
+    for j in range(n):
+        rowptr[j] = nz
+        for k in range(n):
+            b = Phi[j, k]
+            if b != 0.0:
+                cols[nz] = k
+                vals[nz] = b
+                nz += 1
+    rowptr[n] = nz
     for i in range(n):
         for j in range(i, n):
             s = Qd[i, j]
-            for k in range(n):
-                b = Phi[j, k]
-                if b != 0.0:
-                    s += tmp[i, k] * b
+            for p in range(rowptr[j], rowptr[j + 1]):
+                s += tmp[i, cols[p]] * vals[p]
             P[i, j] = s
             P[j, i] = s
 
