@@ -101,12 +101,13 @@ def baseline(sc, reps, scenario_arg=None):
 
 
 def epoch_split(sim, setup, cfg, sc, reps):
-    """The parts of one GPS epoch, each timed on its own with the shapes of the run: the compiled
-    call of one epoch (measurements.gps.gps_run over one epoch: the previous epoch's feedback,
-    the propagation -- here over no sample --, this epoch's rows and gates and the compiled
-    Joseph update; the loop runs a chunk's quiet epochs in one such call), and, for reference,
-    filterpy's update of the same stacked rows (kalman.update_rows, what the loop called before
-    the compiled update)."""
+    """The parts of one GPS epoch, each timed on its own with the shapes of the run: one call of
+    the compiled epoch from Python (measurements.gps.gps_run over one epoch: the previous
+    epoch's feedback, the propagation -- here over no sample --, this epoch's rows and gates and
+    the compiled Joseph update; its dispatch from Python, most of the figure, is paid once per
+    chunk in the loop, which runs the quiet epochs inside one call: the GPS epoch row above is
+    the in-loop cost), and, for reference, filterpy's update of the same stacked rows
+    (kalman.update_rows, what the loop called before the compiled update)."""
     import timeit
 
     from irsfusion import kalman, navigator
@@ -156,7 +157,7 @@ def epoch_split(sim, setup, cfg, sc, reps):
         nav, est.copy(), prev, 0.01, t_k, t_k, 0, True, pdat, vdat, par, lay.ints, P, T, *bufs, 0)[3:])
     num = 2000
     x0 = np.zeros(n)
-    parts = [("compiled epoch: feedback + rows + gates + update (gps_run)", step),
+    parts = [("one gps_run call from Python (55 arguments' dispatch incl.)", step),
              (f"(filterpy's update of the {kacc} stacked rows, {n} states)", lambda: kalman.update_rows(x0, P, zc, rc, hc))]
     for name, f in parts:
         tcall = min(timeit.repeat(f, number=num, repeat=max(reps, 3))) / num
