@@ -73,10 +73,13 @@ def shared_folder():
 
 
 def baseline(sc, reps, scenario_arg=None):
-    """Wall time (median, compile excluded) of ../shared/perf/baseline.py W2b (a plain numba
-    15-state ESKF, GPS 1 Hz + baro 10 Hz, covariance every 1 s) on this scenario's simulated
-    hour, fed by ../shared/perf/make_traj.py from `irsfusion simulate`; None without shared/."""
-    import json
+    """The hand-written numba 15-state ESKF of ../shared/perf/baseline.py (W2b: GPS 1 Hz + baro
+    10 Hz, covariance every 1 s) on this scenario's simulated hour (fed by
+    ../shared/perf/make_traj.py from `irsfusion simulate`), loaded into this process: a function
+    running it once (its numba compile done here, without an on-disk cache: nothing is written
+    into shared/), or None without shared/. Timed alternately with the project's loop
+    (:func:`paired_ratio`)."""
+    import importlib.util
     import tempfile
 
     sh = shared_folder()
@@ -86,18 +89,42 @@ def baseline(sc, reps, scenario_arg=None):
     perf = sh / "perf"
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
-        (d / "data").mkdir()
         subprocess.run([sys.executable, "-m", "irsfusion", "simulate", scenario_arg or "algiers", "--out", str(d / "sim")],
                        check=True, capture_output=True)
-        dur = int(round(sc.duration_s))
-        subprocess.run([sys.executable, str(perf / "make_traj.py"), str(d / "sim"), str(d / "data" / f"traj_{dur}.npz")],
+        subprocess.run([sys.executable, str(perf / "make_traj.py"), str(d / "sim"), str(d / "traj.npz")],
                        check=True, capture_output=True)
-        every = int(round(sc.filter.cov_interval_s * sc.imu.rate_hz))
-        out = subprocess.run([sys.executable, str(perf / "baseline.py"), "W2b", "numba", str(dur), str(max(reps, 3)),
-                              str(every)], cwd=d, check=True, capture_output=True, text=True,
-                             env={**os.environ, "BASELINE_NUMBA_CACHE": "1"})
-    res = json.loads(out.stdout.split("RESULT", 1)[1])
-    return float(res["wall_s"])
+        with np.load(d / "traj.npz") as z:
+            traj = {k: z[k] for k in z.files}
+    spec = importlib.util.spec_from_file_location("irsfusion_bench_baseline", perf / "baseline.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from numba import njit
+
+    kern = njit(mod.ekf_loop)
+    every = int(round(sc.filter.cov_interval_s * sc.imu.rate_hz))
+    a = mod.w2_args(traj, every, True)
+    kern(a[0][:10], a[1][:10], *a[2:])  # compile
+
+    def run():
+        args = mod.w2_args(traj, every, True)  # fresh outputs each run, as baseline.py's own timing
+        t0 = time.perf_counter()
+        kern(*args)
+        return time.perf_counter() - t0
+
+    return run
+
+
+def paired_ratio(fn, base_run, reps):
+    """fn and the baseline run alternately reps times in this process: (median time of fn, median
+    time of the baseline, median of the reps ratios fn / baseline; each pair's two runs share the
+    machine's load of the moment)."""
+    ta, tb = [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ta.append(time.perf_counter() - t0)
+        tb.append(base_run())
+    return statistics.median(ta), statistics.median(tb), statistics.median([x / y for x, y in zip(ta, tb)])
 
 
 def epoch_split(sim, setup, cfg, sc, reps):
@@ -223,9 +250,12 @@ def core(args, reps):
     t_free = median_time(lambda: strapdown.run_free(nav0, th, dv, dt), reps)
     row("free-inertial mechanization (increments -> nav states)", t_free, n, target_us=0.3)
 
-    base = baseline(sc, reps, args.scenario)  # the hand-written numba 15-state ESKF on this same hour (../shared/perf)
-    if base is not None:
+    base_run = baseline(sc, reps, args.scenario)  # the hand-written numba 15-state ESKF on this same hour (../shared/perf)
+    if base_run is not None:
+        base = statistics.median([base_run() for _ in range(reps)])
         row("hand-written numba ESKF baseline (15 states, GPS 1 Hz + baro 10 Hz, P every 1 s)", base, n)
+        print(f"  (in this process; each ratio below: median of {2 * reps - 1} runs alternating with it; "
+              f"load average {os.getloadavg()[0]:.1f})")
     n_gps = len(sim.gps)
     for em in ("psi", "phi"):
         for sf in (False, True):
@@ -242,9 +272,11 @@ def core(args, reps):
                                   cfg.gps_velocity), 2 * reps - 1)
             row(f"aided whole loop incl. GPS 1 Hz + baro 10 Hz updates ({em}, {setup.layout.n})", t_all, n,
                 target_us=5.0)
-            if base is not None:
-                print(f"{'  ratio to the hand-written baseline (same run)':<58s} {t_all / base:9.2f} x  target 2.0 x"
-                      f"  ratio {t_all / base / 2.0:5.2f}")
+            if base_run is not None:
+                _, t_b, r = paired_ratio(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro,
+                                                           sc.gps.lever_arm_m, cfg.gps_velocity), base_run, 2 * reps - 1)
+                print(f"{'  ratio to the hand-written baseline (alternating, same process)':<58s} {r:9.2f} x  "
+                      f"target 2.0 x  ratio {r / 2.0:5.2f}  (baseline {t_b:.3f} s)")
             row(f"  GPS epoch (position + velocity), median of paired (whole - baro only) / {n_gps}", t_gps, n_gps,
                 target_us=60.0, unit="us/epoch")
             if em == "psi":
