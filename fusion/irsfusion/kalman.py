@@ -4,6 +4,10 @@ filterpy's functional ``filterpy.kalman.update`` (Joseph form) does the algebra;
 checks every shape first (filterpy 2.0.0's ``KalmanFilter.update(z, H=H)`` with a 1-D ``z``
 silently broadcasts a 15-vector state to 15x3 -- the class is not used here), computes the
 innovation and its covariance for gating and NIS, and returns new arrays (no hidden state).
+filterpy is the update of the generic measurement path (:func:`correct`) and the reference of
+the compiled one (:func:`joseph_update_into`, its algebra step by step), which the built-in NED
+GPS epoch uses (:func:`irsfusion.measurements.gps.gps_run`; equal to filterpy's to 1e-12,
+``tests/test_fast_update.py``).
 """
 
 from __future__ import annotations
@@ -75,10 +79,10 @@ def correct(x, P, z, R, H):
 
 
 def update_rows(x, P, z, R, H):
-    """The one filterpy update of a stacked epoch (:mod:`irsfusion.measurements.stacked`) on
-    arrays built by the compiled kernels (float64, the shapes of :func:`_check`, checked by the
-    kernels' construction). Returns (x_new, P_new) with P_new not yet symmetrized (the caller's
-    compiled feedback does it: :func:`irsfusion.filtercore.epoch_feedback`)."""
+    """filterpy's update of a stacked epoch (:mod:`irsfusion.measurements.stacked`) on arrays
+    built by the compiled kernels (float64, the shapes of :func:`_check`, checked by the
+    kernels' construction): the reference of :func:`joseph_update_into`. Returns (x_new, P_new)
+    with P_new not yet symmetrized (:func:`irsfusion.filtercore.epoch_feedback` does it)."""
     xn, Pn = _filterpy_update(x, P, z, R, H)
     if xn.shape != x.shape or Pn.shape != P.shape:  # guard against filterpy broadcasting
         raise RuntimeError(f"filterpy returned state {xn.shape} / covariance {Pn.shape}, expected {x.shape} / {P.shape}")
