@@ -60,12 +60,21 @@ def variants(rf, mounting=False):
                 yield name + "+mount", dataclasses.replace(rf, filter=f)
 
 
-def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summaries=None):
+def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summaries=None, imu_spec=None, gps_spec=None):
     """[(variant, outage_stats rows, outage_summary, smoothed_outage_stats rows or None)] of the
     protocol; names: the variants to run; smooth: also the RTS-smoothed solution; mounting: also
     the NHC variants with the boresight states; summaries: a dict that receives each variant's
-    summary.json."""
+    summary.json; imu_spec / gps_spec: spec files replacing the run file's (e.g. the tuned ones of
+    ``irsfusion tune``)."""
     rf = recorded.load_runfile(runfile)
+    if imu_spec is not None:
+        from irsfusion.sensors.imu import load_imu_spec
+
+        rf = dataclasses.replace(rf, imu_spec=load_imu_spec(str(imu_spec), None, "--imu-spec"))
+    if gps_spec is not None:
+        from irsfusion.sensors.gps import load_gps_spec
+
+        rf = dataclasses.replace(rf, gps_spec=load_gps_spec(str(gps_spec), None, "--gps-spec"))
     gps = pd.read_csv(rf.gps_path, usecols=["t"])
     wins = outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
     t0 = recorded.run_logs(rf, aided=False).summary["initial"]["t_s"]
@@ -109,9 +118,12 @@ def main(argv=None):
     ap.add_argument("--csv", type=Path, help="write the per-outage errors here")
     ap.add_argument("--smooth", action="store_true", help="also score the RTS-smoothed solution")
     ap.add_argument("--mounting", action="store_true", help="also the NHC variants with the boresight states")
+    ap.add_argument("--imu-spec", type=Path, help="IMU spec file replacing the run file's (e.g. tuned/imu_tuned.toml)")
+    ap.add_argument("--gps-spec", type=Path, help="GPS spec file replacing the run file's (e.g. tuned/gps_tuned.toml)")
     args = ap.parse_args(argv)
     summaries = {}
-    res = run_protocol(smooth=args.smooth, mounting=args.mounting, summaries=summaries)
+    res = run_protocol(smooth=args.smooth, mounting=args.mounting, summaries=summaries, imu_spec=args.imu_spec,
+                       gps_spec=args.gps_spec)
     rows = []
     print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}" +
           ("   output rows, end: forward | smoothed; largest inside, mean / max: forward | smoothed (m)"

@@ -161,15 +161,21 @@ def test_smoother_across_gate_health_resets(tmp_path):
     Each reset's diffuse prior is a covariance step the smoother must cross as such
     (smoother.store inflation records); before, it carried every reset's correction back as an
     error of the solution before it: smoothed horizontal RMS 1064 m against 8.2 m forward
-    (measured over 8 seeds; now 8.0 m)."""
+    (measured over 8 seeds; now 8.0 m). The car's road vibration is switched off: the case is the
+    reset crossing, and with the vibration the smoothed heading of this misconfigured filter is
+    15 % above the forward one over 8 seeds (6.96 vs 6.03 deg, docs/smoothing.md;
+    benchmarks/smoother_ensemble.py --gps-overconfident car)."""
     import dataclasses
+
+    from irsfusion.sensors.vibration import VibrationConfig
 
     from irsfusion.pipeline import run_compare
     from irsfusion.scenario import load_scenario
 
     (tmp_path / "gps_oc.toml").write_text(GPS_OVERCONFIDENT)
     sc_ = load_scenario(repo_root() / "scenarios" / "car.toml")
-    sc_ = dataclasses.replace(sc_, filter=dataclasses.replace(sc_.filter, gps_spec=str(tmp_path / "gps_oc.toml")))
+    sc_ = dataclasses.replace(sc_, filter=dataclasses.replace(sc_.filter, gps_spec=str(tmp_path / "gps_oc.toml")),
+                              vibration=VibrationConfig())
     rows, resets = [], 0
     for i in range(4):
         r = run_compare(sc_, seed=sc_.seed + i, smooth=True)

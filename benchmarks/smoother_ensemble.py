@@ -1,0 +1,69 @@
+"""Forward vs RTS-smoothed over seeds (docs/smoothing.md, "never worse than forward"): for each
+scenario, N seeded `compare --smooth` runs and the ensemble RMS (the RMS over the runs of each
+run's RMS) of the horizontal, vertical and heading errors, forward and smoothed, with the count of
+runs where the smoothed one is worse.
+
+    python benchmarks/smoother_ensemble.py --seeds 8 short car taxi
+    python benchmarks/smoother_ensemble.py --seeds 8 --gps-overconfident car   # the reset case
+
+``--gps-overconfident``: the filter believes its GPS 4 x better than it is (gps_sps with every
+sigma / 4, tests/test_smoother_consistency.py): the gate rejects the fixes and the gate-health
+recovery resets tens of times a run. ``--no-vibration`` switches a scenario's [vibration] off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenarios", nargs="+")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--gps-overconfident", action="store_true")
+    ap.add_argument("--no-vibration", action="store_true")
+    args = ap.parse_args(argv)
+
+    from irsfusion.pipeline import run_compare
+    from irsfusion.scenario import load_scenario
+    from irsfusion.sensors.vibration import VibrationConfig
+
+    tmp = Path(tempfile.mkdtemp(prefix="irsfusion-smoother-ensemble-"))
+    for name in args.scenarios:
+        sc = load_scenario(name)
+        if args.no_vibration:
+            sc = dataclasses.replace(sc, vibration=VibrationConfig())
+        if args.gps_overconfident:
+            from test_smoother_consistency import GPS_OVERCONFIDENT
+
+            (tmp / "gps_oc.toml").write_text(GPS_OVERCONFIDENT)
+            sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, gps_spec=str(tmp / "gps_oc.toml")))
+        acc, resets, t0 = {}, 0, time.perf_counter()
+        for i in range(args.seeds):
+            r = run_compare(sc, seed=sc.seed + i, smooth=True)
+            c = r.summary["components"]
+            resets += r.summary["aided"].get("resets", 0)
+            for run in ("aided", "smoothed"):
+                for k in ("horizontal_m", "vertical_m", "yaw_deg"):
+                    acc.setdefault((run, k), []).append(c[run][k]["rms"])
+        print(f"{name}: {args.seeds} seeds from {sc.seed}, {resets / args.seeds:.1f} resets a run, "
+              f"{time.perf_counter() - t0:.1f} s")
+        for k in ("horizontal_m", "vertical_m", "yaw_deg"):
+            f, s = np.array(acc[("aided", k)]), np.array(acc[("smoothed", k)])
+            print(f"  {k:13s} ensemble RMS forward {math.sqrt((f ** 2).mean()):9.4f}  smoothed "
+                  f"{math.sqrt((s ** 2).mean()):9.4f}  runs smoothed worse {(s > f).sum()}/{len(f)}")
+
+
+if __name__ == "__main__":
+    main()
