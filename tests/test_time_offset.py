@@ -5,6 +5,7 @@ against the nonlinear measurement of a fix tagged late, and a simulated car whos
 GIVEN a navigation state and a late fix, or the simulated car, WHEN the GPS rows are formed with
 the estimated lag, THEN the figures below hold."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -71,7 +72,10 @@ def test_rows_match_a_late_fix(est_lag):
 @pytest.fixture(scope="module")
 def car(tmp_path_factory):
     """scenarios/car.toml as recorded logs (examples/car_odometer.py's run file, GPS only), the
-    GPS tags on time and 50 ms late, each run with the lag state (prior 0, sd 0.1 s) and without."""
+    GPS tags on time and 50 ms late, each run with the lag state (prior 0, sd 0.1 s) and without.
+    The car's road vibration is off: the state's velocity row takes H = a^n from the last IMU
+    interval, which a 3-50 Hz vibration dominates, and with it the 50-ms lag reads 26 ms (sd 6 ms;
+    docs/recorded-logs.md, "GPS time-tag lag as a state")."""
     import sys
 
     from _repo import repo_root
@@ -85,7 +89,10 @@ def car(tmp_path_factory):
     import car_odometer as co
 
     folder = tmp_path_factory.mktemp("car_lag")
-    write_sim_logs(simulate(load_scenario("car")), folder, kfgins=False)
+    from irsfusion.sensors.vibration import VibrationConfig
+
+    sc = load_scenario("car")
+    write_sim_logs(simulate(dataclasses.replace(sc, vibration=VibrationConfig())), folder, kfgins=False)
     g = pd.read_csv(folder / "gps.csv")
     runs = {}
     for name, lag, on in (("on_time", 0.0, True), ("late", LAG_S, True), ("late_no_state", LAG_S, False),

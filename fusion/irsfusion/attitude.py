@@ -77,6 +77,30 @@ def quat_rotate(q, x, y, z):
 
 
 @njit(cache=True)
+def rotvec_to_mat_into(x, y, z, out):
+    """out = exp([v x]) in place for the rotation vector v = (x, y, z), s = |v|: Rodrigues'
+    I + sin(s)/s [v x] + (1 - cos s)/s^2 [v x]^2 (Titterton & Weston Sec. 11.2.1), the series
+    below s^2 = 1e-8."""
+    s2 = x * x + y * y + z * z
+    if s2 < 1e-8:
+        a = 1.0 - s2 / 6.0 + s2 * s2 / 120.0
+        b = 0.5 - s2 / 24.0 + s2 * s2 / 720.0
+    else:
+        s = math.sqrt(s2)
+        a = math.sin(s) / s
+        b = (1.0 - math.cos(s)) / s2
+    out[0, 0] = 1.0 - b * (y * y + z * z)
+    out[1, 1] = 1.0 - b * (x * x + z * z)
+    out[2, 2] = 1.0 - b * (x * x + y * y)
+    out[0, 1] = -a * z + b * x * y
+    out[1, 0] = a * z + b * x * y
+    out[0, 2] = a * y + b * x * z
+    out[2, 0] = -a * y + b * x * z
+    out[1, 2] = -a * x + b * y * z
+    out[2, 1] = a * x + b * y * z
+
+
+@njit(cache=True)
 def quat_to_mat(q):
     """Direction cosine matrix of a unit quaternion (Titterton & Weston Eq. 3.63)."""
     w, x, y, z = q[0], q[1], q[2], q[3]

@@ -33,7 +33,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .attitude import euler_to_quat, mat_to_quat, quat_mult, quat_normalize, quat_to_euler, quat_to_mat, rotvec_to_quat
+from .attitude import (euler_to_quat, mat_to_quat, quat_mult, quat_normalize, quat_to_euler, quat_to_mat,
+                       rotvec_to_mat_into as _rodrigues, rotvec_to_quat)
 
 METHODS = ("quaternion", "dcm", "dcm_first", "euler")
 
@@ -46,29 +47,6 @@ def _rotvec(dth, k, coning):
         a, b, c = dth[k - 1, 0], dth[k - 1, 1], dth[k - 1, 2]
         return x + (b * z - c * y) / 12.0, y + (c * x - a * z) / 12.0, z + (a * y - b * x) / 12.0
     return x, y, z
-
-
-@njit(cache=True)
-def _rodrigues(x, y, z, out):
-    """exp([v x]) = I + sin(s)/s [v x] + (1 - cos s)/s^2 [v x]^2 (Titterton & Weston Sec. 11.2.1),
-    series below s^2 = 1e-8."""
-    s2 = x * x + y * y + z * z
-    if s2 < 1e-8:
-        a = 1.0 - s2 / 6.0 + s2 * s2 / 120.0
-        b = 0.5 - s2 / 24.0 + s2 * s2 / 720.0
-    else:
-        s = math.sqrt(s2)
-        a = math.sin(s) / s
-        b = (1.0 - math.cos(s)) / s2
-    out[0, 0] = 1.0 - b * (y * y + z * z)
-    out[1, 1] = 1.0 - b * (x * x + z * z)
-    out[2, 2] = 1.0 - b * (x * x + y * y)
-    out[0, 1] = -a * z + b * x * y
-    out[1, 0] = a * z + b * x * y
-    out[0, 2] = a * y + b * x * z
-    out[2, 0] = -a * y + b * x * z
-    out[1, 2] = -a * x + b * y * z
-    out[2, 1] = a * x + b * y * z
 
 
 @njit(cache=True)

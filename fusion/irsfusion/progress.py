@@ -77,12 +77,14 @@ class CompileHeartbeat:
         finally:
             ev.unregister("numba:compile", self._listener)
 
-    def start(self) -> "CompileHeartbeat":
+    def start(self, force: bool = False) -> "CompileHeartbeat":
+        """Listen and start the thread, unless another heartbeat runs in the process (``force``:
+        start anyway, for the tests)."""
         import threading
 
         from numba.core import event as ev
 
-        if any(t.name == HEARTBEAT_THREAD and t.is_alive() for t in threading.enumerate()):
+        if not force and any(t.name == HEARTBEAT_THREAD and t.is_alive() for t in threading.enumerate()):
             return self
         hb = self
 

@@ -89,6 +89,7 @@ import numpy as np
 from numba import njit
 
 from .. import earth
+from ..attitude import rotvec_to_mat_into
 
 __all__ = ["GnssVelocity", "gnss_velocity", "threshold", "window_halfwidth_s", "bias_prior_sd", "glrt", "window_fit", "whitened_residuals",
            "DEFAULT_PFA_PER_H", "MAX_WINDOW_S"]
@@ -159,25 +160,6 @@ def bias_prior_sd(si):
 
 
 @njit(cache=True)
-def _rotvec_into(a0, a1, a2, E):  # pragma: no cover (compiled)
-    """E = exp([a x]) in place (Rodrigues' formula of the rotation vector a, Groves 2013 Sec. 2.2.3)."""
-    th = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-    if th < 1e-300:
-        s, c = 0.0, 0.0
-    else:
-        s, c = math.sin(th) / th, (1.0 - math.cos(th)) / (th * th)
-    E[0, 0] = 1.0 - c * (a1 * a1 + a2 * a2)
-    E[1, 1] = 1.0 - c * (a0 * a0 + a2 * a2)
-    E[2, 2] = 1.0 - c * (a0 * a0 + a1 * a1)
-    E[0, 1] = -s * a2 + c * a0 * a1
-    E[1, 0] = s * a2 + c * a0 * a1
-    E[0, 2] = s * a1 + c * a0 * a2
-    E[2, 0] = -s * a1 + c * a0 * a2
-    E[1, 2] = -s * a0 + c * a1 * a2
-    E[2, 1] = s * a0 + c * a1 * a2
-
-
-@njit(cache=True)
 def _integrate(t_end, dt, dth, dv, t_ep, lever, bg, ba):  # pragma: no cover (compiled)
     """y_j = S(t_j) + R(t_j) (w_j x l) for the epochs t_ep (sorted, inside the rows' span): the
     specific-force integral in the body axes at the first row's start (module docstring), the
@@ -212,7 +194,7 @@ def _integrate(t_end, dt, dth, dv, t_ep, lever, bg, ba):  # pragma: no cover (co
         v[2] = u2 + 0.5 * (x0 * u1 - x1 * u0)
         for i in range(3):
             S[i] += R[i, 0] * v[0] + R[i, 1] * v[1] + R[i, 2] * v[2]
-        _rotvec_into(x0, x1, x2, E)
+        rotvec_to_mat_into(x0, x1, x2, E)  # Rodrigues (attitude.py)
         for i in range(3):
             for k in range(3):
                 Rn[i, k] = R[i, 0] * E[0, k] + R[i, 1] * E[1, k] + R[i, 2] * E[2, k]
