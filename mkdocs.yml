@@ -42,6 +42,7 @@ nav:
       - Free-inertial vs aided: tutorials/01_free_vs_aided.md
       - Monte Carlo consistency: tutorials/02_monte_carlo.md
       - A recorded log: tutorials/03_recorded_log.md
+      - Driving the filter yourself: tutorials/04_stepped_filter.md
   - How-to:
       - Scenario files: scenarios.md
       - Sensor specification files: specs.md
