@@ -438,7 +438,7 @@ ROWS = [
     Row("km/h odometer: a note, not only rejection counts", car_run_row(lambda v: 3.6 * v), 0,
         ("odometer.csv: column 'speed_mps' is 3.", "x the GPS ground speed", "km/h labelled m/s"), True),
     Row("`run` prints a NEES line", demo_run_row(), 0,
-        ("aided: mean NEES ", "(9 states, 95 % band ", "% of position errors within 3 sigma"), True),
+        ("aided: mean NEES ", "(9 states; ", "% of the GPS epochs inside the per-epoch 95 % band", "% of position errors within 3 sigma"), True),
     Row("a 1e12-s scenario refused by the memory estimate before allocating",
         scenario_row("compare", lambda: re.sub(r"(?m)^outages = .*\n", "", TINY.split("[[segment]]")[0])
                      + '[[segment]]\nkind = "hold"\nduration_s = 1e12\n'), 2,

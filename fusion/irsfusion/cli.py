@@ -462,9 +462,16 @@ def cmd_run(args):
               f"{gi['implausible_sd_first_t_s'][0]:.6g}")
     if s.get("aided") is not None:
         a = s["aided"]
-        if a.get("nees_mean") is not None and len(a.get("nees_bounds95") or ()) == 2:  # with a truth log (issue 27)
-            print(f"aided: mean NEES {a['nees_mean']:.2f} ({a['nees_dof']} states, 95 % band {a['nees_bounds95'][0]:.2f}-"
-                  f"{a['nees_bounds95'][1]:.2f}), {100 * a['frac_within_3sigma']:.1f} % of position errors within 3 sigma")
+        health = res.frames.get("filter_health") if hasattr(res.frames, "get") else None
+        b = None
+        if a.get("nees_mean") is not None and health is not None and "nees" in health:  # with a truth log (issue 27)
+            from .evaluation import nees_in_epoch_band
+
+            b = nees_in_epoch_band(health["nees"].to_numpy(), a.get("nees_dof", 9))
+        if b is not None:  # one run's epochs are correlated: no band of their mean (as compare; report.tables)
+            print(f"aided: mean NEES {a['nees_mean']:.2f} ({b['dof']} states; {100 * b['inside']:.1f} % of the GPS epochs "
+                  f"inside the per-epoch 95 % band), {100 * a['frac_within_3sigma']:.1f} % of position errors within "
+                  "3 sigma")
         else:
             print("aided: NEES not evaluated (it needs [logs] truth and GPS fixes)")
         print(health_line(a, s))
