@@ -60,9 +60,11 @@ from .api import (Result, aided, compare, free_inertial, load_scenario, monte_ca
                   report_pdf, run_logs, simulate_scenario, tune)
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
-           "run_logs", "simulate_scenario", "tune", "AidedFilter", "plot_error", "plot_nees", "__version__"]
+           "run_logs", "simulate_scenario", "tune", "AidedFilter", "plot_error", "plot_nees", "UserMeasurement",
+           "NavView", "__version__"]
 
-_LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots"}
+_LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots",
+         "UserMeasurement": "measurements.user", "NavView": "measurements.user"}
 
 
 def __getattr__(name):  # the names whose modules import numpy / matplotlib: loaded on first use

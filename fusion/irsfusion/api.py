@@ -409,7 +409,7 @@ def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz
 @_api
 def aided(source=None, seed: int | None = None, imu=None, error_model: str | None = None,
           output_rate_hz: float = 10.0, *, frame: str | None = None, smooth: bool = False, gps_outages=None,
-          quiet: bool = False, progress=None) -> Result:
+          quiet: bool = False, progress=None, measurements=None) -> Result:
     """The GPS/baro-aided error-state filter on a simulation (or a fresh one of a scenario).
     Tables ``aided`` (solution, errors, filter 1-sigma, sensor-error estimates against their
     simulated truth), ``innovations``, ``filter_health``; with ``smooth`` also ``smoothed`` and
@@ -418,12 +418,18 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
     ``error_model`` "psi" or "phi" and ``frame`` "ned" or "wander" override the scenario's;
     ``gps_outages`` replaces its GPS outages (``"300:60,60@180+400"`` or (start_s,
     duration_s) pairs). ``progress(message)``, when given, receives the phases (else the
-    ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
+    ``irsfusion`` logger at INFO; nothing with ``quiet``). ``measurements``: measurements
+    written in your own script (subclasses of :class:`irsfusion.UserMeasurement`, each holding
+    its table on the simulation's time base), applied with the package's; their innovations
+    are the ``innov_<name>_<i>`` columns and their mean NIS ``nis_<name>_mean`` of the summary
+    (:mod:`irsfusion.measurements.user`; the NED frame)."""
+    from .measurements.user import check_measurements
     from .outputs import innovation_frame
     from .pipeline import aided_from_sim, aided_table, filter_config, nav_frame, smoothed_table
 
     error_model = _error_model_arg(error_model)
     smooth = _bool_arg("smooth", smooth)
+    user = check_measurements(measurements)
     say = _say(progress, quiet)
     sim, inputs = _sim_of(source, seed, imu, frame, gps_outages)
     sc = sim.scenario
@@ -431,7 +437,7 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
     step = _step(sim, output_rate_hz)
     _compile_notice(quiet)
     say(f"aided ({cfg.error_model}-angle error-state filter)" + (" and RTS smoother" if smooth else ""))
-    res = aided_from_sim(sim, cfg, smooth=smooth)  # the filter believes the specs the simulation carries (sim.specs)
+    res = aided_from_sim(sim, cfg, smooth=smooth, measurements=user)  # the filter believes the specs the simulation carries (sim.specs)
     rows = slice(None, None, step)
     tables = {"aided": aided_table(res, sim, rows), "innovations": innovation_frame(res.innovations),
               "filter_health": res.health}
@@ -449,12 +455,15 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
 @_api
 def compare(scenario=None, seed: int | None = None, imu=None, error_model: str | None = None,
             output_rate_hz: float = 10.0, progress=None, *, frame: str | None = None, smooth: bool = False,
-            gps_outages=None, quiet: bool = False) -> Result:
+            gps_outages=None, quiet: bool = False, measurements=None) -> Result:
     """``irsfusion compare``: simulate once, run free-inertial and aided on that realization.
     Tables ``truth``, ``free``, ``aided``, ``innovations``, ``filter_health``, ``gps``,
     ``baro`` (+ ``smoothed``, ``smoothed_health`` with ``smooth``); the summary is summary.json.
-    ``frame``, ``error_model``, ``gps_outages`` as :func:`aided`. ``progress(message)`` is called
-    at each phase (else the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
+    ``frame``, ``error_model``, ``gps_outages``, ``measurements`` (user measurements, their
+    tables on the scenario's time base: the truth does not depend on the seed) as :func:`aided`.
+    ``progress(message)`` is called at each phase (else the ``irsfusion`` logger at INFO;
+    nothing with ``quiet``)."""
+    from .measurements.user import check_measurements
     from .outputs import LazyTable
     from .pipeline import compare_frames, run_compare
     from .summaries import json_ready
@@ -463,12 +472,13 @@ def compare(scenario=None, seed: int | None = None, imu=None, error_model: str |
     error_model = _error_model_arg(error_model)
     smooth = _bool_arg("smooth", smooth)
     rate = _float_arg("output_rate_hz", output_rate_hz, 0.0)
+    user = check_measurements(measurements)
     say = _say(progress, quiet)
     sc = _scenario_with(load_scenario(scenario), frame, gps_outages)
     spec = _spec(imu)
     _compile_notice(quiet)
     res = run_compare(sc, seed=seed, imu_spec=spec, error_model=error_model, progress=say, output_rate_hz=rate,
-                      smooth=smooth)
+                      smooth=smooth, measurements=user)
     frames = {k: (v.build(v.rows) if isinstance(v, LazyTable) else v) for k, v in compare_frames(res).items()}
     return Result("compare", frames, json_ready(res.summary), res, _scenario_inputs(sc, imu))
 
@@ -585,7 +595,7 @@ def _runfile_of(runfile, given: dict, imu_spec, gps_spec, baro_spec):
 def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_model: str | None = None,
              gps_outages=None, output_rate_hz: float = 10.0, aided: bool = True, chunk_rows: int | None = None,
              progress=None, *, imu_spec=None, gps_spec=None, baro_spec=None, smooth: bool = False,
-             quiet: bool = False) -> Result:
+             quiet: bool = False, measurements=None) -> Result:
     """``irsfusion run``: recorded logs through alignment, free-inertial and aided.
 
     ``runfile`` is a run file (TOML path; ``irsfusion examples DIR`` writes one), a dict with
@@ -607,8 +617,12 @@ def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_mode
     ``aided``, ``innovations``, ``filter_health``, ``truth`` (when there is one), ``smoothed``.
     ``progress``, when given, is called as ``progress(message)`` at each phase and as
     ``progress(t_s, (t_first_s, t_last_s))`` after each IMU chunk of ``chunk_rows`` rows (else
-    the phases go to the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
+    the phases go to the ``irsfusion`` logger at INFO; nothing with ``quiet``).
+    ``measurements``: user measurements (:class:`irsfusion.UserMeasurement` subclasses, their
+    tables on the logs' time base) applied by the aided filter, as in :func:`aided`."""
     import tempfile
+
+    from .measurements.user import check_measurements
 
     from .checks import runfile_inputs
     from .progress import PROBE_AIDED, PROBE_FREE
@@ -619,6 +633,7 @@ def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_mode
     smooth = _bool_arg("smooth", smooth)
     chunk_rows = _int_arg("chunk_rows", chunk_rows, 1)
     rate = _float_arg("output_rate_hz", output_rate_hz, 0.0)
+    user = check_measurements(measurements)
     if gps_outages is not None and not isinstance(gps_outages, (str, list, tuple)):
         raise TypeError(f"gps_outages: expected a text such as '300:60,60@180+400' or (start_s, duration_s) pairs, "
                         f"got {gps_outages!r} ({type(gps_outages).__name__})")
@@ -628,7 +643,8 @@ def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_mode
     _compile_notice(quiet, PROBE_AIDED if aided else PROBE_FREE)
     with tempfile.TemporaryDirectory(prefix="irsfusion_smooth_") if smooth else _nothing() as tmp:
         res = _run_logs(rf, error_model=error_model, gps_outages=gps_outages, chunksize=chunk_rows, aided=aided,
-                        output_rate_hz=rate, progress=say, smooth_dir=Path(tmp) if smooth else None)
+                        output_rate_hz=rate, progress=say, smooth_dir=Path(tmp) if smooth else None,
+                        measurements=user)
     return Result("run", dict(res.frames), res.summary, res, inputs)
 
 

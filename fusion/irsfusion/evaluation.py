@@ -176,7 +176,8 @@ def outage_stats(t, err_pos, outages, window_s=60.0):
 
 def innovation_stats(innov) -> dict:
     """Accepted / rejected counts per sensor (``gps_accepted``, ..., :data:`SUMMARY_SENSORS`) and
-    the mean NIS of each sensor present (``nis_<sensor>_mean``, gated values included)."""
+    the mean NIS of each sensor present (``nis_<sensor>_mean``, gated values included); a
+    sensor outside the registry (a user measurement) as ``<sensor>_accepted`` etc."""
     s = {}
     for sensor, key in SUMMARY_SENSORS.items():
         sel = innov.sensor == sensor
@@ -184,7 +185,13 @@ def innovation_stats(innov) -> dict:
             continue
         s[f"{key}_accepted"] = int((sel & (innov.accepted == 1)).sum())
         s[f"{key}_rejected"] = int((sel & (innov.accepted == 0)).sum())
-    for sensor in SUMMARY_SENSORS:
+    # a sensor outside the registry (a user measurement, measurements.user): keyed by its name
+    user = [x for x in dict.fromkeys(innov.sensor.tolist()) if x not in SUMMARY_SENSORS]
+    for sensor in user:
+        sel = innov.sensor == sensor
+        s[f"{sensor}_accepted"] = int((sel & (innov.accepted == 1)).sum())
+        s[f"{sensor}_rejected"] = int((sel & (innov.accepted == 0)).sum())
+    for sensor in (*SUMMARY_SENSORS, *user):
         sel = innov.sensor == sensor
         if sel.any():
             s[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())

@@ -267,7 +267,7 @@ def measurements_in(df, t):
 
 
 def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, lever_arm_b=(0.0, 0.0, 0.0),
-              use_gps_velocity=True, record=None, odometer=None):
+              use_gps_velocity=True, record=None, odometer=None, measurements=()):
     """Closed-loop error-state EKF: the IRS mechanization at the IMU rate, covariance on a fixed
     grid every cov_interval_s, baro updates inside the compiled loop, the other measurement
     models (GPS position and velocity, ZUPT/ZARU when configured; :mod:`irsfusion.measurements`)
@@ -282,10 +282,12 @@ def run_aided(t, dtheta, dv, dt, nav0, setup: FilterSetup, gps=None, baro=None, 
     (gps epoch indices, their posterior 9x9 covariances)). One :func:`run_aided_chunk` from
     :func:`aided_start`. record: a smoother store (:class:`irsfusion.smoother.store.ForwardStore`)
     receiving what the backward pass needs, or None. odometer: t_s, speed_mps (applied with
-    ``[filter.odometer] enabled``; :mod:`irsfusion.measurements.odometer`)."""
+    ``[filter.odometer] enabled``; :mod:`irsfusion.measurements.odometer`). measurements: user
+    measurements (:class:`irsfusion.measurements.user.UserMeasurement`, each with its table),
+    applied after the package's at an epoch."""
     state = aided_start(t, dtheta, dv, dt, nav0, setup)
     return run_aided_chunk(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b, use_gps_velocity, final=True,
-                           record=record, odometer=odometer)[:5]
+                           record=record, odometer=odometer, measurements=measurements)[:5]
 
 
 INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2", "sd_y0", "sd_y1", "sd_y2")
@@ -297,10 +299,11 @@ def _pad3(v):
 
 
 def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
-                       lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, odometer=None):
+                       lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, odometer=None, measurements=()):
     """The measurement models of one chunk, in the filter's order at one IMU sample: the compiled
     baro model, then GPS position and velocity (those present), then the models derived from the
-    IMU stream itself (:data:`irsfusion.measurements.IMU_DERIVED`: ZUPT/ZARU when configured);
+    IMU stream itself (:data:`irsfusion.measurements.IMU_DERIVED`: ZUPT/ZARU when configured),
+    the odometer, the user measurements (their readings in the chunk, :mod:`.measurements.user`);
     and the carry of the latter after the chunk."""
     from .measurements import IMU_DERIVED
     from .measurements.baro import Baro
@@ -316,6 +319,7 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
         from .measurements.odometer import odometer_for_chunk
 
         models.append(odometer_for_chunk(setup, t, odometer))  # the odometer log's speeds
+    models += [m.for_chunk(setup, t) for m in measurements]  # user measurements (measurements.user)
     return baro_m, models, tuple(carry.items())
 
 
@@ -390,7 +394,8 @@ def _record_epoch(record, upd, kk, x, marks):
 
 
 def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gps=None, baro=None,
-                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None, odometer=None):
+                    lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, final=True, record=None, odometer=None,
+                    measurements=()):
     """:func:`run_aided` over one chunk of a run from ``state`` (:func:`aided_start` for the
     first chunk, then the state returned by the previous chunk; t[0] of a chunk is the previous
     chunk's t[-1]). gps and baro: the chunk's rows (:func:`measurements_in`). final: this chunk
@@ -433,7 +438,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     work = np.zeros((6, n, n))
 
     baro_m, models, carry = chunk_measurements(t, dtheta, dv, dt, state, setup, gps, baro, lever_arm_b,
-                                                use_gps_velocity, odometer)
+                                                use_gps_velocity, odometer, measurements)
     b_rec = np.zeros((len(baro_m.rows), 4))
     b_nrej = np.zeros(1, np.int64)  # baro fixes rejected so far in the chunk (the compiled loop counts)
     b_thr = kalman.gate_threshold(1, setup.gate_probability)

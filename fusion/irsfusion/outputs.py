@@ -142,14 +142,21 @@ def innovation_frame(raw: pd.DataFrame) -> pd.DataFrame:
     """The filter's innovation records (``t_s, sensor, dim, nis, accepted, y0..y2,
     sd_y0..sd_y2``, the components in the sensor's own order) -> the innovations.csv table:
     named, unit-carrying columns per sensor (:data:`irsfusion.columns.INNOVATION_COMPONENTS`),
-    NaN in the columns of the other sensors."""
+    NaN in the columns of the other sensors. A sensor outside the registry (a user measurement,
+    :mod:`irsfusion.measurements.user`) gets ``innov_<sensor>_<i>`` and ``sd_innov_<sensor>_<i>``,
+    i = 0 .. dim - 1, after the registry's columns."""
     from .columns import INNOVATION_COLUMNS, INNOVATION_COMPONENTS
 
     n = len(raw)
     out = {c: raw[c].to_numpy() if c in raw else np.empty(0) for c in INNOVATION_COLUMNS[:5]}
     sensor = raw["sensor"].to_numpy() if n else np.empty(0, dtype=object)
     src_cols = {}  # each raw component column converted once
-    for name, comps in INNOVATION_COMPONENTS.items():
+    extra = {}  # the sensors outside the registry, in their order of appearance: their component names
+    for name in dict.fromkeys(sensor.tolist()):
+        if name not in INNOVATION_COMPONENTS:
+            d = int(raw["dim"].to_numpy()[sensor == name].max())
+            extra[name] = tuple(f"{name}_{i}" for i in range(d))
+    for name, comps in {**INNOVATION_COMPONENTS, **extra}.items():
         sel = np.flatnonzero(sensor == name) if n else None
         for j, c in enumerate(comps):
             for src, dst in ((f"y{j}", f"innov_{c}"), (f"sd_y{j}", f"sd_innov_{c}")):
@@ -159,8 +166,6 @@ def innovation_frame(raw: pd.DataFrame) -> pd.DataFrame:
                         src_cols[src] = raw[src].to_numpy(dtype=float)
                     col[sel] = src_cols[src][sel]
                 out[dst] = col
-    unknown = sorted(set(sensor) - set(INNOVATION_COMPONENTS))
-    if unknown:
-        raise ValueError(f"innovations: no column names for sensor(s) {', '.join(map(str, unknown))} "
-                         "(add them to irsfusion.columns.INNOVATION_COMPONENTS)")
-    return pd.DataFrame({c: out[c] for c in INNOVATION_COLUMNS})
+    cols = INNOVATION_COLUMNS + tuple(f"innov_{c}" for comps in extra.values() for c in comps) + \
+        tuple(f"sd_innov_{c}" for comps in extra.values() for c in comps)
+    return pd.DataFrame({c: out[c] for c in cols})

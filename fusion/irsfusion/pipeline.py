@@ -229,13 +229,14 @@ def initial_estimate(nav0_true, setup, rng, frame: str = "ned") -> np.ndarray:
     return navframe.from_ned(errors.inject_error(nav0_true, dx0, setup.model, lay.ints), frame)
 
 
-def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=False) -> AidedResult:
+def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=False, measurements=()) -> AidedResult:
     """The aided run on simulated data, evaluated against truth. The filter believes the
     filter-belief specs of ``specs`` (default the ones the simulation was made with,
     ``sim.specs``) and starts from the true state plus an initial error drawn from its own P0
     (position, velocity, attitude) with the ``init`` random stream of the seed
     (:func:`irsfusion.simulate.rng_streams`) unless ``init_rng`` is given. smooth: also the
-    RTS-smoothed solution (:mod:`irsfusion.smoother`; the forward pass records in memory)."""
+    RTS-smoothed solution (:mod:`irsfusion.smoother`; the forward pass records in memory).
+    measurements: user measurements with their tables (:mod:`irsfusion.measurements.user`)."""
     from . import navframe
 
     specs = sim.specs if specs is None else specs
@@ -254,7 +255,8 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
         store = ForwardStore(lay.n)
     st0 = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)  # run_aided, keeping the end state
     fnav, sd, est, innov, (nidx, p9), st = run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, sim.gps,
-                                                           sim.baro, lever, cfg.gps_velocity, final=True, record=store)
+                                                           sim.baro, lever, cfg.gps_velocity, final=True, record=store,
+                                                           measurements=measurements)
     nav, extra = navframe.to_ned(fnav, frame)
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
     nees = nees_series(fnav[nidx], tr.nav_state(nidx), p9, setup.model, lay, frame)
@@ -271,7 +273,8 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,
-                output_rate_hz: float = 0.0, progress=None, smooth: bool = False, components: bool = True) -> CompareResult:
+                output_rate_hz: float = 0.0, progress=None, smooth: bool = False, components: bool = True,
+                measurements=()) -> CompareResult:
     """Simulate once, then run free-inertial and aided on that same sensor realization.
 
     ``imu_spec`` overrides the simulating IMU (an ImuSpec or a preset name / file, as
@@ -281,7 +284,8 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
     solution (summary keys ``smoothed``, ``components.smoothed``, ``smoothed_outage_stats``).
     ``progress(message)``, when given, is called at the start of each phase. ``components=False``
     leaves the per-component tables out of the summary (the Monte Carlo tasks, which reduce the
-    runs themselves: 0.05 s of a default run)."""
+    runs themselves: 0.05 s of a default run). ``measurements``: user measurements given to the
+    aided run (:mod:`irsfusion.measurements.user`)."""
     say = progress or (lambda msg: None)
     cfg = filter_config(sc, error_model)
     refuse_ned_route(sc, truth)
@@ -291,7 +295,7 @@ def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *,
     say("free-inertial mechanization")
     free = run_free_inertial(sim)
     say(f"aided ({cfg.error_model}-angle error-state filter)" + (" and RTS smoother" if smooth else ""))
-    aided = aided_from_sim(sim, cfg, smooth=smooth)
+    aided = aided_from_sim(sim, cfg, smooth=smooth, measurements=measurements)
     step = outputs.decimation_step(sc.imu.rate_hz, output_rate_hz)
     outs = [list(o) for o in sc.gps.outages] if sc.gps.enabled else []
     summary = {

@@ -244,7 +244,7 @@ class AidedStream:
     rows (decimated), the solution and sigmas at the truth times, NEES at the GPS epochs that
     have truth, and the innovations; the full-rate arrays only with ``keep_full`` (one chunk)."""
 
-    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full, smooth_dir=None):
+    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full, smooth_dir=None, measurements=()):
         from ..navigator import filter_setup
 
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
@@ -255,6 +255,7 @@ class AidedStream:
         self.baro_all = inp.baro
         self.baro = inp.baro[list(BARO_COLUMNS)] if inp.baro is not None else None
         self.odo = inp.odometer if init.cfg.odometer.enabled else None  # [filter.odometer]
+        self.user = tuple(measurements)  # user measurements with their tables (measurements.user)
         self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m, rf.frame)
         # a periodic outage is in the run when it ends by the run's end: read that far ahead
         self.lookahead_s = max([it[1] for it in items if it[0] == "every"], default=0.0)
@@ -343,7 +344,7 @@ class AidedStream:
         fnav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
             T, th, dv, dt, self.state, self.setup, g.reset_index(drop=True), b.reset_index(drop=True) if b is not None else None,
             self.rf.gps.lever_arm_m, self.init.cfg.gps_velocity, final=final,
-            record=self.smoother.store if self.smoother is not None else None, odometer=o)
+            record=self.smoother.store if self.smoother is not None else None, odometer=o, measurements=self.user)
         nav, heading = frame_pieces(fnav, self.rf.frame)  # the frame's rows -> the NED solution
         self.acc.add(jbase, T, nav, (sd, est), heading,
                      tr_extra=(sd[:, self.setup.layout.POS],))  # truth times: sd_pos only
