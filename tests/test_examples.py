@@ -15,6 +15,9 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 # arguments per script (small settings); a script not listed runs with none
 ARGS = {"make_demo_log.py": ["demo", "--run"], "free_vs_aided.py": ["--out", "fig.png"], "car_odometer.py": ["car"]}
 OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summary.json"], "free_vs_aided.py": ["fig.png"]}
+# what a script must print (regular expressions): the user measurement's NIS from both entry points
+PRINTS = {"custom_measurement.py": [r"Jacobian check: ok=True", r"compare short: altimeter accepted \d+, rejected \d+, mean NIS",
+                                    r"run_logs demo: altimeter accepted \d+, rejected \d+, mean NIS"]}
 
 
 def _env():
@@ -25,7 +28,7 @@ def _env():
 
 
 def test_there_are_examples():
-    assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py"}
+    assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py", "custom_measurement.py"}
 
 
 # examples that read the shared real-car log (referenced by path, never copied into the project)
@@ -45,6 +48,8 @@ def test_example_runs(script, tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     for rel in OUTPUTS.get(script.name, []):
         assert (tmp_path / rel).is_file() and (tmp_path / rel).stat().st_size > 0, rel
+    for pattern in PRINTS.get(script.name, []):
+        assert re.search(pattern, r.stdout), (pattern, r.stdout)
 
 
 def _readme_snippet():
