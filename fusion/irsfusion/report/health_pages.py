@@ -164,7 +164,8 @@ def health_innovations(run: RunData) -> Figure:
         d = inn[inn["sensor"] == s]
         title, unit, _ = SENSORS.get(s, (s, "", ()))
         t = d["t_s"].to_numpy() / scale
-        col = INNOVATION_COMPONENTS[s][j]
+        # a sensor outside the registry (a user measurement): innov_<sensor>_<i> (outputs.innovation_frame)
+        col = INNOVATION_COMPONENTS[s][j] if s in INNOVATION_COMPONENTS else f"{s}_{j}"
         y, sd3 = d[f"innov_{col}"].to_numpy(), 3 * d[f"sd_innov_{col}"].to_numpy()
         acc = d["accepted"].to_numpy() > 0.5
         tg, yg, sg = with_gaps(t, np.where(acc, y, np.nan), sd3)
