@@ -16,7 +16,8 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 ARGS = {"make_demo_log.py": ["demo", "--run"], "free_vs_aided.py": ["--out", "fig.png"], "car_odometer.py": ["car"]}
 OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summary.json"], "free_vs_aided.py": ["fig.png"]}
 # what a script must print (regular expressions): the user measurement's NIS from both entry points
-PRINTS = {"custom_measurement.py": [r"Jacobian check: ok=True", r"compare short: altimeter accepted \d+, rejected \d+, mean NIS",
+PRINTS = {"custom_measurement.py": [r"Jacobian check: ok=True",
+                                    r"compare short: altimeter accepted \d+, rejected \d+, mean NIS",
                                     r"run_logs demo: altimeter accepted \d+, rejected \d+, mean NIS"]}
 
 

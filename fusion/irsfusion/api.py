@@ -437,7 +437,8 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
     step = _step(sim, output_rate_hz)
     _compile_notice(quiet)
     say(f"aided ({cfg.error_model}-angle error-state filter)" + (" and RTS smoother" if smooth else ""))
-    res = aided_from_sim(sim, cfg, smooth=smooth, measurements=user)  # the filter believes the specs the simulation carries (sim.specs)
+    # the filter believes the specs the simulation carries (sim.specs)
+    res = aided_from_sim(sim, cfg, smooth=smooth, measurements=user)
     rows = slice(None, None, step)
     tables = {"aided": aided_table(res, sim, rows), "innovations": innovation_frame(res.innovations),
               "filter_health": res.health}

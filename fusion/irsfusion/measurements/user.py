@@ -56,7 +56,8 @@ class NavView:
     def of(cls, nav) -> "NavView":
         a = np.array(nav, float)
         if a.shape != (10,):
-            raise ValueError(f"a NED navigation state is 10 numbers (lat, lon, alt, vn, ve, vd, q0..q3), got shape {a.shape}")
+            raise ValueError(f"a NED navigation state is 10 numbers (lat, lon, alt, vn, ve, vd, q0..q3), "
+                             f"got shape {a.shape}")
         return cls(a)
 
     @property

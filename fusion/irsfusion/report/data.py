@@ -141,7 +141,8 @@ def read_csv(path: Path, columns: tuple[str, ...]) -> pd.DataFrame:
             raise ReportError(f"report: {path}: {bad}")
     header = [h.strip() for h in columns_of(path)]
     if path.stem == "innovations":  # a user measurement's innov_<name>_<i> columns (outputs.innovation_frame)
-        columns = tuple(columns) + tuple(h for h in header if h.startswith(("innov_", "sd_innov_")) and h not in columns)
+        columns = tuple(columns) + tuple(h for h in header
+                                         if h.startswith(("innov_", "sd_innov_")) and h not in columns)
     missing = [c for c in columns if c not in header]
     if missing:
         raise ReportError(f"report: {path} lacks column(s) {', '.join(missing)}")
