@@ -92,9 +92,12 @@ def _wrong(text):
     return "\n".join(out) + "\n"
 
 
-def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias: str = "gm"):
+def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias: str = "gm",
+         zupt_sd_mps: float | None = None, zaru_sd_dph: float | None = None):
     """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path.
-    ``bias``: "gm" (Gauss-Markov bias instability) or "rw" (a bias random walk)."""
+    ``bias``: "gm" (Gauss-Markov bias instability) or "rw" (a bias random walk); ``zupt_sd_mps`` /
+    ``zaru_sd_dph``: the run file's [filter.zupt] velocity_sd_mps / angular_rate_sd_dph (default:
+    the ZuptConfig defaults, 0.01 m/s and 1 deg/h)."""
     import pandas as pd
 
     from irsfusion.recorded import write_sim_logs
@@ -149,7 +152,8 @@ enabled = {'true' if zupt else 'false'}
 angular_rate = true         # ZARU: at rest the gyros see the earth rate only, their bias is observed (without it
                             # the filter's heading wanders at rest: 70-80 deg after the hour in 2 of 4 runs)
 interval_s = 1.0            # one ZUPT / ZARU a second (the default 0.1 s costs 10x the time for the same result)
-""")
+""" + (f"velocity_sd_mps = {float(zupt_sd_mps)!r}\n" if zupt_sd_mps is not None else "")
+        + (f"angular_rate_sd_dph = {float(zaru_sd_dph)!r}\n" if zaru_sd_dph is not None else ""))
     return out / "run.toml"
 
 

@@ -103,7 +103,8 @@ def test_tuned_run_nis_inside_band_and_nees_closer(tuned):
     """Before: NIS 0.02-0.04 and NEES 0.5 (the 10x too large sigmas); after: each GPS sensor's mean
     NIS inside the 95 % band of its mean, the GPS innovations white (lag-1 autocorrelation below
     0.1: an optimal filter's are, Mehra 1970), and the mean NEES that of the filter given the true
-    specs to 15 % (a factor 1.5 on a term moves it by more). Both are below 9: the filter models
+    specs (and the same tuned [filter.zupt] sigmas) to 15 % (a factor 1.5 on a term moves it by more).
+    Both are below 9: the filter models
     the Gauss-Markov bias drift as a random walk of the same short-term intensity
     (navigator.filter_setup), conservative over the 1-h hold (benchmarks/tune_anees.py)."""
     import dataclasses
@@ -113,7 +114,9 @@ def test_tuned_run_nis_inside_band_and_nees_closer(tuned):
     base, res = tuned
     rf = recorded.load_runfile(base / "run.toml")
     true = recorded.run_logs(dataclasses.replace(rf, imu_spec=load_imu_spec(str(base / "imu_true.toml")),
-                                                 gps_spec=load_gps_spec(str(base / "gps_true.toml"))), output_rate_hz=1.0)
+                                                 gps_spec=load_gps_spec(str(base / "gps_true.toml")),
+                                                 filter=dataclasses.replace(rf.filter, zupt=res.zupt)),
+                             output_rate_hz=1.0)
     t = res.table
     after = t[t.run == "after"].set_index(["quantity", "sensor"])
     for sensor in ("gps_pos", "gps_vel"):
@@ -155,3 +158,59 @@ def test_cli_and_api(tuned, tmp_path, capsys):
     assert api.imu_spec == dataclasses.replace(load_imu_spec(str(out / "imu_tuned.toml")), source=api.imu_spec.source)
     assert api.gps_spec == dataclasses.replace(load_gps_spec(str(out / "gps_tuned.toml")), source=api.gps_spec.source)
     assert api.imu_spec == res.imu_spec  # the IMU part does not depend on the GPS iterations
+
+
+ZUPT_SD_WRONG_MPS, ZARU_SD_WRONG_DPH = 0.1, 10.0  # 10x the ZuptConfig defaults (0.01 m/s, 1 deg/h)
+
+
+@pytest.fixture(scope="module")
+def tuned_zupt(tmp_path_factory):
+    """A 5-min hold (300 ZUPT and 300 ZARU updates, one a second) and the flight, the run file's
+    ZUPT and ZARU sigmas 10x the defaults; four matching runs (a short test: the GPS part is the
+    fixture above's)."""
+    from irsfusion.tuning import tune
+
+    base = tmp_path_factory.mktemp("tune_zupt")
+    run = _example().make(base, seed=5, hold_s=300.0, zupt_sd_mps=ZUPT_SD_WRONG_MPS, zaru_sd_dph=ZARU_SD_WRONG_DPH)
+    return base, tune(run, iterations=4)
+
+
+def test_zupt_and_zaru_sigmas_matched(tuned_zupt, tmp_path):
+    """GIVEN a stationary period and ZUPT / ZARU sigmas 10x too large (their NIS far below the band)
+    WHEN tuned THEN both are claimed (300 updates), each one's mean NIS in the tuned run is inside the
+    95 % band of its mean, and filter_tuned.toml applied to the run file gives the tuned [filter.zupt]."""
+    from irsfusion import recorded
+    from irsfusion.tuning import apply_filter_fragment, write_specs
+
+    base, res = tuned_zupt
+    t = res.table.set_index(["run", "quantity", "sensor"])
+    for sensor in ("zupt", "zaru"):
+        assert t.loc[("before", "nis_mean", sensor), "inside"] == 0  # 10x too large: NIS ~ 0.01-0.04
+        assert t.loc[("after", "nis_mean", sensor), "inside"] == 1, t.loc[("after", "nis_mean", sensor)]
+    zt = res.tables["zupt_terms"].set_index("key")
+    assert zt.identified.all() and (zt.n_updates >= 100).all()
+    assert res.zupt.velocity_sd_mps < ZUPT_SD_WRONG_MPS / 10 and res.zupt.angular_rate_sd_dph < ZARU_SD_WRONG_DPH
+    write_specs(res, tmp_path)
+    rf = apply_filter_fragment(recorded.load_runfile(base / "run.toml"), tmp_path / "filter_tuned.toml")
+    assert rf.filter.zupt == res.zupt
+
+
+def test_pseudo_claim_rule_and_fragment_errors(tuned_zupt, tmp_path):
+    """The claim rule by hand: the mean of n_eff independent chi-square(3) values has relative
+    1-sigma sqrt(2 / (3 n_eff)): 0.198 at 17 (claimed), 0.204 at 16 (not); a fragment with another
+    table, or a bad value, is refused naming the file (and the key)."""
+    from irsfusion import recorded
+    from irsfusion.config import ConfigError
+    from irsfusion.tuning import apply_filter_fragment, pseudo_claimed
+
+    assert pseudo_claimed({"n_eff": 17.0})[0] and not pseudo_claimed({"n_eff": 16.0})[0]
+    assert abs(pseudo_claimed({"n_eff": 17.0})[1] - math.sqrt(2 / 51)) < 1e-12
+    assert not pseudo_claimed(None)[0]
+    rf = recorded.load_runfile(tuned_zupt[0] / "run.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[filter.nhc]\nsd_mps = 0.1\n")
+    with pytest.raises(ConfigError, match="bad.toml"):
+        apply_filter_fragment(rf, bad)
+    bad.write_text("[filter.zupt]\nvelocity_sd_mps = -1.0\n")
+    with pytest.raises(ConfigError, match="bad.toml: filter.zupt"):
+        apply_filter_fragment(rf, bad)

@@ -26,6 +26,17 @@
    samples is sigma^2 / n (1 + rho) / (1 - rho) (the equivalent sample size, Bayley & Hammersley
    1946; von Storch & Zwiers 1999 Sec. 6.6.8), so the white variances are multiplied by that
    factor: the mean NIS then falls below its band by it, by design.
+   (d) with [filter.zupt] on, in the same runs and by the same secant: the ZUPT sigma
+   (``velocity_sd_mps``) and the ZARU rate sigma (``angular_rate_sd_dph``; the ZARU R is
+   ARW^2 / window_s + sd^2, the ARW part fixed by the tuned IMU) are scaled until each one's mean
+   nu^2 / S over its updates is 1. When the innovations are smaller than H P- H^T alone (Mehra's
+   R_hat = mean(nu^2) - mean(H P- H^T) <= 0, the R already at ``MIN_ZUPT_SD_MPS`` or at the ARW
+   part) no R brings the NIS to its band: the sigma stops at that floor and the table says
+   "floored". A sigma is claimed only with enough updates: the relative 1-sigma of the mean NIS
+   of n updates of dimension d, sqrt(2 / (d n_eff)), with n_eff = n (1 - rho) / (1 + rho) the
+   equivalent sample size of innovations of lag-1 autocorrelation rho (2 c), at most
+   ``MAX_REL_SD_CLAIM`` (n_eff >= 17 for d = 3); otherwise the run file's value is kept. They are
+   written to ``filter_tuned.toml``, a run-file fragment (the sigmas are run-file keys, not spec keys).
 3. The tuned run (GPS Gauss-Markov states when the tuned spec has them) against the run file's:
    NEES (with truth), NIS per sensor against the chi-square band of its mean, horizontal /
    vertical / heading RMS (with truth).
@@ -44,7 +55,7 @@ from . import allan
 from .units import DEG_RT_H, DPH, DPH_RT_H, MPS_RT_H, UG, UG_RT_H
 
 __all__ = ["TuneResult", "tune", "still_periods", "imu_terms", "gps_noise", "consistency_table", "write_specs",
-           "MAX_LAG_S"]
+           "MAX_LAG_S", "apply_filter_fragment"]
 
 MAX_LAG_S = 300.0  # the longest lag of the structure-function fit, s
 MIN_STILL_S = 10.0  # a still period shorter than this is not used (alignment.MIN_DURATION_S)
@@ -73,6 +84,7 @@ class TuneResult:
     tables: dict
     before: dict
     after: dict
+    zupt: object = None  # the tuned ZuptConfig ([filter.zupt]; None when ZUPT is off in the run file)
 
     @property
     def table(self) -> pd.DataFrame:
@@ -313,13 +325,73 @@ def _secant(hist, sigma, k):
     return sigma * math.exp(max(min(step, math.log(MAX_STEP)), -math.log(MAX_STEP)))
 
 
+# ---------------------------------------------------------------------------------- ZUPT / ZARU
+
+MIN_ZUPT_SD_MPS = 1e-4  # the ZUPT sigma's floor: 0.1 mm/s, below the velocity noise of any IMU over one update
+# (an R that small is already an exact constraint: R / H P- H^T < 1e-2 for a P of cm/s)
+MIN_ZARU_SD_DPH = 1e-3  # the ZARU residual-rate sigma's floor (the key must be > 0): the R is then the ARW part
+_PSEUDO = {"zupt": "velocity_sd_mps", "zaru": "angular_rate_sd_dph"}  # sensor -> its [filter.zupt] sigma key
+
+
+def _zaru_white(zc, imu_spec) -> float:
+    """The ZARU R's fixed part (measurements/zupt.py): the gyro white rate noise averaged over the
+    window, ARW^2 / window_s (rad/s)^2 (IEEE Std 952 Annex C: sigma^2(tau) = N^2 / tau)."""
+    return imu_spec.si().gyro_arw_rad_rt_s ** 2 / zc.window_s
+
+
+def _pseudo_sigma(zc, imu_spec, sensor) -> float:
+    """The filter's 1-sigma of a ZUPT (m/s) or ZARU (rad/s) pseudo-measurement: sqrt(R)."""
+    if sensor == "zupt":
+        return zc.velocity_sd_mps
+    return math.sqrt(_zaru_white(zc, imu_spec) + (zc.angular_rate_sd_dph * DPH) ** 2)
+
+
+def _with_pseudo_sigma(zc, imu_spec, sensor, sigma):
+    """(ZuptConfig with the sensor's key set so that its sqrt(R) is ``sigma``, floored: True when the
+    floor was hit)."""
+    if sensor == "zupt":
+        return dataclasses.replace(zc, velocity_sd_mps=max(sigma, MIN_ZUPT_SD_MPS)), sigma <= MIN_ZUPT_SD_MPS
+    rest = sigma * sigma - _zaru_white(zc, imu_spec)
+    sd = math.sqrt(rest) / DPH if rest > 0 else 0.0
+    return dataclasses.replace(zc, angular_rate_sd_dph=max(sd, MIN_ZARU_SD_DPH)), sd <= MIN_ZARU_SD_DPH
+
+
+def pseudo_stats(res, sensor, r_used):
+    """One run's statistics of the ZUPT or ZARU updates (every update, gated ones included): n,
+    k = mean nu^2 / S over the components (one sigma for the three axes), Mehra's R_hat =
+    mean(nu^2) - mean(H P- H^T) (H P- H^T = S - R_used; Mehra 1972, Myers & Tapley 1976), the
+    lag-1 autocorrelation rho and the equivalent number of independent updates n (1 - rho) / (1 + rho)
+    (Bayley & Hammersley 1946; rho taken in [0, MAX_RHO]); None when the run has no such update."""
+    from .columns import INNOVATION_COMPONENTS
+
+    t, nu, sd = _innov(res, sensor, INNOVATION_COMPONENTS[sensor])
+    if len(t) == 0:
+        return None
+    rho = lag1_correlation(t, nu)
+    r = min(max(rho, 0.0), MAX_RHO) if math.isfinite(rho) else 0.0
+    return {"n": len(t), "k": float(np.nanmean(nu**2 / sd**2)),
+            "r_hat": float(np.nanmean(nu**2) - np.nanmean(sd**2) + r_used), "rho": rho,
+            "n_eff": len(t) * (1 - r) / (1 + r)}
+
+
+def pseudo_claimed(st, dim: int = 3) -> tuple[bool, float]:
+    """(claimed, relative 1-sigma of the mean NIS): the mean of n_eff independent chi-square(dim)
+    values has relative 1-sigma sqrt(2 / (dim n_eff)) (Bar-Shalom et al. 2001 Sec. 5.4.2); claimed
+    when it is at most MAX_REL_SD_CLAIM."""
+    if st is None or st["n_eff"] <= 0:
+        return False, math.inf
+    rel = math.sqrt(2.0 / (dim * st["n_eff"]))
+    return rel <= MAX_REL_SD_CLAIM, rel
+
+
 MIN_WHITE_M = 1e-3  # a white sigma below 1 mm from the structure function: none found
 GPS_MONITOR_SIGMA_M = 1000.0  # the position R of the velocity-aided run: the fixes only monitored
 
 
 def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False):
-    """Tuned GpsSpec, the iteration table and the term table (module docstring, step 2). ``run(rf)``
-    runs the filter (default :func:`recorded.run_logs`)."""
+    """Tuned GpsSpec, the iteration table, the term table, the tuned ZuptConfig (None when ZUPT is
+    off) and its term table (module docstring, step 2, d: matched in the same runs as the GPS
+    sigmas). ``run(rf)`` runs the filter (default :func:`recorded.run_logs`)."""
     from .recorded import run_logs
 
     run = run or (lambda r: run_logs(r, output_rate_hz=1.0))
@@ -380,9 +452,16 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
     # form: at the fixed point mean(nu^2) = mean(S), R_hat = mean(nu^2) - H P- H^T). The ratio step
     # is monotone (S grows less than R), so it converges without the sign problems of the difference.
     hist = {}
+    z0 = rf.filter.zupt
+    zc = z0 if z0.enabled else None
+    pseudo = [x for x in ("zupt", "zaru") if zc is not None and (x == "zupt" or zc.angular_rate)]
+    floored, last_st = {}, {}
     for it in range(max(iterations, 1)):
-        res = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec, gps=gps_sec))
-        say(f"GPS: covariance matching {it + 1}")
+        rf_it = dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec, gps=gps_sec)
+        if zc is not None:
+            rf_it = dataclasses.replace(rf_it, filter=dataclasses.replace(rf.filter, zupt=zc))
+        res = run(rf_it)
+        say(f"GPS{' + ZUPT' if pseudo else ''}: covariance matching {it + 1}")
         _, nu, sd = _innov(res, "gps_pos", _POS)
         kp = np.nanmean(nu**2 / sd**2, axis=0)
         inn = res.frames["innovations"]
@@ -397,11 +476,26 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
             row.update(sigma_vel_mps=spec.sigma_vel_mps, k_vel=ks["sigma_vel_mps"],
                        nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()),
                        lag1_corr_gps_vel=lag1_correlation(*_innov(res, "gps_vel", _VEL)[:2]))
+        kz = {}  # (d) the ZUPT / ZARU sigma of this run, matched by the same ratio step
+        for sensor in pseudo:
+            sig = _pseudo_sigma(zc, imu_spec, sensor)
+            st = pseudo_stats(res, sensor, sig * sig)
+            last_st[sensor] = st
+            if st is None:
+                continue
+            row.update({f"{_PSEUDO[sensor]}": getattr(zc, _PSEUDO[sensor]), f"k_{sensor}": st["k"],
+                        f"r_hat_{sensor}": st["r_hat"], f"n_{sensor}": st["n"], f"lag1_corr_{sensor}": st["rho"]})
+            # a floored sigma whose NIS is still low cannot move: it leaves the convergence test
+            if not (floored.get(sensor) and st["k"] < 1.0):
+                kz[sensor] = st["k"]
         rows.append(row)
-        if max(abs(k - 1.0) for k in ks.values()) < CONVERGED:
+        if max(abs(k - 1.0) for k in (*ks.values(), *kz.values())) < CONVERGED:
             break
         spec = dataclasses.replace(spec, **{key: _secant(hist.setdefault(key, []), getattr(spec, key), k)
                                             for key, k in ks.items()})
+        for sensor, k in kz.items():
+            sig = _secant(hist.setdefault(sensor, []), _pseudo_sigma(zc, imu_spec, sensor), k)
+            zc, floored[sensor] = _with_pseudo_sigma(zc, imu_spec, sensor, sig)
     if decorrelate:  # white R of correlated innovations: the equivalent sample size (module docstring, 2 c)
         last = rows[-1]
         upd = {}
@@ -420,7 +514,34 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
           "NIS matching" if k in ("sigma_h_m", "sigma_v_m") else "")}
         for k in ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s", "sigma_vel_mps")
         if k != "sigma_vel_mps" or g0.velocity])
-    return spec, pd.DataFrame(rows), terms
+    zc, zterms = _pseudo_terms(z0, zc, pseudo, last_st, floored)
+    return spec, pd.DataFrame(rows), terms, zc, zterms
+
+
+def _pseudo_terms(z0, zc, pseudo, last_st, floored):
+    """The tuned ZuptConfig (each sigma claimed, or floored, or the run file's kept) and its term
+    table (key, before, after, n updates, n_eff, relative 1-sigma of the mean NIS, identified, reason),
+    from the last matching run's statistics."""
+    if zc is None:
+        return None, pd.DataFrame(columns=["key", "before", "after", "identified", "reason"])
+    rows, keep = [], {}
+    for sensor in pseudo:
+        key, st = _PSEUDO[sensor], last_st.get(sensor)
+        ok, rel = pseudo_claimed(st)
+        row = {"key": key, "sensor": sensor, "before": getattr(z0, key), "after": getattr(zc, key),
+               "n_updates": st["n"] if st else 0, "n_eff": st["n_eff"] if st else 0.0, "rel_sd_nis": rel,
+               "r_hat_last": st["r_hat"] if st else math.nan, "identified": ok, "reason": ""}
+        if not ok:
+            keep[key] = getattr(z0, key)
+            row.update(after=getattr(z0, key), reason=(
+                f"{row['n_updates']} updates, {row['n_eff']:.1f} independent (lag-1 autocorrelation), relative sd of the "
+                f"mean NIS {rel:.2f} > {MAX_REL_SD_CLAIM}: too few {sensor.upper()} epochs, the run file's value kept"))
+        elif floored.get(sensor) and st["k"] < 1.0 - CONVERGED:
+            row.update(identified=False, reason=(
+                f"floored: the innovations are smaller than H P- H^T alone (Mehra R_hat {st['r_hat']:.3g}, mean NIS / dim "
+                f"{st['k']:.3g} at the floor): no R brings the NIS to its band; the floor is written, not claimed"))
+        rows.append(row)
+    return dataclasses.replace(zc, **keep), pd.DataFrame(rows)
 
 
 # ---------------------------------------------------------------------------------------------- table
@@ -515,6 +636,10 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
         p = out / name
         p.write_text(spec_toml(spec, table, hdr))
         paths.append(p)
+    if result.zupt is not None:  # the ZUPT / ZARU sigmas are run-file keys: a fragment to copy into it
+        p = out / "filter_tuned.toml"
+        p.write_text(filter_fragment(result))
+        paths.append(p)
     for name, df in result.tables.items():
         if name == "allan":
             df = df.assign(sigma=df.sigma_si)  # SI (rad/s, m/s^2) as computed
@@ -522,6 +647,37 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
         df.to_csv(p, index=False)
         paths.append(p)
     return paths
+
+
+def filter_fragment(result: TuneResult) -> str:
+    """The run-file fragment of the tuned [filter.zupt] sigmas (copy its keys into the run file's
+    [filter.zupt], or give it to examples/rtkexplorer_protocol.py --filter-toml); each key's line
+    says whether it was claimed."""
+    lines = [f"# Tuned by irsfusion tune from {result.before['runfile']}: the ZUPT / ZARU sigmas matched to their",
+             "# innovations (NIS / covariance matching, Mehra 1972) in the GPS matching runs (gps_iterations.csv,",
+             "# zupt_terms.csv). A run-file fragment: copy these keys into the run file's [filter.zupt].", "",
+             "[filter.zupt]"]
+    for r in result.tables["zupt_terms"].itertuples():
+        lines.append(f"{r.key} = {_toml_value(float(r.after))}  # "
+                     + (f"claimed: {r.n_updates} updates, mean NIS +-{100 * r.rel_sd_nis:.0f} %" if r.identified
+                        else r.reason.split(":")[0] + " (" + ("the run file's" if r.after == r.before else "floor") + ")"))
+    return "\n".join(lines) + "\n"
+
+
+def apply_filter_fragment(rf, path):
+    """The run file ``rf`` with the [filter.zupt] keys of a fragment (``filter_tuned.toml``) replacing
+    its own; an unknown key or a bad value raises ConfigError naming the file and key."""
+    from .config import ConfigError, from_mapping, load_toml
+    from .measurements.zupt import ZuptConfig
+
+    data = load_toml(path)
+    extra = sorted(set(data) - {"filter"}) or sorted(set(data.get("filter", {})) - {"zupt"})
+    if extra or "zupt" not in data.get("filter", {}):
+        raise ConfigError(f"{path}: a filter fragment holds [filter.zupt] only"
+                          + (f" (found {extra[0]!r})" if extra else " (no [filter.zupt] table)"))
+    merged = {**dataclasses.asdict(rf.filter.zupt), **data["filter"]["zupt"]}
+    zc = from_mapping(ZuptConfig, merged, path, "filter.zupt")
+    return dataclasses.replace(rf, filter=dataclasses.replace(rf.filter, zupt=zc))
 
 
 # ---------------------------------------------------------------------------------------------- tune
@@ -551,15 +707,19 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     imu_spec = dataclasses.replace(imu_spec, name=f"{rf.imu_spec.name}_tuned")
     say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
-    gps_spec, iters, gps_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say, decorrelate=decorrelate)
+    gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
+                                                             decorrelate=decorrelate)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf)
-    after = run(dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=gps_spec,
-                                    gps=dataclasses.replace(rf.gps, sd="spec")))
+    tuned_rf = dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=gps_spec, gps=dataclasses.replace(rf.gps, sd="spec"))
+    if zupt is not None:
+        tuned_rf = dataclasses.replace(tuned_rf, filter=dataclasses.replace(rf.filter, zupt=zupt))
+    after = run(tuned_rf)
     table = consistency_table({"before": before, "after": after})
-    tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves}
-    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary)
+    tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves,
+              "zupt_terms": zupt_table}
+    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt)
 
 
 def console_lines(result: TuneResult) -> list[str]:
@@ -574,6 +734,10 @@ def console_lines(result: TuneResult) -> list[str]:
     for r in result.tables["gps_terms"].itertuples():
         out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} " + ("" if r.identified else "not identified")
                    + (f": {r.reason}" if r.reason and not r.identified else ""))
+    for r in result.tables.get("zupt_terms", pd.DataFrame()).itertuples():
+        out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
+                   + (f"{r.n_updates} updates, mean NIS +-{100 * r.rel_sd_nis:.0f} %" if r.identified else "not claimed")
+                   + (f": {r.reason}" if r.reason else "") + " [filter.zupt]")
     out.append(f"{'run':<7s} {'quantity':<18s} {'sensor':<8s} {'value':>10s}  95 % band")
     for r in result.table.itertuples():
         band = f"{r.band_lo:.3f}-{r.band_hi:.3f} {'inside' if r.inside == 1 else 'OUTSIDE'}" if math.isfinite(r.band_lo) else ""
