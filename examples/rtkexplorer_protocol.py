@@ -6,7 +6,9 @@ horizontal error at the end of each outage (the last withheld RTK fix before GNS
 against that fix: mean, RMS, max, with and without ZUPT and NHC; with ``--smooth`` also the
 RTS-smoothed solution's (``irsfusion run --smooth``) at the same epochs; with ``--mounting`` also
 the NHC variants with the IMU-to-vehicle boresight states (``[filter.mounting]``, prior 0, sd
-MOUNT_SD_DEG; measurements/mounting.py), their boresight estimates printed below the table.
+MOUNT_SD_DEG; measurements/mounting.py), their boresight estimates printed below the table;
+``--imu-spec`` / ``--gps-spec`` / ``--filter-toml`` replace the run file's specs and [filter.zupt]
+keys (e.g. by ``irsfusion tune``'s imu_tuned.toml, gps_tuned.toml and filter_tuned.toml).
 
     IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv] [--smooth] [--mounting]
 
@@ -60,12 +62,14 @@ def variants(rf, mounting=False):
                 yield name + "+mount", dataclasses.replace(rf, filter=f)
 
 
-def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summaries=None, imu_spec=None, gps_spec=None):
+def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summaries=None, imu_spec=None, gps_spec=None,
+                 filter_toml=None):
     """[(variant, outage_stats rows, outage_summary, smoothed_outage_stats rows or None)] of the
     protocol; names: the variants to run; smooth: also the RTS-smoothed solution; mounting: also
     the NHC variants with the boresight states; summaries: a dict that receives each variant's
     summary.json; imu_spec / gps_spec: spec files replacing the run file's (e.g. the tuned ones of
-    ``irsfusion tune``)."""
+    ``irsfusion tune``); filter_toml: a [filter.zupt] fragment replacing the run file's keys (tune's
+    filter_tuned.toml; the variants still switch ZUPT on and off)."""
     rf = recorded.load_runfile(runfile)
     if imu_spec is not None:
         from irsfusion.sensors.imu import load_imu_spec
@@ -75,6 +79,10 @@ def run_protocol(runfile=RUNFILE, names=None, smooth=False, mounting=False, summ
         from irsfusion.sensors.gps import load_gps_spec
 
         rf = dataclasses.replace(rf, gps_spec=load_gps_spec(str(gps_spec), None, "--gps-spec"))
+    if filter_toml is not None:
+        from irsfusion.tuning import apply_filter_fragment
+
+        rf = apply_filter_fragment(rf, filter_toml)
     gps = pd.read_csv(rf.gps_path, usecols=["t"])
     wins = outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))
     t0 = recorded.run_logs(rf, aided=False).summary["initial"]["t_s"]
@@ -120,10 +128,12 @@ def main(argv=None):
     ap.add_argument("--mounting", action="store_true", help="also the NHC variants with the boresight states")
     ap.add_argument("--imu-spec", type=Path, help="IMU spec file replacing the run file's (e.g. tuned/imu_tuned.toml)")
     ap.add_argument("--gps-spec", type=Path, help="GPS spec file replacing the run file's (e.g. tuned/gps_tuned.toml)")
+    ap.add_argument("--filter-toml", type=Path,
+                    help="[filter.zupt] fragment replacing the run file's keys (e.g. tuned/filter_tuned.toml)")
     args = ap.parse_args(argv)
     summaries = {}
     res = run_protocol(smooth=args.smooth, mounting=args.mounting, summaries=summaries, imu_spec=args.imu_spec,
-                       gps_spec=args.gps_spec)
+                       gps_spec=args.gps_spec, filter_toml=args.filter_toml)
     rows = []
     print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}" +
           ("   output rows, end: forward | smoothed; largest inside, mean / max: forward | smoothed (m)"

@@ -153,11 +153,13 @@ def test_cli_and_api(tuned, tmp_path, capsys):
     assert main(["tune", str(base / "run.toml"), "--out", str(out), "--iterations", "1", "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "gyro_arw_deg_rt_h" in text and "nis_mean" in text and (out / "gps_tuned.toml").is_file()
+    assert "velocity_sd_mps" in text and (out / "filter_tuned.toml").is_file()  # the run file has ZUPT on
     api = irsfusion.tune(base / "run.toml", iterations=1)
     assert set(api.tables) >= {"table", "imu_terms", "gps_terms", "gps_iterations", "allan"}
     assert api.imu_spec == dataclasses.replace(load_imu_spec(str(out / "imu_tuned.toml")), source=api.imu_spec.source)
     assert api.gps_spec == dataclasses.replace(load_gps_spec(str(out / "gps_tuned.toml")), source=api.gps_spec.source)
     assert api.imu_spec == res.imu_spec  # the IMU part does not depend on the GPS iterations
+    assert api.zupt is not None and api.zupt.enabled
 
 
 ZUPT_SD_WRONG_MPS, ZARU_SD_WRONG_DPH = 0.1, 10.0  # 10x the ZuptConfig defaults (0.01 m/s, 1 deg/h)
@@ -166,13 +168,13 @@ ZUPT_SD_WRONG_MPS, ZARU_SD_WRONG_DPH = 0.1, 10.0  # 10x the ZuptConfig defaults 
 @pytest.fixture(scope="module")
 def tuned_zupt(tmp_path_factory):
     """A 5-min hold (300 ZUPT and 300 ZARU updates, one a second) and the flight, the run file's
-    ZUPT and ZARU sigmas 10x the defaults; four matching runs (a short test: the GPS part is the
-    fixture above's)."""
+    ZUPT and ZARU sigmas 10x the defaults (the IMU's bias instability is not identified in 5 min:
+    its terms stay 10x wrong, which the ZUPT / ZARU matching absorbs)."""
     from irsfusion.tuning import tune
 
     base = tmp_path_factory.mktemp("tune_zupt")
     run = _example().make(base, seed=5, hold_s=300.0, zupt_sd_mps=ZUPT_SD_WRONG_MPS, zaru_sd_dph=ZARU_SD_WRONG_DPH)
-    return base, tune(run, iterations=4)
+    return base, tune(run)
 
 
 def test_zupt_and_zaru_sigmas_matched(tuned_zupt, tmp_path):

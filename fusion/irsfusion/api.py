@@ -646,8 +646,13 @@ class TuneResult(Result):
     def gps_spec(self):
         return self.raw.gps_spec
 
+    @property
+    def zupt(self):
+        """The tuned [filter.zupt] (ZuptConfig; None when ZUPT is off in the run file)."""
+        return self.raw.zupt
+
     def write(self, out_dir, fmt: str = "csv") -> list[Path]:
-        """imu_tuned.toml, gps_tuned.toml and the tables as CSV (``fmt`` must be "csv")."""
+        """imu_tuned.toml, gps_tuned.toml, filter_tuned.toml and the tables as CSV (``fmt`` must be "csv")."""
         from .config import ConfigError
         from .tuning import write_specs
 
@@ -664,14 +669,16 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     then NIS / covariance matching); the filter run with the run file's specs and with the tuned
     ones. Tables ``table`` (before / after: NEES, NIS per sensor with the band of its mean,
     horizontal / vertical / heading RMS), ``imu_terms``, ``gps_terms``, ``gps_iterations``,
-    ``allan``; ``result.imu_spec`` / ``result.gps_spec`` the tuned specs; ``result.write(DIR)``
-    writes imu_tuned.toml, gps_tuned.toml and the tables (:mod:`irsfusion.tuning`). ``decorrelate``:
+    ``allan``, ``zupt_terms`` (the [filter.zupt] ZUPT / ZARU sigmas, matched in the same runs);
+    ``result.imu_spec`` / ``result.gps_spec`` the tuned specs; ``result.write(DIR)`` writes
+    imu_tuned.toml, gps_tuned.toml, filter_tuned.toml and the tables (:mod:`irsfusion.tuning`). ``decorrelate``:
     the GPS white variances inflated for the innovations' time correlation (NIS then below its band)."""
     from .tuning import tune as _tune
 
     res = _tune(runfile, iterations=iterations, seed=seed, progress=progress, decorrelate=decorrelate)
     summary = {"kind": "tune", "runfile": res.before["runfile"], "still_periods_s": [list(p) for p in res.still_periods],
                "imu_spec": dataclasses.asdict(res.imu_spec), "gps_spec": dataclasses.asdict(res.gps_spec),
+               "zupt": dataclasses.asdict(res.zupt) if res.zupt is not None else None,
                "before": res.before.get("aided"), "after": res.after.get("aided")}
     return TuneResult("tune", dict(res.tables), summary, res)
 

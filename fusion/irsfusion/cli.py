@@ -386,8 +386,9 @@ def cmd_tune(args):
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
-    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, table.csv, imu_terms.csv, gps_terms.csv, "
-          "gps_iterations.csv, allan.csv)")
+    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, " + ("filter_tuned.toml, " if res.zupt is not None else "")
+          + "table.csv, imu_terms.csv, gps_terms.csv, gps_iterations.csv, allan.csv"
+          + (", zupt_terms.csv)" if res.zupt is not None else ")"))
 
 
 def cmd_run(args):
