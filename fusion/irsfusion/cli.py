@@ -603,7 +603,8 @@ _EPILOG = {
   irsfusion warmup --jobs simulate,compare""",
     "tune": """examples:
   irsfusion tune examples/rtkexplorer_drive0708.toml --out tuned_car
-  (then point the run file's [imu] spec / [gps] spec at tuned_car/imu_tuned.toml, gps_tuned.toml)""",
+  (then point the run file's [imu] spec / [gps] spec at tuned_car/imu_tuned.toml, gps_tuned.toml,
+  and copy the [filter.zupt] keys of tuned_car/filter_tuned.toml into the run file)""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
