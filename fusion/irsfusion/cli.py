@@ -386,8 +386,9 @@ def cmd_tune(args):
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
-    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, table.csv, imu_terms.csv, gps_terms.csv, "
-          "gps_iterations.csv, allan.csv)")
+    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, " + ("filter_tuned.toml, " if res.zupt is not None else "")
+          + "table.csv, imu_terms.csv, gps_terms.csv, gps_iterations.csv, allan.csv"
+          + (", zupt_terms.csv)" if res.zupt is not None else ")"))
 
 
 def cmd_run(args):
@@ -609,7 +610,8 @@ _EPILOG = {
   irsfusion warmup --jobs simulate,compare""",
     "tune": """examples:
   irsfusion tune examples/rtkexplorer_drive0708.toml --out tuned_car
-  (then point the run file's [imu] spec / [gps] spec at tuned_car/imu_tuned.toml, gps_tuned.toml)""",
+  (then point the run file's [imu] spec / [gps] spec at tuned_car/imu_tuned.toml, gps_tuned.toml,
+  and copy the [filter.zupt] keys of tuned_car/filter_tuned.toml into the run file)""",
     "presets": """example:
   irsfusion presets     (then e.g. irsfusion compare short --imu navigation --out cmp)""",
 }
