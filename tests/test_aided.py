@@ -171,22 +171,25 @@ def test_baro_holds_vertical_channel_in_long_outage():
     assert np.abs(free.err["pos"][-1, 2]) > 100.0
 
 
-@pytest.mark.parametrize("model, gps_states", [("psi", False), ("phi", True)])
-def test_aided_in_uneven_chunks_equals_single_call(model, gps_states):
+@pytest.mark.parametrize("model, gps_states, lag_state", [("psi", False, False), ("phi", True, False),
+                                                          ("psi", False, True)])
+def test_aided_in_uneven_chunks_equals_single_call(model, gps_states, lag_state):
     """GIVEN the short flight (24 001 samples, GPS with velocity, baro, an outage) WHEN the aided
     filter runs in 5 uneven chunks (one of a single sample, boundaries on and off the covariance
     grid and the GPS epochs) carrying navigator.AidedState THEN nav, sd, est and the innovations
     equal the single call bit for bit (same operations in the same order: the covariance grid is
-    global and only the last chunk propagates to its last sample)."""
+    global and only the last chunk propagates to its last sample; with the GPS time-tag lag
+    state, its averaged specific force is carried in AidedState.acc)."""
     import pandas as pd
 
     from irsfusion import navigator
 
     sc = load_scenario("short")
-    cfg = dataclasses.replace(sc.filter, error_model=model, gps_error_states=gps_states)
+    cfg = dataclasses.replace(sc.filter, error_model=model, gps_error_states=gps_states,
+                              gps_time_offset_states=lag_state)
     sim = simulate(dataclasses.replace(sc, filter=cfg))
     setup = navigator.filter_setup(cfg, sim.imu_spec, sim.gps_spec, sim.baro_spec)
-    assert (setup.layout.GPS is not None) == gps_states
+    assert (setup.layout.GPS is not None) == gps_states and (setup.layout.TOFF is not None) == lag_state
     t, th, dv, dt = sim.truth.t, sim.imu.dtheta, sim.imu.dv, sim.dt
     args = (setup, sim.gps, sim.baro, sc.gps.lever_arm_m, cfg.gps_velocity)
     whole = navigator.run_aided(t, th, dv, dt, sim.nav0(), *args)

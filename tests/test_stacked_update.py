@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from irsfusion import kalman
+from irsfusion import filtercore, kalman
 from irsfusion.measurements import stacked
 from irsfusion.measurements.base import Epoch, Measurement, apply_epoch
 
@@ -139,7 +139,9 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
         est1[setup.layout.LEVER] = (0.2, -0.1, 0.3)  # an estimated lever-arm correction
     if toff_states:
         est1[setup.layout.TOFF] = 0.08  # an estimated time-tag lag, s
-    ep1 = Epoch(float(t[1]), st.nav.copy(), est1, st.prev.copy(), float(sim.dt[k - 1]), float(t[1]) - 7.0)
+    ep1 = Epoch(float(t[1]), st.nav.copy(), est1, st.prev.copy(), float(sim.dt[k - 1]), float(t[1]) - 7.0,
+                st.acc.copy())  # acc: with the lag state, the averaged f^n of the velocity row
+    assert (st.acc[filtercore.ACC_FW] > 0.9) == toff_states  # 300 s of samples: the average's weight ~1
     ep2 = dataclasses.replace(ep1, nav=ep1.nav.copy(), est=ep1.est.copy())
     gate = stacked.Gate(setup.gate_probability)
     needs_T = setup.error_model.needs_T
@@ -159,7 +161,7 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
     x1, done = stacked.stacked_epoch([(pos, j), (vel, j)], ep1, P1, to_model, gate)
     pdat, vdat, par = mg.fast_data(pos, vel, needs_T, gate)
     stb, nis, yb, sb, g_rec = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros((2, 10))
-    t_decay, kacc, ig, zc, hc, rc = mg.gps_epoch_kernel(ep2.nav, ep2.est, ep2.prev, ep2.dt_prev, ep2.t, ep2.t_decay, j, True,
+    t_decay, kacc, ig, zc, hc, rc = mg.gps_epoch_kernel(ep2.nav, ep2.est, ep2.prev, ep2.dt_prev, ep2.acc, ep2.t, ep2.t_decay, j, True,
                                                         pdat, vdat, par, lay.ints, P2, np.empty((lay.n, lay.n)), stb, nis,
                                                         yb, sb, g_rec, 0)
     assert [inn.accepted for _, inn in done] == [True, True] and kacc == 6 and ig == 2

@@ -66,16 +66,38 @@ def test_rows_match_a_late_fix(est_lag):
     np.testing.assert_allclose(z, a_n * dtau, atol=1e-9)
 
 
+def test_velocity_row_takes_the_averaged_specific_force():
+    """The velocity row's H[:, TOFF] = a^n is the filter's averaged specific force (acc[ACC_FN:]
+    over its weight, here 0.8: 0.2 s into a run with the 0.2-s average) plus gravity, not the last
+    IMU interval's: a 2-g pothole in that interval leaves it unchanged (to round-off, 1e-12 m/s^2);
+    without the average (acc None) the row is the last interval's (the pothole's 19.6 m/s^2)."""
+    from irsfusion import filtercore
+
+    nav, prev, a_n = _moving()
+    g_n = np.array([0.0, 0.0, earth.gravity(nav[0], nav[2])])
+    acc = np.zeros(filtercore.ACC_SIZE)
+    acc[filtercore.ACC_FN:filtercore.ACC_FN + 3] = 0.8 * (a_n - g_n)  # weighted sum of f^n = a^n - g^n
+    acc[filtercore.ACC_FW] = 0.8
+    bumped = prev.copy()
+    bumped[5] -= 2.0 * 9.80665 * 0.01  # a 2-g upward bump (FRD: -z) over the last 10-ms interval
+    vel = GpsVelocity(LAY, (0.0, 0.0, 0.0), 0.1, rows=[1], vel=nav[3:6][None, :])
+    H = vel.measure(0, Epoch(0.0, nav, np.zeros(LAY.n), bumped, 0.01, acc=acc))[1]
+    np.testing.assert_allclose(H[:, LAY.TOFF][:, 0], a_n, atol=1e-12)
+    H_last = vel.measure(0, Epoch(0.0, nav, np.zeros(LAY.n), bumped, 0.01))[1]
+    assert np.linalg.norm(H_last[:, LAY.TOFF][:, 0] - a_n) == pytest.approx(2.0 * 9.80665, rel=1e-9)
+
+
 # ---- a simulated car with GPS tags 50 ms late -------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def car(tmp_path_factory):
-    """scenarios/car.toml as recorded logs (examples/car_odometer.py's run file, GPS only), the
-    GPS tags on time and 50 ms late, each run with the lag state (prior 0, sd 0.1 s) and without.
-    The car's road vibration is off: the state's velocity row takes H = a^n from the last IMU
-    interval, which a 3-50 Hz vibration dominates, and with it the 50-ms lag reads 26 ms (sd 6 ms;
-    docs/recorded-logs.md, "GPS time-tag lag as a state")."""
+CASES = (("on_time", 0.0, True), ("late", LAG_S, True), ("late_no_state", LAG_S, False),
+         ("on_time_no_state", 0.0, False))  # (name, lag of the tags (s), lag state on)
+
+
+def _car_runs(folder, vibration, cases=CASES):
+    """scenarios/car.toml (its road vibration, or none: vibration False) as recorded logs
+    (examples/car_odometer.py's run file, GPS only), run once per case: the GPS tags late by the
+    case's lag, with the lag state (prior 0, sd 0.1 s) or without."""
     import sys
 
     from _repo import repo_root
@@ -83,20 +105,19 @@ def car(tmp_path_factory):
     from irsfusion import recorded
     from irsfusion.recorded import write_sim_logs
     from irsfusion.scenario import load_scenario
+    from irsfusion.sensors.vibration import VibrationConfig
     from irsfusion.simulate import simulate
 
     sys.path.insert(0, str(repo_root() / "examples"))
     import car_odometer as co
 
-    folder = tmp_path_factory.mktemp("car_lag")
-    from irsfusion.sensors.vibration import VibrationConfig
-
     sc = load_scenario("car")
-    write_sim_logs(simulate(dataclasses.replace(sc, vibration=VibrationConfig())), folder, kfgins=False)
+    assert sc.vibration.enabled  # scenarios/car.toml [vibration]: 3-50 Hz, 0.5 m/s^2 RMS, potholes
+    write_sim_logs(simulate(sc if vibration else dataclasses.replace(sc, vibration=VibrationConfig())), folder,
+                   kfgins=False)
     g = pd.read_csv(folder / "gps.csv")
     runs = {}
-    for name, lag, on in (("on_time", 0.0, True), ("late", LAG_S, True), ("late_no_state", LAG_S, False),
-                          ("on_time_no_state", 0.0, False)):
+    for name, lag, on in cases:
         g2 = g.copy()
         g2["t_s"] = g2["t_s"] + lag  # the fix of time t tagged t + lag
         g2.to_csv(folder / f"gps_{name}.csv", index=False)
@@ -108,18 +129,44 @@ def car(tmp_path_factory):
     return runs
 
 
-def test_50ms_lag_estimated_within_10ms(car):
-    """The 50-ms lag estimated within 10 ms and within 3 sigma (measured: 52.7 ms, sd 13 ms with
-    the car's SPS receiver: the along-track v tau = 0.75 m is told from the receiver's slow error
-    by the two turns and the acceleration); the on-time run's estimate within 3 sigma of 0 and
-    the two runs' difference, where the shared noise cancels, 50 ms within 5 ms."""
-    late, on = car["late"].summary["gps_time_offset"], car["on_time"].summary["gps_time_offset"]
+@pytest.fixture(scope="module")
+def car(tmp_path_factory):
+    """The car with its road vibration, the four cases. The velocity row's H = a^n takes the
+    specific force averaged over filtercore.LAG_ACCEL_TAU_S = 0.2 s: with the last IMU interval's,
+    which the 3-50 Hz vibration dominates, the 50-ms lag read 26 ms (sd 6 ms)."""
+    return _car_runs(tmp_path_factory.mktemp("car_lag"), True)
+
+
+@pytest.fixture(scope="module")
+def car_smooth_road(tmp_path_factory):
+    """The car without its road vibration, the lag state on: tags on time and 50 ms late."""
+    return _car_runs(tmp_path_factory.mktemp("car_lag_smooth"), False, CASES[:2])
+
+
+def _check_lag(runs):
+    """The 50-ms lag estimated within 10 ms and within 3 sigma; the on-time run's estimate
+    within 3 sigma of 0 and the two runs' difference, where the shared noise cancels, 50 ms
+    within 5 ms."""
+    late, on = runs["late"].summary["gps_time_offset"], runs["on_time"].summary["gps_time_offset"]
     assert abs(late["lag_estimated_s"] - LAG_S) < 0.010, late
     assert abs(late["lag_estimated_s"] - LAG_S) < 3.0 * late["sd_s"], late
     assert late["sd_s"] < 0.02 and late["time_offset_s_to_set"] == pytest.approx(-late["lag_estimated_s"])
     assert abs(on["lag_estimated_s"]) < 3.0 * on["sd_s"], on
-    assert abs(late["lag_estimated_s"] - on["lag_estimated_s"] - LAG_S) < 0.005
+    assert abs(late["lag_estimated_s"] - on["lag_estimated_s"] - LAG_S) < 0.005, (late, on)
+
+
+def test_50ms_lag_estimated_within_10ms(car):
+    """With the road vibration (measured: 53.7 ms, sd 12.7 ms with the car's SPS receiver: the
+    along-track v tau = 0.75 m is told from the receiver's slow error by the two turns and the
+    acceleration; on time -0.9 ms, the difference 54.6 ms): :func:`_check_lag`."""
+    _check_lag(car)
     assert "gps_time_offset" not in car["late_no_state"].summary  # off by default
+
+
+def test_50ms_lag_estimated_within_10ms_without_vibration(car_smooth_road):
+    """Without the road vibration (measured: 52.3 ms, sd 13.4 ms; on time 3.5 ms, the difference
+    48.8 ms): :func:`_check_lag`."""
+    _check_lag(car_smooth_road)
 
 
 def _along_track_mean(res):

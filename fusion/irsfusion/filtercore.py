@@ -19,6 +19,19 @@ from .attitude import quat_rotate, quat_to_mat
 from .state import ALT, LAT, LON, Q0, VD, VE, VN
 from .strapdown import step
 
+# The carried accumulator ``acc`` of :func:`propagate` (kept across calls and chunks: navigator.AidedState):
+# [0:3] gyro and [3:6] accelerometer increments since the last covariance grid point, [6] their time,
+# [7:16] C_e^n there; with the GPS time-tag lag state (TOFF) also [16:19] the exponentially weighted
+# sum of the navigation-frame specific force f^n = C_b^n dv / dt and [19] its weight, so that
+# acc[16:19] / acc[19] is f^n averaged over the last LAG_ACCEL_TAU_S (measurements.gps.ins_acceleration).
+ACC_FN, ACC_FW, ACC_SIZE = 16, 19, 20
+# Time constant (s) of that average. The lag moves a velocity fix by the integral of a^n over the lag
+# and over the receiver's own velocity averaging, tau times their mean acceleration (Groves 2013
+# Sec. 17.3), not the last 10-ms interval's: 0.2 s spans a 50-ms lag and the 0.1-0.25 s smoothing
+# of a 4-10 Hz receiver's velocity, and averages down a 3-50 Hz road vibration (gain 1/sqrt(1 +
+# (2 pi f T)^2) < 0.26 above 3 Hz), while the car's turns and braking (> 1 s) pass.
+LAG_ACCEL_TAU_S = 0.2
+
 
 @njit(cache=True)
 def _sandwich(P, Phi, Qd, tmp, n):
@@ -141,9 +154,10 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
 
     nav, P, est (accumulated sensor-error estimates, indexed like the error state) and prev
     (6,: previous corrected increments, for coning/sculling) are updated in place; rows k+1 of
-    nav_out, sd_out (sqrt diag P) and est_out are written. work: (6, n, n) scratch; acc (16,):
+    nav_out, sd_out (sqrt diag P) and est_out are written. work: (6, n, n) scratch; acc (ACC_SIZE,):
     the increments and time accumulated since the last covariance grid point and C_e^n there,
-    after its updates (kept across calls; errors.discretize_transported).
+    after its updates (kept across calls; errors.discretize_transported), and with the lag state
+    the averaged f^n (:data:`ACC_FN`).
     The covariance is propagated at every sample index that is a multiple of cov_steps (a fixed
     grid, so that 1-Hz GPS epochs coincide with it); a measurement between two grid points
     uses P from the last grid point (the cost of this is measured in the README). The grid is
@@ -185,10 +199,18 @@ def propagate(nav, P, est, prev, k0, k1, dtheta, dv, dt, model, lay, tau, qc, co
     c0 = acc[7:16]  # C_e^n at the last grid point, after its updates (errors.discretize_transported)
     if (row0 + k0) % cov_steps == 0:
         _put9(c0, errors.mat_en9(lat, lon))
+    lag_on = lay.TOFF >= 0
     for k in range(k0, k1):
         th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k], est, lay)
         lat, lon, h, vn, ve, vd, q = step(lat, lon, h, vn, ve, vd, q, th, vv, pth, pdv, dt[k])
         pth, pdv = th, vv
+        if lag_on:  # f^n averaged over LAG_ACCEL_TAU_S: a first-order low-pass, exact for f^n constant over dt
+            e = math.exp(-dt[k] / LAG_ACCEL_TAU_S)
+            fx, fy, fz = quat_rotate(q, vv[0] / dt[k], vv[1] / dt[k], vv[2] / dt[k])
+            acc[ACC_FN] = e * acc[ACC_FN] + (1.0 - e) * fx
+            acc[ACC_FN + 1] = e * acc[ACC_FN + 1] + (1.0 - e) * fy
+            acc[ACC_FN + 2] = e * acc[ACC_FN + 2] + (1.0 - e) * fz
+            acc[ACC_FW] = e * acc[ACC_FW] + (1.0 - e)
         for i in range(3):
             sth[i] += th[i]
             sdv[i] += vv[i]

@@ -214,7 +214,8 @@ class AidedState:
 
     nav (10,) navigation state at the chunk's last sample; P (n, n) covariance; est (n,)
     accumulated sensor-error estimates; prev (6,) the last corrected increments (coning and
-    sculling); acc (16,) increments and time accumulated since the last covariance grid point, and C_e^L there (filtercore.propagate);
+    sculling); acc (filtercore.ACC_SIZE,) increments and time accumulated since the last covariance grid point, and C_e^L there,
+    and the averaged specific force of the GPS time-tag lag's velocity row (filtercore.propagate);
     t_decay the time the GPS Gauss-Markov estimates were last decayed to; row0 the run's sample
     index of the next chunk's first row (its t[0]); cov_steps the covariance grid step; carry
     what the IMU-derived measurements (:data:`irsfusion.measurements.IMU_DERIVED`) carry from
@@ -238,13 +239,14 @@ def aided_start(t, dtheta, dv, dt, nav0, setup: FilterSetup) -> AidedState:
     own increments stand in for its predecessor (coning/sculling terms zero); the covariance grid
     step (and the IMU-derived measurements' start carry) from the median IMU interval of (the
     first chunk of) the run."""
+    from . import filtercore
     from .measurements import IMU_DERIVED
 
     n = setup.layout.n
     prev = np.concatenate([dtheta[0], dv[0]]).astype(float) if len(dtheta) else np.zeros(6)
     cov_steps = max(1, int(round(setup.cov_interval_s / float(np.median(dt))))) if len(dt) else 1
     carry = tuple((name, m.start(setup, dt)) for name, m in IMU_DERIVED.items())
-    return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(16), float(t[0]), 0,
+    return AidedState(np.array(nav0, float), setup.p0.copy(), np.zeros(n), prev, np.zeros(filtercore.ACC_SIZE), float(t[0]), 0,
                       cov_steps, carry)
 
 
@@ -473,7 +475,7 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     nees_idx = []
     nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
     ine = 0
-    ep = Epoch(float(t[0]), nav, est, prev, 1.0, state.t_decay)
+    ep = Epoch(float(t[0]), nav, est, prev, 1.0, state.t_decay, acc)
     k, jb = 0, 0
     # the gate-health recovery (measurements.recovery; both frames, the wander one without the
     # TRIAD re-levelling)

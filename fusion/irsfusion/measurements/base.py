@@ -25,7 +25,9 @@ class Epoch:
     """The filter's view at one epoch, for :meth:`Measurement.measure`: ``t`` the sample time,
     ``nav`` (10,) the navigation state, ``est`` (n,) the accumulated sensor-error estimates (a
     model may decay a Gauss-Markov estimate in place and move ``t_decay``), ``prev`` (6,) the
-    last corrected increments (gyro, accelerometer) over ``dt_prev`` s."""
+    last corrected increments (gyro, accelerometer) over ``dt_prev`` s, ``acc`` the filter's
+    carried accumulator (:func:`irsfusion.filtercore.propagate`; its averaged specific force
+    feeds the GPS time-tag lag's velocity row) or None."""
 
     t: float
     nav: np.ndarray
@@ -33,6 +35,7 @@ class Epoch:
     prev: np.ndarray
     dt_prev: float
     t_decay: float = 0.0
+    acc: np.ndarray | None = None
 
 
 class Measurement:

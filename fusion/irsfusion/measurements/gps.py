@@ -28,9 +28,13 @@ estimate, fed back by est += dtau):
     position: z = r_ins(t - tau^) - r(t - tau) = ... + v^n dtau    H[:, TOFF] = v^n
     velocity: z = v_ins(t - tau^) - v(t - tau) = ... + a^n dtau    H[:, TOFF] = a^n,
 a^n = C_b^n f^b + g^n the INS's acceleration (Groves Eq. 5.54 with the Coriolis and transport
-terms neglected, below 3e-3 m/s^2 at 20 m/s; f^b the last corrected accelerometer increment
-over its interval). Observable when the velocity changes direction (turns) or magnitude: a
-constant along-track v tau is otherwise the GPS error's along-track component. The corrected
+terms neglected, below 3e-3 m/s^2 at 20 m/s), its specific force C_b^n f^b averaged over the last
+:data:`irsfusion.filtercore.LAG_ACCEL_TAU_S` = 0.2 s (a first-order low-pass carried in the
+filter's ``acc``, across IMU samples and chunks): the lag moves a velocity fix by
+v(t) - v(t - tau) = integral of a^n over the lag (and over the receiver's own velocity
+averaging), tau times the mean acceleration there, not the last 10-ms interval's, which a road
+vibration of 3-50 Hz dominates (before the first IMU interval: the last increment). Observable
+when the velocity changes direction (turns) or magnitude: a constant along-track v tau is otherwise the GPS error's along-track component. The corrected
 lag is ``[gps] time_offset_s`` - tau^ (``summary.json`` ``gps_time_offset``).
 """
 
@@ -185,7 +189,7 @@ class GpsVelocity(Measurement):
         lever_columns(H, self.layout, nav[NAV_QUAT], w_eb)
         tsl = self.layout.TOFF
         if tsl is not None:  # the estimated time-tag lag: v_ins(t - tau^), H[:, TOFF] = a^n (module docstring)
-            a_n = ins_acceleration(nav, ep.prev, ep.dt_prev)
+            a_n = ins_acceleration(nav, ep.prev, ep.dt_prev, ep.acc)
             z = z - a_n * ep.est[tsl][0]
             H[:, tsl.start] = a_n
         if self.var is not None:
@@ -193,11 +197,16 @@ class GpsVelocity(Measurement):
         return z, H, R
 
 
-def ins_acceleration(nav, prev, dt_prev):
-    """a^n = C_b^n f^b + g^n of the INS (m/s^2, NED): f^b the last corrected accelerometer
-    increment over its interval, g^n = (0, 0, g) normal gravity (Groves Eq. 5.54 without the
-    Coriolis and transport terms; module docstring)."""
-    a = quat_to_mat(tuple(nav[NAV_QUAT])) @ (np.asarray(prev[3:6], float) / dt_prev)
+def ins_acceleration(nav, prev, dt_prev, acc=None):
+    """a^n = C_b^n f^b + g^n of the INS (m/s^2, NED), g^n = (0, 0, g) normal gravity (Groves
+    Eq. 5.54 without the Coriolis and transport terms; module docstring): C_b^n f^b the specific
+    force averaged over the last LAG_ACCEL_TAU_S (acc: the filter's carried accumulator,
+    filtercore.ACC_FN) or, without acc or before the first IMU interval, the last corrected
+    accelerometer increment over its interval."""
+    if acc is not None and len(acc) >= filtercore.ACC_SIZE and acc[filtercore.ACC_FW] > 0.0:
+        a = np.array(acc[filtercore.ACC_FN:filtercore.ACC_FN + 3], float) / acc[filtercore.ACC_FW]
+    else:
+        a = quat_to_mat(tuple(nav[NAV_QUAT])) @ (np.asarray(prev[3:6], float) / dt_prev)
     a[2] += earth.gravity(nav[LAT], nav[ALT])
     return a
 
@@ -210,7 +219,7 @@ P_SNE, P_SD, P_TAU, P_LX, P_LY, P_LZ, P_SV, P_THR_P, P_THR_V, P_PSI, P_VEL, P_PV
 
 
 @njit(cache=True)
-def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vdat, par, li, P, T, status, nis, yb, sb,
+def gps_epoch_kernel(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, pdat, vdat, par, li, P, T, status, nis, yb, sb,
                      g_rec, ig):
     """The GPS epoch of the NED filter in one compiled call: the rows of :class:`GpsPosition`
     and (``with_vel``) :class:`GpsVelocity` for fix j stacked (the same equations as their
@@ -289,9 +298,13 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, t, t_decay, j, with_vel, pdat, vda
         z[4] = nav[VE] - vdat[j, 1] + b
         z[5] = nav[VD] - vdat[j, 2] + d
         if t0 >= 0:  # v_ins(t - tau^), H[:, TOFF] = a^n = C_b^n f^b + g^n (ins_acceleration)
+            fw = acc[filtercore.ACC_FW] if acc.shape[0] >= filtercore.ACC_SIZE else 0.0
             fx, fy, fz = prev[3] / dt_prev, prev[4] / dt_prev, prev[5] / dt_prev
             for i in range(3):
-                an = c[i, 0] * fx + c[i, 1] * fy + c[i, 2] * fz
+                if fw > 0.0:  # f^n averaged over the lag's time scale (Groves Sec. 17.3: the integral of a)
+                    an = acc[filtercore.ACC_FN + i] / fw
+                else:
+                    an = c[i, 0] * fx + c[i, 1] * fy + c[i, 2] * fz
                 if i == 2:
                     an += earth.gravity(lat, alt)
                 z[3 + i] -= an * est[t0]
@@ -380,7 +393,7 @@ def gps_run(xb, pb, fb_row, nees_p, ine,
         k0 = kk
         t = t_grid[kk]
         wv = ewv[i] != 0
-        t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[kk - 1], t, t_decay, ej[i], wv, pdat,
+        t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[kk - 1], acc, t, t_decay, ej[i], wv, pdat,
                                                          vdat, par, li, P, T, status, nis, yb, sb, g_rec, ig)
         if kacc > 0:
             kalman.joseph_update_into(x0, P, zc, rc, hc, kacc, xb, pb)
