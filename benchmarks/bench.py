@@ -182,7 +182,7 @@ def epoch_split(sim, setup, cfg, sc, reps):
 
     step()
     _, _, _, _, _, kacc, _, zc, hc, rc = (*step(), *mg.gps_epoch_kernel(
-        nav, est.copy(), prev, 0.01, t_k, t_k, 0, True, pdat, vdat, par, lay.ints, P, T, *bufs, 0)[3:])
+        nav, est.copy(), prev, 0.01, acc, t_k, t_k, 0, True, pdat, vdat, par, lay.ints, P, T, *bufs, 0)[3:])
     num = 2000
     x0 = np.zeros(n)
     parts = [("one gps_run call from Python (55 arguments' dispatch incl.)", step),
