@@ -43,6 +43,7 @@ nav:
       - Monte Carlo consistency: tutorials/02_monte_carlo.md
       - A recorded log: tutorials/03_recorded_log.md
       - Driving the filter yourself: tutorials/04_stepped_filter.md
+      - Writing a measurement: tutorials/05_custom_measurement.md
   - How-to:
       - Scenario files: scenarios.md
       - Sensor specification files: specs.md
