@@ -118,10 +118,39 @@ def _cache_dirs() -> list[Path]:
     return [cache_dir()]
 
 
+def _source_stamp(src: Path):
+    """numba's freshness stamp of a source file as its cache index stores it (numba >= 0.60: a
+    hash of the file's content, ``numba.core.caching._hash_source_file``), or None where this
+    numba has no such function (then the index's modification time is compared instead)."""
+    try:
+        from numba.core.caching import _hash_source_file
+    except ImportError:
+        return None
+    st = src.stat()
+    return _hash_source_file(str(src), st.st_mtime, st.st_size)
+
+
+def _index_stamp(p: Path):
+    """The source stamp stored in numba's cache index ``p`` (a ``.nbi``: the numba version
+    pickled, then (stamp, overloads) pickled), or None when unreadable."""
+    import pickle
+
+    try:
+        with open(p, "rb") as f:
+            pickle.load(f)
+            return pickle.loads(f.read())[0]
+    except Exception:  # a partly written or foreign file: not a usable entry
+        return None
+
+
 def _module_cached(module: str) -> bool:
+    """Whether numba's cache holds an index of ``module``'s kernels for its current source: the
+    index's stamp equal to the source's (a copy of the same source elsewhere, e.g. a fresh clone
+    at a path used before, hits the cache even though its files are newer than the index)."""
     src = Path(__file__).parent / f"{module}.py"
     try:
-        stamp = src.stat().st_mtime
+        mtime = src.stat().st_mtime
+        stamp = _source_stamp(src)
     except OSError:
         return True
     for d in _cache_dirs():
@@ -133,7 +162,7 @@ def _module_cached(module: str) -> bool:
             continue
         for p in d.glob(f"{module}.*.nbi"):
             try:
-                if p.stat().st_mtime >= stamp:
+                if (stamp is not None and _index_stamp(p) == stamp) or (stamp is None and p.stat().st_mtime >= mtime):
                     return True
             except OSError:
                 continue
