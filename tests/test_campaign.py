@@ -38,19 +38,10 @@ ROOT = repo_root()
 SRC = str(ROOT / "fusion")
 TRACEBACK = "Traceback (most recent call last)"
 
-# a 100-s ground run of scenarios/short.toml (hold, take-off roll; one 10-s GPS outage), as in
-# tests/test_fault_matrix_inputs.py: loads in milliseconds, compares in about a second
-_SHORT = (ROOT / "scenarios" / "short.toml").read_text()
-TINY = _SHORT.split("[[segment]]")[0].replace("outages = [[330.0, 60.0]]", "outages = [[70.0, 10.0]]") + """[[segment]]
-kind = "hold"
-duration_s = 60.0
+# a 100-s ground run of scenarios/short.toml (hold, take-off roll; one 10-s GPS outage): the one of
+# tests/test_fault_matrix_inputs.py; loads in milliseconds, compares in about a second
+from test_fault_matrix_inputs import TINY  # noqa: E402
 
-[[segment]]
-kind = "takeoff_roll"
-duration_s = 40.0
-accel_mps2 = 1.9
-transition_s = 3.0
-"""
 # a great-circle route (scenarios/transpolar_short.toml's head: 86.1 N, FL340, wander frame) of 400 s
 _POLAR = (ROOT / "scenarios" / "transpolar_short.toml").read_text()
 ROUTE_HEAD = _POLAR[:_POLAR.index("[[segment]]")]
