@@ -232,7 +232,6 @@ def apply_to_truth(truth, pert: Perturbation):
     rpy = attitude.quat_to_euler_batch(q)
     h = float(truth.dt)
     w = truth.dtheta / h
-    f = truth.dv / h
     um = 0.5 * (pert.u[1:] + pert.u[:-1])
     thm = 0.5 * (pert.theta[1:] + pert.theta[:-1])
     # the body rate of C_b^n R(theta): R^T w + d(theta)/dt (the right-Jacobian term 1/2 theta x
