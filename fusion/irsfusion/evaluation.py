@@ -112,23 +112,28 @@ def health_frame(t, nees) -> pd.DataFrame:
     return pd.DataFrame(np.column_stack([t, nees]) if len(t) else np.zeros((0, 5)), columns=list(NEES_COLUMNS))
 
 
-def nees_bounds(dof: int, m: int) -> list[float]:
-    """95 % two-sided band of the mean of m chi-square(dof) values: chi2.ppf(0.025 / 0.975,
-    m dof) / m (Bar-Shalom et al. 2001, Sec. 5.4.2); [] when m = 0."""
-    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q), scipy.stats' own form
+def chi2_mean_band(dof_sum: float, m: float, q_lo: float = 0.025, q_hi: float = 0.975) -> tuple[float, float]:
+    """The band (quantiles ``q_lo``, ``q_hi``) of the mean of ``m`` chi-square values with
+    ``dof_sum`` degrees of freedom in all: chi2.ppf(q, dof_sum) / m (Bar-Shalom, Li & Kirubarajan
+    2001, Sec. 5.4.2), chi2.ppf(q, k) = 2 gammaincinv(k/2, q) (scipy.stats' own form, without
+    importing scipy.stats); ``dof_sum`` and ``m`` may be non-integer (an effective count)."""
+    from scipy.special import gammaincinv
 
+    return float(2.0 * gammaincinv(dof_sum / 2, q_lo) / m), float(2.0 * gammaincinv(dof_sum / 2, q_hi) / m)
+
+
+def nees_bounds(dof: int, m: int) -> list[float]:
+    """95 % two-sided band of the mean of m chi-square(dof) values (:func:`chi2_mean_band` with
+    dof m degrees of freedom); [] when m = 0."""
     if m == 0:
         return []
-    k = dof * m
-    return [float(2.0 * gammaincinv(k / 2, 0.025) / m), float(2.0 * gammaincinv(k / 2, 0.975) / m)]
+    return list(chi2_mean_band(dof * m, m))
 
 
 def nees_epoch_band(dof: int, p: float = 0.95) -> tuple[float, float]:
     """The two-sided per-epoch band of probability ``p`` of a chi-square(dof) NEES (Bar-Shalom,
     Li & Kirubarajan 2001, Sec. 5.4.2: a consistent filter's NEES at one epoch is chi2(dof))."""
-    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q)
-
-    return float(2.0 * gammaincinv(dof / 2, (1 - p) / 2)), float(2.0 * gammaincinv(dof / 2, (1 + p) / 2))
+    return chi2_mean_band(dof, 1, (1 - p) / 2, (1 + p) / 2)
 
 
 def nees_in_epoch_band(nees, dof: int = N_NAV_ERR, p: float = 0.95) -> dict | None:

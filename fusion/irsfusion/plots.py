@@ -76,10 +76,11 @@ def plot_error(source, table: str = "aided", what: str = "position", sigma: floa
 
 
 def nees_band(dof: int, p: float = 0.95) -> tuple[float, float]:
-    """The two-sided per-epoch chi-square band of probability ``p`` for ``dof`` states."""
-    from scipy.stats import chi2
+    """The two-sided per-epoch chi-square band of probability ``p`` for ``dof`` states
+    (:func:`irsfusion.evaluation.nees_epoch_band`)."""
+    from .evaluation import nees_epoch_band
 
-    return float(chi2.ppf((1 - p) / 2, dof)), float(chi2.ppf((1 + p) / 2, dof))
+    return nees_epoch_band(dof, p)
 
 
 def plot_nees(source, table: str = "filter_health", column: str = "nees", dof: int | None = None, p: float = 0.95,

@@ -549,12 +549,12 @@ def _pseudo_terms(z0, zc, pseudo, last_st, floored):
 
 def _band_of_mean(dof_sum: float, m: int):
     """95 % band of the mean of m chi-square values with dof_sum degrees of freedom in all
-    (Bar-Shalom et al. 2001 Sec. 5.4.2: chi2.ppf(0.025 / 0.975, dof_sum) / m)."""
-    from scipy.special import gammaincinv
+    (:func:`irsfusion.evaluation.chi2_mean_band`); NaN without values."""
+    from .evaluation import chi2_mean_band
 
     if m == 0:
         return math.nan, math.nan
-    return 2.0 * gammaincinv(dof_sum / 2, 0.025) / m, 2.0 * gammaincinv(dof_sum / 2, 0.975) / m
+    return chi2_mean_band(dof_sum, m)
 
 
 def consistency_table(runs: dict) -> pd.DataFrame:

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ..evaluation import nees_bounds
+from ..evaluation import chi2_mean_band, nees_bounds
 
 __all__ = ["PARTS", "effective_count", "nees_check", "nis_check", "diagonal_nees", "truth_is_gnss", "accuracy_entry",
            "consistency_block", "trust_lines"]
@@ -117,13 +117,11 @@ def nees_check(nees, t) -> dict:
 
 def nees_bounds_eff(dof: int, m_eff: float):
     """The band of :func:`irsfusion.evaluation.nees_bounds` for a (non-integer) effective count:
-    chi2.ppf(0.025 / 0.975, dof m_eff) / m_eff (the chi-square quantile is defined for any dof > 0)."""
-    from scipy.special import gammaincinv  # chi2.ppf(q, k) = 2 gammaincinv(k/2, q)
-
+    chi2.ppf(0.025 / 0.975, dof m_eff) / m_eff (:func:`irsfusion.evaluation.chi2_mean_band`; the
+    chi-square quantile is defined for any dof > 0)."""
     if m_eff >= 1 and float(m_eff).is_integer():
         return tuple(nees_bounds(dof, int(m_eff)))
-    k = dof * m_eff
-    return float(2.0 * gammaincinv(k / 2, 0.025) / m_eff), float(2.0 * gammaincinv(k / 2, 0.975) / m_eff)
+    return chi2_mean_band(dof * m_eff, m_eff)
 
 
 def nis_check(innov) -> dict:
