@@ -115,3 +115,42 @@ def test_initial_estimate_given_with_units():
         irs.AidedFilter({"lat_deg": 1, "lon_deg": 2, "alt_m": 3, "vn_mps": 0, "ve_mps": 0, "vd_mps": 0}, **kw)
     with pytest.raises(TypeError, match="imu_spec: "):
         irs.AidedFilter(a.nav, 0.0, 50.0, None)
+
+
+def test_registry_sensor_stepped_equals_the_batch_run():
+    """A registry table sensor through ``AidedFilter.update`` (the magnetometer of ``mag_taxi``,
+    with its ZUPT and [filter.mag] calibration) steps like the batch run: the same chunk loop
+    (navigator.run_aided_chunk) on one-interval chunks, 1e-9 as above (20 s: 20 GPS fixes, 200 baro
+    and 200 magnetometer readings, every one applied: the heading sigma falls from 10 deg)."""
+    sim = irs.simulate_scenario("mag_taxi", quiet=True)
+    batch = irs.aided(sim, output_rate_hz=0, quiet=True)
+    f = irs.AidedFilter.from_simulation(sim)
+    raw = sim.raw
+    t, dth, dv = raw.truth.t, raw.imu.dtheta, raw.imu.dv
+    mag = raw.sensors["mag"]
+    n = 1000
+    for k in range(1, n + 1):
+        f.propagate(t[k], dth[k - 1], dv[k - 1])
+        for name, table in (("gps", sim.gps), ("baro", sim.baro), ("mag", mag)):
+            rows = measurements_in(table, t[k - 1:k + 1])
+            if len(rows):
+                f.update(name, rows)
+    ref = batch.raw.nav[n]
+    assert np.abs(f.nav[:2] - ref[:2]).max() * 6.4e6 < 1e-9
+    assert np.abs(f.nav[2:] - ref[2:]).max() < 1e-9
+    assert np.abs(f.sd - batch.raw.sd[n]).max() < 1e-9 * max(1.0, np.abs(batch.raw.sd[n]).max())
+    assert f.sd[8] < np.radians(2.0)  # the heading was found (10 deg at power-up): the readings were used
+
+
+def test_update_refuses_what_the_filter_would_drop():
+    sim = irs.simulate_scenario("short", seed=2, quiet=True)
+    f = irs.AidedFilter.from_simulation(sim)  # no [filter.mag]: the magnetometer is off
+    t, dth, dv = sim.raw.truth.t, sim.raw.imu.dtheta, sim.raw.imu.dv
+    f.propagate(t[1], dth[0], dv[0])
+    row = {"t_s": t[1], "mag_x_ut": 20.0, "mag_y_ut": 0.0, "mag_z_ut": 40.0}
+    with pytest.raises(ValueError, match=r"update\('mag'\): the filter does not apply mag readings.*filter\.mag"):
+        f.update("mag", row)
+    with pytest.raises(ValueError, match=r"update\('sonar'\): unknown sensor \(table sensors: gps, baro, .*mag"):
+        f.update("sonar", {"t_s": t[1]})
+    with pytest.raises(ValueError, match=r"missing column\(s\) mag_z_ut"):
+        f.update("mag", {"t_s": t[1], "mag_x_ut": 1.0, "mag_y_ut": 1.0})

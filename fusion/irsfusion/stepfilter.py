@@ -6,6 +6,7 @@
         for fix in fixes_in_that_interval:
             f.update_gps(fix)                       # t_s, lat_deg, lon_deg, alt_m [+ vn_mps ...]
         f.update_baro({"t_s": t, "alt_m": 812.0})
+        f.update("mag", {"t_s": t, "heading_rad": 0.3})   # any table sensor of the registry
         f.solution()                                # lat_deg ... yaw_deg; f.P, f.sd, f.x_sensor
 
 No physics here: every step is one call of the batch filter's own chunk loop
@@ -19,7 +20,10 @@ Order of operations: a measurement belongs to the IMU interval that ends at the 
 just after its time (:func:`irsfusion.measurements.base.epoch_rows`), so ``propagate`` only
 *queues* the interval; the updates given before the state is next read (or before the next
 ``propagate``) are applied with it, in the batch filter's order (baro, GPS position, GPS
-velocity). Reading the state (``nav``, ``P``, ``solution()`` ...) processes the queued interval;
+velocity, then the sensor registry's sensors in the registry's order). :meth:`AidedFilter.update`
+takes the readings of any table sensor of the registry (:data:`irsfusion.catalog.SENSORS`:
+``odometer``, ``mag``, ... with their log columns; ``gps`` and ``baro`` too); the filter applies a
+registry sensor only when its ``[filter.<name>]`` table switches it on (the ``filter`` mapping). Reading the state (``nav``, ``P``, ``solution()`` ...) processes the queued interval;
 an update for an interval already processed is refused (ValueError): give the measurements of
 an interval before reading its state.
 
@@ -67,10 +71,9 @@ class AidedFilter:
 
     def __init__(self, nav0, t0_s: float, imu_rate_hz: float, imu_spec, gps_spec="gps_sps", baro_spec="baro_adc",
                  filter=None, lever_arm_m=(0.0, 0.0, 0.0), frame: str = "ned"):
-        from .config import from_mapping
         from .navframe import from_ned
         from .navigator import filter_setup
-        from .scenario import FilterConfig
+        from .scenario import FilterConfig, filter_from_mapping
         from .sensors.baro import load_baro_spec
         from .sensors.gps import load_gps_spec
         from .sensors.imu import load_imu_spec
@@ -78,7 +81,8 @@ class AidedFilter:
         if imu_spec is None:
             raise TypeError("imu_spec: the IMU spec the filter believes is needed (a bundled name such as 'navigation', "
                             "a spec file or an ImuSpec)")
-        cfg = filter if isinstance(filter, FilterConfig) else from_mapping(FilterConfig, dict(filter or {}), None, "filter")
+        # the [filter] keys with the registry sensors' [filter.<name>] sub-tables (scenario.filter_from_mapping)
+        cfg = filter if isinstance(filter, FilterConfig) else filter_from_mapping(dict(filter or {}), None)
         cfg.validate()
         setup = filter_setup(cfg, _spec(load_imu_spec, imu_spec, "imu_spec"), _spec(load_gps_spec, gps_spec, "gps_spec"),
                              _spec(load_baro_spec, baro_spec, "baro_spec"), frame=frame)
@@ -98,7 +102,7 @@ class AidedFilter:
         self._t = float(t0_s)
         self._state = None  # navigator.AidedState, made at the first interval (its increments seed the coning terms)
         self._pending = None  # (t, dtheta, dv) of the queued interval
-        self._gps, self._baro = [], []
+        self._queued = {}  # sensor name -> [DataFrame] of the queued interval
         self._last = None  # the outputs of the last processed interval
         self.innovations = None  # DataFrame of the last processed interval's measurements
 
@@ -150,16 +154,38 @@ class AidedFilter:
     def update_gps(self, fix) -> "AidedFilter":
         """A GPS fix (``t_s, lat_deg, lon_deg, alt_m`` [+ ``vn_mps, ve_mps, vd_mps``] [+ the
         ``sd_*_m`` columns], as the rows of the ``gps`` table) in the queued interval."""
-        df = _rows(fix, "update_gps")
-        self._check_time(df, "update_gps")
-        self._gps.append(df)
-        return self
+        return self._queue("gps", fix, "update_gps")
 
     def update_baro(self, fix) -> "AidedFilter":
         """A baro altitude (``t_s, alt_m``) in the queued interval."""
-        df = _rows(fix, "update_baro")
-        self._check_time(df, "update_baro")
-        self._baro.append(df)
+        return self._queue("baro", fix, "update_baro")
+
+    def update(self, sensor: str, rows) -> "AidedFilter":
+        """Readings of table sensor ``sensor`` in the queued interval: ``gps``, ``baro`` or a
+        table sensor of the registry (``odometer``, ``mag``, ...), with that sensor's log columns
+        (``t_s`` first; :data:`irsfusion.catalog.SENSORS`, the sensor module's ``columns``). A
+        registry sensor is applied when the filter configuration switches it on
+        (``[filter.<name>]``); its readings are refused otherwise, so none is silently dropped."""
+        return self._queue(sensor, rows, f"update({sensor!r})")
+
+    def _queue(self, sensor: str, rows, what: str) -> "AidedFilter":
+        from .measurements.registry import table_sensors
+
+        known = table_sensors()
+        if sensor not in ("gps", "baro") and sensor not in known:
+            raise ValueError(f"{what}: unknown sensor (table sensors: gps, baro, {', '.join(known)})")
+        df = _rows(rows, what)
+        if sensor in known:
+            s = known[sensor]
+            missing = [c for c in s.columns if c not in df.columns]
+            if missing:
+                raise ValueError(f"{what}: missing column(s) {', '.join(missing)} (the {sensor} table: "
+                                 f"{', '.join(s.columns)})")
+            if not s.enabled(self.cfg):
+                raise ValueError(f"{what}: the filter does not apply {sensor} readings (switch it on with "
+                                 f"{s.key} = true in the filter configuration)")
+        self._check_time(df, what)
+        self._queued.setdefault(sensor, []).append(df)
         return self
 
     def _flush(self) -> None:
@@ -175,16 +201,17 @@ class AidedFilter:
         dth, dvv, dt = dtheta[None, :], dv[None, :], np.array([t_k - self._t])
         if self._state is None:
             self._state = aided_start(t, dth, dvv, np.array([self._dt_nominal]), self._nav0, self.setup)
-        gps = pd.concat(self._gps, ignore_index=True) if self._gps else None
-        baro = pd.concat(self._baro, ignore_index=True) if self._baro else None
+        tables = {"gps": None, "baro": None}
+        tables.update({k: pd.concat(v, ignore_index=True).sort_values("t_s", kind="stable", ignore_index=True)
+                       for k, v in self._queued.items()})
         nav, sd, est, innov, _, st = run_aided_chunk(t, dth, dvv, dt, self._state, self.setup,
                                                      lever_arm_b=self.lever_arm_m,
                                                      use_gps_velocity=self.use_gps_velocity, final=False,
-                                                     tables={"gps": gps, "baro": baro})
+                                                     tables=tables)
         self._state, self._t = st, t_k
         self._last = (nav[-1].copy(), sd[-1].copy(), est[-1].copy())
         self.innovations = innov
-        self._pending, self._gps, self._baro = None, [], []
+        self._pending, self._queued = None, {}
 
     # -- the state (reading it processes the queued interval)
     @property
