@@ -94,3 +94,32 @@ def test_odometer_scale_factor_converges_over_the_pole(traverse):
     k = float(res.aided_est[-1, lay.ODO][0])
     sd = float(res.aided_sd[-1, lay.ODO][0])
     assert abs(k - 0.005) < 3.0 * sd and sd < 0.002
+
+
+def test_route_scenario_simulates_registry_sensors(tmp_path):
+    """A great-circle route scenario reads the sensor registry's sections as a segment scenario
+    does (measurements.registry.split_scenario): the bundled traverse at 50 Hz with an
+    ``[odometer]`` (+0.5 % scale factor, the rear axle 1.5 m behind the IMU) and
+    ``[filter.odometer]`` simulates the wheel-speed log itself (``irsfusion compare`` over the
+    pole) and the filter applies it: the scale-factor state finds the true +0.5 % within 3 sigma."""
+    import irsfusion as irs
+    from irsfusion.config import resolve_named_file
+
+    text = resolve_named_file("polar_traverse", "scenarios").read_text()
+    text = text.replace("rate_hz = 100.0", "rate_hz = 50.0").replace("[filter.zupt]", (
+        "[filter.odometer]\nenabled = true\nsd_mps = 0.05\nlever_arm_m = [-1.5, 0.0, 0.4]\n"
+        "scale_factor_states = true\n\n[filter.zupt]"))
+    text += "\n[odometer]\nrate_hz = 10.0\nsd_mps = 0.05\nscale_factor_ppm = 5000.0\nlever_arm_m = [-1.5, 0.0, 0.4]\n"
+    path = tmp_path / "traverse_odo.toml"
+    path.write_text(text)
+    sc = load_route_scenario(path)
+    assert [n for n, _ in sc.sensors] == ["odometer"]
+    sim = irs.simulate_scenario(path, quiet=True)
+    odo = sim.raw.sensors["odometer"]
+    assert len(odo) == 12000 and odo.t_s.iloc[0] == pytest.approx(0.1)  # 10 Hz over 1200 s, from 0.1 s
+    res = irs.aided(sim, quiet=True)
+    lay = res.raw.setup.layout
+    k, sd = float(res.raw.est[-1, lay.ODO][0]), float(res.raw.sd[-1, lay.ODO][0])
+    assert abs(k - 0.005) < 3.0 * sd and sd < 0.002
+    inn = res.table("innovations")
+    assert (inn[inn.sensor == "odo"].accepted == 1).sum() > 10000

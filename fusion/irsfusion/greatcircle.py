@@ -391,6 +391,9 @@ class RouteScenario:
 
         return scenario_repr(self)
     path: object = None
+    # [<name>] sections of the sensor registry's simulated sensors ([odometer], [mag], ...:
+    # measurements.registry.split_scenario), as Scenario.sensors
+    sensors: tuple = ()
 
     @property
     def dt(self) -> float:

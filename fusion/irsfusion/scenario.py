@@ -350,7 +350,9 @@ def load_route_scenario(path) -> RouteScenario:
     path = Path(path)
     if not path.is_file() and path.suffix != ".toml":
         path = resolve_named_file(str(path), "scenarios")
-    data = load_toml(path)
+    from .measurements.registry import split_scenario
+
+    data, sections = split_scenario(load_toml(path), path)  # the registry's sensor sections ([odometer], ...)
     unknown = sorted(set(data) - _ROUTE_TOP_KEYS)
     if unknown:
         raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_ROUTE_TOP_KEYS))})")
@@ -378,6 +380,7 @@ def load_route_scenario(path) -> RouteScenario:
         from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
         filter_from_mapping(data.get("filter", {}), path),
         path,
+        sections,
     )
     n = round(sc.duration_s * sc.imu.rate_hz)
     if abs(n / sc.imu.rate_hz - sc.duration_s) > 1e-9 * max(sc.duration_s, 1.0):
