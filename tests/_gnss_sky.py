@@ -1,27 +1,22 @@
 """A 24-satellite GPS-like sky for the integrity tests and benchmarks/raim_check.py: six orbital
 planes 60 deg apart in right ascension, inclination 55 deg, semi-major axis 26 559.7 km, four
 satellites a plane with uneven in-plane spacing: the slots of the GPS SPS Performance
-Standard (4th ed. 2008, Table 3.2-1; the values agree with the SLOT_TABLE of the gnss-tight
-branch's gnss/constellation.py, which cites the 2020 edition's Table 3.1-1), the RAAN taken as
+Standard (irsfusion.gnss.constellation.SLOT_TABLE, the 2020 edition's Table 3.1-1), the RAAN taken as
 the node's longitude at t = 0 (a 24-slot geometry, not the sky of the table's epoch).
 Circular Keplerian orbits, the Earth turning at 7.292115e-5 rad/s; the user on the WGS-84
 ellipsoid. Only az / el come out: what the snapshot integrity functions take."""
 
 import numpy as np
 
-MU = 3.986005e14            # m^3/s^2, IS-GPS-200 Table 20-IV
-OMEGA_E = 7.2921151467e-5   # rad/s
-A_GPS = 26_559_700.0        # m
-INC = np.radians(55.0)
-RAAN_DEG = np.array([272.847, 332.847, 32.847, 92.847, 152.847, 212.847])
-ARGLAT_DEG = np.array([
-    [268.126, 161.786, 11.676, 41.806],
-    [80.956, 173.336, 309.976, 204.376],
-    [111.876, 11.796, 339.666, 241.556],
-    [135.226, 265.446, 35.156, 167.356],
-    [197.046, 302.596, 66.066, 333.686],
-    [238.886, 345.226, 105.206, 135.346],
-])
+from irsfusion.gnss.constellation import GPS_A_M as A_GPS
+from irsfusion.gnss.constellation import GPS_INC_RAD as INC
+from irsfusion.gnss.constellation import MU_GPS as MU
+from irsfusion.gnss.constellation import OMEGA_IE as OMEGA_E
+from irsfusion.gnss.constellation import SLOT_TABLE
+
+# the package's slot table (gnss/constellation.py: GPS SPS PS 2020 Table 3.1-1), as arrays
+RAAN_DEG = np.array([raan for _, raan, _ in SLOT_TABLE])
+ARGLAT_DEG = np.array([slots for _, _, slots in SLOT_TABLE])
 
 
 def sat_ecef(t_s, shift_deg=0.0):
