@@ -210,15 +210,99 @@ def test_outputs_name_the_magnetometer(runs, tmp_path):
     assert s["aided"]["mag_accepted"] == 2000
 
 
-def test_wander_frame_refuses_the_magnetometer():
-    from irsfusion.config import ConfigError
-    from irsfusion.pipeline import filter_config
+def _wander_fd(w_t, m, cfg, lay):
+    """Central differences of the wander row's z over psi errors injected into the WNAV state w_t
+    (wander_errors.inject_error): attitude steps 1e-5 rad, position 1 m."""
+    from irsfusion import wander_errors
+
+    Hfd = np.zeros(9)
+    for i in range(9):
+        d = 1e-5 if i >= 6 else (1.0 if i < 3 else 1e-2)
+        dx = np.zeros(lay.n)
+        dx[i] = d
+        zp = mag.mag_row(wander_errors.inject_error(w_t, dx, lay.ints), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]
+        zm = mag.mag_row(wander_errors.inject_error(w_t, -dx, lay.ints), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]
+        Hfd[i] = (zp - zm) / (2 * d)
+    return Hfd
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 35.0, -120.0])
+def test_wander_heading_row_against_finite_differences_and_the_ned_row(alpha_deg, monkeypatch):
+    """The wander-frame row (magnetometer module docstring): z equals the NED z at any wander angle
+    (to round-off); H against central differences of z over the wander filter's psi errors,
+    with the declination held at the true position (the model's own approximation, as the NED
+    row: then the position columns, the level turn of north tan(lat) Theta_w dr included, are
+    exact to the steps' truncation, < 1e-10 rad/m); and H is the NED row H_phi T (errors.fill_T)
+    turned into wander axes (dr^w = Rz dr^n, psi^w = Rz psi^n): H_w = H_n Rz^T on POS and ATT."""
+    from irsfusion import wander
+
+    cfg = mag.MagConfig(enabled=True, **CAL)
+    lay = state.make_layout(False)
+    nav_t = _nav()
+    m = _reading(nav_t, mag.MagSim(**CAL))
+    w_t = wander.from_ned(nav_t, math.radians(alpha_deg))
+    zn, Hn = mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT)
+    zw, Hw = mag.mag_row(w_t, m, cfg, lay.n, lay.ATT, lay.POS)
+    assert abs(zw[0] - zn[0]) < 1e-12
+    d0 = float(mag.declination(nav_t[0], nav_t[1], nav_t[2]))
+    monkeypatch.setattr(mag, "declination", lambda lat, lon, h: d0)
+    Hfd = _wander_fd(w_t, m, cfg, lay)
+    np.testing.assert_allclose(Hw[0, 6:9], Hfd[6:9], atol=1e-9)
+    np.testing.assert_allclose(Hw[0, 0:3], Hfd[0:3], atol=1e-12)
+    assert np.abs(Hw[0, 0:2]).max() > 1e-8  # the position columns are not empty (~1e-7 rad/m)
+    assert np.all(Hw[0, 3:6] == 0.0) and np.all(Hw[0, 9:] == 0.0)
+    T = np.empty((lay.n, lay.n))
+    errors.fill_T(T, nav_t[0], nav_t[2], nav_t[3], nav_t[4], nav_t[5], lay.ints, 1.0)
+    Hn = Hn @ T
+    a = math.radians(alpha_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(Hw[0, 6:9], Hn[0, 6:9] @ rz.T, atol=1e-12)
+    np.testing.assert_allclose(Hw[0, 0:3], Hn[0, 0:3] @ rz.T, atol=1e-15, rtol=1e-6)
+
+
+def test_latitude_rule_skips_headings_near_a_pole_with_a_warning():
+    """Above ``max_lat_deg`` (89 deg) the reading gives no update in both frames, with the warning
+    naming filter.mag.max_lat_deg; at 88.9 deg it is applied (on the meridian away from the
+    geomagnetic pole, 80.65 N 72.68 W, where the dipole's horizontal field is 5.5 uT, above the 5-uT floor); the key is
+    validated."""
+    from irsfusion import wander
+
+    cfg = mag.MagConfig(enabled=True, **CAL)
+    lay = state.make_layout(False)
+    for lat in (89.5, -89.5):
+        nav_t = _nav(lat=lat)
+        m = _reading(nav_t, mag.MagSim(**CAL))
+        with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg"):
+            assert mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT) is None
+        with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg"):
+            assert mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS) is None
+    nav_t = _nav(lat=88.9, lon=107.0)
+    m = _reading(nav_t, mag.MagSim(**CAL))
+    assert abs(mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]) < 1e-9
+    with pytest.raises(ValueError, match=r"max_lat_deg must be in \(0, 90\]"):
+        mag.MagConfig(max_lat_deg=91.0).validate()
+
+
+def test_wander_frame_magnetometer_agrees_with_ned():
+    """mag_taxi (36.7 N; ZUPT, the 10-Hz heading, 100 s without GPS) filtered in the NED and the
+    wander-azimuth frame from the same initial error: the same 2000 headings accepted, and the
+    solutions within the issue's bounds (tests/test_wander_features.py) on every sample: < 1 mm
+    and < 1e-8 rad (the two filters' rows are the same to first order: the row test above)."""
+    from _navdiff import att_diff, pos_diff
+
+    from irsfusion.pipeline import aided_from_sim, filter_config
+    from irsfusion.simulate import simulate
 
     sc = load_scenario("mag_taxi")
-    sc = sc.replace(filter=dataclasses.replace(sc.filter, zupt=dataclasses.replace(sc.filter.zupt, enabled=False)),
-                    nav=dataclasses.replace(sc.nav, frame="wander"))
-    with pytest.raises(ConfigError, match=r"mag_taxi\.toml: filter\.mag\.enabled: true is not available"):
-        filter_config(sc)
+    sim = simulate(sc)
+    out = {}
+    for frame in ("ned", "wander"):
+        scf = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
+        out[frame] = aided_from_sim(dataclasses.replace(sim, scenario=scf), filter_config(scf))
+    a, b = out["ned"], out["wander"]
+    assert a.summary["mag_accepted"] == b.summary["mag_accepted"] == 2000
+    assert pos_diff(a.nav, b.nav).max() < 1e-3  # measured 8.2e-6 m
+    assert att_diff(a.nav, b.nav).max() < 1e-8  # measured 1.2e-9 rad
 
 
 def test_bad_mag_keys_name_the_key(tmp_path):

@@ -107,11 +107,19 @@ def test_tables_mapping_equals_the_keywords_bit_for_bit():
         navigator.sensor_tables({"gps": sim.gps}, gps=sim.gps)
 
 
-def test_wander_capabilities_are_config_errors_naming_the_key():
+def _ned_only_mag(monkeypatch):
+    """The registry with the magnetometer declared for the NED frame only (a sensor written for
+    NED: what check_frame refuses; every sensor of the registry has both frames today)."""
+    reg = dict(registry.sensors())
+    reg["mag"] = dataclasses.replace(reg["mag"], frames=("ned",))
+    monkeypatch.setitem(registry._CACHE, "sensors", reg)
+
+
+def test_wander_capabilities_are_config_errors_naming_the_key(monkeypatch):
     """The wander-azimuth filter has every built-in sensor and state of the NED one (branch
-    wander): ZUPT, NHC, time-tag and mounting states set up without error; a registry sensor
-    written for NED only (the magnetometer, ``frames=("ned",)``) is a ConfigError naming its key,
-    from the scenario check and from filter_setup alike."""
+    wander): ZUPT, NHC, time-tag and mounting states set up without error, the magnetometer too
+    (issue 30); a registry sensor written for NED only (``frames=("ned",)``) is a ConfigError
+    naming its key, from the scenario check and from filter_setup alike."""
     from irsfusion.measurements.magnetometer import MagConfig
     from irsfusion.navigator import filter_setup
     from irsfusion.pipeline import filter_config
@@ -122,11 +130,13 @@ def test_wander_capabilities_are_config_errors_naming_the_key():
     assert filter_config(wander).zupt.enabled  # ZUPT in the wander frame: no refusal
     s = Specs.from_scenario(sc)
     off = dataclasses.replace(sc.filter, zupt=dataclasses.replace(sc.filter.zupt, enabled=False))
+    with_mag = dataclasses.replace(off, sensors=(("mag", MagConfig(enabled=True)),))
     for cfg in (dataclasses.replace(off, nhc=dataclasses.replace(off.nhc, enabled=True)),
                 dataclasses.replace(off, gps_time_offset_states=True),
-                dataclasses.replace(off, mounting=dataclasses.replace(off.mounting, enabled=True))):
+                dataclasses.replace(off, mounting=dataclasses.replace(off.mounting, enabled=True)), with_mag):
         assert filter_setup(cfg, s.imu, s.gps, s.baro, frame="wander").frame_parts.name == "wander"
-    with_mag = dataclasses.replace(off, sensors=(("mag", MagConfig(enabled=True)),))
+    assert filter_config(wander.replace(filter=with_mag)).sensors[0][1].enabled
+    _ned_only_mag(monkeypatch)
     with pytest.raises(ConfigError, match=r"taxi\.toml: filter\.mag\.enabled: true is not available with the "
                                           r'navigation frame "wander"'):
         filter_config(wander.replace(filter=with_mag))
@@ -134,11 +144,11 @@ def test_wander_capabilities_are_config_errors_naming_the_key():
         filter_setup(with_mag, s.imu, s.gps, s.baro, frame="wander")
 
 
-def test_cli_compare_taxi_wander_is_a_config_error(tmp_path, capsys):
-    """A NED-only registry sensor (the magnetometer) in a wander run: exit 2 naming the key, no
-    internal error."""
+def test_cli_compare_taxi_wander_is_a_config_error(tmp_path, capsys, monkeypatch):
+    """A NED-only registry sensor in a wander run: exit 2 naming the key, no internal error."""
     from irsfusion import cli
 
+    _ned_only_mag(monkeypatch)
     sc = tmp_path / "taxi_mag.toml"
     src = (Path(load_scenario("taxi").path)).read_text()
     sc.write_text(src + "\n[filter.mag]\nenabled = true\n")

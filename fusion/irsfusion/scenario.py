@@ -336,12 +336,13 @@ def check_frame_features(cfg, frame: str, source) -> None:
     pipeline.filter_config for ``--frame``. The wander-azimuth filter has every built-in
     measurement and state of the NED one (ZUPT/ZARU, NHC, odometer, lever-arm, mounting and
     time-tag lag states; levelframe's level-frame rows); a registry sensor declares its frames
-    (measurements.registry.check_frame: the magnetometer is NED only)."""
+    (measurements.registry.check_frame: every sensor of the registry has both today; the
+    magnetometer's heading gives no update above its ``max_lat_deg``, docs/polar.md)."""
     if frame == "ned":
         return
     from .measurements.registry import check_frame
 
-    check_frame(cfg, frame, source)  # the sensor registry's sensors: their frames (the magnetometer: NED only)
+    check_frame(cfg, frame, source)  # the sensor registry's sensors: their declared frames
 
 
 def load_route_scenario(path) -> RouteScenario:

@@ -39,7 +39,32 @@ m~^n = (I - [phi x]) m^n, dm = -phi x m, and with m_H^2 = m_N^2 + m_E^2
 compensation's share, which the dip m_D makes large at high inclination). The declination's
 change with position (about 1e-7 rad/m) is left out of H. The filter maps H to psi by T
 (``catalog.ERROR_MODELS``: H_psi = H_phi T). Epochs with a horizontal field below
-``min_horizontal_ut`` (near the magnetic poles) give no update. NED frame only.
+``min_horizontal_ut`` (near the magnetic poles) give no update.
+
+Wander-azimuth frame (``[nav] frame = "wander"``, :mod:`irsfusion.wander`): the same heading, the
+reading turned to the computed wander axes, m~^w = C~_b^w b. x_w is true north turned by the wander
+angle alpha towards west (C_n^w = Rz(alpha); Groves 2013 Sec. 5.3.5, Titterton & Weston 2004
+Sec. 3.7.3), so an azimuth in w is the true one plus alpha and
+    z = wrap(atan2(m~_y, m~_x) - alpha - D),    alpha = atan2(C_e^w[1, 2], C_e^w[0, 2])
+(equal to the NED z to round-off). Its rows are in the wander filter's psi errors
+(:mod:`irsfusion.wander_errors`): with the NED filter's attitude error against the true north
+frame written in wander axes, phi_N = psi + Theta_w dr + e_z (-tan(lat) n_h . Theta_w dr) (the
+level turn Theta_w dr = J K_w dr_h of the frame moved to the true position, wander_errors'
+phi form, and the turn of north about the vertical with it, the NED Theta's third row
+-tan(lat) dr_E / (N + h), n_h = (cos alpha, sin alpha) the north direction in w), the row
+H_phi = h_att (as above, m~ in w) becomes
+    H[0, ATT] = h_att,   H[0, POS] = (h_att[:2] - h_att[2] tan(lat) n_h) Theta_w[:2]
+the NED filter's row H_phi T to first order (the declination's change with position left out as
+there), so at mid latitude the two filters give the same solution.
+
+Latitude rule (``max_lat_deg``, default 89 = :data:`irsfusion.wander.NED_LAT_LIMIT_DEG`): a
+heading against north needs a north, whose direction turns by dr_E / (d_pole) for a displacement
+dr_E at a distance d_pole from a geographic pole (the tan(lat) / (N + h) above), and the
+declination D itself is undefined at the pole. At 89 deg (111 km from the pole) that is
+9e-6 rad per metre of position error, 0.005 deg for 10 m against the heading's 1 deg; closer it
+grows as 1 / d_pole. Readings above ``max_lat_deg`` (either hemisphere) give no update, with one
+warning naming the key: the one feature of the filter refused near a pole, because it physically
+needs a defined north (docs/polar.md).
 
 Reset (``[filter.mag] reset_after_s`` > 0, with ``[filter.reset] enabled``): when the heading is
 rejected for that long, the yaw variance is made diffuse and the heading applied ungated (the
@@ -142,6 +167,7 @@ class MagConfig:
     soft_iron: tuple[float, ...] = _IDENTITY  # the calibration S_c (row major)
     min_horizontal_ut: float = 5.0  # no heading from a weaker horizontal field
     reset_after_s: float = 0.0  # rejected this long: the yaw is reset to the heading (0: never)
+    max_lat_deg: float = 89.0  # no heading above this |latitude| (north undefined at a pole: module docstring)
 
     def validate(self):
         if not (math.isfinite(self.sd_deg) and 0.0 < self.sd_deg <= 90.0):
@@ -152,6 +178,8 @@ class MagConfig:
             raise ValueError(f"min_horizontal_ut must be a finite number > 0, got {self.min_horizontal_ut!r}")
         if not (math.isfinite(self.reset_after_s) and self.reset_after_s >= 0.0):
             raise ValueError(f"reset_after_s must be a finite number >= 0 (0: never), got {self.reset_after_s!r}")
+        if not (math.isfinite(self.max_lat_deg) and 0.0 < self.max_lat_deg <= 90.0):
+            raise ValueError(f"max_lat_deg must be in (0, 90], got {self.max_lat_deg!r}")
 
 
 # ---- simulation ------------------------------------------------------------------------------
@@ -211,21 +239,69 @@ def load_mag(path) -> pd.DataFrame:
 # ---- the measurement -------------------------------------------------------------------------
 
 
-def mag_row(nav, m_body, cfg: MagConfig, n: int, att: slice):
-    """(z (1,), H (1, n), m_h) of one reading (module docstring): nav (10,) NED state, m_body (3,)
-    the raw reading (uT), ``att`` the attitude columns of the layout; None when the horizontal
-    field is below ``min_horizontal_ut``."""
+POLAR_WARNING = ("filter.mag.max_lat_deg: magnetometer headings above the latitude limit give no update (a "
+                 "heading against north needs a north: undefined at a geographic pole; docs/polar.md)")
+
+
+def _level_reading(c_lb, m_body, cfg: MagConfig):
+    """(m~^L, m_H^2) the calibrated reading turned to the level frame L by the INS attitude
+    C_b^L (module docstring: b = S_c^-1 (m - h_c), m~^L = C~_b^L b)."""
     S = _soft_iron("soft_iron", cfg.soft_iron)
     b = np.linalg.solve(S, np.asarray(m_body, float) - np.asarray(cfg.hard_iron_ut, float))
-    c_nb = np.asarray(quat_to_mat(tuple(nav[NAV_QUAT])), float)
-    m = c_nb @ b  # m~^n: the reading in NED by the INS attitude
-    mh2 = m[0] * m[0] + m[1] * m[1]
-    if mh2 < cfg.min_horizontal_ut ** 2:
+    m = np.asarray(c_lb, float) @ b
+    return m, m[0] * m[0] + m[1] * m[1]
+
+
+def _above_limit(lat, cfg: MagConfig) -> bool:
+    """The latitude rule (module docstring): True (and one warning) above ``max_lat_deg``."""
+    if abs(lat) <= math.radians(cfg.max_lat_deg):
+        return False
+    import warnings
+
+    warnings.warn(POLAR_WARNING, UserWarning, stacklevel=3)
+    return True
+
+
+def mag_row(nav, m_body, cfg: MagConfig, n: int, att: slice, pos: slice | None = None):
+    """(z (1,), H (1, n)) of one reading (module docstring): nav the frame's state row (NED (10,)
+    or wander WNAV (17,): :func:`mag_row_wander`, which needs ``pos``, the position columns),
+    m_body (3,) the raw reading (uT), ``att`` the attitude columns of the layout; None when the
+    horizontal field is below ``min_horizontal_ut`` or the latitude above ``max_lat_deg``."""
+    from ..wander import WNAV_SIZE
+
+    if len(nav) == WNAV_SIZE:
+        return mag_row_wander(nav, m_body, cfg, n, att, pos)
+    m, mh2 = _level_reading(quat_to_mat(tuple(nav[NAV_QUAT])), m_body, cfg)  # m~^n: the reading in NED
+    if _above_limit(nav[LAT], cfg) or mh2 < cfg.min_horizontal_ut ** 2:
         return None
     d = float(declination(nav[LAT], nav[LON], nav[2]))
     H = np.zeros((1, n))
     H[0, att] = np.array([m[0] * m[2], m[1] * m[2], -mh2]) / mh2
     return np.array([_wrap(math.atan2(m[1], m[0]) - d)]), H
+
+
+def mag_row_wander(w, m_body, cfg: MagConfig, n: int, att: slice, pos: slice):
+    """:func:`mag_row` in the wander-azimuth frame (module docstring): w the WNAV row (17,),
+    the row in the wander filter's psi errors."""
+    from .. import wander
+
+    c = tuple(float(x) for x in w[:9])
+    m, mh2 = _level_reading(quat_to_mat(tuple(w[wander.QW:wander.QW + 4])), m_body, cfg)  # m~^w
+    lat = float(wander.latitude(c))
+    if _above_limit(lat, cfg) or mh2 < cfg.min_horizontal_ut ** 2:
+        return None
+    h = float(w[wander.HGT])
+    alpha = math.atan2(c[5], c[2])  # C_n^w = Rz(alpha) (wander module docstring)
+    d = float(declination(lat, math.atan2(-c[7], -c[6]), h))
+    h_att = np.array([m[0] * m[2], m[1] * m[2], -mh2]) / mh2
+    kxx, kxy, kyy = wander.curvature(c, h)
+    theta = np.array([[kxy, kyy, 0.0], [-kxx, -kxy, 0.0]])  # Theta_w's level rows (J K_w)
+    cos2 = c[2] * c[2] + c[5] * c[5]  # cos^2(lat)
+    tan_n = -c[8] * np.array([c[2], c[5]]) / cos2  # tan(lat) n_h = sin(lat) (C02, C12) / cos^2(lat)
+    H = np.zeros((1, n))
+    H[0, att] = h_att
+    H[0, pos] = (h_att[:2] - h_att[2] * tan_n) @ theta
+    return np.array([_wrap(math.atan2(m[1], m[0]) - alpha - d)]), H
 
 
 class MagHeading(Measurement):
@@ -241,7 +317,7 @@ class MagHeading(Measurement):
         self.r = np.array([[math.radians(cfg.sd_deg) ** 2]])
 
     def measure(self, j: int, ep: Epoch):
-        zh = mag_row(ep.nav, self.field[j], self.cfg, self.layout.n, self.layout.ATT)
+        zh = mag_row(ep.nav, self.field[j], self.cfg, self.layout.n, self.layout.ATT, self.layout.POS)
         return None if zh is None else (zh[0], zh[1], self.r)
 
 
@@ -293,6 +369,6 @@ def recover(tracker, resets, reset_cfg, res, at, ep, x, P, to_model, lay, setup,
     return x
 
 
-SENSOR = Sensor("mag", "table", for_chunk, lambda cfg: config(cfg).enabled, "filter.mag.enabled", frames=("ned",),
+SENSOR = Sensor("mag", "table", for_chunk, lambda cfg: config(cfg).enabled, "filter.mag.enabled", frames=("ned", "wander"),
                 config=MagConfig, section=MagSim, epochs=mag_epochs, draw=mag_draws, readings=mag_readings,
                 columns=MAG_COLUMNS, load=load_mag, recover=recover)

@@ -227,9 +227,9 @@ def frame_label(key: str) -> str:
 
 def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
     """Refuse the [filter] parts the filter of frame ``frame`` has no form for (the wander-azimuth
-    filter has every error model and built-in sensor today, :func:`irsfusion.navigator.filter_setup`;
-    a registry sensor written for the NED frame only, the magnetometer, is refused by
-    :func:`irsfusion.measurements.registry.check_frame`): a ConfigError naming the key.
+    filter has every error model and built-in sensor today, :func:`irsfusion.navigator.filter_setup`,
+    and every registry sensor declares both frames; a sensor declaring the NED frame only would be
+    refused by :func:`irsfusion.measurements.registry.check_frame`): a ConfigError naming the key.
     The gate-health recovery (``[filter.reset]``) works in both frames (``fdata``: the [filter]
     table as written, unused now). ``error_model_option``: the error model came from
     ``--error-model``."""
@@ -245,7 +245,7 @@ def check_frame_filter(path, frame, filt, fdata, error_model_option=False):
                           f"{', '.join(nf.error_models)} only")
     from ..measurements.registry import check_frame
 
-    check_frame(filt, frame, path, why)  # the registry's sensors (the magnetometer is NED only): their frames
+    check_frame(filt, frame, path, why)  # the registry's sensors: their declared frames
 
 
 def _alignment_value(v, path):
