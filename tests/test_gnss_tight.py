@@ -241,6 +241,81 @@ def test_pseudorange_rows_match_finite_differences(model, range_bias):
     assert len(z0) >= 5
 
 
+@pytest.mark.parametrize("alpha_deg", [0.0, 50.0, -140.0])
+@pytest.mark.parametrize("range_bias", [False, True])
+def test_wander_pseudorange_rows_match_finite_differences(alpha_deg, range_bias):
+    """The rows in the wander-azimuth frame (measurements.gnss_tight, _antenna_wander): z equals
+    the NED z at any wander angle (the same antenna in ECEF: within 1e-6 m, the round-off of the
+    two frames' 2e7-m ranges), and H, in the wander filter's psi errors, equals central differences
+    of z through the wander error injection (wander_errors.inject_error); tolerance as the NED test."""
+    from irsfusion import wander, wander_errors
+
+    tight, lay, nav, est, prev = _row_setup()
+    if range_bias:
+        lay = state.layout_from_blocks(lay.blocks + (state.RB,))
+        est = np.concatenate([est, np.linspace(-2.0, 2.0, 32)])
+    w = wander.from_ned(nav, math.radians(alpha_deg))
+    prev_w = prev.copy()  # body-frame increments: the same in both frames
+    zn = tight.predicted(nav, est, lay, 0, prev, 0.01)[0]
+    z0, H, _, _ = tight.predicted(w, est, lay, 0, prev_w, 0.01)
+    assert np.abs(z0 - zn).max() < 1e-6
+    steps = np.zeros(lay.n)
+    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
+    steps[lay.LEVER], steps[lay.CLK] = 1e-2, (1.0, 1e-2)
+    if range_bias:
+        steps[lay.RB] = 1.0
+    H_fd = np.zeros_like(H)
+    for i in np.flatnonzero(steps):
+        zz = []
+        for sg in (1.0, -1.0):
+            dx = np.zeros(lay.n)
+            dx[i] = sg * steps[i]
+            if i < 9:  # navigation error (psi): computed - true
+                z = tight.predicted(wander_errors.inject_error(w, dx, lay.ints), est, lay, 0, prev_w, 0.01)[0]
+            else:
+                z = tight.predicted(w, est - dx, lay, 0, prev_w, 0.01)[0]
+            zz.append(z)
+        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
+    cols = np.flatnonzero(steps)
+    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
+    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+    # the NED psi rows (H_phi T) turned into wander axes: the same rows to first order
+    zT, Hn, _, _ = tight.predicted(nav, est, lay, 0, prev, 0.01)
+    T = np.empty((lay.n, lay.n))
+    errors.fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], lay.ints, 1.0)
+    Hn = Hn @ T
+    a = math.radians(alpha_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    for blk in (lay.POS, lay.VEL, lay.ATT):
+        np.testing.assert_allclose(H[:, :, blk], Hn[:, :, blk] @ rz.T, atol=2e-6, rtol=1e-5)
+    np.testing.assert_allclose(H[:, :, lay.ATT.stop:], Hn[:, :, lay.ATT.stop:], atol=1e-9)
+
+
+def test_tight_filter_wander_agrees_with_ned():
+    """The tight filter (clock and range-bias states, per-satellite gate) on the 60-s flight of
+    tight_mc in the NED and the wander-azimuth frame from the same initial error: the same
+    satellite blocks accepted and the solutions within the issue-30 bounds on every sample
+    (< 1 mm, < 1e-8 rad; tests/test_wander_features.py), the clock estimates within 1 mm."""
+    from _navdiff import att_diff, pos_diff
+
+    from irsfusion.pipeline import aided_from_sim, filter_config
+    from irsfusion.simulate import simulate
+
+    sc = _short_sim({"range_bias_states": True})
+    sim = simulate(sc)
+    out = {}
+    for frame in ("ned", "wander"):
+        scf = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
+        out[frame] = aided_from_sim(dataclasses.replace(sim, scenario=scf), filter_config(scf))
+    a, b = out["ned"], out["wander"]
+    ga, gb = (r.innovations[r.innovations.sensor.astype(str).str.startswith("gnss_")] for r in (a, b))
+    assert len(ga) > 300 and (ga.accepted.to_numpy() == gb.accepted.to_numpy()).all()
+    assert pos_diff(a.nav, b.nav).max() < 1e-3
+    assert att_diff(a.nav, b.nav).max() < 1e-8
+    c = a.setup.layout.CLK
+    assert np.abs(a.est[:, c] - b.est[:, c]).max() < 1e-3
+
+
 def test_clock_states_in_F_and_Q():
     """F[b, d] = 1 and the clock's driving noise in G Qc G^T (errors.fill_sensor_blocks,
     fill_GQGt), in both error models; no CLK, no entries (existing layouts unchanged)."""

@@ -20,6 +20,19 @@ error along the line of sight, the ECEF Jacobians rotated into NED by C_e^n; The
 of the NED frame by a position error (:func:`irsfusion.errors.fill_T`), which moves the
 earth-fixed velocity C_e^n v^n by ~1e-5 (m/s)/m.
 
+Wander-azimuth frame (``[nav] frame = "wander"``; the same rows, no north needed): the antenna
+position is r_a = r(C_e^w, h) + C_w^e C_b^w l (wander.ecef_position: the position from the
+frame's own C_n^e, C_w^e = (C_e^w)^T) and its earth-fixed velocity C_w^e (v^w + C_b^w (w_eb x l));
+the range Jacobians are taken into the wander level axes by C_w^e (the line of sight turned by
+the wander angle: u^w = Rz(alpha) u^n, C_n^w = Rz(alpha); Groves 2013 Sec. 5.3.5, Titterton &
+Weston 2004 Sec. 3.7.3), and H_a, H_va are the rows of the wander loose measurements
+(:func:`irsfusion.wander_errors.gps_position_measurement` / ``gps_velocity_measurement``), already
+in the wander filter's psi errors: dr = C_e^c (r_c - r_t) and dv = v_c - C_e^c v_t^e are the
+antenna's ECEF errors resolved in the computed frame, so the velocity row needs no frame-turn
+term Theta dr (the NED phi velocity error is against the turned NED frame; H_phi T of the NED
+filter is the same row to first order, tests/test_gnss_tight.py). The elevation is that of
+the line of sight against the common down axis. Regular over the poles.
+
 Each satellite is one 2-row block (pseudorange, pseudorange rate) gated on its own chi-square
 (2 degrees of freedom) in the epoch's stacked update (:mod:`.stacked`); its innovations.csv
 sensor is ``gnss_<sat>``. R is diagonal: the catalogued error terms' total sigma
@@ -48,6 +61,8 @@ from ..sensors import gps as gps_sensor
 from ..state import ALT, CLK, LAT, LON, NAV_QUAT, NAV_VEL, RB, VD, VE, VN
 from .base import Epoch, Measurement, epoch_rows
 from .gps import lever_columns, lever_estimate
+
+WNAV_SIZE = 17  # a wander-azimuth state row (irsfusion.wander.WNAV_SIZE; levelframe: the frame told by the size)
 
 __all__ = ["TightGnss", "tight_setup", "tight_start", "epoch_table"]
 
@@ -86,10 +101,6 @@ class TightGnss:
         (those whose IMU sample is t[1:], as the user measurements)."""
         if setup.layout.CLK is None:
             raise ValueError("tight GNSS needs the clock states: build the filter with tight_setup")
-        if setup.frame_parts.name != "ned":
-            from ..config import ConfigError
-
-            raise ConfigError(f"tight GNSS coupling runs in the NED frame only ([nav] frame = {setup.frame_parts.name!r})")
         idx, back, ok = epoch_rows(t, self.epochs)
         e_in = np.flatnonzero(ok)[idx > 0]
         rows = dict(zip(e_in.tolist(), idx[idx > 0].tolist()))
@@ -106,32 +117,21 @@ class TightGnss:
 
     def predicted(self, nav, est, layout, e, prev=None, dt_prev=1.0, back=0.0):
         """(z (m, 2), H (m, 2, n), R (m, 2), rows of the epoch e) of every satellite of epoch e
-        at the navigation state nav (module docstring)."""
+        at the navigation state nav, either frame's row (module docstring)."""
         rows = np.flatnonzero(self.epoch_of == e)
-        lat, lon, h = nav[LAT], nav[LON], nav[ALT]
-        c_nb = np.asarray(quat_to_mat(tuple(nav[NAV_QUAT])), float)
-        c_en = earth.mat_ne(lat, lon).T
         lever = lever_estimate(self.lever, est, layout)
-        if prev is not None:  # body rate over the earth for the lever-arm velocity (as GpsVelocity)
-            w_eb = prev[:3] / dt_prev - c_nb.T @ np.array(earth.omega_ie_n(lat))
+        if len(nav) == WNAV_SIZE:
+            c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_wander(nav, lever, layout, prev, dt_prev, back)
         else:
-            w_eb = np.zeros(3)
-        v_n = np.asarray(nav[NAV_VEL], float)
-        r_ant = np.array(earth.lla_to_ecef(lat, lon, h)) + c_en @ (c_nb @ lever - v_n * back)
-        v_ant = c_en @ (v_n + c_nb @ np.cross(w_eb, lever))
+            c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned(nav, lever, layout, prev, dt_prev, back)
         sats = self.sat[rows].tolist()
         pos, vel, cb, cd = transmit_states(self.source, sats, self.time0_s + self.epochs[e], r_ant)
         rho, u = geometry.sagnac_range(pos, r_ant)
         rr = geometry.range_rate(pos, vel, r_ant, v_ant)
-        j_r = geometry.range_jacobian(pos, r_ant) @ c_en  # d rho / d r_a^n (m, 3)
+        j_r = geometry.range_jacobian(pos, r_ant) @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
         jrr_r, jrr_v = geometry.range_rate_jacobians(pos, vel, r_ant, v_ant)
-        jrr_r, jrr_v = jrr_r @ c_en, jrr_v @ c_en
+        jrr_r, jrr_v = jrr_r @ c_le, jrr_v @ c_le
         n = layout.n
-        _, hp, _ = gps_sensor.gps_position_measurement(lat, lon, h, nav[NAV_QUAT], lat, lon, h, lever, 1.0, 1.0, n)
-        lever_columns(hp, layout, nav[NAV_QUAT])
-        _, hv, _ = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], 0.0, 0.0, 0.0, lever,
-                                                       w_eb, 1.0, n)
-        lever_columns(hv, layout, nav[NAV_QUAT], w_eb)
         c = geometry.C_LIGHT
         b, d = est[layout.CLK]
         rb = layout.RB is not None
@@ -142,18 +142,13 @@ class TightGnss:
         H = np.zeros((len(rows), 2, n))
         H[:, 0] = j_r @ hp
         H[:, 1] = jrr_r @ hp + jrr_v @ hv
-        # the earth-fixed velocity is C_e^n(r) v^n: a position error turns the NED frame by
-        # Theta dr (errors.fill_T's Theta), so v^e moves by C_e^n (Theta dr x v_a^n) at a fixed v_a^n
-        rm, rn = (x + h for x in earth.radii(lat))
-        theta = np.array([[0.0, 1.0 / rn, 0.0], [-1.0 / rm, 0.0, 0.0], [0.0, -math.tan(lat) / rn, 0.0]])
-        va = v_n + c_nb @ np.cross(w_eb, lever)  # the antenna's NED velocity
-        vx = np.array([[0.0, -va[2], va[1]], [va[2], 0.0, -va[0]], [-va[1], va[0], 0.0]])
-        H[:, 1, layout.POS] += jrr_v @ (-vx @ theta)
+        if pos_v is not None:  # NED: the turn of the frame by the position error (_antenna_ned)
+            H[:, 1, layout.POS] += jrr_v @ pos_v
         H[:, 0, layout.CLK.start] = -1.0
         H[:, 1, layout.CLK.start + 1] = -1.0
         if rb:
             H[np.flatnonzero(has), 0, layout.RB.start + k_rb[has]] = -1.0
-        el = np.arcsin(np.clip(-(u @ c_en)[:, 2], -1.0, 1.0))
+        el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
                           gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows]) ** 2)
@@ -174,6 +169,10 @@ class TightGnss:
         lay = dataclasses.replace(lay, CLK=slice(lay.n, lay.n + 2), n=lay.n + 2)
         dt = float(self.epochs[0] - t0)
         nav = np.array(nav0, float)
+        if len(nav) == WNAV_SIZE:  # a wander row: its NED state (the snapshot's own approximation is NED)
+            from ..wander import to_ned
+
+            nav = np.array(to_ned(nav)[0][0], float)
         rm, rn = earth.radii(nav[LAT])
         nav[LAT] += nav[VN] * dt / (rm + nav[ALT])
         nav[LON] += nav[VE] * dt / ((rn + nav[ALT]) * math.cos(nav[LAT]))
@@ -199,6 +198,62 @@ def prn_index(sats) -> np.ndarray:
                 raise ValueError(f"range-bias states: GPS satellites G01..G32, got {s!r}")
             k[i] = int(s[1:]) - 1
     return k
+
+
+def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
+    """The NED frame's part of :meth:`TightGnss.predicted`: (C_n^e, antenna ECEF position and
+    velocity, the loose antenna position / velocity rows hp, hv (3, n) in the NED phi errors,
+    the velocity row's position term) (module docstring)."""
+    lat, lon, h = nav[LAT], nav[LON], nav[ALT]
+    c_nb = np.asarray(quat_to_mat(tuple(nav[NAV_QUAT])), float)
+    c_en = earth.mat_ne(lat, lon).T
+    if prev is not None:  # body rate over the earth for the lever-arm velocity (as GpsVelocity)
+        w_eb = prev[:3] / dt_prev - c_nb.T @ np.array(earth.omega_ie_n(lat))
+    else:
+        w_eb = np.zeros(3)
+    v_n = np.asarray(nav[NAV_VEL], float)
+    r_ant = np.array(earth.lla_to_ecef(lat, lon, h)) + c_en @ (c_nb @ lever - v_n * back)
+    v_ant = c_en @ (v_n + c_nb @ np.cross(w_eb, lever))
+    n = layout.n
+    _, hp, _ = gps_sensor.gps_position_measurement(lat, lon, h, nav[NAV_QUAT], lat, lon, h, lever, 1.0, 1.0, n)
+    lever_columns(hp, layout, nav[NAV_QUAT])
+    _, hv, _ = gps_sensor.gps_velocity_measurement(nav[VN], nav[VE], nav[VD], nav[NAV_QUAT], 0.0, 0.0, 0.0, lever,
+                                                   w_eb, 1.0, n)
+    lever_columns(hv, layout, nav[NAV_QUAT], w_eb)
+    # the earth-fixed velocity is C_e^n(r) v^n: a position error turns the NED frame by
+    # Theta dr (errors.fill_T's Theta), so v^e moves by C_e^n (Theta dr x v_a^n) at a fixed v_a^n
+    rm, rn = (x + h for x in earth.radii(lat))
+    theta = np.array([[0.0, 1.0 / rn, 0.0], [-1.0 / rm, 0.0, 0.0], [0.0, -math.tan(lat) / rn, 0.0]])
+    va = v_n + c_nb @ np.cross(w_eb, lever)  # the antenna's NED velocity
+    vx = np.array([[0.0, -va[2], va[1]], [va[2], 0.0, -va[0]], [-va[1], va[0], 0.0]])
+    return c_en, r_ant, v_ant, hp, hv, -vx @ theta
+
+
+def _antenna_wander(w, lever, layout, prev, dt_prev, back):
+    """The wander-azimuth frame's part of :meth:`TightGnss.predicted` (module docstring, wander
+    frame): C_w^e = (C_e^w)^T of the computed frame, the antenna ECEF position and velocity, and
+    the rows hp, hv of the loose wander measurements (wander_errors.gps_position_measurement /
+    gps_velocity_measurement, psi errors: the antenna's ECEF position and velocity errors resolved
+    in the computed frame, dr + [(C_b^c l) x] psi and dv + [(C_b^c (w_eb x l)) x] psi). No frame-turn
+    term: the psi velocity error dv = v_c - C_e^c v_t^e is already an earth-fixed velocity error."""
+    from .. import wander, wander_errors
+
+    c = tuple(float(x) for x in w[:9])
+    c_ew = np.asarray(w[:9], float).reshape(3, 3).T  # C_w^e
+    q = w[wander.QW:wander.QW + 4]
+    c_bw = np.asarray(quat_to_mat(tuple(q)), float)
+    if prev is not None:  # as WanderGpsVelocity: w_eb = w_ib - C_w^b w_ie^w (transport rate neglected)
+        w_eb = prev[:3] / dt_prev - c_bw.T @ np.array(wander.earth_rate(c))
+    else:
+        w_eb = np.zeros(3)
+    v_w = np.asarray(w[wander.VX:wander.VX + 3], float)
+    r_ant = wander.ecef_position(w)[0] + c_ew @ (c_bw @ lever - v_w * back)
+    v_ant = c_ew @ (v_w + c_bw @ np.cross(w_eb, lever))
+    _, hp, _ = wander_errors.gps_position_measurement(w, r_ant, lever, 1.0, 1.0, layout)
+    lever_columns(hp, layout, q)  # H[:, LEVER] = -C_b^w
+    _, hv, _ = wander_errors.gps_velocity_measurement(w, v_ant, lever, w_eb, 1.0, layout)
+    lever_columns(hv, layout, q, w_eb)
+    return c_ew, r_ant, v_ant, hp, hv, None
 
 
 class _EpochCache:
