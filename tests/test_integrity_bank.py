@@ -200,3 +200,26 @@ def test_config_allocations_and_phases():
     assert list(c.phase_at([0.0, 99.9, 100.0, 500.0])) == ["terminal", "terminal", "lpv_200", "lpv_200"]
     with pytest.raises(ValueError, match="phases"):
         ssbank.IntegrityConfig(phases=((50.0, "npa"), (10.0, "npa"))).validate()
+
+
+def test_bank_in_the_wander_frame_excludes_as_in_ned():
+    """The sub-filter bank on the wander-azimuth tight filter (issue 30; ssbank.separation along
+    x_w, y_w, down): the ramp of the test above detected by the same detector at the same epoch
+    and G10 excluded at the same time as in NED; the levels within 1 % (the horizontal test and
+    levels on axes turned by the wander angle, ~0 here: the same diagonal to first order), the
+    vertical within 1e-6 relative (the down axis is common)."""
+    import dataclasses
+
+    sc = _scenario(faults=({"kind": "ramp", "sat": "G10", "start_s": 30.0, "rate_mps": 2.0},),
+                   integrity={"phase": "npa"}, gate=0.999999999)
+    out = {}
+    for frame in ("ned", "wander"):
+        r = pipeline.run_compare(sc.replace(nav=dataclasses.replace(sc.nav, frame=frame)))
+        out[frame] = (r.summary["integrity"], r.integrity)
+    (sa, da), (sb, db) = out["ned"], out["wander"]
+    fa, fb = sa["faults"][0], sb["faults"][0]
+    assert fb["excluded_sat"] == "G10" and fb["exclusion_after_s"] == fa["exclusion_after_s"]
+    assert fb["detection_after_s"] == fa["detection_after_s"]
+    assert (da.excluded.to_numpy() == db.excluded.to_numpy()).all()
+    np.testing.assert_allclose(db.hpl_m, da.hpl_m, rtol=1e-2)
+    np.testing.assert_allclose(db.vpl_m, da.vpl_m, rtol=1e-6)

@@ -20,6 +20,9 @@ satellite) are those a real-time bank would take; only the order of computation 
 Per epoch (hypotheses: the satellites tracked at the epoch, or at the last epoch with any
 through an outage, minus those excluded):
   separation   d_k = x_0 - x_k (north, east, down), B_k,qq = sigma_k,q^2 - sigma_0,q^2
+               (wander-azimuth frame: along x_w, y_w, down, the axes of its error states; the
+               horizontal test and levels then on the wander level axes, the same physics on
+               axes turned by the wander angle: :func:`separation`)
   threshold    T_k,q = K_fa,q sqrt(B_k,qq)                (integrity.ss_thresholds)
   detection    any |d_k,q| > T_k,q;   candidate argmax_k max_q |d_k,q| / T_k,q
   exclusion    candidate c accepted when sub-filter c passes the same test against its own
@@ -126,6 +129,10 @@ class FilterRun:
     sd: np.ndarray
     err: np.ndarray
     rejected: tuple = ()  # per epoch: {satellite: NIS} of the blocks its innovation gate rejected
+    # the wander-azimuth frame (issue 30): per epoch the ECEF position (m, 3) and C_e^w (m, 3, 3) of the
+    # filter's own rows; sd is then along x_w, y_w, down (its error states' axes) and so is the separation
+    r_e: np.ndarray | None = None
+    c_we: np.ndarray | None = None
 
 
 class FilterBank:
@@ -161,9 +168,16 @@ class FilterBank:
         rej = {}
         for t, sen, nis in zip(g.t_s.to_numpy(float), g.sensor.astype(str), g.nis.to_numpy(float)):
             rej.setdefault(t, {})[sen[5:]] = nis
+        r_e = c_we = None
+        fn = getattr(aided, "frame_nav", None)
+        if fn is not None:  # the wander frame: positions and level axes without latitude functions
+            from ..wander import ecef_position
+
+            w = np.asarray(fn, float)[k]
+            r_e, c_we = ecef_position(w), w[:, :9].reshape(-1, 3, 3)
         self._runs[frozenset(excluded)] = FilterRun(frozenset(excluded), aided.nav[k, 0], aided.nav[k, 1],
                                                     aided.nav[k, 2], aided.sd[k][:, pos], aided.err["pos"][k],
-                                                    tuple(rej.get(t, {}) for t in self.t_ep.tolist()))
+                                                    tuple(rej.get(t, {}) for t in self.t_ep.tolist()), r_e, c_we)
 
     @property
     def n_runs(self) -> int:
@@ -171,7 +185,11 @@ class FilterBank:
 
 
 def separation(base: FilterRun, sub: FilterRun, e) -> np.ndarray:
-    """x_0 - x_k at epoch(s) e, north / east / down (m; Groves Eq. 2.119 about the full filter)."""
+    """x_0 - x_k at epoch(s) e, north / east / down (m; Groves Eq. 2.119 about the full filter);
+    in the wander-azimuth frame along the sub-filter's x_w, y_w, down, C_e^w (r_0 - r_k) (the axes
+    of the filters' sigmas; regular over a pole, where lat / lon differences are not)."""
+    if base.r_e is not None:
+        return np.einsum("...ij,...j->...i", sub.c_we[e], base.r_e[e] - sub.r_e[e])
     dn, de, dd = earth.local_ned_offset(base.lat[e], base.lon[e], base.alt[e], sub.lat[e], sub.lon[e], sub.alt[e])
     return np.stack([dn, de, dd], axis=-1)
 
