@@ -88,8 +88,35 @@ def test_streamed_run_equals_compare(short_compare, chunk_s):
     assert sa["gps_rejected"] == ca["gps_rejected"] and sa["baro_rejected"] == ca["baro_rejected"]
 
 
-def test_streamed_run_refuses_other_frames():
+def test_streamed_run_in_the_wander_frame_equals_compare():
+    """The streamed run in the wander-azimuth frame (issue 30): the frame's filter and free
+    integration carried across chunks equal compare's wander run bit for bit on the rows (NED
+    outputs, sigmas, estimates, innovations, NEES), as the NED ones do; the model errors through
+    the frame's own rows. A great-circle route is refused (its truth is not chunked), naming why."""
+    from irsfusion.evaluation import model_errors
+    from irsfusion.scenario import load_route_scenario
+    from irsfusion.streamsim import model_error_rows
+
     sc = load_scenario("short")
     wander = dataclasses.replace(sc, nav=dataclasses.replace(sc.nav, frame="wander"))
-    with pytest.raises(ValueError, match="NED frame"):
-        run_streamed(wander)
+    res = pipeline.run_compare(wander, seed=7)
+    s = run_streamed(wander, seed=7, chunk_s=37.0, decimate_s=0.5)
+    r = s.rows
+    assert s.chunks > 1 and s.setup.frame_parts.name == "wander"
+    assert np.array_equal(s.free, res.free.nav[r])
+    assert np.array_equal(s.aided, res.aided.nav[r]) and np.array_equal(s.frame_aided, res.aided.frame_nav[r])
+    assert np.array_equal(s.sd, res.aided.sd[r]) and np.array_equal(s.est, res.aided.est[r])
+    key = ["t_s", "sensor"]
+    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
+    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
+    assert len(a) == len(b) > 0 and a.equals(b)
+    h = res.aided.health
+    assert np.array_equal(s.nees, h[["nees", "nees_pos", "nees_vel", "nees_att"]].to_numpy())
+    sa, ca = s.summary["aided"], res.summary["aided"]
+    assert sa["horizontal_error_m"]["final"] == pytest.approx(ca["horizontal_error_m"]["final"], rel=1e-9)
+    me = model_error_rows(s)
+    lay = s.setup.layout
+    assert np.array_equal(me, model_errors(res.aided.frame_nav[r], res.sim.truth.nav_state(r), s.setup.model,
+                                           lay.ints, "wander"))
+    with pytest.raises(ValueError, match="great-circle route"):
+        run_streamed(load_route_scenario("transpolar_short"))

@@ -16,8 +16,11 @@ the NEES at the GPS epochs are kept.
 Every piece equals its whole-run counterpart bit for bit, so a streamed run has exactly the
 numbers of ``irsfusion compare`` with the same seed on those rows (tested on a short scenario
 with several chunk lengths). What differs is the summary: its RMS / max / CEP figures are taken
-on the decimated rows, not on every IMU sample. NED frame, segment scenarios (not great-circle
-routes), no smoother.
+on the decimated rows, not on every IMU sample. Either navigation frame (``[nav] frame``: the
+wander-azimuth filter and free-inertial integration carried across chunks as the NED ones, the
+kept rows converted to NED by :func:`irsfusion.navframe.to_ned`, the errors formed in ECEF as
+compare's, :func:`irsfusion.evaluation.errors_vs_truth_ecef`), segment scenarios (not
+great-circle routes: the truth is generated in chunks by the segment generator), no smoother.
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ import time
 import numpy as np
 import pandas as pd
 
-from . import metrics, trajectory
-from .evaluation import aided_summary, errors_vs_states, model_errors, nees_series
+from . import metrics, navframe, trajectory, wander
+from .evaluation import aided_summary, errors_vs_states, errors_vs_truth_ecef, model_errors, nees_series
 from .navigator import aided_start, filter_setup, run_aided_chunk
 from .pipeline import filter_config, initial_estimate, nav_frame, output_rows
 from .sensors import baro as baro_mod
@@ -60,6 +63,7 @@ class StreamResult:
     summary: dict  # free / aided summary figures on the decimated rows
     samples: int  # IMU intervals run
     chunks: int
+    frame_aided: np.ndarray | None = None  # (m, k) the aided frame's own rows (None: NED, the same as aided)
 
 
 class _Clock:
@@ -127,8 +131,9 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     the module docstring); ``progress(t_s)`` after each chunk; ``timings``, a dict, receives the
     seconds spent in each phase (truth, imu, gps_baro, free, aided, keep, setup, evaluation)."""
     clock = _Clock(timings)
-    if hasattr(sc, "start") or nav_frame(sc) != "ned":
-        raise ValueError("a streamed run takes a segment scenario in the NED frame")
+    if hasattr(sc, "start"):
+        raise ValueError("a streamed run takes a segment scenario (the truth of a great-circle route is not chunked)")
+    frame = nav_frame(sc)
     if sc.vibration.enabled:  # sensors.vibration synthesises the whole record in the frequency domain
         raise ValueError("a streamed run takes no [vibration] (the vibration is drawn for the whole flight at once)")
     seed = sc.seed if seed is None else int(seed)
@@ -140,11 +145,12 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     rng = rng_streams(seed)
     imu = ImuStream(specs.imu, rng["imu"], n, dt)
     draws = _sensor_draws(sc, specs, seed, rng, n, dt)
-    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame="ned")
+    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
     lay = setup.layout
     lever = np.asarray(sc.gps.lever_arm_m, float)
     out_rows = output_rows(n + 1, dt, decimate_s)
     keep = {k: [] for k in ("truth", "free", "aided", "sd", "est")}
+    free_chunk = run_free_chunk if frame == "ned" else wander.run_free_chunk
     innov, nees, nees_t = [], [], []
     free_nav = free_prev = st = None
     chunks = 0
@@ -162,9 +168,9 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         clock("gps_baro")
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)
-            free_nav, free_prev = nav0.copy(), np.concatenate([th[0], dv[0]])
-            st = aided_start(T, th, dv, dts, initial_estimate(nav0, setup, rng["init"]), setup)
-        fnav = run_free_chunk(free_nav, free_prev, th, dv, dts)
+            free_nav, free_prev = navframe.from_ned(nav0, frame), np.concatenate([th[0], dv[0]])
+            st = aided_start(T, th, dv, dts, initial_estimate(nav0, setup, rng["init"], frame), setup)
+        fnav = free_chunk(free_nav, free_prev, th, dv, dts)
         free_nav = fnav[-1].copy()
         clock("free")
         anav, sd, est, inn, (nidx, p9), st = run_aided_chunk(T, th, dv, dts, st, setup, lever_arm_b=lever,
@@ -182,7 +188,7 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
             innov.append(inn)
         if len(nidx):
             nidx = np.asarray(nidx)
-            nees.append(nees_series(anav[nidx], piece.nav_state(nidx), np.asarray(p9), setup.model, lay))
+            nees.append(nees_series(anav[nidx], piece.nav_state(nidx), np.asarray(p9), setup.model, lay, frame))
             nees_t.append(T[nidx])
         chunks += 1
         if progress is not None:
@@ -192,17 +198,34 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     t = out_rows * dt
     innov_df = pd.concat(innov, ignore_index=True) if innov else pd.DataFrame()
     nees_a = np.concatenate(nees) if nees else np.zeros((0, 4))
-    err_f = errors_vs_states(cat["free"], cat["truth"])
-    err_a = errors_vs_states(cat["aided"], cat["truth"])
+    frame_aided = None
+    if frame == "ned":
+        err_f = errors_vs_states(cat["free"], cat["truth"])
+        err_a = errors_vs_states(cat["aided"], cat["truth"])
+    else:  # the frame's rows to NED for the outputs, the errors in ECEF as compare's (module docstring)
+        tr = _rows_truth(cat["truth"])
+        err_f, err_a = errors_vs_truth_ecef(cat["free"], tr), errors_vs_truth_ecef(cat["aided"], tr)
+        frame_aided = cat["aided"]
+        cat["free"], cat["aided"] = navframe.to_ned(cat["free"], frame)[0], navframe.to_ned(cat["aided"], frame)[0]
     summary = {"free": metrics.summarize(t, err_f),
                "aided": aided_summary(metrics.summarize(t, err_a), innov_df, setup, nees_a if len(nees_a) else None,
                                       err_a["pos"], cat["sd"][:, lay.POS], st.resets),
                "rows": "decimated", "decimate_s": float(decimate_s)}
     clock("evaluation")
     return StreamResult(out_rows, t, cat["truth"], cat["free"], cat["aided"], cat["sd"], cat["est"], innov_df,
-                        nees_a, np.concatenate(nees_t) if nees_t else np.zeros(0), setup, summary, n, chunks)
+                        nees_a, np.concatenate(nees_t) if nees_t else np.zeros(0), setup, summary, n, chunks,
+                        frame_aided)
+
+
+def _rows_truth(ref):
+    """The true states ``ref`` (m, 10) as the truth attributes errors_vs_truth_ecef reads."""
+    import types
+
+    return types.SimpleNamespace(lat=ref[:, 0], lon=ref[:, 1], alt=ref[:, 2], vel_n=ref[:, 3:6], quat_nb=ref[:, 6:10])
 
 
 def model_error_rows(res: StreamResult) -> np.ndarray:
     """(m, 9) aided errors of a streamed run in the filter's own definitions (as the Monte Carlo)."""
+    if res.frame_aided is not None:
+        return model_errors(res.frame_aided, res.truth, res.setup.model, res.setup.layout.ints, "wander")
     return model_errors(res.aided, res.truth, res.setup.model, res.setup.layout.ints)
