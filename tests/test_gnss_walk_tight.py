@@ -19,13 +19,20 @@ pytestmark = pytest.mark.skipif(not (DATA / "gnss_1730.ubx").is_file() or not (D
 
 
 @pytest.fixture(scope="module")
-def walk(monkeypatch_module):
-    from irsfusion.gnss import logtight, spp, ubx
-    from irsfusion.gnss.evaluate import error_summary, reference_errors
+def walk_log(monkeypatch_module):
+    from irsfusion.gnss import spp, ubx
 
     monkeypatch_module.setenv("IRSFUSION_SHARED", str(shared_folder()))
     log = ubx.read_ubx(DATA / "gnss_1730.ubx")
-    res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
+    return log, spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
+
+
+@pytest.fixture(scope="module")
+def walk(walk_log):
+    from irsfusion.gnss import logtight
+    from irsfusion.gnss.evaluate import error_summary, reference_errors
+
+    log, res = walk_log
     out = logtight.run_log_tight(repo_root() / "examples" / "rtkexplorer_walk0827.toml", log, res)
     sol = res.solutions
     ep = sol[sol["t_gps_s"] > out["tight"]["t_gps_s"].iloc[0] + 1.0]
@@ -68,3 +75,27 @@ def test_tight_filter_consistency_on_the_walk(walk):
     # nearly every block accepted by the 2-dof gate
     assert 0.5 < g["nis"].mean() < 3.0
     assert g["accepted"].mean() > 0.95
+
+
+def test_tight_walk_in_the_wander_frame_agrees_with_ned(walk, walk_log):
+    """The run file's ``[nav] frame = "wander"`` (issue 30): the tight and the loose filter of the
+    real walk in the wander-azimuth frame give the NED solution (< 1 mm, the issue's bound, on
+    every output row; the same innovations accepted)."""
+    import dataclasses
+
+    from _navdiff import pos_diff
+
+    from irsfusion.gnss import logtight
+    from irsfusion.recorded.runfile import load_runfile
+
+    out, _ = walk
+    log, res = walk_log
+    rf = load_runfile(repo_root() / "examples" / "rtkexplorer_walk0827.toml")
+    wan = logtight.run_log_tight(dataclasses.replace(rf, frame="wander"), log, res)
+    for key in ("tight", "loose"):
+        a, b = out[key], wan[key]
+        rows = [np.column_stack([np.radians(t["lat_deg"]), np.radians(t["lon_deg"]), t["height_m"],
+                                 np.zeros((len(t), 7))]) for t in (a, b)]
+        assert len(a) == len(b) > 1000 and pos_diff(*rows).max() < 1e-3, key
+    ia, ib = out["innovations"], wan["innovations"]
+    assert len(ia) == len(ib) and (ia.accepted.to_numpy() == ib.accepted.to_numpy()).all()

@@ -83,6 +83,7 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
     "innovations": the tight run's, "gnss_cfg": the catalogue used}."""
     from ..gnss.clock import clock_preset
     from ..measurements import gnss_tight
+    from ..navframe import from_ned, to_ned
     from ..navigator import aided_start, filter_setup, run_aided_chunk
     from ..recorded.runfile import load_runfile
     from ..sensors.gnss_raw import GnssConfig
@@ -101,11 +102,13 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
         obs = obs[obs["sat"].isin(list(sats))].reset_index(drop=True)
     obs = obs[obs["cn0_dbhz"] >= cn0_min_dbhz].reset_index(drop=True)
     tight = gnss_tight.TightGnss(obs[obs["t_s"] > T[0] + 1e-3], log["ephemerides"], gcfg, rf.gps.lever_arm_m, 0.0)
-    setup = gnss_tight.tight_setup(filter_setup(cfg0, rf.imu_spec, None, rf.baro_spec, frame="ned"), gcfg,
+    fr = rf.frame  # [nav] frame: the tight rows are written for both (measurements.gnss_tight)
+    setup = gnss_tight.tight_setup(filter_setup(cfg0, rf.imu_spec, None, rf.baro_spec, frame=fr), gcfg,
                                    clock_preset(clock))
-    st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, nav0, setup), setup, tight, T[0])
+    st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, from_ned(nav0, fr), setup), setup, tight, T[0])
     fnav, _, _, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
                                               init.cfg.gps_velocity, final=True, measurements=(tight,))
+    fnav = to_ned(fnav, fr)[0]
     t_sol = sol["t_gps_s"].to_numpy() - week * WEEK_S
     fix = pd.DataFrame({"t_s": t_sol, "lat_deg": sol["lat_deg"], "lon_deg": sol["lon_deg"], "alt_m": sol["height_m"],
                         "vn_mps": sol["vn_mps"], "ve_mps": sol["ve_mps"], "vd_mps": sol["vd_mps"]})
@@ -113,9 +116,10 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
     sh, sv, svel = loose_sigmas
     gspec = dataclasses.replace(rf.gps_spec, sigma_h_m=sh, sigma_v_m=sv, sigma_vel_mps=svel, velocity=True,
                                 gm_sigma_h_m=0.0, gm_sigma_v_m=0.0, gm_tau_s=0.0)
-    setup_l = filter_setup(cfg0, rf.imu_spec, gspec, rf.baro_spec, frame="ned")
-    fl = run_aided_chunk(T, th, dv, dt, aided_start(T, th, dv, dt, nav0, setup_l), setup_l, fix, None,
+    setup_l = filter_setup(cfg0, rf.imu_spec, gspec, rf.baro_spec, frame=fr)
+    fl = run_aided_chunk(T, th, dv, dt, aided_start(T, th, dv, dt, from_ned(nav0, fr), setup_l), setup_l, fix, None,
                          rf.gps.lever_arm_m, True, final=True)[0]
+    fl = to_ned(fl, fr)[0]
     return {"tight": _nav_table(T, fnav, week), "loose": _nav_table(T, fl, week), "innovations": innov,
             "gnss_cfg": gcfg}
 
