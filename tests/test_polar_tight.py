@@ -1,11 +1,10 @@
-"""Tight GNSS over the North Pole (issue 30): transpolar_short's head (86.1 N, FL350, the pole
-passed 1.9 km away at t = 1809 s) cut to 34 min at 10 Hz, with the receiver's raw pseudoranges
-and Dopplers (24-slot GPS, TCXO clock, range-bias states) in the wander-azimuth tight filter
-(measurements/gnss_tight.py, wander frame). The great-circle scenario format has no [gnss] table,
-so the test adds the receiver to the route scenario in code (the fields the simulator reads).
+"""Tight GNSS over the North Pole (issue 30): scenarios/transpolar_tight.toml (86.1 N, FL350, the
+pole passed 1.9 km away at t = 1809 s; 24-slot GPS, TCXO clock, range-bias states, wander frame)
+cut to 34 min and run at 10 Hz, the receiver's raw pseudoranges and Dopplers in the
+wander-azimuth tight filter (measurements/gnss_tight.py, wander frame).
 
-GIVEN the flight WHEN filtered THEN every satellite block but a few is accepted with a mean NIS
-inside its 99 % chi-square band (2 dof), the horizontal error stays at the metre level through the
+GIVEN the flight WHEN filtered THEN every satellite block is accepted with a mean NIS inside its
+99 % chi-square band (2 dof), the horizontal error stays at the metre level through the
 crossing, and the NEES mean (9 dof) is no larger than its band's upper end (a conservative
 filter, as the loose transpolar runs: docs/polar.md). Measured: 15923 blocks, none rejected,
 NIS mean 2.001; horizontal RMS 0.79 m, max 1.45 m (0.72 m within 20 s of the pole); NEES 6.94."""
@@ -15,29 +14,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from irsfusion.greatcircle import RouteScenario
-
-
-@dataclasses.dataclass(frozen=True)
-class _TightRoute(RouteScenario):
-    gnss: object = None
-    gnss_faults: tuple = ()
-    integrity: object = None
-
 
 @pytest.fixture(scope="module")
 def polar_tight():
     from irsfusion.pipeline import aided_from_sim, filter_config
     from irsfusion.scenario import load_route_scenario
-    from irsfusion.sensors.gnss_raw import GnssConfig
     from irsfusion.simulate import simulate
 
-    base = load_route_scenario("transpolar_short")
+    base = load_route_scenario("transpolar_tight")
+    assert base.gnss.coupling == "tight" and base.nav.frame == "wander"
     segs = base.segments[:2] + (dataclasses.replace(base.segments[2], duration_s=1920.0),)
-    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(RouteScenario)}
-    fields.update(segments=segs, imu=dataclasses.replace(base.imu, rate_hz=10.0),
-                  filter=dataclasses.replace(base.filter, cov_interval_s=1.0))
-    sc = _TightRoute(**fields, gnss=GnssConfig(coupling="tight", clock="tcxo"))
+    sc = base.replace(segments=segs, imu=dataclasses.replace(base.imu, rate_hz=10.0))
     sim = simulate(sc)
     return sim, aided_from_sim(sim, filter_config(sc))
 

@@ -391,6 +391,7 @@ class RouteScenario:
 
         return scenario_repr(self)
     path: object = None
+    gnss: object = None  # [gnss]: raw GNSS observations and the coupling (sensors.gnss_raw.GnssConfig; None: none)
 
     @property
     def dt(self) -> float:
@@ -404,7 +405,7 @@ class RouteScenario:
         return dataclasses.replace(self, **kw)
 
 
-_ROUTE_TOP_KEYS = {"name", "description", "seed", "nav", "route", "imu", "gps", "baro", "filter", "segment"}
+_ROUTE_TOP_KEYS = {"name", "description", "seed", "nav", "route", "imu", "gps", "baro", "filter", "segment", "gnss"}
 
 
 def generate_scenario(sc: RouteScenario) -> PolarTruth:

@@ -345,6 +345,16 @@ def check_frame_features(cfg, frame: str, source) -> None:
     check_frame(cfg, frame, source)  # the sensor registry's sensors: their declared frames
 
 
+def _gnss_table(data, path):
+    """[gnss] of a great-circle scenario (raw observations, loose or tight coupling; the tight
+    filter runs in either frame, measurements.gnss_tight), None without."""
+    if "gnss" not in data:
+        return None
+    from .sensors.gnss_raw import GnssConfig
+
+    return from_mapping(GnssConfig, data["gnss"], path, "gnss")
+
+
 def load_route_scenario(path) -> RouteScenario:
     """Read and validate a great-circle scenario file (a bundled name such as ``transpolar`` or a
     path); every error is a ConfigError naming the file and the key."""
@@ -379,6 +389,7 @@ def load_route_scenario(path) -> RouteScenario:
         from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
         filter_from_mapping(data.get("filter", {}), path),
         path,
+        _gnss_table(data, path),
     )
     n = round(sc.duration_s * sc.imu.rate_hz)
     if abs(n / sc.imu.rate_hz - sc.duration_s) > 1e-9 * max(sc.duration_s, 1.0):
