@@ -261,8 +261,8 @@ def test_wander_heading_row_against_finite_differences_and_the_ned_row(alpha_deg
 
 
 def test_latitude_rule_skips_headings_near_a_pole_with_a_warning():
-    """Above ``max_lat_deg`` (89 deg) the reading gives no update in both frames, with the warning
-    naming filter.mag.max_lat_deg; at 88.9 deg it is applied (on the meridian away from the
+    """Above ``max_lat_deg`` (89 deg) the reading gives no update in both frames (the warning:
+    the transpolar test below); at 88.9 deg it is applied (on the meridian away from the
     geomagnetic pole, 80.65 N 72.68 W, where the dipole's horizontal field is 5.5 uT, above the 5-uT floor); the key is
     validated."""
     from irsfusion import wander
@@ -272,10 +272,8 @@ def test_latitude_rule_skips_headings_near_a_pole_with_a_warning():
     for lat in (89.5, -89.5):
         nav_t = _nav(lat=lat)
         m = _reading(nav_t, mag.MagSim(**CAL))
-        with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg"):
-            assert mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT) is None
-        with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg"):
-            assert mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS) is None
+        assert mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT) is None
+        assert mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS) is None
     nav_t = _nav(lat=88.9, lon=107.0)
     m = _reading(nav_t, mag.MagSim(**CAL))
     assert abs(mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]) < 1e-9
@@ -395,3 +393,50 @@ def test_recorded_mag_log_through_run(car_logs):
     bad.to_csv(folder / "mag_nt.csv", index=False)
     with pytest.raises(LogError, match=r"mag_nt\.csv: line 7: a field component above 1000 uT"):
         mag.load_mag(folder / "mag_nt.csv")
+
+
+def test_transpolar_run_applies_the_heading_below_the_latitude_limit_only():
+    """The latitude rule through the wander filter (magnetometer module docstring): transpolar_mc
+    (86.1 N towards the pole, 89 deg passed at t = 1345 s) cut to 1500 s at 10 Hz, with a 1-Hz
+    magnetometer (its readings from the registry's simulator on the truth, the dipole field, no
+    iron) applied at 1 deg (min_horizontal_ut 2: the dipole's horizontal field is 4.9-5.3 uT this
+    close to the geomagnetic pole, 80.65 N). The headings are applied up to 89 deg and none
+    beyond, with the one warning naming filter.mag.max_lat_deg; their NIS mean is inside its 99 %
+    band about its expected value. Measured: 1345 headings applied (up to 88.9997 deg), the 155
+    readings beyond 89 deg skipped; NIS mean 0.646 against 0.619 expected."""
+    from irsfusion import navframe, navigator, pipeline
+    from irsfusion.evaluation import chi2_mean_band
+    from irsfusion.scenario import load_route_scenario
+    from irsfusion.simulate import rng_streams, simulate
+
+    base = load_route_scenario("transpolar_mc")
+    segs = base.segments[:2] + (dataclasses.replace(base.segments[2], duration_s=1380.0),)
+    sc = base.replace(segments=segs, imu=dataclasses.replace(base.imu, rate_hz=10.0))
+    sim = simulate(sc)
+    tr = sim.truth
+    sec = mag.MagSim(rate_hz=1.0, noise_ut=0.07)  # 0.8 deg of heading at the 5-uT horizontal field
+    rows = mag.mag_epochs(sec, len(tr.t), tr.dt)
+    table = mag.mag_readings(sec, sc, tr, rows, mag.mag_draws(sec, len(rows), registry.rng_for(sc.seed, "mag")))
+    cfg = dataclasses.replace(sc.filter, sensors=(("mag", mag.MagConfig(enabled=True, min_horizontal_ut=2.0)),))
+    specs = sim.specs
+    setup = navigator.filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame="wander")
+    nav0 = pipeline.initial_estimate(sim.nav0(), setup, rng_streams(sim.seed)["init"], "wander")
+    st0 = navigator.aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)
+    with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg") as rec:
+        fnav, _sd, _est, innov, _n, _st = navigator.run_aided_chunk(
+            tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, lever_arm_b=sc.gps.lever_arm_m,
+            use_gps_velocity=cfg.gps_velocity, final=True, tables={"gps": sim.gps, "baro": sim.baro, "mag": table})
+    assert sum("max_lat_deg" in str(w.message) for w in rec) == 1
+    m = innov[innov.sensor == "mag"]
+    lat_at = np.interp(m.t_s.to_numpy(), tr.t, np.degrees(tr.lat))
+    beyond = (np.degrees(tr.lat[rows]) > 89.0 + 1e-3).sum()  # readings taken beyond the limit
+    assert beyond > 30 and len(m) > 1000 and lat_at.max() <= 89.0 + 1e-3
+    assert len(m) + beyond >= len(rows) - 5  # every reading below the limit applied (a few at the field floor)
+    assert (m.accepted == 1).mean() > 0.99
+    # the heading noise is 0.07 uT / B_H rad against the filter's 1 deg: the NIS mean is the mean of
+    # (0.07 uT / B_H / 1 deg)^2 along the path (computed from the truth)
+    bh = np.hypot(*mag.dipole_field_ned(tr.lat[rows], tr.lon[rows], tr.alt[rows])[:, :2].T)
+    expect = float(np.mean((sec.noise_ut / bh[np.degrees(tr.lat[rows]) <= 89.0]) ** 2)) / math.radians(1.0) ** 2
+    lo, hi = chi2_mean_band(len(m), len(m), 0.005, 0.995)
+    assert lo * expect < m.nis.mean() < hi * expect * 1.1  # 10 %: the INS yaw sigma's share, small at 1 deg
+    assert navframe.to_ned(fnav, "wander")[0].shape[0] == len(tr.t)

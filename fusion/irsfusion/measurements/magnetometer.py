@@ -62,8 +62,8 @@ heading against north needs a north, whose direction turns by dr_E / (d_pole) fo
 dr_E at a distance d_pole from a geographic pole (the tan(lat) / (N + h) above), and the
 declination D itself is undefined at the pole. At 89 deg (111 km from the pole) that is
 9e-6 rad per metre of position error, 0.005 deg for 10 m against the heading's 1 deg; closer it
-grows as 1 / d_pole. Readings above ``max_lat_deg`` (either hemisphere) give no update, with one
-warning naming the key: the one feature of the filter refused near a pole, because it physically
+grows as 1 / d_pole. Readings above ``max_lat_deg`` (either hemisphere) give no update, with a
+warning naming the key (once a chunk of the run: :class:`MagHeading`): the one feature of the filter refused near a pole, because it physically
 needs a defined north (docs/polar.md).
 
 Reset (``[filter.mag] reset_after_s`` > 0, with ``[filter.reset] enabled``): when the heading is
@@ -82,6 +82,7 @@ import pandas as pd
 
 from .. import earth
 from ..attitude import quat_to_mat
+from ..levelframe import lat_h
 from ..state import LAT, LON, NAV_QUAT
 from .base import Epoch, Measurement, epoch_rows
 from .registry import Sensor
@@ -253,13 +254,8 @@ def _level_reading(c_lb, m_body, cfg: MagConfig):
 
 
 def _above_limit(lat, cfg: MagConfig) -> bool:
-    """The latitude rule (module docstring): True (and one warning) above ``max_lat_deg``."""
-    if abs(lat) <= math.radians(cfg.max_lat_deg):
-        return False
-    import warnings
-
-    warnings.warn(POLAR_WARNING, UserWarning, stacklevel=3)
-    return True
+    """The latitude rule (module docstring): True above ``max_lat_deg`` (either hemisphere)."""
+    return abs(lat) > math.radians(cfg.max_lat_deg)
 
 
 def mag_row(nav, m_body, cfg: MagConfig, n: int, att: slice, pos: slice | None = None):
@@ -315,9 +311,15 @@ class MagHeading(Measurement):
         self.rows = np.zeros(0, np.int64) if rows is None else np.asarray(rows, np.int64)
         self.field = np.zeros((0, 3)) if field is None else np.asarray(field, float)
         self.r = np.array([[math.radians(cfg.sd_deg) ** 2]])
+        self.warned = False  # the latitude rule's warning given in this chunk
 
     def measure(self, j: int, ep: Epoch):
         zh = mag_row(ep.nav, self.field[j], self.cfg, self.layout.n, self.layout.ATT, self.layout.POS)
+        if zh is None and not self.warned and _above_limit(lat_h(ep.nav)[0], self.cfg):
+            import warnings
+
+            warnings.warn(POLAR_WARNING, UserWarning, stacklevel=2)  # once a chunk (the latitude rule)
+            self.warned = True
         return None if zh is None else (zh[0], zh[1], self.r)
 
 
