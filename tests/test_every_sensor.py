@@ -79,6 +79,23 @@ def test_covariance_analysis_equals_the_filters_sigma(baseline, names):
         assert np.abs(c / baseline[1] - 1.0).max() > 0.1
 
 
+@pytest.mark.parametrize("names", [(), ("zupt", "nhc", "odometer", "mag")], ids=["gps+baro", "all"])
+def test_covariance_analysis_in_the_wander_frame_equals_the_filters_sigma(names):
+    """The covariance analysis of the wander-azimuth filter (issue 30; covariance.py: the psi model
+    along the truth resolved in the wander frame the filter flies, alpha = 0 at the start): the
+    same criteria as the NED analysis above against the wander filter's own sigma, in its axes
+    (x_w, y_w, down, the columns north / east / down of covariance.csv)."""
+    import dataclasses
+
+    sc = car_with(*names)
+    sc = sc.replace(nav=dataclasses.replace(sc.nav, frame="wander"))
+    r, c, res = _ratio(sc)
+    assert res.aided.setup.frame_parts.name == "wander"
+    med = np.median(r, axis=0)
+    assert np.abs(med - 1.0).max() < 1.5e-3, med
+    assert (np.abs(r - 1.0).max(axis=0) < 5e-3).all(), np.abs(r - 1.0).max(axis=0)
+
+
 def test_streamed_simulation_with_every_sensor_equals_the_whole():
     from irsfusion.streamsim import run_streamed
 

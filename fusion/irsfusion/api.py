@@ -500,7 +500,7 @@ def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_m
     ``covariance`` (NED frame); ``smooth`` smooths each run too. ``progress(done, total)`` is
     called as runs finish (else the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
     from .montecarlo import campaign_summary, campaign_tables, run_campaign
-    from .pipeline import filter_config, nav_frame, refuse_ned_route
+    from .pipeline import filter_config, refuse_ned_route
 
     runs = _int_arg("runs", runs, 1, allow_none=False)
     seed = _int_arg("seed", seed, 0)
@@ -528,8 +528,7 @@ def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_m
         def progress(done, total=None):
             LOGGER.info(f"Monte Carlo: {done}/{total if total is not None else runs} runs done")
     camp = run_campaign(sc, runs, seed=seed, error_model=error_model, executor="dask" if scheduler else "local",
-                        scheduler=scheduler, workers=workers, decimate_s=decimate_s, progress=progress, smooth=smooth,
-                        covariance=nav_frame(sc) == "ned")
+                        scheduler=scheduler, workers=workers, decimate_s=decimate_s, progress=progress, smooth=smooth)
     summary = campaign_summary(camp)
     summary["engine"] = dict(camp.meta)
     return Result("montecarlo", campaign_tables(camp), summary, camp, inputs)

@@ -333,7 +333,7 @@ def cmd_montecarlo(args):
 
         raise ConfigError(f"--workers: must be >= 1 (omit the option for all cores), got {args.workers}")
 
-    from .pipeline import filter_config, nav_frame, refuse_ned_route
+    from .pipeline import filter_config, refuse_ned_route
 
     filter_config(sc, args.error_model)  # the error model against the frame, before any work
     refuse_ned_route(sc)  # NED over a pole: refused before any run
@@ -343,8 +343,7 @@ def cmd_montecarlo(args):
     with p.bar(args.runs, "Monte Carlo", unit="run") as bar:
         camp = run_campaign(sc, args.runs, seed=args.seed, error_model=args.error_model, executor=executor,
                             scheduler=args.scheduler, workers=args.workers, decimate_s=args.decimate_s,
-                            progress=bar, smooth=args.smooth,
-                            covariance=nav_frame(sc) == "ned")  # the covariance analysis is written in NED
+                            progress=bar, smooth=args.smooth)  # with the covariance analysis, in either frame
     p("writing the campaign tables")
     write_campaign(args.out, camp, fmt=args.format)
     s = campaign_summary(camp)

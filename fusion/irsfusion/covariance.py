@@ -31,6 +31,16 @@ Two runs share the transition matrices
     The measurement order inside one IMU sample is the filter's: propagation on a grid row,
     then baro, then GPS position, then GPS velocity, then the registry's sensors in its order.
 
+Frame: the scenario's ``[nav] frame``. In the wander-azimuth frame the psi model of
+:mod:`irsfusion.wander_errors` is propagated along the truth resolved in the wander frame the
+filter flies (:func:`_wander_rows`: alpha = 0 at the start, as the filter, then the frame's own
+motion), with the frame's transport rate and rotation C_e^w taken exactly
+(errors.discretize_transported, as filtercore's wander step) and the wander measurement rows
+(:mod:`irsfusion.measurements.wander`, the registry's rows read through levelframe); the phi
+model's sigmas are those of T P T^T, its exact map (wander_errors.fill_T). The columns north /
+east / down are then the wander axes x_w, y_w, down, the axes of that filter's own sigmas and of
+its Monte Carlo errors (montecarlo: model_errors in the frame).
+
 Output: :func:`covariance_analysis` -> DataFrame ``t_s, free_sd_<c>..., aided_sd_<c>...`` for
 the 9 navigation components ``NAV_COMPONENTS`` (NED position m, NED velocity m/s, attitude
 error angle in degrees -- psi or phi, in the definitions of the chosen model), on the grid every
@@ -45,7 +55,7 @@ import numpy as np
 import pandas as pd
 
 from .columns import ATT_SLICE, NAV_COMPONENTS  # the 9 components of its tables (the smoother's Monte Carlo's too)
-from .pipeline import filter_config, filter_specs, output_rows, scenario_truth
+from .pipeline import filter_config, filter_specs, nav_frame, output_rows, scenario_truth
 from .timebase import epoch_index
 
 
@@ -103,6 +113,87 @@ def _transitions(truth, rows, model, setup):
     return Phi, Qd
 
 
+def _p0_propagated(setup, wt):
+    """The filter's P0 in the errors propagated here: as given, or for the wander phi model the
+    psi one T^-1 P0 T^-T at the truth's first row (the map's inverse, wander_errors.fill_T)."""
+    from . import errors
+
+    if wt is None or setup.model != errors.PHI:
+        return setup.p0.copy()
+    from . import wander_errors
+
+    ti = np.empty((setup.layout.n, setup.layout.n))
+    w = wt[0]
+    wander_errors.fill_T(ti, tuple(w[:9]), w[9], w[10], w[11], w[12], setup.layout.ints, -1.0)
+    return ti @ setup.p0 @ ti.T
+
+
+def _sd_rows(wt, setup):
+    """sd(r, P): the 1-sigma of the 9 navigation errors at row r of covariance P in the filter's
+    own definitions: P as propagated (NED, and the wander psi model), or for the wander phi model
+    T P T^T with T the exact psi -> phi map at the truth's row (wander_errors.fill_T)."""
+    from . import errors
+    from .state import N_NAV_ERR
+
+    if wt is None or setup.model != errors.PHI:
+        return lambda r, P: np.sqrt(np.maximum(np.diag(P)[:N_NAV_ERR], 0.0))
+    from . import wander_errors
+
+    T = np.empty((setup.layout.n, setup.layout.n))
+
+    def sd(r, P):
+        w = wt[r]
+        wander_errors.fill_T(T, tuple(w[:9]), w[9], w[10], w[11], w[12], setup.layout.ints, 1.0)
+        return np.sqrt(np.maximum(np.diag(T @ P @ T.T)[:N_NAV_ERR], 0.0))
+
+    return sd
+
+
+def _wander_rows(tr):
+    """The truth as wander-azimuth state rows (m, 17): the frame integrated from the true initial
+    state with alpha = 0 (as the filter starts, pipeline.initial_estimate) on the truth's ideal
+    increments (wander.run_free: the truth to the mechanization's closure, millimetres to metres
+    over hours, what the linearization point needs), the position, velocity and attitude of the
+    truth resolved in that frame (its wander angle alpha = atan2(C[1, 2], C[0, 2]) each row)."""
+    from . import wander
+
+    w = wander.run_free(wander.from_ned(tr.nav_state(0), 0.0), np.ascontiguousarray(tr.dtheta),
+                        np.ascontiguousarray(tr.dv), np.full(tr.dv.shape[0], tr.dt))
+    alpha = np.arctan2(w[:, 5], w[:, 2])
+    nav = tr.nav_state(np.arange(len(w)))
+    return np.array([wander.from_ned(nav[k], alpha[k]) for k in range(len(w))])
+
+
+def _transitions_wander(wt, truth, rows, setup):
+    """:func:`_transitions` of the wander-azimuth filter (psi model, wander_errors.fill_F; the
+    frame's own transport rate and rotation C_e^w taken exactly, as filtercore's wander step)
+    along the truth's wander rows ``wt``."""
+    from . import errors, wander, wander_errors
+    from .attitude import quat_rotate, quat_to_mat
+
+    lay = setup.layout
+    n = lay.n
+    starts = np.concatenate([[0], rows[:-1]])
+    s_th = np.add.reduceat(truth.dtheta, starts, axis=0)
+    s_dv = np.add.reduceat(truth.dv, starts, axis=0)
+    s_t = np.add.reduceat(np.full(truth.dv.shape[0], truth.dt), starts)
+    F, GQ = np.zeros((n, n)), np.zeros((n, n))
+    Phi, Qd = np.empty((len(rows), n, n)), np.empty((len(rows), n, n))
+    for j, r in enumerate(rows):
+        w = wt[r]
+        c = tuple(float(x) for x in w[:9])
+        q = tuple(float(x) for x in w[13:17])
+        T = s_t[j]
+        f_w = np.array(quat_rotate(q, s_dv[j, 0] / T, s_dv[j, 1] / T, s_dv[j, 2] / T))
+        cb = np.asarray(quat_to_mat(q))
+        wander_errors.fill_F(F, c, w[9], w[10], w[11], w[12], f_w, cb, np.ascontiguousarray(s_th[j] / T), lay.ints,
+                             setup.tau)
+        errors.fill_GQGt(GQ, cb, setup.qc, lay.ints)
+        errors.discretize_transported(Phi[j], Qd[j], F, GQ, T, *wander.transport_rate(c, w[9], w[10], w[11]), c,
+                                      np.ascontiguousarray(wt[starts[j], :9]), lay.ints)
+    return Phi, Qd
+
+
 def _measurement_models(sc, cfg, setup, tr, gps, baro):
     """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the GPS
     position (and velocity) models at the epochs the simulation delivers (outages removed), the
@@ -127,6 +218,13 @@ def _measurement_models(sc, cfg, setup, tr, gps, baro):
                                   tr.lat[g_rows], tr.lon[g_rows], tr.alt[g_rows]))
         if cfg.gps_velocity and gps.velocity:
             models.append(GpsVelocity(lay, lever, setup.gps_vel_sigma, g_rows, tr.vel_n[g_rows]))
+        if setup.frame_parts.name != "ned":  # the frame's own rows (measurements.wander: the same data)
+            from .measurements.wander import WanderGpsPosition, WanderGpsVelocity
+
+            for i, cls in enumerate((WanderGpsPosition, WanderGpsVelocity)[:len(models)]):
+                m = cls.__new__(cls)
+                m.__dict__.update(models[i].__dict__)
+                models[i] = m
     b_rows = _epoch_rows(tr.t, tr.t[gps_mod.epoch_indices(tr.t, baro.rate_hz)]) if baro is not None else np.zeros(0, np.int64)
     baro_m = Baro(lay, setup.baro_sigma, b_rows, np.zeros(len(b_rows)))
     # the sensor registry's models (measurements.registry): the epochs of the scenario's simulated
@@ -153,7 +251,8 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
 
     cfg = filter_config(sc, error_model)
     imu, gps, baro, f_imu, f_gps, f_baro = filter_specs(sc, cfg)
-    setup = filter_setup(cfg, f_imu or imu, f_gps or gps, f_baro or baro)
+    frame = nav_frame(sc)
+    setup = filter_setup(cfg, f_imu or imu, f_gps or gps, f_baro or baro, frame=frame)
     tr = scenario_truth(sc)
     lay = setup.layout
     li = lay.ints
@@ -161,7 +260,8 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     nsamp = tr.dv.shape[0]
     cov_steps = max(1, int(round(setup.cov_interval_s / tr.dt)))
     grid = _grid_rows(nsamp, cov_steps)
-    Phi, Qd = _transitions(tr, grid, setup.model, setup)
+    wt = _wander_rows(tr) if frame != "ned" else None  # wander: psi propagated, phi by its exact map at the output
+    Phi, Qd = _transitions(tr, grid, setup.model, setup) if wt is None else _transitions_wander(wt, tr, grid, setup)
 
     models, b_rows, baro_m = _measurement_models(sc, cfg, setup, tr, gps, baro)
     groups = epoch_groups(models)
@@ -175,8 +275,8 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     is_out[out] = True
     grid_pos = {int(r): j for j, r in enumerate(grid)}
 
-    p_aid = setup.p0.copy()
-    p_free = setup.p0.copy()
+    p_aid = _p0_propagated(setup, wt)
+    p_free = p_aid.copy()
     p_free[lay.nav, :] = 0.0
     p_free[:, lay.nav] = 0.0
     sd_free = np.empty((len(out), N_NAV_ERR))
@@ -185,8 +285,9 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     xb = np.zeros(n)
     avec = np.zeros((2, n))  # filtercore.scalar_update's scratch
     T = np.empty((n, n))
-    needs_T = setup.error_model.needs_T
-    ep = Epoch(0.0, np.zeros(N_NAV), np.zeros(n), np.zeros(6), tr.dt)
+    needs_T = setup.error_model.needs_T and wt is None
+    ep = Epoch(0.0, np.zeros(N_NAV if wt is None else wt.shape[1]), np.zeros(n), np.zeros(6), tr.dt)
+    sd_of = _sd_rows(wt, setup)
 
     def to_model(H):
         if needs_T:
@@ -196,8 +297,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
 
     k_out = gi = 0
     if out[0] == 0:
-        sd_free[0] = np.sqrt(np.diag(p_free)[:N_NAV_ERR])
-        sd_aid[0] = np.sqrt(np.diag(p_aid)[:N_NAV_ERR])
+        sd_free[0], sd_aid[0] = sd_of(0, p_free), sd_of(0, p_aid)
         k_out = 1
     for r, on_grid in zip(events, is_grid):
         r = int(r)
@@ -212,13 +312,13 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
             filtercore.scalar_update(xb, p_aid, hidx, hval, 0.0, baro_m.r, math.inf, avec)
         while gi < len(groups) and groups[gi][0] == r:  # each group one update (a second epoch of a model on a row: the next)
             ep.t, ep.t_decay = float(tr.t[r]), float(tr.t[r])
-            ep.nav[:] = np.concatenate([[tr.lat[r], tr.lon[r], tr.alt[r]], tr.vel_n[r], tr.quat_nb[r]])
+            ep.nav[:] = np.concatenate([[tr.lat[r], tr.lon[r], tr.alt[r]], tr.vel_n[r], tr.quat_nb[r]]) if wt is None \
+                else wt[r]
             ep.prev[:3], ep.prev[3:] = tr.dtheta[r - 1], tr.dv[r - 1]
             stacked_epoch(groups[gi][1], ep, p_aid, to_model, lambda dim: math.inf)
             gi += 1
         if is_out[r]:
-            sd_free[k_out] = np.sqrt(np.maximum(np.diag(p_free)[:N_NAV_ERR], 0.0))
-            sd_aid[k_out] = np.sqrt(np.maximum(np.diag(p_aid)[:N_NAV_ERR], 0.0))
+            sd_free[k_out], sd_aid[k_out] = sd_of(r, p_free), sd_of(r, p_aid)
             k_out += 1
     sd_free[:, ATT_SLICE] = np.degrees(sd_free[:, ATT_SLICE])  # radians inside, degrees in the table
     sd_aid[:, ATT_SLICE] = np.degrees(sd_aid[:, ATT_SLICE])
