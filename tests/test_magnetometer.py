@@ -440,3 +440,20 @@ def test_transpolar_run_applies_the_heading_below_the_latitude_limit_only():
     lo, hi = chi2_mean_band(len(m), len(m), 0.005, 0.995)
     assert lo * expect < m.nis.mean() < hi * expect * 1.1  # 10 %: the INS yaw sigma's share, small at 1 deg
     assert navframe.to_ned(fnav, "wander")[0].shape[0] == len(tr.t)
+
+
+def test_recorded_mag_log_in_the_wander_frame_agrees_with_ned(car_logs):
+    """``irsfusion run`` with ``[logs] mag`` and ``[nav] frame = "wander"`` (issue 30): the same
+    headings accepted and the aided solution the NED one to the issue's bounds (< 1 mm,
+    < 1e-8 rad on every 20th sample)."""
+    from _navdiff import att_diff, pos_diff
+
+    from irsfusion import recorded
+
+    folder, _sim = car_logs
+    (folder / "run_wander.toml").write_text(RUN.replace('name = "car_mag"', 'name = "car_mag"\n[nav]\nframe = "wander"'))
+    a, b = recorded.run_logs(folder / "run.toml"), recorded.run_logs(folder / "run_wander.toml")
+    assert b.summary["nav_frame"] == "wander"
+    assert a.summary["aided"]["mag_accepted"] == b.summary["aided"]["mag_accepted"] > 1000
+    assert pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
+    assert att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8
