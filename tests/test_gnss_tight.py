@@ -455,13 +455,16 @@ def test_airframe_mask_in_a_banked_turn():
     assert len(b) < len(a) and set(map(tuple, b[key].to_numpy())) <= set(map(tuple, a[key].to_numpy()))
 
 
-def test_psi_and_phi_tight_filters_agree():
-    """The tight filter in the psi and the phi error model (the rows written for phi, mapped by T
-    for psi) on the same 60-s flight: the same solution to well below its error (horizontal RMS
-    within 1 %, mean NEES within 2 %), as the package's two models agree with loose GPS."""
+@pytest.mark.parametrize("frame", ["ned", "wander"])
+def test_psi_and_phi_tight_filters_agree(frame):
+    """The tight filter in the psi and the phi error model (NED: the rows written for phi, mapped
+    by T for psi; wander: the rows written for psi, mapped by T^-1 for phi) on the same 60-s
+    flight: the same solution to well below its error (horizontal RMS within 1 %, mean NEES
+    within 2 %), as the package's two models agree with loose GPS."""
     from irsfusion.pipeline import run_compare
 
     sc = _short_sim()
+    sc = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
     a = {em: run_compare(sc, error_model=em, components=False).aided.summary for em in ("psi", "phi")}
     h = [a[em]["horizontal_error_m"]["rms"] for em in ("psi", "phi")]
     n = [a[em]["nees_mean"] for em in ("psi", "phi")]
