@@ -260,7 +260,7 @@ def test_wander_heading_row_against_finite_differences_and_the_ned_row(alpha_deg
     np.testing.assert_allclose(Hw[0, 0:3], Hn[0, 0:3] @ rz.T, atol=1e-15, rtol=1e-6)
 
 
-def test_latitude_rule_skips_headings_near_a_pole_with_a_warning():
+def test_latitude_rule_skips_headings_near_a_pole():
     """Above ``max_lat_deg`` (89 deg) the reading gives no update in both frames (the warning:
     the transpolar test below); at 88.9 deg it is applied (on the meridian away from the
     geomagnetic pole, 80.65 N 72.68 W, where the dipole's horizontal field is 5.5 uT, above the 5-uT floor); the key is
