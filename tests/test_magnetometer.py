@@ -210,15 +210,97 @@ def test_outputs_name_the_magnetometer(runs, tmp_path):
     assert s["aided"]["mag_accepted"] == 2000
 
 
-def test_wander_frame_refuses_the_magnetometer():
-    from irsfusion.config import ConfigError
-    from irsfusion.pipeline import filter_config
+def _wander_fd(w_t, m, cfg, lay):
+    """Central differences of the wander row's z over psi errors injected into the WNAV state w_t
+    (wander_errors.inject_error): attitude steps 1e-5 rad, position 1 m."""
+    from irsfusion import wander_errors
+
+    Hfd = np.zeros(9)
+    for i in range(9):
+        d = 1e-5 if i >= 6 else (1.0 if i < 3 else 1e-2)
+        dx = np.zeros(lay.n)
+        dx[i] = d
+        zp = mag.mag_row(wander_errors.inject_error(w_t, dx, lay.ints), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]
+        zm = mag.mag_row(wander_errors.inject_error(w_t, -dx, lay.ints), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]
+        Hfd[i] = (zp - zm) / (2 * d)
+    return Hfd
+
+
+@pytest.mark.parametrize("alpha_deg", [0.0, 35.0, -120.0])
+def test_wander_heading_row_against_finite_differences_and_the_ned_row(alpha_deg, monkeypatch):
+    """The wander-frame row (magnetometer module docstring): z equals the NED z at any wander angle
+    (to round-off); H against central differences of z over the wander filter's psi errors,
+    with the declination held at the true position (the model's own approximation, as the NED
+    row: then the position columns, the level turn of north tan(lat) Theta_w dr included, are
+    exact to the steps' truncation, < 1e-10 rad/m); and H is the NED row H_phi T (errors.fill_T)
+    turned into wander axes (dr^w = Rz dr^n, psi^w = Rz psi^n): H_w = H_n Rz^T on POS and ATT."""
+    from irsfusion import wander
+
+    cfg = mag.MagConfig(enabled=True, **CAL)
+    lay = state.make_layout(False)
+    nav_t = _nav()
+    m = _reading(nav_t, mag.MagSim(**CAL))
+    w_t = wander.from_ned(nav_t, math.radians(alpha_deg))
+    zn, Hn = mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT)
+    zw, Hw = mag.mag_row(w_t, m, cfg, lay.n, lay.ATT, lay.POS)
+    assert abs(zw[0] - zn[0]) < 1e-12
+    d0 = float(mag.declination(nav_t[0], nav_t[1], nav_t[2]))
+    monkeypatch.setattr(mag, "declination", lambda lat, lon, h: d0)
+    Hfd = _wander_fd(w_t, m, cfg, lay)
+    np.testing.assert_allclose(Hw[0, 6:9], Hfd[6:9], atol=1e-9)
+    np.testing.assert_allclose(Hw[0, 0:3], Hfd[0:3], atol=1e-12)
+    assert np.abs(Hw[0, 0:2]).max() > 1e-8  # the position columns are not empty (~1e-7 rad/m)
+    assert np.all(Hw[0, 3:6] == 0.0) and np.all(Hw[0, 9:] == 0.0)
+    T = np.empty((lay.n, lay.n))
+    errors.fill_T(T, nav_t[0], nav_t[2], nav_t[3], nav_t[4], nav_t[5], lay.ints, 1.0)
+    Hn = Hn @ T
+    a = math.radians(alpha_deg)
+    rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(Hw[0, 6:9], Hn[0, 6:9] @ rz.T, atol=1e-12)
+    np.testing.assert_allclose(Hw[0, 0:3], Hn[0, 0:3] @ rz.T, atol=1e-15, rtol=1e-6)
+
+
+def test_latitude_rule_skips_headings_near_a_pole():
+    """Above ``max_lat_deg`` (89 deg) the reading gives no update in both frames (the warning:
+    the transpolar test below); at 88.9 deg it is applied (on the meridian away from the
+    geomagnetic pole, 80.65 N 72.68 W, where the dipole's horizontal field is 5.5 uT, above the 5-uT floor); the key is
+    validated."""
+    from irsfusion import wander
+
+    cfg = mag.MagConfig(enabled=True, **CAL)
+    lay = state.make_layout(False)
+    for lat in (89.5, -89.5):
+        nav_t = _nav(lat=lat)
+        m = _reading(nav_t, mag.MagSim(**CAL))
+        assert mag.mag_row(nav_t, m, cfg, lay.n, lay.ATT) is None
+        assert mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS) is None
+    nav_t = _nav(lat=88.9, lon=107.0)
+    m = _reading(nav_t, mag.MagSim(**CAL))
+    assert abs(mag.mag_row(wander.from_ned(nav_t, 0.3), m, cfg, lay.n, lay.ATT, lay.POS)[0][0]) < 1e-9
+    with pytest.raises(ValueError, match=r"max_lat_deg must be in \(0, 90\]"):
+        mag.MagConfig(max_lat_deg=91.0).validate()
+
+
+def test_wander_frame_magnetometer_agrees_with_ned():
+    """mag_taxi (36.7 N; ZUPT, the 10-Hz heading, 100 s without GPS) filtered in the NED and the
+    wander-azimuth frame from the same initial error: the same 2000 headings accepted, and the
+    solutions within the issue's bounds (tests/test_wander_features.py) on every sample: < 1 mm
+    and < 1e-8 rad (the two filters' rows are the same to first order: the row test above)."""
+    from _navdiff import att_diff, pos_diff
+
+    from irsfusion.pipeline import aided_from_sim, filter_config
+    from irsfusion.simulate import simulate
 
     sc = load_scenario("mag_taxi")
-    sc = sc.replace(filter=dataclasses.replace(sc.filter, zupt=dataclasses.replace(sc.filter.zupt, enabled=False)),
-                    nav=dataclasses.replace(sc.nav, frame="wander"))
-    with pytest.raises(ConfigError, match=r"mag_taxi\.toml: filter\.mag\.enabled: true is not available"):
-        filter_config(sc)
+    sim = simulate(sc)
+    out = {}
+    for frame in ("ned", "wander"):
+        scf = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
+        out[frame] = aided_from_sim(dataclasses.replace(sim, scenario=scf), filter_config(scf))
+    a, b = out["ned"], out["wander"]
+    assert a.summary["mag_accepted"] == b.summary["mag_accepted"] == 2000
+    assert pos_diff(a.nav, b.nav).max() < 1e-3  # measured 8.2e-6 m
+    assert att_diff(a.nav, b.nav).max() < 1e-8  # measured 1.2e-9 rad
 
 
 def test_bad_mag_keys_name_the_key(tmp_path):
@@ -311,3 +393,67 @@ def test_recorded_mag_log_through_run(car_logs):
     bad.to_csv(folder / "mag_nt.csv", index=False)
     with pytest.raises(LogError, match=r"mag_nt\.csv: line 7: a field component above 1000 uT"):
         mag.load_mag(folder / "mag_nt.csv")
+
+
+def test_transpolar_run_applies_the_heading_below_the_latitude_limit_only():
+    """The latitude rule through the wander filter (magnetometer module docstring): transpolar_mc
+    (86.1 N towards the pole, 89 deg passed at t = 1345 s) cut to 1500 s at 10 Hz, with a 1-Hz
+    magnetometer (its readings from the registry's simulator on the truth, the dipole field, no
+    iron) applied at 1 deg (min_horizontal_ut 2: the dipole's horizontal field is 4.9-5.3 uT this
+    close to the geomagnetic pole, 80.65 N). The headings are applied up to 89 deg and none
+    beyond, with the one warning naming filter.mag.max_lat_deg; their NIS mean is inside its 99 %
+    band about its expected value. Measured: 1345 headings applied (up to 88.9997 deg), the 155
+    readings beyond 89 deg skipped; NIS mean 0.646 against 0.619 expected."""
+    from irsfusion import navframe, navigator, pipeline
+    from irsfusion.evaluation import chi2_mean_band
+    from irsfusion.scenario import load_route_scenario
+    from irsfusion.simulate import rng_streams, simulate
+
+    base = load_route_scenario("transpolar_mc")
+    segs = base.segments[:2] + (dataclasses.replace(base.segments[2], duration_s=1380.0),)
+    sc = base.replace(segments=segs, imu=dataclasses.replace(base.imu, rate_hz=10.0))
+    sim = simulate(sc)
+    tr = sim.truth
+    sec = mag.MagSim(rate_hz=1.0, noise_ut=0.07)  # 0.8 deg of heading at the 5-uT horizontal field
+    rows = mag.mag_epochs(sec, len(tr.t), tr.dt)
+    table = mag.mag_readings(sec, sc, tr, rows, mag.mag_draws(sec, len(rows), registry.rng_for(sc.seed, "mag")))
+    cfg = dataclasses.replace(sc.filter, sensors=(("mag", mag.MagConfig(enabled=True, min_horizontal_ut=2.0)),))
+    specs = sim.specs
+    setup = navigator.filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame="wander")
+    nav0 = pipeline.initial_estimate(sim.nav0(), setup, rng_streams(sim.seed)["init"], "wander")
+    st0 = navigator.aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)
+    with pytest.warns(UserWarning, match=r"filter\.mag\.max_lat_deg") as rec:
+        fnav, _sd, _est, innov, _n, _st = navigator.run_aided_chunk(
+            tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup, lever_arm_b=sc.gps.lever_arm_m,
+            use_gps_velocity=cfg.gps_velocity, final=True, tables={"gps": sim.gps, "baro": sim.baro, "mag": table})
+    assert sum("max_lat_deg" in str(w.message) for w in rec) == 1
+    m = innov[innov.sensor == "mag"]
+    lat_at = np.interp(m.t_s.to_numpy(), tr.t, np.degrees(tr.lat))
+    beyond = (np.degrees(tr.lat[rows]) > 89.0 + 1e-3).sum()  # readings taken beyond the limit
+    assert beyond > 30 and len(m) > 1000 and lat_at.max() <= 89.0 + 1e-3
+    assert len(m) + beyond >= len(rows) - 5  # every reading below the limit applied (a few at the field floor)
+    assert (m.accepted == 1).mean() > 0.99
+    # the heading noise is 0.07 uT / B_H rad against the filter's 1 deg: the NIS mean is the mean of
+    # (0.07 uT / B_H / 1 deg)^2 along the path (computed from the truth)
+    bh = np.hypot(*mag.dipole_field_ned(tr.lat[rows], tr.lon[rows], tr.alt[rows])[:, :2].T)
+    expect = float(np.mean((sec.noise_ut / bh[np.degrees(tr.lat[rows]) <= 89.0]) ** 2)) / math.radians(1.0) ** 2
+    lo, hi = chi2_mean_band(len(m), len(m), 0.005, 0.995)
+    assert lo * expect < m.nis.mean() < hi * expect * 1.1  # 10 %: the INS yaw sigma's share, small at 1 deg
+    assert navframe.to_ned(fnav, "wander")[0].shape[0] == len(tr.t)
+
+
+def test_recorded_mag_log_in_the_wander_frame_agrees_with_ned(car_logs):
+    """``irsfusion run`` with ``[logs] mag`` and ``[nav] frame = "wander"`` (issue 30): the same
+    headings accepted and the aided solution the NED one to the issue's bounds (< 1 mm,
+    < 1e-8 rad on every 20th sample)."""
+    from _navdiff import att_diff, pos_diff
+
+    from irsfusion import recorded
+
+    folder, _sim = car_logs
+    (folder / "run_wander.toml").write_text(RUN.replace('name = "car_mag"', 'name = "car_mag"\n[nav]\nframe = "wander"'))
+    a, b = recorded.run_logs(folder / "run.toml"), recorded.run_logs(folder / "run_wander.toml")
+    assert b.summary["nav_frame"] == "wander"
+    assert a.summary["aided"]["mag_accepted"] == b.summary["aided"]["mag_accepted"] > 1000
+    assert pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3
+    assert att_diff(a.aided_nav[::20], b.aided_nav[::20]).max() < 1e-8

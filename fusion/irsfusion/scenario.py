@@ -336,12 +336,23 @@ def check_frame_features(cfg, frame: str, source) -> None:
     pipeline.filter_config for ``--frame``. The wander-azimuth filter has every built-in
     measurement and state of the NED one (ZUPT/ZARU, NHC, odometer, lever-arm, mounting and
     time-tag lag states; levelframe's level-frame rows); a registry sensor declares its frames
-    (measurements.registry.check_frame: the magnetometer is NED only)."""
+    (measurements.registry.check_frame: every sensor of the registry has both today; the
+    magnetometer's heading gives no update above its ``max_lat_deg``, docs/polar.md)."""
     if frame == "ned":
         return
     from .measurements.registry import check_frame
 
-    check_frame(cfg, frame, source)  # the sensor registry's sensors: their frames (the magnetometer: NED only)
+    check_frame(cfg, frame, source)  # the sensor registry's sensors: their declared frames
+
+
+def _gnss_table(data, path):
+    """[gnss] of a great-circle scenario (raw observations, loose or tight coupling; the tight
+    filter runs in either frame, measurements.gnss_tight), None without."""
+    if "gnss" not in data:
+        return None
+    from .sensors.gnss_raw import GnssConfig
+
+    return from_mapping(GnssConfig, data["gnss"], path, "gnss")
 
 
 def load_route_scenario(path) -> RouteScenario:
@@ -380,6 +391,7 @@ def load_route_scenario(path) -> RouteScenario:
         from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
         filter_from_mapping(data.get("filter", {}), path),
         path,
+        _gnss_table(data, path),
         sections,
     )
     n = round(sc.duration_s * sc.imu.rate_hz)
