@@ -1,6 +1,7 @@
 """Monte Carlo ANEES of the filter tuned by ``irsfusion tune`` (issue 23).
 
-    python benchmarks/tune_anees.py [--runs 10] [--seed 5] [--bias gm|rw] [--attribution]
+    python benchmarks/tune_anees.py [--runs 10] [--seed 5] [--bias gm|rw] [--attribution] [--gm-states]
+        [--cases true+zupt,true]
 
 Tunes examples/make_tune_log.py's simulated log (seed ``--seed``, specs 10x wrong), then runs the
 filter on ``--runs`` new realizations of the same flight (seeds 101, 102, ...) with the tuned
@@ -10,6 +11,9 @@ and prints per case the average NEES (9 states)
 over the runs at each GPS epoch, ANEES(t) = mean_r NEES_r(t), its time mean, the fraction of the
 epochs inside the 95 % band of a mean of R chi-square(9) values, chi2.ppf(0.025 / 0.975, 9 R) / R
 (Bar-Shalom et al. 2001 Sec. 5.4.2), and the same over the hold and over the flight.
+``--gm-states``: every case with ``[filter] bias_gm_states = true`` (the spec's in-run Gauss-Markov
+bias drift as states BGM, BAM, the truth's own model; off: folded into the bias random walk);
+``--cases``: only the named cases.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ def main(argv=None):
     ap.add_argument("--bias", choices=("gm", "rw"), default="gm", help="the simulated bias drift (make_tune_log.py)")
     ap.add_argument("--attribution", action="store_true",
                     help="also the tuned IMU spec with the true GPS spec and the reverse (with filter_tuned.toml)")
+    ap.add_argument("--gm-states", action="store_true", help="[filter] bias_gm_states = true in every case")
+    ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
     args = ap.parse_args(argv)
     from irsfusion import recorded
     from irsfusion.evaluation import nees_bounds
@@ -65,18 +71,22 @@ def main(argv=None):
                  "wrong": (load_imu_spec(str(base / "imu_wrong.toml")), load_gps_spec(str(base / "gps_wrong.toml")), None)}
         if args.attribution:  # which tuned spec moves the ANEES away from the true specs' figure
             specs.update({"imu-tuned": (res.imu_spec, true[1], frag), "gps-tuned": (true[0], res.gps_spec, frag)})
+        if args.cases:
+            specs = {k: v for k, v in specs.items() if k in args.cases.split(",")}
         nees = {k: [] for k in specs}
         hold_end = None
         for i in range(args.runs):
             run = ex.make(Path(tmp) / f"mc{i}", seed=101 + i, bias=args.bias)
             rf = recorded.load_runfile(run)
+            if args.gm_states:
+                rf = dataclasses.replace(rf, filter=dataclasses.replace(rf.filter, bias_gm_states=True))
             for k, (imu, gps, zupt) in specs.items():
                 v = dataclasses.replace(rf, imu_spec=imu, gps_spec=gps)
                 h = recorded.run_logs(apply_filter_fragment(v, zupt) if zupt else v, output_rate_hz=1.0)
                 fh = h.frames["filter_health"]
                 nees[k].append(fh[["t_s", "nees"]].to_numpy())
             hold_end = float(np.min(fh.t_s)) + 3600.0
-    print(f"bias drift {args.bias}, tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
+    print(f"filter bias model: {'Gauss-Markov states' if args.gm_states else 'random walk'}; bias drift {args.bias}, tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
           f"{time.time() - t0:.0f} s")
     lo, hi = nees_bounds(9, args.runs)
     print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")

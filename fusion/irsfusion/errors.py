@@ -10,6 +10,8 @@ layout is derived from the blocks a filter is composed of):
   SG, SA (3 + 3, optional) gyro / accelerometer scale-factor errors, 1
   MG, MA (6 + 6, optional) gyro / accelerometer misalignment / non-orthogonality, the six
        off-diagonals of M (row-major: M_xy, M_xz, M_yx, M_yz, M_zx, M_zy), rad
+  BGM, BAM (3 + 3, optional) the in-run first-order Gauss-Markov part of the gyro / accelerometer
+       bias (the sensed bias is BG + BGM, BA + BAM; state.BGM)
   GPS  (3, optional) GPS receiver position error (first-order Gauss-Markov), NED m; the fixes
        are corrected with its estimate (z = INS - (GPS - e_hat), H[:, GPS] = -I)
 The sensor states are the residual sensor errors of a closed-loop filter (their estimate is fed
@@ -280,6 +282,25 @@ def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
             F[lay.GPS + i, lay.GPS + i] = -kp  # GPS error, first-order Gauss-Markov
     if lay.CLK >= 0:
         F[lay.CLK, lay.CLK + 1] = 1.0  # receiver clock: bias' = drift (Brown & Hwang 4th ed. Sec. 9.3)
+    _put_bias_gm(F, att, lay.BGM, c, -1.0, tau.BGM)
+    _put_bias_gm(F, vel, lay.BAM, c, 1.0, tau.BAM)
+
+
+@register_jitable
+def _put_bias_gm(F, row, col, c, sign, tau):
+    """The in-run Gauss-Markov bias block at ``col`` (state.BGM or BAM; nothing when -1): it enters
+    the attitude (sign -1) or velocity (+1) rows at ``row`` like the turn-on bias, sign C (the sensed
+    bias is b_on + b_gm; Groves Eq. 14.63 F15, F24), and decays, db_gm/dt = -b_gm / tau (first-order
+    Gauss-Markov, Groves 2013 Sec. 3.4.3, Maybeck 1979 Vol. 1 Sec. 4.9; Van Loan's exact
+    discretization then gives Phi = exp(-dt / tau), Qd = sigma^2 (1 - exp(-2 dt / tau)) with
+    qc = 2 sigma^2 / tau)."""
+    if col < 0:
+        return
+    k = _inv_tau(tau)
+    for i in range(3):
+        for j in range(3):
+            F[row + i, col + j] = sign * c[i, j]
+        F[col + i, col + i] = -k
 
 
 @register_jitable
@@ -319,6 +340,10 @@ def fill_G(G, mat_nb, lay):
             G[lay.GPS + i, lay.W_GPS + i] = 1.0
     if baro >= 0:
         G[baro, wbaro] = 1.0
+    for b, w in ((lay.BGM, lay.W_BGM), (lay.BAM, lay.W_BAM)):  # the bias Gauss-Markov parts (state.BGM, BAM)
+        if b >= 0:
+            for i in range(3):
+                G[b + i, w + i] = 1.0
     if lay.CLK >= 0:  # receiver clock bias and drift driving noises (state.CLK)
         G[lay.CLK, lay.W_CLK] = 1.0
         G[lay.CLK + 1, lay.W_CLK + 1] = 1.0
@@ -350,6 +375,10 @@ def fill_GQGt(Q, mat_nb, qc, lay):
             Q[lay.GPS + i, lay.GPS + i] = qc[lay.W_GPS + i]
     if baro >= 0:
         Q[baro, baro] = qc[wbaro]
+    for b, w in ((lay.BGM, lay.W_BGM), (lay.BAM, lay.W_BAM)):  # the bias Gauss-Markov parts (state.BGM, BAM)
+        if b >= 0:
+            for i in range(3):
+                Q[b + i, b + i] = qc[w + i]
     if lay.CLK >= 0:
         Q[lay.CLK, lay.CLK] = qc[lay.W_CLK]
         Q[lay.CLK + 1, lay.CLK + 1] = qc[lay.W_CLK + 1]

@@ -94,6 +94,10 @@ def correct_increments(th, dv, dt, est, lay):
     bg, ba, sg, sa = lay.BG, lay.BA, lay.SG, lay.SA
     gx, gy, gz = th[0] - est[bg] * dt, th[1] - est[bg + 1] * dt, th[2] - est[bg + 2] * dt
     ax, ay, az = dv[0] - est[ba] * dt, dv[1] - est[ba + 1] * dt, dv[2] - est[ba + 2] * dt
+    if lay.BGM >= 0:  # the bias's Gauss-Markov part (state.BGM): the sensed bias is b_on + b_gm
+        gx, gy, gz = gx - est[lay.BGM] * dt, gy - est[lay.BGM + 1] * dt, gz - est[lay.BGM + 2] * dt
+    if lay.BAM >= 0:
+        ax, ay, az = ax - est[lay.BAM] * dt, ay - est[lay.BAM + 1] * dt, az - est[lay.BAM + 2] * dt
     if lay.MG >= 0 or lay.MA >= 0:
         s0, s1, s2 = (est[sg], est[sg + 1], est[sg + 2]) if sg >= 0 else (0.0, 0.0, 0.0)
         f0, f1, f2 = (est[sa], est[sa + 1], est[sa + 2]) if sa >= 0 else (0.0, 0.0, 0.0)

@@ -63,7 +63,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
     the GPS Gauss-Markov error of the GPS position model. Bias states are modelled as random
     walks started from the turn-on uncertainty; the in-run Gauss-Markov drift of the spec enters
     as the random-walk intensity q = 2 sigma^2 / tau + rw^2 (Brown & Hwang Sec. 2.9; a
-    conservative bound on a first-order Markov process over the flight). GPS Gauss-Markov error:
+    conservative bound on a first-order Markov process over the flight), or, with
+    ``cfg.bias_gm_states``, as states of their own (:func:`bias_gm_blocks`). GPS Gauss-Markov error:
     states when ``cfg.gps_error_states`` (and the spec has one), otherwise its variance is added
     to R. ``frame``: the navigation frame the filter is mechanized in (catalog.NAV_FRAMES); the
     wander-azimuth frame has every measurement, state and error model of the NED one (navframe: the
@@ -91,7 +92,8 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
                                    ((state.LEVER,) if getattr(cfg, "gps_lever_arm_states", False) else ()) +
                                    mounting_blocks(cfg) +
                                    ((state.TOFF,) if getattr(cfg, "gps_time_offset_states", False) else ()) +
-                                   (state.IMU_MISALIGN if getattr(cfg, "misalignment_states", False) else ()))
+                                   (state.IMU_MISALIGN if getattr(cfg, "misalignment_states", False) else ()) +
+                                   bias_gm_blocks(cfg, imu_spec))
     si = imu_spec.si()
 
     def rw(sig, tau, rw0):
@@ -103,12 +105,15 @@ def filter_setup(cfg, imu_spec, gps_spec=None, baro_spec=None, frame: str = "ned
     bfix = baro_spec.bias_m if baro_spec is not None else 0.0
     bgm = baro_spec.gm_sigma_m if baro_spec is not None else 0.0
     btau = baro_spec.gm_tau_s if baro_spec is not None and baro_spec.gm_tau_s > 0 else 600.0
+    # the in-run Gauss-Markov drift: its own states (lay.BGM / BAM, :func:`bias_gm_blocks`) or folded into
+    # the random walk (gm_g / gm_a its (sigma, tau) for the random walk, zero when it has states)
+    gm_g = (0.0, 1.0) if lay.BGM is not None else (si.gyro_bias_gm_sigma_radps, max(si.gyro_bias_gm_tau_s, 1e-9))
+    gm_a = (0.0, 1.0) if lay.BAM is not None else (si.accel_bias_gm_sigma_mps2, max(si.accel_bias_gm_tau_s, 1e-9))
     noise = state.NoiseParams(
         gyro_arw=si.gyro_arw_rad_rt_s, accel_vrw=si.accel_vrw_mps_rt_s,
-        gyro_bias_rw=math.hypot(rw(si.gyro_bias_gm_sigma_radps, max(si.gyro_bias_gm_tau_s, 1e-9),
-                                   si.gyro_bias_rw_radps_rt_s), eq_g / math.sqrt(EQUIV_TIME_S)),
-        accel_bias_rw=math.hypot(rw(si.accel_bias_gm_sigma_mps2, max(si.accel_bias_gm_tau_s, 1e-9),
-                                    si.accel_bias_rw_mps2_rt_s), eq_a / math.sqrt(EQUIV_TIME_S)),
+        gyro_bias_rw=math.hypot(rw(*gm_g, si.gyro_bias_rw_radps_rt_s), eq_g / math.sqrt(EQUIV_TIME_S)),
+        accel_bias_rw=math.hypot(rw(*gm_a, si.accel_bias_rw_mps2_rt_s), eq_a / math.sqrt(EQUIV_TIME_S)),
+        **_bias_gm_noise(lay, si),
         baro_bias_rw=rw(bgm, btau, 0.0),
         gyro_scale_rw=rw(si.gyro_scale_instab_sigma, max(si.gyro_scale_instab_tau_s, 1e-9), 0.0),
         accel_scale_rw=rw(si.accel_scale_instab_sigma, max(si.accel_scale_instab_tau_s, 1e-9), 0.0),
@@ -147,8 +152,15 @@ def _initial_sd(cfg, lay, si, eq, baro_sd, gps_spec, qc) -> np.ndarray:
     d[lay.POS] = cfg.init_pos_sd_m
     d[lay.VEL] = cfg.init_vel_sd_mps
     d[lay.ATT] = np.asarray(cfg.init_att_sd_deg) * DEG
-    d[lay.BG] = np.sqrt(np.square(si.gyro_bias_sigma_radps) + si.gyro_bias_gm_sigma_radps**2 + eq_g**2)
-    d[lay.BA] = np.sqrt(np.square(si.accel_bias_sigma_mps2) + si.accel_bias_gm_sigma_mps2**2 + eq_a**2)
+    # the turn-on bias, with the in-run Gauss-Markov drift's steady sigma unless that has states of its own
+    gm_g = 0.0 if lay.BGM is not None else si.gyro_bias_gm_sigma_radps
+    gm_a = 0.0 if lay.BAM is not None else si.accel_bias_gm_sigma_mps2
+    d[lay.BG] = np.sqrt(np.square(si.gyro_bias_sigma_radps) + gm_g**2 + eq_g**2)
+    d[lay.BA] = np.sqrt(np.square(si.accel_bias_sigma_mps2) + gm_a**2 + eq_a**2)
+    if lay.BGM is not None:  # a stationary first-order Gauss-Markov process starts at its steady sigma
+        d[lay.BGM] = si.gyro_bias_gm_sigma_radps
+    if lay.BAM is not None:
+        d[lay.BAM] = si.accel_bias_gm_sigma_mps2
     d[lay.BARO] = max(math.sqrt(bsig**2 + bfix**2 + bgm**2), 1.0)
     if lay.scale_factors:
         d[lay.SG] = np.hypot(si.gyro_scale_sigma, si.gyro_scale_instab_sigma)
@@ -171,6 +183,29 @@ def _initial_sd(cfg, lay, si, eq, baro_sd, gps_spec, qc) -> np.ndarray:
     if lay.MA is not None:
         d[lay.MA] = si.accel_misalign_sigma_rad
     return np.maximum(d, 1e-12)  # an ideal spec still needs a positive-definite P0
+
+
+def bias_gm_blocks(cfg, imu_spec) -> tuple:
+    """The bias Gauss-Markov blocks of ``[filter] bias_gm_states`` (state.BGM, BAM): the gyro's when its
+    spec has an in-run Gauss-Markov drift (gyro_bias_gm_sigma_dph > 0 with gyro_bias_gm_tau_s > 0), the
+    accelerometer's likewise; none when the option is off."""
+    from . import state
+
+    if not getattr(cfg, "bias_gm_states", False):
+        return ()
+    return (((state.BGM,) if imu_spec.gyro_bias_gm_sigma_dph > 0 and imu_spec.gyro_bias_gm_tau_s > 0 else ()) +
+            ((state.BAM,) if imu_spec.accel_bias_gm_sigma_ug > 0 and imu_spec.accel_bias_gm_tau_s > 0 else ()))
+
+
+def _bias_gm_noise(lay, si) -> dict:
+    """The state.NoiseParams keys of the bias Gauss-Markov blocks the layout has: steady sigma and
+    correlation time, so that q = 2 sigma^2 / tau (Groves 2013 Sec. 3.4.3; Brown & Hwang 4th ed. Sec. 2.9)."""
+    out = {}
+    if lay.BGM is not None:
+        out.update(gyro_gm_sigma=si.gyro_bias_gm_sigma_radps, gyro_gm_tau=si.gyro_bias_gm_tau_s)
+    if lay.BAM is not None:
+        out.update(accel_gm_sigma=si.accel_bias_gm_sigma_mps2, accel_gm_tau=si.accel_bias_gm_tau_s)
+    return out
 
 
 # The IMU error terms the filter has no state for, as an equivalent bias (Groves 2013 Sec. 4.4.6:

@@ -84,6 +84,10 @@ class FilterConfig:
     # estimate the IMU misalignment / non-orthogonality (6 + 6 states MG, MA: the off-diagonals of the gyro and
     # accelerometer M, random constants from the spec's *_misalign_urad); off by default
     misalignment_states: bool = False
+    # the IMU spec's in-run Gauss-Markov bias drift (*_bias_gm_sigma_* / *_bias_gm_tau_s) as 3 + 3 states BGM, BAM
+    # of their own beside the turn-on bias (state.BGM; first-order Gauss-Markov, Groves 2013 Sec. 3.4.3); off: it
+    # enters the bias random walk as q = 2 sigma^2 / tau (navigator.filter_setup), the figures before the option
+    bias_gm_states: bool = False
     zupt: ZuptConfig = ZuptConfig()  # [filter.zupt]: zero-velocity updates during holds (off by default)
     reset: ResetConfig = ResetConfig()  # [filter.reset]: reset to a sensor rejected for a timeout (measurements.recovery)
     nhc: NhcConfig = NhcConfig()  # [filter.nhc]: land-vehicle non-holonomic constraint (off by default)

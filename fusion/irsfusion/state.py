@@ -22,6 +22,8 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
                  (measurements/gnss_tight; bias' = drift)         W_CLK (gnss/clock: h0, h-2)
     RB     32    pseudorange bias per GPS satellite (PRN 1-32), tight coupling, optional
                  (measurements/gnss_tight)                        W_RB (random walk)
+    BGM, BAM 3+3 the in-run first-order Gauss-Markov part of the gyro / accelerometer bias, optional
+                 ([filter] bias_gm_states; the sensed bias is BG + BGM, BA + BAM)  W_BGM, W_BAM
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -93,6 +95,12 @@ MISALIGN_IJ = ((0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1))  # (i, j) of each
 MG = StateBlock("MG", 6, None, MISALIGN_AXES)
 MA = StateBlock("MA", 6, None, MISALIGN_AXES)
 IMU_MISALIGN = (MG, MA)
+# the in-run Gauss-Markov bias drift of the IMU spec (sensors/imu.py b_gm: gyro_bias_gm_sigma_dph /
+# gyro_bias_gm_tau_s, the accelerometer's likewise) as states of their own beside the turn-on (random
+# constant + random walk) bias BG, BA: b = b_on + b_gm, db_gm/dt = -b_gm / tau + w (Groves 2013 Sec. 3.4.3;
+# Maybeck 1979 Vol. 1 Sec. 4.9), optional ([filter] bias_gm_states)
+BGM = StateBlock("BGM", 3, "W_BGM", "xyz")
+BAM = StateBlock("BAM", 3, "W_BAM", "xyz")
 # GNSS receiver clock of the tightly coupled filter (measurements/gnss_tight): bias b (m) and drift
 # d (m/s), b' = d + w_f, d' = w_g (Brown & Hwang 4th ed. Sec. 9.3, two-state clock model)
 CLK = StateBlock("CLK", 2, "W_CLK", ("bias", "drift"))
@@ -123,6 +131,8 @@ class LayoutIndex(NamedTuple):
     MA: int
     CLK: int
     RB: int
+    BGM: int
+    BAM: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -134,6 +144,8 @@ class LayoutIndex(NamedTuple):
     W_GPS: int
     W_CLK: int
     W_RB: int
+    W_BGM: int
+    W_BAM: int
     n_noise: int
 
 
@@ -176,6 +188,10 @@ class StateLayout:
     W_CLK: slice | None = None
     RB: slice | None = None
     W_RB: slice | None = None
+    BGM: slice | None = None
+    W_BGM: slice | None = None
+    BAM: slice | None = None
+    W_BAM: slice | None = None
     blocks: tuple = ()
 
     @property
@@ -267,6 +283,8 @@ class Taus(NamedTuple):
     SG: float
     SA: float
     GPS: float
+    BGM: float = math.inf  # the bias Gauss-Markov blocks (state.BGM, BAM), when the layout has them
+    BAM: float = math.inf
 
 
 @dataclasses.dataclass(frozen=True)
@@ -306,6 +324,12 @@ class NoiseParams:
     gps_sigma: float = 0.0
     gps_tau: float = math.inf
     gps_rw: float = 0.0
+    gyro_gm_sigma: float = 0.0  # the BGM / BAM blocks: the spec's in-run Gauss-Markov bias (state.BGM)
+    gyro_gm_tau: float = math.inf
+    gyro_gm_rw: float = 0.0
+    accel_gm_sigma: float = 0.0
+    accel_gm_tau: float = math.inf
+    accel_gm_rw: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -320,7 +344,8 @@ class NoiseParams:
     def taus(self) -> Taus:
         """Correlation times of the sensor-error blocks, s (:class:`Taus`)."""
         return Taus(float(self.gyro_bias_tau), float(self.accel_bias_tau), float(self.baro_bias_tau),
-                    float(self.gyro_scale_tau), float(self.accel_scale_tau), float(self.gps_tau))
+                    float(self.gyro_scale_tau), float(self.accel_scale_tau), float(self.gps_tau),
+                    float(self.gyro_gm_tau), float(self.accel_gm_tau))
 
     def driving_intensity(self, name: str) -> float:
         """q of one sensor-error state ('gyro_bias', ..., 'accel_scale', 'gps'), unit^2/s."""
@@ -330,7 +355,7 @@ class NoiseParams:
 
 # noise block -> NoiseParams name of its driving intensity
 _DRIVING = {"W_BG": "gyro_bias", "W_BA": "accel_bias", "W_BARO": "baro_bias", "W_SG": "gyro_scale",
-            "W_SA": "accel_scale", "W_GPS": "gps"}
+            "W_SA": "accel_scale", "W_GPS": "gps", "W_BGM": "gyro_gm", "W_BAM": "accel_gm"}
 
 
 def noise_intensity(noise: NoiseParams, layout: StateLayout):

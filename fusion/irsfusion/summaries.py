@@ -155,4 +155,6 @@ def filter_block(cfg, setup) -> dict:
            "gps_velocity": cfg.gps_velocity}
     if lay.misalignment:  # only when on: a summary without these states is as before they existed
         out["misalignment_states"] = True
+    if lay.BGM is not None or lay.BAM is not None:  # likewise the bias Gauss-Markov states ([filter] bias_gm_states)
+        out["bias_gm_states"] = True
     return out

@@ -165,12 +165,16 @@ class ZeroAngularRate(Measurement):
             return None
         w_bar = np.array(st[3:6])
         w_c = w_bar - ep.est[lay.BG]
+        if lay.BGM is not None:  # the bias's Gauss-Markov part (state.BGM): sensed bias b_on + b_gm
+            w_c = w_c - ep.est[lay.BGM]
         if lay.SG is not None:
             w_c = w_c / (1.0 + ep.est[lay.SG])
         c_bn = quat_to_mat(tuple(attitude(nav))).T
         w_ie = np.array(earth_rate(nav))  # w_ie^L of the computed frame (levelframe)
         H = np.zeros((3, lay.n))
         H[:, lay.BG] = np.eye(3)
+        if lay.BGM is not None:  # its window mean taken as its value (the window << its correlation time)
+            H[:, lay.BGM] = np.eye(3)
         if lay.SG is not None:
             H[:, lay.SG] = np.diag(w_bar)
         wx = np.array([[0.0, -w_ie[2], w_ie[1]], [w_ie[2], 0.0, -w_ie[0]], [-w_ie[1], w_ie[0], 0.0]])
