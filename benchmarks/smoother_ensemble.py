@@ -9,6 +9,8 @@ runs where the smoothed one is worse.
 ``--gps-overconfident``: the filter believes its GPS 4 x better than it is (gps_sps with every
 sigma / 4, tests/test_smoother_consistency.py): the gate rejects the fixes and the gate-health
 recovery resets tens of times a run. ``--no-vibration`` switches a scenario's [vibration] off.
+``--gm-states``: ``[filter] bias_gm_states = true`` (the IMU spec's in-run Gauss-Markov bias drift as
+states of its own, state.BGM; off: folded into the bias random walk).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--gps-overconfident", action="store_true")
     ap.add_argument("--no-vibration", action="store_true")
+    ap.add_argument("--gm-states", action="store_true")
     args = ap.parse_args(argv)
 
     from irsfusion.pipeline import run_compare
@@ -49,6 +52,8 @@ def main(argv=None):
 
             (tmp / "gps_oc.toml").write_text(GPS_OVERCONFIDENT)
             sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, gps_spec=str(tmp / "gps_oc.toml")))
+        if args.gm_states:
+            sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, bias_gm_states=True))
         acc, resets, t0 = {}, 0, time.perf_counter()
         for i in range(args.seeds):
             r = run_compare(sc, seed=sc.seed + i, smooth=True)

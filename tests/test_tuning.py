@@ -218,6 +218,33 @@ def test_pseudo_claim_rule_and_fragment_errors(tuned_zupt, tmp_path):
         apply_filter_fragment(rf, bad)
 
 
+def test_fragment_carries_the_bias_model(tuned_zupt, tmp_path):
+    """tune(..., bias_gm_states=True) (``irsfusion tune --bias-gm-states``): filter_tuned.toml says
+    ``[filter] bias_gm_states = true`` with the Gauss-Markov terms it was tuned with (claimed or not),
+    and applied to the run file it switches the states on; without it the fragment has no [filter]
+    key (as before) and leaves the run file's setting; a non-boolean value is refused naming the key."""
+    import dataclasses
+
+    from irsfusion import recorded
+    from irsfusion.config import ConfigError
+    from irsfusion.tuning import apply_filter_fragment, filter_fragment
+
+    base, res = tuned_zupt
+    rf = recorded.load_runfile(base / "run.toml")
+    assert not rf.filter.bias_gm_states and not res.bias_gm_states
+    plain = filter_fragment(res)
+    assert "bias_gm_states" not in plain
+    on = filter_fragment(dataclasses.replace(res, bias_gm_states=True))
+    assert "bias_gm_states = true" in on and "gyro_bias_gm_tau_s" in on and "accel_bias_gm_sigma_ug" in on
+    for text, want in ((plain, False), (on, True)):
+        (tmp_path / "f.toml").write_text(text)
+        out = apply_filter_fragment(rf, tmp_path / "f.toml")
+        assert out.filter.bias_gm_states is want and out.filter.zupt == res.zupt
+    (tmp_path / "f.toml").write_text(on.replace("bias_gm_states = true", 'bias_gm_states = "yes"'))
+    with pytest.raises(ConfigError, match="f.toml: filter.bias_gm_states"):
+        apply_filter_fragment(rf, tmp_path / "f.toml")
+
+
 def test_floored_zaru_reason_names_the_arw_part():
     """A ZARU sigma floored while Mehra's R_hat is positive (the drive log: R_hat 4.5e-7 (rad/s)^2
     against the R's fixed part ARW^2 / window_s = 1.55e-6 for ARW 3.03 deg/sqrt(h) and a 0.5-s

@@ -391,11 +391,12 @@ def cmd_tune(args):
     refuse_outputs_over_inputs(runfile_inputs(rf), args.out)
     p = _Progress(getattr(args, "quiet", False))
     p.compile_notice()
-    res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p, decorrelate=args.decorrelate)
+    res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p, decorrelate=args.decorrelate,
+               bias_gm_states=True if getattr(args, "bias_gm_states", False) else None)
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
-    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, " + ("filter_tuned.toml, " if res.zupt is not None else "")
+    print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, " + ("filter_tuned.toml, " if res.zupt is not None or res.bias_gm_states else "")
           + "table.csv, imu_terms.csv, gps_terms.csv, gps_iterations.csv, allan.csv"
           + (", zupt_terms.csv)" if res.zupt is not None else ")"))
 
@@ -787,6 +788,9 @@ def _log_commands(parser):
     sp.add_argument("--decorrelate", action="store_true",
                     help="inflate the GPS white variances by (1 + rho) / (1 - rho) for the innovations' lag-1 "
                          "correlation rho (time-correlated fixes weighed as fewer independent ones; NIS then below its band)")
+    sp.add_argument("--bias-gm-states", action="store_true",
+                    help="the tuned runs with the identified Gauss-Markov bias drift as filter states ([filter] "
+                         "bias_gm_states = true, written to filter_tuned.toml; default: the run file's setting)")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_tune)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")

@@ -83,11 +83,16 @@ def aided_frame(t, nav, err, sd, est, layout, sensor_truth=None) -> pd.DataFrame
     cols.update({name: sdd[:, i] for i, name in enumerate(SD_COLUMNS)})
     for name, (suffix, unit, attr) in SENSOR_GROUPS.items():
         sl = getattr(lay, attr) if (lay.scale_factors or attr in ("BG", "BA")) else None
+        gm = {"BG": lay.BGM, "BA": lay.BAM}.get(attr)  # the bias's Gauss-Markov part, with [filter] bias_gm_states
         true = truth.get(name)
         for i, ax in enumerate("xyz"):
             cols[f"{name}_{ax}_{suffix}"] = est[:, sl.start + i] / unit if sl is not None else nan
             cols[f"{name}_true_{ax}_{suffix}"] = true[:, i] / unit if true is not None else nan
             cols[f"sd_{name}_{ax}_{suffix}"] = sd[:, sl.start + i] / unit if sl is not None else nan
+            if gm is not None:  # the sensed bias b_on + b_gm (state.BGM); its sd from the diagonal only (the two
+                # parts' covariance is not in sd: their root-sum-square, not the sum's exact sigma)
+                cols[f"{name}_{ax}_{suffix}"] = (est[:, sl.start + i] + est[:, gm.start + i]) / unit
+                cols[f"sd_{name}_{ax}_{suffix}"] = np.hypot(sd[:, sl.start + i], sd[:, gm.start + i]) / unit
     cols["baro_bias_m"] = est[:, lay.BARO.start]
     cols["baro_bias_true_m"] = truth["baro_bias"] if truth.get("baro_bias") is not None else nan
     cols["sd_baro_bias_m"] = sd[:, lay.BARO.start]

@@ -85,6 +85,7 @@ class TuneResult:
     before: dict
     after: dict
     zupt: object = None  # the tuned ZuptConfig ([filter.zupt]; None when ZUPT is off in the run file)
+    bias_gm_states: bool = False  # the tuned runs carried the spec's Gauss-Markov bias drift as states ([filter])
 
     @property
     def table(self) -> pd.DataFrame:
@@ -662,7 +663,7 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
         p = out / name
         p.write_text(spec_toml(spec, table, hdr))
         paths.append(p)
-    if result.zupt is not None:  # the ZUPT / ZARU sigmas are run-file keys: a fragment to copy into it
+    if result.zupt is not None or result.bias_gm_states:  # run-file keys (ZUPT / ZARU sigmas, the bias model): a fragment
         p = out / "filter_tuned.toml"
         p.write_text(filter_fragment(result))
         paths.append(p)
@@ -678,11 +679,19 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
 def filter_fragment(result: TuneResult) -> str:
     """The run-file fragment of the tuned [filter.zupt] sigmas (copy its keys into the run file's
     [filter.zupt], or give it to examples/rtkexplorer_protocol.py --filter-toml); each key's line
-    says whether it was claimed."""
+    says whether it was claimed. With ``result.bias_gm_states`` (``tune(..., bias_gm_states=True)``)
+    also ``[filter] bias_gm_states = true``: the tuned runs carried the Gauss-Markov bias drift as states."""
     lines = [f"# Tuned by irsfusion tune from {result.before['runfile']}: the ZUPT / ZARU sigmas matched to their",
              "# innovations (NIS / covariance matching, Mehra 1972) in the GPS matching runs (gps_iterations.csv,",
-             "# zupt_terms.csv). A run-file fragment: copy these keys into the run file's [filter.zupt].", "",
-             "[filter.zupt]"]
+             "# zupt_terms.csv). A run-file fragment: copy these keys into the run file's [filter.zupt].", ""]
+    if result.bias_gm_states:
+        it = result.tables["imu_terms"]
+        claimed = set(it[(it.axis == "xyz") & it.identified.astype(bool)].key)
+        lines += ["[filter]", "bias_gm_states = true  # the tuned runs' bias model, imu_tuned.toml's " + ", ".join(
+            f"{k} {_toml_value(float(getattr(result.imu_spec, k)))} ({'claimed' if k in claimed else 'not claimed'})"
+            for k in ("gyro_bias_gm_sigma_dph", "gyro_bias_gm_tau_s", "accel_bias_gm_sigma_ug", "accel_bias_gm_tau_s")),
+                  ""]
+    lines.append("[filter.zupt]")
     for r in result.tables["zupt_terms"].itertuples():
         lines.append(f"{r.key} = {_toml_value(float(r.after))}  # "
                      + (f"claimed: {r.n_updates} updates, mean NIS +-{100 * r.rel_sd_nis:.0f} %" if r.identified
@@ -697,29 +706,41 @@ def apply_filter_fragment(rf, path):
     from .measurements.zupt import ZuptConfig
 
     data = load_toml(path)
-    extra = sorted(set(data) - {"filter"}) or sorted(set(data.get("filter", {})) - {"zupt"})
+    extra = sorted(set(data) - {"filter"}) or sorted(set(data.get("filter", {})) - {"zupt", "bias_gm_states"})
     if extra or "zupt" not in data.get("filter", {}):
-        raise ConfigError(f"{path}: a filter fragment holds [filter.zupt] only"
+        raise ConfigError(f"{path}: a filter fragment holds [filter.zupt] (and [filter] bias_gm_states) only"
                           + (f" (found {extra[0]!r})" if extra else " (no [filter.zupt] table)"))
     merged = {**dataclasses.asdict(rf.filter.zupt), **data["filter"]["zupt"]}
     zc = from_mapping(ZuptConfig, merged, path, "filter.zupt")
-    return dataclasses.replace(rf, filter=dataclasses.replace(rf.filter, zupt=zc))
+    filt = dataclasses.replace(rf.filter, zupt=zc)
+    if "bias_gm_states" in data["filter"]:
+        v = data["filter"]["bias_gm_states"]
+        if not isinstance(v, bool):
+            raise ConfigError(f"{path}: filter.bias_gm_states: expected true or false, got {v!r}")
+        filt = dataclasses.replace(filt, bias_gm_states=v)
+    return dataclasses.replace(rf, filter=filt)
 
 
 # ---------------------------------------------------------------------------------------------- tune
 
 
-def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False) -> TuneResult:
+def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False,
+         bias_gm_states: bool | None = None) -> TuneResult:
     """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
     specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
     on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
     ``seed``: the bootstrap's random stream (the same seed, the same result); ``decorrelate``: the
-    GPS white variances inflated for the innovations' time correlation (module docstring, 2 c)."""
+    GPS white variances inflated for the innovations' time correlation (module docstring, 2 c);
+    ``bias_gm_states``: the GPS matching runs and the tuned run carry the tuned spec's Gauss-Markov
+    bias drift (sigma and correlation time from the Allan deviation) as states of their own
+    ([filter] bias_gm_states; None: the run file's setting; the "before" run keeps the run file's)."""
     from .recorded import load_runfile, run_logs
     from .recorded.inputs import load_inputs
 
     say = progress or (lambda *a: None)
-    rf = runfile if not isinstance(runfile, (str, Path)) else load_runfile(runfile)
+    rf0 = runfile if not isinstance(runfile, (str, Path)) else load_runfile(runfile)
+    gm = rf0.filter.bias_gm_states if bias_gm_states is None else bool(bias_gm_states)
+    rf = dataclasses.replace(rf0, filter=dataclasses.replace(rf0.filter, bias_gm_states=gm))
     say("loading the logs")
     inp = load_inputs(rf, None)
     periods = still_periods(rf, inp.whole, inp.gps)
@@ -737,7 +758,7 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
                                                              decorrelate=decorrelate)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
-    before = run(rf)
+    before = run(rf0)
     tuned_rf = dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=gps_spec, gps=dataclasses.replace(rf.gps, sd="spec"))
     if zupt is not None:
         tuned_rf = dataclasses.replace(tuned_rf, filter=dataclasses.replace(rf.filter, zupt=zupt))
@@ -745,7 +766,7 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     table = consistency_table({"before": before, "after": after})
     tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves,
               "zupt_terms": zupt_table}
-    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt)
+    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm)
 
 
 def console_lines(result: TuneResult) -> list[str]:
