@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit, typeof, types
-from numba.extending import overload
+from numba.extending import overload, register_jitable
 
 from . import earth, errors, wander, wander_errors
 from .attitude import quat_rotate, quat_to_mat
@@ -114,6 +114,19 @@ def correct_increments(th, dv, dt, est, lay):
         gx, gy, gz = gx / (1.0 + est[sg]), gy / (1.0 + est[sg + 1]), gz / (1.0 + est[sg + 2])
         ax, ay, az = ax / (1.0 + est[sa]), ay / (1.0 + est[sa + 1]), az / (1.0 + est[sa + 2])
     return (gx, gy, gz), (ax, ay, az)
+
+
+@register_jitable
+def decay_bias_gm(est, lay, tau, dt):
+    """The estimate of the bias's Gauss-Markov part (state.BGM, BAM) over one interval dt: its
+    expectation decays, E[b(t + dt)] = exp(-dt / tau) b(t) (first-order Gauss-Markov, Groves 2013 Sec.
+    3.4.3), so that the closed-loop error est - b has the filter's dynamics -1 / tau (as the GPS
+    Gauss-Markov estimate in measurements.gps)."""
+    for b, t in ((lay.BGM, tau.BGM), (lay.BAM, tau.BAM)):
+        if b >= 0:
+            e = math.exp(-dt / t)
+            for i in range(3):
+                est[b + i] *= e
 
 
 @njit(cache=True)
@@ -540,6 +553,8 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
     for k in range(k0, k1):
         th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k],
                                     est, flt.lay)
+        if flt.lay.BGM >= 0 or flt.lay.BAM >= 0:  # [filter] bias_gm_states: the Gauss-Markov part's estimate decays
+            decay_bias_gm(est, flt.lay, flt.tau, dt[k])
         p, h, v, q = frame_step(fr, p, h, v, q, th, vv, pth, pdv, dt[k])
         pth, pdv = th, vv
         if lag_on:
