@@ -58,7 +58,7 @@ def main(argv=None):
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
         run0 = ex.make(Path(tmp) / "tuned_on", seed=args.seed, bias=args.bias)
-        res = tune(run0)
+        res = tune(run0, bias_gm_states=True if args.gm_states else None)  # the ZUPT matching with the same bias model
         base = run0.parent
         frag = base / "filter_tuned.toml"
         frag.write_text(filter_fragment(res))

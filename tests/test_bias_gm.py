@@ -17,6 +17,7 @@ sigmas agree (as tests/test_every_sensor.py without them), in the NED and the wa
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -111,3 +112,43 @@ def test_covariance_analysis_equals_the_filters_sigma_with_gm_states(frame):
     # tolerances of tests/test_every_sensor.py (GPS + baro): the linearisation point differs only
     assert np.abs(np.median(r, axis=0) - 1.0).max() < 1.5e-3
     assert np.abs(r - 1.0).max() < 5e-3
+
+
+# the tactical spec with a strong, short in-run drift: 3 deg/h and 200 ug over 60 s (the 8-min flight
+# sees eight correlation times; folded into a random walk its sigma would grow 4x over the flight)
+GM_TACTICAL = {"gyro_bias_gm_sigma_dph": 3.0, "gyro_bias_gm_tau_s": 60.0, "accel_bias_gm_sigma_ug": 200.0,
+               "accel_bias_gm_tau_s": 60.0}
+N_MC = 12
+
+
+def test_monte_carlo_anees_inside_its_band_with_the_truths_bias_model(tmp_path):
+    """GIVEN the short flight (8 min) whose IMU has a 60-s Gauss-Markov bias drift and a filter that
+    believes the true spec WHEN 12 seeded runs are made with and without the states THEN with them
+    the 9-state ANEES (time mean) is inside the 95 % band of a mean of 12 chi-square(9) values and
+    >= 90 % of the epochs are (measured 9.43, 99 %); without them the random-walk model of the drift
+    is conservative (measured 7.25, 66 % of the epochs; attitude part 2.01 against 3.89 with the
+    states), the case issue 23 found on the 1-h hold."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from irsfusion.montecarlo import campaign_summary, chi2_band, run_campaign
+    from irsfusion.resources import bundled_file
+    from irsfusion.scenario import load_scenario
+    from irsfusion.sensors.imu import load_imu_spec
+
+    text = bundled_file("models", "tactical").read_text()
+    for k, v in GM_TACTICAL.items():  # the bundled file's key lines, values replaced
+        text = re.sub(rf"^{k} = [0-9.]+", f"{k} = {v!r}", text, count=1, flags=re.M)
+    (tmp_path / "imu_gm.toml").write_text(text)
+    assert load_imu_spec(str(tmp_path / "imu_gm.toml")) == dataclasses.replace(load_imu_spec("tactical"), **GM_TACTICAL)
+    sc0 = load_scenario("short")
+    sc0 = dataclasses.replace(sc0, imu=dataclasses.replace(sc0.imu, spec=str(tmp_path / "imu_gm.toml")))
+    lo, hi = chi2_band(N_MC, 9)
+    got = {}
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as ex:
+        for gm in (False, True):
+            sc = dataclasses.replace(sc0, filter=dataclasses.replace(sc0.filter, bias_gm_states=gm))
+            got[gm] = campaign_summary(run_campaign(sc, N_MC, executor=ex, covariance=False))["anees"]
+    on, off = got[True]["nees"], got[False]["nees"]
+    assert lo < on["mean"] < hi and on["frac_epochs_in_band"] >= 0.9, on
+    assert off["mean"] < on["mean"] and off["frac_epochs_in_band"] < 0.9, off
