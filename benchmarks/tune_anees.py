@@ -84,23 +84,24 @@ def main(argv=None):
                 v = dataclasses.replace(rf, imu_spec=imu, gps_spec=gps)
                 h = recorded.run_logs(apply_filter_fragment(v, zupt) if zupt else v, output_rate_hz=1.0)
                 fh = h.frames["filter_health"]
-                nees[k].append(fh[["t_s", "nees"]].to_numpy())
+                nees[k].append(fh[["t_s", "nees", "nees_pos", "nees_vel", "nees_att"]].to_numpy())
             hold_end = float(np.min(fh.t_s)) + 3600.0
     print(f"filter bias model: {'Gauss-Markov states' if args.gm_states else 'random walk'}; bias drift {args.bias}, tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
           f"{time.time() - t0:.0f} s")
     lo, hi = nees_bounds(9, args.runs)
     print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")
     print(f"{'specs':10s} {'ANEES mean':>10s} {'in band':>8s} {'hold mean':>10s} {'flight mean':>12s} "
-          f"{'flight in band':>15s}")
+          f"{'flight in band':>15s}  hold pos / vel / att (3 each)")
     for k, rows in nees.items():
         t = rows[0][:, 0]
         for r in rows[1:]:  # the epochs every run has (the GPS epochs; ZUPT epochs follow the detector)
             t = t[np.isin(np.round(t, 6), np.round(r[:, 0], 6))]
-        a = np.mean([r[np.isin(np.round(r[:, 0], 6), np.round(t, 6)), 1] for r in rows], axis=0)
+        parts = np.mean([r[np.isin(np.round(r[:, 0], 6), np.round(t, 6)), 1:] for r in rows], axis=0)
+        a = parts[:, 0]
         inside = (a >= lo) & (a <= hi)
         hold = t < hold_end
         print(f"{k:10s} {a.mean():10.3f} {100 * inside.mean():7.1f}% {a[hold].mean():10.3f} {a[~hold].mean():12.3f} "
-              f"{100 * inside[~hold].mean():14.1f}%")
+              f"{100 * inside[~hold].mean():14.1f}%  " + " / ".join(f"{x:.2f}" for x in parts[hold, 1:].mean(axis=0)))
     return 0
 
 
