@@ -86,8 +86,8 @@ def main(argv=None):
                 fh = h.frames["filter_health"]
                 nees[k].append(fh[["t_s", "nees", "nees_pos", "nees_vel", "nees_att"]].to_numpy())
             hold_end = float(np.min(fh.t_s)) + 3600.0
-    print(f"filter bias model: {'Gauss-Markov states' if args.gm_states else 'random walk'}; bias drift {args.bias}, tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), "
-          f"{time.time() - t0:.0f} s")
+    print(f"filter bias model: {'Gauss-Markov states' if args.gm_states else 'random walk'}; bias drift {args.bias}, "
+          f"tuned on seed {args.seed}; {args.runs} Monte Carlo runs (seeds 101..{100 + args.runs}), {time.time() - t0:.0f} s")
     lo, hi = nees_bounds(9, args.runs)
     print(f"95 % band of ANEES(t) over {args.runs} runs: {lo:.3f} - {hi:.3f}")
     print(f"{'specs':10s} {'ANEES mean':>10s} {'in band':>8s} {'hold mean':>10s} {'flight mean':>12s} "

@@ -112,6 +112,13 @@ def test_covariance_analysis_equals_the_filters_sigma_with_gm_states(frame):
     # tolerances of tests/test_every_sensor.py (GPS + baro): the linearisation point differs only
     assert np.abs(np.median(r, axis=0) - 1.0).max() < 1.5e-3
     assert np.abs(r - 1.0).max() < 5e-3
+    # aided.csv's bias columns: the sensed bias b_on + b_gm, against the simulated total bias
+    from irsfusion.pipeline import aided_table
+
+    lay, est = res.aided.setup.layout, res.aided.est
+    df = aided_table(res.aided, res.sim)
+    np.testing.assert_allclose(df.gyro_bias_x_dph, (est[:, lay.BG.start] + est[:, lay.BGM.start]) / DPH, rtol=1e-12)
+    assert (df.gyro_bias_true_x_dph != 0).any()
 
 
 # the tactical spec with a strong, short in-run drift: 3 deg/h and 200 ug over 60 s (the 8-min flight
