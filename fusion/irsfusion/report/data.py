@@ -298,7 +298,15 @@ def decimate_index(n: int, *series: np.ndarray, max_points: int = 5000) -> np.nd
     """Indices into ``n`` samples keeping at most about ``max_points`` per series: the first and last
     sample and, in each of ``max_points // 2`` equal buckets, the minimum and maximum of every given
     series (so spikes survive), and the few NaN samples that break a line at a gap. The union over
-    several series is returned (sorted, unique)."""
+    several series is returned (sorted, unique).
+
+    This is the min/max-per-pixel-column aggregation of Jugel, Jerzak, Hackenbroich & Markl (2014),
+    "M4: A Visualization-Oriented Time Series Data Aggregation", PVLDB 7(10), Sec. 4: with one
+    bucket per pixel column of the plot, a line through each column's extremes draws the same
+    pixels as the full series (a peak or a one-sample outage spike is kept; plain striding drops
+    it). A bucket here is one column of a time axis sampled at a constant rate: the default 5000
+    points are 2,500 columns, more than a full-width report axis has at 300 dpi (7.6 in: 2,280).
+    """
     if n <= max_points:
         return np.arange(n)
     buckets = max(1, max_points // 2)

@@ -7,10 +7,9 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
-from scipy.stats import chi2
-
 from ..catalog import MEASUREMENTS
 from ..columns import SENSOR_COMPONENTS
+from ..evaluation import chi2_mean_band
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps
@@ -22,8 +21,10 @@ SENSORS = {m.name: (m.title, m.unit, m.components) for m in MEASUREMENTS.values(
 
 
 def _band(dof: int) -> tuple[float, float]:
-    lo, hi = chi2.ppf([0.025, 0.975], dof)
-    return float(lo), float(hi)
+    """The two-sided 95 % chi-square(dof) band of one epoch's NEES or NIS (Bar-Shalom, Li &
+    Kirubarajan 2001, Sec. 5.4.2): chi2.ppf(q, dof) through evaluation.chi2_mean_band with m = 1,
+    scipy.stats' own formula without its import (about 1 s of the report's start)."""
+    return chi2_mean_band(dof, 1)
 
 
 def _log_limits(ax, v, lo, hi):
@@ -35,7 +36,7 @@ def _log_limits(ax, v, lo, hi):
 
 @styled
 def health_nees(run: RunData) -> Figure:
-    fig = page("Filter health: NEES")
+    fig = page("Filter health: NEES", strips=True)
     h = run.health
     t, scale, tlabel = time_of(run, h)
     axes = fig.subplots(4, 1)
@@ -150,7 +151,7 @@ def _resets_text(a) -> str:
 
 @styled
 def health_innovations(run: RunData) -> Figure:
-    fig = page("Filter health: innovation sequences")
+    fig = page("Filter health: innovation sequences", strips=True)
     inn = run.innovations
     sensors = _sensors_present(run)
     rows = []
@@ -303,7 +304,7 @@ def outage_zoom(run: RunData, outage: int) -> Figure:
     ±3σ band (drawn over the outage shading), the smoothed solution when the run has one."""
     r = next(x for x in tables.outage_rows(run.summary) if x["outage"] == outage)
     a, d = float(r["start_s"]), float(r["duration_s"])
-    fig = page(f"GPS outage {outage} (close-up): {tables.fmt(d)} s from {tables.fmt(a)} s")
+    fig = page(f"GPS outage {outage} (close-up): {tables.fmt(d)} s from {tables.fmt(a)} s", strips=True)
     t0, t1 = zoom_window(r)
     axes = fig.subplots(len(ZOOM_ROWS), 1)
     sources = [("aided", run.aided, AIDED)] + ([("smoothed", run.smoothed, SMOOTHED)] if run.smoothed is not None else [])

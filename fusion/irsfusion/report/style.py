@@ -10,6 +10,7 @@ import matplotlib
 import numpy as np
 from matplotlib import ticker
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.patches import Rectangle
 
 from .data import decimate_index
@@ -67,9 +68,76 @@ def styled(fn):
     return wrapper
 
 
-def page(title: str) -> Figure:
-    """A blank A4 portrait page with constrained layout, room for the footer and the page title."""
-    fig = Figure(figsize=A4_PORTRAIT, layout="constrained")
+def _tick_locs(fig) -> list:
+    """The major and minor tick locations of every axes (and inset axes) at their current size:
+    what the axes' decorations (tick labels) are drawn from."""
+    out = []
+    for ax in fig.axes:
+        for a in [ax] + list(ax.child_axes):
+            if a.axison:
+                out += [a.xaxis.get_majorticklocs(), a.yaxis.get_majorticklocs(),
+                        a.xaxis.get_minorticklocs(), a.yaxis.get_minorticklocs()]
+    return out
+
+
+class ConvergedLayout(ConstrainedLayoutEngine):
+    """Constrained layout that stops when it has converged.
+
+    matplotlib's constrained layout (``_constrained_layout.do_constrained_layout``) measures every
+    axes' decorations, solves, repositions, and then always does it a second time, because the tick
+    labels may change once the axes have their new size. This engine runs matplotlib's own steps in
+    its order, but after the first pass asks each axis's locator for its ticks at the new size
+    (cheap: no text is laid out); when no axis's ticks changed, the second pass measures the same
+    decorations and, provided no decoration is wider than its axes (a margin then depends on
+    the axes' width), solves the same margins, so it is skipped (a third of the layout time of
+    such a page); otherwise the second pass runs as in matplotlib. Hence only the strip pages
+    use it (``page(title, strips=True)``: full-width axes stacked in one column, no inset axes;
+    every position equal to matplotlib's own two passes on the four benchmark folders of
+    benchmarks/report_speed.py, tested in tests/test_report_speed.py). A matplotlib without these
+    steps falls back to its own layout."""
+
+    def execute(self, fig):
+        try:
+            from matplotlib import _constrained_layout as cl
+
+            steps = (cl.make_layoutgrids, cl.make_layout_margins, cl.make_margin_suptitles,
+                     cl.match_submerged_margins, cl.check_no_collapsed_axes, cl.reposition_axes, cl.reset_margins)
+        except (ImportError, AttributeError):  # another matplotlib: its own two-pass layout
+            return super().execute(fig)
+        make_grids, margins, suptitles, submerged, not_collapsed, reposition, reset = steps
+        width, height = fig.get_size_inches()
+        p = self._params
+        kw = dict(h_pad=p["h_pad"] / height, w_pad=p["w_pad"] / width)
+        space = dict(hspace=p["hspace"], wspace=p["wspace"])
+        renderer = fig._get_renderer()
+        grids = make_grids(fig, None, rect=p["rect"])
+        if not grids["hasgrids"] or self._compress:
+            return super().execute(fig)
+        for _ in range(2):
+            before = _tick_locs(fig)
+            margins(grids, fig, renderer, **space, **kw)
+            suptitles(grids, fig, renderer, **kw)
+            submerged(grids, fig)
+            grids[fig].update_variables()
+            if not not_collapsed(grids, fig):
+                reset(grids, fig)
+                return super().execute(fig)  # matplotlib's own warning
+            reposition(grids, fig, renderer, **space, **kw)
+            sup = fig._suptitle
+            if sup is not None and sup.get_in_layout() and sup._autopos:
+                sup.set_position((sup.get_position()[0], grids[fig].get_inner_bbox().y1 + kw["h_pad"]))
+                sup.set_verticalalignment("bottom")
+            reset(grids, fig)
+            after = _tick_locs(fig)
+            if len(after) == len(before) and all(np.array_equal(u, v) for u, v in zip(before, after)):
+                break  # converged: the decorations measured are those that will be drawn
+        return grids
+
+
+def page(title: str, strips: bool = False) -> Figure:
+    """A blank A4 portrait page with constrained layout, room for the footer and the page title;
+    ``strips``: a page of full-width axes stacked in one column, laid out by :class:`ConvergedLayout`."""
+    fig = Figure(figsize=A4_PORTRAIT, layout=ConvergedLayout() if strips else "constrained")
     fig.get_layout_engine().set(rect=(0.0, 0.022, 1.0, 0.978), h_pad=0.06, w_pad=0.06)
     fig.suptitle(title, x=0.5)
     fig.irs_title = title  # the page title, for the tests

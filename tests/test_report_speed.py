@@ -1,0 +1,96 @@
+"""What the report's speed work (issue 26) must not change: the decimated lines keep every column's
+extremes (a one-sample spike survives), the strip pages' one-pass layout puts every axes where
+matplotlib's own two-pass constrained layout puts it, and the page list and titles are those of
+the page registry. No timing here: the figures are printed by benchmarks/report_speed.py."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+from matplotlib.backends.backend_pdf import PdfPages
+from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+from irsfusion.report import build_report, decimate_index, load_run, pages_for
+from irsfusion.report.style import A4_PORTRAIT, ConvergedLayout, style
+
+from test_report import make_fake_run
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return make_fake_run(tmp_path_factory.mktemp("speed") / "run")
+
+
+def test_decimation_keeps_every_columns_min_and_max():
+    """GIVEN 360,001 samples (an hour at 100 Hz) on a page axis of 2,500 columns (max_points 5000:
+    a 7.6 in axis at 300 dpi has 2,280) THEN every column's minimum and maximum sample is kept, so
+    the drawn envelope equals the full series' envelope column by column, and a spike of one
+    sample, up or down, in any column survives (plain striding would keep 1 sample in 144)."""
+    rng = np.random.default_rng(3)
+    n, max_points = 360_001, 5000
+    y = rng.standard_normal(n)
+    spikes = rng.choice(n, 40, replace=False)
+    y[spikes[:20]] = 30.0 + rng.random(20)
+    y[spikes[20:]] = -30.0 - rng.random(20)
+    idx = decimate_index(n, y, max_points=max_points)
+    assert idx.size <= max_points + 2 and np.all(np.diff(idx) > 0)
+    assert set(spikes) <= set(idx)
+    k = math.ceil(n / (max_points // 2))  # samples per column
+    kept = np.zeros(n, bool)
+    kept[idx] = True
+    for c in range(0, n, k):
+        col = y[c:c + k]
+        assert kept[c + int(np.argmax(col))] and kept[c + int(np.argmin(col))], f"column at sample {c}"
+        sub = y[c:c + k][kept[c:c + k]]
+        assert sub.max() == col.max() and sub.min() == col.min()
+    strided = np.arange(0, n, k)
+    assert not set(spikes) <= set(strided)  # the test's spikes would be lost by striding
+
+
+def _positions(fig):
+    w, h = A4_PORTRAIT
+    return np.array([ax.get_position().bounds for ax in fig.axes]) * np.array([w, h, w, h])
+
+
+def test_strip_pages_layout_equals_matplotlibs_two_passes(run_dir):
+    """GIVEN the pages laid out by ConvergedLayout (the strip pages) WHEN the same page is laid
+    out by matplotlib's ConstrainedLayoutEngine with the same pads THEN every axes is at the same
+    place (to 1e-6 in, the rounding of pdf.write_page)."""
+    run = load_run(run_dir)
+    checked = 0
+    with style():
+        for p in pages_for(run):
+            mine = p.build(run)
+            if not isinstance(mine.get_layout_engine(), ConvergedLayout):
+                continue
+            ref = p.build(run)
+            ref.set_layout_engine(ConstrainedLayoutEngine(h_pad=0.06, w_pad=0.06, rect=(0.0, 0.022, 1.0, 0.978)))
+            mine.get_layout_engine().execute(mine)
+            ref.get_layout_engine().execute(ref)
+            np.testing.assert_allclose(_positions(mine), _positions(ref), atol=1e-6, err_msg=p.title)
+            checked += 1
+    assert checked >= 6  # the three error pages, sensors, NEES, innovations (and the outage close-ups)
+
+
+def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path):
+    """GIVEN a run WHEN its report is built THEN the PDF has one page per entry of pages_for (its
+    page tree's /Count, read without a PDF library), and each figure carries its page's title."""
+    from irsfusion.report import build_figures
+
+    run = load_run(run_dir)
+    pages = pages_for(run)
+    figs = build_figures(run)
+    assert len(figs) == len(pages) >= 12
+    for p, f in zip(pages, figs):  # a close-up's title adds its window: "GPS outage 1 (close-up): 60 s from 200 s"
+        assert f.irs_title == p.title or f.irs_title.startswith(p.title + ": "), (p.title, f.irs_title)
+    pdf = build_report(run_dir, tmp_path / "r.pdf")[0]
+    counts = [int(a or b) for a, b in re.findall(rb"/Type /Pages[^>]*?/Count (\d+)|/Count (\d+)[^>]*?/Type /Pages",
+                                                 pdf.read_bytes())]
+    assert max(counts) == len(pages) == len(figs)
+    with PdfPages(tmp_path / "n.pdf") as out:  # the registry's count is what PdfPages writes, too
+        for f in figs[:2]:
+            out.savefig(f)
+        assert out.get_pagecount() == 2
