@@ -1,6 +1,6 @@
 """What the report's speed work (issue 26) must not change: the decimated lines keep every column's
-extremes (a one-sample spike survives), the strip pages' one-pass layout puts every axes where
-matplotlib's own two-pass constrained layout puts it, and the page list and titles are those of
+extremes (a one-sample spike survives), the layout that stops once converged puts every axes
+where matplotlib's own two-pass constrained layout puts it, and the page list and titles are those of
 the page registry. No timing here: the figures are printed by benchmarks/report_speed.py."""
 
 from __future__ import annotations
@@ -55,24 +55,25 @@ def _positions(fig):
     return np.array([ax.get_position().bounds for ax in fig.axes]) * np.array([w, h, w, h])
 
 
-def test_strip_pages_layout_equals_matplotlibs_two_passes(run_dir):
-    """GIVEN the pages laid out by ConvergedLayout (the strip pages) WHEN the same page is laid
-    out by matplotlib's ConstrainedLayoutEngine with the same pads THEN every axes is at the same
-    place (to 1e-6 in, the rounding of pdf.write_page)."""
+def test_converged_layout_equals_matplotlibs_two_passes(run_dir):
+    """GIVEN every page laid out by ConvergedLayout WHEN the same page is laid out by matplotlib's
+    ConstrainedLayoutEngine (two passes) with the same pads THEN every axes is at the same place (to
+    1e-6 in, the rounding of pdf.write_page); and some pages did stop after one pass (the saving)."""
     run = load_run(run_dir)
-    checked = 0
+    passes = []
     with style():
         for p in pages_for(run):
             mine = p.build(run)
-            if not isinstance(mine.get_layout_engine(), ConvergedLayout):
+            if mine.get_layout_engine() is None:  # the cover: placed by hand
                 continue
+            assert isinstance(mine.get_layout_engine(), ConvergedLayout), p.title
             ref = p.build(run)
             ref.set_layout_engine(ConstrainedLayoutEngine(h_pad=0.06, w_pad=0.06, rect=(0.0, 0.022, 1.0, 0.978)))
             mine.get_layout_engine().execute(mine)
             ref.get_layout_engine().execute(ref)
             np.testing.assert_allclose(_positions(mine), _positions(ref), atol=1e-6, err_msg=p.title)
-            checked += 1
-    assert checked >= 6  # the three error pages, sensors, NEES, innovations (and the outage close-ups)
+            passes.append(mine.get_layout_engine().passes)
+    assert len(passes) >= 10 and set(passes) <= {1, 2} and 1 in passes, passes
 
 
 def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path):

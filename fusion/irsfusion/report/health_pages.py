@@ -36,7 +36,7 @@ def _log_limits(ax, v, lo, hi):
 
 @styled
 def health_nees(run: RunData) -> Figure:
-    fig = page("Filter health: NEES", strips=True)
+    fig = page("Filter health: NEES")
     h = run.health
     t, scale, tlabel = time_of(run, h)
     axes = fig.subplots(4, 1)
@@ -151,7 +151,7 @@ def _resets_text(a) -> str:
 
 @styled
 def health_innovations(run: RunData) -> Figure:
-    fig = page("Filter health: innovation sequences", strips=True)
+    fig = page("Filter health: innovation sequences")
     inn = run.innovations
     sensors = _sensors_present(run)
     rows = []
@@ -304,7 +304,7 @@ def outage_zoom(run: RunData, outage: int) -> Figure:
     ±3σ band (drawn over the outage shading), the smoothed solution when the run has one."""
     r = next(x for x in tables.outage_rows(run.summary) if x["outage"] == outage)
     a, d = float(r["start_s"]), float(r["duration_s"])
-    fig = page(f"GPS outage {outage} (close-up): {tables.fmt(d)} s from {tables.fmt(a)} s", strips=True)
+    fig = page(f"GPS outage {outage} (close-up): {tables.fmt(d)} s from {tables.fmt(a)} s")
     t0, t1 = zoom_window(r)
     axes = fig.subplots(len(ZOOM_ROWS), 1)
     sources = [("aided", run.aided, AIDED)] + ([("smoothed", run.smoothed, SMOOTHED)] if run.smoothed is not None else [])

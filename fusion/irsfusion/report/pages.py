@@ -337,7 +337,7 @@ def _untrusted(run: RunData, name: str) -> str:
 
 
 def _error_page(run: RunData, group: str, title: str) -> Figure:
-    fig = page(title, strips=True)
+    fig = page(title)
     mp = run.max_points
     comp = run.summary["components"]
     names = ("free", "aided") + (("smoothed",) if run.smoothed is not None else ())  # smoothed: --smooth
@@ -388,7 +388,7 @@ def attitude_errors(run: RunData) -> Figure:
 # ---------------------------------------------------------------------------------- 5 sensors
 @styled
 def sensor_errors(run: RunData) -> Figure:
-    fig = page("Sensor error estimation", strips=True)
+    fig = page("Sensor error estimation")
     mp = run.max_points
     ad = run.aided
     t, scale, tlabel = time_of(run, ad)

@@ -48,6 +48,14 @@ RC = {
     "pdf.compression": 6,
     "path.simplify": True,
     "svg.hashsalt": "irsfusion",
+    # where the constrained layout starts from: the pages' typical final margins, so that the axes'
+    # first size already gives the ticks they end with and ConvergedLayout mostly stops after one pass
+    "figure.subplot.left": 0.08,
+    "figure.subplot.right": 0.99,
+    "figure.subplot.bottom": 0.065,
+    "figure.subplot.top": 0.945,
+    "figure.subplot.hspace": 0.6,
+    "figure.subplot.wspace": 0.3,
 }
 
 
@@ -80,6 +88,54 @@ def _tick_locs(fig) -> list:
     return out
 
 
+def _end_label_overhangs(axis, box, renderer, dim: int) -> bool:
+    """Whether the label of an end tick that is not at the axis limit reaches past the axes box:
+    how far it does depends on the axes' length (a label of a tick at the limit overhangs by a
+    fixed half width)."""
+    lo, hi = sorted(axis.get_view_interval())
+    edge = (box.x0, box.x1) if dim == 0 else (box.y0, box.y1)
+    tol = 1e-9 * max(hi - lo, 1e-300)
+    for tick in axis.get_major_ticks()[:len(axis.get_majorticklocs())]:
+        loc = tick.get_loc()
+        if not lo - tol <= loc <= hi + tol or min(loc - lo, hi - loc) <= tol:
+            continue
+        for lab in (tick.label1, tick.label2):
+            if lab.get_visible() and lab.get_text():
+                e = lab.get_window_extent(renderer)
+                a, b = (e.x0, e.x1) if dim == 0 else (e.y0, e.y1)
+                if a < edge[0] or b > edge[1]:
+                    return True
+    return False
+
+
+def _overhangs(fig, renderer) -> bool:
+    """Whether a decoration centred on or aligned to its axes is wider (a title, the x label, a
+    legend) or taller (the y label, a legend) than the axes, an end tick's label reaches past it
+    (:func:`_end_label_overhangs`), or an axes holds free text or annotations (placed in its data
+    or axes units): the margin they need then depends on the axes' size, so a constrained layout
+    of the same decorations can still move the axes."""
+    for ax in fig.axes:
+        for a in [ax] + list(ax.child_axes):
+            if any(t.get_in_layout() and t.get_visible() for t in a.texts):
+                return True  # free text and annotations: placed in data or axes units, they scale with it
+            box = a.get_window_extent(renderer)
+            leg = a.get_legend()
+            wide = [a.title, a._left_title, a._right_title] + ([a.xaxis.label] if a.axison else [])
+            for t in wide:
+                if t.get_visible() and t.get_text() and t.get_window_extent(renderer).width > box.width:
+                    return True
+            if leg is not None and leg.get_visible():
+                lb = leg.get_window_extent(renderer)
+                if lb.width > box.width or lb.height > box.height:
+                    return True
+            if a.axison and _end_label_overhangs(a.xaxis, box, renderer, 0):
+                return True  # (a y tick label's overhang above or below sits in the title / x label rows)
+            lab = a.yaxis.label
+            if a.axison and lab.get_visible() and lab.get_text() and lab.get_window_extent(renderer).height > box.height:
+                return True
+    return False
+
+
 class ConvergedLayout(ConstrainedLayoutEngine):
     """Constrained layout that stops when it has converged.
 
@@ -89,12 +145,11 @@ class ConvergedLayout(ConstrainedLayoutEngine):
     its order, but after the first pass asks each axis's locator for its ticks at the new size
     (cheap: no text is laid out); when no axis's ticks changed, the second pass measures the same
     decorations and, provided no decoration is wider than its axes (a margin then depends on
-    the axes' width), solves the same margins, so it is skipped (a third of the layout time of
-    such a page); otherwise the second pass runs as in matplotlib. Hence only the strip pages
-    use it (``page(title, strips=True)``: full-width axes stacked in one column, no inset axes;
-    every position equal to matplotlib's own two passes on the four benchmark folders of
-    benchmarks/report_speed.py, tested in tests/test_report_speed.py). A matplotlib without these
-    steps falls back to its own layout."""
+    the axes' width: :func:`_overhangs`), solves the same margins, so it is skipped (a third of
+    the layout time of such a page); otherwise the second pass runs as in matplotlib. Every
+    position equals that of matplotlib's own two passes on the four benchmark folders of
+    benchmarks/report_speed.py (tested on the fabricated run in tests/test_report_speed.py). A
+    matplotlib without these steps falls back to its own layout."""
 
     def execute(self, fig):
         try:
@@ -113,7 +168,7 @@ class ConvergedLayout(ConstrainedLayoutEngine):
         grids = make_grids(fig, None, rect=p["rect"])
         if not grids["hasgrids"] or self._compress:
             return super().execute(fig)
-        for _ in range(2):
+        for self.passes in (1, 2):  # the passes run (read by tests and benchmarks)
             before = _tick_locs(fig)
             margins(grids, fig, renderer, **space, **kw)
             suptitles(grids, fig, renderer, **kw)
@@ -129,15 +184,16 @@ class ConvergedLayout(ConstrainedLayoutEngine):
                 sup.set_verticalalignment("bottom")
             reset(grids, fig)
             after = _tick_locs(fig)
-            if len(after) == len(before) and all(np.array_equal(u, v) for u, v in zip(before, after)):
-                break  # converged: the decorations measured are those that will be drawn
+            if (len(after) == len(before) and all(np.array_equal(u, v) for u, v in zip(before, after))
+                    and not _overhangs(fig, renderer)):
+                break  # converged: the decorations measured are those drawn, and their margins fixed
         return grids
 
 
-def page(title: str, strips: bool = False) -> Figure:
-    """A blank A4 portrait page with constrained layout, room for the footer and the page title;
-    ``strips``: a page of full-width axes stacked in one column, laid out by :class:`ConvergedLayout`."""
-    fig = Figure(figsize=A4_PORTRAIT, layout=ConvergedLayout() if strips else "constrained")
+def page(title: str) -> Figure:
+    """A blank A4 portrait page with constrained layout (:class:`ConvergedLayout`), room for the
+    footer and the page title."""
+    fig = Figure(figsize=A4_PORTRAIT, layout=ConvergedLayout())
     fig.get_layout_engine().set(rect=(0.0, 0.022, 1.0, 0.978), h_pad=0.06, w_pad=0.06)
     fig.suptitle(title, x=0.5)
     fig.irs_title = title  # the page title, for the tests
