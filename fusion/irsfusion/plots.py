@@ -24,6 +24,9 @@ ERROR_GROUPS = {
     "attitude": (("err_roll_deg", "err_pitch_deg", "err_yaw_deg"), ("sd_roll_deg", "sd_pitch_deg", "sd_yaw_deg"), "deg"),
 }
 _OUTAGE_STYLE = dict(color="0.85", zorder=0, lw=0)  # below the band (zorder 1) and the error (2)
+# points per drawn series: the min and max of each of 2,500 columns (report.data.decimate_index, the
+# M4 aggregation of Jugel et al. 2014): an hour at 100 Hz draws 5,000 points, its spikes kept
+MAX_POINTS = 5000
 
 
 def _table(source, name):
@@ -56,6 +59,8 @@ def plot_error(source, table: str = "aided", what: str = "position", sigma: floa
     missing = [c for c in ("t_s",) + errs if c not in df.columns]
     if missing:
         raise KeyError(f"table {table!r}: no {', '.join(missing)} column (errors need a truth)")
+    from .report.data import decimate_index
+
     fig = fig or plt.figure(figsize=(8, 6))
     axes = fig.subplots(3, 1, sharex=True)
     t = df["t_s"].to_numpy()
@@ -64,8 +69,12 @@ def plot_error(source, table: str = "aided", what: str = "position", sigma: floa
             ax.axvspan(a, a + d, **_OUTAGE_STYLE)
         if s in df.columns:
             band = sigma * df[s].to_numpy()
-            ax.fill_between(t, -band, band, color="tab:blue", alpha=0.25, lw=0, zorder=1, label=f"±{sigma:g} sigma")
-        ax.plot(t, df[e].to_numpy(), color="tab:red", lw=0.8, zorder=2, label="error")
+            i = decimate_index(t.size, band, max_points=MAX_POINTS)  # each column's extremes (M4, report.data)
+            ax.fill_between(t[i], -band[i], band[i], color="tab:blue", alpha=0.25, lw=0, zorder=1,
+                            label=f"±{sigma:g} sigma")
+        y = df[e].to_numpy()
+        i = decimate_index(t.size, y, max_points=MAX_POINTS)
+        ax.plot(t[i], y[i], color="tab:red", lw=0.8, zorder=2, label="error")
         ax.set_ylabel(f"{e[4:].rsplit('_', 1)[0]} [{unit}]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8)
