@@ -147,11 +147,15 @@ class ConvergedLayout(ConstrainedLayoutEngine):
     decorations and, provided no decoration is wider than its axes (a margin then depends on
     the axes' width: :func:`_overhangs`), solves the same margins, so it is skipped (a third of
     the layout time of such a page); otherwise the second pass runs as in matplotlib. Every
-    position equals that of matplotlib's own two passes on the four benchmark folders of
+    position equals that of matplotlib's own two passes from the same start (the report's
+    ``figure.subplot.*`` in :data:`RC`) on every page of the four benchmark folders of
     benchmarks/report_speed.py (tested on the fabricated run in tests/test_report_speed.py). A
     matplotlib without these steps falls back to its own layout."""
 
+    passes = 2  # the passes run by the last execute (read by tests and benchmarks)
+
     def execute(self, fig):
+        self.passes = 2
         try:
             from matplotlib import _constrained_layout as cl
 
@@ -168,7 +172,7 @@ class ConvergedLayout(ConstrainedLayoutEngine):
         grids = make_grids(fig, None, rect=p["rect"])
         if not grids["hasgrids"] or self._compress:
             return super().execute(fig)
-        for self.passes in (1, 2):  # the passes run (read by tests and benchmarks)
+        for self.passes in (1, 2):
             before = _tick_locs(fig)
             margins(grids, fig, renderer, **space, **kw)
             suptitles(grids, fig, renderer, **kw)
