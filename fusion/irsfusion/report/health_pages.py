@@ -7,10 +7,9 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
-from scipy.stats import chi2
-
 from ..catalog import MEASUREMENTS
 from ..columns import SENSOR_COMPONENTS
+from ..evaluation import chi2_mean_band
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps
@@ -22,8 +21,10 @@ SENSORS = {m.name: (m.title, m.unit, m.components) for m in MEASUREMENTS.values(
 
 
 def _band(dof: int) -> tuple[float, float]:
-    lo, hi = chi2.ppf([0.025, 0.975], dof)
-    return float(lo), float(hi)
+    """The two-sided 95 % chi-square(dof) band of one epoch's NEES or NIS (Bar-Shalom, Li &
+    Kirubarajan 2001, Sec. 5.4.2): chi2.ppf(q, dof) through evaluation.chi2_mean_band with m = 1,
+    scipy.stats' own formula without its import (about 1 s of the report's start)."""
+    return chi2_mean_band(dof, 1)
 
 
 def _log_limits(ax, v, lo, hi):

@@ -10,6 +10,7 @@ import matplotlib
 import numpy as np
 from matplotlib import ticker
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.patches import Rectangle
 
 from .data import decimate_index
@@ -47,6 +48,14 @@ RC = {
     "pdf.compression": 6,
     "path.simplify": True,
     "svg.hashsalt": "irsfusion",
+    # where the constrained layout starts from: the pages' typical final margins, so that the axes'
+    # first size already gives the ticks they end with and ConvergedLayout mostly stops after one pass
+    "figure.subplot.left": 0.08,
+    "figure.subplot.right": 0.99,
+    "figure.subplot.bottom": 0.065,
+    "figure.subplot.top": 0.945,
+    "figure.subplot.hspace": 0.6,
+    "figure.subplot.wspace": 0.3,
 }
 
 
@@ -67,9 +76,128 @@ def styled(fn):
     return wrapper
 
 
+def _tick_locs(fig) -> list:
+    """The major and minor tick locations of every axes (and inset axes) at their current size:
+    what the axes' decorations (tick labels) are drawn from."""
+    out = []
+    for ax in fig.axes:
+        for a in [ax] + list(ax.child_axes):
+            if a.axison:
+                out += [a.xaxis.get_majorticklocs(), a.yaxis.get_majorticklocs(),
+                        a.xaxis.get_minorticklocs(), a.yaxis.get_minorticklocs()]
+    return out
+
+
+def _end_label_overhangs(axis, box, renderer, dim: int) -> bool:
+    """Whether the label of an end tick that is not at the axis limit reaches past the axes box:
+    how far it does depends on the axes' length (a label of a tick at the limit overhangs by a
+    fixed half width)."""
+    lo, hi = sorted(axis.get_view_interval())
+    edge = (box.x0, box.x1) if dim == 0 else (box.y0, box.y1)
+    tol = 1e-9 * max(hi - lo, 1e-300)
+    for tick in axis.get_major_ticks()[:len(axis.get_majorticklocs())]:
+        loc = tick.get_loc()
+        if not lo - tol <= loc <= hi + tol or min(loc - lo, hi - loc) <= tol:
+            continue
+        for lab in (tick.label1, tick.label2):
+            if lab.get_visible() and lab.get_text():
+                e = lab.get_window_extent(renderer)
+                a, b = (e.x0, e.x1) if dim == 0 else (e.y0, e.y1)
+                if a < edge[0] or b > edge[1]:
+                    return True
+    return False
+
+
+def _overhangs(fig, renderer) -> bool:
+    """Whether a decoration centred on or aligned to its axes is wider (a title, the x label, a
+    legend) or taller (the y label, a legend) than the axes, an end tick's label reaches past it
+    (:func:`_end_label_overhangs`), or an axes holds free text or annotations (placed in its data
+    or axes units): the margin they need then depends on the axes' size, so a constrained layout
+    of the same decorations can still move the axes."""
+    for ax in fig.axes:
+        for a in [ax] + list(ax.child_axes):
+            if any(t.get_in_layout() and t.get_visible() for t in a.texts):
+                return True  # free text and annotations: placed in data or axes units, they scale with it
+            box = a.get_window_extent(renderer)
+            leg = a.get_legend()
+            wide = [a.title, a._left_title, a._right_title] + ([a.xaxis.label] if a.axison else [])
+            for t in wide:
+                if t.get_visible() and t.get_text() and t.get_window_extent(renderer).width > box.width:
+                    return True
+            if leg is not None and leg.get_visible():
+                lb = leg.get_window_extent(renderer)
+                if lb.width > box.width or lb.height > box.height:
+                    return True
+            if a.axison and _end_label_overhangs(a.xaxis, box, renderer, 0):
+                return True  # (a y tick label's overhang above or below sits in the title / x label rows)
+            lab = a.yaxis.label
+            if a.axison and lab.get_visible() and lab.get_text() and lab.get_window_extent(renderer).height > box.height:
+                return True
+    return False
+
+
+class ConvergedLayout(ConstrainedLayoutEngine):
+    """Constrained layout that stops when it has converged.
+
+    matplotlib's constrained layout (``_constrained_layout.do_constrained_layout``) measures every
+    axes' decorations, solves, repositions, and then always does it a second time, because the tick
+    labels may change once the axes have their new size. This engine runs matplotlib's own steps in
+    its order, but after the first pass asks each axis's locator for its ticks at the new size
+    (cheap: no text is laid out); when no axis's ticks changed, the second pass measures the same
+    decorations and, provided no decoration is wider than its axes (a margin then depends on
+    the axes' width: :func:`_overhangs`), solves the same margins, so it is skipped (a third of
+    the layout time of such a page); otherwise the second pass runs as in matplotlib. Every
+    position equals that of matplotlib's own two passes from the same start (the report's
+    ``figure.subplot.*`` in :data:`RC`) on every page of the four benchmark folders of
+    benchmarks/report_speed.py (tested on the fabricated run in tests/test_report_speed.py). A
+    matplotlib without these steps falls back to its own layout."""
+
+    passes = 2  # the passes run by the last execute (read by tests and benchmarks)
+
+    def execute(self, fig):
+        self.passes = 2
+        try:
+            from matplotlib import _constrained_layout as cl
+
+            steps = (cl.make_layoutgrids, cl.make_layout_margins, cl.make_margin_suptitles,
+                     cl.match_submerged_margins, cl.check_no_collapsed_axes, cl.reposition_axes, cl.reset_margins)
+        except (ImportError, AttributeError):  # another matplotlib: its own two-pass layout
+            return super().execute(fig)
+        make_grids, margins, suptitles, submerged, not_collapsed, reposition, reset = steps
+        width, height = fig.get_size_inches()
+        p = self._params
+        kw = dict(h_pad=p["h_pad"] / height, w_pad=p["w_pad"] / width)
+        space = dict(hspace=p["hspace"], wspace=p["wspace"])
+        renderer = fig._get_renderer()
+        grids = make_grids(fig, None, rect=p["rect"])
+        if not grids["hasgrids"] or self._compress:
+            return super().execute(fig)
+        for self.passes in (1, 2):
+            before = _tick_locs(fig)
+            margins(grids, fig, renderer, **space, **kw)
+            suptitles(grids, fig, renderer, **kw)
+            submerged(grids, fig)
+            grids[fig].update_variables()
+            if not not_collapsed(grids, fig):
+                reset(grids, fig)
+                return super().execute(fig)  # matplotlib's own warning
+            reposition(grids, fig, renderer, **space, **kw)
+            sup = fig._suptitle
+            if sup is not None and sup.get_in_layout() and sup._autopos:
+                sup.set_position((sup.get_position()[0], grids[fig].get_inner_bbox().y1 + kw["h_pad"]))
+                sup.set_verticalalignment("bottom")
+            reset(grids, fig)
+            after = _tick_locs(fig)
+            if (len(after) == len(before) and all(np.array_equal(u, v) for u, v in zip(before, after))
+                    and not _overhangs(fig, renderer)):
+                break  # converged: the decorations measured are those drawn, and their margins fixed
+        return grids
+
+
 def page(title: str) -> Figure:
-    """A blank A4 portrait page with constrained layout, room for the footer and the page title."""
-    fig = Figure(figsize=A4_PORTRAIT, layout="constrained")
+    """A blank A4 portrait page with constrained layout (:class:`ConvergedLayout`), room for the
+    footer and the page title."""
+    fig = Figure(figsize=A4_PORTRAIT, layout=ConvergedLayout())
     fig.get_layout_engine().set(rect=(0.0, 0.022, 1.0, 0.978), h_pad=0.06, w_pad=0.06)
     fig.suptitle(title, x=0.5)
     fig.irs_title = title  # the page title, for the tests
