@@ -261,6 +261,11 @@ def frame_pack(fr, out, p, h, v, q):
     return _ov_pack(typeof(fr), out, p, h, v, q)(fr, out, p, h, v, q)
 
 
+def frame_pack_row(fr, out, row, p, h, v, q):
+    """frame_pack into row ``row`` of the 2-D out, indexed directly (no row view a sample)."""
+    return _ov_pack_row(typeof(fr), out, row, p, h, v, q)(fr, out, row, p, h, v, q)
+
+
 def frame_step(fr, p, h, v, q, th, vv, pth, pdv, dt):
     """One mechanization step: strapdown.step (NED), wander.step (wander)."""
     return _ov_step(typeof(fr), p, h, v, q, th, vv, pth, pdv, dt)(fr, p, h, v, q, th, vv, pth, pdv, dt)
@@ -313,6 +318,25 @@ def _ov_pack(fr, out, p, h, v, q):
         return ned
     if _is_frame(fr, WanderFrame):
         return lambda fr, out, p, h, v, q: _put_wnav(out, 0, p, h, v[0], v[1], v[2], q)
+    return None
+
+
+@overload(frame_pack_row)
+def _ov_pack_row(fr, out, row, p, h, v, q):
+    if _is_frame(fr, NedFrame):
+        def ned(fr, out, row, p, h, v, q):
+            out[row, LAT], out[row, LON], out[row, ALT] = p[0], p[1], h
+            out[row, VN], out[row, VE], out[row, VD] = v[0], v[1], v[2]
+            out[row, Q0], out[row, Q0 + 1], out[row, Q0 + 2], out[row, Q0 + 3] = q[0], q[1], q[2], q[3]
+        return ned
+    if _is_frame(fr, WanderFrame):
+        def wnd(fr, out, row, p, h, v, q):
+            for i in range(9):
+                out[row, i] = p[i]
+            out[row, wander.HGT], out[row, wander.VX], out[row, wander.VY], out[row, wander.VZ] = h, v[0], v[1], v[2]
+            for i in range(4):
+                out[row, wander.QW + i] = q[i]
+        return wnd
     return None
 
 
@@ -459,17 +483,18 @@ def _cov_step(fr, P, p, h, v, q, sth, sdv, acc_t, acc, flt, work, rec, run_row):
         rec.cnt[0] = g + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, work, baro, jb, rec):
     """The baro fixes from jb at sample ``row``: scalar update with the sparse row (baro.hidx,
     baro.hval) and variance baro.r of :class:`irsfusion.measurements.baro.Baro`, whose
     innovation convention the z below is (INS height moved to the fix time minus the
     bias-corrected baro height), and the closed-loop feedback of an accepted one (cur: a
-    scratch state row). Returns the state and the next jb."""
+    scratch state row). Returns the state, the next jb and whether a fix was accepted (P changed)."""
     lay = flt.lay
     n = lay.n
     avec = work[5, 2:4]  # scalar_update's scratch
     xb = work[5, 1]
+    upd = False
     while jb < baro.idx.shape[0] and baro.idx[jb] == row:
         for i in range(n):
             xb[i] = 0.0
@@ -479,6 +504,7 @@ def _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, work, baro,
         if not ok:
             baro.nrej[0] += 1
         if ok:
+            upd = True
             frame_pack(fr, cur, p, h, v, q)
             p, h, v, q = frame_unpack(fr, frame_remove(fr, cur, xb, flt.model, lay))  # closed-loop feedback
             for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
@@ -489,7 +515,7 @@ def _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, work, baro,
             if on_grid:  # the frame after the grid point's updates
                 _put_grid(acc, fr, p, h, v)
         jb += 1
-    return p, h, v, q, jb
+    return p, h, v, q, jb, upd
 
 
 @njit(cache=True)
@@ -555,10 +581,12 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
                 sdv[i] = 0.0
             acc_t = 0.0
         if jb < baro.idx.shape[0] and baro.idx[jb] == row:
-            p, h, v, q, jb = _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, buf.work, baro, jb, rec)
-            for i in range(n):
-                sd[i] = math.sqrt(P[i, i])
-        frame_pack(fr, nav_out[row], p, h, v, q)
+            p, h, v, q, jb, upd = _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, buf.work, baro, jb,
+                                              rec)
+            if upd:  # a rejected fix leaves P as it was
+                for i in range(n):
+                    sd[i] = math.sqrt(P[i, i])
+        frame_pack_row(fr, nav_out, row, p, h, v, q)
         for i in range(n):
             buf.sd_out[row, i] = sd[i]
             buf.est_out[row, i] = est[i]
