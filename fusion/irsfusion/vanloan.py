@@ -22,15 +22,18 @@ VL_BALANCE_SWEEPS = 3  # diagonal balancing sweeps before the scaling (see _bala
 
 
 @register_jitable
-def _balance(F, d, n):
+def _balance(F, d, dinv, n):
     """Diagonal balancing (Osborne 1960; Parlett & Reinsch 1969, as LAPACK dgebal without the
     permutations) by powers of 2, so that the scaling is exact in floating point: d (n,) with
     D^-1 F D (entries F_ij d_j / d_i) having comparable off-diagonal row and column norms; at
     most VL_BALANCE_SWEEPS sweeps. exp(D^-1 F D h) = D^-1 exp(F h) D exactly, and the error-state
     F (position <- velocity <- attitude, metres next to radians: norm 15-30 at 1 g, 5-6
     squarings at a 1-s step) balances to a norm below 0.1 in 2-3 sweeps (no squaring)."""
+    # dinv = 1 / d: the divisions by d are multiplications by it (exact: powers of 2, the same
+    # values bit for bit; the divisions were a fifth of the Van Loan step's time)
     for i in range(n):
         d[i] = 1.0
+        dinv[i] = 1.0
     for _ in range(VL_BALANCE_SWEEPS):
         changed = False
         for i in range(n):
@@ -38,8 +41,8 @@ def _balance(F, d, n):
             r = 0.0
             for j in range(n):
                 if j != i:
-                    c += abs(F[j, i]) * d[i] / d[j]
-                    r += abs(F[i, j]) * d[j] / d[i]
+                    c += abs(F[j, i]) * d[i] * dinv[j]
+                    r += abs(F[i, j]) * d[j] * dinv[i]
             if c == 0.0 or r == 0.0:
                 continue
             f = 1.0
@@ -54,6 +57,7 @@ def _balance(F, d, n):
                 f *= 0.5
             if f != 1.0 and c + r < 0.95 * (c0 + r0):
                 d[i] *= f
+                dinv[i] = 1.0 / d[i]
                 changed = True
         if not changed:
             break
@@ -82,16 +86,16 @@ def _norminf(a, n):
 
 
 @register_jitable
-def _balanced_norm(F, d, n):
-    """max(||D^-1 F D||_1, ||D^-1 F D||_inf)."""
+def _balanced_norm(F, d, dinv, n):
+    """max(||D^-1 F D||_1, ||D^-1 F D||_inf) (dinv = 1 / d)."""
     c1 = 0.0
     ci = 0.0
     for j in range(n):
         sc = 0.0
         sr = 0.0
         for i in range(n):
-            sc += abs(F[i, j]) * d[j] / d[i]
-            sr += abs(F[j, i]) * d[i] / d[j]
+            sc += abs(F[i, j]) * d[j] * dinv[i]  # = / d[i] (exact: powers of 2)
+            sr += abs(F[j, i]) * d[i] * dinv[j]
         c1 = max(c1, sc)
         ci = max(ci, sr)
     return max(c1, ci)
@@ -123,6 +127,17 @@ def matmul_into(out, a, b, n):
                     out[i, j] += aik * b[k, j]
 
 
+@register_jitable
+def _diag_rows(rowptr, cols, n, diag):
+    """diag[i]: row i of the compressed F h has no entry off its diagonal (a sensor error's row:
+    a random walk's zero row, a Gauss-Markov -1/tau)."""
+    for i in range(n):
+        diag[i] = True
+        for p in range(rowptr[i], rowptr[i + 1]):
+            if cols[p] != i:
+                diag[i] = False
+
+
 @njit(cache=True)
 def discretize_into(Phi, Qd, F, GQGt, dt):
     """Van Loan discretization written into Phi and Qd (n, n); see :func:`discretize`."""
@@ -130,7 +145,8 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
     # balancing: the series below run on Fb = D^-1 F D, Qb = D^-1 GQGt D^-1 (exact powers of 2);
     # Phi = D Phi_b D^-1, Qd = D Qd_b D at the end
     d = np.empty(n)
-    _balance(F, d, n)
+    dinv = np.empty(n)  # 1 / d: multiplications instead of divisions, exact (powers of 2)
+    _balance(F, d, dinv, n)
     # the early stop of the series: a term below _VL_STOP of the sum in the balanced coordinates,
     # where every state is in the unit the balancing gives it (entries of comparable size): the
     # remainder bound holds there (||Fb h|| <= VL_THETA), entry by entry up to that scaling
@@ -144,7 +160,7 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
         dmin = min(dmin, d[i])
     stop_q = _VL_STOP / (dmax / dmin)
     # scaling: h = dt / 2^s with h * max(||Fb||_1, ||Fb||_inf) <= VL_THETA
-    nrm = _balanced_norm(F, d, n) * abs(dt)
+    nrm = _balanced_norm(F, d, dinv, n) * abs(dt)
     s = 0
     while nrm > VL_THETA:
         nrm *= 0.5
@@ -169,12 +185,12 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
     cp = np.empty(n)
     sparse = (rowptr, cols, vals)
     _phi_series(Phi, sparse, term, work, ct, cp, n, stop)
-    _qd_series(Qd, GQGt, d, h, sparse, tq, work, ct, n, stop_q)
+    _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q)
     _square(Phi, Qd, s, term, tq, work, n)
     # back from the balanced coordinates (exact: powers of 2)
     for i in range(n):
         for j in range(n):
-            Phi[i, j] *= d[i] / d[j]
+            Phi[i, j] *= d[i] * dinv[j]
             Qd[i, j] *= d[i] * d[j]
 
 
@@ -187,9 +203,16 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
     for i in range(n):
         for j in range(n):
             term[i, j] = 0.0
+            work[i, j] = 0.0
             Phi[i, j] = 0.0
         term[i, i] = 1.0
         Phi[i, i] = 1.0
+    # a row of F h with no entry off its diagonal (a sensor error: a random walk's zero row, a
+    # Gauss-Markov -1/tau) keeps row i of every power (F h)^k at c^k e_i^T, so only its diagonal
+    # is computed below: its off-diagonal products are with exact zeros and add exact zeros, so
+    # every sum is the one of the full loop bit for bit (half the rows at 19 states, 16 of 25)
+    diag = np.empty(n, np.bool_)
+    _diag_rows(rowptr, cols, n, diag)
     # one pass per term: the product, the division by k, the sum and the norms together
     cur, nxt = term, work
     for k in range(1, VL_ORDER_PHI + 1):
@@ -200,13 +223,27 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
                 ct[j] = 0.0
                 cp[j] = 0.0
         for i in range(n):
+            if diag[i]:  # only (i, i): the off-diagonal entries of the row stay the zeros set above
+                s = 0.0
+                for p in range(rowptr[i], rowptr[i + 1]):
+                    s += vals[p] * cur[i, i]
+                t = s * inv
+                nxt[i, i] = t
+                Phi[i, i] += t
+                if check:
+                    ct[i] += abs(t)
+                    cp[i] += abs(Phi[i, i])
+                continue
             for j in range(n):
                 nxt[i, j] = 0.0
             for p in range(rowptr[i], rowptr[i + 1]):
                 c = cols[p]
                 v = vals[p]
-                for j in range(n):
-                    nxt[i, j] += v * cur[c, j]
+                if diag[c]:  # row c of the power is c^k e_c^T: one product, in its place in the sum
+                    nxt[i, c] += v * cur[c, c]
+                else:
+                    for j in range(n):
+                        nxt[i, j] += v * cur[c, j]
             for j in range(n):
                 t = nxt[i, j] * inv
                 nxt[i, j] = t
@@ -225,15 +262,15 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
 
 
 @njit(cache=True)
-def _qd_series(Qd, GQGt, d, h, sparse, tq, work, ct, n, stop_q):
-    """Qd(h) of :func:`discretize_into` by its series in the balanced coordinates; tq, work, ct
-    scratch."""
+def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q):
+    """Qd(h) of :func:`discretize_into` by its series in the balanced coordinates (dinv = 1 / d of
+    the balancing); tq, work, ct scratch."""
     rowptr, cols, vals = sparse
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
     for i in range(n):
         for j in range(n):
-            tq[i, j] = 0.5 * h * (GQGt[i, j] + GQGt[j, i]) / (d[i] * d[j])
+            tq[i, j] = 0.5 * h * (GQGt[i, j] + GQGt[j, i]) * (dinv[i] * dinv[j])  # / (d_i d_j), exact
             Qd[i, j] = tq[i, j]
     qd_norm = _norm1(Qd, n)
     if qd_norm > 0.0:
