@@ -145,8 +145,24 @@ def joseph_update_into(x, P, z, R, H, m, xo, Po):
     H with a nonzero entry enter the products with H (a GPS epoch's rows touch 6 to 12 states).
     So the round-off differs from that of filterpy's BLAS calls, nothing else:
     tests/test_fast_update.py checks 1e-12 relative on every built-in measurement."""
+    joseph_update_ws(x, P, z, R, H, m, xo, Po, joseph_workspace(P.shape[0], m))
+
+
+@njit(cache=True)
+def joseph_workspace(n, mmax):
+    """The scratch of :func:`joseph_update_ws` for n states and up to mmax rows (allocated once
+    by a caller that updates many epochs: the compiled GPS epochs, measurements.gps.gps_run)."""
+    return (np.empty(n, np.int64), np.empty((n, mmax)), np.empty((n, mmax)), np.empty((n, mmax)),
+            np.empty((mmax, n)), np.empty((mmax, n)), np.empty((mmax, mmax)), np.empty((mmax, mmax)),
+            np.empty((mmax, mmax)), np.empty(mmax, np.int64), np.empty(mmax))
+
+
+@njit(cache=True)
+def joseph_update_ws(x, P, z, R, H, m, xo, Po, ws):
+    """:func:`joseph_update_into` with its scratch ws (:func:`joseph_workspace`, m <= its mmax):
+    the same arithmetic, without an allocation an epoch."""
     n = P.shape[0]
-    nzc = np.empty(n, np.int64)  # the columns of H with a nonzero entry
+    nzc, pht, K, W, HP, Kt, S, Si, lu, perm, y = ws  # nzc: the columns of H with a nonzero entry
     c = 0
     for k in range(n):
         for r in range(m):
@@ -154,16 +170,7 @@ def joseph_update_into(x, P, z, R, H, m, xo, Po):
                 nzc[c] = k
                 c += 1
                 break
-    pht = np.empty((n, m))  # P H^T
-    K = np.empty((n, m))
-    W = np.empty((n, m))  # K R, then A H^T - K R
-    HP = np.empty((m, n))
-    Kt = np.empty((m, n))
-    S = np.empty((m, m))
-    Si = np.empty((m, m))
-    lu = np.empty((m, m))
-    perm = np.empty(m, np.int64)
-    y = np.empty(m)
+    # pht: P H^T; W: K R, then A H^T - K R (their first m columns / rows in use)
     for r in range(m):  # y = z - H x;  H P (row by row)
         hx = 0.0
         for j in range(n):
@@ -175,8 +182,16 @@ def joseph_update_into(x, P, z, R, H, m, xo, Po):
             for j in range(n):
                 HP[r, j] += h * P[k, j]
         y[r] = z[r] - hx
-    for i in range(n):  # P H^T
+    sym = True  # P exactly symmetric (the filter's always is: every step mirrors it)
+    for i in range(n):
+        for j in range(i):
+            if P[i, j] != P[j, i]:
+                sym = False
+    for i in range(n):  # P H^T; with P symmetric it is (H P)^T bit for bit: the same products in the same order
         for r in range(m):
+            if sym:
+                pht[i, r] = HP[r, i]
+                continue
             s = 0.0
             for a in range(c):
                 k = nzc[a]

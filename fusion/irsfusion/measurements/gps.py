@@ -422,6 +422,7 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     tau = Taus(*taut)
     n = P.shape[0]
     x0 = np.zeros(n)
+    jws = kalman.joseph_workspace(n, 6)  # the update's scratch, once a call
     nrej = baro[8]
     kacc = 0
     imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc)  # the loop's packs
@@ -439,7 +440,7 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
         t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[kk - 1], acc, t, t_decay, ej[i], wv, gdat,
                                                          li, P, scratch, ig)
         if kacc > 0:
-            kalman.joseph_update_into(x0, P, zc, rc, hc, kacc, xb, pb)
+            kalman.joseph_update_ws(x0, P, zc, rc, hc, kacc, xb, pb, jws)
         else:
             for a in range(n):
                 xb[a] = 0.0
