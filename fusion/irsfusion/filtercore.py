@@ -47,7 +47,6 @@ def _sandwich(P, Phi, Qd, tmp, n):
     errors, not the reverse), so about 60-75 % of its entries are zero. The second product runs
     over Phi's nonzeros in compressed rows, in the order of the columns (the same sums as a
     dense loop skipping the zeros, without a branch per entry)."""
-    errors.matmul_into(tmp, Phi, P, n)
     rowptr = np.empty(n + 1, np.int64)
     cols = np.empty(n * n, np.int64)
     vals = np.empty(n * n)
@@ -61,6 +60,13 @@ def _sandwich(P, Phi, Qd, tmp, n):
                 vals[nz] = b
                 nz += 1
     rowptr[n] = nz
+    for i in range(n):  # tmp = Phi P over the compressed rows (errors.matmul_into's sums, without its test per entry)
+        for j in range(n):
+            tmp[i, j] = 0.0
+        for p in range(rowptr[i], rowptr[i + 1]):
+            k, b = cols[p], vals[p]
+            for j in range(n):
+                tmp[i, j] += b * P[k, j]
     for i in range(n):
         for j in range(i, n):
             s = Qd[i, j]
