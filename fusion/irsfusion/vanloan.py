@@ -281,18 +281,16 @@ def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q):
             if check:
                 for j in range(n):
                     ct[j] = 0.0
-            for i in range(n):  # symmetrize, sum and norm in one pass over the upper triangle
-                for j in range(i, n):
+            # symmetrize, sum and norm in one pass over the whole matrix, row by row (each entry of
+            # the upper triangle computed twice, (a + b) = (b + a) exactly, with no strided store;
+            # ct[j] receives the column's entries in the order of the upper-triangle pass)
+            for i in range(n):
+                for j in range(n):
                     v = (work[i, j] + work[j, i]) * inv
                     tq[i, j] = v
-                    tq[j, i] = v
                     Qd[i, j] += v
-                    if j != i:
-                        Qd[j, i] += v
                     if check:
                         ct[j] += abs(v)
-                        if j != i:
-                            ct[i] += abs(v)
             if check:
                 mt = 0.0
                 for j in range(n):
