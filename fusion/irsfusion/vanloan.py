@@ -31,18 +31,37 @@ def _balance(F, d, dinv, n):
     squarings at a 1-s step) balances to a norm below 0.1 in 2-3 sweeps (no squaring)."""
     # dinv = 1 / d: the divisions by d are multiplications by it (exact: powers of 2, the same
     # values bit for bit; the divisions were a fifth of the Van Loan step's time)
+    # the off-diagonal nonzeros of F by row (rc: their columns) and by column (cr: their rows), in
+    # ascending order: the sums below run over them only (a zero adds an exact zero: the same sums
+    # bit for bit; the error-state F is 85 % zeros)
+    rp = np.zeros(n + 1, np.int64)
+    rc = np.empty(n * n, np.int64)
+    cp = np.zeros(n + 1, np.int64)
+    cr = np.empty(n * n, np.int64)
+    nr, nc = 0, 0
     for i in range(n):
         d[i] = 1.0
         dinv[i] = 1.0
+        for j in range(n):
+            if j != i and F[i, j] != 0.0:
+                rc[nr] = j
+                nr += 1
+            if j != i and F[j, i] != 0.0:
+                cr[nc] = j
+                nc += 1
+        rp[i + 1] = nr
+        cp[i + 1] = nc
     for _ in range(VL_BALANCE_SWEEPS):
         changed = False
         for i in range(n):
             c = 0.0
             r = 0.0
-            for j in range(n):
-                if j != i:
-                    c += abs(F[j, i]) * d[i] * dinv[j]
-                    r += abs(F[i, j]) * d[j] * dinv[i]
+            for p in range(cp[i], cp[i + 1]):
+                j = cr[p]
+                c += abs(F[j, i]) * d[i] * dinv[j]
+            for p in range(rp[i], rp[i + 1]):
+                j = rc[p]
+                r += abs(F[i, j]) * d[j] * dinv[i]
             if c == 0.0 or r == 0.0:
                 continue
             f = 1.0
