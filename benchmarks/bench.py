@@ -108,9 +108,12 @@ def baseline(sc, reps, scenario_arg=None):
 
     def run():
         args = mod.w2_args(traj, every, True)  # fresh outputs each run, as baseline.py's own timing
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         kern(*args)
+        run.cpu = time.process_time() - c0  # its CPU time, read by paired_ratio
         return time.perf_counter() - t0
+
+    run.cpu = 0.0
 
     return run
 
@@ -118,14 +121,19 @@ def baseline(sc, reps, scenario_arg=None):
 def paired_ratio(fn, base_run, reps):
     """fn and the baseline run alternately reps times in this process: (median time of fn, median
     time of the baseline, median of the reps ratios fn / baseline; each pair's two runs share the
-    machine's load of the moment)."""
-    ta, tb = [], []
+    machine's load of the moment), and the ratio of the two minimum CPU times (time.process_time;
+    one thread each), which a machine with more runnable jobs than cores moves far less than the
+    wall ratio (wall time there includes the waits for a core)."""
+    ta, tb, ca, cb = [], [], [], []
     for _ in range(reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         ta.append(time.perf_counter() - t0)
+        ca.append(time.process_time() - c0)
         tb.append(base_run())
-    return statistics.median(ta), statistics.median(tb), statistics.median([x / y for x, y in zip(ta, tb)])
+        cb.append(base_run.cpu)
+    cpu = min(ca) / min(cb) if min(cb) > 0 else float("nan")
+    return statistics.median(ta), statistics.median(tb), statistics.median([x / y for x, y in zip(ta, tb)]), cpu
 
 
 def epoch_split(sim, setup, cfg, sc, reps):
@@ -286,10 +294,12 @@ def core(args, reps):
             row(f"aided whole loop incl. GPS 1 Hz + baro 10 Hz updates ({em}, {setup.layout.n})", t_all, n,
                 target_us=5.0)
             if base_run is not None:
-                _, t_b, r = paired_ratio(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro,
+                _, t_b, r, r_cpu = paired_ratio(lambda: run_aided(sim.truth.t, th, dv, dt, nav0, setup, sim.gps, sim.baro,
                                                            sc.gps.lever_arm_m, cfg.gps_velocity), base_run, 2 * reps - 1)
                 print(f"{'  ratio to the hand-written baseline (alternating, same process)':<58s} {r:9.2f} x  "
                       f"target 2.0 x  ratio {r / 2.0:5.2f}  (baseline {t_b:.3f} s)")
+                print(f"{'    the same as CPU time (min / min: a loaded machine)':<58s} {r_cpu:9.2f} x  "
+                      f"(load average {os.getloadavg()[0]:.1f})")
             row(f"  GPS epoch (position + velocity), median of paired (whole - baro only) / {n_gps}", t_gps, n_gps,
                 target_us=60.0, unit="us/epoch")
             if em == "psi":
