@@ -221,7 +221,27 @@ P_SNE, P_SD, P_TAU, P_LX, P_LY, P_LZ, P_SV, P_THR_P, P_THR_V, P_PSI, P_VEL, P_PV
 
 
 @njit(cache=True)
+def epoch_workspace(n):
+    """The row buffers of :func:`gps_epoch_ws` for n states (allocated once by gps_run, not an
+    epoch): z (6,), H (6, n), R (6, 6) of the stacked rows, Hm (6, n) their psi map, the accepted
+    rows zc, hc, rc (their first k), keep (6,) and the gate's block constants starts, dims, after,
+    thr (2,)."""
+    return (np.zeros(6), np.zeros((6, n)), np.zeros((6, 6)), np.empty((6, n)), np.empty(6), np.empty((6, n)),
+            np.empty((6, 6)), np.empty(6, np.int64), np.array([0, 3]), np.array([3, 3]), np.array([-1, 0]),
+            np.empty(2))
+
+
+@njit(cache=True)
 def gps_epoch_kernel(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, gdat, li, P, scratch, ig):
+    """:func:`gps_epoch_ws` with its own buffers: (t_decay, k, ig, z, H, R), the k accepted rows
+    as arrays of their own (the function the tests and bench.py call from Python)."""
+    ws = epoch_workspace(P.shape[0])
+    t_decay, k, ig = gps_epoch_ws(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, gdat, li, P, scratch, ig, ws)
+    return t_decay, k, ig, ws[4][:k].copy(), ws[5][:k].copy(), ws[6][:k, :k].copy()
+
+
+@njit(cache=True)
+def gps_epoch_ws(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, gdat, li, P, scratch, ig, ws):
     """The GPS epoch of the NED filter in one compiled call: the rows of :class:`GpsPosition`
     and (``with_vel``) :class:`GpsVelocity` for fix j stacked (the same equations as their
     ``measure``: :func:`irsfusion.sensors.gps.gps_position_measurement` /
@@ -232,14 +252,20 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, gdat
     block is recorded as row ig, ig + 1 of g_rec (t, block 0 position / 1 velocity, NIS,
     status, y (3), sd of y (3)). Returns (t_decay, k, ig, z, H, R): the k accepted rows for the
     one filterpy update and the next free row of g_rec. gdat = (pdat, vdat, par) the chunk's GPS
-    data (:func:`fast_data`), scratch = (T, status, nis, yb, sb, g_rec) (:class:`GateScratch`)."""
+    data (:func:`fast_data`), scratch = (T, status, nis, yb, sb, g_rec) (:class:`GateScratch`),
+    ws the row buffers (:func:`epoch_workspace`, zeroed here). Returns (t_decay, k, ig): the k
+    accepted rows are the first k of ws[4] (z), ws[5] (H), ws[6] (R)."""
     pdat, vdat, par = gdat
     n = P.shape[0]
     nvel = with_vel
     m = 6 if nvel else 3
-    z = np.zeros(6)
-    H = np.zeros((6, n))
-    R = np.zeros((6, 6))
+    z, H, R = ws[0], ws[1], ws[2]
+    for a_ in range(6):
+        z[a_] = 0.0
+        for i in range(n):
+            H[a_, i] = 0.0
+        for i in range(6):
+            R[a_, i] = 0.0
     lat, lon, alt = nav[LAT], nav[LON], nav[ALT]
     q = (nav[Q0], nav[Q0 + 1], nav[Q0 + 2], nav[Q0 + 3])
     c = quat_to_mat(q)
@@ -284,8 +310,8 @@ def gps_epoch_kernel(nav, est, prev, dt_prev, acc, t, t_decay, j, with_vel, gdat
             H[i, g0 + i] = -1.0
     if nvel:
         _velocity_rows(nav, est, prev, dt_prev, acc, c, (lx, ly, lz), j, vdat, par, li, z, H, R)
-    k, ig, zc, hc, rc = _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig)
-    return t_decay, k, ig, zc, hc, rc
+    k, ig = _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig, ws)
+    return t_decay, k, ig
 
 
 @njit(cache=True)
@@ -332,23 +358,20 @@ def _velocity_rows(nav, est, prev, dt_prev, acc, c, lever, j, vdat, par, li, z, 
 
 
 @njit(cache=True)
-def _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig):
-    """The end of :func:`gps_epoch_kernel`: the m rows mapped to psi when ``par[P_PSI]``, gated
+def _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig, ws):
+    """The end of :func:`gps_epoch_ws`: the m rows mapped to psi when ``par[P_PSI]``, gated
     block by block (:func:`stacked.gate_blocks`: velocity after position), each gated block's
-    innovation recorded in g_rec; returns (k, ig, z, H, R) of the k accepted rows."""
+    innovation recorded in g_rec; returns (k, ig), the k accepted rows into ws[4:7]."""
     T, status, nis, yb, sb, g_rec = scratch
     n = P.shape[0]
     lat, alt = nav[LAT], nav[ALT]
     if par[P_PSI] > 0.5:  # rows written for phi-convention errors: H_psi = H_phi T
         errors.fill_T(T, lat, alt, nav[VN], nav[VE], nav[VD], li, 1.0)
-        Hm = np.empty((6, n))
+        Hm = ws[3]
         stacked.apply_psi_map(H, m, T, Hm)
         H = Hm
-    starts = np.array([0, 3])
-    dims = np.array([3, 3])
-    after = np.array([-1, 0])
-    thr = np.array([par[P_THR_P], par[P_THR_V]])
-    keep = np.empty(6, np.int64)
+    zc, hc, rc, keep, starts, dims, after, thr = ws[4], ws[5], ws[6], ws[7], ws[8], ws[9], ws[10], ws[11]
+    thr[0], thr[1] = par[P_THR_P], par[P_THR_V]
     k = stacked.gate_blocks(P, z, H, R, m, starts[: m // 3], dims[: m // 3], after[: m // 3], thr[: m // 3], status,
                             nis, yb, sb, keep)
     for b in range(m // 3):
@@ -359,16 +382,13 @@ def _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig):
             g_rec[ig, 4 + i] = yb[b, i]
             g_rec[ig, 7 + i] = math.sqrt(sb[b, i, i])
         ig += 1
-    zc = np.empty(k)
-    hc = np.empty((k, n))
-    rc = np.empty((k, k))
     for a_ in range(k):
         zc[a_] = z[keep[a_]]
         for i in range(n):
             hc[a_, i] = H[keep[a_], i]
         for b_ in range(k):
             rc[a_, b_] = R[keep[a_], keep[b_]]
-    return k, ig, zc, hc, rc
+    return k, ig
 
 
 # gps_run's arguments come packed in plain tuples (numba's C dispatcher types a plain tuple fast, a
@@ -423,6 +443,8 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     n = P.shape[0]
     x0 = np.zeros(n)
     jws = kalman.joseph_workspace(n, 6)  # the update's scratch, once a call
+    ews = epoch_workspace(n)  # and the rows'; zc, hc, rc below are its accepted rows (the first kacc)
+    zc, hc, rc = ews[4], ews[5], ews[6]
     nrej = baro[8]
     kacc = 0
     imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc)  # the loop's packs
@@ -437,8 +459,8 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
         k0 = kk
         t = t_grid[kk]
         wv = ewv[i] != 0
-        t_decay, kacc, ig, zc, hc, rc = gps_epoch_kernel(nav, est, prev, dt[kk - 1], acc, t, t_decay, ej[i], wv, gdat,
-                                                         li, P, scratch, ig)
+        t_decay, kacc, ig = gps_epoch_ws(nav, est, prev, dt[kk - 1], acc, t, t_decay, ej[i], wv, gdat, li, P, scratch,
+                                         ig, ews)
         if kacc > 0:
             kalman.joseph_update_ws(x0, P, zc, rc, hc, kacc, xb, pb, jws)
         else:
