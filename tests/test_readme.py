@@ -42,7 +42,8 @@ def test_quick_start_has_two_commands():
     assert setup.endswith("irsfusion report") and "pip install -e '.[test,cluster]'" in setup
     # CI installs the same extras and runs the same test command
     assert "pip install --quiet -e '.[test,cluster" in CI
-    assert tests == ".venv/bin/python -m pytest -q" and ".venv/bin/python -m pytest -q" in CI
+    assert tests == ".venv/bin/python -m pytest -q -n 2 --dist loadfile"
+    assert "\n.venv/bin/python -m pytest -q -n 2 --dist loadfile\n" in CI
 
 
 def test_every_irsfusion_command_parses():
