@@ -163,8 +163,9 @@ def test_compiled_gps_epoch_equals_measurement_models(model, gps_states, per_fix
     stb, nis, yb, sb, g_rec = np.zeros(2, np.int64), np.zeros(2), np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros((2, 10))
     t_decay, kacc, ig, zc, hc, rc = mg.gps_epoch_kernel(ep2.nav, ep2.est, ep2.prev, ep2.dt_prev, ep2.acc, ep2.t, ep2.t_decay, j, True,
                                                         (pdat, vdat, par), lay.ints, P2,
-                                                        mg.GateScratch(np.empty((lay.n, lay.n)), stb, nis, yb, sb, g_rec),
-                                                        0)
+                                                        (np.empty((lay.n, lay.n)), stb, nis, yb, sb, g_rec),
+                                                        0)  # scratch a plain tuple (GateScratch's fields), as gps_run passes it:
+    # the specialization the aided loop runs (a named tuple would compile another one, ~10 s)
     assert [inn.accepted for _, inn in done] == [True, True] and kacc == 6 and ig == 2
     if gps_states:  # the Gauss-Markov estimate decayed to the epoch in both
         assert t_decay == ep1.t_decay == ep1.t
