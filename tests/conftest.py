@@ -42,8 +42,12 @@ def _compile_once_across_workers():
             args, _ = sigutils.normalize_signature(sig)
             if tuple(args) in self.overloads or index in held:
                 return original(self, sig)
-            os.makedirs(os.path.dirname(index), exist_ok=True)
-            with open(index + ".lock", "a") as fh:  # closing the file releases the lock
+            try:
+                os.makedirs(os.path.dirname(index), exist_ok=True)
+                fh = open(index + ".lock", "a")
+            except OSError:  # a cache folder this worker cannot write: numba itself then caches nothing
+                return original(self, sig)
+            with fh:  # closing the file releases the lock
                 fcntl.flock(fh, fcntl.LOCK_EX)
                 held.add(index)
                 try:
