@@ -120,15 +120,28 @@ def test_fault_free_separations_follow_their_covariance():
     assert lo < m < hi, (m, lo, hi)
 
 
+def test_gate_rejections_of_healthy_blocks_are_not_detections():
+    """Fault-free seed 2941 with the default gate (1e-4 a block): the filter's gate rejects a
+    healthy block (G11 at 23 s, NIS 20.6 > 18.4), below the integrity innovation threshold
+    (-2 ln(5e-6 / 3600 / 2 / 7) = 44.6 for 7 satellites), so the monitor neither detects nor
+    excludes anything (the old rule took every gate rejection as a detection and excluded G11)."""
+    bank, _ = _bank(_scenario(seed=2941))
+    icfg = ssbank.IntegrityConfig()
+    rej = {(float(bank.t_ep[e]), s): v for e, d in enumerate(bank.run().rejected) for s, v in d.items()}
+    assert rej and all(v < ssbank.innovation_threshold(icfg.budgets(1.0)["pfa_innov"], 7) for v in rej.values()), rej
+    df, events = ssbank.monitor(bank, icfg)
+    assert not events and df.detected.sum() == 0 and (df.excluded == "").all()
+
+
 def test_ramp_detected_and_excluded_before_the_error_exceeds_the_level(tmp_path):
-    """A 2 m/s pseudorange ramp on G10 from 30 s (the innovation gate at 1e-9 per block):
+    """A 2 m/s pseudorange ramp on G10 from 30 s (the default innovation gate, 1e-4 a block):
     detected (by the separation or the innovation test, whichever is first) and G10 excluded within 15 s, confirmed by its
     sub-filter's own bank; the solution's error never above its levels, no alert after the
     exclusion; the summary validates against compare.schema.json."""
     from irsfusion.summaries import json_ready, validate
 
     sc = _scenario(faults=({"kind": "ramp", "sat": "G10", "start_s": 30.0, "rate_mps": 2.0},),
-                   integrity={"phase": "npa"}, gate=0.999999999)
+                   integrity={"phase": "npa"})
     res = pipeline.run_compare(sc)
     s = res.summary["integrity"]
     f = s["faults"][0]
@@ -193,7 +206,10 @@ def test_config_allocations_and_phases():
     hour), P_nm is the binomial tail P(two or more of K faulted), phases switch at their start."""
     c = ssbank.IntegrityConfig(p_hmi=1e-7, p_fa_per_h=3.6e-3, phases=((0.0, "terminal"), (100.0, "lpv_200")))
     b = c.budgets(1.0)
-    assert b["pfa_hor"] + b["pfa_vert"] == pytest.approx(1e-6, rel=1e-12)
+    assert b["pfa_hor"] + b["pfa_vert"] + b["pfa_innov"] == pytest.approx(1e-6, rel=1e-12)
+    assert b["pfa_innov"] == pytest.approx(0.5e-6, rel=1e-12)
+    for k in (1, 7, 12):  # the 2-dof NIS threshold has survival pfa_innov / k
+        assert stats.chi2.sf(ssbank.innovation_threshold(b["pfa_innov"], k), 2) == pytest.approx(b["pfa_innov"] / k)
     assert b["phmi_hor"] + b["phmi_vert"] == pytest.approx(1e-7, rel=1e-12) and b["phmi_vert"] == pytest.approx(9.8e-8)
     for k in (2, 7, 12):
         assert ssbank.p_not_monitored(1e-4, k) == pytest.approx(stats.binom.sf(1, k, 1e-4), rel=1e-6)

@@ -31,10 +31,23 @@ through an outage, minus those excluded):
 Alerts: an epoch with a detection not resolved by an exclusion. During an outage no filter gets
 a measurement and the levels come from the propagated covariances (coasting).
 
-Risk allocation (per epoch; every epoch is taken as a new exposure, so the per-hour false-alert
-budget is split over the epochs of an hour by the union bound, conservative for correlated
-epochs): P_FA,epoch = p_fa_per_h * dt / 3600, split (1 - f) horizontal and f vertical
-(p_fa_vert_fraction); PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
+Risk allocation. False alerts: p_fa_per_h is the probability of a false alert in an hour. A
+false alert starts at an epoch where a test statistic crosses its threshold, so by the union
+bound over the alert onsets of an hour the budget of a test at an epoch is P_FA,epoch =
+p_fa_per_h * dt / 3600. Correlation in time does not buy a larger share: the separations are
+AR(1)-like (lag-1 correlation ~0.93, e-folding 13-17 s on tight_mc), and for such a rough
+process the probability of an up-crossing at a 5-6 sigma threshold is still ~2/3 of the
+exceedance probability of one epoch (P(z_t < u < z_t+1) against Q(u), measured by
+benchmarks/integrity_mc.py), so dividing the hour by "independent samples" of 2 tau would
+under-count the onsets ~20 times. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
+the per-satellite innovation test, the rest (1 - f) horizontal and f vertical
+(p_fa_vert_fraction) to the separation test. The innovation test is the filter's chi-square
+block NIS (2 dof: pseudorange, rate; the innovations are white, one sample an epoch) against
+-2 ln(g P_FA,epoch / K) (the 2-dof chi-square survival exp(-x/2), the budget split over the K
+blocks): a block the filter's own gate ([filter] gate_probability, 1e-4 a block by default)
+rejects below that is an outlier the filter did not use, not a detection. (Taking every gate
+rejection as a detection spent 1e-4 x K x 3600 = 2.5 false detections an hour against the 1e-5
+budget, and excluded healthy satellites; docs/integrity.md.) PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
 the ADD's 9.8e-8 / 1e-7 by default); prior of each satellite fault p_sat (the ADD's P_sat
 1e-5); the probability of two or more faults among the K satellites is not monitored and
 taken off the budget (P_nm). Alert limits and times to alert: ICAO Annex 10 Vol. I
@@ -69,6 +82,7 @@ class IntegrityConfig:
     p_hmi_vert_fraction: float = 0.98
     p_fa_per_h: float = 1e-5
     p_fa_vert_fraction: float = 0.5
+    p_fa_innov_fraction: float = 0.5  # share of the false-alert budget of the per-satellite innovation test
     p_sat: float = 1e-5
     phase: str = "npa"
     phases: tuple[tuple[float, str], ...] = ()  # rows [start_s, phase]: the phase from start_s on
@@ -79,7 +93,7 @@ class IntegrityConfig:
         for k in ("p_hmi", "p_fa_per_h", "p_sat"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a probability in (0, 1), got {getattr(self, k)}")
-        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction"):
+        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction", "p_fa_innov_fraction"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a fraction in (0, 1), got {getattr(self, k)}")
         for i, name in enumerate([self.phase] + [p for _, p in self.phases]):
@@ -102,10 +116,20 @@ class IntegrityConfig:
         return out
 
     def budgets(self, dt_s: float) -> dict:
-        """Per-epoch allocations: pfa_hor, pfa_vert, phmi_hor, phmi_vert (module docstring)."""
+        """Per-epoch allocations: pfa_hor, pfa_vert (separation test), pfa_innov (innovation
+        test), phmi_hor, phmi_vert (module docstring: the union bound over the alert onsets)."""
         pfa = self.p_fa_per_h * dt_s / 3600.0
-        return {"pfa_hor": pfa * (1 - self.p_fa_vert_fraction), "pfa_vert": pfa * self.p_fa_vert_fraction,
+        ss = pfa * (1 - self.p_fa_innov_fraction)
+        return {"pfa_hor": ss * (1 - self.p_fa_vert_fraction), "pfa_vert": ss * self.p_fa_vert_fraction,
+                "pfa_innov": pfa * self.p_fa_innov_fraction,
                 "phmi_hor": self.p_hmi * (1 - self.p_hmi_vert_fraction), "phmi_vert": self.p_hmi * self.p_hmi_vert_fraction}
+
+
+def innovation_threshold(pfa_innov: float, k: int) -> float:
+    """NIS threshold of the integrity innovation test of k 2-row blocks (pseudorange, rate):
+    P(chi2_2 > x) = exp(-x / 2) = pfa_innov / k (the 2-dof chi-square survival function; the
+    budget split over the blocks by the union bound)."""
+    return -2.0 * math.log(pfa_innov / max(k, 1))
 
 
 def p_not_monitored(p_sat: float, k: int) -> float:
@@ -210,7 +234,9 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     norm = np.divide(d, np.sqrt(bdiag), out=np.zeros_like(d), where=bdiag > 0)
     det = bool(np.any(ratio > 1.0))
     cand = sats[int(np.argmax(ratio.max(axis=1)))] if det else ""
-    rej = {s: v for s, v in (base.rejected[e] if base.rejected else {}).items() if s in sats}
+    # the filter's gate rejections that pass the integrity innovation test (module docstring)
+    thr_nis = innovation_threshold(bud["pfa_innov"], len(sats))
+    rej = {s: v for s, v in (base.rejected[e] if base.rejected else {}).items() if s in sats and v > thr_nis}
     detector = "ss" if det else ""
     order = [sats[i] for i in np.argsort(-ratio.max(axis=1), kind="stable")]
     if not det and rej:  # the per-satellite innovation test (the filter's chi-square gate) rejected a block
