@@ -1,81 +1,173 @@
 """Fault-free Monte Carlo of the tight filter with the sub-filter bank (docs/integrity.md):
-scenarios/tight_mc.toml (4-minute departure, full error catalogue, range-bias states) with an
-[integrity] table (phase LPV-200 so that the vertical has an alert limit), seeds 2900 + i.
-Prints the epochs, alerts (false alerts: no fault is injected), exclusions, the Stanford counts
-against HPL / VPL, the largest error / PL, and the error's correlation time (the e-folding lag
-of the autocorrelation of the normalized north error), from which the independent epochs are
-counted: runs x duration / (2 tau) (the effective sample count of a Gauss-Markov series).
+scenarios/tight_mc.toml (4-minute departure, full error catalogue, range-bias states, the
+default innovation gate) with an [integrity] table (phase LPV-200 so that the vertical has an
+alert limit), seeds seed0 + i, on worker processes (spawned, one BLAS thread each, as
+irsfusion montecarlo's local scheduler).
 
-    python benchmarks/integrity_mc.py --runs 30                        # the default 1e-4 gate
-    python benchmarks/integrity_mc.py --runs 40 --gate 0.999999999     # sat_ramp's 1e-9 gate
+Prints, summed over the runs: the epochs; the Stanford counts of the horizontal and vertical
+errors against HPL / VPL and the LPV-200 limits (nominal, misleading, hazardously misleading,
+unavailable); the false alerts (every detection is false: no fault is injected) as onsets per
+hour against p_fa_per_h; the exclusions; the calibration of the separation test (the normalized
+separations d / sqrt(B) fault-free: the fraction beyond u against 2 Q(u), and the up-crossings
+against the exceedances: the ratio the per-hour -> per-epoch conversion rests on, ssbank's
+docstring); the independent epochs, counted per run as duration / (2 tau) with tau the
+e-folding lag of the autocorrelation of the error / PL ratio (the effective sample count of a
+first-order Gauss-Markov series), the larger of the horizontal and vertical tau.
+
+    python benchmarks/integrity_mc.py --runs 420 --workers 2     # 1.0e5 epochs
+    python benchmarks/integrity_mc.py --runs 8 --workers 2       # the per-run cost
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
+import math
+import multiprocessing
 import pathlib
+import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from irsfusion import pipeline
-from irsfusion.config import load_toml
-from irsfusion.scenario import scenario_from_mapping
-
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+LEVELS = (2.0, 2.576, 3.291)  # |z| thresholds of the calibration (two-sided 4.6e-2, 1e-2, 1e-3)
 
 
 def corr_time(x, dt=1.0):
-    """e-folding lag (s) of the autocorrelation of x."""
-    x = np.asarray(x, float) - np.mean(x)
+    """e-folding lag (s) of the autocorrelation of x (the whole span when it never falls)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)] - np.mean(x[np.isfinite(x)])
     ac = np.correlate(x, x, "full")[len(x) - 1:]
     ac = ac / ac[0]
     k = np.flatnonzero(ac < np.exp(-1))
     return float(k[0] * dt) if k.size else float(len(x) * dt)
 
 
+def _calibration(bank, settle=10):
+    """Per level u: (epochs beyond u, up-crossings of u, samples) of the normalized separations
+    of every sub-filter and axis of the full filter, and their lag-1 correlations."""
+    from irsfusion.gnss import ssbank
+
+    full, e = bank.run(), np.arange(len(bank.t_ep))
+    sats = sorted({s for h in ssbank.hypotheses(bank) for s in h})
+    out = np.zeros((len(LEVELS), 3))
+    rho = []
+    for s in sats:
+        sub = bank.run({s})
+        b = sub.sd**2 - full.sd**2
+        z = ssbank.separation(full, sub, e) / np.sqrt(np.where(b > 0, b, np.nan))
+        for q in range(3):
+            x = z[settle:, q]
+            x = x[np.isfinite(x)]
+            if len(x) < 3:
+                continue
+            rho.append(float(np.corrcoef(x[:-1], x[1:])[0, 1]))
+            for i, u in enumerate(LEVELS):
+                over = np.abs(x) > u
+                out[i] += (over.sum(), np.sum(over[1:] & ~over[:-1]), len(x))
+    return out, rho
+
+
+def run_one(args):
+    """One fault-free flight (seed): its counts (main's docstring)."""
+    seed, gate = args
+    from irsfusion import pipeline
+    from irsfusion.config import load_toml
+    from irsfusion.gnss import ssbank
+    from irsfusion.scenario import scenario_from_mapping
+    from irsfusion.simulate import simulate
+    from irsfusion.specs import Specs
+
+    t0 = time.perf_counter()
+    d = load_toml(ROOT / "scenarios" / "tight_mc.toml")
+    d["integrity"], d["seed"] = {"phase": "lpv_200"}, seed
+    if gate is not None:
+        d["filter"]["gate_probability"] = gate
+    sc = scenario_from_mapping(d)
+    sim = simulate(sc, specs=Specs.from_scenario(sc))
+    bank = ssbank.FilterBank(sim, pipeline.filter_config(sc, None), pipeline.aided_from_sim)
+    df, events = ssbank.monitor(bank, sc.integrity)
+    cal, rho = _calibration(bank)
+    det = df["detected"].to_numpy(bool)
+    rh, rv = (df.h_err_m / df.hpl_m).to_numpy(), (df.v_err_m / df.vpl_m).to_numpy()
+    return {"seed": seed, "epochs": len(df), "duration_s": float(df.t_s.iloc[-1] - df.t_s.iloc[0] + 1.0),
+            "detection_onsets": int(det[0] + np.sum(det[1:] & ~det[:-1])), "detections": int(det.sum()),
+            "alerts": int(df.alert.sum()), "exclusions": [e["sat"] for e in events if e["event"] == "exclusion"],
+            "stanford": ssbank.stanford(df), "max_h": float(np.max(rh)), "max_v": float(np.max(rv)),
+            "tau_s": max(corr_time(rh), corr_time(rv)), "cal": cal, "rho": rho,
+            "p_fa_per_h": sc.integrity.p_fa_per_h, "runs": bank.n_runs, "wall_s": time.perf_counter() - t0}
+
+
+def _start():
+    from irsfusion import blasthreads
+
+    blasthreads.configure_process()
+
+
+def report(res, wall):
+    """Print the sums of the runs (main's docstring)."""
+    from scipy import stats
+
+    ep = sum(r["epochs"] for r in res)
+    hours = sum(r["duration_s"] for r in res) / 3600.0
+    indep = sum(r["duration_s"] / (2 * r["tau_s"]) for r in res)
+    onsets = sum(r["detection_onsets"] for r in res)
+    print(f"\nruns {len(res)}, epochs {ep} ({hours:.2f} h of flight), wall {wall:.0f} s "
+          f"({np.mean([r['wall_s'] for r in res]):.1f} s a run in a worker, {res[0]['runs']} filter runs each)")
+    taus = [r["tau_s"] for r in res]
+    print(f"error / PL e-folding time median {np.median(taus):.0f} s (max {max(taus):.0f} s) -> independent epochs "
+          f"~ {indep:.0f} (sum of duration / 2 tau)")
+    pfa = res[0]["p_fa_per_h"]
+    print(f"false alerts: {onsets} detection onsets ({sum(r['detections'] for r in res)} epochs), "
+          f"{sum(r['alerts'] for r in res)} alert epochs, {sum(len(r['exclusions']) for r in res)} exclusions "
+          f"{sorted({s for r in res for s in r['exclusions']})}; rate {onsets / hours:.3g} / h against the allocation "
+          f"{pfa:g} / h (95 % upper bound with none: {3 / hours:.3g} / h)")
+    for ax in ("horizontal", "vertical"):
+        c = {k: sum(r["stanford"][ax][k] for r in res) for k in res[0]["stanford"][ax] if k != "max_error_over_pl"}
+        print(f"Stanford {ax} (LPV-200): {c}; largest error / PL {max(r['max_' + ax[0]] for r in res):.3f}")
+    cal = sum(r["cal"] for r in res)
+    rho = np.concatenate([r["rho"] for r in res])
+    print(f"separation calibration (normalized d / sqrt(B), {int(cal[0, 2])} samples, lag-1 correlation median "
+          f"{np.median(rho):.3f}):")
+    r1 = float(np.median(rho))
+    for u, (over, up, n) in zip(LEVELS + (5.5,), np.vstack([cal, [[np.nan] * 3]])):
+        print(f"  |z| > {u:.3f}: fraction {over / n:.2e} (2 Q(u) = {2 * stats.norm.sf(u):.2e}), "
+              f"up-crossings / exceedances {up / max(over, 1):.2f} (an AR(1) of that lag-1 correlation: "
+              f"{ar1_upcrossing_ratio(u, r1):.2f})")
+
+
+def ar1_upcrossing_ratio(u, rho):
+    """P(z_t <= u < z_t+1) / Q(u) for a stationary Gaussian AR(1) of lag-1 correlation rho: the
+    bivariate normal, P(z_t <= u < z_t+1) = Q(u) - P(z_t > u, z_t+1 > u), the joint tail
+    int_u^inf phi(x) Q((u - rho x) / sqrt(1 - rho^2)) dx (z_t+1 | z_t = x ~ N(rho x, 1 - rho^2)),
+    by quadrature (accurate at the 1e-8 tails, where the generic bivariate CDF is not)."""
+    from scipy import integrate, stats
+
+    s = math.sqrt(1.0 - rho * rho)
+    both = integrate.quad(lambda x: stats.norm.pdf(x) * stats.norm.sf((u - rho * x) / s), u, np.inf,
+                          epsabs=0.0, epsrel=1e-10)[0]
+    q = stats.norm.sf(u)
+    return float((q - both) / q)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=20)
-    ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (sat_ramp: 0.999999999)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed0", type=int, default=2900)
+    ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (default the scenario's)")
     a = ap.parse_args()
-    base = load_toml(ROOT / "scenarios" / "tight_mc.toml")
-    base["integrity"] = {"phase": "lpv_200"}
-    if a.gate is not None:
-        base["filter"]["gate_probability"] = a.gate
-    tot = {"epochs": 0, "alerts": 0, "detections": 0, "exclusions": 0}
-    st = {"horizontal": {}, "vertical": {}}
-    ratio_h, ratio_v, taus, dur = [], [], [], 0.0
-    for i in range(a.runs):
-        d = copy.deepcopy(base)
-        d["seed"] = 2900 + i
-        res = pipeline.run_compare(scenario_from_mapping(d), components=False)
-        s, df = res.summary["integrity"], res.integrity
-        tot["epochs"] += s["epochs"]
-        tot["alerts"] += s["alerts"]
-        tot["detections"] += s["detections"]
-        tot["exclusions"] += len(s["exclusions"])
-        for ax in st:
-            for k, v in s["stanford"][ax].items():
-                if k != "max_error_over_pl":
-                    st[ax][k] = st[ax].get(k, 0) + v
-        ratio_h.append(float((df.h_err_m / df.hpl_m).max()))
-        ratio_v.append(float((df.v_err_m / df.vpl_m).max()))
-        sd = res.aided.sd[:, 0]
-        k = np.searchsorted(res.aided.t, df.t_s.to_numpy() - 1e-9)
-        taus.append(corr_time(res.aided.err["pos"][k, 0] / sd[k]))
-        dur += float(df.t_s.iloc[-1] - df.t_s.iloc[0])
-        print(f"run {i}: alerts {s['alerts']}, exclusions {len(s['exclusions'])}, max h/HPL {ratio_h[-1]:.3f}, "
-              f"v/VPL {ratio_v[-1]:.3f}, tau {taus[-1]:.0f} s, bank {s['bank']['filter_runs']} runs "
-              f"{s['bank']['run_seconds']:.1f} s; events {[(e['t_s'], e['event'], e['sat'], e['detector']) for e in s['first_events']]}",
-              flush=True)
-    tau = float(np.median(taus))
-    print(f"\nruns {a.runs}, epochs {tot['epochs']}, alerts {tot['alerts']}, detections {tot['detections']}, "
-          f"exclusions {tot['exclusions']}")
-    print(f"error correlation time (median e-folding) {tau:.0f} s -> independent epochs ~ {dur / (2 * tau):.0f}")
-    print(f"largest h error / HPL {max(ratio_h):.3f}, v error / VPL {max(ratio_v):.3f}")
-    for ax in st:
-        print(ax, st[ax])
+    t0 = time.perf_counter()
+    jobs = [(a.seed0 + i, a.gate) for i in range(a.runs)]
+    res = []
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=a.workers, mp_context=ctx, initializer=_start) as ex:
+        for r in ex.map(run_one, jobs):
+            res.append(r)
+            print(f"seed {r['seed']}: detections {r['detections']}, alerts {r['alerts']}, exclusions {r['exclusions']}, "
+                  f"max h/HPL {r['max_h']:.3f}, v/VPL {r['max_v']:.3f}, tau {r['tau_s']:.0f} s, {r['wall_s']:.1f} s",
+                  flush=True)
+    report(res, time.perf_counter() - t0)
 
 
 if __name__ == "__main__":

@@ -34,12 +34,13 @@ a measurement and the levels come from the propagated covariances (coasting).
 Risk allocation. False alerts: p_fa_per_h is the probability of a false alert in an hour. A
 false alert starts at an epoch where a test statistic crosses its threshold, so by the union
 bound over the alert onsets of an hour the budget of a test at an epoch is P_FA,epoch =
-p_fa_per_h * dt / 3600. Correlation in time does not buy a larger share: the separations are
-AR(1)-like (lag-1 correlation ~0.93, e-folding 13-17 s on tight_mc), and for such a rough
-process the probability of an up-crossing at a 5-6 sigma threshold is still ~2/3 of the
-exceedance probability of one epoch (P(z_t < u < z_t+1) against Q(u), measured by
-benchmarks/integrity_mc.py), so dividing the hour by "independent samples" of 2 tau would
-under-count the onsets ~20 times. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
+p_fa_per_h * dt / 3600. Correlation in time buys little: dividing the hour by "independent
+samples" of 2 tau (tau the e-folding time of the normalized separation, 13-22 s on tight_mc)
+would assume one onset per 2 tau of exceedance, but the probability of an up-crossing
+P(z_t <= u < z_t+1) against the exceedance Q(u) grows with the threshold: 0.27 at 2 sigma and
+0.59 at the 5.5-sigma thresholds for an AR(1) of the measured lag-1 correlation 0.96 (0.11
+measured at 2 sigma; benchmarks/integrity_mc.py), so that division would under-count the
+onsets ~25 times at the thresholds. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
 the per-satellite innovation test, the rest (1 - f) horizontal and f vertical
 (p_fa_vert_fraction) to the separation test. The innovation test is the filter's chi-square
 block NIS (2 dof: pseudorange, rate; the innovations are white, one sample an epoch) against
