@@ -180,25 +180,41 @@ def test_coasting_levels_grow_through_an_outage():
     assert len(c) == 1 and c[0]["start_s"] == 39.0 and c[0]["time_available_s"]["npa"] == c[0]["duration_s"]
 
 
-def test_two_simultaneous_ramps_both_excluded_and_a_clock_jump_coasts():
+def test_two_simultaneous_ramps_both_excluded():
     """Two 0.5 m/s ramps (G05, G10 from 20 s): both satellites excluded, one level after the
-    other (max_exclusions = 2), the error inside the levels throughout. A 300-m receiver clock
-    jump moves every pseudorange alike: no single satellite's sub-filter is consistent, so nothing
-    is excluded and the monitor alerts (the tight filter's gate then rejects every block: it
-    coasts on the IRS, the alert standing)."""
+    other (max_exclusions = 2), the error inside the levels throughout."""
     two = ({"kind": "ramp", "sat": "G10", "start_s": 20.0, "rate_mps": 0.5},
            {"kind": "ramp", "sat": "G05", "start_s": 20.0, "rate_mps": 0.5})
-    res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}, gate=0.999999999), components=False)
+    res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}), components=False)
     s, df = res.summary["integrity"], res.integrity
     assert sorted(e["sat"] for e in s["exclusions"]) == ["G05", "G10"]
     assert (df.excluded.iloc[-1] == "G05 G10") and s["alerts"] == 0
     assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
-    jump = ({"kind": "clock_jump", "start_s": 40.0, "size_m": 300.0},)
-    res = pipeline.run_compare(_scenario(faults=jump, integrity={"phase": "npa"}, gate=0.999999999), components=False)
+
+
+@pytest.mark.parametrize("size_m", [300.0, 12.0])
+def test_clock_jump_absorbed_by_the_clock_state(size_m):
+    """A receiver clock jump (every pseudorange + size_m from 40 s) is common to all satellites:
+    the tight filter's common-mode test (gnss_tight.clock_jump_reset) moves it into the clock
+    bias at the jump epoch, so no block is rejected, nothing is excluded or alerted, and the
+    clock estimate is offset from the nominal clock by the jump to within 3 sigma of its own
+    1-sigma (the simulated clock column excludes the injected jump). The position error is the
+    fault-free run's to 5 cm (the jump enters only the clock); 12 m is 8-9 sigma of the common
+    shift (sigma_m ~ 1.3 m): near the smallest jump the 6.1-sigma test takes."""
+    from irsfusion.measurements.gnss_tight import gnss_frames
+
+    jump = ({"kind": "clock_jump", "start_s": 40.0, "size_m": size_m},)
+    res = pipeline.run_compare(_scenario(faults=jump, integrity={"phase": "npa"}), components=False)
     s, df = res.summary["integrity"], res.integrity
-    assert not s["exclusions"] and res.summary["gnss"]["sat_blocks_rejected"] >= 7 * 30
-    after = df[df.t_s >= 41]
-    assert np.all(np.diff(after.hpl_m) > 0) and (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
+    assert not s["exclusions"] and s["alerts"] == 0 and res.summary["gnss"]["sat_blocks_rejected"] == 0
+    assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
+    fr = gnss_frames(res.aided, res.sim)["gnss_epochs"]
+    after = fr[fr.t_s >= 40]
+    off = after.clock_bias_m - after.clock_bias_true_m - size_m
+    assert (np.abs(off) < 3 * after.sd_clock_bias_m + 1.0).all(), off.abs().max()
+    clean = pipeline.run_compare(_scenario(integrity={"phase": "npa"}), components=False).integrity
+    np.testing.assert_allclose(df.h_err_m, clean.h_err_m, atol=0.05)
+    np.testing.assert_allclose(df.v_err_m, clean.v_err_m, atol=0.05)
 
 
 def test_config_allocations_and_phases():

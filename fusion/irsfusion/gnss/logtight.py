@@ -73,19 +73,35 @@ def _spp_start(nav0, sol, t0):
     return nav
 
 
-def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"),
-                  loose_sigmas=(1.2, 2.9, 0.2), sats=None, cn0_min_dbhz=0.0):
-    """Tight and loose GNSS/INS of a recorded run (module docstring). ``log`` the
-    :func:`irsfusion.gnss.ubx.read_ubx` output, ``spp_result`` its :func:`spp.run_spp`;
-    ``loose_sigmas`` (horizontal m, vertical m, velocity m/s) the loose filter's fix sigmas
-    (the SPP's scatter on the walk); ``sats`` a subset of satellites for the tight filter (a
-    partial sky: fewer than the SPP needs). Returns {"tight": nav table, "loose": nav table,
-    "innovations": the tight run's, "gnss_cfg": the catalogue used}."""
-    from ..gnss.clock import clock_preset
-    from ..measurements import gnss_tight
-    from ..navigator import aided_start, filter_setup, run_aided_chunk
+@dataclasses.dataclass(frozen=True)
+class LogTight:
+    """What a tight run on a recorded log needs (:func:`prepare_log_tight`): the run file, its
+    IMU increments from the navigation start (T GPS time of week), the start state nav0 and its
+    sigmas (cfg0), the tight observations, the catalogue, the clock preset and the GPS week."""
+
+    rf: object
+    init: object
+    T: np.ndarray
+    th: np.ndarray
+    dv: np.ndarray
+    dt: np.ndarray
+    nav0: np.ndarray
+    cfg0: object
+    obs: pd.DataFrame
+    gcfg: object
+    clock: str
+    week: int
+    ephemerides: object
+
+
+def prepare_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"), sats=None,
+                      cn0_min_dbhz=0.0, faults=()) -> LogTight:
+    """The inputs of :func:`run_log_tight`'s tight filter. ``faults``: :class:`gnss.faults.GnssFault`
+    added to the recorded pseudoranges (a ramp on one real satellite, ...), their ``start_s`` in
+    seconds after the navigation start (T[0])."""
     from ..recorded.runfile import load_runfile
     from ..sensors.gnss_raw import GnssConfig
+    from .faults import apply_faults
 
     rf = runfile if not isinstance(runfile, (str, bytes)) and hasattr(runfile, "imu_spec") else load_runfile(runfile)
     # Doppler 0.1 m/s: the receiver's median sigma_prr on the walk; range-bias states cover GPS only
@@ -93,19 +109,53 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
     gcfg = gnss_cfg or GnssConfig(doppler_sigma_mps=0.1, range_bias_states=gps_only)
     init, T, th, dv, dt = _imu_arrays(rf)
     sol = spp_result.solutions
-    week = int(sol["week"].iloc[0])
     nav0 = _spp_start(init.nav0, sol, float(T[0]))
     cfg0 = dataclasses.replace(init.cfg, init_pos_sd_m=(3.0, 3.0, 5.0), init_vel_sd_mps=(0.3, 0.3, 0.5))
     obs = tight_observations(spp_result, log["obs"], systems)
     if sats is not None:
         obs = obs[obs["sat"].isin(list(sats))].reset_index(drop=True)
-    obs = obs[obs["cn0_dbhz"] >= cn0_min_dbhz].reset_index(drop=True)
-    tight = gnss_tight.TightGnss(obs[obs["t_s"] > T[0] + 1e-3], log["ephemerides"], gcfg, rf.gps.lever_arm_m, 0.0)
-    setup = gnss_tight.tight_setup(filter_setup(cfg0, rf.imu_spec, None, rf.baro_spec, frame="ned"), gcfg,
-                                   clock_preset(clock))
-    st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, nav0, setup), setup, tight, T[0])
-    fnav, _, _, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
-                                              init.cfg.gps_velocity, final=True, measurements=(tight,))
+    obs = obs[obs["cn0_dbhz"] >= cn0_min_dbhz]
+    obs = obs[obs["t_s"] > T[0] + 1e-3].reset_index(drop=True)
+    if faults:
+        obs = apply_faults(obs, [dataclasses.replace(f, start_s=f.start_s + float(T[0])) for f in faults], "recorded log")
+    return LogTight(rf, init, T, th, dv, dt, nav0, cfg0, obs, gcfg, clock, int(sol["week"].iloc[0]),
+                    log["ephemerides"])
+
+
+def tight_run(lt: LogTight, obs=None):
+    """The tight filter of a prepared log on ``obs`` (default all of lt.obs; a subset leaves
+    satellites out: the integrity bank's sub-filters). Returns (nav (n+1, 10), sd (n+1, n_states),
+    innovations, the setup, the TightGnss measurement)."""
+    from ..gnss.clock import clock_preset
+    from ..measurements import gnss_tight
+    from ..navigator import aided_start, filter_setup, run_aided_chunk
+
+    obs = lt.obs if obs is None else obs
+    rf, T, th, dv, dt = lt.rf, lt.T, lt.th, lt.dv, lt.dt
+    tight = gnss_tight.TightGnss(obs, lt.ephemerides, lt.gcfg, rf.gps.lever_arm_m, 0.0)
+    setup = gnss_tight.tight_setup(filter_setup(lt.cfg0, rf.imu_spec, None, rf.baro_spec, frame="ned"), lt.gcfg,
+                                   clock_preset(lt.clock))
+    st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, lt.nav0, setup), setup, tight, T[0])
+    fnav, sd, _, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
+                                               lt.init.cfg.gps_velocity, final=True, measurements=(tight,))
+    return fnav, sd, innov, setup, tight
+
+
+def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"),
+                  loose_sigmas=(1.2, 2.9, 0.2), sats=None, cn0_min_dbhz=0.0, faults=()):
+    """Tight and loose GNSS/INS of a recorded run (module docstring). ``log`` the
+    :func:`irsfusion.gnss.ubx.read_ubx` output, ``spp_result`` its :func:`spp.run_spp`;
+    ``loose_sigmas`` (horizontal m, vertical m, velocity m/s) the loose filter's fix sigmas
+    (the SPP's scatter on the walk); ``sats`` a subset of satellites for the tight filter (a
+    partial sky: fewer than the SPP needs); ``faults`` injected into the tight filter's
+    pseudoranges (:func:`prepare_log_tight`). Returns {"tight": nav table, "loose": nav table,
+    "innovations": the tight run's, "gnss_cfg": the catalogue used}."""
+    from ..navigator import aided_start, filter_setup, run_aided_chunk
+
+    lt = prepare_log_tight(runfile, log, spp_result, gnss_cfg, clock, systems, sats, cn0_min_dbhz, faults)
+    rf, T, th, dv, dt, week = lt.rf, lt.T, lt.th, lt.dv, lt.dt, lt.week
+    fnav, _, innov, _, _ = tight_run(lt)
+    sol = spp_result.solutions
     t_sol = sol["t_gps_s"].to_numpy() - week * WEEK_S
     fix = pd.DataFrame({"t_s": t_sol, "lat_deg": sol["lat_deg"], "lon_deg": sol["lon_deg"], "alt_m": sol["height_m"],
                         "vn_mps": sol["vn_mps"], "ve_mps": sol["ve_mps"], "vd_mps": sol["vd_mps"]})
@@ -113,11 +163,11 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
     sh, sv, svel = loose_sigmas
     gspec = dataclasses.replace(rf.gps_spec, sigma_h_m=sh, sigma_v_m=sv, sigma_vel_mps=svel, velocity=True,
                                 gm_sigma_h_m=0.0, gm_sigma_v_m=0.0, gm_tau_s=0.0)
-    setup_l = filter_setup(cfg0, rf.imu_spec, gspec, rf.baro_spec, frame="ned")
-    fl = run_aided_chunk(T, th, dv, dt, aided_start(T, th, dv, dt, nav0, setup_l), setup_l, fix, None,
+    setup_l = filter_setup(lt.cfg0, rf.imu_spec, gspec, rf.baro_spec, frame="ned")
+    fl = run_aided_chunk(T, th, dv, dt, aided_start(T, th, dv, dt, lt.nav0, setup_l), setup_l, fix, None,
                          rf.gps.lever_arm_m, True, final=True)[0]
     return {"tight": _nav_table(T, fnav, week), "loose": _nav_table(T, fl, week), "innovations": innov,
-            "gnss_cfg": gcfg}
+            "gnss_cfg": lt.gcfg}
 
 
 def at_epochs(nav, t_gps_s):

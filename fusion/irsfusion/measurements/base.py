@@ -36,6 +36,8 @@ class Epoch:
     dt_prev: float
     t_decay: float = 0.0
     acc: np.ndarray | None = None
+    P: np.ndarray | None = None  # the prior covariance of the epoch's update (stacked_epoch sets it; a model may add process noise in place)
+    to_model: object = None  # its map of phi-convention rows to the filter's error model (stacked_epoch sets it)
 
 
 class Measurement:

@@ -35,6 +35,7 @@ F[b, d] = 1 (:func:`irsfusion.errors.fill_sensor_blocks`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -80,6 +81,7 @@ class TightGnss:
         self.source, self.cfg = source, cfg
         self.lever = np.asarray(lever_arm_b, float)
         self.time0_s = float(time0_s)
+        self.clock_jumps = []  # (t s, jump of every pseudorange m) absorbed by the clock (clock_jump_reset)
 
     def for_chunk(self, setup, t):
         """One :class:`_SatModel` per satellite with readings in the chunk on sample times t
@@ -201,6 +203,60 @@ def prn_index(sats) -> np.ndarray:
     return k
 
 
+# the receiver clock-jump test (clock_jump_reset): false-reset probability an epoch of the
+# common-mode test, and the parity test's (the rest consistent once the common shift is out)
+CLOCK_JUMP_P = 1e-9
+CLOCK_JUMP_PARITY_P = 1e-4
+
+
+@functools.lru_cache(maxsize=64)
+def _chi2_isf(p: float, dof: int) -> float:
+    from scipy import stats
+
+    return float(stats.chi2.isf(p, dof))
+
+
+def common_mode(y, Hm, r, P):
+    """The common shift of K pseudorange innovations y (K,) with rows Hm (K, n) in the filter's
+    error model, noise variances r (K,), prior covariance P (n, n): the generalized least-squares
+    fit y = 1 m + e, cov(e) = S = Hm P Hm^T + diag(r) (the innovation covariance; Bar-Shalom et
+    al. 2001 Eq. 5.2.3-9), m = (1^T S^-1 1)^-1 1^T S^-1 y with variance (1^T S^-1 1)^-1, and the
+    parity of the rest q = (y - m)^T S^-1 (y - m) (chi-square, K - 1 dof, fault-free; the
+    detection-identification split of Teunissen's DIA, one common bias the alternative).
+    Returns (m, var_m, q)."""
+    S = Hm @ P @ Hm.T + np.diag(r)
+    w = np.linalg.solve(S, np.column_stack([np.ones(len(y)), y]))  # S^-1 [1, y]
+    var_m = 1.0 / float(np.sum(w[:, 0]))
+    m = var_m * float(np.sum(w[:, 1]))
+    e = y - m
+    return m, var_m, float(e @ np.linalg.solve(S, e))
+
+
+def clock_jump_reset(z, H, R, ep, ib) -> float | None:
+    """A receiver clock jump at this epoch: every pseudorange innovation shifted by the same
+    amount (a clock phase jump is common to all satellites; Groves 2013 Ch. 17, consistency
+    checks on the innovations: the per-satellite gate would reject every block and the filter would never recover). Detected
+    when the common shift m is significant, m^2 / var_m > chi2_1(CLOCK_JUMP_P) (|m| > 6.1 sigma),
+    and the rest consistent, q <= chi2_(K-1)(CLOCK_JUMP_PARITY_P), with K >= 4 satellites
+    (:func:`common_mode`). Then the clock-bias estimate takes the shift (b^ -= m, z = INS -
+    measured so a jump J of every pseudorange gives m = -J) and its variance a process-noise
+    impulse of the jump's size, P_bb += m^2 (the prior clock knowledge discarded: RTKLIB
+    re-initializes its clock state every epoch, ppp.c udclk_ppp), so the update re-estimates the
+    clock from the satellites. z (K, 2) and ep.est, ep.P are changed in place. Returns m on a
+    reset, else None."""
+    k = len(z)
+    if k < 4:
+        return None
+    hm = ep.to_model(H[:, 0]) if ep.to_model is not None else H[:, 0]
+    m, var_m, q = common_mode(z[:, 0], hm, R[:, 0], ep.P)
+    if m * m / var_m <= _chi2_isf(CLOCK_JUMP_P, 1) or q > _chi2_isf(CLOCK_JUMP_PARITY_P, k - 1):
+        return None
+    ep.est[ib] -= m
+    z[:, 0] -= m
+    ep.P[ib, ib] += m * m
+    return m
+
+
 class _EpochCache:
     """The rows of the satellites of one epoch, computed once at the epoch's first satellite
     (the group's measures all see the same prior state) and the clock estimate advanced then."""
@@ -217,6 +273,9 @@ class _EpochCache:
             ep.est[sl.start] += ep.est[sl.start + 1] * (ep.t - ep.t_decay)  # b^ += d^ dt (module docstring)
             ep.t_decay = ep.t
             z, H, R, rows = self.tight.predicted(ep.nav, ep.est, self.layout, e, ep.prev, ep.dt_prev, back)
+            m = clock_jump_reset(z, H, R, ep, sl.start) if ep.P is not None else None
+            if m is not None:
+                self.tight.clock_jumps.append((float(ep.t), -m))  # (time, jump of the pseudoranges m)
             self.key, self.val = key, (z, H, R, {int(r): i for i, r in enumerate(rows)})
         return self.val
 

@@ -192,6 +192,7 @@ def stacked_epoch(group, ep, P, to_model, gate):
     n = P.shape[0]
     zs, hs, rs, mods = [], [], [], []
     names = {}
+    ep.P, ep.to_model = P, to_model  # for a model's reset of its own states (gnss_tight's clock jump)
     for m, j in group:
         if m.after is not None and m.after not in names:
             continue  # its prerequisite gave no measurement at this epoch

@@ -1,0 +1,62 @@
+"""The integrity monitor on the real handheld walk (rtkexplorer_walk0827, gnss.logintegrity;
+skipped with its reason when the shared data is absent). GIVEN the tight filter on the u-blox
+pseudoranges, WHEN the sub-filter bank monitors the clean walk, THEN nothing fires (no
+detection, no exclusion, no alert, no clock jump: a detector is done only when it is silent on
+clean real data) and the error against NAV-PVT stays inside the levels; WHEN a 1 m/s ramp is
+added to the real G10 pseudorange from 30 s after the navigation start, THEN G10 and only G10
+is excluded within the NPA time to alert (10 s), with no alert after. Figures:
+benchmarks/integrity_walk.py, docs/integrity.md."""
+
+import numpy as np
+import pytest
+
+from _repo import repo_root, shared_folder
+
+pytest.importorskip("pyubx2", reason="pyubx2 (irsfusion[gnss]) not installed")
+
+DATA = shared_folder() / "data" / "rtkexplorer_walk0827"
+pytestmark = pytest.mark.skipif(not (DATA / "gnss_1730.ubx").is_file() or not (DATA / "imu_1730_sf.csv").is_file(),
+                                reason=f"real log not present: {DATA} (set IRSFUSION_SHARED)")
+
+
+@pytest.fixture(scope="module")
+def walk():
+    from irsfusion.gnss import spp, ubx
+
+    mp = pytest.MonkeyPatch()
+    mp.setenv("IRSFUSION_SHARED", str(shared_folder()))
+    log = ubx.read_ubx(DATA / "gnss_1730.ubx")
+    res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
+    yield log, res
+    mp.undo()
+
+
+def _monitor(walk, faults=()):
+    from irsfusion.gnss import logintegrity, logtight, ssbank
+
+    log, res = walk
+    lt = logtight.prepare_log_tight(repo_root() / "examples" / "rtkexplorer_walk0827.toml", log, res, faults=faults)
+    df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], ssbank.IntegrityConfig(phase="npa"), faults)
+    return lt, df, s
+
+
+def test_nothing_fires_on_the_clean_walk(walk):
+    _, df, s = _monitor(walk)
+    assert s["detections"] == 0 and s["alerts"] == 0 and not s["exclusions"] and not s["clock_jumps"], s["first_events"]
+    ok = df.h_err_m.notna()
+    assert ok.sum() > 0.9 * len(df)
+    assert (df.h_err_m[ok] < df.hpl_m[ok]).all() and (df.v_err_m[ok] < df.vpl_m[ok]).all()
+
+
+def test_ramp_on_a_real_satellite_excluded_within_the_time_to_alert(walk):
+    from irsfusion.gnss.faults import GnssFault
+
+    f = (GnssFault("ramp", 30.0, "G10", rate_mps=1.0),)
+    lt, df, s = _monitor(walk, f)
+    t_ramp = float(lt.T[0]) + 30.0
+    assert [e["sat"] for e in s["exclusions"]] == ["G10"], s["first_events"]
+    after = s["exclusions"][0]["t_s"] - t_ramp
+    assert 0 < after <= 10.0, after
+    assert df.alert[df.t_s > t_ramp + after].sum() == 0
+    ok = df.h_err_m.notna().to_numpy()
+    assert np.all(df.h_err_m[ok] < df.hpl_m[ok]) and np.all(df.v_err_m[ok] < df.vpl_m[ok])
