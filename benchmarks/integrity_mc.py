@@ -14,13 +14,19 @@ docstring); the independent epochs, counted per run as duration / (2 tau) with t
 e-folding lag of the autocorrelation of the error / PL ratio (the effective sample count of a
 first-order Gauss-Markov series), the larger of the horizontal and vertical tau.
 
-    python benchmarks/integrity_mc.py --runs 420 --workers 2     # 1.0e5 epochs
-    python benchmarks/integrity_mc.py --runs 8 --workers 2       # the per-run cost
+    python benchmarks/integrity_mc.py --runs 420 --workers 2 --out mc.jsonl   # 1.0e5 epochs
+    python benchmarks/integrity_mc.py --runs 8 --workers 2                     # the per-run cost
+    python benchmarks/integrity_mc.py --report mc.jsonl                        # the sums of a file
+
+With ``--out`` each run is appended to a JSON-lines file as it ends and the seeds already there
+are skipped, so a long campaign can be stopped and resumed (or split over machines with
+``--seed0``, the files concatenated) and ``--report`` sums any such file.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import multiprocessing
 import pathlib
@@ -156,18 +162,38 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=2900)
     ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (default the scenario's)")
+    ap.add_argument("--out", default=None, help="append each run to this JSON-lines file; skip the seeds in it")
+    ap.add_argument("--report", default=None, help="only print the sums of a JSON-lines file")
     a = ap.parse_args()
+    if a.report:
+        res = _load(a.report)
+        return report(res, sum(r["wall_s"] for r in res) / max(a.workers, 1))
     t0 = time.perf_counter()
-    jobs = [(a.seed0 + i, a.gate) for i in range(a.runs)]
-    res = []
+    done = {r["seed"]: r for r in _load(a.out)} if a.out and pathlib.Path(a.out).is_file() else {}
+    jobs = [(a.seed0 + i, a.gate) for i in range(a.runs) if a.seed0 + i not in done]
+    res = [done[s] for s in sorted(done) if a.seed0 <= s < a.seed0 + a.runs]
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=a.workers, mp_context=ctx, initializer=_start) as ex:
         for r in ex.map(run_one, jobs):
             res.append(r)
+            if a.out:
+                with open(a.out, "a") as fh:
+                    fh.write(json.dumps({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()}) + "\n")
             print(f"seed {r['seed']}: detections {r['detections']}, alerts {r['alerts']}, exclusions {r['exclusions']}, "
                   f"max h/HPL {r['max_h']:.3f}, v/VPL {r['max_v']:.3f}, tau {r['tau_s']:.0f} s, {r['wall_s']:.1f} s",
                   flush=True)
     report(res, time.perf_counter() - t0)
+
+
+def _load(path):
+    """The runs of a JSON-lines file written by --out (the calibration counts back as arrays)."""
+    out = []
+    for line in pathlib.Path(path).read_text().splitlines():
+        if line.strip():
+            r = json.loads(line)
+            r["cal"] = np.asarray(r["cal"], float)
+            out.append(r)
+    return out
 
 
 if __name__ == "__main__":

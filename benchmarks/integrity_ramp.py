@@ -1,7 +1,8 @@
 """Detection time of a pseudorange ramp against its rate for the tight filter's sub-filter bank
 (docs/integrity.md): scenarios/sat_ramp.toml with the rate changed (0.1 - 5 m/s, G10 from 100 s),
-and the cost of the bank (filter runs, seconds). `--gate` keeps the default 1e-4 innovation gate
-instead of the scenario's 1e-9. Prints a Markdown table.
+and the cost of the bank (filter runs, seconds). The scenario's filter gate is the default 1e-4
+a block (the monitor's innovation test has its own threshold from the false-alert budget);
+`--gate P` sets [filter] gate_probability = P instead. Prints a Markdown table.
 
     python benchmarks/integrity_ramp.py            # about 2 minutes
 """
@@ -24,7 +25,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rates", default="0.1,0.2,0.5,1,2,5")
-    ap.add_argument("--gate", action="store_true", help="the filter's default 1e-4 innovation gate")
+    ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (default the scenario's)")
     ap.add_argument("--cost", action="store_true", help="the bank's cost against the number of satellites instead")
     a = ap.parse_args()
     if a.cost:
@@ -36,8 +37,8 @@ def main():
     for r in (float(x) for x in a.rates.split(",")):
         d = copy.deepcopy(base)
         d["gnss_fault"][0]["rate_mps"] = r
-        if a.gate:
-            d["filter"].pop("gate_probability", None)
+        if a.gate is not None:
+            d["filter"]["gate_probability"] = a.gate
         sc = scenario_from_mapping(d)
         t0 = time.perf_counter()
         res = pipeline.run_compare(sc)

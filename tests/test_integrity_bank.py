@@ -192,15 +192,15 @@ def test_two_simultaneous_ramps_both_excluded():
     assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
 
 
-@pytest.mark.parametrize("size_m", [300.0, 12.0])
+@pytest.mark.parametrize("size_m", [300.0, 3.0])
 def test_clock_jump_absorbed_by_the_clock_state(size_m):
     """A receiver clock jump (every pseudorange + size_m from 40 s) is common to all satellites:
     the tight filter's common-mode test (gnss_tight.clock_jump_reset) moves it into the clock
     bias at the jump epoch, so no block is rejected, nothing is excluded or alerted, and the
     clock estimate is offset from the nominal clock by the jump to within 3 sigma of its own
     1-sigma (the simulated clock column excludes the injected jump). The position error is the
-    fault-free run's to 5 cm (the jump enters only the clock); 12 m is 8-9 sigma of the common
-    shift (sigma_m ~ 1.3 m): near the smallest jump the 6.1-sigma test takes."""
+    fault-free run's to 5 cm (the jump enters only the clock); 3 m is 10 sigma of the common
+    shift (sigma_m = 0.29 m here), not far above the smallest jump the 6.1-sigma test takes."""
     from irsfusion.measurements.gnss_tight import gnss_frames
 
     jump = ({"kind": "clock_jump", "start_s": 40.0, "size_m": size_m},)

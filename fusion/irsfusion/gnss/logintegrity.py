@@ -7,8 +7,9 @@ after the navigation start: a ramp on one real satellite).
 
 The error of each filter is against the log's reference (NAV-PVT, the receiver's RTK solution,
 ellipsoidal heights) interpolated to the IMU sample of each receiver epoch (NaN outside its
-span); the errors include the reference's own offset (docs/gnss.md), so the Stanford counts of
-a recorded log bound the error against an imperfect truth.
+span), less the reference's constant offset (the RTK base's unknown offset, ~8 m on the walk,
+docs/gnss.md: :func:`reference_offset`, the SPP's mean error), so the Stanford counts of a
+recorded log bound the error about an imperfect truth.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from ..state import ALT, LAT, LON
 from . import ssbank
 from .logtight import LogTight, WEEK_S, tight_run
 
-__all__ = ["LogBank", "run_log_integrity"]
+__all__ = ["LogBank", "run_log_integrity", "reference_offset"]
 
 
 class LogBank:
@@ -30,8 +31,9 @@ class LogBank:
     ``seconds``) over a prepared log: ``run(excluded)`` is the tight filter on the observations
     without those satellites, read at the IMU sample at or after each receiver epoch."""
 
-    def __init__(self, lt: LogTight, reference):
+    def __init__(self, lt: LogTight, reference, offset_ned=(0.0, 0.0, 0.0)):
         self.lt, self.ref = lt, reference
+        self.offset = np.asarray(offset_ned, float)
         self.obs = lt.obs
         self.t_ep = np.unique(lt.obs["t_s"].to_numpy(float))
         self.k = np.minimum(np.searchsorted(lt.T, self.t_ep - 1e-9), len(lt.T) - 1)
@@ -65,24 +67,39 @@ class LogBank:
         t_ref = ref["t_gps_s"].to_numpy(float) - self.lt.week * WEEK_S
         at = {c: np.interp(t_tow, t_ref, ref[c].to_numpy(float), left=np.nan, right=np.nan)
               for c in ("lat_deg", "lon_deg", "height_m")}
-        # the reference's offset from the solution, negated: solution - reference (Groves Eq. 2.119)
-        dn, de, dd = earth.local_ned_offset(np.radians(at["lat_deg"]), np.radians(at["lon_deg"]), at["height_m"],
-                                            nav[:, LAT], nav[:, LON], nav[:, ALT])
-        return np.stack([dn, de, dd], axis=-1)
+        # solution - reference (Groves Eq. 2.119), less the reference's constant offset
+        dn, de, dd = earth.local_ned_offset(nav[:, LAT], nav[:, LON], nav[:, ALT], np.radians(at["lat_deg"]),
+                                            np.radians(at["lon_deg"]), at["height_m"])
+        return np.stack([dn, de, dd], axis=-1) - self.offset
 
     @property
     def n_runs(self) -> int:
         return len(self._runs)
 
 
-def run_log_integrity(lt: LogTight, reference, icfg: ssbank.IntegrityConfig | None = None, faults=()):
+def reference_offset(spp_result, reference, t_start):
+    """The reference's constant offset (north, east, down m): the mean error of the SPP against
+    it after t_start (GPS time of week). Every solution of the same pseudoranges carries it
+    (docs/gnss.md: ~8 m on the walk, the RTK base's unknown offset), so the errors against the
+    levels are taken about it."""
+    from .evaluate import reference_errors
+
+    sol = spp_result.solutions
+    ep = sol[sol["t_gps_s"] - sol["week"] * WEEK_S > t_start]
+    err = reference_errors(ep, reference)
+    return np.array([err["dn_m"].mean(), err["de_m"].mean(), err["dd_m"].mean()])
+
+
+def run_log_integrity(lt: LogTight, reference, icfg: ssbank.IntegrityConfig | None = None, faults=(),
+                      offset_ned=(0.0, 0.0, 0.0)):
     """The monitor on a prepared log (module docstring): (integrity table, summary block, bank).
     ``faults`` only labels the fault response (the faults are in ``lt``'s observations, times
-    after the navigation start: they are shifted to the log's time of week here)."""
+    after the navigation start: they are shifted to the log's time of week here); ``offset_ned``
+    the reference's constant offset taken off the errors (:func:`reference_offset`)."""
     import dataclasses
 
     icfg = icfg or ssbank.IntegrityConfig()
-    bank = LogBank(lt, reference)
+    bank = LogBank(lt, reference, offset_ned)
     t0 = time.perf_counter()
     df, events = ssbank.monitor(bank, icfg)
     wall = time.perf_counter() - t0
