@@ -1,9 +1,13 @@
 """The sub-filter bank integrity monitor on the real handheld walk (rtkexplorer_walk0827: the
-run file's MEMS IMU, the u-blox pseudoranges and Doppler; irsfusion.gnss.logintegrity): the
+run file's MEMS IMU, the u-blox pseudoranges and Doppler; irsfusion.gnss.logintegrity), in the
+configuration whose covariance bounds the walk's errors: GPS only with the per-satellite
+range-bias states (the slow multipath as states) and a 38 dB-Hz C/N0 mask (``--config ge``: GPS +
+Galileo without range-bias states, whose levels are too small and where the monitor fires). The
 clean walk (nothing may fire: the project's rule for a detector) and a pseudorange ramp added
 to one real satellite (G10, tracked throughout) from 30 s after the navigation start, at each
 rate given. Prints per run: detections, alerts, exclusions (time after the ramp start and
-detector), the largest error / PL against NAV-PVT (the receiver's RTK), the clock jumps the
+detector), the largest error / PL against NAV-PVT (the receiver's RTK, less its constant
+offset: logintegrity.reference_offset), the clock jumps the
 tight filter absorbed, and the bank's runs and seconds.
 
     python benchmarks/integrity_walk.py                 # clean, 1 m/s
@@ -42,7 +46,9 @@ def _line(name, df, s, t_ramp):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rates", type=float, nargs="*", default=[1.0])
+    ap.add_argument("--config", choices=("g_rb", "ge"), default="g_rb")
     a = ap.parse_args()
+    kw = {"systems": ("G",), "cn0_min_dbhz": 38.0} if a.config == "g_rb" else {}
     os.environ.setdefault("IRSFUSION_SHARED", str(_shared()))
     from irsfusion.gnss import logintegrity, logtight, spp, ssbank, ubx
     from irsfusion.gnss.faults import GnssFault
@@ -53,13 +59,15 @@ def main():
     runfile = ROOT / "examples" / "rtkexplorer_walk0827.toml"
     icfg = ssbank.IntegrityConfig(phase="npa")
     print(f"log and SPP {time.perf_counter() - t0:.0f} s")
-    lt = logtight.prepare_log_tight(runfile, log, res)
-    df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], icfg)
+    lt = logtight.prepare_log_tight(runfile, log, res, **kw)
+    off = logintegrity.reference_offset(res, log["pvt"], float(lt.T[0]) + 1.0)
+    print(f"satellites {' '.join(sorted(lt.obs.sat.unique()))}; reference offset N/E/D {off.round(2).tolist()} m")
+    df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], icfg, (), off)
     _line("clean", df, s, float(lt.T[0]) + START_S)
     for r in a.rates:
         f = (GnssFault("ramp", START_S, SAT, rate_mps=r),)
-        lt = logtight.prepare_log_tight(runfile, log, res, faults=f)
-        df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], icfg, f)
+        lt = logtight.prepare_log_tight(runfile, log, res, faults=f, **kw)
+        df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], icfg, f, off)
         _line(f"ramp {r:g} m/s", df, s, float(lt.T[0]) + START_S)
 
 

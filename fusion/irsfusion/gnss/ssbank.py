@@ -37,10 +37,10 @@ bound over the alert onsets of an hour the budget of a test at an epoch is P_FA,
 p_fa_per_h * dt / 3600. Correlation in time buys little: dividing the hour by "independent
 samples" of 2 tau (tau the e-folding time of the normalized separation, 13-22 s on tight_mc)
 would assume one onset per 2 tau of exceedance, but the probability of an up-crossing
-P(z_t <= u < z_t+1) against the exceedance Q(u) grows with the threshold: 0.27 at 2 sigma and
-0.59 at the 5.5-sigma thresholds for an AR(1) of the measured lag-1 correlation 0.96 (0.11
-measured at 2 sigma; benchmarks/integrity_mc.py), so that division would under-count the
-onsets ~25 times at the thresholds. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
+P(z_t <= u < z_t+1) against the exceedance Q(u) grows with the threshold: 0.26 at 2 sigma and
+0.57 at the 5.5-sigma thresholds for an AR(1) of the measured lag-1 correlation 0.962 (0.09
+measured at 2 sigma; benchmarks/integrity_mc.py), against the 0.02-0.04 the division assumes,
+so it would under-count the onsets ~25 times at the thresholds. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
 the per-satellite innovation test, the rest (1 - f) horizontal and f vertical
 (p_fa_vert_fraction) to the separation test. The innovation test is the filter's chi-square
 block NIS (2 dof: pseudorange, rate; the innovations are white, one sample an epoch) against
@@ -48,7 +48,8 @@ block NIS (2 dof: pseudorange, rate; the innovations are white, one sample an ep
 blocks): a block the filter's own gate ([filter] gate_probability, 1e-4 a block by default)
 rejects below that is an outlier the filter did not use, not a detection. (Taking every gate
 rejection as a detection spent 1e-4 x K x 3600 = 2.5 false detections an hour against the 1e-5
-budget, and excluded healthy satellites; docs/integrity.md.) PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
+budget, and excluded healthy satellites; docs/integrity.md.) A block must fail the test on
+innov_persistence consecutive epochs (2 by default) to be a detection. PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
 the ADD's 9.8e-8 / 1e-7 by default); prior of each satellite fault p_sat (the ADD's P_sat
 1e-5); the probability of two or more faults among the K satellites is not monitored and
 taken off the budget (P_nm). Alert limits and times to alert: ICAO Annex 10 Vol. I
@@ -84,6 +85,7 @@ class IntegrityConfig:
     p_fa_per_h: float = 1e-5
     p_fa_vert_fraction: float = 0.5
     p_fa_innov_fraction: float = 0.5  # share of the false-alert budget of the per-satellite innovation test
+    innov_persistence: int = 2  # consecutive epochs a satellite's block must fail the innovation test
     p_sat: float = 1e-5
     phase: str = "npa"
     phases: tuple[tuple[float, str], ...] = ()  # rows [start_s, phase]: the phase from start_s on
@@ -105,8 +107,8 @@ class IntegrityConfig:
         st = [s for s, _ in self.phases]
         if any(b <= a for a, b in zip(st, st[1:])) or any(s < 0 for s in st):
             raise ValueError("phases: rows [start_s, phase] with start_s >= 0 increasing")
-        if self.max_exclusions < 0 or self.max_candidates < 1:
-            raise ValueError("max_exclusions >= 0 and max_candidates >= 1 needed")
+        if self.max_exclusions < 0 or self.max_candidates < 1 or self.innov_persistence < 1:
+            raise ValueError("max_exclusions >= 0, max_candidates >= 1 and innov_persistence >= 1 needed")
 
     def phase_at(self, t_s) -> np.ndarray:
         """The phase of flight at each time (``phase`` before the first ``phases`` row)."""
@@ -235,9 +237,8 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     norm = np.divide(d, np.sqrt(bdiag), out=np.zeros_like(d), where=bdiag > 0)
     det = bool(np.any(ratio > 1.0))
     cand = sats[int(np.argmax(ratio.max(axis=1)))] if det else ""
-    # the filter's gate rejections that pass the integrity innovation test (module docstring)
-    thr_nis = innovation_threshold(bud["pfa_innov"], len(sats))
-    rej = {s: v for s, v in (base.rejected[e] if base.rejected else {}).items() if s in sats and v > thr_nis}
+    rej = _innovation_detections(base, sats, e, innovation_threshold(bud["pfa_innov"], len(sats)),
+                                 icfg.innov_persistence)
     detector = "ss" if det else ""
     order = [sats[i] for i in np.argsort(-ratio.max(axis=1), kind="stable")]
     if not det and rej:  # the per-satellite innovation test (the filter's chi-square gate) rejected a block
@@ -250,6 +251,21 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
                                       bud["phmi_vert"], p_not_monitored(icfg.p_sat, len(sats)))
         hpl, vpl = lv.hpl_m, lv.vpl_m
     return EpochTest(sats, ratio, norm, det, cand, hpl, vpl, detector, tuple(order) if det else ())
+
+
+def _innovation_detections(base: FilterRun, sats, e: int, thr: float, persistence: int) -> dict:
+    """{satellite: NIS} of the blocks of epoch e that the filter's gate rejected with NIS > thr
+    (the integrity innovation test, module docstring) at this epoch and the persistence - 1
+    epochs before it: a fault persists, a single-epoch excursion (the heavy-tailed multipath
+    spikes of recorded logs: 1 % of the walk's blocks beyond the 1e-4 chi-square quantile) does
+    not. Persistence only removes detections, so the per-epoch budget stays an upper bound."""
+    if not base.rejected or e + 1 < persistence:
+        return {}
+    out = {}
+    for s, v in base.rejected[e].items():
+        if s in sats and all(base.rejected[e - i].get(s, 0.0) > thr for i in range(persistence)):
+            out[s] = v
+    return out
 
 
 def hypotheses(bank: FilterBank) -> list:
