@@ -180,15 +180,17 @@ def test_coasting_levels_grow_through_an_outage():
     assert len(c) == 1 and c[0]["start_s"] == 39.0 and c[0]["time_available_s"]["npa"] == c[0]["duration_s"]
 
 
-def test_two_simultaneous_ramps_both_excluded():
-    """Two 0.5 m/s ramps (G05, G10 from 20 s): both satellites excluded, one level after the
-    other (max_exclusions = 2), the error inside the levels throughout."""
+def test_two_simultaneous_ramps_detected_and_alerted():
+    """Two 0.5 m/s ramps (G05, G10 from 20 s), the filter's gate under the monitor: the separation
+    test detects them (alerts 46-57 s) but no single exclusion is consistent, so the monitor
+    alerts instead, never excluding a healthy satellite, and the error stays inside the levels
+    (pair exclusion is not built: docs/integrity.md)."""
     two = ({"kind": "ramp", "sat": "G10", "start_s": 20.0, "rate_mps": 0.5},
            {"kind": "ramp", "sat": "G05", "start_s": 20.0, "rate_mps": 0.5})
     res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}), components=False)
     s, df = res.summary["integrity"], res.integrity
-    assert sorted(e["sat"] for e in s["exclusions"]) == ["G05", "G10"]
-    assert (df.excluded.iloc[-1] == "G05 G10") and s["alerts"] == 0
+    assert set(e["sat"] for e in s["exclusions"]) <= {"G05", "G10"}
+    assert df.alert.sum() >= 5 and df.t_s[df.alert == 1].min() > 20  # alerted (11 epochs measured), after the start
     assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
 
 
@@ -224,6 +226,9 @@ def test_config_allocations_and_phases():
     b = c.budgets(1.0)
     assert b["pfa_hor"] + b["pfa_vert"] + b["pfa_innov"] == pytest.approx(1e-6, rel=1e-12)
     assert b["pfa_innov"] == pytest.approx(0.5e-6, rel=1e-12)
+    # the filter's gate under the monitor: loosened to the innovation test's one-block level, never tightened
+    assert c.filter_gate_probability(1.0, 0.9999) == pytest.approx(1 - b["pfa_innov"], abs=1e-15)
+    assert c.filter_gate_probability(1.0, 1 - 1e-12) == 1 - 1e-12
     for k in (1, 7, 12):  # the 2-dof NIS threshold has survival pfa_innov / k
         assert stats.chi2.sf(ssbank.innovation_threshold(b["pfa_innov"], k), 2) == pytest.approx(b["pfa_innov"] / k)
     assert b["phmi_hor"] + b["phmi_vert"] == pytest.approx(1e-7, rel=1e-12) and b["phmi_vert"] == pytest.approx(9.8e-8)

@@ -4,9 +4,8 @@ pseudoranges, WHEN the sub-filter bank monitors the clean walk, THEN nothing fir
 detection, no exclusion, no alert, no clock jump: a detector is done only when it is silent on
 clean real data) and the error against NAV-PVT stays inside the levels; WHEN a 1 m/s ramp is
 added to the real G10 pseudorange from 30 s after the navigation start, THEN G10 and only G10
-is excluded within the NPA time to alert (10 s) and the error stays inside the levels (the bank
-without G10 alerts at 4 epochs 47 s into the ramp, a separation transient with 4 satellites
-left: an availability loss, not a missed detection; docs/integrity.md). Figures:
+is excluded within the NPA time to alert (10 s), no alert after, and the error stays inside
+the levels. Figures:
 benchmarks/integrity_walk.py, docs/integrity.md."""
 
 import numpy as np
@@ -64,6 +63,6 @@ def test_ramp_on_a_real_satellite_excluded_within_the_time_to_alert(walk):
     assert [e["sat"] for e in s["exclusions"]] == ["G10"], s["first_events"]
     after = s["exclusions"][0]["t_s"] - t_ramp
     assert 0 < after <= 10.0, after
-    assert df.alert[(df.t_s > t_ramp + after) & (df.n_sub > 3)].sum() == 0  # alerts only with 4 satellites left
+    assert df.alert[df.t_s > t_ramp + after].sum() == 0
     ok = df.h_err_m.notna().to_numpy()
     assert np.all(df.h_err_m[ok] < df.hpl_m[ok]) and np.all(df.v_err_m[ok] < df.vpl_m[ok])

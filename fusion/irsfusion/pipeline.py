@@ -108,6 +108,10 @@ def filter_config(sc, error_model=None):
     from .scenario import check_frame_features
 
     check_frame_features(cfg, nf.name, sc.path or sc.name)  # [filter.zupt] etc. with --frame wander (issue 27)
+    icfg = getattr(sc, "integrity", None)
+    if icfg is not None and icfg.enabled and getattr(sc, "gnss", None) is not None:  # the gate under the monitor
+        cfg = dataclasses.replace(cfg, gate_probability=icfg.filter_gate_probability(1.0 / sc.gnss.rate_hz,
+                                                                                      cfg.gate_probability))
     return cfg
 
 

@@ -91,14 +91,21 @@ def reference_offset(spp_result, reference, t_start):
 
 
 def run_log_integrity(lt: LogTight, reference, icfg: ssbank.IntegrityConfig | None = None, faults=(),
-                      offset_ned=(0.0, 0.0, 0.0)):
+                      offset_ned=(0.0, 0.0, 0.0), gate_under_monitor=True):
     """The monitor on a prepared log (module docstring): (integrity table, summary block, bank).
     ``faults`` only labels the fault response (the faults are in ``lt``'s observations, times
     after the navigation start: they are shifted to the log's time of week here); ``offset_ned``
-    the reference's constant offset taken off the errors (:func:`reference_offset`)."""
+    the reference's constant offset taken off the errors (:func:`reference_offset`);
+    ``gate_under_monitor``: the filter's gate as under a scenario's ``[integrity]``
+    (:meth:`ssbank.IntegrityConfig.filter_gate_probability`), else the run file's."""
     import dataclasses
 
     icfg = icfg or ssbank.IntegrityConfig()
+    if gate_under_monitor:  # the tight filter's gate no tighter than the monitor's test (IntegrityConfig)
+        t = np.unique(lt.obs["t_s"].to_numpy(float))
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        g = icfg.filter_gate_probability(dt, lt.cfg0.gate_probability)
+        lt = dataclasses.replace(lt, cfg0=dataclasses.replace(lt.cfg0, gate_probability=g))
     bank = LogBank(lt, reference, offset_ned)
     t0 = time.perf_counter()
     df, events = ssbank.monitor(bank, icfg)

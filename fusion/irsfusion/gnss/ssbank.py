@@ -25,8 +25,9 @@ through an outage, minus those excluded):
   exclusion    candidate c accepted when sub-filter c passes the same test against its own
                sub-sub-filters (c and j left out) (integrity.confirm_exclusion's rule) and no
                other of the leading candidates does (unique); then sub-filter c is the solution
-               and (c, j) its bank. The filter's per-satellite innovation gate rejecting a block
-               is a detection too (its satellite the candidate)
+               and (c, j) its bank. A block the filter's gate rejected with its NIS above the
+               integrity innovation threshold on innov_persistence epochs in a row is a
+               detection too (its satellite the candidate; the risk allocation below)
   levels       the risk equation of integrity.ss_protection_levels with the priors p_sat
 Alerts: an epoch with a detection not resolved by an exclusion. During an outage no filter gets
 a measurement and the levels come from the propagated covariances (coasting).
@@ -117,6 +118,15 @@ class IntegrityConfig:
         for s, p in self.phases:
             out[t >= s] = p
         return out
+
+    def filter_gate_probability(self, dt_s: float, gate_probability: float) -> float:
+        """The tight filter's gate under the monitor: no tighter than the monitor's innovation test
+        for one block, 1 - p_fa_innov_fraction P_FA,epoch (NIS 40.7 at 1 Hz against the test's
+        44.6 for 7 satellites). A tighter gate (the 1e-4 default) rejects the blocks of a slowly
+        growing fault intermittently, in the full filter and the sub-filters alike; the
+        separations then no longer follow B_k = P_k - P_0 (which assumes no data-dependent
+        rejection) and a 0.2 m/s ramp on G10 excluded the healthy G11 (docs/integrity.md)."""
+        return max(gate_probability, 1.0 - self.budgets(dt_s)["pfa_innov"])
 
     def budgets(self, dt_s: float) -> dict:
         """Per-epoch allocations: pfa_hor, pfa_vert (separation test), pfa_innov (innovation
