@@ -120,15 +120,28 @@ def test_fault_free_separations_follow_their_covariance():
     assert lo < m < hi, (m, lo, hi)
 
 
+def test_gate_rejections_of_healthy_blocks_are_not_detections():
+    """Fault-free seed 2941 with the default gate (1e-4 a block): the filter's gate rejects a
+    healthy block (G11 at 23 s, NIS 20.6 > 18.4), below the integrity innovation threshold
+    (-2 ln(5e-6 / 3600 / 2 / 7) = 44.6 for 7 satellites), so the monitor neither detects nor
+    excludes anything (the old rule took every gate rejection as a detection and excluded G11)."""
+    bank, _ = _bank(_scenario(seed=2941))
+    icfg = ssbank.IntegrityConfig()
+    rej = {(float(bank.t_ep[e]), s): v for e, d in enumerate(bank.run().rejected) for s, v in d.items()}
+    assert rej and all(v < ssbank.innovation_threshold(icfg.budgets(1.0)["pfa_innov"], 7) for v in rej.values()), rej
+    df, events = ssbank.monitor(bank, icfg)
+    assert not events and df.detected.sum() == 0 and (df.excluded == "").all()
+
+
 def test_ramp_detected_and_excluded_before_the_error_exceeds_the_level(tmp_path):
-    """A 2 m/s pseudorange ramp on G10 from 30 s (the innovation gate at 1e-9 per block):
+    """A 2 m/s pseudorange ramp on G10 from 30 s (the default innovation gate, 1e-4 a block):
     detected (by the separation or the innovation test, whichever is first) and G10 excluded within 15 s, confirmed by its
     sub-filter's own bank; the solution's error never above its levels, no alert after the
     exclusion; the summary validates against compare.schema.json."""
     from irsfusion.summaries import json_ready, validate
 
     sc = _scenario(faults=({"kind": "ramp", "sat": "G10", "start_s": 30.0, "rate_mps": 2.0},),
-                   integrity={"phase": "npa"}, gate=0.999999999)
+                   integrity={"phase": "npa"})
     res = pipeline.run_compare(sc)
     s = res.summary["integrity"]
     f = s["faults"][0]
@@ -167,25 +180,43 @@ def test_coasting_levels_grow_through_an_outage():
     assert len(c) == 1 and c[0]["start_s"] == 39.0 and c[0]["time_available_s"]["npa"] == c[0]["duration_s"]
 
 
-def test_two_simultaneous_ramps_both_excluded_and_a_clock_jump_coasts():
-    """Two 0.5 m/s ramps (G05, G10 from 20 s): both satellites excluded, one level after the
-    other (max_exclusions = 2), the error inside the levels throughout. A 300-m receiver clock
-    jump moves every pseudorange alike: no single satellite's sub-filter is consistent, so nothing
-    is excluded and the monitor alerts (the tight filter's gate then rejects every block: it
-    coasts on the IRS, the alert standing)."""
+def test_two_simultaneous_ramps_detected_and_alerted():
+    """Two 0.5 m/s ramps (G05, G10 from 20 s), the filter's gate under the monitor: the separation
+    test detects them (alerts 46-57 s) but no single exclusion is consistent, so the monitor
+    alerts instead, never excluding a healthy satellite, and the error stays inside the levels
+    (pair exclusion is not built: docs/integrity.md)."""
     two = ({"kind": "ramp", "sat": "G10", "start_s": 20.0, "rate_mps": 0.5},
            {"kind": "ramp", "sat": "G05", "start_s": 20.0, "rate_mps": 0.5})
-    res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}, gate=0.999999999), components=False)
+    res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}), components=False)
     s, df = res.summary["integrity"], res.integrity
-    assert sorted(e["sat"] for e in s["exclusions"]) == ["G05", "G10"]
-    assert (df.excluded.iloc[-1] == "G05 G10") and s["alerts"] == 0
+    assert set(e["sat"] for e in s["exclusions"]) <= {"G05", "G10"}
+    assert df.alert.sum() >= 5 and df.t_s[df.alert == 1].min() > 20  # alerted (11 epochs measured), after the start
     assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
-    jump = ({"kind": "clock_jump", "start_s": 40.0, "size_m": 300.0},)
-    res = pipeline.run_compare(_scenario(faults=jump, integrity={"phase": "npa"}, gate=0.999999999), components=False)
+
+
+@pytest.mark.parametrize("size_m", [300.0, 3.0])
+def test_clock_jump_absorbed_by_the_clock_state(size_m):
+    """A receiver clock jump (every pseudorange + size_m from 40 s) is common to all satellites:
+    the tight filter's common-mode test (gnss_tight.clock_jump_reset) moves it into the clock
+    bias at the jump epoch, so no block is rejected, nothing is excluded or alerted, and the
+    clock estimate is offset from the nominal clock by the jump to within 3 sigma of its own
+    1-sigma (the simulated clock column excludes the injected jump). The position error is the
+    fault-free run's to 5 cm (the jump enters only the clock); 3 m is 10 sigma of the common
+    shift (sigma_m = 0.29 m here), not far above the smallest jump the 6.1-sigma test takes."""
+    from irsfusion.measurements.gnss_tight import gnss_frames
+
+    jump = ({"kind": "clock_jump", "start_s": 40.0, "size_m": size_m},)
+    res = pipeline.run_compare(_scenario(faults=jump, integrity={"phase": "npa"}), components=False)
     s, df = res.summary["integrity"], res.integrity
-    assert not s["exclusions"] and res.summary["gnss"]["sat_blocks_rejected"] >= 7 * 30
-    after = df[df.t_s >= 41]
-    assert np.all(np.diff(after.hpl_m) > 0) and (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
+    assert not s["exclusions"] and s["alerts"] == 0 and res.summary["gnss"]["sat_blocks_rejected"] == 0
+    assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
+    fr = gnss_frames(res.aided, res.sim)["gnss_epochs"]
+    after = fr[fr.t_s >= 40]
+    off = after.clock_bias_m - after.clock_bias_true_m - size_m
+    assert (np.abs(off) < 3 * after.sd_clock_bias_m + 1.0).all(), off.abs().max()
+    clean = pipeline.run_compare(_scenario(integrity={"phase": "npa"}), components=False).integrity
+    np.testing.assert_allclose(df.h_err_m, clean.h_err_m, atol=0.05)
+    np.testing.assert_allclose(df.v_err_m, clean.v_err_m, atol=0.05)
 
 
 def test_config_allocations_and_phases():
@@ -193,7 +224,13 @@ def test_config_allocations_and_phases():
     hour), P_nm is the binomial tail P(two or more of K faulted), phases switch at their start."""
     c = ssbank.IntegrityConfig(p_hmi=1e-7, p_fa_per_h=3.6e-3, phases=((0.0, "terminal"), (100.0, "lpv_200")))
     b = c.budgets(1.0)
-    assert b["pfa_hor"] + b["pfa_vert"] == pytest.approx(1e-6, rel=1e-12)
+    assert b["pfa_hor"] + b["pfa_vert"] + b["pfa_innov"] == pytest.approx(1e-6, rel=1e-12)
+    assert b["pfa_innov"] == pytest.approx(0.5e-6, rel=1e-12)
+    # the filter's gate under the monitor: loosened to the innovation test's one-block level, never tightened
+    assert c.filter_gate_probability(1.0, 0.9999) == pytest.approx(1 - b["pfa_innov"], abs=1e-15)
+    assert c.filter_gate_probability(1.0, 1 - 1e-12) == 1 - 1e-12
+    for k in (1, 7, 12):  # the 2-dof NIS threshold has survival pfa_innov / k
+        assert stats.chi2.sf(ssbank.innovation_threshold(b["pfa_innov"], k), 2) == pytest.approx(b["pfa_innov"] / k)
     assert b["phmi_hor"] + b["phmi_vert"] == pytest.approx(1e-7, rel=1e-12) and b["phmi_vert"] == pytest.approx(9.8e-8)
     for k in (2, 7, 12):
         assert ssbank.p_not_monitored(1e-4, k) == pytest.approx(stats.binom.sf(1, k, 1e-4), rel=1e-6)

@@ -28,16 +28,32 @@ through an outage, minus those excluded):
   exclusion    candidate c accepted when sub-filter c passes the same test against its own
                sub-sub-filters (c and j left out) (integrity.confirm_exclusion's rule) and no
                other of the leading candidates does (unique); then sub-filter c is the solution
-               and (c, j) its bank. The filter's per-satellite innovation gate rejecting a block
-               is a detection too (its satellite the candidate)
+               and (c, j) its bank. A block the filter's gate rejected with its NIS above the
+               integrity innovation threshold on innov_persistence epochs in a row is a
+               detection too (its satellite the candidate; the risk allocation below)
   levels       the risk equation of integrity.ss_protection_levels with the priors p_sat
 Alerts: an epoch with a detection not resolved by an exclusion. During an outage no filter gets
 a measurement and the levels come from the propagated covariances (coasting).
 
-Risk allocation (per epoch; every epoch is taken as a new exposure, so the per-hour false-alert
-budget is split over the epochs of an hour by the union bound, conservative for correlated
-epochs): P_FA,epoch = p_fa_per_h * dt / 3600, split (1 - f) horizontal and f vertical
-(p_fa_vert_fraction); PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
+Risk allocation. False alerts: p_fa_per_h is the probability of a false alert in an hour. A
+false alert starts at an epoch where a test statistic crosses its threshold, so by the union
+bound over the alert onsets of an hour the budget of a test at an epoch is P_FA,epoch =
+p_fa_per_h * dt / 3600. Correlation in time buys little: dividing the hour by "independent
+samples" of 2 tau (tau the e-folding time of the normalized separation, 13-22 s on tight_mc)
+would assume one onset per 2 tau of exceedance, but the probability of an up-crossing
+P(z_t <= u < z_t+1) against the exceedance Q(u) grows with the threshold: 0.26 at 2 sigma and
+0.57 at the 5.5-sigma thresholds for an AR(1) of the measured lag-1 correlation 0.962 (0.09
+measured at 2 sigma; benchmarks/integrity_mc.py), against the 0.02-0.04 the division assumes,
+so it would under-count the onsets ~25 times at the thresholds. P_FA,epoch is split: the fraction g (p_fa_innov_fraction) to
+the per-satellite innovation test, the rest (1 - f) horizontal and f vertical
+(p_fa_vert_fraction) to the separation test. The innovation test is the filter's chi-square
+block NIS (2 dof: pseudorange, rate; the innovations are white, one sample an epoch) against
+-2 ln(g P_FA,epoch / K) (the 2-dof chi-square survival exp(-x/2), the budget split over the K
+blocks): a block the filter's own gate ([filter] gate_probability, 1e-4 a block by default)
+rejects below that is an outlier the filter did not use, not a detection. (Taking every gate
+rejection as a detection spent 1e-4 x K x 3600 = 2.5 false detections an hour against the 1e-5
+budget, and excluded healthy satellites; docs/integrity.md.) A block must fail the test on
+innov_persistence consecutive epochs (2 by default) to be a detection. PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
 the ADD's 9.8e-8 / 1e-7 by default); prior of each satellite fault p_sat (the ADD's P_sat
 1e-5); the probability of two or more faults among the K satellites is not monitored and
 taken off the budget (P_nm). Alert limits and times to alert: ICAO Annex 10 Vol. I
@@ -72,6 +88,8 @@ class IntegrityConfig:
     p_hmi_vert_fraction: float = 0.98
     p_fa_per_h: float = 1e-5
     p_fa_vert_fraction: float = 0.5
+    p_fa_innov_fraction: float = 0.5  # share of the false-alert budget of the per-satellite innovation test
+    innov_persistence: int = 2  # consecutive epochs a satellite's block must fail the innovation test
     p_sat: float = 1e-5
     phase: str = "npa"
     phases: tuple[tuple[float, str], ...] = ()  # rows [start_s, phase]: the phase from start_s on
@@ -82,7 +100,7 @@ class IntegrityConfig:
         for k in ("p_hmi", "p_fa_per_h", "p_sat"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a probability in (0, 1), got {getattr(self, k)}")
-        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction"):
+        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction", "p_fa_innov_fraction"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a fraction in (0, 1), got {getattr(self, k)}")
         for i, name in enumerate([self.phase] + [p for _, p in self.phases]):
@@ -93,8 +111,8 @@ class IntegrityConfig:
         st = [s for s, _ in self.phases]
         if any(b <= a for a, b in zip(st, st[1:])) or any(s < 0 for s in st):
             raise ValueError("phases: rows [start_s, phase] with start_s >= 0 increasing")
-        if self.max_exclusions < 0 or self.max_candidates < 1:
-            raise ValueError("max_exclusions >= 0 and max_candidates >= 1 needed")
+        if self.max_exclusions < 0 or self.max_candidates < 1 or self.innov_persistence < 1:
+            raise ValueError("max_exclusions >= 0, max_candidates >= 1 and innov_persistence >= 1 needed")
 
     def phase_at(self, t_s) -> np.ndarray:
         """The phase of flight at each time (``phase`` before the first ``phases`` row)."""
@@ -104,11 +122,30 @@ class IntegrityConfig:
             out[t >= s] = p
         return out
 
+    def filter_gate_probability(self, dt_s: float, gate_probability: float) -> float:
+        """The tight filter's gate under the monitor: no tighter than the monitor's innovation test
+        for one block, 1 - p_fa_innov_fraction P_FA,epoch (NIS 40.7 at 1 Hz against the test's
+        44.6 for 7 satellites). A tighter gate (the 1e-4 default) rejects the blocks of a slowly
+        growing fault intermittently, in the full filter and the sub-filters alike; the
+        separations then no longer follow B_k = P_k - P_0 (which assumes no data-dependent
+        rejection) and a 0.2 m/s ramp on G10 excluded the healthy G11 (docs/integrity.md)."""
+        return max(gate_probability, 1.0 - self.budgets(dt_s)["pfa_innov"])
+
     def budgets(self, dt_s: float) -> dict:
-        """Per-epoch allocations: pfa_hor, pfa_vert, phmi_hor, phmi_vert (module docstring)."""
+        """Per-epoch allocations: pfa_hor, pfa_vert (separation test), pfa_innov (innovation
+        test), phmi_hor, phmi_vert (module docstring: the union bound over the alert onsets)."""
         pfa = self.p_fa_per_h * dt_s / 3600.0
-        return {"pfa_hor": pfa * (1 - self.p_fa_vert_fraction), "pfa_vert": pfa * self.p_fa_vert_fraction,
+        ss = pfa * (1 - self.p_fa_innov_fraction)
+        return {"pfa_hor": ss * (1 - self.p_fa_vert_fraction), "pfa_vert": ss * self.p_fa_vert_fraction,
+                "pfa_innov": pfa * self.p_fa_innov_fraction,
                 "phmi_hor": self.p_hmi * (1 - self.p_hmi_vert_fraction), "phmi_vert": self.p_hmi * self.p_hmi_vert_fraction}
+
+
+def innovation_threshold(pfa_innov: float, k: int) -> float:
+    """NIS threshold of the integrity innovation test of k 2-row blocks (pseudorange, rate):
+    P(chi2_2 > x) = exp(-x / 2) = pfa_innov / k (the 2-dof chi-square survival function; the
+    budget split over the blocks by the union bound)."""
+    return -2.0 * math.log(pfa_innov / max(k, 1))
 
 
 def p_not_monitored(p_sat: float, k: int) -> float:
@@ -228,7 +265,8 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     norm = np.divide(d, np.sqrt(bdiag), out=np.zeros_like(d), where=bdiag > 0)
     det = bool(np.any(ratio > 1.0))
     cand = sats[int(np.argmax(ratio.max(axis=1)))] if det else ""
-    rej = {s: v for s, v in (base.rejected[e] if base.rejected else {}).items() if s in sats}
+    rej = _innovation_detections(base, sats, e, innovation_threshold(bud["pfa_innov"], len(sats)),
+                                 icfg.innov_persistence)
     detector = "ss" if det else ""
     order = [sats[i] for i in np.argsort(-ratio.max(axis=1), kind="stable")]
     if not det and rej:  # the per-satellite innovation test (the filter's chi-square gate) rejected a block
@@ -241,6 +279,21 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
                                       bud["phmi_vert"], p_not_monitored(icfg.p_sat, len(sats)))
         hpl, vpl = lv.hpl_m, lv.vpl_m
     return EpochTest(sats, ratio, norm, det, cand, hpl, vpl, detector, tuple(order) if det else ())
+
+
+def _innovation_detections(base: FilterRun, sats, e: int, thr: float, persistence: int) -> dict:
+    """{satellite: NIS} of the blocks of epoch e that the filter's gate rejected with NIS > thr
+    (the integrity innovation test, module docstring) at this epoch and the persistence - 1
+    epochs before it: a fault persists, a single-epoch excursion (the heavy-tailed multipath
+    spikes of recorded logs: 1 % of the walk's blocks beyond the 1e-4 chi-square quantile) does
+    not. Persistence only removes detections, so the per-epoch budget stays an upper bound."""
+    if not base.rejected or e + 1 < persistence:
+        return {}
+    out = {}
+    for s, v in base.rejected[e].items():
+        if s in sats and all(base.rejected[e - i].get(s, 0.0) > thr for i in range(persistence)):
+            out[s] = v
+    return out
 
 
 def hypotheses(bank: FilterBank) -> list:
