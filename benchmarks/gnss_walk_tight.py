@@ -16,27 +16,21 @@ import sys
 import time
 from pathlib import Path
 
+from benchrow import shared_dir
+
 ROOT = Path(__file__).resolve().parents[1]
 FOUR = ("G10", "G23", "G27", "G32")  # four GPS satellites: an exactly determined snapshot fix
 WEAK = ("G08", "G18", "G24")  # the CNAV-only satellites: C/N0 35-38 dB-Hz, low
 
 
-def _shared():
-    if os.environ.get("IRSFUSION_SHARED"):
-        return Path(os.environ["IRSFUSION_SHARED"])
-    for d in ROOT.parents:
-        if (d / "shared").is_dir():
-            return d / "shared"
-    return ROOT.parent / "shared"
-
 
 def main():
-    os.environ.setdefault("IRSFUSION_SHARED", str(_shared()))
+    os.environ.setdefault("IRSFUSION_SHARED", str(shared_dir()))
     from irsfusion.gnss import logtight, spp, ubx
     from irsfusion.gnss.evaluate import error_summary, reference_errors
 
     t0 = time.perf_counter()
-    log = ubx.read_ubx(_shared() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")
+    log = ubx.read_ubx(shared_dir() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")
     res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
     runfile = ROOT / "examples" / "rtkexplorer_walk0827.toml"
     ge = logtight.run_log_tight(runfile, log, res)

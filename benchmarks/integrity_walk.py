@@ -19,17 +19,11 @@ import os
 import time
 from pathlib import Path
 
+from benchrow import shared_dir
+
 ROOT = Path(__file__).resolve().parents[1]
 SAT, START_S = "G10", 30.0
 
-
-def _shared():
-    if os.environ.get("IRSFUSION_SHARED"):
-        return Path(os.environ["IRSFUSION_SHARED"])
-    for d in ROOT.parents:
-        if (d / "shared").is_dir():
-            return d / "shared"
-    return ROOT.parent / "shared"
 
 
 def _line(name, df, s, t_ramp):
@@ -49,12 +43,12 @@ def main():
     ap.add_argument("--config", choices=("g_rb", "ge"), default="g_rb")
     a = ap.parse_args()
     kw = {"systems": ("G",), "cn0_min_dbhz": 38.0} if a.config == "g_rb" else {}
-    os.environ.setdefault("IRSFUSION_SHARED", str(_shared()))
+    os.environ.setdefault("IRSFUSION_SHARED", str(shared_dir()))
     from irsfusion.gnss import logintegrity, logtight, spp, ssbank, ubx
     from irsfusion.gnss.faults import GnssFault
 
     t0 = time.perf_counter()
-    log = ubx.read_ubx(_shared() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")
+    log = ubx.read_ubx(shared_dir() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")
     res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
     runfile = ROOT / "examples" / "rtkexplorer_walk0827.toml"
     icfg = ssbank.IntegrityConfig(phase="npa")

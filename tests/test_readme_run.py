@@ -224,14 +224,15 @@ def test_speed_commands_run(tmp_path, section, line):
 # rows whose figures are read back generically: each number of the figure column is a rounding of
 # a number the command prints (the rows above have their own parser)
 GENERIC = ("tight GNSS, `partial_sky`", "tight GNSS, full sky", "`tight_mc`, 20-run", "real walk, u-blox raw log",
-           "`sat_ramp`, 1 m/s ramp", "snapshot chi-square RAIM", "polar, `transpolar_short`", "magnetometer, `mag_taxi`")
+           "`sat_ramp`, 1 m/s ramp", "snapshot chi-square RAIM", "polar, `transpolar_short`", "magnetometer, `mag_taxi`",
+           "integrity on the real walk", "polar tight GNSS, `transpolar_tight`")
 _OUT = {}
 
 
 @pytest.mark.parametrize("what", GENERIC)
 def test_generic_figures(tmp_path, what):
     cmd = command_of(what)
-    needs = {"real walk": NEEDS_WALK}
+    needs = {"real walk": NEEDS_WALK, "integrity on the real walk": NEEDS_WALK}
     for k, mark in needs.items():
         if what.startswith(k) and mark.args[0]:
             pytest.skip(mark.kwargs["reason"])
@@ -254,7 +255,10 @@ RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irs
             "irsfusion run examples/rtkexplorer_walk0827.toml", "python benchmarks/bench.py --only",
             "python benchmarks/tight_coupling.py", "irsfusion montecarlo scenarios/tight_mc.toml",
             "python benchmarks/gnss_walk_tight.py", "irsfusion compare scenarios/sat_ramp.toml",
-            "python benchmarks/raim_check.py", "irsfusion compare transpolar_short", "irsfusion compare mag_taxi")
+            "python benchmarks/raim_check.py", "irsfusion compare transpolar_short", "irsfusion compare mag_taxi",
+            "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight")
+# README commands no test runs, each with why (the README row says how long it takes)
+NOT_RUN = {"python benchmarks/integrity_mc.py": "the 420-run integrity Monte Carlo: 12 min on 2 idle cores, by hand"}
 
 
 def _readme_commands():
@@ -272,7 +276,7 @@ def test_every_readme_command_is_covered():
     table's syntax forms by tests/test_readme.py's parser check)."""
     missing = []
     for c in _readme_commands():
-        if c.startswith(RUN_HERE) or re.search(r"[A-Z]{3,}|\[", c):  # run here, or a syntax form (FILE, [OPT])
+        if c.startswith(RUN_HERE + tuple(NOT_RUN)) or re.search(r"[A-Z]{3,}|\[", c):  # run here, by hand, or a syntax form
             continue
         head = re.sub(r"^(\.venv/bin/|/tmp/irs/bin/)", "", c)
         words = head.split()
