@@ -63,3 +63,29 @@ def test_warmup_runs_the_jobs_it_is_given_and_refuses_unknown_ones(capsys):
     assert "warmup: simulate, free in" in out and "kernels cached in" in out
     assert cli.main(["warmup", "--jobs", "simulate,nope"]) == 2
     assert "--jobs: unknown job 'nope'" in capsys.readouterr().err
+
+
+def test_heartbeat_ends_when_its_stream_is_closed():
+    """A heartbeat outliving its command (a test's captured stream, a notebook cell's) ends at its
+    first line to the closed stream instead of raising in its thread at every later compile (seen in
+    CI: 'I/O operation on closed file' from a fault-matrix row's heartbeat)."""
+    import io
+    import threading
+
+    import numpy as np
+
+    stream = io.StringIO()
+    stream.close()
+    raised, hook = [], threading.excepthook
+    threading.excepthook = lambda args: raised.append(args.exc_value)
+    try:
+        hb = progress.CompileHeartbeat(lambda s: print(s, file=stream), interval_s=0.01, idle_s=30.0)
+        hb.start(force=True)
+        k = _fresh_kernel()
+        assert k(np.arange(3.0)) == sum(v * v - 0.5 * v for v in range(3))
+        hb._thread.join(timeout=5.0)
+    finally:
+        threading.excepthook = hook
+    assert not raised, raised  # the thread ended quietly, not by the closed stream's ValueError
+    assert not hb._thread.is_alive()  # and long before its 30-s idle limit
+    assert hb._listener not in ev._registered["numba:compile"]

@@ -70,8 +70,11 @@ class CompileHeartbeat:
             while not self._stop.wait(self.interval_s):
                 now = time.perf_counter()
                 if self.depth > 0:
-                    self.emit(f"compiling numba kernels: {self.group} ({self.done} compiled, "
-                              f"{now - self.t_first:.0f} s)")
+                    try:
+                        self.emit(f"compiling numba kernels: {self.group} ({self.done} compiled, "
+                                  f"{now - self.t_first:.0f} s)")
+                    except (ValueError, OSError):  # its stream was closed (the command that started it
+                        break  # ended; a later compile in the process is another's): no more lines
                 elif now - self.t_last > self.idle_s:
                     break
         finally:
