@@ -260,3 +260,31 @@ def test_bank_in_the_wander_frame_excludes_as_in_ned():
     assert (da.excluded.to_numpy() == db.excluded.to_numpy()).all()
     np.testing.assert_allclose(db.hpl_m, da.hpl_m, rtol=1e-2)
     np.testing.assert_allclose(db.vpl_m, da.vpl_m, rtol=1e-6)
+
+
+def test_monitor_loosens_only_the_satellite_gate():
+    """Under [integrity] the tight satellite blocks are gated at the monitor's one-block level
+    ([filter] gnss_gate_probability), while the baro (and any GPS fix) keeps [filter]
+    gate_probability: the baro's 1-dof threshold is the chi-square quantile of 0.9999."""
+    from irsfusion import kalman
+    from irsfusion.measurements import stacked
+
+    sc = _scenario(integrity={"phase": "npa"})
+    cfg = pipeline.filter_config(sc, None)
+    pfa = sc.integrity.budgets(1.0 / sc.gnss.rate_hz)["pfa_innov"]
+    assert cfg.gate_probability == 0.9999
+    assert cfg.gnss_gate_probability == pytest.approx(1 - pfa, abs=1e-15)
+    assert pipeline.filter_config(_scenario(), None).gnss_gate_probability is None  # no monitor: one gate
+    g = stacked.Gate(cfg.gate_probability, {"gnss": cfg.gnss_gate_probability})
+    assert g(1) == pytest.approx(stats.chi2.ppf(0.9999, 1), rel=1e-9)
+    assert g(2, "gnss") == pytest.approx(stats.chi2.ppf(1 - pfa, 2), rel=1e-6)
+    assert g(2, "gnss") > g(2) == pytest.approx(stats.chi2.ppf(0.9999, 2), rel=1e-9)
+    assert g(2, "gnss") == kalman.gate_threshold(2, cfg.gnss_gate_probability)
+    # the satellite models carry the key, so stacked_epoch gates them at the GNSS probability
+    from irsfusion.measurements.gnss_tight import _SatModel
+
+    assert _SatModel.gate_key == "gnss"
+    import dataclasses
+
+    with pytest.raises(ValueError, match="gnss_gate_probability"):
+        dataclasses.replace(cfg, gnss_gate_probability=1.5).validate()

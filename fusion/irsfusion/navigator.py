@@ -525,7 +525,7 @@ class _ChunkLoop:
         self.k_flt = filtercore.KernelModel(setup.model, self.li, setup.tau, setup.qc)
         self.k_grid = filtercore.CovGrid(self.cov_steps, self.row0, final)
         self.k_buf = filtercore.Buffers(self.work, self.acc, self.nav_out, self.sd_out, self.est_out)
-        self.gate = stacked.Gate(setup.gate_probability)
+        self.gate = stacked.Gate(setup.gate_probability, {"gnss": getattr(setup.cfg, "gnss_gate_probability", None)})
         self.T = np.empty((n, n))
         self.needs_T = setup.error_model.needs_T and fp.needs_T  # the wander rows are psi-form already
         self.innov, self.nees_idx, self.upd = [], [], []

@@ -109,9 +109,9 @@ def filter_config(sc, error_model=None):
 
     check_frame_features(cfg, nf.name, sc.path or sc.name)  # [filter.zupt] etc. with --frame wander (issue 27)
     icfg = getattr(sc, "integrity", None)
-    if icfg is not None and icfg.enabled and getattr(sc, "gnss", None) is not None:  # the gate under the monitor
-        cfg = dataclasses.replace(cfg, gate_probability=icfg.filter_gate_probability(1.0 / sc.gnss.rate_hz,
-                                                                                      cfg.gate_probability))
+    if icfg is not None and icfg.enabled and getattr(sc, "gnss", None) is not None:  # the GNSS gate under the monitor
+        g = cfg.gate_probability if cfg.gnss_gate_probability is None else cfg.gnss_gate_probability
+        cfg = dataclasses.replace(cfg, gnss_gate_probability=icfg.filter_gate_probability(1.0 / sc.gnss.rate_hz, g))
     return cfg
 
 

@@ -74,6 +74,10 @@ class FilterConfig:
     gps_error_states: bool = True  # estimate the receiver's Gauss-Markov error (when its spec has one)
     cov_interval_s: float = 0.1  # covariance propagation interval (mechanization runs at IMU rate)
     gate_probability: float = 0.9999  # chi-square innovation gate
+    # the tight GNSS satellite blocks' gate (measurements/gnss_tight); None: gate_probability. An [integrity]
+    # monitor sets it no tighter than its innovation test (ssbank.IntegrityConfig.filter_gate_probability), so
+    # the other sensors (baro, GPS fixes) keep their own gate
+    gnss_gate_probability: float | None = None
     init_pos_sd_m: float = 3.0
     init_vel_sd_mps: float = 0.1
     init_att_sd_deg: tuple[float, float, float] = (0.05, 0.05, 0.2)
@@ -113,6 +117,8 @@ class FilterConfig:
             raise ValueError(f"cov_interval_s must be in (0, 1], got {self.cov_interval_s}")
         if not 0.5 < self.gate_probability < 1.0:
             raise ValueError(f"gate_probability must be in (0.5, 1), got {self.gate_probability}")
+        if self.gnss_gate_probability is not None and not 0.5 < self.gnss_gate_probability < 1.0:
+            raise ValueError(f"gnss_gate_probability must be in (0.5, 1), got {self.gnss_gate_probability}")
         if not (np.isfinite(self.gps_lever_arm_sd_m) and self.gps_lever_arm_sd_m > 0):
             raise ValueError(f"gps_lever_arm_sd_m must be a finite number > 0 (m, 1 sigma per axis), "
                              f"got {self.gps_lever_arm_sd_m!r}")

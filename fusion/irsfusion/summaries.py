@@ -153,6 +153,8 @@ def filter_block(cfg, setup) -> dict:
     out = {"n_states": lay.n, "cov_interval_s": cfg.cov_interval_s, "gate_probability": cfg.gate_probability,
            "scale_factor_states": cfg.scale_factor_states, "gps_error_states": lay.GPS is not None,
            "gps_velocity": cfg.gps_velocity}
+    if getattr(cfg, "gnss_gate_probability", None) is not None:  # only when set ([integrity] sets it)
+        out["gnss_gate_probability"] = cfg.gnss_gate_probability
     if lay.misalignment:  # only when on: a summary without these states is as before they existed
         out["misalignment_states"] = True
     if lay.BGM is not None or lay.BAM is not None:  # likewise the bias Gauss-Markov states ([filter] bias_gm_states)

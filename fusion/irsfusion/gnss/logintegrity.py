@@ -104,8 +104,10 @@ def run_log_integrity(lt: LogTight, reference, icfg: ssbank.IntegrityConfig | No
     if gate_under_monitor:  # the tight filter's gate no tighter than the monitor's test (IntegrityConfig)
         t = np.unique(lt.obs["t_s"].to_numpy(float))
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-        g = icfg.filter_gate_probability(dt, lt.cfg0.gate_probability)
-        lt = dataclasses.replace(lt, cfg0=dataclasses.replace(lt.cfg0, gate_probability=g))
+        c0 = lt.cfg0
+        g = icfg.filter_gate_probability(dt, c0.gate_probability if c0.gnss_gate_probability is None
+                                         else c0.gnss_gate_probability)
+        lt = dataclasses.replace(lt, cfg0=dataclasses.replace(c0, gnss_gate_probability=g))
     bank = LogBank(lt, reference, offset_ned)
     t0 = time.perf_counter()
     df, events = ssbank.monitor(bank, icfg)

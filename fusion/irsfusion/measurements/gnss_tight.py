@@ -342,6 +342,7 @@ class _SatModel(Measurement):
     dim = 2
     nees_epoch = True
     blocks = (CLK,)
+    gate_key = "gnss"  # gated at [filter] gnss_gate_probability when set (stacked.Gate)
 
     def __init__(self, sat, cache, rows, obs_rows, back):
         self.sat, self.name = sat, f"gnss_{sat}"

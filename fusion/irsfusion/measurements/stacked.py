@@ -163,18 +163,22 @@ def apply_psi_map(H, m, T, out):
 
 
 class Gate:
-    """The chi-square thresholds of one filter, by dimension (computed once)."""
+    """The chi-square thresholds of one filter, by dimension (computed once); ``by_key``: the
+    probability of the models whose ``gate_key`` names it (``{"gnss": ...}``: [filter]
+    gnss_gate_probability), the others take ``probability``."""
 
-    def __init__(self, probability):
+    def __init__(self, probability, by_key=None):
         self.probability = float(probability)
+        self.by_key = {k: float(v) for k, v in (by_key or {}).items() if v is not None}
         self._thr = {}
 
-    def __call__(self, dim):
-        t = self._thr.get(dim)
+    def __call__(self, dim, key=None):
+        p = self.by_key.get(key, self.probability)
+        t = self._thr.get((dim, p))
         if t is None:
             from .. import kalman
 
-            t = self._thr[dim] = kalman.gate_threshold(dim, self.probability)
+            t = self._thr[(dim, p)] = kalman.gate_threshold(dim, p)
         return t
 
 
@@ -219,7 +223,7 @@ def stacked_epoch(group, ep, P, to_model, gate):
     for s, d, r in zip(starts, dims, rs):
         R[s:s + d, s:s + d] = r
     after = np.array([names.get(m.after, -1) if m.after is not None else -1 for m in mods], np.int64)
-    thr = np.array([gate(m.dim) for m in mods])
+    thr = np.array([gate(m.dim, getattr(m, "gate_key", None)) for m in mods])
     nb = len(mods)
     status = np.zeros(nb, np.int64)
     nis = np.zeros(nb)
