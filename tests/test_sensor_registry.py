@@ -29,7 +29,8 @@ def test_every_line_resolves_to_its_declaration_in_the_filters_order():
     assert list(got)[:3] == ["zupt", "nhc", "odometer"]  # the filter's order before the registry (IMU_DERIVED, then odometer)
     for name, s in got.items():
         assert s.name == name and s.kind in ("table", "imu")
-        assert s.key.startswith("filter.") and s.key.endswith(".enabled")
+        # the key switching it on: [filter.<name>] enabled, or tight GNSS's [gnss] coupling = "tight"
+        assert (s.key.startswith("filter.") and s.key.endswith(".enabled")) or (name, s.key) == ("gnss", "gnss.coupling")
         assert "ned" in s.frames
     assert set(registry.table_sensors()) >= {"odometer"}
 

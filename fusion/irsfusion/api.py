@@ -543,9 +543,9 @@ _LOGS = ("imu", "gps", "baro", "truth")
 def _named_args(named: dict):
     """((imu_spec, gps_spec, baro_spec), {registry log name: log}) of run_logs' keywords; another
     keyword is a TypeError naming it and the known ones."""
-    from .measurements.registry import table_sensors
+    from .measurements.registry import log_sensors
 
-    logs = [n for n in table_sensors() if n != "odometer"] + ["odometer"]
+    logs = [n for n in log_sensors() if n != "odometer"] + ["odometer"]
     known = ("imu_spec", "gps_spec", "baro_spec", *logs)
     bad = sorted(set(named) - set(known))
     if bad:

@@ -132,6 +132,7 @@ SENSORS = (
     SensorEntry("nhc", "irsfusion.measurements.nhc"),
     SensorEntry("odometer", "irsfusion.measurements.odometer"),
     SensorEntry("mag", "irsfusion.measurements.magnetometer", (MeasurementInfo("mag", "Magnetometer heading", "magnetometer heading", 1, "rad", ("heading",), "mag", True),)),
+    SensorEntry("gnss", "irsfusion.measurements.gnss_tight"),  # tight GNSS: pseudorange + Doppler, clock states
 )
 MEASUREMENTS = {m.name: m for m in _BUILTIN + tuple(i for e in SENSORS for i in e.infos)}
 # the measurements whose innovations.csv columns are written only when they are present (the

@@ -50,6 +50,7 @@ error angle in degrees -- psi or phi, in the definitions of the chosen model), o
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 import pandas as pd
@@ -103,6 +104,7 @@ def _transitions(truth, rows, model, setup):
         w_b = np.ascontiguousarray(s_th[j] / T)
         errors.fill_F(F, model, truth.lat[r], truth.alt[r], truth.vel_n[r, 0], truth.vel_n[r, 1], truth.vel_n[r, 2],
                       f_n, c, w_b, li, tau)
+        errors.fill_aux(F, li, setup.kernel_aux_F)  # the registry's generic blocks (as filtercore._cov_step)
         errors.fill_GQGt(GQ, c, setup.qc, li)
         # the filter's step (filtercore.propagate): the frame's rotation over the step exact
         r0 = starts[j]
@@ -188,22 +190,25 @@ def _transitions_wander(wt, truth, rows, setup):
         cb = np.asarray(quat_to_mat(q))
         wander_errors.fill_F(F, c, w[9], w[10], w[11], w[12], f_w, cb, np.ascontiguousarray(s_th[j] / T), lay.ints,
                              setup.tau)
+        errors.fill_aux(F, lay.ints, setup.kernel_aux_F)  # the registry's generic blocks (as filtercore._cov_step)
         errors.fill_GQGt(GQ, cb, setup.qc, lay.ints)
         errors.discretize_transported(Phi[j], Qd[j], F, GQ, T, *wander.transport_rate(c, w[9], w[10], w[11]), c,
                                       np.ascontiguousarray(wt[starts[j], :9]), lay.ints)
     return Phi, Qd
 
 
-def _measurement_models(sc, cfg, setup, tr, gps, baro):
+def _measurement_models(sc, cfg, setup, tr, gps, baro, tables):
     """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the GPS
     position (and velocity) models at the epochs the simulation delivers (outages removed), the
     baro model's rows, the sensor registry's models (:func:`irsfusion.measurements.registry.covariance_models`)."""
     from .measurements.baro import Baro
     from .measurements.gps import GpsPosition, GpsVelocity
-    from .measurements.registry import covariance_models, simulate_tables
+    from .measurements.registry import covariance_models, replaced
     from .sensors import gps as gps_mod
 
     lay = setup.layout
+    if replaced(setup, {"gps": True, **tables}).get("gps") is None:  # a registry sensor replaces the fixes (tight GNSS)
+        gps = None
     # measurement epochs, as the simulation delivers them (GPS outages removed); the models see
     # the truth as the fix, so z is the lever-arm term only and unused: only H and R matter
     lever = np.asarray(sc.gps.lever_arm_m, float)
@@ -229,8 +234,43 @@ def _measurement_models(sc, cfg, setup, tr, gps, baro):
     baro_m = Baro(lay, setup.baro_sigma, b_rows, np.zeros(len(b_rows)))
     # the sensor registry's models (measurements.registry): the epochs of the scenario's simulated
     # tables (their times only: H and R are evaluated at the truth)
-    models += covariance_models(setup, tr, simulate_tables(sc, tr, sc.seed))
+    models += covariance_models(setup, tr, tables)
     return models, b_rows, baro_m
+
+
+def _registry_tables(sc, tr) -> dict:
+    """The filter's mapping of the registry's tables for the scenario (registry.sim_tables of its
+    simulation on the truth ``tr``: the same readings, epochs and satellites as the filter's run;
+    only their times and geometry matter here; the GPS and baro fixes' models are built from the
+    specs). Without ``[gnss]`` (tight GNSS's table is made from its raw observations, ``from_sim``)
+    only the registry's own simulated tables (registry.simulate_tables: no IMU simulated)."""
+    from .measurements import registry
+
+    if getattr(sc, "gnss", None) is None or not sc.gnss.enabled:
+        return registry.simulate_tables(sc, tr, sc.seed)
+    from .simulate import simulate
+
+    sim = simulate(sc, truth=tr)
+    tables = registry.sim_tables(sim)
+    for name in ("gps", "baro"):  # the fixes' models are built from the specs below
+        tables.pop(name, None)
+    for t in tables.values():
+        if hasattr(t, "jump_test"):  # tight GNSS: no clock-jump test (z is not formed on the truth)
+            t.jump_test = False
+    return tables
+
+
+def _sensor_states(setup, tables, tr, wt):
+    """The setup with the registry sensors' own states (registry.compose_states) and their start
+    (registry.start_states at the true initial state: tight GNSS's range-bias P0 by elevation)."""
+    from .measurements import registry
+    from .navigator import aided_start
+
+    setup = registry.compose_states(setup, tables)
+    nav0 = tr.nav_state(0) if wt is None else wt[0]
+    dt = np.full(tr.dv.shape[0], tr.dt)
+    st = aided_start(tr.t, tr.dtheta, tr.dv, dt, nav0, setup)
+    return registry.start_states(st, setup, tables, tr.t[0])[1]
 
 
 def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.DataFrame:
@@ -246,24 +286,29 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
     from . import errors, filtercore
     from .measurements.base import Epoch, epoch_groups
     from .measurements.stacked import stacked_epoch
+    from .measurements.registry import replaced
     from .navigator import filter_setup
     from .state import ALT, LAT, N_NAV, N_NAV_ERR, VD, VE, VN
 
     cfg = filter_config(sc, error_model)
     imu, gps, baro, f_imu, f_gps, f_baro = filter_specs(sc, cfg)
     frame = nav_frame(sc)
-    setup = filter_setup(cfg, f_imu or imu, f_gps or gps, f_baro or baro, frame=frame)
     tr = scenario_truth(sc)
+    wt = _wander_rows(tr) if frame != "ned" else None  # wander: psi propagated, phi by its exact map at the output
+    tables = _registry_tables(sc, tr)
+    # a registry sensor replacing the fixes (tight GNSS): no GPS spec, as the filter (pipeline.aided_from_sim)
+    no_fixes = replaced(types.SimpleNamespace(cfg=cfg), {"gps": True, **tables}).get("gps") is None
+    setup = filter_setup(cfg, f_imu or imu, None if no_fixes else (f_gps or gps), f_baro or baro, frame=frame)
+    setup = _sensor_states(setup, tables, tr, wt)
     lay = setup.layout
     li = lay.ints
     n = lay.n
     nsamp = tr.dv.shape[0]
     cov_steps = max(1, int(round(setup.cov_interval_s / tr.dt)))
     grid = _grid_rows(nsamp, cov_steps)
-    wt = _wander_rows(tr) if frame != "ned" else None  # wander: psi propagated, phi by its exact map at the output
     Phi, Qd = _transitions(tr, grid, setup.model, setup) if wt is None else _transitions_wander(wt, tr, grid, setup)
 
-    models, b_rows, baro_m = _measurement_models(sc, cfg, setup, tr, gps, baro)
+    models, b_rows, baro_m = _measurement_models(sc, cfg, setup, tr, gps, baro, tables)
     groups = epoch_groups(models)
     g_rows = np.array([r for r, _ in groups], np.int64)
     out = output_rows(nsamp + 1, tr.dt, decimate_s)

@@ -350,6 +350,9 @@ def fill_G(G, mat_nb, lay):
     if lay.RB >= 0:  # per-satellite pseudorange biases, random walks (state.RB)
         for i in range(32):
             G[lay.RB + i, lay.W_RB + i] = 1.0
+    if lay.AUX >= 0:  # the registry's generic blocks (state.aux_block): one noise input per component
+        for i in range(lay.n - lay.AUX):
+            G[lay.AUX + i, lay.W_AUX + i] = 1.0
 
 
 @njit(cache=True)
@@ -385,6 +388,25 @@ def fill_GQGt(Q, mat_nb, qc, lay):
     if lay.RB >= 0:
         for i in range(32):
             Q[lay.RB + i, lay.RB + i] = qc[lay.W_RB + i]
+    if lay.AUX >= 0:  # the registry's generic blocks (state.aux_block), G = I on them
+        for i in range(lay.n - lay.AUX):
+            Q[lay.AUX + i, lay.AUX + i] = qc[lay.W_AUX + i]
+
+
+@register_jitable
+def fill_aux(F, lay, aux_F):
+    """The registry's generic state blocks' continuous dynamics into F: F[AUX:, AUX:] = aux_F,
+    the block-diagonal linear time-invariant part the sensors declare (registry.SensorState.F:
+    clock bias' = drift, random walks, random constants, first-order Gauss-Markov -1/tau). The
+    blocks are self-contained (no row couples them to the navigation error), so the Van Loan step
+    of the whole F gives their exact Phi = expm(F_aux dt) and Qd (Van Loan 1978, IEEE T-AC 23(3);
+    Groves 2013 Sec. 3.2.3). No-op without them (lay.AUX = -1)."""
+    a = lay.AUX
+    if a >= 0:
+        m = aux_F.shape[0]
+        for i in range(m):
+            for j in range(m):
+                F[a + i, a + j] = aux_F[i, j]
 
 
 @njit(cache=True)

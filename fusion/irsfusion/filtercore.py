@@ -135,6 +135,25 @@ def decay_bias_gm(est, lay, tau, dt):
                 est[b + i] *= e
 
 
+@register_jitable
+def _aux_estimate(est, lay, Phi, tmp):
+    """The estimate of the registry's generic blocks (state.aux_block) over one covariance
+    interval: its expectation follows the blocks' own dynamics, est_aux <- Phi_aux est_aux with
+    Phi_aux = expm(F_aux dt) the aux-aux block of the interval's Phi (exact: the blocks are
+    self-contained; Groves 2013 Sec. 3.2.3), so that the closed-loop error keeps the filter's
+    dynamics (a clock bias moves with its drift, a Gauss-Markov bias decays; random walks and
+    constants are unchanged). tmp: scratch of n floats or more."""
+    a = lay.AUX
+    m = lay.n - a
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += Phi[a + i, a + j] * est[a + j]
+        tmp[0, i] = s
+    for i in range(m):
+        est[a + i] = tmp[0, i]
+
+
 @njit(cache=True)
 def scalar_update(x, P, idx, val, z, r, threshold, a):
     """Scalar measurement update with a sparse H row (H[idx] = val): innovation, NIS gate and
@@ -213,12 +232,14 @@ class Increments(NamedTuple):
 
 class KernelModel(NamedTuple):
     """The error model of the loop: model code (errors.PSI / PHI), the layout (state.LayoutIndex),
-    the time constants (state.Taus) and the white-noise intensities qc (n_noise,)."""
+    the time constants (state.Taus), the white-noise intensities qc (n_noise,) and the generic
+    blocks' continuous dynamics aux_F (:func:`kernel_model`)."""
 
     model: int
     lay: LayoutIndex
     tau: Taus
     qc: np.ndarray
+    aux_F: np.ndarray  # (k, k) F of the generic AUX blocks (errors.fill_aux; (0, 0) without them)
 
 
 class CovGrid(NamedTuple):
@@ -483,6 +504,7 @@ def _cov_step(fr, P, p, h, v, q, sth, sdv, acc_t, acc, flt, work, rec, run_row):
         w_b[i] = sth[i] / acc_t
     c = quat_to_mat(q)
     wx, wy, wz = frame_error_model(fr, F, flt.model, p, h, v, f_l, c, w_b, lay, flt.tau)
+    errors.fill_aux(F, lay, flt.aux_F)  # the registry's generic blocks (state.aux_block)
     errors.fill_GQGt(GQ, c, flt.qc, lay)
     c1 = frame_ce9(fr, p)
     errors.add_transport(F, wx, wy, wz, lay)
@@ -599,6 +621,8 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
         on_grid = (grid.row0 + row) % grid.cov_steps == 0 or (grid.final and row == nav_out.shape[0] - 1)
         if on_grid:
             _cov_step(fr, P, p, h, v, q, sth, sdv, acc_t, acc, flt, buf.work, rec, grid.row0 + row)
+            if flt.lay.AUX >= 0:  # the generic blocks' estimates over the interval: E[x+] = Phi_aux E[x]
+                _aux_estimate(est, flt.lay, buf.work[2], buf.work[4])
             for i in range(n):
                 sd[i] = math.sqrt(P[i, i])
             for i in range(3):

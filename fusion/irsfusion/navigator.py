@@ -38,6 +38,14 @@ class FilterSetup:
     gps_state_var_ned: tuple = (0.0, 0.0, 0.0)
     cfg: object = None  # the scenario.FilterConfig it was built from (measurement models read their keys)
     frame: str = "ned"  # the navigation frame (catalog.NAV_FRAMES; [nav] frame): its parts in navframe.parts
+    # (k, k) continuous dynamics of the registry sensors' generic state blocks (the layout's AUX
+    # region, state.aux_block; registry.compose_states), None without them
+    aux_F: object = None
+
+    @property
+    def kernel_aux_F(self) -> np.ndarray:
+        """aux_F for the compiled loop (filtercore.KernelModel): (0, 0) without generic blocks."""
+        return np.zeros((0, 0)) if self.aux_F is None else np.ascontiguousarray(self.aux_F, float)
 
     @property
     def error_model(self):
@@ -379,9 +387,9 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
     :mod:`.measurements.user`); and the carry of the IMU-derived ones after the chunk. tables:
     the chunk's rows of each sensor table, name -> DataFrame (:func:`sensor_tables`)."""
     from .measurements.baro import Baro
-    from .measurements.registry import chunk_models
+    from .measurements.registry import chunk_models, replaced
 
-    tables = tables or {}
+    tables = replaced(setup, tables)  # a registry sensor replacing others' tables (tight GNSS: the fixes)
     baro_m = Baro.for_chunk(setup.layout, setup.baro_sigma, t, tables.get("baro"))
     pos, vel = setup.frame_parts.gps_for_chunk(setup, t, tables.get("gps"), lever_arm_b, use_gps_velocity)
     models = [pos] + ([vel] if vel is not None else [])
@@ -522,7 +530,7 @@ class _ChunkLoop:
         self.work = np.zeros((6, n, n))
         # the compiled loop's packs (filtercore: Increments, KernelModel, CovGrid, Buffers)
         self.k_imu = filtercore.Increments(self.dtheta, self.dv, self.dt)
-        self.k_flt = filtercore.KernelModel(setup.model, self.li, setup.tau, setup.qc)
+        self.k_flt = filtercore.KernelModel(setup.model, self.li, setup.tau, setup.qc, setup.kernel_aux_F)
         self.k_grid = filtercore.CovGrid(self.cov_steps, self.row0, final)
         self.k_buf = filtercore.Buffers(self.work, self.acc, self.nav_out, self.sd_out, self.est_out)
         self.gate = stacked.Gate(setup.gate_probability)
@@ -564,7 +572,9 @@ class _ChunkLoop:
         self.nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
         self.ep = Epoch(float(t[0]), self.nav, self.est, self.prev, 1.0, state.t_decay, self.acc)
         # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity)
-        pos = models[0] if models and type(models[0]) is GpsPosition and self.fp.name == "ned" else None
+        # (not with the registry's generic state blocks: their dynamics ride in KernelModel, not gps_run's tuples)
+        pos = models[0] if models and type(models[0]) is GpsPosition and self.fp.name == "ned" and self.li.AUX < 0 \
+            else None
         vel = models[1] if pos is not None and len(models) > 1 and type(models[1]) is GpsVelocity else None
         self.pos, self.vel = pos, vel
         if pos is not None:

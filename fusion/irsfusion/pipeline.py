@@ -248,18 +248,15 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
     tr = sim.truth
     frame = nav_frame(sim.scenario)
     check_frame(sim.scenario, tr)
-    tight = _tight_gnss(sim)  # [gnss] coupling = "tight": pseudoranges instead of the fixes (measurements.gnss_tight)
+    from .measurements import registry
+
+    tables = registry.sim_tables(sim)  # the registry's tables (tight GNSS: its measurement on the raw observations)
     # with [gnss] the fixes are the receiver's least-squares ones, each with its own sd (no GPS states)
     setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps if sim.gnss is None else None, specs.filter_baro,
                          frame=frame)
     rng = init_rng if init_rng is not None else rng_streams(sim.seed)["init"]
     nav0 = initial_estimate(sim.nav0(), setup, rng, frame)
-    gps = sim.gps
-    if tight is not None:
-        from .measurements import gnss_tight
-
-        setup = gnss_tight.tight_setup(setup, sim.scenario.gnss, tight.clock)
-        measurements, gps = tuple(measurements) + (tight,), None
+    setup = registry.compose_states(setup, tables)  # the sensors' own states (tight GNSS: clock, range biases)
     lay = setup.layout
     lever = sim.scenario.gps.lever_arm_m
     store = None
@@ -268,9 +265,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
 
         store = ForwardStore(lay.n)
     st0 = aided_start(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, nav0, setup)  # run_aided, keeping the end state
-    if tight is not None:
-        st0, setup = gnss_tight.tight_start(st0, setup, tight, tr.t[0])
-    tables = {**sim.tables, "gps": gps}  # tight: no fixes (the pseudoranges are a measurement of their own)
+    st0, setup = registry.start_states(st0, setup, tables, tr.t[0])
     fnav, sd, est, innov, (nidx, p9), st = run_aided_chunk(tr.t, sim.imu.dtheta, sim.imu.dv, sim.dt, st0, setup,
                                                            lever_arm_b=lever, use_gps_velocity=cfg.gps_velocity,
                                                            final=True, record=store, measurements=measurements,
@@ -278,7 +273,7 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
     nav, extra = navframe.to_ned(fnav, frame)
     err = errors_vs_truth(nav, tr) if frame == "ned" else errors_vs_truth_ecef(fnav, tr)
     nees = nees_series(fnav[nidx], tr.nav_state(nidx), p9, setup.model, lay, frame)
-    summ = aided_summary(metrics.summarize(tr.t, err), innov if tight is None else gnss_tight.one_sensor(innov), setup,
+    summ = aided_summary(metrics.summarize(tr.t, err), registry.summary_innovations(setup, tables, innov), setup,
                          nees, err["pos"], sd[:, lay.POS], st.resets)
     smoothed = None
     if store is not None:
@@ -289,22 +284,6 @@ def aided_from_sim(sim, cfg, specs: Specs | None = None, init_rng=None, smooth=F
         store.close()
     return AidedResult(tr.t, nav, sd, est, err, summ, innov, health_frame(tr.t[nidx], nees), setup, extra, st.resets,
                        smoothed, None if frame == "ned" else fnav)
-
-
-def _tight_gnss(sim):
-    """The tight GNSS measurement of a simulated run (:class:`irsfusion.measurements.gnss_tight.TightGnss`
-    on the raw observations and the error-free nominal constellation, its clock spec as
-    ``.clock``), or None (no ``[gnss]`` table, or ``coupling = "loose"``)."""
-    g = getattr(sim.scenario, "gnss", None)
-    if sim.gnss is None or g is None or g.coupling != "tight":
-        return None
-    from .gnss.clock import clock_preset
-    from .measurements.gnss_tight import TightGnss
-    from .sensors.gnss_raw import satellite_source
-
-    tight = TightGnss(sim.gnss, satellite_source(g, sim.scenario.path), g, sim.scenario.gps.lever_arm_m, g.time0_s)
-    tight.clock = clock_preset(g.clock)
-    return tight
 
 
 def run_compare(sc, seed=None, imu_spec=None, error_model=None, created=None, *, truth=None,

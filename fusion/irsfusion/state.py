@@ -65,6 +65,23 @@ class StateBlock:
     size: int
     noise: str | None
     axes: str
+    aux: bool = False  # a generic block (aux_block): no LayoutIndex field of its own, in the AUX region
+
+
+def aux_block(name: str, size: int = 1, axes=None) -> StateBlock:
+    """A generic state block a sensor declares without editing this module (the registry's
+    ``states`` hook, :class:`irsfusion.measurements.registry.SensorState`): placed in the layout's
+    AUX region (after every named block), one white driving-noise input per component (W_AUX),
+    its linear time-invariant dynamics given as F_aux (the compiled loop adds them to F:
+    :func:`irsfusion.errors.fill_aux`). ``axes``: component labels (default "0", "1", ...)."""
+    if not name.isidentifier() or name in LayoutIndex._fields:
+        raise ValueError(f"aux state block {name!r}: an identifier that is not a named block ({', '.join(_STATE_NAMES)})")
+    if not (isinstance(size, int) and size >= 1):
+        raise ValueError(f"aux state block {name!r}: size must be an int >= 1, got {size!r}")
+    axes = tuple(str(i) for i in range(size)) if axes is None else axes
+    if size > 1 and len(axes) != size:
+        raise ValueError(f"aux state block {name!r}: {len(axes)} axes for {size} components")
+    return StateBlock(name, size, "W_AUX", "" if size == 1 else axes, aux=True)
 
 
 # navigation error (errors.py): POS and the white IMU noises that drive VEL and ATT
@@ -133,6 +150,7 @@ class LayoutIndex(NamedTuple):
     RB: int
     BGM: int
     BAM: int
+    AUX: int  # the generic blocks of the registry's sensors (state.aux_block), after every named block
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -146,6 +164,7 @@ class LayoutIndex(NamedTuple):
     W_RB: int
     W_BGM: int
     W_BAM: int
+    W_AUX: int  # one driving-noise input per AUX component, in the same order
     n_noise: int
 
 
@@ -192,6 +211,8 @@ class StateLayout:
     W_BGM: slice | None = None
     BAM: slice | None = None
     W_BAM: slice | None = None
+    AUX: slice | None = None
+    W_AUX: slice | None = None
     blocks: tuple = ()
 
     @property
@@ -224,7 +245,18 @@ class StateLayout:
         return LayoutIndex(*(start(k) for k in _STATE_NAMES), self.n, *(start(k) for k in _NOISE_NAMES), self.n_noise)
 
     def has(self, block: StateBlock) -> bool:
+        if block.aux:
+            return any(b.name == block.name for b in self.blocks)
         return getattr(self, block.name) is not None
+
+    def block(self, name: str) -> slice | None:
+        """The slice of a block by name, a named or a generic (AUX) one; None when absent."""
+        i = 0
+        for b in self.blocks:
+            if b.name == name:
+                return slice(i, i + b.size)
+            i += b.size
+        return None
 
     def names(self) -> tuple[str, ...]:
         """State names in order, e.g. 'POS_N', 'ATT_D', 'BG_x', 'BARO'."""
@@ -242,7 +274,10 @@ def layout_from_blocks(blocks) -> StateLayout:
     names = [b.name for b in blocks]
     if len(set(names)) != len(names):
         raise ValueError(f"a state block appears twice in {names}")
-    unknown = [b.name for b in blocks if b.name not in _STATE_NAMES] + \
+    aux = [b.aux for b in blocks]
+    if any(aux) and aux != sorted(aux):
+        raise ValueError(f"the generic (aux) blocks come after every named block, got {names}")
+    unknown = [b.name for b in blocks if b.name not in _STATE_NAMES and not b.aux] + \
         [b.noise for b in blocks if b.noise is not None and b.noise not in _NOISE_NAMES]
     if unknown:
         raise ValueError(f"blocks {unknown} are not LayoutIndex fields (add them in state.py)")
@@ -251,12 +286,18 @@ def layout_from_blocks(blocks) -> StateLayout:
     fields = {k: None for k in _STATE_NAMES + _NOISE_NAMES}
     i = 0
     for b in blocks:
-        fields[b.name] = slice(i, i + b.size)
+        if b.aux:  # the AUX region: from the first generic block to the end
+            fields["AUX"] = slice(fields["AUX"].start if fields["AUX"] else i, i + b.size)
+        else:
+            fields[b.name] = slice(i, i + b.size)
         i += b.size
     n = i
     i = 0
     for name, size in NAV_NOISE + tuple((b.noise, b.size) for b in blocks if b.noise is not None):
-        fields[name] = slice(i, i + size)
+        if name == "W_AUX":
+            fields[name] = slice(fields[name].start if fields[name] else i, i + size)
+        else:
+            fields[name] = slice(i, i + size)
         i += size
     return StateLayout(**fields, n=n, n_noise=i, blocks=blocks)
 

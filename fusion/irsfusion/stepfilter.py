@@ -169,9 +169,9 @@ class AidedFilter:
         return self._queue(sensor, rows, f"update({sensor!r})")
 
     def _queue(self, sensor: str, rows, what: str) -> "AidedFilter":
-        from .measurements.registry import table_sensors
+        from .measurements.registry import log_sensors
 
-        known = table_sensors()
+        known = log_sensors()
         if sensor not in ("gps", "baro") and sensor not in known:
             raise ValueError(f"{what}: unknown sensor (table sensors: gps, baro, {', '.join(known)})")
         df = _rows(rows, what)

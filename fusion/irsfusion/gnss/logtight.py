@@ -127,7 +127,7 @@ def tight_run(lt: LogTight, obs=None):
     satellites out: the integrity bank's sub-filters). Returns (nav (n+1, 10), sd (n+1, n_states),
     innovations, the setup, the TightGnss measurement)."""
     from ..gnss.clock import clock_preset
-    from ..measurements import gnss_tight
+    from ..measurements import gnss_tight, registry
     from ..navframe import from_ned, to_ned
     from ..navigator import aided_start, filter_setup, run_aided_chunk
 
@@ -135,11 +135,13 @@ def tight_run(lt: LogTight, obs=None):
     rf, T, th, dv, dt = lt.rf, lt.T, lt.th, lt.dv, lt.dt
     fr = rf.frame  # [nav] frame: the tight rows are written for both (measurements.gnss_tight)
     tight = gnss_tight.TightGnss(obs, lt.ephemerides, lt.gcfg, rf.gps.lever_arm_m, 0.0)
-    setup = gnss_tight.tight_setup(filter_setup(lt.cfg0, rf.imu_spec, None, rf.baro_spec, frame=fr), lt.gcfg,
-                                   clock_preset(lt.clock))
-    st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, from_ned(lt.nav0, fr), setup), setup, tight, T[0])
+    tight.clock = clock_preset(lt.clock)
+    # the registry's "gnss" sensor: its table is the measurement, its states the clock (and range biases)
+    tables = {"gnss": tight}
+    setup = registry.compose_states(filter_setup(lt.cfg0, rf.imu_spec, None, rf.baro_spec, frame=fr), tables)
+    st0, setup = registry.start_states(aided_start(T, th, dv, dt, from_ned(lt.nav0, fr), setup), setup, tables, T[0])
     fnav, sd, _, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
-                                               lt.init.cfg.gps_velocity, final=True, measurements=(tight,))
+                                               lt.init.cfg.gps_velocity, final=True, tables=tables)
     return to_ned(fnav, fr)[0], sd, innov, setup, tight
 
 

@@ -97,6 +97,7 @@ class TightGnss:
         self.lever = np.asarray(lever_arm_b, float)
         self.time0_s = float(time0_s)
         self.clock_jumps = []  # (t s, jump of every pseudorange m) absorbed by the clock (clock_jump_reset)
+        self.jump_test = True  # the clock-jump test on (off in the covariance analysis: z is not formed there)
 
     def for_chunk(self, setup, t):
         """One :class:`_SatModel` per satellite with readings in the chunk on sample times t
@@ -328,7 +329,7 @@ class _EpochCache:
             ep.est[sl.start] += ep.est[sl.start + 1] * (ep.t - ep.t_decay)  # b^ += d^ dt (module docstring)
             ep.t_decay = ep.t
             z, H, R, rows = self.tight.predicted(ep.nav, ep.est, self.layout, e, ep.prev, ep.dt_prev, back)
-            m = clock_jump_reset(z, H, R, ep, sl.start) if ep.P is not None else None
+            m = clock_jump_reset(z, H, R, ep, sl.start) if ep.P is not None and self.tight.jump_test else None
             if m is not None:
                 self.tight.clock_jumps.append((float(ep.t), -m))  # (time, jump of the pseudoranges m)
             self.key, self.val = key, (z, H, R, {int(r): i for i, r in enumerate(rows)})
@@ -360,29 +361,19 @@ class _SatModel(Measurement):
 def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None):
     """The filter setup with the receiver clock states appended (state.CLK, its driving noise
     W_CLK last): Qc = diag(S_f, S_g) of the clock (:mod:`irsfusion.gnss.clock`), P0 the clock's
-    initial sigmas after the snapshot clock estimate of :func:`tight_start` (or those given)."""
-    from ..state import layout_from_blocks
+    initial sigmas after the snapshot clock estimate of :func:`tight_start` (or those given).
+    The registry's ``states`` hook (:func:`tight_states`) through
+    :func:`irsfusion.measurements.registry.add_states`, for callers building a setup by hand."""
+    from .registry import SensorState, add_states
 
-    if setup.layout.GPS is not None:
-        raise ValueError("tight GNSS coupling: no GPS Gauss-Markov states (build the setup without a GPS spec)")
-    rb = bool(getattr(cfg, "range_bias_states", False))
-    lay = layout_from_blocks(setup.layout.blocks + (CLK,) + ((RB,) if rb else ()))
-    # RB: the slow errors' prior and random-walk intensity at the mask elevation until tight_start
-    # sets each satellite's from its elevation at the first epoch
-    el_m = math.radians(cfg.mask_deg)
-    qc = np.concatenate([setup.qc, [clock_spec.s_f, clock_spec.s_g],
-                         np.full(RB.size if rb else 0, float(gnss_raw.slow_rate_intensity(cfg, el_m)))])
-    p0 = np.zeros((lay.n, lay.n))
-    p0[:setup.layout.n, :setup.layout.n] = setup.p0
-    # after the snapshot estimate (tight_start) the clock is known to about the size of the initial
-    # position / velocity error seen along the lines of sight, plus the code noise (5 m, 0.5 m/s)
-    po, ve = setup.layout.POS, setup.layout.VEL
-    b = math.sqrt(np.trace(setup.p0[po, po])) + 5.0 if bias_sd_m is None else bias_sd_m
-    d = math.sqrt(np.trace(setup.p0[ve, ve])) + 0.5 if drift_sd_mps is None else drift_sd_mps
-    p0[lay.CLK, lay.CLK] = np.diag([b * b, d * d])
-    if rb:
-        p0[lay.RB, lay.RB] = np.eye(RB.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m)) ** 2
-    return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0)
+    holder = type("_Tight", (), {"cfg": cfg, "clock": clock_spec})()
+    states = tight_states(setup, holder)
+    if bias_sd_m is not None or drift_sd_mps is not None:
+        b, d = np.sqrt(np.diag(states[0].cov))
+        b = b if bias_sd_m is None else bias_sd_m
+        d = d if drift_sd_mps is None else drift_sd_mps
+        states = (SensorState(CLK, states[0].qc, np.diag([b * b, d * d])),) + states[1:]
+    return add_states(setup, states)
 
 
 def tight_start(state, setup, tight: TightGnss, t0):
@@ -493,3 +484,67 @@ def gnss_summary(aided, sim) -> dict:
         out["clock_bias_error_rms_m"] = float(np.sqrt(np.nanmean(eb**2)))
         out["clock_drift_error_rms_mps"] = float(np.sqrt(np.nanmean(ed**2)))
     return out
+
+
+# ---- the sensor registry's declaration (catalog.SENSORS "gnss") --------------------------------
+
+
+def tight_states(setup, tight):
+    """The registry's ``states`` hook: the receiver clock (state.CLK: bias' = drift, Qc = diag(S_f,
+    S_g) of the clock spec ``tight.clock``, Brown & Hwang 4th ed. Sec. 9.3) and, with
+    ``range_bias_states``, a random-walk pseudorange bias per GPS satellite (state.RB), with the
+    P0 of :func:`tight_setup` (the named blocks' F is the compiled kernel's)."""
+    from .registry import SensorState
+
+    if setup.layout.GPS is not None:
+        raise ValueError("tight GNSS coupling: no GPS Gauss-Markov states (build the setup without a GPS spec)")
+    cfg, clock_spec = tight.cfg, tight.clock
+    el_m = math.radians(cfg.mask_deg)
+    # after the snapshot estimate (tight_start) the clock is known to about the size of the initial
+    # position / velocity error seen along the lines of sight, plus the code noise (5 m, 0.5 m/s)
+    po, ve = setup.layout.POS, setup.layout.VEL
+    b = math.sqrt(np.trace(setup.p0[po, po])) + 5.0
+    d = math.sqrt(np.trace(setup.p0[ve, ve])) + 0.5
+    out = (SensorState(CLK, [clock_spec.s_f, clock_spec.s_g], np.diag([b * b, d * d])),)
+    # RB: the slow errors' prior and random-walk intensity at the mask elevation until tight_start
+    # sets each satellite's from its elevation at the first epoch
+    if bool(getattr(cfg, "range_bias_states", False)):
+        out += (SensorState(RB, np.full(RB.size, float(gnss_raw.slow_rate_intensity(cfg, el_m))),
+                            np.eye(RB.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m)) ** 2),)
+    return out
+
+
+def tight_from_sim(sim):
+    """The registry's ``from_sim`` hook: the tight measurement of a simulated run with ``[gnss]
+    coupling = "tight"`` on its raw observations and the error-free nominal constellation (its
+    clock spec as ``.clock``), or None (no ``[gnss]`` observations, or loose coupling)."""
+    g = getattr(sim.scenario, "gnss", None)
+    if getattr(sim, "gnss", None) is None or g is None or g.coupling != "tight":
+        return None
+    from ..gnss.clock import clock_preset
+
+    tight = TightGnss(sim.gnss, gnss_raw.satellite_source(g, sim.scenario.path), g, sim.scenario.gps.lever_arm_m,
+                      g.time0_s)
+    tight.clock = clock_preset(g.clock)
+    return tight
+
+
+def _for_chunk(setup, t, tight):
+    return tight.for_chunk(setup, t)
+
+
+def _start_states(state, setup, tight, t0):
+    return tight_start(state, setup, tight, t0)
+
+
+def _declaration():
+    from .registry import Sensor
+
+    # the filter's table "gnss" is the TightGnss measurement itself (its observations, satellite
+    # source, catalogue and clock spec); the loose fixes ("gps") are replaced while it is applied
+    return Sensor("gnss", "table", _for_chunk, lambda cfg: True, "gnss.coupling", frames=("ned", "wander"),
+                  states=tight_states, start_states=_start_states, replaces=("gps",), from_sim=tight_from_sim,
+                  innovations=one_sensor)
+
+
+SENSOR = _declaration()

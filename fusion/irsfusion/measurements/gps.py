@@ -447,7 +447,7 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     zc, hc, rc = ews[4], ews[5], ews[6]
     nrej = baro[8]
     kacc = 0
-    imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc)  # the loop's packs
+    imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc, np.zeros((0, 0)))  # the loop's packs (no AUX here)
     grid, buf = filtercore.CovGrid(cov_steps, row0, final), filtercore.Buffers(work, acc, nav_out, sd_out, est_out)
     for i in range(i0, i1):
         kk = ek[i]

@@ -29,6 +29,23 @@ entries of a new sensor: importable without numerics); each names a module whose
     columns, load      the columns of its log table and its reader (run files: ``[logs] <name>``)
     (the covariance analysis, :func:`irsfusion.covariance.covariance_analysis`, takes every
     registry sensor's models from the same ``for_chunk`` on the truth: :func:`covariance_models`)
+    states, start      its own state blocks (:class:`SensorState`: block, continuous dynamics F,
+    _states            driving-noise intensity qc, initial covariance P0): ``states(setup, table)
+                       -> (SensorState, ...)``, composed into the filter's layout by
+                       :func:`compose_states` when its table is in the filter's mapping; a named
+                       block of :mod:`irsfusion.state` (CLK, RB) keeps its compiled code, a
+                       generic one (:func:`irsfusion.state.aux_block`) needs no package edit: its
+                       F rides into the compiled loop as F_aux (errors.fill_aux) and the Van Loan
+                       step discretizes it exactly; ``start_states(state, setup, table, t0) ->
+                       (state, setup)`` the estimate / P0 of its states at the run's start after
+                       ``aided_start`` (:func:`start_states`)
+    replaces           the tables its own table replaces in the filter (tight GNSS: ``gps``, the
+                       loose fixes), applied in :func:`irsfusion.navigator.chunk_measurements`
+    from_sim           the filter's table of a simulation (``from_sim(sim) -> table or None``) when
+                       it is not the simulated readings themselves (tight GNSS: its measurement on
+                       the raw observations): :func:`sim_tables`
+    innovations        regroups the filter's raw innovation records for the summary (``(raw) ->
+                       raw``; tight GNSS: every satellite under ``gnss``), or None
     recover            its gate-health reset hook, or None (gated, never reset):
                        ``recover(tracker, resets, reset_cfg, res, at, ep, x, P, to_model, lay,
                        setup, marks) -> x`` after the built-in GPS and baro steps of
@@ -48,9 +65,10 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Sensor", "sensors", "sensor", "chunk_models", "start_carry", "check_frame", "split_filter",
+__all__ = ["Sensor", "SensorState", "add_states", "compose_states", "start_states", "replaced", "sim_tables",
+           "summary_innovations", "sensors", "sensor", "chunk_models", "start_carry", "check_frame", "split_filter",
            "filter_section", "scenario_section", "split_scenario", "rng_for", "simulate_tables", "table_sensors",
-           "covariance_models", "sensor_frames", "STREAM_BRANCH"]
+           "covariance_models", "sensor_frames", "STREAM_BRANCH", "log_sensors"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +94,48 @@ class Sensor:
     columns: tuple = ()
     load: Callable | None = None
     recover: Callable | None = None
+    states: Callable | None = None
+    start_states: Callable | None = None
+    replaces: tuple = ()
+    from_sim: Callable | None = None
+    innovations: Callable | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorState:
+    """One state block a sensor declares (``Sensor.states``): ``block`` a
+    :class:`irsfusion.state.StateBlock` (a named one with compiled code, CLK / RB, or a generic
+    :func:`irsfusion.state.aux_block`), ``qc`` (size,) the white driving-noise intensities
+    (unit^2 / s; G = I on the block), ``p0`` the initial covariance (size, size) or its sigmas
+    (size,), ``F`` (size, size) the block's continuous linear time-invariant dynamics dx/dt =
+    F x + w: required for a generic block (clock [[0, 1], [0, 0]]; random walk or constant 0;
+    first-order Gauss-Markov -1/tau: Brown & Hwang 4th ed. Sec. 2.9, 9.3), None for a named
+    block (its F is the kernel's)."""
+
+    block: object
+    qc: object
+    p0: object
+    F: object = None
+
+    def __post_init__(self):
+        b = self.block
+        k = b.size
+        qc, p0 = np.asarray(self.qc, float), np.asarray(self.p0, float)
+        if qc.shape != (k,) or not np.all(np.isfinite(qc)) or np.any(qc < 0):
+            raise ValueError(f"state block {b.name}: qc must be {k} finite values >= 0, got {self.qc!r}")
+        if p0.shape not in ((k,), (k, k)) or not np.all(np.isfinite(p0)):
+            raise ValueError(f"state block {b.name}: p0 must be {k} sigmas or a {k} x {k} covariance, got {self.p0!r}")
+        if b.aux:
+            F = None if self.F is None else np.asarray(self.F, float)
+            if F is None or F.shape != (k, k) or not np.all(np.isfinite(F)):
+                raise ValueError(f"state block {b.name}: a generic block needs F, a finite {k} x {k} matrix")
+        elif self.F is not None:
+            raise ValueError(f"state block {b.name}: a named block's F is the compiled kernel's (give F=None)")
+
+    @property
+    def cov(self) -> np.ndarray:
+        p0 = np.asarray(self.p0, float)
+        return np.diag(p0 * p0) if p0.ndim == 1 else p0
 
 
 _CACHE: dict = {}
@@ -106,6 +166,13 @@ def sensor(name: str) -> Sensor:
 def table_sensors() -> dict:
     """The registry's sensors with their own data table (the keys of the filter's mapping)."""
     return {k: s for k, s in sensors().items() if s.kind == "table"}
+
+
+def log_sensors() -> dict:
+    """The table sensors whose table is a log of readings (a ``load`` reader: run files' ``[logs]
+    <name>``, ``run_logs(name=...)``, ``AidedFilter.update``); tight GNSS's table is its
+    measurement object, made by :mod:`irsfusion.gnss.logtight` or ``from_sim``, not a log."""
+    return {k: s for k, s in table_sensors().items() if s.load is not None}
 
 
 # ---- the filter ------------------------------------------------------------------------------
@@ -145,6 +212,125 @@ def check_frame(cfg, frame: str, source, why: str | None = None) -> None:
             end = why or (f'with the navigation frame "{frame}" ([nav] frame or --frame; {s.name} is written for '
                           f'{", ".join(s.frames)}: use frame = "ned")')
             raise ConfigError(f"{where(source, table, key)}: true is not available {end}")
+
+
+# ---- the sensors' own states ----------------------------------------------------------------
+
+
+def active(setup, tables) -> dict:
+    """name -> (Sensor, table) of the registry's table sensors the filter applies: the table in
+    the mapping ``tables`` and ``enabled`` on the setup's configuration."""
+    tables = tables or {}
+    return {name: (s, tables[name]) for name, s in table_sensors().items()
+            if tables.get(name) is not None and s.enabled(getattr(setup, "cfg", None))}
+
+
+def replaced(setup, tables) -> dict:
+    """``tables`` with the tables an applied sensor replaces (``Sensor.replaces``) set to None."""
+    out = dict(tables or {})
+    for s, _ in active(setup, out).values():
+        for name in s.replaces:
+            out[name] = None
+    return out
+
+
+def _noise_slices(lay) -> dict:
+    """block name -> slice of its driving-noise inputs in the layout's W vector (state.layout_from_blocks's order)."""
+    from ..state import NAV_NOISE
+
+    out, i = {}, 0
+    for name, size in NAV_NOISE:
+        out[name] = slice(i, i + size)
+        i += size
+    for b in lay.blocks:
+        if b.noise is not None:
+            out[b.name] = slice(i, i + b.size)
+            i += b.size
+    return out
+
+
+def add_states(setup, states):
+    """The filter setup with the blocks of ``states`` (:class:`SensorState`) added: named blocks
+    after the setup's named ones, generic ones at the end (the AUX region), P0 and qc of the
+    existing states kept, the new ones' from their declarations, aux_F block-diagonal."""
+    from ..state import layout_from_blocks
+
+    states = tuple(states)
+    if not states:
+        return setup
+    old = setup.layout
+    new_blocks = tuple(st.block for st in states)
+    lay = layout_from_blocks(tuple(b for b in old.blocks if not b.aux) + tuple(b for b in new_blocks if not b.aux) +
+                             tuple(b for b in old.blocks if b.aux) + tuple(b for b in new_blocks if b.aux))
+    m = np.concatenate([np.arange(lay.block(b.name).start, lay.block(b.name).stop) for b in old.blocks])
+    p0 = np.zeros((lay.n, lay.n))
+    p0[np.ix_(m, m)] = setup.p0
+    qc = np.zeros(lay.n_noise)
+    ws_old, ws = _noise_slices(old), _noise_slices(lay)
+    for name, sl in ws_old.items():
+        qc[ws[name]] = setup.qc[sl]
+    dyn = {}
+    if old.AUX is not None:
+        a0 = old.AUX.start
+        for b in old.blocks:
+            if b.aux:
+                sl = old.block(b.name)
+                dyn[b.name] = setup.aux_F[sl.start - a0:sl.stop - a0, sl.start - a0:sl.stop - a0]
+    for st in states:
+        sl = lay.block(st.block.name)
+        p0[sl, sl] = st.cov
+        if st.block.noise is not None:
+            qc[ws[st.block.name]] = np.asarray(st.qc, float)
+        if st.block.aux:
+            dyn[st.block.name] = np.asarray(st.F, float)
+    aux_F = None
+    if lay.AUX is not None:
+        a0 = lay.AUX.start
+        aux_F = np.zeros((lay.n - a0, lay.n - a0))
+        for b in lay.blocks:
+            if b.aux:
+                sl = lay.block(b.name)
+                aux_F[sl.start - a0:sl.stop - a0, sl.start - a0:sl.stop - a0] = dyn[b.name]
+    return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0, aux_F=aux_F)
+
+
+def compose_states(setup, tables):
+    """The filter setup with the state blocks of every applied registry sensor (:func:`active`)
+    that declares ``states``, in the registry's order (the one place the layout takes a sensor's
+    own states: tight GNSS's clock CLK and range biases RB, a user sensor's generic blocks)."""
+    for s, table in active(setup, tables).values():
+        if s.states is not None:
+            setup = add_states(setup, s.states(setup, table))
+    return setup
+
+
+def start_states(state, setup, tables, t0):
+    """(state, setup) at the run's start with every applied sensor's ``start_states`` (after
+    ``navigator.aided_start``): its states' first estimate and their P0 from the first readings."""
+    for s, table in active(setup, tables).values():
+        if s.start_states is not None:
+            state, setup = s.start_states(state, setup, table, t0)
+    return state, setup
+
+
+def sim_tables(sim) -> dict:
+    """The filter's mapping of tables of a simulation: ``sim.tables`` and, for a sensor with
+    ``from_sim``, the table it makes of the simulation (when not None)."""
+    out = dict(sim.tables)
+    for name, s in sensors().items():
+        if s.from_sim is not None:
+            t = s.from_sim(sim)
+            if t is not None:
+                out[name] = t
+    return out
+
+
+def summary_innovations(setup, tables, raw):
+    """The raw innovation records regrouped by every applied sensor's ``innovations`` hook."""
+    for s, _ in active(setup, tables).values():
+        if s.innovations is not None:
+            raw = s.innovations(raw)
+    return raw
 
 
 # ---- configuration ---------------------------------------------------------------------------

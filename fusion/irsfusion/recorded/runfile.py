@@ -339,9 +339,9 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     from ..sensors.gps import load_gps_spec
     from ..sensors.imu import load_imu_spec
 
-    from ..measurements.registry import table_sensors
+    from ..measurements.registry import log_sensors
 
-    reg = [n for n in table_sensors() if n not in LOG_FIELDS]  # the registry's logs beyond the built-in ones
+    reg = [n for n in log_sensors() if n not in LOG_FIELDS]  # the registry's logs beyond the built-in ones
     frames = dict(frames or {})
     known_logs = ("imu", "gps", "baro", "truth", "odometer", *reg)
     unknown_frames = sorted(set(frames) - set(known_logs))

@@ -1,0 +1,37 @@
+"""The covariance analysis with tight GNSS (covariance.py through the sensor registry: the
+``gnss`` sensor's clock and range-bias states composed into the layout, its per-satellite
+pseudorange / Doppler rows on the truth at the simulated epochs and satellites, the loose fixes
+replaced).
+
+GIVEN tight_mc (4 min, full sky, clock + 32 range-bias states) WHEN the covariance analysis
+(linearized at the truth, every block accepted) and the tight filter (linearized at its
+estimate, gated) run THEN the predicted 1-sigma equals the filter's own on every 1-s row, with
+the criteria of the other covariance tests (tests/test_every_sensor.py, test_polar_covariance.py):
+the median ratio within 1.5e-3 for every navigation component, the worst row within 1 %."""
+
+import numpy as np
+import pytest
+
+
+@pytest.mark.parametrize("frame", ["ned", "wander"])
+def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(frame):
+    import dataclasses
+
+    from irsfusion.covariance import NAV_COMPONENTS, covariance_analysis
+    from irsfusion.pipeline import run_compare
+    from irsfusion.scenario import load_scenario
+
+    sc = load_scenario("tight_mc")
+    if frame != "ned":
+        sc = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
+    cov = covariance_analysis(sc)
+    res = run_compare(sc)
+    lay = res.aided.setup.layout
+    assert lay.CLK is not None and lay.RB is not None and res.summary["gnss"]["sat_blocks_accepted"] > 1000
+    idx = np.searchsorted(res.aided.t, cov.t_s.to_numpy() - 1e-9)
+    sd = res.aided.sd[idx][:, :9].copy()
+    sd[:, 6:9] = np.degrees(sd[:, 6:9])
+    r = (cov[[f"aided_sd_{x}" for x in NAV_COMPONENTS]].to_numpy() / sd)[1:]
+    med, worst = np.abs(np.median(r, axis=0) - 1.0), np.abs(r - 1.0).max(axis=0)
+    assert med.max() < 1.5e-3, med
+    assert worst.max() < 1e-2, worst
