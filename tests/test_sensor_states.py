@@ -88,6 +88,43 @@ def test_state_declarations_are_checked():
         state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + (state.aux_block("X3"), state.BARO))
 
 
+def _toy_scenario(monkeypatch):
+    import _toy_bias_sensor as toy
+
+    from irsfusion.config import load_toml
+    from irsfusion.resources import bundled_file
+    from irsfusion.scenario import scenario_from_mapping
+
+    monkeypatch.setattr(catalog, "SENSORS", catalog.SENSORS + (toy.ENTRY,))
+    p = bundled_file("scenarios", "short")
+    data = load_toml(p)
+    data["altb"] = {"rate_hz": 5.0, "sd_m": 0.5, "bias0_m": 8.0, "bias_rw_m_rt_s": 0.02}
+    data.setdefault("filter", {})["altb"] = {"enabled": True, "sd_m": 0.5, "bias_rw_m_rt_s": 0.02}
+    return scenario_from_mapping(data, p)
+
+
+def test_a_streamed_run_with_a_state_owning_sensor_equals_the_whole(monkeypatch):
+    """streamsim composes the registry sensors' states at its first chunk as aided_from_sim does:
+    the streamed toy run equals the whole one bit for bit (solution, sigmas, estimates with the
+    bias state, innovations)."""
+    from irsfusion.pipeline import output_rows, run_compare
+    from irsfusion.streamsim import run_streamed
+
+    sc = _toy_scenario(monkeypatch)
+    res = run_compare(sc)
+    s = run_streamed(sc, chunk_s=47.0, decimate_s=0.5)
+    r = s.rows
+    assert np.array_equal(r, output_rows(len(res.sim.truth.t), sc.dt, 0.5)) and s.chunks > 5
+    assert s.setup.layout.names()[-1] == "ALTB"
+    assert np.array_equal(s.aided, res.aided.nav[r])
+    assert np.array_equal(s.sd, res.aided.sd[r])
+    assert np.array_equal(s.est, res.aided.est[r])
+    key = ["t_s", "sensor"]
+    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
+    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
+    assert a.equals(b) and (a.sensor == "altb").sum() > 1000
+
+
 def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatch):
     """The toy sensor (tests/_toy_bias_sensor.py) through the registry: its [altb] section
     simulated on its own stream, its [filter.altb] switching it on, its bias state in the
@@ -95,20 +132,10 @@ def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatc
     simulated bias (8 m, P0 sigma 10 m) within 3 of its own sigmas at the end, and that sigma
     is below a quarter of the prior's (the bias is observed through the GPS height: about the
     GPS vertical sigma, the 0.5-m readings and the baro averaging down over the 8 minutes)."""
-    import _toy_bias_sensor as toy
-
-    from irsfusion.config import load_toml
     from irsfusion.pipeline import aided_from_sim, filter_config
-    from irsfusion.resources import bundled_file
-    from irsfusion.scenario import scenario_from_mapping
     from irsfusion.simulate import simulate
 
-    monkeypatch.setattr(catalog, "SENSORS", catalog.SENSORS + (toy.ENTRY,))
-    p = bundled_file("scenarios", "short")
-    data = load_toml(p)
-    data["altb"] = {"rate_hz": 5.0, "sd_m": 0.5, "bias0_m": 8.0, "bias_rw_m_rt_s": 0.02}
-    data.setdefault("filter", {})["altb"] = {"enabled": True, "sd_m": 0.5, "bias_rw_m_rt_s": 0.02}
-    sc = scenario_from_mapping(data, p)
+    sc = _toy_scenario(monkeypatch)
     sim = simulate(sc)
     alt = sim.sensors["altb"]
     assert len(alt) > 1000 and "altb" in registry.sensors()

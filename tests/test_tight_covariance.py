@@ -5,9 +5,12 @@ replaced).
 
 GIVEN tight_mc (4 min, full sky, clock + 32 range-bias states) WHEN the covariance analysis
 (linearized at the truth, every block accepted) and the tight filter (linearized at its
-estimate, gated) run THEN the predicted 1-sigma equals the filter's own on every 1-s row, with
-the criteria of the other covariance tests (tests/test_every_sensor.py, test_polar_covariance.py):
-the median ratio within 1.5e-3 for every navigation component, the worst row within 1 %."""
+estimate, its gate opened to 1e-9 so that it too accepts every block: with the default 1e-4
+gate it rejects 4 blocks in the 4 minutes and its velocity sigma is then up to 2.8 % above the
+prediction for a few seconds) run THEN the predicted 1-sigma equals the filter's own on every
+1-s row, with the criteria of the other covariance tests (tests/test_every_sensor.py,
+test_polar_covariance.py): the median ratio within 1.5e-3 for every navigation component, the
+worst row within 0.5 %."""
 
 import numpy as np
 import pytest
@@ -22,16 +25,29 @@ def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(frame):
     from irsfusion.scenario import load_scenario
 
     sc = load_scenario("tight_mc")
+    sc = sc.replace(filter=dataclasses.replace(sc.filter, gate_probability=1.0 - 1e-9))
     if frame != "ned":
         sc = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
     cov = covariance_analysis(sc)
     res = run_compare(sc)
     lay = res.aided.setup.layout
-    assert lay.CLK is not None and lay.RB is not None and res.summary["gnss"]["sat_blocks_accepted"] > 1000
+    g = res.summary["gnss"]
+    assert lay.CLK is not None and lay.RB is not None and g["sat_blocks_accepted"] > 1000 and g["sat_blocks_rejected"] == 0
     idx = np.searchsorted(res.aided.t, cov.t_s.to_numpy() - 1e-9)
     sd = res.aided.sd[idx][:, :9].copy()
     sd[:, 6:9] = np.degrees(sd[:, 6:9])
     r = (cov[[f"aided_sd_{x}" for x in NAV_COMPONENTS]].to_numpy() / sd)[1:]
     med, worst = np.abs(np.median(r, axis=0) - 1.0), np.abs(r - 1.0).max(axis=0)
     assert med.max() < 1.5e-3, med
-    assert worst.max() < 1e-2, worst
+    assert worst.max() < 5e-3, worst
+
+
+def test_a_streamed_run_refuses_gnss_naming_the_key():
+    """The streamed simulator does not chunk the raw GNSS observations yet: a scenario with
+    [gnss] is a ConfigError naming the key (it silently streamed the loose [gps] fixes instead)."""
+    from irsfusion.config import ConfigError
+    from irsfusion.scenario import load_scenario
+    from irsfusion.streamsim import run_streamed
+
+    with pytest.raises(ConfigError, match=r"tight_mc\.toml: gnss\.enabled: true is not available in a streamed run"):
+        run_streamed(load_scenario("tight_mc"))

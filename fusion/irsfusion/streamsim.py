@@ -136,6 +136,13 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     frame = nav_frame(sc)
     if sc.vibration.enabled:  # sensors.vibration synthesises the whole record in the frequency domain
         raise ValueError("a streamed run takes no [vibration] (the vibration is drawn for the whole flight at once)")
+    if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:
+        # the raw observations' draws are made on the whole epoch grid at once (sensors.gnss_raw.simulate_gnss),
+        # not chunk by chunk yet: refused, rather than streaming the loose fixes of [gps] in its place
+        from .config import ConfigError, where
+
+        raise ConfigError(f"{where(sc.path or sc.name, 'gnss', 'enabled')}: true is not available in a streamed run "
+                          "(the GNSS observations are simulated for the whole flight at once; run it unstreamed)")
     seed = sc.seed if seed is None else int(seed)
     cfg = filter_config(sc, error_model)
     specs = Specs.from_scenario(sc)
@@ -145,6 +152,8 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     rng = rng_streams(seed)
     imu = ImuStream(specs.imu, rng["imu"], n, dt)
     draws = _sensor_draws(sc, specs, seed, rng, n, dt)
+    from .measurements import registry
+
     setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
     lay = setup.layout
     lever = np.asarray(sc.gps.lever_arm_m, float)
@@ -169,7 +178,11 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)
             free_nav, free_prev = navframe.from_ned(nav0, frame), np.concatenate([th[0], dv[0]])
-            st = aided_start(T, th, dv, dts, initial_estimate(nav0, setup, rng["init"], frame), setup)
+            nav0_est = initial_estimate(nav0, setup, rng["init"], frame)
+            setup = registry.compose_states(setup, tables)  # the registry sensors' own states (as aided_from_sim)
+            lay = setup.layout
+            st = aided_start(T, th, dv, dts, nav0_est, setup)
+            st, setup = registry.start_states(st, setup, tables, T[0])
         fnav = free_chunk(free_nav, free_prev, th, dv, dts)
         free_nav = fnav[-1].copy()
         clock("free")
