@@ -2,12 +2,15 @@
 when the installed package cannot be written (issue 15). No timing here: the compile cost is
 measured by benchmarks/bench_compile.py."""
 
+import json
 import os
 import shutil
 import stat
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 import irsfusion
 from irsfusion import jitcache
@@ -163,3 +166,127 @@ def test_kernel_array_is_writable_without_a_copy():
     frozen = np.frombuffer(bytes(24))  # memory that cannot be written: copied
     k = jitcache.kernel_array(frozen)
     assert k.flags.writeable and not np.shares_memory(k, frozen)
+
+
+# -- the compile lock (jitcache.install_compile_lock; numba issue 10128) --------------------------
+
+KERNEL = """
+from numba import njit
+
+
+@njit(cache=True)
+def f(x):
+    s = x * 0
+    for i in range(10):
+        s += x * i
+    return s
+"""
+
+# a worker: imports irsfusion (the lock), waits for its peer at a file barrier, calls the kernel
+WORKER = """
+import json, os, sys, time
+import irsfusion
+sys.path.insert(0, sys.argv[1])
+import lockkern
+from numba.core import event
+
+spans = []
+class Span(event.Listener):
+    def on_start(self, ev):
+        spans.append([time.time(), None])
+    def on_end(self, ev):
+        spans[-1][1] = time.time()
+event.register("numba:compile", Span())
+open(os.path.join(sys.argv[1], "ready_" + sys.argv[2]), "w").close()
+t0 = time.time()
+while not all(os.path.exists(os.path.join(sys.argv[1], "ready_" + w)) for w in sys.argv[3].split(",")):
+    if time.time() - t0 > 60:
+        raise SystemExit("peer never started")
+    time.sleep(0.001)
+values = [lockkern.f(int(a) if a.isdigit() else float(a)) for a in sys.argv[4].split(",")]
+st = lockkern.f.stats
+print(json.dumps({"values": [float(v) for v in values], "hits": sum(st.cache_hits.values()),
+                  "misses": sum(st.cache_misses.values()), "spans": spans,
+                  "locked": getattr(type(lockkern.f).compile, "_irsfusion_locked", False)}))
+"""
+
+
+def _workers(tmp_path, args_per_worker):
+    """Start one process per entry of ``args_per_worker`` (the kernel's arguments, comma-joined) at
+    once on the empty cache folder ``tmp_path/cache``; their JSON reports."""
+    (tmp_path / "lockkern.py").write_text(KERNEL)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=str(PKG.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    names = ",".join(str(i) for i in range(len(args_per_worker)))
+    procs = [subprocess.Popen([sys.executable, "-c", WORKER, str(tmp_path), str(i), names, a], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i, a in enumerate(args_per_worker)]
+    out = []
+    for p in procs:
+        o, e = p.communicate(timeout=300)
+        assert p.returncode == 0, e[-3000:]
+        out.append(json.loads(o.strip().splitlines()[-1]))
+    for f in tmp_path.glob("ready_*"):
+        f.unlink()
+    return out
+
+
+@pytest.mark.skipif(os.name != "posix", reason="the lock is an fcntl.flock (POSIX)")
+def test_two_processes_on_an_empty_cache_compile_a_kernel_once(tmp_path):
+    """GIVEN two processes started together on one empty cache folder, both calling the same
+    kernel with the same signature, WHEN they run, THEN the kernel is compiled once (one cache
+    miss in all) and the other process loads it (one hit), with the same value sum_i x i = 45 x.
+    Without the lock both compile it (two misses)."""
+    a, b = _workers(tmp_path, ["1.5", "1.5"])
+    assert a["values"] == b["values"] == [45 * 1.5]
+    assert (a["misses"] + b["misses"], a["hits"] + b["hits"]) == (1, 1)
+    assert a["locked"] and b["locked"]
+
+
+@pytest.mark.skipif(os.name != "posix", reason="the lock is an fcntl.flock (POSIX)")
+def test_two_signatures_saved_at_once_leave_a_valid_index(tmp_path):
+    """GIVEN two processes started together on one empty cache folder, one compiling the kernel
+    for float64 and the other for int64, WHEN they run, THEN their compiles do not overlap in time
+    (the lock serializes them; without it both run at once), the index names two distinct data
+    files, and a third process loads both signatures from the cache (2 hits, 0 misses) with
+    the right values (45 x; an index naming the other signature's code would give a wrong type
+    or value)."""
+    import pickle
+
+    a, b = _workers(tmp_path, ["2.5", "3"])
+    assert a["misses"] == b["misses"] == 1
+    (sa, ea), (sb, eb) = a["spans"][0], b["spans"][0]
+    assert ea <= sb or eb <= sa, (a["spans"], b["spans"])
+    (index,) = (tmp_path / "cache").rglob("lockkern.f-*.nbi")
+    with open(index, "rb") as fh:
+        pickle.load(fh)  # numba's version
+        _, overloads = pickle.loads(fh.read())
+    assert len(overloads) == 2 and len(set(overloads.values())) == 2
+    (c,) = _workers(tmp_path, ["2.5,3"])
+    assert c["values"] == [45 * 2.5, 45 * 3] and (c["hits"], c["misses"]) == (2, 0)
+    assert [type(v) for v in c["values"]] == [float, float]
+
+
+def test_the_lock_is_installed_whether_numba_or_irsfusion_is_imported_first(tmp_path):
+    """The lock comes with ``import irsfusion`` (before numba: the import hook; after numba: at
+    once), and installing it twice wraps numba's compile once."""
+    code = """
+import sys
+first = sys.argv[1]
+if first == "numba":
+    import numba
+import irsfusion
+from irsfusion import earth, jitcache
+earth.gravity(0.6, 120.0)
+from numba.core.dispatcher import Dispatcher
+import os
+assert jitcache.install_compile_lock() == (os.name == "posix")
+print(getattr(Dispatcher.compile, "_irsfusion_locked", False),
+      getattr(Dispatcher.compile.__wrapped__, "_irsfusion_locked", False))
+"""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    for first in ("numba", "irsfusion"):
+        out = subprocess.run([sys.executable, "-c", code, first], env=env, capture_output=True, text=True,
+                             check=True).stdout.split()
+        assert out == (["True", "False"] if os.name == "posix" else ["False", "False"]), (first, out)

@@ -29,6 +29,12 @@ so several checkouts or environments share it without conflict. numba checks eac
 the source file's content and its own version; it does not notice a change in a *callee*'s
 source (delete the folder after editing a kernel that others call).
 
+Processes sharing the folder (Monte Carlo workers, pytest-xdist workers, two shells) are safe:
+importing irsfusion installs a compile lock (:func:`install_compile_lock`, by the same import
+hook or at once when numba is loaded), a file lock beside each kernel's cache index, because
+numba writes the index without one (numba issue 10128). Each kernel is then compiled once and
+its index stays valid.
+
 ``irsfusion --help`` states the folder (:func:`describe`). This module imports nothing heavy.
 """
 
@@ -107,20 +113,104 @@ class _Loader(importlib.abc.Loader):
 
 
 class _ConfigHook(importlib.abc.MetaPathFinder):
-    """Fires once, when ``numba.core.config`` is imported: its spec with :class:`_Loader`."""
+    """Fires once, when ``numba.core.config`` is imported: its spec with :class:`_Loader`.
+    The compile lock (:func:`install_compile_lock`) rides on the same hook: it is installed when
+    ``numba.core.dispatcher`` has executed (:class:`_AfterExec`)."""
 
     def __init__(self, folder: str):
         self.folder = folder
+        self.pending = {"numba.core.config", "numba.core.dispatcher"}
 
     def find_spec(self, name, path, target=None):
-        if name != "numba.core.config":
+        if name not in self.pending:
             return None
-        if self in sys.meta_path:
+        self.pending.discard(name)
+        if not self.pending and self in sys.meta_path:
             sys.meta_path.remove(self)
         spec = importlib.machinery.PathFinder.find_spec(name, path)
         if spec is not None and spec.loader is not None:
-            spec.loader = _Loader(spec.loader, self.folder)
+            if name == "numba.core.config":
+                spec.loader = _Loader(spec.loader, self.folder)
+            else:
+                spec.loader = _AfterExec(spec.loader, install_compile_lock)
         return spec
+
+
+class _AfterExec(importlib.abc.Loader):
+    """A module's own loader, then ``after(module)``."""
+
+    def __init__(self, inner, after):
+        self.inner, self.after = inner, after
+
+    def create_module(self, spec):
+        return self.inner.create_module(spec)
+
+    def exec_module(self, module):
+        self.inner.exec_module(module)
+        self.after(module)
+
+
+def install_compile_lock(dispatcher_module=None) -> bool:
+    """Make every compile of a cached numba kernel hold an exclusive file lock beside the
+    kernel's cache index (``<index>.nbi.lock``), so that processes sharing one cache folder
+    (Monte Carlo workers, pytest-xdist workers, two shells) compile each kernel once and never
+    corrupt its index. Idempotent; returns whether the lock is (now) installed (POSIX only:
+    ``fcntl.flock``; elsewhere numba's own behaviour stays).
+
+    Why: numba writes each file of the cache atomically (a temporary file, then ``os.replace``:
+    numba.core.caching ``_open_for_write``) but reads, extends and writes a kernel's index
+    without a lock (``IndexDataCacheFile.save``): two processes saving two signatures of one
+    kernel at once can both pick data file number 1, and the index then names the other
+    signature's code (numba issue 10128; a file lock is the maintainers' suggested fix). Two
+    processes reaching a kernel at once on an empty cache would also both compile it. With the
+    lock the second process waits, then loads what the first one saved.
+
+    numba's in-process compiler lock is taken first, so threads of one process cannot deadlock on
+    it; across processes a wait can only follow a call edge (kernel -> callee, each compiled
+    inside its caller's compile), and call graphs of kernels have no cycles, so no two processes
+    wait for each other. A kernel already compiled in this process, or loaded, takes no lock."""
+    if os.name != "posix":
+        return False
+    if dispatcher_module is None:
+        dispatcher_module = sys.modules.get("numba.core.dispatcher")
+        if dispatcher_module is None:
+            return False
+    cls = dispatcher_module.Dispatcher
+    if getattr(cls.compile, "_irsfusion_locked", False):
+        return True
+    import fcntl
+
+    from numba.core import sigutils
+    from numba.core.compiler_lock import global_compiler_lock
+
+    original = cls.compile
+    held = set()  # index files whose lock this process holds (re-entry: nested compile of the same kernel)
+
+    def compile(self, sig):
+        index = getattr(getattr(getattr(self, "_cache", None), "_cache_file", None), "_index_path", None)
+        if index is None:  # cache=False: nothing on disk to share
+            return original(self, sig)
+        with global_compiler_lock:
+            args, _ = sigutils.normalize_signature(sig)
+            if tuple(args) in self.overloads or index in held:
+                return original(self, sig)
+            try:
+                os.makedirs(os.path.dirname(index), exist_ok=True)
+                fh = open(index + ".lock", "a")
+            except OSError:  # a cache folder this process cannot write: numba then caches nothing
+                return original(self, sig)
+            with fh:  # closing the file releases the lock
+                fcntl.flock(fh, fcntl.LOCK_EX)
+                held.add(index)
+                try:
+                    return original(self, sig)
+                finally:
+                    held.discard(index)
+
+    compile._irsfusion_locked = True
+    compile.__wrapped__ = original
+    cls.compile = compile
+    return True
 
 
 def configure() -> Path:
@@ -134,8 +224,13 @@ def configure() -> Path:
             config = sys.modules.get("numba.core.config")
             if config is not None:  # numba imported before irsfusion
                 config.CACHE_DIR = folder
-            elif not any(isinstance(h, _ConfigHook) for h in sys.meta_path):
-                sys.meta_path.insert(0, _ConfigHook(folder))
+        if sys.modules.get("numba.core.dispatcher") is not None:
+            install_compile_lock()
+        elif not any(isinstance(h, _ConfigHook) for h in sys.meta_path):
+            hook = _ConfigHook(str(_chosen[0]))
+            if os.environ.get(ENV) or sys.modules.get("numba.core.config") is not None:
+                hook.pending.discard("numba.core.config")  # the folder is numba's already
+            sys.meta_path.insert(0, hook)
     return _chosen[0]
 
 
