@@ -3,6 +3,11 @@
     PYTHONPATH=fusion python benchmarks/bench_compile.py            # all jobs, fresh cache
     PYTHONPATH=fusion python benchmarks/bench_compile.py --top 25 --by-job   # costliest kernels, per job
     PYTHONPATH=fusion python benchmarks/bench_compile.py --jobs simulate,free
+    PYTHONPATH=fusion python benchmarks/bench_compile.py --first-run          # the issue-26 figures only
+
+First (unless ``--no-first-run``) the first run of a new user: the whole cold ``irsfusion compare
+short`` in a fresh process with an empty cache (wall with the load average, CPU, the longest
+silence on stderr) and the cached start of ``irsfusion --help``.
 
 In a fresh subprocess with an empty temporary numba cache directory (``NUMBA_CACHE_DIR``, which
 irsfusion.jitcache honours), every main job of the command line runs twice through
@@ -31,7 +36,9 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
 
-TARGET_S = 20.0
+TARGET_S = 20.0  # first compile of `compare short`, CPU s (issue 26)
+TARGET_COLD_WALL_S = 40.0  # the whole cold `irsfusion compare short`, wall s on an idle machine (issue 26)
+TARGET_HELP_S = 0.5  # cached start of `irsfusion --help`, s (issue 26)
 
 
 def line(name, seconds):
@@ -50,16 +57,19 @@ class Rec(event.Listener):
         self.stack, self.by = [], defaultdict(lambda: {"s": 0.0, "llvm": 0.0, "n": 0, "sigs": []})
         self.top = 0.0  # CPU time of the outermost compile events (the whole compile of a job)
         self.job = None
+        self.groups = {}  # outermost kernel (called from Python) -> {job: CPU s with its callees}
     def on_start(self, ev):
         self.stack.append([time.process_time(), 0.0, 0.0])
     def on_end(self, ev):
         t, inner, llvm = self.stack.pop()
         d = time.process_time() - t
+        f = ev.data["dispatcher"].py_func
         if self.stack:
             self.stack[-1][1] += d
         else:
             self.top += d
-        f = ev.data["dispatcher"].py_func
+            g = self.groups.setdefault(f"{f.__module__.replace('irsfusion.', '')}.{f.__qualname__}", {})
+            g[self.job] = g.get(self.job, 0.0) + d
         r = self.by[f"{f.__module__.replace('irsfusion.', '')}.{f.__qualname__}"]
         r["s"] += d - inner
         r["llvm"] += llvm
@@ -110,6 +120,7 @@ disp = [o for o in gc.get_objects() if isinstance(o, CPUDispatcher) and o.py_fun
 out["cache"] = {"hits": sum(sum(d.stats.cache_hits.values()) for d in disp),
                 "misses": sum(sum(d.stats.cache_misses.values()) for d in disp)}
 out["kernels"] = dict(rec.by)
+out["groups"] = rec.groups
 print(json.dumps(out))
 """
 
@@ -145,6 +156,80 @@ def child(job_list, cache_dir, work, twice, opt=None):
     return res
 
 
+def _env(cache_dir=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "fusion") + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    return env
+
+
+def timed(argv, env, cwd):
+    """(wall s, CPU s user + system) of a subprocess (resource.getrusage of the children)."""
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.run(argv, env=env, cwd=cwd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)}: status {p.returncode}\n{p.stderr[-3000:]}")
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), p.stderr
+
+
+def first_run(tmp: Path, help_runs: int = 5):
+    """The first run of a new user (issue 26), printed: the whole cold ``irsfusion compare short``
+    (a fresh process, empty NUMBA_CACHE_DIR: import, compile, run, write) as wall and CPU with
+    the load average around it, the longest silence on its stderr while it ran (the compile
+    progress: <= 10 s), and the cached start of ``irsfusion --help`` (the fastest of
+    ``help_runs`` fresh processes; the numba cache is not touched by --help)."""
+    cache = tmp / "first_run_cache"
+    cache.mkdir()
+    py = [sys.executable, "-m", "irsfusion"]
+    load0 = os.getloadavg()[0]
+    # stderr through a pipe read line by line: the gaps between lines are the silences
+    import resource
+    import threading
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.Popen(py + ["compare", "short", "--out", str(tmp / "first_run_out")], env=_env(cache), cwd=tmp,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    stamps = []
+
+    lines = []
+
+    def read():
+        for ln in p.stderr:
+            stamps.append(time.perf_counter())
+            lines.append(ln.rstrip())
+
+    th = threading.Thread(target=read)
+    th.start()
+    rc = p.wait()
+    th.join()
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    if rc != 0:
+        raise SystemExit(f"cold compare short: status {rc}")
+    gaps = [b - a for a, b in zip([t0] + stamps, stamps + [t0 + wall])]
+    worst = max(range(len(gaps)), key=gaps.__getitem__)
+    before = lines[worst - 1] if worst > 0 else "(start)"
+    after = lines[worst] if worst < len(lines) else "(end)"
+    load1 = os.getloadavg()[0]
+    helps = [timed(py + ["--help"], _env(cache), tmp) for _ in range(help_runs)]
+    hw, hc, _ = min(helps)
+    print(f"first run of a new user: load average {load0:.1f} before, {load1:.1f} after "
+          f"({os.cpu_count()} cores)")
+    row("  cold `irsfusion compare short` (empty cache), wall", wall, 0, target_s=TARGET_COLD_WALL_S)
+    line(f"    its CPU (import, compile, run, write); longest silence on stderr {max(gaps):.1f} s", cpu)
+    row(f"  cached start of `irsfusion --help`, wall (fastest of {help_runs})", hw, 0, target_s=TARGET_HELP_S)
+    line("    its CPU", hc)
+    print(f"    the longest silence ({max(gaps):.1f} s) is between: {before[:110]!r}\n      and {after[:110]!r}")
+    return {"wall": wall, "cpu": cpu, "silence": max(gaps), "help_wall": hw, "help_cpu": hc}
+
+
 def make_demo(out: Path):
     """The demo log, written by this process (its own numba cache, not the measured one)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT / "fusion") + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -158,9 +243,16 @@ def main(argv=None):
     ap.add_argument("--jobs", default=None, help="comma-separated job names (default: all)")
     ap.add_argument("--by-job", action="store_true", help="also the costliest kernels of each job")
     ap.add_argument("--numba-opt", default=None, help="NUMBA_OPT of the measured processes (default: numba's, 3)")
+    ap.add_argument("--first-run", action="store_true",
+                    help="only the first run of a new user: cold compare short (wall, CPU), cached --help start")
+    ap.add_argument("--no-first-run", action="store_true", help="without the first-run figures")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="irsfusion_bench_compile_") as tmp:
         tmp = Path(tmp)
+        if not args.no_first_run:
+            first_run(tmp)
+        if args.first_run:
+            return 0
         make_demo(tmp / "demo")
         jl = jobs(tmp / "demo")
         if args.jobs:
@@ -182,8 +274,11 @@ def main(argv=None):
         total += first - second
         total_wall += wf - ws
         line(f"  {j['name']}: compiling (first call {first:.2f} s, second {second:.2f} s) [{wf - ws:.1f} s]", j["compile"])
+    for j in cold["jobs"]:
+        if j["name"] == "compare psi":
+            row("first compile of `compare short` (its compile events, CPU)", j["compile"], 0, target_s=TARGET_S)
     k_total = sum(r["s"] for r in cold["kernels"].values())
-    row("first compile of all kernels (numba's compile events, sum over the jobs)", k_total, 0, target_s=TARGET_S)
+    line("first compile of all kernels (numba's compile events, sum over the jobs)", k_total)
     line(f"  the same as sum(first call - second call) [wall {total_wall:.1f} s]", total)
     line("    of which holding the LLVM lock (optimisation, machine code)", sum(r["llvm"] for r in cold["kernels"].values()))
     line("fresh process: import irsfusion.cli (numba, numpy)", cold["import_s"])
@@ -205,6 +300,12 @@ def main(argv=None):
             if ks:
                 print(f"{j['name']}: {len(ks)} kernels, {sum(t for t, _ in ks):.2f} s; "
                       + ", ".join(f"{k} {t:.2f}" for t, k in ks[:12]))
+    print("kernel groups (a kernel called from Python, CPU s with the callees compiled inside it), per job:")
+    for j in cold["jobs"]:
+        gs = sorted(((g[j["name"]], k) for k, g in cold["groups"].items() if j["name"] in g), reverse=True)
+        print(f"  {j['name']}: {len(gs)} groups, {sum(t for t, _ in gs):.2f} s")
+        for t, k in gs:
+            print(f"      {k:<56s} {t:7.2f} s")
     multi = {k: r for k, r in cold["kernels"].items() if r["n"] > 1 and not k.startswith("numba.")}
     if multi:
         print("irsfusion kernels compiled for more than one signature:")
