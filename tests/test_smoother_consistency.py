@@ -282,3 +282,38 @@ def test_report_page_and_untrusted_labels(tmp_path):
     s["smoother_consistency"]["sigmas_trusted"]["smoothed"] = False
     (tmp_path / "summary.json").write_text(json.dumps(s))
     assert "±3σ (smoother) — NOT to be trusted" in texts(position_errors(load_run(tmp_path)))
+
+
+def test_knowingly_wrong_model_is_flagged_not_trusted(tmp_path):
+    """GIVEN the vibrating car (road vibration on, as bundled) with a filter believing its GPS 4 x
+    better than it is (the one simulated case where the smoothed heading is worse than the forward
+    one over 8 seeds: 6.32 vs 6.03 deg, benchmarks/smoother_ensemble.py --gps-overconfident car)
+    WHEN compared with --smooth THEN summary.json's smoother_consistency does not present its
+    sigmas as usable: both solutions' 9-state NEES lie above their 95 % band (verdict
+    "overconfident"; measured forward 138 against 7.2-11.1, smoothed 2.5e3 against 5.1-14.0),
+    sigmas_trusted is false for both, and every channel in which the smoothed RMS is above the
+    forward one is named in a message (issue 23: "where it is not (NEES outside a stated band) the
+    summary and the report say so"). The model is wrong by a factor 4 in sigma, 16 in NEES: a
+    verdict that did not fire here could not fire at all."""
+    import dataclasses
+
+    from irsfusion.pipeline import run_compare
+    from irsfusion.scenario import load_scenario
+
+    (tmp_path / "gps_oc.toml").write_text(GPS_OVERCONFIDENT)
+    sc_ = load_scenario(repo_root() / "scenarios" / "car.toml")
+    assert sc_.vibration.enabled  # the bundled car vibrates: the case under test
+    sc_ = dataclasses.replace(sc_, filter=dataclasses.replace(sc_.filter, gps_spec=str(tmp_path / "gps_oc.toml")))
+    r = run_compare(sc_, seed=sc_.seed, smooth=True)
+    c = r.summary["smoother_consistency"]
+    for sol in ("forward", "smoothed"):
+        p = c[sol]["nees"]
+        assert p["verdict"] == "overconfident" and p["mean"] > p["band95"][1], (sol, p)
+        assert c["sigmas_trusted"][sol] is False
+    label = {"forward": "forward (aided)", "smoothed": "smoothed"}
+    for sol in ("forward", "smoothed"):
+        assert any(m.startswith(f"{label[sol]} sigmas NOT to be trusted") for m in c["messages"]), c["messages"]
+    acc = c["accuracy"]
+    worse = {k for k, a in acc.items() if a["smoothed"] > a["forward"]}
+    named = {k for k in acc for m in c["messages"] if m.startswith("smoothed worse than forward") and f"{k} RMS" in m}
+    assert worse == named, (acc, c["messages"])
