@@ -1,7 +1,10 @@
 """Forward vs RTS-smoothed over seeds (docs/smoothing.md, "never worse than forward"): for each
 scenario, N seeded `compare --smooth` runs and the ensemble RMS (the RMS over the runs of each
 run's RMS) of the horizontal, vertical and heading errors, forward and smoothed, with the count of
-runs where the smoothed one is worse.
+runs where the smoothed one is worse and the paired test of tests/test_smoother_consistency.py
+(the mean over the runs of smoothed^2 - forward^2 of the run RMS at most 2 standard errors of the
+mean: "not worse" in expectation, which is what the RTS smoother promises), and how often
+summary.json's smoother_consistency trusted the forward / smoothed sigmas (NEES inside its band).
 
     python benchmarks/smoother_ensemble.py --seeds 8 short car taxi
     python benchmarks/smoother_ensemble.py --seeds 8 --gps-overconfident car   # the reset case
@@ -54,20 +57,31 @@ def main(argv=None):
             sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, gps_spec=str(tmp / "gps_oc.toml")))
         if args.gm_states:
             sc = dataclasses.replace(sc, filter=dataclasses.replace(sc.filter, bias_gm_states=True))
-        acc, resets, t0 = {}, 0, time.perf_counter()
+        acc, resets, trusted, t0 = {}, 0, {"forward": 0, "smoothed": 0}, time.perf_counter()
         for i in range(args.seeds):
             r = run_compare(sc, seed=sc.seed + i, smooth=True)
             c = r.summary["components"]
             resets += r.summary["aided"].get("resets", 0)
+            cons = r.summary.get("smoother_consistency") or {}
+            for sol in trusted:
+                trusted[sol] += bool((cons.get("sigmas_trusted") or {}).get(sol))
             for run in ("aided", "smoothed"):
                 for k in ("horizontal_m", "vertical_m", "yaw_deg"):
                     acc.setdefault((run, k), []).append(c[run][k]["rms"])
         print(f"{name}: {args.seeds} seeds from {sc.seed}, {resets / args.seeds:.1f} resets a run, "
-              f"{time.perf_counter() - t0:.1f} s")
+              f"{time.perf_counter() - t0:.1f} s; sigmas trusted (NEES in band) forward {trusted['forward']}/"
+              f"{args.seeds}, smoothed {trusted['smoothed']}/{args.seeds}")
         for k in ("horizontal_m", "vertical_m", "yaw_deg"):
             f, s = np.array(acc[("aided", k)]), np.array(acc[("smoothed", k)])
             print(f"  {k:13s} ensemble RMS forward {math.sqrt((f ** 2).mean()):9.4f}  smoothed "
-                  f"{math.sqrt((s ** 2).mean()):9.4f}  runs smoothed worse {(s > f).sum()}/{len(f)}")
+                  f"{math.sqrt((s ** 2).mean()):9.4f}  runs smoothed worse {(s > f).sum()}/{len(f)}  paired test "
+                  f"{'not worse' if _paired_not_worse(f, s) else 'WORSE'}")
+
+
+def _paired_not_worse(f, s) -> bool:
+    """tests/test_smoother_consistency.py's paired test: mean(s^2 - f^2) <= 2 standard errors."""
+    d = s ** 2 - f ** 2
+    return bool(d.mean() <= 2.0 * d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else bool(d[0] <= 0)
 
 
 if __name__ == "__main__":

@@ -9,12 +9,13 @@ white plus Gauss-Markov position error and white velocity noise (``imu_true.toml
 ``gps_true.toml``, written beside the logs). The run file ``run.toml`` believes ``imu_wrong.toml``
 and ``gps_wrong.toml``: ARW / VRW ten times too large, bias-instability sigmas ten times too small
 and their correlation times ten times too long, GPS sigmas ten times too large and its correlation
-time ten times too short (``--bias rw``: the bias drift a random walk, 31 deg/h/sqrt(h) and 180
+time ten times too short (``--sway-mps``: the vehicle sways, :func:`sway_section`; ``--bias rw``: the bias drift a random walk, 31 deg/h/sqrt(h) and 180
 ug/sqrt(h), believed ten times too small and ten times too large). With ``--tune`` the script runs :func:`irsfusion.tuning.tune` on it,
 prints the result and writes the tuned specs and tables into ``OUT_DIR/tuned``.
 """
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -92,12 +93,34 @@ def _wrong(text):
     return "\n".join(out) + "\n"
 
 
+# --sway-mps: the vehicle at rest is not exactly still. Its idling engines (and wind, people and
+# loads moving) shake the body; the ZUPT's R stands for exactly this motion (Groves 2013 Sec.
+# 15.3: z = v_ins - 0, the true velocity zero to within that noise). Modelled with [vibration]'s
+# band-limited random motion (sensors/vibration.py; Bendat & Piersol 2010 Sec. 5.2), translation
+# only, at a constant level (idle_fraction = 1: at rest and in motion alike), in its default
+# engine / body band 3-50 Hz. A flat acceleration PSD S over [f1, f2] integrates to a velocity
+# variance S / (4 pi^2) (1 / f1 - 1 / f2) = a_rms^2 / (4 pi^2 f1 f2), so a_rms = 2 pi sqrt(f1 f2)
+# sigma_v (0.3 mm/s: 0.023 m/s^2 per axis, the order of an idling car's or aircraft's floor
+# vibration). Its velocity decorrelates within 1 / (2 pi f1) = 0.05 s: the 1-Hz ZUPTs see it white.
+SWAY_BAND_HZ = (3.0, 50.0)
+
+
+def sway_section(sway_mps: float) -> str:
+    """The scenario's [vibration] section of a sway of velocity RMS ``sway_mps`` per axis (m/s)."""
+    lo, hi = SWAY_BAND_HZ
+    accel = 2.0 * math.pi * math.sqrt(lo * hi) * float(sway_mps)
+    return (f"[vibration]\nenabled = true\naccel_rms_mps2 = {accel!r}\nband_low_hz = {lo!r}\nband_high_hz = {hi!r}\n"
+            "idle_fraction = 1.0\n")
+
+
 def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias: str = "gm",
-         zupt_sd_mps: float | None = None, zaru_sd_dph: float | None = None):
+         zupt_sd_mps: float | None = None, zaru_sd_dph: float | None = None, sway_mps: float = 0.0):
     """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path.
     ``bias``: "gm" (Gauss-Markov bias instability) or "rw" (a bias random walk); ``zupt_sd_mps`` /
     ``zaru_sd_dph``: the run file's [filter.zupt] velocity_sd_mps / angular_rate_sd_dph (default:
-    the ZuptConfig defaults, 0.01 m/s and 1 deg/h)."""
+    the ZuptConfig defaults, 0.01 m/s and 1 deg/h); ``sway_mps``: the velocity RMS per axis of
+    the vehicle's sway (:func:`sway_section`; 0, the default: exactly still at rest, the logs
+    byte-identical to those written before the key existed)."""
     import pandas as pd
 
     from irsfusion.recorded import write_sim_logs
@@ -126,7 +149,7 @@ spec = "gps_true.toml"
 [[segment]]
 kind = "hold"
 duration_s = {float(hold_s)!r}
-""" + FLIGHT)
+""" + FLIGHT + (sway_section(sway_mps) if sway_mps > 0 else ""))
     write_sim_logs(simulate(load_scenario(out / "scenario.toml")), out / "logs", kfgins=False)
     tr = pd.read_csv(out / "logs" / "truth.csv").iloc[0]
     init = "\n".join(f"{k} = {float(tr[k])!r}" for k in ("t_s", "lat_deg", "lon_deg", "alt_m", "roll_deg", "pitch_deg",
@@ -164,9 +187,11 @@ def main(argv=None):
     ap.add_argument("--hold-s", type=float, default=3600.0)
     ap.add_argument("--bias", choices=("gm", "rw"), default="gm",
                     help="the simulated bias drift: Gauss-Markov (bias instability) or random walk")
+    ap.add_argument("--sway-mps", type=float, default=0.0,
+                    help="velocity RMS per axis of the vehicle's sway at rest and in motion (default 0: exactly still)")
     ap.add_argument("--tune", action="store_true", help="also run irsfusion tune on it")
     args = ap.parse_args(argv)
-    run = make(args.out_dir, args.seed, args.hold_s, bias=args.bias)
+    run = make(args.out_dir, args.seed, args.hold_s, bias=args.bias, sway_mps=args.sway_mps)
     print(f"wrote {run}")
     if args.tune:
         from irsfusion.tuning import console_lines, tune, write_specs
