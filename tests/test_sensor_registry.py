@@ -26,10 +26,11 @@ from irsfusion.simulate import STREAMS, rng_streams
 def test_every_line_resolves_to_its_declaration_in_the_filters_order():
     got = registry.sensors()
     assert list(got) == [e.name for e in catalog.SENSORS]
-    assert list(got)[:3] == ["zupt", "nhc", "odometer"]  # the filter's order before the registry (IMU_DERIVED, then odometer)
+    # the filter's order: GPS and baro (its compiled paths), then IMU_DERIVED, then the odometer
+    assert list(got)[:5] == ["gps", "baro", "zupt", "nhc", "odometer"]
     for name, s in got.items():
-        assert s.name == name and s.kind in ("table", "imu")
-        assert s.key.startswith("filter.") and s.key.endswith(".enabled")
+        assert s.name == name and s.kind in ("table", "imu", "compiled")
+        assert s.key.startswith("filter." if s.kind != "compiled" else f"{name}.") and s.key.endswith(".enabled")
         assert "ned" in s.frames
     assert set(registry.table_sensors()) >= {"odometer"}
 

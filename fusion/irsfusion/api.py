@@ -334,18 +334,15 @@ def simulate_scenario(scenario=None, seed: int | None = None, imu=None, *, gps_o
 
 def _sim_result(sim, inputs) -> Result:
     from . import outputs
-    from .columns import BARO_COLUMNS
 
     tr = sim.truth
     tables = {"truth": outputs.truth_frame(tr), "imu": outputs.imu_frame(tr.t[1:], sim.imu.dtheta, sim.imu.dv),
               "imu_ideal": outputs.imu_frame(tr.t[1:], tr.dtheta, tr.dv)}
-    if sim.gps is not None:
-        tables["gps"] = sim.gps
-    if sim.baro is not None:
-        tables["baro"] = sim.baro[list(BARO_COLUMNS)]
+    from .measurements.registry import compiled_frames, sensor_frames
+
+    tables.update(compiled_frames(sim))  # the registry's GPS and baro
     if sim.gnss is not None:  # [gnss]: the raw observations (sensors.gnss_raw)
         tables["gnss_obs"] = sim.gnss
-    from .measurements.registry import sensor_frames
 
     tables.update(sensor_frames(sim))  # the sensor registry's tables
     summary = {"scenario": sim.scenario.name, "seed": sim.seed, "imu_spec": sim.imu_spec.name,

@@ -10,8 +10,8 @@ NAV_FRAMES     name -> :class:`NavFrame` (ned, wander): the frame the mechanizat
                per frame in :mod:`irsfusion.navframe`.
 MEASUREMENTS   innovations.csv ``sensor`` -> :class:`MeasurementInfo`, in the filter's order at
                one IMU sample; the models are in :mod:`irsfusion.measurements`.
-SENSORS        the sensor registry: one :class:`SensorEntry` line per sensor the filter takes
-               from the registry (name, the module declaring its ``SENSOR``, the NIS / report
+SENSORS        the sensor registry: one :class:`SensorEntry` line per sensor (GPS and baro, on
+               the filter's compiled paths, then the others; name, the module declaring its ``SENSOR``, the NIS / report
                entries of a sensor added the registry way); the declarations are resolved by
                :mod:`irsfusion.measurements.registry`, lazily.
 """
@@ -125,9 +125,12 @@ _BUILTIN = (
                     "nhc", True),
     MeasurementInfo("odo", "Odometer speed", "odometer speed", 1, "m/s", ("speed",), "odo", True),
 )
-# the sensor registry, in the filter's order at one IMU sample (after GPS and baro, whose compiled
-# paths are the filter's own): a new sensor is one line here plus its module
+# the sensor registry, in the filter's order at one IMU sample (GPS and baro first: their updates
+# run on the filter's compiled paths, registry.fast_paths; their gate-health hooks run first): a
+# new sensor is one line here plus its module
 SENSORS = (
+    SensorEntry("gps", "irsfusion.measurements.gps_sensor"),
+    SensorEntry("baro", "irsfusion.measurements.baro_sensor"),
     SensorEntry("zupt", "irsfusion.measurements.zupt"),
     SensorEntry("nhc", "irsfusion.measurements.nhc"),
     SensorEntry("odometer", "irsfusion.measurements.odometer"),

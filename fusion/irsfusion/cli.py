@@ -135,15 +135,11 @@ def cmd_simulate(args):
         "imu": outputs.imu_frame(tr.t[1:], sim.imu.dtheta, sim.imu.dv),
         "imu_ideal": outputs.imu_frame(tr.t[1:], tr.dtheta, tr.dv),
     }
-    if sim.gps is not None:
-        frames["gps"] = sim.gps
-    if sim.baro is not None:
-        from .columns import BARO_COLUMNS
+    from .measurements.registry import compiled_frames, sensor_frames
 
-        frames["baro"] = sim.baro[list(BARO_COLUMNS)]  # the error truth stays out of the sensor file
+    frames.update(compiled_frames(sim))  # the registry's GPS and baro (the baro's error truth stays out of baro.csv)
     if sim.gnss is not None:  # [gnss]: the raw observations (sensors.gnss_raw)
         frames["gnss_obs"] = sim.gnss
-    from .measurements.registry import sensor_frames
 
     frames.update(sensor_frames(sim))  # the sensor registry's tables
     from .pipeline import simulate_summary

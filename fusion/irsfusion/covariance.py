@@ -195,42 +195,21 @@ def _transitions_wander(wt, truth, rows, setup):
 
 
 def _measurement_models(sc, cfg, setup, tr, gps, baro):
-    """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the GPS
-    position (and velocity) models at the epochs the simulation delivers (outages removed), the
-    baro model's rows, the sensor registry's models (:func:`irsfusion.measurements.registry.covariance_models`)."""
-    from .measurements.baro import Baro
-    from .measurements.gps import GpsPosition, GpsVelocity
-    from .measurements.registry import covariance_models, simulate_tables
-    from .sensors import gps as gps_mod
+    """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the
+    registry's compiled-path sensors' models at the epochs the simulation delivers (their
+    ``Sensor.covariance``: GPS position and velocity, outages removed; the baro model and its
+    rows), then the other registry sensors' models (:func:`irsfusion.measurements.registry.covariance_models`)."""
+    from .measurements.registry import compiled_sensors, covariance_models, simulate_tables
 
-    lay = setup.layout
-    # measurement epochs, as the simulation delivers them (GPS outages removed); the models see
-    # the truth as the fix, so z is the lever-arm term only and unused: only H and R matter
-    lever = np.asarray(sc.gps.lever_arm_m, float)
-    models = []
-    if gps is not None:
-        g_t = tr.t[gps_mod.epoch_indices(tr.t, gps.rate_hz)]
-        keep = np.ones(len(g_t), bool)
-        for start, dur in sc.gps.outages:
-            keep &= ~((g_t >= start) & (g_t < start + dur))
-        g_rows = _epoch_rows(tr.t, g_t[keep])
-        models.append(GpsPosition(lay, lever, setup.gps_sigma_ne, setup.gps_sigma_d, setup.noise.gps_tau, g_rows,
-                                  tr.lat[g_rows], tr.lon[g_rows], tr.alt[g_rows]))
-        if cfg.gps_velocity and gps.velocity:
-            models.append(GpsVelocity(lay, lever, setup.gps_vel_sigma, g_rows, tr.vel_n[g_rows]))
-        if setup.frame_parts.name != "ned":  # the frame's own rows (measurements.wander: the same data)
-            from .measurements.wander import WanderGpsPosition, WanderGpsVelocity
-
-            for i, cls in enumerate((WanderGpsPosition, WanderGpsVelocity)[:len(models)]):
-                m = cls.__new__(cls)
-                m.__dict__.update(models[i].__dict__)
-                models[i] = m
-    b_rows = _epoch_rows(tr.t, tr.t[gps_mod.epoch_indices(tr.t, baro.rate_hz)]) if baro is not None else np.zeros(0, np.int64)
-    baro_m = Baro(lay, setup.baro_sigma, b_rows, np.zeros(len(b_rows)))
+    specs = {"gps": gps, "baro": baro}
+    own = {name: s.covariance(sc, cfg, setup, tr, specs.get(name), _epoch_rows)
+           for name, s in compiled_sensors().items() if s.covariance is not None}
+    models = list(own["gps"])
+    baro_m = own["baro"]
     # the sensor registry's models (measurements.registry): the epochs of the scenario's simulated
     # tables (their times only: H and R are evaluated at the truth)
     models += covariance_models(setup, tr, simulate_tables(sc, tr, sc.seed))
-    return models, b_rows, baro_m
+    return models, baro_m.rows, baro_m
 
 
 def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.DataFrame:

@@ -324,9 +324,9 @@ def sensor_tables(tables=None, gps=None, baro=None, odometer=None) -> dict:
             if out.get(name) is not None:
                 raise ValueError(f"the {name} table is given twice (tables[{name!r}] and {name}=)")
             out[name] = df
-    from .measurements.registry import table_sensors
+    from .measurements.registry import compiled_sensors, table_sensors
 
-    known = {"gps", "baro", *table_sensors()}
+    known = {*compiled_sensors(), *table_sensors()}  # the registry's tables: gps, baro and the table sensors
     unknown = sorted(set(out) - known)
     if unknown:
         raise ValueError(f"tables: unknown sensor {unknown[0]!r} (known: {', '.join(sorted(known))}; a measurement "
@@ -378,12 +378,12 @@ def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup,
     ``tables``), then the user measurements (their readings in the chunk,
     :mod:`.measurements.user`); and the carry of the IMU-derived ones after the chunk. tables:
     the chunk's rows of each sensor table, name -> DataFrame (:func:`sensor_tables`)."""
-    from .measurements.baro import Baro
-    from .measurements.registry import chunk_models
+    from .measurements.registry import chunk_models, sensor
 
     tables = tables or {}
-    baro_m = Baro.for_chunk(setup.layout, setup.baro_sigma, t, tables.get("baro"))
-    pos, vel = setup.frame_parts.gps_for_chunk(setup, t, tables.get("gps"), lever_arm_b, use_gps_velocity)
+    # the registry's compiled-path sensors (measurements.baro_sensor, measurements.gps_sensor)
+    baro_m = sensor("baro").for_chunk(setup, t, tables.get("baro"))
+    pos, vel = sensor("gps").for_chunk(setup, t, tables.get("gps"), lever_arm_b, use_gps_velocity)
     models = [pos] + ([vel] if vel is not None else [])
     ms, carry = chunk_models(setup, state.carry, state.row0, t, dtheta, dv, dt, tables)
     models += ms
@@ -545,6 +545,7 @@ class _ChunkLoop:
         from . import filtercore, kalman
         from .measurements.base import Epoch
         from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, fast_epochs
+        from .measurements.registry import fast_paths
         from .state import N_NAV_ERR
 
         t, n, state = self.t, self.n, self.state
@@ -564,7 +565,8 @@ class _ChunkLoop:
         self.nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
         self.ep = Epoch(float(t[0]), self.nav, self.est, self.prev, 1.0, state.t_decay, self.acc)
         # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity)
-        pos = models[0] if models and type(models[0]) is GpsPosition and self.fp.name == "ned" else None
+        fast = "gps" in fast_paths()  # the registry says whether GPS has its compiled path (Sensor.fast_path)
+        pos = models[0] if fast and models and type(models[0]) is GpsPosition and self.fp.name == "ned" else None
         vel = models[1] if pos is not None and len(models) > 1 and type(models[1]) is GpsVelocity else None
         self.pos, self.vel = pos, vel
         if pos is not None:

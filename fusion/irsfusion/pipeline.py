@@ -467,8 +467,6 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     """The CSV tables of a compare run; the IMU-rate series keep every ``step``-th row (default
     the result's, from ``output_rate_hz``) and are built block by block as they are written
     (:class:`irsfusion.outputs.LazyTable`)."""
-    from .columns import BARO_COLUMNS
-
     sim = res.sim
     step = res.step if step is None else step
     rows = np.arange(0, len(sim.truth.t), step)
@@ -486,15 +484,13 @@ def compare_frames(res: CompareResult, step: int | None = None) -> dict:
     if res.smoothed is not None:
         frames["smoothed"] = outputs.LazyTable(rows, lambda r: compare_smoothed_frame(res, r))
         frames["smoothed_health"] = res.smoothed.health
-    if sim.gps is not None:
-        frames["gps"] = sim.gps
-    if sim.baro is not None:
-        frames["baro"] = sim.baro[list(BARO_COLUMNS)]
+    from .measurements.registry import compiled_frames, sensor_frames
+
+    frames.update(compiled_frames(sim))  # the registry's GPS and baro (gps.csv, baro.csv)
     if sim.gnss is not None:  # [gnss]: raw observations, satellites and clock per epoch (measurements.gnss_tight)
         from .measurements.gnss_tight import gnss_frames
 
         frames.update(gnss_frames(res.aided, sim))
-    from .measurements.registry import sensor_frames
 
     frames.update(sensor_frames(sim))  # the sensor registry's tables (odometer.csv, mag.csv, ...)
     if res.integrity is not None:  # [integrity]: per receiver epoch, levels, tests, alerts (gnss.ssbank)

@@ -16,8 +16,6 @@ import numpy as np
 
 from . import trajectory
 from .scenario import Scenario
-from .sensors import baro as baro_mod
-from .sensors import gps as gps_mod
 from .sensors import imu as imu_mod
 from .specs import Specs
 
@@ -105,14 +103,10 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
         pert = vibration.perturbation(vib, truth.t, np.linalg.norm(truth.vel_n, axis=1), rng["vibration"])
         truth = vibration.apply_to_truth(truth, pert)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
-    gps = baro = None
-    if specs.gps is not None:
-        events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
-        gps = gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, truth.vel_n[:, 0], truth.vel_n[:, 1],
-                                   truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), specs.gps, events,
-                                   rng["gps"])
-    if specs.baro is not None:
-        baro = baro_mod.simulate_baro(truth.t, truth.alt, specs.baro, rng["baro"])
+    from .measurements.registry import compiled_tables, simulate_tables
+
+    own = compiled_tables(sc, specs, truth, rng)  # GPS and baro, the registry's, on their legacy streams
+    gps, baro = own.get("gps"), own.get("baro")
     gnss = gnss_clock = None
     if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:  # raw observations (sensors.gnss_raw)
         from .sensors import gnss_raw
@@ -127,6 +121,4 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
             gnss = apply_faults(gnss, sc.gnss_faults, str(sc.path or sc.name))
         # the loose receiver: least-squares fixes of the same signals, none with < 4 satellites
         gps = spp_fixes(gnss, src, sc.gnss, sc.gnss.time0_s)
-    from .measurements.registry import simulate_tables
-
     return SimData(sc, seed, truth, specs, imu, gps, baro, gnss, gnss_clock, simulate_tables(sc, truth, seed))

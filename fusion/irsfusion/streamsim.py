@@ -3,11 +3,11 @@ chunk, without holding the whole run in memory (long flights at high IMU rates: 
 is 7.2 million samples, about 0.9 GB of truth alone).
 
 Each chunk of ``chunk_s`` seconds is simulated (:func:`irsfusion.trajectory.generate_chunks`,
-the IMU errors by :class:`irsfusion.sensors.imustream.ImuStream`, the GPS and baro errors drawn
-for the whole flight at the start -- they need no truth, a few MB -- and applied to the chunk's
-epochs by :func:`irsfusion.sensors.gps.gps_fixes` / :func:`irsfusion.sensors.baro.baro_readings`,
-and so every simulated sensor of the registry, :mod:`irsfusion.measurements.registry`: its
-``draw`` for the whole flight, its ``readings`` per chunk),
+the IMU errors by :class:`irsfusion.sensors.imustream.ImuStream`, every simulated sensor of the
+registry, :mod:`irsfusion.measurements.registry`, its errors drawn for the whole flight at the
+start -- they need no truth, a few MB -- and applied to the chunk's epochs: GPS and baro by
+their ``flight_draws`` / ``chunk_readings`` on their legacy streams, the others by their
+``draw`` / ``readings``),
 then mechanized free (:func:`irsfusion.strapdown.run_free_chunk`) and filtered
 (:func:`irsfusion.navigator.run_aided_chunk`), both carrying their state across chunks. Only the
 rows of the decimated output grid (:func:`irsfusion.pipeline.output_rows`), the innovations and
@@ -35,8 +35,6 @@ from . import metrics, navframe, trajectory, wander
 from .evaluation import aided_summary, errors_vs_states, errors_vs_truth_ecef, model_errors, nees_series
 from .navigator import aided_start, filter_setup, run_aided_chunk
 from .pipeline import filter_config, initial_estimate, nav_frame, output_rows
-from .sensors import baro as baro_mod
-from .sensors import gps as gps_mod
 from .sensors.imustream import ImuStream
 from .simulate import rng_streams
 from .specs import Specs
@@ -86,40 +84,23 @@ def _in(idx, k0, k1):
 
 def _sensor_draws(sc, specs, seed, rng, n, dt):
     """Every sensor's epochs and random errors for the whole flight of n intervals (they need no
-    truth): GPS and baro (``gps_mod.gps_errors``, ``baro_mod.baro_errors`` on their fixed
-    streams), the sensor registry's simulated sensors (``registry.simulation_draws``, their own
-    streams). Returns (events, (g_idx, g_err), (b_idx, b_err), registry draws)."""
-    from .measurements.registry import simulation_draws
+    truth), the sensor registry's (:mod:`irsfusion.measurements.registry`): GPS and baro
+    (``registry.compiled_draws``: ``Sensor.flight_draws`` on their legacy streams), the
+    simulated table sensors (``registry.simulation_draws``, their own streams). Returns
+    (compiled draws, registry draws)."""
+    from .measurements.registry import compiled_draws, simulation_draws
 
-    events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
-    g = b = (None, None)
-    if specs.gps is not None:
-        specs.gps.validate()
-        events.validate()
-        g_idx = gps_mod.grid_epoch_indices(n + 1, dt, specs.gps.rate_hz)
-        g = (g_idx, gps_mod.gps_errors(g_idx * dt, specs.gps, events, rng["gps"]))
-    if specs.baro is not None:
-        specs.baro.validate()
-        b_idx = gps_mod.grid_epoch_indices(n + 1, dt, specs.baro.rate_hz)
-        b = (b_idx, baro_mod.baro_errors(b_idx.size, specs.baro, rng["baro"]))
-    return events, g, b, simulation_draws(sc, seed, n + 1, dt)
+    return compiled_draws(sc, specs, n, dt, rng), simulation_draws(sc, seed, n + 1, dt)
 
 
-def _chunk_tables(sc, specs, draws, piece, k0, k1, lever, dt) -> dict:
+def _chunk_tables(sc, specs, draws, piece, k0, k1, dt) -> dict:
     """The sensor tables of the chunk (k0, k1] (the filter's mapping): the readings of the
-    epochs inside it from the truth piece and the whole flight's draws (:func:`_sensor_draws`)."""
-    events, (g_idx, g_err), (b_idx, b_err), reg = draws
-    tables = {"gps": None, "baro": None}
-    if g_idx is not None:
-        a, b = _in(g_idx, k0, k1)
-        tables["gps"] = gps_mod.gps_fixes(piece.t, piece.lat, piece.lon, piece.alt, piece.vel_n[:, 0],
-                                          piece.vel_n[:, 1], piece.vel_n[:, 2], piece.quat_nb, lever, specs.gps, events,
-                                          g_idx[a:b] - k0, tuple(e[a:b] if e is not None else None for e in g_err))
-    if b_idx is not None:
-        a, b = _in(b_idx, k0, k1)
-        tables["baro"] = baro_mod.baro_readings(b_idx[a:b] * dt, piece.alt[b_idx[a:b] - k0], specs.baro,
-                                                (b_err[0], b_err[1][a:b], b_err[2][a:b]))
-    for name, (s, sec, idx, dr) in reg.items():  # the sensor registry's (measurements.registry)
+    epochs inside it from the truth piece and the whole flight's draws (:func:`_sensor_draws`),
+    every sensor of the registry."""
+    own, reg = draws
+    tables = {name: (s.chunk_readings(sc, specs, dr, piece, k0, k1, dt) if dr is not None else None)
+              for name, (s, dr) in own.items()}
+    for name, (s, sec, idx, dr) in reg.items():  # the sensor registry's table sensors (measurements.registry)
         a, b = _in(idx, k0, k1)
         tables[name] = s.readings(sec, sc, piece, idx[a:b] - k0, dr[a:b])
     return tables
@@ -164,7 +145,7 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         th, dv = np.ascontiguousarray(out.dtheta), np.ascontiguousarray(out.dv)
         dts = np.full(j, dt)
         clock("imu")
-        tables = _chunk_tables(sc, specs, draws, piece, k0, k1, lever, dt)
+        tables = _chunk_tables(sc, specs, draws, piece, k0, k1, dt)
         clock("gps_baro")
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)

@@ -204,43 +204,23 @@ def _marked(marks, P, restart=(), sensor_step=False):
 
 
 def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b_rec, jb, marks=None):
-    """The gate-health step after the update of one epoch (module docstring): record the GPS
-    verdicts of the epoch, reset what has been rejected for the timeout. x (n,) the epoch's
-    error estimate (returned, with the reset's correction), P updated in place, ``resets``
-    (list) appended to. The baro's verdicts were recorded from the compiled loop (b_rec[:jb]).
-    ``marks`` (a list, for the smoother): each covariance change that is no measurement update
-    appended as [P before, P after, the correction fed back before it] (:func:`_mark`)."""
-    t = float(ep.t)
+    """The gate-health step after the update of one epoch (module docstring): every registry
+    sensor's ``recover`` hook in the registry's order (:mod:`irsfusion.measurements.registry`:
+    GPS, then the baro, then the others), each recording its verdicts of the epoch and resetting
+    what has been rejected for its timeout. x (n,) the epoch's error estimate (returned, with
+    the resets' corrections), P updated in place, ``resets`` (list) appended to. ``res``: name ->
+    Innovation of the epoch's updates, ``at``: name -> (model, j); a compiled-path sensor's
+    verdicts come from its compiled record: the baro's b_rec[:jb] (``at["baro"]`` = (b_rec,
+    jb - 1) once it has one). ``marks`` (a list, for the smoother): each covariance change that
+    is no measurement update appended as [P before, P after, the correction fed back before it]
+    (:func:`_mark`)."""
     res = {m.name: inn for m, inn in done}
     at = {m.name: (m, j) for m, j in group}
-    a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
-    if "gps_vel" in at:
-        m, j = at["gps_vel"]
-        v = np.asarray(m.vel[j], float)
-        prev_fix = tracker.s.get("gps_vel_fix")
-        if prev_fix is not None and 0.0 < t - prev_fix[0] <= 2.0:
-            a_n = (v - np.asarray(prev_fix[1:])) / (t - prev_fix[0])  # velocity differencing (Groves Sec. 9.4.2)
-        tracker.s["gps_vel_fix"] = (t, *map(float, v))
-    due = {}
-    for name in ("gps_pos", "gps_vel"):
-        if name in res:
-            due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
-    sd = (lambda sl: float(np.sqrt(np.max(np.diag(P)[sl]))))
-    if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
-        x = _gps_reset("gps_pos" if due.get("gps_pos") else "gps_vel", tracker, resets, cfg, at, ep, x, P, to_model,
-                       lay, setup, marks, a_n)
-    if lay.BARO is not None and jb > 0 and tracker.due("baro", cfg.baro_after_s):
-        streak, nrej = tracker.streak("baro")
-        _mark(marks, P, x)
-        diffuse(P, [(lay.BARO.start, DIFFUSE_VAR["BARO"])])  # the next reading sets the bias
-        _marked(marks, P, sensor_step=True)
-        resets.append((t, "baro", "BARO", streak, nrej, abs(float(b_rec[jb - 1, 2])), math.nan, math.nan,
-                       sd(lay.POS), sd(lay.VEL), math.degrees(math.sqrt(P[lay.ATT.start + 2, lay.ATT.start + 2])),
-                       0.0))
-        tracker.clear("baro")
+    if jb > 0:
+        at["baro"] = (b_rec, jb - 1)  # the compiled loop's baro verdicts (t, accepted, innovation, ...)
     from .registry import sensors
 
-    for s in sensors().values():  # the sensor registry's own reset hooks (measurements.registry: Sensor.recover)
+    for s in sensors().values():  # the sensor registry's reset hooks (measurements.registry: Sensor.recover)
         if s.recover is not None:
             x = s.recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks)
     return x

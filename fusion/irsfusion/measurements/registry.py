@@ -31,12 +31,29 @@ entries of a new sensor: importable without numerics); each names a module whose
     registry sensor's models from the same ``for_chunk`` on the truth: :func:`covariance_models`)
     recover            its gate-health reset hook, or None (gated, never reset):
                        ``recover(tracker, resets, reset_cfg, res, at, ep, x, P, to_model, lay,
-                       setup, marks) -> x`` after the built-in GPS and baro steps of
+                       setup, marks) -> x``, called in the registry's order by
                        :func:`irsfusion.measurements.recovery.recover` at every epoch (``res``:
-                       name -> Innovation of the epoch's updates, ``at``: name -> (model, j))
+                       name -> Innovation of the epoch's updates, ``at``: name -> (model, j); a
+                       compiled-path sensor's verdicts: ``at["baro"]`` = (the compiled loop's
+                       baro record, the index of its last reading))
 
-GPS and baro are the filter's own (compiled paths, fixed streams ``gps`` and ``baro``); every
-other sensor goes through here.
+GPS and baro are registry sensors of kind ``"compiled"`` (:mod:`.gps_sensor`, :mod:`.baro_sensor`):
+the filter builds their models itself (``for_chunk``, called by
+:func:`irsfusion.navigator.chunk_measurements`, not by :func:`chunk_models`) and runs them on its
+compiled paths (``fast_path``: the GPS fast path :func:`irsfusion.measurements.gps.gps_run` in
+the NED frame, the baro inside :func:`irsfusion.filtercore.propagate`; the loop asks
+:func:`fast_paths`); their sections are the scenario's own ``[gps]`` / ``[baro]``. What else
+they declare, and who reads it:
+
+    stream, simulate   the legacy random stream of simulate.STREAMS (``gps``, ``baro``) and the
+                       whole-flight simulator on it (:func:`compiled_tables`, called by
+                       :func:`irsfusion.simulate.simulate`): every output unchanged
+    flight_draws,      the streamed simulator: the flight's draws at the start, each chunk's
+    chunk_readings     readings from its truth piece (:func:`compiled_draws`,
+                       :mod:`irsfusion.streamsim`), equal bit for bit to the whole simulation
+    frame              its output table of a simulation (gps.csv, baro.csv: :func:`compiled_frames`)
+    covariance         its models of the covariance analysis (:mod:`irsfusion.covariance`)
+    load               its CSV log reader ``load(path, check_units)`` (run files: ``[logs] gps`` / ``baro``)
 """
 
 from __future__ import annotations
@@ -50,7 +67,8 @@ import numpy as np
 
 __all__ = ["Sensor", "sensors", "sensor", "chunk_models", "start_carry", "check_frame", "split_filter",
            "filter_section", "scenario_section", "split_scenario", "rng_for", "simulate_tables", "table_sensors",
-           "covariance_models", "sensor_frames", "STREAM_BRANCH"]
+           "covariance_models", "sensor_frames", "STREAM_BRANCH", "fast_paths", "compiled_sensors", "compiled_tables",
+           "compiled_draws", "compiled_frames"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,7 +76,7 @@ class Sensor:
     """One sensor's declaration (module docstring). ``for_chunk``: kind "table":
     ``(setup, t, table) -> [Measurement]`` (table: the chunk's rows, never None); kind "imu":
     ``(setup, carry, row0, dtheta, dv, dt) -> ([Measurement], carry)`` with ``start(setup, dt)
-    -> carry``. ``enabled(cfg)`` on a ``scenario.FilterConfig``; ``key`` the configuration
+    -> carry``; kind "compiled" (GPS, baro): the filter's own call (their modules). ``enabled(cfg)`` on a ``scenario.FilterConfig``; ``key`` the configuration
     key naming it in errors (``filter.odometer.enabled``)."""
 
     name: str
@@ -76,6 +94,15 @@ class Sensor:
     columns: tuple = ()
     load: Callable | None = None
     recover: Callable | None = None
+    # GPS and baro (kind "compiled"): the filter builds their models itself and runs them on a
+    # compiled path (below); their simulator keeps its legacy stream of simulate.STREAMS
+    fast_path: str = ""  # the compiled routine its updates run on ("" none; the loop asks: :func:`fast_paths`)
+    stream: str = ""  # its legacy random stream, a name of simulate.STREAMS ("" : rng_for(name))
+    simulate: Callable | None = None  # whole flight: (sc, specs, truth, rng) -> DataFrame or None
+    flight_draws: Callable | None = None  # streamed: (sc, specs, n, dt, rng) -> draws or None (no truth needed)
+    chunk_readings: Callable | None = None  # streamed: (sc, specs, draws, piece, k0, k1, dt) -> the chunk's table
+    frame: Callable | None = None  # its output table from a simulation: (sim) -> DataFrame or None
+    covariance: Callable | None = None  # covariance analysis: (sc, cfg, setup, truth, spec, rows_of) -> its models
 
 
 _CACHE: dict = {}
@@ -103,6 +130,17 @@ def sensor(name: str) -> Sensor:
     return sensors()[name]
 
 
+def fast_paths() -> dict:
+    """name -> the compiled routine of the sensors whose updates run on a compiled path of the
+    filter (``Sensor.fast_path``: GPS, baro)."""
+    return {k: s.fast_path for k, s in sensors().items() if s.fast_path}
+
+
+def compiled_sensors() -> dict:
+    """The filter's own sensors (kind "compiled": GPS, baro), in the registry's order."""
+    return {k: s for k, s in sensors().items() if s.kind == "compiled"}
+
+
 def table_sensors() -> dict:
     """The registry's sensors with their own data table (the keys of the filter's mapping)."""
     return {k: s for k, s in sensors().items() if s.kind == "table"}
@@ -128,9 +166,9 @@ def chunk_models(setup, carry: tuple, row0: int, t, dtheta, dv, dt, tables) -> t
         if s.kind == "imu":
             ms, carry[name] = s.for_chunk(setup, carry.get(name), row0, dtheta, dv, dt)
             out += ms
-        elif tables.get(name) is not None and s.enabled(setup.cfg):
+        elif s.kind == "table" and tables.get(name) is not None and s.enabled(setup.cfg):
             out += s.for_chunk(setup, t, tables[name])
-    return out, tuple(carry.items())
+    return out, tuple(carry.items())  # (kind "compiled", GPS and baro: built by navigator.chunk_measurements)
 
 
 def check_frame(cfg, frame: str, source, why: str | None = None) -> None:
@@ -228,6 +266,21 @@ def simulation_draws(sc, seed: int, size: int, dt: float) -> dict:
     return out
 
 
+def compiled_tables(sc, specs, truth, streams) -> dict:
+    """name -> simulated table (or None) of the sensors with a whole-flight simulator on a legacy
+    stream (GPS, baro: ``Sensor.simulate``), ``streams`` the generators of simulate.STREAMS."""
+    return {name: s.simulate(sc, specs, truth, streams[s.stream])
+            for name, s in sensors().items() if s.simulate is not None}
+
+
+def compiled_draws(sc, specs, n: int, dt: float, streams) -> dict:
+    """name -> (Sensor, draws) of the legacy-stream sensors of a streamed flight of n intervals
+    (``Sensor.flight_draws``: everything random, drawn once for the whole flight; None draws:
+    the sensor is not simulated), in the registry's order."""
+    return {name: (s, s.flight_draws(sc, specs, n, dt, streams[s.stream]))
+            for name, s in sensors().items() if s.flight_draws is not None}
+
+
 def simulate_tables(sc, truth, seed: int) -> dict:
     """name -> simulated readings of every registry sensor with an enabled scenario section."""
     return {name: s.readings(sec, sc, truth, idx, draws)
@@ -242,6 +295,18 @@ def covariance_models(setup, truth, tables) -> list:
     dt = np.full(truth.dv.shape[0], truth.dt)
     models, _ = chunk_models(setup, start_carry(setup, dt), 0, truth.t, truth.dtheta, truth.dv, dt, tables)
     return models
+
+
+def compiled_frames(sim) -> dict:
+    """The output tables of a simulation's GPS and baro (``gps.csv``, ``baro.csv``: their
+    ``Sensor.frame``, the ones simulated), in the registry's order."""
+    out = {}
+    for name, s in sensors().items():
+        if s.frame is not None:
+            df = s.frame(sim)
+            if df is not None:
+                out[name] = df
+    return out
 
 
 def sensor_frames(sim) -> dict:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .. import logs, outputs
-from ..columns import BARO_COLUMNS, GPS_COLUMNS, GPS_SD_COLUMNS, GPS_VEL_COLUMNS
+from ..columns import GPS_COLUMNS, GPS_SD_COLUMNS, GPS_VEL_COLUMNS
 
 __all__ = ["write_sim_logs"]
 
@@ -47,10 +47,10 @@ def write_sim_logs(sim, out_dir, axes=("x", "y", "z"), kfgins: bool = True, week
     vel = [c for c in GPS_VEL_COLUMNS if c in gps.columns]
     frames = {"imu": imu_s, "gps": gps[list(GPS_COLUMNS + GPS_SD_COLUMNS) + vel],
               "truth": outputs.truth_frame(tr, truth_rows)}
-    if sim.baro is not None:
-        frames["baro"] = sim.baro[list(BARO_COLUMNS)]
-    from ..measurements.registry import sensor_frames
+    from ..measurements.registry import compiled_frames, sensor_frames
 
+    # the registry's tables as logs: the baro's baro.csv (GPS above, with its sd columns), the others'
+    frames.update({k: v for k, v in compiled_frames(sim).items() if k not in frames})
     frames.update(sensor_frames(sim))  # the sensor registry's logs ([logs] <name> of the run file)
     paths = {p.stem: p for p in outputs.write_outputs(out, frames)}
     if kfgins:

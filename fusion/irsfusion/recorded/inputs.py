@@ -139,10 +139,14 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         d = reader(rf.imu_path, rf.gps_path, rf.truth_path)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
     else:
-        gps = _table(rf, "gps", rf.gps_path, lambda p: logs.load_gps(p, check_units=lg.check_units, ignore_extra=True))
+        from ..measurements.registry import sensor
+
+        gps = _table(rf, "gps", rf.gps_path, lambda p: sensor("gps").load(p, lg.check_units))  # the registry's reader
         truth = _table(rf, "truth", rf.truth_path, lambda p: logs.load_truth(p, check_units=lg.check_units))
     if rf.baro_path is not None:
-        baro = _table(rf, "baro", rf.baro_path, lambda p: logs.load_baro(p, check_units=lg.check_units))
+        from ..measurements.registry import sensor
+
+        baro = _table(rf, "baro", rf.baro_path, lambda p: sensor("baro").load(p, lg.check_units))
     if len(gps) == 0:
         raise LogError(f"{rf.gps_path}: no valid GPS fixes")
     whole = None

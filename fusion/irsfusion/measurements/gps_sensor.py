@@ -1,0 +1,149 @@
+"""GPS (loose position and velocity fixes) declared in the sensor registry
+(:mod:`irsfusion.measurements.registry`): what the filter, the simulation, the streamed
+simulation, the writers and the gate-health loop ask of it.
+
+GPS is the filter's own sensor (kind ``"compiled"``): its models are built by the frame's
+``gps_for_chunk`` (:mod:`irsfusion.measurements.gps`, :mod:`irsfusion.measurements.wander`) and
+its NED updates run on the compiled fast path :func:`irsfusion.measurements.gps.gps_run`
+(``fast_path``); its scenario section is the scenario's own ``[gps]``
+(:class:`irsfusion.scenario.GpsConfig`: spec, lever arm, outages, jumps, outliers), its filter
+settings the ``gps_*`` keys of ``[filter]``, its log ``[logs] gps`` / ``gnss`` of a run file
+(:mod:`irsfusion.recorded`), its table ``gps.csv`` (t_s, lat_deg, lon_deg, alt_m, + vn/ve/vd_mps).
+Its simulator draws from the legacy stream ``simulate.STREAMS["gps"]`` in the order of
+:func:`irsfusion.sensors.gps.simulate_gps` (white position, Gauss-Markov position, white
+velocity on the full epoch grid), so every output is unchanged by the registry.
+
+Gate health (:func:`recover`): PX4 EKF2 / ArduPilot EKF3 practice, the physics in
+:mod:`irsfusion.measurements.recovery` (the streak, the diffuse prior, the heading and tilt
+evidence, the TRIAD re-levelling: :func:`irsfusion.measurements.recovery._gps_reset`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..columns import GPS_COLUMNS
+from .registry import Sensor
+
+__all__ = ["SENSOR", "recover"]
+
+
+def for_chunk(setup, t, table, lever_arm_b, use_velocity=True):
+    """The frame's GPS position and velocity models of a chunk (``FrameParts.gps_for_chunk``)."""
+    return setup.frame_parts.gps_for_chunk(setup, t, table, lever_arm_b, use_velocity)
+
+
+def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks):
+    """GPS's gate-health step of an epoch (:mod:`irsfusion.measurements.recovery` module
+    docstring): the velocity fix carried for the GPS acceleration, the position and velocity
+    verdicts into their streaks, the reset when one has lasted ``[filter.reset] gps_after_s``
+    (a velocity streak only while the positions pass). Returns x with the reset's correction."""
+    from .recovery import _gps_reset
+
+    t = float(ep.t)
+    a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
+    if "gps_vel" in at:
+        m, j = at["gps_vel"]
+        v = np.asarray(m.vel[j], float)
+        prev_fix = tracker.s.get("gps_vel_fix")
+        if prev_fix is not None and 0.0 < t - prev_fix[0] <= 2.0:
+            a_n = (v - np.asarray(prev_fix[1:])) / (t - prev_fix[0])  # velocity differencing (Groves Sec. 9.4.2)
+        tracker.s["gps_vel_fix"] = (t, *map(float, v))
+    due = {}
+    for name in ("gps_pos", "gps_vel"):
+        if name in res:
+            due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
+    if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
+        x = _gps_reset("gps_pos" if due.get("gps_pos") else "gps_vel", tracker, resets, cfg, at, ep, x, P, to_model,
+                       lay, setup, marks, a_n)
+    return x
+
+
+def simulate(sc, specs, truth, rng):
+    """The scenario's GPS fixes over a whole truth (:func:`irsfusion.sensors.gps.simulate_gps`
+    on the legacy stream), None without a GPS spec ([gps] enabled = false)."""
+    if specs.gps is None:
+        return None
+    from ..sensors import gps as gps_mod
+
+    events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
+    return gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, truth.vel_n[:, 0], truth.vel_n[:, 1],
+                                truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), specs.gps, events, rng)
+
+
+def flight_draws(sc, specs, n, dt, rng):
+    """A streamed flight of n intervals: (events, epochs, errors) drawn for the whole flight
+    (:func:`irsfusion.sensors.gps.gps_errors`: no truth needed), None without a GPS spec."""
+    if specs.gps is None:
+        return None
+    from ..sensors import gps as gps_mod
+
+    events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
+    specs.gps.validate()
+    events.validate()
+    idx = gps_mod.grid_epoch_indices(n + 1, dt, specs.gps.rate_hz)
+    return events, idx, gps_mod.gps_errors(idx * dt, specs.gps, events, rng)
+
+
+def chunk_readings(sc, specs, draws, piece, k0, k1, dt):
+    """The fixes of the chunk (k0, k1] from its truth piece and the flight's draws
+    (:func:`irsfusion.sensors.gps.gps_fixes`)."""
+    from ..sensors import gps as gps_mod
+
+    events, idx, err = draws
+    a, b = np.searchsorted(idx, k0, side="right"), np.searchsorted(idx, k1, side="right")
+    return gps_mod.gps_fixes(piece.t, piece.lat, piece.lon, piece.alt, piece.vel_n[:, 0], piece.vel_n[:, 1],
+                             piece.vel_n[:, 2], piece.quat_nb, np.asarray(sc.gps.lever_arm_m, float), specs.gps, events,
+                             idx[a:b] - k0, tuple(e[a:b] if e is not None else None for e in err))
+
+
+def covariance(sc, cfg, setup, tr, spec, rows_of):
+    """The covariance analysis's GPS models on truth ``tr`` (:mod:`irsfusion.covariance`): position
+    (and velocity) at the epochs the simulation delivers (outages removed), the truth as the fix
+    (only H and R matter); the wander frame's own rows; [] without a GPS spec. ``rows_of(t, t_ep)``
+    the truth rows of the epochs."""
+    from ..sensors import gps as gps_mod
+    from .gps import GpsPosition, GpsVelocity
+
+    lay = setup.layout
+    lever = np.asarray(sc.gps.lever_arm_m, float)
+    models = []
+    if spec is None:
+        return models
+    g_t = tr.t[gps_mod.epoch_indices(tr.t, spec.rate_hz)]
+    keep = np.ones(len(g_t), bool)
+    for start, dur in sc.gps.outages:
+        keep &= ~((g_t >= start) & (g_t < start + dur))
+    g_rows = rows_of(tr.t, g_t[keep])
+    models.append(GpsPosition(lay, lever, setup.gps_sigma_ne, setup.gps_sigma_d, setup.noise.gps_tau, g_rows,
+                              tr.lat[g_rows], tr.lon[g_rows], tr.alt[g_rows]))
+    if cfg.gps_velocity and spec.velocity:
+        models.append(GpsVelocity(lay, lever, setup.gps_vel_sigma, g_rows, tr.vel_n[g_rows]))
+    if setup.frame_parts.name != "ned":  # the frame's own rows (measurements.wander: the same data)
+        from .wander import WanderGpsPosition, WanderGpsVelocity
+
+        for i, cls in enumerate((WanderGpsPosition, WanderGpsVelocity)[:len(models)]):
+            m = cls.__new__(cls)
+            m.__dict__.update(models[i].__dict__)
+            models[i] = m
+    return models
+
+
+def load(path, check_units=True):
+    """A GPS log of a run file's ``[logs] gps`` (CSV: :func:`irsfusion.logs.tables.load_gps`; a
+    column it does not know is ignored: receivers write more)."""
+    from ..logs.tables import load_gps
+
+    return load_gps(path, check_units=check_units, ignore_extra=True)
+
+
+def frame(sim):
+    """gps.csv of a simulation (its fixes as simulated, or the [gnss] receiver's least-squares fixes)."""
+    return sim.gps
+
+
+SENSOR = Sensor("gps", "compiled", for_chunk, lambda cfg: True, "gps.enabled", frames=("ned", "wander"),
+                columns=GPS_COLUMNS, recover=recover,
+                fast_path="irsfusion.measurements.gps.gps_run", stream="gps", simulate=simulate,
+                flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
+                covariance=covariance, load=load)
