@@ -15,8 +15,9 @@ layout (:mod:`irsfusion.state`). A high-rate scalar model may in addition expose
 
 The sensor registry (:mod:`.registry`, its lines :data:`irsfusion.catalog.SENSORS`) is what the
 filter, the simulation, the loaders, the covariance analysis and the writers iterate over: each
-sensor's module declares ``SENSOR`` (ZUPT and NHC derived from the IMU stream, the odometer and
-the magnetometer with their own tables). :data:`MODELS` (innovations.csv sensor -> class) and
+sensor's module declares ``SENSOR`` (GPS and baro on the filter's compiled paths, declared in
+:mod:`.gps_sensor` and :mod:`.baro_sensor`; ZUPT and NHC derived from the IMU stream; the
+odometer and the magnetometer with their own tables). :data:`MODELS` (innovations.csv sensor -> class) and
 :data:`IMU_DERIVED` are kept as an index of the package's models (the filter reads the
 registry); names, titles and dimensions for summaries and report pages are in
 :data:`irsfusion.catalog.MEASUREMENTS`.

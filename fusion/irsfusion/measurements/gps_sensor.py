@@ -15,7 +15,7 @@ velocity on the full epoch grid), so every output is unchanged by the registry.
 
 Gate health (:func:`recover`): PX4 EKF2 / ArduPilot EKF3 practice, the physics in
 :mod:`irsfusion.measurements.recovery` (the streak, the diffuse prior, the heading and tilt
-evidence, the TRIAD re-levelling: :func:`irsfusion.measurements.recovery._gps_reset`).
+evidence, the TRIAD re-levelling: :func:`irsfusion.measurements.recovery.gps_reset`).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks
     docstring): the velocity fix carried for the GPS acceleration, the position and velocity
     verdicts into their streaks, the reset when one has lasted ``[filter.reset] gps_after_s``
     (a velocity streak only while the positions pass). Returns x with the reset's correction."""
-    from .recovery import _gps_reset
+    from .recovery import gps_reset
 
     t = float(ep.t)
     a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
@@ -54,7 +54,7 @@ def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks
         if name in res:
             due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
     if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
-        x = _gps_reset("gps_pos" if due.get("gps_pos") else "gps_vel", tracker, resets, cfg, at, ep, x, P, to_model,
+        x = gps_reset("gps_pos" if due.get("gps_pos") else "gps_vel", tracker, resets, cfg, at, ep, x, P, to_model,
                        lay, setup, marks, a_n)
     return x
 

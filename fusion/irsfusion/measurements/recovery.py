@@ -7,8 +7,11 @@ and velocity to GPS once the GPS innovations have failed the test for ``reset_ti
 ekf2/EKF/gps_control.cpp; the emergency yaw reset when the velocity innovations fail, there from
 the EKF-GSF yaw estimator) and ArduPilot EKF3 (``gpsRetryTime`` / ``hgtRetryTime``: after that
 time of rejected GPS position/velocity or height the states are reset to the measurement,
-AP_NavEKF3_PosVelFusion.cpp ``ResetPosition``/``ResetVelocity``/``ResetHeight``). Here, per
-sensor (catalog.MEASUREMENTS names ``gps_pos``, ``gps_vel``, ``baro``):
+AP_NavEKF3_PosVelFusion.cpp ``ResetPosition``/``ResetVelocity``/``ResetHeight``). Each sensor
+resets through its own hook in the sensor registry (``Sensor.recover``; :func:`recover` calls
+them in the registry's order): GPS's (:mod:`.gps_sensor`, which calls :func:`gps_reset` here)
+and the baro's (:mod:`.baro_sensor`) come first. Per sensor (catalog.MEASUREMENTS names
+``gps_pos``, ``gps_vel``, ``baro``):
 
 - the rejection streak starts at the first rejected epoch after an accepted one, and restarts
   when two measurements of the sensor are more than the timeout apart (a GPS outage is no
@@ -65,8 +68,8 @@ import math
 
 import numpy as np
 
-__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "heading_check", "reset_frame", "course_difference",
-           "gps_lag_estimate"]
+__all__ = ["ResetConfig", "RESET_COLUMNS", "Tracker", "recover", "gps_reset", "heading_check", "reset_frame",
+           "course_difference", "gps_lag_estimate"]
 
 # resets.csv
 RESET_COLUMNS = ("t_s", "sensor", "states", "rejected_for_s", "n_rejected", "d_pos_m", "d_vel_mps", "course_diff_deg",
@@ -226,7 +229,7 @@ def recover(tracker, resets, cfg, group, done, ep, x, P, to_model, lay, setup, b
     return x
 
 
-def _gps_reset(sensor, tracker, resets, cfg, at, ep, x, P, to_model, lay, setup, marks, a_n):
+def gps_reset(sensor, tracker, resets, cfg, at, ep, x, P, to_model, lay, setup, marks, a_n):
     """The GPS reset of :func:`recover` (module docstring) for the streak of ``sensor`` (gps_pos
     or gps_vel): the diffuse prior, the heading evidence, the re-levelling or the tilt, the
     reset updates, the psi attitude kept; one resets.csv row. Returns x with the correction."""

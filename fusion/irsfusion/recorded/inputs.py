@@ -121,6 +121,8 @@ def _table(rf: RunFile, key: str, path, load):
 
 
 def load_inputs(rf: RunFile, chunksize) -> Inputs:
+    from ..measurements.registry import sensor  # the registry's log readers ([logs] gps, baro, <name>)
+
     lg, axes = rf.logs, logs.AxesMapping(tuple(rf.imu.axes))
     gps = baro = truth = None
     imu_df = None
@@ -139,13 +141,9 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         d = reader(rf.imu_path, rf.gps_path, rf.truth_path)
         imu_df, gps, truth = d["imu"], d["gps"], d.get("truth")
     else:
-        from ..measurements.registry import sensor
-
         gps = _table(rf, "gps", rf.gps_path, lambda p: sensor("gps").load(p, lg.check_units))  # the registry's reader
         truth = _table(rf, "truth", rf.truth_path, lambda p: logs.load_truth(p, check_units=lg.check_units))
     if rf.baro_path is not None:
-        from ..measurements.registry import sensor
-
         baro = _table(rf, "baro", rf.baro_path, lambda p: sensor("baro").load(p, lg.check_units))
     if len(gps) == 0:
         raise LogError(f"{rf.gps_path}: no valid GPS fixes")
@@ -211,8 +209,6 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
         odo = _shift_frame(odo, rf.odometer.time_offset_s)
     reg = {}
     for name, p in rf.sensor_logs:  # the sensor registry's logs (measurements.registry: each its own loader)
-        from ..measurements.registry import sensor
-
         df = rf.frame_of(name)  # a log given in memory (the Python API): the sensor's own reader checks it too
         reg[name] = sensor(name).load(df if df is not None else p)
         info[name] = {**_frame_info(reg[name], p, 0.0), "used": bool(sensor(name).enabled(rf.filter))}
