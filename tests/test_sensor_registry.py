@@ -26,11 +26,14 @@ from irsfusion.simulate import STREAMS, rng_streams
 def test_every_line_resolves_to_its_declaration_in_the_filters_order():
     got = registry.sensors()
     assert list(got) == [e.name for e in catalog.SENSORS]
-    assert list(got)[:3] == ["zupt", "nhc", "odometer"]  # the filter's order before the registry (IMU_DERIVED, then odometer)
+    # the filter's order: GPS and baro (its compiled paths), then IMU_DERIVED, then the odometer
+    assert list(got)[:5] == ["gps", "baro", "zupt", "nhc", "odometer"]
     for name, s in got.items():
-        assert s.name == name and s.kind in ("table", "imu")
-        # the key switching it on: [filter.<name>] enabled, or tight GNSS's [gnss] coupling = "tight"
-        assert (s.key.startswith("filter.") and s.key.endswith(".enabled")) or (name, s.key) == ("gnss", "gnss.coupling")
+        assert s.name == name and s.kind in ("table", "imu", "compiled")
+        # the key switching it on: [filter.<name>] enabled ([<name>] enabled for GPS and baro), or tight
+        # GNSS's [gnss] coupling = "tight"
+        assert ((s.key.startswith("filter." if s.kind != "compiled" else f"{name}.") and s.key.endswith(".enabled"))
+                or (name, s.key) == ("gnss", "gnss.coupling"))
         assert "ned" in s.frames
     assert set(registry.table_sensors()) >= {"odometer"}
 

@@ -198,44 +198,24 @@ def _transitions_wander(wt, truth, rows, setup):
 
 
 def _measurement_models(sc, cfg, setup, tr, gps, baro, tables):
-    """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the GPS
-    position (and velocity) models at the epochs the simulation delivers (outages removed), the
-    baro model's rows, the sensor registry's models (:func:`irsfusion.measurements.registry.covariance_models`)."""
-    from .measurements.baro import Baro
-    from .measurements.gps import GpsPosition, GpsVelocity
-    from .measurements.registry import covariance_models, replaced
-    from .sensors import gps as gps_mod
+    """(models, baro rows, baro model) of the covariance analysis on truth ``tr``: the
+    registry's compiled-path sensors' models at the epochs the simulation delivers (their
+    ``Sensor.covariance``: GPS position and velocity, outages removed; the baro model and its
+    rows; none for a table another sensor replaces: tight GNSS replaces the fixes), then the other
+    registry sensors' models on ``tables`` (:func:`irsfusion.measurements.registry.covariance_models`)."""
+    from .measurements.registry import compiled_sensors, covariance_models, replaced
 
-    lay = setup.layout
     if replaced(setup, {"gps": True, **tables}).get("gps") is None:  # a registry sensor replaces the fixes (tight GNSS)
         gps = None
-    # measurement epochs, as the simulation delivers them (GPS outages removed); the models see
-    # the truth as the fix, so z is the lever-arm term only and unused: only H and R matter
-    lever = np.asarray(sc.gps.lever_arm_m, float)
-    models = []
-    if gps is not None:
-        g_t = tr.t[gps_mod.epoch_indices(tr.t, gps.rate_hz)]
-        keep = np.ones(len(g_t), bool)
-        for start, dur in sc.gps.outages:
-            keep &= ~((g_t >= start) & (g_t < start + dur))
-        g_rows = _epoch_rows(tr.t, g_t[keep])
-        models.append(GpsPosition(lay, lever, setup.gps_sigma_ne, setup.gps_sigma_d, setup.noise.gps_tau, g_rows,
-                                  tr.lat[g_rows], tr.lon[g_rows], tr.alt[g_rows]))
-        if cfg.gps_velocity and gps.velocity:
-            models.append(GpsVelocity(lay, lever, setup.gps_vel_sigma, g_rows, tr.vel_n[g_rows]))
-        if setup.frame_parts.name != "ned":  # the frame's own rows (measurements.wander: the same data)
-            from .measurements.wander import WanderGpsPosition, WanderGpsVelocity
-
-            for i, cls in enumerate((WanderGpsPosition, WanderGpsVelocity)[:len(models)]):
-                m = cls.__new__(cls)
-                m.__dict__.update(models[i].__dict__)
-                models[i] = m
-    b_rows = _epoch_rows(tr.t, tr.t[gps_mod.epoch_indices(tr.t, baro.rate_hz)]) if baro is not None else np.zeros(0, np.int64)
-    baro_m = Baro(lay, setup.baro_sigma, b_rows, np.zeros(len(b_rows)))
+    specs = {"gps": gps, "baro": baro}
+    own = {name: s.covariance(sc, cfg, setup, tr, specs.get(name), _epoch_rows)
+           for name, s in compiled_sensors().items() if s.covariance is not None}
+    models = list(own["gps"])
+    baro_m = own["baro"]
     # the sensor registry's models (measurements.registry): the epochs of the scenario's simulated
     # tables (their times only: H and R are evaluated at the truth)
     models += covariance_models(setup, tr, tables)
-    return models, b_rows, baro_m
+    return models, baro_m.rows, baro_m
 
 
 def _registry_tables(sc, tr) -> dict:
@@ -360,7 +340,7 @@ def covariance_analysis(sc, error_model=None, decimate_s: float = 1.0) -> pd.Dat
             ep.nav[:] = np.concatenate([[tr.lat[r], tr.lon[r], tr.alt[r]], tr.vel_n[r], tr.quat_nb[r]]) if wt is None \
                 else wt[r]
             ep.prev[:3], ep.prev[3:] = tr.dtheta[r - 1], tr.dv[r - 1]
-            stacked_epoch(groups[gi][1], ep, p_aid, to_model, lambda dim: math.inf)
+            stacked_epoch(groups[gi][1], ep, p_aid, to_model, lambda dim, key=None: math.inf)
             gi += 1
         if is_out[r]:
             sd_free[k_out], sd_aid[k_out] = sd_of(r, p_free), sd_of(r, p_aid)
