@@ -37,7 +37,9 @@ def test_heartbeat_names_the_kernel_while_it_compiles_then_ends():
     assert hb.done >= 1 and hb.depth == 0
     assert any("compiling numba kernels: test_compile_heartbeat." in x and "heartbeat_probe_kernel" in x
                for x in lines), lines
-    # silent once nothing compiles, then the thread ends and the listener is gone
+    # silent once nothing compiles (after the one tick that reports the kernels compiled since the
+    # last line), then the thread ends and the listener is gone
+    time.sleep(0.1)
     n = len(lines)
     hb._thread.join(timeout=5.0)
     assert not hb._thread.is_alive() and len(lines) == n
@@ -89,3 +91,28 @@ def test_heartbeat_ends_when_its_stream_is_closed():
     assert not raised, raised  # the thread ended quietly, not by the closed stream's ValueError
     assert not hb._thread.is_alive()  # and long before its 30-s idle limit
     assert hb._listener not in ev._registered["numba:compile"]
+
+
+def test_a_tick_between_two_kernels_still_writes_a_line():
+    """GIVEN kernels that compile and finish between two ticks (no compile running at the tick),
+    WHEN the tick comes, THEN it writes a line all the same, and only one: the silence between
+    lines stays one interval (issue 26: a line at least every 10 s), not two or more as when a
+    tick wrote only while a compile was running (a 10.8-s silence seen under load)."""
+    from types import SimpleNamespace
+
+    def probe_between_ticks():
+        pass
+
+    event = SimpleNamespace(data={"dispatcher": SimpleNamespace(py_func=probe_between_ticks)})
+    lines = []
+    hb = progress.CompileHeartbeat(lines.append, interval_s=0.05, idle_s=30.0)
+    hb.start(force=True)
+    try:
+        hb._on_start(event)
+        hb._on_end(event)  # compiled within one interval: depth 0 at the next tick
+        time.sleep(0.3)  # six ticks
+    finally:
+        hb.stop()
+    assert hb.depth == 0 and hb.done == 1
+    assert 1 <= len(lines) <= 2, lines  # (2: a tick fell between the start and the end)
+    assert all("probe_between_ticks (1 compiled" in x or "(0 compiled" in x for x in lines), lines

@@ -66,10 +66,12 @@ class CompileHeartbeat:
     def _run(self):
         from numba.core import event as ev
 
-        try:
+        seen = 0  # kernels compiled at the last tick: one that found no compile running but kernels
+        try:  # compiled since the last line still writes one (no silence of two ticks between kernels)
             while not self._stop.wait(self.interval_s):
                 now = time.perf_counter()
-                if self.depth > 0:
+                if self.depth > 0 or self.done != seen:
+                    seen = self.done
                     try:
                         self.emit(f"compiling numba kernels: {self.group} ({self.done} compiled, "
                                   f"{now - self.t_first:.0f} s)")
