@@ -132,6 +132,24 @@ def test_compile_notice_only_on_a_cold_cache(monkeypatch):
     assert progress.COMPILE_NOTICE in buf.getvalue() and "compiling numba kernels" in buf.getvalue()
 
 
+def test_compile_estimate_stretches_the_cpu_time_by_the_load(monkeypatch):
+    """The notice's wall estimate: 30 s of CPU with a core free (load 0.5 or 1 on 2 cores) is
+    30 s; at load 3 a new process gets 2 / 4 of a core (60 s), at load 9 2 / 10 (150 s, printed
+    in minutes); no load average (Windows): nothing added to the notice."""
+    import os
+
+    assert progress.compile_estimate(load=0.5, cores=2, cpu_s=30.0) == "; now about 30 s wall (load average 0.5 on 2 cores)"
+    assert progress.compile_estimate(load=1.0, cores=2, cpu_s=30.0).startswith("; now about 30 s wall")
+    assert progress.compile_estimate(load=3.0, cores=2, cpu_s=30.0).startswith("; now about 60 s wall")
+    assert progress.compile_estimate(load=9.0, cores=2, cpu_s=30.0).startswith("; now about 2 min wall")
+
+    def no_load():
+        raise OSError("no load average")
+
+    monkeypatch.setattr(os, "getloadavg", no_load)
+    assert progress.compile_estimate() == ""
+
+
 def test_kernels_cached_sees_the_numba_index(tmp_path, monkeypatch):
     """After the kernels ran in this process their index files exist (in the cache folder of
     irsfusion.jitcache); an empty cache folder elsewhere reads as cold."""

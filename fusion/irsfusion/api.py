@@ -142,12 +142,12 @@ def _compile_notice(quiet: bool, modules=None) -> None:
     ``irsfusion`` logger when the kernels the call runs are not cached yet."""
     if quiet:
         return
-    from .progress import COMPILE_NOTICE, PROBE_AIDED, kernels_cached
+    from .progress import COMPILE_NOTICE, PROBE_AIDED, compile_estimate, kernels_cached
 
     if not kernels_cached(modules or PROBE_AIDED):
         from .jitcache import cache_dir
 
-        LOGGER.warning(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
+        LOGGER.warning(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
         from .progress import CompileHeartbeat
 
         CompileHeartbeat(LOGGER.info).start()  # INFO lines every few seconds while numba compiles

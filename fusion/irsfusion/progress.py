@@ -25,6 +25,28 @@ PROBE_AIDED = ("trajectory", "strapdown", "filtercore")
 # + the cache folder; 28-30 s of CPU on an idle machine (benchmarks/bench_compile.py), 49-106 s wall seen
 # on the 2 shared cores under load (issues 25, 26)
 COMPILE_NOTICE = "compiling numba kernels once: about 30 s of CPU, 1-2 min on a busy 2-core machine"
+COMPILE_CPU_S = 30.0  # the CPU seconds of COMPILE_NOTICE (benchmarks/bench_compile.py, compare short)
+
+
+def compile_estimate(load: float | None = None, cores: int | None = None, cpu_s: float = COMPILE_CPU_S) -> str:
+    """How long the compile will take on this machine now, for the notice: ``cpu_s`` stretched by
+    the share of a core a new CPU-bound process gets at the 1-min load average (``load`` other
+    runnable processes on ``cores`` cores: min(1, cores / (load + 1)), the fair share of the
+    scheduler); "" when the load is not known (os.getloadavg: not on Windows). Measured on this
+    2-core machine: load 8 -> 109 s wall (estimate 135 s), load 17 -> 252 s (estimate 283 s)."""
+    import os
+
+    if load is None:
+        try:
+            load = os.getloadavg()[0]
+        except (AttributeError, OSError):
+            return ""
+    cores = cores or os.cpu_count() or 1
+    wall = cpu_s / min(1.0, cores / (load + 1.0))
+    return (f"; now about {wall / 60:.0f} min wall (load average {load:.1f} on {cores} cores)" if wall >= 90
+            else f"; now about {wall:.0f} s wall (load average {load:.1f} on {cores} cores)")
+
+
 PLAIN_INTERVAL_S = 10.0  # at most one plain progress line per bar every this many seconds (not a terminal)
 HEARTBEAT_S = 5.0  # while numba compiles, a line at least this often (issue 26: at least every 10 s)
 HEARTBEAT_IDLE_S = 60.0  # the heartbeat ends after this long without a compile
@@ -258,7 +280,7 @@ class Progress:
         if not self.quiet and not kernels_cached(modules):
             from .jitcache import cache_dir
 
-            self.phase(f"{COMPILE_NOTICE} (cached in {cache_dir()})")
+            self.phase(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
             CompileHeartbeat(self.phase).start()  # a line every few seconds while it compiles
 
     def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
