@@ -10,7 +10,8 @@ gate it rejects 4 blocks in the 4 minutes and its velocity sigma is then up to 2
 prediction for a few seconds) run THEN the predicted 1-sigma equals the filter's own on every
 1-s row, with the criteria of the other covariance tests (tests/test_every_sensor.py,
 test_polar_covariance.py): the median ratio within 1.5e-3 for every navigation component, the
-worst row within 0.5 %."""
+worst row within 0.5 %. Measured (NED and wander alike): medians within 6.4e-4 (attitude down),
+worst row 1.7e-3 (attitude down), velocity within 4.9e-4."""
 
 import numpy as np
 import pytest

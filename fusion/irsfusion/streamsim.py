@@ -125,15 +125,10 @@ def _chunk_tables(sc, specs, draws, piece, k0, k1, lever, dt) -> dict:
     return tables
 
 
-def run_streamed(sc, seed: int | None = None, error_model: str | None = None, chunk_s: float = 60.0,
-                 decimate_s: float = 1.0, progress=None, timings: dict | None = None) -> StreamResult:
-    """Simulate, mechanize free and filter scenario ``sc`` in chunks of ``chunk_s`` seconds (see
-    the module docstring); ``progress(t_s)`` after each chunk; ``timings``, a dict, receives the
-    seconds spent in each phase (truth, imu, gps_baro, free, aided, keep, setup, evaluation)."""
-    clock = _Clock(timings)
+def _check_streamable(sc) -> None:
+    """Refuse what a streamed run cannot chunk: a great-circle route, [vibration], [gnss]."""
     if hasattr(sc, "start"):
         raise ValueError("a streamed run takes a segment scenario (the truth of a great-circle route is not chunked)")
-    frame = nav_frame(sc)
     if sc.vibration.enabled:  # sensors.vibration synthesises the whole record in the frequency domain
         raise ValueError("a streamed run takes no [vibration] (the vibration is drawn for the whole flight at once)")
     if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:
@@ -143,6 +138,26 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
 
         raise ConfigError(f"{where(sc.path or sc.name, 'gnss', 'enabled')}: true is not available in a streamed run "
                           "(the GNSS observations are simulated for the whole flight at once; run it unstreamed)")
+
+
+def _start(setup, tables, T, th, dv, dts, nav0_est):
+    """(state, setup) at the first chunk: the registry sensors' own states composed from the
+    chunk's tables and started (registry.compose_states / start_states, as aided_from_sim)."""
+    from .measurements import registry
+
+    setup = registry.compose_states(setup, tables)
+    st = aided_start(T, th, dv, dts, nav0_est, setup)
+    return registry.start_states(st, setup, tables, T[0])
+
+
+def run_streamed(sc, seed: int | None = None, error_model: str | None = None, chunk_s: float = 60.0,
+                 decimate_s: float = 1.0, progress=None, timings: dict | None = None) -> StreamResult:
+    """Simulate, mechanize free and filter scenario ``sc`` in chunks of ``chunk_s`` seconds (see
+    the module docstring); ``progress(t_s)`` after each chunk; ``timings``, a dict, receives the
+    seconds spent in each phase (truth, imu, gps_baro, free, aided, keep, setup, evaluation)."""
+    clock = _Clock(timings)
+    _check_streamable(sc)
+    frame = nav_frame(sc)
     seed = sc.seed if seed is None else int(seed)
     cfg = filter_config(sc, error_model)
     specs = Specs.from_scenario(sc)
@@ -152,8 +167,6 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     rng = rng_streams(seed)
     imu = ImuStream(specs.imu, rng["imu"], n, dt)
     draws = _sensor_draws(sc, specs, seed, rng, n, dt)
-    from .measurements import registry
-
     setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
     lay = setup.layout
     lever = np.asarray(sc.gps.lever_arm_m, float)
@@ -178,11 +191,8 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)
             free_nav, free_prev = navframe.from_ned(nav0, frame), np.concatenate([th[0], dv[0]])
-            nav0_est = initial_estimate(nav0, setup, rng["init"], frame)
-            setup = registry.compose_states(setup, tables)  # the registry sensors' own states (as aided_from_sim)
+            st, setup = _start(setup, tables, T, th, dv, dts, initial_estimate(nav0, setup, rng["init"], frame))
             lay = setup.layout
-            st = aided_start(T, th, dv, dts, nav0_est, setup)
-            st, setup = registry.start_states(st, setup, tables, T[0])
         fnav = free_chunk(free_nav, free_prev, th, dv, dts)
         free_nav = fnav[-1].copy()
         clock("free")

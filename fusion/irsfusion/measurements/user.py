@@ -27,7 +27,8 @@ Both navigation frames: in the wander-azimuth frame the user sees the NED state 
 solution (navframe.to_ned) and its H, over the NED phi errors, is mapped to the wander psi errors
 (:func:`_ned_phi_to_wander_psi`). That mapping needs a north (the NED phi errors are against the
 true NED frame, errors.fill_T's tan(lat)): within 1 deg of a pole a user measurement stops the run
-with a ValueError naming it. No states of its own (its errors must be white).
+with a ValueError naming it. No states of its own (its errors must be white; a sensor with states
+of its own is a registry declaration, docs/extending.md "A sensor's own states").
 """
 
 from __future__ import annotations

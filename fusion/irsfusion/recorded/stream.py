@@ -260,6 +260,9 @@ class AidedStream:
 
         # the sensor registry's logs the filter is configured for (measurements.registry)
         self.reg = {n: df for n, df in getattr(inp, "sensors", {}).items() if sensor(n).enabled(init.cfg)}
+        from ..measurements.registry import compose_states
+
+        self.setup = compose_states(self.setup, self.reg)  # their own state blocks (Sensor.states), if any
         self.acc = Accumulator(init.j0, step_rows, truth, inp.gps, rf.gps.lever_arm_m, rf.frame)
         # a periodic outage is in the run when it ends by the run's end: read that far ahead
         self.lookahead_s = max([it[1] for it in items if it[0] == "every"], default=0.0)
@@ -308,6 +311,9 @@ class AidedStream:
         if self.state is None:
             self.t0 = float(T[0])
             self.state = aided_start(T, th, dv, dt, from_ned(self.init.nav0, self.rf.frame), self.setup)
+            from ..measurements.registry import start_states
+
+            self.state, self.setup = start_states(self.state, self.setup, self.reg, T[0])
         ends = []
         if self.bridger is not None:
             evs = [e for e in self.bridger.events if e.kind != "spanned" and T[0] < e.t1 <= T[-1]]
