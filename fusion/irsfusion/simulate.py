@@ -113,20 +113,10 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
                                    rng["gps"])
     if specs.baro is not None:
         baro = baro_mod.simulate_baro(truth.t, truth.alt, specs.baro, rng["baro"])
-    gnss = gnss_clock = None
-    if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:  # raw observations (sensors.gnss_raw)
-        from .sensors import gnss_raw
+    # the registry's table-producing hooks (Sensor.simulate, on the fixed streams; tight GNSS: the
+    # raw observations, the true receiver clock and the loose receiver's fixes replacing gps)
+    from .measurements.registry import simulate_fields, simulate_tables
 
-        from .gnss.lsq_fix import spp_fixes
-
-        src = gnss_raw.satellite_source(sc.gnss, sc.path)
-        gnss, gnss_clock = gnss_raw.simulate_gnss(truth, sc.gnss, sc.gps.lever_arm_m, rng["gnss"], src)
-        if getattr(sc, "gnss_faults", ()):  # [[gnss_fault]]: added after the draws (gnss.faults; streams unchanged)
-            from .gnss.faults import apply_faults
-
-            gnss = apply_faults(gnss, sc.gnss_faults, str(sc.path or sc.name))
-        # the loose receiver: least-squares fixes of the same signals, none with < 4 satellites
-        gps = spp_fixes(gnss, src, sc.gnss, sc.gnss.time0_s)
-    from .measurements.registry import simulate_tables
-
-    return SimData(sc, seed, truth, specs, imu, gps, baro, gnss, gnss_clock, simulate_tables(sc, truth, seed))
+    f = {"gps": gps, "gnss": None, "gnss_clock": None, **simulate_fields(sc, truth, rng)}
+    return SimData(sc, seed, truth, specs, imu, f["gps"], baro, f["gnss"], f["gnss_clock"],
+                   simulate_tables(sc, truth, seed))

@@ -529,6 +529,27 @@ def tight_from_sim(sim):
     return tight
 
 
+def simulate_raw(sc, truth, rng) -> dict:
+    """The registry's ``simulate`` hook: with an enabled ``[gnss]`` the raw observations
+    (:func:`irsfusion.sensors.gnss_raw.simulate_gnss` on the fixed stream ``rng["gnss"]``,
+    simulate.STREAMS), the scripted faults added after the draws (``[[gnss_fault]]``,
+    :mod:`irsfusion.gnss.faults`: the streams unchanged), the true receiver clock, and the loose
+    receiver's least-squares fixes of the same signals as the ``gps`` table (none with < 4
+    satellites); {} without ``[gnss]``."""
+    g = getattr(sc, "gnss", None)
+    if g is None or not g.enabled:
+        return {}
+    from ..gnss.lsq_fix import spp_fixes
+
+    src = gnss_raw.satellite_source(g, sc.path)
+    obs, clock = gnss_raw.simulate_gnss(truth, g, sc.gps.lever_arm_m, rng["gnss"], src)
+    if getattr(sc, "gnss_faults", ()):
+        from ..gnss.faults import apply_faults
+
+        obs = apply_faults(obs, sc.gnss_faults, str(sc.path or sc.name))
+    return {"gnss": obs, "gnss_clock": clock, "gps": spp_fixes(obs, src, g, g.time0_s)}
+
+
 def _for_chunk(setup, t, tight):
     return tight.for_chunk(setup, t)
 
@@ -544,7 +565,7 @@ def _declaration():
     # source, catalogue and clock spec); the loose fixes ("gps") are replaced while it is applied
     return Sensor("gnss", "table", _for_chunk, lambda cfg: True, "gnss.coupling", frames=("ned", "wander"),
                   states=tight_states, start_states=_start_states, replaces=("gps",), from_sim=tight_from_sim,
-                  innovations=one_sensor)
+                  innovations=one_sensor, simulate=simulate_raw)
 
 
 SENSOR = _declaration()

@@ -39,6 +39,11 @@ entries of a new sensor: importable without numerics); each names a module whose
                        step discretizes it exactly; ``start_states(state, setup, table, t0) ->
                        (state, setup)`` the estimate / P0 of its states at the run's start after
                        ``aided_start`` (:func:`start_states`)
+    simulate           a table-producing simulator on the scenario's fixed streams, for a sensor
+                       whose readings are not one table of epochs: ``simulate(sc, truth, rng) ->
+                       {SimData field: value}`` (rng: simulate.rng_streams; tight GNSS: ``gnss``,
+                       ``gnss_clock`` and the loose receiver's ``gps`` fixes on its stream
+                       ``gnss``): :func:`simulate_fields`
     replaces           the tables its own table replaces in the filter (tight GNSS: ``gps``, the
                        loose fixes), applied in :func:`irsfusion.navigator.chunk_measurements`
     from_sim           the filter's table of a simulation (``from_sim(sim) -> table or None``) when
@@ -96,6 +101,7 @@ class Sensor:
     recover: Callable | None = None
     states: Callable | None = None
     start_states: Callable | None = None
+    simulate: Callable | None = None
     replaces: tuple = ()
     from_sim: Callable | None = None
     innovations: Callable | None = None
@@ -411,6 +417,16 @@ def simulation_draws(sc, seed: int, size: int, dt: float) -> dict:
     for name, (s, sec) in simulated(sc).items():
         idx = np.asarray(s.epochs(sec, size, dt), np.int64)
         out[name] = (s, sec, idx, s.draw(sec, len(idx), rng_for(seed, name)))
+    return out
+
+
+def simulate_fields(sc, truth, rng) -> dict:
+    """The SimData fields of the registry's table-producing simulators (``Sensor.simulate``), in
+    the registry's order, each on the scenario's fixed streams ``rng`` (simulate.rng_streams)."""
+    out = {}
+    for s in sensors().values():
+        if s.simulate is not None:
+            out.update(s.simulate(sc, truth, rng))
     return out
 
 
