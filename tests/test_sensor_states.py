@@ -152,3 +152,23 @@ def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatc
     # the other sensors' numbers do not move with the toy's stream
     base = simulate(sc.replace(sensors=()))
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
+
+
+def test_tight_gnss_is_the_registrys_gnss_sensor_and_replaces_the_fixes():
+    """The registry line ``gnss``: its declaration's hooks, and while its table is in the
+    filter's mapping the loose fixes ``gps`` are dropped (registry.replaced, applied in
+    navigator.chunk_measurements for every caller); without it the mapping is unchanged."""
+    import types
+
+    import pandas as pd
+
+    from irsfusion.measurements import gnss_tight
+
+    s = registry.sensor("gnss")
+    assert s is gnss_tight.SENSOR and s.kind == "table" and s.replaces == ("gps",)
+    assert set(s.frames) == {"ned", "wander"} and s.states is not None and s.simulate is not None
+    assert "gnss" not in registry.log_sensors()  # its table is the measurement, not a log
+    fixes = pd.DataFrame({"t_s": [1.0]})
+    setup = types.SimpleNamespace(cfg=None)
+    assert registry.replaced(setup, {"gps": fixes, "gnss": object()})["gps"] is None
+    assert registry.replaced(setup, {"gps": fixes, "gnss": None})["gps"] is fixes
