@@ -103,22 +103,11 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
         pert = vibration.perturbation(vib, truth.t, np.linalg.norm(truth.vel_n, axis=1), rng["vibration"])
         truth = vibration.apply_to_truth(truth, pert)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
-    from .measurements.registry import compiled_tables, simulate_tables
+    from .measurements.registry import compiled_tables, simulate_fields, simulate_tables
 
     own = compiled_tables(sc, specs, truth, rng)  # GPS and baro, the registry's, on their legacy streams
-    gps, baro = own.get("gps"), own.get("baro")
-    gnss = gnss_clock = None
-    if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:  # raw observations (sensors.gnss_raw)
-        from .sensors import gnss_raw
-
-        from .gnss.lsq_fix import spp_fixes
-
-        src = gnss_raw.satellite_source(sc.gnss, sc.path)
-        gnss, gnss_clock = gnss_raw.simulate_gnss(truth, sc.gnss, sc.gps.lever_arm_m, rng["gnss"], src)
-        if getattr(sc, "gnss_faults", ()):  # [[gnss_fault]]: added after the draws (gnss.faults; streams unchanged)
-            from .gnss.faults import apply_faults
-
-            gnss = apply_faults(gnss, sc.gnss_faults, str(sc.path or sc.name))
-        # the loose receiver: least-squares fixes of the same signals, none with < 4 satellites
-        gps = spp_fixes(gnss, src, sc.gnss, sc.gnss.time0_s)
-    return SimData(sc, seed, truth, specs, imu, gps, baro, gnss, gnss_clock, simulate_tables(sc, truth, seed))
+    # the registry's table-producing hooks (Sensor.sim_fields, on the fixed streams; tight GNSS: the
+    # raw observations, the true receiver clock and the loose receiver's fixes replacing gps)
+    f = {"gps": own.get("gps"), "gnss": None, "gnss_clock": None, **simulate_fields(sc, truth, rng)}
+    return SimData(sc, seed, truth, specs, imu, f["gps"], own.get("baro"), f["gnss"], f["gnss_clock"],
+                   simulate_tables(sc, truth, seed))

@@ -39,6 +39,11 @@ entries of a new sensor: importable without numerics); each names a module whose
                        step discretizes it exactly; ``start_states(state, setup, table, t0) ->
                        (state, setup)`` the estimate / P0 of its states at the run's start after
                        ``aided_start`` (:func:`start_states`)
+    sim_fields         a table-producing simulator on the scenario's fixed streams, for a sensor
+                       whose readings are not one table of epochs: ``sim_fields(sc, truth, rng) ->
+                       {SimData field: value}`` (rng: simulate.rng_streams; tight GNSS: ``gnss``,
+                       ``gnss_clock`` and the loose receiver's ``gps`` fixes on its stream
+                       ``gnss``): :func:`simulate_fields`
     replaces           the tables its own table replaces in the filter (tight GNSS: ``gps``, the
                        loose fixes), applied in :func:`irsfusion.navigator.chunk_measurements`
     from_sim           the filter's table of a simulation (``from_sim(sim) -> table or None``) when
@@ -114,6 +119,7 @@ class Sensor:
     recover: Callable | None = None
     states: Callable | None = None
     start_states: Callable | None = None
+    sim_fields: Callable | None = None
     replaces: tuple = ()
     from_sim: Callable | None = None
     innovations: Callable | None = None
@@ -466,6 +472,16 @@ def compiled_draws(sc, specs, n: int, dt: float, streams) -> dict:
     the sensor is not simulated), in the registry's order."""
     return {name: (s, s.flight_draws(sc, specs, n, dt, streams[s.stream]))
             for name, s in sensors().items() if s.flight_draws is not None}
+
+
+def simulate_fields(sc, truth, rng) -> dict:
+    """The SimData fields of the registry's table-producing simulators (``Sensor.sim_fields``), in
+    the registry's order, each on the scenario's fixed streams ``rng`` (simulate.rng_streams)."""
+    out = {}
+    for s in sensors().values():
+        if s.sim_fields is not None:
+            out.update(s.sim_fields(sc, truth, rng))
+    return out
 
 
 def simulate_tables(sc, truth, seed: int) -> dict:
