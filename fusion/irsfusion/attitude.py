@@ -120,20 +120,28 @@ def quat_to_mat(q):
 @njit(cache=True)
 def mat_to_quat(m):
     """Unit quaternion (w >= 0) of a rotation matrix, Shepperd's method (Titterton & Weston
-    Sec. 3.6.4.3); numerically robust for every rotation."""
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr >= m[0, 0] and tr >= m[1, 1] and tr >= m[2, 2]:
+    Sec. 3.6.4.3); numerically robust for every rotation. :func:`mat9_to_quat` of its entries."""
+    return mat9_to_quat((m[0, 0], m[0, 1], m[0, 2], m[1, 0], m[1, 1], m[1, 2], m[2, 0], m[2, 1], m[2, 2]))
+
+
+@njit(cache=True, inline="always")
+def mat9_to_quat(c):
+    """:func:`mat_to_quat` of the 9 entries c of the matrix, row-major (a tuple: no array to
+    allocate in a compiled loop; Shepperd's method, Titterton & Weston Sec. 3.6.4.3)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = c
+    tr = m00 + m11 + m22
+    if tr >= m00 and tr >= m11 and tr >= m22:
         s = 2.0 * math.sqrt(1.0 + tr)
-        q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s)
-    elif m[0, 0] >= m[1, 1] and m[0, 0] >= m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = ((m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s)
-    elif m[1, 1] >= m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = ((m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s)
+        q = (0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s)
+    elif m00 >= m11 and m00 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = ((m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s)
+    elif m11 >= m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        q = ((m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s)
     else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = ((m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s)
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        q = ((m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s)
     if q[0] < 0.0:
         q = (-q[0], -q[1], -q[2], -q[3])
     return q

@@ -83,7 +83,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from . import earth, kerneltypes  # noqa: F401  (fast typing of LayoutIndex / Taus arguments)
-from .attitude import mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
+from .attitude import mat9_to_quat, mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .catalog import ERROR_MODELS as _REGISTRY
 from .catalog import ErrorModel, error_model  # noqa: F401
 from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex, NoiseParams,  # noqa: F401
@@ -480,27 +480,18 @@ def fill_T(T, lat, h, vn, ve, vd, lay, sign):
 
 
 @register_jitable
-def _mat_ne(lat, lon):
-    """C_e^n (Groves Eq. 2.150), as earth.mat_ne for scalars."""
-    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-    m = np.empty((3, 3))
-    m[0, 0], m[0, 1], m[0, 2] = -sl * co, -sl * so, cl
-    m[1, 0], m[1, 1], m[1, 2] = -so, co, 0.0
-    m[2, 0], m[2, 1], m[2, 2] = -cl * co, -cl * so, -sl
-    return m
-
-
-@register_jitable
 def _quat_nn(lat_c, lon_c, lat_t, lon_t):
     """Quaternion of C_n'n = C_n'e C_en: rotation from the true to the computed NED frame
-    (C_n'n = I - [dtheta x] for small errors)."""
-    a = _mat_ne(lat_c, lon_c)
-    b = _mat_ne(lat_t, lon_t)
-    m = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            m[i, j] = a[i, 0] * b[j, 0] + a[i, 1] * b[j, 1] + a[i, 2] * b[j, 2]
-    return mat_to_quat(m)
+    (C_n'n = I - [dtheta x] for small errors). On tuples: no array allocated (the closed-loop
+    feedback of every baro fix calls it)."""
+    a = mat_en9(lat_c, lon_c)  # C_e^n' and C_e^n (Groves Eq. 2.150), 9 entries row-major
+    b = mat_en9(lat_t, lon_t)
+    return mat9_to_quat((a[0] * b[0] + a[1] * b[1] + a[2] * b[2], a[0] * b[3] + a[1] * b[4] + a[2] * b[5],
+                         a[0] * b[6] + a[1] * b[7] + a[2] * b[8],
+                         a[3] * b[0] + a[4] * b[1] + a[5] * b[2], a[3] * b[3] + a[4] * b[4] + a[5] * b[5],
+                         a[3] * b[6] + a[4] * b[7] + a[5] * b[8],
+                         a[6] * b[0] + a[7] * b[1] + a[8] * b[2], a[6] * b[3] + a[7] * b[4] + a[8] * b[5],
+                         a[6] * b[6] + a[7] * b[7] + a[8] * b[8]))
 
 
 @njit(cache=True, inline="always")

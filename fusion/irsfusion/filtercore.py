@@ -582,6 +582,11 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
     if (grid.row0 + k0) % grid.cov_steps == 0:  # C_e^L (and h, v) at the last grid point, after its updates
         _put_grid(acc, fr, p, h, v)
     lag_on = flt.lay.TOFF >= 0
+    # the next grid row: the first row > k0 with (row0 + row) % cov_steps == 0, then every cov_steps
+    # (one integer division a call instead of one a sample: a 64-bit division is 40-90 cycles)
+    cs = grid.cov_steps
+    next_grid = k0 + 1 + (cs - (grid.row0 + k0 + 1) % cs) % cs
+    last = nav_out.shape[0] - 1
     for k in range(k0, k1):
         th, vv = correct_increments((dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]), (dv[k, 0], dv[k, 1], dv[k, 2]), dt[k],
                                     est, flt.lay)
@@ -596,7 +601,11 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
             sdv[i] += vv[i]
         acc_t += dt[k]
         row = k + 1
-        on_grid = (grid.row0 + row) % grid.cov_steps == 0 or (grid.final and row == nav_out.shape[0] - 1)
+        on_grid = row == next_grid
+        if on_grid:
+            next_grid += cs
+        elif grid.final and row == last:
+            on_grid = True
         if on_grid:
             _cov_step(fr, P, p, h, v, q, sth, sdv, acc_t, acc, flt, buf.work, rec, grid.row0 + row)
             for i in range(n):
