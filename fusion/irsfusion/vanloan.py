@@ -213,7 +213,7 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
     cp = np.empty(n)
     sparse = (rowptr, cols, vals)
     _phi_series(Phi, sparse, term, work, ct, cp, n, stop)
-    _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q)
+    _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, cp, n, stop_q)
     _square(Phi, Qd, s, term, tq, work, n)
     # back from the balanced coordinates (exact: powers of 2)
     for i in range(n):
@@ -290,9 +290,9 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
 
 
 @njit(cache=True)
-def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q):
+def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, cq, n, stop_q):
     """Qd(h) of :func:`discretize_into` by its series in the balanced coordinates (dinv = 1 / d of
-    the balancing); tq, work, ct scratch."""
+    the balancing); tq, work, ct, cq scratch."""
     rowptr, cols, vals = sparse
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
@@ -305,26 +305,35 @@ def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, n, stop_q):
         for k in range(1, VL_ORDER_QD):
             _sparse_left(work, rowptr, cols, vals, tq, n)
             inv = 1.0 / (k + 1)
-            check = k % 2 == 1 or k == VL_ORDER_QD - 1
-            if check:
-                for j in range(n):
-                    ct[j] = 0.0
-            # symmetrize, sum and norm in one pass over the whole matrix, row by row (each entry of
-            # the upper triangle computed twice, (a + b) = (b + a) exactly, with no strided store;
-            # ct[j] receives the column's entries in the order of the upper-triangle pass)
+            # symmetrize and sum in one pass over the whole matrix, row by row (each entry of the
+            # upper triangle computed twice, (a + b) = (b + a) exactly, with no strided store)
+            if not (k % 2 == 1 or k == VL_ORDER_QD - 1):
+                for i in range(n):
+                    for j in range(n):
+                        v = (work[i, j] + work[j, i]) * inv
+                        tq[i, j] = v
+                        Qd[i, j] += v
+                continue
+            # every other term also the stop test's norms: ct[j] the column sums of |term|, cq[j]
+            # those of |Qd| (||Qd||_1 = max cq: _norm1's sums, rows in the same order, taken in
+            # this pass instead of a strided pass of their own)
+            for j in range(n):
+                ct[j] = 0.0
+                cq[j] = 0.0
             for i in range(n):
                 for j in range(n):
                     v = (work[i, j] + work[j, i]) * inv
                     tq[i, j] = v
-                    Qd[i, j] += v
-                    if check:
-                        ct[j] += abs(v)
-            if check:
-                mt = 0.0
-                for j in range(n):
-                    mt = max(mt, ct[j])
-                if mt <= stop_q * _norm1(Qd, n):
-                    break
+                    q = Qd[i, j] + v
+                    Qd[i, j] = q
+                    ct[j] += abs(v)
+                    cq[j] += abs(q)
+            mt, mq = 0.0, 0.0
+            for j in range(n):
+                mt = max(mt, ct[j])
+                mq = max(mq, cq[j])
+            if mt <= stop_q * mq:
+                break
 
 
 @njit(cache=True)
