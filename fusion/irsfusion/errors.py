@@ -83,7 +83,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from . import earth, kerneltypes  # noqa: F401  (fast typing of LayoutIndex / Taus arguments)
-from .attitude import mat9_to_quat, mat_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
+from .attitude import mat9_to_quat, quat_mult, quat_normalize, quat_rotate, quat_to_mat, quat_to_rotvec, rotvec_to_quat
 from .catalog import ERROR_MODELS as _REGISTRY
 from .catalog import ErrorModel, error_model  # noqa: F401
 from .state import (ALT, LAT, LON, N_NAV, NAV_QUAT, Q0, VD, VE, VN, LayoutIndex, NoiseParams,  # noqa: F401
