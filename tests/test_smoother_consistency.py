@@ -1,5 +1,6 @@
 """The smoother's honesty figures (irsfusion.smoother.consistency) and the claim "smoothed never
-worse than forward" on the simulated scenarios short, car and taxi."""
+worse than forward" on the simulated scenarios short, car, taxi, mag_taxi and log_demo (the
+other bundled scenarios: benchmarks/smoother_ensemble.py, docs/smoothing.md)."""
 
 import math
 
@@ -75,17 +76,19 @@ def test_nis_check_and_truth_is_gnss():
 
 # ------------------------------------------------------------------------- simulated scenarios
 N_SEEDS = 8
+ENSEMBLE = ("short", "car", "taxi", "mag_taxi", "log_demo")
 
 
 @pytest.fixture(scope="module")
 def ensembles():
-    """short, car and taxi (the bundled scenarios: 480 s, 420 s and 200 s) over N_SEEDS seeds
-    each, forward and smoothed, with the scenario's own filter model (the truth model)."""
+    """short, car, taxi, mag_taxi and log_demo (bundled scenarios: 480 s, 420 s, 200 s, 200 s with
+    the magnetometer, 600 s) over N_SEEDS seeds each, forward and smoothed, with the scenario's own
+    filter model (the truth model)."""
     from irsfusion.pipeline import run_compare
     from irsfusion.scenario import load_scenario
 
     out = {}
-    for name in ("short", "car", "taxi"):
+    for name in ENSEMBLE:
         sc_ = load_scenario(repo_root() / "scenarios" / f"{name}.toml")
         rows = []
         for i in range(N_SEEDS):
@@ -98,7 +101,7 @@ def ensembles():
     return out
 
 
-@pytest.mark.parametrize("name", ["short", "car", "taxi"])
+@pytest.mark.parametrize("name", ENSEMBLE)
 def test_smoothed_never_worse_than_forward(ensembles, name):
     """GIVEN the filter's model equal to the simulation's WHEN each of N_SEEDS runs is smoothed
     THEN over the runs the smoothed mean-square horizontal, vertical and heading error is not
