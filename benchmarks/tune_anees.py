@@ -1,7 +1,7 @@
 """Monte Carlo ANEES of the filter tuned by ``irsfusion tune`` (issue 23).
 
     python benchmarks/tune_anees.py [--runs 10] [--seed 5] [--bias gm|rw] [--attribution] [--gm-states]
-        [--sway-mps 3e-4] [--cases true+zupt,true]
+        [--sway-mps 3e-4] [--zupt-mehra] [--cases true+zupt,true]
 
 Tunes examples/make_tune_log.py's simulated log (seed ``--seed``, specs 10x wrong), then runs the
 filter on ``--runs`` new realizations of the same flight (seeds 101, 102, ...) with the tuned
@@ -18,7 +18,8 @@ bias drift as states BGM, BAM, the truth's own model; off: folded into the bias 
 every Monte Carlo run, and the case "true+sway" is added: the true specs with the ZUPT sigma the
 sway's own, velocity_sd_mps = S (the ZUPT's R is the truth's micro-motion, Groves 2013 Sec. 15.3),
 and the ZARU's residual rate at its floor (the sway has no rotation: the ZARU's R is the
-window-averaged ARW alone, the truth's); ``--cases``: only the named cases.
+window-averaged ARW alone, the truth's); ``--zupt-mehra``: tune's ZUPT sigma from Mehra's R_hat
+(``tune(..., zupt_mehra=True)``); ``--cases``: only the named cases.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def main(argv=None):
     ap.add_argument("--gm-states", action="store_true", help="[filter] bias_gm_states = true in every case")
     ap.add_argument("--sway-mps", type=float, default=0.0,
                     help="the vehicle's sway velocity RMS per axis, m/s (default 0: exactly still at rest)")
+    ap.add_argument("--zupt-mehra", action="store_true", help="tune(..., zupt_mehra=True)")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
     args = ap.parse_args(argv)
     from irsfusion import recorded
@@ -65,7 +67,7 @@ def main(argv=None):
     t0 = time.time()
     with tempfile.TemporaryDirectory() as tmp:
         run0 = ex.make(Path(tmp) / "tuned_on", seed=args.seed, bias=args.bias, sway_mps=args.sway_mps)
-        res = tune(run0, bias_gm_states=True if args.gm_states else None)  # the ZUPT matching with the same bias model
+        res = tune(run0, bias_gm_states=True if args.gm_states else None, zupt_mehra=args.zupt_mehra)  # the ZUPT matching with the same bias model
         base = run0.parent
         frag = base / "filter_tuned.toml"
         frag.write_text(filter_fragment(res))

@@ -89,3 +89,22 @@ def test_zupt_consistent_only_when_its_sigma_is_the_sway(tmp_path):
     assert exact < 0.25 * lo, exact
     floored, _ = _hold_nees(tmp_path, SWAY_MPS, 1e-4)
     assert floored > 4.0 * hi, floored
+
+
+def test_zupt_mehra_estimate_rule():
+    """tune(..., zupt_mehra=True)'s rule (tuning._zupt_mehra): Mehra's R_hat = mean(nu^2) -
+    mean(H P- H^T) > 0 gives the sigma sqrt(R_hat) (the swaying log's last matching run: 1.03e-7
+    (m/s)^2 -> 3.21e-4 m/s, the sway 3.0e-4) and clears the floor flag; R_hat <= 0 (no R is
+    identified: the still truth, the real drive) or a root at or below the floor keeps the ratio
+    step's sigma; no ZUPT, nothing."""
+    from irsfusion.measurements.zupt import ZuptConfig
+    from irsfusion.tuning import MIN_ZUPT_SD_MPS, _zupt_mehra
+
+    zc = ZuptConfig(enabled=True, velocity_sd_mps=1.27e-4)
+    floored = {"zupt": True}
+    out, note = _zupt_mehra(zc, {"r_hat": 1.03e-7, "k": 0.97}, floored)
+    assert out.velocity_sd_mps == pytest.approx(3.209e-4, rel=1e-3) and floored["zupt"] is False and "Mehra" in note
+    for r_hat in (-4.1e-6, 0.0, (0.5 * MIN_ZUPT_SD_MPS) ** 2):
+        same, note = _zupt_mehra(zc, {"r_hat": r_hat, "k": 1.0}, {})
+        assert same == zc and note == ""
+    assert _zupt_mehra(None, None, {}) == (None, "")

@@ -35,8 +35,11 @@
    "floored". A sigma is claimed only with enough updates: the relative 1-sigma of the mean NIS
    of n updates of dimension d, sqrt(2 / (d n_eff)), with n_eff = n (1 - rho) / (1 + rho) the
    equivalent sample size of innovations of lag-1 autocorrelation rho (2 c), at most
-   ``MAX_REL_SD_CLAIM`` (n_eff >= 17 for d = 3); otherwise the run file's value is kept. They are
-   written to ``filter_tuned.toml``, a run-file fragment (the sigmas are run-file keys, not spec keys).
+   ``MAX_REL_SD_CLAIM`` (n_eff >= 17 for d = 3); otherwise the run file's value is kept. With
+   ``zupt_mehra`` (off by default) the ZUPT sigma written is Mehra's own estimate sqrt(R_hat) of
+   the last matching run when R_hat > 0 (:func:`_zupt_mehra`: the ratio step's fixed point weighs
+   the updates by 1 / S and, on a swaying vehicle, lands 2.4 x below the sway). They are written
+   to ``filter_tuned.toml``, a run-file fragment (the sigmas are run-file keys, not spec keys).
 3. The tuned run (GPS Gauss-Markov states when the tuned spec has them) against the run file's:
    NEES (with truth), NIS per sensor against the chi-square band of its mean, horizontal /
    vertical / heading RMS (with truth).
@@ -446,7 +449,8 @@ def _receiver_structure(res, g0, dt_nom, rows):
     return sw_h, sw_v, sg_h, sg_v, tau, gm_why
 
 
-def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False):
+def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False,
+              zupt_mehra: bool = False):
     """Tuned GpsSpec, the iteration table, the term table, the tuned ZuptConfig (None when ZUPT is
     off) and its term table (module docstring, step 2, d: matched in the same runs as the GPS
     sigmas). ``run(rf)`` runs the filter (default :func:`recorded.run_logs`)."""
@@ -535,8 +539,33 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
     if decorrelate:  # white R of correlated innovations: the equivalent sample size (module docstring, 2 c)
         spec = _decorrelated(spec, rows, ks)
     terms = _gps_terms(g0, spec, gm_why, base_w)
+    zc, mehra = _zupt_mehra(zc, last_st.get("zupt"), floored) if zupt_mehra else (zc, "")
     zc, zterms = _pseudo_terms(z0, zc, pseudo, last_st, floored, imu_spec)
+    if mehra and not zterms.empty:
+        zterms.loc[(zterms.sensor == "zupt") & zterms.identified.astype(bool), "reason"] = mehra
     return spec, pd.DataFrame(rows), terms, zc, zterms
+
+
+def _zupt_mehra(zc, st, floored):
+    """The ZUPT sigma written: Mehra's covariance-matching estimate of the last matching run,
+    sqrt(R_hat), R_hat = mean(nu^2) - mean(H P- H^T) (Mehra 1972; Mohamed & Schwarz 1999 Sec. 3),
+    when it is positive; otherwise the ratio step's sigma (or its floor) stays. (ZuptConfig, the
+    note for the term table or ""; ``floored`` updated.) Why not the ratio step's fixed point,
+    mean(nu^2 / S) = 1: it weighs each update by 1 / S, so the updates where the INS is most
+    certain decide it, and when the INS model's velocity noise between the updates is off (on a
+    swaying vehicle the Allan VRW takes in part of the sway's -1 slope) it lands far from the
+    R that makes the mean innovation variance match: measured on examples/make_tune_log.py
+    --sway-mps 3e-4, 1.27e-4 m/s (ratio) against 3.21e-4 (Mehra; the sway 3.0e-4), and the
+    tuned filter's Monte Carlo ANEES 21.2 against 8.67 (band 6.57-11.81; docs/tuning.md)."""
+    if zc is None or st is None or not (st["r_hat"] > 0):
+        return zc, ""
+    sd = math.sqrt(st["r_hat"])
+    if sd <= MIN_ZUPT_SD_MPS:
+        return zc, ""
+    floored["zupt"] = False
+    note = (f"Mehra's R_hat of the last matching run, sqrt {sd:.4g} m/s (the ratio step's sigma "
+            f"{zc.velocity_sd_mps:.4g} m/s, mean NIS / dim {st['k']:.3g} there)")
+    return dataclasses.replace(zc, velocity_sd_mps=sd), note
 
 
 def _pseudo_terms(z0, zc, pseudo, last_st, floored, imu_spec):
@@ -725,7 +754,7 @@ def apply_filter_fragment(rf, path):
 
 
 def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False,
-         bias_gm_states: bool | None = None) -> TuneResult:
+         bias_gm_states: bool | None = None, zupt_mehra: bool = False) -> TuneResult:
     """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
     specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
     on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
@@ -733,7 +762,9 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     GPS white variances inflated for the innovations' time correlation (module docstring, 2 c);
     ``bias_gm_states``: the GPS matching runs and the tuned run carry the tuned spec's Gauss-Markov
     bias drift (sigma and correlation time from the Allan deviation) as states of their own
-    ([filter] bias_gm_states; None: the run file's setting; the "before" run keeps the run file's)."""
+    ([filter] bias_gm_states; None: the run file's setting; the "before" run keeps the run file's);
+    ``zupt_mehra``: the ZUPT sigma from Mehra's R_hat of the last matching run (:func:`_zupt_mehra`;
+    off: the ratio step's, as before)."""
     from .recorded import load_runfile, run_logs
     from .recorded.inputs import load_inputs
 
@@ -755,7 +786,7 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
     gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
-                                                             decorrelate=decorrelate)
+                                                             decorrelate=decorrelate, zupt_mehra=zupt_mehra)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf0)
