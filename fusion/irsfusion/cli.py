@@ -391,7 +391,8 @@ def cmd_tune(args):
     p = _Progress(getattr(args, "quiet", False))
     p.compile_notice()
     res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p, decorrelate=args.decorrelate,
-               bias_gm_states=True if getattr(args, "bias_gm_states", False) else None)
+               bias_gm_states=True if getattr(args, "bias_gm_states", False) else None,
+               zupt_mehra=bool(getattr(args, "zupt_mehra", False)))
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
@@ -790,6 +791,9 @@ def _log_commands(parser):
     sp.add_argument("--bias-gm-states", action="store_true",
                     help="the tuned runs with the identified Gauss-Markov bias drift as filter states ([filter] "
                          "bias_gm_states = true, written to filter_tuned.toml; default: the run file's setting)")
+    sp.add_argument("--zupt-mehra", action="store_true",
+                    help="the ZUPT sigma from Mehra's R_hat = mean(nu^2) - mean(H P- H^T) of the last matching run where it "
+                         "is positive (default: the NIS ratio step's; docs/tuning.md, a vehicle that sways at rest)")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_tune)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")
