@@ -4,7 +4,8 @@ with the u-blox log's pseudoranges and Doppler, the figures of docs/gnss.md.
     python benchmarks/gnss_walk_tight.py
 
 SPP (GPS L1 C/A + Galileo E1C), the tight filter on the same observations
-(irsfusion.gnss.logtight, GPS + Galileo on one clock; GPS alone with the per-satellite
+(irsfusion.gnss.logtight, GPS + Galileo with the inter-system bias state, on one clock, and with
+the ISB and range-bias states for both systems; GPS alone with the per-satellite
 range-bias states; four GPS satellites only, beside the SPP of those four) and the
 loose filter on the SPP fixes, all scored at the GNSS
 epochs after the navigation start against NAV-PVT (the receiver's RTK solution, ellipsoidal
@@ -33,7 +34,11 @@ def main():
     log = ubx.read_ubx(shared_dir() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")
     res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
     runfile = ROOT / "examples" / "rtkexplorer_walk0827.toml"
-    ge = logtight.run_log_tight(runfile, log, res)
+    ge = logtight.run_log_tight(runfile, log, res)  # GPS + Galileo with the inter-system bias state
+    ge1 = logtight.run_log_tight(runfile, log, res, isb=False)  # GPS + Galileo on one clock
+    from irsfusion.sensors.gnss_raw import GnssConfig
+
+    ge_rb = logtight.run_log_tight(runfile, log, res, gnss_cfg=GnssConfig(doppler_sigma_mps=0.1, range_bias_states=True))
     g = logtight.run_log_tight(runfile, log, res, systems=("G",))
     g4 = logtight.run_log_tight(runfile, log, res, sats=FOUR)
     strong = [x for x in log["ephemerides"].satellites if x not in WEAK]
@@ -44,7 +49,9 @@ def main():
     sol = res.solutions
     ep = sol[sol["t_gps_s"] > ge["tight"]["t_gps_s"].iloc[0] + 1.0]  # after the navigation start
     rows = [("SPP GPS+Galileo", ep, None), ("loose on the SPP fixes", logtight.at_epochs(ge["loose"], ep["t_gps_s"]), None),
-            ("tight GPS+Galileo", logtight.at_epochs(ge["tight"], ep["t_gps_s"]), ge["innovations"]),
+            ("tight GPS+Galileo, ISB", logtight.at_epochs(ge["tight"], ep["t_gps_s"]), ge["innovations"]),
+            ("tight GPS+Galileo, one clock", logtight.at_epochs(ge1["tight"], ep["t_gps_s"]), ge1["innovations"]),
+            ("tight GPS+Gal, ISB, RB+RBE", logtight.at_epochs(ge_rb["tight"], ep["t_gps_s"]), ge_rb["innovations"]),
             ("tight GPS only (RB states)", logtight.at_epochs(g["tight"], ep["t_gps_s"]), g["innovations"]),
             ("tight without G08 G18 G24", logtight.at_epochs(gs["tight"], ep["t_gps_s"]), gs["innovations"]),
             ("SPP 4 GPS satellites", ep4, None),
@@ -61,6 +68,8 @@ def main():
         print(f"{name:<28s} {s['h_rms_m']:>6.2f} {s['v_rms_m']:>6.2f} {s['mean_dn_m']:>7.2f} {s['mean_de_m']:>7.2f} "
               f"{s['mean_dd_m']:>7.2f} {s['h_rms_about_mean_m']:>6.2f} {s['v_rms_about_mean_m']:>6.2f} "
               f"{s['vel_h_rms_mps']:>7.3f} {s['vel_v_rms_mps']:>7.3f} {nis:>5.2f} {acc:>6.1f}")
+    for name, r in (("GPS+Galileo", ge), ("GPS+Galileo, RB+RBE", ge_rb)):
+        print(f"ISB (Galileo - GPS) of the tight filter at the end, {name}: {r['isb'][0]:+.2f} +- {r['isb'][1]:.2f} m")
     print(f"(SPP of 4 satellites: {len(ep4)} epochs solved, {len(res4.failed)} failed over the log; NIS: mean 2-dof NIS"
           f" of the satellite blocks; {time.perf_counter() - t0:.0f} s)")
 

@@ -2,7 +2,9 @@
 run file's MEMS IMU, the u-blox pseudoranges and Doppler; irsfusion.gnss.logintegrity), in the
 configuration whose covariance bounds the walk's errors: GPS only with the per-satellite
 range-bias states (the slow multipath as states) and a 38 dB-Hz C/N0 mask (``--config ge``: GPS +
-Galileo without range-bias states, whose levels are too small and where the monitor fires). The
+Galileo on one clock without range-bias states, whose levels are too small and where the monitor
+fires; ``ge_isb`` with the inter-system bias state; ``ge_rb_isb`` with the ISB and range-bias
+states for both systems). The
 clean walk (nothing may fire: the project's rule for a detector) and a pseudorange ramp added
 to one real satellite (G10, tracked throughout) from 30 s after the navigation start, at each
 rate given. Prints per run: detections, alerts, exclusions (time after the ramp start and
@@ -23,6 +25,11 @@ from benchrow import shared_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 SAT, START_S = "G10", 30.0
+# --config: g_rb GPS with range-bias states, 38 dB-Hz mask; ge GPS + Galileo on one clock, no
+# range-bias states; ge_isb the same with the inter-system bias state; ge_rb_isb GPS + Galileo with
+# the ISB and range-bias states for both systems (RB, RBE), 38 dB-Hz mask
+CONFIGS = {"g_rb": {"systems": ("G",), "cn0_min_dbhz": 38.0}, "ge": {"isb": False}, "ge_isb": {},
+           "ge_rb_isb": {"rb": True, "cn0_min_dbhz": 38.0}}
 
 
 
@@ -40,12 +47,16 @@ def _line(name, df, s, t_ramp):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rates", type=float, nargs="*", default=[1.0])
-    ap.add_argument("--config", choices=("g_rb", "ge"), default="g_rb")
+    ap.add_argument("--config", choices=tuple(CONFIGS), default="g_rb")
     a = ap.parse_args()
-    kw = {"systems": ("G",), "cn0_min_dbhz": 38.0} if a.config == "g_rb" else {}
     os.environ.setdefault("IRSFUSION_SHARED", str(shared_dir()))
     from irsfusion.gnss import logintegrity, logtight, spp, ssbank, ubx
     from irsfusion.gnss.faults import GnssFault
+    from irsfusion.sensors.gnss_raw import GnssConfig
+
+    kw = dict(CONFIGS[a.config])
+    if kw.pop("rb", False):  # range-bias states for both systems (state.RB, RBE), the walk's Doppler sigma
+        kw["gnss_cfg"] = GnssConfig(doppler_sigma_mps=0.1, range_bias_states=True)
 
     t0 = time.perf_counter()
     log = ubx.read_ubx(shared_dir() / "data" / "rtkexplorer_walk0827" / "gnss_1730.ubx")

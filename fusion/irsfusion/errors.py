@@ -350,6 +350,11 @@ def fill_G(G, mat_nb, lay):
     if lay.RB >= 0:  # per-satellite pseudorange biases, random walks (state.RB)
         for i in range(32):
             G[lay.RB + i, lay.W_RB + i] = 1.0
+    if lay.ISB >= 0:  # the inter-system bias, a random walk (state.ISB)
+        G[lay.ISB, lay.W_ISB] = 1.0
+    if lay.RBE >= 0:  # the Galileo satellites' pseudorange biases, random walks (state.RBE)
+        for i in range(36):
+            G[lay.RBE + i, lay.W_RBE + i] = 1.0
 
 
 @njit(cache=True)
@@ -385,6 +390,11 @@ def fill_GQGt(Q, mat_nb, qc, lay):
     if lay.RB >= 0:
         for i in range(32):
             Q[lay.RB + i, lay.RB + i] = qc[lay.W_RB + i]
+    if lay.ISB >= 0:
+        Q[lay.ISB, lay.ISB] = qc[lay.W_ISB]
+    if lay.RBE >= 0:
+        for i in range(36):
+            Q[lay.RBE + i, lay.RBE + i] = qc[lay.W_RBE + i]
 
 
 @njit(cache=True)

@@ -107,6 +107,12 @@ CLK = StateBlock("CLK", 2, "W_CLK", ("bias", "drift"))
 # per-satellite pseudorange bias of the tightly coupled filter (measurements/gnss_tight), GPS PRN 1-32:
 # the slowly varying errors (SISRE, ionosphere and troposphere residuals) as random walks
 RB = StateBlock("RB", 32, "W_RB", tuple(f"G{i:02d}" for i in range(1, 33)))
+# inter-system bias of the tightly coupled filter with GPS + Galileo (measurements/gnss_tight): the
+# Galileo pseudoranges' receiver time offset against GPS time (GGTO + inter-system hardware delay,
+# Groves 2013 Sec. 9.3 / 14.3.2), a random walk (a random constant at zero driving noise)
+ISB = StateBlock("ISB", 1, "W_ISB", "")
+# per-satellite pseudorange bias of the Galileo satellites E01-E36 (the RB model of the GPS ones)
+RBE = StateBlock("RBE", 36, "W_RBE", tuple(f"E{i:02d}" for i in range(1, 37)))
 
 
 class LayoutIndex(NamedTuple):
@@ -133,6 +139,8 @@ class LayoutIndex(NamedTuple):
     RB: int
     BGM: int
     BAM: int
+    ISB: int
+    RBE: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -146,6 +154,8 @@ class LayoutIndex(NamedTuple):
     W_RB: int
     W_BGM: int
     W_BAM: int
+    W_ISB: int
+    W_RBE: int
     n_noise: int
 
 
@@ -192,6 +202,10 @@ class StateLayout:
     W_BGM: slice | None = None
     BAM: slice | None = None
     W_BAM: slice | None = None
+    ISB: slice | None = None
+    W_ISB: slice | None = None
+    RBE: slice | None = None
+    W_RBE: slice | None = None
     blocks: tuple = ()
 
     @property

@@ -21,6 +21,18 @@ For a simulated satellite the clock bias and drift are its signal-in-space range
 satellite clock and ephemeris error projected on the line of sight) as a time (s) and a rate
 (s/s): what the broadcast corrections leave; the filter's source of the same constellation has
 none (the broadcast model is all a receiver knows).
+
+Galileo (:func:`nominal_galileo`): the nominal 24-satellite reference constellation of the
+Galileo Open Service Service Definition Document (OS SDD, Issue 1.1, 2019, Sec. 2.1 "Galileo
+space segment": a Walker 24/3/1 constellation, three planes of 8 slots, inclination 56 deg,
+circular orbits of semi-major axis 29,600.318 km, orbital period 14 h 04 min 45 s). Walker
+i:T/P/F = 56:24/3/1 (Walker 1984): plane p has RAAN 120 p deg, slot k its argument of latitude
+45 k + 15 p deg (the phase offset F 360 / T between adjacent planes). The planes are placed at
+RAAN 0, 120, 240 deg at t = 0 (as the GPS table, only the geometry is reproduced). Satellites
+E01 (plane A slot 1) .. E24 (plane C slot 8). Both systems propagate with the WGS 84 mu of
+IS-GPS-200 (Galileo's OS SIS ICD value, 3.986004418e14, differs by 1.3e-7 relative: 1.3 m on
+the radius of a circular orbit of the same period; the nominal geometry is not that precise).
+:class:`MultiSource` joins the sources of two systems into one.
 """
 
 from __future__ import annotations
@@ -30,7 +42,7 @@ import math
 
 import numpy as np
 
-__all__ = ["MU_GPS", "OMEGA_IE", "C_LIGHT", "GPS_A_M", "GPS_INC_RAD", "SLOT_TABLE", "Constellation",
+__all__ = ["GAL_A_M", "GAL_INC_RAD", "GAL_PLANES", "GAL_SLOTS", "MultiSource", "nominal_galileo", "MU_GPS", "OMEGA_IE", "C_LIGHT", "GPS_A_M", "GPS_INC_RAD", "SLOT_TABLE", "Constellation",
            "SisreSource", "nominal_gps", "kepler_circular", "satellite_names", "with_sisre"]
 
 MU_GPS = 3.986005e14  # m^3/s^2, WGS 84 value of IS-GPS-200 Table 20-IV
@@ -38,6 +50,10 @@ OMEGA_IE = 7.2921151467e-5  # rad/s, WGS 84 earth rotation rate (IS-GPS-200 Tabl
 C_LIGHT = 299792458.0  # m/s (IS-GPS-200 Sec. 20.3.4.3)
 GPS_A_M = 26559.7e3  # semi-major axis of the nominal orbit (GPS SPS PS 2020 Sec. 3.1)
 GPS_INC_RAD = math.radians(55.0)  # nominal inclination (GPS SPS PS 2020 Sec. 3.1)
+
+GAL_A_M = 29600.318e3  # Galileo nominal semi-major axis (Galileo OS SDD Issue 1.1, Sec. 2.1)
+GAL_INC_RAD = math.radians(56.0)  # Galileo nominal inclination (Galileo OS SDD Issue 1.1, Sec. 2.1)
+GAL_PLANES, GAL_SLOTS = 3, 8  # Walker 24/3/1: 3 planes of 8 slots (Galileo OS SDD Issue 1.1, Sec. 2.1)
 
 # GPS SPS PS 2020 Table 3.1-1: plane -> (RAAN deg, argument of latitude deg of slots 1..4)
 SLOT_TABLE = (
@@ -141,6 +157,47 @@ def nominal_gps() -> Constellation:
             u.append(math.radians(lat))
     n = len(names)
     return Constellation(tuple(names), (GPS_A_M,) * n, (GPS_INC_RAD,) * n, tuple(node), tuple(u))
+
+
+def nominal_galileo() -> Constellation:
+    """The Walker 24/3/1 Galileo reference constellation (module docstring) as E01 .. E24:
+    plane p = 0, 1, 2 (A, B, C) at RAAN 120 p deg, slot k = 0..7 at argument of latitude
+    45 k + 15 p deg (Walker phasing F = 1: 360 F / T = 15 deg between adjacent planes)."""
+    names, node, u = [], [], []
+    t_total = GAL_PLANES * GAL_SLOTS
+    for p in range(GAL_PLANES):
+        for k in range(GAL_SLOTS):
+            names.append(f"E{GAL_SLOTS * p + k + 1:02d}")
+            node.append(math.radians(360.0 * p / GAL_PLANES))
+            u.append(math.radians(360.0 * k / GAL_SLOTS + 360.0 * 1 * p / t_total))
+    n = len(names)
+    return Constellation(tuple(names), (GAL_A_M,) * n, (GAL_INC_RAD,) * n, tuple(node), tuple(u))
+
+
+class MultiSource:
+    """Several satellite sources (one per system, disjoint satellite names) as one: ``names`` in
+    the sources' order, ``states`` dispatched to each satellite's own source."""
+
+    def __init__(self, sources):
+        self.sources = tuple(sources)
+        self.names = tuple(s for src in self.sources for s in satellite_names(src))
+        if len(set(self.names)) != len(self.names):
+            raise ValueError("MultiSource: the sources share satellite names")
+        self._of = {s: i for i, src in enumerate(self.sources) for s in satellite_names(src)}
+
+    def states(self, sats, t_tx_gps):
+        sats = list(sats)
+        try:
+            which = np.array([self._of[s] for s in sats], np.int64)
+        except KeyError as exc:
+            raise ValueError(f"satellite {exc.args[0]!r} is not in the constellation ({', '.join(self.names)})") from None
+        t = np.broadcast_to(np.asarray(t_tx_gps, float), (len(sats),))
+        pos, vel, cb, cd = np.zeros((len(sats), 3)), np.zeros((len(sats), 3)), np.zeros(len(sats)), np.zeros(len(sats))
+        for i, src in enumerate(self.sources):
+            j = np.flatnonzero(which == i)
+            if len(j):
+                pos[j], vel[j], cb[j], cd[j] = src.states([sats[k] for k in j], t[j])
+        return pos, vel, cb, cd
 
 
 class SisreSource:

@@ -92,13 +92,22 @@ class LogTight:
     clock: str
     week: int
     ephemerides: object
+    isb: bool = True  # an inter-system bias state when the observations hold GPS and Galileo
+
+
+def _systems(lt: LogTight, obs) -> tuple:
+    """The systems of the tight filter's layout (gnss_tight.tight_setup): those of the observations,
+    or GPS alone (one clock for both, no ISB state) with ``lt.isb`` off."""
+    present = tuple(sorted(set(obs["sat"].astype(str).str[:1]), key="GE".find))
+    return present if lt.isb else ("G",)
 
 
 def prepare_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"), sats=None,
-                      cn0_min_dbhz=0.0, faults=()) -> LogTight:
+                      cn0_min_dbhz=0.0, faults=(), isb=True) -> LogTight:
     """The inputs of :func:`run_log_tight`'s tight filter. ``faults``: :class:`gnss.faults.GnssFault`
     added to the recorded pseudoranges (a ramp on one real satellite, ...), their ``start_s`` in
-    seconds after the navigation start (T[0])."""
+    seconds after the navigation start (T[0]). ``isb``: with GPS and Galileo observations, an
+    inter-system bias state (state.ISB); off, both systems share the one receiver clock."""
     from ..recorded.runfile import load_runfile
     from ..sensors.gnss_raw import GnssConfig
     from .faults import apply_faults
@@ -119,13 +128,20 @@ def prepare_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", sys
     if faults:
         obs = apply_faults(obs, [dataclasses.replace(f, start_s=f.start_s + float(T[0])) for f in faults], "recorded log")
     return LogTight(rf, init, T, th, dv, dt, nav0, cfg0, obs, gcfg, clock, int(sol["week"].iloc[0]),
-                    log["ephemerides"])
+                    log["ephemerides"], isb)
 
 
 def tight_run(lt: LogTight, obs=None):
     """The tight filter of a prepared log on ``obs`` (default all of lt.obs; a subset leaves
     satellites out: the integrity bank's sub-filters). Returns (nav (n+1, 10), sd (n+1, n_states),
     innovations, the setup, the TightGnss measurement)."""
+    nav, sd, _, innov, setup, tight = tight_run_est(lt, obs)
+    return nav, sd, innov, setup, tight
+
+
+def tight_run_est(lt: LogTight, obs=None):
+    """:func:`tight_run` with the sensor-error estimates: (nav, sd, est (n+1, n_states),
+    innovations, setup, TightGnss)."""
     from ..gnss.clock import clock_preset
     from ..measurements import gnss_tight
     from ..navframe import from_ned, to_ned
@@ -136,28 +152,31 @@ def tight_run(lt: LogTight, obs=None):
     fr = rf.frame  # [nav] frame: the tight rows are written for both (measurements.gnss_tight)
     tight = gnss_tight.TightGnss(obs, lt.ephemerides, lt.gcfg, rf.gps.lever_arm_m, 0.0)
     setup = gnss_tight.tight_setup(filter_setup(lt.cfg0, rf.imu_spec, None, rf.baro_spec, frame=fr), lt.gcfg,
-                                   clock_preset(lt.clock))
+                                   clock_preset(lt.clock), systems=_systems(lt, lt.obs))  # a subset keeps the layout
     st0, setup = gnss_tight.tight_start(aided_start(T, th, dv, dt, from_ned(lt.nav0, fr), setup), setup, tight, T[0])
-    fnav, sd, _, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
-                                               lt.init.cfg.gps_velocity, final=True, measurements=(tight,))
-    return to_ned(fnav, fr)[0], sd, innov, setup, tight
+    fnav, sd, est, innov, _, _ = run_aided_chunk(T, th, dv, dt, st0, setup, None, None, rf.gps.lever_arm_m,
+                                                 lt.init.cfg.gps_velocity, final=True, measurements=(tight,))
+    return to_ned(fnav, fr)[0], sd, est, innov, setup, tight
 
 
 def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"),
-                  loose_sigmas=(1.2, 2.9, 0.2), sats=None, cn0_min_dbhz=0.0, faults=()):
+                  loose_sigmas=(1.2, 2.9, 0.2), sats=None, cn0_min_dbhz=0.0, faults=(), isb=True):
     """Tight and loose GNSS/INS of a recorded run (module docstring). ``log`` the
     :func:`irsfusion.gnss.ubx.read_ubx` output, ``spp_result`` its :func:`spp.run_spp`;
     ``loose_sigmas`` (horizontal m, vertical m, velocity m/s) the loose filter's fix sigmas
     (the SPP's scatter on the walk); ``sats`` a subset of satellites for the tight filter (a
     partial sky: fewer than the SPP needs); ``faults`` injected into the tight filter's
     pseudoranges (:func:`prepare_log_tight`). Returns {"tight": nav table, "loose": nav table,
-    "innovations": the tight run's, "gnss_cfg": the catalogue used}."""
+    "innovations": the tight run's, "gnss_cfg": the catalogue used, "isb": the inter-system bias
+    estimate and sigma at the end (m; None without the ISB state)}. ``isb``: :func:`prepare_log_tight`."""
     from ..navframe import from_ned, to_ned
     from ..navigator import aided_start, filter_setup, run_aided_chunk
 
-    lt = prepare_log_tight(runfile, log, spp_result, gnss_cfg, clock, systems, sats, cn0_min_dbhz, faults)
+    lt = prepare_log_tight(runfile, log, spp_result, gnss_cfg, clock, systems, sats, cn0_min_dbhz, faults, isb)
     rf, T, th, dv, dt, week = lt.rf, lt.T, lt.th, lt.dv, lt.dt, lt.week
-    fnav, _, innov, _, _ = tight_run(lt)
+    fnav, sd_t, est_t, innov, setup_t, _ = tight_run_est(lt)
+    k_isb = setup_t.layout.ISB
+    isb_end = None if k_isb is None else (float(est_t[-1, k_isb.start]), float(sd_t[-1, k_isb.start]))
     sol = spp_result.solutions
     t_sol = sol["t_gps_s"].to_numpy() - week * WEEK_S
     fix = pd.DataFrame({"t_s": t_sol, "lat_deg": sol["lat_deg"], "lon_deg": sol["lon_deg"], "alt_m": sol["height_m"],
@@ -172,7 +191,7 @@ def run_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems
                          rf.gps.lever_arm_m, True, final=True)[0]
     fl = to_ned(fl, fr)[0]
     return {"tight": _nav_table(T, fnav, week), "loose": _nav_table(T, fl, week), "innovations": innov,
-            "gnss_cfg": lt.gcfg}
+            "gnss_cfg": lt.gcfg, "isb": isb_end}
 
 
 def at_epochs(nav, t_gps_s):

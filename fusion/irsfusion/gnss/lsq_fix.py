@@ -9,7 +9,9 @@ at each satellite's elevation and C/N0, dx = (G^T W G)^-1 G^T W (pr - rho - b), 
 earth's centre (or the previous fix) to below 1 mm. The velocity and the clock drift are the
 linear weighted least squares on prr_j = rho_dot_j(r, v) + d with the rows [d rho_dot / d v, 1].
 The covariances (G^T W G)^-1 are the fix's 1-sigma columns; the DOPs come from the unweighted
-G rotated into NED (Groves Eq. 9.128-9.129). Fewer than 4 satellites: no fix.
+G rotated into NED (Groves Eq. 9.128-9.129). Fewer than 4 satellites: no fix. With GPS and
+Galileo satellites in one epoch, G gains a fifth column, 1 on the Galileo rows: the inter-system
+bias (Groves 2013 Sec. 9.4.1, one clock unknown per system); then 5 satellites are needed.
 
 A private solver for the simulation (``gnss.spp``, branch gnss-real, is the package's SPP for
 real logs); the error-free satellite source is the filter's, as for the tight filter.
@@ -37,16 +39,25 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
     from ..sensors.gnss_raw import pr_sigma, prr_sigma
     from .sky import transmit_states
 
-    if len(sats) < 4:
+    # two systems: a fifth unknown, the inter-system bias, on the Galileo rows (Groves 2013 Sec. 9.4.1)
+    is_e = np.array([str(s)[:1] == "E" for s in sats])
+    two = bool(is_e.any() and (~is_e).any())
+    if len(sats) < 4 + two:
         return None
-    x = np.zeros(4) if x0 is None else np.array(x0, float)
+    x = np.zeros(4 + two) if x0 is None or len(x0) != 4 + two else np.array(x0, float)
+    sis = None
+    if two:
+        from ..sensors.gnss_raw import sisre_of
+
+        sis = sisre_of(cfg, sats)
     for _ in range(12):
         pos, vel, cb, cd = transmit_states(source, sats, t_gps, x[:3])
         rho, u = geometry.sagnac_range(pos, x[:3])
         el = _elevation(x[:3], u)
-        w = 1.0 / pr_sigma(cfg, el, cn0) ** 2
-        G = np.column_stack([geometry.range_jacobian(pos, x[:3]), np.ones(len(sats))])
-        res = pr - (rho + x[3] - geometry.C_LIGHT * cb)
+        w = 1.0 / (pr_sigma(cfg, el, cn0) if sis is None else pr_sigma(cfg, el, cn0, sis)) ** 2
+        cols = [geometry.range_jacobian(pos, x[:3]), np.ones(len(sats))] + ([is_e.astype(float)] if two else [])
+        G = np.column_stack(cols)
+        res = pr - (rho + x[3] - geometry.C_LIGHT * cb + (x[4] * is_e if two else 0.0))
         N = G.T @ (w[:, None] * G)
         dx = np.linalg.solve(N, G.T @ (w * res))
         x += dx
@@ -59,7 +70,10 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
     wv = 1.0 / prr_sigma(cfg, el, cn0) ** 2
     Nv = Gv.T @ (wv[:, None] * Gv)
     y = np.linalg.solve(Nv, Gv.T @ (wv * (prr - rr0 + geometry.C_LIGHT * cd)))
-    return {"r": x[:3], "b": x[3], "v": y[:3], "d": y[3], "P_r": P_r, "P_v": np.linalg.inv(Nv), "G": G}
+    out = {"r": x[:3], "b": x[3], "v": y[:3], "d": y[3], "P_r": P_r, "P_v": np.linalg.inv(Nv), "G": G}
+    if two:
+        out["isb"] = x[4]
+    return out
 
 
 def _elevation(r, u):
@@ -82,13 +96,13 @@ def spp_fixes(obs: pd.DataFrame, source, cfg, time0_s=0.0) -> pd.DataFrame:
                       g["prr_mps"].to_numpy(float), g["cn0_dbhz"].to_numpy(float), cfg, x0)
         if f is None:
             continue
-        x0 = np.concatenate([f["r"], [f["b"]]])
+        x0 = np.concatenate([f["r"], [f["b"]], [f["isb"]] if "isb" in f else []])
         lat, lon, h = (float(v) for v in earth.ecef_to_lla(*f["r"]))
         c_ne = earth.mat_ne(lat, lon)
         v_n = c_ne @ f["v"]
         sd_r = np.sqrt(np.diag(c_ne @ f["P_r"][:3, :3] @ c_ne.T))
         sd_v = np.sqrt(np.diag(c_ne @ f["P_v"][:3, :3] @ c_ne.T))
-        g_n = np.column_stack([f["G"][:, :3] @ c_ne.T, f["G"][:, 3]])  # Groves Eq. 9.128: NED geometry
+        g_n = np.column_stack([f["G"][:, :3] @ c_ne.T, f["G"][:, 3:]])  # Groves Eq. 9.128: NED geometry
         q = np.linalg.inv(g_n.T @ g_n)
         rows.append((float(t), np.degrees(lat), np.degrees(lon), h, *v_n, *sd_r, *sd_v, len(g),
                      float(np.sqrt(np.trace(q[:3, :3]))), float(np.sqrt(q[0, 0] + q[1, 1])), f["b"], f["d"]))

@@ -59,7 +59,7 @@ from ..gnss import geometry
 from ..gnss.sky import transmit_states
 from ..sensors import gnss_raw
 from ..sensors import gps as gps_sensor
-from ..state import ALT, CLK, LAT, LON, NAV_QUAT, NAV_VEL, RB, VD, VE, VN
+from ..state import ALT, CLK, ISB, LAT, LON, NAV_QUAT, NAV_VEL, RB, RBE, VD, VE, VN
 from .base import Epoch, Measurement, epoch_rows
 from .gps import lever_columns, lever_estimate
 
@@ -136,10 +136,12 @@ class TightGnss:
         n = layout.n
         c = geometry.C_LIGHT
         b, d = est[layout.CLK]
-        rb = layout.RB is not None
-        k_rb = prn_index(sats) if rb else np.full(len(sats), -1)
-        has = k_rb >= 0  # GPS satellites have a range-bias state; the others (Galileo) none
-        b_sat = np.where(has, est[layout.RB.start + np.maximum(k_rb, 0)], 0.0) if rb else 0.0
+        col_rb = _range_bias_columns(sats, layout)  # each satellite's range-bias state, -1: none
+        has = col_rb >= 0  # the slow errors are a state (RB / RBE) or in R (below)
+        b_sat = np.where(has, est[np.maximum(col_rb, 0)], 0.0) if has.any() else 0.0
+        is_e = np.array([x[:1] == "E" for x in sats]) if layout.ISB is not None else None
+        if is_e is not None:  # Galileo - GPS receiver time offset (state.ISB; Groves 2013 Sec. 14.3.2)
+            b_sat = b_sat + np.where(is_e, est[layout.ISB.start], 0.0)
         z = np.stack([rho + b + b_sat - c * cb - self.pr[rows], rr + d - c * cd - self.prr[rows]], axis=1)
         H = np.zeros((len(rows), 2, n))
         H[:, 0] = j_r @ hp
@@ -148,21 +150,24 @@ class TightGnss:
             H[:, 1, layout.POS] += jrr_v @ pos_v
         H[:, 0, layout.CLK.start] = -1.0
         H[:, 1, layout.CLK.start + 1] = -1.0
-        if rb:
-            H[np.flatnonzero(has), 0, layout.RB.start + k_rb[has]] = -1.0
+        if has.any():
+            H[np.flatnonzero(has), 0, col_rb[has]] = -1.0
+        if is_e is not None:  # dz_pr / d x_isb = -1 for a Galileo pseudorange (x = true - estimate, as CLK)
+            H[np.flatnonzero(is_e), 0, layout.ISB.start] = -1.0
         el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
-                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows]) ** 2)
+                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], gnss_raw.sisre_of(self.cfg, sats)) ** 2)
         R = np.stack([var_pr,
                       gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
         return z, H, R, rows
 
-    def initial_clock(self, nav0, t0, with_geometry=False):
+    def initial_clock(self, nav0, t0, with_geometry=False, isb=False):
         """(bias m, drift m/s) at t0 from the first epoch: the medians of pr - rho and prr -
         rho_dot at the INS state nav0 moved along its velocity to that epoch (a snapshot clock
         estimate, as a receiver's first fix gives; the position error enters through the lines of
-        sight, at its own size)."""
+        sight, at its own size). With ``isb``: the bias from the GPS satellites alone and, last,
+        the inter-system bias, the median of the Galileo ones less it (0 without both)."""
         from ..state import make_layout
 
         if not len(self.epochs):
@@ -182,11 +187,17 @@ class TightGnss:
         z, H, _, rows = self.predicted(nav, np.zeros(lay.n), lay, 0)
         d0 = -float(np.median(z[:, 1]))
         b0 = -float(np.median(z[:, 0])) - d0 * dt
+        isb0 = 0.0
+        if isb:
+            is_e = np.array([x[:1] == "E" for x in self.sat[rows]])
+            if is_e.any() and (~is_e).any():  # Groves 2013 Sec. 14.3.2: GPS gives the clock, Galileo clock + ISB
+                b0 = -float(np.median(z[~is_e, 0])) - d0 * dt
+                isb0 = -float(np.median(z[is_e, 0])) - d0 * dt - b0
         if not with_geometry:
-            return b0, d0
+            return (b0, d0, isb0) if isb else (b0, d0)
         # elevation of each satellite: -(d rho / d r^n)_down = sin E (the pseudorange row's POS_D column)
         el = np.arcsin(np.clip(H[:, 0, lay.POS.start + 2], -1.0, 1.0))
-        return b0, d0, self.sat[rows].tolist(), el
+        return (b0, d0, self.sat[rows].tolist(), el) + ((isb0,) if isb else ())
 
 
 def prn_index(sats) -> np.ndarray:
@@ -200,6 +211,35 @@ def prn_index(sats) -> np.ndarray:
                 raise ValueError(f"range-bias states: GPS satellites G01..G32, got {s!r}")
             k[i] = int(s[1:]) - 1
     return k
+
+
+def gal_index(sats) -> np.ndarray:
+    """Index 0..35 into the Galileo range-bias block (state.RBE) of satellites 'E01'..'E36'; -1 for
+    the other systems. ValueError for a Galileo id out of range."""
+    k = np.full(len(sats), -1, np.int64)
+    for i, s in enumerate(sats):
+        if s[:1] == "E":
+            if not (s[1:].isdigit() and 1 <= int(s[1:]) <= 36):
+                raise ValueError(f"range-bias states: Galileo satellites E01..E36, got {s!r}")
+            k[i] = int(s[1:]) - 1
+    return k
+
+
+def _range_bias_columns(sats, layout) -> np.ndarray:
+    """The state column of each satellite's pseudorange bias (RB for GPS, RBE for Galileo), -1
+    for a satellite without one (its slow errors stay in R)."""
+    col = np.full(len(sats), -1, np.int64)
+    for block, index in ((layout.RB, prn_index), (layout.RBE, gal_index)):
+        if block is not None:
+            k = index(sats)
+            col = np.where(k >= 0, block.start + k, col)
+    return col
+
+
+def two_systems(sats) -> bool:
+    """GPS and Galileo satellites both among ``sats`` (the tight filter then has the ISB state)."""
+    sys = {str(s)[:1] for s in sats}
+    return "G" in sys and "E" in sys
 
 
 def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
@@ -357,21 +397,30 @@ class _SatModel(Measurement):
         return z[i], H[i], np.diag(R[i])
 
 
-def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None):
+def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None, systems=None):
     """The filter setup with the receiver clock states appended (state.CLK, its driving noise
     W_CLK last): Qc = diag(S_f, S_g) of the clock (:mod:`irsfusion.gnss.clock`), P0 the clock's
-    initial sigmas after the snapshot clock estimate of :func:`tight_start` (or those given)."""
+    initial sigmas after the snapshot clock estimate of :func:`tight_start` (or those given).
+    ``systems`` the satellite systems observed ('G', 'E'; default from ``cfg.constellations``):
+    with both, the inter-system bias state (state.ISB, prior cfg.isb_sd_m, random-walk density
+    cfg.isb_rw_m_per_sqrt_s) and, with range-bias states, the Galileo block state.RBE."""
     from ..state import layout_from_blocks
 
     if setup.layout.GPS is not None:
         raise ValueError("tight GNSS coupling: no GPS Gauss-Markov states (build the setup without a GPS spec)")
     rb = bool(getattr(cfg, "range_bias_states", False))
-    lay = layout_from_blocks(setup.layout.blocks + (CLK,) + ((RB,) if rb else ()))
+    if systems is None:
+        systems = ("G", "E") if getattr(cfg, "galileo", False) else ("G",)
+    isb = "G" in systems and "E" in systems
+    rbe = rb and "E" in systems
+    lay = layout_from_blocks(setup.layout.blocks + (CLK,) + ((RB,) if rb else ()) + ((ISB,) if isb else ()) +
+                             ((RBE,) if rbe else ()))
     # RB: the slow errors' prior and random-walk intensity at the mask elevation until tight_start
     # sets each satellite's from its elevation at the first epoch
     el_m = math.radians(cfg.mask_deg)
-    qc = np.concatenate([setup.qc, [clock_spec.s_f, clock_spec.s_g],
-                         np.full(RB.size if rb else 0, float(gnss_raw.slow_rate_intensity(cfg, el_m)))])
+    q_slow = float(gnss_raw.slow_rate_intensity(cfg, el_m))
+    qc = np.concatenate([setup.qc, [clock_spec.s_f, clock_spec.s_g], np.full(RB.size if rb else 0, q_slow),
+                         [cfg.isb_rw_m_per_sqrt_s**2] if isb else [], np.full(RBE.size if rbe else 0, q_slow)])
     p0 = np.zeros((lay.n, lay.n))
     p0[:setup.layout.n, :setup.layout.n] = setup.p0
     # after the snapshot estimate (tight_start) the clock is known to about the size of the initial
@@ -382,6 +431,10 @@ def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None):
     p0[lay.CLK, lay.CLK] = np.diag([b * b, d * d])
     if rb:
         p0[lay.RB, lay.RB] = np.eye(RB.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m)) ** 2
+    if isb:
+        p0[lay.ISB, lay.ISB] = cfg.isb_sd_m**2
+    if rbe:
+        p0[lay.RBE, lay.RBE] = np.eye(RBE.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m, cfg.galileo_sisre_sigma_m)) ** 2
     return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0)
 
 
@@ -392,17 +445,25 @@ def tight_start(state, setup, tight: TightGnss, t0):
     slow_rate_intensity), the others' at the mask elevation."""
     est = np.array(state.est, float)
     lay = setup.layout
-    b0, d0, sats, el = tight.initial_clock(state.nav, t0, with_geometry=True)
+    if lay.ISB is not None:
+        b0, d0, sats, el, isb0 = tight.initial_clock(state.nav, t0, with_geometry=True, isb=True)
+        est[lay.ISB] = isb0
+    else:
+        b0, d0, sats, el = tight.initial_clock(state.nav, t0, with_geometry=True)
     est[lay.CLK] = b0, d0
-    if lay.RB is None or not len(sats):
+    if (lay.RB is None and lay.RBE is None) or not len(sats):
         return dataclasses.replace(state, est=est), setup
-    kr = prn_index(sats)
-    g = kr >= 0
-    k = lay.RB.start + kr[g]
     P = np.array(state.P, float)
-    P[k, k] = gnss_raw.pr_sigma_slow(tight.cfg, el[g]) ** 2
     qc = setup.qc.copy()
-    qc[lay.W_RB.start + kr[g]] = gnss_raw.slow_rate_intensity(tight.cfg, el[g])
+    for block, noise, index, sis in ((lay.RB, lay.W_RB, prn_index, None),
+                                     (lay.RBE, lay.W_RBE, gal_index, tight.cfg.galileo_sisre_sigma_m)):
+        if block is None:
+            continue
+        kr = index(sats)
+        g = kr >= 0
+        k = block.start + kr[g]
+        P[k, k] = gnss_raw.pr_sigma_slow(tight.cfg, el[g], sis) ** 2
+        qc[noise.start + kr[g]] = gnss_raw.slow_rate_intensity(tight.cfg, el[g])
     return dataclasses.replace(state, est=est, P=P), dataclasses.replace(setup, qc=qc, p0=P)
 
 
@@ -447,6 +508,9 @@ def gnss_frames(aided, sim) -> dict:
         df["sd_clock_bias_m"], df["sd_clock_drift_mps"] = aided.sd[k, c0], aided.sd[k, c0 + 1]
     else:
         df["clock_bias_m"] = df["clock_drift_mps"] = df["sd_clock_bias_m"] = df["sd_clock_drift_mps"] = nan
+    if lay.ISB is not None:  # two systems: the inter-system bias estimate (and its truth)
+        df["isb_m"], df["sd_isb_m"] = aided.est[k, lay.ISB.start], aided.sd[k, lay.ISB.start]
+        df["isb_true_m"] = clk["isb_m"].to_numpy() if "isb_m" in clk.columns else nan
     return {"gnss_obs": obs.reset_index(drop=True), "gnss_epochs": df, "innovations": innovation_table(aided.innovations)}
 
 
@@ -492,4 +556,9 @@ def gnss_summary(aided, sim) -> dict:
         ed = fr["clock_drift_mps"] - fr["clock_drift_true_mps"]
         out["clock_bias_error_rms_m"] = float(np.sqrt(np.nanmean(eb**2)))
         out["clock_drift_error_rms_mps"] = float(np.sqrt(np.nanmean(ed**2)))
+    if aided.setup.layout.ISB is not None and len(fr):  # the ISB at the last epoch against its truth
+        last = fr.iloc[-1]
+        out["isb_final_m"], out["sd_isb_final_m"] = float(last["isb_m"]), float(last["sd_isb_m"])
+        out["isb_true_final_m"] = float(last["isb_true_m"])
+        out["isb_error_rms_m"] = float(np.sqrt(np.nanmean((fr["isb_m"] - fr["isb_true_m"]) ** 2)))
     return out

@@ -32,6 +32,18 @@ residuals after the corrections a receiver applies; each a key of :class:`GnssCo
     Doppler   doppler_sigma_mps at cn0_ref_dbhz  white, scaled as the code noise (FLL/PLL
               tracking noise, Groves 2013 Sec. 9.3.3)
 
+Systems (``constellations``, default ["gps"]): GPS (the 24-slot table or a YUMA almanac) and
+optionally Galileo (the Walker 24/3/1 reference constellation of the Galileo OS SDD,
+:func:`irsfusion.gnss.constellation.nominal_galileo`). The receiver clock keeps GPS time, so a
+Galileo pseudorange carries the offset of Galileo system time (GST) from GPS time as seen by
+this receiver, the GGTO plus the receiver's inter-system hardware delay difference (Groves 2013
+Sec. 9.3 / 14.3.2: the inter-system bias, ISB):
+    pr_E = rho + b_r + isb(t) - c dt_s + ...,   prr_E = rho_dot + d_r + isb_dot - c ddt_s + ...
+    isb(t) = ggto_m + ggto_drift_mps t      (a constant plus a drift; keys ggto_m, ggto_drift_mps)
+The Galileo SISRE is its own key, ``galileo_sisre_sigma_m`` (the OS SDD, Issue 1.1 Sec. 3.4.1,
+bounds the SIS ranging error at 7 m 95 % per satellite; the default 0.5 m is well inside, as
+GPS's). The other error terms are the same catalogue for both systems.
+
 Visibility: the elevation mask ``mask_deg``; ``blockage`` rows [az_from_deg, az_to_deg,
 el_below_deg] hide the satellites in that azimuth sector (clockwise from az_from to az_to) below
 that elevation (a building, terrain); ``body_mask_deg`` hides those below that elevation above the
@@ -41,7 +53,9 @@ n_keep highest satellites in that window (a scripted partial sky).
 
 Randomness: the receiver's own stream (``simulate.STREAMS["gnss"]``), drawn in a fixed order on
 the full grid of epochs x constellation satellites (clock, SISRE, code, Doppler, multipath,
-iono, tropo), so a mask or a loss never changes the other observations' errors.
+iono, tropo), so a mask or a loss never changes the other observations' errors. With Galileo its
+draws (SISRE, then the five white grids) follow all of GPS's on the same stream, so adding
+Galileo does not change a GPS observation's errors.
 """
 
 from __future__ import annotations
@@ -54,7 +68,7 @@ import pandas as pd
 
 from ..gnss import geometry, sky
 from ..gnss.clock import clock_preset, simulate_clock
-from ..gnss.constellation import C_LIGHT, nominal_gps, satellite_names, with_sisre
+from ..gnss.constellation import C_LIGHT, MultiSource, nominal_galileo, nominal_gps, satellite_names, with_sisre
 
 __all__ = ["GnssConfig", "OBS_COLUMNS", "simulate_gnss", "obliquity_klobuchar", "tropo_mapping", "cn0_of_elevation",
            "pr_sigma", "prr_sigma", "visible_count"]
@@ -94,8 +108,29 @@ class GnssConfig:
     losses: tuple[tuple[float, float, float], ...] = ()
     almanac: str | None = None  # a YUMA almanac file (relative to the scenario's folder); None: the nominal 24 slots
     range_bias_states: bool = True  # tight filter: a pseudorange-bias state per satellite (state.RB) for the slow errors
+    constellations: tuple[str, ...] = ("gps",)  # "gps" and/or "galileo" (module docstring, Systems)
+    galileo_sisre_sigma_m: float = 0.5  # Galileo SISRE (OS SDD Issue 1.1 Sec. 3.4.1 bound: 7 m 95 %)
+    ggto_m: float = 3.0  # simulated GST - GPS time offset + receiver inter-system delay at t = 0 (m, ~10 ns)
+    ggto_drift_mps: float = 1.0e-4  # its drift (m/s)
+    isb_sd_m: float = 5.0  # tight filter: the ISB state's prior sigma after the snapshot estimate (m)
+    isb_rw_m_per_sqrt_s: float = 1.0e-3  # tight filter: the ISB state's random-walk density (m/sqrt(s); 0: a constant)
+
+    @property
+    def galileo(self) -> bool:
+        """Galileo is simulated (two systems: the tight filter gets the ISB state)."""
+        return "galileo" in self.constellations
 
     def validate(self):
+        known = ("gps", "galileo")
+        if not self.constellations or any(c not in known for c in self.constellations) or \
+                len(set(self.constellations)) != len(self.constellations):
+            raise ValueError(f"constellations: a non-empty list of distinct names out of {list(known)}, "
+                             f"got {list(self.constellations)}")
+        if "gps" not in self.constellations:
+            raise ValueError('constellations: "gps" is required (the receiver clock keeps GPS time)')
+        if not (self.galileo_sisre_sigma_m >= 0 and self.isb_sd_m > 0 and self.isb_rw_m_per_sqrt_s >= 0):
+            raise ValueError("galileo_sisre_sigma_m >= 0, isb_sd_m > 0 and isb_rw_m_per_sqrt_s >= 0 required, got "
+                             f"{self.galileo_sisre_sigma_m!r}, {self.isb_sd_m!r}, {self.isb_rw_m_per_sqrt_s!r}")
         if self.coupling not in ("tight", "loose"):
             raise ValueError(f'coupling must be "tight" or "loose", got {self.coupling!r}')
         clock_preset(self.clock)
@@ -155,11 +190,11 @@ def _multipath_sigma(cfg, el):
     return cfg.multipath_sigma_m * np.exp(-np.degrees(np.asarray(el, float)) / cfg.multipath_el0_deg)
 
 
-def pr_sigma(cfg: GnssConfig, el, cn0):
+def pr_sigma(cfg: GnssConfig, el, cn0, sisre_sigma_m=None):
     """Total 1-sigma (m) of a pseudorange's errors at elevation el (rad) and C/N0 (dB-Hz): the
     root sum square of the catalogued terms (module docstring), the filter's white R without
-    range-bias states."""
-    return np.hypot(pr_sigma_fast(cfg, el, cn0), pr_sigma_slow(cfg, el))
+    range-bias states (``sisre_sigma_m``: the satellites' SISRE sigma, default cfg.sisre_sigma_m)."""
+    return np.hypot(pr_sigma_fast(cfg, el, cn0), pr_sigma_slow(cfg, el, sisre_sigma_m))
 
 
 def pr_sigma_fast(cfg: GnssConfig, el, cn0):
@@ -168,12 +203,21 @@ def pr_sigma_fast(cfg: GnssConfig, el, cn0):
     return np.hypot(cfg.code_sigma_m * _cn0_scale(cfg, cn0), _multipath_sigma(cfg, el))
 
 
-def pr_sigma_slow(cfg: GnssConfig, el):
+def pr_sigma_slow(cfg: GnssConfig, el, sisre_sigma_m=None):
     """1-sigma (m) of the slow pseudorange errors: SISRE, ionosphere and troposphere residuals
-    (tens of minutes and longer), the range-bias states' prior."""
+    (tens of minutes and longer), the range-bias states' prior (``sisre_sigma_m``: default
+    cfg.sisre_sigma_m, the GPS one; :func:`sisre_of` for a mixed set)."""
     el = np.asarray(el, float)
-    return np.sqrt(cfg.sisre_sigma_m**2 + (cfg.iono_zenith_sigma_m * obliquity_klobuchar(el)) ** 2 +
+    sis = cfg.sisre_sigma_m if sisre_sigma_m is None else np.asarray(sisre_sigma_m, float)
+    return np.sqrt(sis**2 + (cfg.iono_zenith_sigma_m * obliquity_klobuchar(el)) ** 2 +
                    (cfg.tropo_zenith_sigma_m * tropo_mapping(el)) ** 2)
+
+
+def sisre_of(cfg: GnssConfig, sats):
+    """The SISRE sigma (m) of each satellite: ``galileo_sisre_sigma_m`` for Galileo ('E..'),
+    ``sisre_sigma_m`` for the others; None when there is no Galileo satellite (the default)."""
+    is_e = np.array([str(x)[:1] == "E" for x in sats], bool)
+    return np.where(is_e, cfg.galileo_sisre_sigma_m, cfg.sisre_sigma_m) if is_e.any() else None
 
 
 def slow_rate_intensity(cfg: GnssConfig, el):
@@ -242,15 +286,17 @@ def simulate_gnss(truth, cfg: GnssConfig, lever_arm_b, rng: np.random.Generator,
     from ..earth import mat_ne
 
     src0 = nominal_gps() if constellation is None else constellation
-    sats = list(satellite_names(src0))
+    parts = src0.sources if isinstance(src0, MultiSource) else (src0,)  # GPS first, then Galileo
     step = max(1, int(round(1.0 / (cfg.rate_hz * truth.dt))))
     idx = np.arange(step, len(truth.t), step)
     t = truth.t[idx]
-    k, m = len(idx), len(sats)
     # the draws, in their fixed order on the full grid (module docstring)
     clk_b, clk_d = simulate_clock(clock_preset(cfg.clock), t, rng)
-    src = with_sisre(src0, rng, cfg.sisre_sigma_m, cfg.sisre_rate_sigma_mps)
-    w_code, w_dopp, w_mp, w_iono, w_tropo = (rng.standard_normal((k, m)) for _ in range(5))
+    src, sats, w_code, w_dopp, w_mp, w_iono, w_tropo = _system_draws(parts, cfg, rng, len(idx))
+    k, m = len(idx), len(sats)
+    # the inter-system bias of the Galileo pseudoranges (module docstring, Systems): GGTO + drift
+    is_e = np.array([s[:1] == "E" for s in sats])
+    isb = cfg.ggto_m + cfg.ggto_drift_mps * t
     dt_e = step * truth.dt
     g_mp = _gauss_markov(w_mp, dt_e, cfg.multipath_tau_s) if k else w_mp
     g_iono = _gauss_markov(w_iono, dt_e, cfg.iono_tau_s) if k else w_iono
@@ -272,6 +318,8 @@ def simulate_gnss(truth, cfg: GnssConfig, lever_arm_b, rng: np.random.Generator,
               cfg.tropo_zenith_sigma_m * tropo_mapping(el) * g_tropo[e] + _multipath_sigma(cfg, el) * g_mp[e] +
               cfg.code_sigma_m * sc * w_code[e])
         prr = rr + clk_d[e] - C_LIGHT * cd + cfg.doppler_sigma_mps * sc * w_dopp[e]
+        if is_e.any():
+            pr, prr = pr + np.where(is_e, isb[e], 0.0), prr + np.where(is_e, cfg.ggto_drift_mps, 0.0)
         el_b = None
         if cfg.body_mask_deg is not None:  # the line of sight in body axes: elevation above the x-y plane
             un = geometry.line_of_sight(pos, r_ant[e]) @ mat_ne(truth.lat[idx[e]], truth.lon[idx[e]]).T
@@ -281,14 +329,38 @@ def simulate_gnss(truth, cfg: GnssConfig, lever_arm_b, rng: np.random.Generator,
         for i in np.flatnonzero(vis):
             rows.append((t[e], sats[i], pr[i], prr[i], cn0[i], math.degrees(el[i]), math.degrees(az[i])))
     df = pd.DataFrame(rows, columns=list(OBS_COLUMNS))
-    return df, pd.DataFrame({"t_s": t, "clock_bias_m": clk_b, "clock_drift_mps": clk_d})
+    clock = pd.DataFrame({"t_s": t, "clock_bias_m": clk_b, "clock_drift_mps": clk_d})
+    if is_e.any():
+        clock["isb_m"] = isb  # the true inter-system bias (Galileo - GPS), m
+    return df, clock
+
+
+def _system_draws(parts, cfg, rng, k):
+    """(the source with its SISRE, satellite names, the five white grids (k, m) of code, Doppler,
+    multipath, iono, tropo) of the systems' sources ``parts`` (GPS first): each system's SISRE and
+    grids drawn in turn, so a second system's draws follow all of the first's (module docstring)."""
+    srcs, names, grids = [], [], []
+    for i, part in enumerate(parts):
+        sig = cfg.sisre_sigma_m if i == 0 else cfg.galileo_sisre_sigma_m
+        srcs.append(with_sisre(part, rng, sig, cfg.sisre_rate_sigma_mps))
+        names += list(satellite_names(part))
+        grids.append([rng.standard_normal((k, len(satellite_names(part)))) for _ in range(5)])
+    if len(parts) == 1:
+        return (srcs[0], names, *grids[0])
+    return (MultiSource(srcs), names, *(np.hstack([g[j] for g in grids]) for j in range(5)))
 
 
 def satellite_source(cfg: GnssConfig, scenario_path=None):
     """The error-free satellite source of a ``[gnss]`` table: the YUMA almanac of ``almanac``
     (:mod:`irsfusion.gnss.almanac`; a relative path from the scenario file's folder; times then
     GPS seconds of the week, so ``time0_s`` is the time of week at t = 0), else the nominal
-    24-slot constellation."""
+    24-slot constellation; with ``constellations`` holding "galileo", GPS and the nominal Galileo
+    constellation as one :class:`irsfusion.gnss.constellation.MultiSource`."""
+    gps = _gps_source(cfg, scenario_path)
+    return MultiSource((gps, nominal_galileo())) if cfg.galileo else gps
+
+
+def _gps_source(cfg, scenario_path):
     if cfg.almanac is None:
         return nominal_gps()
     from pathlib import Path
