@@ -276,3 +276,72 @@ def test_isb_estimated_within_3_sigma_in_a_short_flight():
     z = (ep.isb_m - ep.isb_true_m) / ep.sd_isb_m
     assert np.all(np.abs(z) < 3.0), z.abs().max()
     assert ep.sd_isb_m.iloc[-1] < 1.0  # resolved to better than a metre
+
+
+# ---- multipath states --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["phi", "psi"])
+def test_multipath_rows_match_finite_differences(model):
+    """With multipath states (state.MP, MPE) each pseudorange row reads its satellite's unit state
+    scaled by the simulator's sigma_mp(E) = multipath_sigma_m exp(-E / el0): H = -sigma_mp(E_j)
+    (central differences, as above), no Doppler entry, and R without the multipath variance."""
+    tight, lay0, nav, est0, prev = _row_setup((state.RB, state.ISB, state.RBE))
+    lay = state.layout_from_blocks(lay0.blocks + (state.MP, state.MPE))
+    est = np.concatenate([est0, np.linspace(-1.0, 1.0, 68)])
+    z, H, R, rows = tight.predicted(nav, est, lay, 0, prev, 0.01)
+    z0, _, R0, _ = tight.predicted(nav, est0, lay0, 0, prev, 0.01)
+    if model == "psi":
+        T = np.empty((lay.n, lay.n))
+        errors.fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], lay.ints, 1.0)
+        H = H @ T
+    cols = np.r_[lay.MP.start:lay.MPE.stop]
+    fd = np.zeros((len(rows), 2, len(cols)))
+    for j, i in enumerate(cols):
+        dx = np.zeros(lay.n)
+        dx[i] = 1.0
+        fd[:, :, j] = (tight.predicted(nav, est - dx, lay, 0, prev, 0.01)[0] -
+                       tight.predicted(nav, est + dx, lay, 0, prev, 0.01)[0]) / 2.0
+    assert np.allclose(H[:, :, cols], fd, rtol=0.0, atol=1e-7)  # round-off of 2e7-m ranges: ~4e-9 m
+    el = np.arcsin(np.clip(H[:, 0, lay.POS.start + 2], -1.0, 1.0))  # -(d rho / d r)_down = sin E
+    sig = tight.cfg.multipath_sigma_m * np.exp(-np.degrees(el) / tight.cfg.multipath_el0_deg)
+    k = _mp_col(tight.sat[rows], lay)
+    # rtol 1e-4: the elevation read back from the range Jacobian (which carries the Sagnac term,
+    # rotating the line of sight by ~1e-6 rad) against the line of sight the row uses
+    assert np.allclose(H[np.arange(len(rows)), 0, k], -sig, rtol=1e-4) and not H[:, 1, cols].any()
+    assert np.allclose(R0[:, 0] - R[:, 0], sig**2, rtol=1e-4)
+    assert np.allclose(z[:, 0] - z0[:, 0], sig * est[k], rtol=1e-4, atol=1e-7)
+
+
+def _mp_col(sats, lay):
+    from irsfusion.measurements.gnss_tight import gal_index, prn_index
+
+    g, e = prn_index(sats), gal_index(sats)
+    return np.where(g >= 0, lay.MP.start + g, lay.MPE.start + e)
+
+
+def test_multipath_states_decay_in_F_and_are_stationary():
+    """F = -1 / tau on the multipath states and G Qc G^T = 2 / tau (tight_setup's qc): the Van Loan
+    step then keeps a unit-variance process at unit variance, P' = e^(-2 dt / tau) + (1 -
+    e^(-2 dt / tau)) = 1 (Brown & Hwang 4th ed. Sec. 2.9)."""
+    from irsfusion.gnss.clock import clock_preset
+    from irsfusion.measurements.gnss_tight import tight_setup
+    from irsfusion.navigator import filter_setup
+    from irsfusion.pipeline import Specs, filter_config
+    from irsfusion.scenario import load_scenario
+
+    sc = load_scenario(SCEN / "tight_mc.toml")
+    cfg = sc.gnss.__class__(**{**sc.gnss.__dict__, "multipath_states": True, "multipath_tau_s": 20.0})
+    sp = Specs.from_scenario(sc)
+    s = tight_setup(filter_setup(filter_config(sc), sp.filter_imu, None, sp.filter_baro), cfg, clock_preset("tcxo"))
+    lay = s.layout
+    assert lay.MP is not None and lay.MPE is None and s.tau.MP == 20.0
+    assert np.allclose(s.qc[lay.W_MP], 0.1) and np.allclose(np.diag(s.p0)[lay.MP], 1.0)
+    F = np.zeros((lay.n, lay.n))
+    errors.fill_F(F, errors.PSI, 0.6, 100.0, 50.0, 10.0, 0.0, np.array([0.0, 0.0, -9.8]), np.eye(3), np.zeros(3),
+                  lay.ints, s.tau)
+    m = lay.MP
+    assert np.allclose(np.diag(F)[m], -0.05) and not F[m, :m.start].any()
+    dt = 1.0
+    a = math.exp(-dt / 20.0)
+    assert math.isclose(a * a * 1.0 + 0.1 * 20.0 / 2.0 * (1 - a * a), 1.0)

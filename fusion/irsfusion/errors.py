@@ -284,6 +284,20 @@ def fill_sensor_blocks(F, mat_nb, f_n, w_ib_b, lay, tau):
         F[lay.CLK, lay.CLK + 1] = 1.0  # receiver clock: bias' = drift (Brown & Hwang 4th ed. Sec. 9.3)
     _put_bias_gm(F, att, lay.BGM, c, -1.0, tau.BGM)
     _put_bias_gm(F, vel, lay.BAM, c, 1.0, tau.BAM)
+    # the normalized multipath states, first-order Gauss-Markov (state.MP, MPE; Groves 2013 Sec. 9.4.4)
+    _put_decay(F, lay.MP, 32, tau.MP)
+    _put_decay(F, lay.MPE, 36, tau.MP)
+
+
+@register_jitable
+def _put_decay(F, col, size, tau):
+    """F[k, k] = -1 / tau on the ``size`` states from ``col`` (nothing when -1): first-order
+    Gauss-Markov decay (Brown & Hwang 4th ed. Sec. 2.9)."""
+    if col < 0:
+        return
+    k = _inv_tau(tau)
+    for i in range(size):
+        F[col + i, col + i] = -k
 
 
 @register_jitable
@@ -355,6 +369,10 @@ def fill_G(G, mat_nb, lay):
     if lay.RBE >= 0:  # the Galileo satellites' pseudorange biases, random walks (state.RBE)
         for i in range(36):
             G[lay.RBE + i, lay.W_RBE + i] = 1.0
+    for b, w, size in ((lay.MP, lay.W_MP, 32), (lay.MPE, lay.W_MPE, 36)):  # multipath (state.MP, MPE)
+        if b >= 0:
+            for i in range(size):
+                G[b + i, w + i] = 1.0
 
 
 @njit(cache=True)
@@ -395,6 +413,10 @@ def fill_GQGt(Q, mat_nb, qc, lay):
     if lay.RBE >= 0:
         for i in range(36):
             Q[lay.RBE + i, lay.RBE + i] = qc[lay.W_RBE + i]
+    for b, w, size in ((lay.MP, lay.W_MP, 32), (lay.MPE, lay.W_MPE, 36)):
+        if b >= 0:
+            for i in range(size):
+                Q[b + i, b + i] = qc[w + i]
 
 
 @njit(cache=True)

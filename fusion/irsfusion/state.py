@@ -24,6 +24,13 @@ State blocks (error convention dx = computed - true; :mod:`irsfusion.errors` for
                  (measurements/gnss_tight)                        W_RB (random walk)
     BGM, BAM 3+3 the in-run first-order Gauss-Markov part of the gyro / accelerometer bias, optional
                  ([filter] bias_gm_states; the sensed bias is BG + BGM, BA + BAM)  W_BGM, W_BAM
+    ISB    1     GNSS inter-system bias (Galileo - GPS receiver time offset, m), tight coupling
+                 with two systems (measurements/gnss_tight)        W_ISB (random walk)
+    RBE    36    pseudorange bias per Galileo satellite (E01-E36), tight coupling with Galileo,
+                 optional (measurements/gnss_tight)                W_RBE (random walk)
+    MP, MPE 32+36 code multipath per GPS / Galileo satellite, normalized: m_j = sigma_mp(E_j) x_j with
+                 x_j a unit-variance first-order Gauss-Markov process, tau = multipath_tau_s
+                 ([gnss] multipath_states; measurements/gnss_tight)  W_MP, W_MPE
 A layout is the concatenation of the blocks a filter is composed of (:func:`layout_from_blocks`);
 a block's position is wherever the composition puts it. Compiled kernels receive
 :attr:`StateLayout.ints`, a :class:`LayoutIndex` named tuple of start indices (``lay.BG``;
@@ -113,6 +120,13 @@ RB = StateBlock("RB", 32, "W_RB", tuple(f"G{i:02d}" for i in range(1, 33)))
 ISB = StateBlock("ISB", 1, "W_ISB", "")
 # per-satellite pseudorange bias of the Galileo satellites E01-E36 (the RB model of the GPS ones)
 RBE = StateBlock("RBE", 36, "W_RBE", tuple(f"E{i:02d}" for i in range(1, 37)))
+# code multipath per satellite of the tightly coupled filter ([gnss] multipath_states): the simulator's
+# model, sigma_mp(E) g(t) with g a unit-variance first-order Gauss-Markov process of correlation time
+# multipath_tau_s (sensors/gnss_raw; Groves 2013 Sec. 9.4.4), carried as the unit process x_j itself
+# (dx/dt = -x / tau + w, q = 2 / tau; Brown & Hwang 4th ed. Sec. 2.9) with the elevation-dependent
+# sigma in the pseudorange row's H (H = -sigma_mp(E_j)), so its statistics stay constant as E changes
+MP = StateBlock("MP", 32, "W_MP", tuple(f"G{i:02d}" for i in range(1, 33)))
+MPE = StateBlock("MPE", 36, "W_MPE", tuple(f"E{i:02d}" for i in range(1, 37)))
 
 
 class LayoutIndex(NamedTuple):
@@ -141,6 +155,8 @@ class LayoutIndex(NamedTuple):
     BAM: int
     ISB: int
     RBE: int
+    MP: int
+    MPE: int
     n: int
     W_GYRO: int
     W_ACCEL: int
@@ -156,6 +172,8 @@ class LayoutIndex(NamedTuple):
     W_BAM: int
     W_ISB: int
     W_RBE: int
+    W_MP: int
+    W_MPE: int
     n_noise: int
 
 
@@ -206,6 +224,10 @@ class StateLayout:
     W_ISB: slice | None = None
     RBE: slice | None = None
     W_RBE: slice | None = None
+    MP: slice | None = None
+    W_MP: slice | None = None
+    MPE: slice | None = None
+    W_MPE: slice | None = None
     blocks: tuple = ()
 
     @property
@@ -299,6 +321,7 @@ class Taus(NamedTuple):
     GPS: float
     BGM: float = math.inf  # the bias Gauss-Markov blocks (state.BGM, BAM), when the layout has them
     BAM: float = math.inf
+    MP: float = math.inf  # the multipath blocks (state.MP, MPE), [gnss] multipath_tau_s when the layout has them
 
 
 @dataclasses.dataclass(frozen=True)

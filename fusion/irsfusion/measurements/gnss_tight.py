@@ -59,7 +59,7 @@ from ..gnss import geometry
 from ..gnss.sky import transmit_states
 from ..sensors import gnss_raw
 from ..sensors import gps as gps_sensor
-from ..state import ALT, CLK, ISB, LAT, LON, NAV_QUAT, NAV_VEL, RB, RBE, VD, VE, VN
+from ..state import ALT, CLK, ISB, LAT, LON, MP, MPE, NAV_QUAT, NAV_VEL, RB, RBE, VD, VE, VN
 from .base import Epoch, Measurement, epoch_rows
 from .gps import lever_columns, lever_estimate
 
@@ -142,6 +142,12 @@ class TightGnss:
         is_e = np.array([x[:1] == "E" for x in sats]) if layout.ISB is not None else None
         if is_e is not None:  # Galileo - GPS receiver time offset (state.ISB; Groves 2013 Sec. 14.3.2)
             b_sat = b_sat + np.where(is_e, est[layout.ISB.start], 0.0)
+        el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
+        col_mp = _multipath_columns(sats, layout)
+        mp = col_mp >= 0  # multipath sigma_mp(E_j) x_j (state.MP, MPE), the unit state scaled in H
+        s_mp = np.where(mp, gnss_raw.multipath_sigma(self.cfg, el), 0.0) if mp.any() else None
+        if s_mp is not None:
+            b_sat = b_sat + s_mp * np.where(mp, est[np.maximum(col_mp, 0)], 0.0)
         z = np.stack([rho + b + b_sat - c * cb - self.pr[rows], rr + d - c * cd - self.prr[rows]], axis=1)
         H = np.zeros((len(rows), 2, n))
         H[:, 0] = j_r @ hp
@@ -154,10 +160,13 @@ class TightGnss:
             H[np.flatnonzero(has), 0, col_rb[has]] = -1.0
         if is_e is not None:  # dz_pr / d x_isb = -1 for a Galileo pseudorange (x = true - estimate, as CLK)
             H[np.flatnonzero(is_e), 0, layout.ISB.start] = -1.0
-        el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
                           gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], gnss_raw.sisre_of(self.cfg, sats)) ** 2)
+        if s_mp is not None:  # the multipath is a state: H = -sigma_mp(E), R without its variance
+            k = np.flatnonzero(mp)
+            H[k, 0, col_mp[k]] = -s_mp[k]
+            var_pr = var_pr - np.where(mp, s_mp**2, 0.0)
         R = np.stack([var_pr,
                       gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
         return z, H, R, rows
@@ -230,6 +239,16 @@ def _range_bias_columns(sats, layout) -> np.ndarray:
     for a satellite without one (its slow errors stay in R)."""
     col = np.full(len(sats), -1, np.int64)
     for block, index in ((layout.RB, prn_index), (layout.RBE, gal_index)):
+        if block is not None:
+            k = index(sats)
+            col = np.where(k >= 0, block.start + k, col)
+    return col
+
+
+def _multipath_columns(sats, layout) -> np.ndarray:
+    """The state column of each satellite's multipath state (MP for GPS, MPE for Galileo), -1: none."""
+    col = np.full(len(sats), -1, np.int64)
+    for block, index in ((layout.MP, prn_index), (layout.MPE, gal_index)):
         if block is not None:
             k = index(sats)
             col = np.where(k >= 0, block.start + k, col)
@@ -352,6 +371,14 @@ def clock_jump_reset(z, H, R, ep, ib) -> float | None:
     return m
 
 
+def _decay_multipath(est, layout, cfg, dt):
+    """The multipath estimates (state.MP, MPE) carried to the epoch dt later: the conditional mean
+    of a first-order Gauss-Markov process, x^ exp(-dt / tau) (Brown & Hwang 4th ed. Sec. 2.9)."""
+    for b in (layout.MP, layout.MPE):
+        if b is not None and dt > 0:
+            est[b] *= math.exp(-dt / cfg.multipath_tau_s)
+
+
 class _EpochCache:
     """The rows of the satellites of one epoch, computed once at the epoch's first satellite
     (the group's measures all see the same prior state) and the clock estimate advanced then."""
@@ -365,6 +392,7 @@ class _EpochCache:
         key = (e, ep.t)
         if key != self.key:
             sl = self.layout.CLK
+            _decay_multipath(ep.est, self.layout, self.tight.cfg, ep.t - ep.t_decay)
             ep.est[sl.start] += ep.est[sl.start + 1] * (ep.t - ep.t_decay)  # b^ += d^ dt (module docstring)
             ep.t_decay = ep.t
             z, H, R, rows = self.tight.predicted(ep.nav, ep.est, self.layout, e, ep.prev, ep.dt_prev, back)
@@ -413,14 +441,17 @@ def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None, syste
         systems = ("G", "E") if getattr(cfg, "galileo", False) else ("G",)
     isb = "G" in systems and "E" in systems
     rbe = rb and "E" in systems
+    mps = ((MP,) + ((MPE,) if "E" in systems else ())) if getattr(cfg, "multipath_states", False) else ()
     lay = layout_from_blocks(setup.layout.blocks + (CLK,) + ((RB,) if rb else ()) + ((ISB,) if isb else ()) +
-                             ((RBE,) if rbe else ()))
+                             ((RBE,) if rbe else ()) + mps)
     # RB: the slow errors' prior and random-walk intensity at the mask elevation until tight_start
     # sets each satellite's from its elevation at the first epoch
     el_m = math.radians(cfg.mask_deg)
     q_slow = float(gnss_raw.slow_rate_intensity(cfg, el_m))
+    # multipath: unit-variance Gauss-Markov states, q = 2 / tau (Brown & Hwang 4th ed. Sec. 2.9)
     qc = np.concatenate([setup.qc, [clock_spec.s_f, clock_spec.s_g], np.full(RB.size if rb else 0, q_slow),
-                         [cfg.isb_rw_m_per_sqrt_s**2] if isb else [], np.full(RBE.size if rbe else 0, q_slow)])
+                         [cfg.isb_rw_m_per_sqrt_s**2] if isb else [], np.full(RBE.size if rbe else 0, q_slow),
+                         np.full(sum(b.size for b in mps), 2.0 / cfg.multipath_tau_s)])
     p0 = np.zeros((lay.n, lay.n))
     p0[:setup.layout.n, :setup.layout.n] = setup.p0
     # after the snapshot estimate (tight_start) the clock is known to about the size of the initial
@@ -435,7 +466,11 @@ def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None, syste
         p0[lay.ISB, lay.ISB] = cfg.isb_sd_m**2
     if rbe:
         p0[lay.RBE, lay.RBE] = np.eye(RBE.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m, cfg.galileo_sisre_sigma_m)) ** 2
-    return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0)
+    if not mps:
+        return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0)
+    for b in mps:  # a stationary unit process: P0 = 1
+        p0[getattr(lay, b.name), getattr(lay, b.name)] = np.eye(b.size)
+    return dataclasses.replace(setup, layout=lay, qc=qc, p0=p0, tau=setup.tau._replace(MP=float(cfg.multipath_tau_s)))
 
 
 def tight_start(state, setup, tight: TightGnss, t0):

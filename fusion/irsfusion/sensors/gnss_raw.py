@@ -114,6 +114,7 @@ class GnssConfig:
     ggto_drift_mps: float = 1.0e-4  # its drift (m/s)
     isb_sd_m: float = 5.0  # tight filter: the ISB state's prior sigma after the snapshot estimate (m)
     isb_rw_m_per_sqrt_s: float = 1.0e-3  # tight filter: the ISB state's random-walk density (m/sqrt(s); 0: a constant)
+    multipath_states: bool = False  # tight filter: the multipath as a Gauss-Markov state per satellite (state.MP, MPE)
 
     @property
     def galileo(self) -> bool:
@@ -195,6 +196,18 @@ def pr_sigma(cfg: GnssConfig, el, cn0, sisre_sigma_m=None):
     root sum square of the catalogued terms (module docstring), the filter's white R without
     range-bias states (``sisre_sigma_m``: the satellites' SISRE sigma, default cfg.sisre_sigma_m)."""
     return np.hypot(pr_sigma_fast(cfg, el, cn0), pr_sigma_slow(cfg, el, sisre_sigma_m))
+
+
+def pr_sigma_code(cfg: GnssConfig, cn0):
+    """1-sigma (m) of the white code tracking noise at C/N0 (dB-Hz) alone: R of a pseudorange whose
+    multipath and slow errors are states (Groves 2013 Sec. 9.3.3)."""
+    return cfg.code_sigma_m * _cn0_scale(cfg, cn0)
+
+
+def multipath_sigma(cfg: GnssConfig, el):
+    """Steady-state 1-sigma (m) of the simulated multipath at elevation el (rad):
+    multipath_sigma_m exp(-E / el0) (module docstring; Groves 2013 Sec. 9.4.4)."""
+    return _multipath_sigma(cfg, el)
 
 
 def pr_sigma_fast(cfg: GnssConfig, el, cn0):
