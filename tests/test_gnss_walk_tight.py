@@ -99,3 +99,19 @@ def test_tight_walk_in_the_wander_frame_agrees_with_ned(walk, walk_log):
         assert len(a) == len(b) > 1000 and pos_diff(*rows).max() < 1e-3, key
     ia, ib = out["innovations"], wan["innovations"]
     assert len(ia) == len(ib) and (ia.accepted.to_numpy() == ib.accepted.to_numpy()).all()
+
+
+def test_isb_on_the_walk_agrees_with_the_spp(walk, walk_log):
+    """GPS + Galileo observations give the tight filter the inter-system bias state (state.ISB); its
+    estimate at the end agrees with the SPP's per-epoch ISB (an independent estimate: the snapshot
+    least squares with one clock unknown per system) within 2 sigma of the two combined (the SPP's
+    epoch scatter and the filter's sigma), and is below 1 m (the walk's receiver aligns its
+    systems: the SPP's ISB is -0.09 +- 0.52 m, docs/gnss.md)."""
+    out, _ = walk
+    _, res = walk_log
+    assert out["isb"] is not None
+    isb, sd = out["isb"]
+    spp_isb = res.solutions["isb_gal_m"].dropna()
+    assert len(spp_isb) > 400
+    m, s = float(spp_isb.mean()), float(spp_isb.std())
+    assert abs(isb - m) < 2 * np.hypot(s, sd) and abs(isb) < 1.0, (isb, sd, m, s)
