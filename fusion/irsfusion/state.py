@@ -258,6 +258,18 @@ class StateLayout:
             i += b.size
         return None
 
+    def noise_block(self, name: str) -> slice | None:
+        """The slice of a block's driving-noise inputs in the W vector (NAV_NOISE first, then each
+        driven block's in the layout's order), by the block's name, a named or a generic (AUX)
+        one; None when absent or undriven."""
+        i = sum(size for _, size in NAV_NOISE)
+        for b in self.blocks:
+            if b.noise is not None:
+                if b.name == name:
+                    return slice(i, i + b.size)
+                i += b.size
+        return None
+
     def names(self) -> tuple[str, ...]:
         """State names in order, e.g. 'POS_N', 'ATT_D', 'BG_x', 'BARO'."""
         out = []
