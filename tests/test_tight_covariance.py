@@ -11,21 +11,27 @@ prediction for a few seconds) run THEN the predicted 1-sigma equals the filter's
 1-s row, with the criteria of the other covariance tests (tests/test_every_sensor.py,
 test_polar_covariance.py): the median ratio within 1.5e-3 for every navigation component, the
 worst row within 0.5 %. Measured (NED and wander alike): medians within 6.4e-4 (attitude down),
-worst row 1.7e-3 (attitude down), velocity within 4.9e-4."""
+worst row 1.7e-3 (attitude down), velocity within 4.9e-4.
+
+GIVEN tight_mc_gal (the same flight with GPS + Galileo: clock, 32 GPS range biases, the
+inter-system bias ISB and 36 Galileo range biases RBE, the last two the gnss sensor's generic
+blocks) THEN the same criteria hold (measured: medians within 8.8e-4, attitude down; worst row
+2.3e-3): the generic blocks' F_aux enters the analysis' transitions as the filter's
+(errors.fill_aux)."""
 
 import numpy as np
 import pytest
 
 
-@pytest.mark.parametrize("frame", ["ned", "wander"])
-def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(frame):
+@pytest.mark.parametrize("name, frame", [("tight_mc", "ned"), ("tight_mc", "wander"), ("tight_mc_gal", "ned")])
+def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(name, frame):
     import dataclasses
 
     from irsfusion.covariance import NAV_COMPONENTS, covariance_analysis
     from irsfusion.pipeline import run_compare
     from irsfusion.scenario import load_scenario
 
-    sc = load_scenario("tight_mc")
+    sc = load_scenario(name)
     sc = sc.replace(filter=dataclasses.replace(sc.filter, gate_probability=1.0 - 1e-9))
     if frame != "ned":
         sc = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
@@ -34,6 +40,8 @@ def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(frame):
     lay = res.aided.setup.layout
     g = res.summary["gnss"]
     assert lay.CLK is not None and lay.RB is not None and g["sat_blocks_accepted"] > 1000 and g["sat_blocks_rejected"] == 0
+    two = name == "tight_mc_gal"  # the ISB and RBE blocks exactly with two systems
+    assert (lay.block("ISB") is not None, lay.block("RBE") is not None) == (two, two)
     idx = np.searchsorted(res.aided.t, cov.t_s.to_numpy() - 1e-9)
     sd = res.aided.sd[idx][:, :9].copy()
     sd[:, 6:9] = np.degrees(sd[:, 6:9])
