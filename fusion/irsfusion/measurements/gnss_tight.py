@@ -59,13 +59,32 @@ from ..gnss import geometry
 from ..gnss.sky import transmit_states
 from ..sensors import gnss_raw
 from ..sensors import gps as gps_sensor
-from ..state import ALT, CLK, LAT, LON, NAV_QUAT, NAV_VEL, RB, VD, VE, VN
+from ..state import ALT, CLK, LAT, LON, NAV_QUAT, NAV_VEL, RB, VD, VE, VN, aux_block
 from .base import Epoch, Measurement, epoch_rows
 from .gps import lever_columns, lever_estimate
 
 WNAV_SIZE = 17  # a wander-azimuth state row (irsfusion.wander.WNAV_SIZE; levelframe: the frame told by the size)
 
-__all__ = ["TightGnss", "tight_setup", "tight_start", "epoch_table"]
+__all__ = ["TightGnss", "tight_setup", "tight_start", "epoch_table", "tight_states", "ISB", "RBE", "MP", "MPE"]
+
+# The tight filter's own generic state blocks (state.aux_block, declared by the registry's "gnss"
+# sensor: tight_states), each self-contained with linear time-invariant dynamics, so the compiled
+# loop takes them as F_aux (errors.fill_aux; the Van Loan step discretizes them exactly, the
+# estimates follow E[x+] = Phi_aux E[x]: filtercore._aux_estimate) and no kernel entry is needed:
+# - ISB: the inter-system bias with GPS + Galileo, the Galileo pseudoranges' receiver time offset
+#   against GPS time (GGTO + inter-system hardware delay; Groves 2013 Sec. 9.3 / 14.3.2), a random
+#   walk (F = 0, q = isb_rw_m_per_sqrt_s^2; a random constant at zero driving noise)
+ISB = aux_block("ISB", 1)
+# - RBE: the pseudorange bias per Galileo satellite E01-E36 (the RB model of the GPS ones: the slow
+#   SISRE + iono + tropo residuals as random walks)
+RBE = aux_block("RBE", 36, tuple(f"E{i:02d}" for i in range(1, 37)))
+# - MP, MPE: code multipath per GPS / Galileo satellite ([gnss] multipath_states): the simulator's
+#   sigma_mp(E) g(t), g a unit-variance first-order Gauss-Markov process of correlation time
+#   multipath_tau_s (sensors/gnss_raw; Groves 2013 Sec. 9.4.4), carried as the unit process x_j
+#   itself (dx/dt = -x / tau + w, q = 2 / tau, P0 = 1; Brown & Hwang 4th ed. Sec. 2.9) with the
+#   elevation-dependent sigma in the pseudorange row's H (H = -sigma_mp(E_j))
+MP = aux_block("MP", 32, tuple(f"G{i:02d}" for i in range(1, 33)))
+MPE = aux_block("MPE", 36, tuple(f"E{i:02d}" for i in range(1, 37)))
 
 
 class TightGnss:
@@ -97,6 +116,7 @@ class TightGnss:
         self.lever = np.asarray(lever_arm_b, float)
         self.time0_s = float(time0_s)
         self.clock_jumps = []  # (t s, jump of every pseudorange m) absorbed by the clock (clock_jump_reset)
+        self.systems = None  # the systems of the filter's layout ('G', 'E'; tight_states), None: cfg's constellations
         self.jump_test = True  # the clock-jump test on (off in the covariance analysis: z is not formed there)
 
     def for_chunk(self, setup, t):
@@ -137,10 +157,19 @@ class TightGnss:
         n = layout.n
         c = geometry.C_LIGHT
         b, d = est[layout.CLK]
-        rb = layout.RB is not None
-        k_rb = prn_index(sats) if rb else np.full(len(sats), -1)
-        has = k_rb >= 0  # GPS satellites have a range-bias state; the others (Galileo) none
-        b_sat = np.where(has, est[layout.RB.start + np.maximum(k_rb, 0)], 0.0) if rb else 0.0
+        col_rb = _range_bias_columns(sats, layout)  # each satellite's range-bias state, -1: none
+        has = col_rb >= 0  # the slow errors are a state (RB / RBE) or in R (below)
+        b_sat = np.where(has, est[np.maximum(col_rb, 0)], 0.0) if has.any() else 0.0
+        k_isb = layout.block("ISB")
+        is_e = np.array([x[:1] == "E" for x in sats]) if k_isb is not None else None
+        if is_e is not None:  # Galileo - GPS receiver time offset (ISB; Groves 2013 Sec. 14.3.2)
+            b_sat = b_sat + np.where(is_e, est[k_isb.start], 0.0)
+        el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
+        col_mp = _multipath_columns(sats, layout)
+        mp = col_mp >= 0  # multipath sigma_mp(E_j) x_j (MP, MPE), the unit state scaled in H
+        s_mp = np.where(mp, gnss_raw.multipath_sigma(self.cfg, el), 0.0) if mp.any() else None
+        if s_mp is not None:
+            b_sat = b_sat + s_mp * np.where(mp, est[np.maximum(col_mp, 0)], 0.0)
         z = np.stack([rho + b + b_sat - c * cb - self.pr[rows], rr + d - c * cd - self.prr[rows]], axis=1)
         H = np.zeros((len(rows), 2, n))
         H[:, 0] = j_r @ hp
@@ -149,21 +178,27 @@ class TightGnss:
             H[:, 1, layout.POS] += jrr_v @ pos_v
         H[:, 0, layout.CLK.start] = -1.0
         H[:, 1, layout.CLK.start + 1] = -1.0
-        if rb:
-            H[np.flatnonzero(has), 0, layout.RB.start + k_rb[has]] = -1.0
-        el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
+        if has.any():
+            H[np.flatnonzero(has), 0, col_rb[has]] = -1.0
+        if is_e is not None:  # dz_pr / d x_isb = -1 for a Galileo pseudorange (x = true - estimate, as CLK)
+            H[np.flatnonzero(is_e), 0, k_isb.start] = -1.0
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
-                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows]) ** 2)
+                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], gnss_raw.sisre_of(self.cfg, sats)) ** 2)
+        if s_mp is not None:  # the multipath is a state: H = -sigma_mp(E), R without its variance
+            k = np.flatnonzero(mp)
+            H[k, 0, col_mp[k]] = -s_mp[k]
+            var_pr = var_pr - np.where(mp, s_mp**2, 0.0)
         R = np.stack([var_pr,
                       gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
         return z, H, R, rows
 
-    def initial_clock(self, nav0, t0, with_geometry=False):
+    def initial_clock(self, nav0, t0, with_geometry=False, isb=False):
         """(bias m, drift m/s) at t0 from the first epoch: the medians of pr - rho and prr -
         rho_dot at the INS state nav0 moved along its velocity to that epoch (a snapshot clock
         estimate, as a receiver's first fix gives; the position error enters through the lines of
-        sight, at its own size)."""
+        sight, at its own size). With ``isb``: the bias from the GPS satellites alone and, last,
+        the inter-system bias, the median of the Galileo ones less it (0 without both)."""
         from ..state import make_layout
 
         if not len(self.epochs):
@@ -183,11 +218,17 @@ class TightGnss:
         z, H, _, rows = self.predicted(nav, np.zeros(lay.n), lay, 0)
         d0 = -float(np.median(z[:, 1]))
         b0 = -float(np.median(z[:, 0])) - d0 * dt
+        isb0 = 0.0
+        if isb:
+            is_e = np.array([x[:1] == "E" for x in self.sat[rows]])
+            if is_e.any() and (~is_e).any():  # Groves 2013 Sec. 14.3.2: GPS gives the clock, Galileo clock + ISB
+                b0 = -float(np.median(z[~is_e, 0])) - d0 * dt
+                isb0 = -float(np.median(z[is_e, 0])) - d0 * dt - b0
         if not with_geometry:
-            return b0, d0
+            return (b0, d0, isb0) if isb else (b0, d0)
         # elevation of each satellite: -(d rho / d r^n)_down = sin E (the pseudorange row's POS_D column)
         el = np.arcsin(np.clip(H[:, 0, lay.POS.start + 2], -1.0, 1.0))
-        return b0, d0, self.sat[rows].tolist(), el
+        return (b0, d0, self.sat[rows].tolist(), el) + ((isb0,) if isb else ())
 
 
 def prn_index(sats) -> np.ndarray:
@@ -201,6 +242,45 @@ def prn_index(sats) -> np.ndarray:
                 raise ValueError(f"range-bias states: GPS satellites G01..G32, got {s!r}")
             k[i] = int(s[1:]) - 1
     return k
+
+
+def gal_index(sats) -> np.ndarray:
+    """Index 0..35 into the Galileo range-bias block (RBE) of satellites 'E01'..'E36'; -1 for
+    the other systems. ValueError for a Galileo id out of range."""
+    k = np.full(len(sats), -1, np.int64)
+    for i, s in enumerate(sats):
+        if s[:1] == "E":
+            if not (s[1:].isdigit() and 1 <= int(s[1:]) <= 36):
+                raise ValueError(f"range-bias states: Galileo satellites E01..E36, got {s!r}")
+            k[i] = int(s[1:]) - 1
+    return k
+
+
+def _range_bias_columns(sats, layout) -> np.ndarray:
+    """The state column of each satellite's pseudorange bias (RB for GPS, RBE for Galileo), -1
+    for a satellite without one (its slow errors stay in R)."""
+    col = np.full(len(sats), -1, np.int64)
+    for block, index in ((layout.RB, prn_index), (layout.block("RBE"), gal_index)):
+        if block is not None:
+            k = index(sats)
+            col = np.where(k >= 0, block.start + k, col)
+    return col
+
+
+def _multipath_columns(sats, layout) -> np.ndarray:
+    """The state column of each satellite's multipath state (MP for GPS, MPE for Galileo), -1: none."""
+    col = np.full(len(sats), -1, np.int64)
+    for block, index in ((layout.block("MP"), prn_index), (layout.block("MPE"), gal_index)):
+        if block is not None:
+            k = index(sats)
+            col = np.where(k >= 0, block.start + k, col)
+    return col
+
+
+def two_systems(sats) -> bool:
+    """GPS and Galileo satellites both among ``sats`` (the tight filter then has the ISB state)."""
+    sys = {str(s)[:1] for s in sats}
+    return "G" in sys and "E" in sys
 
 
 def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
@@ -359,15 +439,18 @@ class _SatModel(Measurement):
         return z[i], H[i], np.diag(R[i])
 
 
-def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None):
+def tight_setup(setup, cfg, clock_spec, bias_sd_m=None, drift_sd_mps=None, systems=None):
     """The filter setup with the receiver clock states appended (state.CLK, its driving noise
     W_CLK last): Qc = diag(S_f, S_g) of the clock (:mod:`irsfusion.gnss.clock`), P0 the clock's
     initial sigmas after the snapshot clock estimate of :func:`tight_start` (or those given).
+    ``systems`` the satellite systems observed ('G', 'E'; default from ``cfg.constellations``):
+    with both, the inter-system bias state (ISB, prior cfg.isb_sd_m, random-walk density
+    cfg.isb_rw_m_per_sqrt_s) and, with range-bias states, the Galileo block RBE.
     The registry's ``states`` hook (:func:`tight_states`) through
     :func:`irsfusion.measurements.registry.add_states`, for callers building a setup by hand."""
     from .registry import SensorState, add_states
 
-    holder = type("_Tight", (), {"cfg": cfg, "clock": clock_spec})()
+    holder = type("_Tight", (), {"cfg": cfg, "clock": clock_spec, "systems": systems})()
     states = tight_states(setup, holder)
     if bias_sd_m is not None or drift_sd_mps is not None:
         b, d = np.sqrt(np.diag(states[0].cov))
@@ -384,17 +467,26 @@ def tight_start(state, setup, tight: TightGnss, t0):
     slow_rate_intensity), the others' at the mask elevation."""
     est = np.array(state.est, float)
     lay = setup.layout
-    b0, d0, sats, el = tight.initial_clock(state.nav, t0, with_geometry=True)
+    k_isb, k_rbe = lay.block("ISB"), lay.block("RBE")
+    if k_isb is not None:
+        b0, d0, sats, el, isb0 = tight.initial_clock(state.nav, t0, with_geometry=True, isb=True)
+        est[k_isb] = isb0
+    else:
+        b0, d0, sats, el = tight.initial_clock(state.nav, t0, with_geometry=True)
     est[lay.CLK] = b0, d0
-    if lay.RB is None or not len(sats):
+    if (lay.RB is None and k_rbe is None) or not len(sats):
         return dataclasses.replace(state, est=est), setup
-    kr = prn_index(sats)
-    g = kr >= 0
-    k = lay.RB.start + kr[g]
     P = np.array(state.P, float)
-    P[k, k] = gnss_raw.pr_sigma_slow(tight.cfg, el[g]) ** 2
     qc = setup.qc.copy()
-    qc[lay.W_RB.start + kr[g]] = gnss_raw.slow_rate_intensity(tight.cfg, el[g])
+    for block, noise, index, sis in ((lay.RB, lay.W_RB, prn_index, None),
+                                     (k_rbe, lay.noise_block("RBE"), gal_index, tight.cfg.galileo_sisre_sigma_m)):
+        if block is None:
+            continue
+        kr = index(sats)
+        g = kr >= 0
+        k = block.start + kr[g]
+        P[k, k] = gnss_raw.pr_sigma_slow(tight.cfg, el[g], sis) ** 2
+        qc[noise.start + kr[g]] = gnss_raw.slow_rate_intensity(tight.cfg, el[g])
     return dataclasses.replace(state, est=est, P=P), dataclasses.replace(setup, qc=qc, p0=P)
 
 
@@ -439,6 +531,10 @@ def gnss_frames(aided, sim) -> dict:
         df["sd_clock_bias_m"], df["sd_clock_drift_mps"] = aided.sd[k, c0], aided.sd[k, c0 + 1]
     else:
         df["clock_bias_m"] = df["clock_drift_mps"] = df["sd_clock_bias_m"] = df["sd_clock_drift_mps"] = nan
+    if lay.block("ISB") is not None:  # two systems: the inter-system bias estimate (and its truth)
+        i = lay.block("ISB").start
+        df["isb_m"], df["sd_isb_m"] = aided.est[k, i], aided.sd[k, i]
+        df["isb_true_m"] = clk["isb_m"].to_numpy() if "isb_m" in clk.columns else nan
     return {"gnss_obs": obs.reset_index(drop=True), "gnss_epochs": df, "innovations": innovation_table(aided.innovations)}
 
 
@@ -484,6 +580,11 @@ def gnss_summary(aided, sim) -> dict:
         ed = fr["clock_drift_mps"] - fr["clock_drift_true_mps"]
         out["clock_bias_error_rms_m"] = float(np.sqrt(np.nanmean(eb**2)))
         out["clock_drift_error_rms_mps"] = float(np.sqrt(np.nanmean(ed**2)))
+    if aided.setup.layout.block("ISB") is not None and len(fr):  # the ISB at the last epoch against its truth
+        last = fr.iloc[-1]
+        out["isb_final_m"], out["sd_isb_final_m"] = float(last["isb_m"]), float(last["sd_isb_m"])
+        out["isb_true_final_m"] = float(last["isb_true_m"])
+        out["isb_error_rms_m"] = float(np.sqrt(np.nanmean((fr["isb_m"] - fr["isb_true_m"]) ** 2)))
     return out
 
 
@@ -494,7 +595,9 @@ def tight_states(setup, tight):
     """The registry's ``states`` hook: the receiver clock (state.CLK: bias' = drift, Qc = diag(S_f,
     S_g) of the clock spec ``tight.clock``, Brown & Hwang 4th ed. Sec. 9.3) and, with
     ``range_bias_states``, a random-walk pseudorange bias per GPS satellite (state.RB), with the
-    P0 of :func:`tight_setup` (the named blocks' F is the compiled kernel's)."""
+    P0 of :func:`tight_setup` (the named blocks' F is the compiled kernel's); then the generic
+    blocks of :func:`_system_states` (ISB, RBE, MP, MPE) for the systems ``tight.systems``
+    (None: those of ``cfg.constellations``)."""
     from .registry import SensorState
 
     if setup.layout.GPS is not None:
@@ -512,6 +615,32 @@ def tight_states(setup, tight):
     if bool(getattr(cfg, "range_bias_states", False)):
         out += (SensorState(RB, np.full(RB.size, float(gnss_raw.slow_rate_intensity(cfg, el_m))),
                             np.eye(RB.size) * float(gnss_raw.pr_sigma_slow(cfg, el_m)) ** 2),)
+    systems = getattr(tight, "systems", None)
+    if systems is None:
+        systems = ("G", "E") if getattr(cfg, "galileo", False) else ("G",)
+    return out + _system_states(cfg, systems, el_m)
+
+
+def _system_states(cfg, systems, el_m):
+    """The generic blocks (state.aux_block) of the systems observed: with GPS and Galileo the ISB
+    (random walk: F = 0, q = isb_rw_m_per_sqrt_s^2, P0 = isb_sd_m^2); with Galileo and
+    ``range_bias_states`` the RBE block (the RB model: prior and random-walk intensity at the mask
+    elevation ``el_m`` until tight_start sets each satellite's); with ``multipath_states`` MP (and
+    MPE with Galileo): unit-variance first-order Gauss-Markov, F = -1/tau, q = 2/tau, P0 = 1
+    (Brown & Hwang 4th ed. Sec. 2.9). In this order (the AUX region after CLK, RB)."""
+    from .registry import SensorState
+
+    out = ()
+    if "G" in systems and "E" in systems:
+        out += (SensorState(ISB, [cfg.isb_rw_m_per_sqrt_s**2], np.array([[cfg.isb_sd_m**2]]), np.zeros((1, 1))),)
+    if bool(getattr(cfg, "range_bias_states", False)) and "E" in systems:
+        s_slow = float(gnss_raw.pr_sigma_slow(cfg, el_m, cfg.galileo_sisre_sigma_m))
+        out += (SensorState(RBE, np.full(RBE.size, float(gnss_raw.slow_rate_intensity(cfg, el_m))),
+                            np.eye(RBE.size) * s_slow**2, np.zeros((RBE.size, RBE.size))),)
+    if getattr(cfg, "multipath_states", False):
+        tau = float(cfg.multipath_tau_s)
+        for b in (MP,) + ((MPE,) if "E" in systems else ()):
+            out += (SensorState(b, np.full(b.size, 2.0 / tau), np.eye(b.size), np.diag(np.full(b.size, -1.0 / tau))),)
     return out
 
 
