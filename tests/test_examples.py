@@ -66,3 +66,36 @@ def test_readme_python_snippet_prints_what_the_readme_says(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stdout == expected
+
+
+def test_car_odometer_run_file_is_the_tests_car_preset():
+    """examples/car_odometer.py keeps its run file whole (an example is read as a whole); the tests
+    build the same car run file from tests/_runfiles.py: both are the same TOML for every variant,
+    so a change to one shows here."""
+    import tomllib
+
+    from _runfiles import car_run
+
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        import car_odometer as co
+    finally:
+        sys.path.remove(str(ROOT / "examples"))
+    for v, extra in co.VARIANTS.items():
+        log = 'odometer = "odometer.csv"' if "odometer" in v else ""
+        example = tomllib.loads(co.RUN.format(variant=v, odometer_log=log, filter_extra=extra))
+        tables = tuple((k, extra_v) for k, extra_v in _tables(extra))
+        ours = tomllib.loads(car_run(f"car_{v}", description=f"scenarios/car.toml as recorded logs, variant {v}",
+                                     extra_logs=(("odometer", "odometer.csv"),) if log else (), tables=tables))
+        assert ours == example, v
+
+
+def _tables(text):
+    """(table name, body) pairs of a TOML fragment made of [a.b] tables only."""
+    out = []
+    for line in text.splitlines():
+        if line.startswith("["):
+            out.append([line.strip("[]"), []])
+        elif line.strip():
+            out[-1][1].append(line)
+    return [(name, "\n".join(body)) for name, body in out]

@@ -198,6 +198,34 @@ def _row_setup():
     return tight, lay, nav, est, prev
 
 
+def _assert_rows_match_central_differences(tight, nav, est, lay, prev, H, range_bias, inject):
+    """H (pseudorange and pseudorange-rate rows) against central differences of z over every
+    state with a step: the navigation errors through ``inject(nav, dx)`` (the frame's error
+    injection: computed - true), the sensor states as true - estimate (the estimate est - dx).
+    Steps 1 m, 1 cm/s, 0.1 mrad, 1 cm (lever), 1 m / 1 cm/s (clock), 1 m (range bias); tolerance
+    1e-3 relative + 1e-6, the linearization error of those steps."""
+    steps = np.zeros(lay.n)
+    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
+    steps[lay.LEVER], steps[lay.CLK] = 1e-2, (1.0, 1e-2)
+    if range_bias:
+        steps[lay.RB] = 1.0
+    H_fd = np.zeros_like(H)
+    for i in np.flatnonzero(steps):
+        zz = []
+        for sg in (1.0, -1.0):
+            dx = np.zeros(lay.n)
+            dx[i] = sg * steps[i]
+            if i < 9:  # navigation error: computed - true
+                z = tight.predicted(inject(nav, dx), est, lay, 0, prev, 0.01)[0]
+            else:  # sensor states: true - estimate, so the estimate is est - dx
+                z = tight.predicted(nav, est - dx, lay, 0, prev, 0.01)[0]
+            zz.append(z)
+        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
+    cols = np.flatnonzero(steps)
+    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
+    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+
+
 @pytest.mark.parametrize("model", ["phi", "psi"])
 @pytest.mark.parametrize("range_bias", [False, True])
 def test_pseudorange_rows_match_finite_differences(model, range_bias):
@@ -217,26 +245,8 @@ def test_pseudorange_rows_match_finite_differences(model, range_bias):
         T = np.empty((lay.n, lay.n))
         errors.fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], li, 1.0)
         H = H @ T
-    steps = np.zeros(lay.n)
-    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
-    steps[lay.LEVER], steps[lay.CLK] = 1e-2, (1.0, 1e-2)
-    if range_bias:
-        steps[lay.RB] = 1.0
-    H_fd = np.zeros_like(H)
-    for i in np.flatnonzero(steps):
-        zz = []
-        for s in (1.0, -1.0):
-            dx = np.zeros(lay.n)
-            dx[i] = s * steps[i]
-            if i < 9:  # navigation error: computed - true
-                z = tight.predicted(errors.inject_error(nav, dx, code, li), est, lay, 0, prev, 0.01)[0]
-            else:  # sensor states: true - estimate, so the estimate is est - dx
-                z = tight.predicted(nav, est - dx, lay, 0, prev, 0.01)[0]
-            zz.append(z)
-        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
-    cols = np.flatnonzero(steps)
-    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
-    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+    _assert_rows_match_central_differences(tight, nav, est, lay, prev, H, range_bias,
+                                           lambda x, dx: errors.inject_error(x, dx, code, li))
     assert np.allclose(H[:, 0, lay.CLK.start], -1) and np.allclose(H[:, 1, lay.CLK.start + 1], -1)
     assert len(z0) >= 5
 
@@ -259,26 +269,8 @@ def test_wander_pseudorange_rows_match_finite_differences(alpha_deg, range_bias)
     zn = tight.predicted(nav, est, lay, 0, prev, 0.01)[0]
     z0, H, _, _ = tight.predicted(w, est, lay, 0, prev_w, 0.01)
     assert np.abs(z0 - zn).max() < 1e-6
-    steps = np.zeros(lay.n)
-    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
-    steps[lay.LEVER], steps[lay.CLK] = 1e-2, (1.0, 1e-2)
-    if range_bias:
-        steps[lay.RB] = 1.0
-    H_fd = np.zeros_like(H)
-    for i in np.flatnonzero(steps):
-        zz = []
-        for sg in (1.0, -1.0):
-            dx = np.zeros(lay.n)
-            dx[i] = sg * steps[i]
-            if i < 9:  # navigation error (psi): computed - true
-                z = tight.predicted(wander_errors.inject_error(w, dx, lay.ints), est, lay, 0, prev_w, 0.01)[0]
-            else:
-                z = tight.predicted(w, est - dx, lay, 0, prev_w, 0.01)[0]
-            zz.append(z)
-        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
-    cols = np.flatnonzero(steps)
-    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
-    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+    _assert_rows_match_central_differences(tight, w, est, lay, prev_w, H, range_bias,
+                                           lambda x, dx: wander_errors.inject_error(x, dx, lay.ints))
     # the NED psi rows (H_phi T) turned into wander axes: the same rows to first order
     zT, Hn, _, _ = tight.predicted(nav, est, lay, 0, prev, 0.01)
     T = np.empty((lay.n, lay.n))
@@ -296,17 +288,10 @@ def test_tight_filter_wander_agrees_with_ned():
     tight_mc in the NED and the wander-azimuth frame from the same initial error: the same
     satellite blocks accepted and the solutions within the issue-30 bounds on every sample
     (< 1 mm, < 1e-8 rad; tests/test_wander_features.py), the clock estimates within 1 mm."""
+    from _frame_pair import ned_and_wander
     from _navdiff import att_diff, pos_diff
 
-    from irsfusion.pipeline import aided_from_sim, filter_config
-    from irsfusion.simulate import simulate
-
-    sc = _short_sim({"range_bias_states": True})
-    sim = simulate(sc)
-    out = {}
-    for frame in ("ned", "wander"):
-        scf = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
-        out[frame] = aided_from_sim(dataclasses.replace(sim, scenario=scf), filter_config(scf))
+    out = ned_and_wander(_short_sim({"range_bias_states": True}))
     a, b = out["ned"], out["wander"]
     ga, gb = (r.innovations[r.innovations.sensor.astype(str).str.startswith("gnss_")] for r in (a, b))
     assert len(ga) > 300 and (ga.accepted.to_numpy() == gb.accepted.to_numpy()).all()

@@ -19,6 +19,7 @@ from irsfusion.attitude import euler_to_quat, quat_to_mat
 from irsfusion.measurements import magnetometer as mag
 from irsfusion.measurements import registry
 from irsfusion.scenario import load_scenario
+from _runfiles import car_run
 
 G = np.array([mag.IGRF13_G11, mag.IGRF13_H11, mag.IGRF13_G10]) / mag.NT_PER_UT  # the dipole vector, uT, ECEF
 B0 = float(np.linalg.norm(G))  # the dipole's equatorial field at r = a
@@ -286,17 +287,10 @@ def test_wander_frame_magnetometer_agrees_with_ned():
     wander-azimuth frame from the same initial error: the same 2000 headings accepted, and the
     solutions within the issue's bounds (tests/test_wander_features.py) on every sample: < 1 mm
     and < 1e-8 rad (the two filters' rows are the same to first order: the row test above)."""
+    from _frame_pair import ned_and_wander
     from _navdiff import att_diff, pos_diff
 
-    from irsfusion.pipeline import aided_from_sim, filter_config
-    from irsfusion.simulate import simulate
-
-    sc = load_scenario("mag_taxi")
-    sim = simulate(sc)
-    out = {}
-    for frame in ("ned", "wander"):
-        scf = sc.replace(nav=dataclasses.replace(sc.nav, frame=frame))
-        out[frame] = aided_from_sim(dataclasses.replace(sim, scenario=scf), filter_config(scf))
+    out = ned_and_wander(load_scenario("mag_taxi"))
     a, b = out["ned"], out["wander"]
     assert a.summary["mag_accepted"] == b.summary["mag_accepted"] == 2000
     assert pos_diff(a.nav, b.nav).max() < 1e-3  # measured 8.2e-6 m
@@ -322,29 +316,12 @@ def test_bad_mag_keys_name_the_key(tmp_path):
 
 # ---- a recorded mag log -----------------------------------------------------------------------
 
-RUN = """name = "car_mag"
-[logs]
-imu = "imu.csv"
-gps = "gps.csv"
-truth = "truth.csv"
-mag = "mag.csv"
-[imu]
-spec = "tactical"
-[gps]
-spec = "gps_sps"
-lever_arm_m = [0.5, 0.0, -1.2]
-[initial]
-alignment = "auto"
-course_min_speed_mps = 10.0
-[filter]
-error_model = "psi"
-cov_interval_s = 0.1
-[filter.mag]
-enabled = true
-sd_deg = 1.0
-hard_iron_ut = [12.0, -5.0, 8.0]
-soft_iron = [1.04, 0.02, 0.0, 0.02, 0.97, 0.01, 0.0, 0.01, 1.01]
-"""
+# scenarios/car.toml's run file (tests/_runfiles.py) with the mag log and the magnetometer's
+# calibration (the hard and soft iron of mag_taxi's [mag] table)
+MAG_TABLE = ("filter.mag", "enabled = true\nsd_deg = 1.0\nhard_iron_ut = [12.0, -5.0, 8.0]\n"
+             "soft_iron = [1.04, 0.02, 0.0, 0.02, 0.97, 0.01, 0.0, 0.01, 1.01]")
+RUN = car_run("car_mag", extra_logs=(("mag", "mag.csv"),), tables=(MAG_TABLE,))
+RUN_WANDER = car_run("car_mag", frame="wander", extra_logs=(("mag", "mag.csv"),), tables=(MAG_TABLE,))
 
 
 @pytest.fixture(scope="module")
@@ -368,7 +345,15 @@ def car_logs(tmp_path_factory):
     return folder, sim
 
 
-def test_recorded_mag_log_through_run(car_logs):
+@pytest.fixture(scope="module")
+def car_run_ned(car_logs):
+    """``irsfusion run`` of the car's mag log in the NED frame (run once for the tests below)."""
+    from irsfusion import recorded
+
+    return recorded.run_logs(car_logs[0] / "run.toml")
+
+
+def test_recorded_mag_log_through_run(car_logs, car_run_ned):
     """``irsfusion run`` with ``[logs] mag``: the headings applied (NIS in its 99 % band), the
     streamed run equal to the whole one, the log read by the package's table rules (a field in
     nT is refused naming the line)."""
@@ -378,7 +363,7 @@ def test_recorded_mag_log_through_run(car_logs):
 
     folder, sim = car_logs
     assert (folder / "mag.csv").is_file()
-    res = recorded.run_logs(folder / "run.toml")
+    res = car_run_ned
     info = res.summary["input"]["mag"]
     assert info["rows"] == len(sim.sensors["mag"]) and info["used"] and info["file"].endswith("mag.csv")
     a = res.summary["aided"]
@@ -442,7 +427,7 @@ def test_transpolar_run_applies_the_heading_below_the_latitude_limit_only():
     assert navframe.to_ned(fnav, "wander")[0].shape[0] == len(tr.t)
 
 
-def test_recorded_mag_log_in_the_wander_frame_agrees_with_ned(car_logs):
+def test_recorded_mag_log_in_the_wander_frame_agrees_with_ned(car_logs, car_run_ned):
     """``irsfusion run`` with ``[logs] mag`` and ``[nav] frame = "wander"`` (issue 30): the same
     headings accepted and the aided solution the NED one to the issue's bounds (< 1 mm,
     < 1e-8 rad on every 20th sample)."""
@@ -451,8 +436,8 @@ def test_recorded_mag_log_in_the_wander_frame_agrees_with_ned(car_logs):
     from irsfusion import recorded
 
     folder, _sim = car_logs
-    (folder / "run_wander.toml").write_text(RUN.replace('name = "car_mag"', 'name = "car_mag"\n[nav]\nframe = "wander"'))
-    a, b = recorded.run_logs(folder / "run.toml"), recorded.run_logs(folder / "run_wander.toml")
+    (folder / "run_wander.toml").write_text(RUN_WANDER)
+    a, b = car_run_ned, recorded.run_logs(folder / "run_wander.toml")
     assert b.summary["nav_frame"] == "wander"
     assert a.summary["aided"]["mag_accepted"] == b.summary["aided"]["mag_accepted"] > 1000
     assert pos_diff(a.aided_nav, b.aided_nav).max() < 1e-3

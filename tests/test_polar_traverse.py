@@ -17,38 +17,18 @@ from irsfusion import recorded
 from irsfusion.scenario import load_route_scenario
 from irsfusion.sensors.odometer import simulate_odometer
 from irsfusion.simulate import simulate
+from _runfiles import car_run
 
-RUN = """name = "polar_traverse_logs"
-[nav]
-frame = "wander"
-[logs]
-imu = "imu.csv"
-gps = "gps.csv"
-truth = "truth.csv"
-odometer = "odometer.csv"
-[imu]
-spec = "tactical"
-[gps]
-spec = "gps_sps"
-lever_arm_m = [0.0, 0.0, -1.2]
-[initial]
-{initial}
-[filter]
-error_model = "psi"
-cov_interval_s = 0.1
-[filter.reset]
-enabled = false
-[filter.nhc]
-enabled = true
-sd_mps = 0.05
-[filter.zupt]
-enabled = true
-[filter.odometer]
-enabled = true
-sd_mps = 0.05
-lever_arm_m = [-1.5, 0.0, 0.4]
-scale_factor_states = true
-"""
+# the car's run file (tests/_runfiles.py) in the wander frame with the land aiding, the lever arm
+# of the polar vehicle's antenna and its initial state given (no alignment near the pole)
+LAND = (("filter.reset", "enabled = false"), ("filter.nhc", "enabled = true\nsd_mps = 0.05"),
+        ("filter.zupt", "enabled = true"),
+        ("filter.odometer", "enabled = true\nsd_mps = 0.05\nlever_arm_m = [-1.5, 0.0, 0.4]\nscale_factor_states = true"))
+
+
+def run_file(initial):
+    return car_run("polar_traverse_logs", frame="wander", extra_logs=(("odometer", "odometer.csv"),),
+                   gps='spec = "gps_sps"\nlever_arm_m = [0.0, 0.0, -1.2]', initial=initial, tables=LAND)
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +46,7 @@ def traverse(tmp_path_factory):
     init = (f'alignment = "none"\nlat_deg = {math.degrees(tr.lat[0])!r}\nlon_deg = {math.degrees(tr.lon[0])!r}\n'
             f"alt_m = {float(tr.alt[0])!r}\nvn_mps = {v[0]!r}\nve_mps = {v[1]!r}\nvd_mps = {v[2]!r}\n"
             f"roll_deg = {r!r}\npitch_deg = {p!r}\nyaw_deg = {y!r}")
-    (folder / "run.toml").write_text(RUN.format(initial=init))
+    (folder / "run.toml").write_text(run_file(init))
     return sim, recorded.run_logs(folder / "run.toml")
 
 

@@ -16,38 +16,14 @@ from irsfusion.cli import main
 from irsfusion.config import ConfigError
 from irsfusion.scenario import load_route_scenario, load_scenario
 from irsfusion.simulate import simulate
-
-RUN = """{nav}
-[logs]
-imu = "imu.csv"
-gps = "gps.csv"
-baro = "baro.csv"
-truth = "truth.csv"
-[imu]
-spec = "{spec}"
-{axes}
-[gps]
-spec = "gps_sps"
-{lever}
-[baro]
-spec = "baro_adc"
-[initial]
-{initial}
-[filter]
-error_model = "psi"
-{filt}
-"""
+from _runfiles import demo_run
 
 
-def write_run(folder, name, frame=None, spec="navigation", axes='axes = ["y", "x", "-z"]',
-              lever="lever_arm_m = [2.0, 0.0, -1.5]", initial='alignment = "auto"',
-              filt="scale_factor_states = true\ncov_interval_s = 1.0"):
-    nav = f'[nav]\nframe = "{frame}"' if frame is not None else ""
+def write_run(folder, name, frame=None, **kw):
+    """The log_demo run file (tests/_runfiles.py: demo_run) written as folder/name."""
     p = folder / name
-    p.write_text(RUN.format(nav=nav, spec=spec, axes=axes, lever=lever, initial=initial, filt=filt))
+    p.write_text(demo_run(frame=frame, **kw))
     return p
-
-
 
 
 @pytest.fixture(scope="module")
