@@ -62,6 +62,50 @@ if os.environ.get("PYTEST_XDIST_WORKER") and os.name == "posix":
     _compile_once_across_workers()
 
 
+# Test files in the order the two xdist workers should start them: the costliest first (CPU
+# seconds of the file's tests, cold numba cache, measured with a process_time hook per test on
+# 2026-12-24; test_examples and test_integrity_walk by their wall time on a quiet machine, their
+# work is in subprocesses / real logs). pytest-xdist's loadfile scheduler hands out whole files in
+# collection order (after its own sort by number of tests, which puts 2-test files of 40 s last),
+# so a costly file taken last leaves the other worker idle; longest first keeps the two finish
+# times within about the cost of one file (LPT rule, Graham 1969). Files not listed keep
+# xdist's order (most tests first) after these.
+COSTLIEST_FIRST = (
+    "test_tuning.py", "test_summaries.py", "test_examples.py", "test_fault_matrix.py", "test_report.py",
+    "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
+    "test_fault_tolerance.py", "test_every_sensor.py", "test_campaign.py", "test_fault_matrix_inputs.py",
+    "test_cli.py", "test_report_speed.py",
+)
+
+
+def pytest_configure(config):
+    """Under ``--dist loadfile`` keep the order of :func:`pytest_collection_modifyitems` (xdist
+    would otherwise re-sort the files by their number of tests)."""
+    if getattr(config.option, "dist", "no") == "loadfile" and hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Under xdist: the files of COSTLIEST_FIRST first, in that order, then the others by their
+    number of tests (xdist's own rule), each file's tests in their own order (both workers
+    collect the same order: the scheduler requires it)."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    files, count = {}, {}
+    for it in items:
+        f = it.nodeid.split("::")[0]
+        files.setdefault(f, len(files))
+        count[f] = count.get(f, 0) + 1
+    rank = {name: i for i, name in enumerate(COSTLIEST_FIRST)}
+
+    def key(f):
+        base = f.rsplit("/", 1)[-1]
+        return (0, rank[base], 0) if base in rank else (1, -count[f], files[f])
+
+    order = {f: i for i, f in enumerate(sorted(files, key=key))}
+    items.sort(key=lambda it: order[it.nodeid.split("::")[0]])  # stable: a file's tests keep their order
+
+
 @pytest.fixture(scope="session")
 def algiers():
     return load_scenario(None)
