@@ -253,7 +253,7 @@ def test_real_drive_zupt_only_smoothed(tmp_path):
 RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irsfusion montecarlo scenarios/short.toml",
             "python examples/rtkexplorer_protocol.py", "irsfusion tune examples/rtkexplorer_drive0708.toml",
             "irsfusion run examples/rtkexplorer_walk0827.toml", "python benchmarks/bench.py --only",
-            "python benchmarks/tight_coupling.py", "irsfusion montecarlo scenarios/tight_mc.toml",
+            "python benchmarks/tight_coupling.py", "python benchmarks/tight_galileo.py", "irsfusion montecarlo scenarios/tight_mc.toml",
             "python benchmarks/gnss_walk_tight.py", "irsfusion compare scenarios/sat_ramp.toml",
             "python benchmarks/raim_check.py", "irsfusion compare transpolar_short", "irsfusion compare mag_taxi",
             "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight")
