@@ -66,3 +66,23 @@ def test_ramp_on_a_real_satellite_excluded_within_the_time_to_alert(walk):
     assert df.alert[df.t_s > t_ramp + after].sum() == 0
     ok = df.h_err_m.notna().to_numpy()
     assert np.all(df.h_err_m[ok] < df.hpl_m[ok]) and np.all(df.v_err_m[ok] < df.vpl_m[ok])
+
+
+def test_nothing_fires_with_gps_galileo_isb_and_range_bias_states(walk):
+    """GPS + Galileo with the inter-system bias state and the range-bias states of both systems
+    (state.RB, RBE) and the 38 dB-Hz mask: the clean walk is silent too (without range-bias states
+    the white R leaves the slow errors out of P and the monitor excludes the healthy G08 and E08,
+    with or without the ISB state: docs/integrity.md), and the error stays inside the levels."""
+    from irsfusion.gnss import logintegrity, logtight, ssbank
+    from irsfusion.sensors.gnss_raw import GnssConfig
+
+    log, res = walk
+    lt = logtight.prepare_log_tight(repo_root() / "examples" / "rtkexplorer_walk0827.toml", log, res,
+                                    gnss_cfg=GnssConfig(doppler_sigma_mps=0.1, range_bias_states=True), cn0_min_dbhz=38.0)
+    assert {s[0] for s in lt.obs.sat} == {"G", "E"}
+    off = logintegrity.reference_offset(res, log["pvt"], float(lt.T[0]) + 1.0)
+    df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], ssbank.IntegrityConfig(phase="npa"), (), off)
+    assert s["detections"] == 0 and s["alerts"] == 0 and not s["exclusions"], s["first_events"]
+    ok = df.h_err_m.notna()
+    assert ok.sum() > 0.9 * len(df)
+    assert (df.h_err_m[ok] < df.hpl_m[ok]).all() and (df.v_err_m[ok] < df.vpl_m[ok]).all()
