@@ -70,7 +70,7 @@ def test_ramp_on_a_real_satellite_excluded_within_the_time_to_alert(walk):
 
 def test_nothing_fires_with_gps_galileo_isb_and_range_bias_states(walk):
     """GPS + Galileo with the inter-system bias state and the range-bias states of both systems
-    (state.RB, RBE) and the 38 dB-Hz mask: the clean walk is silent too (without range-bias states
+    (state.RB, gnss_tight.RBE) and the 38 dB-Hz mask: the clean walk is silent too (without range-bias states
     the white R leaves the slow errors out of P and the monitor excludes the healthy G08 and E08,
     with or without the ISB state: docs/integrity.md), and the error stays inside the levels."""
     from irsfusion.gnss import logintegrity, logtight, ssbank
