@@ -184,6 +184,12 @@ def test_isb_state_in_G_and_Q_and_absent_for_gps_only():
     assert lay.names()[lay.RB.stop:] == ("ISB",) + tuple(f"RBE_E{i:02d}" for i in range(1, 37))
     assert lay.n == g.layout.n + 1 + 36 and ge.p0[k, k] == sc.gnss.isb_sd_m**2
     assert ge.qc[lay.noise_block("ISB")][0] == sc.gnss.isb_rw_m_per_sqrt_s**2
+    # noise_block against the registry's own W bookkeeping (registry._noise_slices, add_states' qc)
+    from irsfusion.measurements.registry import _noise_slices
+
+    ws = _noise_slices(lay)
+    assert all(lay.noise_block(b.name) == ws[b.name] for b in lay.blocks if b.noise is not None)
+    assert lay.noise_block("ISB").stop == lay.noise_block("RBE").start and lay.noise_block("RBE").stop == lay.n_noise
     li = lay.ints
     qc = np.arange(1.0, lay.n_noise + 1.0)
     Q = np.zeros((lay.n, lay.n))
