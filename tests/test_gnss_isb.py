@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from _repo import repo_root
+from _tight_fd import assert_rows_match_central_differences
 from irsfusion import earth, errors, state
 from irsfusion.gnss import geometry
 from irsfusion.measurements import gnss_tight as gt
@@ -140,24 +141,9 @@ def test_isb_rows_match_finite_differences(model, blocks):
         T = np.empty((lay.n, lay.n))
         errors.fill_T(T, nav[0], nav[2], nav[3], nav[4], nav[5], li, 1.0)
         H = H @ T
-    steps = np.zeros(lay.n)
-    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
-    steps[lay.LEVER], steps[lay.CLK], steps[lay.block("ISB")] = 1e-2, (1.0, 1e-2), 1.0
-    for b in (lay.RB, lay.block("RBE")):
-        if b is not None:
-            steps[b] = 1.0
-    H_fd = np.zeros_like(H)
-    for i in np.flatnonzero(steps):
-        zz = []
-        for s in (1.0, -1.0):
-            dx = np.zeros(lay.n)
-            dx[i] = s * steps[i]
-            nav_i = errors.inject_error(nav, dx, code, li) if i < 9 else nav
-            zz.append(tight.predicted(nav_i, est - (dx if i >= 9 else 0.0), lay, 0, prev, 0.01)[0])
-        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
-    cols = np.flatnonzero(steps)
-    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
-    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+    assert_rows_match_central_differences(
+        tight, nav, est, lay, prev, H, lambda x, dx: errors.inject_error(x, dx, code, li),
+        [(lay.LEVER, 1e-2), (lay.CLK, (1.0, 1e-2)), (lay.block("ISB"), 1.0), (lay.RB, 1.0), (lay.block("RBE"), 1.0)])
     k = lay.block("ISB").start
     assert np.array_equal(H[:, 0, k], np.where(is_e, -1.0, 0.0)) and not H[:, 1, k].any()
 

@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from _repo import repo_root
+from _tight_fd import assert_rows_match_central_differences
 from irsfusion import errors, state
 from irsfusion.gnss import clock as gclock
 from irsfusion.gnss import geometry
@@ -199,31 +200,10 @@ def _row_setup():
 
 
 def _assert_rows_match_central_differences(tight, nav, est, lay, prev, H, range_bias, inject):
-    """H (pseudorange and pseudorange-rate rows) against central differences of z over every
-    state with a step: the navigation errors through ``inject(nav, dx)`` (the frame's error
-    injection: computed - true), the sensor states as true - estimate (the estimate est - dx).
-    Steps 1 m, 1 cm/s, 0.1 mrad, 1 cm (lever), 1 m / 1 cm/s (clock), 1 m (range bias); tolerance
-    1e-3 relative + 1e-6, the linearization error of those steps."""
-    steps = np.zeros(lay.n)
-    steps[lay.POS], steps[lay.VEL], steps[lay.ATT] = 1.0, 1e-2, 1e-4
-    steps[lay.LEVER], steps[lay.CLK] = 1e-2, (1.0, 1e-2)
-    if range_bias:
-        steps[lay.RB] = 1.0
-    H_fd = np.zeros_like(H)
-    for i in np.flatnonzero(steps):
-        zz = []
-        for sg in (1.0, -1.0):
-            dx = np.zeros(lay.n)
-            dx[i] = sg * steps[i]
-            if i < 9:  # navigation error: computed - true
-                z = tight.predicted(inject(nav, dx), est, lay, 0, prev, 0.01)[0]
-            else:  # sensor states: true - estimate, so the estimate is est - dx
-                z = tight.predicted(nav, est - dx, lay, 0, prev, 0.01)[0]
-            zz.append(z)
-        H_fd[:, :, i] = (zz[0] - zz[1]) / (2 * steps[i])
-    cols = np.flatnonzero(steps)
-    err = np.abs(H[:, :, cols] - H_fd[:, :, cols]) / (1e-6 + 1e-3 * np.abs(H_fd[:, :, cols]))
-    assert err.max() <= 1.0, np.unravel_index(np.argmax(err), err.shape)
+    """The shared check (tests/_tight_fd.py) with the lever-arm, clock (1 m, 1 cm/s) and, with
+    ``range_bias``, range-bias (1 m) steps."""
+    sensor = [(lay.LEVER, 1e-2), (lay.CLK, (1.0, 1e-2))] + ([(lay.RB, 1.0)] if range_bias else [])
+    assert_rows_match_central_differences(tight, nav, est, lay, prev, H, inject, sensor)
 
 
 @pytest.mark.parametrize("model", ["phi", "psi"])
