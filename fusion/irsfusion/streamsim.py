@@ -26,6 +26,7 @@ great-circle routes: the truth is generated in chunks by the segment generator),
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 
 import numpy as np
@@ -34,6 +35,7 @@ import pandas as pd
 from . import metrics, navframe, trajectory, wander
 from .evaluation import aided_summary, errors_vs_states, errors_vs_truth_ecef, model_errors, nees_series
 from .navigator import aided_start, filter_setup, run_aided_chunk
+from .measurements.registry import summary_innovations
 from .pipeline import filter_config, initial_estimate, nav_frame, output_rows
 from .sensors.imustream import ImuStream
 from .simulate import rng_streams
@@ -98,8 +100,10 @@ def _chunk_tables(sc, specs, draws, piece, k0, k1, dt) -> dict:
     epochs inside it from the truth piece and the whole flight's draws (:func:`_sensor_draws`),
     every sensor of the registry."""
     own, reg = draws
-    tables = {name: (s.chunk_readings(sc, specs, dr, piece, k0, k1, dt) if dr is not None else None)
-              for name, (s, dr) in own.items()}
+    tables = {}
+    for name, (s, dr) in own.items():  # in the registry's order: tight GNSS's loose fixes replace gps's, as simulate's
+        out = s.chunk_readings(sc, specs, dr, piece, k0, k1, dt) if dr is not None else None
+        tables.update(out if isinstance(out, dict) else {name: out})  # a dict: several tables (tight GNSS: gps, gnss)
     for name, (s, sec, idx, dr) in reg.items():  # the sensor registry's table sensors (measurements.registry)
         a, b = _in(idx, k0, k1)
         tables[name] = s.readings(sec, sc, piece, idx[a:b] - k0, dr[a:b])
@@ -107,18 +111,68 @@ def _chunk_tables(sc, specs, draws, piece, k0, k1, dt) -> dict:
 
 
 def _check_streamable(sc) -> None:
-    """Refuse what a streamed run cannot chunk: a great-circle route, [vibration], [gnss]."""
+    """Refuse what a streamed run cannot chunk: a great-circle route, [vibration], [integrity]."""
     if hasattr(sc, "start"):
         raise ValueError("a streamed run takes a segment scenario (the truth of a great-circle route is not chunked)")
     if sc.vibration.enabled:  # sensors.vibration synthesises the whole record in the frequency domain
         raise ValueError("a streamed run takes no [vibration] (the vibration is drawn for the whole flight at once)")
-    if getattr(sc, "gnss", None) is not None and sc.gnss.enabled:
-        # the raw observations' draws are made on the whole epoch grid at once (sensors.gnss_raw.simulate_gnss),
-        # not chunk by chunk yet: refused, rather than streaming the loose fixes of [gps] in its place
+    icfg = getattr(sc, "integrity", None)
+    if icfg is not None and icfg.enabled and _gnss_on(sc):
+        # the sub-filter bank (gnss.ssbank) runs, on demand, whole-flight filters without the satellites
+        # it excludes at some epoch: after an exclusion at t it needs filters without {that satellite,
+        # each other} from t = 0, which a run that forgets its past chunks cannot make
         from .config import ConfigError, where
 
-        raise ConfigError(f"{where(sc.path or sc.name, 'gnss', 'enabled')}: true is not available in a streamed run "
-                          "(the GNSS observations are simulated for the whole flight at once; run it unstreamed)")
+        raise ConfigError(f"{where(sc.path or sc.name, 'integrity', 'enabled')}: true is not available in a streamed "
+                          "run (the sub-filter bank reruns whole-flight filters without the satellites it excludes; "
+                          "run it unstreamed, or set [integrity] enabled = false)")
+
+
+def _gnss_on(sc) -> bool:
+    """The scenario simulates raw GNSS observations ([gnss] enabled)."""
+    return getattr(sc, "gnss", None) is not None and sc.gnss.enabled
+
+
+def _start_tables(first, later) -> dict:
+    """The tables the run's start composes and starts the sensors' own states from
+    (registry.compose_states / start_states): the first chunk's, each applied sensor with
+    ``start_states`` taking the first table of the chunks ``first, *later`` that has readings
+    (tight GNSS: its clock's snapshot estimate at the first observed epoch, which a chunk
+    shorter than the epoch interval does not hold), as the whole run's start sees its whole table."""
+    from .measurements.registry import table_sensors
+
+    out = dict(first)
+    for name, s in table_sensors().items():
+        if s.start_states is None or first.get(name) is None or _readings(first[name]):
+            continue
+        out[name] = next((t[name] for t in later if t.get(name) is not None and _readings(t[name])), first[name])
+    return out
+
+
+def _readings(table) -> int:
+    """The number of epochs of a sensor table (a DataFrame's rows, tight GNSS's epochs)."""
+    return len(getattr(table, "epochs", table))
+
+
+def _startable(head) -> bool:
+    """Every applied sensor with ``start_states`` of the first of the chunks ``head`` has readings
+    in one of them (:func:`_start_tables`)."""
+    from .measurements.registry import table_sensors
+
+    first = head[0][3]
+    return all(any(h[3].get(name) is not None and _readings(h[3][name]) for h in head)
+               for name, s in table_sensors().items() if s.start_states is not None and first.get(name) is not None)
+
+
+def _chunks(sc, specs, draws, n, dt, chunk, clock):
+    """(k0, k1, truth piece, tables) of each chunk: the truth by trajectory.generate_chunks, the
+    sensors' tables by :func:`_chunk_tables` (timed as the phases truth and gps_baro)."""
+    for k0, piece in trajectory.generate_chunks(sc.initial, sc.segments, dt, chunk, extra=1):
+        clock("truth")
+        k1 = min(k0 + chunk, n)
+        tables = _chunk_tables(sc, specs, draws, piece, k0, k1, dt)
+        clock("gps_baro")
+        yield k0, k1, piece, tables
 
 
 def _start(setup, tables, T, th, dv, dts, nav0_est):
@@ -148,7 +202,9 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     rng = rng_streams(seed)
     imu = ImuStream(specs.imu, rng["imu"], n, dt)
     draws = _sensor_draws(sc, specs, seed, rng, n, dt)
-    setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
+    # with [gnss] the fixes are the receiver's least-squares ones (no GPS states), as pipeline.aided_from_sim's
+    setup = filter_setup(cfg, specs.filter_imu, None if _gnss_on(sc) else specs.filter_gps, specs.filter_baro,
+                         frame=frame)
     lay = setup.layout
     lever = np.asarray(sc.gps.lever_arm_m, float)
     out_rows = output_rows(n + 1, dt, decimate_s)
@@ -158,21 +214,22 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
     free_nav = free_prev = st = None
     chunks = 0
     clock("setup")
-    for k0, piece in trajectory.generate_chunks(sc.initial, sc.segments, dt, chunk, extra=1):
-        clock("truth")
-        k1 = min(k0 + chunk, n)
+    stream = _chunks(sc, specs, draws, n, dt, chunk, clock)
+    head = [next(stream)]  # the first chunk, and those up to a start sensor's first readings (_start_tables)
+    while not _startable(head) and (nxt := next(stream, None)) is not None:
+        head.append(nxt)
+    start_tables = _start_tables(head[0][3], [h[3] for h in head[1:]])
+    for k0, k1, piece, tables in itertools.chain(head, stream):
         j = k1 - k0
         T = piece.t[:j + 1]
         out = imu.corrupt(piece.dtheta[:j], piece.dv[:j])
         th, dv = np.ascontiguousarray(out.dtheta), np.ascontiguousarray(out.dv)
         dts = np.full(j, dt)
         clock("imu")
-        tables = _chunk_tables(sc, specs, draws, piece, k0, k1, dt)
-        clock("gps_baro")
         if st is None:  # the start of the run: the true state, the filter's drawn initial error
             nav0 = piece.nav_state(0)
             free_nav, free_prev = navframe.from_ned(nav0, frame), np.concatenate([th[0], dv[0]])
-            st, setup = _start(setup, tables, T, th, dv, dts, initial_estimate(nav0, setup, rng["init"], frame))
+            st, setup = _start(setup, start_tables, T, th, dv, dts, initial_estimate(nav0, setup, rng["init"], frame))
             lay = setup.layout
         fnav = free_chunk(free_nav, free_prev, th, dv, dts)
         free_nav = fnav[-1].copy()
@@ -212,7 +269,8 @@ def run_streamed(sc, seed: int | None = None, error_model: str | None = None, ch
         frame_aided = cat["aided"]
         cat["free"], cat["aided"] = navframe.to_ned(cat["free"], frame)[0], navframe.to_ned(cat["aided"], frame)[0]
     summary = {"free": metrics.summarize(t, err_f),
-               "aided": aided_summary(metrics.summarize(t, err_a), innov_df, setup, nees_a if len(nees_a) else None,
+               "aided": aided_summary(metrics.summarize(t, err_a), summary_innovations(setup, start_tables, innov_df),
+                                      setup, nees_a if len(nees_a) else None,
                                       err_a["pos"], cat["sd"][:, lay.POS], st.resets),
                "rows": "decimated", "decimate_s": float(decimate_s)}
     clock("evaluation")

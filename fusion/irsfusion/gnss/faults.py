@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GnssFault", "apply_faults", "FAULT_KINDS"]
+__all__ = ["GnssFault", "apply_faults", "FaultWindows", "FAULT_KINDS"]
 
 FAULT_KINDS = ("step", "ramp", "clock_jump", "constellation")
 
@@ -76,26 +76,62 @@ def fault_errors(fault: GnssFault, t_s, sat):
     return np.where(on, fault.size_m + fault.rate_mps * dt, 0.0), rate
 
 
-def apply_faults(obs, faults, name: str = "scenario"):
+def apply_faults(obs, faults, name: str = "scenario", check: bool = True):
     """The observation table with the faults added to ``pr_m`` and ``prr_mps`` (a new
     DataFrame; ``obs`` is not changed). A step or ramp on a satellite never tracked in the
-    fault's window raises ConfigError naming the fault (a silent no-op would hide a typo)."""
+    fault's window raises ConfigError naming the fault (a silent no-op would hide a typo);
+    ``check = False`` leaves that test to the caller (a streamed run, whose chunks each hold part
+    of the window: :class:`FaultWindows`). Row by row, so a chunk's rows get the whole table's."""
     if not faults:
         return obs
     out = obs.copy()
     t, sat = out["t_s"].to_numpy(float), out["sat"].astype(str).to_numpy()
     pr, prr = out["pr_m"].to_numpy(float).copy(), out["prr_mps"].to_numpy(float).copy()
     for i, f in enumerate(faults):
-        if f.kind in ("step", "ramp"):
-            win = (t >= f.start_s) & (t < f.start_s + f.duration_s)
-            if not np.any(win & (sat == f.sat)):
-                from ..config import ConfigError
-
-                raise ConfigError(f"{name}: [[gnss_fault]] {i + 1}: satellite {f.sat!r} is not tracked between "
-                                 f"{f.start_s} s and {f.start_s + f.duration_s} s (tracked then: "
-                                 f"{', '.join(sorted(set(sat[win].tolist()))) or 'none'})")
+        if check and f.kind in ("step", "ramp"):
+            tracked = tracked_in_window(f, t, sat)
+            if f.sat not in tracked:
+                raise untracked_error(name, i, f, tracked)
         d_pr, d_prr = fault_errors(f, t, sat)
         pr += d_pr
         prr += d_prr
     out["pr_m"], out["prr_mps"] = pr, prr
     return out
+
+
+def tracked_in_window(fault: GnssFault, t, sat) -> set:
+    """The satellites of the observation rows (t, sat) inside the fault's window."""
+    win = (np.asarray(t, float) >= fault.start_s) & (np.asarray(t, float) < fault.start_s + fault.duration_s)
+    return set(np.asarray(sat).astype(str)[win].tolist())
+
+
+def untracked_error(name, i, fault, tracked):
+    """The ConfigError of a step or ramp on a satellite not tracked in its window (fault i, 0-based)."""
+    from ..config import ConfigError
+
+    return ConfigError(f"{name}: [[gnss_fault]] {i + 1}: satellite {fault.sat!r} is not tracked between "
+                       f"{fault.start_s} s and {fault.start_s + fault.duration_s} s (tracked then: "
+                       f"{', '.join(sorted(tracked)) or 'none'})")
+
+
+class FaultWindows:
+    """The tracked-satellite test of :func:`apply_faults` over a streamed run's chunks: each
+    chunk's rows are added (:meth:`add`, up to the chunk's end time), and a step or ramp whose
+    window has closed without its satellite raises the whole run's ConfigError then (or at the
+    run's end, ``final``), as soon as the chunks have shown the whole window."""
+
+    def __init__(self, faults, name: str):
+        self.faults, self.name = tuple(faults), name
+        self.tracked = [set() for _ in self.faults]
+        self.open = [f.kind in ("step", "ramp") for f in self.faults]
+
+    def add(self, obs, t_end: float, final: bool = False) -> None:
+        t, sat = obs["t_s"].to_numpy(float), obs["sat"].astype(str).to_numpy()
+        for i, f in enumerate(self.faults):
+            if not self.open[i]:
+                continue
+            self.tracked[i] |= tracked_in_window(f, t, sat)
+            if f.sat in self.tracked[i]:
+                self.open[i] = False
+            elif final or f.start_s + f.duration_s <= t_end:
+                raise untracked_error(self.name, i, f, self.tracked[i])

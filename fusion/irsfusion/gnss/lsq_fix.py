@@ -25,7 +25,7 @@ import pandas as pd
 from .. import earth
 from . import geometry
 
-__all__ = ["epoch_fix", "spp_fixes", "FIX_COLUMNS"]
+__all__ = ["epoch_fix", "spp_fixes", "spp_fix_chunk", "FIX_COLUMNS"]
 
 FIX_COLUMNS = ("t_s", "lat_deg", "lon_deg", "alt_m", "vn_mps", "ve_mps", "vd_mps", "sd_north_m", "sd_east_m",
                "sd_down_m", "sd_vn_mps", "sd_ve_mps", "sd_vd_mps", "n_sats", "pdop", "hdop", "clock_bias_m",
@@ -89,8 +89,14 @@ def _elevation(r, u):
 def spp_fixes(obs: pd.DataFrame, source, cfg, time0_s=0.0) -> pd.DataFrame:
     """The fixes (:data:`FIX_COLUMNS`, antenna position and velocity, NED 1-sigma from the
     least-squares covariance, DOPs) of every epoch of ``obs`` with at least 4 satellites."""
+    return spp_fix_chunk(obs, source, cfg, time0_s)[0]
+
+
+def spp_fix_chunk(obs: pd.DataFrame, source, cfg, time0_s=0.0, x0=None):
+    """(:func:`spp_fixes` of ``obs``, the last fix's (r, b[, isb])): each epoch's iteration starts
+    at the previous fix, ``x0`` for the first (None: the earth's centre), so a streamed run that
+    passes each chunk's last fix on to the next gets the whole run's fixes bit for bit."""
     rows = []
-    x0 = None
     for t, g in obs.groupby("t_s", sort=True):
         f = epoch_fix(source, g["sat"].tolist(), time0_s + float(t), g["pr_m"].to_numpy(float),
                       g["prr_mps"].to_numpy(float), g["cn0_dbhz"].to_numpy(float), cfg, x0)
@@ -106,4 +112,4 @@ def spp_fixes(obs: pd.DataFrame, source, cfg, time0_s=0.0) -> pd.DataFrame:
         q = np.linalg.inv(g_n.T @ g_n)
         rows.append((float(t), np.degrees(lat), np.degrees(lon), h, *v_n, *sd_r, *sd_v, len(g),
                      float(np.sqrt(np.trace(q[:3, :3]))), float(np.sqrt(q[0, 0] + q[1, 1])), f["b"], f["d"]))
-    return pd.DataFrame(rows, columns=list(FIX_COLUMNS))
+    return pd.DataFrame(rows, columns=list(FIX_COLUMNS)), x0

@@ -651,10 +651,16 @@ def tight_from_sim(sim):
     g = getattr(sim.scenario, "gnss", None)
     if getattr(sim, "gnss", None) is None or g is None or g.coupling != "tight":
         return None
+    return _tight_of(sim.gnss, sim.scenario, gnss_raw.satellite_source(g, sim.scenario.path))
+
+
+def _tight_of(obs, sc, source):
+    """The tight measurement of the observations ``obs`` of scenario ``sc`` ([gnss], the lever
+    arm of [gps]) on the error-free satellite source, its clock spec as ``.clock``."""
     from ..gnss.clock import clock_preset
 
-    tight = TightGnss(sim.gnss, gnss_raw.satellite_source(g, sim.scenario.path), g, sim.scenario.gps.lever_arm_m,
-                      g.time0_s)
+    g = sc.gnss
+    tight = TightGnss(obs, source, g, sc.gps.lever_arm_m, g.time0_s)
     tight.clock = clock_preset(g.clock)
     return tight
 
@@ -680,6 +686,62 @@ def simulate_raw(sc, truth, rng) -> dict:
     return {"gnss": obs, "gnss_clock": clock, "gps": spp_fixes(obs, src, g, g.time0_s)}
 
 
+class _StreamCarry:
+    """What a streamed run's receiver carries from chunk to chunk (:func:`flight_draws`): the
+    loose receiver's last fix (the next epoch's least-squares start, lsq_fix.spp_fix_chunk), the
+    faults' tracked-satellite test (gnss.faults.FaultWindows) and the clock jumps the tight filter
+    absorbed (one list shared by every chunk's measurement, as the whole run's one measurement)."""
+
+    def __init__(self, sc):
+        from ..gnss.faults import FaultWindows
+
+        self.x0 = None
+        faults = getattr(sc, "gnss_faults", ())
+        self.faults = FaultWindows(faults, str(sc.path or sc.name)) if faults else None
+        self.clock_jumps = []
+
+
+def flight_draws(sc, specs, n, dt, rng):
+    """The registry's ``flight_draws`` hook (the streamed simulation, :mod:`irsfusion.streamsim`):
+    with an enabled ``[gnss]``, every random number of the receiver over the flight of n
+    intervals on its fixed stream ``rng`` (simulate.STREAMS["gnss"]: gnss_raw.gnss_draws, the
+    draws of :func:`simulate_raw` in the same order, no truth needed), the error-free satellite
+    source and the chunks' carry (:class:`_StreamCarry`); None without ``[gnss]``. The draws
+    hold 5 (epochs x satellites) arrays: 46 MB for 10 h at 1 Hz of GPS, 98 MB with Galileo."""
+    g = getattr(sc, "gnss", None)
+    if g is None or not g.enabled:
+        return None
+    src = gnss_raw.satellite_source(g, sc.path)
+    return gnss_raw.gnss_draws(g, rng, n + 1, dt, src), src, _StreamCarry(sc)
+
+
+def chunk_readings(sc, specs, draws, piece, k0, k1, dt) -> dict:
+    """The registry's ``chunk_readings`` hook: the chunk (k0, k1]'s tables from its truth piece
+    (its first row sample k0, the look-ahead sample after k1) and the flight's draws, as
+    :func:`simulate_raw` makes them for the whole flight: its epochs' observations
+    (gnss_raw.observation_rows), the faults added row by row, the loose receiver's fixes
+    replacing ``gps`` (its iteration started at the previous chunk's last fix), and with tight
+    coupling ``gnss``, the tight measurement of the chunk's observations (the filter's table).
+    Equal bit for bit to the whole run's rows (tests/test_streamsim.py)."""
+    from ..gnss.lsq_fix import spp_fix_chunk
+
+    d, src, carry = draws
+    g = sc.gnss
+    a, b = np.searchsorted(d.idx, k0, side="right"), np.searchsorted(d.idx, k1, side="right")
+    obs = gnss_raw.observation_frame(gnss_raw.observation_rows(piece, g, sc.gps.lever_arm_m, d, a, b, k0))
+    if carry.faults is not None:
+        from ..gnss.faults import apply_faults
+
+        obs = apply_faults(obs, carry.faults.faults, carry.faults.name, check=False)
+        carry.faults.add(obs, float(piece.t[k1 - k0]), final=b == len(d.idx))
+    fixes, carry.x0 = spp_fix_chunk(obs, src, g, g.time0_s, carry.x0)
+    tight = None
+    if g.coupling == "tight":
+        tight = _tight_of(obs, sc, src)
+        tight.clock_jumps = carry.clock_jumps
+    return {"gps": fixes, "gnss": tight}
+
+
 def _for_chunk(setup, t, tight):
     return tight.for_chunk(setup, t)
 
@@ -695,7 +757,8 @@ def _declaration():
     # source, catalogue and clock spec); the loose fixes ("gps") are replaced while it is applied
     return Sensor("gnss", "table", _for_chunk, lambda cfg: True, "gnss.coupling", frames=("ned", "wander"),
                   states=tight_states, start_states=_start_states, replaces=("gps",), from_sim=tight_from_sim,
-                  innovations=one_sensor, sim_fields=simulate_raw)
+                  innovations=one_sensor, sim_fields=simulate_raw, stream="gnss", flight_draws=flight_draws,
+                  chunk_readings=chunk_readings)
 
 
 SENSOR = _declaration()

@@ -70,7 +70,8 @@ from ..gnss import geometry, sky
 from ..gnss.clock import clock_preset, simulate_clock
 from ..gnss.constellation import C_LIGHT, MultiSource, nominal_galileo, nominal_gps, satellite_names, with_sisre
 
-__all__ = ["GnssConfig", "OBS_COLUMNS", "simulate_gnss", "obliquity_klobuchar", "tropo_mapping", "cn0_of_elevation",
+__all__ = ["GnssConfig", "OBS_COLUMNS", "simulate_gnss", "GnssDraws", "gnss_draws", "observation_rows",
+           "observation_frame", "obliquity_klobuchar", "tropo_mapping", "cn0_of_elevation",
            "pr_sigma", "prr_sigma", "visible_count"]
 
 OBS_COLUMNS = ("t_s", "sat", "pr_m", "prr_mps", "cn0_dbhz", "el_deg", "az_deg")
@@ -294,58 +295,113 @@ def simulate_gnss(truth, cfg: GnssConfig, lever_arm_b, rng: np.random.Generator,
     per epoch, sorted by t_s then sat) of a receiver on the truth trajectory, its antenna at the
     body-frame lever arm, epochs every 1/rate_hz from t[0] + 1/rate_hz on the truth grid; and the
     true receiver clock at every epoch (``t_s``, ``clock_bias_m``, ``clock_drift_mps``), for the
-    evaluation."""
-    from ..attitude import quat_to_mat
-    from ..earth import mat_ne
+    evaluation. The two parts of :func:`gnss_draws` (every random number, no truth) and
+    :func:`observation_rows` (the readings from the truth), which a streamed run calls chunk by
+    chunk (:mod:`irsfusion.streamsim`)."""
+    d = gnss_draws(cfg, rng, len(truth.t), truth.dt, constellation, truth.t)
+    rows = observation_rows(truth, cfg, lever_arm_b, d, 0, len(d.idx), 0)
+    return observation_frame(rows), d.clock_frame()
 
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class GnssDraws:
+    """The random part of a receiver's observations over a whole flight (:func:`gnss_draws`): the
+    epochs (IMU sample ``idx``, time ``t``), the source with its drawn SISRE, the satellite
+    names, the receiver clock, the inter-system bias, and per epoch x satellite (k, m) the white
+    code and Doppler draws and the unit Gauss-Markov multipath, iono and tropo series."""
+
+    idx: np.ndarray
+    t: np.ndarray
+    src: object
+    sats: list
+    is_e: np.ndarray
+    clk_b: np.ndarray
+    clk_d: np.ndarray
+    isb: np.ndarray
+    w_code: np.ndarray
+    w_dopp: np.ndarray
+    g_mp: np.ndarray
+    g_iono: np.ndarray
+    g_tropo: np.ndarray
+
+    def clock_frame(self) -> pd.DataFrame:
+        """The true receiver clock at every epoch (t_s, clock_bias_m, clock_drift_mps; isb_m with Galileo)."""
+        clock = pd.DataFrame({"t_s": self.t, "clock_bias_m": self.clk_b, "clock_drift_mps": self.clk_d})
+        if self.is_e.any():
+            clock["isb_m"] = self.isb  # the true inter-system bias (Galileo - GPS), m
+        return clock
+
+
+def gnss_draws(cfg: GnssConfig, rng: np.random.Generator, size: int, dt: float, constellation=None,
+               t_grid=None) -> GnssDraws:
+    """Every random number of the observations of a flight of ``size`` IMU samples ``dt`` apart,
+    drawn in their fixed order on the full grid (module docstring: clock, then each system's SISRE
+    and white grids), the Gauss-Markov series filtered over the whole flight: no truth needed.
+    ``t_grid`` the truth's sample times (default ``arange(size) * dt``, the generator's grid)."""
     src0 = nominal_gps() if constellation is None else constellation
     parts = src0.sources if isinstance(src0, MultiSource) else (src0,)  # GPS first, then Galileo
-    step = max(1, int(round(1.0 / (cfg.rate_hz * truth.dt))))
-    idx = np.arange(step, len(truth.t), step)
-    t = truth.t[idx]
-    # the draws, in their fixed order on the full grid (module docstring)
+    step = max(1, int(round(1.0 / (cfg.rate_hz * dt))))
+    idx = np.arange(step, size, step)
+    t = (np.arange(size) * dt if t_grid is None else np.asarray(t_grid))[idx]
     clk_b, clk_d = simulate_clock(clock_preset(cfg.clock), t, rng)
     src, sats, w_code, w_dopp, w_mp, w_iono, w_tropo = _system_draws(parts, cfg, rng, len(idx))
-    k, m = len(idx), len(sats)
+    k = len(idx)
     # the inter-system bias of the Galileo pseudoranges (module docstring, Systems): GGTO + drift
     is_e = np.array([s[:1] == "E" for s in sats])
     isb = cfg.ggto_m + cfg.ggto_drift_mps * t
-    dt_e = step * truth.dt
+    dt_e = step * dt
     g_mp = _gauss_markov(w_mp, dt_e, cfg.multipath_tau_s) if k else w_mp
     g_iono = _gauss_markov(w_iono, dt_e, cfg.iono_tau_s) if k else w_iono
     g_tropo = _gauss_markov(w_tropo, dt_e, cfg.tropo_tau_s) if k else w_tropo
+    return GnssDraws(idx, t, src, sats, is_e, clk_b, clk_d, isb, w_code, w_dopp, g_mp, g_iono, g_tropo)
+
+
+def observation_frame(rows) -> pd.DataFrame:
+    """The observation table (:data:`OBS_COLUMNS`) of the rows of :func:`observation_rows`."""
+    return pd.DataFrame(rows, columns=list(OBS_COLUMNS))
+
+
+def observation_rows(truth, cfg: GnssConfig, lever_arm_b, d: GnssDraws, e0: int, e1: int, k0: int) -> list:
+    """The observation rows (tuples of :data:`OBS_COLUMNS`) of the epochs e0..e1-1 of the draws
+    ``d``, from the truth ``truth`` whose row 0 is IMU sample k0 (the whole flight: k0 = 0; a
+    streamed chunk: its piece, with the look-ahead sample for the antenna velocity's central
+    difference)."""
+    from ..attitude import quat_to_mat
+    from ..earth import mat_ne
+
+    idx = d.idx[e0:e1] - k0
+    if not len(idx):
+        return []
+    src, sats, is_e = d.src, d.sats, d.is_e
     r_ant, v_ant = _antenna_ecef(truth, idx, np.asarray(lever_arm_b, float))
     rows = []
-    for e in range(k):
-        tg = cfg.time0_s + t[e]
-        pos, vel, cb, cd = sky.transmit_states(src, sats, tg, r_ant[e])
-        rho, u = geometry.sagnac_range(pos, r_ant[e])
-        rr = geometry.range_rate(pos, vel, r_ant[e], v_ant[e])
-        az, el = geometry.az_el((truth.lat[idx[e]], truth.lon[idx[e]], truth.alt[idx[e]]), pos)
+    for i_loc, e in enumerate(range(e0, e1)):
+        ke = idx[i_loc]
+        tg = cfg.time0_s + d.t[e]
+        pos, vel, cb, cd = sky.transmit_states(src, sats, tg, r_ant[i_loc])
+        rho, u = geometry.sagnac_range(pos, r_ant[i_loc])
+        rr = geometry.range_rate(pos, vel, r_ant[i_loc], v_ant[i_loc])
+        az, el = geometry.az_el((truth.lat[ke], truth.lon[ke], truth.alt[ke]), pos)
         cn0 = cn0_of_elevation(cfg, el)
         sc = _cn0_scale(cfg, cn0)
         # the satellite clock enters as -c dt_s (the interface's clk_bias_s is what a receiver adds
         # to a pseudorange, gnss.ephemeris): with the simulated source's SISRE as dt_s, a receiver
         # that knew it would recover rho + b exactly; the filter's error-free source sees -SISRE
-        pr = (rho + clk_b[e] - C_LIGHT * cb + cfg.iono_zenith_sigma_m * obliquity_klobuchar(el) * g_iono[e] +
-              cfg.tropo_zenith_sigma_m * tropo_mapping(el) * g_tropo[e] + _multipath_sigma(cfg, el) * g_mp[e] +
-              cfg.code_sigma_m * sc * w_code[e])
-        prr = rr + clk_d[e] - C_LIGHT * cd + cfg.doppler_sigma_mps * sc * w_dopp[e]
+        pr = (rho + d.clk_b[e] - C_LIGHT * cb + cfg.iono_zenith_sigma_m * obliquity_klobuchar(el) * d.g_iono[e] +
+              cfg.tropo_zenith_sigma_m * tropo_mapping(el) * d.g_tropo[e] + _multipath_sigma(cfg, el) * d.g_mp[e] +
+              cfg.code_sigma_m * sc * d.w_code[e])
+        prr = rr + d.clk_d[e] - C_LIGHT * cd + cfg.doppler_sigma_mps * sc * d.w_dopp[e]
         if is_e.any():
-            pr, prr = pr + np.where(is_e, isb[e], 0.0), prr + np.where(is_e, cfg.ggto_drift_mps, 0.0)
+            pr, prr = pr + np.where(is_e, d.isb[e], 0.0), prr + np.where(is_e, cfg.ggto_drift_mps, 0.0)
         el_b = None
         if cfg.body_mask_deg is not None:  # the line of sight in body axes: elevation above the x-y plane
-            un = geometry.line_of_sight(pos, r_ant[e]) @ mat_ne(truth.lat[idx[e]], truth.lon[idx[e]]).T
-            ub = un @ np.asarray(quat_to_mat(tuple(truth.quat_nb[idx[e]])), float)  # (C_b^n)^T u^n, row form
+            un = geometry.line_of_sight(pos, r_ant[i_loc]) @ mat_ne(truth.lat[ke], truth.lon[ke]).T
+            ub = un @ np.asarray(quat_to_mat(tuple(truth.quat_nb[ke])), float)  # (C_b^n)^T u^n, row form
             el_b = np.degrees(np.arcsin(np.clip(-ub[:, 2], -1.0, 1.0)))
-        vis = _visible(cfg, t[e], np.degrees(az), np.degrees(el), el_b)
+        vis = _visible(cfg, d.t[e], np.degrees(az), np.degrees(el), el_b)
         for i in np.flatnonzero(vis):
-            rows.append((t[e], sats[i], pr[i], prr[i], cn0[i], math.degrees(el[i]), math.degrees(az[i])))
-    df = pd.DataFrame(rows, columns=list(OBS_COLUMNS))
-    clock = pd.DataFrame({"t_s": t, "clock_bias_m": clk_b, "clock_drift_mps": clk_d})
-    if is_e.any():
-        clock["isb_m"] = isb  # the true inter-system bias (Galileo - GPS), m
-    return df, clock
+            rows.append((d.t[e], sats[i], pr[i], prr[i], cn0[i], math.degrees(el[i]), math.degrees(az[i])))
+    return rows
 
 
 def _system_draws(parts, cfg, rng, k):
