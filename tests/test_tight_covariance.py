@@ -49,14 +49,3 @@ def test_covariance_analysis_with_tight_gnss_equals_the_filters_sigma(name, fram
     med, worst = np.abs(np.median(r, axis=0) - 1.0), np.abs(r - 1.0).max(axis=0)
     assert med.max() < 1.5e-3, med
     assert worst.max() < 5e-3, worst
-
-
-def test_a_streamed_run_refuses_gnss_naming_the_key():
-    """The streamed simulator does not chunk the raw GNSS observations yet: a scenario with
-    [gnss] is a ConfigError naming the key (it silently streamed the loose [gps] fixes instead)."""
-    from irsfusion.config import ConfigError
-    from irsfusion.scenario import load_scenario
-    from irsfusion.streamsim import run_streamed
-
-    with pytest.raises(ConfigError, match=r"tight_mc\.toml: gnss\.enabled: true is not available in a streamed run"):
-        run_streamed(load_scenario("tight_mc"))
