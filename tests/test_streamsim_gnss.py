@@ -88,30 +88,35 @@ def test_streamed_tight_gnss_equals_compare(case):
         assert lay.CLK is None and (a.sensor == "gps_pos").sum() > 100
 
 
-def test_chunked_observations_and_fixes_equal_the_whole_simulation():
-    """The observation rows and the loose fixes of every chunk, concatenated, are the whole
-    simulation's tables bit for bit (sat_ramp: the G10 ramp added row by row), for chunks with
-    no epoch, one epoch and many; the receiver's stream is drawn in simulate's order."""
+@pytest.mark.parametrize("coupling", ["tight", "loose"])
+def test_chunked_observations_and_fixes_equal_the_whole_simulation(coupling):
+    """The observation rows (tight coupling: the chunks' measurements) and the loose fixes (loose
+    coupling) of every chunk, concatenated, are the whole simulation's tables bit for bit
+    (sat_ramp: the G10 ramp added row by row), for chunks with no epoch, one epoch and many."""
     from irsfusion.measurements import gnss_tight
     from irsfusion.simulate import rng_streams, simulate
 
     sc = load_scenario("sat_ramp")
+    sc = dataclasses.replace(sc, gnss=dataclasses.replace(sc.gnss, coupling=coupling))
     sim = simulate(sc, seed=11)
     specs = Specs.from_scenario(sc)
     n = len(sim.truth.t) - 1
     for chunk in (37, 50, 2000):  # 0.74 s (some chunks without an epoch), 1 s, 40 s at 50 Hz
         draws = gnss_tight.flight_draws(sc, specs, n, sc.dt, rng_streams(11)["gnss"])
-        tights, fixes = [], []
+        outs = []
         for k0, piece in trajectory.generate_chunks(sc.initial, sc.segments, sc.dt, chunk, extra=1):
-            out = gnss_tight.chunk_readings(sc, specs, draws, piece, k0, min(k0 + chunk, n), sc.dt)
-            tights.append(out["gnss"])
-            fixes.append(out["gps"])
+            outs.append(gnss_tight.chunk_readings(sc, specs, draws, piece, k0, min(k0 + chunk, n), sc.dt))
+        if coupling == "loose":
+            assert all(o["gnss"] is None for o in outs)
+            f = pd.concat([o["gps"] for o in outs if len(o["gps"])], ignore_index=True)
+            assert len(f) > 200 and np.array_equal(f.to_numpy(float), sim.gps.to_numpy(float)), chunk
+            continue
+        tights = [o["gnss"] for o in outs]
+        assert all(o["gps"] is None for o in outs)  # replaced by the tight measurement: not made
         assert any(len(x.t) == 0 for x in tights) == (chunk < 50)
         for col, attr in (("t_s", "t"), ("pr_m", "pr"), ("prr_mps", "prr"), ("cn0_dbhz", "cn0")):
             assert np.array_equal(np.concatenate([getattr(x, attr) for x in tights]), sim.gnss[col].to_numpy(float))
         assert np.concatenate([x.sat for x in tights]).tolist() == sim.gnss.sat.astype(str).tolist()
-        f = pd.concat([x for x in fixes if len(x)], ignore_index=True)
-        assert np.array_equal(f.to_numpy(float), sim.gps.to_numpy(float)), chunk
 
 
 def test_a_streamed_run_refuses_integrity_naming_the_key():

@@ -5,9 +5,11 @@ is 7.2 million samples, about 0.9 GB of truth alone).
 Each chunk of ``chunk_s`` seconds is simulated (:func:`irsfusion.trajectory.generate_chunks`,
 the IMU errors by :class:`irsfusion.sensors.imustream.ImuStream`, every simulated sensor of the
 registry, :mod:`irsfusion.measurements.registry`, its errors drawn for the whole flight at the
-start -- they need no truth, a few MB -- and applied to the chunk's epochs: GPS and baro by
-their ``flight_draws`` / ``chunk_readings`` on their legacy streams, the others by their
-``draw`` / ``readings``),
+start -- they need no truth, a few MB -- and applied to the chunk's epochs: GPS, baro and tight
+GNSS by their ``flight_draws`` / ``chunk_readings`` on their fixed streams of simulate.STREAMS, the
+others by their ``draw`` / ``readings``; tight GNSS's raw observations from the chunk's truth
+piece, its faults row by row, the loose receiver's least-squares start and the clock jumps
+carried, and its filter table the chunk's measurement, :mod:`irsfusion.measurements.gnss_tight`),
 then mechanized free (:func:`irsfusion.strapdown.run_free_chunk`) and filtered
 (:func:`irsfusion.navigator.run_aided_chunk`), both carrying their state across chunks. Only the
 rows of the decimated output grid (:func:`irsfusion.pipeline.output_rows`), the innovations and
@@ -21,6 +23,11 @@ wander-azimuth filter and free-inertial integration carried across chunks as the
 kept rows converted to NED by :func:`irsfusion.navframe.to_ned`, the errors formed in ECEF as
 compare's, :func:`irsfusion.evaluation.errors_vs_truth_ecef`), segment scenarios (not
 great-circle routes: the truth is generated in chunks by the segment generator), no smoother.
+Tight GNSS with its own states (clock, range biases, ISB, RBE, multipath: the registry's blocks,
+carried in the filter state like the navigation states) equals the whole run bit for bit too
+(tests/test_streamsim_gnss.py); the sensors' own states start from their first readings, taken
+from a later chunk when the first holds none (:func:`_start_tables`). The integrity monitor
+(``[integrity]``) is refused: its bank reruns whole-flight filters.
 """
 
 from __future__ import annotations

@@ -719,9 +719,9 @@ def chunk_readings(sc, specs, draws, piece, k0, k1, dt) -> dict:
     """The registry's ``chunk_readings`` hook: the chunk (k0, k1]'s tables from its truth piece
     (its first row sample k0, the look-ahead sample after k1) and the flight's draws, as
     :func:`simulate_raw` makes them for the whole flight: its epochs' observations
-    (gnss_raw.observation_rows), the faults added row by row, the loose receiver's fixes
-    replacing ``gps`` (its iteration started at the previous chunk's last fix), and with tight
-    coupling ``gnss``, the tight measurement of the chunk's observations (the filter's table).
+    (gnss_raw.observation_rows), the faults added row by row, and with tight coupling ``gnss``,
+    the tight measurement of the chunk's observations (the filter's table); with loose coupling
+    the receiver's fixes replacing ``gps`` (its iteration started at the previous chunk's last fix).
     Equal bit for bit to the whole run's rows (tests/test_streamsim.py)."""
     from ..gnss.lsq_fix import spp_fix_chunk
 
@@ -734,12 +734,14 @@ def chunk_readings(sc, specs, draws, piece, k0, k1, dt) -> dict:
 
         obs = apply_faults(obs, carry.faults.faults, carry.faults.name, check=False)
         carry.faults.add(obs, float(piece.t[k1 - k0]), final=b == len(d.idx))
-    fixes, carry.x0 = spp_fix_chunk(obs, src, g, g.time0_s, carry.x0)
-    tight = None
-    if g.coupling == "tight":
-        tight = _tight_of(obs, sc, src)
-        tight.clock_jumps = carry.clock_jumps
-    return {"gps": fixes, "gnss": tight}
+    if g.coupling != "tight":
+        fixes, carry.x0 = spp_fix_chunk(obs, src, g, g.time0_s, carry.x0)
+        return {"gps": fixes, "gnss": None}
+    tight = _tight_of(obs, sc, src)
+    tight.clock_jumps = carry.clock_jumps
+    # tight coupling: the loose fixes are replaced in the filter (Sensor.replaces), so they are not
+    # made (half of the readings' time: the outputs of a streamed run have no gps.csv)
+    return {"gps": None, "gnss": tight}
 
 
 def _for_chunk(setup, t, tight):

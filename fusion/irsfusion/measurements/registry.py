@@ -73,6 +73,9 @@ they declare, and who reads it:
     flight_draws,      the streamed simulator: the flight's draws at the start, each chunk's
     chunk_readings     readings from its truth piece (:func:`compiled_draws`,
                        :mod:`irsfusion.streamsim`), equal bit for bit to the whole simulation
+                       (tight GNSS declares them too, on its stream ``gnss``: its
+                       ``chunk_readings`` returns a dict of tables, ``gps`` and ``gnss``, as
+                       its ``sim_fields`` does for the whole flight)
     frame              its output table of a simulation (gps.csv, baro.csv: :func:`compiled_frames`)
     covariance         its models of the covariance analysis (:mod:`irsfusion.covariance`)
     load               its CSV log reader ``load(path, check_units)`` (run files: ``[logs] gps`` / ``baro``)
@@ -130,7 +133,7 @@ class Sensor:
     stream: str = ""  # its legacy random stream, a name of simulate.STREAMS ("" : rng_for(name))
     simulate: Callable | None = None  # whole flight: (sc, specs, truth, rng) -> DataFrame or None
     flight_draws: Callable | None = None  # streamed: (sc, specs, n, dt, rng) -> draws or None (no truth needed)
-    chunk_readings: Callable | None = None  # streamed: (sc, specs, draws, piece, k0, k1, dt) -> the chunk's table
+    chunk_readings: Callable | None = None  # streamed: (sc, specs, draws, piece, k0, k1, dt) -> table or {name: table}
     frame: Callable | None = None  # its output table from a simulation: (sim) -> DataFrame or None
     covariance: Callable | None = None  # covariance analysis: (sc, cfg, setup, truth, spec, rows_of) -> its models
 

@@ -55,7 +55,10 @@ Randomness: the receiver's own stream (``simulate.STREAMS["gnss"]``), drawn in a
 the full grid of epochs x constellation satellites (clock, SISRE, code, Doppler, multipath,
 iono, tropo), so a mask or a loss never changes the other observations' errors. With Galileo its
 draws (SISRE, then the five white grids) follow all of GPS's on the same stream, so adding
-Galileo does not change a GPS observation's errors.
+Galileo does not change a GPS observation's errors. The draws need no truth
+(:func:`gnss_draws`, the Gauss-Markov series filtered over the whole flight) and the readings are
+made epoch by epoch from the truth (:func:`observation_rows`), so a streamed run draws once and
+makes each chunk's observations from its truth piece, equal to the whole run's bit for bit.
 """
 
 from __future__ import annotations
