@@ -29,8 +29,9 @@ from irsfusion.scenario import load_scenario  # noqa: E402
 COSTLIEST_FIRST = (
     "test_tuning.py", "test_summaries.py", "test_examples.py", "test_fault_matrix.py", "test_report.py",
     "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
-    "test_fault_tolerance.py", "test_every_sensor.py", "test_campaign.py", "test_fault_matrix_inputs.py",
-    "test_cli.py", "test_report_speed.py", "test_jitcache.py", "test_gnss_isb.py", "test_zupt_sway.py",
+    "test_fault_tolerance.py", "test_streamsim_gnss.py", "test_every_sensor.py", "test_campaign.py",
+    "test_fault_matrix_inputs.py", "test_cli.py", "test_report_speed.py", "test_jitcache.py", "test_gnss_isb.py",
+    "test_zupt_sway.py",
 )
 
 

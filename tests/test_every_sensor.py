@@ -18,7 +18,7 @@ import pytest
 
 from irsfusion.config import load_toml
 from irsfusion.covariance import NAV_COMPONENTS, covariance_analysis
-from irsfusion.pipeline import output_rows, run_compare
+from irsfusion.pipeline import run_compare
 from irsfusion.resources import bundled_file
 from irsfusion.scenario import scenario_from_mapping
 
@@ -97,18 +97,12 @@ def test_covariance_analysis_in_the_wander_frame_equals_the_filters_sigma(names)
 
 
 def test_streamed_simulation_with_every_sensor_equals_the_whole():
+    from _stream_equal import assert_streamed_equals_whole
     from irsfusion.streamsim import run_streamed
 
     sc = car_with(*SENSORS)
     res = run_compare(sc, seed=3)
     s = run_streamed(sc, seed=3, chunk_s=47.0, decimate_s=0.5)
-    r = s.rows
-    assert np.array_equal(r, output_rows(len(res.sim.truth.t), sc.dt, 0.5)) and s.chunks > 5
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert a.equals(b)
+    assert s.chunks > 5
+    a = assert_streamed_equals_whole(s, res)
     assert set(a.sensor) >= {"gps_pos", "gps_vel", "baro", "zupt", "nhc", "odo", "mag"}

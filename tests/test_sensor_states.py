@@ -107,22 +107,16 @@ def test_a_streamed_run_with_a_state_owning_sensor_equals_the_whole(monkeypatch)
     """streamsim composes the registry sensors' states at its first chunk as aided_from_sim does:
     the streamed toy run equals the whole one bit for bit (solution, sigmas, estimates with the
     bias state, innovations)."""
-    from irsfusion.pipeline import output_rows, run_compare
+    from _stream_equal import assert_streamed_equals_whole
+    from irsfusion.pipeline import run_compare
     from irsfusion.streamsim import run_streamed
 
     sc = _toy_scenario(monkeypatch)
     res = run_compare(sc)
     s = run_streamed(sc, chunk_s=47.0, decimate_s=0.5)
-    r = s.rows
-    assert np.array_equal(r, output_rows(len(res.sim.truth.t), sc.dt, 0.5)) and s.chunks > 5
-    assert s.setup.layout.names()[-1] == "ALTB"
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert a.equals(b) and (a.sensor == "altb").sum() > 1000
+    assert s.chunks > 5 and s.setup.layout.names()[-1] == "ALTB"
+    a = assert_streamed_equals_whole(s, res)
+    assert (a.sensor == "altb").sum() > 1000
 
 
 def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatch):

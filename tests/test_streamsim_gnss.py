@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from _stream_equal import assert_streamed_equals_whole
 from irsfusion import pipeline, trajectory
 from irsfusion.config import ConfigError
 from irsfusion.scenario import load_scenario
@@ -61,20 +62,10 @@ def test_streamed_tight_gnss_equals_compare(case):
     sc = make()
     res = pipeline.run_compare(sc, seed=5)
     s = run_streamed(sc, seed=5, chunk_s=chunk_s, decimate_s=0.5)
-    r = s.rows
     assert s.chunks == int(np.ceil(sc.duration_s / chunk_s - 1e-9))
-    assert np.array_equal(s.truth, res.sim.truth.nav_state(r))
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
+    a = assert_streamed_equals_whole(s, res)
     lay = s.setup.layout
     assert [b.name for b in lay.blocks] == [b.name for b in res.aided.setup.layout.blocks]
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert len(a) == len(b) > 0 and a.equals(b)
-    h = res.aided.health
-    assert np.array_equal(s.nees, h[["nees", "nees_pos", "nees_vel", "nees_att"]].to_numpy())
     sa, ca = s.summary["aided"], res.summary["aided"]
     for k in ("gps_accepted", "gps_rejected", "gnss_accepted", "gnss_rejected", "nis_gnss_mean"):
         assert sa.get(k) == ca.get(k), k
