@@ -137,7 +137,7 @@ def test_single_epoch_outlier_is_rejected(short):
     assert b.summary["gps_rejected"] == a.summary["gps_rejected"] + 1
     # the rejected fix (discarded whole, velocity too) has no influence: the solution equals,
     # to < 0.1 m, the one from the same data without that fix
-    c_sim = dataclasses.replace(base, gps=base.gps[np.abs(base.gps.t_s - 200.0) > 1e-6])
+    c_sim = base.replace(gps=base.gps[np.abs(base.gps.t_s - 200.0) > 1e-6])
     c = aided_from_sim(c_sim, sc.filter)
     dn, de, dd = earth.local_ned_offset(c.nav[:, 0], c.nav[:, 1], c.nav[:, 2], b.nav[:, 0], b.nav[:, 1], b.nav[:, 2])
     assert np.sqrt(dn**2 + de**2 + dd**2).max() < 0.1

@@ -166,7 +166,7 @@ def test_tight_gnss_is_the_registrys_gnss_sensor_and_replaces_the_fixes():
 
     s = registry.sensor("gnss")
     assert s is gnss_tight.SENSOR and s.kind == "table" and s.replaces == ("gps",)
-    assert set(s.frames) == {"ned", "wander"} and s.states is not None and s.sim_fields is not None
+    assert set(s.frames) == {"ned", "wander"} and s.states is not None and s.simulate is not None
     assert "gnss" not in registry.log_sensors()  # its table is the measurement, not a log
     fixes = pd.DataFrame({"t_s": [1.0]})
     setup = types.SimpleNamespace(cfg=None)

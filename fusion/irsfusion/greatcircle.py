@@ -370,47 +370,6 @@ class NavConfig:
         nav_frame(self.frame)
 
 
-@dataclasses.dataclass(frozen=True)
-class RouteScenario:
-    """A great-circle scenario: the NED scenario format with [route] in place of [initial],
-    RouteSegment keys in [[segment]] and a [nav] table (README "Great-circle scenarios")."""
-
-    name: str
-    description: str
-    seed: int
-    nav: NavConfig
-    start: RouteStart
-    segments: tuple[RouteSegment, ...]
-    imu: object  # scenario.ImuConfig
-    gps: object  # scenario.GpsConfig
-    baro: object  # scenario.BaroConfig
-    filter: object  # scenario.FilterConfig
-
-    def __repr__(self) -> str:  # one line (config.scenario_repr)
-        from .config import scenario_repr
-
-        return scenario_repr(self)
-    path: object = None
-    gnss: object = None  # [gnss]: raw GNSS observations and the coupling (sensors.gnss_raw.GnssConfig; None: none)
-    # [<name>] sections of the sensor registry's simulated sensors ([odometer], [mag], ...:
-    # measurements.registry.split_scenario), as Scenario.sensors
-    sensors: tuple = ()
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.imu.rate_hz
-
-    @property
-    def duration_s(self) -> float:
-        return sum(s.duration_s for s in self.segments)
-
-    def replace(self, **kw) -> "RouteScenario":
-        return dataclasses.replace(self, **kw)
-
-
-_ROUTE_TOP_KEYS = {"name", "description", "seed", "nav", "route", "imu", "gps", "baro", "filter", "segment", "gnss"}
-
-
-def generate_scenario(sc: RouteScenario) -> PolarTruth:
-    """Truth and ideal increments of a route scenario at its IMU rate."""
+def generate_scenario(sc) -> PolarTruth:
+    """Truth and ideal increments of a route scenario (scenario.RouteScenario) at its IMU rate."""
     return generate(sc.start, sc.segments, sc.dt)

@@ -145,8 +145,7 @@ class Campaign:
 
 
 def _as_scenario(scenario):
-    from .greatcircle import RouteScenario
-    from .scenario import Scenario, load_scenario
+    from .scenario import RouteScenario, Scenario, load_scenario
 
     return scenario if isinstance(scenario, (Scenario, RouteScenario)) else load_scenario(scenario)
 

@@ -141,7 +141,7 @@ def route_truth_of(start, segments, dt):
 
 def scenario_truth(sc):
     """The truth trajectory of scenario ``sc`` (:func:`truth_of` or :func:`route_truth_of`, cached)."""
-    if hasattr(sc, "start"):  # greatcircle.RouteScenario
+    if hasattr(sc, "start"):  # scenario.RouteScenario
         return route_truth_of(sc.start, sc.segments, sc.dt)
     return truth_of(sc.initial, sc.segments, sc.dt)
 

@@ -14,12 +14,15 @@ import numpy as np
 
 from .catalog import ERROR_MODEL_NAMES as ERROR_MODELS
 from .config import ConfigError, from_mapping, load_toml, resolve_named_file, where
+from .measurements.baro_sensor import BaroConfig  # noqa: F401  ([baro], the registry's section; re-exported)
+from .measurements.gps_sensor import GpsConfig  # noqa: F401  ([gps], the registry's section; re-exported)
 from .measurements.recovery import ResetConfig
+from .measurements.registry import SensorSections
 from .measurements.mounting import MountingConfig
 from .measurements.nhc import NhcConfig
 from .measurements.odometer import OdometerConfig
 from .measurements.zupt import ZuptConfig
-from .greatcircle import _ROUTE_TOP_KEYS, NavConfig, RouteScenario, RouteSegment, RouteStart, build_route
+from .greatcircle import NavConfig, RouteSegment, RouteStart, build_route
 from .sensors.vibration import VibrationConfig
 from .trajectory import InitialState, Segment
 
@@ -38,30 +41,6 @@ class ImuConfig:
         if len(self.mounting_deg) != 3 or not all(np.isfinite(x) and abs(x) <= 45.0 for x in self.mounting_deg):
             raise ValueError(f"mounting_deg must be 3 finite angles within +-45 deg (roll, pitch, yaw), "
                              f"got {list(self.mounting_deg)!r}")
-
-
-@dataclasses.dataclass(frozen=True)
-class GpsConfig:
-    spec: str = "gps_sps"
-    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # antenna in body FRD axes
-    outages: tuple[tuple[float, float], ...] = ()  # (start_s, duration_s)
-    jumps: tuple[tuple[float, float, float, float], ...] = ()  # (t_s, dN_m, dE_m, dD_m) step
-    outliers: tuple[tuple[float, float, float, float], ...] = ()  # single epoch (t_s, dN, dE, dD)
-    enabled: bool = True
-
-    def validate(self):
-        from .checks import check_lever_arm
-
-        check_lever_arm(self.lever_arm_m)
-        for i, (s, d) in enumerate(self.outages):
-            if s < 0 or d <= 0:
-                raise ValueError(f"outages[{i}]: start_s must be >= 0 and duration_s > 0, got {[s, d]}")
-
-
-@dataclasses.dataclass(frozen=True)
-class BaroConfig:
-    spec: str = "baro_adc"
-    enabled: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,21 +115,23 @@ class FilterConfig:
 
 
 @dataclasses.dataclass(frozen=True)
-class Scenario:
+class Scenario(SensorSections):
+    """A flight scenario. The registry sensors' sections ([gps], [baro], [odometer], [mag], ...)
+    are in ``sensors`` (``sc.section(name)``; ``sc.gps`` / ``sc.baro`` read-only accessors,
+    measurements.registry.SensorSections)."""
+
     name: str
     description: str
     seed: int
     initial: InitialState
     segments: tuple[Segment, ...]
     imu: ImuConfig
-    gps: GpsConfig
-    baro: BaroConfig
     filter: FilterConfig
     path: Path | None = None
     nav: NavConfig = NavConfig()  # [nav]: the mechanization frame (greatcircle.NavConfig; NED default)
     vibration: VibrationConfig = VibrationConfig()  # [vibration]: road vibration and shocks (sensors.vibration; off)
     gnss: object = None  # [gnss]: raw GNSS observations and the coupling (sensors.gnss_raw.GnssConfig; None: none)
-    # [<name>] sections of the sensor registry's simulated sensors (measurements.registry.split_scenario)
+    # [<name>] sections of the sensor registry's sensors ([gps], [baro], [mag], ...: measurements.registry.split_scenario)
     sensors: tuple = ()
     integrity: object = None  # [integrity]: the sub-filter bank monitor (gnss.ssbank.IntegrityConfig; None: none)
     gnss_faults: tuple = ()  # [[gnss_fault]]: faults injected into the raw observations (gnss.faults.GnssFault)
@@ -168,12 +149,47 @@ class Scenario:
     def duration_s(self) -> float:
         return sum(s.duration_s for s in self.segments)
 
-    def replace(self, **kw) -> "Scenario":
-        return dataclasses.replace(self, **kw)
+
+@dataclasses.dataclass(frozen=True)
+class RouteScenario(SensorSections):
+    """A great-circle scenario: the NED scenario format with [route] in place of [initial],
+    RouteSegment keys in [[segment]] (greatcircle.RouteSegment) and a [nav] table (README
+    "Great-circle scenarios"); the registry sensors' sections ([gps], [baro], [odometer], ...) in
+    ``sensors`` as in :class:`Scenario` (this class was greatcircle.RouteScenario)."""
+
+    name: str
+    description: str
+    seed: int
+    nav: NavConfig
+    start: RouteStart
+    segments: tuple[RouteSegment, ...]
+    imu: ImuConfig
+    filter: FilterConfig
+    path: object = None
+    gnss: object = None  # [gnss]: raw GNSS observations and the coupling (sensors.gnss_raw.GnssConfig; None: none)
+    # [<name>] sections of the sensor registry's sensors ([gps], [baro], [odometer], [mag], ...:
+    # measurements.registry.split_scenario), as Scenario.sensors
+    sensors: tuple = ()
+
+    def __repr__(self) -> str:  # one line (config.scenario_repr)
+        from .config import scenario_repr
+
+        return scenario_repr(self)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.imu.rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return sum(s.duration_s for s in self.segments)
 
 
-_TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "gps", "baro", "filter", "segment", "vibration",
-             "gnss", "integrity", "gnss_fault"}
+# the route format's own tables; the registry sensors' sections ([gps], [baro], ...) are split off first
+_ROUTE_TOP_KEYS = {"name", "description", "seed", "nav", "route", "imu", "filter", "segment", "gnss"}
+# the scenario's own tables; the registry sensors' sections ([gps], [baro], ...) are split off first
+_TOP_KEYS = {"name", "description", "seed", "nav", "initial", "imu", "filter", "segment", "vibration", "gnss",
+             "integrity", "gnss_fault"}
 
 
 def default_scenario_path():
@@ -202,10 +218,10 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
         raise ConfigError(f"{where(path, None)}: a scenario must be a table (dict), got {type(data).__name__}")
     from .measurements.registry import split_scenario
 
-    data, sections = split_scenario(data, path)  # the registry's sensor sections ([mag], ...)
+    data, sections = split_scenario(data, path)  # the registry's sensor sections ([gps], [baro], [mag], ...)
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
-        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {_known(_TOP_KEYS)})")
     for key in ("name", "initial", "segment"):
         if key not in data:
             raise ConfigError(f"{where(path, None, key)}: required key is missing")
@@ -224,8 +240,6 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
         raise ConfigError(f"{where(path, None, 'segment')}: expected one or more [[segment]] tables")
     segments = tuple(from_mapping(Segment, s, path, f"segment[{i}]") for i, s in enumerate(segs))
     imu = from_mapping(ImuConfig, data.get("imu", {}), path, "imu")
-    gps = from_mapping(GpsConfig, data.get("gps", {"enabled": False}), path, "gps")
-    baro = from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro")
     filt = filter_from_mapping(data.get("filter", {}), path)
     nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
     vib = from_mapping(VibrationConfig, data.get("vibration", {}), path, "vibration")
@@ -234,7 +248,7 @@ def scenario_from_mapping(data: dict, path=None) -> Scenario:
         from .sensors.gnss_raw import GnssConfig
 
         gnss = from_mapping(GnssConfig, data["gnss"], path, "gnss")
-    sc = Scenario(name, desc, seed, initial, segments, imu, gps, baro, filt, path, nav, vib, gnss, sections,
+    sc = Scenario(name, desc, seed, initial, segments, imu, filt, path, nav, vib, gnss, sections,
                   *_integrity_tables(data, path, gnss))
     total = sc.duration_s
     n = round(total * imu.rate_hz)
@@ -281,63 +295,32 @@ def _integrity_tables(data, path, gnss):
     return icfg, faults
 
 
-def _check_sensors(sc) -> None:
-    """Where the input enters: sensor rates against the IMU rate and the duration, GPS outages
-    against the flight, and the flight against the simulator's domain (domain.py, which needs the
-    baro spec for the ISA ceiling). Errors name the scenario file and the key."""
-    from .domain import check_flight
-    from .sensors.baro import load_baro_spec
-    from .sensors.gps import load_gps_spec
+def _known(tops) -> str:
+    """The known top-level keys of a scenario format: its own tables and the registry's sections."""
+    from .measurements.registry import sensors
 
+    return ", ".join(sorted(set(tops) | {n for n, s in sensors().items() if s.section is not None}))
+
+
+def _check_sensors(sc) -> None:
+    """Where the input enters: the IMU spec, the registry sensors' specs, rates and sections
+    against the IMU rate and the flight (measurements.registry.check_sections: GPS outages), and
+    the flight against the simulator's domain (domain.py, which needs the baro spec for the ISA
+    ceiling: the sensors' ``domain_key``). Errors name the scenario file and the key."""
+    from .domain import check_flight
+    from .measurements.registry import check_sections
     from .sensors.imu import load_imu_spec
 
-    path, total = sc.path, sc.duration_s
+    path = sc.path
     load_imu_spec(sc.imu.spec, path, "imu.spec")  # a bad IMU spec is reported against the scenario now
-    specs = {}
-    for key, cfg, load in (("gps", sc.gps, load_gps_spec), ("baro", sc.baro, load_baro_spec)):
-        if not cfg.enabled:
-            continue
-        spec = specs[key] = load(cfg.spec, path, f"{key}.spec")
-        if spec.rate_hz > sc.imu.rate_hz * (1 + 1e-9):
-            raise ConfigError(f"{where(path, key, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz is above the IMU rate "
-                              f"imu.rate_hz = {sc.imu.rate_hz:g} Hz (a {key} sample is taken on the IMU grid)")
-        if spec.rate_hz * total < 1.0 - 1e-9:
-            raise ConfigError(f"{where(path, key, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz gives no sample in the "
-                              f"{total:g} s flight (the first comes 1/rate_hz = {1 / spec.rate_hz:g} s after the start)")
-    if "gps" in specs:
-        rate = specs["gps"].rate_hz
-        n_epochs = int(np.floor(total * rate + 1e-9))  # epochs k / rate, k = 1..n_epochs (no array: a 1e12-s
-        for i, (start, dur) in enumerate(sc.gps.outages):  # flight is refused by the memory estimate, issue 27)
-            if start >= total:
-                raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: starts at {start:g} s, at or after the end of the "
-                                  f"{total:g} s flight")
-            if start <= 1.0 / rate and start + dur >= total:
-                raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: {start:g}..{start + dur:g} s covers the whole "
-                                  f"{total:g} s flight (no GPS fix left; set [gps] enabled = false for a free-inertial run)")
-        if not _epoch_left(n_epochs, rate, sc.gps.outages):
-            raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
+    domain = check_sections(sc)
     if isinstance(sc, RouteScenario):  # one validation path for both formats (issue 27)
         from .domain import check_route
 
-        check_route(sc.start, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+        check_route(sc.start, sc.segments, where(path, None), **domain)
     else:
-        check_flight(sc.initial, sc.segments, where(path, None), baro_spec=specs.get("baro"))
+        check_flight(sc.initial, sc.segments, where(path, None), **domain)
     check_frame_features(sc.filter, sc.nav.frame, path)
-
-
-def _epoch_left(n_epochs: int, rate: float, outages) -> bool:
-    """Whether a GPS epoch k / rate (k = 1..n_epochs) lies outside every outage window
-    start <= t < start + duration (gps.GpsEvents), found by walking the sorted windows."""
-    k = 1  # the first epoch not yet known to be inside a window
-    for start, dur in sorted(outages):
-        if k > n_epochs:
-            break
-        if k / rate < start:
-            return True
-        k = max(k, int(np.ceil((start + dur) * rate - 1e-9)))  # the first epoch at or after the window's end
-        while k / rate < start + dur:
-            k += 1
-    return k <= n_epochs
 
 
 def check_frame_features(cfg, frame: str, source) -> None:
@@ -373,10 +356,10 @@ def load_route_scenario(path) -> RouteScenario:
         path = resolve_named_file(str(path), "scenarios")
     from .measurements.registry import split_scenario
 
-    data, sections = split_scenario(load_toml(path), path)  # the registry's sensor sections ([odometer], ...)
+    data, sections = split_scenario(load_toml(path), path)  # the registry's sensor sections ([gps], [odometer], ...)
     unknown = sorted(set(data) - _ROUTE_TOP_KEYS)
     if unknown:
-        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(sorted(_ROUTE_TOP_KEYS))})")
+        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {_known(_ROUTE_TOP_KEYS)})")
     for key in ("name", "route", "segment"):
         if key not in data:
             raise ConfigError(f"{where(path, None, key)}: required key is missing")
@@ -397,8 +380,6 @@ def load_route_scenario(path) -> RouteScenario:
         from_mapping(RouteStart, data["route"], path, "route"),
         tuple(from_mapping(RouteSegment, s, path, f"segment[{i}]") for i, s in enumerate(segs)),
         from_mapping(ImuConfig, data.get("imu", {}), path, "imu"),
-        from_mapping(GpsConfig, data.get("gps", {"enabled": False}), path, "gps"),
-        from_mapping(BaroConfig, data.get("baro", {"enabled": False}), path, "baro"),
         filter_from_mapping(data.get("filter", {}), path),
         path,
         _gnss_table(data, path),

@@ -40,23 +40,41 @@ class SimData:
     truth: trajectory.Truth
     specs: Specs  # simulating and filter-belief specs, resolved once
     imu: object  # imu_mod.ImuOutput: dtheta, dv with errors and the applied error truth
-    gps: object | None  # DataFrame
-    baro: object | None  # DataFrame
     gnss: object | None = None  # DataFrame of raw observations ([gnss]; sensors.gnss_raw), None without
     gnss_clock: object | None = None  # the true receiver clock at every [gnss] epoch (t_s, clock_bias_m, clock_drift_mps)
-    sensors: dict = dataclasses.field(default_factory=dict)  # the registry's simulated tables, name -> DataFrame
+    # the registry's simulated tables, name -> DataFrame (GPS, baro, odometer, mag, ...; a sensor not
+    # simulated has none): measurements.registry.simulate_sensors
+    sensors: dict = dataclasses.field(default_factory=dict)
 
     @property
     def tables(self) -> dict:
         """The filter's mapping of sensor tables (``navigator.run_aided_chunk(tables=...)``)."""
-        return {"gps": self.gps, "baro": self.baro, **self.sensors}
+        return dict(self.sensors)
+
+    @property
+    def gps(self):
+        """The GPS fixes (DataFrame) or None: read-only, ``sensors["gps"]`` (kept for its many readers)."""
+        return self.sensors.get("gps")
+
+    @property
+    def baro(self):
+        """The baro readings (DataFrame) or None: read-only, ``sensors["baro"]``."""
+        return self.sensors.get("baro")
+
+    def replace(self, **kw) -> "SimData":
+        """The simulation with fields replaced; a registry sensor's name replaces its table
+        (``sim.replace(gps=fixes)``)."""
+        from .measurements.registry import sensors
+
+        tabs = {k: kw.pop(k) for k in list(kw) if k in sensors()}
+        if tabs:
+            kw["sensors"] = {**kw.get("sensors", self.sensors), **tabs}
+        return dataclasses.replace(self, **kw)
 
     def __repr__(self) -> str:  # one line: the arrays and tables are the content, not the name
         n = len(self.truth.t)
-        gps = "no GPS" if self.gps is None else f"{len(self.gps)} GPS fixes"
-        baro = "no baro" if self.baro is None else f"{len(self.baro)} baro samples"
         more = "".join(f", {len(v)} {k} readings" for k, v in self.sensors.items())
-        return f"SimData({self.scenario.name!r}, seed {self.seed}: {n} IMU samples, {gps}, {baro}{more})"
+        return f"SimData({self.scenario.name!r}, seed {self.seed}: {n} IMU samples{more})"
 
     @property
     def imu_spec(self):
@@ -103,11 +121,11 @@ def simulate(sc: Scenario, seed: int | None = None, imu_spec=None, truth=None, s
         pert = vibration.perturbation(vib, truth.t, np.linalg.norm(truth.vel_n, axis=1), rng["vibration"])
         truth = vibration.apply_to_truth(truth, pert)
     imu = imu_mod.corrupt_imu(truth.dtheta, truth.dv, truth.dt, specs.imu, rng["imu"])
-    from .measurements.registry import compiled_tables, simulate_fields, simulate_tables
+    from .measurements.registry import simulate_sensors
 
-    own = compiled_tables(sc, specs, truth, rng)  # GPS and baro, the registry's, on their legacy streams
-    # the registry's table-producing hooks (Sensor.sim_fields, on the fixed streams; tight GNSS: the
-    # raw observations, the true receiver clock and the loose receiver's fixes replacing gps)
-    f = {"gps": own.get("gps"), "gnss": None, "gnss_clock": None, **simulate_fields(sc, truth, rng)}
-    return SimData(sc, seed, truth, specs, imu, f["gps"], own.get("baro"), f["gnss"], f["gnss_clock"],
-                   simulate_tables(sc, truth, seed))
+    # every registry sensor, in one loop (GPS and baro on their legacy streams, tight GNSS's raw
+    # observations, clock and loose fixes on "gnss", the others on their own streams): a key naming
+    # a SimData field sets it, the others are the simulated tables by sensor name
+    out = simulate_sensors(sc, specs, truth, rng, seed)
+    own = {f.name: out.pop(f.name) for f in dataclasses.fields(SimData) if f.name in out and f.name != "sensors"}
+    return SimData(sc, seed, truth, specs, imu, sensors={k: v for k, v in out.items() if v is not None}, **own)

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from .sensors.baro import BaroSpec, load_baro_spec
-from .sensors.gps import GpsSpec, load_gps_spec
+from .sensors.baro import BaroSpec
+from .sensors.gps import GpsSpec
 from .sensors.imu import ImuSpec, load_imu_spec
 
 __all__ = ["Specs", "resolve_imu_spec", "spec_dict"]
@@ -29,7 +29,10 @@ def resolve_imu_spec(sc, override=None) -> ImuSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Specs:
-    """Simulating (truth) and filter-belief specs of a run; GPS / baro None when disabled."""
+    """Simulating (truth) and filter-belief specs of a run; GPS / baro None when disabled. The
+    fields of the registry sensors with a spec reader (``Sensor.load_spec``: ``<name>``,
+    ``filter_<name>``) are filled by :meth:`from_scenario` from the registry (a new such sensor
+    adds its two fields here)."""
 
     imu: ImuSpec
     gps: GpsSpec | None
@@ -44,15 +47,18 @@ class Specs:
         ImuSpec, or a preset name / spec file as ``--imu``). The filter believes ``imu_spec``
         etc. of ``cfg`` (default the scenario's ``[filter]``) when given, else the simulating
         spec."""
+        from .measurements.registry import sensor_specs
+
         if imu is None or isinstance(imu, str):
             imu = resolve_imu_spec(sc, imu)
-        gps = load_gps_spec(sc.gps.spec, sc.path, "gps.spec") if sc.gps.enabled else None
-        baro = load_baro_spec(sc.baro.spec, sc.path, "baro.spec") if sc.baro.enabled else None
         cfg = sc.filter if cfg is None else cfg
         f_imu = load_imu_spec(cfg.imu_spec, sc.path, "filter.imu_spec") if cfg.imu_spec else imu
-        f_gps = load_gps_spec(cfg.gps_spec, sc.path, "filter.gps_spec") if cfg.gps_spec else gps
-        f_baro = load_baro_spec(cfg.baro_spec, sc.path, "filter.baro_spec") if cfg.baro_spec else baro
-        return cls(imu, gps, baro, f_imu, f_gps, f_baro)
+        # the registry sensors with a spec reader (GPS, baro): [<name>] spec and [filter] <name>_spec,
+        # each into this class's fields <name> / filter_<name>
+        own = {}
+        for name, (spec, belief) in sensor_specs(sc, cfg).items():
+            own[name], own[f"filter_{name}"] = spec, belief
+        return cls(imu=imu, filter_imu=f_imu, **own)
 
     @classmethod
     def same(cls, imu, gps=None, baro=None) -> "Specs":

@@ -5,8 +5,9 @@ The baro is the filter's own sensor (kind ``"compiled"``): its model
 (:class:`irsfusion.measurements.baro.Baro`, z = h_ins - (h_baro - b_hat), H = [-1 at POS_D,
 -1 at BARO]) is applied inside the compiled propagation loop (``fast_path``:
 :func:`irsfusion.filtercore.propagate`, the ``BaroFixes`` buffers), which records each reading's
-verdict. Its scenario section is the scenario's own ``[baro]`` (:class:`irsfusion.scenario.BaroConfig`),
-its log ``[logs] baro`` of a run file, its table ``baro.csv`` (t_s, alt_m; the error truth
+verdict. Its scenario section ``[baro]`` is a registry section (:class:`BaroConfig`; an absent one
+is a disabled one), its spec :func:`irsfusion.sensors.baro.load_baro_spec` (``[baro] spec``,
+``[filter] baro_spec``; also the flight's ISA ceiling check, ``domain_key``), its log ``[logs] baro`` of a run file, its table ``baro.csv`` (t_s, alt_m; the error truth
 ``bias_true_m`` stays out of it). Its simulator draws from the legacy stream
 ``simulate.STREAMS["baro"]`` in the order of :func:`irsfusion.sensors.baro.simulate_baro`
 (turn-on bias, Gauss-Markov drift, white noise), so every output is unchanged by the registry.
@@ -18,6 +19,7 @@ baro bias state is made diffuse, so that the next reading sets it (ArduPilot EKF
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -25,7 +27,21 @@ import numpy as np
 from ..columns import BARO_COLUMNS
 from .registry import Sensor
 
-__all__ = ["SENSOR", "recover"]
+__all__ = ["SENSOR", "BaroConfig", "recover"]
+
+
+@dataclasses.dataclass(frozen=True)
+class BaroConfig:
+    """Scenario section ``[baro]`` (also ``irsfusion.scenario.BaroConfig``)."""
+
+    spec: str = "baro_adc"
+    enabled: bool = True
+
+
+def _load_spec(name, folder, key):
+    from ..sensors.baro import load_baro_spec
+
+    return load_baro_spec(name, folder, key)
 
 
 def for_chunk(setup, t, table):
@@ -60,13 +76,14 @@ def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks
 
 
 def simulate(sc, specs, truth, rng):
-    """The scenario's baro readings over a whole truth (:func:`irsfusion.sensors.baro.simulate_baro`
-    on the legacy stream), None without a baro spec ([baro] enabled = false)."""
+    """The registry's ``simulate`` hook: ``{"baro": the scenario's readings over a whole truth}``
+    (:func:`irsfusion.sensors.baro.simulate_baro` on the legacy stream ``rng["baro"]``), None
+    without a baro spec ([baro] enabled = false)."""
     if specs.baro is None:
-        return None
+        return {"baro": None}
     from ..sensors import baro as baro_mod
 
-    return baro_mod.simulate_baro(truth.t, truth.alt, specs.baro, rng)
+    return {"baro": baro_mod.simulate_baro(truth.t, truth.alt, specs.baro, rng["baro"])}
 
 
 def flight_draws(sc, specs, n, dt, rng):
@@ -115,6 +132,7 @@ def frame(sim):
 
 
 SENSOR = Sensor("baro", "compiled", for_chunk, lambda cfg: True, "baro.enabled", frames=("ned", "wander"),
+                section=BaroConfig, section_off=True, load_spec=_load_spec, domain_key="baro_spec",
                 columns=BARO_COLUMNS, recover=recover, fast_path="irsfusion.filtercore.propagate", stream="baro",
                 simulate=simulate, flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
                 covariance=covariance, load=load)

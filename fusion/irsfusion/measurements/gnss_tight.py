@@ -659,8 +659,8 @@ def tight_from_sim(sim):
     return tight
 
 
-def simulate_raw(sc, truth, rng) -> dict:
-    """The registry's ``sim_fields`` hook: with an enabled ``[gnss]`` the raw observations
+def simulate_raw(sc, specs, truth, rng) -> dict:
+    """The registry's ``simulate`` hook: with an enabled ``[gnss]`` the raw observations
     (:func:`irsfusion.sensors.gnss_raw.simulate_gnss` on the fixed stream ``rng["gnss"]``,
     simulate.STREAMS), the scripted faults added after the draws (``[[gnss_fault]]``,
     :mod:`irsfusion.gnss.faults`: the streams unchanged), the true receiver clock, and the loose
@@ -695,7 +695,7 @@ def _declaration():
     # source, catalogue and clock spec); the loose fixes ("gps") are replaced while it is applied
     return Sensor("gnss", "table", _for_chunk, lambda cfg: True, "gnss.coupling", frames=("ned", "wander"),
                   states=tight_states, start_states=_start_states, replaces=("gps",), from_sim=tight_from_sim,
-                  innovations=one_sensor, sim_fields=simulate_raw)
+                  innovations=one_sensor, simulate=simulate_raw)
 
 
 SENSOR = _declaration()

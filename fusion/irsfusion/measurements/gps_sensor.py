@@ -5,8 +5,9 @@ simulation, the writers and the gate-health loop ask of it.
 GPS is the filter's own sensor (kind ``"compiled"``): its models are built by the frame's
 ``gps_for_chunk`` (:mod:`irsfusion.measurements.gps`, :mod:`irsfusion.measurements.wander`) and
 its NED updates run on the compiled fast path :func:`irsfusion.measurements.gps.gps_run`
-(``fast_path``); its scenario section is the scenario's own ``[gps]``
-(:class:`irsfusion.scenario.GpsConfig`: spec, lever arm, outages, jumps, outliers), its filter
+(``fast_path``); its scenario section ``[gps]`` is a registry section (:class:`GpsConfig`: spec,
+lever arm, outages, jumps, outliers; an absent one is a disabled one), its spec
+:func:`irsfusion.sensors.gps.load_gps_spec` (``[gps] spec``, ``[filter] gps_spec``), its filter
 settings the ``gps_*`` keys of ``[filter]``, its log ``[logs] gps`` / ``gnss`` of a run file
 (:mod:`irsfusion.recorded`), its table ``gps.csv`` (t_s, lat_deg, lon_deg, alt_m, + vn/ve/vd_mps).
 Its simulator draws from the legacy stream ``simulate.STREAMS["gps"]`` in the order of
@@ -20,12 +21,73 @@ evidence, the TRIAD re-levelling: :func:`irsfusion.measurements.recovery.gps_res
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..columns import GPS_COLUMNS
 from .registry import Sensor
 
-__all__ = ["SENSOR", "recover"]
+__all__ = ["SENSOR", "GpsConfig", "recover"]
+
+
+@dataclasses.dataclass(frozen=True)
+class GpsConfig:
+    """Scenario section ``[gps]`` (also ``irsfusion.scenario.GpsConfig``)."""
+
+    spec: str = "gps_sps"
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # antenna in body FRD axes
+    outages: tuple[tuple[float, float], ...] = ()  # (start_s, duration_s)
+    jumps: tuple[tuple[float, float, float, float], ...] = ()  # (t_s, dN_m, dE_m, dD_m) step
+    outliers: tuple[tuple[float, float, float, float], ...] = ()  # single epoch (t_s, dN, dE, dD)
+    enabled: bool = True
+
+    def validate(self):
+        from ..checks import check_lever_arm
+
+        check_lever_arm(self.lever_arm_m)
+        for i, (s, d) in enumerate(self.outages):
+            if s < 0 or d <= 0:
+                raise ValueError(f"outages[{i}]: start_s must be >= 0 and duration_s > 0, got {[s, d]}")
+
+
+def check_section(sc, sec, spec, total):
+    """Load time: every outage inside the flight, not the whole flight, and a fix left
+    (ConfigError naming the file and ``gps.outages``)."""
+    from ..config import ConfigError, where
+
+    path, rate = sc.path, spec.rate_hz
+    n_epochs = int(np.floor(total * rate + 1e-9))  # epochs k / rate, k = 1..n_epochs (no array: a 1e12-s
+    for i, (start, dur) in enumerate(sec.outages):  # flight is refused by the memory estimate, issue 27)
+        if start >= total:
+            raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: starts at {start:g} s, at or after the end of the "
+                              f"{total:g} s flight")
+        if start <= 1.0 / rate and start + dur >= total:
+            raise ConfigError(f"{where(path, 'gps', 'outages')}[{i}]: {start:g}..{start + dur:g} s covers the whole "
+                              f"{total:g} s flight (no GPS fix left; set [gps] enabled = false for a free-inertial run)")
+    if not _epoch_left(n_epochs, rate, sec.outages):
+        raise ConfigError(f"{where(path, 'gps', 'outages')}: the outages remove every GPS fix of the {total:g} s flight")
+
+
+def _epoch_left(n_epochs: int, rate: float, outages) -> bool:
+    """Whether a GPS epoch k / rate (k = 1..n_epochs) lies outside every outage window
+    start <= t < start + duration (gps.GpsEvents), found by walking the sorted windows."""
+    k = 1  # the first epoch not yet known to be inside a window
+    for start, dur in sorted(outages):
+        if k > n_epochs:
+            break
+        if k / rate < start:
+            return True
+        k = max(k, int(np.ceil((start + dur) * rate - 1e-9)))  # the first epoch at or after the window's end
+        while k / rate < start + dur:
+            k += 1
+    return k <= n_epochs
+
+
+def _load_spec(name, folder, key):
+    from ..sensors.gps import load_gps_spec
+
+    return load_gps_spec(name, folder, key)
 
 
 def for_chunk(setup, t, table, lever_arm_b, use_velocity=True):
@@ -60,15 +122,17 @@ def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks
 
 
 def simulate(sc, specs, truth, rng):
-    """The scenario's GPS fixes over a whole truth (:func:`irsfusion.sensors.gps.simulate_gps`
-    on the legacy stream), None without a GPS spec ([gps] enabled = false)."""
+    """The registry's ``simulate`` hook: ``{"gps": the scenario's fixes over a whole truth}``
+    (:func:`irsfusion.sensors.gps.simulate_gps` on the legacy stream ``rng["gps"]``), None
+    without a GPS spec ([gps] enabled = false)."""
     if specs.gps is None:
-        return None
+        return {"gps": None}
     from ..sensors import gps as gps_mod
 
     events = gps_mod.GpsEvents(outages=sc.gps.outages, jumps=sc.gps.jumps, outliers=sc.gps.outliers)
-    return gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, truth.vel_n[:, 0], truth.vel_n[:, 1],
-                                truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), specs.gps, events, rng)
+    return {"gps": gps_mod.simulate_gps(truth.t, truth.lat, truth.lon, truth.alt, truth.vel_n[:, 0], truth.vel_n[:, 1],
+                                        truth.vel_n[:, 2], truth.quat_nb, np.asarray(sc.gps.lever_arm_m), specs.gps,
+                                        events, rng["gps"])}
 
 
 def flight_draws(sc, specs, n, dt, rng):
@@ -143,6 +207,7 @@ def frame(sim):
 
 
 SENSOR = Sensor("gps", "compiled", for_chunk, lambda cfg: True, "gps.enabled", frames=("ned", "wander"),
+                section=GpsConfig, section_off=True, load_spec=_load_spec, check_section=check_section,
                 columns=GPS_COLUMNS, recover=recover,
                 fast_path="irsfusion.measurements.gps.gps_run", stream="gps", simulate=simulate,
                 flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,

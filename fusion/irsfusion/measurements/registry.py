@@ -39,11 +39,17 @@ entries of a new sensor: importable without numerics); each names a module whose
                        step discretizes it exactly; ``start_states(state, setup, table, t0) ->
                        (state, setup)`` the estimate / P0 of its states at the run's start after
                        ``aided_start`` (:func:`start_states`)
-    sim_fields         a table-producing simulator on the scenario's fixed streams, for a sensor
-                       whose readings are not one table of epochs: ``sim_fields(sc, truth, rng) ->
-                       {SimData field: value}`` (rng: simulate.rng_streams; tight GNSS: ``gnss``,
-                       ``gnss_clock`` and the loose receiver's ``gps`` fixes on its stream
-                       ``gnss``): :func:`simulate_fields`
+    simulate           a whole-flight simulator on the scenario's fixed streams, for a sensor whose
+                       readings are not one table of epochs or that keeps a legacy stream:
+                       ``simulate(sc, specs, truth, rng) -> {key: value}`` (rng: the generators
+                       of simulate.rng_streams; specs: specs.Specs): a key naming a field of
+                       simulate.SimData sets that field, any other is the simulated table of the
+                       sensor of that name (``SimData.sensors``); GPS ``{"gps": fixes}`` on its
+                       stream ``gps``, baro ``{"baro": readings}`` on ``baro``, tight GNSS
+                       ``gnss``, ``gnss_clock`` and the loose receiver's ``gps`` fixes on its
+                       stream ``gnss`` (later sensors' keys win: tight GNSS's fixes replace the
+                       GPS ones): :func:`simulate_sensors`, the one registry loop of
+                       :func:`irsfusion.simulate.simulate`
     replaces           the tables its own table replaces in the filter (tight GNSS: ``gps``, the
                        loose fixes), applied in :func:`irsfusion.navigator.chunk_measurements`
     from_sim           the filter's table of a simulation (``from_sim(sim) -> table or None``) when
@@ -64,15 +70,24 @@ the filter builds their models itself (``for_chunk``, called by
 :func:`irsfusion.navigator.chunk_measurements`, not by :func:`chunk_models`) and runs them on its
 compiled paths (``fast_path``: the GPS fast path :func:`irsfusion.measurements.gps.gps_run` in
 the NED frame, the baro inside :func:`irsfusion.filtercore.propagate`; the loop asks
-:func:`fast_paths`); their sections are the scenario's own ``[gps]`` / ``[baro]``. What else
-they declare, and who reads it:
+:func:`fast_paths`); their sections ``[gps]`` / ``[baro]`` are registry sections like any other
+(``section``: ``GpsConfig``, ``BaroConfig``; ``section_off``: an absent one is read as a
+disabled one). What else they declare, and who reads it:
 
-    stream, simulate   the legacy random stream of simulate.STREAMS (``gps``, ``baro``) and the
-                       whole-flight simulator on it (:func:`compiled_tables`, called by
-                       :func:`irsfusion.simulate.simulate`): every output unchanged
-    flight_draws,      the streamed simulator: the flight's draws at the start, each chunk's
-    chunk_readings     readings from its truth piece (:func:`compiled_draws`,
-                       :mod:`irsfusion.streamsim`), equal bit for bit to the whole simulation
+    simulate           the whole-flight simulator on its legacy stream of simulate.STREAMS
+                       (``gps``, ``baro``; above): every output unchanged
+    load_spec          its spec reader ``load_spec(name_or_path, folder, key) -> spec``
+                       (``[<name>] spec``, the belief ``[filter] <name>_spec``): the scenario's
+                       load-time checks (rate against the IMU and the flight) and
+                       :meth:`irsfusion.specs.Specs.from_scenario` (:func:`sensor_specs`)
+    check_section      the load-time checks of its section against the flight
+                       ``(sc, section, spec, total_s) -> None`` raising ConfigError (GPS: the
+                       outages against the fixes)
+    domain_key         the keyword its spec is given to domain.check_flight / check_route as
+                       (baro: ``baro_spec``, the ISA ceiling)
+    stream, flight_    the streamed simulator: its legacy stream, the flight's draws at the
+    draws, chunk_      start, each chunk's readings from its truth piece (:func:`compiled_draws`,
+    readings           :mod:`irsfusion.streamsim`), equal bit for bit to the whole simulation
     frame              its output table of a simulation (gps.csv, baro.csv: :func:`compiled_frames`)
     covariance         its models of the covariance analysis (:mod:`irsfusion.covariance`)
     load               its CSV log reader ``load(path, check_units)`` (run files: ``[logs] gps`` / ``baro``)
@@ -91,7 +106,8 @@ __all__ = ["Sensor", "SensorState", "add_states", "compose_states", "start_state
            "summary_innovations", "sensors", "sensor", "chunk_models", "start_carry", "check_frame", "split_filter",
            "filter_section", "scenario_section", "split_scenario", "rng_for", "simulate_tables", "table_sensors",
            "covariance_models", "sensor_frames", "STREAM_BRANCH", "log_sensors", "fast_paths", "compiled_sensors",
-           "compiled_tables", "compiled_draws", "compiled_frames"]
+           "compiled_draws", "compiled_frames", "simulate_sensors", "SensorSections", "sensor_specs",
+           "check_sections"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +135,11 @@ class Sensor:
     recover: Callable | None = None
     states: Callable | None = None
     start_states: Callable | None = None
-    sim_fields: Callable | None = None
+    simulate: Callable | None = None  # whole flight: (sc, specs, truth, rng) -> {SimData field or table name: value}
+    section_off: bool = False  # an absent [<name>] section reads as its disabled one (section(enabled=False))
+    load_spec: Callable | None = None  # its spec reader (name_or_path, folder, key) -> spec ([<name>] spec)
+    check_section: Callable | None = None  # load time: (sc, section, spec, total_s) -> None, or ConfigError
+    domain_key: str = ""  # the keyword its spec goes to domain.check_flight / check_route as ("": none)
     replaces: tuple = ()
     from_sim: Callable | None = None
     innovations: Callable | None = None
@@ -127,8 +147,7 @@ class Sensor:
     # GPS and baro (kind "compiled"): the filter builds their models itself and runs them on a
     # compiled path (below); their simulator keeps its legacy stream of simulate.STREAMS
     fast_path: str = ""  # the compiled routine its updates run on ("" none; the loop asks: :func:`fast_paths`)
-    stream: str = ""  # its legacy random stream, a name of simulate.STREAMS ("" : rng_for(name))
-    simulate: Callable | None = None  # whole flight: (sc, specs, truth, rng) -> DataFrame or None
+    stream: str = ""  # its legacy random stream of the streamed simulator, a name of simulate.STREAMS
     flight_draws: Callable | None = None  # streamed: (sc, specs, n, dt, rng) -> draws or None (no truth needed)
     chunk_readings: Callable | None = None  # streamed: (sc, specs, draws, piece, k0, k1, dt) -> the chunk's table
     frame: Callable | None = None  # its output table from a simulation: (sim) -> DataFrame or None
@@ -407,7 +426,10 @@ def filter_section(cfg, name: str):
 
 def split_scenario(data, path=None):
     """A scenario mapping without the registry sensors' sections ``[<name>]``, and those as
-    ``Scenario.sensors`` ((name, section), ...)."""
+    ``Scenario.sensors`` ((name, section), ...) in the registry's order, each validated by
+    :func:`irsfusion.config.from_mapping` (errors name the file and ``<name>.<key>``); an absent
+    section is not stored (``SensorSections.section``: None, or the disabled one of a sensor
+    with ``section_off``: GPS, baro)."""
     from ..config import from_mapping
 
     rest, found = dict(data), []
@@ -423,6 +445,83 @@ def scenario_section(sc, name: str):
         if n == name:
             return c
     return None
+
+
+class SensorSections:
+    """The registry sections of a scenario (``sensors``: ((name, section), ...)) for the scenario
+    classes (:class:`irsfusion.scenario.Scenario`, :class:`irsfusion.scenario.RouteScenario`):
+    :meth:`section` by name, ``replace`` taking a section by its sensor's name, and the read-only
+    accessors ``gps`` / ``baro`` kept for the many callers that read ``sc.gps.lever_arm_m``."""
+
+    def section(self, name: str):
+        """``[<name>]``: the scenario's section, else (absent) the disabled one of a sensor with
+        ``section_off`` (GPS, baro: ``section(enabled=False)``), else None."""
+        sec = scenario_section(self, name)
+        if sec is None and sensor(name).section_off:
+            sec = sensor(name).section(enabled=False)
+        return sec
+
+    @property
+    def gps(self):
+        return self.section("gps")
+
+    @property
+    def baro(self):
+        return self.section("baro")
+
+    def replace(self, **kw):
+        """The scenario with fields replaced; a registry sensor's name replaces its section
+        (``sc.replace(gps=dataclasses.replace(sc.gps, outages=()))``), the sections kept in the
+        registry's order."""
+        secs = {k: kw.pop(k) for k in list(kw) if k in sensors() and sensors()[k].section is not None}
+        if secs:
+            have = dict(kw.get("sensors", self.sensors))
+            have.update(secs)
+            kw["sensors"] = tuple((n, have[n]) for n in sensors() if have.get(n) is not None)
+        return dataclasses.replace(self, **kw)
+
+
+def sensor_specs(sc, cfg=None) -> dict:
+    """name -> (simulating spec, the filter's belief) of every registry sensor with a spec reader
+    (``load_spec``: GPS, baro): ``[<name>] spec`` when its section is enabled (else None), the
+    belief ``[filter] <name>_spec`` of ``cfg`` (default the scenario's) when set, else the
+    simulating spec; errors name the file and the key."""
+    cfg = sc.filter if cfg is None else cfg
+    out = {}
+    for name, s in sensors().items():
+        if s.load_spec is None:
+            continue
+        sec = sc.section(name)
+        spec = s.load_spec(sec.spec, sc.path, f"{name}.spec") if sec is not None and sec.enabled else None
+        belief = getattr(cfg, f"{name}_spec", None)
+        out[name] = (spec, s.load_spec(belief, sc.path, f"filter.{name}_spec") if belief else spec)
+    return out
+
+
+def check_sections(sc) -> dict:
+    """The load-time checks of the registry sensors with a spec reader and an enabled section:
+    the spec read (a bad one reported against the scenario), its rate against the IMU rate and
+    the flight, and the sensor's own ``check_section``. Returns ``domain_key`` -> spec for the
+    flight's domain check (domain.check_flight / check_route: the baro's ISA ceiling)."""
+    from ..config import ConfigError, where
+
+    path, total, domain = sc.path, sc.duration_s, {}
+    for name, s in sensors().items():
+        sec = sc.section(name) if s.load_spec is not None else None
+        if sec is None or not sec.enabled:
+            continue
+        spec = s.load_spec(sec.spec, path, f"{name}.spec")
+        if spec.rate_hz > sc.imu.rate_hz * (1 + 1e-9):
+            raise ConfigError(f"{where(path, name, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz is above the IMU "
+                              f"rate imu.rate_hz = {sc.imu.rate_hz:g} Hz (a {name} sample is taken on the IMU grid)")
+        if spec.rate_hz * total < 1.0 - 1e-9:
+            raise ConfigError(f"{where(path, name, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz gives no sample in "
+                              f"the {total:g} s flight (the first comes 1/rate_hz = {1 / spec.rate_hz:g} s after the start)")
+        if s.check_section is not None:
+            s.check_section(sc, sec, spec, total)
+        if s.domain_key:
+            domain[s.domain_key] = spec
+    return domain
 
 
 # ---- simulation ------------------------------------------------------------------------------
@@ -459,13 +558,6 @@ def simulation_draws(sc, seed: int, size: int, dt: float) -> dict:
     return out
 
 
-def compiled_tables(sc, specs, truth, streams) -> dict:
-    """name -> simulated table (or None) of the sensors with a whole-flight simulator on a legacy
-    stream (GPS, baro: ``Sensor.simulate``), ``streams`` the generators of simulate.STREAMS."""
-    return {name: s.simulate(sc, specs, truth, streams[s.stream])
-            for name, s in sensors().items() if s.simulate is not None}
-
-
 def compiled_draws(sc, specs, n: int, dt: float, streams) -> dict:
     """name -> (Sensor, draws) of the legacy-stream sensors of a streamed flight of n intervals
     (``Sensor.flight_draws``: everything random, drawn once for the whole flight; None draws:
@@ -474,13 +566,21 @@ def compiled_draws(sc, specs, n: int, dt: float, streams) -> dict:
             for name, s in sensors().items() if s.flight_draws is not None}
 
 
-def simulate_fields(sc, truth, rng) -> dict:
-    """The SimData fields of the registry's table-producing simulators (``Sensor.sim_fields``), in
-    the registry's order, each on the scenario's fixed streams ``rng`` (simulate.rng_streams)."""
+def simulate_sensors(sc, specs, truth, streams, seed: int) -> dict:
+    """Every registry sensor's simulation of a whole truth, in one loop in the registry's order:
+    a sensor's ``simulate`` hook on the scenario's fixed streams ``streams``
+    (simulate.rng_streams: GPS and baro on their legacy streams, tight GNSS on ``gnss``), or its
+    ``epochs`` / ``draw`` / ``readings`` on its own stream (:func:`rng_for`) when the scenario
+    has an enabled section. Returns {key: value}: a SimData field (``gnss``, ``gnss_clock``) or
+    a sensor's table by name (None: not simulated); a later sensor's key wins."""
+    draws = simulation_draws(sc, seed, len(truth.t), float(truth.dt))
     out = {}
-    for s in sensors().values():
-        if s.sim_fields is not None:
-            out.update(s.sim_fields(sc, truth, rng))
+    for name, s in sensors().items():
+        if s.simulate is not None:
+            out.update(s.simulate(sc, specs, truth, streams))
+        elif name in draws:
+            _, sec, idx, d = draws[name]
+            out[name] = s.readings(sec, sc, truth, idx, d)
     return out
 
 
@@ -513,7 +613,9 @@ def compiled_frames(sim) -> dict:
 
 
 def sensor_frames(sim) -> dict:
-    """The output tables (``<name>.csv``) of a simulation's registry sensors, their log columns
-    only (the one writer of them: compare, simulate, the API and the log export)."""
+    """The output tables (``<name>.csv``) of a simulation's registry sensors without a ``frame``
+    of their own, their log columns only (the one writer of them: compare, simulate, the API and
+    the log export)."""
     sims = getattr(sim, "sensors", {}) or {}
-    return {name: df[list(sensor(name).columns)] if sensor(name).columns else df for name, df in sims.items()}
+    return {name: df[list(sensor(name).columns)] if sensor(name).columns else df for name, df in sims.items()
+            if df is not None and sensor(name).frame is None}  # GPS, baro: their own frame (compiled_frames)
