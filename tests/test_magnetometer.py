@@ -149,7 +149,7 @@ def test_simulated_readings_hard_soft_iron_noise_and_own_stream():
     assert abs(float(np.corrcoef(w[:-1, 0], w[1:, 0])[0, 1])) < 4.0 / math.sqrt(len(w))  # white
     again = simulate(sc)
     pd.testing.assert_frame_equal(again.sensors["mag"], tab, check_exact=True)
-    base = simulate(sc.replace(sensors=()))
+    base = simulate(sc.replace(mag=None))  # without [mag]
     assert np.array_equal(base.imu.dtheta, sim.imu.dtheta) and base.gps.equals(sim.gps) and base.baro.equals(sim.baro)
     other = simulate(sc, seed=sc.seed + 1).sensors["mag"]
     assert not np.allclose(other.mag_x_ut.to_numpy(), tab.mag_x_ut.to_numpy())

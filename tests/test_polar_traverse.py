@@ -93,7 +93,7 @@ def test_route_scenario_simulates_registry_sensors(tmp_path):
     path = tmp_path / "traverse_odo.toml"
     path.write_text(text)
     sc = load_route_scenario(path)
-    assert [n for n, _ in sc.sensors] == ["odometer"]
+    assert [n for n, _ in sc.sensors] == ["gps", "baro", "odometer"]  # the registry sections, in its order
     sim = irs.simulate_scenario(path, quiet=True)
     odo = sim.raw.sensors["odometer"]
     assert len(odo) == 12000 and odo.t_s.iloc[0] == pytest.approx(0.1)  # 10 Hz over 1200 s, from 0.1 s

@@ -83,7 +83,7 @@ def test_simulated_odometer_is_the_odometer_simulator_on_its_own_stream():
     sim = simulate(sc, truth=truth)
     ref = simulate_odometer(truth, registry.rng_for(sc.seed, "odometer"), 10.0, 0.05, 2000e-6, (-1.0, 0.0, 0.5))
     pd.testing.assert_frame_equal(sim.sensors["odometer"], ref, check_exact=True)
-    base = simulate(sc.replace(sensors=()), truth=truth)  # the other sensors' numbers do not move
+    base = simulate(sc.replace(odometer=None), truth=truth)  # without [odometer]: the other sensors' numbers do not move
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
     assert registry.sensor_frames(sim)["odometer"].columns.tolist() == ["t_s", "speed_mps"]
 

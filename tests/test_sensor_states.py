@@ -150,7 +150,7 @@ def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatc
     sd = res.sd[-1, ib]
     assert sd < 2.5 and abs(err) < 3.0 * sd, (err, sd)
     # the other sensors' numbers do not move with the toy's stream
-    base = simulate(sc.replace(sensors=()))
+    base = simulate(sc.replace(altb=None))  # without [altb]
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
 
 

@@ -471,8 +471,8 @@ class SensorSections:
 
     def replace(self, **kw):
         """The scenario with fields replaced; a registry sensor's name replaces its section
-        (``sc.replace(gps=dataclasses.replace(sc.gps, outages=()))``), the sections kept in the
-        registry's order."""
+        (``sc.replace(gps=dataclasses.replace(sc.gps, outages=()))``; None removes it), the
+        sections kept in the registry's order."""
         secs = {k: kw.pop(k) for k in list(kw) if k in sensors() and sensors()[k].section is not None}
         if secs:
             have = dict(kw.get("sensors", self.sensors))
