@@ -16,7 +16,10 @@ entries of a new sensor: importable without numerics); each names a module whose
     frames             the navigation frames it is written for (``[nav] frame``)
     config             its ``[filter.<name>]`` dataclass (a registry-way sensor's filter settings,
                        carried by ``FilterConfig.sensors``: :func:`split_filter`)
-    section            its scenario section ``[<name>]`` (simulation)
+    section            its scenario section ``[<name>]``, read by both scenario formats into
+                       ``Scenario.sensors`` (:func:`split_scenario`; ``sc.section(name)``,
+                       :class:`SensorSections`); ``section_off``: an absent one reads as its
+                       disabled one (GPS, baro)
     epochs, draw,      its simulator in three pure parts: the IMU-grid samples of its readings
     readings           ``epochs(section, size, dt) -> idx``, its random errors for all of them
                        ``draw(section, m, rng) -> array`` (first axis: the readings), and the
