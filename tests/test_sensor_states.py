@@ -144,7 +144,7 @@ def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatc
     sd = res.sd[-1, ib]
     assert sd < 2.5 and abs(err) < 3.0 * sd, (err, sd)
     # the other sensors' numbers do not move with the toy's stream
-    base = simulate(sc.replace(sensors=()))
+    base = simulate(sc.replace(altb=None))  # without [altb]
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
 
 
@@ -160,7 +160,7 @@ def test_tight_gnss_is_the_registrys_gnss_sensor_and_replaces_the_fixes():
 
     s = registry.sensor("gnss")
     assert s is gnss_tight.SENSOR and s.kind == "table" and s.replaces == ("gps",)
-    assert set(s.frames) == {"ned", "wander"} and s.states is not None and s.sim_fields is not None
+    assert set(s.frames) == {"ned", "wander"} and s.states is not None and s.simulate is not None
     assert "gnss" not in registry.log_sensors()  # its table is the measurement, not a log
     fixes = pd.DataFrame({"t_s": [1.0]})
     setup = types.SimpleNamespace(cfg=None)
