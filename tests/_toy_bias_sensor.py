@@ -1,8 +1,9 @@
 """A sensor written outside the package, for tests/test_sensor_states.py: an altimeter whose
 reading carries a slowly wandering bias, y = h + b + v, b' = w (a random walk), v white. It is
 declared here in full -- its scenario section ``[altb]``, its filter section ``[filter.altb]``,
-its simulator, its measurement model and its own state block -- and joins the registry by one
-line added to ``catalog.SENSORS`` at run time: no file of the package is edited.
+its simulator, its log reader, its measurement model and its own state block -- and joins the
+registry for a call through the public API (``irsfusion.compare(..., sensors=[SENSOR])``,
+``registry.extended([SENSOR])``): no file of the package is edited, nothing of it is patched.
 
 Its state is a generic block (:func:`irsfusion.state.aux_block`, the layout's AUX region) with
 the random-walk dynamics F = 0, qc = q (m^2/s) (Brown & Hwang 4th ed. Sec. 2.9), declared by the
@@ -19,13 +20,13 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
-from irsfusion.catalog import SensorEntry
+from irsfusion.logs.tables import load_columns
 from irsfusion.measurements.base import Measurement, epoch_rows
 from irsfusion.measurements.registry import Sensor, SensorState, filter_section
 from irsfusion.state import ALT, aux_block
 
 BIAS = aux_block("ALTB", 1)
-ENTRY = SensorEntry("altb", __name__)  # the registry line (added to catalog.SENSORS by the test)
+COLUMNS = ("t_s", "alt_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,6 +97,15 @@ def for_chunk(setup, t, table):
     return [Altb(setup, idx[later], alt[later])]
 
 
-SENSOR = Sensor("altb", "table", for_chunk, lambda cfg: filter_section(cfg, "altb").enabled, "filter.altb.enabled",
-                config=AltbFilter, section=AltbSim, epochs=epochs, draw=draw, readings=readings,
-                columns=("t_s", "alt_m"), states=states)
+def enabled(cfg):
+    return filter_section(cfg, "altb").enabled
+
+
+def load(path):
+    """Its log (a CSV file or a DataFrame in memory) with the package's table rules."""
+    return load_columns(path, COLUMNS)
+
+
+# module-level hooks, no lambda: the declaration pickles by reference (Monte Carlo workers)
+SENSOR = Sensor("altb", "table", for_chunk, enabled, "filter.altb.enabled", config=AltbFilter, section=AltbSim,
+                epochs=epochs, draw=draw, readings=readings, columns=COLUMNS, load=load, states=states)

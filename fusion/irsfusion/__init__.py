@@ -42,6 +42,9 @@ monte_carlo    a seeded Monte Carlo campaign with covariance analysis
 run_logs       recorded logs (files or pandas DataFrames) through alignment, free and aided
 report_pdf     the PDF report of an output directory or of a result
 AidedFilter    the aided filter stepped by the caller (propagate, update_gps, update_baro)
+Sensor, SensorState  a whole sensor declared in your own script (sections, simulator, table,
+               measurement model, own states), passed as ``sensors=[...]`` (docs/extending.md)
+extended_sensors  the sensor registry with your declarations, for a ``with`` block
 plot_error     errors against truth with the filter's 3-sigma band (matplotlib)
 plot_nees      NEES at the GPS epochs with its chi-square band (matplotlib)
 tune           the IMU and GPS noise identified from a recorded log (tuned spec files)
@@ -61,15 +64,19 @@ from .api import (Result, aided, compare, free_inertial, load_scenario, monte_ca
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
            "run_logs", "simulate_scenario", "tune", "AidedFilter", "plot_error", "plot_nees", "UserMeasurement",
-           "NavView", "__version__"]
+           "NavView", "Sensor", "SensorState", "extended_sensors", "__version__"]
 
 _LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots",
-         "UserMeasurement": "measurements.user", "NavView": "measurements.user"}
+         "UserMeasurement": "measurements.user", "NavView": "measurements.user", "Sensor": "measurements.registry",
+         "SensorState": "measurements.registry", "extended_sensors": "measurements.registry"}
+
+
+_RENAMED = {"extended_sensors": "extended"}
 
 
 def __getattr__(name):  # the names whose modules import numpy / matplotlib: loaded on first use
     if name in _LAZY:
         import importlib
 
-        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), _RENAMED.get(name, name))
     raise AttributeError(f"module 'irsfusion' has no attribute {name!r}")

@@ -104,16 +104,31 @@ def _frame_arg(value):
 
 
 def _api(func):
-    """A public function of the API: one BLAS thread inside the call (blasthreads.limited)."""
+    """A public function of the API: one BLAS thread inside the call (blasthreads.limited); a
+    function with the keyword ``sensors`` runs inside the sensor registry extended by the user's
+    declarations it is given (:func:`irsfusion.measurements.registry.extended`: for this call
+    only, loading the scenario included)."""
+    import inspect
+
+    scoped = "sensors" in inspect.signature(func).parameters
 
     @functools.wraps(func)
     def call(*args, **kw):
         from .blasthreads import limited
 
-        with limited():
+        with limited(), _sensors_scope(kw.get("sensors") if scoped else None):
             return func(*args, **kw)
 
     return call
+
+
+def _sensors_scope(sensors):
+    """The registry extended by ``sensors`` (user Sensor declarations) for a call, or nothing."""
+    if sensors is None:
+        return _nothing()
+    from .measurements.registry import extended
+
+    return extended(sensors)
 
 
 # ---- progress through logging ------------------------------------------------------------------
@@ -236,12 +251,17 @@ def _scenario_inputs(sc, imu=None) -> dict:
 # ---- scenarios ---------------------------------------------------------------------------------
 
 
-def load_scenario(source=None):
+def load_scenario(source=None, *, sensors=None):
     """A validated scenario from a TOML file path, a bundled name (``"short"``; see
     :func:`presets`), a dict with the TOML file's content, or None for the bundled default
     (``algiers``). A scenario object is returned as is. Bad input raises
     :class:`irsfusion.config.ConfigError` naming the file (or ``<mapping>``) and the key; a
-    ``source`` of another type a TypeError naming it."""
+    ``source`` of another type a TypeError naming it. ``sensors``: user sensor declarations
+    (:class:`irsfusion.Sensor`) whose ``[<name>]`` / ``[filter.<name>]`` tables the scenario
+    may then hold (docs/extending.md); pass the same ``sensors`` to the run functions."""
+    if sensors is not None:
+        with _sensors_scope(sensors):
+            return load_scenario(source)
     from .scenario import Scenario, load_scenario as _load, scenario_from_mapping
 
     if isinstance(source, Scenario) or type(source).__name__ == "RouteScenario":
@@ -312,7 +332,7 @@ def _scenario_with(sc, frame=None, gps_outages=None):
 
 @_api
 def simulate_scenario(scenario=None, seed: int | None = None, imu=None, *, gps_outages=None,
-                      quiet: bool = False) -> Result:
+                      quiet: bool = False, sensors=None) -> Result:
     """Simulate truth, IMU (with errors and ideal), GPS and baro of a scenario (anything
     :func:`load_scenario` takes); ``seed`` overrides the scenario's, ``imu`` (a bundled name or
     spec file) its IMU spec, ``gps_outages`` its GPS outages (``"300:60,60@180+400"`` or
@@ -388,7 +408,7 @@ def _step(sim, output_rate_hz):
 
 @_api
 def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz: float = 10.0, *,
-                  frame: str | None = None, quiet: bool = False) -> Result:
+                  frame: str | None = None, quiet: bool = False, sensors=None) -> Result:
     """Free-inertial mechanization of a simulation (a :func:`simulate_scenario` result) or of a fresh
     simulation of a scenario, in the navigation frame ``frame`` ("ned" or "wander"; default the
     scenario's). Table ``free`` (solution and errors, rows at ``output_rate_hz``; 0: every IMU
@@ -411,7 +431,7 @@ def free_inertial(source=None, seed: int | None = None, imu=None, output_rate_hz
 @_api
 def aided(source=None, seed: int | None = None, imu=None, error_model: str | None = None,
           output_rate_hz: float = 10.0, *, frame: str | None = None, smooth: bool = False, gps_outages=None,
-          quiet: bool = False, progress=None, measurements=None) -> Result:
+          quiet: bool = False, progress=None, measurements=None, sensors=None) -> Result:
     """The GPS/baro-aided error-state filter on a simulation (or a fresh one of a scenario).
     Tables ``aided`` (solution, errors, filter 1-sigma, sensor-error estimates against their
     simulated truth), ``innovations``, ``filter_health``; with ``smooth`` also ``smoothed`` and
@@ -424,7 +444,9 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
     written in your own script (subclasses of :class:`irsfusion.UserMeasurement`, each holding
     its table on the simulation's time base), applied with the package's; their innovations
     are the ``innov_<name>_<i>`` columns and their mean NIS ``nis_<name>_mean`` of the summary
-    (:mod:`irsfusion.measurements.user`; the NED frame)."""
+    (:mod:`irsfusion.measurements.user`; the NED frame). ``sensors``: whole sensor declarations written in your own script
+    (:class:`irsfusion.Sensor`: scenario and filter sections, simulator, table columns, measurement
+    model, own state blocks) added to the sensor registry for this call only (docs/extending.md)."""
     from .measurements.user import check_measurements
     from .outputs import innovation_frame
     from .pipeline import aided_from_sim, aided_table, filter_config, nav_frame, smoothed_table
@@ -458,12 +480,13 @@ def aided(source=None, seed: int | None = None, imu=None, error_model: str | Non
 @_api
 def compare(scenario=None, seed: int | None = None, imu=None, error_model: str | None = None,
             output_rate_hz: float = 10.0, progress=None, *, frame: str | None = None, smooth: bool = False,
-            gps_outages=None, quiet: bool = False, measurements=None) -> Result:
+            gps_outages=None, quiet: bool = False, measurements=None, sensors=None) -> Result:
     """``irsfusion compare``: simulate once, run free-inertial and aided on that realization.
     Tables ``truth``, ``free``, ``aided``, ``innovations``, ``filter_health``, ``gps``,
     ``baro`` (+ ``smoothed``, ``smoothed_health`` with ``smooth``); the summary is summary.json.
     ``frame``, ``error_model``, ``gps_outages``, ``measurements`` (user measurements, their
-    tables on the scenario's time base: the truth does not depend on the seed) as :func:`aided`.
+    tables on the scenario's time base: the truth does not depend on the seed), ``sensors`` (user
+    sensor declarations, for this call only; their tables are written as ``<name>``) as :func:`aided`.
     ``progress(message)`` is called at each phase (else the ``irsfusion`` logger at INFO;
     nothing with ``quiet``)."""
     from .measurements.user import check_measurements
@@ -490,12 +513,15 @@ def compare(scenario=None, seed: int | None = None, imu=None, error_model: str |
 def monte_carlo(scenario=None, runs: int = 100, seed: int | None = None, error_model: str | None = None,
                 workers: int | None = None, decimate_s: float = 1.0, scheduler: str | None = None,
                 progress=None, *, imu=None, frame: str | None = None, smooth: bool = False,
-                quiet: bool = False) -> Result:
+                quiet: bool = False, sensors=None) -> Result:
     """``irsfusion montecarlo``: ``runs`` seeded runs (run i has seed S + i) of free-inertial
     and aided, on local processes (``workers``, default all cores) or a dask cluster
     (``scheduler`` address). Tables ``mc_epochs``, ``mc_runs``, ``mc_outages``, ``mc_nis``,
     ``covariance`` (NED frame); ``smooth`` smooths each run too. ``progress(done, total)`` is
-    called as runs finish (else the ``irsfusion`` logger at INFO; nothing with ``quiet``)."""
+    called as runs finish (else the ``irsfusion`` logger at INFO; nothing with ``quiet``).
+    ``sensors``: user sensor declarations as :func:`aided`, sent to the worker processes with
+    each task (by pickle: their hooks must be module-level functions of an importable module or
+    of the ``__main__`` script; a lambda is refused with a ConfigError naming the sensor)."""
     from .montecarlo import campaign_summary, campaign_tables, run_campaign
     from .pipeline import filter_config, refuse_ned_route
 
@@ -609,7 +635,8 @@ def _runfile_of(runfile, given: dict, imu_spec, gps_spec, baro_spec):
 @_api
 def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_model: str | None = None,
              gps_outages=None, output_rate_hz: float = 10.0, aided: bool = True, chunk_rows: int | None = None,
-             progress=None, *, smooth: bool = False, quiet: bool = False, measurements=None, **named) -> Result:
+             progress=None, *, smooth: bool = False, quiet: bool = False, measurements=None, sensors=None,
+             **named) -> Result:
     """``irsfusion run``: recorded logs through alignment, free-inertial and aided.
 
     ``runfile`` is a run file (TOML path; ``irsfusion examples DIR`` writes one), a dict with
@@ -635,7 +662,9 @@ def run_logs(runfile=None, imu=None, gps=None, baro=None, truth=None, error_mode
     ``measurements``: user measurements (:class:`irsfusion.UserMeasurement` subclasses, their
     tables on the logs' time base) applied by the aided filter, as in :func:`aided`. Keywords
     ``imu_spec``, ``gps_spec``, ``baro_spec``, and the logs of the sensor registry's sensors by
-    name (``mag=...``: a file path or a DataFrame, as ``imu``; :mod:`irsfusion.measurements.registry`)."""
+    name (``mag=...``: a file path or a DataFrame, as ``imu``; :mod:`irsfusion.measurements.registry`).
+    ``sensors``: user sensor declarations as :func:`aided`; their logs by name too (``altb=df``,
+    read by the declaration's ``load``; the run file's ``[filter.<name>]`` switches them on)."""
     import tempfile
 
     from .measurements.user import check_measurements

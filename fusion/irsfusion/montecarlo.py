@@ -75,6 +75,7 @@ Files (:func:`write_campaign`): ``mc_epochs.csv``, ``mc_runs.csv``, ``mc_outages
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import time
@@ -286,11 +287,50 @@ def retain_heap() -> bool:
     return bool(mallopt(m_mmap_threshold, 1 << 30)) and bool(mallopt(m_trim_threshold, (1 << 31) - 1))
 
 
+def scoped_task(declarations, func, *args, **kw):
+    """``func(*args, **kw)`` inside the sensor registry extended by the user's ``declarations``
+    (:func:`irsfusion.measurements.registry.extended`): a worker process has no ``with`` block of
+    its caller, so the declarations travel with each task."""
+    from .measurements.registry import extended
+
+    with extended(declarations):
+        return func(*args, **kw)
+
+
+def _tasks():
+    """(run, covariance) task functions for the workers: with the caller's user sensors
+    (registry.extension) wrapped by :func:`scoped_task`; the package's own as before without."""
+    from .measurements.registry import extension
+
+    ext = extension()
+    if not ext:
+        return run_task, covariance_analysis
+    _check_picklable(ext)
+    return (functools.partial(scoped_task, ext, run_task), functools.partial(scoped_task, ext, covariance_analysis))
+
+
+def _check_picklable(ext) -> None:
+    """Each user declaration pickles (its hooks module-level functions of an importable module),
+    else a ConfigError naming the sensor: a worker process imports them by name."""
+    import pickle
+
+    from .config import ConfigError
+
+    for s in ext:
+        try:
+            pickle.dumps(s)
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise ConfigError(f"sensor {s.name!r}: its declaration cannot be sent to Monte Carlo worker processes "
+                              f"({exc}); declare its hooks as module-level functions (no lambda or closure) in a "
+                              "module the workers can import (or the __main__ script)") from None
+
+
 def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth=False):
     from concurrent.futures import as_completed
 
-    cov_f = ex.submit(covariance_analysis, sc, model, decimate_s) if covariance else None
-    futs = {ex.submit(run_task, sc, s, model, decimate_s, smooth): i for i, s in enumerate(seeds)}
+    task, cov_task = _tasks()
+    cov_f = ex.submit(cov_task, sc, model, decimate_s) if covariance else None
+    futs = {ex.submit(task, sc, s, model, decimate_s, smooth): i for i, s in enumerate(seeds)}
     results = [None] * len(seeds)
     for done, f in enumerate(as_completed(futs), 1):
         results[futs[f]] = f.result()
@@ -302,8 +342,9 @@ def _run_local(ex, sc, seeds, model, decimate_s, covariance, progress, smooth=Fa
 def _run_dask(client, sc, seeds, model, decimate_s, covariance, progress, smooth=False):
     from distributed import as_completed
 
-    cov_f = client.submit(covariance_analysis, sc, model, decimate_s, pure=True) if covariance else None
-    futs = client.map(run_task, [sc] * len(seeds), list(seeds), error_model=model, decimate_s=decimate_s, smooth=smooth,
+    task, cov_task = _tasks()
+    cov_f = client.submit(cov_task, sc, model, decimate_s, pure=True) if covariance else None
+    futs = client.map(task, [sc] * len(seeds), list(seeds), error_model=model, decimate_s=decimate_s, smooth=smooth,
                       pure=True)
     index = {f.key: i for i, f in enumerate(futs)}
     results = [None] * len(seeds)

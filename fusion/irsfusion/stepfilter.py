@@ -67,10 +67,26 @@ class AidedFilter:
     IMU rate (the covariance grid step). ``imu_spec``, ``gps_spec``, ``baro_spec``: the specs
     the filter believes (bundled names, spec files or spec objects). ``filter``: the
     ``[filter]`` keys (dict) or a :class:`irsfusion.scenario.FilterConfig`. ``lever_arm_m``:
-    IMU to GPS antenna, body FRD."""
+    IMU to GPS antenna, body FRD. ``sensors``: user sensor declarations
+    (:class:`irsfusion.measurements.registry.Sensor`) the filter takes readings of with
+    :meth:`update` (and whose ``[filter.<name>]`` tables ``filter`` may hold), scoped to this
+    filter; a declared sensor's own state blocks (``states(setup, table)``, given an empty table of
+    its columns) are composed into the layout at construction when it is switched on; its
+    ``start_states`` hook is not called (the stepped filter has no first readings to start from)."""
 
     def __init__(self, nav0, t0_s: float, imu_rate_hz: float, imu_spec, gps_spec="gps_sps", baro_spec="baro_adc",
-                 filter=None, lever_arm_m=(0.0, 0.0, 0.0), frame: str = "ned"):
+                 filter=None, lever_arm_m=(0.0, 0.0, 0.0), frame: str = "ned", sensors=None):
+        self._sensors = _declarations(sensors)
+        with self._scope():
+            self._construct(nav0, t0_s, imu_rate_hz, imu_spec, gps_spec, baro_spec, filter, lever_arm_m, frame)
+
+    def _scope(self):
+        """The sensor registry extended by this filter's user sensors (registry.extended)."""
+        from .measurements.registry import extended
+
+        return extended(self._sensors)
+
+    def _construct(self, nav0, t0_s, imu_rate_hz, imu_spec, gps_spec, baro_spec, filter, lever_arm_m, frame):
         from .navframe import from_ned
         from .navigator import filter_setup
         from .scenario import FilterConfig, filter_from_mapping
@@ -89,6 +105,12 @@ class AidedFilter:
         self._init(setup, from_ned(_nav_row(nav0), frame), t0_s, imu_rate_hz, lever_arm_m, frame)
 
     def _init(self, setup, nav0_frame_row, t0_s, imu_rate_hz, lever_arm_m, frame):
+        import pandas as pd
+
+        from .measurements.registry import compose_states
+
+        # the user sensors' own state blocks (an empty table of their columns: no readings yet)
+        setup = compose_states(setup, {s.name: pd.DataFrame(columns=list(s.columns)) for s in self._sensors})
         self.frame = frame
         self.setup = setup
         self.cfg = setup.cfg
@@ -107,10 +129,16 @@ class AidedFilter:
         self.innovations = None  # DataFrame of the last processed interval's measurements
 
     @classmethod
-    def from_simulation(cls, sim, error_model: str | None = None) -> "AidedFilter":
+    def from_simulation(cls, sim, error_model: str | None = None, sensors=None) -> "AidedFilter":
         """The filter :func:`irsfusion.aided` runs on a simulation (a :func:`irsfusion.simulate_scenario`
         result or its ``raw``): the same belief specs, initial estimate (the true state plus the
-        ``init`` stream's draw from P0), lever arm and configuration."""
+        ``init`` stream's draw from P0), lever arm and configuration; ``sensors`` as the constructor's."""
+        f = cls.__new__(cls)
+        f._sensors = _declarations(sensors)
+        with f._scope():
+            return f._from_simulation(sim, error_model)
+
+    def _from_simulation(self, sim, error_model):
         from .navigator import filter_setup
         from .pipeline import filter_config, initial_estimate, nav_frame
         from .simulate import rng_streams
@@ -121,9 +149,8 @@ class AidedFilter:
         specs = sim.specs
         setup = filter_setup(cfg, specs.filter_imu, specs.filter_gps, specs.filter_baro, frame=frame)
         nav0 = initial_estimate(sim.nav0(), setup, rng_streams(sim.seed)["init"], frame)  # as pipeline.aided_from_sim
-        f = cls.__new__(cls)
-        f._init(setup, nav0, float(sim.truth.t[0]), 1.0 / float(sim.truth.dt), sim.scenario.gps.lever_arm_m, frame)
-        return f
+        self._init(setup, nav0, float(sim.truth.t[0]), 1.0 / float(sim.truth.dt), sim.scenario.gps.lever_arm_m, frame)
+        return self
 
     # -- stepping
     def propagate(self, t_s: float, dtheta, dv) -> "AidedFilter":
@@ -169,9 +196,14 @@ class AidedFilter:
         return self._queue(sensor, rows, f"update({sensor!r})")
 
     def _queue(self, sensor: str, rows, what: str) -> "AidedFilter":
-        from .measurements.registry import log_sensors
+        with self._scope():
+            return self._queue_scoped(sensor, rows, what)
+
+    def _queue_scoped(self, sensor: str, rows, what: str) -> "AidedFilter":
+        from .measurements.registry import log_sensors, table_sensors
 
         known = log_sensors()
+        known.update({s.name: table_sensors()[s.name] for s in self._sensors if s.kind == "table"})
         if sensor not in ("gps", "baro") and sensor not in known:
             raise ValueError(f"{what}: unknown sensor (table sensors: gps, baro, {', '.join(known)})")
         df = _rows(rows, what)
@@ -192,6 +224,10 @@ class AidedFilter:
         """Process the queued interval with its measurements (navigator.run_aided_chunk)."""
         if self._pending is None:
             return
+        with self._scope():
+            self._flush_scoped()
+
+    def _flush_scoped(self) -> None:
         import pandas as pd
 
         from .navigator import aided_start, run_aided_chunk
@@ -262,6 +298,17 @@ class AidedFilter:
         where = (f"lat {s['lat_deg']:.6f} deg, lon {s['lon_deg']:.6f} deg, alt {s['alt_m']:.1f} m" if s else "not started")
         return (f"AidedFilter({self.setup.model_name}-angle, {self.setup.layout.n} states, {self.frame}, "
                 f"t = {self._t:.6g} s: {where})")
+
+
+def _declarations(sensors) -> tuple:
+    """The user sensor declarations of a filter, checked (registry.check_declaration)."""
+    from .measurements.registry import Sensor, check_declaration
+
+    if sensors is None:
+        return ()
+    if isinstance(sensors, Sensor) or hasattr(sensors, "SENSOR"):
+        sensors = (sensors,)
+    return tuple(dict.fromkeys(check_declaration(s) for s in sensors))
 
 
 def _spec(load, v, key):

@@ -80,6 +80,8 @@ they declare, and who reads it:
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import importlib
 import zlib
@@ -87,7 +89,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["Sensor", "SensorState", "add_states", "compose_states", "start_states", "replaced", "sim_tables",
+__all__ = ["Sensor", "SensorState", "extended", "extension", "check_declaration", "builtin_sensors", "check_table", "add_states", "compose_states", "start_states", "replaced", "sim_tables",
            "summary_innovations", "sensors", "sensor", "chunk_models", "start_carry", "check_frame", "split_filter",
            "filter_section", "scenario_section", "split_scenario", "rng_for", "simulate_tables", "table_sensors",
            "covariance_models", "sensor_frames", "STREAM_BRANCH", "log_sensors", "fast_paths", "compiled_sensors",
@@ -174,10 +176,31 @@ class SensorState:
 
 _CACHE: dict = {}
 
+# The user's sensors of the current call (:func:`extended`): a ContextVar, so the extension is
+# scoped to the ``with`` block (and to its thread / task: contextvars, PEP 567) and nothing of the
+# module changes; its value is an immutable tuple of declarations.
+_EXTENSION: contextvars.ContextVar = contextvars.ContextVar("irsfusion_sensor_extension", default=())
+
 
 def sensors() -> dict:
     """name -> :class:`Sensor` of every registry line (:data:`irsfusion.catalog.SENSORS`), in the
-    filter's order."""
+    filter's order, then the user's sensors of the current :func:`extended` scope."""
+    ext = _EXTENSION.get()
+    base = builtin_sensors()
+    if not ext:
+        return base
+    out = dict(base)
+    out.update((s.name, s) for s in ext)
+    return out
+
+
+def extension() -> tuple:
+    """The user's sensor declarations of the current :func:`extended` scope (() outside one)."""
+    return _EXTENSION.get()
+
+
+def builtin_sensors() -> dict:
+    """name -> :class:`Sensor` of the package's registry lines (:data:`irsfusion.catalog.SENSORS`)."""
     from ..catalog import SENSORS
 
     key = tuple(SENSORS)
@@ -195,6 +218,135 @@ def sensors() -> dict:
 
 def sensor(name: str) -> Sensor:
     return sensors()[name]
+
+
+# ---- the user's sensors: a scoped extension of the registry ---------------------------------
+
+# what a user's declaration may not set: the compiled paths and legacy streams are the package's
+# own GPS and baro (their code is in the compiled loop), sim_fields writes fixed SimData fields
+_PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readings", "frame", "covariance",
+                 "sim_fields")
+
+
+def _reserved_names() -> dict:
+    """name -> what it already is: the built-in sensors, their measurements (innovations.csv's
+    ``sensor``), the scenario's / run file's top-level tables and ``[filter]``'s own keys."""
+    from ..catalog import MEASUREMENTS
+    from ..greatcircle import _ROUTE_TOP_KEYS
+    from ..recorded.runfile import _TOP_KEYS as RUN_KEYS
+    from ..scenario import _TOP_KEYS as SC_KEYS, FilterConfig
+
+    out = {k: "a key of [filter]" for k in (f.name for f in dataclasses.fields(FilterConfig))}
+    out.update({k: "a top-level table of scenarios or run files" for k in (*SC_KEYS, *_ROUTE_TOP_KEYS, *RUN_KEYS)})
+    out.update({k: "a built-in measurement" for k in MEASUREMENTS})
+    out.update({k: "a built-in sensor" for k in builtin_sensors()})
+    return out
+
+
+def check_declaration(decl) -> Sensor:
+    """A user's sensor declaration (a :class:`Sensor`, or a module whose ``SENSOR`` is one)
+    checked for :func:`extended`: a ConfigError naming the sensor and the field for a name taken
+    by the package (a built-in sensor, measurement, scenario table or ``[filter]`` key), a kind
+    other than "table" / "imu", a missing or non-callable hook, a simulator given in part, or a
+    field only the package's compiled sensors may set."""
+    from ..catalog import NAV_FRAME_NAMES
+    from ..config import ConfigError
+
+    s = getattr(decl, "SENSOR", decl) if not isinstance(decl, Sensor) else decl
+    if not isinstance(s, Sensor):
+        raise TypeError(f"sensors: expected irsfusion.measurements.registry.Sensor declarations (or modules with a "
+                        f"SENSOR), got {decl!r} ({type(decl).__name__})")
+    if not isinstance(s.name, str) or not s.name.isidentifier():
+        raise ConfigError(f"sensor {s.name!r}: name must be an identifier (the key of its table, [<name>] and "
+                          "[filter.<name>])")
+    taken = _reserved_names().get(s.name)
+    if taken:
+        raise ConfigError(f"sensor {s.name!r}: name clashes with {taken} of the package; choose another name")
+    what = f"sensor {s.name!r}"
+    if s.kind not in ("table", "imu"):
+        raise ConfigError(f"{what}: kind must be 'table' or 'imu' (a user's sensor), got {s.kind!r}")
+    need = ["for_chunk", "enabled"] + (["start"] if s.kind == "imu" else [])
+    for f in need + [f for f in ("states", "start_states", "epochs", "draw", "readings", "load", "recover",
+                                 "from_sim", "innovations") if getattr(s, f) is not None]:
+        if not callable(getattr(s, f)):
+            raise ConfigError(f"{what}: {f} must be a callable (the hook's signature: registry.Sensor), "
+                              f"got {getattr(s, f)!r}")
+    if not isinstance(s.key, str) or not s.key:
+        raise ConfigError(f"{what}: key must name the configuration key that switches it on "
+                          f"(e.g. 'filter.{s.name}.enabled'), got {s.key!r}")
+    for f in _PACKAGE_ONLY:
+        if getattr(s, f):
+            raise ConfigError(f"{what}: {f} is only for the package's compiled sensors (GPS, baro, tight GNSS)")
+    sim = [f for f in ("section", "epochs", "draw", "readings") if getattr(s, f) is not None]
+    if sim and len(sim) < 4:
+        miss = sorted({"section", "epochs", "draw", "readings"} - set(sim))
+        raise ConfigError(f"{what}: a simulated sensor needs section, epochs, draw and readings; missing "
+                          f"{', '.join(miss)}")
+    if s.start_states is not None and s.states is None:
+        raise ConfigError(f"{what}: start_states without states (the blocks it starts)")
+    for f in ("config", "section"):
+        c = getattr(s, f)
+        if c is not None and not (isinstance(c, type) and dataclasses.is_dataclass(c)):
+            raise ConfigError(f"{what}: {f} must be a dataclass (its TOML table's keys), got {c!r}")
+    if s.kind == "table" and (not s.columns or s.columns[0] != "t_s"):
+        raise ConfigError(f"{what}: columns must name its table's columns, t_s first, got {s.columns!r}")
+    bad = [f for f in s.frames if f not in NAV_FRAME_NAMES]
+    if not s.frames or bad:
+        raise ConfigError(f"{what}: frames must be among {', '.join(NAV_FRAME_NAMES)}, got {s.frames!r}")
+    bad = [r for r in s.replaces if r not in builtin_sensors()]
+    if bad:
+        raise ConfigError(f"{what}: replaces {bad[0]!r}, not a built-in sensor")
+    return s
+
+
+@contextlib.contextmanager
+def extended(declarations):
+    """The registry with the user's sensors ``declarations`` (:class:`Sensor` objects, or modules
+    with a ``SENSOR``; :func:`check_declaration`) added after the package's, for the ``with``
+    block only: every part of the package that iterates the registry (scenario and run-file
+    loading, simulation, the filter and its state layout, the streamed simulator, the covariance
+    analysis, the writers) sees them inside it, and nothing outside it (after the block, or in
+    another thread) does. Nested blocks add up; the same declaration twice counts once, two
+    declarations of one name are a ConfigError. Yields the extended name -> Sensor mapping.
+
+        with registry.extended([my_sensor.SENSOR]):
+            res = pipeline.run_compare(load_scenario("my_scenario.toml"))
+
+    :mod:`irsfusion.api` does this for the call given ``sensors=[...]``, and
+    :func:`irsfusion.montecarlo.run_campaign` sends the current extension to its workers."""
+    from ..config import ConfigError
+
+    if declarations is None:
+        declarations = ()
+    elif isinstance(declarations, Sensor) or hasattr(declarations, "SENSOR"):
+        declarations = (declarations,)
+    elif isinstance(declarations, (str, bytes, dict)) or not hasattr(declarations, "__iter__"):
+        raise TypeError(f"sensors: expected a list of Sensor declarations, got {declarations!r} "
+                        f"({type(declarations).__name__})")
+    now = list(_EXTENSION.get())
+    for d in declarations:
+        s = check_declaration(d)
+        same = [o for o in now if o.name == s.name]
+        if same and same[0] is not s and same[0] != s:
+            raise ConfigError(f"sensor {s.name!r}: declared twice (two different declarations of one name)")
+        if not same:
+            now.append(s)
+    token = _EXTENSION.set(tuple(now))
+    try:
+        yield sensors()
+    finally:
+        _EXTENSION.reset(token)
+
+
+def check_table(s: Sensor, table) -> None:
+    """A user sensor's table in the filter's mapping: a DataFrame with its declared ``columns``
+    (ValueError naming the sensor and the columns missing)."""
+    if not s.columns or not hasattr(table, "columns"):
+        return
+    missing = [c for c in s.columns if c not in table.columns]
+    if missing:
+        raise ValueError(f"sensor {s.name!r}: its table is missing column(s) {', '.join(missing)} (the {s.name} "
+                         f"table: {', '.join(s.columns)})")
 
 
 def fast_paths() -> dict:
@@ -236,11 +388,14 @@ def chunk_models(setup, carry: tuple, row0: int, t, dtheta, dv, dt, tables) -> t
     out = []
     carry = dict(carry)
     tables = tables or {}
+    user = {u.name for u in _EXTENSION.get()}
     for name, s in sensors().items():
         if s.kind == "imu":
             ms, carry[name] = s.for_chunk(setup, carry.get(name), row0, dtheta, dv, dt)
             out += ms
         elif s.kind == "table" and tables.get(name) is not None and s.enabled(setup.cfg):
+            if name in user:
+                check_table(s, tables[name])
             out += s.for_chunk(setup, t, tables[name])
     return out, tuple(carry.items())  # (kind "compiled", GPS and baro: built by navigator.chunk_measurements)
 
@@ -486,8 +641,12 @@ def simulate_fields(sc, truth, rng) -> dict:
 
 def simulate_tables(sc, truth, seed: int) -> dict:
     """name -> simulated readings of every registry sensor with an enabled scenario section."""
-    return {name: s.readings(sec, sc, truth, idx, draws)
-            for name, (s, sec, idx, draws) in simulation_draws(sc, seed, len(truth.t), float(truth.dt)).items()}
+    out = {name: s.readings(sec, sc, truth, idx, draws)
+           for name, (s, sec, idx, draws) in simulation_draws(sc, seed, len(truth.t), float(truth.dt)).items()}
+    for s in _EXTENSION.get():
+        if s.name in out:
+            check_table(s, out[s.name])  # a user simulator's readings in its declared columns
+    return out
 
 
 def covariance_models(setup, truth, tables) -> list:
