@@ -16,9 +16,10 @@ and make their readings per chunk)."""
 import numpy as np
 import pytest
 
+from _stream_check import assert_streamed_equals_whole
 from irsfusion.config import load_toml
 from irsfusion.covariance import NAV_COMPONENTS, covariance_analysis
-from irsfusion.pipeline import output_rows, run_compare
+from irsfusion.pipeline import run_compare
 from irsfusion.resources import bundled_file
 from irsfusion.scenario import scenario_from_mapping
 
@@ -102,13 +103,6 @@ def test_streamed_simulation_with_every_sensor_equals_the_whole():
     sc = car_with(*SENSORS)
     res = run_compare(sc, seed=3)
     s = run_streamed(sc, seed=3, chunk_s=47.0, decimate_s=0.5)
-    r = s.rows
-    assert np.array_equal(r, output_rows(len(res.sim.truth.t), sc.dt, 0.5)) and s.chunks > 5
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert a.equals(b)
+    assert s.chunks > 5
+    a = assert_streamed_equals_whole(s, res, 0.5)
     assert set(a.sensor) >= {"gps_pos", "gps_vel", "baro", "zupt", "nhc", "odo", "mag"}

@@ -7,8 +7,10 @@ variance follows the analytic solution of their dynamics (random walk P0 + q t; 
 Gauss-Markov P0 e^(-2t/tau) + sigma^2 (1 - e^(-2t/tau)); the clock pair bias' = drift) and the
 Gauss-Markov estimate decays as e^(-t/tau), while the navigation solution is bit for bit that of
 the filter without them; a toy sensor declared outside the package (tests/_toy_bias_sensor.py:
-an altimeter with a random-walk bias state) joins the registry by one line added at run time,
-is simulated on its own stream and estimates its bias within its filter's own sigma."""
+an altimeter with a random-walk bias state) joins the registry for one call through the public
+API (``sensors=[...]``, ``registry.extended``), is simulated on its own stream and estimates its
+bias within its filter's own sigma; the extension ends with the call, and a bad declaration is
+a ConfigError naming the sensor and the key."""
 
 import dataclasses
 import math
@@ -16,7 +18,9 @@ import math
 import numpy as np
 import pytest
 
-from irsfusion import catalog, navigator, state
+import _toy_bias_sensor as toy
+from _stream_check import assert_streamed_equals_whole
+from irsfusion import navigator, state
 from irsfusion.measurements import registry
 
 
@@ -88,70 +92,146 @@ def test_state_declarations_are_checked():
         state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + (state.aux_block("X3"), state.BARO))
 
 
-def _toy_scenario(monkeypatch):
-    import _toy_bias_sensor as toy
-
+def _toy_mapping():
+    """The bundled ``short`` scenario's content with the toy's [altb] and [filter.altb] tables."""
     from irsfusion.config import load_toml
     from irsfusion.resources import bundled_file
-    from irsfusion.scenario import scenario_from_mapping
 
-    monkeypatch.setattr(catalog, "SENSORS", catalog.SENSORS + (toy.ENTRY,))
-    p = bundled_file("scenarios", "short")
-    data = load_toml(p)
+    data = load_toml(bundled_file("scenarios", "short"))
     data["altb"] = {"rate_hz": 5.0, "sd_m": 0.5, "bias0_m": 8.0, "bias_rw_m_rt_s": 0.02}
     data.setdefault("filter", {})["altb"] = {"enabled": True, "sd_m": 0.5, "bias_rw_m_rt_s": 0.02}
-    return scenario_from_mapping(data, p)
+    return data
 
 
-def test_a_streamed_run_with_a_state_owning_sensor_equals_the_whole(monkeypatch):
+@pytest.fixture(scope="module")
+def toy_compare():
+    """The toy through the public API, ``irsfusion.compare(mapping, sensors=[SENSOR])``: its
+    scenario section parsed, simulated on its own stream, its state in the layout, for this call."""
+    import irsfusion
+
+    return irsfusion.compare(_toy_mapping(), sensors=[toy.SENSOR], quiet=True)
+
+
+def test_a_streamed_run_with_a_state_owning_sensor_equals_the_whole(toy_compare):
     """streamsim composes the registry sensors' states at its first chunk as aided_from_sim does:
-    the streamed toy run equals the whole one bit for bit (solution, sigmas, estimates with the
-    bias state, innovations)."""
-    from irsfusion.pipeline import output_rows, run_compare
+    the streamed toy run (inside ``registry.extended``, the public scope of the lower-level
+    functions) equals the whole one bit for bit (solution, sigmas, estimates with the bias state,
+    innovations)."""
     from irsfusion.streamsim import run_streamed
 
-    sc = _toy_scenario(monkeypatch)
-    res = run_compare(sc)
-    s = run_streamed(sc, chunk_s=47.0, decimate_s=0.5)
-    r = s.rows
-    assert np.array_equal(r, output_rows(len(res.sim.truth.t), sc.dt, 0.5)) and s.chunks > 5
-    assert s.setup.layout.names()[-1] == "ALTB"
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert a.equals(b) and (a.sensor == "altb").sum() > 1000
+    res = toy_compare.raw
+    with registry.extended([toy.SENSOR]):
+        s = run_streamed(res.sim.scenario, chunk_s=47.0, decimate_s=0.5)
+    assert s.chunks > 5 and s.setup.layout.names()[-1] == "ALTB"
+    a = assert_streamed_equals_whole(s, res, 0.5)
+    assert (a.sensor == "altb").sum() > 1000
 
 
-def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(monkeypatch):
-    """The toy sensor (tests/_toy_bias_sensor.py) through the registry: its [altb] section
-    simulated on its own stream, its [filter.altb] switching it on, its bias state in the
-    layout from its ``states`` hook; the filter, with GPS giving the height, estimates the
-    simulated bias (8 m, P0 sigma 10 m) within 3 of its own sigmas at the end, and that sigma
-    is below a quarter of the prior's (the bias is observed through the GPS height: about the
-    GPS vertical sigma, the 0.5-m readings and the baro averaging down over the 8 minutes)."""
-    from irsfusion.pipeline import aided_from_sim, filter_config
+def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(toy_compare):
+    """The toy sensor (tests/_toy_bias_sensor.py) through ``irsfusion.compare(..., sensors=)``:
+    its [altb] section simulated on its own stream, its [filter.altb] switching it on, its bias
+    state in the layout from its ``states`` hook; the filter, with GPS giving the height,
+    estimates the simulated bias (8 m, P0 sigma 10 m) within 3 of its own sigmas at the end, and
+    that sigma is below a quarter of the prior's (the bias is observed through the GPS height:
+    about the GPS vertical sigma, the 0.5-m readings and the baro averaging down over the 8
+    minutes). Its table is written as ``altb`` in its declared columns."""
     from irsfusion.simulate import simulate
 
-    sc = _toy_scenario(monkeypatch)
-    sim = simulate(sc)
+    res = toy_compare.raw
+    sim = res.sim
     alt = sim.sensors["altb"]
-    assert len(alt) > 1000 and "altb" in registry.sensors()
-    res = aided_from_sim(sim, filter_config(sc))
-    lay = res.setup.layout
+    assert len(alt) > 1000 and list(toy_compare.tables["altb"].columns) == list(toy.COLUMNS)
+    lay = res.aided.setup.layout
     ib = lay.block("ALTB").start
     assert lay.names()[-1] == "ALTB" and lay.ints.AUX == ib
-    inn = res.innovations
+    inn = res.aided.innovations
     n_alt = int((inn.sensor == "altb").sum())
     assert len(alt) - 2 <= n_alt <= len(alt) and inn[inn.sensor == "altb"].accepted.mean() > 0.95
-    err = res.est[-1, ib] - alt["bias_true_m"].to_numpy()[-1]
-    sd = res.sd[-1, ib]
+    err = res.aided.est[-1, ib] - alt["bias_true_m"].to_numpy()[-1]
+    sd = res.aided.sd[-1, ib]
     assert sd < 2.5 and abs(err) < 3.0 * sd, (err, sd)
     # the other sensors' numbers do not move with the toy's stream
-    base = simulate(sc.replace(sensors=()))
+    base = simulate(sim.scenario.replace(sensors=()))
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
+
+
+def test_the_extension_is_scoped_to_the_call(toy_compare):
+    """After the call the registry is the package's again: no ``altb``, its scenario tables are
+    an unknown key naming it, and the built-in scenario runs on the package's layout (the same
+    numbers as a run that never saw the toy: the filter's layout without ALTB, the same GPS
+    innovations' count)."""
+    import irsfusion
+    from irsfusion.config import ConfigError
+
+    assert "altb" not in registry.sensors() and registry.extension() == ()
+    with pytest.raises(ConfigError, match="altb: unknown key"):
+        irsfusion.load_scenario(_toy_mapping())
+    with registry.extended([toy.SENSOR]) as now:
+        assert list(now)[-1] == "altb" and registry.extension() == (toy.SENSOR,)
+        with registry.extended([toy.SENSOR]):  # nested, the same declaration: counted once
+            assert registry.extension() == (toy.SENSOR,)
+    assert registry.extension() == ()
+    sc = irsfusion.load_scenario(_toy_mapping(), sensors=[toy.SENSOR])
+    assert registry.scenario_section(sc, "altb").rate_hz == 5.0 and "altb" not in registry.sensors()
+
+
+def _bad(**kw):
+    return dataclasses.replace(toy.SENSOR, **kw)
+
+
+@pytest.mark.parametrize("decl, match", [
+    (_bad(name="gps"), "sensor 'gps': name clashes with a built-in sensor"),
+    (_bad(name="zaru"), "sensor 'zaru': name clashes with a built-in measurement"),
+    (_bad(name="imu"), "sensor 'imu': name clashes with a top-level table"),
+    (_bad(name="gate_probability"), "name clashes with a key of .filter."),
+    (_bad(for_chunk=None), "sensor 'altb': for_chunk must be a callable"),
+    (_bad(enabled=None), "sensor 'altb': enabled must be a callable"),
+    (_bad(key=""), "sensor 'altb': key must name the configuration key"),
+    (_bad(kind="compiled"), "sensor 'altb': kind must be 'table' or 'imu'"),
+    (_bad(draw=None), "sensor 'altb': a simulated sensor needs section, epochs, draw and readings; missing draw"),
+    (_bad(start_states=len, states=None), "sensor 'altb': start_states without states"),
+    (_bad(columns=("alt_m",)), "sensor 'altb': columns must name its table's columns, t_s first"),
+    (_bad(frames=("ecef",)), "sensor 'altb': frames must be among"),
+    (_bad(fast_path="gps_run"), "sensor 'altb': fast_path is only for the package's compiled sensors"),
+    (_bad(replaces=("foo",)), "sensor 'altb': replaces 'foo'"),
+])
+def test_a_bad_declaration_is_a_config_error_naming_the_sensor_and_key(decl, match):
+    from irsfusion.config import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        with registry.extended([decl]):
+            pass
+    assert registry.extension() == ()
+
+
+def test_two_declarations_of_one_name_and_a_non_declaration_are_refused():
+    from irsfusion.config import ConfigError
+
+    with pytest.raises(ConfigError, match="sensor 'altb': declared twice"):
+        with registry.extended([toy.SENSOR, _bad(columns=("t_s", "alt_m", "x"))]):
+            pass
+    with pytest.raises(TypeError, match="sensors: expected irsfusion.measurements.registry.Sensor"):
+        with registry.extended(["altb"]):
+            pass
+
+
+def test_a_user_table_missing_its_columns_is_an_error_naming_the_sensor():
+    """A table given for a user sensor is checked against its declared columns when the filter
+    takes it (the stepped filter's update, the batch filter's chunk): ValueError naming both."""
+    import pandas as pd
+
+    from irsfusion.stepfilter import AidedFilter
+
+    nav0 = dict(lat_deg=45.0, lon_deg=7.0, alt_m=300.0, vn_mps=0.0, ve_mps=0.0, vd_mps=0.0, roll_deg=0.0,
+                pitch_deg=0.0, yaw_deg=0.0)
+    f = AidedFilter(nav0, 0.0, 100.0, "navigation", filter={"altb": {"enabled": True}}, sensors=[toy.SENSOR])
+    assert f.setup.layout.names()[-1] == "ALTB" and "altb" not in registry.sensors()
+    f.propagate(0.01, [0.0, 0.0, 0.0], [0.0, 0.0, -9.8 * 0.01])
+    with pytest.raises(ValueError, match="missing column.s. alt_m .the altb table: t_s, alt_m"):
+        f.update("altb", {"t_s": 0.01, "height_m": 300.0})
+    with registry.extended([toy.SENSOR]):
+        with pytest.raises(ValueError, match="sensor 'altb': its table is missing column.s. alt_m"):
+            registry.check_table(toy.SENSOR, pd.DataFrame({"t_s": [1.0]}))
 
 
 def test_tight_gnss_is_the_registrys_gnss_sensor_and_replaces_the_fixes():
@@ -172,3 +252,37 @@ def test_tight_gnss_is_the_registrys_gnss_sensor_and_replaces_the_fixes():
     setup = types.SimpleNamespace(cfg=None)
     assert registry.replaced(setup, {"gps": fixes, "gnss": object()})["gps"] is None
     assert registry.replaced(setup, {"gps": fixes, "gnss": None})["gps"] is fixes
+
+
+def test_monte_carlo_workers_get_the_users_sensor(toy_compare):
+    """``monte_carlo(..., sensors=)`` on one spawned worker process: the declaration travels with
+    each task (montecarlo.scoped_task; it pickles by reference to tests/_toy_bias_sensor.py), so
+    the worker's run 0 (seed = the scenario's) is the in-process toy run bit for bit (its aided
+    errors and sigmas on the campaign grid), the covariance analysis includes the toy's bias
+    state (its vertical sigma below the run without the toy), and a declaration with a lambda
+    hook is refused before any worker starts, naming the sensor."""
+    import irsfusion
+    from irsfusion.config import ConfigError
+    from irsfusion.covariance import covariance_analysis
+    from irsfusion.montecarlo import reduce_run
+
+    res = toy_compare.raw
+    mc = irsfusion.monte_carlo(_toy_mapping(), runs=1, workers=1, sensors=[toy.SENSOR], quiet=True)
+    camp = mc.raw
+    assert camp.meta["executor"] == "local" and camp.meta["workers"] == 1
+    ref = reduce_run(res.sim, res.free, res.aided, 1.0)
+    assert np.array_equal(camp.err_aided[0], ref.err_aided) and np.array_equal(camp.sd_aided[0], ref.sd_aided)
+    # the worker's covariance analysis with the toy equals the toy filter's own sigma (the
+    # analysis and the filter run the same models: ratio 1 to the filter's gating, 1e-3), and
+    # the toy's height aiding shows in it: its vertical sigma below the analysis without the toy
+    cols = [c for c in camp.covariance.columns if c.startswith("aided_sd_")]
+    cov = camp.covariance[cols].to_numpy()
+    sd = camp.sd_aided[0]
+    assert np.abs(np.median(cov[10:] / sd[10:], axis=0) - 1.0).max() < 1e-3
+    plain = covariance_analysis(res.sim.scenario.replace(sensors=()), None, 1.0)
+    d0 = plain["aided_sd_down_m"].to_numpy()[10:]
+    assert np.median(cov[10:, 2] / d0) < 0.95  # measured 0.916
+    assert "altb" not in registry.sensors()
+    with pytest.raises(ConfigError, match="sensor 'altb': its declaration cannot be sent to Monte Carlo worker"):
+        irsfusion.monte_carlo(_toy_mapping(), runs=1, workers=1, sensors=[_bad(enabled=lambda cfg: True)],
+                              quiet=True)

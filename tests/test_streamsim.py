@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from _stream_check import assert_streamed_equals_whole
 from irsfusion import pipeline, trajectory
 from irsfusion.scenario import load_scenario
 from irsfusion.sensors.imu import corrupt_imu, load_imu_spec
@@ -68,17 +69,10 @@ def test_streamed_run_equals_compare(short_compare, chunk_s):
     sc, res = short_compare
     s = run_streamed(sc, seed=7, chunk_s=chunk_s, decimate_s=0.5)
     r = s.rows
-    assert np.array_equal(r, pipeline.output_rows(len(res.sim.truth.t), sc.dt, 0.5))
     assert s.chunks == (1 if chunk_s > sc.duration_s else int(np.ceil(sc.duration_s / chunk_s)))
+    assert_streamed_equals_whole(s, res, 0.5)
     assert np.array_equal(s.truth, res.sim.truth.nav_state(r))
     assert np.array_equal(s.free, res.free.nav[r])
-    assert np.array_equal(s.aided, res.aided.nav[r])
-    assert np.array_equal(s.sd, res.aided.sd[r])
-    assert np.array_equal(s.est, res.aided.est[r])
-    key = ["t_s", "sensor"]
-    a = s.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    b = res.aided.innovations.sort_values(key, kind="stable").reset_index(drop=True)
-    assert len(a) == len(b) > 0 and a.equals(b)
     h = res.aided.health
     assert np.array_equal(s.nees_t, h.t_s.to_numpy())
     assert np.array_equal(s.nees, h[["nees", "nees_pos", "nees_vel", "nees_att"]].to_numpy())
