@@ -18,7 +18,11 @@ OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summa
 # what a script must print (regular expressions): the user measurement's NIS from both entry points
 PRINTS = {"custom_measurement.py": [r"Jacobian check: ok=True",
                                     r"compare short: altimeter accepted \d+, rejected \d+, mean NIS",
-                                    r"run_logs demo: altimeter accepted \d+, rejected \d+, mean NIS"]}
+                                    r"run_logs demo: altimeter accepted \d+, rejected \d+, mean NIS"],
+          # the user sensor with its own bias state, through both entry points, then gone
+          "custom_sensor_states.py": [r"compare: bias estimated .* within 3 sigma: True\); alt_bias accepted \d+",
+                                      r"run_logs: bias estimated .* within 3 sigma: True\); alt_bias accepted \d+",
+                                      r"without sensors=: <mapping>: alt_bias: unknown key"]}
 
 
 def _env():
@@ -29,7 +33,8 @@ def _env():
 
 
 def test_there_are_examples():
-    assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py", "custom_measurement.py"}
+    assert {p.name for p in EXAMPLES} >= {"free_vs_aided.py", "make_demo_log.py", "custom_measurement.py",
+                                           "custom_sensor_states.py"}
 
 
 # examples that read the shared real-car log (referenced by path, never copied into the project)
