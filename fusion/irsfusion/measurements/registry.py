@@ -3,7 +3,10 @@ that handles sensors iterating over it.
 
 The registry's lines are :data:`irsfusion.catalog.SENSORS` (name, module, the NIS / report
 entries of a new sensor: importable without numerics); each names a module whose ``SENSOR`` is a
-:class:`Sensor`, which this module resolves lazily. What a declaration carries, and who reads it:
+:class:`Sensor`, which this module resolves lazily. A user's own declarations (a script outside
+the package) join them for a scope only: :func:`extended` (``with registry.extended([SENSOR]):``;
+the API's ``sensors=[...]``), checked by :func:`check_declaration`; :func:`sensors` is the
+package's lines followed by the current scope's (a ContextVar: no module state changes). What a declaration carries, and who reads it:
 
     for_chunk, start   the filter's models of a chunk (:func:`chunk_models`, called by
                        :func:`irsfusion.navigator.chunk_measurements`): a sensor with its own
