@@ -286,3 +286,22 @@ def test_monte_carlo_workers_get_the_users_sensor(toy_compare):
     with pytest.raises(ConfigError, match="sensor 'altb': its declaration cannot be sent to Monte Carlo worker"):
         irsfusion.monte_carlo(_toy_mapping(), runs=1, workers=1, sensors=[_bad(enabled=lambda cfg: True)],
                               quiet=True)
+
+
+def _readings_without_alt(sec, sc, truth, idx, draws):
+    import pandas as pd
+
+    return pd.DataFrame({"t_s": truth.t[idx], "height_m": truth.alt[idx]})
+
+
+def test_a_user_simulator_whose_table_lacks_its_columns_is_refused_naming_the_sensor():
+    """The simulator's readings are checked against the declared columns when they are made
+    (registry.simulate_tables), before any filter sees them; 30 s of the short flight."""
+    import irsfusion
+
+    data = _toy_mapping()
+    data["segment"] = [dict(data["segment"][0], duration_s=30.0)]
+    data["gps"].pop("outages")
+    with pytest.raises(ValueError, match="sensor 'altb': its table is missing column.s. alt_m"):
+        irsfusion.simulate_scenario(data, sensors=[_bad(readings=_readings_without_alt)], quiet=True)
+    assert registry.extension() == ()
