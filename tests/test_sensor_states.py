@@ -305,3 +305,32 @@ def test_a_user_simulator_whose_table_lacks_its_columns_is_refused_naming_the_se
     with pytest.raises(ValueError, match="sensor 'altb': its table is missing column.s. alt_m"):
         irsfusion.simulate_scenario(data, sensors=[_bad(readings=_readings_without_alt)], quiet=True)
     assert registry.extension() == ()
+
+
+def test_the_stepped_filter_with_the_users_sensor_equals_the_batch_run(toy_compare):
+    """``AidedFilter.from_simulation(sim, sensors=[SENSOR])`` stepped by the caller over the first
+    20 s (1000 IMU intervals, the GPS, baro and toy readings of each) equals the batch toy run to
+    test_stepfilter's tolerance (1e-9 relative on the sigmas, the bias state's included; the
+    same kernels in the same order), its layout ending with the toy's ALTB."""
+    import irsfusion
+    from irsfusion.navigator import measurements_in
+
+    res = toy_compare.raw
+    sim = res.sim
+    f = irsfusion.AidedFilter.from_simulation(sim, sensors=[toy.SENSOR])
+    assert f.setup.layout.names() == res.aided.setup.layout.names()
+    t, dth, dv = sim.truth.t, sim.imu.dtheta, sim.imu.dv
+    n = 1000
+    sd, est = [], []
+    for k in range(1, n + 1):
+        f.propagate(t[k], dth[k - 1], dv[k - 1])
+        for name, table in (("gps", sim.gps), ("baro", sim.baro), ("altb", sim.sensors["altb"][list(toy.COLUMNS)])):
+            rows = measurements_in(table, t[k - 1:k + 1])
+            if len(rows):
+                f.update(name, rows)
+        sd.append(f.sd)
+        est.append(f.x_sensor)
+    ib = f.setup.layout.block("ALTB").start
+    np.testing.assert_allclose(np.array(sd), res.aided.sd[1:n + 1], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(np.array(est)[:, ib], res.aided.est[1:n + 1, ib], rtol=1e-9, atol=1e-12)
+    assert res.aided.sd[n, ib] < 0.9 * 10.0  # the bias is being observed within the 20 s
