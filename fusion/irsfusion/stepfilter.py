@@ -81,10 +81,13 @@ class AidedFilter:
             self._construct(nav0, t0_s, imu_rate_hz, imu_spec, gps_spec, baro_spec, filter, lever_arm_m, frame)
 
     def _scope(self):
-        """The sensor registry extended by this filter's user sensors (registry.extended)."""
+        """The sensor registry extended by this filter's user sensors (registry.extended), or
+        nothing when it has none."""
+        import contextlib
+
         from .measurements.registry import extended
 
-        return extended(self._sensors)
+        return extended(self._sensors) if self._sensors else contextlib.nullcontext()
 
     def _construct(self, nav0, t0_s, imu_rate_hz, imu_spec, gps_spec, baro_spec, filter, lever_arm_m, frame):
         from .navframe import from_ned
