@@ -334,3 +334,15 @@ def test_the_stepped_filter_with_the_users_sensor_equals_the_batch_run(toy_compa
     np.testing.assert_allclose(np.array(sd), res.aided.sd[1:n + 1], rtol=1e-9, atol=0)
     np.testing.assert_allclose(np.array(est)[:, ib], res.aided.est[1:n + 1, ib], rtol=1e-9, atol=1e-12)
     assert res.aided.sd[n, ib] < 0.9 * 10.0  # the bias is being observed within the 20 s
+
+
+def test_the_reserved_names_are_the_loaders_own():
+    """catalog.TOP_LEVEL_TABLES / FILTER_KEYS (the names a user's sensor may not take, kept in the
+    catalog so the registry imports no higher layer) are exactly the loaders' own keys."""
+    from irsfusion import catalog
+    from irsfusion.greatcircle import _ROUTE_TOP_KEYS
+    from irsfusion.recorded.runfile import _TOP_KEYS as RUN_KEYS
+    from irsfusion.scenario import _TOP_KEYS as SC_KEYS, FilterConfig
+
+    assert set(catalog.TOP_LEVEL_TABLES) == set(SC_KEYS) | set(_ROUTE_TOP_KEYS) | set(RUN_KEYS)
+    assert catalog.FILTER_KEYS == tuple(f.name for f in dataclasses.fields(FilterConfig))

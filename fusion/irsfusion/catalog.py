@@ -137,6 +137,17 @@ SENSORS = (
     SensorEntry("mag", "irsfusion.measurements.magnetometer", (MeasurementInfo("mag", "Magnetometer heading", "magnetometer heading", 1, "rad", ("heading",), "mag", True),)),
     SensorEntry("gnss", "irsfusion.measurements.gnss_tight"),  # tight GNSS: pseudorange + Doppler, clock states
 )
+# names a user's sensor may not take (measurements.registry.check_declaration; its name is the key
+# of its [<name>] and [filter.<name>] tables): the top-level tables of scenarios, route scenarios
+# and run files, and [filter]'s own keys (tests/test_sensor_states.py checks these against
+# scenario._TOP_KEYS, greatcircle._ROUTE_TOP_KEYS, recorded.runfile._TOP_KEYS and FilterConfig)
+TOP_LEVEL_TABLES = ("baro", "description", "filter", "gnss", "gnss_fault", "gps", "imu", "initial", "integrity", "logs",
+                    "name", "nav", "odometer", "route", "seed", "segment", "vibration")
+FILTER_KEYS = ("error_model", "imu_spec", "gps_spec", "baro_spec", "scale_factor_states", "gps_error_states",
+               "cov_interval_s", "gate_probability", "gnss_gate_probability", "init_pos_sd_m", "init_vel_sd_mps",
+               "init_att_sd_deg", "gps_velocity", "imu_equivalent_noise", "misalignment_states", "bias_gm_states",
+               "zupt", "reset", "nhc", "odometer", "gps_lever_arm_states", "gps_lever_arm_sd_m",
+               "gps_time_offset_states", "gps_time_offset_sd_s", "mounting", "sensors")
 MEASUREMENTS = {m.name: m for m in _BUILTIN + tuple(i for e in SENSORS for i in e.infos)}
 # the measurements whose innovations.csv columns are written only when they are present (the
 # registry's new sensors: the tables of runs without them keep their columns)

@@ -234,13 +234,10 @@ _PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readi
 def _reserved_names() -> dict:
     """name -> what it already is: the built-in sensors, their measurements (innovations.csv's
     ``sensor``), the scenario's / run file's top-level tables and ``[filter]``'s own keys."""
-    from ..catalog import MEASUREMENTS
-    from ..greatcircle import _ROUTE_TOP_KEYS
-    from ..recorded.runfile import _TOP_KEYS as RUN_KEYS
-    from ..scenario import _TOP_KEYS as SC_KEYS, FilterConfig
+    from ..catalog import FILTER_KEYS, MEASUREMENTS, TOP_LEVEL_TABLES
 
-    out = {k: "a key of [filter]" for k in (f.name for f in dataclasses.fields(FilterConfig))}
-    out.update({k: "a top-level table of scenarios or run files" for k in (*SC_KEYS, *_ROUTE_TOP_KEYS, *RUN_KEYS)})
+    out = {k: "a key of [filter]" for k in FILTER_KEYS}
+    out.update({k: "a top-level table of scenarios or run files" for k in TOP_LEVEL_TABLES})
     out.update({k: "a built-in measurement" for k in MEASUREMENTS})
     out.update({k: "a built-in sensor" for k in builtin_sensors()})
     return out
