@@ -173,6 +173,11 @@ def test_the_extension_is_scoped_to_the_call(toy_compare):
     assert registry.extension() == ()
     sc = irsfusion.load_scenario(_toy_mapping(), sensors=[toy.SENSOR])
     assert registry.scenario_section(sc, "altb").rate_hz == 5.0 and "altb" not in registry.sensors()
+    # the scenario loaded with the toy, run without it: its sections are refused, not dropped
+    with pytest.raises(ConfigError, match=r"\[altb\]: no sensor 'altb' in the registry"):
+        irsfusion.simulate_scenario(sc, quiet=True)
+    with pytest.raises(ConfigError, match=r"\[filter.altb\]: no sensor 'altb' in the registry"):
+        irsfusion.aided(toy_compare.raw.sim.scenario.replace(sensors=()), quiet=True)
 
 
 def _bad(**kw):
@@ -279,7 +284,8 @@ def test_monte_carlo_workers_get_the_users_sensor(toy_compare):
     cov = camp.covariance[cols].to_numpy()
     sd = camp.sd_aided[0]
     assert np.abs(np.median(cov[10:] / sd[10:], axis=0) - 1.0).max() < 1e-3
-    plain = covariance_analysis(res.sim.scenario.replace(sensors=()), None, 1.0)
+    sc0 = res.sim.scenario
+    plain = covariance_analysis(sc0.replace(sensors=(), filter=dataclasses.replace(sc0.filter, sensors=())), None, 1.0)
     d0 = plain["aided_sd_down_m"].to_numpy()[10:]
     assert np.median(cov[10:, 2] / d0) < 0.95  # measured 0.916
     assert "altb" not in registry.sensors()

@@ -497,7 +497,10 @@ def add_states(setup, states):
 def compose_states(setup, tables):
     """The filter setup with the state blocks of every applied registry sensor (:func:`active`)
     that declares ``states``, in the registry's order (the one place the layout takes a sensor's
-    own states: tight GNSS's clock CLK and range biases RB, a user sensor's generic blocks)."""
+    own states: tight GNSS's clock CLK and range biases RB, a user sensor's generic blocks).
+    A ``[filter.<name>]`` of a sensor the registry does not have (a user's, outside its
+    :func:`extended` scope) is a ConfigError naming it, not silently dropped."""
+    _check_declared("[filter.{}]", (n for n, _ in getattr(getattr(setup, "cfg", None), "sensors", ()) or ()))
     for s, table in active(setup, tables).values():
         if s.states is not None:
             setup = add_states(setup, s.states(setup, table))
@@ -594,8 +597,21 @@ def rng_for(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(STREAM_BRANCH, zlib.crc32(name.encode()))))
 
 
+def _check_declared(what: str, names) -> None:
+    """Every name a registry sensor (a user's section met outside its scope: a ConfigError)."""
+    from ..config import ConfigError
+
+    known = sensors()
+    for n in names:
+        if n not in known:
+            raise ConfigError(f"{what.format(n)}: no sensor {n!r} in the registry (a sensor of your own: pass its "
+                              "declaration with sensors=[...] or registry.extended, as when the scenario was loaded)")
+
+
 def simulated(sc) -> dict:
-    """name -> (Sensor, section) of the registry sensors the scenario simulates (an enabled section)."""
+    """name -> (Sensor, section) of the registry sensors the scenario simulates (an enabled section;
+    a section of a sensor the registry does not have is a ConfigError naming it)."""
+    _check_declared("[{}]", (n for n, _ in getattr(sc, "sensors", ()) or ()))
     out = {}
     for name, s in sensors().items():
         sec = scenario_section(sc, name)
