@@ -151,7 +151,8 @@ def test_a_sensor_declared_outside_the_package_estimates_its_own_bias(toy_compar
     sd = res.aided.sd[-1, ib]
     assert sd < 2.5 and abs(err) < 3.0 * sd, (err, sd)
     # the other sensors' numbers do not move with the toy's stream
-    base = simulate(sim.scenario.replace(altb=None))  # without [altb]
+    with registry.extended([toy.SENSOR]):  # the section's name is the toy's only in its scope
+        base = simulate(sim.scenario.replace(altb=None))  # without [altb]
     assert np.array_equal(sim.imu.dtheta, base.imu.dtheta) and sim.gps.equals(base.gps)
 
 
@@ -302,7 +303,7 @@ def _readings_without_alt(sec, sc, truth, idx, draws):
 
 def test_a_user_simulator_whose_table_lacks_its_columns_is_refused_naming_the_sensor():
     """The simulator's readings are checked against the declared columns when they are made
-    (registry.simulate_tables), before any filter sees them; 30 s of the short flight."""
+    (registry.simulate_sensors, simulate_tables), before any filter sees them; 30 s of the short flight."""
     import irsfusion
 
     data = _toy_mapping()
@@ -346,7 +347,7 @@ def test_the_reserved_names_are_the_loaders_own():
     """catalog.TOP_LEVEL_TABLES / FILTER_KEYS (the names a user's sensor may not take, kept in the
     catalog so the registry imports no higher layer) are exactly the loaders' own keys."""
     from irsfusion import catalog
-    from irsfusion.greatcircle import _ROUTE_TOP_KEYS
+    from irsfusion.scenario import _ROUTE_TOP_KEYS
     from irsfusion.recorded.runfile import _TOP_KEYS as RUN_KEYS
     from irsfusion.scenario import _TOP_KEYS as SC_KEYS, FilterConfig
 

@@ -140,7 +140,7 @@ SENSORS = (
 # names a user's sensor may not take (measurements.registry.check_declaration; its name is the key
 # of its [<name>] and [filter.<name>] tables): the top-level tables of scenarios, route scenarios
 # and run files, and [filter]'s own keys (tests/test_sensor_states.py checks these against
-# scenario._TOP_KEYS, greatcircle._ROUTE_TOP_KEYS, recorded.runfile._TOP_KEYS and FilterConfig)
+# scenario._TOP_KEYS, scenario._ROUTE_TOP_KEYS, recorded.runfile._TOP_KEYS and FilterConfig)
 TOP_LEVEL_TABLES = ("baro", "description", "filter", "gnss", "gnss_fault", "gps", "imu", "initial", "integrity", "logs",
                     "name", "nav", "odometer", "route", "seed", "segment", "vibration")
 FILTER_KEYS = ("error_model", "imu_spec", "gps_spec", "baro_spec", "scale_factor_states", "gps_error_states",

@@ -251,9 +251,10 @@ def sensor(name: str) -> Sensor:
 # ---- the user's sensors: a scoped extension of the registry ---------------------------------
 
 # what a user's declaration may not set: the compiled paths and legacy streams are the package's
-# own GPS and baro (their code is in the compiled loop), sim_fields writes fixed SimData fields
+# own GPS and baro (their code is in the compiled loop), simulate writes fixed SimData fields, and
+# the spec readers fill the fixed fields of specs.Specs
 _PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readings", "frame", "covariance",
-                 "sim_fields")
+                 "load_spec", "check_section", "domain_key")
 
 
 def _reserved_names() -> dict:
@@ -758,6 +759,9 @@ def simulate_sensors(sc, specs, truth, streams, seed: int) -> dict:
         elif name in draws:
             _, sec, idx, d = draws[name]
             out[name] = s.readings(sec, sc, truth, idx, d)
+    for s in _EXTENSION.get():
+        if out.get(s.name) is not None:
+            check_table(s, out[s.name])  # a user simulator's readings in its declared columns
     return out
 
 
