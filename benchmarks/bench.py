@@ -191,7 +191,7 @@ def epoch_split(sim, setup, cfg, sc, reps):
 
     gdat = (pdat, vdat, par)
     scratch = (T, *bufs)
-    kcfg = (setup.model, 100, 1, False, lit, taut)
+    kcfg = (setup.model, 100, 1, False, lit, taut, setup.kernel_aux_F)
     pa = (nav, P, est, prev, dth, dvv, dtt, setup.qc, work, acc, *outs)
     health = (False, False, 0, 0.0, lay.ATT.start + 2, np.zeros(5))
     step()

@@ -572,11 +572,10 @@ class _ChunkLoop:
         self.rec = filtercore.GridRecord(*rec)
         self.nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
         self.ep = Epoch(float(t[0]), self.nav, self.est, self.prev, 1.0, state.t_decay, self.acc)
-        # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity)
-        # (not with the registry's generic state blocks: their dynamics ride in KernelModel, not gps_run's tuples)
+        # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity),
+        # with the registry's generic state blocks too (their F_aux rides in gps_run's kcfg)
         fast = "gps" in fast_paths()  # the registry says whether GPS has its compiled path (Sensor.fast_path)
-        pos = models[0] if (fast and models and type(models[0]) is GpsPosition and self.fp.name == "ned"
-                            and self.li.AUX < 0) else None
+        pos = models[0] if (fast and models and type(models[0]) is GpsPosition and self.fp.name == "ned") else None
         vel = models[1] if pos is not None and len(models) > 1 and type(models[1]) is GpsVelocity else None
         self.pos, self.vel = pos, vel
         if pos is not None:
@@ -703,7 +702,7 @@ class _ChunkLoop:
             h = s.tracker.s.get(HEADING_KEY)
             s.hst[:] = (*h, 1.0) if h is not None else 0.0
         # the kernel's arguments packed in plain tuples (measurements.gps.GpsRunArgs: their names)
-        kcfg = (s.setup.model, s.cov_steps, s.row0, s.final, tuple(s.li), tuple(s.setup.tau))
+        kcfg = (s.setup.model, s.cov_steps, s.row0, s.final, tuple(s.li), tuple(s.setup.tau), s.k_flt.aux_F)
         pa = (s.nav, s.P, s.est, s.prev, s.dtheta, s.dv, s.dt, s.setup.qc, s.work, s.acc, s.nav_out, s.sd_out,
               s.est_out)
         health = (bt, s.rec_on, int(s.b_nrej[0]), s.hdg_k, s.iy, s.hst)

@@ -396,7 +396,7 @@ def _gate_rows(nav, P, z, H, R, m, par, li, scratch, t, ig, ws):
 # its constants, the chunk's epochs, the gates' scratch and the gate-health flags
 GpsFeedback = namedtuple("GpsFeedback", "xb pb nees_p")
 Propagation = namedtuple("Propagation", "nav P est prev dtheta dv dt qc work acc nav_out sd_out est_out")
-KernelConfig = namedtuple("KernelConfig", "model cov_steps row0 final lit taut")
+KernelConfig = namedtuple("KernelConfig", "model cov_steps row0 final lit taut aux_F")
 GpsEpochs = namedtuple("GpsEpochs", "t_grid ek ej ewv")
 GateScratch = namedtuple("GateScratch", "T status nis yb sb g_rec")
 GpsHealth = namedtuple("GpsHealth", "batch strict nrej_seen hdg_k iy hst")
@@ -424,7 +424,9 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     (or the caller's). The same arithmetic in the same order as the caller's per-epoch path.
     The arguments come in plain tuples named by :class:`GpsFeedback` (fb), :class:`Propagation`
     (pa), :class:`KernelConfig` (kcfg: the layout and the time constants as plain tuples lit =
-    tuple(LayoutIndex), taut = tuple(Taus), rebuilt as the named tuples here), :class:`GpsEpochs`,
+    tuple(LayoutIndex), taut = tuple(Taus), rebuilt as the named tuples here, and aux_F the
+    generic state blocks' dynamics, filtercore.KernelModel.aux_F: (0, 0) without them, so that one
+    specialization serves both), :class:`GpsEpochs`,
     (i0, i1) = span, gdat (:func:`fast_data`), :class:`GateScratch`, :class:`GpsHealth`: numba
     types a plain tuple in its C dispatcher, a named tuple in Python (1.2 us less a call, measured).
 
@@ -433,7 +435,7 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     (its feedback not yet applied, k its accepted rows); else i == i1."""
     xb, pb, nees_p = fb
     nav, P, est, prev, dtheta, dv, dt, qc, work, acc, nav_out, sd_out, est_out = pa
-    model, cov_steps, row0, final, lit, taut = kcfg
+    model, cov_steps, row0, final, lit, taut, aux_F = kcfg
     t_grid, ek, ej, ewv = epochs
     i0, i1 = span
     batch, strict, nrej_seen, hdg_k, iy, hst = health
@@ -447,7 +449,7 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     zc, hc, rc = ews[4], ews[5], ews[6]
     nrej = baro[8]
     kacc = 0
-    imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc, np.zeros((0, 0)))  # the loop's packs (no AUX here)
+    imu, flt = filtercore.Increments(dtheta, dv, dt), filtercore.KernelModel(model, li, tau, qc, aux_F)  # the loop's packs
     grid, buf = filtercore.CovGrid(cov_steps, row0, final), filtercore.Buffers(work, acc, nav_out, sd_out, est_out)
     for i in range(i0, i1):
         kk = ek[i]
