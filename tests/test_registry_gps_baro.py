@@ -40,6 +40,27 @@ def test_gps_and_baro_are_registry_sensors_on_the_compiled_paths():
     assert got["gps"].columns == ("t_s", "lat_deg", "lon_deg", "alt_m") and got["baro"].columns == ("t_s", "alt_m")
 
 
+def test_the_loop_asks_the_compiled_paths_sensors_for_their_verdicts():
+    """The filter loop (navigator._ChunkLoop) names routines, not sensors: registry.on_path gives
+    the declaration on gps_run / propagate, whose ``verdicts`` are the names its models record
+    (the tracker's keys must be the models' names, which recover reads back) and whose ``quiet``
+    hook does what recover does for an accepted epoch with no streak open."""
+    from irsfusion import navigator
+    from irsfusion.measurements.baro import Baro
+    from irsfusion.measurements.gps import GpsPosition, GpsVelocity
+    from irsfusion.measurements.recovery import Tracker
+
+    g, b = registry.on_path(navigator.GPS_RUN), registry.on_path(navigator.PROPAGATE)
+    assert g is registry.sensor("gps") and b is registry.sensor("baro") and registry.on_path("x.y") is None
+    assert g.verdicts == (GpsPosition.name, GpsVelocity.name) and b.verdicts == (Baro.name,)
+    tr, ref = Tracker(), Tracker()
+    g.quiet(tr, 12.0, (13.0, np.array([1.0, 2.0, 3.0])))
+    ref.accepted("gps_pos", 12.0)
+    ref.accepted("gps_vel", 13.0)
+    assert tr.s.pop("gps_vel_fix") == (13.0, 1.0, 2.0, 3.0)
+    assert repr(tr.s) == repr(ref.s) and tr.quiet(*g.verdicts)
+
+
 def test_recover_runs_the_registry_hooks_in_order(monkeypatch):
     """recovery.recover is the registry's hooks, nothing else: stub hooks record their calls and
     the x each is handed (x flows through them), the baro's gets the compiled record's last row."""

@@ -492,6 +492,10 @@ def run_aided_chunk(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, gp
     return loop.run()
 
 
+# the compiled routines the loop calls (Sensor.fast_path of the sensors whose updates run on them)
+GPS_RUN, PROPAGATE = "irsfusion.measurements.gps.gps_run", "irsfusion.filtercore.propagate"
+
+
 class _ChunkLoop:
     """The closed-loop filter over one chunk (:func:`run_aided_chunk`), its state as attributes:
     the navigation state, covariance and estimates (updated in place), the output rows, the
@@ -553,7 +557,7 @@ class _ChunkLoop:
         from . import filtercore, kalman
         from .measurements.base import Epoch
         from .measurements.gps import P_SIZE, GpsPosition, GpsVelocity, fast_data, fast_epochs
-        from .measurements.registry import fast_paths
+        from .measurements.registry import on_path
         from .state import N_NAV_ERR
 
         t, n, state = self.t, self.n, self.state
@@ -572,9 +576,14 @@ class _ChunkLoop:
         self.rec = filtercore.GridRecord(*rec)
         self.nees_p = np.empty((sum(len(m.rows) for m in models if m.nees_epoch), N_NAV_ERR, N_NAV_ERR))
         self.ep = Epoch(float(t[0]), self.nav, self.est, self.prev, 1.0, state.t_decay, self.acc)
+        # the compiled paths' sensors (Sensor.fast_path), asked by the routine the loop calls: their
+        # verdicts' names in the gate-health tracker (Sensor.verdicts) and the deferred quiet epochs
+        self.on_run, on_prop = on_path(GPS_RUN), on_path(PROPAGATE)
+        self.v_fast = self.on_run.verdicts if self.on_run is not None else ()  # gps_run's blocks (position, velocity)
+        self.v_prop = on_prop.verdicts[0] if on_prop is not None else None  # propagate's fixes (baro)
         # the compiled GPS epoch (NED frame; measurements.gps.gps_epoch_kernel): position (+ velocity),
         # with the registry's generic state blocks too (their F_aux rides in gps_run's kcfg)
-        fast = "gps" in fast_paths()  # the registry says whether GPS has its compiled path (Sensor.fast_path)
+        fast = self.on_run is not None
         pos = models[0] if (fast and models and type(models[0]) is GpsPosition and self.fp.name == "ned") else None
         vel = models[1] if pos is not None and len(models) > 1 and type(models[1]) is GpsVelocity else None
         self.pos, self.vel = pos, vel
@@ -586,9 +595,9 @@ class _ChunkLoop:
         self.st_b, self.nis_b = np.zeros(2, np.int64), np.zeros(2)
         self.yb_b, self.sb_b = np.zeros((2, 3)), np.zeros((2, 3, 3))
         self.ig = 0
-        self.gps_quiet = self.tracker.quiet("gps_pos", "gps_vel")
+        self.gps_quiet = self.tracker.quiet(*self.v_fast)
         self.quiet_pos = self.quiet_vel = None  # the last quiet GPS epoch (t) and velocity fix (t, j) not yet in the tracker
-        self.baro_open = not self.tracker.quiet("baro")  # a baro rejection streak is open (recover must see it)
+        self.baro_open = not self.tracker.quiet(self.v_prop)  # a baro rejection streak is open (recover must see it)
         self.jb_seen, self.nrej_seen = 0, 0  # the baro verdicts [0, jb_seen) are in the tracker; rejections counted then
         # the fast GPS epoch's feedback is deferred into the next compiled call (gps_run), or applied
         # alone before any other epoch and at the end (flush_feedback): the same order of operations
@@ -627,12 +636,11 @@ class _ChunkLoop:
 
     def flush_quiet(self):
         """Write the last quiet GPS epoch into the tracker (what Tracker.accepted would have done
-        at each: only the time of the last measurement and the last velocity fix change)."""
-        if self.quiet_pos is not None:
-            self.tracker.accepted("gps_pos", self.quiet_pos)
-        if self.quiet_vel is not None:
-            self.tracker.accepted("gps_vel", self.quiet_vel[0])
-            self.tracker.s["gps_vel_fix"] = (float(self.quiet_vel[0]), *map(float, self.vel.vel[self.quiet_vel[1]]))
+        at each: only the time of the last measurement and the last velocity fix change; the
+        declaration's ``quiet`` hook, gps_sensor.quiet)."""
+        if self.quiet_pos is not None or self.quiet_vel is not None:
+            vf = None if self.quiet_vel is None else (self.quiet_vel[0], self.vel.vel[self.quiet_vel[1]])
+            self.on_run.quiet(self.tracker, self.quiet_pos, vf)
         self.quiet_pos = self.quiet_vel = None
 
     def baro_health(self, jb1, flush=False):
@@ -644,14 +652,14 @@ class _ChunkLoop:
             return
         if not self.baro_open and self.b_nrej[0] == self.nrej_seen:  # all accepted, no streak open
             if flush:
-                self.tracker.accepted("baro", float(self.t[self.baro_m.rows[jb1 - 1]]))
+                self.tracker.accepted(self.v_prop, float(self.t[self.baro_m.rows[jb1 - 1]]))
                 self.jb_seen = jb1
             return
         for i in range(self.jb_seen, jb1):
-            self.tracker.update("baro", float(self.t[self.baro_m.rows[i]]), bool(self.b_rec[i, 1]),
+            self.tracker.update(self.v_prop, float(self.t[self.baro_m.rows[i]]), bool(self.b_rec[i, 1]),
                                 self.rcfg.baro_after_s)
         self.jb_seen, self.nrej_seen = jb1, int(self.b_nrej[0])
-        self.baro_open = not self.tracker.quiet("baro")
+        self.baro_open = not self.tracker.quiet(self.v_prop)
 
     def flush_feedback(self):
         """Apply the pending feedback of the last fast GPS epoch (filtercore.epoch_feedback)."""
@@ -671,8 +679,8 @@ class _ChunkLoop:
         self.baro_health(self.jb, True)
         x = recover(self.tracker, self.resets, self.rcfg, group, done, self.ep, x, self.P, self.to_model, self.lay,
                     self.setup, self.b_rec, self.jb, marks)
-        self.gps_quiet = self.tracker.quiet("gps_pos", "gps_vel")
-        self.baro_open = not self.tracker.quiet("baro")
+        self.gps_quiet = self.tracker.quiet(*self.v_fast)
+        self.baro_open = not self.tracker.quiet(self.v_prop)
         return x
 
     # ---- the loop ----------------------------------------------------------------------------

@@ -117,4 +117,4 @@ def frame(sim):
 SENSOR = Sensor("baro", "compiled", for_chunk, lambda cfg: True, "baro.enabled", frames=("ned", "wander"),
                 columns=BARO_COLUMNS, recover=recover, fast_path="irsfusion.filtercore.propagate", stream="baro",
                 simulate=simulate, flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
-                covariance=covariance, load=load)
+                covariance=covariance, load=load, verdicts=("baro",))

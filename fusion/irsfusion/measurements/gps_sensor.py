@@ -33,6 +33,21 @@ def for_chunk(setup, t, table, lever_arm_b, use_velocity=True):
     return setup.frame_parts.gps_for_chunk(setup, t, table, lever_arm_b, use_velocity)
 
 
+VERDICTS = ("gps_pos", "gps_vel")  # the tracker's names of the position and velocity verdicts
+VEL_FIX = "gps_vel_fix"  # the tracker's carried last velocity fix (t, vn, ve, vd), for the GPS acceleration
+
+
+def quiet(tracker, t, vel_fix):
+    """What :func:`recover` does for epochs all accepted with no streak open, for the last of
+    them (the loop defers them: navigator._ChunkLoop.flush_quiet): the time of the last position
+    fix t (or None), and vel_fix = (t, v (3,)) the last velocity fix (or None)."""
+    if t is not None:
+        tracker.accepted(VERDICTS[0], t)
+    if vel_fix is not None:
+        tracker.accepted(VERDICTS[1], vel_fix[0])
+        tracker.s[VEL_FIX] = (float(vel_fix[0]), *map(float, vel_fix[1]))
+
+
 def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks):
     """GPS's gate-health step of an epoch (:mod:`irsfusion.measurements.recovery` module
     docstring): the velocity fix carried for the GPS acceleration, the position and velocity
@@ -42,20 +57,21 @@ def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks
 
     t = float(ep.t)
     a_n = None  # the GPS acceleration (NED) from this and the previous velocity fix (carried)
-    if "gps_vel" in at:
-        m, j = at["gps_vel"]
+    pos, vel = VERDICTS
+    if vel in at:
+        m, j = at[vel]
         v = np.asarray(m.vel[j], float)
-        prev_fix = tracker.s.get("gps_vel_fix")
+        prev_fix = tracker.s.get(VEL_FIX)
         if prev_fix is not None and 0.0 < t - prev_fix[0] <= 2.0:
             a_n = (v - np.asarray(prev_fix[1:])) / (t - prev_fix[0])  # velocity differencing (Groves Sec. 9.4.2)
-        tracker.s["gps_vel_fix"] = (t, *map(float, v))
+        tracker.s[VEL_FIX] = (t, *map(float, v))
     due = {}
-    for name in ("gps_pos", "gps_vel"):
+    for name in VERDICTS:
         if name in res:
             due[name] = tracker.update(name, t, res[name].accepted, cfg.gps_after_s)
-    if due.get("gps_pos") or (due.get("gps_vel") and res["gps_pos"].accepted):
-        x = gps_reset("gps_pos" if due.get("gps_pos") else "gps_vel", tracker, resets, cfg, at, ep, x, P, to_model,
-                       lay, setup, marks, a_n)
+    if due.get(pos) or (due.get(vel) and res[pos].accepted):
+        x = gps_reset(pos if due.get(pos) else vel, tracker, resets, cfg, at, ep, x, P, to_model, lay, setup, marks,
+                      a_n)
     return x
 
 
@@ -146,4 +162,4 @@ SENSOR = Sensor("gps", "compiled", for_chunk, lambda cfg: True, "gps.enabled", f
                 columns=GPS_COLUMNS, recover=recover,
                 fast_path="irsfusion.measurements.gps.gps_run", stream="gps", simulate=simulate,
                 flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
-                covariance=covariance, load=load)
+                covariance=covariance, load=load, verdicts=VERDICTS, quiet=quiet)

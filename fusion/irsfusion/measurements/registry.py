@@ -133,6 +133,11 @@ class Sensor:
     chunk_readings: Callable | None = None  # streamed: (sc, specs, draws, piece, k0, k1, dt) -> the chunk's table
     frame: Callable | None = None  # its output table from a simulation: (sim) -> DataFrame or None
     covariance: Callable | None = None  # covariance analysis: (sc, cfg, setup, truth, spec, rows_of) -> its models
+    # the gate-health tracker's names of the verdicts its compiled path records, in the path's block
+    # order (GPS: position, velocity; baro: its fix), and what its recover hook does with epochs that
+    # were all accepted with no streak open (the loop defers them): (tracker, t, vel_fix) -> None
+    verdicts: tuple = ()
+    quiet: Callable | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,6 +206,16 @@ def fast_paths() -> dict:
     """name -> the compiled routine of the sensors whose updates run on a compiled path of the
     filter (``Sensor.fast_path``: GPS, baro)."""
     return {k: s.fast_path for k, s in sensors().items() if s.fast_path}
+
+
+def on_path(routine: str):
+    """The sensor whose updates run on the compiled routine ``routine`` (``Sensor.fast_path``,
+    e.g. "irsfusion.measurements.gps.gps_run"), None when none does: the filter's loop asks by
+    the routine it calls, not by a sensor's name."""
+    for s in sensors().values():
+        if s.fast_path == routine:
+            return s
+    return None
 
 
 def compiled_sensors() -> dict:
