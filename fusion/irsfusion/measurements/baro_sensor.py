@@ -135,4 +135,4 @@ SENSOR = Sensor("baro", "compiled", for_chunk, lambda cfg: True, "baro.enabled",
                 section=BaroConfig, section_off=True, load_spec=_load_spec, domain_key="baro_spec",
                 columns=BARO_COLUMNS, recover=recover, fast_path="irsfusion.filtercore.propagate", stream="baro",
                 simulate=simulate, flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
-                covariance=covariance, load=load)
+                covariance=covariance, load=load, verdicts=("baro",))
