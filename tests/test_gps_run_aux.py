@@ -15,7 +15,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from irsfusion import catalog, navframe, navigator, state
+from irsfusion import navframe, navigator, state
+from irsfusion.measurements import registry
 from irsfusion.measurements import gps as mg
 from irsfusion.measurements import registry
 
@@ -126,22 +127,22 @@ def test_gps_run_with_a_state_owning_sensor_equals_the_generic_path(monkeypatch)
     from irsfusion.scenario import scenario_from_mapping
     from irsfusion.simulate import simulate
 
-    monkeypatch.setattr(catalog, "SENSORS", catalog.SENSORS + (toy.ENTRY,))
-    p = bundled_file("scenarios", "short")
-    data = load_toml(p)
-    data["altb"] = {"rate_hz": 3.0, "sd_m": 0.5, "bias0_m": 8.0, "bias_rw_m_rt_s": 0.02}
-    data.setdefault("filter", {})["altb"] = {"enabled": True, "sd_m": 0.5, "bias_rw_m_rt_s": 0.02}
-    data["segment"] = data["segment"][:2]  # the hold and the takeoff roll: 100 s
-    data["gps"]["outages"] = []
-    sc = scenario_from_mapping(data, p)
-    sim = simulate(sc)
-    cfg = filter_config(sc)
-    with monkeypatch.context() as mp:
-        calls = _count_gps_run(mp)
-        fast = aided_from_sim(sim, cfg)
-    with monkeypatch.context() as mp:
-        _slow_parts(mp)
-        slow = aided_from_sim(sim, cfg)
+    with registry.extended([toy.SENSOR]):  # the public scope of a user sensor (registry.extended)
+        p = bundled_file("scenarios", "short")
+        data = load_toml(p)
+        data["altb"] = {"rate_hz": 3.0, "sd_m": 0.5, "bias0_m": 8.0, "bias_rw_m_rt_s": 0.02}
+        data.setdefault("filter", {})["altb"] = {"enabled": True, "sd_m": 0.5, "bias_rw_m_rt_s": 0.02}
+        data["segment"] = data["segment"][:2]  # the hold and the takeoff roll: 100 s
+        data["gps"]["outages"] = []
+        sc = scenario_from_mapping(data, p)
+        sim = simulate(sc)
+        cfg = filter_config(sc)
+        with monkeypatch.context() as mp:
+            calls = _count_gps_run(mp)
+            fast = aided_from_sim(sim, cfg)
+        with monkeypatch.context() as mp:
+            _slow_parts(mp)
+            slow = aided_from_sim(sim, cfg)
     lay = fast.setup.layout
     ib = lay.block("ALTB").start
     assert lay.ints.AUX == ib
