@@ -180,18 +180,60 @@ def test_coasting_levels_grow_through_an_outage():
     assert len(c) == 1 and c[0]["start_s"] == 39.0 and c[0]["time_available_s"]["npa"] == c[0]["duration_s"]
 
 
-def test_two_simultaneous_ramps_detected_and_alerted():
-    """Two 0.5 m/s ramps (G05, G10 from 20 s), the filter's gate under the monitor: the separation
-    test detects them (alerts 46-57 s) but no single exclusion is consistent, so the monitor
-    alerts instead, never excluding a healthy satellite, and the error stays inside the levels
-    (pair exclusion is not built: docs/integrity.md)."""
-    two = ({"kind": "ramp", "sat": "G10", "start_s": 20.0, "rate_mps": 0.5},
-           {"kind": "ramp", "sat": "G05", "start_s": 20.0, "rate_mps": 0.5})
-    res = pipeline.run_compare(_scenario(faults=two, integrity={"phase": "npa"}), components=False)
-    s, df = res.summary["integrity"], res.integrity
-    assert set(e["sat"] for e in s["exclusions"]) <= {"G05", "G10"}
-    assert df.alert.sum() >= 5 and df.t_s[df.alert == 1].min() > 20  # alerted (11 epochs measured), after the start
+def _two_ramps(rate):
+    """The monitor on two ramps of ``rate`` (G05, G10 from 20 s), the filter's gate under the
+    monitor: (table, summary, bank, icfg) of ssbank.monitor (the bank's runs are cached)."""
+    two = ({"kind": "ramp", "sat": "G10", "start_s": 20.0, "rate_mps": rate},
+           {"kind": "ramp", "sat": "G05", "start_s": 20.0, "rate_mps": rate})
+    sc = _scenario(faults=two, integrity={"phase": "npa"})
+    bank, _ = _bank(sc)
+    df, events = ssbank.monitor(bank, sc.integrity)
+    return df, ssbank.integrity_summary(df, events, bank, sc.integrity, sc.gnss_faults), bank, sc.integrity
+
+
+def _assert_both_excluded_and_never_misleading(df, s, tta_s):
+    f = {x["sat"]: x for x in s["faults"]}
+    assert {e["sat"] for e in s["exclusions"]} == {"G05", "G10"}, s["exclusions"]  # both, and no healthy one
+    for sat in ("G05", "G10"):
+        assert f[sat]["excluded_sat"] == sat and 0 < f[sat]["exclusion_after_s"] <= tta_s, f[sat]
+    t_last = 20.0 + max(x["exclusion_after_s"] for x in f.values())
+    assert (df.excluded[df.t_s >= t_last] == "G05 G10").all()
+    assert df.alert[df.t_s >= t_last].sum() == 0
+    # no misleading epoch: every error inside its level, alerted or not (the honest PL of the filter
+    # without the excluded satellites, from its own sub-filters: n_sub 5 after the pair)
     assert (df.h_err_m < df.hpl_m).all() and (df.v_err_m < df.vpl_m).all()
+    assert (df.n_sub[df.t_s >= t_last] == 5).all()
+    assert s["stanford"]["horizontal"]["error_above_pl_unalerted"] == 0
+    assert s["stanford"]["vertical"]["error_above_pl_unalerted"] == 0
+
+
+def test_two_simultaneous_1mps_ramps_both_excluded_within_the_time_to_alert():
+    """Two 1 m/s ramps (G05, G10 from 20 s): both excluded within the NPA time to alert (10 s
+    after the ramps start, before the unprotected filter's error is anywhere near its level),
+    the solution then the filter without both, no alert after, no epoch misleading."""
+    df, s, _, _ = _two_ramps(1.0)
+    _assert_both_excluded_and_never_misleading(df, s, dict(ssbank.TIME_TO_ALERT_S)["npa"])
+
+
+def test_two_simultaneous_slow_ramps_isolated_as_a_pair():
+    """Two 0.5 m/s ramps (G05, G10 from 20 s): no single sub-filter is consistent (each keeps the
+    other fault), so before the pair exclusion the monitor only alerted (11 epochs, 46-57 s).
+    Now a candidate's own sub-filter names the second satellite and the filter without both
+    passes its test: the pair is excluded at one epoch (both events carry ``pair``), within 25 s
+    (measured 19 s: the ramps then 9.5 m, the unprotected error still inside its level).
+    With max_exclusions = 1 there is no room for a pair and the monitor alerts instead, never
+    excluding a healthy satellite (the behaviour before)."""
+    df, s, bank, icfg = _two_ramps(0.5)
+    _assert_both_excluded_and_never_misleading(df, s, 25.0)
+    assert all(e.get("pair") == "G05 G10" for e in s["exclusions"])
+    assert len({e["t_s"] for e in s["exclusions"]}) == 1
+    import dataclasses
+
+    one = dataclasses.replace(icfg, max_exclusions=1)
+    df1, ev1 = ssbank.monitor(bank, one)
+    assert {e["sat"] for e in ev1 if e["event"] == "exclusion"} <= {"G05", "G10"}
+    assert df1.alert.sum() >= 5 and df1.t_s[df1.alert == 1].min() > 20
+    assert (df1.h_err_m < df1.hpl_m).all() and (df1.v_err_m < df1.vpl_m).all()
 
 
 @pytest.mark.parametrize("size_m", [300.0, 3.0])

@@ -307,10 +307,36 @@ def hypotheses(bank: FilterBank) -> list:
     return out
 
 
-def _confirm(bank, excluded, cand, sats, e, icfg, bud) -> bool:
-    """Exclusion of ``cand`` confirmed: the filter without it (and ``excluded``) passes the
-    separation test against its own sub-filters at epoch e (integrity.confirm_exclusion's rule)."""
-    return not epoch_test(bank, excluded | {cand}, sats, e, icfg, bud, levels=False).detected
+def _exclusion(bank, excluded, res: EpochTest, sats, e, icfg, bud) -> tuple:
+    """The satellites to exclude at epoch e after the detection ``res`` of the filter excluding
+    ``excluded`` (module docstring, "exclusion"), () when the fault is not isolated (an alert).
+
+    One fault: exactly one of the leading candidates c whose sub-filter passes its own test.
+    Two faults (sequential FDE, the second level of Brenner 1996's exclusion and of the ADD's
+    exclusion of subsets, Blanch et al. 2015 Sec. VI): when no single sub-filter is consistent,
+    each leading candidate's sub-filter is the monitor's filter for a moment and names its own
+    candidate c2 (the largest separation ratio against its sub-filters (c, j), or its
+    innovation test); the pair {c, c2} is confirmed when the filter without both passes the test
+    against its own sub-filters (c, c2, j). Accepted when exactly one distinct pair is confirmed
+    (the uniqueness rule of one fault), and only within ``max_exclusions``. A gate detection
+    names its satellite: every sub-filter rejected that block too, so only its own sub-filter
+    (and its pairs) is tried."""
+    cands = res.ranked[:1] if res.detector == "gate" else res.ranked[:icfg.max_candidates]
+    tests = {c: epoch_test(bank, excluded | {c}, sats, e, icfg, bud, levels=False) for c in cands}
+    ok = [c for c in cands if not tests[c].detected]
+    if len(ok) == 1:
+        return (ok[0],)
+    if ok or len(excluded) + 2 > icfg.max_exclusions:
+        return ()  # two consistent single exclusions (not isolated yet), or no room for a pair
+    pairs = set()
+    for c in cands:
+        for c2 in tests[c].ranked[:1] if tests[c].detector == "gate" else tests[c].ranked[:icfg.max_candidates]:
+            if c2 != c and not epoch_test(bank, excluded | {c, c2}, sats, e, icfg, bud, levels=False).detected:
+                pairs.add(frozenset((c, c2)))
+    if len(pairs) != 1:
+        return ()
+    (pair,) = pairs
+    return tuple(sorted(pair, key=lambda x: (x not in cands, cands.index(x) if x in cands else 0)))
 
 
 def monitor(bank: FilterBank, icfg: IntegrityConfig):
@@ -331,17 +357,17 @@ def monitor(bank: FilterBank, icfg: IntegrityConfig):
         first_det, detector = res.detected, res.detector
         new_excl = ""
         while res.detected and len(excluded) < icfg.max_exclusions:
-            # exclusion only when exactly one of the leading candidates is consistent (the unique
-            # exclusion of raim.snapshot_fde's require_unique): two consistent sub-filters mean the
-            # fault is not isolated yet (alert; tried again at the next epoch, the runs cached).
-            # A gate detection names its satellite: every sub-filter rejected that block too, so
-            # only the rejected satellite's own sub-filter is checked.
-            cands = res.ranked[:1] if res.detector == "gate" else res.ranked[:icfg.max_candidates]
-            ok = [c for c in cands if _confirm(bank, excluded, c, hyp[e], e, icfg, bud)]
-            if len(ok) != 1:
+            # exclusion only when exactly one of the leading candidates (or, for two faults, one
+            # pair) is consistent (the unique exclusion of raim.snapshot_fde's require_unique):
+            # otherwise the fault is not isolated yet (alert; tried again at the next epoch, the
+            # runs cached). _exclusion's docstring.
+            ok = _exclusion(bank, excluded, res, hyp[e], e, icfg, bud)
+            if not ok:
                 break
-            events.append({"t_s": float(t[e]), "event": "exclusion", "sat": ok[0], "detector": res.detector})
-            excluded, new_excl = excluded | {ok[0]}, ok[0]
+            for c in ok:
+                events.append({"t_s": float(t[e]), "event": "exclusion", "sat": c, "detector": res.detector,
+                               **({"pair": " ".join(ok)} if len(ok) == 2 else {})})
+            excluded, new_excl = excluded | set(ok), " ".join(ok)
             res = epoch_test(bank, excluded, hyp[e], e, icfg, bud)
         if res.detected and not new_excl and res.detector == "gate":
             # the innovation test alone, not isolated: the block was not used and the solution
@@ -437,7 +463,8 @@ def fault_response(df, events, faults) -> list:
     for f in faults:
         after = [ev for ev in events if ev["t_s"] >= f.start_s]
         det = next((ev["t_s"] for ev in after), None)
-        exc = next((ev for ev in after if ev["event"] == "exclusion"), None)
+        exc_all = [ev for ev in after if ev["event"] == "exclusion"]  # its own satellite's, else the first
+        exc = next((ev for ev in exc_all if ev["sat"] == f.sat), exc_all[0] if exc_all else None)
         over = (df["h_err_nofde_m"] > df["hpl_nofde_m"]) | (df["v_err_nofde_m"] > df["vpl_nofde_m"])
         k = np.flatnonzero(over.to_numpy() & (t >= f.start_s))
         t_pl = float(t[k[0]]) if k.size else None
