@@ -57,13 +57,19 @@ def main():
 
 def cost():
     """Fault-free bank on the sat_ramp flight without its fault, the sky moved by [gnss] time0_s
-    (and the mask) to change the number of satellites: runs, seconds a run, monitor seconds."""
+    (and the mask) to change the number of satellites K: runs, seconds a run, and the time per
+    receiver epoch of the whole bank and of one of its filters (issue 29: the cost against K).
+    Expected growth: K + 1 filter runs, each of cost a + b m per epoch with m ~ K the satellites
+    in view (one 2-row pseudorange + rate block each, sequential updates on a state of fixed size:
+    the 32 GPS range-bias states are there whatever K), so the bank's time per epoch ~ (K + 1)(a +
+    b K): between linear and quadratic in K; the separation test and the levels add O(K) ~1 ms."""
     from irsfusion.gnss import ssbank
     from irsfusion.simulate import simulate
 
     base = load_toml(ROOT / "scenarios" / "sat_ramp.toml")
-    print("| satellites | filter runs | s per run | bank total (s) | monitor without the runs (s) |")
-    print("|---|---|---|---|---|")
+    print("| satellites K | in view (mean) | filter runs | s per run | bank total (s) | bank ms per epoch | "
+          "ms per epoch per filter | monitor without the runs (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for t0, mask in ((0.0, 25.0), (0.0, 10.0), (0.0, 5.0), (20000.0, 5.0)):
         d = copy.deepcopy(base)
         d.pop("gnss_fault")
@@ -74,8 +80,11 @@ def cost():
         t1 = time.perf_counter()
         ssbank.monitor(bank, ssbank.IntegrityConfig())
         tot = time.perf_counter() - t1
-        print(f"| {sim.gnss.sat.nunique()} | {bank.n_runs} | {bank.seconds / bank.n_runs:.2f} | {tot:.1f} | "
-              f"{tot - bank.seconds:.2f} |", flush=True)
+        n_ep = len(bank.t_ep)
+        view = sim.gnss.groupby("t_s").size().mean()
+        print(f"| {sim.gnss.sat.nunique()} | {view:.1f} | {bank.n_runs} | {bank.seconds / bank.n_runs:.2f} | {tot:.1f} | "
+              f"{1e3 * tot / n_ep:.1f} | {1e3 * bank.seconds / bank.n_runs / n_ep:.2f} | {tot - bank.seconds:.2f} |",
+              flush=True)
 
 
 if __name__ == "__main__":

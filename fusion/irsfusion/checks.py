@@ -50,6 +50,8 @@ def runfile_inputs(rf) -> dict:
     key = "gps" if rf.logs.format == "csv" else "gnss"
     out = {"run file": rf.path, "[logs] imu": rf.imu_path, f"[logs] {key}": rf.gps_path, "[logs] baro": rf.baro_path,
            "[logs] truth": rf.truth_path}
+    if getattr(rf, "ubx_path", None) is not None:
+        out["[logs] ubx"] = rf.ubx_path
     out["[imu] spec"] = resolve_named_file(rf.imu.spec, "models", rf.path, "imu.spec")
     out["[gps] spec"] = resolve_named_file(rf.gps.spec, "models", rf.path, "gps.spec")
     if rf.baro is not None:

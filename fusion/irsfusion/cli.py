@@ -434,6 +434,10 @@ def cmd_run(args):
     _print_run_inputs(res.summary)
     _print_run_aided(res)
     _print_smoother_consistency(res.summary)
+    if "integrity" in res.summary:  # [integrity] in the run file: the sub-filter bank (recorded.integrity)
+        from .gnss.ssbank import integrity_line
+
+        print(integrity_line(res.summary["integrity"]))
     print(f"wrote {args.out}/")
 
 

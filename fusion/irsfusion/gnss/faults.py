@@ -76,7 +76,7 @@ def fault_errors(fault: GnssFault, t_s, sat):
     return np.where(on, fault.size_m + fault.rate_mps * dt, 0.0), rate
 
 
-def apply_faults(obs, faults, name: str = "scenario"):
+def apply_faults(obs, faults, name: str = "scenario", table: str = "[[gnss_fault]]"):
     """The observation table with the faults added to ``pr_m`` and ``prr_mps`` (a new
     DataFrame; ``obs`` is not changed). A step or ramp on a satellite never tracked in the
     fault's window raises ConfigError naming the fault (a silent no-op would hide a typo)."""
@@ -91,7 +91,7 @@ def apply_faults(obs, faults, name: str = "scenario"):
             if not np.any(win & (sat == f.sat)):
                 from ..config import ConfigError
 
-                raise ConfigError(f"{name}: [[gnss_fault]] {i + 1}: satellite {f.sat!r} is not tracked between "
+                raise ConfigError(f"{name}: {table} {i + 1}: satellite {f.sat!r} is not tracked between "
                                  f"{f.start_s} s and {f.start_s + f.duration_s} s (tracked then: "
                                  f"{', '.join(sorted(set(sat[win].tolist()))) or 'none'})")
         d_pr, d_prr = fault_errors(f, t, sat)

@@ -103,11 +103,12 @@ def _systems(lt: LogTight, obs) -> tuple:
 
 
 def prepare_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", systems=("G", "E"), sats=None,
-                      cn0_min_dbhz=0.0, faults=(), isb=True) -> LogTight:
+                      cn0_min_dbhz=0.0, faults=(), isb=True, fault_where=("recorded log", "[[gnss_fault]]")) -> LogTight:
     """The inputs of :func:`run_log_tight`'s tight filter. ``faults``: :class:`gnss.faults.GnssFault`
     added to the recorded pseudoranges (a ramp on one real satellite, ...), their ``start_s`` in
     seconds after the navigation start (T[0]). ``isb``: with GPS and Galileo observations, an
-    inter-system bias state (gnss_tight.ISB); off, both systems share the one receiver clock."""
+    inter-system bias state (gnss_tight.ISB); off, both systems share the one receiver clock.
+    ``fault_where``: (source, table) named by the error of a fault on an untracked satellite."""
     from ..recorded.runfile import load_runfile
     from ..sensors.gnss_raw import GnssConfig
     from .faults import apply_faults
@@ -126,7 +127,7 @@ def prepare_log_tight(runfile, log, spp_result, gnss_cfg=None, clock="tcxo", sys
     obs = obs[obs["cn0_dbhz"] >= cn0_min_dbhz]
     obs = obs[obs["t_s"] > T[0] + 1e-3].reset_index(drop=True)
     if faults:
-        obs = apply_faults(obs, [dataclasses.replace(f, start_s=f.start_s + float(T[0])) for f in faults], "recorded log")
+        obs = apply_faults(obs, [dataclasses.replace(f, start_s=f.start_s + float(T[0])) for f in faults], *fault_where)
     return LogTight(rf, init, T, th, dv, dt, nav0, cfg0, obs, gcfg, clock, int(sol["week"].iloc[0]),
                     log["ephemerides"], isb)
 

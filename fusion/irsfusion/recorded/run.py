@@ -188,6 +188,10 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
             summary["components"]["smoothed"] = summ.pop("smoothed_components")
         summary.update(summ)
         summary["gps_lag"] = gps_lag(rf, facc, arrays["gps_used"])
+    if rf.integrity is not None and rf.integrity.enabled:  # [integrity]: the sub-filter bank (recorded.integrity)
+        from .integrity import run_log_monitor
+
+        frames["integrity"], summary["integrity"] = run_log_monitor(rf, say)
     return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
 
 

@@ -12,6 +12,7 @@ from .. import alignment, logs
 from ..checks import check_lever_arm
 from ..config import ConfigError, from_mapping, load_toml, where
 from ..scenario import FilterConfig, NavConfig
+from .integrity import integrity_tables
 
 __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSection", "RunFile", "load_runfile",
            "runfile_from_mapping", "frame_label",
@@ -20,7 +21,8 @@ __all__ = ["LogsSection", "ImuSection", "GpsSection", "BaroSection", "InitialSec
 FORMATS = ("csv", "kfgins", "rtkexplorer", "rtkexplorer_sf")
 IMU_STAMPS = ("end", "mid", "start")  # [imu] stamp: where in its interval a sample is time-tagged
 SHARED_VAR = "${IRSFUSION_SHARED}"  # in [logs] folder: $IRSFUSION_SHARED, else the shared/ folder beside the checkout
-_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter", "nav")
+_TOP_KEYS = ("name", "description", "logs", "imu", "gps", "baro", "odometer", "initial", "filter", "nav",
+             "tight", "integrity", "faults")  # the last three: the integrity monitor (recorded.integrity)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,6 +33,7 @@ class LogsSection:
     baro: str | None = None
     odometer: str | None = None  # forward-speed log t_s, speed_mps (used with [filter.odometer] enabled)
     truth: str | None = None
+    ubx: str | None = None  # the receiver's raw u-blox log (RAWX, SFRBX, NAV-PVT): [tight] / [integrity]
     format: str = "csv"
     check_units: bool = True
     folder: str | None = None  # the log paths are relative to it (itself relative to the run file)
@@ -211,6 +214,12 @@ class RunFile:
     frames: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
     # the logs of the sensor registry's table sensors ([logs] <name>; measurements.registry): ((name, path), ...)
     sensor_logs: tuple = ()
+    # the integrity monitor on the raw observations (recorded.integrity): [logs] ubx, [tight],
+    # [integrity] (gnss.ssbank.IntegrityConfig), [[faults]] (gnss.faults.GnssFault rows)
+    ubx_path: Path | None = None
+    tight: object = None
+    integrity: object = None
+    faults: tuple = ()
 
     def frame_of(self, key: str):
         """The DataFrame given in memory for log ``key`` or None (a file)."""
@@ -380,6 +389,8 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     imu_p, gps_p = file_of("imu", lg.imu), file_of(gps_key, getattr(lg, gps_key))
     baro_p, truth_p = file_of("baro", lg.baro), file_of("truth", lg.truth)
     odo_p = file_of("odometer", lg.odometer)
+    ubx_p = file_of("ubx", lg.ubx)
+    tight, icfg, faults = integrity_tables(data, path, ubx_p)  # [tight], [integrity], [[faults]]
     imu = from_mapping(ImuSection, data["imu"], path, "imu")
     gps = from_mapping(GpsSection, data.get("gps", {}), path, "gps")
     if "baro" in data and baro_p is None:
@@ -425,4 +436,4 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
                    data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
                    imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
                    imu_spec, gps_spec, baro_spec, odo_p, odo, nav.frame, frames,
-                   tuple((n, file_of(n, v)) for n, v in reg_logs.items()))
+                   tuple((n, file_of(n, v)) for n, v in reg_logs.items()), ubx_p, tight, icfg, faults)
