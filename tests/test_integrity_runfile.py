@@ -71,11 +71,12 @@ def test_runfile_ramp_on_the_real_walk_reproduces_the_benchmark(monkeypatch, tmp
     import numpy as np
 
     from irsfusion.recorded import load_runfile
-    from irsfusion.recorded.integrity import run_log_monitor
+    from irsfusion.recorded.integrity import raw_inputs, run_log_monitor
 
     monkeypatch.setenv("IRSFUSION_SHARED", str(shared_folder()))
     rf = load_runfile(RAMP)
-    df, s = run_log_monitor(rf)
+    inputs = raw_inputs(rf)
+    df, s = run_log_monitor(rf, inputs=inputs)
     t_ramp = s["tight"]["t_nav_start_s"] + 30.0
     assert [e["sat"] for e in s["exclusions"]] == ["G10"], s["first_events"]
     after = s["exclusions"][0]["t_s"] - t_ramp
@@ -88,4 +89,4 @@ def test_runfile_ramp_on_the_real_walk_reproduces_the_benchmark(monkeypatch, tmp
     # a fault on a satellite the log never tracks: the run file and the row named
     bad = dataclasses.replace(rf, faults=(dataclasses.replace(rf.faults[0], sat="G99"),))
     with pytest.raises(ConfigError, match=r"rtkexplorer_walk0827_ramp\.toml: \[\[faults\]\] 1: satellite 'G99'"):
-        run_log_monitor(bad)
+        run_log_monitor(bad, inputs=inputs)

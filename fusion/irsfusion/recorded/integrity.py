@@ -15,7 +15,7 @@ import dataclasses
 
 from ..config import ConfigError, from_mapping, where
 
-__all__ = ["TightSection", "integrity_tables", "run_log_monitor"]
+__all__ = ["TightSection", "integrity_tables", "raw_inputs", "run_log_monitor"]
 
 TABLES = ("tight", "integrity", "faults")
 
@@ -63,20 +63,28 @@ def integrity_tables(data: dict, path, ubx_path):
     return tight, icfg, faults
 
 
-def run_log_monitor(rf, say=lambda *a: None):
+def raw_inputs(rf):
+    """(the :func:`irsfusion.gnss.ubx.read_ubx` log of ``[logs] ubx``, its :func:`spp.run_spp`
+    result): the tight filter's observations and ephemerides, NAV-PVT the reference."""
+    from ..gnss import spp, ubx
+
+    log = ubx.read_ubx(rf.ubx_path)
+    if log["pvt"] is None or not len(log["pvt"]):
+        raise ConfigError(f"{where(rf.path, 'logs', 'ubx')}: {rf.ubx_path} has no NAV-PVT (the monitor's reference)")
+    return log, spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
+
+
+def run_log_monitor(rf, say=lambda *a: None, inputs=None):
     """The monitor of a run file with ``[integrity]`` (module docstring): (integrity.csv's
     DataFrame, summary.json's ``integrity`` block with ``tight``, the filter's settings). The
     errors are against the log's NAV-PVT less its constant offset
     (:func:`irsfusion.gnss.logintegrity.reference_offset`, 1 s after the navigation start, as
-    benchmarks/integrity_walk.py)."""
-    from ..gnss import logintegrity, logtight, spp, ubx
+    benchmarks/integrity_walk.py). ``inputs``: :func:`raw_inputs` already read."""
+    from ..gnss import logintegrity, logtight
     from ..sensors.gnss_raw import GnssConfig
 
     say("integrity: reading the raw GNSS log and the SPP")
-    log = ubx.read_ubx(rf.ubx_path)
-    if log["pvt"] is None or not len(log["pvt"]):
-        raise ConfigError(f"{where(rf.path, 'logs', 'ubx')}: {rf.ubx_path} has no NAV-PVT (the monitor's reference)")
-    res = spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
+    log, res = inputs if inputs is not None else raw_inputs(rf)
     tc = rf.tight
     gcfg = GnssConfig(doppler_sigma_mps=tc.doppler_sigma_mps, range_bias_states=tc.range_bias_states)
     lt = logtight.prepare_log_tight(rf, log, res, gcfg, tc.clock, tc.systems, None, tc.cn0_min_dbhz, rf.faults,
