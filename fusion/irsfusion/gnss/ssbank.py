@@ -13,7 +13,8 @@ start-up: until t_r its sub-filter has received the same measurements as the ful
 equals it bit for bit (tested), so it "starts from the full filter's state and covariance" by
 construction. The cost is one filter run per satellite ever tracked plus the full one: K + 1
 runs, linear in the number of satellites (K runs more per exclusion level, for the confirming
-sub-sub-filters); ``benchmarks/integrity_ramp.py`` measures it. The runs are causal, so the
+sub-sub-filters, and up to K - 2 per pair tried for two faults); ``benchmarks/integrity_ramp.py
+--cost`` measures it. The runs are causal, so the
 epoch-by-epoch decisions below (taken in time order, switching to the sub-filter of an excluded
 satellite) are those a real-time bank would take; only the order of computation differs.
 
@@ -28,7 +29,10 @@ through an outage, minus those excluded):
   exclusion    candidate c accepted when sub-filter c passes the same test against its own
                sub-sub-filters (c and j left out) (integrity.confirm_exclusion's rule) and no
                other of the leading candidates does (unique); then sub-filter c is the solution
-               and (c, j) its bank. A block the filter's gate rejected with its NIS above the
+               and (c, j) its bank. Two faults: with no single candidate consistent, the pair
+               {c, c2} (c2 named by sub-filter c's own test) whose filter passes against its
+               sub-filters (c, c2, j), when it is the only such pair (_exclusion; sequential
+               FDE). A block the filter's gate rejected with its NIS above the
                integrity innovation threshold on innov_persistence epochs in a row is a
                detection too (its satellite the candidate; the risk allocation below)
   levels       the risk equation of integrity.ss_protection_levels with the priors p_sat
