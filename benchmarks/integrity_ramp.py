@@ -55,36 +55,41 @@ def main():
               f"{(df.h_err_m / df.hpl_m).max():.3f} | {s['alerts']} | {s['bank']['filter_runs']} | {wall:.1f} |")
 
 
-def cost():
-    """Fault-free bank on the sat_ramp flight without its fault, the sky moved by [gnss] time0_s
-    (and the mask) to change the number of satellites K: runs, seconds a run, and the time per
-    receiver epoch of the whole bank and of one of its filters (issue 29: the cost against K).
-    Expected growth: K + 1 filter runs, each of cost a + b m per epoch with m ~ K the satellites
-    in view (one 2-row pseudorange + rate block each, sequential updates on a state of fixed size:
-    the 32 GPS range-bias states are there whatever K), so the bank's time per epoch ~ (K + 1)(a +
-    b K): between linear and quadratic in K; the separation test and the levels add O(K) ~1 ms."""
+def cost(rows=None):
+    """Fault-free bank on the sat_ramp flight without its fault, the sky moved by [gnss] time0_s,
+    the mask and the constellations to change the number of satellites K: runs, seconds a run,
+    and the time per receiver epoch of the whole bank and of one of its filters, wall and CPU
+    (the CPU time of this process: less sensitive than the wall time to the other jobs of a
+    shared machine). Issue 29, the cost against K: K + 1 filter runs, each of cost a + b m per
+    epoch with m ~ K the satellites in view (one 2-row pseudorange + rate block each, sequential
+    updates on a state of fixed size for one constellation: the 32 GPS range-bias states are there
+    whatever K; + ISB and 36 Galileo range-bias states with Galileo), so the bank's time per epoch
+    ~ (K + 1)(a + b K): between linear and quadratic in K; the separation test and the levels add
+    O(K), about 1 ms an epoch."""
     from irsfusion.gnss import ssbank
     from irsfusion.simulate import simulate
 
     base = load_toml(ROOT / "scenarios" / "sat_ramp.toml")
-    print("| satellites K | in view (mean) | filter runs | s per run | bank total (s) | bank ms per epoch | "
-          "ms per epoch per filter | monitor without the runs (s) |")
-    print("|---|---|---|---|---|---|---|---|")
-    for t0, mask in ((0.0, 25.0), (0.0, 10.0), (0.0, 5.0), (20000.0, 5.0)):
+    print("| constellations | satellites K | in view (mean) | filter runs | s per run (wall) | bank ms per epoch (wall) | "
+          "bank ms per epoch (CPU) | CPU ms per epoch per filter | monitor without the runs (s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    rows = rows or (("gps", 0.0, 25.0), ("gps", 0.0, 10.0), ("gps", 0.0, 5.0), ("gps", 20000.0, 5.0),
+                    ("gps+galileo", 0.0, 10.0), ("gps+galileo", 0.0, 5.0))
+    for cons, t0, mask in rows:
         d = copy.deepcopy(base)
         d.pop("gnss_fault")
-        d["gnss"].update({"time0_s": t0, "mask_deg": mask})
+        d["gnss"].update({"time0_s": t0, "mask_deg": mask, "constellations": cons.split("+")})
         sc = scenario_from_mapping(d)
         sim = simulate(sc)
         bank = ssbank.FilterBank(sim, pipeline.filter_config(sc, None), pipeline.aided_from_sim)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         ssbank.monitor(bank, ssbank.IntegrityConfig())
-        tot = time.perf_counter() - t1
+        tot, cpu = time.perf_counter() - t1, time.process_time() - c1
         n_ep = len(bank.t_ep)
         view = sim.gnss.groupby("t_s").size().mean()
-        print(f"| {sim.gnss.sat.nunique()} | {view:.1f} | {bank.n_runs} | {bank.seconds / bank.n_runs:.2f} | {tot:.1f} | "
-              f"{1e3 * tot / n_ep:.1f} | {1e3 * bank.seconds / bank.n_runs / n_ep:.2f} | {tot - bank.seconds:.2f} |",
-              flush=True)
+        print(f"| {cons} | {sim.gnss.sat.nunique()} | {view:.1f} | {bank.n_runs} | {bank.seconds / bank.n_runs:.2f} | "
+              f"{1e3 * tot / n_ep:.1f} | {1e3 * cpu / n_ep:.1f} | {1e3 * cpu / bank.n_runs / n_ep:.2f} | "
+              f"{tot - bank.seconds:.2f} |", flush=True)
 
 
 if __name__ == "__main__":
