@@ -76,7 +76,7 @@ def fault_errors(fault: GnssFault, t_s, sat):
     return np.where(on, fault.size_m + fault.rate_mps * dt, 0.0), rate
 
 
-def apply_faults(obs, faults, name: str = "scenario", check: bool = True):
+def apply_faults(obs, faults, name: str = "scenario", table: str = "[[gnss_fault]]", check: bool = True):
     """The observation table with the faults added to ``pr_m`` and ``prr_mps`` (a new
     DataFrame; ``obs`` is not changed). A step or ramp on a satellite never tracked in the
     fault's window raises ConfigError naming the fault (a silent no-op would hide a typo);
@@ -91,7 +91,7 @@ def apply_faults(obs, faults, name: str = "scenario", check: bool = True):
         if check and f.kind in ("step", "ramp"):
             tracked = tracked_in_window(f, t, sat)
             if f.sat not in tracked:
-                raise untracked_error(name, i, f, tracked)
+                raise untracked_error(name, i, f, tracked, table)
         d_pr, d_prr = fault_errors(f, t, sat)
         pr += d_pr
         prr += d_prr
@@ -105,11 +105,12 @@ def tracked_in_window(fault: GnssFault, t, sat) -> set:
     return set(np.asarray(sat).astype(str)[win].tolist())
 
 
-def untracked_error(name, i, fault, tracked):
-    """The ConfigError of a step or ramp on a satellite not tracked in its window (fault i, 0-based)."""
+def untracked_error(name, i, fault, tracked, table: str = "[[gnss_fault]]"):
+    """The ConfigError of a step or ramp on a satellite not tracked in its window (fault i, 0-based;
+    ``table`` the file's table: a scenario's [[gnss_fault]], a run file's [[faults]])."""
     from ..config import ConfigError
 
-    return ConfigError(f"{name}: [[gnss_fault]] {i + 1}: satellite {fault.sat!r} is not tracked between "
+    return ConfigError(f"{name}: {table} {i + 1}: satellite {fault.sat!r} is not tracked between "
                        f"{fault.start_s} s and {fault.start_s + fault.duration_s} s (tracked then: "
                        f"{', '.join(sorted(tracked)) or 'none'})")
 
