@@ -407,16 +407,56 @@ def _decorrelated(spec, rows, ks):
     return spec
 
 
-def _gps_terms(g0, spec, gm_why, base_w) -> pd.DataFrame:
-    """The term table of :func:`gps_noise`: each GPS term before and after, identified or why not."""
+def _gps_terms(g0, spec, gm_why, base_w, white_why=None) -> pd.DataFrame:
+    """The term table of :func:`gps_noise`: each GPS term before and after, identified or why not
+    (``white_why``: white-sigma key -> why it is not claimed, :func:`_white_claims`)."""
+    white_why = white_why or {}
     return pd.DataFrame([
         {"term": k, "before": getattr(g0, k), "after": getattr(spec, k),
-         "identified": not (gm_why and k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")),
-         "reason": gm_why if k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s") else
+         "identified": not (gm_why and k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")) and k not in white_why,
+         "reason": gm_why if k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s") else white_why[k] if k in white_why else
          (f"receiver white sigma from the structure function {base_w[k == 'sigma_v_m']:.4g} m; the filter's after the "
           "NIS matching" if k in ("sigma_h_m", "sigma_v_m") else "")}
         for k in ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s", "sigma_vel_mps")
         if k != "sigma_vel_mps" or g0.velocity])
+
+
+# a white sigma is claimed when the matched innovations of each of its axes have a lag-1
+# autocorrelation rho with sqrt((1 + rho) / (1 - rho)) <= CLAIM_FACTOR, i.e. rho <= (F^2 - 1) / (F^2 + 1)
+CLAIM_FACTOR = 1.5  # the project's claim tolerance (issue 23: a claimed term within a factor 1.5 of the truth)
+MAX_RHO_CLAIM = (CLAIM_FACTOR**2 - 1.0) / (CLAIM_FACTOR**2 + 1.0)  # 5 / 13 = 0.385
+_WHITE_AXES = {"sigma_h_m": ("gps_pos", (0, 1)), "sigma_v_m": ("gps_pos", (2,)), "sigma_vel_mps": ("gps_vel", (0, 1, 2))}
+
+
+def _white_claims(res, g0, spec, ks, decorrelate):
+    """(GpsSpec, {key: why not claimed}): which matched white sigmas the log identifies. NIS
+    matching finds the R that makes the mean innovation variance right; that R is the receiver's
+    white noise only if the innovations are white (Mehra 1970: the innovations of the optimal
+    filter are a white sequence; covariance matching, Mehra 1972, assumes it). When they are
+    time-correlated (lag-1 autocorrelation rho), the variance a white R is matched to includes an
+    error the model misses, and the white R that weighs the correlated fixes right is larger by
+    sqrt((1 + rho) / (1 - rho)) (the equivalent sample size, von Storch & Zwiers 1999 Sec. 6.6.8;
+    ``decorrelate``): the log bounds the sigma only to that factor. A key is claimed when that
+    factor is within the claim tolerance ``CLAIM_FACTOR`` on each of its axes (the last matching
+    run ``res``, per axis: north and east for sigma_h_m, down for sigma_v_m, the three for
+    sigma_vel_mps); otherwise the run file's value is kept (with ``decorrelate`` the inflated value
+    asked for is written, not claimed)."""
+    why, keep = {}, {}
+    for key, (sensor, axes) in _WHITE_AXES.items():
+        if key not in ks or not (res.frames["innovations"].sensor == sensor).any():
+            continue
+        t, nu, _ = _innov(res, sensor, _POS if sensor == "gps_pos" else _VEL)
+        rho = max(lag1_correlation(t, nu[:, j]) for j in axes)
+        if not (rho > MAX_RHO_CLAIM):
+            continue
+        f = math.sqrt((1 + min(rho, MAX_RHO)) / (1 - min(rho, MAX_RHO)))
+        why[key] = (f"the matched innovations are time-correlated (lag-1 autocorrelation {rho:.3g} > {MAX_RHO_CLAIM:.3g}): "
+                    f"the white sigma is bounded only to a factor {f:.3g} (the matched {getattr(spec, key):.4g}, the "
+                    f"equivalent-sample-size one {f * getattr(spec, key):.4g}), beyond {CLAIM_FACTOR:g}: not claimed, "
+                    + ("the decorrelated value written (--decorrelate)" if decorrelate else "the run file's value kept"))
+        if not decorrelate:
+            keep[key] = getattr(g0, key)
+    return dataclasses.replace(spec, **keep), why
 
 
 def _receiver_structure(res, g0, dt_nom, rows):
@@ -447,6 +487,64 @@ def _receiver_structure(res, g0, dt_nom, rows):
     if not taus:
         sg_h = sg_v = 0.0
     return sw_h, sw_v, sg_h, sg_v, tau, gm_why
+
+
+class _Matching:
+    """Step (b) and (d) of :func:`gps_noise`: the NIS-matching runs of the GPS white sigmas and the
+    ZUPT / ZARU sigmas (module docstring); ``match`` leaves the keys of ``fixed`` at their value."""
+
+    def __init__(self, rf, imu_spec, gps_sec, pseudo, run, say, step="covariance_matching"):
+        self.rf, self.imu_spec, self.gps_sec, self.pseudo, self.run, self.say = rf, imu_spec, gps_sec, pseudo, run, say
+        self.step, self.floored, self.last_st = step, {}, {}
+
+    def match(self, spec, zc, iterations, rows, fixed):
+        """(GpsSpec, ZuptConfig, the last run's {key: mean nu^2 / S}, the last run); a row per run
+        appended to ``rows``."""
+        rf, imu_spec, gps_sec, pseudo, run, say = self.rf, self.imu_spec, self.gps_sec, self.pseudo, self.run, self.say
+        g0, hist, floored, last_st = rf.gps_spec, {}, self.floored, self.last_st
+        for it in range(max(iterations, 1)):
+            rf_it = dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec, gps=gps_sec)
+            if zc is not None:
+                rf_it = dataclasses.replace(rf_it, filter=dataclasses.replace(rf.filter, zupt=zc))
+            res = run(rf_it)
+            say(f"GPS{' + ZUPT' if pseudo else ''}: covariance matching {it + 1}")
+            _, nu, sd = _innov(res, "gps_pos", _POS)
+            kp = np.nanmean(nu**2 / sd**2, axis=0)
+            inn = res.frames["innovations"]
+            row = {"step": self.step, "iteration": it + 1, "sigma_h_m": spec.sigma_h_m,
+                   "sigma_v_m": spec.sigma_v_m, "k_north": kp[0], "k_east": kp[1], "k_down": kp[2],
+                   "nis_gps_pos": float(inn.nis[inn.sensor == "gps_pos"].mean()),
+                   "lag1_corr_gps_pos": lag1_correlation(*_innov(res, "gps_pos", _POS)[:2])}
+            ks = {k: v for k, v in {"sigma_h_m": 0.5 * (kp[0] + kp[1]), "sigma_v_m": kp[2]}.items() if k not in fixed}
+            if g0.velocity and (inn.sensor == "gps_vel").any():
+                _, nv, sv = _innov(res, "gps_vel", _VEL)
+                kv = float(np.nanmean(nv**2 / sv**2))
+                if "sigma_vel_mps" not in fixed:
+                    ks["sigma_vel_mps"] = kv
+                row.update(sigma_vel_mps=spec.sigma_vel_mps, k_vel=kv,
+                           nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()),
+                           lag1_corr_gps_vel=lag1_correlation(*_innov(res, "gps_vel", _VEL)[:2]))
+            kz = {}  # (d) the ZUPT / ZARU sigma of this run, matched by the same ratio step
+            for sensor in pseudo:
+                sig = _pseudo_sigma(zc, imu_spec, sensor)
+                st = pseudo_stats(res, sensor, sig * sig)
+                last_st[sensor] = st
+                if st is None:
+                    continue
+                row.update({f"{_PSEUDO[sensor]}": getattr(zc, _PSEUDO[sensor]), f"k_{sensor}": st["k"],
+                            f"r_hat_{sensor}": st["r_hat"], f"n_{sensor}": st["n"], f"lag1_corr_{sensor}": st["rho"]})
+                # a floored sigma whose NIS is still low cannot move: it leaves the convergence test
+                if not (floored.get(sensor) and st["k"] < 1.0):
+                    kz[sensor] = st["k"]
+            rows.append(row)
+            if max((abs(k - 1.0) for k in (*ks.values(), *kz.values())), default=0.0) < CONVERGED:
+                break
+            spec = dataclasses.replace(spec, **{key: _secant(hist.setdefault(key, []), getattr(spec, key), k)
+                                                for key, k in ks.items()})
+            for sensor, k in kz.items():
+                sig = _secant(hist.setdefault(sensor, []), _pseudo_sigma(zc, imu_spec, sensor), k)
+                zc, floored[sensor] = _with_pseudo_sigma(zc, imu_spec, sensor, sig)
+        return spec, zc, ks, res
 
 
 def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False,
@@ -491,54 +589,21 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
     # of adaptive filtering, Mohamed & Schwarz 1999 Sec. 3; Mehra 1972's covariance matching in ratio
     # form: at the fixed point mean(nu^2) = mean(S), R_hat = mean(nu^2) - H P- H^T). The ratio step
     # is monotone (S grows less than R), so it converges without the sign problems of the difference.
-    hist = {}
     z0 = rf.filter.zupt
     zc = z0 if z0.enabled else None
     pseudo = [x for x in ("zupt", "zaru") if zc is not None and (x == "zupt" or zc.angular_rate)]
-    floored, last_st = {}, {}
-    for it in range(max(iterations, 1)):
-        rf_it = dataclasses.replace(rf, imu_spec=imu_spec, gps_spec=spec, gps=gps_sec)
-        if zc is not None:
-            rf_it = dataclasses.replace(rf_it, filter=dataclasses.replace(rf.filter, zupt=zc))
-        res = run(rf_it)
-        say(f"GPS{' + ZUPT' if pseudo else ''}: covariance matching {it + 1}")
-        _, nu, sd = _innov(res, "gps_pos", _POS)
-        kp = np.nanmean(nu**2 / sd**2, axis=0)
-        inn = res.frames["innovations"]
-        row = {"step": "covariance_matching", "iteration": it + 1, "sigma_h_m": spec.sigma_h_m,
-               "sigma_v_m": spec.sigma_v_m, "k_north": kp[0], "k_east": kp[1], "k_down": kp[2],
-               "nis_gps_pos": float(inn.nis[inn.sensor == "gps_pos"].mean()),
-               "lag1_corr_gps_pos": lag1_correlation(*_innov(res, "gps_pos", _POS)[:2])}
-        ks = {"sigma_h_m": 0.5 * (kp[0] + kp[1]), "sigma_v_m": kp[2]}
-        if g0.velocity and (inn.sensor == "gps_vel").any():
-            _, nv, sv = _innov(res, "gps_vel", _VEL)
-            ks["sigma_vel_mps"] = float(np.nanmean(nv**2 / sv**2))
-            row.update(sigma_vel_mps=spec.sigma_vel_mps, k_vel=ks["sigma_vel_mps"],
-                       nis_gps_vel=float(inn.nis[inn.sensor == "gps_vel"].mean()),
-                       lag1_corr_gps_vel=lag1_correlation(*_innov(res, "gps_vel", _VEL)[:2]))
-        kz = {}  # (d) the ZUPT / ZARU sigma of this run, matched by the same ratio step
-        for sensor in pseudo:
-            sig = _pseudo_sigma(zc, imu_spec, sensor)
-            st = pseudo_stats(res, sensor, sig * sig)
-            last_st[sensor] = st
-            if st is None:
-                continue
-            row.update({f"{_PSEUDO[sensor]}": getattr(zc, _PSEUDO[sensor]), f"k_{sensor}": st["k"],
-                        f"r_hat_{sensor}": st["r_hat"], f"n_{sensor}": st["n"], f"lag1_corr_{sensor}": st["rho"]})
-            # a floored sigma whose NIS is still low cannot move: it leaves the convergence test
-            if not (floored.get(sensor) and st["k"] < 1.0):
-                kz[sensor] = st["k"]
-        rows.append(row)
-        if max(abs(k - 1.0) for k in (*ks.values(), *kz.values())) < CONVERGED:
-            break
-        spec = dataclasses.replace(spec, **{key: _secant(hist.setdefault(key, []), getattr(spec, key), k)
-                                            for key, k in ks.items()})
-        for sensor, k in kz.items():
-            sig = _secant(hist.setdefault(sensor, []), _pseudo_sigma(zc, imu_spec, sensor), k)
-            zc, floored[sensor] = _with_pseudo_sigma(zc, imu_spec, sensor, sig)
+    m = _Matching(rf, imu_spec, gps_sec, pseudo, run, say)
+    spec, zc, ks, res = m.match(spec, zc, iterations, rows, set())
     if decorrelate:  # white R of correlated innovations: the equivalent sample size (module docstring, 2 c)
         spec = _decorrelated(spec, rows, ks)
-    terms = _gps_terms(g0, spec, gm_why, base_w)
+    spec, white_why = _white_claims(res, g0, spec, ks, decorrelate)
+    if white_why and not decorrelate:  # matched again with the keys not claimed held at the run file's values
+        m = _Matching(rf, imu_spec, gps_sec, pseudo, run, say, step="covariance_matching_prior_kept")
+        spec, zc, ks, res = m.match(spec, z0 if z0.enabled else None, iterations, rows, set(white_why))
+        spec, more = _white_claims(res, g0, spec, ks, decorrelate)
+        white_why.update(more)
+    floored, last_st = m.floored, m.last_st
+    terms = _gps_terms(g0, spec, gm_why, base_w, white_why)
     zc, mehra = _zupt_mehra(zc, last_st.get("zupt"), floored) if zupt_mehra else (zc, "")
     zc, zterms = _pseudo_terms(z0, zc, pseudo, last_st, floored, imu_spec)
     if mehra and not zterms.empty:
@@ -641,6 +706,16 @@ def consistency_table(runs: dict) -> pd.DataFrame:
                 rows.append((label, "heading_rms_deg", "", yaw, math.nan, math.nan))
     df = pd.DataFrame(rows, columns=["run", "quantity", "sensor", "value", "band_lo", "band_hi"])
     df["inside"] = np.where(df.band_lo.notna(), (df.value >= df.band_lo) & (df.value <= df.band_hi), np.nan)
+    return _not_worse(df)
+
+
+def _not_worse(df):
+    """``df`` with the column ``after_not_worse``: on the "after" rows of the accuracy figures (the
+    RMS rows, with truth), whether the tuned run's figure is at most the run file's; NaN elsewhere."""
+    acc = df.quantity.str.endswith("_rms_m") | df.quantity.str.endswith("_rms_deg")
+    before = df[(df.run == "before") & acc].set_index("quantity").value
+    ref = df.quantity.map(before)
+    df["after_not_worse"] = np.where((df.run == "after") & acc & ref.notna(), df.value <= ref, np.nan)
     return df
 
 
@@ -819,5 +894,7 @@ def console_lines(result: TuneResult) -> list[str]:
     out.append(f"{'run':<7s} {'quantity':<18s} {'sensor':<8s} {'value':>10s}  95 % band")
     for r in result.table.itertuples():
         band = f"{r.band_lo:.3f}-{r.band_hi:.3f} {'inside' if r.inside == 1 else 'OUTSIDE'}" if math.isfinite(r.band_lo) else ""
+        if getattr(r, "after_not_worse", math.nan) in (0, 1):
+            band = "not worse than before" if r.after_not_worse == 1 else "WORSE than before"
         out.append(f"{r.run:<7s} {r.quantity:<18s} {r.sensor:<8s} {r.value:>10.4g}  {band}")
     return out
