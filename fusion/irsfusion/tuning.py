@@ -6,8 +6,10 @@
    overlapping Allan deviation per axis (:mod:`irsfusion.allan`, IEEE Std 952-1997 Annex C); the
    white noise (ARW / VRW), the bias instability (as a first-order Gauss-Markov drift) and the rate
    random walk are read where the data's tau range supports them. The spec takes the largest
-   axis value of each identified term (one scalar per triad in the spec; the conservative axis);
-   a term not identified keeps the run file's value and the table says why.
+   axis value of each identified term (one scalar per triad in the spec; the conservative axis),
+   claimed only when it is within ``CLAIM_FACTOR`` of every axis' value (else no one value
+   represents the triad within the claim tolerance); a term not identified or not claimed keeps
+   the run file's value and the table says why.
 2. GPS, with the tuned IMU: (a) the receiver's error structure from a velocity-aided run (the
    position fixes only monitored, R = 1 km^2; GPS velocity aiding, its R iterated by covariance
    matching, Mehra 1972 / Myers & Tapley 1976: R_hat = mean(nu^2) - H P- H^T): the position
@@ -25,7 +27,11 @@
    rho weighs n correlated fixes as n independent ones; the variance of the mean of n AR(1)
    samples is sigma^2 / n (1 + rho) / (1 - rho) (the equivalent sample size, Bayley & Hammersley
    1946; von Storch & Zwiers 1999 Sec. 6.6.8), so the white variances are multiplied by that
-   factor: the mean NIS then falls below its band by it, by design.
+   factor: the mean NIS then falls below its band by it, by design. A matched white sigma is
+   claimed only when that factor is at most ``CLAIM_FACTOR`` on each of its axes
+   (:func:`_white_claims`: the log bounds the white sigma only to it); otherwise the run file's
+   value is kept and the matching runs again with it held (the ZUPT / ZARU sigmas matched with the
+   GPS model that is written).
    (d) with [filter.zupt] on, in the same runs and by the same secant: the ZUPT sigma
    (``velocity_sd_mps``) and the ZARU rate sigma (``angular_rate_sd_dph``; the ZARU R is
    ARW^2 / window_s + sd^2, the ARW part fixed by the tuned IMU) are scaled until each one's mean
@@ -35,7 +41,8 @@
    "floored". A sigma is claimed only with enough updates: the relative 1-sigma of the mean NIS
    of n updates of dimension d, sqrt(2 / (d n_eff)), with n_eff = n (1 - rho) / (1 + rho) the
    equivalent sample size of innovations of lag-1 autocorrelation rho (2 c), at most
-   ``MAX_REL_SD_CLAIM`` (n_eff >= 17 for d = 3); otherwise the run file's value is kept. With
+   ``MAX_REL_SD_CLAIM`` (n_eff >= 17 for d = 3; or the NIS values' own standard error of the mean
+   when they spread wider than chi-square); otherwise the run file's value is kept. With
    ``zupt_mehra`` (off by default) the ZUPT sigma written is Mehra's own estimate sqrt(R_hat) of
    the last matching run when R_hat > 0 (:func:`_zupt_mehra`: the ratio step's fixed point weighs
    the updates by 1 / S and, on a swaying vehicle, lands 2.4 x below the sway). They are written
@@ -170,6 +177,7 @@ def _true_runs(mask):
 
 
 MAX_REL_SD_CLAIM = 0.2  # a term is claimed when its relative 1-sigma is <= 20 % (a factor 1.5 is 2 sigma)
+CLAIM_FACTOR = 1.5  # the project's claim tolerance (issue 23: a claimed term within a factor 1.5 of the truth)
 
 
 def tuned_imu_spec(spec, terms, lengths, dt, rng):
@@ -200,6 +208,14 @@ def tuned_imu_spec(spec, terms, lengths, dt, rng):
                          "reason": f"not identified on every axis ({why}): the run file's value kept"})
             continue
         top = max(got, key=lambda r: r["value"])
+        spread = top["value"] / min(r["value"] for r in got) if min(r["value"] for r in got) > 0 else math.inf
+        if spread > CLAIM_FACTOR:  # one value per triad cannot be within the claim factor of every axis
+            rows.append({"sensor": sensor, "axis": "xyz", "term": name, "key": key, "value": getattr(spec, key),
+                         "before": getattr(spec, key), "identified": False, "reason": (
+                             "the axes disagree: " + " / ".join(f"{r['axis']} {r['value']:.3g}" for r in got)
+                             + f" (a factor {spread:.3g} > {CLAIM_FACTOR:g}); the spec's one value per triad cannot be "
+                             "within the claim factor of each axis: the run file's value kept")})
+            continue
         row = {"sensor": sensor, "axis": "xyz", "term": name, "key": key, "value": float(top["value"]),
                "rel_sd": top["rel_sd"], "before": getattr(spec, key), "identified": True, "reason": ""}
         new[key] = float(top["value"])
@@ -373,18 +389,26 @@ def pseudo_stats(res, sensor, r_used):
         return None
     rho = lag1_correlation(t, nu)
     r = min(max(rho, 0.0), MAX_RHO) if math.isfinite(rho) else 0.0
-    return {"n": len(t), "k": float(np.nanmean(nu**2 / sd**2)),
+    q = np.nansum(nu**2 / sd**2, axis=1)  # each update's NIS
+    return {"n": len(t), "k": float(np.nanmean(nu**2 / sd**2)), "cv": float(np.std(q) / np.mean(q)) if np.mean(q) > 0 else math.nan,
             "r_hat": float(np.nanmean(nu**2) - np.nanmean(sd**2) + r_used), "rho": rho,
             "n_eff": len(t) * (1 - r) / (1 + r)}
 
 
 def pseudo_claimed(st, dim: int = 3) -> tuple[bool, float]:
     """(claimed, relative 1-sigma of the mean NIS): the mean of n_eff independent chi-square(dim)
-    values has relative 1-sigma sqrt(2 / (dim n_eff)) (Bar-Shalom et al. 2001 Sec. 5.4.2); claimed
-    when it is at most MAX_REL_SD_CLAIM."""
+    values has relative 1-sigma sqrt(2 / (dim n_eff)) (Bar-Shalom et al. 2001 Sec. 5.4.2); when the
+    NIS values spread wider than chi-square (``st["cv"]``, their coefficient of variation, above
+    sqrt(2 / dim): heavy tails, e.g. gated updates of a vehicle that was not at rest) the relative
+    1-sigma of their mean is cv / sqrt(n_eff) (the standard error of a mean); claimed when the larger
+    of the two is at most MAX_REL_SD_CLAIM."""
     if st is None or st["n_eff"] <= 0:
         return False, math.inf
     rel = math.sqrt(2.0 / (dim * st["n_eff"]))
+    if st.get("cv") is not None and math.isfinite(st["cv"]):
+        # the NIS values' own spread where it is wider than chi-square's (heavy tails: a few gated
+        # updates of a vehicle not at rest decide the mean): sd(mean) = sd(NIS) / sqrt(n_eff)
+        rel = max(rel, st["cv"] / math.sqrt(st["n_eff"]))
     return rel <= MAX_REL_SD_CLAIM, rel
 
 
@@ -423,7 +447,6 @@ def _gps_terms(g0, spec, gm_why, base_w, white_why=None) -> pd.DataFrame:
 
 # a white sigma is claimed when the matched innovations of each of its axes have a lag-1
 # autocorrelation rho with sqrt((1 + rho) / (1 - rho)) <= CLAIM_FACTOR, i.e. rho <= (F^2 - 1) / (F^2 + 1)
-CLAIM_FACTOR = 1.5  # the project's claim tolerance (issue 23: a claimed term within a factor 1.5 of the truth)
 MAX_RHO_CLAIM = (CLAIM_FACTOR**2 - 1.0) / (CLAIM_FACTOR**2 + 1.0)  # 5 / 13 = 0.385
 _WHITE_AXES = {"sigma_h_m": ("gps_pos", (0, 1)), "sigma_v_m": ("gps_pos", (2,)), "sigma_vel_mps": ("gps_vel", (0, 1, 2))}
 
@@ -450,10 +473,11 @@ def _white_claims(res, g0, spec, ks, decorrelate):
         if not (rho > MAX_RHO_CLAIM):
             continue
         f = math.sqrt((1 + min(rho, MAX_RHO)) / (1 - min(rho, MAX_RHO)))
+        what = (f"the decorrelated {getattr(spec, key):.4g} written (--decorrelate)" if decorrelate else
+                f"the matched {getattr(spec, key):.4g}, the equivalent-sample-size one {f * getattr(spec, key):.4g}")
         why[key] = (f"the matched innovations are time-correlated (lag-1 autocorrelation {rho:.3g} > {MAX_RHO_CLAIM:.3g}): "
-                    f"the white sigma is bounded only to a factor {f:.3g} (the matched {getattr(spec, key):.4g}, the "
-                    f"equivalent-sample-size one {f * getattr(spec, key):.4g}), beyond {CLAIM_FACTOR:g}: not claimed, "
-                    + ("the decorrelated value written (--decorrelate)" if decorrelate else "the run file's value kept"))
+                    f"the white sigma is bounded only to a factor {f:.3g} ({what}), beyond {CLAIM_FACTOR:g}: not claimed"
+                    + ("" if decorrelate else ", the run file's value kept"))
         if not decorrelate:
             keep[key] = getattr(g0, key)
     return dataclasses.replace(spec, **keep), why
@@ -652,7 +676,9 @@ def _pseudo_terms(z0, zc, pseudo, last_st, floored, imu_spec):
             keep[key] = getattr(z0, key)
             row.update(after=getattr(z0, key), reason=(
                 f"{row['n_updates']} updates, {row['n_eff']:.1f} independent (lag-1 autocorrelation), relative sd of the "
-                f"mean NIS {rel:.2f} > {MAX_REL_SD_CLAIM}: too few {sensor.upper()} epochs, the run file's value kept"))
+                f"mean NIS {rel:.2f} > {MAX_REL_SD_CLAIM} (chi-square's, or the NIS values' own spread when wider: "
+                f"coefficient of variation {st['cv'] if st and st.get('cv') is not None else math.nan:.3g}): too few "
+                f"{sensor.upper()} epochs or a few outlying ones decide the mean, the run file's value kept"))
         elif floored.get(sensor) and st["k"] < 1.0 - CONVERGED:
             white = _zaru_white(zc, imu_spec) if sensor == "zaru" else 0.0
             what = ("H P- H^T alone" if sensor == "zupt" or st["r_hat"] <= 0 else
