@@ -33,6 +33,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .jitcache import kernel_array
+
 from .attitude import (euler_to_quat, mat_to_quat, quat_mult, quat_normalize, quat_to_euler, quat_to_mat,
                        rotvec_to_mat_into as _rodrigues, rotvec_to_quat)
 
@@ -171,7 +173,8 @@ def propagate_attitude(method: str, quat0, dtheta, dt, zeta=None, coning: bool =
     z = np.zeros((n, 3)) if zeta is None else np.ascontiguousarray(zeta, float)
     if z.shape != (n, 3):
         raise ValueError(f"zeta: expected shape ({n}, 3), got {z.shape}")
-    h = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, float), (n,)))
+    # writable (jitcache.kernel_array): a read-only broadcast of dt would compile a second _run_euler
+    h = kernel_array(np.broadcast_to(np.asarray(dt, float), (n,)))
     q0 = np.asarray(quat_normalize(tuple(float(x) for x in quat0)), float)
     if method == "quaternion":
         return _run_quaternion(q0, dth, z, coning)

@@ -480,7 +480,7 @@ def _position_kernel(lat, lon, alt, q0, q1, q2, q3, glat, glon, galt, lx, ly, lz
     h = np.zeros((3, n))
     for i in range(3):
         h[i, POS_0 + i] = 1.0
-    a, b, d = _rotate_and_skew_into(h, ATT_0, attitude.quat_to_mat((q0, q1, q2, q3)), lx, ly, lz)
+    a, b, d = _rotate_and_skew_into(h, np.int64(ATT_0), attitude.quat_to_mat((q0, q1, q2, q3)), lx, ly, lz)
     z = np.empty(3)
     z[0] = (lat - glat) * (m + alt) + a
     z[1] = (lon - glon) * (nr + alt) * math.cos(lat) + b
@@ -537,7 +537,7 @@ def _velocity_kernel(v_ins, q, v_gps, lever, w_eb, sigma, n):
         h[i, VEL_0 + i] = 1.0
     # C (w_eb x l) and H[:, ATT] = [(C (w_eb x l)) x]
     cx, cy, cz = wy * lz - wz * ly, wz * lx - wx * lz, wx * ly - wy * lx
-    a, b, d = _rotate_and_skew_into(h, ATT_0, attitude.quat_to_mat((q0, q1, q2, q3)), cx, cy, cz)
+    a, b, d = _rotate_and_skew_into(h, np.int64(ATT_0), attitude.quat_to_mat((q0, q1, q2, q3)), cx, cy, cz)
     z = np.empty(3)
     z[0], z[1], z[2] = vn - gvn + a, ve - gve + b, vd - gvd + d
     r = np.zeros((3, 3))

@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit
 
 from .. import units
+from ..jitcache import kernel_array
 from ._signal import lfilter as _lfilter
 from .ranges import IMU as IMU_RANGES, check_ranges
 from ..config import ConfigError, from_mapping, load_toml, resolve_named_file, where
@@ -487,7 +488,8 @@ def _corrupt_triad(inc, dt, dtc, p: _TriadParams, bias, scale, asym, nonlin, mis
     mw = (inc / dtc) @ mis.T if has["mis"] else np.zeros((0, 3))
     white = (g["white"].standard_normal((n, 3)) if p.white > 0 else np.zeros((0, 3)))
     flags = np.array([has["mis"], has["scale"], has["asym"], has["nonlin"], has["bias"]])
-    out = _apply_errors(inc, dtv, mw, scale_t, np.asarray(asym, float), np.asarray(nonlin, float), bias_t, flags,
+    # asym, nonlin: the draw's read-only arrays, typed writable (one compiled signature, jitcache.kernel_array)
+    out = _apply_errors(inc, dtv, mw, scale_t, kernel_array(asym), kernel_array(nonlin), bias_t, flags,
                         float(p.dead_zone), white, float(p.white))
     if p.quant > 0 and n:  # step 7, quantization with the residual carried over (across chunks too)
         if ser.q_sum is not None:

@@ -228,7 +228,8 @@ def apply_to_truth(truth, pert: Perturbation):
     lon = truth.lon + drn[:, 1] / ((n_r + truth.alt) * np.cos(truth.lat))
     alt = truth.alt - drn[:, 2]
     dq = np.array([attitude.rotvec_to_quat(*x) for x in pert.theta])
-    q = np.array([attitude.quat_mult(a, b) for a, b in zip(truth.quat_nb, dq)])
+    # rows as tuples: quat_mult's one compiled signature (the kernels' call), not a second for arrays
+    q = np.array([attitude.quat_mult(tuple(a), tuple(b)) for a, b in zip(truth.quat_nb, dq)])
     rpy = attitude.quat_to_euler_batch(q)
     h = float(truth.dt)
     w = truth.dtheta / h

@@ -176,10 +176,12 @@ class ForwardStore:
         self.n_chunks += 1
 
     def chunk(self, i: int):
-        """The arrays of chunk i (dict by key; memory-mapped when spilled)."""
+        """The arrays of chunk i (dict by key; memory-mapped when spilled, copy-on-write ("c"): typed
+        writable like the in-memory chunks, so the compiled backward pass has one signature; the
+        kernels only read them and the files are never written)."""
         if self.dir is None:
             return dict(zip(_KEYS, self._mem[i]))
-        return {key: np.load(os.path.join(self.dir, f"{i:06d}_{key}.npy"), mmap_mode="r") for key in _KEYS}
+        return {key: np.load(os.path.join(self.dir, f"{i:06d}_{key}.npy"), mmap_mode="c") for key in _KEYS}
 
     def reversed_chunks(self):
         """The chunks from the last to the first."""
