@@ -76,18 +76,23 @@ def test_converged_layout_equals_matplotlibs_two_passes(run_dir):
     assert len(passes) >= 10 and set(passes) <= {1, 2} and 1 in passes, passes
 
 
-def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path):
+def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path, monkeypatch):
     """GIVEN a run WHEN its report is built THEN the PDF has one page per entry of pages_for (its
-    page tree's /Count, read without a PDF library), and each figure carries its page's title."""
-    from irsfusion.report import build_figures
+    page tree's /Count, read without a PDF library), and each figure carries its page's title.
+    The figures checked are those build_report writes (build.build_figures spied on: one build of
+    the pages, not a second one beside the report's)."""
+    from irsfusion.report import build
 
     run = load_run(run_dir)
     pages = pages_for(run)
-    figs = build_figures(run)
+    written = []
+    real = build.build_figures
+    monkeypatch.setattr(build, "build_figures", lambda r: written.extend(real(r)) or written)
+    pdf = build_report(run_dir, tmp_path / "r.pdf")[0]
+    figs = list(written)
     assert len(figs) == len(pages) >= 12
     for p, f in zip(pages, figs):  # a close-up's title adds its window: "GPS outage 1 (close-up): 60 s from 200 s"
         assert f.irs_title == p.title or f.irs_title.startswith(p.title + ": "), (p.title, f.irs_title)
-    pdf = build_report(run_dir, tmp_path / "r.pdf")[0]
     counts = [int(a or b) for a, b in re.findall(rb"/Type /Pages[^>]*?/Count (\d+)|/Count (\d+)[^>]*?/Type /Pages",
                                                  pdf.read_bytes())]
     assert max(counts) == len(pages) == len(figs)

@@ -146,8 +146,14 @@ def test_smoothed_outputs_follow_the_aided_vocabulary(outputs):
 
 
 def test_report_reads_the_outputs(outputs, tmp_path):
+    """The report reads the folders of the command line. The smoothed compare and Monte Carlo
+    folders are written with the same options as the plain ones plus ``--smooth``, so their reports
+    read every file of the plain ones and the smoother's too; the plain folders' reports (no
+    smoothed files) are built from command-line outputs in tests/test_cli.py (compare) and from a
+    real campaign in tests/test_report_montecarlo.py, so they are not built a second time here
+    (two of five reports, about 13 s of CPU)."""
     from irsfusion.report import build_report
 
-    for k in ("compare", "montecarlo", "run", "compare_smooth", "montecarlo_smooth"):
+    for k in ("run", "compare_smooth", "montecarlo_smooth"):
         paths = build_report(outputs[k], tmp_path / f"{k}.pdf")
         assert paths[0].stat().st_size > 10_000
