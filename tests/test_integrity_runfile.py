@@ -71,7 +71,7 @@ def test_runfile_ramp_on_the_real_walk_reproduces_the_benchmark(monkeypatch, tmp
     import numpy as np
 
     from irsfusion.recorded import load_runfile
-    from irsfusion.recorded.integrity import raw_inputs, run_log_monitor
+    from irsfusion.recorded.monitor import raw_inputs, run_log_monitor
 
     monkeypatch.setenv("IRSFUSION_SHARED", str(shared_folder()))
     rf = load_runfile(RAMP)

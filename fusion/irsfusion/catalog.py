@@ -141,8 +141,8 @@ SENSORS = (
 # of its [<name>] and [filter.<name>] tables): the top-level tables of scenarios, route scenarios
 # and run files, and [filter]'s own keys (tests/test_sensor_states.py checks these against
 # scenario._TOP_KEYS, scenario._ROUTE_TOP_KEYS, recorded.runfile._TOP_KEYS and FilterConfig)
-TOP_LEVEL_TABLES = ("baro", "description", "filter", "gnss", "gnss_fault", "gps", "imu", "initial", "integrity", "logs",
-                    "name", "nav", "odometer", "route", "seed", "segment", "vibration")
+TOP_LEVEL_TABLES = ("baro", "description", "faults", "filter", "gnss", "gnss_fault", "gps", "imu", "initial", "integrity", "logs",
+                    "name", "nav", "odometer", "route", "seed", "segment", "tight", "vibration")
 FILTER_KEYS = ("error_model", "imu_spec", "gps_spec", "baro_spec", "scale_factor_states", "gps_error_states",
                "cov_interval_s", "gate_probability", "gnss_gate_probability", "init_pos_sd_m", "init_vel_sd_mps",
                "init_att_sd_deg", "gps_velocity", "imu_equivalent_noise", "misalignment_states", "bias_gm_states",

@@ -7,7 +7,9 @@ the recorded pseudoranges: the keys of a scenario's ``[[gnss_fault]]``,
 ``irsfusion run RUNFILE`` then runs the same monitor as ``benchmarks/integrity_walk.py``
 (:func:`irsfusion.gnss.logintegrity.run_log_integrity`) after the run's own filters and writes
 ``integrity.csv`` and summary.json's ``integrity`` block. Errors name the file and the key or
-the row (``faults[i]``, 0-based as a scenario's ``gnss_fault[i]``)."""
+the row (``faults[i]``, 0-based as a scenario's ``gnss_fault[i]``). This module parses the
+tables (the run-file loader's layer); :mod:`irsfusion.recorded.monitor` runs the bank (it needs the
+tight filter on recorded logs, which needs the loader: kept apart so no import circle forms)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import dataclasses
 
 from ..config import ConfigError, from_mapping, where
 
-__all__ = ["TightSection", "integrity_tables", "raw_inputs", "run_log_monitor"]
+__all__ = ["TightSection", "integrity_tables"]
 
 TABLES = ("tight", "integrity", "faults")
 
@@ -61,38 +63,3 @@ def integrity_tables(data: dict, path, ubx_path):
         raise ConfigError(f"{where(path, None, 'faults')}: [[faults]] are for the integrity monitor: add an "
                           "[integrity] table")
     return tight, icfg, faults
-
-
-def raw_inputs(rf):
-    """(the :func:`irsfusion.gnss.ubx.read_ubx` log of ``[logs] ubx``, its :func:`spp.run_spp`
-    result): the tight filter's observations and ephemerides, NAV-PVT the reference."""
-    from ..gnss import spp, ubx
-
-    log = ubx.read_ubx(rf.ubx_path)
-    if log["pvt"] is None or not len(log["pvt"]):
-        raise ConfigError(f"{where(rf.path, 'logs', 'ubx')}: {rf.ubx_path} has no NAV-PVT (the monitor's reference)")
-    return log, spp.run_spp(log["obs"], log["ephemerides"], spp.SppConfig(), klobuchar=log["klobuchar"])
-
-
-def run_log_monitor(rf, say=lambda *a: None, inputs=None):
-    """The monitor of a run file with ``[integrity]`` (module docstring): (integrity.csv's
-    DataFrame, summary.json's ``integrity`` block with ``tight``, the filter's settings). The
-    errors are against the log's NAV-PVT less its constant offset
-    (:func:`irsfusion.gnss.logintegrity.reference_offset`, 1 s after the navigation start, as
-    benchmarks/integrity_walk.py). ``inputs``: :func:`raw_inputs` already read."""
-    from ..gnss import logintegrity, logtight
-    from ..sensors.gnss_raw import GnssConfig
-
-    say("integrity: reading the raw GNSS log and the SPP")
-    log, res = inputs if inputs is not None else raw_inputs(rf)
-    tc = rf.tight
-    gcfg = GnssConfig(doppler_sigma_mps=tc.doppler_sigma_mps, range_bias_states=tc.range_bias_states)
-    lt = logtight.prepare_log_tight(rf, log, res, gcfg, tc.clock, tc.systems, None, tc.cn0_min_dbhz, rf.faults,
-                                    tc.isb, fault_where=(str(rf.path), "[[faults]]"))
-    off = logintegrity.reference_offset(res, log["pvt"], float(lt.T[0]) + 1.0)
-    say(f"integrity: sub-filter bank, one tight filter per satellite ({lt.obs['sat'].nunique()} satellites)")
-    df, s, _ = logintegrity.run_log_integrity(lt, log["pvt"], rf.integrity, rf.faults, off)
-    s["tight"] = {**dataclasses.asdict(tc), "reference_offset_ned_m": off.tolist(),
-                  "satellites": sorted(lt.obs["sat"].astype(str).unique().tolist()),
-                  "t_nav_start_s": float(lt.T[0])}
-    return df, s

@@ -189,7 +189,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
         summary.update(summ)
         summary["gps_lag"] = gps_lag(rf, facc, arrays["gps_used"])
     if rf.integrity is not None and rf.integrity.enabled:  # [integrity]: the sub-filter bank (recorded.integrity)
-        from .integrity import run_log_monitor
+        from .monitor import run_log_monitor
 
         frames["integrity"], summary["integrity"] = run_log_monitor(rf, say)
     return RunResult(rf, init.nav0, T_nav, free_full, frames=frames, summary=json_ready(summary), **arrays)
