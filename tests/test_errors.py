@@ -389,6 +389,39 @@ def test_van_loan_every_entry_against_long_double(model):
         assert np.array_equal(phi == 0, phi_r == 0), dt
 
 
+@pytest.mark.parametrize("scale_factors", [False, True])
+def test_van_loan_sensor_block_skip_against_full_series(scale_factors):
+    """GIVEN the 19- and 25-state F of a manoeuvre, whose sensor-error rows (no entry off the
+    diagonal, independent noises) are its last rows, so that the Qd series skips their exact
+    zeros (vanloan._qd_skip) WHEN discretized over 0.01, 0.1 and 1 s (the covariance grid's
+    range, scenario.FilterConfig.cov_interval_s <= 1 s) THEN Qd's sensor-error block
+    is exactly diagonal, and Phi and Qd agree to 1e-13 relative (norm-wise) and 1e-11 entry-wise
+    with the full series, which runs on the same F with a sensor state moved to the first row
+    (no suffix of sensor rows: vanloan._qd_skip gives m = n)."""
+    lay = errors.make_layout(scale_factors, gps_states=True)
+    noise = errors.NoiseParams(gyro_arw=1e-5, accel_vrw=1e-4, gyro_bias_tau=3600.0, accel_bias_tau=3600.0,
+                               baro_bias_tau=600.0, gyro_bias_rw=1e-7, accel_bias_rw=1e-6, gps_tau=300.0, gps_rw=0.1,
+                               gyro_scale_rw=1e-7, accel_scale_rw=1e-7, baro_bias_rw=0.01)
+    nav = np.r_[0.64, 0.05, 3000.0, 200.0, 30.0, -2.0, mat_to_quat(euler_to_mat(0.2, 0.1, 0.8))]
+    F, G, Qc = errors.error_matrices("psi", nav, [3.0, 2.0, -15.0], [0.1, 0.2, 0.3], lay, noise)
+    Q = G @ Qc @ G.T
+    n, s0 = F.shape[0], lay.BG.start
+    perm = np.r_[s0, np.arange(s0), np.arange(s0 + 1, n)]  # BG x first
+    sens = np.arange(s0, n)
+    for dt in (0.01, 0.1, 1.0):
+        phi, qd = errors.discretize(F, Q, dt)
+        phi_p, qd_p = errors.discretize(F[np.ix_(perm, perm)], Q[np.ix_(perm, perm)], dt)
+        inv = np.argsort(perm)
+        phi_f, qd_f = phi_p[np.ix_(inv, inv)], qd_p[np.ix_(inv, inv)]
+        block = qd[np.ix_(sens, sens)]
+        assert np.array_equal(block, np.diag(np.diag(block))), dt
+        assert _qd_rel(phi, phi_f) < 1e-13 and _qd_rel(qd, qd_f) < 1e-13, dt
+        for got, ref in ((phi, phi_f), (qd, qd_f)):
+            nz = ref != 0
+            assert np.array_equal(got != 0, nz), dt
+            assert float((np.abs(got - ref)[nz] / np.abs(ref)[nz]).max()) < 1e-11, dt
+
+
 def test_van_loan_double_integrator_closed_form():
     q = 0.37
     F = np.array([[0.0, 1.0], [0.0, 0.0]])

@@ -586,8 +586,16 @@ def remove_error(nav_c, dx, model, lay):
     """The closed-loop correction: the state nav_t whose error makes nav_c, given the estimated
     POS/VEL/ATT error dx (exact inverse of :func:`inject_error`; the latitude, whose radius is
     taken at the true position, by fixed-point iteration)."""
-    pos, vel, att = lay.POS, lay.VEL, lay.ATT
     out = np.empty(N_NAV)
+    remove_error_into(nav_c, dx, model, lay, out)
+    return out
+
+
+@njit(cache=True)
+def remove_error_into(nav_c, dx, model, lay, out):
+    """:func:`remove_error` written into out (N_NAV,), which must not be nav_c: without an
+    allocation (the 10-Hz baro feedback of the compiled loop, filtercore._baro_fixes)."""
+    pos, vel, att = lay.POS, lay.VEL, lay.ATT
     h = nav_c[ALT] + dx[pos + 2]
     lat = nav_c[LAT]
     for _ in range(3):  # contraction ~ dr M'/M^2 < 1e-6 per pass
@@ -595,7 +603,6 @@ def remove_error(nav_c, dx, model, lay):
         lat = nav_c[LAT] - dx[pos] / (m + h)
     m, nr = earth.radii(lat)
     lon = nav_c[LON] - dx[pos + 1] / ((nr + h) * math.cos(lat))
-    out[LAT], out[LON], out[ALT] = lat, lon, h
     q = quat_mult(rotvec_to_quat(dx[att], dx[att + 1], dx[att + 2]),
                   (nav_c[Q0], nav_c[Q0 + 1], nav_c[Q0 + 2], nav_c[Q0 + 3]))
     vx, vy, vz = nav_c[VN] - dx[vel], nav_c[VE] - dx[vel + 1], nav_c[VD] - dx[vel + 2]
@@ -604,9 +611,9 @@ def remove_error(nav_c, dx, model, lay):
         vx, vy, vz = quat_rotate(qtn, vx, vy, vz)
         q = quat_mult(qtn, q)
     q = quat_normalize(q)
+    out[LAT], out[LON], out[ALT] = lat, lon, h
     out[VN], out[VE], out[VD] = vx, vy, vz
     out[Q0], out[Q0 + 1], out[Q0 + 2], out[Q0 + 3] = q[0], q[1], q[2], q[3]
-    return out
 
 
 # ---- Python conveniences -----------------------------------------------------------------------

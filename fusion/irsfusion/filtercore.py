@@ -332,6 +332,12 @@ def frame_remove(fr, nav, x, model, lay):
     return _ov_remove(typeof(fr), nav, x, model, lay)(fr, nav, x, model, lay)
 
 
+def frame_remove_into(fr, nav, x, model, lay, out):
+    """frame_remove written into the state row out (not nav): NED without an allocation
+    (errors.remove_error_into)."""
+    return _ov_remove_into(typeof(fr), nav, x, model, lay, out)(fr, nav, x, model, lay, out)
+
+
 def frame_model_step(fr, Phi, Qd, model, p, h, v, acc, lay, work):
     """The step of the frame's model from the psi step (Phi, Qd of its error states): NED none
     (errors.fill_F is either model); wander phi Phi <- T1 Phi T0^-1, Qd <- T1 Qd T1^T
@@ -429,6 +435,19 @@ def _ov_remove(fr, nav, x, model, lay):
         return lambda fr, nav, x, model, lay: errors.remove_error(nav, x, model, lay)
     if _is_frame(fr, WanderFrame):
         return lambda fr, nav, x, model, lay: wander_errors.remove_error_model(nav, x, model, lay)
+    return None
+
+
+@overload(frame_remove_into)
+def _ov_remove_into(fr, nav, x, model, lay, out):
+    if _is_frame(fr, NedFrame):
+        return lambda fr, nav, x, model, lay, out: errors.remove_error_into(nav, x, model, lay, out)
+    if _is_frame(fr, WanderFrame):
+        def wnd(fr, nav, x, model, lay, out):
+            new = wander_errors.remove_error_model(nav, x, model, lay)
+            for i in range(new.shape[0]):
+                out[i] = new[i]
+        return wnd
     return None
 
 
@@ -533,8 +552,8 @@ def _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, work, baro,
     """The baro fixes from jb at sample ``row``: scalar update with the sparse row (baro.hidx,
     baro.hval) and variance baro.r of :class:`irsfusion.measurements.baro.Baro`, whose
     innovation convention the z below is (INS height moved to the fix time minus the
-    bias-corrected baro height), and the closed-loop feedback of an accepted one (cur: a
-    scratch state row). Returns the state, the next jb and whether a fix was accepted (P changed)."""
+    bias-corrected baro height), and the closed-loop feedback of an accepted one (cur: two
+    scratch state rows). Returns the state, the next jb and whether a fix was accepted (P changed)."""
     lay = flt.lay
     n = lay.n
     avec = work[5, 2:4]  # scalar_update's scratch
@@ -550,8 +569,9 @@ def _baro_fixes(fr, P, est, p, h, v, q, row, on_grid, acc, cur, flt, work, baro,
             baro.nrej[0] += 1
         if ok:
             upd = True
-            frame_pack(fr, cur, p, h, v, q)
-            p, h, v, q = frame_unpack(fr, frame_remove(fr, cur, xb, flt.model, lay))  # closed-loop feedback
+            frame_pack(fr, cur[0], p, h, v, q)
+            frame_remove_into(fr, cur[0], xb, flt.model, lay, cur[1])  # closed-loop feedback
+            p, h, v, q = frame_unpack(fr, cur[1])
             for i in range(lay.ATT + 3, n):  # the sensor-error states follow the navigation error
                 est[i] += xb[i]
             if rec.bc.shape[0] > 0:
@@ -597,7 +617,7 @@ def propagate(fr, nav, P, est, prev, k0, k1, imu, flt, grid, buf, baro, jb, rec)
     sth = acc[0:3]
     sdv = acc[3:6]
     sd = np.empty(n)
-    cur = np.empty(nav.shape[0])  # a state row for the baro feedback (scratch)
+    cur = np.empty((2, nav.shape[0]))  # two state rows for the baro feedback (scratch: before, after)
     for i in range(n):
         sd[i] = math.sqrt(P[i, i])
     acc_t = acc[6]

@@ -121,28 +121,6 @@ def _balanced_norm(F, d, dinv, n):
 
 
 @register_jitable
-def _sparse_left(out, rowptr, cols, vals, x, n):
-    """out = S x for S in compressed-row form (S = F h, mostly zeros). A row's first product is
-    added to the zero as it is written (0.0 + v x: the same sum bit for bit, the sign of a zero
-    included), not in a pass of its own (a sixth less time at 25 states)."""
-    for i in range(n):
-        p0, p1 = rowptr[i], rowptr[i + 1]
-        if p0 == p1:
-            for j in range(n):
-                out[i, j] = 0.0
-            continue
-        k = cols[p0]
-        v = vals[p0]
-        for j in range(n):
-            out[i, j] = 0.0 + v * x[k, j]
-        for p in range(p0 + 1, p1):
-            k = cols[p]
-            v = vals[p]
-            for j in range(n):
-                out[i, j] += v * x[k, j]
-
-
-@register_jitable
 def matmul_into(out, a, b, n):
     """out = a b for n x n arrays, plain loops skipping the zeros of a (no BLAS dispatch)."""
     for i in range(n):
@@ -212,8 +190,12 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
     ct = np.empty(n)
     cp = np.empty(n)
     sparse = (rowptr, cols, vals)
-    _phi_series(Phi, sparse, term, work, ct, cp, n, stop)
-    _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, cp, n, stop_q)
+    # a row of F h with no entry off its diagonal (a sensor error: a random walk's zero row, a
+    # Gauss-Markov -1/tau): its row of every power (F h)^k is c^k e_i^T (both series use it)
+    diag = np.empty(n, np.bool_)
+    _diag_rows(rowptr, cols, n, diag)
+    _phi_series(Phi, sparse, diag, term, work, ct, cp, n, stop)
+    _qd_series(Qd, GQGt, dinv, h, sparse, diag, tq, work, ct, cp, n, stop_q)
     _square(Phi, Qd, s, term, tq, work, n)
     # back from the balanced coordinates (exact: powers of 2)
     for i in range(n):
@@ -223,9 +205,10 @@ def discretize_into(Phi, Qd, F, GQGt, dt):
 
 
 @njit(cache=True)
-def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
+def _phi_series(Phi, sparse, diag, term, work, ct, cp, n, stop):
     """Phi(h) of :func:`discretize_into` by its series in the balanced coordinates (sparse: the
-    compressed rows of Fb h); term, work, ct, cp scratch."""
+    compressed rows of Fb h, diag: its rows with no entry off the diagonal, :func:`_diag_rows`);
+    term, work, ct, cp scratch."""
     rowptr, cols, vals = sparse
     # Phi(h) = sum_k (F h)^k / k!,  P_k = (F h) P_{k-1} / k
     for i in range(n):
@@ -239,8 +222,6 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
     # Gauss-Markov -1/tau) keeps row i of every power (F h)^k at c^k e_i^T, so only its diagonal
     # is computed below: its off-diagonal products are with exact zeros and add exact zeros, so
     # every sum is the one of the full loop bit for bit (half the rows at 19 states, 16 of 25)
-    diag = np.empty(n, np.bool_)
-    _diag_rows(rowptr, cols, n, diag)
     # one pass per term: the product, the division by k, the sum and the norms together
     cur, nxt = term, work
     for k in range(1, VL_ORDER_PHI + 1):
@@ -289,10 +270,120 @@ def _phi_series(Phi, sparse, term, work, ct, cp, n, stop):
                 break
 
 
+@register_jitable
+def _qd_skip(GQGt, diag, n):
+    """The sensor-error block of Qd's series: when the rows of F h with no entry off the
+    diagonal (diag, :func:`_diag_rows`: the sensor errors) are the rows m .. n-1 and every pair
+    i != j of them has GQGt[i, j] = GQGt[j, i] = 0 (independent noises, fill_GQGt), then W =
+    S T_k has W[i, j] = S[i, i] T_k[i, j] there and every term T_k[i, j] is an exact zero (a
+    sensor error is driven by its own noise only; Van Loan 1978 with F block-triangular).
+    Returns that m (n otherwise: the full series)."""
+    m = 0
+    while m < n and not diag[m]:
+        m += 1
+    for i in range(m, n):
+        if not diag[i]:
+            return n
+        for j in range(m, n):
+            if j != i and (GQGt[i, j] != 0.0 or GQGt[j, i] != 0.0):
+                return n
+    return m
+
+
+@register_jitable
+def _sparse_left_masked(out, rowptr, cols, vals, x, n, m):
+    """out = S x for S in compressed-row form (S = F h, mostly zeros), on the entries Qd's series
+    reads (m: :func:`_qd_skip`): rows 0 .. m-1 whole, of a row i >= m its diagonal and columns
+    0 .. m-1; its other entries are the exact zeros of :func:`_qd_skip`, neither written nor
+    read, and the products with them are skipped. A skipped product is an exact zero and out
+    is never -0 (a row starts at 0.0 + its first product): the same sums as the full product
+    bit for bit (a fifth less work at 19 states, a third at 25). A row's first product is added
+    to the zero as it is written, not in a pass of its own (a sixth less time at 25 states)."""
+    for i in range(n):
+        p0, p1 = rowptr[i], rowptr[i + 1]
+        if i >= m:  # a sensor error's row: at most one entry, on the diagonal
+            if p0 == p1:  # a random walk's zero row
+                for j in range(m):
+                    out[i, j] = 0.0
+                out[i, i] = 0.0
+                continue
+            v = vals[p0]
+            for j in range(m):
+                out[i, j] = 0.0 + v * x[i, j]
+            out[i, i] = 0.0 + v * x[i, i]
+            continue
+        if p0 == p1:
+            for j in range(n):
+                out[i, j] = 0.0
+            continue
+        k = cols[p0]
+        v = vals[p0]
+        if k < m:
+            for j in range(n):
+                out[i, j] = 0.0 + v * x[k, j]
+        else:
+            for j in range(n):
+                out[i, j] = 0.0
+            for j in range(m):
+                out[i, j] += v * x[k, j]
+            out[i, k] += v * x[k, k]
+        for p in range(p0 + 1, p1):
+            k = cols[p]
+            v = vals[p]
+            if k < m:
+                for j in range(n):
+                    out[i, j] += v * x[k, j]
+            else:  # row k of x: columns 0 .. m-1 and its diagonal
+                for j in range(m):
+                    out[i, j] += v * x[k, j]
+                out[i, k] += v * x[k, k]
+
+
+@register_jitable
+def _qd_term(tq, Qd, work, inv, n, m):
+    """T_{k+1} = (W + W^T) / (k + 1) into tq and added to Qd on the entries of
+    :func:`_sparse_left_masked`, row by row (each entry of the upper triangle computed twice,
+    (a + b) = (b + a) exactly, with no strided store)."""
+    for i in range(n):
+        for j in range(n if i < m else m):
+            v = (work[i, j] + work[j, i]) * inv
+            tq[i, j] = v
+            Qd[i, j] += v
+        if i >= m:
+            v = (work[i, i] + work[i, i]) * inv
+            tq[i, i] = v
+            Qd[i, i] += v
+
+
+@register_jitable
+def _qd_term_norms(tq, Qd, work, inv, n, m, ct, cq):
+    """:func:`_qd_term` with the stop test's norms: ct[j], cq[j] the column sums of |T_{k+1}|
+    and |Qd| (||Qd||_1 = max cq: _norm1's sums, rows in the same order; a skipped entry would
+    add an exact zero)."""
+    for j in range(n):
+        ct[j] = 0.0
+        cq[j] = 0.0
+    for i in range(n):
+        for j in range(n if i < m else m):
+            v = (work[i, j] + work[j, i]) * inv
+            tq[i, j] = v
+            q = Qd[i, j] + v
+            Qd[i, j] = q
+            ct[j] += abs(v)
+            cq[j] += abs(q)
+        if i >= m:
+            v = (work[i, i] + work[i, i]) * inv
+            tq[i, i] = v
+            q = Qd[i, i] + v
+            Qd[i, i] = q
+            ct[i] += abs(v)
+            cq[i] += abs(q)
+
+
 @njit(cache=True)
-def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, cq, n, stop_q):
+def _qd_series(Qd, GQGt, dinv, h, sparse, diag, tq, work, ct, cq, n, stop_q):
     """Qd(h) of :func:`discretize_into` by its series in the balanced coordinates (dinv = 1 / d of
-    the balancing); tq, work, ct, cq scratch."""
+    the balancing; diag: :func:`_diag_rows`); tq, work, ct, cq scratch."""
     rowptr, cols, vals = sparse
     # Qd(h) = sum_{k>=1} h^k / k! L^{k-1}(Q), L(X) = F X + X F^T:
     # T_1 = h Q, T_{k+1} = (S T_k + (S T_k)^T) / (k+1), S = F h (T_k symmetric)
@@ -302,32 +393,19 @@ def _qd_series(Qd, GQGt, dinv, h, sparse, tq, work, ct, cq, n, stop_q):
             Qd[i, j] = tq[i, j]
     qd_norm = _norm1(Qd, n)
     if qd_norm > 0.0:
+        m = _qd_skip(GQGt, diag, n)
+        for i in range(m, n):  # the zeros of the sensor-error block: + 0.0 as every term adds (-0 -> 0)
+            for j in range(m, n):
+                if j != i:
+                    Qd[i, j] += 0.0
         for k in range(1, VL_ORDER_QD):
-            _sparse_left(work, rowptr, cols, vals, tq, n)
+            _sparse_left_masked(work, rowptr, cols, vals, tq, n, m)
             inv = 1.0 / (k + 1)
-            # symmetrize and sum in one pass over the whole matrix, row by row (each entry of the
-            # upper triangle computed twice, (a + b) = (b + a) exactly, with no strided store)
             if not (k % 2 == 1 or k == VL_ORDER_QD - 1):
-                for i in range(n):
-                    for j in range(n):
-                        v = (work[i, j] + work[j, i]) * inv
-                        tq[i, j] = v
-                        Qd[i, j] += v
+                _qd_term(tq, Qd, work, inv, n, m)
                 continue
-            # every other term also the stop test's norms: ct[j] the column sums of |term|, cq[j]
-            # those of |Qd| (||Qd||_1 = max cq: _norm1's sums, rows in the same order, taken in
-            # this pass instead of a strided pass of their own)
-            for j in range(n):
-                ct[j] = 0.0
-                cq[j] = 0.0
-            for i in range(n):
-                for j in range(n):
-                    v = (work[i, j] + work[j, i]) * inv
-                    tq[i, j] = v
-                    q = Qd[i, j] + v
-                    Qd[i, j] = q
-                    ct[j] += abs(v)
-                    cq[j] += abs(q)
+            # every other term also the stop test's norms (cheap but not free)
+            _qd_term_norms(tq, Qd, work, inv, n, m, ct, cq)
             mt, mq = 0.0, 0.0
             for j in range(n):
                 mt = max(mt, ct[j])
