@@ -29,17 +29,52 @@ def resolve_imu_spec(sc, override=None) -> ImuSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Specs:
-    """Simulating (truth) and filter-belief specs of a run; GPS / baro None when disabled. The
-    fields of the registry sensors with a spec reader (``Sensor.load_spec``: ``<name>``,
-    ``filter_<name>``) are filled by :meth:`from_scenario` from the registry (a new such sensor
-    adds its two fields here)."""
+    """Simulating (truth) and filter-belief specs of a run. ``imu`` / ``filter_imu``: the IMU's;
+    ``sensors``: ((name, spec, belief), ...) of the registry sensors with a spec reader
+    (``Sensor.load_spec``: GPS, baro, any new one), in the registry's order, the spec None when the
+    sensor's section is disabled: filled by :meth:`from_scenario` from the registry, so a new
+    sensor with a spec reader needs no edit here. :meth:`spec` / :meth:`belief` read them by name;
+    ``gps`` / ``baro`` / ``filter_gps`` / ``filter_baro`` are read-only accessors kept for the
+    callers that name them."""
 
     imu: ImuSpec
-    gps: GpsSpec | None
-    baro: BaroSpec | None
     filter_imu: ImuSpec
-    filter_gps: GpsSpec | None
-    filter_baro: BaroSpec | None
+    sensors: tuple = ()  # ((name, simulating spec or None, the filter's belief or None), ...)
+
+    def __post_init__(self):
+        names = [e[0] for e in self.sensors]
+        if any(len(e) != 3 for e in self.sensors) or len(set(names)) != len(names):
+            raise ValueError(f"Specs.sensors: expected distinct (name, spec, belief) triples, got {self.sensors!r}")
+
+    def spec(self, name: str):
+        """The simulating spec of sensor ``name`` (None: disabled, or no spec reader)."""
+        for n, spec, _ in self.sensors:
+            if n == name:
+                return spec
+        return None
+
+    def belief(self, name: str):
+        """The filter's belief spec of sensor ``name`` (None: none)."""
+        for n, _, belief in self.sensors:
+            if n == name:
+                return belief
+        return None
+
+    @property
+    def gps(self):
+        return self.spec("gps")
+
+    @property
+    def baro(self):
+        return self.spec("baro")
+
+    @property
+    def filter_gps(self):
+        return self.belief("gps")
+
+    @property
+    def filter_baro(self):
+        return self.belief("baro")
 
     @classmethod
     def from_scenario(cls, sc, imu=None, cfg=None) -> "Specs":
@@ -53,22 +88,23 @@ class Specs:
             imu = resolve_imu_spec(sc, imu)
         cfg = sc.filter if cfg is None else cfg
         f_imu = load_imu_spec(cfg.imu_spec, sc.path, "filter.imu_spec") if cfg.imu_spec else imu
-        # the registry sensors with a spec reader (GPS, baro): [<name>] spec and [filter] <name>_spec,
-        # each into this class's fields <name> / filter_<name>
-        own = {}
-        for name, (spec, belief) in sensor_specs(sc, cfg).items():
-            own[name], own[f"filter_{name}"] = spec, belief
-        return cls(imu=imu, filter_imu=f_imu, **own)
+        # every registry sensor with a spec reader: [<name>] spec and [filter] <name>_spec
+        own = tuple((name, spec, belief) for name, (spec, belief) in sensor_specs(sc, cfg).items())
+        return cls(imu=imu, filter_imu=f_imu, sensors=own)
 
     @classmethod
-    def same(cls, imu, gps=None, baro=None) -> "Specs":
-        """Specs whose filter believes exactly the simulating ones (a recorded log: the run file's)."""
-        return cls(imu, gps, baro, imu, gps, baro)
+    def same(cls, imu, gps=None, baro=None, **others) -> "Specs":
+        """Specs whose filter believes exactly the simulating ones (a recorded log: the run file's);
+        ``others``: name -> spec of further sensors."""
+        own = {"gps": gps, "baro": baro, **others}
+        return cls(imu, imu, tuple((n, s, s) for n, s in own.items()))
 
     def summary(self) -> dict:
-        """The ``"specs"`` block of summary.json (datasheet units, non-zero fields)."""
-        return {"imu": spec_dict(self.imu), "filter_imu": spec_dict(self.filter_imu), "gps": spec_dict(self.gps),
-                "baro": spec_dict(self.baro)}
+        """The ``"specs"`` block of summary.json (datasheet units, non-zero fields): the IMU's,
+        the filter's IMU, then each sensor's simulating spec by name."""
+        out = {"imu": spec_dict(self.imu), "filter_imu": spec_dict(self.filter_imu)}
+        out.update((n, spec_dict(spec)) for n, spec, _ in self.sensors)
+        return out
 
 
 def spec_dict(spec):

@@ -83,12 +83,17 @@ disabled one). What else they declare, and who reads it:
     simulate           the whole-flight simulator on its legacy stream of simulate.STREAMS
                        (``gps``, ``baro``; above): every output unchanged
     load_spec          its spec reader ``load_spec(name_or_path, folder, key) -> spec``
-                       (``[<name>] spec``, the belief ``[filter] <name>_spec``): the scenario's
-                       load-time checks (rate against the IMU and the flight) and
-                       :meth:`irsfusion.specs.Specs.from_scenario` (:func:`sensor_specs`)
+                       (``[<name>] spec``, the belief ``[filter] <name>_spec``, or for a sensor
+                       with a ``config``, ``[filter.<name>] spec``): the scenario's load-time
+                       checks (rate against the IMU and the flight) and
+                       :meth:`irsfusion.specs.Specs.from_scenario` (:func:`sensor_specs`: the
+                       specs by name in ``Specs.sensors``, so a new sensor with a spec reader
+                       needs no edit of specs.py); open to a user's sensor too (its section has
+                       a field ``spec``; its spec checked to be a dataclass with a name and a
+                       rate_hz: :func:`_read_spec`)
     check_section      the load-time checks of its section against the flight
                        ``(sc, section, spec, total_s) -> None`` raising ConfigError (GPS: the
-                       outages against the fixes)
+                       outages against the fixes); a user's sensor's too (with ``load_spec``)
     domain_key         the keyword its spec is given to domain.check_flight / check_route as
                        (baro: ``baro_spec``, the ISA ceiling)
     stream, flight_    the streamed simulator: its legacy stream, the flight's draws at the
@@ -257,9 +262,11 @@ def sensor(name: str) -> Sensor:
 
 # what a user's declaration may not set: the compiled paths and legacy streams are the package's
 # own GPS and baro (their code is in the compiled loop), simulate writes fixed SimData fields, and
-# the spec readers fill the fixed fields of specs.Specs
+# domain_key names a fixed keyword of domain.check_flight / check_route. A spec reader
+# (load_spec, check_section) is open to a user's sensor: specs.Specs holds the specs by name and
+# its spec is checked where it is read (_read_spec)
 _PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readings", "frame", "covariance",
-                 "load_spec", "check_section", "domain_key", "verdicts", "quiet")
+                 "domain_key", "verdicts", "quiet")
 
 
 def _reserved_names() -> dict:
@@ -298,7 +305,7 @@ def check_declaration(decl) -> Sensor:
         raise ConfigError(f"{what}: kind must be 'table' or 'imu' (a user's sensor), got {s.kind!r}")
     need = ["for_chunk", "enabled"] + (["start"] if s.kind == "imu" else [])
     for f in need + [f for f in ("states", "start_states", "epochs", "draw", "readings", "load", "recover",
-                                 "from_sim", "innovations") if getattr(s, f) is not None]:
+                                 "from_sim", "innovations", "load_spec", "check_section") if getattr(s, f) is not None]:
         if not callable(getattr(s, f)):
             raise ConfigError(f"{what}: {f} must be a callable (the hook's signature: registry.Sensor), "
                               f"got {getattr(s, f)!r}")
@@ -315,6 +322,11 @@ def check_declaration(decl) -> Sensor:
                           f"{', '.join(miss)}")
     if s.start_states is not None and s.states is None:
         raise ConfigError(f"{what}: start_states without states (the blocks it starts)")
+    if s.check_section is not None and s.load_spec is None:
+        raise ConfigError(f"{what}: check_section without load_spec (the spec it checks the section against)")
+    if s.load_spec is not None and not (dataclasses.is_dataclass(s.section) and "spec" in
+                                        {f.name for f in dataclasses.fields(s.section)}):
+        raise ConfigError(f"{what}: load_spec needs a section with a field spec (the [{s.name}] spec it reads)")
     for f in ("config", "section"):
         c = getattr(s, f)
         if c is not None and not (isinstance(c, type) and dataclasses.is_dataclass(c)):
@@ -672,10 +684,35 @@ def sensor_specs(sc, cfg=None) -> dict:
         if s.load_spec is None:
             continue
         sec = sc.section(name)
-        spec = s.load_spec(sec.spec, sc.path, f"{name}.spec") if sec is not None and sec.enabled else None
-        belief = getattr(cfg, f"{name}_spec", None)
-        out[name] = (spec, s.load_spec(belief, sc.path, f"filter.{name}_spec") if belief else spec)
+        spec = _read_spec(s, sec.spec, sc.path, f"{name}.spec") if _on(sec) else None
+        belief, key = getattr(cfg, f"{name}_spec", None), f"filter.{name}_spec"
+        if not belief and s.config is not None:  # a registry-way sensor: [filter.<name>] spec, when it has one
+            belief, key = getattr(filter_section(cfg, name), "spec", None), f"filter.{name}.spec"
+        out[name] = (spec, _read_spec(s, belief, sc.path, key) if belief else spec)
     return out
+
+
+def _on(sec) -> bool:
+    """Whether a sensor's scenario section is there and enabled (no ``enabled`` field: on)."""
+    return sec is not None and getattr(sec, "enabled", True)
+
+
+def _read_spec(s, value, path, key):
+    """Sensor ``s``'s spec ``value`` (a preset name or spec file) read by its ``load_spec``; a user's
+    sensor's (:func:`extended`) checked to be what the registry reads of it: a dataclass (summary.json's ``specs``) with a ``name`` and
+    a ``rate_hz`` > 0 (:func:`check_sections`); else a ConfigError naming the file and ``key``."""
+    from ..config import ConfigError, where
+
+    spec = s.load_spec(value, path, key)
+    if not any(e is s for e in _EXTENSION.get()):
+        return spec  # a package sensor's reader (GPS, baro): its own checks, messages unchanged
+    rate = getattr(spec, "rate_hz", None)
+    if not (dataclasses.is_dataclass(spec) and not isinstance(spec, type) and isinstance(getattr(spec, "name", None), str)
+            and isinstance(rate, (int, float)) and not isinstance(rate, bool) and np.isfinite(rate) and rate > 0):
+        sec, _, k = key.rpartition(".")
+        raise ConfigError(f"{where(path, sec, k)}: {s.name}'s load_spec gave {spec!r}, not a spec (a dataclass "
+                          "with a name and a finite rate_hz > 0)")
+    return spec
 
 
 def check_sections(sc) -> dict:
@@ -688,9 +725,9 @@ def check_sections(sc) -> dict:
     path, total, domain = sc.path, sc.duration_s, {}
     for name, s in sensors().items():
         sec = sc.section(name) if s.load_spec is not None else None
-        if sec is None or not sec.enabled:
+        if not _on(sec):
             continue
-        spec = s.load_spec(sec.spec, path, f"{name}.spec")
+        spec = _read_spec(s, sec.spec, path, f"{name}.spec")
         if spec.rate_hz > sc.imu.rate_hz * (1 + 1e-9):
             raise ConfigError(f"{where(path, name, 'spec')}: {spec.name} rate_hz = {spec.rate_hz:g} Hz is above the IMU "
                               f"rate imu.rate_hz = {sc.imu.rate_hz:g} Hz (a {name} sample is taken on the IMU grid)")
