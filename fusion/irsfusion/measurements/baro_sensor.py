@@ -27,7 +27,7 @@ import numpy as np
 from ..columns import BARO_COLUMNS
 from .registry import Sensor
 
-__all__ = ["SENSOR", "BaroConfig", "recover"]
+__all__ = ["SENSOR", "BaroConfig", "BaroSection", "recover"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,6 +36,14 @@ class BaroConfig:
 
     spec: str = "baro_adc"
     enabled: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class BaroSection:
+    """Run-file table ``[baro]`` (``run_section``; also ``irsfusion.recorded.runfile.BaroSection``)."""
+
+    spec: str = "baro_adc"
+    time_offset_s: float = 0.0
 
 
 def _load_spec(name, folder, key):
@@ -135,4 +143,4 @@ SENSOR = Sensor("baro", "compiled", for_chunk, lambda cfg: True, "baro.enabled",
                 section=BaroConfig, section_off=True, load_spec=_load_spec, domain_key="baro_spec",
                 columns=BARO_COLUMNS, recover=recover, fast_path="irsfusion.filtercore.propagate", stream="baro",
                 simulate=simulate, flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
-                covariance=covariance, load=load, verdicts=("baro",))
+                covariance=covariance, load=load, verdicts=("baro",), run_section=BaroSection)

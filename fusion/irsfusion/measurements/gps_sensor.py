@@ -22,13 +22,14 @@ evidence, the TRIAD re-levelling: :func:`irsfusion.measurements.recovery.gps_res
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
 from ..columns import GPS_COLUMNS
 from .registry import Sensor
 
-__all__ = ["SENSOR", "GpsConfig", "recover"]
+__all__ = ["SENSOR", "GpsConfig", "GpsSection", "GPS_SD_CHOICES", "recover"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +50,39 @@ class GpsConfig:
         for i, (s, d) in enumerate(self.outages):
             if s < 0 or d <= 0:
                 raise ValueError(f"outages[{i}]: start_s must be >= 0 and duration_s > 0, got {[s, d]}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GpsSection:
+    """Run-file table ``[gps]`` (``run_section``; also ``irsfusion.recorded.runfile.GpsSection``):
+    the recorded fixes' spec, antenna lever arm, time offset and screening."""
+
+    spec: str = "gps_sps"
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_offset_s: float = 0.0
+    sd: str = "auto"  # position noise per fix: "auto" | "log" | "spec" (GPS_SD_CHOICES)
+    max_sd_m: float = 100.0  # a fix reporting a larger sd (or a placeholder, 0, negative) is missing
+    lag_warn_s: float = 0.1  # warn when the velocity innovations show a GPS time-tag lag above this
+    quality_accept: tuple[int, ...] | None = None  # the quality-flag values kept (None: every fix)
+    drop_held: bool = True  # drop a fix that repeats the previous one exactly (a held output)
+
+    def validate(self):
+        for k in ("max_sd_m", "lag_warn_s"):
+            if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
+                raise ValueError(f"{k} must be a finite number > 0, got {getattr(self, k)}")
+        if self.quality_accept is not None and not self.quality_accept:
+            raise ValueError("quality_accept: an empty list would drop every fix; remove the key to keep them all")
+        if self.sd not in GPS_SD_CHOICES:
+            raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
+        from ..checks import check_lever_arm
+
+        check_lever_arm(self.lever_arm_m)
+
+
+# [gps] sd: where the filter takes a fix's position noise from. "log": the fix's own
+# sd_north_m/sd_east_m/sd_down_m columns (KF-GINS sigma columns), required; "spec": the [gps]
+# spec's sigmas, the columns ignored; "auto": the columns when the log carries them, else the spec.
+GPS_SD_CHOICES = ("auto", "log", "spec")
 
 
 def check_section(sc, sec, spec, total):
@@ -227,4 +261,5 @@ SENSOR = Sensor("gps", "compiled", for_chunk, lambda cfg: True, "gps.enabled", f
                 columns=GPS_COLUMNS, recover=recover,
                 fast_path="irsfusion.measurements.gps.gps_run", stream="gps", simulate=simulate,
                 flight_draws=flight_draws, chunk_readings=chunk_readings, frame=frame,
-                covariance=covariance, load=load, verdicts=VERDICTS, quiet=quiet)
+                covariance=covariance, load=load, verdicts=VERDICTS, quiet=quiet, run_section=GpsSection,
+                run_needs_log=False)

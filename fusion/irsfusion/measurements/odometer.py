@@ -158,6 +158,18 @@ def _load(path):
     return load_odometer(path)
 
 
+@dataclasses.dataclass(frozen=True)
+class OdometerSection:
+    """Run-file table ``[odometer]`` (``run_section``; also
+    ``irsfusion.recorded.runfile.OdometerSection``)."""
+
+    time_offset_s: float = 0.0  # added to the odometer log's t_s
+
+    def validate(self):
+        if not math.isfinite(self.time_offset_s):
+            raise ValueError(f"time_offset_s must be finite, got {self.time_offset_s!r}")
+
+
 from ..columns import ODOMETER_COLUMNS  # noqa: E402
 from .registry import Sensor  # noqa: E402  (the registry line catalog.SENSORS "odometer")
 
@@ -165,4 +177,5 @@ from ..sensors import odometer as _sim  # noqa: E402
 
 SENSOR = Sensor("odometer", "table", lambda setup, t, table: [odometer_for_chunk(setup, t, table)], _enabled,
                 "filter.odometer.enabled", frames=("ned", "wander"), section=_sim.OdometerSim,
-                epochs=_sim.odometer_epochs, draw=_sim.odometer_draws, readings=_sim.odometer_readings, columns=ODOMETER_COLUMNS, load=_load)
+                epochs=_sim.odometer_epochs, draw=_sim.odometer_draws, readings=_sim.odometer_readings, columns=ODOMETER_COLUMNS, load=_load,
+                run_section=OdometerSection)

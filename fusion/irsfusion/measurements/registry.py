@@ -158,6 +158,12 @@ class Sensor:
     domain_key: str = ""  # the keyword its spec goes to domain.check_flight / check_route as ("": none)
     replaces: tuple = ()
     from_sim: Callable | None = None
+    # its run-file table [<name>] (recorded.runfile._run_sections): the dataclass of its keys (they
+    # differ from the scenario section's: GPS sd, time_offset_s, ...), read only with its log
+    # ([logs] <name>; a table without the log is a ConfigError) unless run_needs_log is False (GPS:
+    # its log is the run file's required one); its spec through load_spec ([<name>] spec)
+    run_section: type | None = None
+    run_needs_log: bool = True
     innovations: Callable | None = None
 
     # GPS and baro (kind "compiled"): the filter builds their models itself and runs them on a
@@ -262,11 +268,12 @@ def sensor(name: str) -> Sensor:
 
 # what a user's declaration may not set: the compiled paths and legacy streams are the package's
 # own GPS and baro (their code is in the compiled loop), simulate writes fixed SimData fields, and
-# domain_key names a fixed keyword of domain.check_flight / check_route. A spec reader
+# domain_key names a fixed keyword of domain.check_flight / check_route; a run-file table
+# (run_section) is stored in the RunFile's fixed fields, which a user's hooks never see. A spec reader
 # (load_spec, check_section) is open to a user's sensor: specs.Specs holds the specs by name and
 # its spec is checked where it is read (_read_spec)
 _PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readings", "frame", "covariance",
-                 "domain_key", "verdicts", "quiet")
+                 "domain_key", "verdicts", "quiet", "run_section")
 
 
 def _reserved_names() -> dict:

@@ -166,7 +166,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
                "outages": [], "outage_stats": [], "outage_summary": None,
                # the keys irsfusion report reads (a log has no seed)
                "scenario": rf.name, "seed": None,
-               "specs": Specs.same(rf.imu_spec, rf.gps_spec, rf.baro_spec).summary()}
+               "specs": Specs.same(rf.imu_spec, rf.gps_spec, rf.baro_spec, **dict(rf.sensor_specs)).summary()}
     if truth is not None:
         summary["components"] = {"free": metrics.component_table(facc.err)}
     frames = {"free": facc.frame()}

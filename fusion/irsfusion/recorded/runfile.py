@@ -84,47 +84,12 @@ class ImuSection:
                 raise ValueError(f"{k} must be > 0, got {v}")
 
 
-@dataclasses.dataclass(frozen=True)
-class GpsSection:
-    spec: str = "gps_sps"
-    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    time_offset_s: float = 0.0
-    sd: str = "auto"  # position noise per fix: "auto" | "log" | "spec" (GPS_SD_CHOICES)
-    max_sd_m: float = 100.0  # a fix reporting a larger sd (or a placeholder, 0, negative) is missing
-    lag_warn_s: float = 0.1  # warn when the velocity innovations show a GPS time-tag lag above this
-    quality_accept: tuple[int, ...] | None = None  # the quality-flag values kept (None: every fix)
-    drop_held: bool = True  # drop a fix that repeats the previous one exactly (a held output)
-
-    def validate(self):
-        for k in ("max_sd_m", "lag_warn_s"):
-            if not (math.isfinite(getattr(self, k)) and getattr(self, k) > 0):
-                raise ValueError(f"{k} must be a finite number > 0, got {getattr(self, k)}")
-        if self.quality_accept is not None and not self.quality_accept:
-            raise ValueError("quality_accept: an empty list would drop every fix; remove the key to keep them all")
-        if self.sd not in GPS_SD_CHOICES:
-            raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
-        check_lever_arm(self.lever_arm_m)
-
-
-# [gps] sd: where the filter takes a fix's position noise from. "log": the fix's own
-# sd_north_m/sd_east_m/sd_down_m columns (KF-GINS sigma columns), required; "spec": the [gps]
-# spec's sigmas, the columns ignored; "auto": the columns when the log carries them, else the spec.
-GPS_SD_CHOICES = ("auto", "log", "spec")
-
-
-@dataclasses.dataclass(frozen=True)
-class BaroSection:
-    spec: str = "baro_adc"
-    time_offset_s: float = 0.0
-
-
-@dataclasses.dataclass(frozen=True)
-class OdometerSection:
-    time_offset_s: float = 0.0  # added to the odometer log's t_s
-
-    def validate(self):
-        if not math.isfinite(self.time_offset_s):
-            raise ValueError(f"time_offset_s must be finite, got {self.time_offset_s!r}")
+# The run file's [gps] / [baro] / [odometer] tables are declared with their sensors
+# (``Sensor.run_section``: measurements.gps_sensor.GpsSection, baro_sensor.BaroSection,
+# odometer.OdometerSection) and read by :func:`_run_sections`; the names stay importable here.
+from ..measurements.baro_sensor import BaroSection  # noqa: E402
+from ..measurements.gps_sensor import GPS_SD_CHOICES, GpsSection  # noqa: E402
+from ..measurements.odometer import OdometerSection  # noqa: E402
 
 
 _GROUPS = (("lat_deg", "lon_deg", "alt_m"), ("vn_mps", "ve_mps", "vd_mps"), ("roll_deg", "pitch_deg", "yaw_deg"))
@@ -220,6 +185,15 @@ class RunFile:
     tight: object = None
     integrity: object = None
     faults: tuple = ()
+    # the run-file tables and specs of registry sensors beyond the fixed fields gps / baro / odometer
+    # (a new sensor's Sensor.run_section, its load_spec): ((name, section), ...), ((name, spec), ...)
+    sections: tuple = ()
+    sensor_specs: tuple = ()
+
+    def section(self, name: str):
+        """The run file's ``[<name>]`` table of a registry sensor (None: not read)."""
+        fixed = {"gps": self.gps, "baro": self.baro, "odometer": self.odometer}
+        return fixed[name] if name in fixed else dict(self.sections).get(name)
 
     def frame_of(self, key: str):
         """The DataFrame given in memory for log ``key`` or None (a file)."""
@@ -338,14 +312,37 @@ def _registry_logs(lg_data, reg, path):
     return lg_data, out
 
 
+_FIXED = ("gps", "baro", "odometer")  # the registry sensors whose run-file tables are RunFile fields
+
+
+def _run_sections(data, path, logs) -> dict:
+    """name -> the run file's table ``[<name>]`` of every registry sensor declaring one
+    (``Sensor.run_section``), in the registry's order, validated by
+    :func:`irsfusion.config.from_mapping` (errors name the file and ``<name>.<key>``): read
+    when its log is given (``logs``: name -> the log's path or None), a table without its log
+    a ConfigError; a sensor with ``run_needs_log = False`` (GPS, whose log the run file
+    requires) always read, an absent table its defaults."""
+    from ..measurements.registry import sensors
+
+    out = {}
+    for name, s in sensors().items():
+        if s.run_section is None:
+            continue
+        if s.run_needs_log and logs.get(name) is None:
+            if name in data:
+                a = "an" if name[0] in "aeiou" else "a"
+                raise ConfigError(f"{where(path, name)}: {a} [{name}] table without [logs] {name} (the {name} log)")
+            continue
+        out[name] = from_mapping(s.run_section, data.get(name, {}), path, name)
+    return out
+
+
 def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     """:func:`load_runfile` of a run file's content given as a dict (the Python API; ``path``
     None: messages say ``<mapping>``, relative paths are taken from the current folder).
     ``frames``: logs given as DataFrames ({"imu" | "gps" | "baro" | "truth" | "odometer": df});
     a [logs] key they give may be left out (``[logs]`` as a whole too), and a file named for the
     same log is an error."""
-    from ..sensors.baro import load_baro_spec
-    from ..sensors.gps import load_gps_spec
     from ..sensors.imu import load_imu_spec
 
     from ..measurements.registry import log_sensors
@@ -359,9 +356,12 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     if not isinstance(data, dict):
         raise ConfigError(f"{where(path, None)}: a run file's content must be a dict, got {type(data).__name__}")
     data = _with_frames(dict(data), frames, path)
-    unknown = sorted(set(data) - set(_TOP_KEYS))
+    from ..measurements.registry import sensors as _sensors
+
+    top = _TOP_KEYS + tuple(n for n, s in _sensors().items() if s.run_section is not None and n not in _TOP_KEYS)
+    unknown = sorted(set(data) - set(top))
     if unknown:
-        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(_TOP_KEYS)})")
+        raise ConfigError(f"{where(path, None, unknown[0])}: unknown key (known: {', '.join(top)})")
     for key in ("logs", "imu"):
         if key not in data:
             raise ConfigError(f"{where(path, key)}: required table is missing")
@@ -392,13 +392,8 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     ubx_p = file_of("ubx", lg.ubx)
     tight, icfg, faults = integrity_tables(data, path, ubx_p)  # [tight], [integrity], [[faults]]
     imu = from_mapping(ImuSection, data["imu"], path, "imu")
-    gps = from_mapping(GpsSection, data.get("gps", {}), path, "gps")
-    if "baro" in data and baro_p is None:
-        raise ConfigError(f"{where(path, 'baro')}: a [baro] table without [logs] baro (the baro log)")
-    baro = from_mapping(BaroSection, data.get("baro", {}), path, "baro") if baro_p is not None else None
-    if "odometer" in data and odo_p is None:
-        raise ConfigError(f"{where(path, 'odometer')}: an [odometer] table without [logs] odometer (the odometer log)")
-    odo = from_mapping(OdometerSection, data.get("odometer", {}), path, "odometer") if odo_p is not None else None
+    secs = _run_sections(data, path, {"gps": gps_p, "baro": baro_p, "odometer": odo_p, **reg_logs})
+    gps, baro, odo = secs.get("gps"), secs.get("baro"), secs.get("odometer")
     init_data = dict(data.get("initial", {})) if isinstance(data.get("initial", {}), dict) else data["initial"]
     align_v = _alignment_value(init_data.pop("alignment"), path) if isinstance(init_data, dict) and "alignment" in init_data else None
     initial = from_mapping(InitialSection, init_data, path, "initial")
@@ -430,10 +425,13 @@ def runfile_from_mapping(data, path=None, frames=None) -> RunFile:
     nav = from_mapping(NavConfig, data.get("nav", {}), path, "nav")
     check_frame_filter(path, nav.frame, filt, fdata)
     imu_spec = load_imu_spec(imu.spec, path, "imu.spec")
-    gps_spec = load_gps_spec(gps.spec, path, "gps.spec")
-    baro_spec = load_baro_spec(baro.spec, path, "baro.spec") if baro is not None else None
+    specs = {n: sensor(n).load_spec(sec.spec, path, f"{n}.spec") for n, sec in secs.items()
+             if sensor(n).load_spec is not None}  # GPS, baro: their spec readers, in the registry's order
+    gps_spec, baro_spec = specs.get("gps"), specs.get("baro")
     return RunFile(path if path is not None else Path("<mapping>"), data.get("name", path.stem if path is not None else "logs"),
                    data.get("description", ""), lg, imu_p, gps_p, baro_p, truth_p,
                    imu, gps, baro, initial, align_v, filt, frozenset(fdata) if isinstance(fdata, dict) else frozenset(),
                    imu_spec, gps_spec, baro_spec, odo_p, odo, nav.frame, frames,
-                   tuple((n, file_of(n, v)) for n, v in reg_logs.items()), ubx_p, tight, icfg, faults)
+                   tuple((n, file_of(n, v)) for n, v in reg_logs.items()), ubx_p, tight, icfg, faults,
+                   tuple((n, c) for n, c in secs.items() if n not in _FIXED),
+                   tuple((n, c) for n, c in specs.items() if n not in _FIXED))
