@@ -30,8 +30,12 @@ from irsfusion.measurements.registry import filter_section
 from irsfusion.state import ALT, aux_block
 
 NAME = "alt_bias"
-BIAS = aux_block("ALTB", 1)  # a generic block: the layout's AUX region, no package code
+BIAS = aux_block("ALTB", 1, unit="m")  # a generic block: the layout's AUX region, no package code;
+# aided.csv carries its estimate and sigma as altb_m, sd_altb_m (metres, the unit declared here)
 COLUMNS = ("t_s", "alt_m")  # its table (log) columns
+# its measurement's texts (the report's NIS page title and chi-square band, summary.json, the
+# Monte Carlo NIS table): the same record the package's own measurements have
+INFO = irs.MeasurementInfo(NAME, "Biased altimeter", "biased altimeter height", 1, "m", ("height",), NAME, True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,7 +118,7 @@ def load(path):
 # module-level hooks (no lambda), so the declaration also pickles for Monte Carlo workers
 SENSOR = irs.Sensor(NAME, "table", for_chunk, enabled, f"filter.{NAME}.enabled", config=AltBiasFilter,
                     section=AltBiasSim, epochs=epochs, draw=draw, readings=readings, columns=COLUMNS, load=load,
-                    states=states)
+                    states=states, infos=(INFO,))
 
 
 def scenario(duration_s: float) -> dict:

@@ -20,12 +20,15 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
+from irsfusion.catalog import MeasurementInfo
 from irsfusion.logs.tables import load_columns
 from irsfusion.measurements.base import Measurement, epoch_rows
 from irsfusion.measurements.registry import Sensor, SensorState, filter_section
 from irsfusion.state import ALT, aux_block
 
-BIAS = aux_block("ALTB", 1)
+BIAS = aux_block("ALTB", 1, unit="m")  # aided.csv: altb_m, sd_altb_m
+# its measurement's texts for the report's NIS pages, summary.json and the Monte Carlo NIS table
+INFO = MeasurementInfo("altb", "Biased altimeter", "biased altimeter height", 1, "m", ("height",), "altb", True)
 COLUMNS = ("t_s", "alt_m")
 
 
@@ -108,4 +111,4 @@ def load(path):
 
 # module-level hooks, no lambda: the declaration pickles by reference (Monte Carlo workers)
 SENSOR = Sensor("altb", "table", for_chunk, enabled, "filter.altb.enabled", config=AltbFilter, section=AltbSim,
-                epochs=epochs, draw=draw, readings=readings, columns=COLUMNS, load=load, states=states)
+                epochs=epochs, draw=draw, readings=readings, columns=COLUMNS, load=load, states=states, infos=(INFO,))

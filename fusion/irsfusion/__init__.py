@@ -44,6 +44,7 @@ report_pdf     the PDF report of an output directory or of a result
 AidedFilter    the aided filter stepped by the caller (propagate, update_gps, update_baro)
 Sensor, SensorState  a whole sensor declared in your own script (sections, simulator, table,
                measurement model, own states), passed as ``sensors=[...]`` (docs/extending.md)
+MeasurementInfo  a measurement's report / NIS texts (title, dimension, unit): ``Sensor(infos=...)``
 extended_sensors  the sensor registry with your declarations, for a ``with`` block
 plot_error     errors against truth with the filter's 3-sigma band (matplotlib)
 plot_nees      NEES at the GPS epochs with its chi-square band (matplotlib)
@@ -64,11 +65,12 @@ from .api import (Result, aided, compare, free_inertial, load_scenario, monte_ca
 
 __all__ = ["Result", "aided", "compare", "free_inertial", "load_scenario", "monte_carlo", "presets", "report_pdf",
            "run_logs", "simulate_scenario", "tune", "AidedFilter", "plot_error", "plot_nees", "UserMeasurement",
-           "NavView", "Sensor", "SensorState", "extended_sensors", "__version__"]
+           "NavView", "Sensor", "SensorState", "MeasurementInfo", "extended_sensors", "__version__"]
 
 _LAZY = {"AidedFilter": "stepfilter", "plot_error": "plots", "plot_nees": "plots",
          "UserMeasurement": "measurements.user", "NavView": "measurements.user", "Sensor": "measurements.registry",
-         "SensorState": "measurements.registry", "extended_sensors": "measurements.registry"}
+         "SensorState": "measurements.registry", "extended_sensors": "measurements.registry",
+         "MeasurementInfo": "catalog"}
 
 
 _RENAMED = {"extended_sensors": "extended"}

@@ -30,7 +30,7 @@ FLOAT_FORMAT = None  # pandas writes the shortest repr that round-trips: full do
 # innovations.csv: one row per measurement update (t_s, sensor, dim, nis, accepted), then the
 # innovation (measurement minus prediction, as the filter forms it: z = INS - sensor) and its
 # 1-sigma sqrt(diag S) in named columns per sensor; the other sensors' columns are empty (NaN).
-_UNIT_SUFFIX = {"m": "m", "m/s": "mps", "rad/s": "radps", "rad": "rad", "m/s^2": "mps2", "T": "t"}
+_UNIT_SUFFIX = {"m": "m", "m/s": "mps", "rad/s": "radps", "rad": "rad", "m/s^2": "mps2", "T": "t", "s": "s"}
 
 
 def unit_suffix(unit: str, sensor: str = "") -> str:
@@ -41,6 +41,21 @@ def unit_suffix(unit: str, sensor: str = "") -> str:
     except KeyError:
         raise ValueError(f"catalog.MEASUREMENTS[{sensor!r}].unit: {unit!r} has no column suffix "
                          f"(known: {', '.join(_UNIT_SUFFIX)}; add it to columns._UNIT_SUFFIX)") from None
+
+
+def state_columns(block) -> tuple:
+    """The aided.csv columns of a generic state block (:func:`irsfusion.state.aux_block`): per
+    component (estimate column, sigma column), the estimate column its declared ``columns`` or
+    ``<name>_<axis>_<unit suffix>`` in lower case (no axis for a scalar block, no suffix
+    without a unit: ``ALTB`` in m -> ``altb_m``, ``sd_altb_m``); values in the declared SI unit."""
+    units = (block.unit,) * block.size if isinstance(block.unit, str) else tuple(block.unit)
+    if block.columns:
+        names = tuple(block.columns)
+    else:
+        axes = ("",) if block.size == 1 else tuple(block.axes)
+        names = tuple("_".join(p for p in (block.name.lower(), str(a).lower(), unit_suffix(u, block.name) if u else "")
+                               if p) for a, u in zip(axes, units))
+    return tuple((c, f"sd_{c}") for c in names)
 
 
 SENSOR_COMPONENTS = {

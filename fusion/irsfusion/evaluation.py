@@ -199,16 +199,35 @@ def innovation_stats(innov) -> dict:
         s[f"{key}_accepted"] = int((sel & (innov.accepted == 1)).sum())
         s[f"{key}_rejected"] = int((sel & (innov.accepted == 0)).sum())
     # a sensor outside the registry (a user measurement, measurements.user): keyed by its name
+    # (a user sensor's measurement with its Sensor.infos: keyed by their summary_key)
+    from .measurements.registry import extension_infos
+
+    keys = {m.name: m.summary_key for m in extension_infos()}
     user = [x for x in dict.fromkeys(innov.sensor.tolist()) if x not in SUMMARY_SENSORS]
     for sensor in user:
         sel = innov.sensor == sensor
-        s[f"{sensor}_accepted"] = int((sel & (innov.accepted == 1)).sum())
-        s[f"{sensor}_rejected"] = int((sel & (innov.accepted == 0)).sum())
+        key = keys.get(sensor, sensor)
+        s[f"{key}_accepted"] = int((sel & (innov.accepted == 1)).sum())
+        s[f"{key}_rejected"] = int((sel & (innov.accepted == 0)).sum())
     for sensor in (*SUMMARY_SENSORS, *user):
         sel = innov.sensor == sensor
         if sel.any():
             s[f"nis_{sensor}_mean"] = float(innov.nis[sel].mean())
     return s
+
+
+def user_infos(innov) -> dict:
+    """``measurement_info``: the texts of the user sensors' measurements present in the run
+    (their ``Sensor.infos``, :func:`irsfusion.measurements.registry.extension_infos`: title,
+    phrase, dim, unit, components, summary_key), so that a report made later from the output
+    directory titles them as the package's own; {} without any (the package's runs)."""
+    from .measurements.registry import extension_infos
+
+    present = set(innov.sensor.unique()) if len(innov) else set()
+    out = {m.name: {"title": m.title, "phrase": m.phrase, "dim": m.dim, "unit": m.unit,
+                    "components": list(m.components), "summary_key": m.summary_key}
+           for m in extension_infos() if m.name in present}
+    return {"measurement_info": out} if out else {}
 
 
 def reset_stats(resets) -> dict:
@@ -235,6 +254,7 @@ def aided_summary(base: dict, innov, setup, nees=None, err_pos=None, sd_pos=None
     if err_pos is not None:
         s["frac_within_3sigma"] = float((np.abs(err_pos) <= 3.0 * sd_pos).mean())
     s.update(innovation_stats(innov))
+    s.update(user_infos(innov))
     s.update(reset_stats(resets))
     s.update(error_model=setup.model_name, n_states=setup.layout.n)
     return s

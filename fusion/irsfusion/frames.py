@@ -17,6 +17,12 @@ with ``MISALIGN_COLUMNS``: per triad and off-diagonal ``ij`` of M (sensor axis i
 body axis j: xy, xz, yx, yz, zx, zy) ``gyro_misalign_<ij>_urad``, ``gyro_misalign_true_<ij>_urad``,
 ``sd_gyro_misalign_<ij>_urad``, likewise ``accel_misalign_*``; without them the table is
 ``AIDED_COLUMNS`` exactly, as before those states existed.
+
+With generic state blocks (a user sensor's own states, :func:`irsfusion.state.aux_block`) the
+table ends with each block's estimate and sigma per component, ``<column>`` and
+``sd_<column>`` in the block's declared SI unit (:func:`aux_columns`,
+:func:`irsfusion.columns.state_columns`; e.g. ``altb_m``, ``sd_altb_m``); the package's own
+layouts have none, so their tables are unchanged.
 """
 
 from __future__ import annotations
@@ -25,11 +31,11 @@ import numpy as np
 import pandas as pd
 
 from . import attitude, outputs
-from .columns import ERROR_COLUMNS, SD_COLUMNS, TRUTH_COLUMNS
+from .columns import ERROR_COLUMNS, SD_COLUMNS, TRUTH_COLUMNS, state_columns
 from .state import MISALIGN_AXES
 from .units import DPH, UG, URAD
 
-__all__ = ["AIDED_COLUMNS", "MISALIGN_COLUMNS", "MISALIGN_GROUPS", "SENSOR_GROUPS", "aided_frame", "euler_sd"]
+__all__ = ["AIDED_COLUMNS", "MISALIGN_COLUMNS", "MISALIGN_GROUPS", "SENSOR_GROUPS", "aided_frame", "aux_columns", "euler_sd"]
 
 # sensor-error group -> (unit suffix, factor SI -> datasheet unit, StateLayout attribute)
 SENSOR_GROUPS = {"gyro_bias": ("dph", DPH, "BG"), "accel_bias": ("ug", UG, "BA"),
@@ -99,12 +105,37 @@ def aided_frame(t, nav, err, sd, est, layout, sensor_truth=None) -> pd.DataFrame
     for i, ax in enumerate(GPS_AXES):
         cols[f"gps_err_{ax}_m"] = est[:, lay.GPS.start + i] if lay.GPS is not None else nan
         cols[f"sd_gps_err_{ax}_m"] = sd[:, lay.GPS.start + i] if lay.GPS is not None else nan
-    if not lay.misalignment:
-        return pd.DataFrame(cols, columns=list(AIDED_COLUMNS))
-    for name, attr in MISALIGN_GROUPS.items():
-        sl, true = getattr(lay, attr), truth.get(name)  # true: (k, 6) in MISALIGN_AXES order
-        for i, ax in enumerate(MISALIGN_AXES):
-            cols[f"{name}_{ax}_urad"] = est[:, sl.start + i] / URAD if sl is not None else nan
-            cols[f"{name}_true_{ax}_urad"] = true[:, i] / URAD if true is not None else nan
-            cols[f"sd_{name}_{ax}_urad"] = sd[:, sl.start + i] / URAD if sl is not None else nan
-    return pd.DataFrame(cols, columns=list(AIDED_COLUMNS + MISALIGN_COLUMNS))
+    names = AIDED_COLUMNS
+    if lay.misalignment:
+        names = AIDED_COLUMNS + MISALIGN_COLUMNS
+        for name, attr in MISALIGN_GROUPS.items():
+            sl, true = getattr(lay, attr), truth.get(name)  # true: (k, 6) in MISALIGN_AXES order
+            for i, ax in enumerate(MISALIGN_AXES):
+                cols[f"{name}_{ax}_urad"] = est[:, sl.start + i] / URAD if sl is not None else nan
+                cols[f"{name}_true_{ax}_urad"] = true[:, i] / URAD if true is not None else nan
+                cols[f"sd_{name}_{ax}_urad"] = sd[:, sl.start + i] / URAD if sl is not None else nan
+    aux = aux_columns(est, sd, lay, names)
+    cols.update(aux)
+    return pd.DataFrame(cols, columns=list(names) + list(aux))
+
+
+def aux_columns(est, sd, layout, taken=()) -> dict:
+    """The columns of the layout's generic state blocks (a user sensor's own states,
+    :func:`irsfusion.state.aux_block`), after every other column: per component its estimate
+    and ``sd_`` sigma in the block's declared SI unit (:func:`irsfusion.columns.state_columns`);
+    none without generic blocks (the built-in layouts). A name clashing with another column is a
+    ValueError naming the block."""
+    out, seen = {}, set(taken)
+    for b in layout.blocks:
+        if not b.aux:
+            continue
+        sl = layout.block(b.name)
+        for i, pair in enumerate(state_columns(b)):
+            clash = [c for c in pair if c in seen]
+            if clash:
+                raise ValueError(f"aux state block {b.name!r}: its aided.csv column {clash[0]!r} is taken by another "
+                                 "column; give the block other columns (state.aux_block(..., columns=...))")
+            seen.update(pair)
+            out[pair[0]] = est[:, sl.start + i]
+            out[pair[1]] = sd[:, sl.start + i]
+    return out

@@ -91,7 +91,7 @@ from .pipeline import filter_config, output_rows, run_compare, scenario_truth
 from .summaries import header, json_ready
 from .timebase import epoch_index
 
-NIS_SENSORS = tuple(MEASUREMENTS)  # the measurement registry (catalog.MEASUREMENTS)
+NIS_SENSORS = tuple(MEASUREMENTS)  # the package's measurements (catalog.MEASUREMENTS); a run's own: RunStats.nis_infos
 NIS_DIMS = tuple(m.dim for m in MEASUREMENTS.values())
 NEES_PARTS = ("nees", "nees_pos", "nees_vel", "nees_att")
 NEES_DOF = (9, 3, 3, 3)
@@ -109,12 +109,15 @@ class RunStats:
     sd_aided: np.ndarray  # (m, 9) filter 1-sigma
     err_free: np.ndarray  # (m, 9) free-inertial error, same definitions
     nees: np.ndarray  # (m, 4) NEES (9 states, pos, vel, att) at GPS-epoch rows, NaN elsewhere
-    nis_sum: np.ndarray  # (m, 3) sum of NIS per sensor over the grid interval ending at row j
-    nis_count: np.ndarray  # (m, 3) number of fixes in it
+    nis_sum: np.ndarray  # (m, len(nis_infos)) sum of NIS per measurement over the grid interval ending at row j
+    nis_count: np.ndarray  # (m, len(nis_infos)) number of updates in it
     free_summary: dict
     aided_summary: dict
     outages: tuple  # of dicts: evaluation.outage_stats + the drift before the first fix (reduce_run)
     smoothed: dict | None = None  # the smoother's reduction (smoother.montecarlo.reduce_smoothed), --smooth
+    # the measurements of the nis_* columns (registry.measurement_infos in the worker: the
+    # package's, then the user's sensors'); () : the package's (catalog.MEASUREMENTS)
+    nis_infos: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -132,14 +135,21 @@ class Campaign:
     sd_aided: np.ndarray  # (N, m, 9)
     err_free: np.ndarray  # (N, m, 9)
     nees: np.ndarray  # (N, m, 4)
-    nis_sum: np.ndarray  # (N, m, 3)
-    nis_count: np.ndarray  # (N, m, 3)
+    nis_sum: np.ndarray  # (N, m, len(nis_infos))
+    nis_count: np.ndarray  # (N, m, len(nis_infos))
     free_summaries: tuple
     aided_summaries: tuple
     outages: tuple  # per run, a tuple of per-outage dicts
     covariance: pd.DataFrame | None = None
     meta: dict = dataclasses.field(default_factory=dict)  # engine, workers, elapsed_s: not statistics
     smoothed: dict | None = None  # the runs' smoother reductions stacked (smoother.montecarlo.stack), --smooth
+    nis_infos: tuple = ()  # the measurements of nis_sum's last axis (RunStats.nis_infos; () : catalog.MEASUREMENTS)
+
+
+def nis_infos(c) -> tuple:
+    """The MeasurementInfo of each column of a RunStats' / Campaign's ``nis_sum`` (the
+    registry's measurements when the run was reduced, a user sensor's ``infos`` included)."""
+    return c.nis_infos or tuple(MEASUREMENTS.values())
 
 
 # ---- the task ----------------------------------------------------------------------------------
@@ -180,10 +190,13 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
         on = rows[pos] == k
         nees[pos[on]] = h[list(NEES_PARTS)].to_numpy()[on]
 
-    nis_sum = np.zeros((m, len(NIS_SENSORS)))
-    nis_cnt = np.zeros((m, len(NIS_SENSORS)))
+    from .measurements.registry import measurement_infos
+
+    infos = tuple(measurement_infos().values())  # the package's measurements, then the user sensors'
+    nis_sum = np.zeros((m, len(infos)))
+    nis_cnt = np.zeros((m, len(infos)))
     inn = aided.innovations
-    for s, name in enumerate(NIS_SENSORS):
+    for s, name in enumerate(i.name for i in infos):
         sel = (inn.sensor == name).to_numpy()
         if not sel.any():
             continue
@@ -206,7 +219,7 @@ def reduce_run(sim, free, aided, decimate_s: float = 1.0) -> RunStats:
     for a in (err_a, sd, err_f):  # the attitude components in degrees, as in every output table
         a[:, ATT_SLICE] = np.degrees(a[:, ATT_SLICE])
     return RunStats(int(sim.seed), t[rows], err_a, sd, err_f, nees, nis_sum, nis_cnt, free.summary, aided.summary,
-                    tuple(outs))
+                    tuple(outs), nis_infos=() if infos == tuple(MEASUREMENTS.values()) else infos)
 
 
 def run_task(scenario, seed: int, error_model: str | None = None, decimate_s: float = 1.0, smooth: bool = False) -> RunStats:
@@ -241,6 +254,8 @@ def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float,
             raise ValueError(f"run {i} has seed {r.seed}, expected {seed + i}")
         if not np.array_equal(r.t, runs[0].t):
             raise ValueError(f"run {i} has a different output grid")
+        if nis_infos(r) != nis_infos(runs[0]):
+            raise ValueError(f"run {i} has other measurements than run 0 (a user sensor in some runs only)")
 
     def stack(name):
         return np.stack([getattr(r, name) for r in runs])
@@ -254,7 +269,7 @@ def campaign_from_runs(scenario, seed: int, error_model: str, decimate_s: float,
                     np.array([r.seed for r in runs]), stack("err_aided"), stack("sd_aided"), stack("err_free"),
                     stack("nees"), stack("nis_sum"), stack("nis_count"), tuple(r.free_summary for r in runs),
                     tuple(r.aided_summary for r in runs), tuple(r.outages for r in runs), covariance, dict(meta or {}),
-                    smoothed)
+                    smoothed, runs[0].nis_infos)
 
 
 # ---- engines -----------------------------------------------------------------------------------
@@ -504,8 +519,9 @@ def campaign_tables(c: Campaign) -> dict[str, pd.DataFrame]:
     for j, name in enumerate(NEES_PARTS):
         ep[f"a{name}"] = e["anees"][:, j]
     nis = {"t_s": c.t}
-    for s, (name, dim) in enumerate(zip(NIS_SENSORS, NIS_DIMS)):
-        if MEASUREMENTS[name].optional and not e["nis_count"][:, s].any():
+    for s, info in enumerate(nis_infos(c)):
+        name, dim = info.name, info.dim
+        if info.optional and not e["nis_count"][:, s].any():
             continue  # a measurement the campaign's filter does not use
         lo, hi = chi2_band(e["nis_count"][:, s], dim)
         nis[f"nis_{name}_mean"] = e["nis"][:, s]
@@ -571,7 +587,8 @@ def campaign_summary(c: Campaign) -> dict:
                        "frac_epochs_in_band": float(np.mean((a >= lo) & (a <= hi))) if a.size else None,
                        "epochs": int(a.size)}
     nis = {}
-    for s, (name, dim) in enumerate(zip(NIS_SENSORS, NIS_DIMS)):
+    for s, info in enumerate(nis_infos(c)):
+        name, dim = info.name, info.dim
         cnt = e["nis_count"][:, s]
         total = float(cnt.sum())
         if total == 0:
@@ -583,6 +600,8 @@ def campaign_summary(c: Campaign) -> dict:
         nis[name] = {"dim": dim, "mean": float(c.nis_sum[..., s].sum() / total), "bounds95_overall": [lo, hi],
                      "frac_epochs_in_band": float(np.mean((m[ok] >= lo_e[ok]) & (m[ok] <= hi_e[ok]))),
                      "count": int(total)}
+        if name not in MEASUREMENTS:  # a user sensor's measurement: its texts for the report (Sensor.infos)
+            nis[name].update(title=info.title, phrase=info.phrase, unit=info.unit)
     runs = _runs_frame(c)
     dist = {col: _dist(runs[col]) for col in runs.columns if col.startswith(("free_", "aided_"))}
     outages = []

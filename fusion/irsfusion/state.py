@@ -66,14 +66,22 @@ class StateBlock:
     noise: str | None
     axes: str
     aux: bool = False  # a generic block (aux_block): no LayoutIndex field of its own, in the AUX region
+    # a generic block's output (aux_block): the SI unit of its components ("" none, or one per
+    # component) and its aided.csv column names (() : the defaults of columns.state_columns)
+    unit: str | tuple = ""
+    columns: tuple = ()
 
 
-def aux_block(name: str, size: int = 1, axes=None) -> StateBlock:
+def aux_block(name: str, size: int = 1, axes=None, unit="", columns=None) -> StateBlock:
     """A generic state block a sensor declares without editing this module (the registry's
     ``states`` hook, :class:`irsfusion.measurements.registry.SensorState`): placed in the layout's
     AUX region (after every named block), one white driving-noise input per component (W_AUX),
     its linear time-invariant dynamics given as F_aux (the compiled loop adds them to F:
-    :func:`irsfusion.errors.fill_aux`). ``axes``: component labels (default "0", "1", ...)."""
+    :func:`irsfusion.errors.fill_aux`). ``axes``: component labels (default "0", "1", ...).
+    ``unit``: the SI unit of its components (one for all or one per component; a unit of
+    :func:`irsfusion.columns.unit_suffix`, "" none), ``columns``: its estimate columns in
+    aided.csv (one identifier per component; default ``<name>_<axis>_<unit suffix>`` in lower
+    case, :func:`irsfusion.columns.state_columns`), each with its sigma ``sd_<column>``."""
     if not name.isidentifier() or name in LayoutIndex._fields:
         raise ValueError(f"aux state block {name!r}: an identifier that is not a named block ({', '.join(_STATE_NAMES)})")
     if not (isinstance(size, int) and size >= 1):
@@ -81,7 +89,20 @@ def aux_block(name: str, size: int = 1, axes=None) -> StateBlock:
     axes = tuple(str(i) for i in range(size)) if axes is None else axes
     if size > 1 and len(axes) != size:
         raise ValueError(f"aux state block {name!r}: {len(axes)} axes for {size} components")
-    return StateBlock(name, size, "W_AUX", "" if size == 1 else axes, aux=True)
+    units = (unit,) * size if isinstance(unit, str) else tuple(unit)
+    if len(units) != size or not all(isinstance(u, str) for u in units):
+        raise ValueError(f"aux state block {name!r}: unit must be one string or {size} strings, got {unit!r}")
+    from .columns import unit_suffix
+
+    for u in units:
+        if u:
+            unit_suffix(u, name)  # ValueError naming the block and the known units
+    columns = () if columns is None else tuple(columns)
+    if columns and (len(columns) != size or not all(isinstance(c, str) and c.isidentifier() for c in columns)
+                    or len(set(columns)) != size):
+        raise ValueError(f"aux state block {name!r}: columns must be {size} distinct identifiers, got {columns!r}")
+    return StateBlock(name, size, "W_AUX", "" if size == 1 else axes, aux=True, unit=unit if isinstance(unit, str) else units,
+                      columns=columns)
 
 
 # navigation error (errors.py): POS and the white IMU noises that drive VEL and ATT

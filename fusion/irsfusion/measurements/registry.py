@@ -118,7 +118,7 @@ __all__ = ["Sensor", "SensorState", "extended", "extension", "check_declaration"
            "filter_section", "scenario_section", "split_scenario", "rng_for", "simulate_tables", "table_sensors",
            "covariance_models", "sensor_frames", "STREAM_BRANCH", "log_sensors", "fast_paths", "compiled_sensors",
            "compiled_draws", "compiled_frames", "simulate_sensors", "SensorSections", "sensor_specs",
-           "check_sections"]
+           "check_sections", "measurement_infos", "extension_infos"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,6 +154,10 @@ class Sensor:
     replaces: tuple = ()
     from_sim: Callable | None = None
     innovations: Callable | None = None
+    # the catalog.MeasurementInfo of each measurement it adds (innovations.csv ``sensor``): its
+    # title, phrase, dimension, unit and components in the report's pages, the summaries' NIS
+    # blocks and the Monte Carlo NIS table (:func:`measurement_infos`); a user's sensor's own
+    infos: tuple = ()
 
     # GPS and baro (kind "compiled"): the filter builds their models itself and runs them on a
     # compiled path (below); their simulator keeps its legacy stream of simulate.STREAMS
@@ -225,6 +229,28 @@ def sensors() -> dict:
     out = dict(base)
     out.update((s.name, s) for s in ext)
     return out
+
+
+def measurement_infos() -> dict:
+    """innovations.csv ``sensor`` -> :class:`irsfusion.catalog.MeasurementInfo` of every
+    measurement the registry knows: the package's (:data:`irsfusion.catalog.MEASUREMENTS`, in the
+    filter's order) then the ``infos`` of the user's sensors of the current :func:`extended` scope
+    (:func:`extension_infos`). The report, the summaries' NIS blocks and the Monte Carlo NIS
+    table read this, not the fixed catalog."""
+    from ..catalog import MEASUREMENTS
+
+    ext = extension_infos()
+    if not ext:
+        return MEASUREMENTS
+    out = dict(MEASUREMENTS)
+    out.update((m.name, m) for m in ext)
+    return out
+
+
+def extension_infos() -> tuple:
+    """The MeasurementInfo of the user's sensors of the current :func:`extended` scope (their
+    ``Sensor.infos``, in declaration order; () outside one)."""
+    return tuple(m for s in _EXTENSION.get() for m in s.infos)
 
 
 def extension() -> tuple:
@@ -327,7 +353,39 @@ def check_declaration(decl) -> Sensor:
     bad = [r for r in s.replaces if r not in builtin_sensors()]
     if bad:
         raise ConfigError(f"{what}: replaces {bad[0]!r}, not a built-in sensor")
+    _check_infos(s, what)
     return s
+
+
+def _check_infos(s: Sensor, what: str) -> None:
+    """A user's ``Sensor.infos``: a tuple of catalog.MeasurementInfo, each named by a measurement
+    that is not the package's, with a dimension >= 1, its components' count, and a unit with a
+    column suffix (columns.unit_suffix); else a ConfigError naming the sensor and the entry."""
+    from ..catalog import MEASUREMENTS, MeasurementInfo
+    from ..columns import unit_suffix
+    from ..config import ConfigError
+
+    if not isinstance(s.infos, tuple):
+        raise ConfigError(f"{what}: infos must be a tuple of irsfusion.catalog.MeasurementInfo, got {s.infos!r}")
+    names = set()
+    for k, m in enumerate(s.infos):
+        at = f"{what}: infos[{k}]"
+        if not isinstance(m, MeasurementInfo):
+            raise ConfigError(f"{at}: expected an irsfusion.catalog.MeasurementInfo, got {m!r}")
+        if not isinstance(m.name, str) or not m.name.isidentifier() or m.name in MEASUREMENTS or m.name in names:
+            raise ConfigError(f"{at}: name {m.name!r} must be an identifier that is not a package measurement nor "
+                              "repeated (its innovations.csv sensor, the Measurement's name)")
+        names.add(m.name)
+        if not isinstance(m.dim, int) or m.dim < 1 or len(m.components) != m.dim:
+            raise ConfigError(f"{at}: dim must be an int >= 1 with one component name each, got dim {m.dim!r}, "
+                              f"components {m.components!r}")
+        try:
+            unit_suffix(m.unit, m.name)
+        except ValueError as exc:
+            raise ConfigError(f"{at}: {exc}") from None
+        if not isinstance(m.summary_key, str) or not m.summary_key.isidentifier():
+            raise ConfigError(f"{at}: summary_key must be an identifier (summary.json's <key>_accepted), got "
+                              f"{m.summary_key!r}")
 
 
 @contextlib.contextmanager

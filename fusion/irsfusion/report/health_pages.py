@@ -16,8 +16,23 @@ from .layout import time_of, with_gaps
 from .style import (AIDED, BARO, GPS, OUTAGE, REJECT, SMOOTHED, draw_table, legend_above, page, plain_log, plot_band, plot_line,
                     shade_outages, styled, symmetric_limit, time_scale)
 
-# innovations.csv sensor -> (title, unit, component names), from the measurement registry
+# innovations.csv sensor -> (title, unit, component names), from the package's measurements
 SENSORS = {m.name: (m.title, m.unit, m.components) for m in MEASUREMENTS.values()}
+
+
+def run_sensors(run: RunData) -> dict:
+    """innovations.csv sensor -> (title, unit, component names) of a run: the package's
+    measurements, then the registry's user sensors of the current scope
+    (registry.measurement_infos, a report built inside ``registry.extended``) and those the
+    run's summary.json recorded (``aided.measurement_info``: a user sensor's ``Sensor.infos``,
+    written by evaluation.user_infos), so that a report made later from the directory titles
+    them as the package's own."""
+    from ..measurements.registry import measurement_infos
+
+    out = {m.name: (m.title, m.unit, tuple(m.components)) for m in measurement_infos().values()}
+    for name, m in ((run.summary.get("aided") or {}).get("measurement_info") or {}).items():
+        out.setdefault(name, (m["title"], m["unit"], tuple(m["components"])))
+    return out
 
 
 def _band(dof: int) -> tuple[float, float]:
@@ -73,7 +88,8 @@ def health_nees(run: RunData) -> Figure:
 
 def _sensors_present(run: RunData) -> list[str]:
     present = set(run.innovations["sensor"].unique())
-    return [s for s in SENSORS if s in present] + sorted(present - set(SENSORS))
+    known = run_sensors(run)
+    return [s for s in known if s in present] + sorted(present - set(known))
 
 
 @styled
@@ -81,13 +97,14 @@ def health_nis(run: RunData) -> Figure:
     fig = page("Filter health: NIS and measurement acceptance")
     inn = run.innovations
     sensors = _sensors_present(run)
+    known = run_sensors(run)
     gs = fig.add_gridspec(len(sensors) + 1, 1, height_ratios=[1] * len(sensors) + [0.9])
     scale, tlabel = time_scale(run.duration_s)
     t_end = (run.truth["t_s"].iloc[0] / scale, run.truth["t_s"].iloc[-1] / scale)
     for i, sname in enumerate(sensors):
         ax = fig.add_subplot(gs[i])
         d = inn[inn["sensor"] == sname]
-        title, unit, comps = SENSORS.get(sname, (sname, "", ()))
+        title, unit, comps = known.get(sname, (sname, "", ()))
         dof = int(d["dim"].iloc[0])
         t = d["t_s"].to_numpy() / scale
         nis = np.clip(d["nis"].to_numpy(), 1e-6, None)
@@ -127,7 +144,7 @@ def health_nis(run: RunData) -> Figure:
     ax.set_yscale("log")
     plain_log(ax)
     ax.set_ylim(0.5, max(accn + rejn + [1]) * 8)
-    ax.set_xticks(x, [SENSORS.get(s, (s,))[0] for s in sensors])
+    ax.set_xticks(x, [known.get(s, (s,))[0] for s in sensors])
     ax.set_xlabel("sensor")
     ax.set_ylabel("measurement epochs")
     a = run.summary["aided"]
@@ -154,16 +171,17 @@ def health_innovations(run: RunData) -> Figure:
     fig = page("Filter health: innovation sequences")
     inn = run.innovations
     sensors = _sensors_present(run)
+    known = run_sensors(run)
     rows = []
     for s in sensors:
-        _, _, comps = SENSORS.get(s, (s, "", ("y0",)))
+        _, _, comps = known.get(s, (s, "", ("y0",)))
         dim = int(inn.loc[inn["sensor"] == s, "dim"].iloc[0])
         rows += [(s, j, comps[j] if j < len(comps) else f"y{j}") for j in range(min(dim, 3))]
     axes = fig.subplots(len(rows), 1, squeeze=False)[:, 0]
     scale, tlabel = time_scale(run.duration_s)
     for ax, (s, j, comp) in zip(axes, rows):
         d = inn[inn["sensor"] == s]
-        title, unit, _ = SENSORS.get(s, (s, "", ()))
+        title, unit, _ = known.get(s, (s, "", ()))
         t = d["t_s"].to_numpy() / scale
         # a sensor outside the registry (a user measurement): innov_<sensor>_<i> (outputs.innovation_frame)
         col = SENSOR_COMPONENTS[s][j] if s in SENSOR_COMPONENTS else f"{s}_{j}"

@@ -39,6 +39,12 @@ SHORT = {"north_m": "N", "east_m": "E", "down_m": "D", "vn_mps": "vN", "ve_mps":
 NEES_PARTS = (("nees", "all 9 navigation error states"), ("nees_pos", "position (3 states)"),
               ("nees_vel", "velocity (3 states)"), ("nees_att", "attitude (3 states)"))
 NIS_SENSORS = {m.name: m.phrase for m in MEASUREMENTS.values()}  # the measurement registry
+
+
+def nis_phrase(summary: dict, sensor: str) -> str:
+    """A NIS sensor's phrase: the package's (:data:`NIS_SENSORS`), a user sensor's from the
+    campaign's summary.json (``nis.<sensor>.phrase``, its ``Sensor.infos``), else its name."""
+    return NIS_SENSORS.get(sensor) or (summary.get("nis", {}).get(sensor) or {}).get("phrase") or sensor
 # (mc_runs.csv / runs_distribution key, label, unit): the run distributions of the summary table
 RUN_ROWS = (
     ("aided_hor_rms_m", "Aided horizontal error, RMS over the run", "m"),
@@ -264,7 +270,7 @@ def montecarlo_rows(summary: dict) -> list[dict]:
                            ("band high", n["bounds95_overall"][1], "bounds95_overall[1]"),
                            ("frac_epochs_in_band", n["frac_epochs_in_band"], "frac_epochs_in_band"),
                            ("count", n["count"], "count")):
-            rows.append(_row("nis", f"NIS, {NIS_SENSORS.get(s, s)}", "", st, v, f"nis.{s}.{key}"))
+            rows.append(_row("nis", f"NIS, {nis_phrase(summary, s)}", "", st, v, f"nis.{s}.{key}"))
     dist = summary["runs_distribution"]
     for key, label, unit in RUN_ROWS:
         if key in dist:
@@ -353,10 +359,10 @@ def montecarlo_verdict(summary: dict) -> str:
     if nis:
         items, bad = [], []
         for s, d in nis.items():
-            items.append(f"{NIS_SENSORS.get(s, s)} {fmt(d['mean'])} ({d['dim']} expected)")
+            items.append(f"{nis_phrase(summary, s)} {fmt(d['mean'])} ({d['dim']} expected)")
             blo, bhi = d["bounds95_overall"]
             if d["mean"] is None or not blo <= d["mean"] <= bhi:
-                bad.append(f"{NIS_SENSORS.get(s, s)} outside [{fmt(blo)}, {fmt(bhi)}]")
+                bad.append(f"{nis_phrase(summary, s)} outside [{fmt(blo)}, {fmt(bhi)}]")
         out.append("Mean NIS: " + ", ".join(items) + ("; " + "; ".join(bad) + "." if bad else
                                                       ", each inside its 95 % band."))
     cov = summary.get("covariance")

@@ -33,8 +33,8 @@ from matplotlib.patches import FancyBboxPatch
 
 from .layout import ERROR_MODEL_TEXT, Page, cover_header, outages_text, with_gaps, wrapped
 from .montecarlo_data import (COMPONENT_NAMES, COMPONENTS, DIST_STATS, FINAL_HISTS, GROUPS, LABEL,
-                              NEES_PARTS, NIS_SENSORS, RATIO_KEYS, RUN_ROWS, SHORT, MonteCarloData, consistency_word,
-                              load_montecarlo, montecarlo_rows, montecarlo_verdict, write_montecarlo_table)
+                              NEES_PARTS, RATIO_KEYS, RUN_ROWS, SHORT, MonteCarloData, consistency_word,
+                              load_montecarlo, montecarlo_rows, montecarlo_verdict, nis_phrase, write_montecarlo_table)
 from .pdf import pdf_metadata, write_pdf
 from .smoother_pages import mc_smoothed_anees, mc_smoothed_ratio
 from .style import (AIDED, BARO, FREE, GPS, REJECT, TRUTH, draw_table, footer, page,
@@ -243,8 +243,8 @@ def mc_summary_page(mc: MonteCarloData) -> Figure:
         k += 1
         body = []
         for sn in mc.sensors:
-            d = by[("nis", f"NIS, {NIS_SENSORS.get(sn, sn)}")]
-            body.append([_cap(NIS_SENSORS.get(sn, sn)), fmt(d["dim"]), fmt(d["mean"]), fmt(d["band low"]),
+            d = by[("nis", f"NIS, {nis_phrase(s, sn)}")]
+            body.append([_cap(nis_phrase(s, sn)), fmt(d["dim"]), fmt(d["mean"]), fmt(d["band low"]),
                          fmt(d["band high"]), fmt(d["frac_epochs_in_band"]), fmt(d["count"]),
                          consistency_word(d["mean"], d["band low"], d["band high"])])
         draw_table(ax, ["NIS", "dim", "mean", "band low", "band high", "intervals in band", "fixes", "verdict"], body,
@@ -429,7 +429,7 @@ def mc_nis(mc: MonteCarloData) -> Figure:
     for ax, sn in zip(axes, sensors):
         d = s["nis"][sn]
         dim = d["dim"]
-        name = NIS_SENSORS.get(sn, sn)
+        name = nis_phrase(s, sn)
         m = nis[f"nis_{sn}_mean"].to_numpy()
         lo, hi = nis[f"nis_{sn}_lo"].to_numpy(), nis[f"nis_{sn}_hi"].to_numpy()
         ok = np.isfinite(m)
