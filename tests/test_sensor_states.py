@@ -200,6 +200,13 @@ def _bad(**kw):
     (_bad(frames=("ecef",)), "sensor 'altb': frames must be among"),
     (_bad(fast_path="gps_run"), "sensor 'altb': fast_path is only for the package's compiled sensors"),
     (_bad(replaces=("foo",)), "sensor 'altb': replaces 'foo'"),
+    (_bad(infos=[toy.INFO]), "sensor 'altb': infos must be a tuple"),
+    (_bad(infos=("altb",)), r"sensor 'altb': infos\[0\]: expected an irsfusion.catalog.MeasurementInfo"),
+    (_bad(infos=(dataclasses.replace(toy.INFO, name="baro"),)), r"infos\[0\]: name 'baro' must be an identifier"),
+    (_bad(infos=(toy.INFO, toy.INFO)), r"infos\[1\]: name 'altb' must be .* nor repeated"),
+    (_bad(infos=(dataclasses.replace(toy.INFO, dim=2),)), r"infos\[0\]: dim must be an int >= 1 with one component"),
+    (_bad(infos=(dataclasses.replace(toy.INFO, unit="ft"),)), r"infos\[0\]: .*'ft' has no column suffix"),
+    (_bad(infos=(dataclasses.replace(toy.INFO, summary_key="a b"),)), r"infos\[0\]: summary_key must be an identifier"),
 ])
 def test_a_bad_declaration_is_a_config_error_naming_the_sensor_and_key(decl, match):
     from irsfusion.config import ConfigError
@@ -285,6 +292,19 @@ def test_monte_carlo_workers_get_the_users_sensor(toy_compare):
     cov = camp.covariance[cols].to_numpy()
     sd = camp.sd_aided[0]
     assert np.abs(np.median(cov[10:] / sd[10:], axis=0) - 1.0).max() < 1e-3
+    # its measurement in the campaign's NIS statistics (Sensor.infos, read in the worker): the
+    # mc_nis columns and the summary's entry with its texts; the count is the in-process run's
+    # altb updates and the band chi2.ppf(0.025 / 0.975, n) / n of that count at dimension 1
+    from scipy.stats import chi2
+
+    n_alt = int((res.aided.innovations.sensor == "altb").sum())
+    assert {"nis_altb_mean", "nis_altb_count", "nis_altb_lo", "nis_altb_hi"} <= set(mc.tables["mc_nis"].columns)
+    assert int(mc.tables["mc_nis"]["nis_altb_count"].sum()) == n_alt
+    e = mc.summary["nis"]["altb"]
+    assert e["dim"] == 1 and e["count"] == n_alt and e["title"] == "Biased altimeter"
+    assert e["bounds95_overall"] == pytest.approx([chi2.ppf(0.025, n_alt) / n_alt, chi2.ppf(0.975, n_alt) / n_alt])
+    inn = res.aided.innovations
+    assert e["mean"] == pytest.approx(float(inn.nis[inn.sensor == "altb"].mean()), rel=1e-12)
     sc0 = res.sim.scenario
     plain = covariance_analysis(sc0.replace(sensors=(), filter=dataclasses.replace(sc0.filter, sensors=())), None, 1.0)
     d0 = plain["aided_sd_down_m"].to_numpy()[10:]
@@ -353,3 +373,81 @@ def test_the_reserved_names_are_the_loaders_own():
 
     assert set(catalog.TOP_LEVEL_TABLES) == set(SC_KEYS) | set(_ROUTE_TOP_KEYS) | set(RUN_KEYS)
     assert catalog.FILTER_KEYS == tuple(f.name for f in dataclasses.fields(FilterConfig))
+
+
+# ---- the user sensor's outputs: its measurement's texts and its state's columns ------------------
+
+
+def test_a_user_sensors_generic_state_is_written_in_aided_csv(toy_compare):
+    """aided.csv of the toy run ends with its bias state, ``altb_m`` / ``sd_altb_m`` (state.aux_block
+    ``unit="m"``, columns.state_columns) after the package's columns, unchanged (AIDED_COLUMNS
+    first, in order): on every output row they are the filter's own estimate and sigma of the
+    ALTB state (the same numbers, no unit conversion: the block is declared in metres)."""
+    from irsfusion.frames import AIDED_COLUMNS
+
+    res = toy_compare.raw
+    df = toy_compare.tables["aided"]
+    assert tuple(df.columns[:len(AIDED_COLUMNS)]) == AIDED_COLUMNS
+    assert list(df.columns[len(AIDED_COLUMNS):]) == ["altb_m", "sd_altb_m"]
+    ib = res.aided.setup.layout.block("ALTB").start
+    rows = np.searchsorted(res.aided.t, df["t_s"].to_numpy())
+    assert len(df) > 100 and np.array_equal(res.aided.t[rows], df["t_s"].to_numpy())
+    assert np.array_equal(df["altb_m"].to_numpy(), res.aided.est[rows, ib])
+    assert np.array_equal(df["sd_altb_m"].to_numpy(), res.aided.sd[rows, ib])
+    assert 0.0 < df["sd_altb_m"].iloc[-1] < df["sd_altb_m"].iloc[0] == pytest.approx(10.0)  # P0 sigma 10 m, observed
+
+
+def test_generic_block_columns_are_named_from_the_declaration():
+    """columns.state_columns: ``<name>[_<axis>][_<unit suffix>]`` in lower case, one unit per
+    component if given so, the declared columns as given; a unit without a column suffix, a wrong
+    count of columns and a column taken by another are ValueErrors naming the block."""
+    from irsfusion import columns, frames
+
+    assert columns.state_columns(state.aux_block("ALTB", unit="m")) == (("altb_m", "sd_altb_m"),)
+    assert columns.state_columns(state.aux_block("GMX")) == (("gmx", "sd_gmx"),)
+    clk = state.aux_block("CLKX", 2, ("b", "d"), unit=("m", "m/s"))
+    assert columns.state_columns(clk) == (("clkx_b_m", "sd_clkx_b_m"), ("clkx_d_mps", "sd_clkx_d_mps"))
+    named = state.aux_block("CLKY", 2, ("b", "d"), unit=("m", "m/s"), columns=("clock_bias_m", "clock_drift_mps"))
+    assert columns.state_columns(named) == (("clock_bias_m", "sd_clock_bias_m"), ("clock_drift_mps", "sd_clock_drift_mps"))
+    with pytest.raises(ValueError, match="'ALTC'.*'ft' has no column suffix"):
+        state.aux_block("ALTC", unit="ft")
+    with pytest.raises(ValueError, match="aux state block 'X4': unit must be one string or 2 strings"):
+        state.aux_block("X4", 2, unit=("m",))
+    with pytest.raises(ValueError, match="aux state block 'X5': columns must be 2 distinct identifiers"):
+        state.aux_block("X5", 2, columns=("a", "a"))
+    lay = state.layout_from_blocks(state.NAV_ERROR + state.IMU_BIAS + (state.BARO,)
+                                   + (state.aux_block("BAD", columns=("baro_bias_m",)),))
+    est = np.zeros((2, lay.n))
+    with pytest.raises(ValueError, match="aux state block 'BAD': its aided.csv column 'baro_bias_m' is taken"):
+        frames.aux_columns(est, est, lay, frames.AIDED_COLUMNS)
+
+
+def test_a_user_sensors_nis_page_has_its_title_and_chi_square_band(toy_compare, tmp_path):
+    """The report of the toy run's output directory, built outside the sensor's scope (a later
+    ``irsfusion report DIR``): summary.json records the sensor's ``infos``
+    (``aided.measurement_info``), so its NIS panel is titled by the declared title and drawn
+    against the 95 % chi-square band of its declared dimension, chi2.ppf(0.025 / 0.975, 1) (scipy,
+    an independent implementation of the report's own formula), and its innovation panel names
+    the declared component and unit."""
+    from scipy.stats import chi2
+
+    from irsfusion.report.data import load_run
+    from irsfusion.report.health_pages import health_innovations, health_nis
+
+    assert toy_compare.summary["aided"]["measurement_info"]["altb"] == {
+        "title": "Biased altimeter", "phrase": "biased altimeter height", "dim": 1, "unit": "m",
+        "components": ["height"], "summary_key": "altb"}
+    toy_compare.write(tmp_path / "run")
+    assert "altb" not in registry.sensors()
+    run = load_run(tmp_path / "run")
+    fig = health_nis(run)
+    ax = [a for a in fig.axes if a.get_title(loc="left").startswith("NIS, Biased altimeter\n")]
+    assert len(ax) == 1
+    lo, hi = chi2.ppf(0.025, 1), chi2.ppf(0.975, 1)
+    labels = [t.get_text() for t in ax[0].get_legend().get_texts()]
+    assert f"χ²(1) 95 % band [{lo:.3g}, {hi:.3g}]" in labels and "expected mean 1" in labels
+    assert "Biased altimeter" in [t.get_text() for t in fig.axes[-1].get_xticklabels()]
+    fig = health_innovations(run)
+    titles = [a.get_title(loc="left") for a in fig.axes]
+    assert any(t.startswith("Biased altimeter innovation, height") for t in titles)
+    assert "height (m)" in [a.get_ylabel() for a in fig.axes]
