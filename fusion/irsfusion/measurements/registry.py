@@ -63,6 +63,11 @@ package's lines followed by the current scope's (a ContextVar: no module state c
                        the raw observations): :func:`sim_tables`
     innovations        regroups the filter's raw innovation records for the summary (``(raw) ->
                        raw``; tight GNSS: every satellite under ``gnss``), or None
+    infos              the :class:`irsfusion.catalog.MeasurementInfo` of a user sensor's
+                       measurements (title, phrase, dim, unit, components, summary key):
+                       :func:`measurement_infos` (the package's, then the scope's) is read by
+                       the Monte Carlo NIS statistics, the summaries and the report (a built-in
+                       sensor's are its ``catalog.SENSORS`` line's ``infos``)
     recover            its gate-health reset hook, or None (gated, never reset):
                        ``recover(tracker, resets, reset_cfg, res, at, ep, x, P, to_model, lay,
                        setup, marks) -> x``, called in the registry's order by
