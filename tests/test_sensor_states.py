@@ -223,6 +223,9 @@ def test_two_declarations_of_one_name_and_a_non_declaration_are_refused():
     with pytest.raises(ConfigError, match="sensor 'altb': declared twice"):
         with registry.extended([toy.SENSOR, _bad(columns=("t_s", "alt_m", "x"))]):
             pass
+    with pytest.raises(ConfigError, match="sensor 'altc': infos name the measurement 'altb' that sensor 'altb'"):
+        with registry.extended([toy.SENSOR, _bad(name="altc")]):
+            pass
     with pytest.raises(TypeError, match="sensors: expected irsfusion.measurements.registry.Sensor"):
         with registry.extended(["altb"]):
             pass

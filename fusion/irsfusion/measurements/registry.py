@@ -425,6 +425,12 @@ def extended(declarations):
             raise ConfigError(f"sensor {s.name!r}: declared twice (two different declarations of one name)")
         if not same:
             now.append(s)
+    seen = {}
+    for s in now:  # one measurement, one record: a second user sensor's infos may not reuse a name
+        for m in s.infos:
+            if seen.setdefault(m.name, s.name) != s.name:
+                raise ConfigError(f"sensor {s.name!r}: infos name the measurement {m.name!r} that sensor "
+                                  f"{seen[m.name]!r} already describes")
     token = _EXTENSION.set(tuple(now))
     try:
         yield sensors()
