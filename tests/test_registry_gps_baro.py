@@ -61,6 +61,36 @@ def test_the_loop_asks_the_compiled_paths_sensors_for_their_verdicts():
     assert repr(tr.s) == repr(ref.s) and tr.quiet(*g.verdicts)
 
 
+def test_tracker_update_many_equals_update_one_by_one():
+    """Tracker.update_many (the compiled loop's baro verdicts in a few array operations,
+    navigator._ChunkLoop.baro_health) leaves the state Tracker.update of each verdict in turn
+    leaves, bit for bit (repr of the tuples: times, NaN and the count): seeded random verdict
+    sequences with streaks, gaps below, at and above after_s (a streak restarts only above),
+    fed in random batches onto an empty tracker, an open streak and a closed one. A wrong
+    restart rule, an off-by-one count or a lost carried streak changes the repr."""
+    from irsfusion.measurements.recovery import Tracker
+
+    rng = np.random.default_rng(26)
+    after = 5.0
+    starts = [(), (("baro", (3.0, 4.0, 7)),), (("baro", (math.nan, 4.0, 0)),), (("baro", (3.0, -10.0, 2)),)]
+    for trial in range(400):
+        m = int(rng.integers(1, 60))
+        gaps = rng.choice([0.1, 0.1, 0.1, after, after + 0.5, 0.1], size=m)
+        t = 4.0 + np.cumsum(gaps)
+        acc = rng.random(m) < rng.choice([0.0, 0.3, 0.7, 0.95])
+        rec = acc.astype(float)  # the compiled record's column (b_rec[:, 1]): 1.0 accepted, 0.0 rejected
+        carry = starts[trial % len(starts)]
+        one, many = Tracker(carry), Tracker(carry)
+        for ti, ai in zip(t, rec):
+            one.update("baro", float(ti), bool(ai), after)
+        cuts = np.sort(rng.choice(np.arange(1, m + 1), size=min(m, 3), replace=False)) if m > 1 else [m]
+        j = 0
+        for c in list(cuts) + [m]:
+            many.update_many("baro", t[j:c], rec[j:c], after)
+            j = c
+        assert repr(many.s) == repr(one.s), (trial, carry, t, acc)
+
+
 def test_recover_runs_the_registry_hooks_in_order(monkeypatch):
     """recovery.recover is the registry's hooks, nothing else: stub hooks record their calls and
     the x each is handed (x flows through them), the baro's gets the compiled record's last row."""

@@ -655,9 +655,8 @@ class _ChunkLoop:
                 self.tracker.accepted(self.v_prop, float(self.t[self.baro_m.rows[jb1 - 1]]))
                 self.jb_seen = jb1
             return
-        for i in range(self.jb_seen, jb1):
-            self.tracker.update(self.v_prop, float(self.t[self.baro_m.rows[i]]), bool(self.b_rec[i, 1]),
-                                self.rcfg.baro_after_s)
+        rows = np.asarray(self.baro_m.rows[self.jb_seen:jb1], np.int64)  # Tracker.update of each, as arrays
+        self.tracker.update_many(self.v_prop, self.t[rows], self.b_rec[self.jb_seen:jb1, 1], self.rcfg.baro_after_s)
         self.jb_seen, self.nrej_seen = jb1, int(self.b_nrej[0])
         self.baro_open = not self.tracker.quiet(self.v_prop)
 

@@ -122,6 +122,35 @@ class Tracker:
         self.s[sensor] = (first, float(t), n)
         return (not accepted) and t - first >= after_s - 1e-9
 
+    def update_many(self, sensor, t, accepted, after_s):
+        """:meth:`update` of each (t[i], accepted[i]) in turn, in a few array operations (the
+        compiled loop's baro verdicts: 36,000 an hour; navigator._ChunkLoop.baro_health), the
+        same end state bit for bit (the times are copied, never computed; the gaps t[i] - t[i-1]
+        are the comparisons update makes); the verdicts' return values are not produced. Only
+        the trailing run of rejections decides it: after an accepted fix the streak is closed,
+        and inside a run a streak restarts where the gap to the previous fix exceeds after_s."""
+        t = np.asarray(t, dtype=float)
+        acc = np.asarray(accepted, dtype=bool)
+        m = len(t)
+        if m == 0:
+            return
+        first0, last0, n0 = self.s.get(sensor, (math.nan, math.nan, 0))
+        if acc[-1]:
+            self.s[sensor] = (math.nan, float(t[-1]), 0)
+            return
+        ok = np.flatnonzero(acc)
+        a = int(ok[-1]) + 1 if len(ok) else 0  # the trailing run of rejections: a .. m - 1
+        gap = np.diff(t[a:]) > after_s  # fix a + 1 + k restarts its streak (update: t - last > after_s)
+        new = np.flatnonzero(gap)
+        if len(new):
+            s = a + 1 + int(new[-1])
+        elif a > 0 or math.isnan(first0) or float(t[0]) - last0 > after_s:
+            s = a  # after an accepted fix, or no streak open before the batch, or its gap too long
+        else:  # the whole batch continues the streak carried in
+            self.s[sensor] = (first0, float(t[-1]), n0 + m)
+            return
+        self.s[sensor] = (float(t[s]), float(t[-1]), m - s)
+
     def quiet(self, *sensors):
         """No rejection streak open for any of ``sensors``: an accepted measurement changes
         nothing but the time of the last one (:meth:`accepted`)."""
