@@ -10,7 +10,8 @@ through ``irsfusion.cli.main``; numba's compile events give each job's compile C
 events: a kernel with the callees compiled inside it), and at the end every irsfusion dispatcher's
 ``signatures`` lists the kernels compiled for more than one signature. A read-only array and a
 writable one, or a ``Literal[int]`` and an int64, are two signatures: two compiles of the same
-code (irsfusion.jitcache.kernel_array). ``--src`` runs the same in another checkout (its
+code (irsfusion.jitcache.kernel_array). ``--more`` adds
+``compare short``, ``compare tight_mc`` and ``compare mag_taxi`` after them. ``--src`` runs the same in another checkout (its
 ``fusion/`` first on PYTHONPATH), e.g. a worktree of the commit before.
 """
 
@@ -42,6 +43,9 @@ from irsfusion.cli import main
 out, demo = sys.argv[1], sys.argv[2]
 jobs = [("compare short --smooth", ["compare", "short", "--smooth"]), ("compare car", ["compare", "car"]),
         ("run --smooth --chunk-rows 7000 (spilled)", ["run", demo + "/demo_run.toml", "--smooth", "--chunk-rows", "7000"])]
+if sys.argv[3] == "1":  # --more: the other compare jobs of a user's first session
+    jobs += [("compare short", ["compare", "short"]), ("compare tight_mc", ["compare", "tight_mc"]),
+             ("compare mag_taxi", ["compare", "mag_taxi"])]
 res = {"jobs": []}
 for i, (name, argv) in enumerate(jobs):
     t0, c0 = top["s"], time.process_time()
@@ -59,10 +63,10 @@ print(json.dumps(res))
 """
 
 
-def measure(src: Path, tmp: Path, demo: Path) -> dict:
+def measure(src: Path, tmp: Path, demo: Path, more: bool = False) -> dict:
     cache, out = Path(tempfile.mkdtemp(dir=tmp)), Path(tempfile.mkdtemp(dir=tmp))
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(src / "fusion"))
-    p = subprocess.run([sys.executable, "-c", CHILD, str(out), str(demo)], env=env, capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-c", CHILD, str(out), str(demo), "1" if more else "0"], env=env, capture_output=True, text=True,
                        cwd=tmp)
     if p.returncode != 0:
         raise SystemExit(f"{src}: child failed\n{p.stderr[-3000:]}")
@@ -72,6 +76,8 @@ def measure(src: Path, tmp: Path, demo: Path) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src", type=Path, action="append", default=[], help="also measure another checkout (repeatable)")
+    ap.add_argument("--more", action="store_true",
+                    help="also compare short, compare tight_mc and compare mag_taxi (after the three jobs)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="irsfusion_bench_sigs_") as tmp:
         tmp = Path(tmp)
@@ -81,7 +87,7 @@ def main(argv=None):
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; compile CPU s of each job "
               f"(numba's outermost compile events), fresh process, empty cache")
         for src in [ROOT] + [s.resolve() for s in args.src]:
-            r = measure(src, tmp, tmp / "demo")
+            r = measure(src, tmp, tmp / "demo", args.more)
             print(f"{src}:")
             for name, comp, cpu in r["jobs"]:
                 print(f"  {name:<44s} compile {comp:7.2f} s   (job CPU {cpu:7.2f} s)")

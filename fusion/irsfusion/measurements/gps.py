@@ -444,7 +444,8 @@ def gps_run(fb, fb_row, ine, pa, k0, kcfg, baro, jb, rec, epochs, t_decay, span,
     tau = Taus(*taut)
     n = P.shape[0]
     x0 = np.zeros(n)
-    jws = kalman.joseph_workspace(n, 6)  # the update's scratch, once a call
+    jws = kalman.joseph_workspace(n, np.int64(6))  # the update's scratch, once a call (int64: the type
+    # joseph_update_into passes, so that one specialization serves both; a literal 6 is Literal[int])
     ews = epoch_workspace(n)  # and the rows'; zc, hc, rc below are its accepted rows (the first kacc)
     zc, hc, rc = ews[4], ews[5], ews[6]
     nrej = baro[8]
