@@ -35,6 +35,14 @@ def _example():
 
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory):
+    """The 1-h hold and the flight, tuned (the suite's costliest fixture: 38 s under load, 14 filter
+    runs of the 3945-s log). Not shortened: the hold is what lets the tuner claim the 20-s
+    correlation time within the factor 1.5 asserted below. Measured (seed 5): with an 1800-s hold
+    the accelerometer's and the gyro's Gauss-Markov correlation times have a bootstrap relative sd
+    of 0.32 and 0.36, above the tuner's claim limit 0.2 (tuning.MAX_REL_SD_CLAIM), so neither is
+    claimed (with 1200 s the accelerometer's is 0.28, not claimed either) and the assertion that
+    accel_bias_gm_tau_s is claimed would fail on a correct tuner; with the hour it is at most 0.2
+    (claimed: this test passes)."""
     from irsfusion.tuning import tune
 
     base = tmp_path_factory.mktemp("tune_log")
@@ -140,15 +148,25 @@ def test_written_specs_read_back(tuned, tmp_path):
     assert dataclasses.replace(gps, source="") == dataclasses.replace(res.gps_spec, source="")
 
 
-def test_cli_and_api(tuned, tmp_path, capsys):
+def test_cli_and_api(tuned_zupt, tmp_path, capsys):
     """The command writes the files and prints the table; the API gives the same specs (the same
-    seed and iterations, the same result; one matching step each, to keep the test short)."""
+    seed and iterations, the same result; one matching step each, to keep the test short). On
+    the 5-min-hold log of ``tuned_zupt`` (645 s, not the 1-h hold's 3945 s: the command and the
+    API tune it twice more: the call 21.2 s on the long log, 3.8 s here, pytest --durations under
+    load): what is asserted is the
+    plumbing -- the files written, the table printed, the API's specs equal to the files the
+    command wrote, key by key -- not the identification (test_claimed_terms_are_within_a_factor_of_
+    the_truth asserts that on the long hold). A difference between the two paths (seed, iterations,
+    a key the command drops or writes wrongly) changes the compared specs on any log: on this one
+    the ARW, VRW and the GPS sigmas are tuned away from the run file's 10x-wrong values (asserted
+    below, so that the equality compares tuned values, not two copies of the run file's), the GPS
+    Gauss-Markov terms dropped to 0, the rest kept in both."""
     import dataclasses
 
     import irsfusion
     from irsfusion.cli import main
 
-    base, res = tuned
+    base, res = tuned_zupt
     out = tmp_path / "out"
     assert main(["tune", str(base / "run.toml"), "--out", str(out), "--iterations", "1", "--quiet"]) == 0
     text = capsys.readouterr().out
@@ -158,6 +176,11 @@ def test_cli_and_api(tuned, tmp_path, capsys):
     assert set(api.tables) >= {"table", "imu_terms", "gps_terms", "gps_iterations", "allan"}
     assert api.imu_spec == dataclasses.replace(load_imu_spec(str(out / "imu_tuned.toml")), source=api.imu_spec.source)
     assert api.gps_spec == dataclasses.replace(load_gps_spec(str(out / "gps_tuned.toml")), source=api.gps_spec.source)
+    wrong_imu, wrong_gps = load_imu_spec(str(base / "imu_wrong.toml")), load_gps_spec(str(base / "gps_wrong.toml"))
+    for spec, wrong, keys in ((api.imu_spec, wrong_imu, ("gyro_arw_deg_rt_h", "accel_vrw_mps_rt_h")),
+                              (api.gps_spec, wrong_gps, ("sigma_h_m", "sigma_v_m"))):
+        for k in keys:
+            assert not 1 / FACTOR < getattr(spec, k) / getattr(wrong, k) < FACTOR, k  # tuned, not the run file's
     assert api.imu_spec == res.imu_spec  # the IMU part does not depend on the GPS iterations
     assert api.zupt is not None and api.zupt.enabled
 
