@@ -10,36 +10,14 @@ and, the same run, on the generic measurement path (stacked_epoch, filterpy's up
 THEN the compiled path is taken and both give the same navigation solution, sigmas and
 estimates (state and covariance) to 1e-12 relative, and the same innovations."""
 
-import dataclasses
 
 import numpy as np
 import pytest
 
-from irsfusion import navframe, navigator, state
-from irsfusion.measurements import registry
+from irsfusion import navigator, state
+from _generic_gps import force_generic_gps
 from irsfusion.measurements import gps as mg
 from irsfusion.measurements import registry
-
-
-def _slow_parts(monkeypatch):
-    """The generic path: the GPS models as subclasses, which the fast path does not take
-    (navigator._ChunkLoop.measurements takes ``type(model) is GpsPosition`` only)."""
-
-    class Pos(mg.GpsPosition):
-        pass
-
-    class Vel(mg.GpsVelocity):
-        pass
-
-    def slow_gps(*a, **k):
-        p, v = mg.gps_for_chunk(*a, **k)
-        p.__class__ = Pos
-        if v is not None:
-            v.__class__ = Vel
-        return p, v
-
-    real_parts = navframe.parts
-    monkeypatch.setattr(navframe, "parts", lambda name: dataclasses.replace(real_parts(name), gps_for_chunk=slow_gps))
 
 
 def _count_gps_run(monkeypatch):
@@ -103,7 +81,7 @@ def test_gps_run_with_decoupled_generic_blocks_equals_the_generic_path(short_sim
         calls = _count_gps_run(mp)
         fast = navigator.run_aided(*args)
     with monkeypatch.context() as mp:
-        _slow_parts(mp)
+        force_generic_gps(mp)
         none = _count_gps_run(mp)
         slow = navigator.run_aided(*args)
     assert none[0] == 0
@@ -141,7 +119,7 @@ def test_gps_run_with_a_state_owning_sensor_equals_the_generic_path(monkeypatch)
             calls = _count_gps_run(mp)
             fast = aided_from_sim(sim, cfg)
         with monkeypatch.context() as mp:
-            _slow_parts(mp)
+            force_generic_gps(mp)
             slow = aided_from_sim(sim, cfg)
     lay = fast.setup.layout
     ib = lay.block("ALTB").start

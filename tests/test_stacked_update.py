@@ -184,8 +184,8 @@ def test_fast_and_generic_paths_give_the_same_run(monkeypatch):
     the generic measurement path (the same models as subclasses, which the fast path does not
     take) THEN navigation, sd, estimates and innovations agree to round-off amplified by the
     closed loop (1e-6 m / 1e-8 m/s / 1e-9 rad)."""
-    from irsfusion import navframe, navigator
-    from irsfusion.measurements import gps as mg
+    from _generic_gps import force_generic_gps
+    from irsfusion import navigator
     from irsfusion.scenario import load_scenario
     from irsfusion.simulate import simulate
 
@@ -195,22 +195,7 @@ def test_fast_and_generic_paths_give_the_same_run(monkeypatch):
     args = (sim.truth.t, sim.imu.dtheta, sim.imu.dv, sim.dt, sim.nav0(), setup, sim.gps, sim.baro, sc.gps.lever_arm_m,
             sc.filter.gps_velocity)
     fast = navigator.run_aided(*args)
-
-    class Pos(mg.GpsPosition):
-        pass
-
-    class Vel(mg.GpsVelocity):
-        pass
-
-    def slow_gps(*a, **k):
-        p, v = mg.gps_for_chunk(*a, **k)
-        p.__class__ = Pos
-        if v is not None:
-            v.__class__ = Vel
-        return p, v
-
-    real_parts = navframe.parts
-    monkeypatch.setattr(navframe, "parts", lambda name: dataclasses.replace(real_parts(name), gps_for_chunk=slow_gps))
+    force_generic_gps(monkeypatch)
     slow = navigator.run_aided(*args)
     assert len(fast[3]) == len(slow[3]) > 1000
     assert (fast[3].accepted == slow[3].accepted).all()

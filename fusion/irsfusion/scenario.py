@@ -114,8 +114,27 @@ class FilterConfig:
         check_ranges(self, FILTER, "initialization")  # 1e30 m gave NaN positions (docs/spec-ranges.md)
 
 
-@dataclasses.dataclass(frozen=True)
-class Scenario(SensorSections):
+class _ScenarioBase(SensorSections):
+    """What both scenario formats share: a one-line repr (the dataclass's own is thousands of
+    characters; ``repr=False`` on the subclasses keeps this one), the IMU interval and the
+    duration of the segments."""
+
+    def __repr__(self) -> str:  # one line: the dataclass's own repr is thousands of characters
+        from .config import scenario_repr
+
+        return scenario_repr(self)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.imu.rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return sum(s.duration_s for s in self.segments)
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Scenario(_ScenarioBase):
     """A flight scenario. The registry sensors' sections ([gps], [baro], [odometer], [mag], ...)
     are in ``sensors`` (``sc.section(name)``; ``sc.gps`` / ``sc.baro`` read-only accessors,
     measurements.registry.SensorSections)."""
@@ -136,22 +155,9 @@ class Scenario(SensorSections):
     integrity: object = None  # [integrity]: the sub-filter bank monitor (gnss.ssbank.IntegrityConfig; None: none)
     gnss_faults: tuple = ()  # [[gnss_fault]]: faults injected into the raw observations (gnss.faults.GnssFault)
 
-    def __repr__(self) -> str:  # one line: the dataclass's own repr is thousands of characters
-        from .config import scenario_repr
 
-        return scenario_repr(self)
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.imu.rate_hz
-
-    @property
-    def duration_s(self) -> float:
-        return sum(s.duration_s for s in self.segments)
-
-
-@dataclasses.dataclass(frozen=True)
-class RouteScenario(SensorSections):
+@dataclasses.dataclass(frozen=True, repr=False)
+class RouteScenario(_ScenarioBase):
     """A great-circle scenario: the NED scenario format with [route] in place of [initial],
     RouteSegment keys in [[segment]] (greatcircle.RouteSegment) and a [nav] table (README
     "Great-circle scenarios"); the registry sensors' sections ([gps], [baro], [odometer], ...) in
@@ -170,19 +176,6 @@ class RouteScenario(SensorSections):
     # [<name>] sections of the sensor registry's sensors ([gps], [baro], [odometer], [mag], ...:
     # measurements.registry.split_scenario), as Scenario.sensors
     sensors: tuple = ()
-
-    def __repr__(self) -> str:  # one line (config.scenario_repr)
-        from .config import scenario_repr
-
-        return scenario_repr(self)
-
-    @property
-    def dt(self) -> float:
-        return 1.0 / self.imu.rate_hz
-
-    @property
-    def duration_s(self) -> float:
-        return sum(s.duration_s for s in self.segments)
 
 
 # the route format's own tables; the registry sensors' sections ([gps], [baro], ...) are split off first
