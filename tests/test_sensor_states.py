@@ -217,6 +217,36 @@ def test_a_bad_declaration_is_a_config_error_naming_the_sensor_and_key(decl, mat
     assert registry.extension() == ()
 
 
+def test_a_users_fields_are_an_allow_list_that_partitions_the_declaration():
+    """Every Sensor field is either one a user's sensor may set (registry._USER_FIELDS) or one
+    only the package's compiled sensors set (registry._PACKAGE_ONLY): a field added to Sensor
+    must be put in one of them. Each package-only field set away from its default is refused
+    with its message, and a field listed in neither (a declaration class with a new field) is
+    refused for a user's sensor by default, while its default is accepted."""
+    from irsfusion.config import ConfigError
+
+    names = [f.name for f in dataclasses.fields(registry.Sensor)]
+    user, package = set(registry._USER_FIELDS), set(registry._PACKAGE_ONLY)
+    assert not user & package and sorted(user | package) == sorted(names)
+    assert len(registry._USER_FIELDS) + len(registry._PACKAGE_ONLY) == len(names)  # none listed twice
+    defaults = {f.name: f.default for f in dataclasses.fields(registry.Sensor)}
+    for name in registry._PACKAGE_ONLY:
+        d = defaults[name]
+        value = "x" if d == "" else (("x",) if d == () else len)  # a non-default value of the field's kind
+        with pytest.raises(ConfigError, match=f"sensor 'altb': {name} is only for the package's compiled sensors"):
+            with registry.extended([_bad(**{name: value})]):
+                pass
+    future = dataclasses.make_dataclass("FutureSensor", [("future_path", str, dataclasses.field(default=""))],
+                                        bases=(registry.Sensor,), frozen=True)
+    base = {f.name: getattr(toy.SENSOR, f.name) for f in dataclasses.fields(registry.Sensor)}
+    with registry.extended([future(**base)]):  # the new field at its default: accepted
+        assert registry.extension()[0].name == "altb"
+    with pytest.raises(ConfigError, match="sensor 'altb': future_path is only for the package's compiled sensors"):
+        with registry.extended([future(**base, future_path="x")]):
+            pass
+    assert registry.extension() == ()
+
+
 def test_two_declarations_of_one_name_and_a_non_declaration_are_refused():
     from irsfusion.config import ConfigError
 

@@ -297,14 +297,40 @@ def sensor(name: str) -> Sensor:
 
 # ---- the user's sensors: a scoped extension of the registry ---------------------------------
 
-# what a user's declaration may not set: the compiled paths and legacy streams are the package's
-# own GPS and baro (their code is in the compiled loop), simulate writes fixed SimData fields, and
-# domain_key names a fixed keyword of domain.check_flight / check_route; a run-file table
-# (run_section) is stored in the RunFile's fixed fields, which a user's hooks never see. A spec reader
-# (load_spec, check_section) is open to a user's sensor: specs.Specs holds the specs by name and
-# its spec is checked where it is read (_read_spec)
-_PACKAGE_ONLY = ("fast_path", "stream", "simulate", "flight_draws", "chunk_readings", "frame", "covariance",
-                 "domain_key", "verdicts", "quiet", "run_section")
+# what a user's declaration may set (an allow-list: a Sensor field not named here, e.g. one added
+# for the package's compiled sensors later, is refused for a user's sensor unless it keeps its
+# default; tests/test_sensor_states.py checks that this list and _PACKAGE_ONLY partition the
+# fields). Package-only: the compiled paths and legacy streams are the package's own GPS and baro
+# (their code is in the compiled loop), simulate writes fixed SimData fields, and domain_key names
+# a fixed keyword of domain.check_flight / check_route; a run-file table (run_section) is stored in
+# the RunFile's fixed fields, which a user's hooks never see. A spec reader (load_spec,
+# check_section) is open to a user's sensor: specs.Specs holds the specs by name and its spec is
+# checked where it is read (_read_spec)
+_USER_FIELDS = ("name", "kind", "for_chunk", "enabled", "key", "start", "frames", "config", "section", "epochs",
+                "draw", "readings", "columns", "load", "recover", "states", "start_states", "section_off",
+                "load_spec", "check_section", "replaces", "from_sim", "run_needs_log", "innovations", "infos")
+_PACKAGE_ONLY = ("simulate", "domain_key", "run_section", "fast_path", "stream", "flight_draws", "chunk_readings",
+                 "frame", "covariance", "verdicts", "quiet")
+
+
+def _package_only_set(s: Sensor) -> list:
+    """The fields of ``s`` outside :data:`_USER_FIELDS` that differ from their default, in the
+    fields' order (a field without a default is always counted as set): what check_declaration
+    refuses, so a field nobody listed is refused too."""
+    out = []
+    for f in dataclasses.fields(s):
+        if f.name in _USER_FIELDS:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            out.append(f.name)
+            continue
+        if getattr(s, f.name) != default:
+            out.append(f.name)
+    return out
 
 
 def _reserved_names() -> dict:
@@ -350,9 +376,9 @@ def check_declaration(decl) -> Sensor:
     if not isinstance(s.key, str) or not s.key:
         raise ConfigError(f"{what}: key must name the configuration key that switches it on "
                           f"(e.g. 'filter.{s.name}.enabled'), got {s.key!r}")
-    for f in _PACKAGE_ONLY:
-        if getattr(s, f):
-            raise ConfigError(f"{what}: {f} is only for the package's compiled sensors (GPS, baro, tight GNSS)")
+    bad = _package_only_set(s)
+    if bad:
+        raise ConfigError(f"{what}: {bad[0]} is only for the package's compiled sensors (GPS, baro, tight GNSS)")
     sim = [f for f in ("section", "epochs", "draw", "readings") if getattr(s, f) is not None]
     if sim and len(sim) < 4:
         miss = sorted({"section", "epochs", "draw", "readings"} - set(sim))
