@@ -61,6 +61,48 @@ def test_the_loop_asks_the_compiled_paths_sensors_for_their_verdicts():
     assert repr(tr.s) == repr(ref.s) and tr.quiet(*g.verdicts)
 
 
+def test_chunk_measurements_takes_the_compiled_sensors_from_the_registry(monkeypatch):
+    """navigator.chunk_measurements asks the registry for its compiled sensors (their
+    ``for_chunk`` with the run's keywords, in the registry's order), not for gps and baro by
+    name: the model of the sensor on propagate is the loop's own (baro), the others' lead the
+    list (GPS position, then velocity unless use_gps_velocity is off). A declaration swapped in
+    the registry is the one called."""
+    from irsfusion import navigator
+    from irsfusion.measurements.baro import Baro
+    from irsfusion.measurements.gps import GpsPosition, GpsVelocity
+    from irsfusion.stepfilter import AidedFilter
+
+    nav0 = dict(lat_deg=45.0, lon_deg=7.0, alt_m=300.0, vn_mps=10.0, ve_mps=0.0, vd_mps=0.0, roll_deg=0.0,
+                pitch_deg=0.0, yaw_deg=0.0)
+    f = AidedFilter(nav0, 0.0, 100.0, "navigation")
+    dt = np.full(100, 0.01)
+    t = np.arange(101) * 0.01
+    dth, dv = np.zeros((100, 3)), np.tile([0.0, 0.0, -9.8 * 0.01], (100, 1))
+    state = navigator.aided_start(t, dth, dv, dt, f._nav0, f.setup)
+    gps = pd.DataFrame({"t_s": [0.5, 1.0], "lat_deg": 45.0, "lon_deg": 7.0, "alt_m": 300.0, "vn_mps": 10.0,
+                        "ve_mps": 0.0, "vd_mps": 0.0})
+    baro = pd.DataFrame({"t_s": [0.25, 0.5, 0.75], "alt_m": 300.0})
+    tables = {"gps": gps, "baro": baro}
+    bm, models, _ = navigator.chunk_measurements(t, dth, dv, dt, state, f.setup, tables)
+    assert type(bm) is Baro and len(bm.rows) == 3
+    assert [type(m) for m in models] == [GpsPosition, GpsVelocity] and len(models[0].rows) == 2
+    bm, models, _ = navigator.chunk_measurements(t, dth, dv, dt, state, f.setup, tables, use_gps_velocity=False)
+    assert [type(m) for m in models] == [GpsPosition] and len(bm.rows) == 3
+    calls = []
+    gps_decl = registry.sensor("gps")
+
+    def spy(setup, t, table, **run):
+        calls.append((len(table), run))
+        return gps_decl.for_chunk(setup, t, table, **run)
+
+    swapped = {k: (dataclasses.replace(s, for_chunk=spy) if k == "gps" else s)
+               for k, s in registry.compiled_sensors().items()}
+    monkeypatch.setattr(registry, "compiled_sensors", lambda: swapped)
+    _, models, _ = navigator.chunk_measurements(t, dth, dv, dt, state, f.setup, tables, lever_arm_b=(0.1, 0.0, 0.0))
+    assert calls == [(2, {"lever_arm_b": (0.1, 0.0, 0.0), "use_gps_velocity": True})]
+    assert [type(m) for m in models] == [GpsPosition, GpsVelocity]
+
+
 def test_tracker_update_many_equals_update_one_by_one():
     """Tracker.update_many (the compiled loop's baro verdicts in a few array operations,
     navigator._ChunkLoop.baro_health) leaves the state Tracker.update of each verdict in turn

@@ -379,20 +379,26 @@ def _pad3(v):
 
 def chunk_measurements(t, dtheta, dv, dt, state: AidedState, setup: FilterSetup, tables=None,
                        lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True, measurements=()):
-    """The measurement models of one chunk, in the filter's order at one IMU sample: the compiled
-    baro model, then GPS position and velocity (those present), then the sensor registry's
+    """The measurement models of one chunk, in the filter's order at one IMU sample: the model of
+    the compiled sensor whose fixes run inside filtercore.propagate (the baro), then the other
+    compiled sensors' (GPS position and velocity, those present), then the sensor registry's
     (:func:`irsfusion.measurements.registry.chunk_models`: the IMU-derived ZUPT/ZARU and NHC when
     configured, the table sensors -- odometer, magnetometer, ... -- whose table is in
     ``tables``), then the user measurements (their readings in the chunk,
     :mod:`.measurements.user`); and the carry of the IMU-derived ones after the chunk. tables:
     the chunk's rows of each sensor table, name -> DataFrame (:func:`sensor_tables`)."""
-    from .measurements.registry import chunk_models, replaced, sensor
+    from .measurements.registry import chunk_models, compiled_sensors, on_path, replaced
 
     tables = replaced(setup, tables or {})  # a registry sensor replacing others' tables (tight GNSS: the fixes)
-    # the registry's compiled-path sensors (measurements.baro_sensor, measurements.gps_sensor)
-    baro_m = sensor("baro").for_chunk(setup, t, tables.get("baro"))
-    pos, vel = sensor("gps").for_chunk(setup, t, tables.get("gps"), lever_arm_b, use_gps_velocity)
-    models = [pos] + ([vel] if vel is not None else [])
+    # the registry's compiled-path sensors (kind "compiled": measurements.gps_sensor, baro_sensor),
+    # each given the run's keywords; the one on propagate is the loop's own model, asked by routine
+    prop, baro_m, models = on_path(PROPAGATE), None, []
+    for name, s in compiled_sensors().items():
+        ms = s.for_chunk(setup, t, tables.get(name), lever_arm_b=lever_arm_b, use_gps_velocity=use_gps_velocity)
+        if s is prop:
+            (baro_m,) = ms
+        else:
+            models += ms
     ms, carry = chunk_models(setup, state.carry, state.row0, t, dtheta, dv, dt, tables)
     models += ms
     for m in measurements:  # user measurements (measurements.user); a list: one model per satellite (gnss_tight)

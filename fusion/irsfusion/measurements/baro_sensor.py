@@ -52,11 +52,12 @@ def _load_spec(name, folder, key):
     return load_baro_spec(name, folder, key)
 
 
-def for_chunk(setup, t, table):
-    """The compiled baro model with the readings of the chunk (:meth:`Baro.for_chunk`)."""
+def for_chunk(setup, t, table, **_run):
+    """[the compiled baro model with the readings of the chunk] (:meth:`Baro.for_chunk`; the
+    run's keywords, navigator.chunk_measurements, are the GPS's)."""
     from .baro import Baro
 
-    return Baro.for_chunk(setup.layout, setup.baro_sigma, t, table)
+    return [Baro.for_chunk(setup.layout, setup.baro_sigma, t, table)]
 
 
 def recover(tracker, resets, cfg, res, at, ep, x, P, to_model, lay, setup, marks):

@@ -124,9 +124,11 @@ def _load_spec(name, folder, key):
     return load_gps_spec(name, folder, key)
 
 
-def for_chunk(setup, t, table, lever_arm_b, use_velocity=True):
-    """The frame's GPS position and velocity models of a chunk (``FrameParts.gps_for_chunk``)."""
-    return setup.frame_parts.gps_for_chunk(setup, t, table, lever_arm_b, use_velocity)
+def for_chunk(setup, t, table, lever_arm_b=(0.0, 0.0, 0.0), use_gps_velocity=True):
+    """The frame's GPS position and velocity models of a chunk (``FrameParts.gps_for_chunk``):
+    [position] or [position, velocity] (the run's keywords: navigator.chunk_measurements)."""
+    pos, vel = setup.frame_parts.gps_for_chunk(setup, t, table, lever_arm_b, use_gps_velocity)
+    return [pos] + ([vel] if vel is not None else [])
 
 
 VERDICTS = ("gps_pos", "gps_vel")  # the tracker's names of the position and velocity verdicts

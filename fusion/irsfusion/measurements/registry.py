@@ -136,7 +136,9 @@ class Sensor:
     """One sensor's declaration (module docstring). ``for_chunk``: kind "table":
     ``(setup, t, table) -> [Measurement]`` (table: the chunk's rows, never None); kind "imu":
     ``(setup, carry, row0, dtheta, dv, dt) -> ([Measurement], carry)`` with ``start(setup, dt)
-    -> carry``; kind "compiled" (GPS, baro): the filter's own call (their modules). ``enabled(cfg)`` on a ``scenario.FilterConfig``; ``key`` the configuration
+    -> carry``; kind "compiled" (GPS, baro): ``(setup, t, table, **run) -> [Measurement]``
+    with ``run`` the filter run's keywords (``lever_arm_b``, ``use_gps_velocity``: each takes
+    those it needs), called by :func:`irsfusion.navigator.chunk_measurements` in the registry's order. ``enabled(cfg)`` on a ``scenario.FilterConfig``; ``key`` the configuration
     key naming it in errors (``filter.odometer.enabled``)."""
 
     name: str
