@@ -16,13 +16,13 @@ tracker's bookkeeping alone (Tracker.update / update_many, timed in place in one
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchrow import run_child  # noqa: E402  (the child process on a checkout, shared by the bench scripts)
 
 CHILD = r"""
 import json, statistics, sys, time
@@ -65,11 +65,7 @@ print(json.dumps({"cpu": cpu, "wall": wall, "book": book, "fixes": int(len(b)), 
 
 
 def measure(src: Path, repeat: int) -> dict:
-    env = dict(os.environ, PYTHONPATH=str(src / "fusion"))
-    p = subprocess.run([sys.executable, "-c", CHILD, str(repeat)], env=env, capture_output=True, text=True, cwd=src)
-    if p.returncode != 0:
-        raise SystemExit(f"{src}: child failed\n{p.stderr[-3000:]}")
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return run_child(src, CHILD, [repeat])
 
 
 def main(argv=None):

@@ -34,7 +34,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from benchrow import row  # noqa: E402  (the figure layout of the bench scripts)
+from benchrow import row, run_child  # noqa: E402  (the figure layout, the child process of the bench scripts)
 
 TARGET_S = 20.0  # first compile of `compare short`, CPU s (issue 26)
 TARGET_COLD_WALL_S = 40.0  # the whole cold `irsfusion compare short`, wall s on an idle machine (issue 26)
@@ -140,19 +140,11 @@ def jobs(demo: Path):
 
 
 def child(job_list, cache_dir, work, twice, opt=None):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), PYTHONPATH=str(ROOT / "fusion") + os.pathsep
-               + os.environ.get("PYTHONPATH", ""))
-    if opt is not None:
-        env["NUMBA_OPT"] = str(opt)
+    env = {"NUMBA_CACHE_DIR": str(cache_dir)} | ({} if opt is None else {"NUMBA_OPT": str(opt)})
     job_list = [(n, [a.replace("{WORK}", str(work)) for a in argv]) for n, argv in job_list]
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job_list), "1" if twice else "0", str(work)],
-                       env=env, capture_output=True, text=True, cwd=work)
-    wall = time.perf_counter() - t0
-    if p.returncode != 0:
-        raise SystemExit(f"child failed:\n{p.stderr[-4000:]}")
-    res = json.loads(p.stdout.strip().splitlines()[-1])
-    res["wall_s"] = wall
+    res = run_child(ROOT, CHILD, [json.dumps(job_list), "1" if twice else "0", work], env=env, cwd=work)
+    res["wall_s"] = time.perf_counter() - t0
     return res
 
 

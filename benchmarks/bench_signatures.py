@@ -18,7 +18,6 @@ code (irsfusion.jitcache.kernel_array). ``--more`` adds
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -26,6 +25,8 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchrow import run_child  # noqa: E402  (the child process on a checkout, shared by the bench scripts)
 
 CHILD = r"""
 import contextlib, gc, io, json, sys, time
@@ -65,12 +66,7 @@ print(json.dumps(res))
 
 def measure(src: Path, tmp: Path, demo: Path, more: bool = False) -> dict:
     cache, out = Path(tempfile.mkdtemp(dir=tmp)), Path(tempfile.mkdtemp(dir=tmp))
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(src / "fusion"))
-    p = subprocess.run([sys.executable, "-c", CHILD, str(out), str(demo), "1" if more else "0"], env=env, capture_output=True, text=True,
-                       cwd=tmp)
-    if p.returncode != 0:
-        raise SystemExit(f"{src}: child failed\n{p.stderr[-3000:]}")
-    return json.loads(p.stdout.strip().splitlines()[-1])
+    return run_child(src, CHILD, [out, demo, "1" if more else "0"], env={"NUMBA_CACHE_DIR": str(cache)}, cwd=tmp)
 
 
 def main(argv=None):
