@@ -365,6 +365,8 @@ def common_mode(y, Hm, r, P):
     var_m = 1.0 / float(np.sum(w[:, 0]))
     m = var_m * float(np.sum(w[:, 1]))
     e = y - m
+    # S is solved a second time on purpose: S^-1 e = w_y - m w_1 from the first solve is the same
+    # in exact arithmetic but not bit for bit (q changes in its last bits), for a few us a call
     return m, var_m, float(e @ np.linalg.solve(S, e))
 
 
