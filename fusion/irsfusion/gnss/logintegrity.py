@@ -27,7 +27,7 @@ __all__ = ["LogBank", "run_log_integrity", "reference_offset"]
 
 
 class LogBank:
-    """:class:`ssbank.FilterBank`'s interface (``obs``, ``t_ep``, ``run``, ``n_runs``,
+    """:class:`ssbank.FilterBank`'s interface (``obs``, ``all_sats``, ``t_ep``, ``run``, ``n_runs``,
     ``seconds``) over a prepared log: ``run(excluded)`` is the tight filter on the observations
     without those satellites, read at the IMU sample at or after each receiver epoch."""
 
@@ -35,6 +35,7 @@ class LogBank:
         self.lt, self.ref = lt, reference
         self.offset = np.asarray(offset_ned, float)
         self.obs = lt.obs
+        self.all_sats = tuple(sorted(set(lt.obs["sat"].astype(str))))  # the constellation modes' satellites
         self.t_ep = np.unique(lt.obs["t_s"].to_numpy(float))
         self.k = np.minimum(np.searchsorted(lt.T, self.t_ep - 1e-9), len(lt.T) - 1)
         self._runs: dict = {}

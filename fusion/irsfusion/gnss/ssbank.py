@@ -35,7 +35,8 @@ through an outage, minus those excluded):
                FDE). A block the filter's gate rejected with its NIS above the
                integrity innovation threshold on innov_persistence epochs in a row is a
                detection too (its satellite the candidate; the risk allocation below)
-  levels       the risk equation of integrity.ss_protection_levels with the priors p_sat
+  levels       the risk equation of integrity.ss_protection_levels with the priors p_sat (and the
+               fault modes and the state budget below)
 Alerts: an epoch with a detection not resolved by an exclusion. During an outage no filter gets
 a measurement and the levels come from the propagated covariances (coasting).
 
@@ -59,9 +60,35 @@ rejection as a detection spent 1e-4 x K x 3600 = 2.5 false detections an hour ag
 budget, and excluded healthy satellites; docs/integrity.md.) A block must fail the test on
 innov_persistence consecutive epochs (2 by default) to be a detection. PHMI = p_hmi split (1 - g) horizontal, g vertical (p_hmi_vert_fraction,
 the ADD's 9.8e-8 / 1e-7 by default); prior of each satellite fault p_sat (the ADD's P_sat
-1e-5); the probability of two or more faults among the K satellites is not monitored and
-taken off the budget (P_nm). Alert limits and times to alert: ICAO Annex 10 Vol. I
-Table 3.7.2.4-1.
+1e-5). Alert limits and times to alert: ICAO Annex 10 Vol. I Table 3.7.2.4-1.
+
+Fault modes (Blanch et al. 2015, IEEE T-AES 51(1), Sec. III "Determination of the faults to be
+monitored"; the EU-US ARAIM ADD): at each epoch, for its n satellites of prior p_sat each and
+its constellations of prior p_const each, N_sat,max is the smallest r >= 1 with P(more than r
+satellites faulted) <= p_nm_max (binomial law, independent faults; at most 2) and N_const,max
+is 1 when P(any constellation faulted) > p_nm_max (else 0). Monitored: every satellite, every
+pair when N_sat,max = 2 (prior p_sat^2; a pair sub-filter without both), every constellation
+when N_const,max = 1 (prior p_const; the sub-filter without all its satellites, which the IRS
+carries). P_nm, the prior left (more than N_sat,max satellites, more than N_const,max
+constellations), is taken off the budget. Each monitored mode's sub-filter is tested (its
+threshold's P_FA split over all modes) and enters the levels; the exclusion candidates stay
+the single satellites (and pairs, above), checked against single sub-sub-filters. At the
+default p_sat 1e-5 and p_const 0, P(two or more of K <= 13) <= 7.8e-9 < 4e-8: singles only,
+the bank and its levels as before (fault_modes_summary says which epochs needed more).
+
+Exclusion levels (after Blanch, Walter & Enge 2017, "Protection levels after fault exclusion
+for ARAIM", NAVIGATION 64(4) 505-513: a budget pre-allocated to the exclusion outcomes). The
+integrity risk of an epoch is the sum over the monitor's possible states: P(HMI) = P(HMI, no
+exclusion) + sum_E P(HMI, E excluded), E any set of up to max_exclusions of the n satellites.
+The detection state's levels solve the risk equation at (1 - f) PHMI - P_nm (f =
+p_hmi_exc_fraction). In the state E the filter without E is the solution; its risk is bounded
+by its fault-free term (no fault, or the fault in E: the right exclusion) and, for each
+monitored mode j outside E, p_j Q((L - T_E,j) / sigma_E,j): the wrong exclusion (j faulted, E
+excluded; the state passed its test against the sub-filter without E and j, which j does not
+touch). Its levels solve that equation at f PHMI / N_exc, N_exc = sum_{m<=max} C(n, m) (the
+union bound over the outcomes), so the budgets of all states add to PHMI. exclusion_levels =
+false gives the levels of the bank before this change (every state the whole PHMI, P_nm of
+its own satellites), for comparisons only: their sum over the states is not bounded by PHMI.
 """
 
 from __future__ import annotations
@@ -99,14 +126,24 @@ class IntegrityConfig:
     phases: tuple[tuple[float, str], ...] = ()  # rows [start_s, phase]: the phase from start_s on
     max_exclusions: int = 2
     max_candidates: int = 3  # candidates checked at a detection, the largest ratios (each costs K sub-sub-filter runs)
+    # fault-mode determination (Blanch et al. 2015 Sec. III; module docstring "Fault modes")
+    p_const: float = 0.0  # prior of a constellation-wide fault, each constellation (0: none)
+    p_nm_max: float = 4e-8  # allocation of the unmonitored prior P_nm (the ADD's P_THRES)
+    # the exclusion protection level (Blanch, Walter & Enge 2017; module docstring "Exclusion levels")
+    exclusion_levels: bool = True  # false: the levels of the bank before the exclusion budget (comparisons only)
+    p_hmi_exc_fraction: float = 0.1  # share of p_hmi pre-allocated to the exclusion outcomes
 
     def validate(self):
         for k in ("p_hmi", "p_fa_per_h", "p_sat"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a probability in (0, 1), got {getattr(self, k)}")
-        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction", "p_fa_innov_fraction"):
+        for k in ("p_hmi_vert_fraction", "p_fa_vert_fraction", "p_fa_innov_fraction", "p_hmi_exc_fraction"):
             if not 0.0 < getattr(self, k) < 1.0:
                 raise ValueError(f"{k}: a fraction in (0, 1), got {getattr(self, k)}")
+        if not 0.0 <= self.p_const < 1.0:
+            raise ValueError(f"p_const: a probability in [0, 1), got {self.p_const}")
+        if not 0.0 < self.p_nm_max < self.p_hmi:
+            raise ValueError(f"p_nm_max: a probability in (0, p_hmi = {self.p_hmi}), got {self.p_nm_max}")
         for i, name in enumerate([self.phase] + [p for _, p in self.phases]):
             try:
                 itg.alert_limit(name)
@@ -158,6 +195,68 @@ def p_not_monitored(p_sat: float, k: int) -> float:
     return max(0.0, 1.0 - q**k - k * p_sat * q ** (k - 1)) if k >= 2 else 0.0
 
 
+def binomial_tail(p: float, k: int, r: int) -> float:
+    """P(more than r of k independent events of probability p each) = sum_{i>r} C(k, i) p^i
+    (1-p)^(k-i) (the binomial law; Blanch et al. 2015 Sec. III's tail of the fault count). For
+    r = 1 the closed form of :func:`p_not_monitored` (so P_nm is the same number as before)."""
+    if r >= k or p <= 0.0:
+        return 0.0
+    if r == 1:
+        return p_not_monitored(p, k)
+    return float(sum(math.comb(k, i) * p**i * (1.0 - p) ** (k - i) for i in range(r + 1, k + 1)))
+
+
+@dataclass(frozen=True)
+class FaultModes:
+    """The fault modes a state of the monitor watches (Blanch et al. 2015 Sec. III, "Determination
+    of the faults to be monitored"; the ADD): N_sat,max the largest number of simultaneous
+    satellite faults monitored (1: single satellites; 2: also every pair), N_const,max (0 or 1:
+    every constellation out), and P_nm the prior of the modes left unmonitored, taken off the
+    integrity budget."""
+
+    max_sat_faults: int
+    max_const_faults: int
+    p_nm: float
+
+
+def fault_modes(k: int, n_systems: int, p_sat: float, p_const: float, p_nm_max: float) -> FaultModes:
+    """N_sat,max: the smallest r >= 1 with P(more than r of the k satellites faulted) <= p_nm_max,
+    at most 2 (three simultaneous faults are not monitored: their tail stays in P_nm);
+    N_const,max: 0 when P(any of the n_systems constellations faulted) <= p_nm_max, else 1
+    (Blanch et al. 2015 Sec. III; as raim.araim_fault_modes with P_THRES,sat = P_THRES,const =
+    p_nm_max). P_nm = the two tails left (binomial, independent faults)."""
+    r = 1
+    while r < 2 and binomial_tail(p_sat, k, r) > p_nm_max:
+        r += 1
+    c = 0 if binomial_tail(p_const, n_systems, 0) <= p_nm_max else 1
+    return FaultModes(r, c, binomial_tail(p_sat, k, r) + binomial_tail(p_const, n_systems, c))
+
+
+def exclusion_outcomes(n: int, max_exclusions: int) -> int:
+    """The number of exclusion outcomes of a monitor that excludes up to max_exclusions of n
+    satellites: sum_{m=1}^{max} C(n, m) (each an excluded set; the union bound over them splits
+    the exclusion budget, module docstring "Exclusion levels")."""
+    return sum(math.comb(n, m) for m in range(1, min(max_exclusions, n) + 1))
+
+
+def multi_modes(sats, excluded: frozenset, fm: FaultModes, icfg, all_sats) -> dict:
+    """{fault mode (frozenset of satellites): prior} beyond the single satellites of ``sats``:
+    every pair when N_sat,max = 2 (prior p_sat^2), every constellation when N_const,max = 1
+    (prior p_const; all of its satellites the bank ever tracks, less those excluded: a constellation
+    fault touches the satellites it had before the epoch too). A mode equal to another adds its
+    prior to it (a constellation of one or two satellites)."""
+    out: dict = {}
+    if fm.max_sat_faults >= 2:
+        for i, a in enumerate(sats):
+            for b in sats[i + 1:]:
+                out[frozenset((a, b))] = icfg.p_sat**2
+    if fm.max_const_faults >= 1:
+        for sy in sorted({s[0] for s in sats}):
+            m = frozenset(s for s in all_sats if s[0] == sy) - excluded
+            out[m] = out.get(m, 0.0) + icfg.p_const
+    return out
+
+
 @dataclass(frozen=True)
 class FilterRun:
     """One filter of the bank at the receiver epochs: the navigation position (lat, lon rad,
@@ -187,6 +286,7 @@ class FilterBank:
         self.obs = sim.gnss
         self.t_ep = sim.gnss_clock["t_s"].to_numpy(float)
         self._runs: dict = {}
+        self.all_sats = tuple(sorted(set(self.obs["sat"].astype(str))))  # every satellite the flight tracks
         self.seconds = 0.0  # wall time of the runs made here
 
     def run(self, excluded=frozenset()) -> FilterRun:
@@ -246,28 +346,81 @@ class EpochTest:
     vpl_m: float
     detector: str = ""   # "ss" (separation), "gate" (the filter's innovation test), "" none
     ranked: tuple = ()   # exclusion candidates, most likely first
+    ratio_multi: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # pair / constellation modes
+    p_nm: float = 0.0    # the prior of the unmonitored fault modes of the epoch (state_modes)
+    n_modes: int = 0     # fault modes tested (sub-filters)
+
+
+def state_modes(bank: FilterBank, excluded: frozenset, tracked, icfg: IntegrityConfig):
+    """(FaultModes, n_all) of the monitor's state excluding ``excluded`` at an epoch with the
+    satellites ``tracked``: with the exclusion levels, the modes are determined once for the
+    epoch's n_all satellites (tracked or excluded; P_nm then counts once, in the detection
+    state); without them (the bank before this change) for the state's own satellites."""
+    n_all = len(set(tracked) | set(excluded))
+    own = [s for s in tracked if s not in excluded]
+    k = n_all if icfg.exclusion_levels else len(own)
+    n_sys = len({s[0] for s in (tracked if icfg.exclusion_levels else own)})
+    return fault_modes(k, n_sys, icfg.p_sat, icfg.p_const, icfg.p_nm_max), n_all
+
+
+def state_budget(icfg: IntegrityConfig, bud: dict, n_all: int, n_excluded: int, p_nm: float) -> tuple:
+    """(PHMI_hor, PHMI_vert, P_nm) the levels of a state solve for (module docstring "Exclusion
+    levels"): the detection state (nothing excluded) (1 - f) PHMI less P_nm; a state after an
+    exclusion f PHMI / N_exc, N_exc = exclusion_outcomes(n_all, max_exclusions) (Blanch, Walter &
+    Enge 2017: a budget pre-allocated to the exclusion outcomes, split by the union bound over
+    them). Without ``exclusion_levels`` every state the whole PHMI less its own P_nm (as before)."""
+    ph, pv = bud["phmi_hor"], bud["phmi_vert"]
+    if not icfg.exclusion_levels:
+        return ph, pv, p_nm
+    n_out = exclusion_outcomes(n_all, icfg.max_exclusions)
+    f = icfg.p_hmi_exc_fraction if n_out else 0.0
+    if n_excluded == 0:
+        return ph * (1.0 - f), pv * (1.0 - f), p_nm
+    return ph * f / n_out, pv * f / n_out, 0.0
+
+
+def _modes(bank, excluded, sats, tracked, icfg, levels):
+    """(modes, priors, FaultModes, n_all) of a state: the single satellites first (prior p_sat),
+    then with the levels the pair / constellation modes its fault-mode determination needs."""
+    modes, prior = [frozenset((x,)) for x in sats], [icfg.p_sat] * len(sats)
+    fm, n_all = state_modes(bank, excluded, tracked, icfg)
+    if levels:
+        for m, p in multi_modes(sats, excluded, fm, icfg, bank.all_sats).items():
+            if len(m) == 1 and next(iter(m)) in sats:
+                prior[sats.index(next(iter(m)))] += p
+            elif len(m) >= 1:
+                modes.append(m)
+                prior.append(p)
+    return modes, np.array(prior), fm, n_all
 
 
 def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: IntegrityConfig, bud: dict,
                levels: bool = True) -> EpochTest:
     """The separation test and the levels of the filter excluding ``excluded`` against its
-    sub-filters for ``sats`` at epoch e (module docstring)."""
+    sub-filters for ``sats`` at epoch e (module docstring): one sub-filter per satellite, and
+    with ``levels`` one per pair / constellation mode its fault-mode determination needs (tested
+    and in the levels; the exclusion candidates are the single satellites)."""
     base = bank.run(excluded)
+    tracked = tuple(sats)
     sats = tuple(s for s in sats if s not in excluded)
     s0 = base.sd[e]
+    modes, prior, fm, n_all = _modes(bank, excluded, sats, tracked, icfg, levels)
+    ph, pv, p_nm = state_budget(icfg, bud, n_all, len(excluded), fm.p_nm)
     if not sats:  # nothing to monitor: the fault-free term alone
         lv = itg.ss_protection_levels(np.diag(s0**2), np.zeros((0, 3, 3)), np.zeros(0), np.zeros((0, 3)),
-                                      bud["phmi_hor"], bud["phmi_vert"]) if levels else None
+                                      ph, pv) if levels else None
         z = np.zeros((0, 3))
         return EpochTest(sats, z, z, False, "", lv.hpl_m if lv else np.nan, lv.vpl_m if lv else np.nan)
-    subs = [bank.run(excluded | {s}) for s in sats]
+    subs = [bank.run(excluded | m) for m in modes]
     d = np.array([separation(base, r, e) for r in subs])
     sk = np.array([r.sd[e] for r in subs])
     bdiag = np.maximum(sk**2 - s0**2, 0.0)  # B_k = P_k - P_0 (Brenner 1996); EKF rounding can dip below 0
-    T = itg.ss_thresholds(bdiag[:, :, None] * np.eye(3), bud["pfa_hor"], bud["pfa_vert"])
-    ratio = np.divide(np.abs(d), T, out=np.zeros_like(d), where=T > 0)
-    norm = np.divide(d, np.sqrt(bdiag), out=np.zeros_like(d), where=bdiag > 0)
-    det = bool(np.any(ratio > 1.0))
+    T = itg.ss_thresholds(bdiag[:, :, None] * np.eye(3), bud["pfa_hor"], bud["pfa_vert"])  # P_FA over all modes
+    ratio_all = np.divide(np.abs(d), T, out=np.zeros_like(d), where=T > 0)
+    k = len(sats)
+    ratio = ratio_all[:k]
+    norm = np.divide(d[:k], np.sqrt(bdiag[:k]), out=np.zeros_like(d[:k]), where=bdiag[:k] > 0)
+    det = bool(np.any(ratio_all > 1.0))
     cand = sats[int(np.argmax(ratio.max(axis=1)))] if det else ""
     rej = _innovation_detections(base, sats, e, innovation_threshold(bud["pfa_innov"], len(sats)),
                                  icfg.innov_persistence)
@@ -279,10 +432,10 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     hpl = vpl = np.nan
     if levels:
         pk = np.array([np.diag(np.maximum(x, s0) ** 2) for x in sk])
-        lv = itg.ss_protection_levels(np.diag(s0**2), pk, np.full(len(sats), icfg.p_sat), T, bud["phmi_hor"],
-                                      bud["phmi_vert"], p_not_monitored(icfg.p_sat, len(sats)))
+        lv = itg.ss_protection_levels(np.diag(s0**2), pk, prior, T, ph, pv, p_nm)
         hpl, vpl = lv.hpl_m, lv.vpl_m
-    return EpochTest(sats, ratio, norm, det, cand, hpl, vpl, detector, tuple(order) if det else ())
+    return EpochTest(sats, ratio, norm, det, cand, hpl, vpl, detector, tuple(order) if det else (),
+                     ratio_all[k:], fm.p_nm, len(modes))
 
 
 def _innovation_detections(base: FilterRun, sats, e: int, thr: float, persistence: int) -> dict:
@@ -352,7 +505,7 @@ def monitor(bank: FilterBank, icfg: IntegrityConfig):
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     bud = icfg.budgets(dt)
     hyp = hypotheses(bank)
-    excluded, events = frozenset(), []
+    excluded, events, modes = frozenset(), [], []
     t_obs = set(bank.obs["t_s"].to_numpy(float).tolist())
     rows = []
     e = 0
@@ -382,16 +535,19 @@ def monitor(bank: FilterBank, icfg: IntegrityConfig):
             events.append({"t_s": float(t[e]), "event": "alert", "sat": res.candidate, "detector": res.detector})
         base = bank.run(excluded)
         rows.append(_row(t[e], res, first_det, detector, new_excl, excluded, base.err[e], float(t[e]) in t_obs))
+        modes.append((res.p_nm, res.n_modes, len(res.sats)))
         e += 1
     df = pd.DataFrame(rows)
+    df.attrs["fault_modes"] = modes  # per epoch (P_nm, modes tested, satellites): the summary's fault_modes
     _add_unprotected(df, bank, hyp, icfg, bud)
     _add_limits(df, icfg)
     return df, events
 
 
 def _row(t, res: EpochTest, first_det, detector, new_excl, excluded, err, gnss_epoch) -> dict:
-    rh = res.ratio[:, :2].max() if res.ratio.size else 0.0
-    rv = res.ratio[:, 2].max() if res.ratio.size else 0.0
+    r = np.concatenate([res.ratio, res.ratio_multi]) if res.ratio_multi.size else res.ratio
+    rh = r[:, :2].max() if r.size else 0.0
+    rv = r[:, 2].max() if r.size else 0.0
     return {"t_s": float(t), "gnss": int(gnss_epoch), "n_sub": len(res.sats), "hpl_m": res.hpl_m, "vpl_m": res.vpl_m,
             "ss_ratio_h": float(rh), "ss_ratio_v": float(rv), "detected": int(first_det), "detector": detector,
             "alert": int(res.detected), "candidate": res.candidate, "excluded_now": new_excl,
@@ -517,7 +673,20 @@ def integrity_summary(df, events, bank, icfg, faults=(), wall_s=float("nan")) ->
         "availability_by_operation": {a.phase: itg.availability(df["hpl_m"], df["vpl_m"], a.phase)
                                       for a in itg.ALERT_LIMITS},
         "stanford": stanford(df), "faults": fault_response(df, events, faults), "coasting": coasting(df),
+        "fault_modes": fault_modes_summary(df, icfg),
     }
+
+
+def fault_modes_summary(df, icfg) -> dict:
+    """summary.json's ``fault_modes``: what the levels protect against (module docstring "Fault
+    modes"): the epochs whose state monitored pairs or constellations (more modes than
+    satellites), the largest P_nm taken off the budget, and the exclusion budget."""
+    fm = df.attrs.get("fault_modes", [])
+    multi = sum(1 for _, n, k in fm if n > k)
+    return {"epochs_with_multi_fault_modes": multi, "max_modes": max((n for _, n, _ in fm), default=0),
+            "max_p_nm": max((p for p, _, _ in fm), default=0.0), "p_nm_max": icfg.p_nm_max,
+            "p_nm_taken_off_budget": True, "exclusion_levels": icfg.exclusion_levels,
+            "p_hmi_exc_fraction": icfg.p_hmi_exc_fraction if icfg.exclusion_levels else 0.0}
 
 
 def integrity_line(s: dict) -> str:
