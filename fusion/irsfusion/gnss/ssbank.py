@@ -14,7 +14,8 @@ equals it bit for bit (tested), so it "starts from the full filter's state and c
 construction. The cost is one filter run per satellite ever tracked plus the full one: K + 1
 runs, linear in the number of satellites (K runs more per exclusion level, for the confirming
 sub-sub-filters, and up to K - 2 per pair tried for two faults); ``benchmarks/integrity_ramp.py
---cost`` measures it. The runs are causal, so the
+--cost`` measures it. When the fault modes need pairs ("Fault modes" below) K(K-1)/2 more
+(``benchmarks/integrity_pair_cost.py``). The runs are causal, so the
 epoch-by-epoch decisions below (taken in time order, switching to the sub-filter of an excluded
 satellite) are those a real-time bank would take; only the order of computation differs.
 
