@@ -431,17 +431,24 @@ def _decorrelated(spec, rows, ks):
     return spec
 
 
-def _gps_terms(g0, spec, gm_why, base_w, white_why=None) -> pd.DataFrame:
+_GM_KEYS = ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")
+
+
+def _gps_terms(g0, spec, gm_why, base_w, white_why=None, gm_sd=None) -> pd.DataFrame:
     """The term table of :func:`gps_noise`: each GPS term before and after, identified or why not
-    (``white_why``: white-sigma key -> why it is not claimed, :func:`_white_claims`)."""
-    white_why = white_why or {}
+    (``gm_why``: Gauss-Markov key -> why it is not claimed, :func:`_gm_claims`; ``white_why``:
+    white-sigma key -> why it is not claimed, :func:`_white_claims`; ``gm_sd``: Gauss-Markov key ->
+    its bootstrap relative 1-sigma)."""
+    white_why, gm_sd = white_why or {}, gm_sd or {}
+    why = {**gm_why, **white_why}
     return pd.DataFrame([
-        {"term": k, "before": getattr(g0, k), "after": getattr(spec, k),
-         "identified": not (gm_why and k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s")) and k not in white_why,
-         "reason": gm_why if k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s") else white_why[k] if k in white_why else
+        {"term": k, "before": getattr(g0, k), "after": getattr(spec, k), "rel_sd": gm_sd.get(k, math.nan),
+         "identified": k not in why,
+         "reason": why[k] if k in why else
          (f"receiver white sigma from the structure function {base_w[k == 'sigma_v_m']:.4g} m; the filter's after the "
-          "NIS matching" if k in ("sigma_h_m", "sigma_v_m") else "")}
-        for k in ("sigma_h_m", "sigma_v_m", "gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s", "sigma_vel_mps")
+          "NIS matching" if k in ("sigma_h_m", "sigma_v_m") else
+          f"bootstrap relative sd {gm_sd[k]:.2f} <= {MAX_REL_SD_CLAIM}" if k in gm_sd else "")}
+        for k in ("sigma_h_m", "sigma_v_m", *_GM_KEYS, "sigma_vel_mps")
         if k != "sigma_vel_mps" or g0.velocity])
 
 
@@ -483,34 +490,117 @@ def _white_claims(res, g0, spec, ks, decorrelate):
     return dataclasses.replace(spec, **keep), why
 
 
-def _receiver_structure(res, g0, dt_nom, rows):
+GM_BOOT = 16  # synthetic logs of the GPS Gauss-Markov bootstrap (as allan.gm_bootstrap's)
+
+
+def _axis_fits(t, nu, dt_nom):
+    """The three axes' :func:`gm_structure_fit` of innovations ``nu`` (n x 3) at epochs ``t``, lags up
+    to MAX_LAG_S (and a tenth of the epochs)."""
+    max_lag = int(min(MAX_LAG_S / dt_nom, max(len(t) // 10, 3)))
+    return [gm_structure_fit(*structure_function(nu[:, j], t, dt_nom, max_lag), dt_nom) for j in range(3)]
+
+
+def _combine(fits):
+    """(white h, white v, Gauss-Markov h, v, tau) of the north / east / down fits: the horizontal
+    sigmas the RMS of north and east; a Gauss-Markov part only when both horizontal axes show one
+    (a receiver's correlated error -- multipath, atmosphere, orbit -- shows on both; on one axis
+    alone it is that channel's INS drift), its tau the geometric mean of the axes' that have one;
+    (..., 0.0, 0.0, 0.0) without."""
+    sw_h = math.sqrt(0.5 * (fits[0][0] ** 2 + fits[1][0] ** 2))
+    sg_h = math.sqrt(0.5 * (fits[0][1] ** 2 + fits[1][1] ** 2))
+    sw_v, sg_v = fits[2][0], fits[2][1]
+    horiz = fits[0][2] is not None and fits[1][2] is not None
+    taus = [f[2] for f in fits if f[2] is not None] if horiz else []
+    if not taus:
+        return sw_h, sw_v, 0.0, 0.0, 0.0
+    return sw_h, sw_v, sg_h, sg_v, float(np.exp(np.mean(np.log(taus))))  # one time for the three axes
+
+
+def synthetic_innovations(t, dt_nom, fit, rng):
+    """One axis' series at the epochs ``t`` drawn from a structure-function model ``fit`` = (sigma_w,
+    sigma_gm, tau, (q, a)) of :func:`gm_structure_fit`: white noise sigma_w, a first-order
+    Gauss-Markov error of steady sigma sigma_gm and correlation time tau (the exact AR(1) of the
+    nominal interval, phi = exp(-dt / tau), started in its steady state: Brown & Hwang 4th ed. Sec.
+    2.9), a random walk of intensity q (m^2/s) and a constant rate sqrt(a) (m/s): the model whose
+    D(m) is 2 sigma_w^2 + 2 sigma_gm^2 (1 - e^(-m dt / tau)) + q m dt + a (m dt)^2."""
+    from scipy.signal import lfilter
+
+    sw, sg, tau, (q, a) = fit
+    k = np.rint((np.asarray(t, float) - t[0]) / dt_nom).astype(np.int64)
+    n = int(k[-1]) + 1
+    x = rng.standard_normal(n) * math.sqrt(q * dt_nom)
+    x = np.cumsum(x) + math.sqrt(a) * dt_nom * np.arange(n)
+    if sg > 0 and tau:
+        phi = math.exp(-dt_nom / tau)
+        e = rng.standard_normal(n) * sg * math.sqrt(1.0 - phi * phi)
+        g, _ = lfilter([1.0], [1.0, -phi], e, zi=[phi * sg * rng.standard_normal()])
+        x = x + g
+    return x[k] + sw * rng.standard_normal(k.size)
+
+
+def gps_gm_bootstrap(t, dt_nom, fits, rng, n_boot: int = GM_BOOT) -> dict:
+    """Relative 1-sigma of the receiver's Gauss-Markov (sigma_h, sigma_v, tau) by parametric
+    bootstrap (Efron & Tibshirani 1993 Ch. 6; as :func:`allan.gm_bootstrap` for the IMU): ``n_boot``
+    synthetic innovation series of the three axes' fitted models at the log's epochs
+    (:func:`synthetic_innovations`), each fitted and combined as the log was (:func:`_axis_fits`,
+    :func:`_combine`). Returns {spec key: sd of the log of the estimate} (inf for a key whose value
+    one synthetic log did not find: its Gauss-Markov part is then not identified) and "found", the
+    number of synthetic logs that had one."""
+    est = []
+    for _ in range(n_boot):
+        nu = np.column_stack([synthetic_innovations(t, dt_nom, f, rng) for f in fits])
+        est.append(_combine(_axis_fits(t, nu, dt_nom))[2:])
+    e = np.array(est)
+    out = {"found": int(np.sum(e[:, 2] > 0))}
+    for j, key in enumerate(_GM_KEYS):
+        out[key] = float(np.std(np.log(e[:, j]), ddof=1)) if np.all(e[:, j] > 0) else math.inf
+    return out
+
+
+def _receiver_structure(res, g0, dt_nom, rows, rng):
     """Step (a)'s structure-function fit of the position innovations of the velocity-aided run
-    ``res`` (None: no GPS velocity): (white h, white v, Gauss-Markov h, v, tau, why not
-    identified); the fits written into the last row of ``rows``."""
+    ``res`` (None: no GPS velocity): (white h, white v, Gauss-Markov h, v, tau, {Gauss-Markov key:
+    why not claimed}, {key: bootstrap relative 1-sigma}); the fits written into the last row of
+    ``rows``. A Gauss-Markov part found is claimed per :func:`_gm_claims`."""
     if res is not None:
         t, nu, _ = _innov(res, "gps_pos", _POS)
-        max_lag = int(min(MAX_LAG_S / dt_nom, max(len(t) // 10, 3)))
-        fits = [gm_structure_fit(*structure_function(nu[:, j], t, dt_nom, max_lag), dt_nom) for j in range(3)]
+        fits = _axis_fits(t, nu, dt_nom)
         for c, f in zip(_POS, fits):
             rows[-1].update({f"sf_sigma_w_{c}": f[0], f"sf_sigma_gm_{c}": f[1], f"sf_tau_{c[:-2]}_s": f[2]})
     else:
         fits = [(0.0, 0.0, None, (0.0, 0.0))] * 3
-    sw_h = math.sqrt(0.5 * (fits[0][0] ** 2 + fits[1][0] ** 2))
-    sg_h = math.sqrt(0.5 * (fits[0][1] ** 2 + fits[1][1] ** 2))
-    sw_v, sg_v = fits[2][0], fits[2][1]
-    # a receiver's correlated error (multipath, atmosphere, orbit) shows on both horizontal axes; a
-    # Gauss-Markov part on one axis alone is that channel's INS drift (the vertical one, mostly)
-    horiz = fits[0][2] is not None and fits[1][2] is not None
-    taus = [f[2] for f in fits if f[2] is not None] if horiz else []
-    tau = float(np.exp(np.mean(np.log(taus)))) if taus else 0.0  # one time for the three axes: the geometric mean
-    gm_why = "" if taus else (
-        "no GPS velocity in the log: the receiver's error is not separable from the free INS drift" if not g0.velocity else
-        "no Gauss-Markov part on both horizontal axes of the innovations' structure function (white, or hidden by the "
-        "INS drift" + (f"; the one on the down axis, tau {fits[2][2]:.3g} s, is taken as the INS vertical drift)"
-                       if fits[2][2] is not None else ")"))
-    if not taus:
-        sg_h = sg_v = 0.0
-    return sw_h, sw_v, sg_h, sg_v, tau, gm_why
+    sw_h, sw_v, sg_h, sg_v, tau = _combine(fits)
+    if not tau:
+        why = ("no GPS velocity in the log: the receiver's error is not separable from the free INS drift" if not g0.velocity
+               else "no Gauss-Markov part on both horizontal axes of the innovations' structure function (white, or hidden "
+               "by the INS drift" + (f"; the one on the down axis, tau {fits[2][2]:.3g} s, is taken as the INS vertical "
+                                     "drift)" if fits[2][2] is not None else ")"))
+        return sw_h, sw_v, 0.0, 0.0, 0.0, dict.fromkeys(_GM_KEYS, why), {}
+    sd = gps_gm_bootstrap(t, dt_nom, fits, rng)
+    rows[-1].update({f"boot_rel_sd_{k}": sd[k] for k in _GM_KEYS}, boot_found=sd["found"])
+    return (sw_h, sw_v, *_gm_claims(g0, sg_h, sg_v, tau, sd))
+
+
+def _gm_claims(g0, sg_h, sg_v, tau, sd):
+    """(Gauss-Markov h, v, tau written, {key: why not claimed}, {key: relative 1-sigma}) of a
+    Gauss-Markov part the structure function found, by the tuner's claim rule (its bootstrap
+    relative 1-sigma at most MAX_REL_SD_CLAIM, so that the claim factor 1.5 is 2 sigma, as the
+    IMU's Gauss-Markov terms): the horizontal sigma and tau together (a sigma means nothing without
+    its correlation time), else the run file's three values are kept; the vertical sigma on its
+    own, else the run file's is kept."""
+    rel = {k: sd[k] for k in _GM_KEYS}
+    why = {}
+    found = f"found in {sd['found']} of {GM_BOOT} synthetic logs"
+    bad = [k for k in ("gm_sigma_h_m", "gm_tau_s") if not rel[k] <= MAX_REL_SD_CLAIM]
+    if bad:
+        msg = ("bootstrap relative sd " + ", ".join(f"{k} {rel[k]:.2f}" for k in bad) + f" > {MAX_REL_SD_CLAIM} ({found}): "
+               "the Gauss-Markov part is not identified to the claim factor; the run file's values kept")
+        return g0.gm_sigma_h_m, g0.gm_sigma_v_m, g0.gm_tau_s, dict.fromkeys(_GM_KEYS, msg), rel
+    if not rel["gm_sigma_v_m"] <= MAX_REL_SD_CLAIM:
+        why["gm_sigma_v_m"] = (f"bootstrap relative sd {rel['gm_sigma_v_m']:.2f} > {MAX_REL_SD_CLAIM}" +
+                               (" (no Gauss-Markov part on the down axis)" if sg_v == 0 else "") + ": the run file's value kept")
+        sg_v = g0.gm_sigma_v_m
+    return sg_h, sg_v, tau, why, rel
 
 
 class _Matching:
@@ -572,10 +662,12 @@ class _Matching:
 
 
 def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorrelate: bool = False,
-              zupt_mehra: bool = False):
+              zupt_mehra: bool = False, seed: int = 0):
     """Tuned GpsSpec, the iteration table, the term table, the tuned ZuptConfig (None when ZUPT is
     off) and its term table (module docstring, step 2, d: matched in the same runs as the GPS
-    sigmas). ``run(rf)`` runs the filter (default :func:`recorded.run_logs`)."""
+    sigmas). ``run(rf)`` runs the filter (default :func:`recorded.run_logs`); ``seed``: the Gauss-Markov
+    bootstrap's random stream (:func:`gps_gm_bootstrap`; its own, ``default_rng([seed, 23])``, so that the
+    IMU bootstrap's draws are not shifted)."""
     from .recorded import run_logs
 
     run = run or (lambda r: run_logs(r, output_rate_hz=1.0))
@@ -600,7 +692,8 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
             row.update({f"r_hat_{c}2": v for c, v in zip(_VEL, rv)})
             r_vel = _damped(float(np.max(rv)), r_vel)  # one sigma for the three axes: the largest
         rows.append(row)
-    sw_h, sw_v, sg_h, sg_v, tau, gm_why = _receiver_structure(res if g0.velocity else None, g0, dt_nom, rows)
+    sw_h, sw_v, sg_h, sg_v, tau, gm_why, gm_sd = _receiver_structure(res if g0.velocity else None, g0, dt_nom, rows,
+                                                                      np.random.default_rng([seed, 23]))
     base_w = (sw_h, sw_v)
     # the matching starts from the structure function's white sigma, or from the run file's when the
     # structure function has none (the INS drift between the epochs hides the receiver's white noise)
@@ -627,7 +720,7 @@ def gps_noise(rf, imu_spec, iterations: int = 6, run=None, progress=None, decorr
         spec, more = _white_claims(res, g0, spec, ks, decorrelate)
         white_why.update(more)
     floored, last_st = m.floored, m.last_st
-    terms = _gps_terms(g0, spec, gm_why, base_w, white_why)
+    terms = _gps_terms(g0, spec, gm_why, base_w, white_why, gm_sd)
     zc, mehra = _zupt_mehra(zc, last_st.get("zupt"), floored) if zupt_mehra else (zc, "")
     zc, zterms = _pseudo_terms(z0, zc, pseudo, last_st, floored, imu_spec)
     if mehra and not zterms.empty:
@@ -887,7 +980,7 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
     gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
-                                                             decorrelate=decorrelate, zupt_mehra=zupt_mehra)
+                                                             decorrelate=decorrelate, zupt_mehra=zupt_mehra, seed=seed)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf0)
