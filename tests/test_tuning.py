@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from irsfusion import allan
+from irsfusion.tuning import MAX_REL_SD_CLAIM
 from irsfusion.sensors.gps import load_gps_spec
 from irsfusion.sensors.imu import load_imu_spec
 
@@ -101,6 +102,9 @@ def test_claimed_terms_are_within_a_factor_of_the_truth(tuned):
         assert r.reason  # not identified: it says why (the rate random walk: no +1/2 slope)
     gt = res.tables["gps_terms"]
     assert gt.identified.all()
+    gm = gt.set_index("term").loc[["gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s"]]
+    # the Gauss-Markov part claimed by its bootstrap (tuning.gps_gm_bootstrap): relative sd <= 0.2 each
+    assert (gm.rel_sd <= MAX_REL_SD_CLAIM).all(), gm
     for r in gt.itertuples():
         truth = getattr(true_gps, r.term)
         assert 1 / FACTOR < r.after / truth < FACTOR, (r.term, r.after, truth)

@@ -16,8 +16,11 @@
    innovations are then the receiver error plus the slow drift of the velocity-aided INS, and
    their structure function D(m) = mean((nu_{k+m} - nu_k)^2) is fitted by 2 sigma_w^2 +
    2 sigma_gm^2 (1 - exp(-m dt / tau)) + q m dt + a (m dt)^2 (white plus first-order Gauss-Markov,
-   Brown & Hwang 4th ed. Sec. 2.9, plus the INS drift) per axis; a Gauss-Markov part is claimed
-   only when both horizontal axes show one (on one axis alone it is that channel's INS drift).
+   Brown & Hwang 4th ed. Sec. 2.9, plus the INS drift) per axis; a Gauss-Markov part is found
+   only when both horizontal axes show one (on one axis alone it is that channel's INS drift),
+   and claimed only when its parametric bootstrap (:func:`gps_gm_bootstrap`: the fitted model
+   redrawn at the log's epochs and refitted) gives a relative 1-sigma of at most
+   ``MAX_REL_SD_CLAIM`` (:func:`_gm_claims`; else the run file's values are kept).
    (b) the white sigmas of the whole model (position horizontal / vertical, velocity) are then
    scaled until each axis' mean nu^2 / S is 1 (NIS matching, the ratio form of covariance
    matching; Mohamed & Schwarz 1999), by a secant step in log sigma: the white R the filter
