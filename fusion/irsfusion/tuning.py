@@ -1007,7 +1007,9 @@ def console_lines(result: TuneResult) -> list[str]:
         mark = f"+-{100 * r.rel_sd:.0f} %" if r.identified and math.isfinite(r.rel_sd) else "not identified"
         out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.value:<12.6g} {mark}" + (f": {r.reason}" if r.reason else ""))
     for r in result.tables["gps_terms"].itertuples():
-        out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} " + ("" if r.identified else "not identified")
+        sd = getattr(r, "rel_sd", math.nan)  # the Gauss-Markov terms' bootstrap relative 1-sigma
+        out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
+                   + (("" if not math.isfinite(sd) else f"+-{100 * sd:.0f} %") if r.identified else "not identified")
                    + (f": {r.reason}" if r.reason and not r.identified else ""))
     for r in result.tables.get("zupt_terms", pd.DataFrame()).itertuples():
         out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
