@@ -129,7 +129,8 @@ def test_real_drive_tune_claims_only_what_the_log_identifies(tmp_path):
     """GIVEN the shared rtkexplorer drive (RTK fixes at 4 Hz, 56 s still, engine on) WHEN tuned
     THEN no term is claimed and each keeps the run file's value, for the reason the log gives: the
     GPS white sigmas' matched innovations are time-correlated (lag-1 autocorrelation measured
-    0.82-0.998 per axis, against 5 / 13); the gyro ARW's axes disagree (3.03 / 1.95 / 0.536
+    0.82-0.998 per axis, against 5 / 13); the receiver's Gauss-Markov error is not found (the
+    structure function of the velocity-aided run has none on the horizontal axes); the gyro ARW's axes disagree (3.03 / 1.95 / 0.536
     deg/sqrt(h)); the ZUPT / ZARU mean NIS is decided by a few gated updates (the NIS values'
     coefficient of variation 3.95 / 2.95); the tuned run is therefore the run file's (the same NIS
     and accuracy: not worse, as the table says), where before the tuner wrote a white R that made
@@ -143,6 +144,9 @@ def test_real_drive_tune_claims_only_what_the_log_identifies(tmp_path):
     for k in ("sigma_h_m", "sigma_v_m", "sigma_vel_mps"):
         assert not gt.loc[k, "identified"] and gt.loc[k, "after"] == gt.loc[k, "before"], gt.loc[k]
         assert "time-correlated" in gt.loc[k, "reason"]
+    for k in ("gm_sigma_h_m", "gm_sigma_v_m", "gm_tau_s"):  # no receiver Gauss-Markov part found: the run file's zeros
+        assert not gt.loc[k, "identified"] and gt.loc[k, "after"] == gt.loc[k, "before"] == 0.0, gt.loc[k]
+        assert "no Gauss-Markov part on both horizontal axes" in gt.loc[k, "reason"]
     it = res.tables["imu_terms"]
     arw = it[(it.axis == "xyz") & (it.key == "gyro_arw_deg_rt_h")].iloc[0]
     assert not arw.identified and "axes disagree" in arw.reason and res.imu_spec.gyro_arw_deg_rt_h == 2.4
