@@ -339,20 +339,28 @@ def _sparse_left_masked(out, rowptr, cols, vals, x, n, m):
                 out[i, k] += v * x[k, k]
 
 
+@njit(cache=True, inline="always")
+def _qd_entry(tq, Qd, work, inv, i, j):
+    """Entry (i, j) of T_{k+1} = (W + W^T) / (k + 1) into tq and added to Qd (:func:`_qd_term`);
+    returns (T_{k+1}[i, j], Qd[i, j]) for the stop test's norms."""
+    v = (work[i, j] + work[j, i]) * inv
+    tq[i, j] = v
+    q = Qd[i, j] + v
+    Qd[i, j] = q
+    return v, q
+
+
 @register_jitable
 def _qd_term(tq, Qd, work, inv, n, m):
     """T_{k+1} = (W + W^T) / (k + 1) into tq and added to Qd on the entries of
     :func:`_sparse_left_masked`, row by row (each entry of the upper triangle computed twice,
-    (a + b) = (b + a) exactly, with no strided store)."""
+    (a + b) = (b + a) exactly, with no strided store): of a row i < m every column, of a
+    sensor-error row i >= m the columns 0 .. m-1 and its diagonal."""
     for i in range(n):
         for j in range(n if i < m else m):
-            v = (work[i, j] + work[j, i]) * inv
-            tq[i, j] = v
-            Qd[i, j] += v
+            _qd_entry(tq, Qd, work, inv, i, j)
         if i >= m:
-            v = (work[i, i] + work[i, i]) * inv
-            tq[i, i] = v
-            Qd[i, i] += v
+            _qd_entry(tq, Qd, work, inv, i, i)
 
 
 @register_jitable
@@ -365,17 +373,11 @@ def _qd_term_norms(tq, Qd, work, inv, n, m, ct, cq):
         cq[j] = 0.0
     for i in range(n):
         for j in range(n if i < m else m):
-            v = (work[i, j] + work[j, i]) * inv
-            tq[i, j] = v
-            q = Qd[i, j] + v
-            Qd[i, j] = q
+            v, q = _qd_entry(tq, Qd, work, inv, i, j)
             ct[j] += abs(v)
             cq[j] += abs(q)
         if i >= m:
-            v = (work[i, i] + work[i, i]) * inv
-            tq[i, i] = v
-            q = Qd[i, i] + v
-            Qd[i, i] = q
+            v, q = _qd_entry(tq, Qd, work, inv, i, i)
             ct[i] += abs(v)
             cq[i] += abs(q)
 
