@@ -419,31 +419,54 @@ def _innovation_table(innov, gr, pos_name, t_baro, baro_name, baro_dim, b_rec):
         c = list(zip(*innov))
         names = tuple(dict.fromkeys(c[1]))
         codes = np.array([names.index(x) for x in c[1]], np.int64)
-        parts.append(([np.asarray(c[0], float), np.asarray(c[1], object), np.asarray(c[2], np.int64),
+        parts.append(([np.asarray(c[0], float), None, np.asarray(c[2], np.int64),
                        np.asarray(c[3], float), np.asarray(c[4], bool)] + [np.asarray(v, float) for v in c[5:]],
                       names, codes))
     if gr is not None and len(gr):
         names = (pos_name, GpsVelocity.name)  # block 0 position, 1 velocity
         codes = (gr[:, 1] != 0).astype(np.int64)
-        parts.append(([gr[:, 0], np.asarray(names, object)[codes], np.full(len(gr), 3, np.int64), gr[:, 2],
+        parts.append(([gr[:, 0], None, np.full(len(gr), 3, np.int64), gr[:, 2],
                        gr[:, 3] == stacked.ACCEPTED] + [gr[:, 4 + i] for i in range(6)], names, codes))
     if t_baro is not None:
         m = len(t_baro)
         nanc = np.full(m, np.nan)
-        parts.append(([np.asarray(t_baro, float), np.full(m, baro_name, object), np.full(m, baro_dim, np.int64),
+        parts.append(([np.asarray(t_baro, float), None, np.full(m, baro_dim, np.int64),
                        b_rec[:, 0], b_rec[:, 1].astype(bool), b_rec[:, 2], nanc, nanc, b_rec[:, 3], nanc, nanc],
                       (baro_name,), np.zeros(m, np.int64)))
     if not parts:
         df = pd.DataFrame([], columns=cols)
         df["accepted"] = df["accepted"].astype(int)
         return df
-    data = [np.concatenate([p[0][i] for p in parts]) for i in range(len(cols))]
-    rk = {x: i for i, x in enumerate(sorted({x for p in parts for x in p[1]}))}  # the names' sort order
+    # the sensor column (None in the parts) from the names' ranks: each row's name is keys[rank]
+    keys = sorted({x for p in parts for x in p[1]})  # the names' sort order
+    rk = {x: i for i, x in enumerate(keys)}
     rank = np.concatenate([np.array([rk[x] for x in names], np.int64)[codes] for _, names, codes in parts])
-    order = np.lexsort((rank, data[0]))  # by t_s, then sensor; stable
-    df = pd.DataFrame({c: d[order] for c, d in zip(cols, data)})
+    t_s = np.concatenate([p[0][0] for p in parts])
+    order = np.lexsort((rank, t_s))  # by t_s, then sensor; stable
+    cdict = {c: np.concatenate([p[0][i] for p in parts])[order] for i, c in enumerate(cols) if i > 1}
+    df = pd.DataFrame({cols[0]: t_s[order], cols[1]: _sensor_column(keys, rank[order]), **cdict})
     df["accepted"] = df["accepted"].astype(int)
     return df
+
+
+def _sensor_column(names, codes):
+    """The innovation table's sensor column names[codes] (codes: each row's index into the
+    list of names) as pandas stores it: when pandas keeps strings in pyarrow (its default with
+    pyarrow installed), a dictionary array decoded by pyarrow, not an object array of Python
+    strings that pandas converts one by one (about 12 ms of the 1-h run's 43,200 rows, measured
+    at load 17; the same column: DataFrame.equals, tests/test_navigator_innov.py); else the
+    object array."""
+    import pandas as pd
+
+    obj = np.asarray(names, object)
+    dt = pd.Series(obj[:1]).dtype
+    if not (isinstance(dt, pd.StringDtype) and dt.storage == "pyarrow") or not len(codes):
+        return obj[codes]
+    import pyarrow as pa
+
+    arr = pa.DictionaryArray.from_arrays(pa.array(codes, pa.int64()), pa.array(names, pa.large_string()))
+    col = pd.array(arr.dictionary_decode(), dtype=dt)
+    return col
 
 
 def _heading_check(marks, tracker, rcfg, resets, t, x, p_prior, Pn, lay):
