@@ -100,3 +100,119 @@ def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path, monkeypatch):
         for f in figs[:2]:
             out.savefig(f)
         assert out.get_pagecount() == 2
+
+
+def _figures_of_report(run_dir, pdf_path, monkeypatch):
+    """(the figures build_report wrote, the PDF path): build.build_figures spied on."""
+    from irsfusion.report import build
+
+    written = []
+    real = build.build_figures
+    monkeypatch.setattr(build, "build_figures", lambda r: written.extend(real(r)) or written)
+    pdf = build_report(run_dir, pdf_path)[0]
+    monkeypatch.setattr(build, "build_figures", real)
+    return list(written), pdf
+
+
+def test_memo_ticks_writes_the_same_pdf_with_fewer_tick_updates(run_dir, tmp_path, monkeypatch):
+    """GIVEN the report written with each axis's ticks made once per layout state (pdf.memo_ticks)
+    WHEN it is written again with matplotlib's own tick updates on every request THEN the two PDFs
+    are byte-identical (same pages, text, numbers and drawing), and the memo did skip most of the
+    updates (counted on matplotlib's Axis._update_ticks): the saving is real, not a no-op."""
+    import contextlib
+
+    import matplotlib.axis as maxis
+
+    from irsfusion.report import pdf as pdfmod
+
+    calls = {"n": 0}
+    real = maxis.Axis._update_ticks
+
+    def counted(self):
+        calls["n"] += 1
+        return real(self)
+
+    monkeypatch.setattr(maxis.Axis, "_update_ticks", counted)
+    build_report(run_dir, tmp_path / "memo.pdf")
+    with_memo = calls["n"]
+    calls["n"] = 0
+    monkeypatch.setattr(pdfmod, "memo_ticks", lambda fig: contextlib.nullcontext())
+    build_report(run_dir, tmp_path / "plain.pdf")
+    plain = calls["n"]
+    assert (tmp_path / "memo.pdf").read_bytes() == (tmp_path / "plain.pdf").read_bytes()
+    assert 0 < with_memo < 0.5 * plain, (with_memo, plain)
+
+
+def test_every_drawn_text_is_in_the_pdf_page(run_dir, tmp_path, monkeypatch):
+    """GIVEN the report of a run THEN the PDF keeps the page count of the page registry, and on
+    each page (text extracted by pypdf) its title and every text matplotlib drew on it (each
+    ``Text.draw`` recorded while the page was written: titles, axis labels, legend entries, table
+    cells, tick labels, the footer; each line of a multi-line text, spaces normalised). So a speed
+    change that dropped or rasterized a text, or moved it to another page, fails here."""
+    pypdf = pytest.importorskip("pypdf")
+    from matplotlib.text import Text
+
+    from irsfusion.report import pdf as pdfmod
+
+    drawn: list[list[str]] = []
+    real_page, real_draw = pdfmod.write_page, Text.draw
+
+    def page_(pdf, fig):
+        drawn.append([])
+        return real_page(pdf, fig)
+
+    def draw(self, renderer):
+        if drawn and self.get_visible() and self.get_text().strip():
+            drawn[-1].append(self.get_text())
+        return real_draw(self, renderer)
+
+    monkeypatch.setattr(pdfmod, "write_page", page_)
+    monkeypatch.setattr(Text, "draw", draw)
+    figs, pdf = _figures_of_report(run_dir, tmp_path / "r.pdf", monkeypatch)
+    pages = pypdf.PdfReader(pdf).pages
+    assert len(pages) == len(figs) == len(drawn) == len(pages_for(load_run(run_dir))) >= 12
+
+    def norm(s):
+        return re.sub(r"\s+", "", s.replace("\u2212", "-"))
+
+    checked = 0
+    for i, (fig, page_text, texts) in enumerate(zip(figs, pages, drawn), 1):
+        text = norm(page_text.extract_text())
+        assert norm(fig.irs_title) in text, (i, fig.irs_title)
+        for t in texts:
+            for line in t.split("\n"):
+                if line.strip():
+                    assert norm(line) in text, f"page {i} ({fig.irs_title}): {line!r} not in its PDF text"
+                    checked += 1
+    assert checked > 500, checked
+
+
+def test_report_does_not_import_the_measurement_models(run_dir, tmp_path):
+    """GIVEN a fresh interpreter WHEN it builds a report THEN the measurement models (and filterpy,
+    which imports scipy.stats: about 1 s of CPU) are not imported: without an open registry scope
+    the report titles its sensors from the catalog (health_pages.run_sensors)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from irsfusion.report import build_report; build_report(sys.argv[1], sys.argv[2]); "
+            "print(sorted(m for m in ('filterpy', 'scipy.stats', 'irsfusion.measurements') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, str(run_dir), str(tmp_path / "r.pdf")], check=True,
+                         capture_output=True, text=True).stdout
+    assert out.strip().splitlines()[-1] == "[]", out
+
+
+def test_run_sensors_reads_an_open_scope():
+    """GIVEN a user sensor's registry scope WHEN the report titles its sensors THEN the scope's
+    sensor is among them (the registry is imported then, so it is asked), and outside it is not."""
+    from irsfusion.measurements import registry
+    from irsfusion.report.health_pages import run_sensors
+
+    from _toy_bias_sensor import SENSOR as TOY
+
+    class _Run:
+        summary: dict = {}
+
+    names = {m.name for m in TOY.infos}
+    assert names and not names & set(run_sensors(_Run()))
+    with registry.extended([TOY]):
+        assert names <= set(run_sensors(_Run()))

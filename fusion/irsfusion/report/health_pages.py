@@ -4,6 +4,7 @@ sequences) and the GPS-outage page."""
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -26,10 +27,15 @@ def run_sensors(run: RunData) -> dict:
     (registry.measurement_infos, a report built inside ``registry.extended``) and those the
     run's summary.json recorded (``aided.measurement_info``: a user sensor's ``Sensor.infos``,
     written by evaluation.user_infos), so that a report made later from the directory titles
-    them as the package's own."""
-    from ..measurements.registry import measurement_infos
+    them as the package's own.
 
-    out = {m.name: (m.title, m.unit, tuple(m.components)) for m in measurement_infos().values()}
+    A scope can only be open once ``registry`` has been imported (``registry.extended`` is its
+    function), so when it has not been, the package's catalog is the answer and the import is
+    skipped: importing it runs ``irsfusion.measurements``, whose GPS model imports filterpy and
+    with it scipy.stats (about 1 s of CPU of a report's start, issue 26)."""
+    reg = sys.modules.get(__name__.split(".")[0] + ".measurements.registry")
+    infos = MEASUREMENTS if reg is None else reg.measurement_infos()
+    out = {m.name: (m.title, m.unit, tuple(m.components)) for m in infos.values()}
     for name, m in ((run.summary.get("aided") or {}).get("measurement_info") or {}).items():
         out.setdefault(name, (m["title"], m["unit"], tuple(m["components"])))
     return out

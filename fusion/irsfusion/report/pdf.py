@@ -4,6 +4,7 @@ shared by the compare/run report (:mod:`.build`) and the Monte Carlo report
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import matplotlib
@@ -13,7 +14,7 @@ from .._version import __version__
 from ..outputs import atomic_write
 from .style import style
 
-__all__ = ["pdf_metadata", "write_page", "write_pdf"]
+__all__ = ["memo_ticks", "pdf_metadata", "write_page", "write_pdf"]
 
 
 def pdf_metadata(run) -> dict:
@@ -30,6 +31,62 @@ def pdf_metadata(run) -> dict:
     }
 
 
+def _axes_of(fig) -> list:
+    """Every axes of a figure with its inset axes (recursively)."""
+    out = []
+    todo = list(fig.axes)
+    while todo:
+        ax = todo.pop(0)
+        out.append(ax)
+        todo += [a for a in ax.child_axes if a not in out]
+    return out
+
+
+def _tick_key(axis) -> tuple:
+    """What an axis's ticks (``Axis._update_ticks``) are made from once a page is built: its view
+    interval, its axes' box in pixels (the locators' tick space; the figure's dpi), its scale and
+    its locators and formatters (the objects themselves: a replaced one is a new key)."""
+    return (tuple(axis.get_view_interval()), tuple(axis.axes.bbox.bounds), axis.get_scale(),
+            axis.major.locator, axis.major.formatter, axis.minor.locator, axis.minor.formatter)
+
+
+@contextlib.contextmanager
+def memo_ticks(fig):
+    """Within the block, each axis of ``fig`` makes its ticks once per layout state (issue 26).
+
+    matplotlib recomputes an axis's ticks (``Axis._update_ticks``: the locator's positions, the
+    formatter's labels, the tick artists' positions and texts) each time a layout or a drawing
+    step asks for an extent: the axis, each of its four spines, its label's position against its
+    siblings', the layout's margins and the drawing itself, about 12 times per axis on a page of
+    the report, for the same view interval and the same axes box. With nothing else changed the
+    result is the same ticks, so the first result is reused until the key of :func:`_tick_key`
+    changes (the layout moving the axes, the PDF canvas's dpi). The instance attribute shadows the
+    class method for this figure only, and is removed on leaving; the PDF is byte-identical to one
+    written without it (tests/test_report_speed.py). A matplotlib without ``_update_ticks`` is
+    left alone."""
+    axes = [a for ax in _axes_of(fig) for a in (ax.xaxis, ax.yaxis)
+            if callable(getattr(type(a), "_update_ticks", None))]
+
+    def memo(axis):
+        orig, last = type(axis)._update_ticks.__get__(axis), []
+
+        def update_ticks():
+            key = _tick_key(axis)
+            if not last or last[0] != key:
+                last[:] = [key, orig()]
+            return last[1]
+
+        return update_ticks
+
+    for a in axes:
+        a._update_ticks = memo(a)
+    try:
+        yield
+    finally:
+        for a in axes:
+            a.__dict__.pop("_update_ticks", None)
+
+
 def write_page(pdf, fig) -> None:
     """Lay the page out once, freeze it, and write it to ``pdf``.
 
@@ -39,14 +96,15 @@ def write_page(pdf, fig) -> None:
     rounded to 1e-6 of the page and the layout engine switched off before the page is drawn, so
     that the bytes depend only on the outputs. The canvas's print_pdf then draws each page once
     (Figure.savefig would pre-draw every page that has a layout engine)."""
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
-        fig.set_layout_engine("none")
-        for ax in fig.axes:
-            x0, y0, w, h = ax.get_position().bounds
-            ax.set_position([round(x0, 6), round(y0, 6), round(w, 6), round(h, 6)])
-    FigureCanvasPdf(fig).print_pdf(pdf)
+    with memo_ticks(fig):
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            engine.execute(fig)
+            fig.set_layout_engine("none")
+            for ax in fig.axes:
+                x0, y0, w, h = ax.get_position().bounds
+                ax.set_position([round(x0, 6), round(y0, 6), round(w, 6), round(h, 6)])
+        FigureCanvasPdf(fig).print_pdf(pdf)
 
 
 def write_pdf(pdf_path, figs, metadata) -> Path:
