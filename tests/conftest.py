@@ -25,13 +25,16 @@ from irsfusion.scenario import load_scenario  # noqa: E402
 # collection order (after its own sort by number of tests, which puts 2-test files of 40 s last),
 # so a costly file taken last leaves the other worker idle; longest first keeps the two finish
 # times within about the cost of one file (LPT rule, Graham 1969). Files not listed keep
-# xdist's order (most tests first) after these.
+# xdist's order (most tests first) after these. test_integrity_runfile.py (11 tests, one of them the
+# real walk's bank: 33.7 s CPU after the cut to 50 s, 71 s before; test_integrity_bank.py 51.6 s
+# in the same measurement, 2026-12-24 at load 8-16) was unlisted, so xdist placed it by its
+# number of tests, not by its cost.
 COSTLIEST_FIRST = (
     "test_tuning.py", "test_summaries.py", "test_examples.py", "test_fault_matrix.py", "test_report.py",
     "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
-    "test_fault_tolerance.py", "test_streamsim_gnss.py", "test_every_sensor.py", "test_campaign.py",
-    "test_fault_matrix_inputs.py", "test_cli.py", "test_report_speed.py", "test_jitcache.py", "test_gnss_isb.py",
-    "test_zupt_sway.py",
+    "test_integrity_runfile.py", "test_fault_tolerance.py", "test_streamsim_gnss.py", "test_every_sensor.py",
+    "test_campaign.py", "test_fault_matrix_inputs.py", "test_cli.py", "test_report_speed.py", "test_jitcache.py",
+    "test_gnss_isb.py", "test_zupt_sway.py",
 )
 
 

@@ -16,6 +16,7 @@ from irsfusion.config import ConfigError
 
 RAMP = repo_root() / "examples" / "rtkexplorer_walk0827_ramp.toml"
 DATA = shared_folder() / "data" / "rtkexplorer_walk0827"
+CUT_S = 50.0  # the real walk's seconds after the navigation start the ramp test runs
 
 
 def _runfile(tmp_path, extra: str, ubx=True):
@@ -73,10 +74,36 @@ def test_runfile_ramp_on_the_real_walk_reproduces_the_benchmark(monkeypatch, tmp
     from irsfusion.recorded import load_runfile
     from irsfusion.recorded.monitor import raw_inputs, run_log_monitor
 
+    from irsfusion.gnss import logtight
+    from irsfusion.jitcache import kernel_array
+
     monkeypatch.setenv("IRSFUSION_SHARED", str(shared_folder()))
     rf = load_runfile(RAMP)
     inputs = raw_inputs(rf)
+    # The walk cut to its first CUT_S = 50 s after the navigation start (of 125 s; issue 26, the
+    # suite's time: the bank's K + 1 tight filters over the whole walk were most of this file's
+    # CPU). The ramp starts at 30 s and the NPA time to alert is 10 s, so the window holds the
+    # whole detection-and-exclusion decision and 16 s after it. The tight filters and the bank run
+    # forward (an epoch's test and exclusion use the epochs up to it), so the cut run's rows are
+    # the whole walk's first rows: checked once by hand (2026-12-24), the cut run's 200 rows of
+    # integrity.csv equal the whole run's first 200 in every column but on the last row (the
+    # cut's final epoch: its levels and errors within 7e-3 m / 7e-3 of ss_ratio), the same 13
+    # satellites, the same exclusion event (G10 by the gate at the same epoch), 1 detection, 0 alerts.
+    # CPU of the monitor: 50.6 s for the whole walk, 26.4 s for the cut (load 9-15).
+    # What the cut drops is the error-inside-the-levels check over the walk's last 75 s with this
+    # configuration; tests/test_integrity_walk.py keeps the whole walk (clean with GPS + Galileo
+    # and the range-bias states, and the G10 ramp with GPS only).
+    whole = logtight.prepare_log_tight
+
+    def first_seconds(*a, **k):
+        lt = whole(*a, **k)
+        n = int(np.searchsorted(lt.T, lt.T[0] + CUT_S, side="right")) - 1  # T: n + 1 stamps, n increments
+        return dataclasses.replace(lt, T=lt.T[:n + 1], th=kernel_array(lt.th[:n]), dv=kernel_array(lt.dv[:n]),
+                                   dt=kernel_array(lt.dt[:n]), obs=lt.obs[lt.obs.t_s <= lt.T[n]].reset_index(drop=True))
+
+    monkeypatch.setattr(logtight, "prepare_log_tight", first_seconds)
     df, s = run_log_monitor(rf, inputs=inputs)
+    assert df.t_s.max() - s["tight"]["t_nav_start_s"] <= CUT_S + 1e-6
     t_ramp = s["tight"]["t_nav_start_s"] + 30.0
     assert [e["sat"] for e in s["exclusions"]] == ["G10"], s["first_events"]
     after = s["exclusions"][0]["t_s"] - t_ramp
