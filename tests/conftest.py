@@ -26,9 +26,9 @@ from irsfusion.scenario import load_scenario  # noqa: E402
 # so a costly file taken last leaves the other worker idle; longest first keeps the two finish
 # times within about the cost of one file (LPT rule, Graham 1969). Files not listed keep
 # xdist's order (most tests first) after these. test_integrity_runfile.py (11 tests, one of them the
-# real walk's bank: 33.7 s CPU after the cut to 50 s, 71 s before; test_integrity_bank.py 51.6 s
-# in the same measurement, 2026-12-24 at load 8-16) was unlisted, so xdist placed it by its
-# number of tests, not by its cost.
+# real walk's bank: 26.6 s CPU after the cut to 50 s against 48.3 s before, in one run at load
+# 3; at load 8-16, 33.7 / 71.2 s, with test_integrity_bank.py 51.6 s in that measurement) was
+# unlisted, so xdist placed it by its number of tests, not by its cost.
 COSTLIEST_FIRST = (
     "test_tuning.py", "test_summaries.py", "test_examples.py", "test_fault_matrix.py", "test_report.py",
     "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
