@@ -36,9 +36,12 @@ def _short_partial_sky(**gnss):
 
 
 def _gal_mp():
-    """tight_mc_gal (GPS + Galileo: the ISB and RBE blocks) with the multipath states MP, MPE."""
+    """tight_mc_gal (GPS + Galileo: the ISB and RBE blocks) with the multipath states MP, MPE, cut
+    to its first 80 s (hold, take-off roll, rotate; issue 26, the suite's time: in 0.7-s chunks the
+    240-s flight was 343 chunks, this file's costliest case; 115 chunks still carry every block
+    across chunks without an epoch and with one)."""
     sc = load_scenario("tight_mc_gal")
-    return dataclasses.replace(sc, gnss=dataclasses.replace(sc.gnss, multipath_states=True))
+    return dataclasses.replace(sc, gnss=dataclasses.replace(sc.gnss, multipath_states=True), segments=sc.segments[:3])
 
 
 def _wander(sc):
