@@ -38,6 +38,7 @@ the radius of a circular orbit of the same period; the nominal geometry is not t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -111,8 +112,18 @@ class Constellation:
         if len(set(self.names)) != n:
             raise ValueError(f"Constellation: repeated satellite names in {self.names}")
 
+    @functools.cached_property
+    def _lookup(self) -> dict:
+        """Satellite name -> row (derived from the frozen fields once per instance)."""
+        return {s: i for i, s in enumerate(self.names)}
+
+    @functools.cached_property
+    def _elements(self) -> tuple:
+        """The orbital elements as arrays (a, inc, node0, u0), derived once per instance."""
+        return tuple(np.asarray(v, float) for v in (self.a_m, self.inc_rad, self.node0_rad, self.u0_rad))
+
     def index(self, sats) -> np.ndarray:
-        lookup = {s: i for i, s in enumerate(self.names)}
+        lookup = self._lookup
         try:
             return np.array([lookup[s] for s in sats], np.int64)
         except KeyError as exc:
@@ -123,8 +134,8 @@ class Constellation:
         satellites ``sats`` at transmit times ``t_tx_gps`` (scalar or (n,), s of GNSS time)."""
         i = self.index(sats)
         t = np.broadcast_to(np.asarray(t_tx_gps, float), i.shape)
-        pos, vel = kepler_circular(np.asarray(self.a_m)[i], np.asarray(self.inc_rad)[i], np.asarray(self.node0_rad)[i],
-                                   np.asarray(self.u0_rad)[i], t)
+        a, inc, node0, u0 = self._elements
+        pos, vel = kepler_circular(a[i], inc[i], node0[i], u0[i], t)
         if self.sisre_m:
             rate = np.asarray(self.sisre_rate_mps)[i]
             bias = (np.asarray(self.sisre_m)[i] + rate * t) / C_LIGHT

@@ -10,6 +10,8 @@ costs up to omega_e |r_s| |r_r| / c ~ 40 m of range (tens of metres of position,
 All functions are pure and vectorised over satellites (rows).
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .. import earth
@@ -22,19 +24,17 @@ LAMBDA_L1 = C_LIGHT / F_L1  # GPS L1 wavelength, m (~0.1903 m)
 _SAGNAC_ITERATIONS = 3  # tau converges by ~1e-5 relative per pass (omega_e |r_s| / c): 3 passes < 1 um
 
 
-def _rot_z(theta):
-    """R3(theta) of each angle, shape (n, 3, 3): the coordinate rotation of a frame turned by theta
-    about z (Groves Eq. 8.35 exact form)."""
-    c, s = np.cos(theta), np.sin(theta)
-    z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, s, z], -1), np.stack([-s, c, z], -1), np.stack([z, z, o], -1)], -2)
+def _rotate_z(c, s, v):
+    """R3(theta) v for each row, theta given by its cosine c (n,) and sine s (n,), v (n, 3): the
+    coordinate rotation of a frame turned by theta about z written out, R3 = [[c, s, 0], [-s, c, 0],
+    [0, 0, 1]] (Groves 2013 Eq. 8.35, exact form; IS-GPS-200 20.3.3.4.3.4)."""
+    x, y = v[:, 0], v[:, 1]
+    return np.stack([c * x + s * y, c * y - s * x, v[:, 2]], axis=1)
 
 
-def _drot_z(theta):
-    """d R3(theta) / d theta, shape (n, 3, 3)."""
-    c, s = np.cos(theta), np.sin(theta)
-    z = np.zeros_like(c)
-    return np.stack([np.stack([-s, c, z], -1), np.stack([-c, -s, z], -1), np.stack([z, z, z], -1)], -2)
+def _norm(d):
+    """Euclidean norm of each row of d (n, 3)."""
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
 def _as_sat(sat_ecef, name="sat_ecef"):
@@ -54,22 +54,28 @@ def _as_rx(rx_ecef, name="rx_ecef"):
 
 
 def _sagnac_solution(sat, rx):
-    """Solve rho = |R3(omega_e rho / c) r_s - r_r| by fixed-point iteration; returns rho, the
-    rotated satellite positions, the rotation matrices and the transit times."""
-    rho = np.linalg.norm(sat - rx, axis=1)
+    """Solve rho = |R3(omega_e rho / c) r_s - r_r| by fixed-point iteration for all satellites at
+    once (rows of sat); returns rho, the rotated satellite positions and the cosine and sine of
+    the rotation angle omega_e tau the rotated positions were formed with."""
+    rho = _norm(sat - rx)
     for _ in range(_SAGNAC_ITERATIONS):
-        rot = _rot_z(OMEGA_E_GPS * rho / C_LIGHT)
-        sat_rx = np.einsum("nij,nj->ni", rot, sat)
-        rho = np.linalg.norm(sat_rx - rx, axis=1)
-    return rho, sat_rx, rot
+        th = OMEGA_E_GPS * rho / C_LIGHT
+        c, s = np.cos(th), np.sin(th)
+        sat_rx = _rotate_z(c, s, sat)
+        rho = _norm(sat_rx - rx)
+    return rho, sat_rx, c, s
 
 
 def _sagnac_factor(sat, los, rho):
     """k = 1 - u . (dR3/dtau r_s) / c: the factor by which the dependence of the transit time on
     the range scales every derivative of rho (differentiating rho = |R3(omega rho/c) r_s - r_r|
-    implicitly); k - 1 is about omega_e |r_s| / c ~ 6e-6."""
-    drot = _drot_z(OMEGA_E_GPS * rho / C_LIGHT) * OMEGA_E_GPS
-    return 1.0 - np.einsum("ni,nij,nj->n", los, drot, sat) / C_LIGHT
+    implicitly); k - 1 is about omega_e |r_s| / c ~ 6e-6. dR3/dtheta r = (-s x + c y, -c x - s y, 0)
+    (the derivative of Groves Eq. 8.35), times d theta / d tau = omega_e."""
+    th = OMEGA_E_GPS * rho / C_LIGHT
+    c, s = np.cos(th), np.sin(th)
+    x, y = sat[:, 0], sat[:, 1]
+    dot = los[:, 0] * (c * y - s * x) - los[:, 1] * (c * x + s * y)
+    return 1.0 - OMEGA_E_GPS * dot / C_LIGHT
 
 
 def sagnac_range(sat_ecef, rx_ecef):
@@ -83,7 +89,7 @@ def sagnac_range(sat_ecef, rx_ecef):
     RTKLIB's |r_s - r_r| + omega_e (x_s y_r - y_s x_r) / c (tests/test_gnss_geometry.py).
     """
     sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
-    rho, sat_rx, _ = _sagnac_solution(sat, rx)
+    rho, sat_rx, _, _ = _sagnac_solution(sat, rx)
     return rho, (sat_rx - rx) / rho[:, None]
 
 
@@ -98,18 +104,17 @@ def range_rate(sat_ecef, sat_vel, rx_ecef, rx_vel):
     """
     sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
     vs, vr = _as_sat(sat_vel, "sat_vel"), _as_rx(rx_vel, "rx_vel")
-    rho, sat_rx, rot = _sagnac_solution(sat, rx)
+    rho, sat_rx, c, s = _sagnac_solution(sat, rx)
     los = (sat_rx - rx) / rho[:, None]
     k = _sagnac_factor(sat, los, rho)
-    vs_rx = np.einsum("nij,nj->ni", rot, vs)
-    return np.einsum("ni,ni->n", los, vs_rx - vr) / k
+    return np.sum(los * (_rotate_z(c, s, vs) - vr), axis=1) / k
 
 
 def range_jacobian(sat_ecef, rx_ecef):
     """d rho / d r_r, shape (n, 3): -u / k (implicit derivative of the Sagnac range; the usual
     -u to ~6e-6 relative). A pseudorange row of the geometry matrix is [d rho/d r_r, 1]."""
     sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
-    rho, sat_rx, _ = _sagnac_solution(sat, rx)
+    rho, sat_rx, _, _ = _sagnac_solution(sat, rx)
     los = (sat_rx - rx) / rho[:, None]
     return -los / _sagnac_factor(sat, los, rho)[:, None]
 
@@ -123,12 +128,40 @@ def range_rate_jacobians(sat_ecef, sat_vel, rx_ecef, rx_vel):
     """
     sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
     vs, vr = _as_sat(sat_vel, "sat_vel"), _as_rx(rx_vel, "rx_vel")
-    rho, sat_rx, rot = _sagnac_solution(sat, rx)
+    geo = tight_geometry(sat, vs, rx, vr)
+    return geo.jrr_r, geo.jrr_v
+
+
+@dataclass(frozen=True)
+class TightGeometry:
+    """Every geometric quantity of the tight rows of one epoch from one Sagnac solution
+    (:func:`tight_geometry`): range ``rho`` (n,) m, unit line of sight ``los`` (n, 3), range rate
+    ``rate`` (n,) m/s, d rho / d r_r ``j_r`` (n, 3), d rho_dot / d r_r ``jrr_r`` (n, 3) 1/s and
+    d rho_dot / d v_r ``jrr_v`` (n, 3), all ECEF."""
+
+    rho: np.ndarray
+    los: np.ndarray
+    rate: np.ndarray
+    j_r: np.ndarray
+    jrr_r: np.ndarray
+    jrr_v: np.ndarray
+
+
+def tight_geometry(sat_ecef, sat_vel, rx_ecef, rx_vel) -> TightGeometry:
+    """:func:`sagnac_range`, :func:`range_rate`, :func:`range_jacobian` and
+    :func:`range_rate_jacobians` of the satellites (rows) for one receiver state, from a single
+    Sagnac light-time solution on the (n, 3) array (Groves 2013 Sec. 8.5.3; IS-GPS-200
+    20.3.3.4.3.4) instead of one per function: the tight filter's rows of an epoch."""
+    sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
+    vs, vr = _as_sat(sat_vel, "sat_vel"), _as_rx(rx_vel, "rx_vel")
+    rho, sat_rx, c, s = _sagnac_solution(sat, rx)
     los = (sat_rx - rx) / rho[:, None]
     k = _sagnac_factor(sat, los, rho)
-    dv = np.einsum("nij,nj->ni", rot, vs) - vr
-    perp = dv - np.einsum("ni,ni->n", los, dv)[:, None] * los
-    return -perp / (rho * k)[:, None], -los / k[:, None]
+    dv = _rotate_z(c, s, vs) - vr  # R3 v_s - v_r (Groves Eq. 8.44-8.46, Sagnac-rotated)
+    rate = np.sum(los * dv, axis=1) / k
+    perp = dv - np.sum(los * dv, axis=1)[:, None] * los  # (I - u u^T) (R3 v_s - v_r)
+    j_v = -los / k[:, None]
+    return TightGeometry(rho, los, rate, j_v, -perp / (rho * k)[:, None], j_v)
 
 
 def line_of_sight(sat_ecef, rx_ecef):

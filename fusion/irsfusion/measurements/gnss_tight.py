@@ -149,11 +149,10 @@ class TightGnss:
             c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned(nav, lever, layout, prev, dt_prev, back)
         sats = self.sat[rows].tolist()
         pos, vel, cb, cd = transmit_states(self.source, sats, self.time0_s + self.epochs[e], r_ant)
-        rho, u = geometry.sagnac_range(pos, r_ant)
-        rr = geometry.range_rate(pos, vel, r_ant, v_ant)
-        j_r = geometry.range_jacobian(pos, r_ant) @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
-        jrr_r, jrr_v = geometry.range_rate_jacobians(pos, vel, r_ant, v_ant)
-        jrr_r, jrr_v = jrr_r @ c_le, jrr_v @ c_le
+        geo = geometry.tight_geometry(pos, vel, r_ant, v_ant)  # one Sagnac solution for all rows
+        rho, u, rr = geo.rho, geo.los, geo.rate
+        j_r = geo.j_r @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
+        jrr_r, jrr_v = geo.jrr_r @ c_le, geo.jrr_v @ c_le
         n = layout.n
         c = geometry.C_LIGHT
         b, d = est[layout.CLK]
