@@ -132,7 +132,7 @@ class _ConfigHook(importlib.abc.MetaPathFinder):
             if name == "numba.core.config":
                 spec.loader = _Loader(spec.loader, self.folder)
             else:
-                spec.loader = _AfterExec(spec.loader, install_compile_lock)
+                spec.loader = _AfterExec(spec.loader, _install_hooks)
         return spec
 
 
@@ -176,7 +176,7 @@ def install_compile_lock(dispatcher_module=None) -> bool:
         if dispatcher_module is None:
             return False
     cls = dispatcher_module.Dispatcher
-    if getattr(cls.compile, "_irsfusion_locked", False):
+    if _wraps(cls.compile, "_irsfusion_locked"):
         return True
     import fcntl
 
@@ -213,6 +213,78 @@ def install_compile_lock(dispatcher_module=None) -> bool:
     return True
 
 
+def _install_hooks(dispatcher_module=None) -> None:
+    """The compile lock and the per-kernel LLVM optimization level, on numba's Dispatcher."""
+    install_opt_levels(dispatcher_module)  # inside the lock: a process waiting for the lock changes no level
+    install_compile_lock(dispatcher_module)
+
+
+def _wraps(fn, flag: str) -> bool:
+    """Whether ``fn`` or a function it wraps (``__wrapped__``) carries ``flag``."""
+    while fn is not None:
+        if getattr(fn, flag, False):
+            return True
+        fn = getattr(fn, "__wrapped__", None)
+    return False
+
+
+# Kernels whose own code is glue run a few times a second or less (a loop over epochs calling the
+# compiled callees), and whose LLVM module holds a linked copy of every callee: numba links each
+# callee's final, already optimized module into its caller and runs the whole module pipeline and
+# the code generation over it again (numba.core.codegen, CPUCodeLibrary.finalize). Compiling the
+# caller's own module at a lower level leaves the callees' code as their own O3 build made it
+# (their copies are linkonce_odr functions the pipeline only re-optimizes) and skips most of the
+# re-optimization. Name -> numba.config.OPT while that kernel's own module is built.
+GLUE_OPT = {
+    "irsfusion.measurements.gps.gps_run": 1,
+}
+GLUE_ENV = "IRSFUSION_GLUE_OPT"  # an integer level for every GLUE_OPT kernel (3: numba's default build)
+
+
+def install_opt_levels(dispatcher_module=None) -> bool:
+    """Build the LLVM module of each :data:`GLUE_OPT` kernel at its level (numba.config.OPT for
+    the duration of that kernel's own compile; a callee compiled inside it gets numba's level
+    back). Idempotent; returns whether installed. The level changes no floating-point result:
+    without fastmath flags LLVM may not reassociate or contract (IEEE semantics at every level)."""
+    if dispatcher_module is None:
+        dispatcher_module = sys.modules.get("numba.core.dispatcher")
+        if dispatcher_module is None:
+            return False
+    cls = dispatcher_module.Dispatcher
+    if _wraps(cls.compile, "_irsfusion_opt"):
+        return True
+    from numba.core import config
+    from numba.core.compiler_lock import global_compiler_lock
+
+    original = cls.compile
+    forced = os.environ.get(GLUE_ENV)
+    state = {"base": None}
+
+    def compile(self, sig):
+        f = getattr(self, "py_func", None)
+        name = f"{getattr(f, '__module__', '')}.{getattr(f, '__qualname__', '')}"
+        if state["base"] is None:  # numba's level; its target machine is made before any level changes
+            from numba.core.registry import cpu_target
+
+            cpu_target.target_context.codegen()
+            state["base"] = config.OPT
+        level = state["base"]
+        if name in GLUE_OPT:
+            level = config._OptLevel(int(forced) if forced else GLUE_OPT[name])
+        with global_compiler_lock:  # (re-entrant) no other thread compiles while the level is changed
+            before = config.OPT
+            config.OPT = level
+            try:
+                return original(self, sig)
+            finally:
+                config.OPT = before
+
+    compile._irsfusion_opt = True
+    compile.__wrapped__ = original
+    cls.compile = compile
+    return True
+
+
 def configure() -> Path:
     """Choose the folder (once per process) and hand it to numba (``numba.config.CACHE_DIR``,
     now or when numba is imported; ``os.environ`` is left as it is). Returns it."""
@@ -225,7 +297,7 @@ def configure() -> Path:
             if config is not None:  # numba imported before irsfusion
                 config.CACHE_DIR = folder
         if sys.modules.get("numba.core.dispatcher") is not None:
-            install_compile_lock()
+            _install_hooks()
         elif not any(isinstance(h, _ConfigHook) for h in sys.meta_path):
             hook = _ConfigHook(str(_chosen[0]))
             if os.environ.get(ENV) or sys.modules.get("numba.core.config") is not None:
