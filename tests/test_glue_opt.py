@@ -109,8 +109,9 @@ print(sum(m.glue.stats.cache_hits.values()), sum(m.glue.stats.cache_misses.value
 
 def test_a_glue_kernel_at_the_shipped_level_is_cached(tmp_path):
     """A kernel built at the lowest shipped level is saved to and loaded from numba's on-disk cache
-    (a second process hits). At level 0 it is not: the runtime address of an allocation stays in
-    the module as a dynamic global, which numba refuses to cache, so every run would compile it."""
+    (a second process hits). At level 0 without the dead-code passes jitcache adds it is not: a dead
+    load of an allocation's runtime address stays in the module as a dynamic global, which numba
+    refuses to cache (a NumbaWarning, an error here), so every run would compile it."""
     (tmp_path / "glue_probe_mod.py").write_text(PROBE_MODULE)
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
                PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -118,7 +119,6 @@ def test_a_glue_kernel_at_the_shipped_level_is_cached(tmp_path):
     got = [subprocess.run([sys.executable, "-c", PROBE_RUN], env=env, capture_output=True, text=True, check=True,
                           cwd=tmp_path).stdout.split() for _ in range(2)]
     assert got == [["0", "1"], ["1", "0"]], got
-    assert min(jitcache.GLUE_OPT.values()) >= 1
 
 
 def test_the_gps_loop_is_a_glue_kernel_and_the_hooks_are_installed_once(tmp_path):

@@ -163,9 +163,10 @@ def _compile_notice(quiet: bool, modules=None) -> None:
         from .jitcache import cache_dir
 
         LOGGER.warning(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
-        from .progress import CompileHeartbeat
+        from . import progress as _progress
 
-        CompileHeartbeat(LOGGER.info).start()  # INFO lines every few seconds while numba compiles
+        # INFO lines every HEARTBEAT_S (5 s) while numba compiles (issue 26: at least every 10 s)
+        _progress.CompileHeartbeat(LOGGER.info, interval_s=_progress.HEARTBEAT_S).start()
 
 
 # ---- the result --------------------------------------------------------------------------------

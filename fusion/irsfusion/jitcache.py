@@ -236,7 +236,7 @@ def _wraps(fn, flag: str) -> bool:
 # (their copies are linkonce_odr functions the pipeline only re-optimizes) and skips most of the
 # re-optimization. Name -> numba.config.OPT while that kernel's own module is built.
 GLUE_OPT = {
-    "irsfusion.measurements.gps.gps_run": 1,
+    "irsfusion.measurements.gps.gps_run": 0,
 }
 GLUE_ENV = "IRSFUSION_GLUE_OPT"  # an integer level for every GLUE_OPT kernel (3: numba's default build)
 
@@ -263,15 +263,13 @@ def install_opt_levels(dispatcher_module=None) -> bool:
     def compile(self, sig):
         f = getattr(self, "py_func", None)
         name = f"{getattr(f, '__module__', '')}.{getattr(f, '__qualname__', '')}"
-        if state["base"] is None:  # numba's level; its target machine is made before any level changes
-            from numba.core.registry import cpu_target
-
-            cpu_target.target_context.codegen()
-            state["base"] = config.OPT
-        level = state["base"]
-        if name in GLUE_OPT:
-            level = config._OptLevel(int(forced) if forced else GLUE_OPT[name])
         with global_compiler_lock:  # (re-entrant) no other thread compiles while the level is changed
+            if state["base"] is None:  # numba's level; its target machine is made before any level changes
+                _install_dce(state)
+                state["base"] = config.OPT
+            level = state["base"]
+            if name in GLUE_OPT:
+                level = config._OptLevel(int(forced) if forced else GLUE_OPT[name])
             before = config.OPT
             config.OPT = level
             try:
@@ -283,6 +281,29 @@ def install_opt_levels(dispatcher_module=None) -> bool:
     compile.__wrapped__ = original
     cls.compile = compile
     return True
+
+
+def _install_dce(state) -> None:
+    """At level 0 LLVM leaves dead loads of numba's dynamic globals (runtime addresses) in the
+    module, and numba refuses to cache a module holding one (numba.core.caching,
+    ``check_cachable``): the module passes of a level-0 build end with dead-code and
+    dead-global elimination (which remove only unused instructions and globals: no result
+    changes). Made on numba's CPU code generator, whose target machine is created here first,
+    at numba's own level."""
+    from numba.core import config
+    from numba.core.registry import cpu_target
+
+    codegen = cpu_target.target_context.codegen()
+    original = codegen._module_pass_manager
+
+    def module_pass_manager(**kwargs):
+        pm, pb = original(**kwargs)
+        if config.OPT == 0:
+            pm.add_dead_code_elimination_pass()
+            pm.add_global_dead_code_eliminate_pass()
+        return pm, pb
+
+    codegen._module_pass_manager = module_pass_manager
 
 
 def configure() -> Path:
