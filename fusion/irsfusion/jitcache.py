@@ -238,6 +238,9 @@ def _wraps(fn, flag: str) -> bool:
 GLUE_OPT = {
     "irsfusion.measurements.gps.gps_run": 0,
 }
+# the function passes over a level-0 glue kernel's own functions (before its callees are linked in):
+# its own loop then runs as an O1 build would, the linked callees stay as built
+GLUE_FPM_OPT = int(os.environ.get("IRSFUSION_GLUE_FPM_OPT", "1"))
 GLUE_ENV = "IRSFUSION_GLUE_OPT"  # an integer level for every GLUE_OPT kernel (3: numba's default build)
 
 
@@ -258,7 +261,7 @@ def install_opt_levels(dispatcher_module=None) -> bool:
 
     original = cls.compile
     forced = os.environ.get(GLUE_ENV)
-    state = {"base": None}
+    state = {"base": None, "glue": []}  # numba's level; whether each compile in progress is a glue kernel's
 
     def compile(self, sig):
         f = getattr(self, "py_func", None)
@@ -272,9 +275,11 @@ def install_opt_levels(dispatcher_module=None) -> bool:
                 level = config._OptLevel(int(forced) if forced else GLUE_OPT[name])
             before = config.OPT
             config.OPT = level
+            state["glue"].append(name in GLUE_OPT)
             try:
                 return original(self, sig)
             finally:
+                state["glue"].pop()
                 config.OPT = before
 
     compile._irsfusion_opt = True
@@ -303,7 +308,15 @@ def _install_dce(state) -> None:
             pm.add_global_dead_code_eliminate_pass()
         return pm, pb
 
+    original_f = codegen._function_pass_manager
+
+    def function_pass_manager(**kwargs):
+        if config.OPT == 0 and state["glue"] and state["glue"][-1] and GLUE_FPM_OPT:
+            kwargs.setdefault("opt", GLUE_FPM_OPT)
+        return original_f(**kwargs)
+
     codegen._module_pass_manager = module_pass_manager
+    codegen._function_pass_manager = function_pass_manager
 
 
 def configure() -> Path:
