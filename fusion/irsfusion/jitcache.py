@@ -234,7 +234,10 @@ def _wraps(fn, flag: str) -> bool:
 # the code generation over it again (numba.core.codegen, CPUCodeLibrary.finalize). Compiling the
 # caller's own module at a lower level leaves the callees' code as their own O3 build made it
 # (their copies are linkonce_odr functions the pipeline only re-optimizes) and skips most of the
-# re-optimization. Name -> numba.config.OPT while that kernel's own module is built.
+# re-optimization. Name -> numba.config.OPT while that kernel's own module is built; at level 0
+# the kernel's own functions still get O1 function passes (GLUE_FPM_OPT: its per-epoch code at 0
+# made the aided hour ~25 % slower) and its module ends with dead-code elimination (_install_dce:
+# else it is not cacheable). docs/validation.md has the measurements.
 GLUE_OPT = {
     "irsfusion.measurements.gps.gps_run": 0,
 }
