@@ -171,11 +171,9 @@ def install_compile_lock(dispatcher_module=None) -> bool:
     wait for each other. A kernel already compiled in this process, or loaded, takes no lock."""
     if os.name != "posix":
         return False
-    if dispatcher_module is None:
-        dispatcher_module = sys.modules.get("numba.core.dispatcher")
-        if dispatcher_module is None:
-            return False
-    cls = dispatcher_module.Dispatcher
+    cls = _dispatcher_class(dispatcher_module)
+    if cls is None:
+        return False
     if _wraps(cls.compile, "_irsfusion_locked"):
         return True
     import fcntl
@@ -219,6 +217,14 @@ def _install_hooks(dispatcher_module=None) -> None:
     install_compile_lock(dispatcher_module)
 
 
+def _dispatcher_class(dispatcher_module=None):
+    """numba's Dispatcher class (of the given module, else of numba once imported), or None
+    while numba is not imported: the hooks are installed at numba's import."""
+    if dispatcher_module is None:
+        dispatcher_module = sys.modules.get("numba.core.dispatcher")
+    return None if dispatcher_module is None else dispatcher_module.Dispatcher
+
+
 def _wraps(fn, flag: str) -> bool:
     """Whether ``fn`` or a function it wraps (``__wrapped__``) carries ``flag``."""
     while fn is not None:
@@ -252,11 +258,9 @@ def install_opt_levels(dispatcher_module=None) -> bool:
     the duration of that kernel's own compile; a callee compiled inside it gets numba's level
     back). Idempotent; returns whether installed. The level changes no floating-point result:
     without fastmath flags LLVM may not reassociate or contract (IEEE semantics at every level)."""
-    if dispatcher_module is None:
-        dispatcher_module = sys.modules.get("numba.core.dispatcher")
-        if dispatcher_module is None:
-            return False
-    cls = dispatcher_module.Dispatcher
+    cls = _dispatcher_class(dispatcher_module)
+    if cls is None:
+        return False
     if _wraps(cls.compile, "_irsfusion_opt"):
         return True
     from numba.core import config
