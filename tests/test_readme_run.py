@@ -258,7 +258,8 @@ RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irs
             "python benchmarks/raim_check.py", "irsfusion compare transpolar_short", "irsfusion compare mag_taxi",
             "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight")
 # README commands no test runs, each with why (the README row says how long it takes)
-NOT_RUN = {"python benchmarks/integrity_mc.py": "the 420-run integrity Monte Carlo: 12 min on 2 idle cores, by hand"}
+NOT_RUN = {"python benchmarks/integrity_mc.py": "the 420-run integrity Monte Carlo: 12 min on 2 idle cores, by hand",
+           "python benchmarks/bench_compile.py": "a cold-cache wall time: its figure holds on an idle machine only, by hand"}
 
 
 def _readme_commands():
