@@ -149,3 +149,26 @@ print(flags)
                              check=True).stdout.strip()
         want = [(True, False), (False, True), (False, False)] if os.name == "posix" else [(False, True), (False, False)]
         assert out == str(want), (first, out)
+
+
+def test_no_level_hook_before_numbas_new_pass_manager(monkeypatch):
+    """pyproject allows numba >= 0.59; the level-0 build's dead-code passes are added on the new
+    pass manager (CPUCodegen._pass_builder). Without it the hook is not installed: numba's own
+    build, the outputs as before, only the compile slower."""
+    import types
+
+    from numba.core import codegen
+
+    from irsfusion import jitcache
+
+    class Dispatcher:
+        def compile(self, sig):
+            return sig
+
+    fake = types.SimpleNamespace(Dispatcher=Dispatcher)
+    monkeypatch.delattr(codegen.CPUCodegen, "_pass_builder")
+    assert jitcache.install_opt_levels(fake) is False
+    assert Dispatcher.compile.__name__ == "compile" and not hasattr(Dispatcher.compile, "_irsfusion_opt")
+    monkeypatch.undo()
+    assert jitcache.install_opt_levels(fake) is True  # with it, installed on the given class
+    assert Dispatcher.compile._irsfusion_opt

@@ -263,6 +263,10 @@ def install_opt_levels(dispatcher_module=None) -> bool:
         return False
     if _wraps(cls.compile, "_irsfusion_opt"):
         return True
+    from numba.core import codegen as numba_codegen
+
+    if not hasattr(numba_codegen.CPUCodegen, "_pass_builder"):
+        return False  # numba before its new pass manager (pyproject allows >= 0.59): numba's own build
     from numba.core import config
     from numba.core.compiler_lock import global_compiler_lock
 
@@ -308,8 +312,8 @@ def _install_dce(state) -> None:
     codegen = cpu_target.target_context.codegen()
     original = codegen._module_pass_manager
 
-    def module_pass_manager(**kwargs):
-        pm, pb = original(**kwargs)
+    def module_pass_manager(*args, **kwargs):
+        pm, pb = original(*args, **kwargs)  # (the new pass manager's pair: install_opt_levels checks it)
         if config.OPT == 0:
             pm.add_dead_code_elimination_pass()
             pm.add_global_dead_code_eliminate_pass()
@@ -317,10 +321,10 @@ def _install_dce(state) -> None:
 
     original_f = codegen._function_pass_manager
 
-    def function_pass_manager(**kwargs):
+    def function_pass_manager(*args, **kwargs):
         if config.OPT == 0 and state["glue"] and state["glue"][-1] and GLUE_FPM_OPT:
             kwargs.setdefault("opt", GLUE_FPM_OPT)
-        return original_f(**kwargs)
+        return original_f(*args, **kwargs)
 
     codegen._module_pass_manager = module_pass_manager
     codegen._function_pass_manager = function_pass_manager
