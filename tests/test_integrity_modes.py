@@ -122,6 +122,22 @@ def _levels_without(res_bank, e, excluded, icfg, bud, hyp):
     return itg.ss_protection_levels(np.diag(s0**2), pk, prior[:k], T[:k], ph, pv, p_nm)
 
 
+class _SharedRuns(ssbank.FilterBank):
+    """A bank over another bank's flight and filter configuration whose runs come from that bank's
+    cache (issue 26, the suite's time: the same sub-filters are not run twice); ``n_runs`` counts
+    the excluded sets asked of this bank."""
+
+    def __init__(self, other):
+        super().__init__(other.sim, other.cfg, other.runner)
+        self.other = other
+
+    def run(self, excluded=frozenset()):
+        excluded = frozenset(excluded)
+        if excluded not in self._runs:
+            self._runs[excluded] = self.other.run(excluded)
+        return self._runs[excluded]
+
+
 def test_pair_sub_filters_at_p_sat_1e4_and_their_terms_raise_the_levels():
     # tight_mc's hold and take-off roll (70 s, 7 GPS satellites at a time), fault-free, p_sat 1e-4:
     # P(two or more of 7) = 2.1e-7 > 4e-8, so the bank runs every pair's sub-filter
@@ -145,9 +161,12 @@ def test_pair_sub_filters_at_p_sat_1e4_and_their_terms_raise_the_levels():
         more += df["vpl_m"][e] > lv.vpl_m + 1e-3
     assert more > 0  # the pair terms matter somewhere (the check above is not vacuous)
     # the same flight at the default p_sat 1e-5: P(two or more of 7) = 2.1e-9, singles only, K + 1 runs,
-    # and lower levels at every epoch (a smaller prior, fewer modes to split the false alerts over)
+    # and lower levels at every epoch (a smaller prior, fewer modes to split the false alerts over).
+    # Its runs are the 1e-4 bank's (_SharedRuns: p_sat is no input of the simulation or of the
+    # filters, the filter configuration is asserted equal); n_runs counts what this monitor asked for
     sc5 = _scenario(TIGHT, 2, {"phase": "npa"})
-    bank5 = _bank(sc5)
+    assert pipeline.filter_config(sc5, None) == bank.cfg
+    bank5 = _SharedRuns(bank)
     df5, _ = ssbank.monitor(bank5, sc5.integrity)
     assert bank5.n_runs == 1 + k
     assert all(n == s for _, n, s in df5.attrs["fault_modes"])
@@ -155,9 +174,12 @@ def test_pair_sub_filters_at_p_sat_1e4_and_their_terms_raise_the_levels():
 
 
 def test_gps_galileo_bank_with_pairs_runs():
-    # tight_mc_gal cut to a 20-s hold (GPS + Galileo, 13-15 satellites), p_sat 1e-4 and p_const 1e-4
-    # (both constellation modes monitored): every pair's and each constellation's sub-filter
-    sc = _scenario(TIGHT_GAL, 1, {"phase": "npa", "p_sat": 1e-4, "p_const": 1e-4}, hold_s=20.0)
+    # tight_mc_gal cut to a 10-s hold (GPS + Galileo, 13-15 satellites), p_sat 1e-4 and p_const 1e-4
+    # (both constellation modes monitored): every pair's and each constellation's sub-filter. The
+    # bank is 1 + K + K(K-1)/2 + 2 runs (about 120) whatever the hold's length, and the counts below
+    # are per epoch; 10 s instead of 20 s halves each run (issue 26, the suite's time: the file's
+    # costliest test, 33 ms per filter-epoch, benchmarks/integrity_pair_cost.py)
+    sc = _scenario(TIGHT_GAL, 1, {"phase": "npa", "p_sat": 1e-4, "p_const": 1e-4}, hold_s=10.0)
     bank = _bank(sc)
     df, events = ssbank.monitor(bank, sc.integrity)
     hyp = ssbank.hypotheses(bank)
