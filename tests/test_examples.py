@@ -13,8 +13,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 # arguments per script (small settings); a script not listed runs with none
-ARGS = {"make_demo_log.py": ["demo", "--run"], "free_vs_aided.py": ["--out", "fig.png"], "car_odometer.py": ["car"]}
-OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summary.json"], "free_vs_aided.py": ["fig.png"]}
+# (make_tune_log.py: the 5-min hold of tests/test_tuning_zupt.py, not its default hour: the script's
+# writing is what runs here, the tuner's identification on the hour is tests/test_tuning.py's)
+ARGS = {"make_demo_log.py": ["demo", "--run"], "free_vs_aided.py": ["--out", "fig.png"], "car_odometer.py": ["car"],
+        "make_tune_log.py": ["tune_log", "--hold-s", "300"]}
+OUTPUTS = {"make_demo_log.py": ["demo/out_csv/aided.csv", "demo/out_kfgins/summary.json"], "free_vs_aided.py": ["fig.png"],
+           "make_tune_log.py": ["tune_log/run.toml", "tune_log/logs/imu.csv"]}
 # what a script must print (regular expressions): the user measurement's NIS from both entry points
 PRINTS = {"custom_measurement.py": [r"Jacobian check: ok=True",
                                     r"compare short: altimeter accepted \d+, rejected \d+, mean NIS",
