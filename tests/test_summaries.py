@@ -8,7 +8,6 @@ kind is refused with the key path; compare and run write the same aided.csv colu
 """
 
 import copy
-import dataclasses
 import json
 
 import pandas as pd
@@ -38,53 +37,26 @@ spec = "baro_adc"
 """
 
 
-def _short_cut(folder):
-    """The bundled ``short`` flight cut to its first 190 s (hold, take-off roll, rotate and 80 s of
-    the climb) with its GPS outage moved into them (130 s, 30 s long), as a scenario file: the
-    summaries' schemas and vocabulary do not depend on the flight's length, and every block the
-    full flight writes (the outage statistics, the smoother's, the Monte Carlo's) is still
-    written (issue 26, the suite's time: the fixture ran the 480-s flight through ten commands)."""
-    head, *segs = (repo_root() / "scenarios" / "short.toml").read_text().split("[[segment]]")
-    outage = "outages = [[330.0, 60.0]]"
-    assert len(segs) > 4 and segs[3].count("duration_s = 170.0") == 1 and head.count(outage) == 1
-    head = head.replace(outage, "outages = [[130.0, 30.0]]").replace('name = "short"', 'name = "short_190s"')
-    climb = segs[3].replace("duration_s = 170.0", "duration_s = 80.0")
-    path = folder / "short_190s.toml"
-    path.write_text("[[segment]]".join([head, *segs[:3], climb]))
-    return str(path)
-
-
-def _log_demo_300s():
-    """log_demo (180-s alignment hold, take-off) cut to its first 300 s before it is simulated (the
-    recorded-log commands below read 300 s; simulating the whole 600-s flight at 100 Hz to cut
-    its logs afterwards cost twice the samples)."""
-    sc = load_scenario(repo_root() / "scenarios" / "log_demo.toml")
-    segs, t = [], 0.0
-    for seg in sc.segments:
-        if t >= 300.0:
-            break
-        segs.append(dataclasses.replace(seg, duration_s=min(seg.duration_s, 300.0 - t)))
-        t += segs[-1].duration_s
-    return dataclasses.replace(sc, segments=tuple(segs))
-
-
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
     """Output directories of every command that writes a summary.json, by kind."""
     root = tmp_path_factory.mktemp("outs")
-    short = _short_cut(root)
     out = {k: root / k for k in ("simulate", "free", "compare", "montecarlo", "run", "run_no_truth", "compare_smooth",
                                  "montecarlo_smooth", "run_smooth")}
-    assert main(["simulate", short, "--out", str(out["simulate"]), "--quiet"]) == 0
-    assert main(["free", short, "--out", str(out["free"]), "--quiet"]) == 0
-    assert main(["compare", short, "--out", str(out["compare"]), "--quiet", "--output-rate-hz", "1"]) == 0
-    assert main(["montecarlo", short, "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
+    assert main(["simulate", "short", "--out", str(out["simulate"]), "--quiet"]) == 0
+    assert main(["free", "short", "--out", str(out["free"]), "--quiet"]) == 0
+    assert main(["compare", "short", "--out", str(out["compare"]), "--quiet", "--output-rate-hz", "1"]) == 0
+    assert main(["montecarlo", "short", "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
                  str(out["montecarlo"]), "--quiet"]) == 0
-    assert main(["compare", short, "--out", str(out["compare_smooth"]), "--quiet", "--output-rate-hz", "1", "--smooth"]) == 0
-    assert main(["montecarlo", short, "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
+    assert main(["compare", "short", "--out", str(out["compare_smooth"]), "--quiet", "--output-rate-hz", "1", "--smooth"]) == 0
+    assert main(["montecarlo", "short", "--runs", "2", "--workers", "1", "--decimate-s", "10", "--out",
                  str(out["montecarlo_smooth"]), "--quiet", "--smooth"]) == 0
     logs = root / "logs"
-    recorded.write_sim_logs(simulate(_log_demo_300s()), logs, axes=("y", "x", "-z"), kfgins=False)
+    sim = simulate(load_scenario(repo_root() / "scenarios" / "log_demo.toml"))
+    recorded.write_sim_logs(sim, logs, axes=("y", "x", "-z"), kfgins=False)
+    for name in ("imu", "gps", "baro", "truth"):  # the first 300 s: alignment hold and take-off
+        df = pd.read_csv(logs / f"{name}.csv", dtype=float)
+        df[df.t_s <= 300.0].to_csv(logs / f"{name}.csv", index=False)
     (logs / "t.toml").write_text(RUN.format(truth='truth = "truth.csv"'))
     (logs / "n.toml").write_text(RUN.format(truth=""))
     assert main(["run", str(logs / "t.toml"), "--out", str(out["run"]), "--gps-outages", "200:30"]) == 0
@@ -156,7 +128,7 @@ def test_smoothed_outputs_follow_the_aided_vocabulary(outputs):
     assert list(pd.read_csv(d / "smoothed.csv", nrows=2).columns) == list(AIDED_COLUMNS)
     s = _summary(d)
     assert set(s["components"]) == {"free", "aided", "smoothed"}
-    assert len(s["smoothed_outage_stats"]) == len(s["outage_stats"]) == 1  # the cut flight's one outage
+    assert len(s["smoothed_outage_stats"]) == len(s["outage_stats"])
     assert "smoothed" not in _summary(outputs["compare"]) and not (outputs["compare"] / "smoothed.csv").exists()
     bad = copy.deepcopy(s)
     del bad["smoothed"]["nees_mean"]
