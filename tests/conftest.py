@@ -28,11 +28,17 @@ from irsfusion.scenario import load_scenario  # noqa: E402
 # xdist's order (most tests first) after these. test_integrity_runfile.py (11 tests, one of them the
 # real walk's bank: 26.6 s CPU after the cut to 50 s against 48.3 s before, in one run at load
 # 3; at load 8-16, 33.7 / 71.2 s, with test_integrity_bank.py 51.6 s in that measurement) was
-# unlisted, so xdist placed it by its number of tests, not by its cost.
+# unlisted, so xdist placed it by its number of tests, not by its cost. test_integrity_modes.py (12
+# tests, three sub-filter banks, one with every pair of 13-15 satellites) was unlisted too: 63.6 s
+# CPU when it is the first to need the tight filter's kernels (their compile, about 40 s), 17.9 s
+# warm (2026-12-25, load 12-16, benchmarks/suite_profile.py's plugin); test_tuning_zupt.py is the
+# 5-min hold's half of test_tuning.py, split off so that the two tuning fixtures run on the two
+# workers (issue 26).
 COSTLIEST_FIRST = (
-    "test_tuning.py", "test_summaries.py", "test_examples.py", "test_fault_matrix.py", "test_report.py",
-    "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
-    "test_integrity_runfile.py", "test_fault_tolerance.py", "test_streamsim_gnss.py", "test_every_sensor.py",
+    "test_tuning.py", "test_summaries.py", "test_examples.py", "test_integrity_modes.py", "test_fault_matrix.py",
+    "test_report.py", "test_integrity_walk.py", "test_runfile.py", "test_gnss_tight.py", "test_integrity_bank.py",
+    "test_tuning_zupt.py", "test_integrity_runfile.py", "test_fault_tolerance.py", "test_streamsim_gnss.py",
+    "test_every_sensor.py",
     "test_campaign.py", "test_fault_matrix_inputs.py", "test_cli.py", "test_report_speed.py", "test_jitcache.py",
     "test_gnss_isb.py", "test_zupt_sway.py",
 )
