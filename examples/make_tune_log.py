@@ -46,6 +46,31 @@ gm_tau_s = 30.0
 velocity = true
 sigma_vel_mps = 0.05
 """
+# the EM test's log (tests/test_emtune.py): a consumer MEMS IMU whose process noise is large against an
+# RTK-grade receiver's noise at 5 Hz (the shared rtkexplorer drive's kind: its spec's VRW, ARW and bias random
+# walks), so that the innovations carry the process noise (Shumway & Stoffer 1982: EM needs the data to)
+MEMS_IMU_RW = """name = "tune_true_mems"
+source = "examples/make_tune_log.py: a simulated MEMS IMU (the rtkexplorer drive's spec)"
+[imu]
+gyro_bias_sigma_dph = 720.0
+gyro_bias_rw_dph_rt_h = 16.4
+gyro_arw_deg_rt_h = 2.4
+accel_bias_sigma_ug = 20400.0
+accel_bias_rw_ug_rt_h = 1680.0
+accel_vrw_mps_rt_h = 0.6
+"""
+RTK_GPS = """name = "tune_true_rtk"
+source = "examples/make_tune_log.py: a simulated RTK receiver at 5 Hz"
+[gps]
+rate_hz = 5.0
+sigma_h_m = 0.01
+sigma_v_m = 0.02
+gm_sigma_h_m = 0.0
+gm_sigma_v_m = 0.0
+gm_tau_s = 0.0
+velocity = true
+sigma_vel_mps = 0.02
+"""
 # ten times wrong, in both directions (the turn-on bias sigmas are right: one log cannot tell them)
 WRONG = {"gyro_bias_rw_dph_rt_h": 0.1, "accel_bias_rw_ug_rt_h": 10.0, "gyro_arw_deg_rt_h": 10.0, "gyro_bias_gm_sigma_dph": 0.1, "gyro_bias_gm_tau_s": 10.0,
          "accel_vrw_mps_rt_h": 10.0, "accel_bias_gm_sigma_ug": 0.1, "accel_bias_gm_tau_s": 10.0,
@@ -114,13 +139,17 @@ def sway_section(sway_mps: float) -> str:
 
 
 def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias: str = "gm",
-         zupt_sd_mps: float | None = None, zaru_sd_dph: float | None = None, sway_mps: float = 0.0):
+         zupt_sd_mps: float | None = None, zaru_sd_dph: float | None = None, sway_mps: float = 0.0,
+         imu_text: str | None = None, gps_text: str | None = None):
     """Write the logs, the true and wrong specs and run.toml into out_dir; returns run.toml's path.
     ``bias``: "gm" (Gauss-Markov bias instability) or "rw" (a bias random walk); ``zupt_sd_mps`` /
     ``zaru_sd_dph``: the run file's [filter.zupt] velocity_sd_mps / angular_rate_sd_dph (default:
     the ZuptConfig defaults, 0.01 m/s and 1 deg/h); ``sway_mps``: the velocity RMS per axis of
     the vehicle's sway (:func:`sway_section`; 0, the default: exactly still at rest, the logs
-    byte-identical to those written before the key existed)."""
+    byte-identical to those written before the key existed); ``imu_text`` / ``gps_text``: the true IMU /
+    receiver spec TOML instead of :data:`TRUE_IMU` (or :data:`TRUE_IMU_RW`) / :data:`TRUE_GPS` (e.g.
+    :data:`MEMS_IMU_RW`, :data:`RTK_GPS`: the EM test's log, tests/test_emtune.py); the run file's
+    specs are the same ten times wrong."""
     import pandas as pd
 
     from irsfusion.recorded import write_sim_logs
@@ -129,7 +158,8 @@ def make(out_dir, seed: int = 5, hold_s: float = 3600.0, zupt: bool = True, bias
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    for name, text in (("imu_true.toml", TRUE_IMU if bias == "gm" else TRUE_IMU_RW), ("gps_true.toml", TRUE_GPS)):
+    imu_text = imu_text or (TRUE_IMU if bias == "gm" else TRUE_IMU_RW)
+    for name, text in (("imu_true.toml", imu_text), ("gps_true.toml", gps_text or TRUE_GPS)):
         (out / name).write_text(text)
         (out / name.replace("true", "wrong")).write_text(_wrong(text))
     (out / "scenario.toml").write_text(f"""name = "tune_log"

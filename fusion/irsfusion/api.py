@@ -726,7 +726,8 @@ class TuneResult(Result):
 
 @_api
 def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False,
-         bias_gm_states: bool | None = None, zupt_mehra: bool = False) -> TuneResult:
+         bias_gm_states: bool | None = None, zupt_mehra: bool = False, em: bool = False,
+         em_iterations: int = 40) -> TuneResult:
     """``irsfusion tune``: the IMU noise identified from the log's still periods (overlapping Allan
     deviation, IEEE Std 952-1997: ARW / VRW, bias instability, rate random walk where the data
     support them) and the GPS noise from the innovations (structure function of the receiver error,
@@ -739,11 +740,12 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     the GPS white variances inflated for the innovations' time correlation (NIS then below its band);
     ``bias_gm_states``: the tuned runs with the tuned Gauss-Markov bias drift as states ([filter]
     bias_gm_states; None: the run file's); ``zupt_mehra``: the ZUPT sigma from Mehra's R_hat
-    (``irsfusion.tuning._zupt_mehra``; default off)."""
+    (``irsfusion.tuning._zupt_mehra``; default off); ``em``: the process noise and the GPS white sigmas
+    by EM with the RTS smoother (:mod:`irsfusion.emtune`; tables ``em_terms``, ``em_iterations``)."""
     from .tuning import tune as _tune
 
     res = _tune(runfile, iterations=iterations, seed=seed, progress=progress, decorrelate=decorrelate,
-                bias_gm_states=bias_gm_states, zupt_mehra=zupt_mehra)
+                bias_gm_states=bias_gm_states, zupt_mehra=zupt_mehra, em=em, em_iterations=em_iterations)
     summary = {"kind": "tune", "runfile": res.before["runfile"], "still_periods_s": [list(p) for p in res.still_periods],
                "imu_spec": dataclasses.asdict(res.imu_spec), "gps_spec": dataclasses.asdict(res.gps_spec),
                "zupt": dataclasses.asdict(res.zupt) if res.zupt is not None else None,

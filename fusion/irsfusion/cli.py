@@ -388,13 +388,15 @@ def cmd_tune(args):
     p.compile_notice()
     res = tune(rf, iterations=args.iterations, seed=args.seed, progress=p, decorrelate=args.decorrelate,
                bias_gm_states=True if getattr(args, "bias_gm_states", False) else None,
-               zupt_mehra=bool(getattr(args, "zupt_mehra", False)))
+               zupt_mehra=bool(getattr(args, "zupt_mehra", False)), em=bool(getattr(args, "em", False)),
+               em_iterations=getattr(args, "em_iterations", 40))
     write_specs(res, args.out)
     for line in console_lines(res):
         print(line)
     print(f"wrote {args.out}/ (imu_tuned.toml, gps_tuned.toml, " + ("filter_tuned.toml, " if res.zupt is not None or res.bias_gm_states else "")
           + "table.csv, imu_terms.csv, gps_terms.csv, gps_iterations.csv, allan.csv"
-          + (", zupt_terms.csv)" if res.zupt is not None else ")"))
+          + (", zupt_terms.csv" if res.zupt is not None else "") + (", em_terms.csv, em_iterations.csv" if "em_terms" in res.tables
+                                                                      else "") + ")")
 
 
 def cmd_run(args):
@@ -794,6 +796,11 @@ def _log_commands(parser):
     sp.add_argument("--zupt-mehra", action="store_true",
                     help="the ZUPT sigma from Mehra's R_hat = mean(nu^2) - mean(H P- H^T) of the last matching run where it "
                          "is positive (default: the NIS ratio step's; docs/tuning.md, a vehicle that sways at rest)")
+    sp.add_argument("--em", action="store_true",
+                    help="the IMU process noise (VRW, ARW, bias random walks) and the GPS white sigmas by EM with the "
+                         "RTS smoother from the run file's spec, each written only when the log identifies it "
+                         "(docs/tuning.md, EM)")
+    sp.add_argument("--em-iterations", type=int, default=40, metavar="N", help="EM iterations at most (default 40)")
     sp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sp.set_defaults(func=cmd_tune)
     sp = parser("presets", "list the bundled scenarios and sensor specs, one line each")

@@ -951,7 +951,8 @@ def apply_filter_fragment(rf, path):
 
 
 def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False,
-         bias_gm_states: bool | None = None, zupt_mehra: bool = False) -> TuneResult:
+         bias_gm_states: bool | None = None, zupt_mehra: bool = False, em: bool = False,
+         em_iterations: int = 40) -> TuneResult:
     """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
     specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
     on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
@@ -961,7 +962,10 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     bias drift (sigma and correlation time from the Allan deviation) as states of their own
     ([filter] bias_gm_states; None: the run file's setting; the "before" run keeps the run file's);
     ``zupt_mehra``: the ZUPT sigma from Mehra's R_hat of the last matching run (:func:`_zupt_mehra`;
-    off: the ratio step's, as before)."""
+    off: the ratio step's, as before); ``em``: the IMU process noise (VRW, ARW, bias random walks) and the
+    GPS white sigmas by EM with the RTS smoother from the run file's spec instead of steps 1-2
+    (:mod:`irsfusion.emtune`, at most ``em_iterations``; the Allan table is still computed, for
+    reference; the [filter.zupt] sigmas stay the run file's), each written only when claimed."""
     from .recorded import load_runfile, run_logs
     from .recorded.inputs import load_inputs
 
@@ -980,10 +984,15 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     imu_spec, imu_table = tuned_imu_spec(rf.imu_spec, terms, lengths, float(inp.whole.nominal_dt),
                                          np.random.default_rng(seed))
     imu_spec = dataclasses.replace(imu_spec, name=f"{rf.imu_spec.name}_tuned")
-    say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
-    gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
-                                                             decorrelate=decorrelate, zupt_mehra=zupt_mehra, seed=seed)
+    extra = {}
+    if em:
+        say("EM of the process and GPS noise with the RTS smoother")
+        imu_spec, gps_spec, iters, gps_table, zupt, zupt_table, extra = _em_specs(rf, em_iterations, say)
+    else:
+        say("GPS noise from the innovations")
+        gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
+                                                                 decorrelate=decorrelate, zupt_mehra=zupt_mehra, seed=seed)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf0)
@@ -993,8 +1002,22 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     after = run(tuned_rf)
     table = consistency_table({"before": before, "after": after})
     tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves,
-              "zupt_terms": zupt_table}
+              "zupt_terms": zupt_table, **extra}
     return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm)
+
+
+def _em_specs(rf, em_iterations, say):
+    """``tune(..., em=True)``: (imu_spec, gps_spec, empty GPS iteration / term tables, zupt None, empty
+    zupt table, {"em_terms", "em_iterations"}) from :func:`irsfusion.emtune.em_noise` (the claimed terms
+    only; the others keep the run file's values)."""
+    from .emtune import em_noise
+
+    fit = em_noise(rf, iterations=em_iterations, progress=say)
+    imu = dataclasses.replace(fit.imu_spec, name=f"{rf.imu_spec.name}_tuned")
+    empty = pd.DataFrame(columns=["term", "before", "after", "identified", "reason"])
+    zempty = pd.DataFrame(columns=["key", "before", "after", "identified", "reason"])
+    return imu, fit.gps_spec, pd.DataFrame(), empty, None, zempty, {"em_terms": fit.terms,
+                                                                     "em_iterations": fit.iterations}
 
 
 def console_lines(result: TuneResult) -> list[str]:
@@ -1011,6 +1034,9 @@ def console_lines(result: TuneResult) -> list[str]:
         out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
                    + (("" if not math.isfinite(sd) else f"+-{100 * sd:.0f} %") if r.identified else "not identified")
                    + (f": {r.reason}" if r.reason and not r.identified else ""))
+    for r in result.tables.get("em_terms", pd.DataFrame()).itertuples():
+        out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.em_value:<12.6g} EM, "
+                   + (f"+-{100 * r.rel_sd:.0f} %" if r.identified else f"not claimed: {r.reason}"))
     for r in result.tables.get("zupt_terms", pd.DataFrame()).itertuples():
         out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
                    + (f"{r.n_updates} updates, mean NIS +-{100 * r.rel_sd_nis:.0f} %" if r.identified else "not claimed")

@@ -100,7 +100,7 @@ def _check_units(rf, inp, head_log, gps):
 
 
 def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None, aided=True, output_rate_hz=10.0,
-             created=None, progress=None, smooth_dir=None, measurements=()) -> RunResult:
+             created=None, progress=None, smooth_dir=None, measurements=(), store_sink=None) -> RunResult:
     """Load and check the logs of a run file, initialize, run free-inertial and aided, evaluate.
 
     ``error_model`` ("psi"/"phi") overrides ``[filter] error_model``; ``gps_outages`` a string
@@ -114,6 +114,9 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     pass needs to a temporary directory inside it (:mod:`irsfusion.recorded.smoothing`).
     ``measurements``: user measurements with their tables, on the log's time base
     (:mod:`irsfusion.measurements.user`; the NED frame).
+    ``store_sink``: called as ``store_sink(store, row_t)`` with the forward pass's smoother records
+    (:class:`~irsfusion.smoother.store.ForwardStore`) and the time of each of its rows, before the
+    evaluation (:mod:`irsfusion.emtune`).
     Raises ConfigError / LogError on bad input; writes nothing (see :func:`run_and_write`)."""
     say = (lambda *a: progress(*a)) if progress is not None else (lambda *a: None)
     say("loading and checking the logs")
@@ -138,7 +141,7 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
     facc = Accumulator(init.j0, step_rows, truth, gps, rf.gps.lever_arm_m, rf.frame)
     T_nav = np.concatenate([[t0], inp.whole.t])[init.j0:] if inp.whole is not None else None
     ast = AidedStream(rf, inp, init, items, truth, step_rows, inp.whole is not None, smooth_dir,
-                      measurements) if aided else None
+                      measurements, store_sink) if aided else None
     if ast is not None and T_nav is not None:
         ast.check(float(T_nav[0]), float(T_nav[-1]))  # whole file: bad input fails before the run
     say("free-inertial" + (" and aided" if aided else ""))

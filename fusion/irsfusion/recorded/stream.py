@@ -244,7 +244,8 @@ class AidedStream:
     rows (decimated), the solution and sigmas at the truth times, NEES at the GPS epochs that
     have truth, and the innovations; the full-rate arrays only with ``keep_full`` (one chunk)."""
 
-    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full, smooth_dir=None, measurements=()):
+    def __init__(self, rf, inp, init, items, truth, step_rows, keep_full, smooth_dir=None, measurements=(),
+                 store_sink=None):
         from ..navigator import filter_setup
 
         self.rf, self.init, self.items, self.truth, self.keep_full = rf, init, items, truth, keep_full
@@ -277,6 +278,23 @@ class AidedStream:
             from .smoothing import StreamSmoother
 
             self.smoother = StreamSmoother(self.setup, smooth_dir)
+        # store_sink(store, row_t): the forward pass's smoother records (smoother.store, in memory) and the
+        # time of each run row, handed over before the evaluation (irsfusion.emtune: the EM statistics)
+        self.store_sink, self.row_t = store_sink, []
+        self.em_store = None
+        if store_sink is not None:
+            from ..smoother.store import ForwardStore
+
+            self.em_store = self.smoother.store if self.smoother is not None else ForwardStore(self.setup.layout.n)
+
+    def _row_times(self):
+        """The time of each run row of the records (row 0: the first chunk's first row)."""
+        j0 = self.row_t[0][0] if self.row_t else 0
+        n = max((jb - j0 + len(T) for jb, T in self.row_t), default=0)
+        out = np.full(n, np.nan)
+        for jb, T in self.row_t:
+            out[jb - j0:jb - j0 + len(T)] = T
+        return out
 
     def _windows(self, t1):
         try:
@@ -343,6 +361,8 @@ class AidedStream:
             self.n_inflated += 1
         if self.smoother is not None:  # at the next chunk's first row (the piece's last): an inflation record
             self.smoother.store.inflation(self.state.row0, self.state.P, P)
+        elif self.em_store is not None:
+            self.em_store.inflation(self.state.row0, self.state.P, P)
         self.state = dataclasses.replace(self.state, P=P)
 
     def _registry_rows(self, T, after):
@@ -360,7 +380,7 @@ class AidedStream:
         fnav, sd, est, innov, (nidx, np9), self.state = run_aided_chunk(
             T, th, dv, dt, self.state, self.setup, lever_arm_b=self.rf.gps.lever_arm_m,
             use_gps_velocity=self.init.cfg.gps_velocity, final=final,
-            record=self.smoother.store if self.smoother is not None else None, measurements=self.user,
+            record=self.smoother.store if self.smoother is not None else self.em_store, measurements=self.user,
             tables={"gps": g.reset_index(drop=True), "baro": b.reset_index(drop=True) if b is not None else None,
                     "odometer": o, **self._registry_rows(T, after)})
         nav, heading = frame_pieces(fnav, self.rf.frame)  # the frame's rows -> the NED solution
@@ -369,6 +389,8 @@ class AidedStream:
                      tr_extra=(sd[:, self.setup.layout.POS],))  # truth times: sd_pos only
         if self.smoother is not None:
             self.smoother.on_chunk(jbase, T, fnav, nidx, self.truth)
+        if self.store_sink is not None:
+            self.row_t.append((int(jbase), np.array(T, float)))
         if len(innov):
             self.innov.append(innov)
         if self.truth is not None and len(nidx):
@@ -425,6 +447,8 @@ class AidedStream:
             summ["outages"] = [[float(s), float(d)] for s, d in wins]
             summ["outages_after_nav_start_s"] = [[float(s - self.t0), float(d)] for s, d in wins]
             summ["outage_stats"], summ["outage_summary"] = outage_report(wins, removed, innov, acc, self.t0)
+        if self.store_sink is not None:
+            self.store_sink(self.em_store, self._row_times())
         if self.smoother is not None:
             fh = (np.column_stack([frames["filter_health"][c].to_numpy() for c in frames["filter_health"].columns])
                   if "filter_health" in frames else None)
