@@ -4,6 +4,7 @@ against theirs, with the end-of-outage accuracy (examples/rtkexplorer_protocol.p
 
     IRSFUSION_SHARED=/path/to/shared python benchmarks/drive_gm_state.py [--gm-sigma-h-m 0.1 --gm-sigma-v-m 0.05 --gm-tau-s 10]
     python benchmarks/drive_gm_state.py --gps-spec tuned_car/gps_tuned.toml
+    python benchmarks/drive_gm_state.py --imu-spec tuned_em/imu_em_end.toml --gps-spec tuned_em/gps_em_end.toml
 
 Without a Gauss-Markov option or spec: the run file's GPS spec. The per-axis NIS of a fix is
 nu_i^2 / S_ii, chi-square(1) for a consistent filter; its band is that of the mean over the
@@ -45,6 +46,7 @@ def axis_nis(innov) -> list[tuple]:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gps-spec", type=Path, help="a GPS spec replacing the run file's (e.g. tune's gps_tuned.toml)")
+    ap.add_argument("--imu-spec", type=Path, help="an IMU spec replacing the run file's (e.g. tune --em's imu_em_end.toml)")
     ap.add_argument("--gm-sigma-h-m", type=float, default=0.0, help="Gauss-Markov horizontal sigma, m (0: the spec's)")
     ap.add_argument("--gm-sigma-v-m", type=float, default=0.0, help="Gauss-Markov vertical sigma, m")
     ap.add_argument("--gm-tau-s", type=float, default=0.0, help="Gauss-Markov correlation time, s")
@@ -62,6 +64,11 @@ def main(argv=None):
         gps = dataclasses.replace(gps, gm_sigma_h_m=args.gm_sigma_h_m, gm_sigma_v_m=args.gm_sigma_v_m,
                                   gm_tau_s=args.gm_tau_s, name=gps.name + "_gm")
     rf = dataclasses.replace(rf, gps_spec=gps)
+    if args.imu_spec:
+        from irsfusion.sensors.imu import load_imu_spec
+
+        rf = dataclasses.replace(rf, imu_spec=load_imu_spec(str(args.imu_spec), None, "--imu-spec"))
+        print(f"IMU spec {args.imu_spec}")
     print(f"GPS spec {gps.name}: sigma_h {gps.sigma_h_m} m, sigma_v {gps.sigma_v_m} m, Gauss-Markov "
           f"{gps.gm_sigma_h_m} / {gps.gm_sigma_v_m} m, tau {gps.gm_tau_s} s, sigma_vel {gps.sigma_vel_mps} m/s")
     res = recorded.run_logs(rf, output_rate_hz=1.0)

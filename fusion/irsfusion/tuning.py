@@ -99,6 +99,7 @@ class TuneResult:
     after: dict
     zupt: object = None  # the tuned ZuptConfig ([filter.zupt]; None when ZUPT is off in the run file)
     bias_gm_states: bool = False  # the tuned runs carried the spec's Gauss-Markov bias drift as states ([filter])
+    em_end: tuple | None = None  # tune(em=True): the EM end point's (ImuSpec, GpsSpec), every term, claimed or not
 
     @property
     def table(self) -> pd.DataFrame:
@@ -889,6 +890,13 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
         p = out / name
         p.write_text(spec_toml(spec, table, hdr))
         paths.append(p)
+    if result.em_end is not None:  # the EM end point, every term whether claimed or not: for study, not to run with
+        for name, spec, table in (("imu_em_end.toml", result.em_end[0], "imu"), ("gps_em_end.toml", result.em_end[1], "gps")):
+            p = out / name
+            p.write_text(spec_toml(spec, table, f"NOT claimed: the EM end point of irsfusion tune --em from "
+                                   f"{result.before['runfile']},\nevery term whether the log identifies it or not "
+                                   "(em_terms.csv says which it does)."))
+            paths.append(p)
     if result.zupt is not None or result.bias_gm_states:  # run-file keys (ZUPT / ZARU sigmas, the bias model): a fragment
         p = out / "filter_tuned.toml"
         p.write_text(filter_fragment(result))
@@ -1001,9 +1009,10 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
         tuned_rf = dataclasses.replace(tuned_rf, filter=dataclasses.replace(rf.filter, zupt=zupt))
     after = run(tuned_rf)
     table = consistency_table({"before": before, "after": after})
+    em_end = extra.pop("_em_end", None)
     tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves,
               "zupt_terms": zupt_table, **extra}
-    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm)
+    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm, em_end)
 
 
 def _em_specs(rf, em_iterations, say):
@@ -1017,7 +1026,8 @@ def _em_specs(rf, em_iterations, say):
     empty = pd.DataFrame(columns=["term", "before", "after", "identified", "reason"])
     zempty = pd.DataFrame(columns=["key", "before", "after", "identified", "reason"])
     return imu, fit.gps_spec, pd.DataFrame(), empty, None, zempty, {"em_terms": fit.terms,
-                                                                     "em_iterations": fit.iterations}
+                                                                     "em_iterations": fit.iterations,
+                                                                     "_em_end": (fit.end_imu_spec, fit.end_gps_spec)}
 
 
 def console_lines(result: TuneResult) -> list[str]:
