@@ -883,10 +883,14 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
                "error from the structure function of the innovations of a velocity-aided run, then the white sigmas\n"
                "matched to the innovations (NIS / covariance matching, Mehra 1972; gps_iterations.csv, gps_terms.csv).")
     paths = []
+    gsrc = "irsfusion tune: innovation structure function, NIS matching"
+    if result.em_end is not None:  # tune --em: the claimed EM terms, the run file's values for the others
+        src = gsrc = "irsfusion tune --em: EM with the RTS smoother (claimed terms only; em_terms.csv)"
+        imu_hdr = gps_hdr = (f"Tuned by irsfusion tune --em from {result.before['runfile']}: EM of the process noise and "
+                             "the GPS white sigmas\nwith the RTS smoother; terms not claimed keep the run file's value "
+                             "(em_terms.csv says why).")
     for name, spec, table, hdr in (("imu_tuned.toml", dataclasses.replace(result.imu_spec, source=src), "imu", imu_hdr),
-                                   ("gps_tuned.toml", dataclasses.replace(
-                                       result.gps_spec, source="irsfusion tune: innovation structure function, NIS matching"),
-                                    "gps", gps_hdr)):
+                                   ("gps_tuned.toml", dataclasses.replace(result.gps_spec, source=gsrc), "gps", gps_hdr)):
         p = out / name
         p.write_text(spec_toml(spec, table, hdr))
         paths.append(p)
