@@ -139,3 +139,45 @@ def test_batch_rel_sd_is_that_of_the_mean():
     # iid values: the batch-means sd of the mean is sd / sqrt(n) / mean = 0.5 / sqrt(16000), to ~20 % (16 batches)
     assert emtune.batch_rel_sd(x) == pytest.approx(0.5 / math.sqrt(16_000), rel=0.4)
     assert emtune.batch_rel_sd(x[:10]) == math.inf
+
+
+# ---------------------------------------------------------------- the INS filter on a simulated log
+
+MEMS_TRUTH = {"accel_vrw_mps_rt_h": 0.6, "gyro_arw_deg_rt_h": 2.4, "gyro_bias_rw_dph_rt_h": 16.4,
+              "accel_bias_rw_ug_rt_h": 1680.0, "sigma_h_m": 0.01, "sigma_v_m": 0.02, "sigma_vel_mps": 0.02}
+
+
+@pytest.fixture(scope="module")
+def ins_fit(tmp_path_factory):
+    """examples/make_tune_log.py with a MEMS IMU (the drive's spec: random-walk biases, the filter's own
+    model) and a 5-Hz RTK receiver as the truth, the run file's specs 10x wrong; EM from them."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    import make_tune_log
+
+    from irsfusion.recorded import load_runfile
+
+    d = tmp_path_factory.mktemp("em_log")
+    run = make_tune_log.make(d, seed=5, hold_s=HOLD_S, bias="rw", imu_text=make_tune_log.MEMS_IMU_RW,
+                             gps_text=make_tune_log.RTK_GPS)
+    rf = load_runfile(run)
+    return rf, emtune.em_noise(rf, iterations=40)
+
+
+HOLD_S = 300.0
+
+
+def test_em_on_a_simulated_log_claims_only_terms_within_the_claim_factor(ins_fit):
+    rf, fit = ins_fit
+    t = fit.terms.set_index("key")
+    for key, row in t.iterrows():
+        truth = MEMS_TRUTH[key]
+        # the run file's values are 10x wrong (make_tune_log.WRONG): every claimed term within 1.5 of the truth
+        if row.identified:
+            assert 1 / 1.5 < row.em_value / truth < 1.5, (key, row.em_value, truth)
+        else:  # a term not claimed is written with the run file's value, and the table says why
+            assert row.reason
+            spec = fit.gps_spec if key in emtune.GPS_KEYS else fit.imu_spec
+            assert getattr(spec, key) == getattr(rf.gps_spec if key in emtune.GPS_KEYS else rf.imu_spec, key)
