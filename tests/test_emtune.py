@@ -169,15 +169,26 @@ def ins_fit(tmp_path_factory):
 HOLD_S = 300.0
 
 
-def test_em_on_a_simulated_log_claims_only_terms_within_the_claim_factor(ins_fit):
+def test_em_on_a_simulated_log_finds_the_process_and_gps_noise(ins_fit):
+    """From the 10x wrong run file (make_tune_log.WRONG), EM reaches the true VRW and ARW and the GPS
+    white sigmas within the claim factor 1.5 (measured, seed 5: VRW 0.598, ARW 3.46, sigma_h 0.0099,
+    sigma_v 0.0198, sigma_vel 0.0210 against 0.6, 2.4, 0.01, 0.02, 0.02); the bias random walks, which the
+    5-min hold and the 6-min flight do not inform (EM rate >= 0.99), stay unclaimed."""
     rf, fit = ins_fit
     t = fit.terms.set_index("key")
-    for key, row in t.iterrows():
-        truth = MEMS_TRUTH[key]
-        # the run file's values are 10x wrong (make_tune_log.WRONG): every claimed term within 1.5 of the truth
-        if row.identified:
-            assert 1 / 1.5 < row.em_value / truth < 1.5, (key, row.em_value, truth)
+    for key in ("accel_vrw_mps_rt_h", "gyro_arw_deg_rt_h", "sigma_h_m", "sigma_v_m", "sigma_vel_mps"):
+        assert 1 / 1.5 < t.em_value[key] / MEMS_TRUTH[key] < 1.5, (key, t.em_value[key])
+        assert t.before[key] / MEMS_TRUTH[key] == pytest.approx(10.0)  # the prior: 10x wrong
+    for key in ("gyro_bias_rw_dph_rt_h", "accel_bias_rw_ug_rt_h"):
+        assert t.em_rate[key] >= 0.99 and not t.identified[key]
+
+
+def test_em_claims_only_terms_within_the_claim_factor(ins_fit):
+    rf, fit = ins_fit
+    for key, row in fit.terms.set_index("key").iterrows():
+        if row.identified:  # every claimed term within 1.5 of the truth
+            assert 1 / 1.5 < row.em_value / MEMS_TRUTH[key] < 1.5, (key, row.em_value)
         else:  # a term not claimed is written with the run file's value, and the table says why
             assert row.reason
-            spec = fit.gps_spec if key in emtune.GPS_KEYS else fit.imu_spec
-            assert getattr(spec, key) == getattr(rf.gps_spec if key in emtune.GPS_KEYS else rf.imu_spec, key)
+            gps = key in emtune.GPS_KEYS
+            assert getattr(fit.gps_spec if gps else fit.imu_spec, key) == getattr(rf.gps_spec if gps else rf.imu_spec, key)
