@@ -192,3 +192,18 @@ def test_em_claims_only_terms_within_the_claim_factor(ins_fit):
             assert row.reason
             gps = key in emtune.GPS_KEYS
             assert getattr(fit.gps_spec if gps else fit.imu_spec, key) == getattr(rf.gps_spec if gps else rf.imu_spec, key)
+
+
+def test_a_gps_sigma_estimated_with_an_unclaimed_moved_process_term_is_not_claimed():
+    import pandas as pd
+
+    def terms(arw_after):
+        return pd.DataFrame([
+            {"block": "att", "key": "gyro_arw_deg_rt_h", "before": 2.4, "em_value": arw_after, "identified": False,
+             "reason": "relative sd 0.37 > 0.2: the run file's value kept"},
+            {"block": "sigma_h_m", "key": "sigma_h_m", "before": 0.1, "em_value": 0.005, "identified": True, "reason": ""}])
+
+    moved = emtune.joint_rule(terms(18.2))  # the drive's ARW end point: 7.6x the run file's
+    assert not moved.identified[1] and "gyro_arw_deg_rt_h" in moved.reason[1]
+    kept = emtune.joint_rule(terms(2.4 * 1.4))  # within the claim factor of the run file's: the R stands
+    assert kept.identified[1] and kept.reason[1] == ""
