@@ -99,6 +99,7 @@ class TuneResult:
     after: dict
     zupt: object = None  # the tuned ZuptConfig ([filter.zupt]; None when ZUPT is off in the run file)
     bias_gm_states: bool = False  # the tuned runs carried the spec's Gauss-Markov bias drift as states ([filter])
+    em_end: tuple | None = None  # tune(em=True): the EM end point's (ImuSpec, GpsSpec), every term, claimed or not
 
     @property
     def table(self) -> pd.DataFrame:
@@ -882,13 +883,24 @@ def write_specs(result: TuneResult, out_dir) -> list[Path]:
                "error from the structure function of the innovations of a velocity-aided run, then the white sigmas\n"
                "matched to the innovations (NIS / covariance matching, Mehra 1972; gps_iterations.csv, gps_terms.csv).")
     paths = []
+    gsrc = "irsfusion tune: innovation structure function, NIS matching"
+    if result.em_end is not None:  # tune --em: the claimed EM terms, the run file's values for the others
+        src = gsrc = "irsfusion tune --em: EM with the RTS smoother (claimed terms only; em_terms.csv)"
+        imu_hdr = gps_hdr = (f"Tuned by irsfusion tune --em from {result.before['runfile']}: EM of the process noise and "
+                             "the GPS white sigmas\nwith the RTS smoother; terms not claimed keep the run file's value "
+                             "(em_terms.csv says why).")
     for name, spec, table, hdr in (("imu_tuned.toml", dataclasses.replace(result.imu_spec, source=src), "imu", imu_hdr),
-                                   ("gps_tuned.toml", dataclasses.replace(
-                                       result.gps_spec, source="irsfusion tune: innovation structure function, NIS matching"),
-                                    "gps", gps_hdr)):
+                                   ("gps_tuned.toml", dataclasses.replace(result.gps_spec, source=gsrc), "gps", gps_hdr)):
         p = out / name
         p.write_text(spec_toml(spec, table, hdr))
         paths.append(p)
+    if result.em_end is not None:  # the EM end point, every term whether claimed or not: for study, not to run with
+        for name, spec, table in (("imu_em_end.toml", result.em_end[0], "imu"), ("gps_em_end.toml", result.em_end[1], "gps")):
+            p = out / name
+            p.write_text(spec_toml(spec, table, f"NOT claimed: the EM end point of irsfusion tune --em from "
+                                   f"{result.before['runfile']},\nevery term whether the log identifies it or not "
+                                   "(em_terms.csv says which it does)."))
+            paths.append(p)
     if result.zupt is not None or result.bias_gm_states:  # run-file keys (ZUPT / ZARU sigmas, the bias model): a fragment
         p = out / "filter_tuned.toml"
         p.write_text(filter_fragment(result))
@@ -951,7 +963,8 @@ def apply_filter_fragment(rf, path):
 
 
 def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate: bool = False,
-         bias_gm_states: bool | None = None, zupt_mehra: bool = False) -> TuneResult:
+         bias_gm_states: bool | None = None, zupt_mehra: bool = False, em: bool = False,
+         em_iterations: int = 40) -> TuneResult:
     """Identify the IMU and GPS noise of a run file's logs, run the filter with the run file's
     specs and with the tuned ones, and compare (module docstring). Raises ConfigError / LogError
     on bad input like :func:`recorded.run_logs`, ValueError when the log has no still period.
@@ -961,7 +974,10 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     bias drift (sigma and correlation time from the Allan deviation) as states of their own
     ([filter] bias_gm_states; None: the run file's setting; the "before" run keeps the run file's);
     ``zupt_mehra``: the ZUPT sigma from Mehra's R_hat of the last matching run (:func:`_zupt_mehra`;
-    off: the ratio step's, as before)."""
+    off: the ratio step's, as before); ``em``: the IMU process noise (VRW, ARW, bias random walks) and the
+    GPS white sigmas by EM with the RTS smoother from the run file's spec instead of steps 1-2
+    (:mod:`irsfusion.emtune`, at most ``em_iterations``; the Allan table is still computed, for
+    reference; the [filter.zupt] sigmas stay the run file's), each written only when claimed."""
     from .recorded import load_runfile, run_logs
     from .recorded.inputs import load_inputs
 
@@ -980,10 +996,15 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
     imu_spec, imu_table = tuned_imu_spec(rf.imu_spec, terms, lengths, float(inp.whole.nominal_dt),
                                          np.random.default_rng(seed))
     imu_spec = dataclasses.replace(imu_spec, name=f"{rf.imu_spec.name}_tuned")
-    say("GPS noise from the innovations")
     run = lambda r: run_logs(r, output_rate_hz=1.0)  # noqa: E731 (the statistics use every sample anyway)
-    gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
-                                                             decorrelate=decorrelate, zupt_mehra=zupt_mehra, seed=seed)
+    extra = {}
+    if em:
+        say("EM of the process and GPS noise with the RTS smoother")
+        imu_spec, gps_spec, iters, gps_table, zupt, zupt_table, extra = _em_specs(rf, em_iterations, say)
+    else:
+        say("GPS noise from the innovations")
+        gps_spec, iters, gps_table, zupt, zupt_table = gps_noise(rf, imu_spec, iterations, run=run, progress=say,
+                                                                 decorrelate=decorrelate, zupt_mehra=zupt_mehra, seed=seed)
     gps_spec = dataclasses.replace(gps_spec, name=f"{rf.gps_spec.name}_tuned")
     say("the run file's specs and the tuned ones")
     before = run(rf0)
@@ -992,9 +1013,25 @@ def tune(runfile, iterations: int = 6, seed: int = 0, progress=None, decorrelate
         tuned_rf = dataclasses.replace(tuned_rf, filter=dataclasses.replace(rf.filter, zupt=zupt))
     after = run(tuned_rf)
     table = consistency_table({"before": before, "after": after})
+    em_end = extra.pop("_em_end", None)
     tables = {"table": table, "imu_terms": imu_table, "gps_terms": gps_table, "gps_iterations": iters, "allan": curves,
-              "zupt_terms": zupt_table}
-    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm)
+              "zupt_terms": zupt_table, **extra}
+    return TuneResult(imu_spec, gps_spec, tuple(periods), tables, before.summary, after.summary, zupt, gm, em_end)
+
+
+def _em_specs(rf, em_iterations, say):
+    """``tune(..., em=True)``: (imu_spec, gps_spec, empty GPS iteration / term tables, zupt None, empty
+    zupt table, {"em_terms", "em_iterations"}) from :func:`irsfusion.emtune.em_noise` (the claimed terms
+    only; the others keep the run file's values)."""
+    from .emtune import em_noise
+
+    fit = em_noise(rf, iterations=em_iterations, progress=say)
+    imu = dataclasses.replace(fit.imu_spec, name=f"{rf.imu_spec.name}_tuned")
+    empty = pd.DataFrame(columns=["term", "before", "after", "identified", "reason"])
+    zempty = pd.DataFrame(columns=["key", "before", "after", "identified", "reason"])
+    return imu, fit.gps_spec, pd.DataFrame(), empty, None, zempty, {"em_terms": fit.terms,
+                                                                     "em_iterations": fit.iterations,
+                                                                     "_em_end": (fit.end_imu_spec, fit.end_gps_spec)}
 
 
 def console_lines(result: TuneResult) -> list[str]:
@@ -1011,6 +1048,9 @@ def console_lines(result: TuneResult) -> list[str]:
         out.append(f"  {r.term:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
                    + (("" if not math.isfinite(sd) else f"+-{100 * sd:.0f} %") if r.identified else "not identified")
                    + (f": {r.reason}" if r.reason and not r.identified else ""))
+    for r in result.tables.get("em_terms", pd.DataFrame()).itertuples():
+        out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.em_value:<12.6g} EM, "
+                   + (f"+-{100 * r.rel_sd:.0f} %" if r.identified else f"not claimed: {r.reason}"))
     for r in result.tables.get("zupt_terms", pd.DataFrame()).itertuples():
         out.append(f"  {r.key:<26s} {r.before:>12.6g} -> {r.after:<12.6g} "
                    + (f"{r.n_updates} updates, mean NIS +-{100 * r.rel_sd_nis:.0f} %" if r.identified else "not claimed")
