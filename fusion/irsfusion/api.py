@@ -160,6 +160,9 @@ def _compile_notice(quiet: bool, modules=None) -> None:
     from .progress import COMPILE_NOTICE, PROBE_AIDED, compile_estimate, kernels_cached
 
     if not kernels_cached(modules or PROBE_AIDED):
+        from .progress import prestart_split
+
+        prestart_split(modules or PROBE_AIDED)
         from .jitcache import cache_dir
 
         LOGGER.warning(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")

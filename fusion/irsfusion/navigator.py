@@ -723,6 +723,7 @@ class _ChunkLoop:
         """The run of GPS epochs gi .. f_end[gi] - 1 in one compiled call, up to the first that
         needs the gate-health step (gps_run): feedback, propagation, rows, gates and update; that
         one is then finished here (:meth:`_handed`). Returns the next group."""
+        from . import coldsplit
         from .measurements.gps import gps_run
 
         s = self
@@ -742,10 +743,15 @@ class _ChunkLoop:
         pa = (s.nav, s.P, s.est, s.prev, s.dtheta, s.dv, s.dt, s.setup.qc, s.work, s.acc, s.nav_out, s.sd_out,
               s.est_out)
         health = (bt, s.rec_on, int(s.b_nrej[0]), s.hdg_k, s.iy, s.hst)
-        i, handed, s.ine, s.jb, s.ep.t_decay, kacc, s.ig = gps_run(
-            (s.xbuf, s.pbuf, s.nees_p), s.pend_row, s.ine, pa, s.k, kcfg, s.baro_t, s.jb, s.rec,
-            (s.t, s.fk, s.fj, s.fw), s.ep.t_decay, (gi, s.f_end[gi] if bt else gi + 1), s.gdat,
-            (s.T, s.st_b, s.nis_b, s.yb_b, s.sb_b, s.g_rec), s.ig, health)
+        args = ((s.xbuf, s.pbuf, s.nees_p), s.pend_row, s.ine, pa, s.k, kcfg, s.baro_t, s.jb, s.rec,
+                (s.t, s.fk, s.fj, s.fw), s.ep.t_decay, (gi, s.f_end[gi] if bt else gi + 1), s.gdat,
+                (s.T, s.st_b, s.nis_b, s.yb_b, s.sb_b, s.g_rec), s.ig, health)
+        split = None if gps_run.signatures else coldsplit.start(gps_run, args)  # a cold compile: 2 processes
+        try:
+            i, handed, s.ine, s.jb, s.ep.t_decay, kacc, s.ig = gps_run(*args)
+        finally:
+            if split is not None:
+                split.finish()
         s.pend_row = -1
         if s.hdg_on and s.hst[4] > 0.5:
             from .measurements.recovery import HEADING_KEY

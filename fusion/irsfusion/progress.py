@@ -124,6 +124,8 @@ class CompileHeartbeat:
 
         self._listener = _Listener()
         ev.register("numba:compile", self._listener)
+        global _active
+        _active = self
         self._thread = threading.Thread(target=self._run, name=HEARTBEAT_THREAD, daemon=True)
         self._thread.start()
         import atexit
@@ -135,6 +137,21 @@ class CompileHeartbeat:
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
+
+
+_active = None  # the heartbeat started last in this process (forward's channel)
+
+
+def forward(msg: str) -> None:
+    """``msg`` through the running compile heartbeat's channel (stderr of the command line, the
+    irsfusion logger of the API), nothing when none runs (quiet): the lines of the second compile
+    process (irsfusion.coldsplit)."""
+    hb = _active
+    if hb is not None and hb._thread is not None and hb._thread.is_alive():
+        try:
+            hb.emit(msg)
+        except (ValueError, OSError):  # its stream was closed
+            pass
 
 
 def _cache_dirs() -> list[Path]:
@@ -194,6 +211,15 @@ def _module_cached(module: str) -> bool:
             except OSError:
                 continue
     return False
+
+
+def prestart_split(modules) -> None:
+    """Start the second compile process ahead (irsfusion.coldsplit.prestart) when ``modules``
+    include the filter loop's and its kernels are not cached."""
+    if "filtercore" in modules and not _module_cached("filtercore"):
+        from .coldsplit import prestart
+
+        prestart()
 
 
 def kernels_cached(modules=PROBE_AIDED) -> bool:
@@ -278,6 +304,7 @@ class Progress:
     def compile_notice(self, modules=PROBE_AIDED) -> None:
         """Say so when the command's first call will compile kernels (cold numba cache)."""
         if not self.quiet and not kernels_cached(modules):
+            prestart_split(modules)
             from .jitcache import cache_dir
 
             self.phase(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
