@@ -4,6 +4,7 @@
     PYTHONPATH=fusion python benchmarks/bench_compile.py --top 25 --by-job   # costliest kernels, per job
     PYTHONPATH=fusion python benchmarks/bench_compile.py --jobs simulate,free
     PYTHONPATH=fusion python benchmarks/bench_compile.py --first-run          # the issue-26 figures only
+    PYTHONPATH=fusion python benchmarks/bench_compile.py --first-run --first-run-modes serial,split   # one / two processes
 
 First (unless ``--no-first-run``) the first run of a new user: the whole cold ``irsfusion compare
 short`` in a fresh process with an empty cache (wall with the load average, CPU, the longest
@@ -140,7 +141,9 @@ def jobs(demo: Path):
 
 
 def child(job_list, cache_dir, work, twice, opt=None):
-    env = {"NUMBA_CACHE_DIR": str(cache_dir)} | ({} if opt is None else {"NUMBA_OPT": str(opt)})
+    # one process (irsfusion.coldsplit off): numba's compile events of this process then cover every kernel
+    env = ({"NUMBA_CACHE_DIR": str(cache_dir), "IRSFUSION_PARALLEL_COMPILE": "0"}
+           | ({} if opt is None else {"NUMBA_OPT": str(opt)}))
     job_list = [(n, [a.replace("{WORK}", str(work)) for a in argv]) for n, argv in job_list]
     t0 = time.perf_counter()
     res = run_child(ROOT, CHILD, [json.dumps(job_list), "1" if twice else "0", work], env=env, cwd=work)
@@ -169,7 +172,18 @@ def timed(argv, env, cwd):
     return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), p.stderr
 
 
-def first_run(tmp: Path, help_runs: int = 5):
+def first_run(tmp: Path, help_runs: int = 5, modes=("",)):
+    """:func:`first_run_one` for each mode ("" the default, "serial": IRSFUSION_PARALLEL_COMPILE=0,
+    the cold compile in one process), alternating when several (the same load for each)."""
+    res = []
+    for k, mode in enumerate(modes):
+        sub = tmp / f"first_run_{k}"
+        sub.mkdir()
+        res.append(first_run_one(sub, help_runs, mode))
+    return res
+
+
+def first_run_one(tmp: Path, help_runs: int = 5, mode: str = ""):
     """The first run of a new user (issue 26), printed: the whole cold ``irsfusion compare short``
     (a fresh process, empty NUMBA_CACHE_DIR: import, compile, run, write) as wall and CPU with
     the load average around it, the longest silence on its stderr while it ran (the compile
@@ -185,7 +199,9 @@ def first_run(tmp: Path, help_runs: int = 5):
 
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    p = subprocess.Popen(py + ["compare", "short", "--out", str(tmp / "first_run_out")], env=_env(cache), cwd=tmp,
+    env = _env(cache) | ({"serial": {"IRSFUSION_PARALLEL_COMPILE": "0"}, "split": {"IRSFUSION_PARALLEL_COMPILE": "1"}}
+                         .get(mode, {}))
+    p = subprocess.Popen(py + ["compare", "short", "--out", str(tmp / "first_run_out")], env=env, cwd=tmp,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     stamps = []
 
@@ -212,10 +228,12 @@ def first_run(tmp: Path, help_runs: int = 5):
     load1 = os.getloadavg()[0]
     helps = [timed(py + ["--help"], _env(cache), tmp) for _ in range(help_runs)]
     hw, hc, _ = min(helps)
-    print(f"first run of a new user: load average {load0:.1f} before, {load1:.1f} after "
+    how = {"serial": "one compile process (IRSFUSION_PARALLEL_COMPILE=0)",
+           "split": "two compile processes (IRSFUSION_PARALLEL_COMPILE=1)"}.get(mode, "default")
+    print(f"first run of a new user [{how}]: load average {load0:.1f} before, {load1:.1f} after "
           f"({os.cpu_count()} cores)")
     row("  cold `irsfusion compare short` (empty cache), wall", wall, 0, target_s=TARGET_COLD_WALL_S)
-    line(f"    its CPU (import, compile, run, write); longest silence on stderr {max(gaps):.1f} s", cpu)
+    line(f"    its CPU (import, compile, run, write; every process); longest silence on stderr {max(gaps):.1f} s", cpu)
     row(f"  cached start of `irsfusion --help`, wall (fastest of {help_runs})", hw, 0, target_s=TARGET_HELP_S)
     line("    its CPU", hc)
     print(f"    the longest silence ({max(gaps):.1f} s) is between: {before[:110]!r}\n      and {after[:110]!r}")
@@ -238,11 +256,15 @@ def main(argv=None):
     ap.add_argument("--first-run", action="store_true",
                     help="only the first run of a new user: cold compare short (wall, CPU), cached --help start")
     ap.add_argument("--no-first-run", action="store_true", help="without the first-run figures")
+    ap.add_argument("--first-run-modes", default="",
+                    help="comma-separated first-run modes, run alternately: default (empty), serial "
+                         "(IRSFUSION_PARALLEL_COMPILE=0: the cold compile in one process), split (=1: two processes "
+                         "whatever the load), e.g. 'serial,split,serial,split'")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="irsfusion_bench_compile_") as tmp:
         tmp = Path(tmp)
         if not args.no_first_run:
-            first_run(tmp)
+            first_run(tmp, modes=tuple(m.strip() for m in args.first_run_modes.split(",")))
         if args.first_run:
             return 0
         make_demo(tmp / "demo")

@@ -57,7 +57,7 @@ def test_a_cold_aided_call_loads_the_childs_kernels_and_gives_the_same_numbers(s
     bit for bit (np.array_equal: the split changes where a kernel is compiled, not its code)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
                PYTHONPATH=str(ROOT / "fusion") + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.pop(coldsplit.ENV, None)
+    env[coldsplit.ENV] = "1"  # split whatever the load (unset: only when a core is free)
     p = subprocess.run([sys.executable, "-c", COLD, str(tmp_path / "aided.npz")], env=env, capture_output=True,
                        text=True, timeout=900)
     assert p.returncode == 0, p.stderr[-3000:]
@@ -92,9 +92,10 @@ def test_a_failing_child_says_so_and_leaves_the_compile_here(monkeypatch):
     assert any("second compile process failed" in m and "no_such_module_for_the_test" in m for m in said), said
 
 
-def test_no_split_when_switched_off_compiled_or_single_core(monkeypatch):
-    """wanted(): off with IRSFUSION_PARALLEL_COMPILE=0, on one CPU, and for a kernel already
-    compiled in this process; start() then gives None (numba's own compile)."""
+def test_no_split_when_switched_off_busy_compiled_or_single_core(monkeypatch):
+    """wanted(): IRSFUSION_PARALLEL_COMPILE 1 / 0 force it on / off; unset, on with a free core
+    (1-min load average below the CPUs), off on a busy machine or one CPU; off for a kernel
+    already compiled in this process; start() then gives None (numba's own compile)."""
     from numba import njit
 
     @njit(cache=False)
@@ -102,12 +103,17 @@ def test_no_split_when_switched_off_compiled_or_single_core(monkeypatch):
         return x + 1.0
 
     monkeypatch.setattr(coldsplit, "_index_fresh", lambda disp: False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(os, "getloadavg", lambda: (3.0, 3.0, 3.0))
     monkeypatch.setenv(coldsplit.ENV, "1")
     assert coldsplit.wanted(split_probe)
     monkeypatch.setenv(coldsplit.ENV, "0")
     assert not coldsplit.wanted(split_probe)
     assert coldsplit.start(split_probe, (), callees=lambda a: []) is None
-    monkeypatch.setenv(coldsplit.ENV, "1")
+    monkeypatch.delenv(coldsplit.ENV)
+    assert not coldsplit.wanted(split_probe)  # load 3 on 2 cores: no free core
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.7, 0.9, 1.0))
+    assert coldsplit.wanted(split_probe)
     monkeypatch.setattr(os, "cpu_count", lambda: 1)
     assert not coldsplit.wanted(split_probe)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)

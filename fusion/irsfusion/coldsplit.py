@@ -3,8 +3,9 @@
 
 The aided loop's first call, ``measurements.gps.gps_run``, compiles the whole NED filter inside
 it (about 80 % of a cold ``compare short``'s compile, one process, one core). When that compile
-is ahead (gps_run not compiled in this process, no fresh cache index of it on disk, at least two
-CPUs, ``IRSFUSION_PARALLEL_COMPILE`` not "0"), :func:`start` hands some of gps_run's callees,
+is ahead (gps_run not compiled in this process, no fresh cache index of it on disk) and a core
+is free (:func:`_allowed`; ``IRSFUSION_PARALLEL_COMPILE`` "1" / "0" forces it on / off),
+:func:`start` hands some of gps_run's callees,
 with the exact type signatures gps_run will call them with (:func:`gps_run_callees`), to a child
 process that compiles them into the shared numba cache (``cache=True``) while this process goes on
 with gps_run's own compile. When this process's compile reaches one of those callees it takes
@@ -38,7 +39,7 @@ import sys
 import threading
 import time
 
-ENV = "IRSFUSION_PARALLEL_COMPILE"  # "0": never split the compile (a second process)
+ENV = "IRSFUSION_PARALLEL_COMPILE"  # "1": always split the cold compile, "0": never; unset: when a core is free
 
 # the child: import irsfusion (its cache folder and compile lock), read the jobs, compile each
 CHILD = r"""
@@ -55,6 +56,7 @@ for module, qualname, sig in jobs:
     t0 = time.process_time()
     disp.compile(sig)
     print(f"done {name} {time.process_time() - t0:.1f}", flush=True)
+print(f"cpu {time.process_time():.2f}", flush=True)  # the child's whole CPU (benchmarks/bench_coldsplit.py)
 """
 # the modules of gps_run_callees' kernels (the child imports them first)
 CHILD_MODULES = ("irsfusion.vanloan", "irsfusion.measurements.gps", "irsfusion.kalman")
@@ -79,11 +81,22 @@ def _index_fresh(disp) -> bool:
 
 
 def _allowed() -> bool:
-    """Two or more CPUs, not switched off, and not a worker process (Monte Carlo workers, whose
+    """Whether to split: :data:`ENV` "1" always, "0" never; unset, when a core is free (two or
+    more CPUs and the 1-min load average below their number: on a busy machine a second process
+    gets no core of its own and only adds its start, measured 5-15 % more wall on the shared
+    2-core machine, docs/validation.md) and not in a worker process (Monte Carlo workers, whose
     parent already runs one process per core)."""
     import multiprocessing
 
-    return os.environ.get(ENV, "1") != "0" and (os.cpu_count() or 1) >= 2 and multiprocessing.parent_process() is None
+    how = os.environ.get(ENV, "")
+    if how in ("0", "1"):
+        return how == "1"
+    cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not known (Windows): as if idle
+        load = 0.0
+    return cores >= 2 and load < cores and multiprocessing.parent_process() is None
 
 
 def wanted(disp) -> bool:
@@ -115,8 +128,8 @@ def gps_run_callees(args):
     ej = epochs[2]
     n = P.shape[0]
     a2 = typeof(work[0])  # work[k] inside the kernel: a 2-d C slice of the 3-d C array
-    ews = gps.epoch_workspace(n)
-    jws = kalman.joseph_workspace(n, np.int64(6))
+    ews = gps.epoch_workspace.py_func(n)  # the workspaces' Python bodies: the types numba gives them,
+    jws = kalman.joseph_workspace.py_func(n, np.int64(6))  # without compiling them before the child starts
     f64 = types.float64
     return [
         (vanloan.discretize_into, (a2, a2, a2, a2, f64)),
@@ -168,7 +181,7 @@ class Split:
 
         self.jobs = jobs
         self.proc = proc if proc is not None else _spawn()
-        self.done = {}
+        self.done, self.cpu_s = {}, None  # the child's CPU s per kernel, and its whole CPU when it ended
         self.reader = threading.Thread(target=self._read, name="irsfusion-coldsplit", daemon=True)
         self.reader.start()
         self.proc.stdin.write(pickle.dumps([(d.py_func.__module__, d.py_func.__qualname__, s) for d, s in jobs]))
@@ -181,6 +194,8 @@ class Split:
             ln = raw.decode(errors="replace").split()
             if len(ln) >= 2 and ln[0] == "start":
                 forward(f"compiling numba kernels in a second process: {ln[1]}")
+            elif len(ln) == 2 and ln[0] == "cpu":
+                self.cpu_s = float(ln[1])
             elif len(ln) >= 3 and ln[0] == "done":
                 self.done[ln[1]] = float(ln[2])
                 forward(f"compiled in the second process: {ln[1]} ({ln[2]} s of CPU)")
