@@ -43,10 +43,14 @@ ENV = "IRSFUSION_PARALLEL_COMPILE"  # "1": always split the cold compile, "0": n
 
 # the child: import irsfusion (its cache folder and compile lock), read the jobs, compile each
 CHILD = r"""
-import importlib, pickle, sys, time
+import importlib, os, pickle, sys, time
 import irsfusion  # noqa: F401  (jitcache: the cache folder and the compile lock)
-for module in sys.argv[1:]:  # imported while the parent works out the signatures
+for module in sys.argv[2:]:  # imported while the parent works out the signatures
     importlib.import_module(module)
+if os.name == "posix":  # a parent that never sends jobs (its workers run the loop): end after a while
+    import select
+    if not select.select([sys.stdin.buffer], [], [], float(sys.argv[1]))[0]:
+        raise SystemExit(0)
 data = sys.stdin.buffer.read()
 jobs = pickle.loads(data) if data else []  # nothing: the parent needed no split
 for module, qualname, sig in jobs:
@@ -58,6 +62,7 @@ for module, qualname, sig in jobs:
     print(f"done {name} {time.process_time() - t0:.1f}", flush=True)
 print(f"cpu {time.process_time():.2f}", flush=True)  # the child's whole CPU (benchmarks/bench_coldsplit.py)
 """
+IDLE_S = 300.0  # a prestarted child that gets no jobs in this long ends (a Monte Carlo parent: its workers compile)
 # the modules of gps_run_callees' kernels (the child imports them first)
 CHILD_MODULES = ("irsfusion.vanloan", "irsfusion.measurements.gps", "irsfusion.kalman")
 
@@ -153,7 +158,7 @@ def _spawn():
                                                         if p])
     env[jitcache.ENV] = str(jitcache.cache_dir())  # the very folder this process uses
     env[ENV] = "0"  # the child never splits again
-    return subprocess.Popen([sys.executable, "-c", CHILD, *CHILD_MODULES], stdin=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-c", CHILD, str(IDLE_S), *CHILD_MODULES], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
