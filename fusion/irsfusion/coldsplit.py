@@ -22,10 +22,10 @@ Which callees: the Van Loan step (``vanloan.discretize_into``, deep inside the p
 process reaches it about a quarter into gps_run's compile, so the child, started first on it,
 holds its lock by then), then the GPS epoch's rows and gates (``measurements.gps.gps_epoch_ws``)
 and the Kalman update (``kalman.joseph_update_ws``), which gps_run types after the propagation.
-Measured split (compile CPU of a cold ``compare short``, load 7): the child's three about 24 s,
-this process's share of gps_run (the propagation without the Van Loan step, the feedback, gps_run's
-own module) about 31 s. This attacks the wall time only; the CPU of the compile is the same (a
-little more: the child's own import).
+Measured split (``benchmarks/bench_coldsplit.py``, cold ``compare short``, load 5-17): the child
+24.8-25.9 s of CPU, this process 38.7-39.8 s against 49.4-60.8 s alone, and it never waited for
+the child's locks. This attacks the wall time on a machine with a free core only; the CPU of the
+two together is more than one process's (docs/validation.md).
 
 The child's progress lines go through this process's compile heartbeat
 (:func:`irsfusion.progress.forward`): on stderr for the command line, to the ``irsfusion`` logger
