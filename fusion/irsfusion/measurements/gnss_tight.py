@@ -118,6 +118,9 @@ class TightGnss:
         self.clock_jumps = []  # (t s, jump of every pseudorange m) absorbed by the clock (clock_jump_reset)
         self.systems = None  # the systems of the filter's layout ('G', 'E'; tight_states), None: cfg's constellations
         self.jump_test = True  # the clock-jump test on (off in the covariance analysis: z is not formed there)
+        from .tight_fast import compiled_default
+
+        self.compiled = compiled_default()  # the compiled epoch (tight_fast); False: stacked_epoch with filterpy
 
     def for_chunk(self, setup, t):
         """One :class:`_SatModel` per satellite with readings in the chunk on sample times t
@@ -148,7 +151,7 @@ class TightGnss:
         else:
             c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned(nav, lever, layout, prev, dt_prev, back)
         sats = self.sat[rows].tolist()
-        pos, vel, cb, cd = transmit_states(self.source, sats, self.time0_s + self.epochs[e], r_ant)
+        pos, vel, cb, cd = self._transmit(sats, self.time0_s + self.epochs[e], r_ant)
         geo = geometry.tight_geometry(pos, vel, r_ant, v_ant)  # one Sagnac solution for all rows
         rho, u, rr = geo.rho, geo.los, geo.rate
         j_r = geo.j_r @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
@@ -191,6 +194,21 @@ class TightGnss:
         R = np.stack([var_pr,
                       gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
         return z, H, R, rows
+
+    def _transmit(self, sats, t_rx, r_ant):
+        """sky.transmit_states of the filter's source; compiled (tight_fast.transmit_circular) for
+        the error-free circular-orbit constellation on the compiled path."""
+        from ..gnss.constellation import Constellation
+
+        src = self.source
+        if not (self.compiled and type(src) is Constellation and not src.sisre_m):
+            return transmit_states(src, sats, t_rx, r_ant)
+        from .tight_fast import transmit_circular
+
+        i = src.index(sats)
+        a, inc, node0, u0 = src._elements
+        pos, vel = transmit_circular(a[i], inc[i], node0[i], u0[i], float(t_rx), np.asarray(r_ant, float))
+        return pos, vel, np.zeros(len(i)), np.zeros(len(i))
 
     def initial_clock(self, nav0, t0, with_geometry=False, isb=False):
         """(bias m, drift m/s) at t0 from the first epoch: the medians of pr - rho and prr -
@@ -402,6 +420,7 @@ class _EpochCache:
         self.tight, self.layout = tight, layout
         self.key = None
         self.val = None
+        self._ws = {}  # the compiled epoch's Joseph scratch by (states, satellites)
 
     def get(self, e, ep: Epoch, back):
         key = (e, ep.t)
@@ -415,6 +434,48 @@ class _EpochCache:
                 self.tight.clock_jumps.append((float(ep.t), -m))  # (time, jump of the pseudoranges m)
             self.key, self.val = key, (z, H, R, {int(r): i for i, r in enumerate(rows)})
         return self.val
+
+
+    def stacked(self, group, ep: Epoch, P, to_model, gate):
+        """The epoch of the group (all its satellites' models, one receiver epoch) on the compiled
+        path (tight_fast.tight_update): what stacked.stacked_epoch does for it (the clock advanced
+        and the rows formed as :meth:`get`, the clock-jump test, the gates, the Joseph update), or
+        None when the path is off or the group is not one epoch's satellites."""
+        from . import tight_fast
+
+        tight = self.tight
+        if not (tight.compiled and tight.jump_test) or any(getattr(m, "cache", None) is not self for m, _ in group):
+            return None
+        r = [int(m.obs_rows[j]) for m, j in group]
+        e = int(tight.epoch_of[r[0]])
+        if any(int(tight.epoch_of[x]) != e for x in r):
+            return None
+        sl = self.layout.CLK
+        ep.P, ep.to_model = P, to_model
+        ep.est[sl.start] += ep.est[sl.start + 1] * (ep.t - ep.t_decay)  # b^ += d^ dt (module docstring)
+        ep.t_decay = ep.t
+        m0, j0 = group[0]
+        z, H, R, rows = tight.predicted(ep.nav, ep.est, self.layout, e, ep.prev, ep.dt_prev, float(m0.back[j0]))
+        where = {int(x): i for i, x in enumerate(rows)}
+        if len(where) != len(r) or any(x not in where for x in r):
+            return None
+        order = np.array([where[x] for x in r], np.int64)
+        k, n = len(order), P.shape[0]
+        z, R = np.ascontiguousarray(z[order]), np.ascontiguousarray(R[order])
+        hm = np.ascontiguousarray(to_model(H[order].reshape(2 * k, n)), float)
+        jump = (k >= 4, int(sl.start), _chi2_isf(CLOCK_JUMP_P, 1), _chi2_isf(CLOCK_JUMP_PARITY_P, max(k - 1, 1)))
+        ws = self._ws.get((n, k))
+        if ws is None:
+            ws = self._ws[(n, k)] = tight_fast.kalman.joseph_workspace(n, 2 * k)
+        x = np.zeros(n)
+        status, nis = np.zeros(k, np.int64), np.zeros(k)
+        yb, sb = np.zeros((k, 3)), np.zeros((k, 3, 3))
+        m = tight_fast.tight_update(P, ep.est, z, hm, R, tight_fast.thresholds(gate, k, m0.gate_key), jump, ws, x,
+                                    status, nis, yb, sb)
+        if not math.isnan(m):
+            tight.clock_jumps.append((float(ep.t), -float(m)))  # (time, jump of the pseudoranges m)
+        self.key = None  # a later generic call forms its rows anew
+        return x, tight_fast.blocks_done(group, status, nis, yb, sb)
 
 
 class _SatModel(Measurement):

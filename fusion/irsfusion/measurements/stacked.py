@@ -193,6 +193,11 @@ def stacked_epoch(group, ep, P, to_model, gate):
     for the blocks that were gated."""
     from .. import kalman
 
+    owner = getattr(group[0][0], "cache", None) if group else None
+    if owner is not None and hasattr(owner, "stacked"):  # one measurement's own compiled epoch (gnss_tight)
+        done = owner.stacked(group, ep, P, to_model, gate)
+        if done is not None:
+            return done
     n = P.shape[0]
     zs, hs, rs, mods = [], [], [], []
     names = {}

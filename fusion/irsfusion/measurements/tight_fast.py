@@ -1,0 +1,199 @@
+"""The compiled epoch of the tightly coupled GNSS filter (issue 29's cost: the sub-filter bank
+runs 1 + K (+ K(K-1)/2) tight filters, each an epoch of Python per receiver epoch).
+
+Two kernels replace the per-epoch Python of :mod:`.gnss_tight` and :mod:`.stacked` for an epoch
+whose models are all satellites of one tight measurement:
+
+- :func:`transmit_circular`: the satellites' states at their transmit times
+  (:func:`irsfusion.gnss.sky.transmit_states`: two light-time passes, Groves 2013 Sec. 8.5.3) for
+  the circular-orbit source :class:`irsfusion.gnss.constellation.Constellation` without SISRE
+  (the filter's error-free nominal constellation), its Keplerian propagation
+  (:func:`irsfusion.gnss.constellation.kepler_circular`, Groves Sec. 8.5.2 with e = 0) and the
+  Sagnac range (:func:`irsfusion.gnss.geometry.sagnac_range`, IS-GPS-200 20.3.3.4.3.4) written
+  out per satellite, the same operations in the same order.
+- :func:`tight_update`: the receiver clock-jump test (:func:`.gnss_tight.clock_jump_reset`: the
+  generalized least-squares common shift of the pseudorange innovations and its parity, Teunissen's
+  DIA split), the satellites' 2-row blocks gated in order (:func:`.stacked.gate_blocks`: the
+  conditional innovations of the sequential filter, Bar-Shalom et al. 2001 Sec. 5.4), and the one
+  Joseph-form update of the accepted rows (:func:`irsfusion.kalman.joseph_update_ws`: filterpy's
+  algebra, Brown & Hwang 4th ed. Eq. 4.2.18).
+
+filterpy stays the reference: the Python path (``IRSFUSION_TIGHT_UPDATE=python``, or
+``TightGnss.compiled = False``) is :func:`.stacked.stacked_epoch` with filterpy's update, and
+``tests/test_tight_fast.py`` checks the compiled epoch against it to 1e-12 in both error models and
+both frames. Only round-off differs (BLAS against written-out products).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+from numba import njit
+
+from .. import kalman
+from ..gnss.constellation import MU_GPS, OMEGA_IE
+from ..gnss.geometry import C_LIGHT, OMEGA_E_GPS
+from . import stacked
+
+__all__ = ["ENV", "compiled_default", "transmit_circular", "tight_update", "common_mode_kernel"]
+
+ENV = "IRSFUSION_TIGHT_UPDATE"  # "compiled" (the default) or "python" (filterpy's update, the reference)
+
+
+def compiled_default() -> bool:
+    """Whether a new tight measurement takes the compiled epoch: the environment variable ENV
+    ("compiled" or unset: yes; "python": no); any other value is refused, naming the variable."""
+    v = os.environ.get(ENV, "compiled").strip().lower()
+    if v not in ("compiled", "python"):
+        from ..config import ConfigError
+
+        raise ConfigError(f"environment variable {ENV}: 'compiled' or 'python', got {v!r}")
+    return v == "compiled"
+
+
+@njit(cache=True)
+def _kepler_into(a, inc, node0, u0, t, pos, vel):
+    """kepler_circular (Groves 2013 Sec. 8.5.2, e = 0; constellation's module docstring) of each
+    row at its own time t[i], into pos, vel (n, 3)."""
+    for i in range(a.shape[0]):
+        nm = math.sqrt(MU_GPS / a[i] ** 3)  # mean motion
+        u = u0[i] + nm * t[i]
+        om = node0[i] - OMEGA_IE * t[i]  # node longitude, Omega_dot = 0
+        cu, su, co, so = math.cos(u), math.sin(u), math.cos(om), math.sin(om)
+        ci, si = math.cos(inc[i]), math.sin(inc[i])
+        pos[i, 0] = a[i] * (cu * co - su * ci * so)
+        pos[i, 1] = a[i] * (cu * so + su * ci * co)
+        pos[i, 2] = a[i] * (su * si)
+        du, dom = nm, -OMEGA_IE  # d/dt with du/dt = n, dO/dt = -omega_ie
+        vel[i, 0] = a[i] * (-su * du * co - cu * so * dom - cu * du * ci * so - su * ci * co * dom)
+        vel[i, 1] = a[i] * (-su * du * so + cu * co * dom + cu * du * ci * co - su * ci * so * dom)
+        vel[i, 2] = a[i] * (cu * du * si)
+
+
+@njit(cache=True)
+def _sagnac_rho(p, rx):
+    """rho = |R3(omega_e rho / c) r_s - r_r| by three fixed-point passes (geometry._sagnac_solution,
+    Groves 2013 Eq. 8.34-8.36) for one satellite position p (3,)."""
+    dx, dy, dz = p[0] - rx[0], p[1] - rx[1], p[2] - rx[2]
+    rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+    for _ in range(3):
+        th = OMEGA_E_GPS * rho / C_LIGHT
+        c, s = math.cos(th), math.sin(th)
+        dx = c * p[0] + s * p[1] - rx[0]
+        dy = c * p[1] - s * p[0] - rx[1]
+        dz = p[2] - rx[2]
+        rho = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return rho
+
+
+@njit(cache=True)
+def transmit_circular(a, inc, node0, u0, t_rx, rx):
+    """(pos (n, 3), vel (n, 3)) of circular-orbit satellites (elements a, inc, node0, u0 (n,)) at
+    their transmit times for a reception at t_rx (s) at rx (3,) m ECEF: sky.transmit_states'
+    light-time solution (a first guess tau = 0.075 s, two passes tau = rho / c, then the states at
+    t_rx - tau; module docstring)."""
+    n = a.shape[0]
+    tau = np.full(n, 0.075)
+    t = np.empty(n)
+    pos, vel = np.empty((n, 3)), np.empty((n, 3))
+    for _ in range(2):
+        for i in range(n):
+            t[i] = t_rx - tau[i]
+        _kepler_into(a, inc, node0, u0, t, pos, vel)
+        for i in range(n):
+            tau[i] = _sagnac_rho(pos[i], rx) / C_LIGHT
+    for i in range(n):
+        t[i] = t_rx - tau[i]
+    _kepler_into(a, inc, node0, u0, t, pos, vel)
+    return pos, vel
+
+
+@njit(cache=True)
+def common_mode_kernel(y, Hm, r, P):
+    """gnss_tight.common_mode compiled: the GLS common shift m of the K pseudorange innovations y
+    with rows Hm (K, n) and noise variances r, S = Hm P Hm^T + diag(r) (Bar-Shalom et al. 2001
+    Eq. 5.2.3-9), m = (1^T S^-1 1)^-1 1^T S^-1 y, its variance, and the parity
+    q = (y - m)^T S^-1 (y - m) (chi-square K - 1 dof fault-free). Returns (m, var_m, q)."""
+    k = y.shape[0]
+    S = (Hm @ P) @ Hm.T
+    for i in range(k):
+        S[i, i] += r[i]
+    rhs = np.empty((k, 2))
+    for i in range(k):
+        rhs[i, 0], rhs[i, 1] = 1.0, y[i]
+    w = np.linalg.solve(S, rhs)
+    var_m = 1.0 / np.sum(w[:, 0])
+    m = var_m * np.sum(w[:, 1])
+    e = y - m
+    return m, var_m, float(e @ np.linalg.solve(S, e))  # S solved again: as common_mode (its comment)
+
+
+@njit(cache=True)
+def tight_update(P, est, z, Hm, R, thr, jump, ws, x, status, nis, yb, sb):
+    """One tight epoch of K satellites after its rows: z (K, 2) innovations (INS-predicted -
+    measured), Hm (2K, n) their rows in the filter's error model (satellite i rows 2i, 2i + 1),
+    R (K, 2) variances, thr (K,) the blocks' chi-square thresholds; jump = (on, clock-bias column,
+    chi2_1 threshold, chi2_(K-1) parity threshold). The clock-jump test first (module docstring; a
+    reset changes est, z and P in place as clock_jump_reset does), then the gates and the Joseph
+    update of the accepted rows (ws: kalman.joseph_workspace(n, 2K)); P is updated in place, x (n,)
+    gets the error estimate, status / nis / yb / sb the blocks' verdicts (stacked.gate_blocks).
+    Returns the clock jump m taken (NaN: none)."""
+    k, n = z.shape[0], P.shape[0]
+    on, ib, thr1, thr_par = jump
+    m_jump = math.nan
+    if on and k >= 4:
+        hm = np.empty((k, n))
+        r = np.empty(k)
+        y = np.empty(k)
+        for i in range(k):
+            hm[i] = Hm[2 * i]
+            r[i], y[i] = R[i, 0], z[i, 0]
+        m, var_m, q = common_mode_kernel(y, hm, r, P)
+        if not (m * m / var_m <= thr1 or q > thr_par):
+            est[ib] -= m
+            for i in range(k):
+                z[i, 0] -= m
+            P[ib, ib] += m * m
+            m_jump = m
+    mt = 2 * k
+    zs = np.empty(mt)
+    Rs = np.zeros((mt, mt))
+    for i in range(k):
+        zs[2 * i], zs[2 * i + 1] = z[i, 0], z[i, 1]
+        Rs[2 * i, 2 * i], Rs[2 * i + 1, 2 * i + 1] = R[i, 0], R[i, 1]
+    starts = np.arange(0, mt, 2)
+    dims = np.full(k, 2, np.int64)
+    after = np.full(k, -1, np.int64)
+    keep = np.zeros(mt, np.int64)
+    nk = stacked.gate_blocks(P, zs, Hm, Rs, mt, starts, dims, after, thr, status, nis, yb, sb, keep)
+    for i in range(n):
+        x[i] = 0.0
+    if nk:
+        zc = np.empty(nk)
+        Hc = np.empty((nk, n))
+        Rc = np.zeros((nk, nk))
+        for a in range(nk):
+            zc[a] = zs[keep[a]]
+            Hc[a] = Hm[keep[a]]
+            Rc[a, a] = Rs[keep[a], keep[a]]
+        x0 = np.zeros(n)
+        Po = np.empty((n, n))
+        kalman.joseph_update_ws(x0, P, zc, Rc, Hc, nk, x, Po, ws)
+        P[:, :] = Po  # exactly symmetric (mirrored): kalman.correct's 0.5 (P + P^T) is the same matrix
+    return m_jump
+
+
+def thresholds(gate, k, key):
+    """(K,) the blocks' chi-square gate thresholds (stacked.Gate, 2 dof, the models' gate_key)."""
+    return np.full(k, gate(2, key))
+
+
+def blocks_done(group, status, nis, yb, sb):
+    """stacked_epoch's [(model, Innovation)] of the gated blocks from the kernel's verdicts."""
+    out = []
+    for b, (m, _) in enumerate(group):
+        out.append((m, kalman.Innovation(yb[b, :2].copy(), sb[b, :2, :2].copy(), float(nis[b]),
+                                         bool(status[b] == stacked.ACCEPTED))))
+    return out
