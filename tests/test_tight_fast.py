@@ -144,3 +144,24 @@ def test_the_path_variable_is_checked(monkeypatch):
         tight_fast.compiled_default()
     monkeypatch.delenv(tight_fast.ENV)
     assert tight_fast.compiled_default() is True
+
+
+def test_transmit_of_gps_and_galileo_equals_transmit_states():
+    """The compiled light-time solution through a GPS + Galileo MultiSource (the orbits gathered
+    per satellite set, gnss_tight.TightGnss._orbits) against sky.transmit_states."""
+    import types
+
+    from irsfusion.gnss.constellation import MultiSource, nominal_galileo, nominal_gps
+    from irsfusion.gnss.sky import transmit_states
+    from irsfusion.measurements.gnss_tight import TightGnss
+
+    src = MultiSource((nominal_gps(), nominal_galileo()))
+    me = types.SimpleNamespace(source=src, compiled=True, _orb={})
+    me._orbits = types.MethodType(TightGnss._orbits, me)
+    sats = ["E03", "G01", "E17", "G22", "G05"]
+    rx = np.array([4.9e6, 0.3e6, 4.0e6])
+    pos, vel, cb, cd = transmit_states(src, sats, 1234.5, rx)
+    p2, v2, cb2, cd2 = TightGnss._transmit(me, sats, 1234.5, rx)
+    np.testing.assert_allclose(p2, pos, rtol=TOL, atol=1e-5)
+    np.testing.assert_allclose(v2, vel, rtol=TOL, atol=1e-8)
+    assert not cb.any() and not cd.any() and not cb2.any() and not cd2.any()

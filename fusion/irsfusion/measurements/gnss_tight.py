@@ -121,6 +121,7 @@ class TightGnss:
         from .tight_fast import compiled_default
 
         self.compiled = compiled_default()  # the compiled epoch (tight_fast); False: stacked_epoch with filterpy
+        self._cols, self._orb = {}, {}  # per satellite set: the state columns (_columns), the orbits (_orbits)
 
     def for_chunk(self, setup, t):
         """One :class:`_SatModel` per satellite with readings in the chunk on sample times t
@@ -152,22 +153,25 @@ class TightGnss:
             c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned(nav, lever, layout, prev, dt_prev, back)
         sats = self.sat[rows].tolist()
         pos, vel, cb, cd = self._transmit(sats, self.time0_s + self.epochs[e], r_ant)
-        geo = geometry.tight_geometry(pos, vel, r_ant, v_ant)  # one Sagnac solution for all rows
-        rho, u, rr = geo.rho, geo.los, geo.rate
-        j_r = geo.j_r @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
-        jrr_r, jrr_v = geo.jrr_r @ c_le, geo.jrr_v @ c_le
+        if self.compiled:  # one Sagnac solution for all rows (tight_fast.geometry_kernel)
+            from .tight_fast import geometry_kernel
+
+            rho, u, rr, j_r, jrr_r, jrr_v = geometry_kernel(pos, vel, np.asarray(r_ant, float),
+                                                            np.asarray(v_ant, float))
+        else:
+            geo = geometry.tight_geometry(pos, vel, r_ant, v_ant)  # one Sagnac solution for all rows
+            rho, u, rr, j_r, jrr_r, jrr_v = geo.rho, geo.los, geo.rate, geo.j_r, geo.jrr_r, geo.jrr_v
+        j_r = j_r @ c_le  # d rho / d r_a^L (m, 3): the line of sight in L
+        jrr_r, jrr_v = jrr_r @ c_le, jrr_v @ c_le
         n = layout.n
         c = geometry.C_LIGHT
         b, d = est[layout.CLK]
-        col_rb = _range_bias_columns(sats, layout)  # each satellite's range-bias state, -1: none
-        has = col_rb >= 0  # the slow errors are a state (RB / RBE) or in R (below)
+        col_rb, has, is_e, col_mp, sis = self._columns(sats, layout)
         b_sat = np.where(has, est[np.maximum(col_rb, 0)], 0.0) if has.any() else 0.0
         k_isb = layout.block("ISB")
-        is_e = np.array([x[:1] == "E" for x in sats]) if k_isb is not None else None
         if is_e is not None:  # Galileo - GPS receiver time offset (ISB; Groves 2013 Sec. 14.3.2)
             b_sat = b_sat + np.where(is_e, est[k_isb.start], 0.0)
         el = np.arcsin(np.clip(-(u @ c_le)[:, 2], -1.0, 1.0))  # both level frames have z down
-        col_mp = _multipath_columns(sats, layout)
         mp = col_mp >= 0  # multipath sigma_mp(E_j) x_j (MP, MPE), the unit state scaled in H
         s_mp = np.where(mp, gnss_raw.multipath_sigma(self.cfg, el), 0.0) if mp.any() else None
         if s_mp is not None:
@@ -186,7 +190,7 @@ class TightGnss:
             H[np.flatnonzero(is_e), 0, k_isb.start] = -1.0
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
-                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], gnss_raw.sisre_of(self.cfg, sats)) ** 2)
+                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], sis) ** 2)
         if s_mp is not None:  # the multipath is a state: H = -sigma_mp(E), R without its variance
             k = np.flatnonzero(mp)
             H[k, 0, col_mp[k]] = -s_mp[k]
@@ -195,20 +199,53 @@ class TightGnss:
                       gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
         return z, H, R, rows
 
+    def _columns(self, sats, layout):
+        """(range-bias column (-1: none), has one, Galileo (None without ISB), multipath column,
+        SISRE sigma) of the satellites ``sats``: fixed by the satellite set and the layout, so kept
+        per set on the compiled path (the same arrays as formed each epoch on the Python path)."""
+        key = (tuple(sats), id(layout))
+        hit = self._cols.get(key) if self.compiled else None
+        if hit is not None and hit[0] is layout:
+            return hit[1]
+        col_rb = _range_bias_columns(sats, layout)  # each satellite's range-bias state, -1: none
+        is_e = np.array([x[:1] == "E" for x in sats]) if layout.block("ISB") is not None else None
+        val = (col_rb, col_rb >= 0, is_e, _multipath_columns(sats, layout), gnss_raw.sisre_of(self.cfg, sats))
+        if self.compiled:
+            self._cols[key] = (layout, val)
+        return val
+
     def _transmit(self, sats, t_rx, r_ant):
         """sky.transmit_states of the filter's source; compiled (tight_fast.transmit_circular) for
-        the error-free circular-orbit constellation on the compiled path."""
-        from ..gnss.constellation import Constellation
-
-        src = self.source
-        if not (self.compiled and type(src) is Constellation and not src.sisre_m):
-            return transmit_states(src, sats, t_rx, r_ant)
+        error-free circular-orbit constellations (a Constellation without SISRE, or a MultiSource
+        of them: GPS + Galileo) on the compiled path."""
+        el = self._orbits(sats) if self.compiled else None
+        if el is None:
+            return transmit_states(self.source, sats, t_rx, r_ant)
         from .tight_fast import transmit_circular
 
-        i = src.index(sats)
-        a, inc, node0, u0 = src._elements
-        pos, vel = transmit_circular(a[i], inc[i], node0[i], u0[i], float(t_rx), np.asarray(r_ant, float))
-        return pos, vel, np.zeros(len(i)), np.zeros(len(i))
+        pos, vel = transmit_circular(*el, float(t_rx), np.asarray(r_ant, float))
+        return pos, vel, np.zeros(len(sats)), np.zeros(len(sats))
+
+    def _orbits(self, sats):
+        """The circular-orbit elements (a, inc, node0, u0) of the satellites ``sats``, or None when
+        a satellite's source is not an error-free Constellation (kept per satellite set)."""
+        from ..gnss.constellation import Constellation, MultiSource
+
+        key = tuple(sats)
+        if key in self._orb:
+            return self._orb[key]
+        src = self.source
+        subs = src.sources if type(src) is MultiSource else (src,)
+        if not all(type(x) is Constellation and not x.sisre_m for x in subs):
+            self._orb[key] = None
+            return None
+        el = np.zeros((4, len(sats)))
+        for x in subs:
+            mine = [i for i, sv in enumerate(sats) if sv in x._lookup]
+            if mine:
+                el[:, mine] = np.array(x._elements)[:, x.index([sats[i] for i in mine])]
+        self._orb[key] = val = tuple(np.ascontiguousarray(v) for v in el)
+        return val
 
     def initial_clock(self, nav0, t0, with_geometry=False, isb=False):
         """(bias m, drift m/s) at t0 from the first epoch: the medians of pr - rho and prr -
@@ -300,6 +337,12 @@ def two_systems(sats) -> bool:
     return "G" in sys and "E" in sys
 
 
+def _cross3(a, b):
+    """a x b of two 3-vectors, the components as numpy.cross forms them (the same products and
+    differences, so the same bits) without its general-shape machinery."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
     """The NED frame's part of :meth:`TightGnss.predicted`: (C_n^e, antenna ECEF position and
     velocity, the loose antenna position / velocity rows hp, hv (3, n) in the NED phi errors,
@@ -313,7 +356,8 @@ def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
         w_eb = np.zeros(3)
     v_n = np.asarray(nav[NAV_VEL], float)
     r_ant = np.array(earth.lla_to_ecef(lat, lon, h)) + c_en @ (c_nb @ lever - v_n * back)
-    v_ant = c_en @ (v_n + c_nb @ np.cross(w_eb, lever))
+    w_l = _cross3(w_eb, lever)  # w_eb x l (the lever arm's velocity in the body frame)
+    v_ant = c_en @ (v_n + c_nb @ w_l)
     n = layout.n
     _, hp, _ = gps_sensor.gps_position_measurement(lat, lon, h, nav[NAV_QUAT], lat, lon, h, lever, 1.0, 1.0, n)
     lever_columns(hp, layout, nav[NAV_QUAT])
@@ -324,7 +368,7 @@ def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
     # Theta dr (errors.fill_T's Theta), so v^e moves by C_e^n (Theta dr x v_a^n) at a fixed v_a^n
     rm, rn = (x + h for x in earth.radii(lat))
     theta = np.array([[0.0, 1.0 / rn, 0.0], [-1.0 / rm, 0.0, 0.0], [0.0, -math.tan(lat) / rn, 0.0]])
-    va = v_n + c_nb @ np.cross(w_eb, lever)  # the antenna's NED velocity
+    va = v_n + c_nb @ w_l  # the antenna's NED velocity
     vx = np.array([[0.0, -va[2], va[1]], [va[2], 0.0, -va[0]], [-va[1], va[0], 0.0]])
     return c_en, r_ant, v_ant, hp, hv, -vx @ theta
 

@@ -37,7 +37,7 @@ from ..gnss.constellation import MU_GPS, OMEGA_IE
 from ..gnss.geometry import C_LIGHT, OMEGA_E_GPS
 from . import stacked
 
-__all__ = ["ENV", "compiled_default", "transmit_circular", "tight_update", "common_mode_kernel"]
+__all__ = ["ENV", "compiled_default", "transmit_circular", "geometry_kernel", "tight_update", "common_mode_kernel"]
 
 ENV = "IRSFUSION_TIGHT_UPDATE"  # "compiled" (the default) or "python" (filterpy's update, the reference)
 
@@ -108,6 +108,45 @@ def transmit_circular(a, inc, node0, u0, t_rx, rx):
         t[i] = t_rx - tau[i]
     _kepler_into(a, inc, node0, u0, t, pos, vel)
     return pos, vel
+
+
+@njit(cache=True)
+def geometry_kernel(sat, vs, rx, vr):
+    """geometry.tight_geometry compiled, per satellite (rows of sat, vs (n, 3) ECEF at transmit
+    time; receiver rx, vr (3,)): the Sagnac range rho (three passes, Groves 2013 Eq. 8.34-8.36),
+    the line of sight u, the transit-time factor k = 1 - u . (dR3/dtau r_s) / c, the range rate
+    u . (R3 v_s - v_r) / k (Groves Eq. 8.44-8.46), d rho / d r = d rho_dot / d v = -u / k and
+    d rho_dot / d r = -(I - u u^T)(R3 v_s - v_r) / (rho k); the same operations in the same order.
+    Returns (rho, los, rate, j_r, jrr_r, jrr_v)."""
+    n = sat.shape[0]
+    rho, rate = np.empty(n), np.empty(n)
+    los, j_r, jrr_r = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    for i in range(n):
+        x, y, zz = sat[i, 0], sat[i, 1], sat[i, 2]
+        dx, dy, dz = x - rx[0], y - rx[1], zz - rx[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        c, s = 1.0, 0.0
+        for _ in range(3):
+            th = OMEGA_E_GPS * r / C_LIGHT
+            c, s = math.cos(th), math.sin(th)
+            dx, dy, dz = (c * x + s * y) - rx[0], (c * y - s * x) - rx[1], zz - rx[2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        u0, u1, u2 = dx / r, dy / r, dz / r
+        th = OMEGA_E_GPS * r / C_LIGHT  # _sagnac_factor recomputes the angle from the final rho
+        c2, s2 = math.cos(th), math.sin(th)
+        k = 1.0 - OMEGA_E_GPS * (u0 * (c2 * y - s2 * x) - u1 * (c2 * x + s2 * y)) / C_LIGHT
+        w0 = (c * vs[i, 0] + s * vs[i, 1]) - vr[0]
+        w1 = (c * vs[i, 1] - s * vs[i, 0]) - vr[1]
+        w2 = vs[i, 2] - vr[2]
+        ud = u0 * w0 + u1 * w1 + u2 * w2
+        rho[i], rate[i] = r, ud / k
+        los[i, 0], los[i, 1], los[i, 2] = u0, u1, u2
+        j_r[i, 0], j_r[i, 1], j_r[i, 2] = -u0 / k, -u1 / k, -u2 / k
+        rk = r * k
+        jrr_r[i, 0] = -(w0 - ud * u0) / rk
+        jrr_r[i, 1] = -(w1 - ud * u1) / rk
+        jrr_r[i, 2] = -(w2 - ud * u2) / rk
+    return rho, los, rate, j_r, jrr_r, j_r.copy()
 
 
 @njit(cache=True)
