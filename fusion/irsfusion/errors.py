@@ -598,10 +598,13 @@ def remove_error_into(nav_c, dx, model, lay, out):
     pos, vel, att = lay.POS, lay.VEL, lay.ATT
     h = nav_c[ALT] + dx[pos + 2]
     lat = nav_c[LAT]
-    for _ in range(3):  # contraction ~ dr M'/M^2 < 1e-6 per pass
-        m, _nr = earth.radii(lat)
-        lat = nav_c[LAT] - dx[pos] / (m + h)
     m, nr = earth.radii(lat)
+    for _ in range(3):  # contraction ~ dr M'/M^2 < 1e-6 per pass
+        new = nav_c[LAT] - dx[pos] / (m + h)
+        if new == lat:  # a fixed point: every further pass and the radii at lat are the ones at hand
+            break  # (the three passes' result bit for bit, without the radii nobody needs)
+        lat = new
+        m, nr = earth.radii(lat)
     lon = nav_c[LON] - dx[pos + 1] / ((nr + h) * math.cos(lat))
     q = quat_mult(rotvec_to_quat(dx[att], dx[att + 1], dx[att + 2]),
                   (nav_c[Q0], nav_c[Q0 + 1], nav_c[Q0 + 2], nav_c[Q0 + 3]))

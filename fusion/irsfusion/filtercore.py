@@ -157,9 +157,13 @@ def _aux_estimate(est, lay, Phi, tmp):
 @njit(cache=True)
 def scalar_update(x, P, idx, val, z, r, threshold, a):
     """Scalar measurement update with a sparse H row (H[idx] = val): innovation, NIS gate and
-    Joseph-form covariance update P <- (I - K H) P (I - K H)^T + r K K^T, written for the
-    high-rate baro where a call into filterpy (~30 us) would dominate the run. It is the same
-    algebra as filterpy.kalman.update, checked against it to 1e-12 in tests/test_fast_update.py.
+    the covariance update, written for the high-rate baro where a call into filterpy (~30 us)
+    would dominate the run. With the optimal gain K = P H^T / s the Joseph form
+    (I - K H) P (I - K H)^T + r K K^T = P - K (P H^T)^T - (P H^T) K^T + s K K^T reduces to the
+    symmetric rank-1 downdate P - (P H^T)(P H^T)^T / s = P - K (P H^T)^T (Maybeck 1979 Sec. 5.7;
+    Grewal & Andrews 2015 Sec. 6.3): one product per entry of the upper triangle instead of six
+    operations, mirrored so that P stays exactly symmetric. The same algebra as
+    filterpy.kalman.update, checked against it to 1e-12 in tests/test_fast_update.py.
     a: (2, n) scratch (P H^T and the gain K, each division done once). Returns (accepted, nis,
     y, s)."""
     n = x.shape[0]
@@ -179,16 +183,13 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
     nis = y * y / s
     if nis > threshold:
         return False, nis, y, s
-    # K = P H^T / s;  Joseph: P - K (P H^T)^T - (P H^T) K^T + (H P H^T + r) K K^T
     for i in range(n):
         K[i] = pht[i] / s
         x[i] += K[i] * y
-    for i in range(n):
+    for i in range(n):  # P <- P - K (P H^T)^T on the upper triangle, mirrored
         ki = K[i]
-        ai = pht[i]
         for j in range(i, n):
-            kj = K[j]
-            v = P[i, j] - ki * pht[j] - ai * kj + s * ki * kj
+            v = P[i, j] - ki * pht[j]
             P[i, j] = v
             P[j, i] = v
     return True, nis, y, s
