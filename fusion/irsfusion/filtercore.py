@@ -160,9 +160,11 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
     the covariance update, written for the high-rate baro where a call into filterpy (~30 us)
     would dominate the run. With the optimal gain K = P H^T / s the Joseph form
     (I - K H) P (I - K H)^T + r K K^T = P - K (P H^T)^T - (P H^T) K^T + s K K^T reduces to the
-    symmetric rank-1 downdate P - (P H^T)(P H^T)^T / s = P - K (P H^T)^T (Maybeck 1979 Sec. 5.7;
-    Grewal & Andrews 2015 Sec. 6.3): one product per entry of the upper triangle instead of six
-    operations, mirrored so that P stays exactly symmetric. The same algebra as
+    symmetric rank-1 downdate P - (P H^T)(P H^T)^T / s (Maybeck 1979 Sec. 5.7; Grewal & Andrews
+    2015 Sec. 6.3), taken over whole rows (contiguous, vectorized: no strided mirrored store,
+    which bounded the Joseph loop) and exactly symmetric, the product of two entries of P H^T
+    being the same in either order: 0.12 against 0.28 us a fix at 19 states, 0.19 against 0.44 us
+    at 25 (docs/validation.md, the loop26b round). The same algebra as
     filterpy.kalman.update, checked against it to 1e-12 in tests/test_fast_update.py.
     a: (2, n) scratch (P H^T and the gain K, each division done once). Returns (accepted, nis,
     y, s)."""
@@ -186,12 +188,11 @@ def scalar_update(x, P, idx, val, z, r, threshold, a):
     for i in range(n):
         K[i] = pht[i] / s
         x[i] += K[i] * y
-    for i in range(n):  # P <- P - K (P H^T)^T on the upper triangle, mirrored
-        ki = K[i]
-        for j in range(i, n):
-            v = P[i, j] - ki * pht[j]
-            P[i, j] = v
-            P[j, i] = v
+    c = 1.0 / s
+    for i in range(n):  # P <- P - (P H^T)(P H^T)^T / s, whole rows: contiguous, vectorized, and
+        ai = pht[i]  # exactly symmetric (ai pht[j] = pht[j] ai in floating point), no mirrored stores
+        for j in range(n):
+            P[i, j] -= (ai * pht[j]) * c
     return True, nis, y, s
 
 
