@@ -216,3 +216,53 @@ def test_run_sensors_reads_an_open_scope():
     assert names and not names & set(run_sensors(_Run()))
     with registry.extended([TOY]):
         assert names <= set(run_sensors(_Run()))
+
+
+def _embedded_font_tables(pdf_path) -> list[set]:
+    """The table tags of every TrueType font embedded in a PDF (its /FontFile2 streams, read with
+    pypdf and parsed with fontTools)."""
+    import io
+
+    import pypdf
+    from fontTools.ttLib import TTFont
+
+    out = []
+    reader = pypdf.PdfReader(pdf_path)
+    seen = set()
+    for page in reader.pages:
+        fonts = page["/Resources"].get_object().get("/Font", {})
+        for ref in fonts.values():
+            font = ref.get_object()
+            for desc in font.get("/DescendantFonts", []):
+                ff = desc.get_object()["/FontDescriptor"].get_object().get("/FontFile2")
+                if ff is None or ff.idnum in seen:
+                    continue
+                seen.add(ff.idnum)
+                out.append(set(TTFont(io.BytesIO(ff.get_object().get_data())).keys()))
+    return out
+
+
+def test_lean_font_subsets_keep_every_pages_text(run_dir, tmp_path, monkeypatch):
+    """GIVEN the report written with its fonts subset without the OpenType layout tables
+    (pdf.lean_font_subsets) WHEN it is written again with matplotlib's own subsetting THEN both
+    PDFs have the page registry's page count and, page by page, the same text as pypdf extracts
+    it; the lean fonts hold no layout table while matplotlib's own do (so the saving is real), and
+    both keep the glyph outlines, metrics and character map (glyf, hmtx, cmap)."""
+    pypdf = pytest.importorskip("pypdf")
+    import contextlib
+
+    from irsfusion.report import pdf as pdfmod
+
+    lean = build_report(run_dir, tmp_path / "lean.pdf")[0]
+    monkeypatch.setattr(pdfmod, "lean_font_subsets", lambda: contextlib.nullcontext())
+    plain = build_report(run_dir, tmp_path / "plain.pdf")[0]
+    a, b = pypdf.PdfReader(lean).pages, pypdf.PdfReader(plain).pages
+    assert len(a) == len(b) == len(pages_for(load_run(run_dir))) >= 12
+    for i, (p, q) in enumerate(zip(a, b), 1):
+        assert p.extract_text() == q.extract_text(), f"page {i}"
+    lean_tables, plain_tables = _embedded_font_tables(lean), _embedded_font_tables(plain)
+    assert len(lean_tables) == len(plain_tables) >= 2
+    for t in lean_tables + plain_tables:
+        assert {"glyf", "hmtx", "cmap"} <= t, t
+    assert not any(t & set(pdfmod.LAYOUT_TABLES) for t in lean_tables), lean_tables
+    assert any(t & {"GSUB", "GPOS"} for t in plain_tables), plain_tables

@@ -5,6 +5,7 @@ shared by the compare/run report (:mod:`.build`) and the Monte Carlo report
 from __future__ import annotations
 
 import contextlib
+import types
 from pathlib import Path
 
 import matplotlib
@@ -14,7 +15,7 @@ from .._version import __version__
 from ..outputs import atomic_write
 from .style import style
 
-__all__ = ["memo_ticks", "pdf_metadata", "write_page", "write_pdf"]
+__all__ = ["LAYOUT_TABLES", "lean_font_subsets", "memo_ticks", "pdf_metadata", "write_page", "write_pdf"]
 
 
 def pdf_metadata(run) -> dict:
@@ -87,6 +88,52 @@ def memo_ticks(fig):
             a.__dict__.pop("_update_ticks", None)
 
 
+# OpenType layout tables: glyph substitution and positioning rules for a text shaper. A PDF shows
+# glyphs by their ids at the positions its content stream gives (PDF 1.7, ISO 32000-1 Sec. 9.7.4,
+# CIDFontType2), which matplotlib works out itself from the whole font when it draws the text; a
+# viewer never reads these tables, and subsetting them was most of the fonts' embedding time.
+LAYOUT_TABLES = ("GSUB", "GPOS", "GDEF", "kern", "JSTF", "BASE", "MATH")
+
+
+@contextlib.contextmanager
+def lean_font_subsets():
+    """Within the block, the fonts matplotlib embeds in a PDF are subset without their layout
+    tables (:data:`LAYOUT_TABLES`; issue 26): fontTools otherwise prunes every GSUB/GPOS feature
+    of DejaVu Sans for each embedded font (0.16 s of CPU a font against 0.04 s without). The
+    glyph outlines, metrics, character map and the PDF's ToUnicode map (what a text extractor
+    reads) are those of the full subset; tests/test_report_speed.py checks each page's text with
+    pypdf. matplotlib's ``_backend_pdf_ps`` calls ``fontTools.subset.Options`` through its
+    module attribute ``subset``, which is swapped for the block for a module whose ``Options``
+    adds the tables to ``drop_tables`` (everything else is fontTools'); a matplotlib without that
+    attribute is left alone."""
+    try:
+        from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    except ImportError:  # another matplotlib: its own subsetting
+        yield
+        return
+    real = getattr(pdf_ps, "subset", None)
+    if not isinstance(real, types.ModuleType) or not isinstance(getattr(real, "Options", None), type):
+        yield
+        return
+
+    class LeanOptions(real.Options):
+        def __init__(self, **kw):
+            super().__init__(**kw)
+            self.drop_tables = list(self.drop_tables) + [t for t in LAYOUT_TABLES if t not in self.drop_tables]
+
+    class LeanSubset(types.ModuleType):
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+    lean = LeanSubset(real.__name__)
+    lean.Options = LeanOptions
+    pdf_ps.subset = lean
+    try:
+        yield
+    finally:
+        pdf_ps.subset = real
+
+
 def write_page(pdf, fig) -> None:
     """Lay the page out once, freeze it, and write it to ``pdf``.
 
@@ -113,7 +160,7 @@ def write_pdf(pdf_path, figs, metadata) -> Path:
     pdf_path.parent.mkdir(parents=True, exist_ok=True)
 
     def write(tmp: Path) -> None:
-        with style(), PdfPages(tmp, metadata=metadata) as pdf:
+        with lean_font_subsets(), style(), PdfPages(tmp, metadata=metadata) as pdf:
             for fig in figs:
                 write_page(pdf, fig)
 
