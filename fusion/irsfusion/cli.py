@@ -843,7 +843,7 @@ def _main(argv, interrupted):
     from .config import ConfigError
 
     known = (ConfigError,)
-    from .logs import LogError, LogWarning
+    from .logerrors import LogError, LogWarning  # not irsfusion.logs: its readers import pandas and numba
 
     known = known + (LogError,)
     if args.func is cmd_report:  # only the report raises it; its package imports matplotlib and scipy (~1 s)

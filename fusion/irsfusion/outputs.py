@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import attitude, outdir
+from . import outdir
 from .columns import ERROR_COLUMNS, IMU_INC_COLUMNS, TRUTH_COLUMNS
 
 
 def nav_columns(t: np.ndarray, nav: np.ndarray, rows=slice(None)) -> dict[str, np.ndarray]:
     """Navigation states (n, 10) -> truth-schema columns (degrees at this edge), selected rows."""
+    from . import attitude  # numba: imported by what writes a solution, not by a report (issue 26)
+
     rpy = np.degrees(attitude.quat_to_euler_batch(np.ascontiguousarray(nav[rows, 6:10])))
     return dict(zip(TRUTH_COLUMNS, (t[rows], np.degrees(nav[rows, 0]), np.degrees(nav[rows, 1]), nav[rows, 2],
                                     nav[rows, 3], nav[rows, 4], nav[rows, 5], rpy[:, 0], rpy[:, 1], rpy[:, 2])))

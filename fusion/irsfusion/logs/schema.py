@@ -65,12 +65,7 @@ _NAN_TEXT = frozenset({"", "nan", "-nan", "+nan"})  # text read as a missing val
 _DEFAULT_CHUNK = 1_000_000
 
 
-class LogError(ValueError):
-    """A recorded log is unreadable or implausible; the message names file, line and column."""
-
-
-class LogWarning(UserWarning):
-    """Something was dropped from a log (duplicates); the data are still usable."""
+from ..logerrors import LogError, LogWarning  # noqa: E402  (defined apart for the command line's start)
 
 
 def _loc(path, line=None, column=None) -> str:
