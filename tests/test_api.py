@@ -183,29 +183,23 @@ def test_a_cold_api_call_logs_compile_progress(sim, caplog, monkeypatch):
     compiled. Forced cold (kernels_cached False), a 10-ms interval, and a kernel nobody compiled
     yet compiled after the call (0.1-1 s of typing and LLVM); the thread name is the test's own,
     so that a heartbeat another test left running does not stand in for this one."""
-    from numba import njit
-
     from irsfusion import progress
+
+    from _heartbeat import expected, fresh_kernel, group
 
     monkeypatch.setattr(progress, "kernels_cached", lambda modules=None: False)
     monkeypatch.setattr(progress, "HEARTBEAT_S", 0.01)
     monkeypatch.setattr(progress, "HEARTBEAT_THREAD", "irsfusion-compile-heartbeat-api-test")
 
-    @njit(cache=False)
-    def api_heartbeat_probe(x):
-        s = 0.0
-        for i in range(x.shape[0]):
-            s += x[i] * x[i] - 0.5 * x[i]
-        return s
-
+    probe = fresh_kernel("api_heartbeat_probe")
     with caplog.at_level(logging.INFO, logger="irsfusion"):
         irs.aided(sim)
-        assert api_heartbeat_probe(np.arange(4.0)) == sum(v * v - 0.5 * v for v in range(4))
+        assert probe(np.arange(4.0)) == expected(4)
         import time
 
         time.sleep(0.1)  # a tick after the compile ended reports it too
     msgs = [r.getMessage() for r in caplog.records if r.name == "irsfusion" and r.levelno == logging.INFO]
-    assert any(m.startswith("compiling numba kernels: test_api.") and "api_heartbeat_probe" in m for m in msgs), msgs
+    assert any(m.startswith(f"compiling numba kernels: {group(probe)} (") for m in msgs), msgs
 
 
 def test_progress_through_logging_and_quiet(sim, caplog, monkeypatch):

@@ -4,25 +4,11 @@ and ends by itself when compiling stops, leaving no listener behind."""
 
 import time
 
-from numba import njit
 from numba.core import event as ev
 
 from irsfusion import progress
 
-
-def _fresh_kernel():
-    """A kernel nobody has compiled in this process (cache=False, a new function object): its first
-    call compiles it, which takes well over the test's 10-ms heartbeat interval (type inference
-    and LLVM: about 0.1-1 s)."""
-
-    @njit(cache=False)
-    def heartbeat_probe_kernel(x):
-        s = 0.0
-        for i in range(x.shape[0]):
-            s += x[i] * x[i] - 0.5 * x[i]
-        return s
-
-    return heartbeat_probe_kernel
+from _heartbeat import expected, fresh_kernel, group
 
 
 def test_heartbeat_names_the_kernel_while_it_compiles_then_ends():
@@ -32,11 +18,10 @@ def test_heartbeat_names_the_kernel_while_it_compiles_then_ends():
     hb = progress.CompileHeartbeat(lines.append, interval_s=0.01, idle_s=0.3)
     hb.start(force=True)  # (another test's heartbeat may still be listening)
     assert hb._listener in ev._registered["numba:compile"]
-    k = _fresh_kernel()
-    assert k(np.arange(5.0)) == sum(v * v - 0.5 * v for v in range(5))
+    k = fresh_kernel("heartbeat_probe_kernel")
+    assert k(np.arange(5.0)) == expected(5)
     assert hb.done >= 1 and hb.depth == 0
-    assert any("compiling numba kernels: test_compile_heartbeat." in x and "heartbeat_probe_kernel" in x
-               for x in lines), lines
+    assert any(x.startswith(f"compiling numba kernels: {group(k)} (") for x in lines), lines
     # silent once nothing compiles (after the one tick that reports the kernels compiled since the
     # last line), then the thread ends and the listener is gone
     time.sleep(0.1)
@@ -83,8 +68,8 @@ def test_heartbeat_ends_when_its_stream_is_closed():
     try:
         hb = progress.CompileHeartbeat(lambda s: print(s, file=stream), interval_s=0.01, idle_s=30.0)
         hb.start(force=True)
-        k = _fresh_kernel()
-        assert k(np.arange(3.0)) == sum(v * v - 0.5 * v for v in range(3))
+        k = fresh_kernel("heartbeat_probe_kernel")
+        assert k(np.arange(3.0)) == expected(3)
         hb._thread.join(timeout=5.0)
     finally:
         threading.excepthook = hook
