@@ -190,12 +190,15 @@ def test_every_drawn_text_is_in_the_pdf_page(run_dir, tmp_path, monkeypatch):
 def test_report_does_not_import_the_measurement_models(run_dir, tmp_path):
     """GIVEN a fresh interpreter WHEN it builds a report THEN the measurement models (and filterpy,
     which imports scipy.stats: about 1 s of CPU) are not imported: without an open registry scope
-    the report titles its sensors from the catalog (health_pages.run_sensors)."""
+    the report titles its sensors from the catalog (health_pages.run_sensors); nor are numba (the
+    earth model's kernels, the error models behind irsfusion.evaluation, the log readers),
+    scipy.special (the chi-square bands: chisquare._GAMMAINCINV) or irsfusion.logs."""
     import subprocess
     import sys
 
     code = ("import sys; from irsfusion.report import build_report; build_report(sys.argv[1], sys.argv[2]); "
-            "print(sorted(m for m in ('filterpy', 'scipy.stats', 'irsfusion.measurements') if m in sys.modules))")
+            "print(sorted(m for m in ('filterpy', 'scipy.stats', 'irsfusion.measurements', 'numba', 'scipy.special', "
+            "'irsfusion.logs', 'irsfusion.evaluation', 'irsfusion.earth') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code, str(run_dir), str(tmp_path / "r.pdf")], check=True,
                          capture_output=True, text=True).stdout
     assert out.strip().splitlines()[-1] == "[]", out
@@ -266,3 +269,46 @@ def test_lean_font_subsets_keep_every_pages_text(run_dir, tmp_path, monkeypatch)
         assert {"glyf", "hmtx", "cmap"} <= t, t
     assert not any(t & set(pdfmod.LAYOUT_TABLES) for t in lean_tables), lean_tables
     assert any(t & {"GSUB", "GPOS"} for t in plain_tables), plain_tables
+
+
+def test_the_bands_table_is_scipys_gammaincinv():
+    """GIVEN the table of gammaincinv values the report's chi-square bands read (chisquare._GAMMAINCINV,
+    so that a report needs no scipy.special) THEN every entry equals scipy.special.gammaincinv at
+    its (a, q) to the last bit, P(a, x) = q at each (scipy.special.gammainc, to 1e-13), and the
+    bands through the table equal scipy's own call for the per-epoch NEES band (9 states) and the
+    NIS bands of 1-3 dimensions; an (a, q) outside the table is scipy's call (the 9-state mean of
+    420 epochs)."""
+    from scipy.special import gammainc, gammaincinv
+
+    from irsfusion import chisquare, evaluation
+
+    table = chisquare._GAMMAINCINV
+    assert len(table) == 36 and {a for a, _ in table} == {k / 2 for k in range(1, 13)}
+    for (a, q), v in table.items():
+        assert v == float(gammaincinv(a, q)), (a, q)
+        assert abs(gammainc(a, v) - q) < 1e-13, (a, q)
+    assert chisquare.nees_epoch_band(9) == (2.0 * gammaincinv(4.5, 0.025000000000000022),
+                                            2.0 * gammaincinv(4.5, 0.975))
+    for k in (1, 2, 3):
+        assert chisquare.chi2_mean_band(k, 1) == (2.0 * gammaincinv(k / 2, 0.025), 2.0 * gammaincinv(k / 2, 0.975))
+    assert chisquare.nees_bounds(9, 420) == [2.0 * gammaincinv(9 * 420 / 2, 0.025) / 420,
+                                             2.0 * gammaincinv(9 * 420 / 2, 0.975) / 420]
+    assert evaluation.chi2_mean_band is chisquare.chi2_mean_band  # re-exported, one definition
+
+
+def test_wgs84_is_the_earth_models_constants_and_radii():
+    """GIVEN the numba-free WGS-84 module a report's map reads THEN irsfusion.earth's constants and
+    radii are its own objects (one definition), and the radii agree with the closed forms of
+    Groves Eq. 2.105-2.106 at 0, 45 and 90 deg: M = a (1 - e^2) / W^3, N = a / W, W^2 = 1 - e^2 sin^2 lat;
+    at the equator N = a and M = a (1 - e^2), at the pole M = N = a^2 / b."""
+    from irsfusion import earth, wgs84
+
+    assert earth.radii is wgs84.radii
+    for name in ("A", "B", "E2", "FLAT", "GAMMA_E", "GM", "K_SOMIGLIANA", "M_RATIO", "OMEGA_IE"):
+        assert getattr(earth, name) == getattr(wgs84, name), name
+    m, n = wgs84.radii(0.0)
+    assert n == wgs84.A and m == pytest.approx(wgs84.A * (1 - wgs84.E2), rel=1e-15)
+    m, n = wgs84.radii(np.pi / 2)
+    assert m == pytest.approx(wgs84.A ** 2 / wgs84.B, rel=1e-12) and n == pytest.approx(wgs84.A ** 2 / wgs84.B, rel=1e-12)
+    w = math.sqrt(1 - wgs84.E2 * 0.5)
+    assert wgs84.radii(np.pi / 4) == pytest.approx((wgs84.A * (1 - wgs84.E2) / w ** 3, wgs84.A / w), rel=1e-14)

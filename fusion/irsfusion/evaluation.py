@@ -13,6 +13,8 @@ import pandas as pd
 
 from . import errors, metrics
 from .catalog import MEASUREMENTS
+# the chi-square bands live apart (no numba behind them: a report imports them), re-exported here
+from .chisquare import chi2_mean_band, nees_bounds, nees_epoch_band, nees_in_epoch_band  # noqa: F401
 from .timebase import epoch_index
 
 __all__ = [
@@ -118,43 +120,6 @@ def nees_series(nav, ref, p9, model, layout, frame="ned") -> np.ndarray:
 def health_frame(t, nees) -> pd.DataFrame:
     """filter_health.csv: the NEES series at its epoch times."""
     return pd.DataFrame(np.column_stack([t, nees]) if len(t) else np.zeros((0, 5)), columns=list(NEES_COLUMNS))
-
-
-def chi2_mean_band(dof_sum: float, m: float, q_lo: float = 0.025, q_hi: float = 0.975) -> tuple[float, float]:
-    """The band (quantiles ``q_lo``, ``q_hi``) of the mean of ``m`` chi-square values with
-    ``dof_sum`` degrees of freedom in all: chi2.ppf(q, dof_sum) / m (Bar-Shalom, Li & Kirubarajan
-    2001, Sec. 5.4.2), chi2.ppf(q, k) = 2 gammaincinv(k/2, q) (scipy.stats' own form, without
-    importing scipy.stats); ``dof_sum`` and ``m`` may be non-integer (an effective count)."""
-    from scipy.special import gammaincinv
-
-    return float(2.0 * gammaincinv(dof_sum / 2, q_lo) / m), float(2.0 * gammaincinv(dof_sum / 2, q_hi) / m)
-
-
-def nees_bounds(dof: int, m: int) -> list[float]:
-    """95 % two-sided band of the mean of m chi-square(dof) values (:func:`chi2_mean_band` with
-    dof m degrees of freedom); [] when m = 0."""
-    if m == 0:
-        return []
-    return list(chi2_mean_band(dof * m, m))
-
-
-def nees_epoch_band(dof: int, p: float = 0.95) -> tuple[float, float]:
-    """The two-sided per-epoch band of probability ``p`` of a chi-square(dof) NEES (Bar-Shalom,
-    Li & Kirubarajan 2001, Sec. 5.4.2: a consistent filter's NEES at one epoch is chi2(dof))."""
-    return chi2_mean_band(dof, 1, (1 - p) / 2, (1 + p) / 2)
-
-
-def nees_in_epoch_band(nees, dof: int = N_NAV_ERR, p: float = 0.95) -> dict | None:
-    """A NEES series against its per-epoch band (:func:`nees_epoch_band`): ``n`` and the fractions
-    ``inside``, ``above``, ``below``, with the ``band`` and ``dof``; None without a finite epoch.
-    Descriptive for one run (its epochs are time-correlated); the test is the Monte Carlo ANEES."""
-    x = np.asarray(nees, float)
-    x = x[np.isfinite(x)]
-    if x.size == 0:
-        return None
-    lo, hi = nees_epoch_band(dof, p)
-    return {"n": int(x.size), "inside": float(np.mean((x >= lo) & (x <= hi))), "above": float(np.mean(x > hi)),
-            "below": float(np.mean(x < lo)), "band": (lo, hi), "dof": int(dof)}
 
 
 def nees_stats(nees) -> dict:

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ..evaluation import chi2_mean_band
+from ..chisquare import chi2_mean_band
 from .style import AIDED, GPS, GRAY, REJECT, page, styled, time_scale
 
 

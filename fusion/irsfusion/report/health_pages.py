@@ -10,7 +10,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from ..catalog import MEASUREMENTS
 from ..columns import SENSOR_COMPONENTS
-from ..evaluation import chi2_mean_band
+from ..chisquare import chi2_mean_band
 from . import tables
 from .data import RunData, decimate_index
 from .layout import time_of, with_gaps

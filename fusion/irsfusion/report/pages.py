@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 from matplotlib.legend_handler import HandlerTuple
 from matplotlib.patches import FancyBboxPatch
 
-from .. import earth
+from .. import wgs84  # the earth model without numba (earth.radii is wgs84.radii)
 from . import tables
 from .data import (ACCEL_BIAS, ACCEL_BIAS_SD, ACCEL_BIAS_TRUE, AXES, BARO_BIAS, GYRO_BIAS, GYRO_BIAS_SD,
                    GYRO_BIAS_TRUE, RunData, decimate_index)
@@ -188,7 +188,7 @@ def summary_page(run: RunData) -> Figure:
 
 # ---------------------------------------------------------------------------------- 3 trajectory
 def _local_km(lat_deg, lon_deg, lat0, lon0):
-    m, n = earth.radii(np.radians(lat0))
+    m, n = wgs84.radii(np.radians(lat0))
     north = np.radians(np.asarray(lat_deg) - lat0) * m / 1000.0
     dlon = (np.asarray(lon_deg) - lon0 + 180.0) % 360.0 - 180.0
     east = np.radians(dlon) * n * math.cos(math.radians(lat0)) / 1000.0
@@ -203,7 +203,7 @@ def _polar_km(lat_deg, lon_deg, north: bool):
     sphere of the mean radius a (1 - f/3)): rho = R (pi/2 -+ lat), x = rho sin(lon),
     y = -+ rho cos(lon) (north: the Greenwich meridian points down the page); km. Continuous
     through the pole, where a local north/east plot of latitude and longitude is not."""
-    r = earth.A * (1.0 - earth.FLAT / 3.0) / 1000.0
+    r = wgs84.A * (1.0 - wgs84.FLAT / 3.0) / 1000.0
     lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
     rho = r * (0.5 * np.pi - (lat if north else -lat))
     return rho * np.sin(lon), (-rho if north else rho) * np.cos(lon)

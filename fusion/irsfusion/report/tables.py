@@ -223,7 +223,7 @@ def _duration(s: float) -> str:
 
 def epoch_band(dof: int) -> tuple[float, float]:
     """The per-epoch 95 % chi-square band of a NEES with ``dof`` states (evaluation.nees_epoch_band)."""
-    from ..evaluation import nees_epoch_band
+    from ..chisquare import nees_epoch_band
 
     return nees_epoch_band(dof)
 
@@ -233,7 +233,7 @@ def nees_in_band(summary: dict, health=None) -> dict | None:
     (:func:`irsfusion.evaluation.nees_in_epoch_band`); None without epochs or without the table."""
     if health is None or "nees" not in getattr(health, "columns", ()) or len(health) == 0:
         return None
-    from ..evaluation import nees_in_epoch_band
+    from ..chisquare import nees_in_epoch_band
 
     return nees_in_epoch_band(health["nees"].to_numpy(float), int(summary["aided"].get("nees_dof") or 9))
 
