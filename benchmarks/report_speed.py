@@ -141,7 +141,8 @@ def main(argv=None):
     try:
         folders = {k: make_folder(k, work) for k in kinds}
         print(f"load average {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores; median of {args.reps} "
-              f"builds each, fresh process each")
+              f"builds each, fresh process each, "
+              f"the checkouts in turn")
         import irsfusion
 
         codes = [("this checkout", _cli(), None, Path(irsfusion.__file__).parents[2])]
@@ -150,13 +151,21 @@ def main(argv=None):
             codes.append((str(src), [sys.executable, "-m", "irsfusion"], env, src.resolve()))
         print(f"{'code':24s} {'folder':12s} {'wall s':>8s} {'CPU s':>8s} {'peak MB':>8s} {'pages':>6s} {'PDF kB':>8s}")
         for k, folder in folders.items():
+            # the checkouts take turns, one build each per round, so that a change in the other jobs'
+            # load during the run falls on all of them alike
+            runs = {ci: ([], [], []) for ci in range(len(codes))}
+            for _ in range(args.reps):
+                for ci, (name, cli, env, _) in enumerate(codes):
+                    pdf = work / f"{k}_{ci}.pdf"
+                    for acc, v in zip(runs[ci], timed(cli + ["report", str(folder), "-o", str(pdf), "--quiet",
+                                                             "--overwrite"], work, 1, env)):
+                        acc.append(v)
             for ci, (name, cli, env, _) in enumerate(codes):
                 pdf = work / f"{k}_{ci}.pdf"
-                wall, cpu, rss = timed(cli + ["report", str(folder), "-o", str(pdf), "--quiet", "--overwrite"],
-                                       work, args.reps, env)
+                walls, cpus, rss = runs[ci]
                 target = "  (target 8 s)" if k == "short" else ""
-                print(f"{name[-24:]:24s} {k:12s} {wall:8.2f} {cpu:8.2f} {rss:8.0f} {pdf_pages(pdf):6d} "
-                      f"{pdf.stat().st_size / 1024:8.0f}{target}", flush=True)
+                print(f"{name[-24:]:24s} {k:12s} {statistics.median(walls):8.2f} {statistics.median(cpus):8.2f} "
+                      f"{max(rss):8.0f} {pdf_pages(pdf):6d} {pdf.stat().st_size / 1024:8.0f}{target}", flush=True)
         if args.phases and "short" in folders:
             phases(folders["short"])
         print(f"load average {os.getloadavg()[0]:.2f} (1 min) at the end")
