@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..logerrors import LogError, LogWarning  # defined apart, for the command line's start (issue 26)
+
 
 GAP = 1  # ImuLog.flags bit: the interval ending at this row is longer than GAP_FACTOR x nominal,
 #          or it follows dropped (non-finite) rows
@@ -65,7 +67,6 @@ _NAN_TEXT = frozenset({"", "nan", "-nan", "+nan"})  # text read as a missing val
 _DEFAULT_CHUNK = 1_000_000
 
 
-from ..logerrors import LogError, LogWarning  # noqa: E402  (defined apart for the command line's start)
 
 
 def _loc(path, line=None, column=None) -> str:
