@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..logerrors import LogError, LogWarning  # defined apart, for the command line's start (issue 26)
+
 
 GAP = 1  # ImuLog.flags bit: the interval ending at this row is longer than GAP_FACTOR x nominal,
 #          or it follows dropped (non-finite) rows
@@ -65,12 +67,6 @@ _NAN_TEXT = frozenset({"", "nan", "-nan", "+nan"})  # text read as a missing val
 _DEFAULT_CHUNK = 1_000_000
 
 
-class LogError(ValueError):
-    """A recorded log is unreadable or implausible; the message names file, line and column."""
-
-
-class LogWarning(UserWarning):
-    """Something was dropped from a log (duplicates); the data are still usable."""
 
 
 def _loc(path, line=None, column=None) -> str:
