@@ -160,7 +160,7 @@ def _compile_notice(quiet: bool, modules=None) -> None:
     from .progress import COMPILE_NOTICE, PROBE_AIDED, compile_estimate, kernels_cached
 
     if not kernels_cached(modules or PROBE_AIDED):
-        from .progress import prestart_split
+        from .coldsplit import prestart_split
 
         prestart_split(modules or PROBE_AIDED)
         from .jitcache import cache_dir

@@ -8,9 +8,22 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .progress import Progress as _Progress
+from .progress import PROBE_AIDED, Progress
 
 from .catalog import ERROR_MODEL_NAMES, NAV_FRAME_NAMES
+
+
+class _Progress(Progress):
+    """progress.Progress whose compile notice also starts the second compile process ahead on a
+    cold cache (irsfusion.coldsplit: the filter loop's kernels split over two processes)."""
+
+    def compile_notice(self, modules=PROBE_AIDED) -> bool:
+        cold = super().compile_notice(modules)
+        if cold:
+            from .coldsplit import prestart_split
+
+            prestart_split(modules)
+        return cold
 
 
 def _write(p, out, frames, summary=None, fmt="csv"):

@@ -165,6 +165,16 @@ def _spawn():
 _prestarted = None  # a child started by prestart(), waiting for its jobs
 
 
+def prestart_split(modules) -> None:
+    """Start the second compile process ahead (:func:`prestart`) when ``modules`` include the
+    filter loop's and its kernels are not cached (the command line's and the API's compile
+    notice)."""
+    from .progress import _module_cached
+
+    if "filtercore" in modules and not _module_cached("filtercore"):
+        prestart()
+
+
 def prestart() -> None:
     """Start the child ahead (a command about to run the aided loop on a cold cache: its compile
     notice), so that its imports (numba, irsfusion: 1-2 s) run while this process simulates; it

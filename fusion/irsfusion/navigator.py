@@ -746,7 +746,8 @@ class _ChunkLoop:
         args = ((s.xbuf, s.pbuf, s.nees_p), s.pend_row, s.ine, pa, s.k, kcfg, s.baro_t, s.jb, s.rec,
                 (s.t, s.fk, s.fj, s.fw), s.ep.t_decay, (gi, s.f_end[gi] if bt else gi + 1), s.gdat,
                 (s.T, s.st_b, s.nis_b, s.yb_b, s.sb_b, s.g_rec), s.ig, health)
-        split = None if gps_run.signatures else coldsplit.start(gps_run, args)  # a cold compile: 2 processes
+        # a cold compile: 2 processes (not with NUMBA_DISABLE_JIT, where gps_run is a plain function)
+        split = coldsplit.start(gps_run, args) if getattr(gps_run, "signatures", True) == [] else None
         try:
             i, handed, s.ine, s.jb, s.ep.t_decay, kacc, s.ig = gps_run(*args)
         finally:

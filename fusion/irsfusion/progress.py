@@ -213,15 +213,6 @@ def _module_cached(module: str) -> bool:
     return False
 
 
-def prestart_split(modules) -> None:
-    """Start the second compile process ahead (irsfusion.coldsplit.prestart) when ``modules``
-    include the filter loop's and its kernels are not cached."""
-    if "filtercore" in modules and not _module_cached("filtercore"):
-        from .coldsplit import prestart
-
-        prestart()
-
-
 def kernels_cached(modules=PROBE_AIDED) -> bool:
     """Whether compiled kernels of every module in ``modules`` are on disk, newer than their
     source (numba recompiles when the source changed)."""
@@ -301,14 +292,16 @@ class Progress:
 
     __call__ = phase
 
-    def compile_notice(self, modules=PROBE_AIDED) -> None:
-        """Say so when the command's first call will compile kernels (cold numba cache)."""
-        if not self.quiet and not kernels_cached(modules):
-            prestart_split(modules)
-            from .jitcache import cache_dir
+    def compile_notice(self, modules=PROBE_AIDED) -> bool:
+        """Say so when the command's first call will compile kernels (cold numba cache); True when
+        it did (the command line then starts the second compile process: cli._Progress)."""
+        if self.quiet or kernels_cached(modules):
+            return False
+        from .jitcache import cache_dir
 
-            self.phase(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
-            CompileHeartbeat(self.phase).start()  # a line every few seconds while it compiles
+        self.phase(f"{COMPILE_NOTICE}{compile_estimate()} (cached in {cache_dir()})")
+        CompileHeartbeat(self.phase).start()  # a line every few seconds while it compiles
+        return True
 
     def bar(self, total, desc: str, unit: str = "it", unit_scale=False):
         """A bar with rate and ETA (a context manager); silent with ``quiet``."""
