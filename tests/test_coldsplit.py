@@ -15,6 +15,7 @@ import pytest
 
 import irsfusion as irs
 from irsfusion import coldsplit, progress
+from irsfusion.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -110,6 +111,9 @@ def test_no_split_when_switched_off_busy_compiled_or_single_core(monkeypatch):
     monkeypatch.setenv(coldsplit.ENV, "0")
     assert not coldsplit.wanted(split_probe)
     assert coldsplit.start(split_probe, (), callees=lambda a: []) is None
+    monkeypatch.setenv(coldsplit.ENV, "yes")
+    with pytest.raises(ConfigError, match="IRSFUSION_PARALLEL_COMPILE.*'yes'"):
+        coldsplit.wanted(split_probe)
     monkeypatch.delenv(coldsplit.ENV)
     assert not coldsplit.wanted(split_probe)  # load 3 on 2 cores: no free core
     monkeypatch.setattr(os, "getloadavg", lambda: (0.7, 0.9, 1.0))

@@ -93,9 +93,13 @@ def _allowed() -> bool:
     parent already runs one process per core)."""
     import multiprocessing
 
-    how = os.environ.get(ENV, "")
+    how = os.environ.get(ENV, "").strip()
     if how in ("0", "1"):
         return how == "1"
+    if how:  # a typo must not pass for "unset"
+        from .config import ConfigError
+
+        raise ConfigError(f"environment variable {ENV}: '1' (always split), '0' (never) or unset, got {how!r}")
     cores = os.cpu_count() or 1
     try:
         load = os.getloadavg()[0]
