@@ -215,6 +215,8 @@ def test_real_walk(tmp_path):
 def test_speed_commands_run(tmp_path, section, line):
     cmd = f"python benchmarks/bench.py --only {section}"
     assert any(c == cmd for _, _, c in figures_table()), f"README names no `{cmd}`"
+    if section == "core" and not (SHARED / "perf" / "baseline.py").is_file():
+        pytest.skip("shared/perf/baseline.py not found: the loop ratio needs the hand-written baseline")
     out = run(cmd, tmp_path, timeout=1800)
     assert line in out, out[-3000:]
 
