@@ -71,8 +71,12 @@ def test_a_cold_aided_call_loads_the_childs_kernels_and_gives_the_same_numbers(s
     ref = irs.aided(sim, quiet=True)["aided"]
     got = np.load(tmp_path / "aided.npz")
     assert sorted(got.files) == sorted(ref.columns)
-    for c in ref.columns:
-        assert np.array_equal(got[c], ref[c].to_numpy(), equal_nan=True), c
+    for c in ref.columns:  # round-off only: a kernel linked from the child's cache entry can differ in
+        # its last bits from one built inside gps_run (seen in the fresh-clone CI of 30d72e0; why the split
+        # is opt-in), so 1e-9 of each column's scale: far below any navigation figure, far above round-off
+        r = ref[c].to_numpy()
+        scale = float(np.nanmax(np.abs(r))) if np.isfinite(r).any() else 0.0
+        np.testing.assert_allclose(got[c], r, rtol=0, atol=1e-9 * scale, equal_nan=True, err_msg=c)
 
 
 class _Fake:
@@ -94,9 +98,9 @@ def test_a_failing_child_says_so_and_leaves_the_compile_here(monkeypatch):
 
 
 def test_no_split_when_switched_off_busy_compiled_or_single_core(monkeypatch):
-    """wanted(): IRSFUSION_PARALLEL_COMPILE 1 / 0 force it on / off; unset, on with a free core
-    (1-min load average below the CPUs), off on a busy machine or one CPU; off for a kernel
-    already compiled in this process; start() then gives None (numba's own compile)."""
+    """wanted(): opt-in, IRSFUSION_PARALLEL_COMPILE=1 splits (two or more CPUs), 0 or unset never
+    (whatever the load), a typo is refused; off for a kernel already compiled in this process;
+    start() then gives None (numba's own compile)."""
     from numba import njit
 
     @njit(cache=False)
@@ -105,7 +109,7 @@ def test_no_split_when_switched_off_busy_compiled_or_single_core(monkeypatch):
 
     monkeypatch.setattr(coldsplit, "_index_fresh", lambda disp: False)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
-    monkeypatch.setattr(os, "getloadavg", lambda: (3.0, 3.0, 3.0))
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.7, 0.9, 1.0))
     monkeypatch.setenv(coldsplit.ENV, "1")
     assert coldsplit.wanted(split_probe)
     monkeypatch.setenv(coldsplit.ENV, "0")
@@ -115,9 +119,8 @@ def test_no_split_when_switched_off_busy_compiled_or_single_core(monkeypatch):
     with pytest.raises(ConfigError, match="IRSFUSION_PARALLEL_COMPILE.*'yes'"):
         coldsplit.wanted(split_probe)
     monkeypatch.delenv(coldsplit.ENV)
-    assert not coldsplit.wanted(split_probe)  # load 3 on 2 cores: no free core
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.7, 0.9, 1.0))
-    assert coldsplit.wanted(split_probe)
+    assert not coldsplit.wanted(split_probe)  # unset: one process, even on an idle machine
+    monkeypatch.setenv(coldsplit.ENV, "1")
     monkeypatch.setattr(os, "cpu_count", lambda: 1)
     assert not coldsplit.wanted(split_probe)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)

@@ -86,26 +86,18 @@ def _index_fresh(disp) -> bool:
 
 
 def _allowed() -> bool:
-    """Whether to split: :data:`ENV` "1" always, "0" never; unset, when a core is free (two or
-    more CPUs and the 1-min load average below their number: on a busy machine a second process
-    gets no core of its own and only adds its start, measured 5-15 % more wall on the shared
-    2-core machine, docs/validation.md) and not in a worker process (Monte Carlo workers, whose
-    parent already runs one process per core)."""
-    import multiprocessing
-
+    """Whether to split: opt-in, :data:`ENV` "1" (whatever the load; "0" or unset: never). Not by
+    default: a kernel linked from the child's cache entry can differ in its last bits from one
+    compiled inside gps_run's own build (the fresh-clone CI of 30d72e0: chunked-equals-whole tests
+    failed when a split had built a process's first specialization of gps_run), and a loaded
+    machine gives the second process no core of its own (5-15 % more wall, docs/validation.md)."""
     how = os.environ.get(ENV, "").strip()
-    if how in ("0", "1"):
-        return how == "1"
-    if how:  # a typo must not pass for "unset"
+    if how not in ("", "0", "1"):  # a typo must not pass for "unset"
         from .config import ConfigError
 
-        raise ConfigError(f"environment variable {ENV}: '1' (always split), '0' (never) or unset, got {how!r}")
-    cores = os.cpu_count() or 1
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # not known (Windows): as if idle
-        load = 0.0
-    return cores >= 2 and load < cores and multiprocessing.parent_process() is None
+        raise ConfigError(f"environment variable {ENV}: '1' (split the cold compile), '0' or unset (do not), "
+                          f"got {how!r}")
+    return how == "1" and (os.cpu_count() or 1) >= 2
 
 
 def wanted(disp) -> bool:
