@@ -71,9 +71,9 @@ def test_a_cold_aided_call_loads_the_childs_kernels_and_gives_the_same_numbers(s
     ref = irs.aided(sim, quiet=True)["aided"]
     got = np.load(tmp_path / "aided.npz")
     assert sorted(got.files) == sorted(ref.columns)
-    for c in ref.columns:  # round-off only: a kernel linked from the child's cache entry can differ in
-        # its last bits from one built inside gps_run (seen in the fresh-clone CI of 30d72e0; why the split
-        # is opt-in), so 1e-9 of each column's scale: far below any navigation figure, far above round-off
+    for c in ref.columns:  # ref comes from this worker's cache, which other tests may have built with
+        # other callee builds (numba does not notice a callee's change in a reused cache folder): 1e-9 of
+        # each column's scale, far below any navigation figure, far above round-off
         r = ref[c].to_numpy()
         scale = float(np.nanmax(np.abs(r))) if np.isfinite(r).any() else 0.0
         np.testing.assert_allclose(got[c], r, rtol=0, atol=1e-9 * scale, equal_nan=True, err_msg=c)

@@ -87,10 +87,9 @@ def _index_fresh(disp) -> bool:
 
 def _allowed() -> bool:
     """Whether to split: opt-in, :data:`ENV` "1" (whatever the load; "0" or unset: never). Not by
-    default: a kernel linked from the child's cache entry can differ in its last bits from one
-    compiled inside gps_run's own build (the fresh-clone CI of 30d72e0: chunked-equals-whole tests
-    failed when a split had built a process's first specialization of gps_run), and a loaded
-    machine gives the second process no core of its own (5-15 % more wall, docs/validation.md)."""
+    default: a loaded machine gives the second process no core of its own (5-15 % more wall,
+    docs/validation.md), and the split is new (its outputs were checked equal on compare short,
+    car and tight_mc, not yet across the chunked and streamed paths)."""
     how = os.environ.get(ENV, "").strip()
     if how not in ("", "0", "1"):  # a typo must not pass for "unset"
         from .config import ConfigError
