@@ -28,7 +28,8 @@ def test_per_user_folder_then_temporary_folder(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.delenv("LOCALAPPDATA", raising=False)
     folder, why = jitcache.choose({})
-    assert folder == tmp_path / "xdg" / "irsfusion" / f"numba-{__version__}" and why == "per-user cache"
+    stamp = jitcache.source_stamp()
+    assert folder == tmp_path / "xdg" / "irsfusion" / f"numba-{__version__}-{stamp}" and why == "per-user cache"
     assert folder.is_dir()  # created (and written to) by the check
     # a per-user cache that cannot be created (its parent is a file; permission bits do not bind root)
     (tmp_path / "afile").write_text("x")
@@ -106,6 +107,66 @@ def test_api_calls_run_with_one_blas_thread_scoped(monkeypatch):
     assert after == before
 
 
+def test_source_stamp_follows_the_content_not_the_place(tmp_path):
+    """GIVEN a copy of the package WHEN nothing changed THEN its stamp is the package's (a folder
+    per content, not per path); WHEN one byte of one module changes (a callee that cached callers
+    were compiled against: numba would load them unchanged) THEN the stamp, hence the cache
+    folder, changes; a file that is not a module (a spec TOML) changes nothing."""
+    copy = tmp_path / "pkg"
+    shutil.copytree(PKG, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert jitcache.source_stamp(copy) == jitcache.source_stamp() == jitcache.source_stamp(PKG)
+    callee = copy / "measurements" / "baro.py"
+    callee.write_bytes(callee.read_bytes().replace(b"(", b" (", 1))
+    edited = jitcache.source_stamp(copy)
+    assert edited != jitcache.source_stamp() and len(edited) == 12
+    callee.write_bytes(callee.read_bytes().replace(b" (", b"(", 1))
+    assert jitcache.source_stamp(copy) == jitcache.source_stamp()
+    (copy / "measurements" / "notes.txt").write_text("not a module")
+    assert jitcache.source_stamp(copy) == jitcache.source_stamp()
+    assert jitcache.per_user_dir(stamp=edited).name == f"numba-{__version__}-{edited}"
+
+
+def test_edited_callee_gets_a_new_folder_in_a_fresh_process(tmp_path):
+    """The CI failure this closes (chunked runs differing from whole runs in their last bits): a
+    checkout at a path whose per-user cache held kernels compiled against an older callee. GIVEN a
+    copy of the package WHEN a process of the copy runs, its kernel module's callee is edited, and
+    a second process runs THEN the two chose different folders (so the second compiled afresh)."""
+    site = tmp_path / "site"
+    shutil.copytree(PKG, site / "irsfusion", ignore=shutil.ignore_patterns("__pycache__"))
+    code = "from irsfusion import jitcache; print(jitcache.cache_dir())"
+    first = _run(code, site, tmp_path / "cache").strip()
+    earth = site / "irsfusion" / "earth.py"
+    earth.write_text(earth.read_text() + "\n# edited\n")
+    second = _run(code, site, tmp_path / "cache").strip()
+    assert first != second and Path(first).parent == Path(second).parent == tmp_path / "cache" / "irsfusion"
+
+
+def test_prune_removes_only_stale_folders_of_other_sources(tmp_path):
+    """GIVEN the chosen folder, a sibling of another source used 40 days ago, one used yesterday,
+    an unstamped folder of an older release (``numba-<version>``) and a user's folder of another
+    name WHEN pruned (30 days) THEN only the stale stamped and the old release's folders go; the
+    chosen one is marked as used."""
+    base = tmp_path / "irsfusion"
+    chosen = base / "numba-0.1.0-aaaaaaaaaaaa"
+    stale, recent, old_release, other = (base / "numba-0.1.0-bbbbbbbbbbbb", base / "numba-0.1.0-cccccccccccc",
+                                         base / "numba-0.0.9", base / "mine")
+    now = 1.0e9
+    for d, age in ((chosen, 90), (stale, 40), (recent, 1), (old_release, 31), (other, 90)):
+        d.mkdir(parents=True)
+        (d / "k.nbi").write_text("x")
+        os.utime(d, (now - age * 86400.0,) * 2)
+    removed = jitcache.prune(chosen, days=30, now=now)
+    assert sorted(removed) == sorted([stale, old_release])
+    assert chosen.is_dir() and recent.is_dir() and other.is_dir() and not stale.exists()
+    assert chosen.stat().st_mtime > now  # marked as used now (the real clock)
+    tmp = tmp_path / "irsfusion-numba-0-0.1.0-aaaaaaaaaaaa"
+    tmp_stale = tmp_path / "irsfusion-numba-0-0.1.0-dddddddddddd"
+    for d in (tmp, tmp_stale):
+        d.mkdir()
+        os.utime(d, (now - 40 * 86400.0,) * 2)
+    assert jitcache.prune(tmp, days=30, now=now) == [tmp_stale]
+
+
 def _read_only_copy(tmp_path) -> Path:
     site = tmp_path / "site"
     shutil.copytree(PKG, site / "irsfusion", ignore=shutil.ignore_patterns("__pycache__"))
@@ -137,7 +198,7 @@ def test_read_only_installation_compiles_once_into_the_user_cache(tmp_path):
     site = _read_only_copy(tmp_path)
     try:
         first = _run(CODE, site, tmp_path / "cache").split()
-        expect = tmp_path / "cache" / "irsfusion" / f"numba-{__version__}"
+        expect = tmp_path / "cache" / "irsfusion" / f"numba-{__version__}-{jitcache.source_stamp()}"  # the copy's content is the package's
         assert Path(first[0]) == expect
         assert first[1:3] == ["0", "1"]  # compiled (a miss) and stored
         sub = jitcache.source_cache_dir(site / "irsfusion" / "earth.py")  # numba's subfolder of that directory

@@ -8,10 +8,13 @@ chosen here, in this order:
 
 1. ``NUMBA_CACHE_DIR`` when the user has set it (numba's own variable; every numba program of
    the process uses it);
-2. the per-user cache ``$XDG_CACHE_HOME/irsfusion/numba-<version>`` (``~/.cache/...`` when
-   ``XDG_CACHE_HOME`` is unset; ``%LOCALAPPDATA%`` on Windows), one folder per irsfusion version
-   so that an upgrade never loads kernels compiled from another version's callees;
-3. ``<tempdir>/irsfusion-numba-<user>-<version>`` when the per-user folder cannot be written.
+2. the per-user cache ``$XDG_CACHE_HOME/irsfusion/numba-<version>-<stamp>`` (``~/.cache/...``
+   when ``XDG_CACHE_HOME`` is unset; ``%LOCALAPPDATA%`` on Windows), one folder per irsfusion
+   version and source content (:func:`source_stamp`, a hash of every module of the package), so
+   that an upgrade, an edit or another checkout at the same path never loads a kernel compiled
+   against another version of its callees;
+3. ``<tempdir>/irsfusion-numba-<user>-<version>-<stamp>`` when the per-user folder cannot be
+   written.
 
 The choice is handed to numba as ``numba.config.CACHE_DIR``, never through ``os.environ``
 (importing irsfusion leaves the environment of a notebook or a host program unchanged): numba's
@@ -26,8 +29,13 @@ irsfusion and choose the same folder by the same rules (the choice depends on th
 only). Inside the
 folder numba keeps one subfolder per source directory (named after it and a hash of its path),
 so several checkouts or environments share it without conflict. numba checks each entry against
-the source file's content and its own version; it does not notice a change in a *callee*'s
-source (delete the folder after editing a kernel that others call).
+its own source file's stamp (modification time and size) and its own version only: it does not
+notice a change in a *callee*'s source, and a caller compiled against the old callee would be
+loaded with it (chunked and whole runs then differed in their last bits on a CI machine whose
+per-user cache outlived a commit). The source stamp in the folder's name closes that: any change
+of any module gives a new folder. Folders of other stamps not used for :data:`PRUNE_DAYS` days
+are removed (best effort) when a folder is chosen; a user's own ``NUMBA_CACHE_DIR`` is never
+pruned and carries no stamp (delete it after editing a kernel that others call).
 
 Processes sharing the folder (Monte Carlo workers, pytest-xdist workers, two shells) are safe:
 importing irsfusion installs a compile lock (:func:`install_compile_lock`, by the same import
@@ -52,26 +60,86 @@ from ._version import __version__
 
 ENV = "NUMBA_CACHE_DIR"
 
+PRUNE_DAYS = 30  # a stamped cache folder of another source not used for this long is removed
+
 # (folder, how it was chosen) once configure() ran
 _chosen: tuple[Path, str] | None = None
+_stamp: str | None = None
 
 
-def per_user_dir(version: str = __version__) -> Path:
-    """The per-user cache folder of this irsfusion version (not created)."""
+def source_stamp(package_dir: Path | None = None) -> str:
+    """12 hex digits of the SHA-1 over every module of the package (relative path and bytes of
+    each ``*.py`` file, in sorted order). numba keys a cached kernel by its own file's stamp
+    only; this stamp in the cache folder's name makes any source change a new folder, so no
+    cached caller is ever loaded with a callee of another version. About 5 ms (a few hundred
+    files read once per process)."""
+    global _stamp
+    if package_dir is None and _stamp is not None:
+        return _stamp
+    root = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parent
+    h = hashlib.sha1()
+    for f in sorted(root.rglob("*.py")):
+        if "__pycache__" in f.parts:
+            continue
+        h.update(f.relative_to(root).as_posix().encode() + b"\0")
+        h.update(f.read_bytes() + b"\0")
+    stamp = h.hexdigest()[:12]
+    if package_dir is None:
+        _stamp = stamp
+    return stamp
+
+
+def _tag(version: str, stamp: str | None) -> str:
+    return f"{version}-{source_stamp() if stamp is None else stamp}"
+
+
+def per_user_dir(version: str = __version__, stamp: str | None = None) -> Path:
+    """The per-user cache folder of this irsfusion version and source (not created)."""
     if sys.platform == "win32" and os.environ.get("LOCALAPPDATA"):
         base = Path(os.environ["LOCALAPPDATA"])
     else:
         base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "irsfusion" / f"numba-{version}"
+    return base / "irsfusion" / f"numba-{_tag(version, stamp)}"
 
 
-def temp_dir(version: str = __version__) -> Path:
+def temp_dir(version: str = __version__, stamp: str | None = None) -> Path:
     """The fallback folder in the system temporary directory (per user)."""
     try:
         user = str(os.getuid())
     except AttributeError:  # Windows
         user = os.environ.get("USERNAME", "user")
-    return Path(tempfile.gettempdir()) / f"irsfusion-numba-{user}-{version}"
+    return Path(tempfile.gettempdir()) / f"irsfusion-numba-{user}-{_tag(version, stamp)}"
+
+
+def prune(chosen: Path, days: float = PRUNE_DAYS, now: float | None = None) -> list[Path]:
+    """Mark ``chosen`` as used (its modification time) and remove the sibling folders of other
+    versions or sources (``numba-*`` beside a per-user folder, ``irsfusion-numba-<user>-*`` beside
+    a temporary one) not used for ``days``. Best effort: a folder that cannot be removed stays.
+    Returns the removed folders."""
+    import shutil
+    import time
+
+    now = time.time() if now is None else now
+    try:
+        os.utime(chosen)
+    except OSError:
+        return []
+    prefix = chosen.name.rsplit("-", 2)[0] + "-"  # "numba-" or "irsfusion-numba-<user>-"
+    removed = []
+    try:
+        siblings = list(chosen.parent.iterdir())
+    except OSError:
+        return []
+    for other in siblings:
+        if other == chosen or not other.name.startswith(prefix) or not other.is_dir():
+            continue
+        try:
+            if now - other.stat().st_mtime > days * 86400.0:
+                shutil.rmtree(other)
+                removed.append(other)
+        except OSError:
+            continue
+    return removed
 
 
 def _writable(folder: Path) -> bool:
@@ -93,6 +161,7 @@ def choose(environ=os.environ, version: str = __version__) -> tuple[Path, str]:
     for folder, why in ((per_user_dir(version), "per-user cache"),
                         (temp_dir(version), "temporary folder: the per-user cache is not writable")):
         if _writable(folder):
+            prune(folder)
             return folder, why
     return per_user_dir(version), "per-user cache, not writable: kernels are compiled in every run"
 
