@@ -165,3 +165,28 @@ def test_transmit_of_gps_and_galileo_equals_transmit_states():
     np.testing.assert_allclose(p2, pos, rtol=TOL, atol=1e-5)
     np.testing.assert_allclose(v2, vel, rtol=TOL, atol=1e-8)
     assert not cb.any() and not cd.any() and not cb2.any() and not cd2.any()
+
+
+def test_antenna_kernel_equals_python_rows_bit_for_bit():
+    """GIVEN 400 random NED states (latitudes to +-80 deg, heights to 10 km, speeds ~100 m/s, any
+    attitude), lever arms, last gyro increments (or none: the first epoch) and transmit offsets
+    WHEN the tight rows' antenna part is formed by gnss_tight._antenna_ned (numpy) and by
+    tight_fast.antenna_ned_kernel (compiled) THEN every output (C_n^e, antenna ECEF position and
+    velocity, the loose rows hp, hv, the frame-turn term) is the same to the last bit: the kernel
+    does the same operations in the same order (the same transposed C_e^n in the same BLAS calls),
+    so the compiled path's rows equal the reference's, not only to round-off."""
+    from irsfusion.measurements import gnss_tight
+    from irsfusion.state import make_layout
+
+    lay = make_layout(True)
+    rng = np.random.default_rng(29)
+    for i in range(400):
+        nav = np.zeros(10)
+        nav[:3] = rng.uniform(-1.4, 1.4), rng.uniform(-np.pi, np.pi), rng.uniform(0.0, 1e4)
+        nav[3:6] = rng.normal(0.0, 100.0, 3)
+        q = rng.normal(size=4)
+        nav[6:10] = q / np.linalg.norm(q)
+        prev = rng.normal(0.0, 0.01, 3) if i % 3 else None
+        args = (nav, rng.normal(size=3), lay, prev, 0.02, float(rng.uniform(0.0, 0.08)))
+        for a, b in zip(gnss_tight._antenna_ned(*args), gnss_tight._antenna_ned_compiled(*args)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -88,6 +88,8 @@ def mat_ne(lat, lon):
     """C_e^n, projection from ECEF to NED (thesis Eq. II.3, Groves Eq. 2.150); shape (..., 3, 3)."""
     lat, lon = np.asarray(lat, float), np.asarray(lon, float)
     sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    if sl.ndim == 0 and co.ndim == 0:  # one position: the same products as below, one array built
+        return np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
     z = np.zeros_like(sl)
     return np.stack(
         [

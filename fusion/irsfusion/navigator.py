@@ -373,6 +373,8 @@ INNOVATION_COLUMNS = ("t_s", "sensor", "dim", "nis", "accepted", "y0", "y1", "y2
 
 
 def _pad3(v):
+    if type(v) is np.ndarray and v.shape == (2,) and v.dtype == np.float64:  # a satellite's block
+        return v[0], v[1], math.nan
     v = np.asarray(v, float)
     return tuple(v) + (math.nan,) * (3 - len(v))
 
@@ -832,7 +834,7 @@ class _ChunkLoop:
         if s.hdg_on and np.any(x):
             _heading_check(marks, s.tracker, s.rcfg, s.resets, float(s.t[kk]), x, p_yaw, s.P, s.lay)
         for m, inn in done:
-            sd_y = np.sqrt(np.diag(inn.S))
+            sd_y = np.sqrt(inn.S.diagonal())
             s.innov.append((s.t[kk], m.name, m.dim, inn.nis, inn.accepted, *_pad3(inn.y), *_pad3(sd_y)))
         if s.rec_on:
             x = s._recover(group, done, x, marks)

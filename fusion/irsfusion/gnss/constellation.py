@@ -76,13 +76,15 @@ def kepler_circular(a, inc, node0, u0, t):
     u = u0 + n * t
     om = node0 - OMEGA_IE * t  # node longitude, Omega_dot = 0
     cu, su, co, so, ci, si = np.cos(u), np.sin(u), np.cos(om), np.sin(om), np.cos(inc), np.sin(inc)
-    pos = a[:, None] * np.stack([cu * co - su * ci * so, cu * so + su * ci * co, su * si], axis=1)
+    pos = np.empty((len(a), 3))  # the columns in place (np.stack's bits, without its machinery)
+    pos[:, 0], pos[:, 1], pos[:, 2] = a * (cu * co - su * ci * so), a * (cu * so + su * ci * co), a * (su * si)
     # d/dt with du/dt = n, dO/dt = -omega_ie
     du, dom = n, -OMEGA_IE
     vx = -su * du * co - cu * so * dom - cu * du * ci * so - su * ci * co * dom
     vy = -su * du * so + cu * co * dom + cu * du * ci * co - su * ci * so * dom
     vz = cu * du * si
-    vel = a[:, None] * np.stack([vx, vy, vz], axis=1)
+    vel = np.empty((len(a), 3))
+    vel[:, 0], vel[:, 1], vel[:, 2] = a * vx, a * vy, a * vz
     return pos, vel
 
 

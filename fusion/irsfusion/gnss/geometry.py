@@ -29,7 +29,11 @@ def _rotate_z(c, s, v):
     coordinate rotation of a frame turned by theta about z written out, R3 = [[c, s, 0], [-s, c, 0],
     [0, 0, 1]] (Groves 2013 Eq. 8.35, exact form; IS-GPS-200 20.3.3.4.3.4)."""
     x, y = v[:, 0], v[:, 1]
-    return np.stack([c * x + s * y, c * y - s * x, v[:, 2]], axis=1)
+    out = np.empty((len(v), 3))  # the columns written in place (np.stack's bits, without its machinery)
+    out[:, 0] = c * x + s * y
+    out[:, 1] = c * y - s * x
+    out[:, 2] = v[:, 2]
+    return out
 
 
 def _norm(d):

@@ -52,10 +52,10 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
         sis = sisre_of(cfg, sats)
     for _ in range(12):
         pos, vel, cb, cd = transmit_states(source, sats, t_gps, x[:3])
-        rho, u = geometry.sagnac_range(pos, x[:3])
+        rho, u, j_r = _range_and_jacobian(pos, x[:3])
         el = _elevation(x[:3], u)
         w = 1.0 / (pr_sigma(cfg, el, cn0) if sis is None else pr_sigma(cfg, el, cn0, sis)) ** 2
-        cols = [geometry.range_jacobian(pos, x[:3]), np.ones(len(sats))] + ([is_e.astype(float)] if two else [])
+        cols = [j_r, np.ones(len(sats))] + ([is_e.astype(float)] if two else [])
         G = np.column_stack(cols)
         res = pr - (rho + x[3] - geometry.C_LIGHT * cb + (x[4] * is_e if two else 0.0))
         N = G.T @ (w[:, None] * G)
@@ -64,8 +64,8 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
         if np.linalg.norm(dx) < 1e-3:
             break
     P_r = np.linalg.inv(N)
-    _, jv = geometry.range_rate_jacobians(pos, vel, x[:3], np.zeros(3))
-    rr0 = geometry.range_rate(pos, vel, x[:3], np.zeros(3))
+    geo = geometry.tight_geometry(pos, vel, x[:3], np.zeros(3))  # range_rate and its Jacobians, one solution
+    jv, rr0 = geo.jrr_v, geo.rate
     Gv = np.column_stack([jv, np.ones(len(sats))])
     wv = 1.0 / prr_sigma(cfg, el, cn0) ** 2
     Nv = Gv.T @ (wv[:, None] * Gv)
@@ -74,6 +74,26 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
     if two:
         out["isb"] = x[4]
     return out
+
+
+def _range_and_jacobian(pos, rx):
+    """(geometry.sagnac_range's range and line of sight, geometry.range_jacobian) of the
+    satellites pos (n, 3) from rx (3,) from one Sagnac solution: the operations of both (Groves
+    2013 Eq. 8.34-8.36, the implicit derivative -u / k), so the same bits."""
+    sat, rx = geometry._as_sat(pos), geometry._as_rx(rx)
+    rho, sat_rx, _, _ = geometry._sagnac_solution(sat, rx)
+    los = (sat_rx - rx) / rho[:, None]
+    return rho, los, -los / geometry._sagnac_factor(sat, los, rho)[:, None]
+
+
+def _epoch_groups(obs: pd.DataFrame):
+    """(t, row indices) of each epoch of ``obs`` in time order, each epoch's rows in table order:
+    ``obs.groupby("t_s", sort=True)``'s groups, without a DataFrame built per epoch."""
+    t = obs["t_s"].to_numpy(float)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    cut = np.flatnonzero(ts[1:] != ts[:-1]) + 1
+    return [(t[g[0]], g) for g in np.split(order, cut)] if len(t) else []
 
 
 def _elevation(r, u):
@@ -97,9 +117,10 @@ def spp_fix_chunk(obs: pd.DataFrame, source, cfg, time0_s=0.0, x0=None):
     at the previous fix, ``x0`` for the first (None: the earth's centre), so a streamed run that
     passes each chunk's last fix on to the next gets the whole run's fixes bit for bit."""
     rows = []
-    for t, g in obs.groupby("t_s", sort=True):
-        f = epoch_fix(source, g["sat"].tolist(), time0_s + float(t), g["pr_m"].to_numpy(float),
-                      g["prr_mps"].to_numpy(float), g["cn0_dbhz"].to_numpy(float), cfg, x0)
+    sat, pr = obs["sat"].to_numpy(), obs["pr_m"].to_numpy(float)
+    prr, cn0 = obs["prr_mps"].to_numpy(float), obs["cn0_dbhz"].to_numpy(float)
+    for t, g in _epoch_groups(obs):
+        f = epoch_fix(source, sat[g].tolist(), time0_s + float(t), pr[g], prr[g], cn0[g], cfg, x0)
         if f is None:
             continue
         x0 = np.concatenate([f["r"], [f["b"]], [f["isb"]] if "isb" in f else []])

@@ -539,10 +539,21 @@ def monitor(bank: FilterBank, icfg: IntegrityConfig):
         modes.append((res.p_nm, res.n_modes, len(res.sats)))
         e += 1
     df = pd.DataFrame(rows)
-    df.attrs["fault_modes"] = modes  # per epoch (P_nm, modes tested, satellites): the summary's fault_modes
+    df.attrs["fault_modes"] = FrozenRows(modes)  # per epoch (P_nm, modes tested, satellites): the summary's fault_modes
     _add_unprotected(df, bank, hyp, icfg, bud)
     _add_limits(df, icfg)
     return df, events
+
+
+class FrozenRows(tuple):
+    """A tuple of immutable rows that deep-copies as itself: pandas deep-copies a frame's attrs
+    into every frame or column derived from it, which for the monitor's per-epoch fault-mode rows
+    cost more than the column operations themselves."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo):
+        return self
 
 
 def _row(t, res: EpochTest, first_det, detector, new_excl, excluded, err, gnss_epoch) -> dict:

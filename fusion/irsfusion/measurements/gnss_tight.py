@@ -122,6 +122,7 @@ class TightGnss:
 
         self.compiled = compiled_default()  # the compiled epoch (tight_fast); False: stacked_epoch with filterpy
         self._cols, self._orb = {}, {}  # per satellite set: the state columns (_columns), the orbits (_orbits)
+        self._ep_rows, self._cn0 = {}, None  # per epoch its rows (_rows); per row the C/N0 terms (_cn0_terms)
 
     def for_chunk(self, setup, t):
         """One :class:`_SatModel` per satellite with readings in the chunk on sample times t
@@ -145,10 +146,12 @@ class TightGnss:
     def predicted(self, nav, est, layout, e, prev=None, dt_prev=1.0, back=0.0):
         """(z (m, 2), H (m, 2, n), R (m, 2), rows of the epoch e) of every satellite of epoch e
         at the navigation state nav, either frame's row (module docstring)."""
-        rows = np.flatnonzero(self.epoch_of == e)
+        rows = self._rows(e)
         lever = lever_estimate(self.lever, est, layout)
         if len(nav) == WNAV_SIZE:
             c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_wander(nav, lever, layout, prev, dt_prev, back)
+        elif self.compiled:  # the same rows in one kernel (tight_fast.antenna_ned_kernel)
+            c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned_compiled(nav, lever, layout, prev, dt_prev, back)
         else:
             c_le, r_ant, v_ant, hp, hv, pos_v = _antenna_ned(nav, lever, layout, prev, dt_prev, back)
         sats = self.sat[rows].tolist()
@@ -189,15 +192,38 @@ class TightGnss:
         if is_e is not None:  # dz_pr / d x_isb = -1 for a Galileo pseudorange (x = true - estimate, as CLK)
             H[np.flatnonzero(is_e), 0, k_isb.start] = -1.0
         # the slow part is a state for the satellites with a range-bias state, in R for the others
-        var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
-                          gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], sis) ** 2)
+        if self.compiled:  # the C/N0 terms per row computed once (_cn0_terms), the same bits
+            code, prr_sd = self._cn0_terms()
+            fast = np.hypot(code[rows], gnss_raw.multipath_sigma(self.cfg, el))  # pr_sigma_fast
+            var_pr = fast**2 if has.all() else np.where(has, fast**2, np.hypot(fast, gnss_raw.pr_sigma_slow(
+                self.cfg, el, sis)) ** 2)
+        else:
+            var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
+                              gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], sis) ** 2)
         if s_mp is not None:  # the multipath is a state: H = -sigma_mp(E), R without its variance
             k = np.flatnonzero(mp)
             H[k, 0, col_mp[k]] = -s_mp[k]
             var_pr = var_pr - np.where(mp, s_mp**2, 0.0)
-        R = np.stack([var_pr,
-                      gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2], axis=1)
+        R = np.empty((len(rows), 2))
+        R[:, 0] = var_pr
+        R[:, 1] = prr_sd[rows] ** 2 if self.compiled else gnss_raw.prr_sigma(self.cfg, el, self.cn0[rows]) ** 2
         return z, H, R, rows
+
+    def _rows(self, e):
+        """The observation rows of epoch e (np.flatnonzero(epoch_of == e), kept per epoch)."""
+        hit = self._ep_rows.get(e)
+        if hit is None:
+            hit = self._ep_rows[e] = np.flatnonzero(self.epoch_of == e)
+        return hit
+
+    def _cn0_terms(self):
+        """(code-noise sigma cfg.code_sigma_m x the C/N0 scale, pr_sigma_fast's first term; the
+        pseudorange-rate sigma gnss_raw.prr_sigma) of every observation row: functions of C/N0
+        alone (Groves 2013 Sec. 9.3.3), element by element the same bits as per epoch."""
+        if self._cn0 is None:
+            self._cn0 = (self.cfg.code_sigma_m * gnss_raw._cn0_scale(self.cfg, self.cn0),
+                         gnss_raw.prr_sigma(self.cfg, np.zeros(len(self.cn0)), self.cn0))
+        return self._cn0
 
     def _columns(self, sats, layout):
         """(range-bias column (-1: none), has one, Galileo (None without ISB), multipath column,
@@ -371,6 +397,21 @@ def _antenna_ned(nav, lever, layout, prev, dt_prev, back):
     va = v_n + c_nb @ w_l  # the antenna's NED velocity
     vx = np.array([[0.0, -va[2], va[1]], [va[2], 0.0, -va[0]], [-va[1], va[0], 0.0]])
     return c_en, r_ant, v_ant, hp, hv, -vx @ theta
+
+
+def _antenna_ned_compiled(nav, lever, layout, prev, dt_prev, back):
+    """:func:`_antenna_ned` through tight_fast.antenna_ned_kernel (the same rows; the LEVER
+    columns, when the layout has them, written here as there)."""
+    from .tight_fast import antenna_ned_kernel
+
+    has_prev = prev is not None
+    w_prev = np.asarray(prev[:3], float) if has_prev else np.zeros(3)
+    c_en, r_ant, v_ant, hp, hv, pos_v, w_eb = antenna_ned_kernel(
+        np.asarray(nav, float), np.asarray(lever, float), w_prev, has_prev, float(dt_prev), float(back), layout.n)
+    if layout.LEVER is not None:
+        lever_columns(hp, layout, nav[NAV_QUAT])
+        lever_columns(hv, layout, nav[NAV_QUAT], w_eb)
+    return c_en, r_ant, v_ant, hp, hv, pos_v
 
 
 def _antenna_wander(w, lever, layout, prev, dt_prev, back):

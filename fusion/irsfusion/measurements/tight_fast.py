@@ -32,7 +32,8 @@ import os
 import numpy as np
 from numba import njit
 
-from .. import kalman
+from .. import attitude, earth, kalman
+from ..sensors import gps as gps_sensor
 from ..gnss.constellation import MU_GPS, OMEGA_IE
 from ..gnss.geometry import C_LIGHT, OMEGA_E_GPS
 from . import stacked
@@ -236,3 +237,49 @@ def blocks_done(group, status, nis, yb, sb):
         out.append((m, kalman.Innovation(yb[b, :2].copy(), sb[b, :2, :2].copy(), float(nis[b]),
                                          bool(status[b] == stacked.ACCEPTED))))
     return out
+
+
+@njit(cache=True)
+def antenna_ned_kernel(nav, lever, w_prev, has_prev, dt_prev, back, n):
+    """gnss_tight._antenna_ned compiled (NED navigation state nav, lever arm (3,) m, the last IMU
+    increment's angle w_prev (3,) rad over dt_prev s when has_prev): C_n^e (thesis Eq. II.3,
+    Groves Eq. 2.150, transposed), the antenna's ECEF position (Groves Eq. 2.112 with the lever
+    arm C_n^e (C_b^n l - v^n back)) and velocity C_n^e (v^n + C_b^n (w_eb x l)) (Groves Sec.
+    14.3.1), the loose position / velocity rows hp, hv (3, n) (sensors.gps._position_kernel /
+    _velocity_kernel at unit sigmas, without the LEVER columns) and the velocity row's position
+    term -[v_a x] Theta (errors.fill_T's Theta: the NED frame turned by the position error).
+    Returns (c_en, r_ant, v_ant, hp, hv, pos_v, w_eb)."""
+    lat, lon, h = nav[0], nav[1], nav[2]
+    q = (nav[6], nav[7], nav[8], nav[9])
+    c_nb = attitude.quat_to_mat(q)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    c_ne = np.empty((3, 3))  # C_e^n (earth.mat_ne), used transposed as there (the same BLAS calls)
+    c_ne[0, 0], c_ne[0, 1], c_ne[0, 2] = -sl * co, -sl * so, cl
+    c_ne[1, 0], c_ne[1, 1], c_ne[1, 2] = -so, co, 0.0
+    c_ne[2, 0], c_ne[2, 1], c_ne[2, 2] = -cl * co, -cl * so, -sl
+    c_en = c_ne.T
+    w_eb = np.zeros(3)
+    if has_prev:  # body rate over the earth for the lever-arm velocity (as GpsVelocity)
+        wie = earth.omega_ie_n(lat)
+        for i in range(3):
+            w_eb[i] = w_prev[i] / dt_prev - (c_nb[0, i] * wie[0] + c_nb[1, i] * wie[1] + c_nb[2, i] * wie[2])
+    v_n = nav[3:6]
+    x, y, z = earth.lla_to_ecef(lat, lon, h)
+    a = c_nb @ lever - v_n * back
+    w_l = np.array([w_eb[1] * lever[2] - w_eb[2] * lever[1], w_eb[2] * lever[0] - w_eb[0] * lever[2],
+                    w_eb[0] * lever[1] - w_eb[1] * lever[0]])  # w_eb x l
+    va = v_n + c_nb @ w_l  # the antenna's NED velocity
+    r_ant = np.array([x, y, z]) + c_en @ a
+    v_ant = c_en @ va
+    lx, ly, lz = lever[0], lever[1], lever[2]
+    _, hp, _ = gps_sensor._position_kernel(lat, lon, h, q[0], q[1], q[2], q[3], lat, lon, h, lx, ly, lz, 1.0, 1.0, n)
+    _, hv, _ = gps_sensor._velocity_kernel((nav[3], nav[4], nav[5]), q, (0.0, 0.0, 0.0), (lx, ly, lz),
+                                           (w_eb[0], w_eb[1], w_eb[2]), (1.0, 1.0, 1.0), n)
+    rm, rn = earth.radii(lat)
+    rm, rn = rm + h, rn + h
+    # -[v_a x] Theta, Theta = [[0, 1/rn, 0], [-1/rm, 0, 0], [0, -tan(lat)/rn, 0]] (errors.fill_T)
+    th = np.zeros((3, 3))
+    th[0, 1], th[1, 0], th[2, 1] = 1.0 / rn, -1.0 / rm, -math.tan(lat) / rn
+    vx = np.zeros((3, 3))
+    vx[0, 1], vx[0, 2], vx[1, 0], vx[1, 2], vx[2, 0], vx[2, 1] = -va[2], va[1], va[2], -va[0], -va[1], va[0]
+    return c_en, r_ant, v_ant, hp, hv, -vx @ th, w_eb
