@@ -150,3 +150,24 @@ def test_too_few_satellites_and_bad_config_are_named():
     assert len(r.solutions) == 0 and 0 in r.failed
     with pytest.raises(ValueError, match="elevation_mask_deg"):
         spp.SppConfig(elevation_mask_deg=95.0)
+
+
+def test_epoch_groups_are_groupbys():
+    """GIVEN 200 random observation tables (0-40 rows, 6 possible epoch times in any order,
+    some with a NaN time) WHEN split into epochs by lsq_fix._epoch_groups (a stable sort) THEN
+    the epochs and each epoch's rows, in order, are those of ``groupby("t_s", sort=True)``, which
+    the SPP fixes used before (NaN times dropped as groupby drops them)."""
+    import numpy as np
+    import pandas as pd
+
+    from irsfusion.gnss.lsq_fix import _epoch_groups
+
+    rng = np.random.default_rng(29)
+    for trial in range(200):
+        n = int(rng.integers(0, 40))
+        t = rng.integers(0, 6, n).astype(float)
+        if n and trial % 3 == 0:
+            t[rng.integers(0, n)] = np.nan
+        df = pd.DataFrame({"t_s": t, "v": np.arange(n)})
+        ref = [(float(k), g["v"].tolist()) for k, g in df.groupby("t_s", sort=True)]
+        assert [(float(k), df["v"].to_numpy()[g].tolist()) for k, g in _epoch_groups(df)] == ref

@@ -91,9 +91,10 @@ def _epoch_groups(obs: pd.DataFrame):
     ``obs.groupby("t_s", sort=True)``'s groups, without a DataFrame built per epoch."""
     t = obs["t_s"].to_numpy(float)
     order = np.argsort(t, kind="stable")
+    order = order[~np.isnan(t[order])]  # groupby drops a NaN key
     ts = t[order]
     cut = np.flatnonzero(ts[1:] != ts[:-1]) + 1
-    return [(t[g[0]], g) for g in np.split(order, cut)] if len(t) else []
+    return [(t[g[0]], g) for g in np.split(order, cut)] if len(order) else []
 
 
 def _elevation(r, u):
