@@ -65,6 +65,9 @@ class GpsSection:
     lag_warn_s: float = 0.1  # warn when the velocity innovations show a GPS time-tag lag above this
     quality_accept: tuple[int, ...] | None = None  # the quality-flag values kept (None: every fix)
     drop_held: bool = True  # drop a fix that repeats the previous one exactly (a held output)
+    # when the logged velocity is the fix interval's mean (p_k - p_{k-1}) / dt, late by dt / 2: "interval" moves it
+    # onto the tag (causal), "interval_centred" too (with the next fix); "tag": as logged (sensors/gps_velocity_timing)
+    velocity_timing: str = "tag"
 
     def validate(self):
         for k in ("max_sd_m", "lag_warn_s"):
@@ -74,6 +77,11 @@ class GpsSection:
             raise ValueError("quality_accept: an empty list would drop every fix; remove the key to keep them all")
         if self.sd not in GPS_SD_CHOICES:
             raise ValueError(f"sd: expected one of {', '.join(repr(c) for c in GPS_SD_CHOICES)}, got {self.sd!r}")
+        from ..sensors.gps_velocity_timing import VELOCITY_TIMINGS
+
+        if self.velocity_timing not in VELOCITY_TIMINGS:
+            raise ValueError(f"velocity_timing: expected one of {', '.join(repr(c) for c in VELOCITY_TIMINGS)}, "
+                             f"got {self.velocity_timing!r}")
         from ..checks import check_lever_arm
 
         check_lever_arm(self.lever_arm_m)

@@ -26,6 +26,19 @@ def _shift_imu(log, off):
     return dataclasses.replace(log, t=log.t + off, gaps=tuple((a + off, b + off) for a, b in log.gaps))
 
 
+def _retime_velocity(gps, mode):
+    """The GPS table with its interval-mean velocities moved onto the fixes' tags ([gps] velocity_timing;
+    sensors/gps_velocity_timing.recentre_interval_velocity, after the screening: the intervals are those of the
+    fixes kept)."""
+    from ..sensors.gps_velocity_timing import recentre_interval_velocity
+
+    cols = ["vn_mps", "ve_mps", "vd_mps"]
+    v, _ = recentre_interval_velocity(gps["t_s"].to_numpy(float), gps[cols].to_numpy(float), mode)
+    gps = gps.copy()
+    gps[cols] = v
+    return gps
+
+
 def _shift_frame(df, off):
     if df is None:
         return None
@@ -169,6 +182,8 @@ def load_inputs(rf: RunFile, chunksize) -> Inputs:
             "truth": _frame_info(truth, rf.truth_path, 0.0) if truth is not None else None}
     gps, screen_info = screen_fixes(rf, gps)
     gps = _shift_frame(gps, rf.gps.time_offset_s)
+    if rf.gps.velocity_timing != "tag" and "vn_mps" in gps.columns:
+        gps = _retime_velocity(gps, rf.gps.velocity_timing)
     baro = _shift_frame(baro, rf.baro.time_offset_s) if baro is not None else None
     if baro is not None:
         logs.check_altitude_units(gps, baro)
