@@ -100,3 +100,73 @@ def test_recentred_velocity_on_a_car_path_and_gaps():
     assert np.array_equal(out[[0, 1, 600, 601]], vb[[0, 1, 600, 601]]) and n_kept == 4
     with pytest.raises(ValueError, match="velocity_timing"):
         recentre_interval_velocity(t, vb, "middle")
+
+
+def _ned(g):
+    lat, lon = np.radians(g.lat_deg.to_numpy()), np.radians(g.lon_deg.to_numpy())
+    a_e = 6378137.0  # WGS-84 semi-major axis; a flat local frame over the demo's 600 s (relative error < 1e-3)
+    return np.column_stack([(lat - lat[0]) * a_e, (lon - lon[0]) * a_e * np.cos(lat[0]), -(g.alt_m - g.alt_m.iloc[0])])
+
+
+def test_injected_interval_velocity_on_a_simulated_log_is_found_and_recovered(tmp_path):
+    """GIVEN the demo flight's simulated logs (navigation IMU, 1-Hz SPS fixes with 0.1 m/s white velocity noise)
+    with the velocities replaced by the interval means of the true velocity over [t_{k-1}, t_k] (the effect the
+    drive shows, injected: 0.5 s late at 1 Hz; the same noise added) WHEN run as logged ("tag") and with
+    velocity_timing = "interval" THEN (i) the log's positions alone find the lag, 0.5 s within 3 sds (the SPS
+    positions' 2.5-m white noise through the central differences: sd about 0.03 s); (ii) as logged the filter
+    follows the late fixes: its velocity error's slope on the true acceleration is about -0.5 s (measured -0.47)
+    and its velocity error 0.7 m/s RMS; (iii) with the option the slope is 0 within 0.05 s, the velocity error
+    within 2.5 x the clean log's (measured 0.020 against 0.0117 m/s: the causal form amplifies the fixes' white
+    velocity noise by sqrt(1.5^2 + 0.5^2) = 1.58, and the O(dt^2 jerk) rest at 1 Hz), the horizontal RMS within
+    1.3 x the clean log's (measured 2.98 / 2.56 m)."""
+    import dataclasses
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from _repo import repo_root
+    from irsfusion import recorded
+    from irsfusion.sensors.gps_velocity_timing import velocity_lag_from_positions
+
+    sys.path.insert(0, str(repo_root() / "examples"))
+    import make_demo_log
+
+    make_demo_log.make(tmp_path, seed=1)
+    g, tr = pd.read_csv(tmp_path / "gps.csv"), pd.read_csv(tmp_path / "truth.csv")
+    tt, vt = tr.t_s.to_numpy(), tr[["vn_mps", "ve_mps", "vd_mps"]].to_numpy()
+    tg = g.t_s.to_numpy()
+    cols = ["vn_mps", "ve_mps", "vd_mps"]
+    vtag = np.column_stack([np.interp(tg, tt, vt[:, i]) for i in range(3)])
+    # the interval mean: the 100-Hz truth's trapezoid integral (its position) differenced over each fix interval
+    cum = np.vstack([np.zeros(3), np.cumsum(0.5 * (vt[1:] + vt[:-1]) * np.diff(tt)[:, None], axis=0)])
+    p = np.column_stack([np.interp(tg, tt, cum[:, i]) for i in range(3)])
+    vint = vtag.copy()
+    vint[1:] = np.diff(p, axis=0) / np.diff(tg)[:, None]
+    gi = g.copy()
+    gi[cols] = vint + (g[cols].to_numpy() - vtag)  # the simulation's own velocity noise kept
+    gi.to_csv(tmp_path / "gps_interval.csv", index=False, float_format="%.12g")
+
+    tau, sd, _ = velocity_lag_from_positions(tg, _ned(gi), gi[cols].to_numpy())
+    assert abs(tau - 0.5) < 3 * sd and sd < 0.1, (tau, sd)
+    tau0, sd0, _ = velocity_lag_from_positions(tg, _ned(g), g[cols].to_numpy())
+    assert abs(tau0) < 3 * sd0, (tau0, sd0)
+
+    acc = np.gradient(vt, tt, axis=0)
+    rf = recorded.load_runfile(tmp_path / "demo_run.toml")
+
+    def run(gps_file, mode):
+        r = dataclasses.replace(rf, gps_path=Path(tmp_path / gps_file),
+                                gps=dataclasses.replace(rf.gps, velocity_timing=mode))
+        ad = recorded.run_logs(r, output_rate_hz=10.0).frames["aided"]
+        e = ad[["err_vn_mps", "err_ve_mps", "err_vd_mps"]].to_numpy()
+        a = np.column_stack([np.interp(ad.t_s, tt, acc[:, i]) for i in range(3)])
+        return (float((e * a).sum() / (a * a).sum()), float(np.sqrt(np.mean(e[:, :2] ** 2))),
+                float(np.sqrt(np.mean(ad.err_north_m ** 2 + ad.err_east_m ** 2))))
+
+    clean = run("gps.csv", "tag")
+    late = run("gps_interval.csv", "tag")
+    fixed = run("gps_interval.csv", "interval")
+    assert abs(clean[0]) < 0.05
+    assert -0.55 < late[0] < -0.35 and late[1] > 0.3, late
+    assert abs(fixed[0]) < 0.05 and fixed[1] < 2.5 * clean[1] and fixed[2] < 1.3 * clean[2], (fixed, clean)
