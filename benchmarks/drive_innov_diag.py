@@ -192,6 +192,20 @@ def regress(res, rf):
     lag = velocity_lag_from_positions(tg, ned, g[["vN", "vE", "vD"]].to_numpy())
     print(f"\nthe log's velocities against its positions' central differences: late by {lag[0] * 1e3:.1f} ms "
           f"(sd {lag[1] * 1e3:.1f} ms, {lag[2]} fixes); half the fix interval: {np.median(np.diff(tg)) * 500:.1f} ms")
+    # a velocity-dependent latency: the same lag by speed band
+    sp_k = np.hypot(g.vN.to_numpy(), g.vE.to_numpy())
+    for lo, hi in ((3.0, 8.0), (8.0, 14.0), (14.0, 40.0)):
+        sel = (sp_k >= lo) & (sp_k < hi)
+        idx = np.flatnonzero(sel)
+        runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+        lags = [velocity_lag_from_positions(tg[r], ned[r], g[["vN", "vE", "vD"]].to_numpy()[r]) for r in runs if len(r) >= 12]
+        lags = [x for x in lags if x is not None]
+        if lags:
+            w = np.array([1.0 / x[1] ** 2 for x in lags])
+            tau = float(np.sum(w * np.array([x[0] for x in lags])) / w.sum())
+            print(f"  speed {lo:g}-{hi:g} m/s: velocity lag {tau * 1e3:.1f} ms (sd {1e3 / np.sqrt(w.sum()):.1f} ms, "
+                  f"{sum(x[2] for x in lags)} fixes)")
+    vibration(res, rf, out, yawtab)
     # fix type: innovations at fix-float switches
     q = g.Q.to_numpy()
     sw = np.flatnonzero(np.diff(q) != 0)
@@ -204,6 +218,45 @@ def regress(res, rf):
         if sel.sum() > 2:
             print(f"  Q = {v}: {sel.sum()} accepted fixes, position NIS {np.mean(nis[sel]):.2f}, "
                   f"horizontal innovation rms {np.sqrt(np.mean(nu[sel, :2] ** 2)):.4f} m")
+
+
+def vibration(res, rf, out, yawtab):
+    """Whether the innovations' size follows the vibration: the normalized squared innovation of each fix
+    against the variance of the gyro and accelerometer samples over the second before it (the statistic an
+    adaptive Q in the spirit of Mohamed & Schwarz 1999 would scale Q by). Spearman rank correlations (robust to
+    the heavy tails of both)."""
+    import pandas as pd
+
+    imu = pd.read_csv(rf.imu_path)
+    ti = imu.t.to_numpy() + rf.imu.time_offset_s
+    gyr = imu[["gyro_x", "gyro_y", "gyro_z"]].to_numpy()
+    acc = imu[["accel_x", "accel_y", "accel_z"]].to_numpy()
+    # running sums for the 1-s window variances (sum over axes of each axis' variance)
+    def win_var(x, t):
+        c1 = np.vstack([np.zeros(3), np.cumsum(x, axis=0)])
+        c2 = np.vstack([np.zeros(3), np.cumsum(x * x, axis=0)])
+        hi = np.searchsorted(ti, t)
+        lo = np.searchsorted(ti, t - 1.0)
+        n = np.maximum(hi - lo, 1)[:, None]
+        m = (c1[hi] - c1[lo]) / n
+        return np.sum((c2[hi] - c2[lo]) / n - m * m, axis=1)
+
+    def rank(x):
+        return np.argsort(np.argsort(x)).astype(float)
+
+    print("\n  innovations' size against the vibration over the last second (Spearman, fixes moving > 3 m/s):")
+    for sensor in ("gps_pos", "gps_vel"):
+        t, nu, sd, nis = out[sensor]
+        gv, av = win_var(gyr, t), win_var(acc, t)
+        aided = res.frames["aided"]
+        sp = np.hypot(np.interp(t, aided.t_s, aided.vn_mps), np.interp(t, aided.t_s, aided.ve_mps))
+        mv = sp > 3.0
+        k = np.sum((nu / sd) ** 2, axis=1)[mv]
+        rg = np.corrcoef(rank(k), rank(gv[mv]))[0, 1]
+        ra = np.corrcoef(rank(k), rank(av[mv]))[0, 1]
+        rs = np.corrcoef(rank(gv[mv]), rank(sp[mv]))[0, 1]
+        print(f"  {sensor}: NIS vs gyro variance {rg:+.2f}, vs accelerometer variance {ra:+.2f} "
+              f"(gyro variance vs speed {rs:+.2f})")
 
 
 def protocol(rf) -> dict:
