@@ -118,7 +118,8 @@ def test_injected_interval_velocity_on_a_simulated_log_is_found_and_recovered(tm
     and its velocity error 0.7 m/s RMS; (iii) with the option the slope is 0 within 0.05 s, the velocity error
     within 2.5 x the clean log's (measured 0.020 against 0.0117 m/s: the causal form amplifies the fixes' white
     velocity noise by sqrt(1.5^2 + 0.5^2) = 1.58, and the O(dt^2 jerk) rest at 1 Hz), the horizontal RMS within
-    1.3 x the clean log's (measured 2.98 / 2.56 m)."""
+    1.3 x the clean log's (measured 2.98 / 2.56 m); summary.json's ``gps_velocity_timing`` is absent for the
+    clean log, warns naming the key as logged, and is quiet with the option."""
     import dataclasses
     import sys
     from pathlib import Path
@@ -158,15 +159,18 @@ def test_injected_interval_velocity_on_a_simulated_log_is_found_and_recovered(tm
     def run(gps_file, mode):
         r = dataclasses.replace(rf, gps_path=Path(tmp_path / gps_file),
                                 gps=dataclasses.replace(rf.gps, velocity_timing=mode))
-        ad = recorded.run_logs(r, output_rate_hz=10.0).frames["aided"]
+        res = recorded.run_logs(r, output_rate_hz=10.0)
+        ad = res.frames["aided"]
         e = ad[["err_vn_mps", "err_ve_mps", "err_vd_mps"]].to_numpy()
         a = np.column_stack([np.interp(ad.t_s, tt, acc[:, i]) for i in range(3)])
         return (float((e * a).sum() / (a * a).sum()), float(np.sqrt(np.mean(e[:, :2] ** 2))),
-                float(np.sqrt(np.mean(ad.err_north_m ** 2 + ad.err_east_m ** 2))))
+                float(np.sqrt(np.mean(ad.err_north_m ** 2 + ad.err_east_m ** 2))), res.summary.get("gps_velocity_timing"))
 
     clean = run("gps.csv", "tag")
     late = run("gps_interval.csv", "tag")
     fixed = run("gps_interval.csv", "interval")
-    assert abs(clean[0]) < 0.05
+    assert abs(clean[0]) < 0.05 and clean[3] is None  # summary.json: no key for a log without the effect
+    assert "velocity_timing = \"interval\"" in late[3]["warning"]  # the run names the key to set
+    assert fixed[3]["warning"] is None and abs(fixed[3]["lag_vs_positions_s"]) < 3 * fixed[3]["sd_s"] + 0.05
     assert -0.55 < late[0] < -0.35 and late[1] > 0.3, late
     assert abs(fixed[0]) < 0.05 and fixed[1] < 2.5 * clean[1] and fixed[2] < 1.3 * clean[2], (fixed, clean)

@@ -62,7 +62,8 @@ def test_velocity_timing_removes_the_innovations_lateral_acceleration_term():
     """GIVEN the run file (velocities as logged: late by dt / 2, so a turn's lateral acceleration a puts
     a dt / 2 innovation into the cross-track velocity update) WHEN [gps] velocity_timing = "interval"
     moves them onto their tags THEN the cross-track velocity innovation's correlation with the lateral
-    acceleration falls from 0.80 (measured; > 0.7 asserted) to -0.19 (|r| < 0.3), and the outage protocol's
+    acceleration falls from 0.80 (measured; > 0.7 asserted) to -0.19 (|r| < 0.3), summary.json's
+    ``gps_velocity_timing`` warns as logged and not with the option, and the outage protocol's
     ZUPT-only end-of-outage RMS is not worse than the README's 7.41 m (measured 7.17 m)."""
     import sys
 
@@ -77,6 +78,11 @@ def test_velocity_timing_removes_the_innovations_lateral_acceleration_term():
     fixed = recorded.run_logs(rft, output_rate_hz=10.0)
     c0, c1 = _lateral_correlation(base), _lateral_correlation(fixed)
     assert c0 > 0.7 and abs(c1) < 0.3, (c0, c1)
+    # summary.json: as logged the run warns naming the key (127.7 ms against the positions); with it the
+    # velocities the filter takes are on time to 5.8 ms (the O(dt^2) rest of the extrapolation), no warning
+    w0, w1 = base.summary["gps_velocity_timing"], fixed.summary["gps_velocity_timing"]
+    assert abs(w0["lag_vs_positions_s"] - 0.125) < 0.005 and "velocity_timing" in w0["warning"]
+    assert abs(w1["lag_vs_positions_s"]) < 0.01 and w1["warning"] is None
     v = dict(proto.variants(rft))["ZUPT"]  # the protocol's ZUPT-only variant of the run file with the option
     gps = pd.read_csv(v.gps_path, usecols=["t"])
     wins = proto.outage_windows(float(gps.t.iloc[0]), float(gps.t.iloc[-1]))

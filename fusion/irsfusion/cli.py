@@ -519,6 +519,9 @@ def _print_run_aided(res):
     lag = s.get("gps_lag")
     if lag and lag.get("warning"):
         print(f"warning: {lag['warning']}", file=sys.stderr)
+    vt = s.get("gps_velocity_timing")
+    if vt and vt.get("warning"):  # recorded.stream.gps_velocity_timing
+        print(f"warning: {vt['warning']}", file=sys.stderr)
     mo = s.get("mounting")
     if mo:  # [filter.mounting] (measurements/mounting): the roll is unobservable, its sd stays at the prior's
         print("IMU-to-vehicle boresight roll / pitch / yaw: " + " / ".join(

@@ -22,7 +22,7 @@ from .initialize import head_need, initialize, read_head
 from .inputs import load_inputs
 from .outages import parse_gps_outages
 from .runfile import RunFile, load_runfile
-from .stream import Accumulator, AidedStream, free_pass, gps_lag
+from .stream import Accumulator, AidedStream, free_pass, gps_lag, gps_velocity_timing
 from .truth import Truth
 
 __all__ = ["RunResult", "run_logs", "write_run", "run_and_write"]
@@ -191,6 +191,9 @@ def run_logs(runfile_path, error_model=None, gps_outages=None, *, chunksize=None
             summary["components"]["smoothed"] = summ.pop("smoothed_components")
         summary.update(summ)
         summary["gps_lag"] = gps_lag(rf, facc, arrays["gps_used"])
+        vt = gps_velocity_timing(rf, arrays["gps_used"])
+        if vt is not None:  # only with the option on or the interval-mean warning: other summaries unchanged
+            summary["gps_velocity_timing"] = vt
     if rf.integrity is not None and rf.integrity.enabled:  # [integrity]: the sub-filter bank (recorded.integrity)
         from .monitor import run_log_monitor
 

@@ -24,7 +24,7 @@ from ..summaries import filter_block
 from .outages import check_windows, outage_report, outage_windows, remove_fixes
 from .truth import MATCH_TOL_S, antenna_vs_fix, interp_nav, truth_errors
 
-__all__ = ["Accumulator", "AidedStream", "free_pass", "gps_lag"]
+__all__ = ["Accumulator", "AidedStream", "free_pass", "gps_lag", "gps_velocity_timing"]
 
 
 class Accumulator:
@@ -523,6 +523,38 @@ def gps_lag(rf, acc, gps):
                           f"({n} fix intervals): the fixes look {'late' if tau > 0 else 'early'}; set [gps] "
                           f"time_offset_s = {rf.gps.time_offset_s - tau:.3g} in {rf.path} (it is added to the fix times)")
     return out
+
+
+def gps_velocity_timing(rf, gps):
+    """summary.json ``gps_velocity_timing``: the lag of the GPS velocities (as the filter takes them) behind
+    their tags, measured against the fixes' own positions (sensors/gps_velocity_timing.velocity_lag_from_positions;
+    nothing of the filter), with a warning naming ``[gps] velocity_timing`` when it is half the fix interval (an
+    interval-mean velocity, (p_k - p_{k-1}) / dt) within 3 sd and 20 %, and beyond 3 sd and ``lag_warn_s`` of 0.
+    None (no key: every summary without the effect unchanged) unless the option is on or that warning is given."""
+    from ..earth import local_ned_offset
+    from ..sensors.gps_velocity_timing import velocity_lag_from_positions
+
+    if gps is None or "vn_mps" not in gps.columns or len(gps) < 12:
+        return None
+    lat, lon = np.radians(gps["lat_deg"].to_numpy(float)), np.radians(gps["lon_deg"].to_numpy(float))
+    h = gps["alt_m"].to_numpy(float)
+    ned = np.column_stack(local_ned_offset(lat, lon, h, lat[0], lon[0], h[0]))
+    t = gps["t_s"].to_numpy(float)
+    est = velocity_lag_from_positions(t, ned, gps[["vn_mps", "ve_mps", "vd_mps"]].to_numpy(float))
+    if est is None:
+        return None
+    tau, sd, n = est
+    half = 0.5 * float(np.median(np.diff(t)))
+    interval_like = abs(tau - half) <= max(3.0 * sd, 0.2 * half) and abs(tau) > max(3.0 * sd, rf.gps.lag_warn_s)
+    warn = None
+    if interval_like and rf.gps.velocity_timing == "tag":
+        warn = (f"the GPS velocities are {tau * 1e3:.1f} ms (sd {sd * 1e3:.1f} ms) late against the fixes' own positions, "
+                f"half the {2 * half:g}-s fix interval: they look like the positions' differences over the interval; set "
+                f"[gps] velocity_timing = \"interval\" in {rf.path} (docs/recorded-logs.md)")
+    if warn is None and rf.gps.velocity_timing == "tag":
+        return None
+    return {"velocity_timing": rf.gps.velocity_timing, "lag_vs_positions_s": tau, "sd_s": sd, "n_fixes": n,
+            "half_interval_s": half, "warning": warn}
 
 
 def _check_baro_inside(rf, b, baro_all, t0, t1):
