@@ -6,7 +6,8 @@
 Each case is the run file with one candidate cause modelled (a filter option or a run-file value:
 the IMU-GPS time offset applied or as a state, the antenna lever arm as states or scanned, the
 boresight states with NHC, scale-factor / misalignment / Gauss-Markov bias states). For each it runs
-the drive without outages and prints the GPS position / velocity NIS (3 dof, accepted fixes), the
+the drive without outages and prints the GPS position / velocity NIS (3 dof; the summary's mean, gated
+fixes included, and the accepted fixes' alone, with the number rejected and the gate-health resets), the
 innovations' lag-1 autocorrelation per axis in NED and in the body-horizontal frame (along-track,
 cross-track, from the filter's yaw at the fix) and vertical, and with ``--protocol`` the author's
 outage protocol's end-of-outage horizontal errors (examples/rtkexplorer_protocol.py; the README's
@@ -66,9 +67,13 @@ def _mount(rf):
 def cases() -> dict:
     """name -> (description, run-file transform)."""
     c = {"base": ("the run file", lambda rf: rf)}
-    for ms in (-100, -50, -25, 25, 50, 100):
+    for ms in (-100, -50, -25, 25, 50, 78, 100):
         c[f"gpslag{ms:+d}"] = (f"[gps] time_offset_s {ms / 1000:+.3f} s (the fixes' tags moved)",
                                lambda rf, s=ms / 1000: _gps(rf, time_offset_s=s))
+    for ms in (-78, -50):
+        c[f"imulag{ms:+d}"] = (f"[imu] time_offset_s {ms / 1000:+.3f} s (the IMU's stamps moved; the fixes and the "
+                               f"reference, the same fixes, stay on one time base)",
+                               lambda rf, s=ms / 1000: _imu(rf, time_offset_s=s))
     c["toff_state"] = ("[filter] gps_time_offset_states (sd 0.1 s)", lambda rf: _f(rf, gps_time_offset_states=True))
     c["lever_state"] = ("[filter] gps_lever_arm_states (sd 0.5 m)",
                         lambda rf: _f(rf, gps_lever_arm_states=True, gps_lever_arm_sd_m=0.5))
@@ -81,6 +86,7 @@ def cases() -> dict:
                         lambda rf: _gps(rf, velocity_timing="interval"))
     c["vt_centred"] = ("[gps] velocity_timing = \"interval_centred\" ((v_k + v_k+1) / 2)",
                        lambda rf: _gps(rf, velocity_timing="interval_centred"))
+    c["sd_log"] = ("[gps] sd = \"auto\": the fixes' own sd columns (1 cm; velocity 3-8 cm/s)", lambda rf: _gps(rf, sd="auto"))
     c["novel"] = ("[filter] gps_velocity = false (the log's velocity is the positions' backward difference)",
                   lambda rf: _f(rf, gps_velocity=False))
     c["scale"] = ("[filter] scale_factor_states, prior 1 % (gyro and accelerometer; consumer MEMS)",
@@ -116,9 +122,11 @@ def gps_innov(res):
     aided = res.frames["aided"]
     out = {}
     for sensor, cols in (("gps_pos", POS), ("gps_vel", VEL)):
-        g = inn[(inn.sensor == sensor) & inn.accepted.astype(bool)]
+        a = inn[inn.sensor == sensor]
+        g = a[a.accepted.astype(bool)]
         out[sensor] = (g.t_s.to_numpy(), g[[f"innov_{c}" for c in cols]].to_numpy(),
                        g[[f"sd_innov_{c}" for c in cols]].to_numpy(), g.nis.to_numpy())
+        out[sensor + "_all"] = (float(a.nis.mean()), int((~a.accepted.astype(bool)).sum()), len(a))
     yaw = np.unwrap(np.radians(aided.yaw_deg.to_numpy()))
     return out, (aided.t_s.to_numpy(), yaw)
 
@@ -135,13 +143,16 @@ def metrics(res) -> dict:
     m = {}
     for sensor in ("gps_pos", "gps_vel"):
         t, nu, sd, nis = out[sensor]
-        m[f"{sensor}_nis"] = float(np.mean(nis))
+        m[f"{sensor}_nis"] = out[sensor + "_all"][0]  # the summary's nis_<sensor>_mean: gated fixes included
+        m[f"{sensor}_nis_acc"] = float(np.mean(nis))
+        m[f"{sensor}_rejected"] = out[sensor + "_all"][1:]
         m[f"{sensor}_r1_ned"] = [lag1(nu[:, i]) for i in range(3)]
         b = body_h(t, nu, yawtab)
         m[f"{sensor}_r1_body"] = [lag1(b[:, i]) for i in range(2)]
         m[f"{sensor}_rms_body"] = [float(np.sqrt(np.mean(b[:, i] ** 2))) for i in range(3)]
     lag = res.summary.get("gps_lag") or {}
     m["gps_lag_s"] = lag.get("estimate_s")
+    m["resets"] = res.summary["aided"].get("resets")
     m["extra"] = {k: res.summary[k] for k in ("gps_time_offset", "mounting", "gps_lever_arm") if k in res.summary}
     return m
 
@@ -275,7 +286,7 @@ def protocol(rf) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default="base", help="comma-separated case names (--list)")
+    ap.add_argument("--cases", default="base", help="comma-separated case names (--list); a&b: both")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--protocol", action="store_true", help="also the outage protocol (ZUPT + NHC, ZUPT only)")
     ap.add_argument("--regress", action="store_true", help="each case's innovations against the motion")
@@ -297,11 +308,16 @@ def main(argv=None):
         rf0 = dataclasses.replace(rf0, gps_spec=dataclasses.replace(rf0.gps_spec, sigma_h_m=h, sigma_v_m=v, sigma_vel_mps=vel))
     for name in args.cases.split(","):
         c0 = time.process_time()
-        desc, tf = cs[name]
-        rf = tf(rf0)
+        rf, descs = rf0, []
+        for part in name.split("&"):  # "a&b": both candidates modelled
+            d, tf = cs[part]
+            rf, descs = tf(rf), descs + [d]
+        desc = "; ".join(descs)
         res = recorded.run_logs(rf, output_rate_hz=10.0)
         m = metrics(res)
-        line = (f"{name:12s} NIS pos {m['gps_pos_nis']:.2f} vel {m['gps_vel_nis']:.2f} | r1 pos N/E/D "
+        line = (f"{name:12s} NIS pos {m['gps_pos_nis']:.2f} vel {m['gps_vel_nis']:.2f} (accepted only {m['gps_pos_nis_acc']:.2f} / "
+                f"{m['gps_vel_nis_acc']:.2f}; rejected {m['gps_pos_rejected'][0]} / {m['gps_vel_rejected'][0]} of "
+                f"{m['gps_pos_rejected'][1]}; resets {m['resets']}) | r1 pos N/E/D "
                 + "/".join(f"{r:.3f}" for r in m["gps_pos_r1_ned"]) + " along/cross "
                 + "/".join(f"{r:.3f}" for r in m["gps_pos_r1_body"]) + " | vel N/E/D "
                 + "/".join(f"{r:.3f}" for r in m["gps_vel_r1_ned"]) + " along/cross "

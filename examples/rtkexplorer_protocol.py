@@ -7,7 +7,7 @@ against that fix: mean, RMS, max, with and without ZUPT and NHC; with ``--smooth
 RTS-smoothed solution's (``irsfusion run --smooth``) at the same epochs; with ``--mounting`` also
 the NHC variants with the IMU-to-vehicle boresight states (``[filter.mounting]``, prior 0, sd
 MOUNT_SD_DEG; measurements/mounting.py), their boresight estimates printed below the table;
-``--imu-spec`` / ``--gps-spec`` / ``--filter-toml`` replace the run file's specs and [filter.zupt]
+``--runfile`` another run file of the drive; ``--imu-spec`` / ``--gps-spec`` / ``--filter-toml`` replace the run file's specs and [filter.zupt]
 keys (e.g. by ``irsfusion tune``'s imu_tuned.toml, gps_tuned.toml and filter_tuned.toml).
 
     IRSFUSION_SHARED=/path/to/shared PYTHONPATH=fusion python examples/rtkexplorer_protocol.py [--csv out.csv] [--smooth] [--mounting]
@@ -123,6 +123,8 @@ def _stats(x):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runfile", type=Path, default=RUNFILE,
+                    help="the drive's run file (default rtkexplorer_drive0708.toml)")
     ap.add_argument("--csv", type=Path, help="write the per-outage errors here")
     ap.add_argument("--smooth", action="store_true", help="also score the RTS-smoothed solution")
     ap.add_argument("--mounting", action="store_true", help="also the NHC variants with the boresight states")
@@ -132,7 +134,7 @@ def main(argv=None):
                     help="[filter.zupt] fragment replacing the run file's keys (e.g. tuned/filter_tuned.toml)")
     args = ap.parse_args(argv)
     summaries = {}
-    res = run_protocol(smooth=args.smooth, mounting=args.mounting, summaries=summaries, imu_spec=args.imu_spec,
+    res = run_protocol(runfile=args.runfile, smooth=args.smooth, mounting=args.mounting, summaries=summaries, imu_spec=args.imu_spec,
                        gps_spec=args.gps_spec, filter_toml=args.filter_toml)
     rows = []
     print(f"{'variant':10s} {'n':>3s} {'mean m':>8s} {'RMS m':>8s} {'max m':>8s}" +
