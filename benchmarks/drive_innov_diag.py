@@ -67,7 +67,7 @@ def _mount(rf):
 def cases() -> dict:
     """name -> (description, run-file transform)."""
     c = {"base": ("the run file", lambda rf: rf)}
-    for ms in (-100, -50, -25, 25, 50, 78, 100):
+    for ms in (-100, -50, -29, -25, 25, 50, 78, 100):
         c[f"gpslag{ms:+d}"] = (f"[gps] time_offset_s {ms / 1000:+.3f} s (the fixes' tags moved)",
                                lambda rf, s=ms / 1000: _gps(rf, time_offset_s=s))
     for ms in (-78, -50):
