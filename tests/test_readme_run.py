@@ -227,14 +227,14 @@ def test_speed_commands_run(tmp_path, section, line):
 # a number the command prints (the rows above have their own parser)
 GENERIC = ("tight GNSS, `partial_sky`", "tight GNSS, full sky", "`tight_mc`, 20-run", "real walk, u-blox raw log",
            "`sat_ramp`, 1 m/s ramp", "snapshot chi-square RAIM", "polar, `transpolar_short`", "magnetometer, `mag_taxi`",
-           "integrity on the real walk", "polar tight GNSS, `transpolar_tight`")
+           "integrity on the real walk", "polar tight GNSS, `transpolar_tight`", "real drive, GPS velocity re-timed")
 _OUT = {}
 
 
 @pytest.mark.parametrize("what", GENERIC)
 def test_generic_figures(tmp_path, what):
     cmd = command_of(what)
-    needs = {"real walk": NEEDS_WALK, "integrity on the real walk": NEEDS_WALK}
+    needs = {"real walk": NEEDS_WALK, "integrity on the real walk": NEEDS_WALK, "real drive": NEEDS_DRIVE}
     for k, mark in needs.items():
         if what.startswith(k) and mark.args[0]:
             pytest.skip(mark.kwargs["reason"])
@@ -258,9 +258,10 @@ RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irs
             "python benchmarks/tight_coupling.py", "python benchmarks/tight_galileo.py", "irsfusion montecarlo scenarios/tight_mc.toml",
             "python benchmarks/gnss_walk_tight.py", "irsfusion compare scenarios/sat_ramp.toml",
             "python benchmarks/raim_check.py", "irsfusion compare transpolar_short", "irsfusion compare mag_taxi",
-            "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight")
+            "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight",
+            "python benchmarks/drive_innov_diag.py")
 # README commands no test runs, each with why (the README row says how long it takes)
-NOT_RUN = {"python benchmarks/integrity_mc.py": "the 420-run integrity Monte Carlo: 12 min on 2 idle cores, by hand",
+NOT_RUN = {"python benchmarks/integrity_mc.py": "the 640-run integrity Monte Carlo: about 7 min on 2 idle cores, by hand",
            "python benchmarks/bench_compile.py": "a cold-cache wall time: its figure holds on an idle machine only, by hand"}
 
 
