@@ -21,11 +21,22 @@ first-order Gauss-Markov series), the larger of the horizontal and vertical tau.
 With ``--out`` each run is appended to a JSON-lines file as it ends and the seeds already there
 are skipped, so a long campaign can be stopped and resumed (or split over machines with
 ``--seed0``, the files concatenated) and ``--report`` sums any such file.
+
+The campaign's record is kept in the repository, so that it can be checked and continued on
+another machine (docs/integrity.md): ``benchmarks/results/integrity_mc.jsonl.gz``, the runs
+sorted by seed, floats rounded to the digits the report prints (``--pack``, about 70 bytes a
+run). ``--record`` skips the seeds already in it; ``--pack`` merges a run file into it (a seed
+in both must agree in its counts: the runs are deterministic):
+
+    python benchmarks/integrity_mc.py --report benchmarks/results/integrity_mc.jsonl.gz
+    python benchmarks/integrity_mc.py --runs 19000 --record benchmarks/results/integrity_mc.jsonl.gz --out mc.jsonl
+    python benchmarks/integrity_mc.py --pack mc.jsonl     # merged into the record
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import math
 import multiprocessing
@@ -36,6 +47,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+RECORD = ROOT / "benchmarks" / "results" / "integrity_mc.jsonl.gz"
 LEVELS = (2.0, 2.576, 3.291)  # |z| thresholds of the calibration (two-sided 4.6e-2, 1e-2, 1e-3)
 
 
@@ -163,13 +175,21 @@ def main():
     ap.add_argument("--seed0", type=int, default=2900)
     ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (default the scenario's)")
     ap.add_argument("--out", default=None, help="append each run to this JSON-lines file; skip the seeds in it")
-    ap.add_argument("--report", default=None, help="only print the sums of a JSON-lines file")
+    ap.add_argument("--report", default=None, help="only print the sums of a JSON-lines file (.gz read too)")
+    ap.add_argument("--record", default=None, help="a packed record (.jsonl.gz) whose seeds are skipped")
+    ap.add_argument("--pack", default=None, help="merge this run file into the record (--record, default %s)" % RECORD.name)
     a = ap.parse_args()
     if a.report:
         res = _load(a.report)
+        print(f"seeds {_seed_ranges([r['seed'] for r in res])}")
         return report(res, sum(r["wall_s"] for r in res) / max(a.workers, 1))
+    if a.pack:
+        n = pack(a.pack, pathlib.Path(a.record) if a.record else RECORD)
+        return print(f"{a.record or RECORD}: {n} runs")
     t0 = time.perf_counter()
     done = {r["seed"]: r for r in _load(a.out)} if a.out and pathlib.Path(a.out).is_file() else {}
+    if a.record and pathlib.Path(a.record).is_file():
+        done.update({r["seed"]: r for r in _load(a.record) if r["seed"] not in done})
     jobs = [(a.seed0 + i, a.gate) for i in range(a.runs) if a.seed0 + i not in done]
     res = [done[s] for s in sorted(done) if a.seed0 <= s < a.seed0 + a.runs]
     ctx = multiprocessing.get_context("spawn")
@@ -186,14 +206,76 @@ def main():
 
 
 def _load(path):
-    """The runs of a JSON-lines file written by --out (the calibration counts back as arrays)."""
+    """The runs of a JSON-lines file written by --out, or of a packed record (gzip), the
+    calibration counts back as arrays. A line that is not a run is refused naming file and line."""
+    path = pathlib.Path(path)
+    text = gzip.open(path, "rt").read() if path.suffix == ".gz" else path.read_text()
     out = []
-    for line in pathlib.Path(path).read_text().splitlines():
+    for i, line in enumerate(text.splitlines(), 1):
         if line.strip():
-            r = json.loads(line)
-            r["cal"] = np.asarray(r["cal"], float)
+            try:
+                r = json.loads(line)
+                r["cal"] = np.asarray(r["cal"], float)
+                r["seed"], r["epochs"]
+            except (ValueError, KeyError, TypeError) as exc:
+                raise SystemExit(f"{path}: line {i} is not a Monte Carlo run ({exc})") from None
             out.append(r)
     return out
+
+
+
+def _compact(r):
+    """A run with its floats rounded to what the report prints or sums (6 significant digits
+    for the error / PL maxima, 6 decimals for the lag-1 correlations whose median is printed to 3,
+    10 ms for the wall time)."""
+    r = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()}
+    r["rho"] = [round(x, 6) for x in r["rho"]]
+    r["max_h"], r["max_v"] = float(f"{r['max_h']:.6g}"), float(f"{r['max_v']:.6g}")
+    r["wall_s"] = round(r["wall_s"], 2)
+    r["stanford"] = {ax: {k: (float(f"{v:.6g}") if k == "max_error_over_pl" else v) for k, v in c.items()}
+                     for ax, c in r["stanford"].items()}
+    return r
+
+
+def _key(r):
+    """What two runs of one seed must agree in (the counts; the wall time differs)."""
+    st = {ax: {k: v for k, v in c.items() if k != "max_error_over_pl"} for ax, c in r["stanford"].items()}
+    return (r["epochs"], r["duration_s"], r["detection_onsets"], r["detections"], r["alerts"],
+            list(r["exclusions"]), st, np.asarray(r["cal"]).tolist(), float(f"{r['max_h']:.6g}"),
+            float(f"{r['max_v']:.6g}"), r["tau_s"])
+
+
+def pack(runs_file, record):
+    """Merge the runs of a run file into the packed record (sorted by seed, _compact); returns
+    the record's run count. A seed in both whose counts differ stops the merge: it would mean
+    the tree that ran one of them computes something else."""
+    have = {r["seed"]: r for r in _load(record)} if record.is_file() else {}
+    for r in _load(runs_file):
+        old = have.get(r["seed"])
+        if old is not None and _key(old) != _key(r):
+            raise SystemExit(f"seed {r['seed']}: {runs_file} and {record} disagree ({_key(r)} against {_key(old)})")
+        have.setdefault(r["seed"], r)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    body = "".join(json.dumps(_compact(have[s]), separators=(",", ":")) + "\n" for s in sorted(have))
+    tmp = record.with_suffix(".tmp")
+    with open(tmp, "wb") as fh:  # mtime 0: the same runs give the same bytes
+        with gzip.GzipFile(fileobj=fh, mode="wb", compresslevel=9, mtime=0, filename="") as gz:
+            gz.write(body.encode())
+    tmp.replace(record)
+    return len(have)
+
+
+def _seed_ranges(seeds):
+    """'2900-9244' style ranges of a set of seeds."""
+    s = sorted(set(seeds))
+    out, start = [], None
+    for a, b in zip([None] + s, s + [None]):
+        if start is None:
+            start = b
+        elif b is None or b != a + 1:
+            out.append(f"{start}-{a}" if a != start else f"{start}")
+            start = b
+    return ", ".join(out)
 
 
 if __name__ == "__main__":
