@@ -86,6 +86,9 @@ def test_range_and_range_rate_jacobians_against_finite_differences():
         # neglected transit-time terms are < 1e-5 of the entry; FD truncation (hp/rho)^2 ~ 2e-11
         assert np.abs(j_rr_r[:, i] - fd_p).max() < 1e-5 * np.abs(j_rr_r).max() + 1e-11
     assert np.abs(j_rr_r).max() > 1e-5  # the line-of-sight turning term is there
+    rho, los, j = geo.range_and_jacobian(sats, rx)  # one Sagnac solution for both: the same bits
+    rho0, los0 = geo.sagnac_range(sats, rx)
+    assert rho.tobytes() == rho0.tobytes() and los.tobytes() == los0.tobytes() and j.tobytes() == j_r.tobytes()
 
 
 @pytest.mark.parametrize("az_deg, el_deg", [(0.0, 90.0), (0.0, 0.0), (90.0, 30.0), (225.0, 5.0), (359.0, 60.0)])

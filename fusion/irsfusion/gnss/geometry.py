@@ -123,6 +123,17 @@ def range_jacobian(sat_ecef, rx_ecef):
     return -los / _sagnac_factor(sat, los, rho)[:, None]
 
 
+def range_and_jacobian(sat_ecef, rx_ecef):
+    """(range_m, los_unit, d rho / d r_r) of :func:`sagnac_range` and :func:`range_jacobian` from
+    one Sagnac solution (Groves 2013 Eq. 8.34-8.36; the implicit derivative -u / k): the same
+    operations as the two, so the same bits, at the cost of one (the least-squares fix's
+    iteration, gnss/lsq_fix.py)."""
+    sat, rx = _as_sat(sat_ecef), _as_rx(rx_ecef)
+    rho, sat_rx, _, _ = _sagnac_solution(sat, rx)
+    los = (sat_rx - rx) / rho[:, None]
+    return rho, los, -los / _sagnac_factor(sat, los, rho)[:, None]
+
+
 def range_rate_jacobians(sat_ecef, sat_vel, rx_ecef, rx_vel):
     """Jacobians of :func:`range_rate`: (d rho_dot / d r_r (n, 3), d rho_dot / d v_r (n, 3)).
 

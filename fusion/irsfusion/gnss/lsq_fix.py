@@ -52,7 +52,7 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
         sis = sisre_of(cfg, sats)
     for _ in range(12):
         pos, vel, cb, cd = transmit_states(source, sats, t_gps, x[:3])
-        rho, u, j_r = _range_and_jacobian(pos, x[:3])
+        rho, u, j_r = geometry.range_and_jacobian(pos, x[:3])
         el = _elevation(x[:3], u)
         w = 1.0 / (pr_sigma(cfg, el, cn0) if sis is None else pr_sigma(cfg, el, cn0, sis)) ** 2
         cols = [j_r, np.ones(len(sats))] + ([is_e.astype(float)] if two else [])
@@ -74,16 +74,6 @@ def epoch_fix(source, sats, t_gps, pr, prr, cn0, cfg, x0=None):
     if two:
         out["isb"] = x[4]
     return out
-
-
-def _range_and_jacobian(pos, rx):
-    """(geometry.sagnac_range's range and line of sight, geometry.range_jacobian) of the
-    satellites pos (n, 3) from rx (3,) from one Sagnac solution: the operations of both (Groves
-    2013 Eq. 8.34-8.36, the implicit derivative -u / k), so the same bits."""
-    sat, rx = geometry._as_sat(pos), geometry._as_rx(rx)
-    rho, sat_rx, _, _ = geometry._sagnac_solution(sat, rx)
-    los = (sat_rx - rx) / rho[:, None]
-    return rho, los, -los / geometry._sagnac_factor(sat, los, rho)[:, None]
 
 
 def _epoch_groups(obs: pd.DataFrame):

@@ -194,9 +194,9 @@ class TightGnss:
         # the slow part is a state for the satellites with a range-bias state, in R for the others
         if self.compiled:  # the C/N0 terms per row computed once (_cn0_terms), the same bits
             code, prr_sd = self._cn0_terms()
-            fast = np.hypot(code[rows], gnss_raw.multipath_sigma(self.cfg, el))  # pr_sigma_fast
-            var_pr = fast**2 if has.all() else np.where(has, fast**2, np.hypot(fast, gnss_raw.pr_sigma_slow(
-                self.cfg, el, sis)) ** 2)
+            fast = gnss_raw.pr_sigma_fast(self.cfg, el, None, code_sigma_m=code[rows])
+            var_pr = fast**2 if has.all() else np.where(has, fast**2, gnss_raw.pr_sigma(
+                self.cfg, el, None, sis, fast_sigma_m=fast) ** 2)
         else:
             var_pr = np.where(has, gnss_raw.pr_sigma_fast(self.cfg, el, self.cn0[rows]) ** 2,
                               gnss_raw.pr_sigma(self.cfg, el, self.cn0[rows], sis) ** 2)
@@ -221,7 +221,7 @@ class TightGnss:
         pseudorange-rate sigma gnss_raw.prr_sigma) of every observation row: functions of C/N0
         alone (Groves 2013 Sec. 9.3.3), element by element the same bits as per epoch."""
         if self._cn0 is None:
-            self._cn0 = (self.cfg.code_sigma_m * gnss_raw._cn0_scale(self.cfg, self.cn0),
+            self._cn0 = (gnss_raw.pr_sigma_code(self.cfg, self.cn0),
                          gnss_raw.prr_sigma(self.cfg, np.zeros(len(self.cn0)), self.cn0))
         return self._cn0
 

@@ -195,11 +195,13 @@ def _multipath_sigma(cfg, el):
     return cfg.multipath_sigma_m * np.exp(-np.degrees(np.asarray(el, float)) / cfg.multipath_el0_deg)
 
 
-def pr_sigma(cfg: GnssConfig, el, cn0, sisre_sigma_m=None):
+def pr_sigma(cfg: GnssConfig, el, cn0, sisre_sigma_m=None, fast_sigma_m=None):
     """Total 1-sigma (m) of a pseudorange's errors at elevation el (rad) and C/N0 (dB-Hz): the
     root sum square of the catalogued terms (module docstring), the filter's white R without
-    range-bias states (``sisre_sigma_m``: the satellites' SISRE sigma, default cfg.sisre_sigma_m)."""
-    return np.hypot(pr_sigma_fast(cfg, el, cn0), pr_sigma_slow(cfg, el, sisre_sigma_m))
+    range-bias states (``sisre_sigma_m``: the satellites' SISRE sigma, default cfg.sisre_sigma_m;
+    ``fast_sigma_m``: :func:`pr_sigma_fast` already computed for these rows, cn0 then unused)."""
+    fast = pr_sigma_fast(cfg, el, cn0) if fast_sigma_m is None else fast_sigma_m
+    return np.hypot(fast, pr_sigma_slow(cfg, el, sisre_sigma_m))
 
 
 def pr_sigma_code(cfg: GnssConfig, cn0):
@@ -214,10 +216,13 @@ def multipath_sigma(cfg: GnssConfig, el):
     return _multipath_sigma(cfg, el)
 
 
-def pr_sigma_fast(cfg: GnssConfig, el, cn0):
-    """1-sigma (m) of the fast pseudorange errors: code noise and multipath (seconds)."""
+def pr_sigma_fast(cfg: GnssConfig, el, cn0, code_sigma_m=None):
+    """1-sigma (m) of the fast pseudorange errors: code noise and multipath (seconds).
+    ``code_sigma_m``: :func:`pr_sigma_code` of these rows already computed (cn0 then unused; the
+    tight filter computes it once per observation row, the same bits)."""
     el = np.asarray(el, float)
-    return np.hypot(cfg.code_sigma_m * _cn0_scale(cfg, cn0), _multipath_sigma(cfg, el))
+    code = cfg.code_sigma_m * _cn0_scale(cfg, cn0) if code_sigma_m is None else code_sigma_m
+    return np.hypot(code, _multipath_sigma(cfg, el))
 
 
 def pr_sigma_slow(cfg: GnssConfig, el, sisre_sigma_m=None):
