@@ -99,6 +99,7 @@ def run_one(args):
     t0 = time.perf_counter()
     d = load_toml(ROOT / "scenarios" / "tight_mc.toml")
     d["integrity"], d["seed"] = {"phase": "lpv_200"}, seed
+    d["gnss"]["loose_fixes"] = False  # nothing here reads the loose fixes (the same counts, 15 % less a run)
     if gate is not None:
         d["filter"]["gate_probability"] = gate
     sc = scenario_from_mapping(d)

@@ -162,6 +162,28 @@ def test_observations_match_the_model_and_keep_other_streams():
     assert np.array_equal(sim0.imu.dtheta, sim.imu.dtheta) and sim0.baro.equals(sim.baro)
 
 
+def test_tight_run_without_the_loose_fixes_is_the_same_run():
+    """``loose_fixes = false`` (tight coupling): no gps table, the observations and the tight
+    filter's every output equal to the run with the fixes (nothing in the filter reads them), and
+    the epoch table's DOP columns empty."""
+    from irsfusion import pipeline
+    from irsfusion.measurements.gnss_tight import gnss_frames
+    from irsfusion.simulate import simulate
+
+    runs = []
+    for fixes in (True, False):
+        sc = _short_sim({"loose_fixes": fixes}, duration=30.0)
+        sim = simulate(sc)
+        runs.append((sim, pipeline.aided_from_sim(sim, pipeline.filter_config(sc, None))))
+    (s1, a1), (s0, a0) = runs
+    assert s0.gps is None and len(s1.gps) > 0
+    assert s0.gnss.equals(s1.gnss) and np.array_equal(s0.imu.dtheta, s1.imu.dtheta)
+    assert np.array_equal(a0.nav, a1.nav) and np.array_equal(a0.sd, a1.sd) and a0.innovations.equals(a1.innovations)
+    e1, e0 = gnss_frames(a1, s1)["gnss_epochs"], gnss_frames(a0, s0)["gnss_epochs"]
+    assert e1.pdop.notna().all() and e0.pdop.isna().all()
+    assert e0.drop(columns=["pdop", "hdop"]).equals(e1.drop(columns=["pdop", "hdop"]))
+
+
 def test_masks_and_losses():
     """Elevation mask, a blockage sector and a scripted loss (n highest kept)."""
     cfg = gnss_raw.GnssConfig(mask_deg=10.0, blockage=((0.0, 90.0, 60.0),), losses=((5.0, 10.0, 2),))
@@ -353,7 +375,8 @@ def test_gnss_table_errors_name_the_key(tmp_path):
 
     data = load_toml(SCEN / "tight_mc.toml")
     for bad, match in (({"coupling": "medium"}, "coupling"), ({"clock": "quartz"}, "clock"),
-                       ({"mask_deg": 95.0}, "mask_deg"), ({"sisre_m": 1.0}, "sisre_m")):
+                       ({"mask_deg": 95.0}, "mask_deg"), ({"sisre_m": 1.0}, "sisre_m"),
+                       ({"coupling": "loose", "loose_fixes": False}, "loose_fixes")):
         with pytest.raises(ConfigError, match=match):
             scenario_from_mapping({**data, "gnss": {**data["gnss"], **bad}}, tmp_path / "x.toml")
 

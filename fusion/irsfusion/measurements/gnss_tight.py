@@ -818,7 +818,9 @@ def simulate_raw(sc, specs, truth, rng) -> dict:
     simulate.STREAMS), the scripted faults added after the draws (``[[gnss_fault]]``,
     :mod:`irsfusion.gnss.faults`: the streams unchanged), the true receiver clock, and the loose
     receiver's least-squares fixes of the same signals as the ``gps`` table (none with < 4
-    satellites); {} without ``[gnss]``."""
+    satellites; None with tight coupling and ``loose_fixes = false``, as in a streamed tight run:
+    only gps.csv and the epoch table's DOP columns read them, and they are about 60 % of a tight
+    flight's simulation time); {} without ``[gnss]``."""
     g = getattr(sc, "gnss", None)
     if g is None or not g.enabled:
         return {}
@@ -830,7 +832,8 @@ def simulate_raw(sc, specs, truth, rng) -> dict:
         from ..gnss.faults import apply_faults
 
         obs = apply_faults(obs, sc.gnss_faults, str(sc.path or sc.name))
-    return {"gnss": obs, "gnss_clock": clock, "gps": spp_fixes(obs, src, g, g.time0_s)}
+    fixes = spp_fixes(obs, src, g, g.time0_s) if g.coupling != "tight" or g.loose_fixes else None
+    return {"gnss": obs, "gnss_clock": clock, "gps": fixes}
 
 
 class _StreamCarry:

@@ -119,6 +119,7 @@ class GnssConfig:
     isb_sd_m: float = 5.0  # tight filter: the ISB state's prior sigma after the snapshot estimate (m)
     isb_rw_m_per_sqrt_s: float = 1.0e-3  # tight filter: the ISB state's random-walk density (m/sqrt(s); 0: a constant)
     multipath_states: bool = False  # tight filter: the multipath as a Gauss-Markov state per satellite (gnss_tight.MP, MPE)
+    loose_fixes: bool = True  # tight coupling: the loose receiver's fixes made too (gps.csv, the epoch table's DOPs)
 
     @property
     def galileo(self) -> bool:
@@ -138,6 +139,8 @@ class GnssConfig:
                              f"{self.galileo_sisre_sigma_m!r}, {self.isb_sd_m!r}, {self.isb_rw_m_per_sqrt_s!r}")
         if self.coupling not in ("tight", "loose"):
             raise ValueError(f'coupling must be "tight" or "loose", got {self.coupling!r}')
+        if self.coupling == "loose" and not self.loose_fixes:
+            raise ValueError('loose_fixes = false needs coupling = "tight" (the loose filter reads the fixes)')
         clock_preset(self.clock)
         if not (0 < self.rate_hz <= 20):
             raise ValueError(f"rate_hz must be in (0, 20], got {self.rate_hz!r}")
