@@ -24,7 +24,7 @@ are skipped, so a long campaign can be stopped and resumed (or split over machin
 
 The campaign's record is kept in the repository, so that it can be checked and continued on
 another machine (docs/integrity.md): ``benchmarks/results/integrity_mc.jsonl.gz``, the runs
-sorted by seed, floats rounded to the digits the report prints (``--pack``, about 70 bytes a
+sorted by seed, floats rounded to the digits the report prints (``--pack``, about 110 bytes a
 run). ``--record`` skips the seeds already in it; ``--pack`` merges a run file into it (a seed
 in both must agree in its counts: the runs are deterministic):
 
