@@ -29,6 +29,7 @@ run). ``--record`` skips the seeds already in it; ``--pack`` merges a run file i
 in both must agree in its counts: the runs are deterministic):
 
     python benchmarks/integrity_mc.py --report benchmarks/results/integrity_mc.jsonl.gz
+    python benchmarks/integrity_mc.py --report benchmarks/results/integrity_mc.jsonl.gz --runs 5000  # 2900-7899
     python benchmarks/integrity_mc.py --runs 19000 --record benchmarks/results/integrity_mc.jsonl.gz --out mc.jsonl
     python benchmarks/integrity_mc.py --pack mc.jsonl     # merged into the record
 """
@@ -171,7 +172,8 @@ def ar1_upcrossing_ratio(u, rho):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--runs", type=int, default=None,
+                    help="runs (seeds seed0 ...; default 20); with --report: sum exactly these seeds")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=2900)
     ap.add_argument("--gate", type=float, default=None, help="[filter] gate_probability (default the scenario's)")
@@ -182,11 +184,14 @@ def main():
     a = ap.parse_args()
     if a.report:
         res = _load(a.report)
+        if a.runs is not None:
+            res = select(res, a.seed0, a.runs, a.report)
         print(f"seeds {_seed_ranges([r['seed'] for r in res])}")
         return report(res, sum(r["wall_s"] for r in res) / max(a.workers, 1))
     if a.pack:
         n = pack(a.pack, pathlib.Path(a.record) if a.record else RECORD)
         return print(f"{a.record or RECORD}: {n} runs")
+    a.runs = 20 if a.runs is None else a.runs
     t0 = time.perf_counter()
     done = {r["seed"]: r for r in _load(a.out)} if a.out and pathlib.Path(a.out).is_file() else {}
     if a.record and pathlib.Path(a.record).is_file():
@@ -223,6 +228,18 @@ def _load(path):
             out.append(r)
     return out
 
+
+
+def select(res, seed0, runs, name):
+    """The runs of seeds seed0 .. seed0 + runs - 1, every one of them (a figure read from a
+    record that keeps growing stays the figure of those seeds); a missing seed is refused."""
+    want = range(seed0, seed0 + runs)
+    got = {r["seed"]: r for r in res if seed0 <= r["seed"] < seed0 + runs}
+    missing = [s for s in want if s not in got]
+    if missing:
+        raise SystemExit(f"{name}: {len(missing)} of the seeds {seed0}-{seed0 + runs - 1} are not in it "
+                         f"(first {missing[0]})")
+    return [got[s] for s in want]
 
 
 def _compact(r):

@@ -75,3 +75,11 @@ def test_a_line_that_is_not_a_run_is_refused_naming_file_and_line(tmp_path):
     p.write_text(json.dumps(_run(1, rng)) + "\n" + '{"seed": 2}\n')
     with pytest.raises(SystemExit, match=r"bad\.jsonl: line 2 is not a Monte Carlo run"):
         integrity_mc._load(p)
+
+
+def test_report_of_a_seed_range_needs_every_seed(tmp_path):
+    rng = np.random.default_rng(10)
+    runs = [_run(s, rng) for s in (10, 11, 12, 14)]
+    assert [r["seed"] for r in integrity_mc.select(runs, 10, 3, "r")] == [10, 11, 12]
+    with pytest.raises(SystemExit, match=r"r: 1 of the seeds 11-14 are not in it \(first 13\)"):
+        integrity_mc.select(runs, 11, 4, "r")
