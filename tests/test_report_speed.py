@@ -24,6 +24,53 @@ def run_dir(tmp_path_factory):
     return make_fake_run(tmp_path_factory.mktemp("speed") / "run")
 
 
+@pytest.fixture(scope="module")
+def built(run_dir, tmp_path_factory):
+    """One build of the report (about 7 s) with the spies of every test below that reads it: the
+    figures build_report wrote (build.build_figures), the texts drawn on each page (each
+    ``Text.draw`` while pdf.write_page wrote it), matplotlib's tick updates (Axis._update_ticks)
+    counted, and the PDF's text page by page (pypdf, when installed). The spies only record, so
+    the PDF is the report's own: test_memo_ticks... compares it byte for byte with a build made
+    without them."""
+    import types
+
+    import matplotlib.axis as maxis
+    from matplotlib.text import Text
+
+    from irsfusion.report import build
+    from irsfusion.report import pdf as pdfmod
+
+    figs, drawn, ticks = [], [], {"n": 0}
+    real_figs, real_page, real_draw, real_ticks = build.build_figures, pdfmod.write_page, Text.draw, maxis.Axis._update_ticks
+
+    def page_(pdf, fig):
+        drawn.append([])
+        return real_page(pdf, fig)
+
+    def draw(self, renderer):
+        if drawn and self.get_visible() and self.get_text().strip():
+            drawn[-1].append(self.get_text())
+        return real_draw(self, renderer)
+
+    def counted(self):
+        ticks["n"] += 1
+        return real_ticks(self)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(build, "build_figures", lambda r: figs.extend(real_figs(r)) or figs)
+        mp.setattr(pdfmod, "write_page", page_)
+        mp.setattr(Text, "draw", draw)
+        mp.setattr(maxis.Axis, "_update_ticks", counted)
+        pdf = build_report(run_dir, tmp_path_factory.mktemp("built") / "r.pdf")[0]
+    try:
+        import pypdf
+    except ImportError:
+        texts = None
+    else:
+        texts = [page.extract_text() for page in pypdf.PdfReader(pdf).pages]
+    return types.SimpleNamespace(pdf=pdf, figs=figs, drawn=drawn, ticks=ticks["n"], texts=texts)
+
+
 def test_decimation_keeps_every_columns_min_and_max():
     """GIVEN 360,001 samples (an hour at 100 Hz) on a page axis of 2,500 columns (max_points 5000:
     a 7.6 in axis at 300 dpi has 2,280) THEN every column's minimum and maximum sample is kept, so
@@ -76,20 +123,14 @@ def test_converged_layout_equals_matplotlibs_two_passes(run_dir):
     assert len(passes) >= 10 and set(passes) <= {1, 2} and 1 in passes, passes
 
 
-def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path, monkeypatch):
+def test_pdf_pages_are_the_registry_pages(run_dir, built, tmp_path):
     """GIVEN a run WHEN its report is built THEN the PDF has one page per entry of pages_for (its
     page tree's /Count, read without a PDF library), and each figure carries its page's title.
     The figures checked are those build_report writes (build.build_figures spied on: one build of
     the pages, not a second one beside the report's)."""
-    from irsfusion.report import build
-
     run = load_run(run_dir)
     pages = pages_for(run)
-    written = []
-    real = build.build_figures
-    monkeypatch.setattr(build, "build_figures", lambda r: written.extend(real(r)) or written)
-    pdf = build_report(run_dir, tmp_path / "r.pdf")[0]
-    figs = list(written)
+    pdf, figs = built.pdf, built.figs
     assert len(figs) == len(pages) >= 12
     for p, f in zip(pages, figs):  # a close-up's title adds its window: "GPS outage 1 (close-up): 60 s from 200 s"
         assert f.irs_title == p.title or f.irs_title.startswith(p.title + ": "), (p.title, f.irs_title)
@@ -102,19 +143,7 @@ def test_pdf_pages_are_the_registry_pages(run_dir, tmp_path, monkeypatch):
         assert out.get_pagecount() == 2
 
 
-def _figures_of_report(run_dir, pdf_path, monkeypatch):
-    """(the figures build_report wrote, the PDF path): build.build_figures spied on."""
-    from irsfusion.report import build
-
-    written = []
-    real = build.build_figures
-    monkeypatch.setattr(build, "build_figures", lambda r: written.extend(real(r)) or written)
-    pdf = build_report(run_dir, pdf_path)[0]
-    monkeypatch.setattr(build, "build_figures", real)
-    return list(written), pdf
-
-
-def test_memo_ticks_writes_the_same_pdf_with_fewer_tick_updates(run_dir, tmp_path, monkeypatch):
+def test_memo_ticks_writes_the_same_pdf_with_fewer_tick_updates(run_dir, built, tmp_path, monkeypatch):
     """GIVEN the report written with each axis's ticks made once per layout state (pdf.memo_ticks)
     WHEN it is written again with matplotlib's own tick updates on every request THEN the two PDFs
     are byte-identical (same pages, text, numbers and drawing), and the memo did skip most of the
@@ -133,43 +162,20 @@ def test_memo_ticks_writes_the_same_pdf_with_fewer_tick_updates(run_dir, tmp_pat
         return real(self)
 
     monkeypatch.setattr(maxis.Axis, "_update_ticks", counted)
-    build_report(run_dir, tmp_path / "memo.pdf")
-    with_memo = calls["n"]
-    calls["n"] = 0
     monkeypatch.setattr(pdfmod, "memo_ticks", lambda fig: contextlib.nullcontext())
     build_report(run_dir, tmp_path / "plain.pdf")
-    plain = calls["n"]
-    assert (tmp_path / "memo.pdf").read_bytes() == (tmp_path / "plain.pdf").read_bytes()
-    assert 0 < with_memo < 0.5 * plain, (with_memo, plain)
+    assert built.pdf.read_bytes() == (tmp_path / "plain.pdf").read_bytes()
+    assert 0 < built.ticks < 0.5 * calls["n"], (built.ticks, calls["n"])
 
 
-def test_every_drawn_text_is_in_the_pdf_page(run_dir, tmp_path, monkeypatch):
+def test_every_drawn_text_is_in_the_pdf_page(run_dir, built):
     """GIVEN the report of a run THEN the PDF keeps the page count of the page registry, and on
     each page (text extracted by pypdf) its title and every text matplotlib drew on it (each
     ``Text.draw`` recorded while the page was written: titles, axis labels, legend entries, table
     cells, tick labels, the footer; each line of a multi-line text, spaces normalised). So a speed
     change that dropped or rasterized a text, or moved it to another page, fails here."""
-    pypdf = pytest.importorskip("pypdf")
-    from matplotlib.text import Text
-
-    from irsfusion.report import pdf as pdfmod
-
-    drawn: list[list[str]] = []
-    real_page, real_draw = pdfmod.write_page, Text.draw
-
-    def page_(pdf, fig):
-        drawn.append([])
-        return real_page(pdf, fig)
-
-    def draw(self, renderer):
-        if drawn and self.get_visible() and self.get_text().strip():
-            drawn[-1].append(self.get_text())
-        return real_draw(self, renderer)
-
-    monkeypatch.setattr(pdfmod, "write_page", page_)
-    monkeypatch.setattr(Text, "draw", draw)
-    figs, pdf = _figures_of_report(run_dir, tmp_path / "r.pdf", monkeypatch)
-    pages = pypdf.PdfReader(pdf).pages
+    pytest.importorskip("pypdf")
+    figs, pages, drawn = built.figs, built.texts, built.drawn
     assert len(pages) == len(figs) == len(drawn) == len(pages_for(load_run(run_dir))) >= 12
 
     def norm(s):
@@ -177,7 +183,7 @@ def test_every_drawn_text_is_in_the_pdf_page(run_dir, tmp_path, monkeypatch):
 
     checked = 0
     for i, (fig, page_text, texts) in enumerate(zip(figs, pages, drawn), 1):
-        text = norm(page_text.extract_text())
+        text = norm(page_text)
         assert norm(fig.irs_title) in text, (i, fig.irs_title)
         for t in texts:
             for line in t.split("\n"):
@@ -245,7 +251,7 @@ def _embedded_font_tables(pdf_path) -> list[set]:
     return out
 
 
-def test_lean_font_subsets_keep_every_pages_text(run_dir, tmp_path, monkeypatch):
+def test_lean_font_subsets_keep_every_pages_text(run_dir, built, tmp_path, monkeypatch):
     """GIVEN the report written with its fonts subset without the OpenType layout tables
     (pdf.lean_font_subsets) WHEN it is written again with matplotlib's own subsetting THEN both
     PDFs have the page registry's page count and, page by page, the same text as pypdf extracts
@@ -256,13 +262,13 @@ def test_lean_font_subsets_keep_every_pages_text(run_dir, tmp_path, monkeypatch)
 
     from irsfusion.report import pdf as pdfmod
 
-    lean = build_report(run_dir, tmp_path / "lean.pdf")[0]
+    lean = built.pdf  # the report as written (lean subsets)
     monkeypatch.setattr(pdfmod, "lean_font_subsets", lambda: contextlib.nullcontext())
     plain = build_report(run_dir, tmp_path / "plain.pdf")[0]
-    a, b = pypdf.PdfReader(lean).pages, pypdf.PdfReader(plain).pages
+    a, b = built.texts, [p.extract_text() for p in pypdf.PdfReader(plain).pages]
     assert len(a) == len(b) == len(pages_for(load_run(run_dir))) >= 12
     for i, (p, q) in enumerate(zip(a, b), 1):
-        assert p.extract_text() == q.extract_text(), f"page {i}"
+        assert p == q, f"page {i}"
     lean_tables, plain_tables = _embedded_font_tables(lean), _embedded_font_tables(plain)
     assert len(lean_tables) == len(plain_tables) >= 2
     for t in lean_tables + plain_tables:
