@@ -227,7 +227,8 @@ def test_speed_commands_run(tmp_path, section, line):
 # a number the command prints (the rows above have their own parser)
 GENERIC = ("tight GNSS, `partial_sky`", "tight GNSS, full sky", "`tight_mc`, 20-run", "real walk, u-blox raw log",
            "`sat_ramp`, 1 m/s ramp", "snapshot chi-square RAIM", "polar, `transpolar_short`", "magnetometer, `mag_taxi`",
-           "integrity on the real walk", "polar tight GNSS, `transpolar_tight`", "real drive, GPS velocity re-timed")
+           "integrity on the real walk", "polar tight GNSS, `transpolar_tight`", "real drive, GPS velocity re-timed",
+           "integrity Monte Carlo, `tight_mc` fault-free")
 _OUT = {}
 
 
@@ -252,7 +253,7 @@ def test_real_drive_zupt_only_smoothed(tmp_path):
     check(numbers(figure("real drive, ZUPT only")), [rows["ZUPT"][4], rows["ZUPT"][7]], "ZUPT only, output rows")
 
 
-RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irsfusion montecarlo scenarios/short.toml",
+RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/integrity_mc.py --report", "python benchmarks/figures.py", "irsfusion montecarlo scenarios/short.toml",
             "python examples/rtkexplorer_protocol.py", "irsfusion tune examples/rtkexplorer_drive0708.toml",
             "irsfusion run examples/rtkexplorer_walk0827.toml", "python benchmarks/bench.py --only",
             "python benchmarks/tight_coupling.py", "python benchmarks/tight_galileo.py", "irsfusion montecarlo scenarios/tight_mc.toml",
@@ -261,8 +262,7 @@ RUN_HERE = ("python benchmarks/closure.py", "python benchmarks/figures.py", "irs
             "python benchmarks/integrity_walk.py", "irsfusion compare transpolar_tight",
             "python benchmarks/drive_innov_diag.py")
 # README commands no test runs, each with why (the README row says how long it takes)
-NOT_RUN = {"python benchmarks/integrity_mc.py": "the 640-run integrity Monte Carlo: about 7 min on 2 idle cores, by hand",
-           "python benchmarks/bench_compile.py": "a cold-cache wall time: its figure holds on an idle machine only, by hand"}
+NOT_RUN = {           "python benchmarks/bench_compile.py": "a cold-cache wall time: its figure holds on an idle machine only, by hand"}
 
 
 def _readme_commands():
