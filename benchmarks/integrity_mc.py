@@ -229,7 +229,6 @@ def _load(path):
     return out
 
 
-
 def select(res, seed0, runs, name):
     """The runs of seeds seed0 .. seed0 + runs - 1, every one of them (a figure read from a
     record that keeps growing stays the figure of those seeds); a missing seed is refused."""

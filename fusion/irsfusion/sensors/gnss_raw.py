@@ -224,7 +224,7 @@ def pr_sigma_fast(cfg: GnssConfig, el, cn0, code_sigma_m=None):
     ``code_sigma_m``: :func:`pr_sigma_code` of these rows already computed (cn0 then unused; the
     tight filter computes it once per observation row, the same bits)."""
     el = np.asarray(el, float)
-    code = cfg.code_sigma_m * _cn0_scale(cfg, cn0) if code_sigma_m is None else code_sigma_m
+    code = pr_sigma_code(cfg, cn0) if code_sigma_m is None else code_sigma_m
     return np.hypot(code, _multipath_sigma(cfg, el))
 
 
