@@ -507,6 +507,40 @@ def test_heading_check_scalar():
     assert fired and fired[0][1] == "heading" and fired[0][2] == "HPOS+HVEL+ATT"
 
 
+def test_heading_inflation_creates_no_information():
+    """The heading test's inflation only adds uncertainty: on a covariance whose horizontal
+    channels are strongly correlated with states outside them (the vertical, biases, range-bias
+    and clock states of the tight filter), P_after - P_before is positive semi-definite, the
+    channels' block scaled by a^2 = C^2 / V and everything else kept. The former P <- D P D
+    (D = a on the channels' rows) is not: D P D - P has a zero block beside non-zero
+    correlations, so it is indefinite, and a sub-filter of the integrity bank so reset became
+    more confident than the full filter (the false alert of seed 11263, docs/integrity.md)."""
+    from types import SimpleNamespace
+
+    from irsfusion.measurements.recovery import ResetConfig, Tracker, heading_check
+
+    lay = SimpleNamespace(POS=slice(0, 3), VEL=slice(3, 6), ATT=slice(6, 9))
+    rng = np.random.default_rng(5)
+    g = rng.normal(size=(14, 14))
+    g[9:, :9] = g[:9, :9][:5] * 3.0 + 0.1 * g[9:, :9]  # the outside states nearly copies of channel combinations
+    P = g @ g.T * 1e-2
+    Pn = P.copy()
+    x = np.zeros(14)
+    x[8] = 10.0 * math.sqrt(P[8, 8])  # a yaw correction of 10 sigma of its variance: the test fires
+    resets = []
+    heading_check(Tracker(), ResetConfig(), resets, 1.0, x, 2.0 * P[8, 8], Pn, lay)
+    assert resets and resets[0][1] == "heading"
+    a2 = x[8] ** 2 / P[8, 8]
+    ix = [0, 1, 3, 4, 6, 7, 8]
+    np.testing.assert_allclose(Pn[np.ix_(ix, ix)], a2 * P[np.ix_(ix, ix)], rtol=1e-12)
+    rest = np.setdiff1d(np.arange(14), ix)
+    assert np.array_equal(Pn[rest], P[rest]) and np.array_equal(Pn[:, rest], P[:, rest])
+    assert np.linalg.eigvalsh(Pn - P).min() > -1e-12 * np.abs(P).max()
+    d = np.ones(14)
+    d[ix] = math.sqrt(a2)
+    assert np.linalg.eigvalsh(d[:, None] * P * d[None, :] - P).min() < -1e-3 * np.abs(P).max()  # the old step's
+
+
 @pytest.mark.parametrize("bad", [9999.0, 1e9])
 def test_demo_sd_placeholder_first_fix(demo, tmp_path, bad):
     """An implausible accuracy report on the first fix: the fix is missing (counted), the initial

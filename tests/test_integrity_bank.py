@@ -120,6 +120,29 @@ def test_fault_free_separations_follow_their_covariance():
     assert lo < m < hi, (m, lo, hi)
 
 
+def test_a_sub_filter_more_confident_than_the_full_filter_makes_its_level_unbounded():
+    """B_k = P_k - P_0 < 0 beyond rounding (a sub-filter that is no subset filter: a gate-health
+    step acted in one filter of the bank) has no known separation covariance: from that epoch
+    the level it enters is infinite, the epochs counted unavailable (not alerted, not
+    misleading); the other axis and the epochs before are untouched."""
+    import dataclasses
+
+    bank, _ = _bank(_scenario())
+    icfg = ssbank.IntegrityConfig()
+    ref, _ = ssbank.monitor(bank, icfg)
+    full = bank.run()
+    sat = sorted(bank.all_sats)[0]
+    sub = bank.run({sat})
+    sd = sub.sd.copy()
+    sd[50:, 0] = full.sd[50:, 0] * 0.99  # its north sd below the full filter's from epoch 50
+    bank._runs[frozenset({sat})] = dataclasses.replace(sub, sd=sd)
+    df, _ = ssbank.monitor(bank, icfg)
+    assert np.isinf(df.hpl_m[50:]).all() and np.array_equal(df.hpl_m[:50], ref.hpl_m[:50])
+    assert np.array_equal(df.vpl_m, ref.vpl_m) and df.alert.sum() == 0
+    st = ssbank.stanford(df)["horizontal"]
+    assert st["unavailable"] >= len(df) - 50 and st["misleading"] == st["unavailable_misleading"] == 0
+
+
 def test_gate_rejections_of_healthy_blocks_are_not_detections():
     """Fault-free seed 2941 with the default gate (1e-4 a block): the filter's gate rejects a
     healthy block (G11 at 23 s, NIS 20.6 > 18.4), below the integrity innovation threshold

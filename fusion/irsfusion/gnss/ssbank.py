@@ -415,7 +415,12 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     subs = [bank.run(excluded | m) for m in modes]
     d = np.array([separation(base, r, e) for r in subs])
     sk = np.array([r.sd[e] for r in subs])
-    bdiag = np.maximum(sk**2 - s0**2, 0.0)  # B_k = P_k - P_0 (Brenner 1996); EKF rounding can dip below 0
+    braw = sk**2 - s0**2  # B_k = P_k - P_0 (Brenner 1996): >= 0 for a filter of a subset of the measurements
+    bdiag = np.maximum(braw, 0.0)  # 0 exactly before the satellite's first use (the same arithmetic), rounding about it
+    # a sub-filter more confident than the full filter beyond rounding is no subset filter (a
+    # gate-health step acted in one of them, measurements.recovery): its mode's separation has
+    # no known covariance, so the level it enters is unbounded (the epoch unavailable, not an alert)
+    inconsistent = braw < -1e-9 * s0**2
     T = itg.ss_thresholds(bdiag[:, :, None] * np.eye(3), bud["pfa_hor"], bud["pfa_vert"])  # P_FA over all modes
     ratio_all = np.divide(np.abs(d), T, out=np.zeros_like(d), where=T > 0)
     k = len(sats)
@@ -434,7 +439,8 @@ def epoch_test(bank: FilterBank, excluded: frozenset, sats, e: int, icfg: Integr
     if levels:
         pk = np.array([np.diag(np.maximum(x, s0) ** 2) for x in sk])
         lv = itg.ss_protection_levels(np.diag(s0**2), pk, prior, T, ph, pv, p_nm)
-        hpl, vpl = lv.hpl_m, lv.vpl_m
+        hpl = math.inf if inconsistent[:, :2].any() else lv.hpl_m
+        vpl = math.inf if inconsistent[:, 2].any() else lv.vpl_m
     return EpochTest(sats, ratio, norm, det, cand, hpl, vpl, detector, tuple(order) if det else (),
                      ratio_all[k:], fm.p_nm, len(modes))
 

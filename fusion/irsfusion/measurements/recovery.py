@@ -363,14 +363,21 @@ def heading_check(tracker, cfg, resets, t, x, p_prior, Pn, lay):
     weighting; Simon 2006 Sec. 7.4) with the adaptive factor of the fading Kalman filters (the
     observed over the predicted dispersion, here a^2 = C^2 / V >= k^2) on the horizontal
     channels the heading error acts on (north and east position and velocity, the three
-    attitude errors): P <- D P D, D = a on those rows and 1 elsewhere. P stays positive
-    semi-definite and the correlations the filter has built are kept (at rest the tilt and the
-    horizontal accelerometer biases are inseparable: their correlation carries what the filter
-    knows of the combination; tried: adding (a^2 - 1) P_ii to the diagonal instead leaves the
-    pitch beyond 3 sigma for 120 s). The vertical channel is left alone: the heading error does
-    not act on it to first order (Groves Sec. 14.2; Titterton & Weston Sec. 12.3), and scaling
-    it against its near-unit correlations with the baro bias and the GPS height error states
-    creates information (tried: the down sd fell from 2.2 to 0.27 m, the error 8 sigma).
+    attitude errors): P <- P + (a^2 - 1) S P S, S selecting those channels, i.e. their block
+    of P scaled by a^2 and the rest of P kept. The added term is a principal block of P, so it
+    is positive semi-definite: the step only adds uncertainty, whatever the correlations with
+    the other states, and the correlations inside the block are kept (tried: adding (a^2 - 1)
+    P_ii to the diagonal alone leaves the pitch beyond 3 sigma for 120 s; with the block, the
+    errors of the 30- and 2-deg cases of test_demo_heading_off stay within 3 sigma after the
+    reset, and the fault matrix's heading case recovers as before). The former step, P <- D P D
+    with D = a on those rows, kept the correlations with the outside states too but is not an
+    inflation: D P D - P has a zero block (the outside states) beside (a - 1) times their
+    cross-covariances, so it is indefinite and creates information along a combination of the
+    channels with the correlated outside states (the tight filter's range-bias and clock
+    states): an integrity sub-filter so reset became more confident than the full filter, and
+    the separation test raised a false alert (docs/integrity.md, seed 11263). The vertical
+    channel is left alone: the heading error does not act on it to first order (Groves Sec.
+    14.2; Titterton & Weston Sec. 12.3).
     Logged as a reset (sensor ``heading``, states ``HPOS+HVEL+ATT``) with the span and number
     of updates of the test and C (``d_yaw_deg``); the test starts afresh with the inflated
     covariance as its prior."""
@@ -380,13 +387,11 @@ def heading_check(tracker, cfg, resets, t, x, p_prior, Pn, lay):
     v = v0 + (p_prior - float(Pn[iy, iy]))
     k = cfg.heading_check_sigma
     if v > 0.0 and c * c > k * k * v:
-        # fading memory on the horizontal channels (docstring): P <- D P D, D = a on their rows,
-        # a^2 = C^2 / V the factor by which the corrections outgrew their variance
-        a = math.sqrt(c * c / v)
-        for i in (lay.POS.start, lay.POS.start + 1, lay.VEL.start, lay.VEL.start + 1, lay.ATT.start,
-                  lay.ATT.start + 1, lay.ATT.start + 2):
-            Pn[i, :] *= a
-            Pn[:, i] *= a
+        # fading memory on the horizontal channels (docstring): their block of P scaled by
+        # a^2 = C^2 / V, the factor by which the corrections outgrew their variance
+        ix = np.array([lay.POS.start, lay.POS.start + 1, lay.VEL.start, lay.VEL.start + 1, lay.ATT.start,
+                       lay.ATT.start + 1, lay.ATT.start + 2])
+        Pn[np.ix_(ix, ix)] *= c * c / v  # P + (a^2 - 1) S P S: the channels' block scaled, the rest kept
         resets.append((float(t), "heading", "HPOS+HVEL+ATT", float(t - t0), n0 + 1, 0.0, 0.0, math.nan,
                        math.sqrt(max(Pn[lay.POS.start + i, lay.POS.start + i] for i in range(3))),
                        math.sqrt(max(Pn[lay.VEL.start + i, lay.VEL.start + i] for i in range(3))),

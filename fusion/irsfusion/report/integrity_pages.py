@@ -75,8 +75,11 @@ def stanford_page(run) -> Figure:
         ax.loglog(x[ok], y[ok], ".", ms=2, color=AIDED, label="epochs")
         if (~ok).any():
             ax.loglog(x[~ok], y[~ok], "x", ms=3, color=REJECT, label="alerted")
-        hi = max(np.nanmax(y), np.nanmax(x), float(np.nanmax(df[al])) if df[al].notna().any() else 1.0) * 2
-        lo = max(1e-3, min(np.nanmin(x[x > 0]) if (x > 0).any() else 1e-2, np.nanmin(y)) / 2)
+        fin = np.isfinite(y)  # an unbounded level (ssbank.epoch_test: an inconsistent sub-filter) at the top edge
+        hi = max(np.nanmax(y[fin], initial=0.0), np.nanmax(x), float(np.nanmax(df[al])) if df[al].notna().any() else 1.0) * 2
+        lo = max(1e-3, min(np.nanmin(x[x > 0]) if (x > 0).any() else 1e-2, np.nanmin(y[fin], initial=np.inf)) / 2)
+        if (~fin).any():
+            ax.loglog(x[~fin], np.full((~fin).sum(), hi / 1.05), "^", ms=3, color=REJECT, label="level unbounded")
         ax.plot([lo, hi], [lo, hi], "k-", lw=0.8)
         if df[al].notna().any():
             for a in sorted(set(df[al].dropna())):
