@@ -507,6 +507,41 @@ def test_heading_check_scalar():
     assert fired and fired[0][1] == "heading" and fired[0][2] == "HPOS+HVEL+ATT"
 
 
+def test_heading_false_alarm_bound_holds_for_a_consistent_filter():
+    """recovery.heading_false_alarm_bound against the statistic it bounds: a random constant
+    (prior variance P0) observed in white noise r = P0 / q, the Kalman estimate's running
+    correction sum C_k (= the estimate) against k sqrt(V_k), V_k = P0 - P_k, looked at every one
+    of 3000 updates (V grows by a factor 142, ln 4.96), 4000 seeded trials. The fraction that
+    crosses is below the approximation and above 0.5 of it (measured 0.65-0.69 at k = 2.5-3.5),
+    and many times the one-look 2 Q(k) (the many looks are what it counts)."""
+    from scipy import stats
+
+    from irsfusion.measurements.recovery import heading_false_alarm_bound
+
+    rng = np.random.default_rng(23)
+    p0, q, n = 1.0, math.exp(-5.0), 3000
+    r = p0 / q
+    kk = np.arange(1, n + 1)
+    pk = 1.0 / (1.0 / p0 + kk / r)  # P_k of the scalar filter (information form)
+    vk = p0 - pk
+    ratio = vk[-1] / vk[0]
+    assert math.log(ratio) == pytest.approx(4.96, abs=0.01)
+    zmax = []
+    for _ in range(4):
+        x = rng.normal(0.0, math.sqrt(p0), (1000, 1))
+        z = x + rng.normal(0.0, math.sqrt(r), (1000, n))
+        est = pk * np.cumsum(z, axis=1) / r  # the estimate after k updates, prior mean 0: C_k
+        zmax.append(np.max(np.abs(est) / np.sqrt(vk), axis=1))
+    zmax = np.concatenate(zmax)
+    for k in (2.5, 3.0, 3.5):
+        frac = float(np.mean(zmax > k))
+        bound = heading_false_alarm_bound(k, ratio)
+        assert 0.5 * bound < frac < bound, (k, frac, bound)
+        assert frac > 10.0 * 2.0 * stats.norm.sf(k), (k, frac)
+    with pytest.raises(ValueError, match="v_ratio"):
+        heading_false_alarm_bound(5.0, 0.5)
+
+
 def test_heading_inflation_creates_no_information():
     """The heading test's inflation only adds uncertainty: on a covariance whose horizontal
     channels are strongly correlated with states outside them (the vertical, biases, range-bias

@@ -346,6 +346,26 @@ def gps_reset(sensor, tracker, resets, cfg, at, ep, x, P, to_model, lay, setup, 
 HEADING_KEY = "heading_check"  # the tracker's entry: (sum of yaw corrections, its variance, t of the start, n)
 
 
+def heading_false_alarm_bound(k: float, v_ratio: float) -> float:
+    """The probability that the heading test (:func:`heading_check`) fires on a consistent
+    filter over a span in which its variance V grows by the factor ``v_ratio`` (V_end / V_first),
+    approximately 2 Q(k) + k phi(k) ln(v_ratio). The test watches a zero-mean martingale C
+    against k sqrt(V) at every update; in the time s = ln V, C / sqrt(V) is the
+    Ornstein-Uhlenbeck process e^(-s/2) W(e^s) (correlation e^(-|s|/2)), whose two-sided
+    exceedance of a high level u over a span S is asymptotically S u phi(u) (Pickands 1969,
+    H_1 = 1), plus the start's own 2 Q(u). So the alarm probability grows with the log of the
+    variance ratio, not with the time, and is far above the one-look 2 Q(k). Looks at discrete
+    updates cross less often than the continuous process, so in practice it overstates:
+    0.65-0.69 of it at u = 2.5-3.5 for a scalar filter looked at every one of 3000 updates
+    (tests/test_fault_tolerance.py), 0.24-0.26 at u = 3-3.5 over 300 fault-free runs of
+    ``tight_mc`` (ln V_end / V_first 12.3, 240 s each), whose V grows in a few large steps. At the
+    default k = 5 it is 9.2e-5 per such run (observed: the heading test fired in one sub-filter
+    of 2,880 sampled, docs/integrity.md)."""
+    if not (k > 0.0 and v_ratio >= 1.0):
+        raise ValueError(f"heading_false_alarm_bound needs k > 0 and v_ratio >= 1, got {k!r}, {v_ratio!r}")
+    return float(math.erfc(k / math.sqrt(2.0)) + k * math.exp(-0.5 * k * k) / math.sqrt(2.0 * math.pi) * math.log(v_ratio))
+
+
 def heading_check(tracker, cfg, resets, t, x, p_prior, Pn, lay):
     """The heading consistency test after one measurement update (module docstring): x (n,) the
     update's correction, p_prior the yaw variance before it, Pn the covariance after it (its
