@@ -292,6 +292,8 @@ def main(argv=None):
     ap.add_argument("--regress", action="store_true", help="each case's innovations against the motion")
     ap.add_argument("--gps-sd", default="", help="sigma_h_m,sigma_v_m,sigma_vel_mps replacing the GPS spec's white sigmas "
                                                 "in every case (e.g. tune's matched 0.42,0.016,0.048)")
+    ap.add_argument("--gps-every", type=int, default=1, help="keep every K-th GNSS fix only (4 Hz -> 4 / K Hz; the "
+                                                              "decimated log written to a temporary file; scored on truth.csv)")
     args = ap.parse_args(argv)
     cs = cases()
     if args.list:
@@ -306,6 +308,15 @@ def main(argv=None):
     if args.gps_sd:
         h, v, vel = (float(x) for x in args.gps_sd.split(","))
         rf0 = dataclasses.replace(rf0, gps_spec=dataclasses.replace(rf0.gps_spec, sigma_h_m=h, sigma_v_m=v, sigma_vel_mps=vel))
+    if args.gps_every < 1:
+        ap.error(f"--gps-every must be >= 1, got {args.gps_every}")
+    if args.gps_every > 1:
+        import tempfile
+
+        lines = Path(rf0.gps_path).read_text().splitlines()
+        tmp = Path(tempfile.mkdtemp(prefix="drive_gps_every_")) / Path(rf0.gps_path).name
+        tmp.write_text("\n".join([lines[0]] + lines[1::args.gps_every]) + "\n")
+        rf0 = dataclasses.replace(rf0, gps_path=tmp)
     for name in args.cases.split(","):
         c0 = time.process_time()
         rf, descs = rf0, []
