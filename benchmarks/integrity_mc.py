@@ -150,10 +150,13 @@ def report(res, wall):
     print(f"separation calibration (normalized d / sqrt(B), {int(cal[0, 2])} samples, lag-1 correlation median "
           f"{np.median(rho):.3f}):")
     r1 = float(np.median(rho))
-    for u, (over, up, n) in zip(LEVELS + (5.5,), np.vstack([cal, [[np.nan] * 3]])):
+    for u, (over, up, n) in zip(LEVELS, cal):
         print(f"  |z| > {u:.3f}: fraction {over / n:.2e} (2 Q(u) = {2 * stats.norm.sf(u):.2e}), "
               f"up-crossings / exceedances {up / max(over, 1):.2f} (an AR(1) of that lag-1 correlation: "
               f"{ar1_upcrossing_ratio(u, r1):.2f})")
+    # the thresholds' scale: too rare to count per run, only the AR(1) ratio the per-hour allocation uses
+    print(f"  |z| > 5.500 (the thresholds' scale, 2 Q(u) = {2 * stats.norm.sf(5.5):.2e}): not counted; "
+          f"up-crossings / exceedances of an AR(1) of that lag-1 correlation: {ar1_upcrossing_ratio(5.5, r1):.2f}")
 
 
 def ar1_upcrossing_ratio(u, rho):
