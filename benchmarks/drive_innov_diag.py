@@ -295,6 +295,8 @@ def main(argv=None):
     ap.add_argument("--gps-every", type=int, default=1, help="keep every K-th GNSS fix only (4 Hz -> 4 / K Hz; the "
                                                               "decimated log written to a temporary file; scored on truth.csv)")
     args = ap.parse_args(argv)
+    if args.gps_every < 1:
+        ap.error(f"--gps-every must be >= 1, got {args.gps_every}")
     cs = cases()
     if args.list:
         for k, (d, _) in cs.items():
@@ -308,13 +310,13 @@ def main(argv=None):
     if args.gps_sd:
         h, v, vel = (float(x) for x in args.gps_sd.split(","))
         rf0 = dataclasses.replace(rf0, gps_spec=dataclasses.replace(rf0.gps_spec, sigma_h_m=h, sigma_v_m=v, sigma_vel_mps=vel))
-    if args.gps_every < 1:
-        ap.error(f"--gps-every must be >= 1, got {args.gps_every}")
+    tmpdir = None  # the decimated GNSS log of --gps-every, removed when main returns
     if args.gps_every > 1:
         import tempfile
 
+        tmpdir = tempfile.TemporaryDirectory(prefix="drive_gps_every_")
         lines = Path(rf0.gps_path).read_text().splitlines()
-        tmp = Path(tempfile.mkdtemp(prefix="drive_gps_every_")) / Path(rf0.gps_path).name
+        tmp = Path(tmpdir.name) / Path(rf0.gps_path).name
         tmp.write_text("\n".join([lines[0]] + lines[1::args.gps_every]) + "\n")
         rf0 = dataclasses.replace(rf0, gps_path=tmp)
     for name in args.cases.split(","):
@@ -342,6 +344,8 @@ def main(argv=None):
               flush=True)
         if args.regress:
             regress(res, rf)
+    if tmpdir is not None:
+        tmpdir.cleanup()
     return 0
 
 

@@ -50,6 +50,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RECORD = ROOT / "benchmarks" / "results" / "integrity_mc.jsonl.gz"
 LEVELS = (2.0, 2.576, 3.291)  # |z| thresholds of the calibration (two-sided 4.6e-2, 1e-2, 1e-3)
+THRESHOLD_Z = 5.5  # about the separation test's K_fa: too rare to count per run, its AR(1) up-crossing ratio only
 
 
 def corr_time(x, dt=1.0):
@@ -154,9 +155,9 @@ def report(res, wall):
         print(f"  |z| > {u:.3f}: fraction {over / n:.2e} (2 Q(u) = {2 * stats.norm.sf(u):.2e}), "
               f"up-crossings / exceedances {up / max(over, 1):.2f} (an AR(1) of that lag-1 correlation: "
               f"{ar1_upcrossing_ratio(u, r1):.2f})")
-    # the thresholds' scale: too rare to count per run, only the AR(1) ratio the per-hour allocation uses
-    print(f"  |z| > 5.500 (the thresholds' scale, 2 Q(u) = {2 * stats.norm.sf(5.5):.2e}): not counted; "
-          f"up-crossings / exceedances of an AR(1) of that lag-1 correlation: {ar1_upcrossing_ratio(5.5, r1):.2f}")
+    u = THRESHOLD_Z
+    print(f"  |z| > {u:.3f} (the thresholds' scale, 2 Q(u) = {2 * stats.norm.sf(u):.2e}): not counted; "
+          f"up-crossings / exceedances of an AR(1) of that lag-1 correlation: {ar1_upcrossing_ratio(u, r1):.2f}")
 
 
 def ar1_upcrossing_ratio(u, rho):
